@@ -1,0 +1,5 @@
+"""``python -m framework`` is the ``linkbench`` command."""
+
+from framework.cli import main
+
+main()

@@ -1,0 +1,39 @@
+"""Errors raised by linkbench: each names where the bad value came from."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class LinkbenchError(Exception):
+    """Base class of every error linkbench raises on purpose."""
+
+
+class ConfigError(LinkbenchError, ValueError):
+    """A scene, scenario or parameter value is malformed.
+
+    Args:
+        source: the file (or "command line") the value came from.
+        key: dotted path of the offending key, e.g. ``faces[3].u``.
+        observed: what was found.
+        expected: what was expected instead.
+    """
+
+    def __init__(self, source: str | Path, key: str, observed: object, expected: str):
+        self.source = str(source)
+        self.key = key
+        self.observed = observed
+        self.expected = expected
+        super().__init__(f"{self.source}: {key}: got {observed!r}, expected {expected}")
+
+
+class BackendUnavailableError(LinkbenchError, RuntimeError):
+    """A backend is registered but cannot be used (failed import, missing device)."""
+
+
+class UnknownBackendError(LinkbenchError, ValueError):
+    """No backend of that name is registered; the message lists the registered ones."""
+
+
+class ResultsError(LinkbenchError, ValueError):
+    """A results directory or file is malformed or incomplete."""

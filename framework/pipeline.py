@@ -1,0 +1,125 @@
+"""The algorithm's flow, owned by the framework: stages in the paper's order, each timed.
+
+``create_links`` is the link-creation half (ALGORITHM.md section 4), ``transport`` the light half
+(sections 5-6). In ``staged`` mode every stage is called and timed on its own (Table 2); in
+``fast`` mode a backend's fused paths replace the groups it declares, timed as one row each.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from framework.config import LinkConfig
+from framework.geometry import SceneGeometry
+from framework.outputs import LinkCounts, bins_megabytes
+from framework.stages import Backend, Stage, StageGroup
+from framework.timing import StageTimer
+
+Mode = Literal["staged", "fast"]
+MODES: tuple[str, ...] = ("staged", "fast")
+MAX_ROUNDS = 64
+
+
+class RefinementDidNotEndError(RuntimeError):
+    """The queue was still not empty after MAX_ROUNDS rounds (a backend bug)."""
+
+
+@dataclass
+class LinkCreation:
+    """Backend-native outputs of link creation, plus the counts (host ints)."""
+
+    scene: Any
+    links: Any
+    tree: Any
+    recoded: Any
+    counts: LinkCounts
+
+
+def _use_fused(backend: Backend, mode: Mode, group: StageGroup):
+    if mode != "fast" or group not in backend.capabilities.fused:
+        return None
+    return backend.fused(group)
+
+
+def refine_links(backend: Backend, scene: Any, timer: StageTimer) -> tuple[Any, int]:
+    """Breadth-first refinement: oracle -> scan -> refine until the queue is empty.
+
+    Returns:
+        (final links, number of rounds).
+    """
+    queue = backend.initial_links(scene)
+    links = None
+    for rounds in range(1, MAX_ROUNDS + 1):
+        with timer.measure(Stage.ORACLE):
+            decisions = backend.oracle(scene, queue)
+        with timer.measure(Stage.SCAN):
+            scan = backend.scan(decisions)
+        with timer.measure(Stage.REFINE):
+            queue, links = backend.refine(scene, queue, decisions, scan, links)
+        if scan.num_children == 0:
+            return links, rounds
+    raise RefinementDidNotEndError(f"{backend.name}: queue not empty after {MAX_ROUNDS} rounds")
+
+
+def reduce_links(backend: Backend, scene: Any, tree: Any, recoded: Any, timer: StageTimer) -> Any:
+    """Implicit Visibility: keep one link per receiver bin (write minimum, mark, compact)."""
+    with timer.measure(Stage.WRITE_MINIMUM):
+        minimum = backend.write_minimum(scene, tree, recoded)
+    with timer.measure(Stage.MARK_LONGER):
+        keep = backend.mark_longer_links(recoded, minimum)
+    with timer.measure(Stage.COMPACT):
+        return backend.compact_links(recoded, keep)
+
+
+def _staged_link_creation(backend: Backend, scene: Any, config: LinkConfig, timer: StageTimer,
+                          mode: Mode) -> tuple[Any, Any, Any, int, int]:
+    fused_refinement = _use_fused(backend, mode, StageGroup.LINK_REFINEMENT)
+    if fused_refinement is not None:
+        with timer.measure(StageGroup.LINK_REFINEMENT):
+            links, rounds = fused_refinement(scene)
+    else:
+        links, rounds = refine_links(backend, scene, timer)
+    with timer.measure(Stage.MARK):
+        marks = backend.mark_used_patches(scene, links)
+    with timer.measure(Stage.TOPOLOGY):
+        tree = backend.compute_topology(scene, marks)
+    for _ in range(config.push_down):
+        with timer.measure(Stage.PUSH_DOWN):
+            links = backend.push_down(scene, tree, links)
+    with timer.measure(Stage.BIN_SEARCH):
+        bins = backend.bin_search(scene, links)
+    with timer.measure(Stage.RECODE):
+        recoded = backend.recode_links(scene, tree, links, bins)
+    before = -1
+    if config.method == "iv":
+        before = backend.num_links(recoded)
+        recoded = reduce_links(backend, scene, tree, recoded, timer)
+    return links, tree, recoded, rounds, before
+
+
+def create_links(backend: Backend, geometry: SceneGeometry, timer: StageTimer, mode: Mode = "staged",
+                 scene: Any = None) -> LinkCreation:
+    """Runs link creation for ``geometry`` (a SceneGeometry) on ``backend``.
+
+    Args:
+        scene: an already uploaded scene (from ``backend.upload(geometry)``), to leave the upload
+            out of the timed work; uploaded (and timed as ``upload``) when None.
+    """
+    if scene is None:
+        with timer.measure(Stage.UPLOAD):
+            scene = backend.upload(geometry)
+    fused = _use_fused(backend, mode, StageGroup.LINK_CREATION)
+    if fused is not None:
+        with timer.measure(StageGroup.LINK_CREATION):
+            links, tree, recoded, rounds = fused(scene)
+        before = -1
+    else:
+        links, tree, recoded, rounds, before = _staged_link_creation(
+            backend, scene, geometry.config, timer, mode)
+    num_patches = backend.num_patches(tree)
+    num_links = backend.num_links(recoded)
+    counts = LinkCounts(num_patches=num_patches, num_links=num_links,
+                        megabytes=bins_megabytes(num_patches, geometry.config.bins), rounds=rounds,
+                        num_links_before_reduction=before if before >= 0 else num_links)
+    return LinkCreation(scene=scene, links=links, tree=tree, recoded=recoded, counts=counts)
