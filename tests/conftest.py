@@ -25,14 +25,14 @@ def backend_device_params(include_reference: bool = True) -> list:
         if name == "reference" and not include_reference:
             continue
         if not entry.available:
-            params.append(pytest.param(name, None, id=f"{name}-unavailable", marks=pytest.mark.skip(
+            params.append(pytest.param((name, None), id=f"{name}-unavailable", marks=pytest.mark.skip(
                 reason=f"backend {name} unavailable: {entry.error}")))
             continue
         devices = entry.devices()
         if not devices:
-            params.append(pytest.param(name, None, id=f"{name}-nodevice", marks=pytest.mark.skip(
+            params.append(pytest.param((name, None), id=f"{name}-nodevice", marks=pytest.mark.skip(
                 reason=f"backend {name}: no device present")))
-        params += [pytest.param(name, d.name, id=f"{name}-{d.name}") for d in devices]
+        params += [pytest.param((name, d.name), id=f"{name}-{d.name}") for d in devices]
     return params
 
 

@@ -1,0 +1,46 @@
+"""Every backend against the reference, stage outputs compared as host arrays.
+
+Tolerances are those of framework.conformance (link sets as sets with a near-tie budget, trees
+exactly, weights within 2e-4 relative).
+"""
+
+from __future__ import annotations
+
+import functools
+
+import pytest
+
+from framework.config import LinkConfig
+from framework.conformance import compare_link_creation
+from framework.randomscene import random_scene
+from framework.runs import host_link_creation
+from tests.conftest import cornell_box
+
+BOX_CONFIGS = [LinkConfig(64, 1 / 16, "ar"), LinkConfig(64, 1 / 64, "iv"),
+               LinkConfig(256, 1 / 16, "ar"), LinkConfig(64, 1 / 64, "ar", push_down=1)]
+RANDOM_SEEDS = [1, 2, 3]
+
+
+@functools.cache
+def reference(scene_key: str, config: LinkConfig):
+    scene = cornell_box() if scene_key == "box" else random_scene(int(scene_key))
+    return host_link_creation("reference", "cpu", scene, config)[1]
+
+
+def _check(other_backend_device, scene_key, config):
+    name, device = other_backend_device
+    scene = cornell_box() if scene_key == "box" else random_scene(int(scene_key))
+    _, got = host_link_creation(name, device, scene, config)
+    result = compare_link_creation(got, reference(scene_key, config))
+    assert result.ok, str(result)
+
+
+@pytest.mark.parametrize("config", BOX_CONFIGS, ids=lambda c: c.label().replace(" ", "_"))
+def test_box_matches_reference(other_backend_device, config):
+    _check(other_backend_device, "box", config)
+
+
+@pytest.mark.parametrize("seed", RANDOM_SEEDS)
+@pytest.mark.parametrize("method", ["ar", "iv"])
+def test_random_scene_matches_reference(other_backend_device, seed, method):
+    _check(other_backend_device, str(seed), LinkConfig(64, 1 / 64, method))
