@@ -69,8 +69,12 @@ def measure_point(backend: Backend, geometry: SceneGeometry, measure: Measure,
     start = time.perf_counter()
     scene = backend.upload(geometry)
     backend.synchronize()
-    rows = _rows({str(Stage.UPLOAD): (time.perf_counter() - start) * 1e3}, "staged", "first", 0,
-                 "host_perf_counter")
+    upload_ms = (time.perf_counter() - start) * 1e3
+    start = time.perf_counter()
+    backend.prepare(scene)
+    backend.synchronize()
+    rows = _rows({str(Stage.UPLOAD): upload_ms, str(Stage.BUILD): (time.perf_counter() - start) * 1e3},
+                 "staged", "first", 0, "host_perf_counter")
     start = time.perf_counter()
     result = create_links(backend, geometry, StageTimer(backend.clock(), enabled=False),
                           "staged", scene=scene)

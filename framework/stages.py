@@ -27,6 +27,7 @@ class Stage(str, enum.Enum):
     """Stage names, as in Table 2 and ALGORITHM.md; the timing rows of results use them."""
 
     UPLOAD = "upload"
+    BUILD = "build"
     ORACLE = "oracle"
     SCAN = "scan"
     REFINE = "refine"
@@ -93,7 +94,9 @@ class ScanResult:
 
 @dataclass(frozen=True)
 class RenderOptions:
-    """What ``render`` draws: smoothing of leaf values and optional patch outlines."""
+    """What to draw: smoothing of leaf values (the backend's ``render``) and optional patch
+    outlines (drawn by the framework from the host CompactTree, ``framework.image``; backends
+    ignore ``outlines``)."""
 
     smooth: bool = False
     outlines: bool = False
@@ -133,6 +136,10 @@ class Backend(abc.ABC):
 
     def reset_peak_memory(self) -> None:
         """Starts a new peak-memory window (no-op where unknown)."""
+
+    def prepare(self, scene: Any) -> None:
+        """Compiles or loads the kernels or programs that ``scene`` needs (JIT, program build,
+        module load), so that the harness times it apart as ``build``. Default: nothing."""
 
     def fused(self, group: StageGroup) -> Callable[..., Any] | None:
         """A fused fast path for ``group``, or None. LINK_REFINEMENT is called as
@@ -250,4 +257,5 @@ class Backend(abc.ABC):
     @abc.abstractmethod
     def render(self, scene: Any, tree: Any, light: Any, camera: Camera,
                options: RenderOptions) -> np.ndarray:
-        """Linear RGB radiance image, (height, width, 3) float32 on the host."""
+        """Linear RGB radiance image, (height, width, 3) float32 on the host. Rays may come
+        from ``framework.image.camera_rays(camera)``; outlines are not drawn here."""
