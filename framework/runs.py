@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from framework.conformance import HostLinkCreation
 from framework.config import LinkConfig
 from framework.geometry import SceneGeometry
+from framework.outputs import LightField
 from framework.pipeline import LinkCreation, create_links
 from framework.registry import create_backend
 from framework.scene import Scene
 from framework.stages import Backend
 from framework.timing import StageTimer
+from framework.transport import LightTransport, transport
 
 
 def link_creation(backend: Backend, scene: Scene, config: LinkConfig,
@@ -27,3 +31,24 @@ def host_link_creation(name: str, device: str, scene: Scene, config: LinkConfig,
                        mode: str = "staged") -> tuple[LinkCreation, HostLinkCreation]:
     """``link_creation`` on a backend created by registry name and device."""
     return link_creation(create_backend(name, device), scene, config, mode)
+
+
+@dataclass
+class LightRun:
+    """One configuration's link creation and light transport: native results and host copies."""
+
+    creation: LinkCreation
+    light: LightTransport
+    host: HostLinkCreation
+    field: LightField
+
+
+def light_run(backend: Backend, scene: Scene, config: LinkConfig, bounces: int,
+              mode: str = "staged") -> LightRun:
+    """Link creation then ``bounces`` bounces on ``backend``; untimed (timer disabled)."""
+    creation, host = link_creation(backend, scene, config, mode)
+    timer = StageTimer(backend.clock(), enabled=False)
+    light = transport(backend, creation.scene, creation.tree, creation.recoded, bounces, timer,
+                      mode)
+    return LightRun(creation=creation, light=light, host=host,
+                    field=backend.light_to_host(light.light, light.direct))

@@ -18,7 +18,7 @@ from typing import Any, Callable, ClassVar
 import numpy as np
 
 from framework.geometry import SceneGeometry
-from framework.outputs import CompactTree, LightField, LinkSet, RecodedLinks
+from framework.outputs import CompactTree, LightField, LinkCounts, LinkSet, RecodedLinks
 from framework.scene import Camera
 from framework.timing import Clock, HostClock
 
@@ -140,6 +140,27 @@ class Backend(abc.ABC):
     def prepare(self, scene: Any) -> None:
         """Compiles or loads the kernels or programs that ``scene`` needs (JIT, program build,
         module load), so that the harness times it apart as ``build``. Default: nothing."""
+
+    def bytes_moved(self, group: StageGroup, scene: Any, counts: LinkCounts) -> int | None:
+        """Bytes of device memory this backend's kernels read plus write in one run of ``group``.
+
+        Optional, for the roofline ratio of results: the harness divides it by the measured time
+        and by the device's copy bandwidth (``copy_probe``). ``group`` is ``LINK_CREATION`` (all
+        of link creation, for a run that produced ``counts`` on ``scene``) or ``BOUNCE`` (one
+        bounce on that result). Count what the kernels' access patterns move, not allocations.
+        Default: None, the backend cannot say (no roofline figure is reported).
+        """
+        return None
+
+    def copy_probe(self, nbytes: int) -> Callable[[], None] | None:
+        """A function that copies one ``nbytes`` device buffer into another, for the harness to
+        measure this device's copy bandwidth with ``clock()`` (2 * nbytes moved per call).
+
+        Optional. Allocate both buffers here, not in the returned function. Default: None, and
+        the harness copies host NumPy arrays on ``cpu`` devices and reports no bandwidth on
+        other devices.
+        """
+        return None
 
     def fused(self, group: StageGroup) -> Callable[..., Any] | None:
         """A fused fast path for ``group``, or None. LINK_REFINEMENT is called as

@@ -1,10 +1,169 @@
-"""Light transport on NumPy (ALGORITHM.md sections 5-7). Placeholder until implemented."""
+"""Light transport on NumPy, float64 (ALGORITHM.md section 5): init, gather, push, local, pull.
+
+Every stage returns a new ``LightState`` and leaves its input untouched, so a test can hold the
+state before and after a stage. Direct light (section 6) lives in ``direct`` and rendering
+(section 7) in ``render``; both are re-exported here, the module the backend delegates to.
+"""
 
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
 
-def _missing(*_args, **_kwargs):
-    raise NotImplementedError("reference light transport is not implemented yet")
+import numpy as np
+
+from backends.reference.direct import direct_light
+from backends.reference.linkgen import Recoded, Tree
+from backends.reference.render import render
+from framework.geometry import SceneGeometry
+from framework.outputs import RADIANCE, LightField
+
+__all__ = ["LightState", "direct_light", "init_light", "gather", "push", "local", "pull",
+           "to_host", "render", "patch_faces"]
 
 
-direct_light = init_light = gather = push = local = pull = to_host = render = _missing
+@dataclass(frozen=True)
+class LightState:
+    """Light per compact patch and front bin (host, float64), NP patches, nb = n/2 front bins.
+
+    Attributes:
+        incident: (NP, nb, 3) Lin, RGB incident radiance.
+        exitant: (NP, nb, 3) Lout, RGB exitant radiance.
+        incident_prev: (NP, nb, 3) AR: Lin of the previous bounce (the antiradiance source);
+            None for IV.
+        dmin: (NP, nb) IV: distance of the link that wrote each bin (+inf where none); None
+            for AR.
+    """
+
+    incident: np.ndarray
+    exitant: np.ndarray
+    incident_prev: np.ndarray | None
+    dmin: np.ndarray | None
+
+
+def patch_faces(geometry: SceneGeometry, tree: Tree) -> np.ndarray:
+    """Face of every compact patch, (NP,) int64, from its global TREE key."""
+    return np.searchsorted(geometry.tree.offset, tree.key, side="right").astype(np.int64) - 1
+
+
+def _inner_by_level(tree: Tree) -> list[np.ndarray]:
+    """Compact indices of the patches with children, one (M_l,) int64 array per level l."""
+    inner = np.flatnonzero(tree.first_child >= 0)
+    depth = int(tree.level.max(initial=0))
+    return [inner[tree.level[inner] == level] for level in range(depth)]
+
+
+def _children(tree: Tree, parents: np.ndarray) -> np.ndarray:
+    """(M, 4) int64 compact indices of the 4 children of each parent (siblings contiguous)."""
+    return tree.first_child[parents][:, None] + np.arange(4)[None, :]
+
+
+def _pull_mean(tree: Tree, values: np.ndarray) -> np.ndarray:
+    """Copy of ``values`` ((NP, ...) float64) where every inner patch holds the mean of its 4
+    children, computed from the deepest level up so a parent averages already pulled values."""
+    out = values.copy()
+    for parents in reversed(_inner_by_level(tree)):
+        out[parents] = out[_children(tree, parents)].mean(axis=1)
+    return out
+
+
+def _diffuse(geometry: SceneGeometry, face: np.ndarray, irradiance: np.ndarray) -> np.ndarray:
+    """Diffuse exitant radiance ``Le + rho E / pi``, (M, 3) float64, of M patches on faces
+    ``face`` ((M,) int64) with irradiance E ((M, 3) float64)."""
+    return geometry.faces.emission[face] + geometry.faces.albedo[face] * irradiance / np.pi
+
+
+def init_light(geometry: SceneGeometry, tree: Tree, direct: np.ndarray) -> LightState:
+    """Start of a frame: Lout at leaves from emission and direct light, pulled to the parents.
+
+    Args:
+        direct: (NP, 3) float64 E_direct (zero at inner patches).
+    Returns:
+        Lin = Lin_prev = 0 (AR), dmin = +inf (IV); Lout (NP, n/2, 3) equal in every bin.
+    """
+    half = geometry.config.front_bins
+    num = tree.key.shape[0]
+    # Inner patches get their Lout from the pull; E_direct is zero there anyway.
+    leaf_value = _diffuse(geometry, patch_faces(geometry, tree), direct)
+    exitant = np.repeat(leaf_value[:, None, :], half, axis=1)
+    exitant = _pull_mean(tree, exitant)
+    zeros = np.zeros((num, half, 3))
+    if geometry.config.method == "ar":
+        return LightState(incident=zeros, exitant=exitant, incident_prev=zeros.copy(), dmin=None)
+    return LightState(incident=zeros, exitant=exitant, incident_prev=None,
+                      dmin=np.full((num, half), np.inf))
+
+
+def gather(geometry: SceneGeometry, recoded: Recoded, state: LightState) -> LightState:
+    """Moves light over every link into its receiver bin (section 5, step 1).
+
+    AR: ``Lin[dst] = sum w Lout[src]`` over RADIANCE links ``- sum w Lin_prev[src]`` over
+    ANTIRADIANCE links (a scatter-add, the atomics of the GPU backends). IV: one link per bin,
+    ``Lin[dst] = w Lout[src]`` and ``dmin[dst] = dist``; bins without a link hold 0 and +inf.
+    """
+    shape = state.incident.shape
+    exitant = state.exitant.reshape(-1, 3)
+    if geometry.config.method == "iv":
+        incident = np.zeros((shape[0] * shape[1], 3))
+        dmin = np.full(shape[0] * shape[1], np.inf)
+        incident[recoded.dst] = recoded.weight[:, None] * exitant[recoded.src]
+        dmin[recoded.dst] = recoded.dist
+        return replace(state, incident=incident.reshape(shape), dmin=dmin.reshape(shape[:2]))
+    radiance = (recoded.kind == RADIANCE)[:, None]
+    previous = state.incident_prev.reshape(-1, 3)
+    source = np.where(radiance, exitant[recoded.src], -previous[recoded.src])
+    value = recoded.weight[:, None] * source
+    num_bins = shape[0] * shape[1]
+    incident = np.stack([np.bincount(recoded.dst, weights=value[:, c], minlength=num_bins)
+                         for c in range(3)], axis=1)
+    return replace(state, incident=incident.reshape(shape))
+
+
+def push(geometry: SceneGeometry, tree: Tree, state: LightState) -> LightState:
+    """Incident light from parents to children, level by level from the roots down.
+
+    AR adds the parent's Lin to each child's. IV applies the minimum-distance consistency rule:
+    a child bin takes the parent's Lin and dmin where the parent's link is shorter.
+    """
+    incident = state.incident.copy()
+    if geometry.config.method == "ar":
+        for parents in _inner_by_level(tree):
+            incident[_children(tree, parents)] += incident[parents][:, None]
+        return replace(state, incident=incident)
+    dmin = state.dmin.copy()
+    for parents in _inner_by_level(tree):
+        kids = _children(tree, parents)
+        shorter = dmin[parents][:, None] < dmin[kids]
+        incident[kids] = np.where(shorter[..., None], incident[parents][:, None], incident[kids])
+        dmin[kids] = np.where(shorter, dmin[parents][:, None], dmin[kids])
+    return replace(state, incident=incident, dmin=dmin)
+
+
+def local(geometry: SceneGeometry, tree: Tree, state: LightState, direct: np.ndarray) -> LightState:
+    """At the leaves: ``E = sum_b C_b Lin[leaf, b]``, ``Lout = Le + rho (E_direct + E) / pi`` in
+    every bin (diffuse). Inner patches keep their Lout until ``pull``.
+
+    Args:
+        direct: (NP, 3) float64 E_direct.
+    """
+    leaves = np.flatnonzero(tree.first_child < 0)
+    cosine = geometry.bins.cosine_weight
+    irradiance = np.einsum("pbc,b->pc", state.incident[leaves], cosine) + direct[leaves]
+    exitant = state.exitant.copy()
+    exitant[leaves] = _diffuse(geometry, patch_faces(geometry, tree)[leaves], irradiance)[:, None]
+    return replace(state, exitant=exitant)
+
+
+def pull(geometry: SceneGeometry, tree: Tree, state: LightState) -> LightState:
+    """Leaves up: Lout of a parent is the mean of its children's; AR also pulls Lin (so a coarse
+    sender's antiradiance sees all the light its area received) and keeps it as Lin_prev."""
+    exitant = _pull_mean(tree, state.exitant)
+    if geometry.config.method == "iv":
+        return replace(state, exitant=exitant)
+    incident = _pull_mean(tree, state.incident)
+    return replace(state, exitant=exitant, incident=incident, incident_prev=incident)
+
+
+def to_host(state: LightState, direct: np.ndarray) -> LightField:
+    """Copies of Lin, Lout (NP, n/2, 3) and E_direct (NP, 3), float64."""
+    return LightField(incident=state.incident.copy(), exitant=state.exitant.copy(),
+                      direct=np.array(direct, dtype=np.float64, copy=True))

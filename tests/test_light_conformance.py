@@ -1,0 +1,87 @@
+"""Every backend's light half against the reference: light fields after 3 bounces and images.
+
+Light fields are compared with framework.conformance.compare_light (exitant and direct light
+within 2e-3 of the reference's largest value). Images may differ where a float32 ray lands on
+the other side of a patch edge, so only a small fraction of pixels may differ.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import numpy as np
+import pytest
+
+from framework.config import LinkConfig
+from framework.conformance import Comparison, compare_light, compare_trees
+from framework.randomscene import random_scene
+from framework.registry import create_backend
+from framework.runs import LightRun, light_run
+from framework.stages import RenderOptions
+from tests.conftest import cornell_box
+
+BOUNCES = 3
+CASES = [("box", LinkConfig(64, 1 / 16, "ar")), ("box", LinkConfig(64, 1 / 16, "iv")),
+         ("2", LinkConfig(64, 1 / 64, "ar")), ("2", LinkConfig(64, 1 / 64, "iv"))]
+IMAGE_SIZE = 48
+PIXEL_RTOL = 5e-3           # of the reference image's largest face value
+PIXEL_MISMATCH_FRACTION = 0.02
+
+
+def _scene(scene_key: str):
+    return cornell_box() if scene_key == "box" else random_scene(int(scene_key))
+
+
+def _run(name: str, device: str, scene_key: str, config: LinkConfig):
+    backend = create_backend(name, device)
+    return backend, light_run(backend, _scene(scene_key), config, BOUNCES)
+
+
+@functools.cache
+def reference(scene_key: str, config: LinkConfig) -> tuple:
+    return _run("reference", "cpu", scene_key, config)
+
+
+def check_light(backend_device: tuple[str, str], scene_key: str, config: LinkConfig) -> Comparison:
+    """Compares one backend's light field with the reference's; fails early on a differing
+    compact tree (the light arrays would not line up)."""
+    _, got = _run(*backend_device, scene_key, config)
+    _, want = reference(scene_key, config)
+    result = Comparison()
+    if compare_trees(got.host.tree, want.host.tree, result):
+        compare_light(got.field, want.field, result)
+    return result
+
+
+def _image(backend, run: LightRun, camera, smooth: bool) -> np.ndarray:
+    created = run.creation
+    return backend.render(created.scene, created.tree, run.light.light, camera,
+                          RenderOptions(smooth=smooth))
+
+
+def check_render(backend_device: tuple[str, str], smooth: bool) -> tuple[float, np.ndarray]:
+    """Fraction of pixels of the canonical box (64 bins, 1/16, AR) differing from the
+    reference by more than PIXEL_RTOL of its largest face value; and the backend's image."""
+    config = LinkConfig(64, 1 / 16, "ar")
+    camera = dataclasses.replace(cornell_box().camera, width=IMAGE_SIZE, height=IMAGE_SIZE)
+    backend, got = _run(*backend_device, "box", config)
+    ref_backend, want = reference("box", config)
+    image, ref = _image(backend, got, camera, smooth), _image(ref_backend, want, camera, smooth)
+    assert image.shape == ref.shape and image.dtype == np.float32
+    scale = float(want.field.exitant.max())
+    differ = np.abs(image.astype(np.float64) - ref).max(axis=-1) > PIXEL_RTOL * scale
+    return float(differ.mean()), image
+
+
+@pytest.mark.parametrize("scene_key, config", CASES,
+                         ids=[f"{s}-{c.label().replace(' ', '_')}" for s, c in CASES])
+def test_light_matches_reference(other_backend_device, scene_key, config):
+    result = check_light(other_backend_device, scene_key, config)
+    assert result.ok, str(result)
+
+
+@pytest.mark.parametrize("smooth", [False, True], ids=["flat", "smooth"])
+def test_render_matches_reference(other_backend_device, smooth):
+    fraction, _ = check_render(other_backend_device, smooth)
+    assert fraction <= PIXEL_MISMATCH_FRACTION, f"{fraction:.3%} of pixels differ"
