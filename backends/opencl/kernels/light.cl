@@ -1,0 +1,325 @@
+/* Light transport (ALGORITHM.md sections 5-7): direct light, local, pull, push, gather, render.
+ * Light per compact patch p and front bin b lives at p * nb + b (nb = n/2) as float4 (RGB, 0).
+ * Requires common.cl and atomics.cl.
+ *
+ * Extra buffers:
+ *   materials  float4 (F * 2): (albedo, 0), (emission, 0) per face.
+ *   lights     float4 (NLt * 4): (origin, area), (u, 0), (v, 0), (radiance, 0) per light;
+ *              a light emits on the side of u x v.
+ *   key, first_child: int (NP) of the compact tree; compact: int (T). */
+
+#define SHADOW_OFFSET 1e-5f     /* m, along the receiver normal */
+#define SAMPLES_PER_SIDE 4
+
+/* Ray start + t d against the parallelogram origin + a u + b v (t, a, b; t = +inf when the ray
+ * is parallel to its plane). Returns the plane normal u x v's dot with d in *facing. */
+inline float3 ray_parallelogram(float3 start, float3 d, float3 origin, float3 u, float3 v,
+                                float *facing)
+{
+    float3 normal = cross3(u, v);
+    float norm2 = dot3(normal, normal);
+    float denom = dot3(d, normal);
+    *facing = denom;
+    float t = denom != 0.0f ? dot3(origin - start, normal) / denom : INFINITY;
+    float3 rel = start + (isfinite(t) ? t : 0.0f) * d - origin;
+    float a = dot3(cross3(rel, v), normal) / norm2;
+    float b = dot3(cross3(u, rel), normal) / norm2;
+    return (float3)(t, a, b);
+}
+
+inline int in_unit_square(float3 tab)
+{
+    return tab.y >= 0.0f && tab.y <= 1.0f && tab.z >= 0.0f && tab.z <= 1.0f;
+}
+
+/* Whether the open segment start -> end crosses a face, from either side. */
+inline int segment_blocked(float3 start, float3 end, __global const float4 *faces,
+                           const int num_faces)
+{
+    float3 d = end - start;
+    for (int f = 0; f < num_faces; ++f) {
+        __global const float4 *face = faces + FACE_STRIDE * f;
+        float facing;
+        float3 tab = ray_parallelogram(start, d, face[0].xyz, face[1].xyz, face[2].xyz, &facing);
+        if (tab.x > 0.0f && tab.x < 1.0f && in_unit_square(tab))
+            return 1;
+    }
+    return 0;
+}
+
+/* E_direct at the centre of every compact leaf from 4 x 4 samples of every light (section 6);
+ * zero at inner patches. direct: float4 (NP). */
+__kernel void direct_light(__global const int *key, __global const int *first_child,
+                           const int num_patches, SCENE_ARGS, __global const float4 *lights,
+                           const int num_lights, __global float4 *direct)
+{
+    int p = get_global_id(0);
+    if (p >= num_patches)
+        return;
+    float3 irradiance = (float3)(0.0f);
+    if (first_child[p] < 0 && num_lights > 0) {
+        Patch r = patch_at(SCENE, key[p]);
+        float3 start = r.centre + SHADOW_OFFSET * r.normal;
+        for (int l = 0; l < num_lights; ++l) {
+            __global const float4 *light = lights + 4 * l;
+            float3 u = light[1].xyz, v = light[2].xyz;
+            float3 light_normal = normalize(cross3(u, v));
+            float area = light[0].w / (float)(SAMPLES_PER_SIDE * SAMPLES_PER_SIDE);
+            for (int sa = 0; sa < SAMPLES_PER_SIDE; ++sa) {
+                for (int sb = 0; sb < SAMPLES_PER_SIDE; ++sb) {
+                    float a = ((float)sa + 0.5f) / SAMPLES_PER_SIDE;
+                    float b = ((float)sb + 0.5f) / SAMPLES_PER_SIDE;
+                    float3 y = light[0].xyz + a * u + b * v;
+                    float3 offset = y - r.centre;
+                    float dist2 = dot3(offset, offset);
+                    float3 w = offset / sqrt(dist2);
+                    float geometric = fmax(0.0f, dot3(w, r.normal))
+                                      * fmax(0.0f, -dot3(w, light_normal)) / dist2 * area;
+                    if (geometric > 0.0f && !segment_blocked(start, y, faces, num_faces))
+                        irradiance += geometric * light[3].xyz;
+                }
+            }
+        }
+    }
+    direct[p] = (float4)(irradiance, 0.0f);
+}
+
+/* Local pass at the leaves: Lout = Le + rho (E_direct + sum_b C_b Lin) / pi in every bin
+ * (the sum is left out when use_incident is 0, at the start of a frame).
+ * incident, exitant: float4 (NP * nb); direct: float4 (NP); cosine_weight: float (nb). */
+__kernel void local_light(__global const int *key, __global const int *first_child,
+                          const int num_patches, __global const int *tree_offset,
+                          const int num_faces, __global const float4 *materials, const int nb,
+                          __global const float *cosine_weight, __global const float4 *incident,
+                          const int use_incident, __global const float4 *direct,
+                          __global float4 *exitant)
+{
+    int p = get_global_id(0);
+    if (p >= num_patches || first_child[p] >= 0)
+        return;
+    float3 irradiance = (float3)(0.0f);
+    if (use_incident)
+        for (int b = 0; b < nb; ++b)
+            irradiance += cosine_weight[b] * incident[p * nb + b].xyz;
+    irradiance += direct[p].xyz;
+    int face = face_of(tree_offset, num_faces, key[p]);
+    float3 value = materials[2 * face + 1].xyz + materials[2 * face].xyz * irradiance / M_PI_F;
+    float4 out = (float4)(value, 0.0f);
+    for (int b = 0; b < nb; ++b)
+        exitant[p * nb + b] = out;
+}
+
+inline float4 mean4(__global const float4 *x, int first, int nb, int b)
+{
+    return (((x[first * nb + b] + x[(first + 1) * nb + b]) + x[(first + 2) * nb + b])
+            + x[(first + 3) * nb + b]) * 0.25f;
+}
+
+/* Pull, one level: every listed parent's Lout (and Lin when pull_incident) becomes the mean of
+ * its 4 children. One work-item per (parent, bin). parents: int (count). */
+__kernel void pull_level(__global const int *parents, const int count,
+                         __global const int *first_child, const int nb,
+                         __global float4 *exitant, __global float4 *incident,
+                         const int pull_incident)
+{
+    int gid = get_global_id(0);
+    if (gid >= count * nb)
+        return;
+    int p = parents[gid / nb], b = gid % nb;
+    int first = first_child[p];
+    exitant[p * nb + b] = mean4(exitant, first, nb, b);
+    if (pull_incident)
+        incident[p * nb + b] = mean4(incident, first, nb, b);
+}
+
+/* Push, one level, Antiradiance: Lin[child] += Lin[parent]. */
+__kernel void push_level_ar(__global const int *parents, const int count,
+                            __global const int *first_child, const int nb,
+                            __global float4 *incident)
+{
+    int gid = get_global_id(0);
+    if (gid >= count * nb)
+        return;
+    int p = parents[gid / nb], b = gid % nb;
+    int first = first_child[p];
+    float4 value = incident[p * nb + b];
+    for (int q = 0; q < 4; ++q)
+        incident[(first + q) * nb + b] += value;
+}
+
+/* Push, one level, Implicit Visibility: a child bin takes the parent's Lin and dmin where the
+ * parent's link is shorter. dmin: float (NP * nb). */
+__kernel void push_level_iv(__global const int *parents, const int count,
+                            __global const int *first_child, const int nb,
+                            __global float4 *incident, __global float *dmin)
+{
+    int gid = get_global_id(0);
+    if (gid >= count * nb)
+        return;
+    int p = parents[gid / nb], b = gid % nb;
+    int first = first_child[p];
+    float d = dmin[p * nb + b];
+    float4 value = incident[p * nb + b];
+    for (int q = 0; q < 4; ++q) {
+        int child = (first + q) * nb + b;
+        if (d < dmin[child]) {
+            incident[child] = value;
+            dmin[child] = d;
+        }
+    }
+}
+
+/* Gather, Antiradiance: Lin[dst] += w Lout[src] (RADIANCE) or -w Lin_prev[src]
+ * (ANTIRADIANCE), by float atomic adds. incident must be zero first.
+ * src, dst: int (count); kind: char (count); weight: float (count). */
+__kernel void gather_ar(__global const int *src, __global const int *dst,
+                        __global const char *kind, __global const float *weight,
+                        const int count, __global const float4 *exitant,
+                        __global const float4 *incident_prev, __global float *incident)
+{
+    int gid = get_global_id(0);
+    if (gid >= count)
+        return;
+    int from = src[gid];
+    float4 value = kind[gid] == RADIANCE ? weight[gid] * exitant[from]
+                                         : weight[gid] * -incident_prev[from];
+    __global float *to = incident + 4 * dst[gid];
+    atomic_add_float(to, value.x);
+    atomic_add_float(to + 1, value.y);
+    atomic_add_float(to + 2, value.z);
+}
+
+/* Gather, Implicit Visibility: one link per bin, Lin[dst] = w Lout[src], dmin[dst] = dist.
+ * incident must be zero and dmin +inf first. dist: float (count). */
+__kernel void gather_iv(__global const int *src, __global const int *dst,
+                        __global const float *weight, __global const float *dist,
+                        const int count, __global const float4 *exitant,
+                        __global float4 *incident, __global float *dmin)
+{
+    int gid = get_global_id(0);
+    if (gid >= count)
+        return;
+    int to = dst[gid];
+    incident[to] = weight[gid] * exitant[src[gid]];
+    dmin[to] = dist[gid];
+}
+
+/* Inner patches of one level: flags[p] = 1 where level[p] == level and p has children. */
+__kernel void inner_flags(__global const int *level, __global const int *first_child,
+                          const int num_patches, const int wanted, __global char *flags)
+{
+    int p = get_global_id(0);
+    if (p >= num_patches)
+        return;
+    flags[p] = level[p] == wanted && first_child[p] >= 0;
+}
+
+/* Writes the indices of the flagged patches at their offsets (exclusive scan of flags). */
+__kernel void flagged_indices(__global const char *flags, __global const int *offsets,
+                              const int num_patches, __global int *out)
+{
+    int p = get_global_id(0);
+    if (p >= num_patches || !flags[p])
+        return;
+    out[offsets[p]] = p;
+}
+
+/* Deepest compact patch of face containing (a, b), descending from the face's root; -1 where
+ * the face has no patch. *level gets the patch's level. */
+inline int deepest_patch(__global const int *tree_offset, __global const int *compact,
+                         __global const int *first_child, int face, float a, float b,
+                         int *level)
+{
+    int p = compact[tree_offset[face]];
+    *level = 0;
+    while (p >= 0 && first_child[p] >= 0) {
+        float scale = (float)(1 << (*level + 1));
+        int qa = (int)fmin(floor(a * scale), scale - 1.0f) & 1;
+        int qb = (int)fmin(floor(b * scale), scale - 1.0f) & 1;
+        p = first_child[p] + qa + 2 * qb;
+        ++*level;
+    }
+    return p;
+}
+
+inline float3 lookup(__global const float4 *exitant, int nb, int patch, int front)
+{
+    return patch >= 0 ? exitant[patch * nb + front].xyz : (float3)(0.0f);
+}
+
+/* Bilinear interpolation between the centres of the 4 nearest cells of the hit leaf's level,
+ * cells clamped to the face; each cell centre takes the deepest patch containing it. */
+inline float3 smoothed(__global const int *tree_offset, __global const int *compact,
+                       __global const int *first_child, __global const float4 *exitant,
+                       int nb, int face, float a, float b, int level, int front)
+{
+    float cells = (float)(1 << level);
+    float ca = a * cells - 0.5f, cb = b * cells - 0.5f;
+    float ia = floor(ca), ib = floor(cb);
+    float fa = ca - ia, fb = cb - ib;
+    float3 total = (float3)(0.0f);
+    for (int da = 0; da < 2; ++da) {
+        for (int db = 0; db < 2; ++db) {
+            float wa = da ? fa : 1.0f - fa, wb = db ? fb : 1.0f - fb;
+            float sa = (clamp(ia + da, 0.0f, cells - 1.0f) + 0.5f) / cells;
+            float sb = (clamp(ib + db, 0.0f, cells - 1.0f) + 0.5f) / cells;
+            int cell_level;
+            int patch = deepest_patch(tree_offset, compact, first_child, face, sa, sb,
+                                      &cell_level);
+            total += (wa * wb) * lookup(exitant, nb, patch, front);
+        }
+    }
+    return total;
+}
+
+/* Nearest parallelogram of a table (stride floats4 each, origin/u/v first) whose front faces
+ * the ray; returns its index or -1, with (t, a, b) of the hit. */
+inline int nearest_hit(float3 start, float3 d, __global const float4 *table, int stride,
+                       int count, float3 *hit)
+{
+    int best = -1;
+    float best_t = INFINITY;
+    for (int f = 0; f < count; ++f) {
+        __global const float4 *item = table + stride * f;
+        float facing;
+        float3 tab = ray_parallelogram(start, d, item[0].xyz, item[1].xyz, item[2].xyz, &facing);
+        if (facing < 0.0f && tab.x > 0.0f && in_unit_square(tab) && tab.x < best_t) {
+            best = f;
+            best_t = tab.x;
+            *hit = tab;
+        }
+    }
+    return best;
+}
+
+/* Render: per pixel, the nearest front-facing face (or light), tree descent and Lout in the
+ * bin towards the camera. rays: float4 (pixels) unit directions; image: float4 (pixels). */
+__kernel void render(__global const float4 *rays, const int num_pixels, const float px,
+                     const float py, const float pz, SCENE_ARGS, __global const int *compact,
+                     __global const int *first_child, __global const float4 *exitant,
+                     const int nb, const int k, __global const float4 *lights,
+                     const int num_lights, const int smooth, __global float4 *image)
+{
+    int gid = get_global_id(0);
+    if (gid >= num_pixels)
+        return;
+    float3 start = (float3)(px, py, pz), d = rays[gid].xyz;
+    float3 face_hit = (float3)(INFINITY, 0.0f, 0.0f), light_hit = face_hit;
+    int face = nearest_hit(start, d, faces, FACE_STRIDE, num_faces, &face_hit);
+    int light = nearest_hit(start, d, lights, 4, num_lights, &light_hit);
+    float3 value = (float3)(0.0f);
+    if (light >= 0 && light_hit.x < face_hit.x) {
+        value = lights[4 * light + 3].xyz;
+    } else if (face >= 0) {
+        __global const float4 *f = faces + FACE_STRIDE * face;
+        int front = front_bin(-d, f[4].xyz, f[5].xyz, f[3].xyz, k, 0.0f);
+        int level;
+        int patch = deepest_patch(tree_offset, compact, first_child, face, face_hit.y,
+                                  face_hit.z, &level);
+        if (patch >= 0)
+            value = smooth ? smoothed(tree_offset, compact, first_child, exitant, nb, face,
+                                      face_hit.y, face_hit.z, level, front)
+                           : lookup(exitant, nb, patch, front);
+    }
+    image[gid] = (float4)(value, 0.0f);
+}

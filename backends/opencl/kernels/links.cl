@@ -1,0 +1,175 @@
+/* Link refinement, used patches, compact topology and push-down (ALGORITHM.md section 4).
+ * One work-item per queued link, per final link or per TREE node. Links are int2
+ * (sender, receiver) global TREE indices. Requires common.cl. */
+
+/* Solid angle A |n . d^| / |d|^2 of a patch seen along d^ at squared distance dist2. */
+inline float solid_angle(float area, float3 normal, float3 d_hat, float dist2)
+{
+    return dist2 > 0.0f ? area * fabs(dot3(normal, d_hat)) / dist2 : INFINITY;
+}
+
+/* Max over the corners of the height n . (corner - origin) above a plane. */
+inline float max_height(const Patch *p, float3 origin, float3 normal, int absolute)
+{
+    float h = -INFINITY;
+    for (int c = 0; c < 4; ++c) {
+        float hc = dot3(p->corner[c] - origin, normal);
+        h = fmax(h, absolute ? fabs(hc) : hc);
+    }
+    return h;
+}
+
+/* Oracle: decision per queued link.
+ * queue: int2 (count); decision: char (count), one of CULL, FINAL, SPLIT_*. */
+__kernel void oracle(__global const int2 *queue, const int count, SCENE_ARGS, const float eps,
+                     const float omega_bin, const int method_iv, __global char *decision)
+{
+    int gid = get_global_id(0);
+    if (gid >= count)
+        return;
+    int2 link = queue[gid];
+    Patch s = patch_at(SCENE, link.x);
+    Patch r = patch_at(SCENE, link.y);
+    int cull = max_height(&s, r.origin, r.normal, 0) <= eps;
+    cull |= max_height(&r, s.origin, s.normal, !method_iv) <= eps;
+    float3 d = s.centre - r.centre;
+    float dist2 = dot3(d, d);
+    float3 d_hat = d / sqrt(dist2);
+    int split_s = solid_angle(s.area, s.normal, d_hat, dist2) > omega_bin && s.splittable;
+    int split_r = solid_angle(r.area, r.normal, d_hat, dist2) > omega_bin && r.splittable;
+    char code = FINAL;
+    if (cull)
+        code = CULL;
+    else if (split_s && split_r)
+        code = SPLIT_BOTH;
+    else if (split_s)
+        code = SPLIT_SENDER;
+    else if (split_r)
+        code = SPLIT_RECEIVER;
+    decision[gid] = code;
+}
+
+/* Refine: children of split links at their offsets, FINAL links appended to the output.
+ * offsets: long (count + 1), exclusive scan of (children << 32 | final) per link;
+ * next_queue: int2 (children total); links: int2, FINAL links go to links[first_final + ...]. */
+__kernel void refine(__global const int2 *queue, const int count,
+                     __global const char *decision, __global const long *offsets,
+                     __global const int *tree_offset, const int num_faces,
+                     __global int2 *next_queue, __global int2 *links, const int first_final)
+{
+    int gid = get_global_id(0);
+    if (gid >= count)
+        return;
+    char code = decision[gid];
+    long offset = offsets[gid];
+    int2 link = queue[gid];
+    if (code == FINAL) {
+        links[first_final + (int)(offset & 0xffffffffL)] = link;
+        return;
+    }
+    __global int2 *out = next_queue + (int)(offset >> 32);
+    if (code == SPLIT_BOTH) {
+        for (int qs = 0; qs < 4; ++qs) {
+            int sender = child_index(tree_offset, num_faces, link.x, qs);
+            for (int qr = 0; qr < 4; ++qr)
+                out[4 * qs + qr] = (int2)(sender, child_index(tree_offset, num_faces, link.y, qr));
+        }
+    } else if (code == SPLIT_SENDER) {
+        for (int q = 0; q < 4; ++q)
+            out[q] = (int2)(child_index(tree_offset, num_faces, link.x, q), link.y);
+    } else if (code == SPLIT_RECEIVER) {
+        for (int q = 0; q < 4; ++q)
+            out[q] = (int2)(link.x, child_index(tree_offset, num_faces, link.y, q));
+    }
+}
+
+/* Marks the sender and receiver of every final link. links: int2 (count); marks: char (T). */
+__kernel void mark_linked(__global const int2 *links, const int count, __global char *marks)
+{
+    int gid = get_global_id(0);
+    if (gid >= count)
+        return;
+    int2 link = links[gid];
+    marks[link.x] = 1;
+    marks[link.y] = 1;
+}
+
+/* Closes the marks of one level upward and sideways: a marked node at `level` marks its parent
+ * and its 3 siblings. Run from the deepest level up to 1; all writes store 1, so the races
+ * between work-items are benign. marks: char (T), T = tree_size. */
+__kernel void close_marks(__global char *marks, const int tree_size,
+                          __global const int *tree_offset, const int num_faces, const int level)
+{
+    int node = get_global_id(0);
+    if (node >= tree_size || !marks[node])
+        return;
+    int base = tree_offset[face_of(tree_offset, num_faces, node)];
+    int t = node - base;
+    if (t == 0 || level_of(t) != level)
+        return;
+    int parent = (t - 1) >> 2;
+    marks[base + parent] = 1;
+    for (int q = 0; q < 4; ++q)
+        marks[base + 4 * parent + 1 + q] = 1;
+}
+
+/* Compact topology per TREE node. marks: char (T); offsets: int (T + 1), exclusive scan of the
+ * marks; compact: int (T), compact index or -1; key, level, parent, first_child: int (NP). */
+__kernel void topology(__global const char *marks, __global const int *offsets,
+                       const int tree_size, __global const int *tree_offset,
+                       __global const int *face_levels, const int num_faces,
+                       __global int *compact, __global int *key, __global int *level,
+                       __global int *parent, __global int *first_child)
+{
+    int node = get_global_id(0);
+    if (node >= tree_size)
+        return;
+    if (!marks[node]) {
+        compact[node] = -1;
+        return;
+    }
+    int index = offsets[node];
+    int face = face_of(tree_offset, num_faces, node);
+    int base = tree_offset[face];
+    int t = node - base;
+    int l = level_of(t);
+    compact[node] = index;
+    key[index] = node;
+    level[index] = l;
+    parent[index] = t > 0 ? offsets[base + ((t - 1) >> 2)] : -1;
+    int child0 = base + 4 * t + 1;
+    first_child[index] = (l < face_levels[face] && marks[child0]) ? offsets[child0] : -1;
+}
+
+/* Push-down, count: 4 for a link whose receiver has children in the compact tree, else 1.
+ * links: int2 (count); compact: int (T); first_child: int (NP); counts: int (count). */
+__kernel void push_count(__global const int2 *links, const int count,
+                         __global const int *compact, __global const int *first_child,
+                         __global int *counts)
+{
+    int gid = get_global_id(0);
+    if (gid >= count)
+        return;
+    counts[gid] = first_child[compact[links[gid].y]] >= 0 ? 4 : 1;
+}
+
+/* Push-down, write: the link itself, or 4 links to the receiver's children (same sender).
+ * offsets: int (count + 1) exclusive scan of push_count; key: int (NP); out: int2. */
+__kernel void push_write(__global const int2 *links, const int count,
+                         __global const int *compact, __global const int *first_child,
+                         __global const int *key, __global const int *offsets,
+                         __global int2 *out)
+{
+    int gid = get_global_id(0);
+    if (gid >= count)
+        return;
+    int2 link = links[gid];
+    int first = first_child[compact[link.y]];
+    int at = offsets[gid];
+    if (first < 0) {
+        out[at] = link;
+        return;
+    }
+    for (int q = 0; q < 4; ++q)
+        out[at + q] = (int2)(link.x, key[first + q]);
+}

@@ -1,0 +1,230 @@
+/* Bin encoding (bin search, recode with the clipped-polygon form factor) and the Implicit
+ * Visibility reduction (write minimum, mark longer links, compact). ALGORITHM.md section 4.
+ * One work-item per final link. Requires common.cl. */
+
+/* Bin search: receiver front bin of w^ = (c_s - c_r)/|c_s - c_r|, kind, and sender front bin
+ * of -w^ (RADIANCE) or +w^ (ANTIRADIANCE). Directions within float32 rounding of a sector
+ * boundary count as on it; `scale` is the largest coordinate magnitude of the scene.
+ * links: int2 (count); fb_s, fb_r: int (count); kind: char (count). */
+__kernel void bin_search(__global const int2 *links, const int count, SCENE_ARGS, const int k,
+                         const int method_iv, const float scale, __global int *fb_s,
+                         __global int *fb_r, __global char *kind)
+{
+    int gid = get_global_id(0);
+    if (gid >= count)
+        return;
+    int2 link = links[gid];
+    Patch s = patch_at(SCENE, link.x);
+    Patch r = patch_at(SCENE, link.y);
+    float3 d = s.centre - r.centre;
+    float dist = norm3(d);
+    float3 w_hat = d / dist;
+    float tol = direction_tolerance(scale, dist);
+    fb_r[gid] = front_bin(w_hat, r.tangent, r.bitangent, r.normal, k, tol);
+    int radiance = method_iv || dot3(s.normal, -d) > 0.0f;
+    kind[gid] = radiance ? RADIANCE : ANTIRADIANCE;
+    fb_s[gid] = front_bin(radiance ? -w_hat : w_hat, s.tangent, s.bitangent, s.normal, k, tol);
+}
+
+/* Clip and Lambert sum, defined for float and (with cl_khr_fp64) double:
+ *   clip_to_front_<T>: Sutherland-Hodgman clip of the quad p[0..3] to the half-space
+ *     n . (x - c) >= 0, the kept vertices in order; returns their number (at most 8).
+ *   lambert_sum_<T>: sum_i gamma_i n . normalize(R_i x R_i+1), R_i = v_i - c, and in
+ *     *magnitude the sum of the terms' absolute values. */
+#define DEFINE_FORM_FACTOR(T, T3, NAME, ATAN2)                                              \
+inline T dot_##NAME(T3 a, T3 b) { return (((T)0 + a.x * b.x) + a.y * b.y) + a.z * b.z; }    \
+inline int clip_to_front_##NAME(const T3 *p, T3 c, T3 n, T3 *out)                           \
+{                                                                                           \
+    int count = 0;                                                                          \
+    for (int e = 0; e < 4; ++e) {                                                           \
+        T3 a = p[e], b = p[(e + 1) & 3];                                                    \
+        T h = dot_##NAME(a - c, n), h_next = dot_##NAME(b - c, n);                          \
+        int inside = h >= 0, inside_next = h_next >= 0;                                     \
+        if (inside)                                                                         \
+            out[count++] = a;                                                               \
+        if (inside != inside_next)                                                          \
+            out[count++] = a + (h / (h - h_next)) * (b - a);                                \
+    }                                                                                       \
+    return count;                                                                           \
+}                                                                                           \
+inline T lambert_sum_##NAME(const T3 *v, int count, T3 c, T3 n, T *magnitude)               \
+{                                                                                           \
+    T total = 0, size = 0;                                                                  \
+    for (int i = 0; i < count; ++i) {                                                       \
+        T3 rel = v[i] - c, rel_next = v[i + 1 < count ? i + 1 : 0] - c;                     \
+        T3 cr = (T3)(rel.y * rel_next.z - rel.z * rel_next.y,                               \
+                     rel.z * rel_next.x - rel.x * rel_next.z,                               \
+                     rel.x * rel_next.y - rel.y * rel_next.x);                              \
+        T length = sqrt(dot_##NAME(cr, cr));                                                \
+        if (length > 0) {                                                                   \
+            T term = ATAN2(length, dot_##NAME(rel, rel_next)) * dot_##NAME(cr, n) / length; \
+            total += term;                                                                  \
+            size += fabs(term);                                                             \
+        }                                                                                   \
+    }                                                                                       \
+    *magnitude = size;                                                                      \
+    return total;                                                                           \
+}
+
+DEFINE_FORM_FACTOR(float, float3, f, fast_atan2)
+
+/* Lambert's sum cancels heavily for slivers clipped near the receiver's plane (terms of order
+ * 0.1, sums of order 1e-5), where float32 terms carry errors of several percent. A sum whose
+ * terms' magnitude exceeds ILL_CONDITIONED times its value is evaluated again in double
+ * (FORM_FACTOR_DOUBLE, devices with cl_khr_fp64), from the same float32 geometry; the float32
+ * result is then within about 1e-5 relative. */
+#define ILL_CONDITIONED 64.0f
+#ifdef FORM_FACTOR_DOUBLE
+#pragma OPENCL EXTENSION cl_khr_fp64 : enable
+DEFINE_FORM_FACTOR(double, double3, d, atan2)
+
+inline float form_factor_double(const float3 *corner, float3 centre, float3 normal)
+{
+    double3 p[4], v[8];
+    for (int i = 0; i < 4; ++i)
+        p[i] = convert_double3(corner[i]);
+    double3 c = convert_double3(centre), n = convert_double3(normal);
+    int count = clip_to_front_d(p, c, n, v);
+    double magnitude;
+    double total = count >= 3 ? lambert_sum_d(v, count, c, n, &magnitude) : 0.0;
+    return (float)(fabs(total) / (2.0 * M_PI));
+}
+#endif
+
+/* Point-to-polygon form factor (Lambert), no visibility, from the point c with normal n to the
+ * quad p clipped to c's front half-space: |sum_i gamma_i n . normalize(R_i x R_i+1)| / (2 pi);
+ * 0 when fewer than 3 vertices survive the clip. */
+inline float form_factor(const float3 *corner, float3 centre, float3 normal)
+{
+    float3 v[8];
+    int count = clip_to_front_f(corner, centre, normal, v);
+    if (count < 3)
+        return 0.0f;
+    float magnitude;
+    float total = lambert_sum_f(v, count, centre, normal, &magnitude);
+#ifdef FORM_FACTOR_DOUBLE
+    if (magnitude > ILL_CONDITIONED * fabs(total))
+        return form_factor_double(corner, centre, normal);
+#endif
+    return fabs(total) / (2.0f * M_PI_F);
+}
+
+/* Recode: bins of the compact tree, weight and distance of every final link.
+ * compact: int (T); cosine_weight: float (n/2); fb_s, fb_r: int (count);
+ * src, dst, sender: int (count) (sender is the sender's compact index, for the IV tie rule);
+ * weight, dist: float (count). */
+__kernel void recode_links(__global const int2 *links, const int count, SCENE_ARGS,
+                           __global const int *compact, const int front_bins,
+                           __global const float *cosine_weight, const int method_iv,
+                           __global const int *fb_s, __global const int *fb_r,
+                           __global int *src, __global int *dst, __global int *sender,
+                           __global float *weight, __global float *dist)
+{
+    int gid = get_global_id(0);
+    if (gid >= count)
+        return;
+    int2 link = links[gid];
+    Patch s = patch_at(SCENE, link.x);
+    Patch r = patch_at(SCENE, link.y);
+    int s_idx = compact[link.x];
+    int bin_r = fb_r[gid];
+    src[gid] = s_idx * front_bins + fb_s[gid];
+    dst[gid] = compact[link.y] * front_bins + bin_r;
+    sender[gid] = s_idx;
+    float ratio = M_PI_F * form_factor(s.corner, r.centre, r.normal) / cosine_weight[bin_r];
+    weight[gid] = method_iv ? fmax(1.0f, ratio) : ratio;
+    dist[gid] = norm3(s.centre - r.centre);
+}
+
+#ifdef HAVE_INT64_ATOMICS
+#pragma OPENCL EXTENSION cl_khr_int64_base_atomics : enable
+#pragma OPENCL EXTENSION cl_khr_int64_extended_atomics : enable
+
+/* The key ordered by (dist, sender): the bits of a non-negative float order as the float. */
+inline ulong nearest_key(float d, int s) { return ((ulong)as_uint(d) << 32) | (uint)s; }
+
+/* Write minimum, one pass: atom_min of (dist bits, sender) per receiver bin.
+ * alpha: ulong (NP * n/2), filled with ULONG_MAX first. */
+__kernel void write_minimum_key(__global const int *dst, __global const float *dist,
+                                __global const int *sender, const int count,
+                                __global ulong *alpha)
+{
+    int gid = get_global_id(0);
+    if (gid >= count)
+        return;
+    atom_min(alpha + dst[gid], nearest_key(dist[gid], sender[gid]));
+}
+
+/* Mark longer links, one-pass form: keep the link whose key is its bin's minimum.
+ * keep: char (count). */
+__kernel void mark_longer_key(__global const int *dst, __global const float *dist,
+                              __global const int *sender, const int count,
+                              __global const ulong *alpha, __global char *keep)
+{
+    int gid = get_global_id(0);
+    if (gid >= count)
+        return;
+    keep[gid] = alpha[dst[gid]] == nearest_key(dist[gid], sender[gid]);
+}
+#endif
+
+/* Write minimum, two passes, pass 1: atomic_min of the dist bits per receiver bin.
+ * alpha_dist: uint (NP * n/2), filled with UINT_MAX first. */
+__kernel void write_minimum_dist(__global const int *dst, __global const float *dist,
+                                 const int count, __global uint *alpha_dist)
+{
+    int gid = get_global_id(0);
+    if (gid >= count)
+        return;
+    atomic_min(alpha_dist + dst[gid], as_uint(dist[gid]));
+}
+
+/* Write minimum, pass 2: the smallest sender among the links at the bin's minimum dist.
+ * alpha_sender: int (NP * n/2), filled with INT_MAX first. */
+__kernel void write_minimum_sender(__global const int *dst, __global const float *dist,
+                                   __global const int *sender, const int count,
+                                   __global const uint *alpha_dist, __global int *alpha_sender)
+{
+    int gid = get_global_id(0);
+    if (gid >= count)
+        return;
+    int bin = dst[gid];
+    if (as_uint(dist[gid]) == alpha_dist[bin])
+        atomic_min(alpha_sender + bin, sender[gid]);
+}
+
+/* Mark longer links, two-pass form. keep: char (count). */
+__kernel void mark_longer_pair(__global const int *dst, __global const float *dist,
+                               __global const int *sender, const int count,
+                               __global const uint *alpha_dist,
+                               __global const int *alpha_sender, __global char *keep)
+{
+    int gid = get_global_id(0);
+    if (gid >= count)
+        return;
+    int bin = dst[gid];
+    keep[gid] = as_uint(dist[gid]) == alpha_dist[bin] && sender[gid] == alpha_sender[bin];
+}
+
+/* Compact links: copies the kept recoded links to their offsets (exclusive scan of keep,
+ * int (count + 1)); every array is (count) in and (kept) out. */
+__kernel void compact_links(__global const char *keep, __global const int *offsets,
+                            const int count,
+                            __global const int *src, __global const int *dst,
+                            __global const char *kind, __global const int *sender,
+                            __global const float *weight, __global const float *dist,
+                            __global int *src_out, __global int *dst_out,
+                            __global char *kind_out, __global int *sender_out,
+                            __global float *weight_out, __global float *dist_out)
+{
+    int gid = get_global_id(0);
+    if (gid >= count || !keep[gid])
+        return;
+    int at = offsets[gid];
+    src_out[at] = src[gid];
+    dst_out[at] = dst[gid];
+    kind_out[at] = kind[gid];
+    sender_out[at] = sender[gid];
+    weight_out[at] = weight[gid];
+    dist_out[at] = dist[gid];
+}

@@ -1,0 +1,209 @@
+"""Light transport on OpenCL (ALGORITHM.md sections 5-7): host side of kernels/light.cl.
+
+Light per compact patch and front bin is float4 (RGB, 0) at ``p * nb + b`` (nb = n/2) on the
+device. ``gather`` writes a fresh Lin (AR keeps the previous one as Lin_prev); push, local and
+pull update the state's buffers in place and return the state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from backends.opencl.linkgen import DeviceScene, Recoded, Tree, vec4
+from backends.opencl.runtime import DeviceArray, Runtime
+from backends.opencl.scan import exclusive_scan, scan_total
+from framework.image import camera_rays
+from framework.outputs import LightField
+from framework.scene import Camera
+from framework.stages import RenderOptions
+
+VEC4 = np.dtype((np.float32, 4))
+BIN_BYTES = 16      # one float4 of light
+INDEX_BYTES = 4
+
+
+def bounce_bytes(num_links: int, num_patches: int, num_roots: int, nb: int,
+                 method_iv: bool) -> int:
+    """Bytes the kernels of one bounce read plus write (a model of their access patterns).
+
+    gather: the fill of Lin (and IV dmin), per link its src, dst, weight, (AR kind / IV dist),
+    the source bin, and the write (AR: a read-modify-write of 3 floats). push: per inner bin the
+    parent's bin and 4 read-modify-writes of children's bins. local: per leaf bin Lin read and
+    Lout written, plus C_b. pull: per inner bin 4 children read and the parent written (AR: Lout
+    and Lin).
+
+    Args:
+        num_roots: patches without a parent (faces present in the compact tree).
+    """
+    inner = (num_patches - num_roots) // 4
+    leaves = num_patches - inner
+    bins, inner_bins, leaf_bins = num_patches * nb, inner * nb, leaves * nb
+    if method_iv:
+        gather = bins * (BIN_BYTES + 4) + num_links * (4 * 4 + BIN_BYTES + BIN_BYTES + 4)
+        push = inner_bins * (INDEX_BYTES + BIN_BYTES + 4 + 4 * (4 + BIN_BYTES + 4))
+        pull = inner_bins * (INDEX_BYTES + 5 * BIN_BYTES)
+    else:
+        gather = bins * BIN_BYTES + num_links * (3 * 4 + 1 + BIN_BYTES + 2 * 12)
+        push = inner_bins * (INDEX_BYTES + BIN_BYTES + 4 * 2 * BIN_BYTES)
+        pull = inner_bins * (INDEX_BYTES + 10 * BIN_BYTES)
+    local = leaf_bins * (2 * BIN_BYTES + 4)
+    return gather + push + local + pull
+
+
+@dataclass(frozen=True)
+class Levels:
+    """Inner patches (with children) of each level l = 0 .. depth - 1: ``parents[l]`` int32
+    (``counts[l]``,) compact indices on the device."""
+
+    parents: tuple[DeviceArray, ...]
+    counts: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class LightState:
+    """Light on the device, NP patches, nb front bins.
+
+    Attributes:
+        incident, exitant: float4 (NP * nb), Lin and Lout.
+        incident_prev: float4 (NP * nb), AR Lin of the previous bounce; None for IV.
+        dmin: float32 (NP * nb), IV distance of the link that wrote each bin; None for AR.
+        levels: the tree's inner patches per level (push and pull go level by level).
+        front_bins: nb.
+    """
+
+    incident: DeviceArray
+    exitant: DeviceArray
+    incident_prev: DeviceArray | None
+    dmin: DeviceArray | None
+    levels: Levels
+    front_bins: int
+
+
+def direct_light(runtime: Runtime, scene: DeviceScene, tree: Tree) -> DeviceArray:
+    """E_direct per compact patch, float4 (NP); zero at inner patches."""
+    direct = runtime.empty(tree.num_patches, VEC4)
+    runtime.launch("light", "direct_light", tree.num_patches, tree.key, tree.first_child,
+                   tree.num_patches, *scene.args, scene.lights, scene.geometry.lights.count,
+                   direct)
+    return direct
+
+
+def inner_levels(runtime: Runtime, scene: DeviceScene, tree: Tree) -> Levels:
+    """The inner patches of every level, by a flag scan per level."""
+    parents, counts = [], []
+    flags = runtime.empty(tree.num_patches, np.int8)
+    for level in range(scene.geometry.tree.depth):
+        runtime.launch("light", "inner_flags", tree.num_patches, tree.level, tree.first_child,
+                       tree.num_patches, level, flags)
+        offsets = exclusive_scan(runtime, "flag", flags, tree.num_patches)
+        count = scan_total(runtime, offsets)
+        indices = runtime.empty(count, np.int32)
+        runtime.launch("light", "flagged_indices", tree.num_patches, flags, offsets,
+                       tree.num_patches, indices)
+        parents.append(indices)
+        counts.append(count)
+    return Levels(tuple(parents), tuple(counts))
+
+
+def _local(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState,
+           direct: DeviceArray, use_incident: bool) -> None:
+    runtime.launch("light", "local_light", tree.num_patches, tree.key, tree.first_child,
+                   tree.num_patches, scene.tree_offset, scene.num_faces, scene.materials,
+                   scene.geometry.config.front_bins, scene.cosine_weight, state.incident,
+                   use_incident, direct, state.exitant)
+
+
+def _pull(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState,
+          pull_incident: bool) -> None:
+    nb = scene.geometry.config.front_bins
+    for parents, count in reversed(list(zip(state.levels.parents, state.levels.counts))):
+        runtime.launch("light", "pull_level", count * nb, parents, count, tree.first_child, nb,
+                       state.exitant, state.incident, pull_incident)
+
+
+def init_light(runtime: Runtime, scene: DeviceScene, tree: Tree,
+               direct: DeviceArray) -> LightState:
+    """Start of a frame: Lout at leaves from emission and direct light, pulled to the parents;
+    Lin = Lin_prev = 0 (AR), dmin = +inf (IV)."""
+    bins = tree.num_patches * scene.geometry.config.front_bins
+    zero = np.zeros(4, np.float32)
+    state = LightState(
+        incident=runtime.full(bins, VEC4, zero), exitant=runtime.empty(bins, VEC4),
+        incident_prev=None if scene.method_iv else runtime.full(bins, VEC4, zero),
+        dmin=runtime.full(bins, np.float32, np.inf) if scene.method_iv else None,
+        levels=inner_levels(runtime, scene, tree), front_bins=scene.geometry.config.front_bins)
+    _local(runtime, scene, tree, state, direct, use_incident=False)
+    _pull(runtime, scene, tree, state, pull_incident=False)
+    return state
+
+
+def gather(runtime: Runtime, scene: DeviceScene, recoded: Recoded,
+           state: LightState) -> LightState:
+    """AR: Lin = sum of w Lout[src] and -w Lin_prev[src] (float atomic adds).
+    IV: Lin[dst] = w Lout[src], dmin[dst] = dist (one link per bin)."""
+    bins = state.exitant.length
+    incident = runtime.full(bins, VEC4, np.zeros(4, np.float32))
+    n = recoded.count
+    if scene.method_iv:
+        dmin = runtime.full(bins, np.float32, np.inf)
+        runtime.launch("light", "gather_iv", n, recoded.src, recoded.dst, recoded.weight,
+                       recoded.dist, n, state.exitant, incident, dmin)
+        return replace(state, incident=incident, dmin=dmin)
+    runtime.launch("light", "gather_ar", n, recoded.src, recoded.dst, recoded.kind,
+                   recoded.weight, n, state.exitant, state.incident_prev, incident)
+    return replace(state, incident=incident)
+
+
+def push(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState) -> LightState:
+    """Incident light from parents to children, level by level from the roots down."""
+    nb = scene.geometry.config.front_bins
+    for parents, count in zip(state.levels.parents, state.levels.counts):
+        if scene.method_iv:
+            runtime.launch("light", "push_level_iv", count * nb, parents, count,
+                           tree.first_child, nb, state.incident, state.dmin)
+        else:
+            runtime.launch("light", "push_level_ar", count * nb, parents, count,
+                           tree.first_child, nb, state.incident)
+    return state
+
+
+def local(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState,
+          direct: DeviceArray) -> LightState:
+    """At leaves: Lout = Le + rho (E_direct + sum_b C_b Lin) / pi in every bin."""
+    _local(runtime, scene, tree, state, direct, use_incident=True)
+    return state
+
+
+def pull(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState) -> LightState:
+    """Leaves up: Lout (and AR Lin) of a parent is the mean of its children; AR keeps Lin as
+    Lin_prev for the next bounce."""
+    _pull(runtime, scene, tree, state, pull_incident=not scene.method_iv)
+    if scene.method_iv:
+        return state
+    return replace(state, incident_prev=state.incident)
+
+
+def to_host(runtime: Runtime, state: LightState, direct: DeviceArray) -> LightField:
+    """Lin, Lout (NP, nb, 3) and E_direct (NP, 3), float64 on the host."""
+    num = direct.length
+    def field(array: DeviceArray) -> np.ndarray:
+        return runtime.to_host(array).reshape(num, state.front_bins, 4)[..., :3].astype(np.float64)
+    return LightField(incident=field(state.incident), exitant=field(state.exitant),
+                      direct=runtime.to_host(direct)[:, :3].astype(np.float64))
+
+
+def render(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState, camera: Camera,
+           options: RenderOptions) -> np.ndarray:
+    """Linear RGB radiance per pixel (section 7), (height, width, 3) float32 on the host.
+    Outlines are drawn by the framework."""
+    position, directions = camera_rays(camera)
+    rays = runtime.upload(vec4(directions.reshape(-1, 3)))
+    pixels = camera.width * camera.height
+    image = runtime.empty(pixels, VEC4)
+    runtime.launch("light", "render", pixels, rays, pixels, *(float(x) for x in position),
+                   *scene.args, tree.compact, tree.first_child, state.exitant,
+                   scene.geometry.config.front_bins, scene.geometry.bins.k, scene.lights,
+                   scene.geometry.lights.count, bool(options.smooth), image)
+    return runtime.to_host(image)[:, :3].reshape(camera.height, camera.width, 3).copy()

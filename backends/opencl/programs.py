@@ -1,0 +1,176 @@
+"""OpenCL programs of the backend: sources from ``kernels/*.cl``, built once per context and
+build options, and cached for the process.
+
+Build time is kept apart from run time: ``Programs.build`` compiles everything a run needs and
+returns the seconds each program took, so a harness can report it separately.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+from importlib import resources
+
+import pyopencl as cl
+
+#: Program name -> kernel source files, concatenated in order.
+PROGRAM_SOURCES: dict[str, tuple[str, ...]] = {
+    "links": ("common.cl", "links.cl", "recode.cl"),
+    "light": ("common.cl", "atomics.cl", "light.cl"),
+    "scan_decision": ("scan.cl",),
+    "scan_flag": ("scan.cl",),
+    "scan_count": ("scan.cl",),
+}
+#: Extra defines per program.
+PROGRAM_DEFINES: dict[str, tuple[str, ...]] = {
+    "scan_decision": ("-DSCAN_DECISION",),
+    "scan_flag": ("-DSCAN_FLAG",),
+    "scan_count": ("-DSCAN_COUNT",),
+}
+
+
+def kernel_source(files: tuple[str, ...]) -> str:
+    """The concatenated text of ``files`` from the package's ``kernels`` folder."""
+    folder = resources.files("backends.opencl") / "kernels"
+    return "\n".join((folder / name).read_text() for name in files)
+
+
+@dataclass(frozen=True)
+class DeviceFeatures:
+    """What the device offers that changes the build.
+
+    Attributes:
+        int64_atomics: cl_khr_int64_base_atomics and cl_khr_int64_extended_atomics (64-bit
+            atom_min for the IV write minimum in one pass).
+        float_atomic_add: cl_ext_float_atomics and OpenCL C 3.0 (a native float add for the AR
+            gather may exist; the compiled program says whether it has global fp32 add).
+        correctly_rounded_sqrt: CL_FP_CORRECTLY_ROUNDED_DIVIDE_SQRT for float.
+        fp64: cl_khr_fp64 (ill-conditioned recode form factors are evaluated again in double).
+    """
+
+    int64_atomics: bool
+    float_atomic_add: bool
+    correctly_rounded_sqrt: bool
+    fp64: bool
+
+    @classmethod
+    def of(cls, device: cl.Device) -> DeviceFeatures:
+        extensions = set(device.extensions.split())
+        rounded = bool(device.single_fp_config & cl.device_fp_config.CORRECTLY_ROUNDED_DIVIDE_SQRT)
+        return cls(
+            int64_atomics={"cl_khr_int64_base_atomics",
+                           "cl_khr_int64_extended_atomics"} <= extensions,
+            float_atomic_add="cl_ext_float_atomics" in extensions and _opencl_c_3(device),
+            correctly_rounded_sqrt=rounded, fp64="cl_khr_fp64" in extensions)
+
+
+def _opencl_c_3(device: cl.Device) -> bool:
+    """Whether the device compiles OpenCL C 3.0 (its OpenCL C version string, e.g.
+    ``OpenCL C 3.0 ...``)."""
+    words = device.opencl_c_version.split()
+    try:
+        return float(words[2]) >= 3.0
+    except (IndexError, ValueError):  # a malformed version string: treat as older
+        return False
+
+
+def build_options(features: DeviceFeatures, use_int64_atomics: bool,
+                  use_float_atomic_add: bool, form_factor_double: bool) -> tuple[str, ...]:
+    """Options shared by every program: OpenCL C 1.2 (3.0 where the native float add is used),
+    correctly rounded divide and sqrt where offered, and the feature defines."""
+    options = ["-cl-std=CL3.0" if use_float_atomic_add else "-cl-std=CL1.2"]
+    if features.correctly_rounded_sqrt:
+        options.append("-cl-fp32-correctly-rounded-divide-sqrt")
+    if use_int64_atomics:
+        options.append("-DHAVE_INT64_ATOMICS")
+    if use_float_atomic_add:
+        options.append("-DHAVE_FLOAT_ATOMIC_ADD")
+    if form_factor_double:
+        options.append("-DFORM_FACTOR_DOUBLE")
+    return tuple(options)
+
+
+@dataclass
+class BuiltProgram:
+    """A built program, its kernels by name, the build log and the build time (s)."""
+
+    program: cl.Program
+    kernels: dict[str, cl.Kernel]
+    log: str
+    seconds: float
+
+
+_BUILT: dict[tuple[cl.Context, str, tuple[str, ...]], BuiltProgram] = {}
+
+
+def _build(context: cl.Context, name: str, options: tuple[str, ...]) -> BuiltProgram:
+    source = kernel_source(PROGRAM_SOURCES[name])
+    full_options = list(options) + list(PROGRAM_DEFINES.get(name, ()))
+    start = time.perf_counter()
+    with warnings.catch_warnings():
+        # A non-empty build log is kept in BuiltProgram.log, not printed.
+        warnings.simplefilter("ignore", cl.CompilerWarning)
+        program = cl.Program(context, source).build(options=full_options)
+    seconds = time.perf_counter() - start
+    log = "\n".join(program.get_build_info(device, cl.program_build_info.LOG)
+                    for device in context.devices)
+    kernels = {kernel.function_name: kernel for kernel in program.all_kernels()}
+    return BuiltProgram(program, kernels, log, seconds)
+
+
+def built_program(context: cl.Context, name: str, options: tuple[str, ...]) -> BuiltProgram:
+    """The program ``name`` built for ``context`` with ``options`` (built on first use, then
+    cached for the process; PyOpenCL's on-disk binary cache also applies).
+
+    Raises:
+        KeyError: unknown program name.
+        pyopencl.RuntimeError: the build failed (the message carries the build log).
+    """
+    key = (context, name, options)
+    if key not in _BUILT:
+        _BUILT[key] = _build(context, name, options)
+    return _BUILT[key]
+
+
+@dataclass
+class Programs:
+    """The backend's programs on one context, built lazily or all at once by ``build``."""
+
+    context: cl.Context
+    options: tuple[str, ...]
+    build_seconds: dict[str, float] = field(default_factory=dict)
+
+    def kernel(self, program: str, name: str) -> cl.Kernel:
+        """Kernel ``name`` of ``program`` (builds the program on first use).
+
+        Raises:
+            KeyError: no such kernel in the program.
+        """
+        built = self._get(program)
+        try:
+            return built.kernels[name]
+        except KeyError:
+            raise KeyError(f"program {program!r} has no kernel {name!r}; "
+                           f"it has {sorted(built.kernels)}") from None
+
+    def build(self, names: tuple[str, ...] | None = None) -> dict[str, float]:
+        """Builds ``names`` (all programs by default) now; returns seconds per program built by
+        this call (0 for programs already cached)."""
+        seconds = {}
+        for name in names or tuple(PROGRAM_SOURCES):
+            cached = (self.context, name, self.options) in _BUILT
+            built = self._get(name)
+            seconds[name] = 0.0 if cached else built.seconds
+        return seconds
+
+    def log(self, program: str) -> str:
+        """Build log of ``program`` (empty when the compiler said nothing)."""
+        return self._get(program).log
+
+    def _get(self, name: str) -> BuiltProgram:
+        cached = (self.context, name, self.options) in _BUILT
+        built = built_program(self.context, name, self.options)
+        if not cached:
+            self.build_seconds[name] = built.seconds
+        return built

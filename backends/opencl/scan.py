@@ -1,0 +1,60 @@
+"""Exclusive scan on the device (kernels/scan.cl): chunk sums, one work-group over the chunk
+sums, chunk-wise write. Output has n + 1 elements; the last is the total."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyopencl as cl
+
+from backends.opencl.runtime import DeviceArray, Runtime
+
+#: Scan variant -> (program, output dtype). See kernels/scan.cl.
+VARIANTS = {
+    "decision": ("scan_decision", np.int64),
+    "flag": ("scan_flag", np.int32),
+    "count": ("scan_count", np.int32),
+}
+#: Work-items of the single work-group scanning the chunk sums.
+PARTIAL_GROUP = 256
+#: Most chunks per scan, by device kind: a few per CPU thread, many on a GPU.
+MAX_CHUNKS = {"cpu": 256, "gpu": 16384}
+#: Fewest elements per chunk.
+MIN_CHUNK = {"cpu": 4096, "gpu": 32}
+
+
+def _chunking(runtime: Runtime, n: int) -> tuple[int, int]:
+    kind = runtime.named.kind
+    chunks = max(1, min(MAX_CHUNKS[kind], -(-n // MIN_CHUNK[kind])))
+    chunk = -(-n // chunks)
+    return -(-n // chunk), chunk
+
+
+def exclusive_scan(runtime: Runtime, variant: str, values: DeviceArray, n: int) -> DeviceArray:
+    """Exclusive scan of the first ``n`` of ``values``.
+
+    Args:
+        variant: ``decision`` (char oracle codes -> int64 children << 32 | final), ``flag``
+            (char 0/1 -> int32) or ``count`` (int32 -> int32).
+        values: (>= n,) on the device, of the variant's input type.
+    Returns:
+        (n + 1,) on the device: out[i] = sum of the first i values; out[n] is the total.
+    """
+    program, dtype = VARIANTS[variant]
+    out = runtime.empty(n + 1, dtype)
+    if n == 0:
+        cl.enqueue_fill_buffer(runtime.queue, out.buffer, np.zeros(1, dtype), 0,
+                               np.dtype(dtype).itemsize)
+        return out
+    chunks, chunk = _chunking(runtime, n)
+    partial = runtime.empty(chunks, dtype)
+    runtime.launch(program, "scan_partials", chunks, values, n, chunk, partial)
+    group = min(PARTIAL_GROUP, runtime.device.max_work_group_size)
+    runtime.launch_group(program, "scan_partials_exclusive", group, partial, chunks, out, n,
+                         cl.LocalMemory(group * np.dtype(dtype).itemsize))
+    runtime.launch(program, "scan_write", chunks, values, n, chunk, partial, out)
+    return out
+
+
+def scan_total(runtime: Runtime, scanned: DeviceArray) -> int:
+    """The total (last element) of a scan, read to the host (blocking)."""
+    return int(runtime.read_item(scanned, scanned.length - 1))

@@ -1,0 +1,164 @@
+"""OpenCL backend specifics: device naming, the float atomic add, the scan, the two forms of the
+IV write minimum, the form factor precision, program caching and the marker clock."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+cl = pytest.importorskip("pyopencl")
+
+from backends.opencl import OpenCLBackend
+from backends.opencl.devices import device_names, named_devices, platform_short_name
+from backends.opencl.scan import exclusive_scan, scan_total
+from framework.config import LinkConfig
+from framework.errors import BackendUnavailableError
+from framework.runs import light_run, link_creation
+from framework.scene import Camera, Face, Scene
+from framework.stages import RenderOptions
+from tests.conftest import cornell_box
+
+DEVICES = [d.name for d in OpenCLBackend.devices()]
+needs_device = pytest.mark.skipif(not DEVICES, reason="no OpenCL device present")
+
+
+@pytest.fixture(scope="module")
+def backend():
+    if not DEVICES:
+        pytest.skip("no OpenCL device present")
+    return OpenCLBackend(DEVICES[0])
+
+
+@pytest.mark.parametrize("platform, short", [
+    ("NVIDIA CUDA", "nvidia"), ("Portable Computing Language", "pocl"),
+    ("Intel(R) OpenCL Graphics", "intel"), ("AMD Accelerated Parallel Processing", "amd"),
+    ("rusticl", "rusticl")])
+def test_platform_short_names(platform, short):
+    assert platform_short_name(platform) == short
+
+
+@needs_device
+def test_device_names_and_kinds():
+    for entry in named_devices():
+        parts = entry.name.split(":")
+        assert parts[0] == "opencl" and len(parts) in (2, 3)
+        assert entry.info().kind in ("cpu", "gpu")
+
+
+@needs_device
+def test_unknown_device_lists_present_ones():
+    with pytest.raises(BackendUnavailableError) as error:
+        OpenCLBackend("opencl:nosuchplatform")
+    message = str(error.value)
+    assert "opencl:nosuchplatform" in message
+    for name in DEVICES:
+        assert name in message
+
+
+@needs_device
+def test_compare_and_swap_float_add_loses_no_update():
+    backend = OpenCLBackend(DEVICES[0], use_float_atomic_add=False)
+    runtime = backend.runtime
+    rng = np.random.default_rng(7)
+    count, slots = 200_000, 7
+    index = rng.integers(0, slots, count).astype(np.int32)
+    ones = np.ones(count, np.float32)
+    out = runtime.full(slots, np.float32, 0.0)
+    runtime.launch("light", "scatter_add", count, runtime.upload(index), runtime.upload(ones),
+                   count, out)
+    # Integers below 2^24 add exactly in float32: every lost update would show.
+    np.testing.assert_array_equal(runtime.to_host(out), np.bincount(index, minlength=slots))
+    values = rng.uniform(-1.0, 1.0, count).astype(np.float32)
+    out = runtime.full(slots, np.float32, 0.0)
+    runtime.launch("light", "scatter_add", count, runtime.upload(index), runtime.upload(values),
+                   count, out)
+    want = np.bincount(index, weights=values.astype(np.float64), minlength=slots)
+    np.testing.assert_allclose(runtime.to_host(out), want, rtol=0, atol=1e-2)
+
+
+@pytest.mark.parametrize("n", [0, 1, 5, 4097, 300_001])
+def test_scan_matches_cumsum(backend, n):
+    runtime = backend.runtime
+    flags = (np.random.default_rng(n).random(n) < 0.3).astype(np.int8)
+    scanned = exclusive_scan(runtime, "flag", runtime.upload(flags), n)
+    want = np.concatenate([[0], np.cumsum(flags)])
+    np.testing.assert_array_equal(runtime.to_host(scanned), want)
+    assert scan_total(runtime, scanned) == int(flags.sum())
+
+
+def test_decision_scan_packs_children_and_finals(backend):
+    runtime = backend.runtime
+    codes = np.random.default_rng(3).integers(0, 5, 10_001).astype(np.int8)
+    scanned = runtime.to_host(exclusive_scan(runtime, "decision", runtime.upload(codes),
+                                             codes.size))
+    children = np.array([0, 0, 4, 4, 16])[codes]
+    final = (codes == 1).astype(np.int64)
+    np.testing.assert_array_equal(scanned >> 32, np.concatenate([[0], np.cumsum(children)]))
+    np.testing.assert_array_equal(scanned & 0xFFFFFFFF, np.concatenate([[0], np.cumsum(final)]))
+
+
+def test_two_pass_write_minimum_equals_one_pass(backend):
+    if not backend.runtime.int64_atomics:
+        pytest.skip("device without 64-bit atomics: only the two-pass form exists")
+    config = LinkConfig(64, 1 / 64, "iv")
+    _, one = link_creation(backend, cornell_box(), config)
+    _, two = link_creation(OpenCLBackend(DEVICES[0], use_int64_atomics=False), cornell_box(),
+                           config)
+    a, b = one.recoded.take(one.recoded.order()), two.recoded.take(two.recoded.order())
+    for name in ("src", "dst", "kind", "weight", "dist"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+
+
+def test_float32_form_factor_keeps_bins(backend):
+    """The float32 form factor changes weights only (see form_factor_double)."""
+    config = LinkConfig(64, 1 / 16, "ar")
+    _, double = link_creation(backend, cornell_box(), config)
+    _, single = link_creation(OpenCLBackend(DEVICES[0], form_factor_double=False),
+                              cornell_box(), config)
+    a, b = double.recoded.take(double.recoded.order()), single.recoded.take(single.recoded.order())
+    for name in ("src", "dst", "kind"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    np.testing.assert_allclose(a.weight, b.weight, rtol=0.2, atol=1e-5)
+
+
+def test_programs_are_built_once(backend):
+    backend.build()
+    again = OpenCLBackend(DEVICES[0]).build()
+    assert again and all(seconds == 0.0 for seconds in again.values())
+
+
+def test_marker_clock_times_device_work(backend):
+    clock = backend.clock()
+    assert clock.method == "opencl_marker"
+    start = clock.mark()
+    backend.runtime.full(1 << 20, np.float32, 1.0)
+    assert clock.elapsed_ms(start, clock.mark()) >= 0.0
+
+
+def test_forcing_a_missing_feature_raises(backend):
+    if backend.runtime.features.float_atomic_add:
+        pytest.skip("device offers cl_ext_float_atomics")
+    with pytest.raises(ValueError, match="float atomic add"):
+        OpenCLBackend(DEVICES[0], use_float_atomic_add=True)
+
+
+def test_device_names_number_several_devices():
+    names = device_names([("NVIDIA CUDA", 2), ("Portable Computing Language", 1),
+                          ("Intel(R) OpenCL", 1), ("Intel(R) OpenCL Graphics", 1)])
+    assert names == [["opencl:nvidia:0", "opencl:nvidia:1"], ["opencl:pocl"],
+                     ["opencl:intel:0"], ["opencl:intel:1"]]
+
+
+@pytest.mark.parametrize("method", ["ar", "iv"])
+def test_scene_without_links_runs_through(backend, method):
+    """Two faces back to back: every link is culled, the compact tree is empty."""
+    grey = (0.5, 0.5, 0.5)
+    scene = Scene(faces=(Face("a", (0, 0, 0), (1, 0, 0), (0, 1, 0), grey),
+                         Face("b", (0, 0, -0.1), (0, 1, 0), (1, 0, 0), grey)))
+    run = light_run(backend, scene, LinkConfig(64, 1 / 16, method), 2)
+    assert run.creation.counts.num_links == 0 and run.creation.counts.num_patches == 0
+    assert run.field.exitant.shape == (0, 32, 3)
+    image = backend.render(run.creation.scene, run.creation.tree, run.light.light,
+                           Camera((0.5, 0.5, 3.0), (0.5, 0.5, 0.0), width=8, height=8),
+                           RenderOptions(smooth=True))
+    assert image.shape == (8, 8, 3) and not image.any()
