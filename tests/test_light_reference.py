@@ -368,3 +368,23 @@ def test_fast_mode_uses_a_fused_bounce_with_the_same_light():
     assert fast_timer.calls.get("bounce") == 2 and "gather" not in fast_timer.calls
     assert staged_timer.calls.get("gather") == 2 and "bounce" not in staged_timer.calls
     np.testing.assert_array_equal(fast.light.exitant, staged.light.exitant)
+
+
+def test_render_of_a_scene_without_links_is_black_but_for_the_light():
+    """Two faces back to back: every link is culled, the compact tree is empty."""
+    from framework.config import LinkConfig
+    from framework.runs import light_run
+    from framework.scene import Camera, Face, Light, Scene
+    from framework.stages import RenderOptions
+    from framework.registry import create_backend
+    faces = (Face("a", (0, 0, 0), (1, 0, 0), (0, 1, 0), (0.5, 0.5, 0.5)),
+             Face("b", (0, 0, 0), (0, 1, 0), (1, 0, 0), (0.5, 0.5, 0.5)))
+    scene = Scene(faces=faces, lights=(Light("l", (0, 0, 2), (0.1, 0, 0), (0, 0.1, 0),
+                                             (1.0, 1.0, 1.0)),))
+    backend = create_backend("reference", "cpu")
+    run = light_run(backend, scene, LinkConfig(16, 1 / 4, "ar"), bounces=1)
+    assert run.creation.counts.num_patches == 0
+    camera = Camera(position=(0.5, 0.5, 3.0), look_at=(0.5, 0.5, 0.0), width=8, height=8)
+    image = backend.render(run.creation.scene, run.creation.tree, run.light.light, camera,
+                           RenderOptions())
+    assert image.shape == (8, 8, 3) and np.all(image == 0.0)

@@ -18,7 +18,9 @@ from framework.stages import RenderOptions
 
 
 def _lookup(exitant: np.ndarray, patch: np.ndarray, front: np.ndarray) -> np.ndarray:
-    """Lout[patch, front] ((N, 3) float64), zero where patch is -1."""
+    """Lout[patch, front] ((N, 3) float64), zero where patch is -1 (also for an empty tree)."""
+    if exitant.shape[0] == 0:
+        return np.zeros((patch.shape[0], 3))
     value = exitant[np.maximum(patch, 0), front]
     return np.where((patch >= 0)[:, None], value, 0.0)
 
