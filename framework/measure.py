@@ -2,7 +2,10 @@
 
 It owns warm-up, repetitions and synchronisation; the backend's clock decides how a time is
 taken (device events or host perf_counter after a sync), and every row records it. The first run
-(JIT, kernel build, first allocations) is kept apart as phase ``first``.
+(JIT, kernel build, first allocations) is kept apart as phase ``first``. Repetitions go on until
+``measure.repeats`` runs, ``measure.min_time_s`` of measured time and, where asked, the noise
+target ``measure.noise`` (relative IQR of the total) are reached, or ``measure.max_repeats``.
+After link creation, ``measure.bounces > 0`` adds the light half (``framework.measure_light``).
 """
 
 from __future__ import annotations
@@ -10,6 +13,8 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from typing import Any, Callable
+
+import numpy as np
 
 from framework.conformance import Comparison, HostLinkCreation, compare_link_creation
 from framework.geometry import SceneGeometry
@@ -19,21 +24,79 @@ from framework.stages import Backend, Stage, StageGroup
 from framework.timing import StageTimer
 
 LINK_CREATION = str(StageGroup.LINK_CREATION)
+HOST_TIMING = "host_perf_counter"
 ReferenceLookup = Callable[[SceneGeometry], HostLinkCreation]
+Row = dict[str, Any]
 
 
 @dataclass
 class PointMeasurement:
-    """Timing rows (stage, ms, mode, phase, repetition, timing) and the counts of one point."""
+    """Timing rows (mode, phase, repetition, stage, ms, timing, bytes) and the counts of one
+    point; ``comparison`` holds the link and light gates (None when unchecked)."""
 
-    rows: list[dict[str, Any]]
+    rows: list[Row]
     result: LinkCreation
     comparison: Comparison | None
     peak_bytes: int | None
 
 
-def _timed_run(backend: Backend, geometry: SceneGeometry, scene: Any, mode: str
-               ) -> tuple[dict[str, float], LinkCreation]:
+def relative_iqr(samples: list[float] | np.ndarray) -> float:
+    """Interquartile range over median (linear interpolation, as pandas' ``quantile``).
+
+    Returns:
+        0.0 for fewer than two samples, +inf when the median is 0 and the IQR is not.
+    """
+    values = np.asarray(samples, dtype=float)
+    if values.size < 2:
+        return 0.0
+    q1, median, q3 = np.percentile(values, [25, 50, 75])
+    spread = float(q3 - q1)
+    if median == 0:
+        return 0.0 if spread == 0 else float("inf")
+    return spread / float(median)
+
+
+def enough_repeats(totals: list[float], measure: Measure) -> bool:
+    """Whether the repetitions of one mode may stop.
+
+    Args:
+        totals: measured ms of the total (link creation, or ITK) of each repetition so far.
+    Returns:
+        True once ``max_repeats`` are done, or once ``repeats`` runs and ``min_time_s`` of
+        measured time are done and the relative IQR is at most ``noise`` (when set).
+    """
+    if len(totals) >= measure.max_repeats:
+        return True
+    if len(totals) < measure.repeats or sum(totals) < measure.min_time_s * 1e3:
+        return False
+    return measure.noise is None or relative_iqr(totals) <= measure.noise
+
+
+def repeat(run: Callable[[], dict[str, float]], measure: Measure, total: str
+           ) -> list[dict[str, float]]:
+    """Calls ``run`` (one timed repetition: stage -> ms) until ``enough_repeats``."""
+    samples: list[dict[str, float]] = []
+    while not enough_repeats([s[total] for s in samples], measure):
+        samples.append(run())
+    return samples
+
+
+def rows_of(times: dict[str, float], mode: str, phase: str, repetition: int, method: str,
+            moved: dict[str, int | None] | None = None) -> list[Row]:
+    """Timing rows of one run; ``moved`` gives the bytes of the stages that know them."""
+    moved = moved or {}
+    return [{"mode": mode, "phase": phase, "repetition": repetition, "stage": stage, "ms": ms,
+             "timing": method, "bytes": moved.get(stage)} for stage, ms in times.items()]
+
+
+def run_link_creation(backend: Backend, geometry: SceneGeometry, scene: Any, mode: str
+                      ) -> tuple[dict[str, float], LinkCreation]:
+    """One timed link creation on an uploaded ``scene``: the harness's unit of measurement.
+
+    Returns:
+        (stage -> ms, with the total as ``link_creation``; the result). ``staged`` mode times
+        every stage (their sum is the total); ``fast`` times the whole with two marks only.
+    """
     clock = backend.clock()
     if mode == "staged":
         timer = StageTimer(clock)
@@ -48,50 +111,75 @@ def _timed_run(backend: Backend, geometry: SceneGeometry, scene: Any, mode: str
     return {LINK_CREATION: clock.elapsed_ms(start, end)}, result
 
 
-def _rows(times: dict[str, float], mode: str, phase: str, repetition: int, method: str
-          ) -> list[dict[str, Any]]:
-    return [{"mode": mode, "phase": phase, "repetition": repetition, "stage": stage, "ms": ms,
-             "timing": method} for stage, ms in times.items()]
-
-
-def _host(backend: Backend, result: LinkCreation) -> HostLinkCreation:
+def host_copies(backend: Backend, result: LinkCreation) -> HostLinkCreation:
+    """Host copies of a link-creation result (links, tree, recoded links), for the gates."""
     return HostLinkCreation(links=backend.links_to_host(result.links),
                             tree=backend.tree_to_host(result.tree),
                             recoded=backend.recoded_to_host(result.recoded))
 
 
+def _host_ms(work: Callable[[], Any], backend: Backend) -> tuple[float, Any]:
+    start = time.perf_counter()
+    value = work()
+    backend.synchronize()
+    return (time.perf_counter() - start) * 1e3, value
+
+
+def _first_run(backend: Backend, geometry: SceneGeometry) -> tuple[list[Row], Any, LinkCreation]:
+    """Upload, build and the first link creation, each on the host clock (phase ``first``)."""
+    upload_ms, scene = _host_ms(lambda: backend.upload(geometry), backend)
+    build_ms, _ = _host_ms(lambda: backend.prepare(scene), backend)
+    untimed = StageTimer(backend.clock(), enabled=False)
+    first_ms, result = _host_ms(
+        lambda: create_links(backend, geometry, untimed, "staged", scene=scene), backend)
+    times = {str(Stage.UPLOAD): upload_ms, str(Stage.BUILD): build_ms, LINK_CREATION: first_ms}
+    return rows_of(times, "staged", "first", 0, HOST_TIMING), scene, result
+
+
+def _measure_mode(backend: Backend, geometry: SceneGeometry, scene: Any, measure: Measure,
+                  mode: str) -> tuple[list[Row], LinkCreation]:
+    """Warm-up then repetitions of one mode; rows carry the backend's bytes where known."""
+    for _ in range(measure.warmup):
+        run_link_creation(backend, geometry, scene, mode)
+    results: list[LinkCreation] = []  # only the last: earlier ones' device memory is freed
+
+    def once() -> dict[str, float]:
+        times, result = run_link_creation(backend, geometry, scene, mode)
+        results[:] = [result]
+        return times
+
+    samples = repeat(once, measure, LINK_CREATION)
+    moved = {LINK_CREATION: backend.bytes_moved(StageGroup.LINK_CREATION, scene,
+                                                results[-1].counts)}
+    method = backend.clock().method
+    rows = [row for index, times in enumerate(samples)
+            for row in rows_of(times, mode, "measure", index, method, moved)]
+    return rows, results[-1]
+
+
 def measure_point(backend: Backend, geometry: SceneGeometry, measure: Measure,
                   reference: ReferenceLookup | None) -> PointMeasurement:
-    """Uploads, runs once (phase ``first``), checks against the reference, warms up, then
-    repeats each mode until ``repeats`` runs and ``min_time_s`` of measured time are done."""
-    method = backend.clock().method
+    """Measures one point: the copy-bandwidth probe, upload, build and the first run, the
+    correctness gate, then warm-up and repetitions of each mode, then the light half. The peak
+    memory covers all of it (one window from after the probe).
+
+    Raises:
+        Exception: whatever a backend's stage raises (the sweep records the point as ``error``).
+    """
+    from framework import measure_light  # it builds on this module's helpers
+
+    rows = measure_light.copy_bandwidth_rows(backend)
     backend.reset_peak_memory()
-    start = time.perf_counter()
-    scene = backend.upload(geometry)
-    backend.synchronize()
-    upload_ms = (time.perf_counter() - start) * 1e3
-    start = time.perf_counter()
-    backend.prepare(scene)
-    backend.synchronize()
-    rows = _rows({str(Stage.UPLOAD): upload_ms, str(Stage.BUILD): (time.perf_counter() - start) * 1e3},
-                 "staged", "first", 0, "host_perf_counter")
-    start = time.perf_counter()
-    result = create_links(backend, geometry, StageTimer(backend.clock(), enabled=False),
-                          "staged", scene=scene)
-    backend.synchronize()
-    rows += _rows({LINK_CREATION: (time.perf_counter() - start) * 1e3}, "staged", "first", 0,
-                  "host_perf_counter")
-    peak = backend.peak_memory_bytes()
+    first, scene, result = _first_run(backend, geometry)
+    rows += first
     comparison = None
     if reference is not None:
-        comparison = compare_link_creation(_host(backend, result), reference(geometry))
+        comparison = compare_link_creation(host_copies(backend, result), reference(geometry))
+    per_mode: dict[str, LinkCreation] = {}
     for mode in measure.modes:
-        for warm in range(measure.warmup):
-            _timed_run(backend, geometry, scene, mode)
-        repetition, spent = 0, 0.0
-        while repetition < measure.repeats or spent < measure.min_time_s * 1e3:
-            times, result = _timed_run(backend, geometry, scene, mode)
-            rows += _rows(times, mode, "measure", repetition, method)
-            spent += times[LINK_CREATION]
-            repetition += 1
-    return PointMeasurement(rows=rows, result=result, comparison=comparison, peak_bytes=peak)
+        mode_rows, per_mode[mode] = _measure_mode(backend, geometry, scene, measure, mode)
+        rows += mode_rows
+    if measure.bounces > 0 and backend.capabilities.transport:
+        rows += measure_light.measure_light(backend, geometry, per_mode, measure, comparison)
+    return PointMeasurement(rows=rows, result=per_mode[measure.modes[-1]],
+                            comparison=comparison, peak_bytes=backend.peak_memory_bytes())

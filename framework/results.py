@@ -4,7 +4,10 @@ A run directory holds:
     manifest.json          schema version, run id, command, scenario, environment
     points/<id>.json       one per finished (point x backend x device): summary + timing rows
     results.csv            every timing row of the finished points (tidy, one row per
-                           point x backend x device x mode x phase x repetition x stage)
+                           point x backend x device x mode x phase x repetition x stage);
+                           ``bytes`` is what the timed work moved (backend's own count, else
+                           empty), so bytes / ms is a bandwidth; phase ``probe`` rows time the
+                           device's copy bandwidth
     summary.csv            one row per point x backend x device: counts, status, gate notes
     results.json           both tables and the manifest, for tools
 
@@ -24,10 +27,10 @@ import pandas as pd
 
 from framework.errors import ResultsError
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: the ``bytes`` row column, light and IT rows, probe rows
 ROW_COLUMNS = ("run_id", "point", "scenario", "bins", "a_min", "a_min_label", "method",
                "push_down", "backend", "device", "device_kind", "mode", "phase", "repetition",
-               "stage", "ms", "timing")
+               "stage", "ms", "timing", "bytes")
 SUMMARY_COLUMNS = ("run_id", "point", "scenario", "bins", "a_min", "a_min_label", "method",
                    "push_down", "backend", "device", "device_kind", "status", "NP", "NL",
                    "NL_before_reduction", "MB", "rounds", "peak_bytes", "mismatched_links",

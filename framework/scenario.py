@@ -12,7 +12,8 @@ to measure. See README "Scenario files" for the format.
       device: [all]                         # all, cpu, gpu or device names
     zip: [[bins, a_min]]                    # optional: axes paired element-wise
     exclude: [{bins: 64, method: iv}]       # optional
-    measure: {modes: [staged], warmup: 1, repeats: 5, bounces: 3, check: true}
+    measure: {modes: [staged], warmup: 1, repeats: 5, bounces: 3, check: true,
+              min_time_s: 0, noise: 0.05, max_repeats: 50}
     memory_limit_gb: 8
 """
 
@@ -37,13 +38,27 @@ AXES = CONFIG_AXES + TARGET_AXES
 DEFAULT_MEMORY_LIMIT_GB = 8.0
 _TOP_KEYS = {"name", "description", "scene", "axes", "zip", "exclude", "measure",
              "memory_limit_gb", "note"}
-_MEASURE_KEYS = {"modes", "warmup", "repeats", "bounces", "check", "min_time_s"}
+_MEASURE_KEYS = {"modes", "warmup", "repeats", "bounces", "check", "min_time_s", "noise",
+                 "max_repeats"}
+DEFAULT_MAX_REPEATS = 100
 
 
 @dataclass(frozen=True)
 class Measure:
-    """How each point is measured: modes (staged and/or fast), warm-up runs, repetitions,
-    light bounces after link creation (0: none), and the correctness gate."""
+    """How each point is measured.
+
+    Attributes:
+        modes: ``staged`` and/or ``fast``.
+        warmup: untimed runs per mode before the repetitions.
+        repeats: the fewest timed repetitions per mode.
+        bounces: light bounces after link creation (0: none); the IT1..ITK rows.
+        check: the correctness gate against the reference backend.
+        min_time_s: the least measured time per mode; repetitions go on until it is reached.
+        noise: target relative IQR (IQR / median) of the total; repetitions go on until it
+            is met (None: no target).
+        max_repeats: the most timed repetitions per mode, whatever ``min_time_s`` and ``noise``
+            still ask for.
+    """
 
     modes: tuple[str, ...] = ("staged",)
     warmup: int = 1
@@ -51,6 +66,8 @@ class Measure:
     bounces: int = 0
     check: bool = True
     min_time_s: float = 0.0
+    noise: float | None = None
+    max_repeats: int = DEFAULT_MAX_REPEATS
 
 
 @dataclass(frozen=True)
@@ -174,7 +191,23 @@ def _measure(raw: Any, source: str) -> Measure:
     min_time = raw.get("min_time_s", 0.0)
     if isinstance(min_time, bool) or not isinstance(min_time, (int, float)) or min_time < 0:
         raise ConfigError(source, "measure.min_time_s", min_time, "a number >= 0")
-    return Measure(modes=modes, check=check, min_time_s=float(min_time), **numbers)
+    return Measure(modes=modes, check=check, min_time_s=float(min_time),
+                   **_noise_target(raw, source, numbers["repeats"]), **numbers)
+
+
+def _noise_target(raw: Mapping[str, Any], source: str, repeats: int) -> dict[str, Any]:
+    """``noise`` (target relative IQR, or None) and ``max_repeats`` (>= ``repeats``)."""
+    noise = raw.get("noise")
+    if noise is not None and (isinstance(noise, bool) or not isinstance(noise, (int, float))
+                              or not 0 < noise < 1):
+        raise ConfigError(source, "measure.noise", noise,
+                          "a relative IQR between 0 and 1 (e.g. 0.05), or null")
+    max_repeats = raw.get("max_repeats", max(DEFAULT_MAX_REPEATS, repeats))
+    if isinstance(max_repeats, bool) or not isinstance(max_repeats, int) \
+            or max_repeats < repeats:
+        raise ConfigError(source, "measure.max_repeats", max_repeats,
+                          f"an integer >= measure.repeats ({repeats})")
+    return {"noise": None if noise is None else float(noise), "max_repeats": max_repeats}
 
 
 def _read_yaml(path: Path) -> Any:

@@ -1,0 +1,204 @@
+"""Reading measurements for reports: a run directory or a pytest-benchmark JSON file.
+
+Both become one ``Measurements``: the tidy timing rows and per-point summaries of
+``framework.results``, metadata for report headers, and what is missing or failed.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from framework.config import LinkConfig
+from framework.errors import ConfigError, ResultsError
+from framework.results import ROW_COLUMNS, SUMMARY_COLUMNS, RunDirectory
+from framework.scenario import Point, _axes, _axis_groups, _excluded, _exclusions, _expand
+
+BENCHMARK_KEYS = ("point", "bins", "a_min", "a_min_label", "method", "push_down", "backend",
+                  "device", "device_kind", "mode", "timing", "stage_ms", "NP", "NL",
+                  "NL_before_reduction", "MB", "rounds", "peak_bytes", "status")
+
+
+@dataclass
+class Measurements:
+    """What a report is made of.
+
+    Attributes:
+        source: the run directory or JSON file read.
+        meta: run id, date, command, machine, versions, commit, measure settings (strings).
+        rows: tidy timing rows (``framework.results.ROW_COLUMNS``).
+        summaries: one row per point x backend x device (``SUMMARY_COLUMNS``).
+        missing: planned point x backend x device that have no point file (interrupted run).
+    """
+
+    source: Path
+    meta: dict[str, Any]
+    rows: pd.DataFrame
+    summaries: pd.DataFrame
+    missing: list[str] = field(default_factory=list)
+
+    @property
+    def failed(self) -> pd.DataFrame:
+        """Summaries whose status is ``error`` or ``mismatch``."""
+        return self.summaries[self.summaries["status"].isin(["error", "mismatch"])]
+
+
+def load(source: str | Path) -> Measurements:
+    """Reads a run directory or a pytest-benchmark JSON file (``--benchmark-json``).
+
+    Raises:
+        ResultsError: the source is missing or malformed, naming the file and what is wrong.
+    """
+    path = Path(source)
+    if path.is_dir():
+        return load_run(path)
+    if path.is_file():
+        return load_benchmark_json(path)
+    raise ResultsError(f"{path}: no such run directory or pytest-benchmark JSON file")
+
+
+def _machine(environment: dict[str, Any]) -> str:
+    return (f"{environment.get('host', '?')}: {environment.get('cpu', '?')}, "
+            f"{environment.get('cpu_count', '?')} cores, {environment.get('platform', '?')}")
+
+
+def _versions(environment: dict[str, Any]) -> str:
+    packages = environment.get("packages", {}) or {}
+    listed = ", ".join(f"{name} {version}" for name, version in packages.items() if version)
+    return f"Python {environment.get('python', '?')}, {listed}"
+
+
+def _devices(environment: dict[str, Any]) -> str:
+    found = []
+    for name, entry in (environment.get("backends") or {}).items():
+        for device in entry.get("devices", []) if isinstance(entry, dict) else []:
+            what = device.get("description") or device.get("kind")
+            found.append(f"{name} on {device.get('name')} ({what})")
+    return "; ".join(found) or "-"
+
+
+def run_meta(manifest: dict[str, Any]) -> dict[str, Any]:
+    """Report-header metadata from a run manifest."""
+    environment = manifest.get("environment", {}) or {}
+    scenario = manifest.get("scenario", {}) or {}
+    measure = (scenario.get("raw") or {}).get("measure", {})
+    return {"run_id": manifest.get("run_id", "?"), "date": environment.get("date", "?"),
+            "command": manifest.get("command", "?"), "machine": _machine(environment),
+            "versions": _versions(environment), "commit": environment.get("commit") or "-",
+            "devices": _devices(environment), "scenario": scenario.get("name", "?"),
+            "measure": json.dumps(measure), "kind": "run directory"}
+
+
+def planned_keys(manifest: dict[str, Any], source: str) -> list[str]:
+    """Point keys the manifest's scenario expands to (the same expansion as ``linkbench run``).
+
+    Raises:
+        ResultsError: the manifest's scenario axes are malformed.
+    """
+    raw = (manifest.get("scenario") or {}).get("raw") or {}
+    try:
+        axes = _axes(raw.get("axes"), source)
+        rules = _exclusions(raw.get("exclude"), source)
+        combos = [c for c in _expand(axes, _axis_groups(axes, raw.get("zip"), source))
+                  if not _excluded(c, rules)]
+    except ConfigError as error:
+        raise ResultsError(f"{source}: scenario.raw: {error}") from None
+    configs = {LinkConfig(c["bins"], c["a_min"], c["method"], c["push_down"]) for c in combos}
+    return sorted({Point(config, "all", "all").key for config in configs})
+
+
+def _missing(manifest: dict[str, Any], summaries: pd.DataFrame, source: str) -> list[str]:
+    keys = planned_keys(manifest, source)
+    missing = []
+    for (backend, device), done in summaries.groupby(["backend", "device"])["point"]:
+        missing += [f"{backend}:{device} {key}" for key in keys if key not in set(done)]
+    return missing
+
+
+def load_run(path: Path) -> Measurements:
+    """Reads a run directory, finished or interrupted.
+
+    Raises:
+        ResultsError: no manifest, another schema version, a malformed point file, or no
+            finished point at all.
+    """
+    run = RunDirectory(path)
+    manifest = run.manifest()
+    if not (path / "points").is_dir():
+        raise ResultsError(f"{path}: no points/ directory; not a linkbench run directory")
+    rows, summaries = run.read_points()
+    if summaries.empty:
+        raise ResultsError(f"{path / 'points'}: no finished point yet; nothing to report")
+    return Measurements(source=path, meta=run_meta(manifest), rows=rows, summaries=summaries,
+                        missing=_missing(manifest, summaries, str(run.manifest_path)))
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    try:
+        document = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise ResultsError(f"{path}: unreadable JSON ({error})") from None
+    if not isinstance(document, dict) or not isinstance(document.get("benchmarks"), list):
+        raise ResultsError(f"{path}: no 'benchmarks' list; expected a run directory or the "
+                           "JSON of pytest --benchmark-json")
+    return document
+
+
+def _benchmark_rows(path: Path, index: int, bench: Any) -> tuple[dict[str, Any], list[dict]]:
+    where = f"{path}: benchmarks[{index}]"
+    extra = bench.get("extra_info") if isinstance(bench, dict) else None
+    if not isinstance(extra, dict):
+        raise ResultsError(f"{where}: no extra_info mapping; not a linkbench benchmark "
+                           "(tests/benchmarks writes it)")
+    absent = [key for key in BENCHMARK_KEYS if key not in extra]
+    if absent:
+        raise ResultsError(f"{where} ({bench.get('name', '?')}): extra_info lacks {absent}")
+    if not isinstance(extra["stage_ms"], dict):
+        raise ResultsError(f"{where}: extra_info.stage_ms is {type(extra['stage_ms']).__name__}, "
+                           "expected a mapping of stage to a list of ms")
+    base = {k: extra[k] for k in ROW_COLUMNS if k in extra}
+    base.update(run_id=path.stem, scenario="pytest-benchmark", phase="measure", bytes=None)
+    rows = [{**base, "stage": stage, "ms": float(ms), "repetition": rep}
+            for stage, samples in extra["stage_ms"].items() for rep, ms in enumerate(samples)]
+    summary = {k: extra.get(k) for k in SUMMARY_COLUMNS}
+    summary.update(run_id=path.stem, scenario="pytest-benchmark", notes="",
+                   mismatched_links=extra.get("mismatched_links", 0))
+    return summary, rows
+
+
+def load_benchmark_json(path: Path) -> Measurements:
+    """Reads the JSON of ``pytest tests/benchmarks --benchmark-json FILE``.
+
+    Each benchmark's ``extra_info`` carries its point, counts and the harness-clock times of
+    every stage per round (``stage_ms``); these become the usual tidy rows.
+
+    Raises:
+        ResultsError: not such a file, or a benchmark without linkbench's extra_info.
+    """
+    document = _read_json(path)
+    summaries: dict[tuple, dict[str, Any]] = {}
+    rows: list[dict[str, Any]] = []
+    for index, bench in enumerate(document["benchmarks"]):
+        summary, bench_rows = _benchmark_rows(path, index, bench)
+        summaries.setdefault((summary["point"], summary["backend"], summary["device"]), summary)
+        rows += bench_rows
+    if not rows:
+        raise ResultsError(f"{path}: no benchmark rows (was the suite skipped? run it with "
+                           "--benchmark-only)")
+    machine = document.get("machine_info", {}) or {}
+    commit = document.get("commit_info", {}) or {}
+    meta = {"run_id": path.stem, "date": document.get("datetime", "?"),
+            "command": "pytest tests/benchmarks --benchmark-only --benchmark-json " + path.name,
+            "machine": f"{machine.get('node', '?')}: "
+                       f"{(machine.get('cpu') or {}).get('brand_raw', '?')}",
+            "versions": f"Python {machine.get('python_version', '?')}, pytest-benchmark "
+                        f"{document.get('version', '?')}",
+            "commit": commit.get("id", "-"), "devices": "-", "scenario": "pytest-benchmark",
+            "measure": "pytest-benchmark rounds", "kind": "pytest-benchmark JSON"}
+    return Measurements(source=path, meta=meta, rows=pd.DataFrame(rows, columns=list(ROW_COLUMNS)),
+                        summaries=pd.DataFrame(list(summaries.values()),
+                                               columns=list(SUMMARY_COLUMNS)))

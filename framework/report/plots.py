@@ -1,0 +1,116 @@
+"""Compact PNG plots (matplotlib, Agg): links per second, and the stage breakdown of Table 2."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402  (after choosing the Agg backend)
+from matplotlib.ticker import NullFormatter  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from framework.paper import paper_row, table2_ms  # noqa: E402
+from framework.report.load import Measurements  # noqa: E402
+from framework.report.render import significant  # noqa: E402
+from framework.report.tables import LINK_STAGES, _per_method, table2_point, targets  # noqa: E402
+from framework.report.stats import stage_stats  # noqa: E402
+from framework.results import write_atomic  # noqa: E402
+
+DPI = 100
+_PAPER_COLOUR = "black"
+
+
+def _save(figure: plt.Figure, path: Path) -> None:
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=DPI, bbox_inches="tight",
+                   pil_kwargs={"optimize": True})
+    plt.close(figure)
+    write_atomic(path, buffer.getvalue())
+
+
+def _config_label(row: pd.Series) -> str:
+    return f"{int(row['bins'])}\n{row['a_min_label']}"
+
+
+def links_per_second(m: Measurements, path: Path) -> Path:
+    """M links/s per configuration, one line per backend x device, the paper's GTX 260 dashed;
+    one panel per method (log scale)."""
+    per = _per_method(m)
+    methods = [mt for mt in ("ar", "iv") if (per["method"] == mt).any()]
+    figure, axes = plt.subplots(1, len(methods), figsize=(4.2 * len(methods), 2.8), squeeze=False)
+    for ax, method in zip(axes[0], methods):
+        mine = per[per["method"] == method].sort_values(["bins", "a_min"], ascending=[True, False])
+        configs = mine.drop_duplicates(["bins", "a_min"])[["bins", "a_min", "a_min_label"]]
+        x = np.arange(len(configs))
+        for backend, device in targets(m.summaries):
+            rows = mine[(mine["backend"] == backend) & (mine["device"] == device)]
+            values = configs.merge(rows[["bins", "a_min", "Mlinks/s"]], how="left",
+                                   on=["bins", "a_min"])
+            ax.plot(x, values["Mlinks/s"], "o-", markersize=3, linewidth=1,
+                    label=f"{backend}:{device}")
+        paper = [paper_row(int(r.bins), float(r.a_min), method) for r in configs.itertuples()]
+        ax.plot(x, [p["links_per_s"] / 1e6 if p else np.nan for p in paper], "D--",
+                color=_PAPER_COLOUR, markersize=3, linewidth=0.8, label="GTX 260 (paper)")
+        ax.set_xticks(x, [_config_label(r) for _, r in configs.iterrows()], fontsize=7)
+        ax.set_yscale("log")
+        ax.set_title(f"{method.upper()}: links per second (bins, A_min)", fontsize=9)
+        ax.set_ylabel("M links/s", fontsize=8)
+        ax.yaxis.set_minor_formatter(NullFormatter())
+        ax.tick_params(axis="y", which="both", labelsize=7)
+        ax.grid(alpha=0.3, which="both")
+    axes[0][-1].legend(fontsize=6, loc="best")
+    _save(figure, path)
+    return path
+
+
+def _stage_shares(stats: pd.DataFrame, point: str, backend: str, device: str) -> dict[str, float]:
+    mine = stats[(stats["point"] == point) & (stats["backend"] == backend)
+                 & (stats["device"] == device) & (stats["mode"] == "staged")]
+    medians = mine.set_index("stage")["median_ms"]
+    return {stage: float(medians[stage]) for _, stage in LINK_STAGES[:-1] if stage in medians}
+
+
+def _paper_shares(method: str) -> dict[str, float]:
+    return {stage: table2_ms(stage, method) for _, stage in LINK_STAGES[:-1]
+            if table2_ms(stage, method)}
+
+
+def stage_breakdown(m: Measurements, path: Path) -> Path:
+    """Stacked horizontal bars: each stage's share of link creation (staged mode, Table 2's
+    point) per backend x device and method, the paper's beside them; totals in ms."""
+    stats, per = stage_stats(m.rows), _per_method(m)
+    bars: list[tuple[str, dict[str, float]]] = []
+    for method in ("ar", "iv"):
+        bars.append((f"GTX 260 {method.upper()}", _paper_shares(method)))
+        for backend, device in targets(m.summaries):
+            point = table2_point(per[(per["backend"] == backend) & (per["device"] == device)],
+                                 method)
+            if point is not None:
+                shares = _stage_shares(stats, point["point"], backend, device)
+                if shares:
+                    bars.append((f"{backend}:{device} {method.upper()}", shares))
+    stages = [(label, stage) for label, stage in LINK_STAGES[:-1]
+              if any(stage in b for _, b in bars)]
+    figure, ax = plt.subplots(figsize=(8, 0.3 * len(bars) + 1.2))
+    colours = plt.get_cmap("tab20")(np.linspace(0, 1, max(len(stages), 1)))
+    labelled: set[str] = set()
+    for row, (name, values) in enumerate(bars):
+        total, left = sum(values.values()), 0.0
+        for colour, (label, stage) in zip(colours, stages):
+            share = 100 * values.get(stage, 0.0) / total if total else 0.0
+            first = stage in values and stage not in labelled
+            ax.barh(row, share, left=left, color=colour, label=label if first else None)
+            labelled |= {stage} if first else set()
+            left += share
+        ax.text(101, row, f"{significant(total)} ms", va="center", fontsize=7)
+    ax.set_yticks(range(len(bars)), [name for name, _ in bars], fontsize=7)
+    ax.invert_yaxis()
+    ax.set_xlim(0, 115)
+    ax.set_xlabel("share of link creation (%)", fontsize=8)
+    ax.legend(fontsize=6, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.25), frameon=False)
+    _save(figure, path)
+    return path

@@ -1,0 +1,172 @@
+"""Writing tables as Markdown, CSV, HTML or LaTeX, with a header saying where they came from."""
+
+from __future__ import annotations
+
+import html
+import math
+
+import pandas as pd
+
+from framework.errors import ConfigError
+from framework.report.load import Measurements
+from framework.report.tables import RATIO, Table
+
+FORMATS = ("md", "csv", "html", "latex")
+_COUNT_COLUMNS = ("NL", "n", "rounds")
+_KEY_COLUMNS = ("bins", "push_down", "repetition")
+
+
+def _count(value: float) -> str:
+    if abs(value) >= 1e6:
+        return f"{value / 1e6:.2f}M"
+    if abs(value) >= 1e5:
+        return f"{value / 1e3:.0f}k"
+    if abs(value) >= 1e4:
+        return f"{value / 1e3:.1f}k"
+    return f"{value:.0f}"
+
+
+def significant(value: float) -> str:
+    """About three significant digits without exponents (12345 -> 12345, 0.01234 -> 0.0123)."""
+    magnitude = abs(value)
+    if magnitude >= 100 or magnitude == 0:
+        return f"{value:.0f}"
+    decimals = 2 - int(math.floor(math.log10(magnitude)))
+    return f"{value:.{decimals}f}"
+
+
+def format_value(column: str, value: object, ratio_row: bool = False) -> str:
+    """One cell as text: NL as 13.8k, NP whole, ratios and times with about 3 digits."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "-"
+    if isinstance(value, str) or isinstance(value, bool):
+        return str(value)
+    value = float(value)
+    if column in _KEY_COLUMNS:
+        return f"{value:.0f}"
+    if ratio_row or column.endswith(("/ fastest", RATIO, "roofline")):
+        return f"{value:.2f}" if 0.995 <= abs(value) < 100 else significant(value)
+    if column.split(" ")[-1] == "NP":
+        return f"{value:.0f}"
+    if column.split(" ")[-1] in _COUNT_COLUMNS:
+        return _count(value)
+    if column.endswith("IQR %"):
+        return f"{value:.1f}"
+    if column.endswith("MB"):
+        return f"{value:.2f}"
+    return significant(value)
+
+
+def formatted(frame: pd.DataFrame) -> pd.DataFrame:
+    """The frame as text cells (rows whose ``row`` column is a ratio use ratio formatting)."""
+    ratio_rows = frame["row"].eq(RATIO) if "row" in frame else pd.Series(False, index=frame.index)
+    cells = {column: [format_value(column, value, bool(ratio))
+                      for value, ratio in zip(frame[column], ratio_rows)]
+             for column in frame.columns}
+    return pd.DataFrame(cells, columns=frame.columns)
+
+
+def markdown_table(frame: pd.DataFrame) -> str:
+    """A GitHub pipe table; text columns left-aligned, the others right-aligned."""
+    text = formatted(frame)
+    left = {c for c in frame.columns
+            if any(isinstance(v, str) for v in frame[c].dropna()) and c != "bins"}
+    header = "| " + " | ".join(str(c) for c in text.columns) + " |"
+    rule = "|" + "|".join(":---" if c in left else "---:" for c in text.columns) + "|"
+    body = ["| " + " | ".join(cell.replace("|", "\\|") for cell in row) + " |"
+            for row in text.itertuples(index=False)]
+    return "\n".join([header, rule, *body])
+
+
+def header_lines(m: Measurements) -> list[str]:
+    """Where the numbers come from: run, machine, versions, command, completeness."""
+    meta = m.meta
+    counts = m.summaries["status"].value_counts().to_dict()
+    status = ", ".join(f"{n} {s}" for s, n in sorted(counts.items()))
+    lines = [f"Run: {meta['run_id']} ({meta['kind']}), {meta['date']}",
+             f"Machine: {meta['machine']}", f"Devices: {meta['devices']}",
+             f"Versions: {meta['versions']}", f"Commit: {meta['commit']}",
+             f"Command: `{meta['command']}`", f"Measure: {meta['measure']}",
+             f"Points: {len(m.summaries)} finished ({status})"]
+    if m.missing:
+        lines.append(f"Missing (interrupted run, not measured): {len(m.missing)}: "
+                     + ", ".join(m.missing))
+    for row in m.failed.itertuples():
+        first = str(row.notes).splitlines()[0] if isinstance(row.notes, str) and row.notes else ""
+        lines.append(f"Failed: {row.backend}:{row.device} {row.point}: {row.status} "
+                     f"{first}".rstrip())
+    return lines
+
+
+def markdown_body(table: Table) -> str:
+    """The table's blocks as Markdown, each under a ``##`` heading (no report header)."""
+    parts: list[str] = []
+    for block in table.blocks:
+        parts += ["", f"## {block.title}", ""]
+        parts += [*[f"- {note}" for note in block.notes], ""] if block.notes else []
+        parts.append(markdown_table(block.frame) if len(block.frame) else "(no rows)")
+    return "\n".join(parts) + "\n"
+
+
+def _markdown(table: Table, m: Measurements) -> str:
+    parts = [f"# {table.title}", "", *[f"- {line}" for line in header_lines(m)], "",
+             *[f"- {note}" for note in table.notes]]
+    return "\n".join(parts) + "\n" + markdown_body(table)
+
+
+def csv_text(table: Table) -> str:
+    """The per-target blocks (or the one cross-target block) in one numeric CSV, with backend
+    and device columns."""
+    blocks = [b for b in table.blocks if b.backend != "all"] or table.blocks
+    frames = [block.frame.assign(backend=block.backend, device=block.device)[
+        ["backend", "device", *block.frame.columns]] for block in blocks]
+    return pd.concat(frames, ignore_index=True).to_csv(index=False, float_format="%.6g") \
+        if frames else ""
+
+
+def html_fragment(table: Table, m: Measurements, level: int = 1, header: bool = True) -> str:
+    """The table's report header (unless ``header`` is False), notes and blocks as HTML (no
+    page around them)."""
+    lines = (header_lines(m) if header else []) + table.notes
+    items = "".join(f"<li>{html.escape(line)}</li>" for line in lines)
+    parts = [f"<h{level}>{html.escape(table.title)}</h{level}>", f"<ul>{items}</ul>"]
+    for block in table.blocks:
+        parts.append(f"<h{level + 1}>{html.escape(block.title)}</h{level + 1}>")
+        parts += [f"<p>{html.escape(note)}</p>" for note in block.notes]
+        parts.append(formatted(block.frame).to_html(index=False, border=0, classes="linkbench"))
+    return "\n".join(parts)
+
+
+def _latex(table: Table) -> str:
+    parts = []
+    for block in table.blocks:
+        caption = f"{table.title}: {block.title}. " + " ".join(block.notes)
+        parts.append(formatted(block.frame).to_latex(index=False, escape=True, caption=caption))
+    return "\n".join(parts)
+
+
+def render(table: Table, m: Measurements, fmt: str) -> str:
+    """The table in ``fmt`` (md, csv, html or latex).
+
+    Raises:
+        ConfigError: an unknown format.
+    """
+    if fmt == "md":
+        return _markdown(table, m)
+    if fmt == "csv":
+        return csv_text(table)
+    if fmt == "html":
+        return page(table.title, html_fragment(table, m))
+    if fmt == "latex":
+        return _latex(table)
+    raise ConfigError("command line", "--format", fmt, f"one of {list(FORMATS)}")
+
+
+def page(title: str, body: str) -> str:
+    """A standalone HTML page."""
+    style = ("body{font-family:sans-serif;max-width:80em;margin:2em auto}"
+             "table.linkbench{border-collapse:collapse;font-size:90%}"
+             "table.linkbench td,table.linkbench th{padding:2px 6px;text-align:right;"
+             "border-bottom:1px solid #ddd}img{max-width:100%}")
+    return (f"<!DOCTYPE html>\n<html><head><meta charset='utf-8'><title>{html.escape(title)}"
+            f"</title><style>{style}</style></head><body>\n{body}\n</body></html>\n")

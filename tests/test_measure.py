@@ -1,0 +1,179 @@
+"""The harness's measurement: repetitions to a count or a noise target, light rows, gates, hooks."""
+
+from __future__ import annotations
+
+import textwrap
+from dataclasses import replace
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from backends.reference import ReferenceBackend
+from framework.config import LinkConfig
+from framework.errors import ConfigError
+from framework.geometry import SceneGeometry
+from framework.measure import (LINK_CREATION, enough_repeats, measure_point, relative_iqr,
+                               repeat)
+from framework.measure_light import PROBE_RUNS
+from framework.outputs import LightField
+from framework.results import RunDirectory
+from framework.runner import Sweep, plan
+from framework.runs import link_creation
+from framework.scenario import Measure, load_scenario
+from framework.stages import StageGroup
+from tests.conftest import CORNELL_BOX, cornell_box
+
+TINY = LinkConfig(16, 1 / 4, "ar", 0)
+LIGHT = Measure(modes=("staged", "fast"), warmup=0, repeats=2, bounces=2, check=True)
+
+
+def _geometry(config: LinkConfig = TINY) -> SceneGeometry:
+    return SceneGeometry.build(cornell_box(), config)
+
+
+def _reference(geometry: SceneGeometry):
+    return link_creation(ReferenceBackend("cpu"), geometry.scene, geometry.config)[1]
+
+
+def test_relative_iqr_matches_pandas_quantiles():
+    values = [5.0, 1.0, 4.0, 2.0, 3.0, 10.0]
+    series = pd.Series(values)
+    expected = (series.quantile(0.75) - series.quantile(0.25)) / series.median()
+    assert relative_iqr(values) == pytest.approx(expected)
+    assert relative_iqr([7.0]) == 0.0
+
+
+def test_repetitions_stop_at_the_noise_target_or_the_cap():
+    measure = Measure(repeats=3, noise=0.1, max_repeats=10)
+    sequence = iter([1.0, 5.0, 1.0, 1.0, 1.0] + [1.0] * 20)
+    samples = repeat(lambda: {"total": next(sequence)}, measure, "total")
+    # [1, 5, 1]: rel. IQR 2; [1, 5, 1, 1]: 1; [1, 5, 1, 1, 1]: 0 <= 0.1
+    assert len(samples) == 5
+    capped = replace(measure, max_repeats=4)
+    sequence = iter([1.0, 5.0, 1.0, 1.0, 1.0])
+    assert len(repeat(lambda: {"total": next(sequence)}, capped, "total")) == 4
+
+
+def test_repetitions_honour_count_and_minimum_time():
+    assert not enough_repeats([10.0, 10.0], Measure(repeats=3))
+    assert enough_repeats([10.0, 10.0, 10.0], Measure(repeats=3))
+    slow = Measure(repeats=1, min_time_s=0.05, max_repeats=100)
+    assert not enough_repeats([10.0] * 4, slow)
+    assert enough_repeats([10.0] * 5, slow)
+    assert not enough_repeats([1.0, 3.0, 1.0], Measure(repeats=3, noise=0.2))
+    assert enough_repeats([1.0, 3.0, 1.0], Measure(repeats=3, noise=0.2, max_repeats=3))
+
+
+def _scenario_file(tmp_path, measure: str):
+    path = tmp_path / "s.yaml"
+    path.write_text(textwrap.dedent(f"""\
+        name: s
+        scene: {CORNELL_BOX}
+        axes: {{bins: [16], a_min: [1/4], method: [ar], backend: [reference]}}
+        measure: {measure}
+        """))
+    return path
+
+
+@pytest.mark.parametrize("measure, key", [
+    ("{noise: -0.1}", "measure.noise"), ("{noise: 1.5}", "measure.noise"),
+    ("{noise: fast}", "measure.noise"), ("{noise: true}", "measure.noise"),
+    ("{repeats: 5, max_repeats: 4}", "measure.max_repeats"),
+    ("{max_repeats: 2.5}", "measure.max_repeats"), ("{noisy: 0.1}", "measure.noisy")])
+def test_bad_measure_keys_name_the_file_and_key(tmp_path, measure, key):
+    path = _scenario_file(tmp_path, measure)
+    with pytest.raises(ConfigError) as error:
+        load_scenario(path)
+    assert error.value.key == key and str(path) in str(error.value)
+
+
+def test_noise_and_max_repeats_are_parsed(tmp_path):
+    measure = load_scenario(_scenario_file(tmp_path, "{noise: 0.05, max_repeats: 20}")).measure
+    assert measure.noise == 0.05 and measure.max_repeats == 20
+    default = load_scenario(_scenario_file(tmp_path, "{repeats: 3}")).measure
+    assert default.noise is None and default.max_repeats >= 3
+
+
+def test_light_rows_and_it_columns_are_recorded():
+    m = measure_point(ReferenceBackend("cpu"), _geometry(), LIGHT, None)
+    rows = pd.DataFrame(m.rows)
+    measured = rows[rows["phase"] == "measure"]
+    for mode in ("staged", "fast"):
+        stages = set(measured[measured["mode"] == mode]["stage"])
+        assert {LINK_CREATION, "IT1", "IT2", "gather", "push", "local", "pull"} <= stages
+    its = measured[measured["stage"].isin(["IT1", "IT2"])].pivot_table(
+        index=["mode", "repetition"], columns="stage", values="ms")
+    assert (its["IT2"] >= its["IT1"]).all()  # cumulative
+    assert set(rows["timing"]) == {"host_perf_counter"}
+    first = rows[rows["phase"] == "first"]
+    assert {"upload", "build", LINK_CREATION, "IT2"} <= set(first["stage"])
+    probe = rows[rows["phase"] == "probe"]
+    assert len(probe) == PROBE_RUNS and (probe["bytes"] > 0).all()
+
+
+class _WrongLight(ReferenceBackend):
+    """Reference results, but its exitant light is 10 % too bright."""
+
+    def light_to_host(self, light, direct) -> LightField:
+        field = super().light_to_host(light, direct)
+        return LightField(field.incident, field.exitant * 1.1, field.direct)
+
+
+def test_light_gate_catches_wrong_light():
+    geometry = _geometry()
+    good = measure_point(ReferenceBackend("cpu"), geometry, LIGHT, _reference)
+    assert good.comparison.ok, good.comparison
+    bad = measure_point(_WrongLight("cpu"), geometry, LIGHT, _reference)
+    assert not bad.comparison.ok
+    assert any(note.startswith("light.exitant") for note in bad.comparison.notes)
+
+
+class _BrokenLight(ReferenceBackend):
+    def gather(self, scene, recoded, state):
+        raise RuntimeError("gather kernel failed")
+
+
+def test_a_failing_light_stage_records_the_point_as_error(tmp_path, monkeypatch):
+    scenario = load_scenario(_scenario_file(tmp_path, "{repeats: 1, warmup: 0, bounces: 1}"))
+    run_dir = RunDirectory(tmp_path / "run")
+    run_dir.create({"run_id": "r"})
+    sweep = Sweep(scenario, run_dir, "r")
+    monkeypatch.setattr(sweep, "backend", lambda target: _BrokenLight("cpu"))
+    summary = sweep.run_job(plan(scenario)[0])
+    assert summary["status"] == "error" and "gather kernel failed" in summary["notes"]
+    assert run_dir.read_points()[1]["status"].tolist() == ["error"]
+
+
+class _Counting(ReferenceBackend):
+    """Says what it moves and copies its own buffers for the bandwidth probe."""
+
+    name = "counting"
+
+    def __init__(self, device: str = "cpu"):
+        super().__init__(device)
+        self.copies = 0
+
+    def bytes_moved(self, group, scene, counts):
+        return {StageGroup.LINK_CREATION: 100 * counts.num_links,
+                StageGroup.BOUNCE: 10 * counts.num_links}.get(group)
+
+    def copy_probe(self, nbytes):
+        source, target = np.ones(nbytes // 8), np.empty(nbytes // 8)
+
+        def copy():
+            self.copies += 1
+            np.copyto(target, source)
+        return copy
+
+
+def test_backend_hooks_give_bytes_and_bandwidth():
+    backend = _Counting()
+    m = measure_point(backend, _geometry(), LIGHT, None)
+    rows = pd.DataFrame(m.rows)
+    nl = m.result.counts.num_links
+    measured = rows[rows["phase"] == "measure"].set_index("stage")
+    assert (measured.loc[LINK_CREATION, "bytes"] == 100 * nl).all()
+    assert (measured.loc["IT2", "bytes"] == 2 * 10 * nl).all()
+    assert measured.loc["oracle", "bytes"].isna().all()
+    assert backend.copies == PROBE_RUNS + 1  # one untimed first touch
