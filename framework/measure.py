@@ -174,7 +174,8 @@ def measure_point(backend: Backend, geometry: SceneGeometry, measure: Measure,
     rows += first
     comparison = None
     if reference is not None:
-        comparison = compare_link_creation(host_copies(backend, result), reference(geometry))
+        comparison = compare_link_creation(host_copies(backend, result), reference(geometry),
+                                           geometry.bins.cosine_weight)
     per_mode: dict[str, LinkCreation] = {}
     for mode in measure.modes:
         mode_rows, per_mode[mode] = _measure_mode(backend, geometry, scene, measure, mode)

@@ -1,7 +1,7 @@
 """Every backend against the reference, stage outputs compared as host arrays.
 
 Tolerances are those of framework.conformance (link sets as sets with a near-tie budget, trees
-exactly, weights within 2e-4 relative).
+exactly, weights within 2e-4 relative or 1e-6 in form-factor units, sliver outliers counted).
 """
 
 from __future__ import annotations
@@ -12,12 +12,14 @@ import pytest
 
 from framework.config import LinkConfig
 from framework.conformance import compare_link_creation
+from framework.geometry import BinTables
 from framework.randomscene import random_scene
 from framework.runs import host_link_creation
 from tests.conftest import cornell_box
 
 BOX_CONFIGS = [LinkConfig(64, 1 / 16, "ar"), LinkConfig(64, 1 / 64, "iv"),
-               LinkConfig(256, 1 / 16, "ar"), LinkConfig(64, 1 / 64, "ar", push_down=1)]
+               LinkConfig(256, 1 / 16, "ar"), LinkConfig(64, 1 / 64, "ar", push_down=1),
+               LinkConfig(256, 1 / 256, "ar"), LinkConfig(64, 1 / 1024, "ar")]
 RANDOM_SEEDS = [1, 2, 3]
 
 
@@ -31,7 +33,8 @@ def _check(other_backend_device, scene_key, config):
     name, device = other_backend_device
     scene = cornell_box() if scene_key == "box" else random_scene(int(scene_key))
     _, got = host_link_creation(name, device, scene, config)
-    result = compare_link_creation(got, reference(scene_key, config))
+    cosine = BinTables.build(config).cosine_weight
+    result = compare_link_creation(got, reference(scene_key, config), cosine)
     assert result.ok, str(result)
 
 

@@ -17,7 +17,7 @@ import pytest
 
 from framework.config import LinkConfig, format_amin, parse_amin
 from framework.conformance import compare_link_creation
-from framework.geometry import SceneGeometry
+from framework.geometry import BinTables, SceneGeometry
 from framework.measure import host_copies, run_link_creation
 from framework.measure_light import iteration_stage, run_transport
 from framework.pipeline import MODES, LinkCreation
@@ -46,7 +46,9 @@ def _status(backend_device: tuple[str, str], config: LinkConfig, backend, result
     if backend_device[0] == "reference":
         return "ok"
     reference = link_creation(create_backend("reference", "cpu"), cornell_box(), config)[1]
-    return "ok" if compare_link_creation(host_copies(backend, result), reference).ok else "mismatch"
+    cosine = BinTables.build(config).cosine_weight
+    ok = compare_link_creation(host_copies(backend, result), reference, cosine).ok
+    return "ok" if ok else "mismatch"
 
 
 def _extra_info(backend_device, config: LinkConfig, mode: str, backend, result: LinkCreation,
