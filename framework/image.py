@@ -10,14 +10,13 @@ whichever backend rendered the radiance.
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
+from framework.atomic import write_file
 from framework.errors import LinkbenchError
 from framework.geometry import SceneGeometry
 from framework.scene import Camera
@@ -207,15 +206,9 @@ def draw_outlines(pixels: np.ndarray, mask: np.ndarray,
     return out
 
 
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
 def atomic_write(path: str | Path, write: Callable[[Any], None], force: bool = False) -> Path:
-    """Writes a file through ``write(binary file object)`` into a temporary file of the same
-    directory, then renames it over ``path``, so readers never see a partial file.
+    """Writes a file through ``write(binary file object)`` atomically
+    (``framework.atomic.write_file``).
 
     Raises:
         OutputExistsError: ``path`` exists and ``force`` is False.
@@ -223,18 +216,7 @@ def atomic_write(path: str | Path, write: Callable[[Any], None], force: bool = F
     path = Path(path)
     if path.exists() and not force:
         raise OutputExistsError(f"{path}: exists; pass --force to overwrite it")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            write(stream)
-        # mkstemp creates the file 0600; give it the permissions an ordinary open() would.
-        os.chmod(temporary, 0o666 & ~_umask())
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return path
+    return write_file(path, write)
 
 
 def write_png(path: str | Path, pixels: np.ndarray, force: bool = False) -> Path:

@@ -32,12 +32,14 @@ Row = dict[str, Any]
 @dataclass
 class PointMeasurement:
     """Timing rows (mode, phase, repetition, stage, ms, timing, bytes) and the counts of one
-    point; ``comparison`` holds the link and light gates (None when unchecked)."""
+    point; ``comparison`` holds the link and light gates (None when unchecked); ``error`` says
+    why the light half failed (its link-creation rows are kept)."""
 
     rows: list[Row]
     result: LinkCreation
     comparison: Comparison | None
     peak_bytes: int | None
+    error: str | None = None
 
 
 def relative_iqr(samples: list[float] | np.ndarray) -> float:
@@ -164,7 +166,8 @@ def measure_point(backend: Backend, geometry: SceneGeometry, measure: Measure,
     memory covers all of it (one window from after the probe).
 
     Raises:
-        Exception: whatever a backend's stage raises (the sweep records the point as ``error``).
+        Exception: whatever a backend's link-creation stage raises (the sweep records the point
+            as ``error``); a failure of the light half is returned in ``error`` instead.
     """
     from framework import measure_light  # it builds on this module's helpers
 
@@ -180,7 +183,12 @@ def measure_point(backend: Backend, geometry: SceneGeometry, measure: Measure,
     for mode in measure.modes:
         mode_rows, per_mode[mode] = _measure_mode(backend, geometry, scene, measure, mode)
         rows += mode_rows
+    error = None
     if measure.bounces > 0 and backend.capabilities.transport:
-        rows += measure_light.measure_light(backend, geometry, per_mode, measure, comparison)
+        try:
+            rows += measure_light.measure_light(backend, geometry, per_mode, measure, comparison)
+        except Exception as failure:  # kept as the point's error; link creation rows stay
+            error = f"light: {type(failure).__name__}: {failure}"
     return PointMeasurement(rows=rows, result=per_mode[measure.modes[-1]],
-                            comparison=comparison, peak_bytes=backend.peak_memory_bytes())
+                            comparison=comparison, peak_bytes=backend.peak_memory_bytes(),
+                            error=error)

@@ -18,13 +18,12 @@ interrupted sweep keeps what it finished and ``--resume`` continues it.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any, Iterable
 
 import pandas as pd
 
+from framework.atomic import write_file
 from framework.errors import ResultsError
 
 SCHEMA_VERSION = 2  # 2: the ``bytes`` row column, light and IT rows, probe rows
@@ -39,8 +38,7 @@ STATUSES = ("ok", "unchecked", "mismatch", "error")
 
 
 def write_atomic(path: Path, data: str | bytes, overwrite: bool = True) -> None:
-    """Writes ``data`` to ``path`` through a temporary file in the same directory and a rename,
-    so readers never see a partial file.
+    """Writes ``data`` to ``path`` atomically (``framework.atomic.write_file``).
 
     Raises:
         FileExistsError: ``overwrite`` is False and ``path`` exists.
@@ -48,18 +46,8 @@ def write_atomic(path: Path, data: str | bytes, overwrite: bool = True) -> None:
     path = Path(path)
     if not overwrite and path.exists():
         raise FileExistsError(f"{path} exists; refusing to overwrite it")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    mode = "wb" if isinstance(data, bytes) else "w"
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, mode) as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    payload = data.encode() if isinstance(data, str) else data
+    write_file(path, lambda stream: stream.write(payload))
 
 
 def point_id(point_key: str, backend: str, device: str) -> str:

@@ -134,9 +134,11 @@ class Sweep:
             status = "ok" if job.target.backend == "reference" else "unchecked"
         else:
             status = "ok" if comparison.ok else "mismatch"
+        notes = comparison.notes if comparison else []
+        if m.error:
+            status, notes = "error", [m.error, *notes]
         summary = _summary(job, self.run_id, self.scenario, status, m.result.counts, m.peak_bytes,
-                           comparison.mismatched_links if comparison else 0,
-                           "; ".join(comparison.notes) if comparison else "")
+                           comparison.mismatched_links if comparison else 0, "; ".join(notes))
         base = {k: summary[k] for k in ("run_id", "point", "scenario", "bins", "a_min",
                                          "a_min_label", "method", "push_down", "backend",
                                          "device", "device_kind")}

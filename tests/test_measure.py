@@ -177,3 +177,34 @@ def test_backend_hooks_give_bytes_and_bandwidth():
     assert (measured.loc["IT2", "bytes"] == 2 * 10 * nl).all()
     assert measured.loc["oracle", "bytes"].isna().all()
     assert backend.copies == PROBE_RUNS + 1  # one untimed first touch
+
+
+def test_a_failing_light_half_keeps_the_link_creation_rows(tmp_path, monkeypatch):
+    """The point is an error, but what was measured before the light failed is kept."""
+    import textwrap
+
+    import pandas as pd
+    from typer.testing import CliRunner
+
+    from backends.reference import ReferenceBackend
+    from framework.cli import app
+    from tests.conftest import CORNELL_BOX
+
+    def broken_gather(self, scene, recoded, state):
+        raise RuntimeError("gather exploded")
+
+    monkeypatch.setattr(ReferenceBackend, "gather", broken_gather)
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text(textwrap.dedent(f"""\
+        scene: {CORNELL_BOX}
+        axes: {{bins: [16], a_min: [1/4], method: [ar], backend: [reference]}}
+        measure: {{warmup: 0, repeats: 1, bounces: 1}}
+        """))
+    out = tmp_path / "run"
+    result = CliRunner().invoke(app, ["run", str(scenario), "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    summary = pd.read_csv(out / "summary.csv")
+    assert summary["status"].tolist() == ["error"]
+    assert "gather exploded" in summary["notes"][0]
+    rows = pd.read_csv(out / "results.csv")
+    assert "oracle" in set(rows["stage"])
