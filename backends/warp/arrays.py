@@ -1,0 +1,226 @@
+"""The Warp backend's own objects (device arrays with their lengths) and the scene upload."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from backends.warp.kernels_light import AreaLight
+from backends.warp.patch import METHOD_AR, METHOD_IV, Face, SceneData
+from framework.geometry import SceneGeometry
+
+INT32_LIMIT = 2 ** 31 - 1
+
+
+def device_int(value: int, device: str) -> wp.array:
+    """A one-element int32 device array holding ``value`` (a device-side count)."""
+    return wp.array([value], dtype=wp.int32, device=device)
+
+
+def read_int(array: wp.array) -> int:
+    """The first element of a small int32 device array, read to the host (synchronises)."""
+    return int(array.numpy()[0])
+
+
+@dataclass
+class WarpScene:
+    """An uploaded scene: the kernels' SceneData and the host geometry it came from.
+
+    Attributes:
+        geometry: the host SceneGeometry (float64).
+        data: SceneData struct whose arrays live on ``device``.
+        device: Warp device name.
+        tree_size: T, nodes of the global TREE.
+        albedo, emission: (F,) vec3 per face.
+        lights: (NLt,) AreaLight.
+    """
+
+    geometry: SceneGeometry
+    data: SceneData
+    device: str
+    tree_size: int
+    albedo: wp.array
+    emission: wp.array
+    lights: wp.array
+
+    @property
+    def num_faces(self) -> int:
+        return self.geometry.faces.count
+
+
+@dataclass
+class WarpLinks:
+    """A queue or list of links on the device.
+
+    Attributes:
+        sender, receiver: (capacity,) int32 global TREE indices; the first ``count[0]`` valid.
+        count: (1,) int32 device-side length.
+        size: the length on the host, or None until read from ``count``.
+    """
+
+    sender: wp.array
+    receiver: wp.array
+    count: wp.array
+    size: int | None = None
+
+    @property
+    def capacity(self) -> int:
+        return int(self.sender.shape[0])
+
+    def length(self) -> int:
+        """Host length (reads ``count`` once if unknown)."""
+        if self.size is None:
+            self.size = read_int(self.count)
+        return self.size
+
+    def launch_dim(self) -> int:
+        """Threads to launch over these links: the length if known, else the capacity."""
+        return self.size if self.size is not None else self.capacity
+
+
+@dataclass
+class WarpDecisions:
+    """Oracle output: decision (N,) int32 code, counts (N,) vec2i (children, is FINAL)."""
+
+    decision: wp.array
+    counts: wp.array
+    length: int
+
+
+@dataclass
+class WarpTree:
+    """The compact tree on the device.
+
+    Attributes:
+        compact: (T,) int32 compact index of each TREE node, -1 if unused.
+        key, level, parent, first_child: (T,) int32, the first NP entries valid.
+        count: (1,) int32 NP on the device.
+        size: NP on the host, or None until read.
+    """
+
+    compact: wp.array
+    key: wp.array
+    level: wp.array
+    parent: wp.array
+    first_child: wp.array
+    count: wp.array
+    size: int | None = None
+
+    def length(self) -> int:
+        if self.size is None:
+            self.size = read_int(self.count)
+        return self.size
+
+
+@dataclass
+class WarpBins:
+    """Bin search output per final link: fb_s, fb_r, kind, (N,) int32 each."""
+
+    fb_s: wp.array
+    fb_r: wp.array
+    kind: wp.array
+
+
+@dataclass
+class WarpRecoded:
+    """Recoded links: src, dst, kind, sender (compact index) (N,) int32; weight, dist (N,)
+    float32; count (1,) int32 device length and its host copy ``size`` (None until read)."""
+
+    src: wp.array
+    dst: wp.array
+    kind: wp.array
+    weight: wp.array
+    dist: wp.array
+    sender: wp.array
+    count: wp.array
+    size: int | None = None
+
+    @property
+    def capacity(self) -> int:
+        return int(self.src.shape[0])
+
+    def length(self) -> int:
+        if self.size is None:
+            self.size = read_int(self.count)
+        return self.size
+
+    def launch_dim(self) -> int:
+        return self.size if self.size is not None else self.capacity
+
+
+def _face_structs(geometry: SceneGeometry) -> list[Face]:
+    faces = geometry.faces
+    structs = []
+    for index in range(faces.count):
+        face = Face()
+        face.origin = wp.vec3(*faces.origin[index])
+        face.u = wp.vec3(*faces.u[index])
+        face.v = wp.vec3(*faces.v[index])
+        face.normal = wp.vec3(*faces.normal[index])
+        face.tangent = wp.vec3(*faces.tangent[index])
+        face.bitangent = wp.vec3(*faces.bitangent[index])
+        face.area = float(faces.area[index])
+        face.levels = int(geometry.tree.levels[index])
+        face.origin64 = wp.vec3d(*faces.origin[index])
+        face.u64 = wp.vec3d(*faces.u[index])
+        face.v64 = wp.vec3d(*faces.v[index])
+        face.normal64 = wp.vec3d(*faces.normal[index])
+        face.tangent64 = wp.vec3d(*faces.tangent[index])
+        face.bitangent64 = wp.vec3d(*faces.bitangent[index])
+        structs.append(face)
+    return structs
+
+
+def upload_scene(geometry: SceneGeometry, device: str) -> WarpScene:
+    """Copies faces, the TREE layout and the bin table to ``device`` (float32 / int32).
+
+    Raises:
+        ValueError: the TREE or the bins of the compact tree do not fit int32 indices.
+    """
+    tree_size = geometry.tree.size
+    half = geometry.config.front_bins
+    if tree_size * half > INT32_LIMIT:
+        raise ValueError(f"TREE of {tree_size} nodes x {half} front bins = {tree_size * half} "
+                         f"bins exceeds the int32 indices of the warp backend ({INT32_LIMIT})")
+    data = SceneData()
+    data.faces = wp.array(_face_structs(geometry), dtype=Face, device=device)
+    data.offset = wp.array(geometry.tree.offset.astype(np.int32), dtype=wp.int32, device=device)
+    data.num_faces = geometry.faces.count
+    data.eps = float(geometry.faces.eps)
+    data.omega_bin = float(geometry.bins.omega_bin)
+    data.k = geometry.bins.k
+    data.half = half
+    data.method = METHOD_AR if geometry.config.method == "ar" else METHOD_IV
+    data.cosine_weight = wp.array(geometry.bins.cosine_weight.astype(np.float32),
+                                  dtype=wp.float32, device=device)
+    faces = geometry.faces
+    return WarpScene(geometry=geometry, data=data, device=device, tree_size=tree_size,
+                     albedo=wp.array(faces.albedo.astype(np.float32), dtype=wp.vec3,
+                                     device=device),
+                     emission=wp.array(faces.emission.astype(np.float32), dtype=wp.vec3,
+                                       device=device),
+                     lights=_light_array(geometry, device))
+
+
+def _light_array(geometry: SceneGeometry, device: str) -> wp.array:
+    structs = _light_structs(geometry)
+    if not structs:
+        return wp.empty(0, dtype=AreaLight, device=device)
+    return wp.array(structs, dtype=AreaLight, device=device)
+
+
+def _light_structs(geometry: SceneGeometry) -> list[AreaLight]:
+    lights = geometry.lights
+    structs = []
+    for index in range(lights.count):
+        light = AreaLight()
+        light.origin = wp.vec3d(*lights.origin[index])
+        light.u = wp.vec3d(*lights.u[index])
+        light.v = wp.vec3d(*lights.v[index])
+        light.normal = wp.vec3d(*lights.normal[index])
+        light.area = float(lights.area[index])
+        light.radiance = wp.vec3(*lights.radiance[index])
+        structs.append(light)
+    return structs

@@ -1,0 +1,74 @@
+"""Warp runtime set-up, device discovery, the CUDA event clock and peak memory."""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+
+import warp as wp
+
+# CUmemPool_attribute value of CU_MEMPOOL_ATTR_USED_MEM_HIGH in the CUDA driver API.
+_USED_MEM_HIGH = 8
+
+
+@functools.cache
+def init_warp() -> None:
+    """Initialises Warp once, quietly (it prints a banner otherwise)."""
+    wp.config.quiet = True
+    wp.init()
+
+
+class CudaEventClock:
+    """Marks with CUDA events on the device's current stream; ``elapsed_ms`` waits for the end
+    event only."""
+
+    method = "cuda_event"
+
+    def __init__(self, device: str):
+        self.device = wp.get_device(device)
+
+    def mark(self) -> wp.Event:
+        event = wp.Event(self.device, enable_timing=True)
+        self.device.stream.record_event(event)
+        return event
+
+    def elapsed_ms(self, start: wp.Event, end: wp.Event) -> float:
+        return float(wp.get_event_elapsed_time(start, end))
+
+
+class MempoolPeak:
+    """Peak bytes of a CUDA device's memory pool (``wp.get_mempool_used_mem_high``), with the
+    high-water mark reset through the driver's ``cuMemPoolSetAttribute``."""
+
+    def __init__(self, device: str):
+        self.device = wp.get_device(device)
+        self.valid = self.device.is_cuda and wp.is_mempool_enabled(self.device)
+
+    def peak(self) -> int | None:
+        """The high-water mark in bytes since the last reset, or None if not known."""
+        if not self.valid:
+            return None
+        return int(wp.get_mempool_used_mem_high(self.device))
+
+    def reset(self) -> None:
+        """Sets the high-water mark to the current use; marks the peak unknown if the driver
+        call is not available."""
+        if not self.device.is_cuda:
+            return
+        self.valid = wp.is_mempool_enabled(self.device) and _reset_used_mem_high(
+            self.device.ordinal)
+
+
+def _reset_used_mem_high(ordinal: int) -> bool:
+    try:
+        driver = ctypes.CDLL("libcuda.so.1")
+    except OSError:
+        return False
+    cu_device = ctypes.c_int()
+    pool = ctypes.c_void_p()
+    zero = ctypes.c_uint64(0)
+    if driver.cuDeviceGet(ctypes.byref(cu_device), ordinal) != 0:
+        return False
+    if driver.cuDeviceGetDefaultMemPool(ctypes.byref(pool), cu_device) != 0:
+        return False
+    return driver.cuMemPoolSetAttribute(pool, _USED_MEM_HIGH, ctypes.byref(zero)) == 0

@@ -1,0 +1,154 @@
+"""Fast paths: link refinement and whole link creation with preallocated capacities.
+
+The first call for a scene layout and configuration runs the staged kernels with host reads
+(``discover_*``), which gives the result and the size of every round; from those sizes a plan
+allocates capacities (``GROWTH`` times the observed size plus ``SLACK``) and records every launch
+sized to them, counts kept on the device. On CUDA the recording is captured once in a CUDA graph
+and replayed; on the CPU the same launches run directly. A replay reads one small status array
+(overflow flag and lengths); if a capacity overflowed (or the queue was not empty after the
+planned rounds), the staged run is repeated, which is exact, and the plan rebuilt larger.
+
+The returned links, tree and recoded links live in the plan's buffers: the next call on the
+same layout overwrites them.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import warp as wp
+
+from backends.warp import linkgen
+from backends.warp.arrays import WarpLinks, WarpScene, WarpTree
+from backends.warp.plan import LinkCreationPlan, RefinementPlan
+
+GROWTH = 1.5
+SLACK = 256
+MAX_PLANS = 8
+
+
+def grow(size: int) -> int:
+    """Capacity planned for an observed size."""
+    return int(size * GROWTH) + SLACK
+
+
+@dataclass(frozen=True)
+class Sizes:
+    """Sizes observed in a staged run: queue length per round, final links, NP, and the link
+    count after each push-down round."""
+
+    rounds: tuple[int, ...]
+    links: int
+    patches: int = 0
+    pushed: tuple[int, ...] = ()
+
+
+def discover_refinement(scene: WarpScene) -> tuple[WarpLinks, int, list[int]]:
+    """Staged refinement with a host read per round: (links, rounds, queue length per round)."""
+    queue = linkgen.initial_links(scene)
+    links, lengths = None, []
+    while True:
+        lengths.append(queue.size)
+        decisions = linkgen.oracle(scene, queue)
+        scanned = linkgen.scan(decisions)
+        queue, links = linkgen.refine(scene, queue, decisions, scanned, links)
+        if scanned.num_children == 0:
+            return links, len(lengths), lengths
+
+
+def plan_key(scene: WarpScene) -> tuple:
+    """What a plan's graph depends on: device, TREE layout, configuration and eps."""
+    geometry = scene.geometry
+    return (scene.device, geometry.tree.offset.tobytes(), geometry.config,
+            float(geometry.faces.eps))
+
+
+class _PlanCache:
+    """Plans by key, the most recent MAX_PLANS kept."""
+
+    def __init__(self):
+        self.plans: OrderedDict = OrderedDict()
+
+    def get(self, key):
+        plan = self.plans.get(key)
+        if plan is not None:
+            self.plans.move_to_end(key)
+        return plan
+
+    def put(self, key, plan) -> None:
+        self.plans[key] = plan
+        while len(self.plans) > MAX_PLANS:
+            self.plans.popitem(last=False)
+
+
+class FusedRefinement:
+    """``f(scene) -> (links, rounds)``: oracle -> scan -> refine, all rounds, one graph."""
+
+    def __init__(self):
+        self.cache = _PlanCache()
+        self.replays = 0
+        self.rebuilds = 0
+
+    def __call__(self, scene: WarpScene) -> tuple[WarpLinks, int]:
+        key = plan_key(scene)
+        plan = self.cache.get(key)
+        if plan is not None:
+            status = plan.replay(scene)
+            if not status.overflow:
+                self.replays += 1
+                return plan.links_result(status), status.rounds
+        self.rebuilds += 1
+        links, rounds, lengths = discover_refinement(scene)
+        capacities = [lengths[0]] + [grow(n) for n in lengths[1:]] + [SLACK]
+        self.cache.put(key, RefinementPlan(scene, capacities, grow(links.size)))
+        return links, rounds
+
+
+class FusedLinkCreation:
+    """``f(scene) -> (links, tree, recoded, rounds)``: refinement, mark, topology, push-down,
+    bin search, recode and IV reduction in one graph."""
+
+    def __init__(self, refinement: FusedRefinement):
+        self.refinement = refinement
+        self.cache = _PlanCache()
+        self.replays = 0
+        self.rebuilds = 0
+
+    def __call__(self, scene: WarpScene):
+        key = plan_key(scene)
+        plan = self.cache.get(key)
+        if plan is not None:
+            status = plan.replay(scene)
+            if not status.overflow:
+                self.replays += 1
+                return (plan.links_result(status), plan.tree_result(status),
+                        plan.recoded_result(status), status.rounds)
+        self.rebuilds += 1
+        result, sizes = discover_link_creation(scene)
+        capacities = [sizes.rounds[0]] + [grow(n) for n in sizes.rounds[1:]] + [SLACK]
+        self.cache.put(key, LinkCreationPlan(scene, capacities, grow(sizes.links),
+                                             [grow(n) for n in sizes.pushed],
+                                             min(grow(sizes.patches), scene.tree_size)))
+        return result
+
+
+def discover_link_creation(scene: WarpScene) -> tuple[tuple, Sizes]:
+    """The staged link creation with host reads, and the sizes it saw."""
+    links, rounds, lengths = discover_refinement(scene)
+    link_count = links.size
+    marks = linkgen.mark_used_patches(scene, links)
+    tree: WarpTree = linkgen.compute_topology(scene, marks)
+    pushed = []
+    for _ in range(scene.geometry.config.push_down):
+        links = linkgen.push_down(scene, tree, links)
+        pushed.append(links.size)
+    bins = linkgen.bin_search(scene, links)
+    recoded = linkgen.recode_links(scene, tree, links, bins)
+    if scene.geometry.config.method == "iv":
+        minimum = linkgen.write_minimum(scene, tree, recoded)
+        recoded = linkgen.compact_links(recoded, linkgen.mark_longer_links(recoded, minimum))
+    sizes = Sizes(rounds=tuple(lengths), links=link_count, patches=tree.length(),
+                  pushed=tuple(pushed))
+    wp.synchronize_device(scene.device)
+    return (links, tree, recoded, rounds), sizes

@@ -1,0 +1,182 @@
+"""Light transport kernels (ALGORITHM.md sections 5-6): direct light, init, gather, push, local,
+pull. Light state arrays are flat over (patch, front bin): index ``p * n/2 + b``.
+
+Transport computes in float32. Direct light evaluates its geometry (solid angles and the
+segment-face visibility test) in float64 from the faces' float64 data: a shadow segment that
+grazes a face edge must be decided as in the reference, or a whole light sample flips.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+# Forward only: no adjoint kernels to generate and compile.
+wp.set_module_options({"enable_backward": False})
+
+from backends.warp.patch import RADIANCE, Face, SceneData, centre64, decode
+
+SAMPLES_PER_SIDE = wp.constant(4)
+SAMPLES_PER_LIGHT = wp.constant(16)
+SHADOW_OFFSET = wp.constant(wp.float64(1e-5))
+
+
+@wp.struct
+class AreaLight:
+    """One area light: parallelogram ``origin + a u + b v`` (float64), normal of u x v, area,
+    RGB radiance."""
+
+    origin: wp.vec3d
+    u: wp.vec3d
+    v: wp.vec3d
+    normal: wp.vec3d
+    area: wp.float64
+    radiance: wp.vec3
+
+
+@wp.func
+def segment_blocked(faces: wp.array(dtype=Face), start: wp.vec3d, end: wp.vec3d) -> wp.bool:
+    """Whether the open segment start -> end crosses any face (closed parallelogram), from
+    either side; the parametrisation of ``framework.image.ray_parallelogram``."""
+    direction = end - start
+    zero = wp.float64(0.0)
+    one = wp.float64(1.0)
+    for f in range(faces.shape[0]):
+        face = faces[f]
+        normal = wp.cross(face.u64, face.v64)
+        denom = wp.dot(direction, normal)
+        if denom != zero:
+            t = wp.dot(face.origin64 - start, normal) / denom
+            if t > zero and t < one:
+                rel = start + t * direction - face.origin64
+                norm2 = wp.dot(normal, normal)
+                a = wp.dot(wp.cross(rel, face.v64), normal) / norm2
+                b = wp.dot(wp.cross(face.u64, rel), normal) / norm2
+                if a >= zero and a <= one and b >= zero and b <= one:
+                    return True
+    return False
+
+
+@wp.kernel
+def direct_light_kernel(scene: SceneData, lights: wp.array(dtype=AreaLight),
+                        key: wp.array(dtype=wp.int32), first_child: wp.array(dtype=wp.int32),
+                        direct: wp.array(dtype=wp.vec3)):
+    """Per compact patch: E_direct at a leaf's centre from every light's 4 x 4 sample centres,
+    with visibility; 0 at inner patches."""
+    p = wp.tid()
+    total = wp.vec3d()
+    if first_child[p] < 0:
+        patch = decode(scene, key[p])
+        face = scene.faces[patch.face]
+        x = centre64(face, patch)
+        n = face.normal64
+        start = x + SHADOW_OFFSET * n
+        zero = wp.float64(0.0)
+        per_side = wp.float64(4.0)
+        for l in range(lights.shape[0]):
+            light = lights[l]
+            area = light.area / wp.float64(16.0)
+            for sample in range(SAMPLES_PER_LIGHT):
+                a = (wp.float64(sample / SAMPLES_PER_SIDE) + wp.float64(0.5)) / per_side
+                b = (wp.float64(sample % SAMPLES_PER_SIDE) + wp.float64(0.5)) / per_side
+                y = light.origin + a * light.u + b * light.v
+                offset = y - x
+                dist2 = wp.dot(offset, offset)
+                w = offset / wp.sqrt(dist2)
+                geometric = (wp.max(zero, wp.dot(w, n)) * wp.max(zero, -wp.dot(w, light.normal))
+                             / dist2 * area)
+                if geometric > zero:
+                    if not segment_blocked(scene.faces, start, y):
+                        total += geometric * wp.vec3d(light.radiance)
+    direct[p] = wp.vec3(total)
+
+
+@wp.kernel
+def leaf_exitant_kernel(scene: SceneData, key: wp.array(dtype=wp.int32),
+                        first_child: wp.array(dtype=wp.int32), albedo: wp.array(dtype=wp.vec3),
+                        emission: wp.array(dtype=wp.vec3), direct: wp.array(dtype=wp.vec3),
+                        incident: wp.array(dtype=wp.vec3), use_incident: wp.int32,
+                        exitant: wp.array(dtype=wp.vec3)):
+    """Per compact leaf: ``Lout = Le + rho (E_direct + sum_b C_b Lin) / pi`` in every bin
+    (the Lin term only with ``use_incident``: init uses E_direct alone)."""
+    p = wp.tid()
+    if first_child[p] >= 0:
+        return
+    half = scene.half
+    irradiance = direct[p]
+    if use_incident != 0:
+        for b in range(half):
+            irradiance += scene.cosine_weight[b] * incident[p * half + b]
+    f = decode(scene, key[p]).face
+    value = emission[f] + wp.cw_mul(albedo[f], irradiance) / 3.14159265358979
+    for b in range(half):
+        exitant[p * half + b] = value
+
+
+@wp.kernel
+def gather_ar_kernel(src: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.int32),
+                     kind: wp.array(dtype=wp.int32), weight: wp.array(dtype=wp.float32),
+                     count: wp.array(dtype=wp.int32), exitant: wp.array(dtype=wp.vec3),
+                     previous: wp.array(dtype=wp.vec3), incident: wp.array(dtype=wp.vec3)):
+    """Per link: ``Lin[dst] += w Lout[src]`` (RADIANCE) or ``-= w Lin_prev[src]``, atomically."""
+    tid = wp.tid()
+    if tid >= count[0]:
+        return
+    value = -previous[src[tid]]
+    if kind[tid] == RADIANCE:
+        value = exitant[src[tid]]
+    wp.atomic_add(incident, dst[tid], weight[tid] * value)
+
+
+@wp.kernel
+def gather_iv_kernel(src: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.int32),
+                     weight: wp.array(dtype=wp.float32), dist: wp.array(dtype=wp.float32),
+                     count: wp.array(dtype=wp.int32), exitant: wp.array(dtype=wp.vec3),
+                     incident: wp.array(dtype=wp.vec3), dmin: wp.array(dtype=wp.float32)):
+    """Per link (one per receiver bin): ``Lin[dst] = w Lout[src]``, ``dmin[dst] = dist``."""
+    tid = wp.tid()
+    if tid >= count[0]:
+        return
+    incident[dst[tid]] = weight[tid] * exitant[src[tid]]
+    dmin[dst[tid]] = dist[tid]
+
+
+@wp.kernel
+def push_ar_kernel(level: wp.array(dtype=wp.int32), parent: wp.array(dtype=wp.int32),
+                   half: wp.int32, depth: wp.int32, incident: wp.array(dtype=wp.vec3)):
+    """Per (patch, bin) of level ``depth``: ``Lin[child] += Lin[parent]`` (parents final)."""
+    tid = wp.tid()
+    p = tid / half
+    if level[p] != depth:
+        return
+    incident[tid] = incident[tid] + incident[parent[p] * half + tid % half]
+
+
+@wp.kernel
+def push_iv_kernel(level: wp.array(dtype=wp.int32), parent: wp.array(dtype=wp.int32),
+                   half: wp.int32, depth: wp.int32, incident: wp.array(dtype=wp.vec3),
+                   dmin: wp.array(dtype=wp.float32)):
+    """Per (patch, bin) of level ``depth``: takes the parent's Lin and dmin where the parent's
+    link is strictly shorter."""
+    tid = wp.tid()
+    p = tid / half
+    if level[p] != depth:
+        return
+    up = parent[p] * half + tid % half
+    if dmin[up] < dmin[tid]:
+        incident[tid] = incident[up]
+        dmin[tid] = dmin[up]
+
+
+@wp.kernel
+def pull_kernel(level: wp.array(dtype=wp.int32), first_child: wp.array(dtype=wp.int32),
+                half: wp.int32, depth: wp.int32, values: wp.array(dtype=wp.vec3)):
+    """Per (patch, bin) of an inner patch of level ``depth``: the mean of its 4 children."""
+    tid = wp.tid()
+    p = tid / half
+    child = first_child[p]
+    if level[p] != depth or child < 0:
+        return
+    b = tid % half
+    total = (values[child * half + b] + values[(child + 1) * half + b]
+             + values[(child + 2) * half + b] + values[(child + 3) * half + b])
+    values[tid] = total * 0.25

@@ -1,0 +1,192 @@
+"""Link refinement kernels: oracle -> scan -> refine (ALGORITHM.md section 4), one thread per
+queued link.
+
+Every kernel reads the number of valid entries from a one-element device array, so the same
+kernels serve the staged path (launched with the exact length) and the fused path (launched with
+a capacity, counts kept on the device). Capacities are checked on the device: a write that would
+not fit is skipped and the one-element ``overflow`` flag is raised, never silently truncated.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+# Forward only: no adjoint kernels to generate and compile.
+wp.set_module_options({"enable_backward": False})
+
+from backends.warp.patch import (
+    CULL,
+    FINAL,
+    METHOD_AR,
+    SPLIT_BOTH,
+    SPLIT_RECEIVER,
+    SPLIT_SENDER,
+    Patch,
+    SceneData,
+    centre,
+    child_index,
+    corner,
+    decode,
+    patch_area,
+    splittable,
+)
+
+
+@wp.func
+def solid_angle(area: wp.float32, normal: wp.vec3, d: wp.vec3, dist2: wp.float32) -> wp.float32:
+    """A |n . d^| / |d|^2, +inf for coincident centres."""
+    if dist2 > 0.0:
+        return area * wp.abs(wp.dot(normal, d / wp.sqrt(dist2))) / dist2
+    return wp.inf
+
+
+@wp.func
+def max_height(scene: SceneData, p: Patch, origin: wp.vec3, normal: wp.vec3,
+               absolute: wp.bool) -> wp.float32:
+    """Largest height (or |height|) of p's corners over the plane (origin, normal)."""
+    best = -wp.inf
+    for q in range(4):
+        h = wp.dot(normal, corner(scene, p, q) - origin)
+        if absolute:
+            h = wp.abs(h)
+        best = wp.max(best, h)
+    return best
+
+
+@wp.func
+def decide(scene: SceneData, s: Patch, r: Patch) -> wp.int32:
+    """The oracle's decision for link s -> r: CULL, FINAL or a split."""
+    fs = scene.faces[s.face]
+    fr = scene.faces[r.face]
+    if max_height(scene, s, fr.origin, fr.normal, False) <= scene.eps:
+        return CULL
+    if max_height(scene, r, fs.origin, fs.normal, scene.method == METHOD_AR) <= scene.eps:
+        return CULL
+    d = centre(scene, s) - centre(scene, r)
+    dist2 = wp.dot(d, d)
+    split_s = splittable(scene, s) and solid_angle(patch_area(scene, s), fs.normal, d,
+                                                   dist2) > scene.omega_bin
+    split_r = splittable(scene, r) and solid_angle(patch_area(scene, r), fr.normal, d,
+                                                   dist2) > scene.omega_bin
+    if split_s and split_r:
+        return SPLIT_BOTH
+    if split_s:
+        return SPLIT_SENDER
+    if split_r:
+        return SPLIT_RECEIVER
+    return FINAL
+
+
+@wp.kernel
+def oracle_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
+                  receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
+                  decision: wp.array(dtype=wp.int32), counts: wp.array(dtype=wp.vec2i)):
+    """Per queued link: decision and (child count, is FINAL); zeros past ``count[0]`` so that
+    a scan over the launch's whole range gives the right totals."""
+    tid = wp.tid()
+    if tid >= count[0]:
+        decision[tid] = CULL
+        counts[tid] = wp.vec2i(0, 0)
+        return
+    code = decide(scene, decode(scene, sender[tid]), decode(scene, receiver[tid]))
+    decision[tid] = code
+    children = int(0)
+    if code == SPLIT_BOTH:
+        children = 16
+    elif code == SPLIT_SENDER or code == SPLIT_RECEIVER:
+        children = 4
+    final = int(0)
+    if code == FINAL:
+        final = 1
+    counts[tid] = wp.vec2i(children, final)
+
+
+@wp.kernel
+def totals_kernel(counts: wp.array(dtype=wp.vec2i), offsets: wp.array(dtype=wp.vec2i),
+                  length: wp.int32, link_count: wp.array(dtype=wp.int32),
+                  queue_capacity: wp.int32, link_capacity: wp.int32,
+                  totals: wp.array(dtype=wp.vec2i), overflow: wp.array(dtype=wp.int32)):
+    """One thread: totals (children, finals) of the exclusive scan over ``length`` entries, and
+    the overflow flag if the next queue or the link list would not fit."""
+    total = wp.vec2i(0, 0)
+    if length > 0:
+        total = offsets[length - 1] + counts[length - 1]
+    totals[0] = total
+    if total[0] > queue_capacity or link_count[0] + total[1] > link_capacity:
+        overflow[0] = 1
+
+
+@wp.kernel
+def refine_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
+                  receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
+                  decision: wp.array(dtype=wp.int32), offsets: wp.array(dtype=wp.vec2i),
+                  link_count: wp.array(dtype=wp.int32), next_sender: wp.array(dtype=wp.int32),
+                  next_receiver: wp.array(dtype=wp.int32), link_sender: wp.array(dtype=wp.int32),
+                  link_receiver: wp.array(dtype=wp.int32)):
+    """Per queued link: children at its child offset (s-children major for 16), or the link
+    itself appended to the final list at ``link_count[0]`` + its final offset."""
+    tid = wp.tid()
+    if tid >= count[0]:
+        return
+    code = decision[tid]
+    s = sender[tid]
+    r = receiver[tid]
+    at = offsets[tid]
+    if code == FINAL:
+        slot = link_count[0] + at[1]
+        if slot < link_sender.shape[0]:
+            link_sender[slot] = s
+            link_receiver[slot] = r
+        return
+    if code == CULL:
+        return
+    ps = decode(scene, s)
+    pr = decode(scene, r)
+    for rank in range(16):
+        q_s = rank
+        q_r = rank
+        if code == SPLIT_BOTH:
+            q_s = rank / 4
+            q_r = rank % 4
+        elif rank >= 4:
+            break
+        slot = at[0] + rank
+        if slot < next_sender.shape[0]:
+            child_s = s
+            child_r = r
+            if code != SPLIT_RECEIVER:
+                child_s = child_index(scene, ps, q_s)
+            if code != SPLIT_SENDER:
+                child_r = child_index(scene, pr, q_r)
+            next_sender[slot] = child_s
+            next_receiver[slot] = child_r
+
+
+@wp.kernel
+def advance_kernel(count: wp.array(dtype=wp.int32), totals: wp.array(dtype=wp.vec2i),
+                   overflow: wp.array(dtype=wp.int32), next_count: wp.array(dtype=wp.int32),
+                   link_count: wp.array(dtype=wp.int32), rounds: wp.array(dtype=wp.int32)):
+    """One thread, after refine: the next queue's length, the link list's new length and the
+    number of rounds with a non-empty queue (the queue is emptied once a capacity overflowed,
+    so later rounds do nothing)."""
+    total = totals[0]
+    link_count[0] = link_count[0] + total[1]
+    if count[0] > 0:
+        rounds[0] = rounds[0] + 1
+    if overflow[0] != 0:
+        next_count[0] = 0
+    else:
+        next_count[0] = total[0]
+
+
+@wp.kernel
+def initial_links_kernel(offset: wp.array(dtype=wp.int32), num_faces: wp.int32,
+                         sender: wp.array(dtype=wp.int32), receiver: wp.array(dtype=wp.int32)):
+    """One thread per ordered pair of distinct faces (sender-major): root patch indices."""
+    tid = wp.tid()
+    s = tid / (num_faces - 1)
+    r = tid % (num_faces - 1)
+    if r >= s:
+        r += 1
+    sender[tid] = offset[s]
+    receiver[tid] = offset[r]

@@ -1,0 +1,247 @@
+"""Light transport and rendering stages on Warp (ALGORITHM.md sections 5-7).
+
+The light state is updated in place on the device (a stage returns the state it was given);
+arrays are flat over (patch, front bin), NP * n/2 entries of vec3 (RGB, float32). Push and pull
+run one launch per tree level; gather uses atomics (AR) or plain writes (IV, one link per bin).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from backends.warp import kernels_light as kl
+from backends.warp.arrays import WarpRecoded, WarpScene, WarpTree
+from backends.warp.kernels_render import render_kernel
+from framework.image import camera_rays
+from framework.outputs import LightField
+from framework.scene import Camera
+from framework.stages import RenderOptions
+
+
+@dataclass
+class WarpLight:
+    """Light per compact patch and front bin, on the device.
+
+    Attributes:
+        incident, exitant: (NP * n/2,) vec3 Lin, Lout.
+        previous: (NP * n/2,) vec3 AR Lin_prev; None for IV.
+        dmin: (NP * n/2,) float32 IV distance of the link that wrote each bin; None for AR.
+        num_patches: NP; half: n/2.
+        direct: (NP,) vec3 E_direct the state was initialised with (the fused bounce gets no
+            E_direct argument).
+    """
+
+    incident: wp.array
+    exitant: wp.array
+    previous: wp.array | None
+    dmin: wp.array | None
+    num_patches: int
+    half: int
+    direct: wp.array | None = None
+
+
+def _is_iv(scene: WarpScene) -> bool:
+    return scene.geometry.config.method == "iv"
+
+
+class StatePool:
+    """Light state arrays kept per compact tree (its key array, NP, n/2, method), the most
+    recent MAX_STATES: a frame's ``init_light`` on the same tree reuses them, so a graph of the
+    fused bounce captured on them is replayed instead of captured again. A state is therefore
+    valid until the next ``init_light`` on the same tree."""
+
+    MAX_STATES = 4
+
+    def __init__(self):
+        self.states: dict[tuple, WarpLight] = {}
+        self.directs: dict[tuple, wp.array] = {}
+
+    def direct(self, scene: WarpScene, tree: WarpTree) -> wp.array:
+        """The (NP,) vec3 E_direct array for ``tree`` (contents to be written in full)."""
+        key = (str(scene.device), tree.key.ptr, tree.length())
+        array = self.directs.pop(key, None)
+        if array is None:
+            array = wp.empty(tree.length(), dtype=wp.vec3, device=scene.device)
+        self.directs[key] = array
+        while len(self.directs) > self.MAX_STATES:
+            self.directs.pop(next(iter(self.directs)))
+        return array
+
+    def take(self, scene: WarpScene, tree: WarpTree, direct: wp.array) -> WarpLight:
+        """A state for ``tree`` with Lin = Lin_prev = 0 and IV dmin = +inf; Lout is left to be
+        written in full by init_light."""
+        num, half, device = tree.length(), scene.data.half, scene.device
+        iv = _is_iv(scene)
+        key = (str(device), tree.key.ptr, num, half, iv)
+        state = self.states.pop(key, None)
+        if state is None:
+            size = num * half
+            state = WarpLight(incident=wp.empty(size, dtype=wp.vec3, device=device),
+                              exitant=wp.empty(size, dtype=wp.vec3, device=device),
+                              previous=None if iv else wp.empty(size, dtype=wp.vec3,
+                                                                device=device),
+                              dmin=wp.empty(size, dtype=wp.float32, device=device) if iv else None,
+                              num_patches=num, half=half)
+        self.states[key] = state
+        while len(self.states) > self.MAX_STATES:
+            self.states.pop(next(iter(self.states)))
+        state.incident.zero_()
+        if iv:
+            state.dmin.fill_(np.inf)
+        else:
+            state.previous.zero_()
+        state.direct = direct
+        return state
+
+
+def direct_light(scene: WarpScene, tree: WarpTree, pool: StatePool) -> wp.array:
+    """E_direct per compact patch, (NP,) vec3 on the device (array from ``pool``); zero at
+    inner patches."""
+    direct = pool.direct(scene, tree)
+    wp.launch(kl.direct_light_kernel, dim=direct.shape[0], device=scene.device,
+              inputs=[scene.data, scene.lights, tree.key, tree.first_child, direct])
+    return direct
+
+
+def _leaf_exitant(scene: WarpScene, tree: WarpTree, state: WarpLight, direct: wp.array,
+                  use_incident: bool) -> None:
+    wp.launch(kl.leaf_exitant_kernel, dim=state.num_patches, device=scene.device,
+              inputs=[scene.data, tree.key, tree.first_child, scene.albedo, scene.emission,
+                      direct, state.incident, int(use_incident), state.exitant])
+
+
+def _pull_values(scene: WarpScene, tree: WarpTree, state: WarpLight, values: wp.array) -> None:
+    for level in reversed(range(scene.geometry.tree.depth)):
+        wp.launch(kl.pull_kernel, dim=values.shape[0], device=scene.device,
+                  inputs=[tree.level, tree.first_child, state.half, level, values])
+
+
+def init_light(scene: WarpScene, tree: WarpTree, direct: wp.array,
+               pool: StatePool) -> WarpLight:
+    """Lout at leaves from emission and E_direct (every bin), pulled to the parents (so every
+    entry is written); Lin = Lin_prev = 0, IV dmin = +inf. The arrays come from ``pool``."""
+    state = pool.take(scene, tree, direct)
+    _leaf_exitant(scene, tree, state, direct, use_incident=False)
+    _pull_values(scene, tree, state, state.exitant)
+    return state
+
+
+def gather(scene: WarpScene, recoded: WarpRecoded, state: WarpLight) -> WarpLight:
+    """AR: Lin = sum w Lout[src] - sum w Lin_prev[src] (atomics). IV: Lin[dst] = w Lout[src],
+    dmin[dst] = dist; bins without a link hold 0 and +inf."""
+    state.incident.zero_()
+    n = recoded.launch_dim()
+    if _is_iv(scene):
+        state.dmin.fill_(np.inf)
+        wp.launch(kl.gather_iv_kernel, dim=n, device=scene.device,
+                  inputs=[recoded.src, recoded.dst, recoded.weight, recoded.dist, recoded.count,
+                          state.exitant, state.incident, state.dmin])
+    else:
+        wp.launch(kl.gather_ar_kernel, dim=n, device=scene.device,
+                  inputs=[recoded.src, recoded.dst, recoded.kind, recoded.weight, recoded.count,
+                          state.exitant, state.previous, state.incident])
+    return state
+
+
+def push(scene: WarpScene, tree: WarpTree, state: WarpLight) -> WarpLight:
+    """Roots down, one launch per level: AR adds the parent's Lin; IV takes the parent's Lin
+    and dmin where its link is strictly shorter."""
+    size = state.incident.shape[0]
+    for level in range(1, scene.geometry.tree.depth + 1):
+        if _is_iv(scene):
+            wp.launch(kl.push_iv_kernel, dim=size, device=scene.device,
+                      inputs=[tree.level, tree.parent, state.half, level, state.incident,
+                              state.dmin])
+        else:
+            wp.launch(kl.push_ar_kernel, dim=size, device=scene.device,
+                      inputs=[tree.level, tree.parent, state.half, level, state.incident])
+    return state
+
+
+def local(scene: WarpScene, tree: WarpTree, state: WarpLight, direct: wp.array) -> WarpLight:
+    """At leaves: Lout = Le + rho (E_direct + sum_b C_b Lin) / pi in every bin."""
+    _leaf_exitant(scene, tree, state, direct, use_incident=True)
+    return state
+
+
+def pull(scene: WarpScene, tree: WarpTree, state: WarpLight) -> WarpLight:
+    """Leaves up: Lout (AR also Lin) of a parent is the mean of its children; AR then copies
+    Lin to Lin_prev."""
+    _pull_values(scene, tree, state, state.exitant)
+    if not _is_iv(scene):
+        _pull_values(scene, tree, state, state.incident)
+        wp.copy(state.previous, state.incident)
+    return state
+
+
+def to_host(state: WarpLight, direct: wp.array) -> LightField:
+    """Lin, Lout (NP, n/2, 3) and E_direct (NP, 3), widened to float64."""
+    shape = (state.num_patches, state.half, 3)
+    return LightField(incident=state.incident.numpy().astype(np.float64).reshape(shape),
+                      exitant=state.exitant.numpy().astype(np.float64).reshape(shape),
+                      direct=direct.numpy().astype(np.float64).reshape(-1, 3))
+
+
+def render(scene: WarpScene, tree: WarpTree, state: WarpLight, camera: Camera,
+           options: RenderOptions) -> np.ndarray:
+    """Linear RGB radiance per pixel, (height, width, 3) float32 on the host; rays from
+    ``framework.image.camera_rays``. ``options.outlines`` is drawn by the framework."""
+    position, directions = camera_rays(camera)
+    rays = wp.array(directions.reshape(-1, 3), dtype=wp.vec3d, device=scene.device)
+    image = wp.empty(rays.shape[0], dtype=wp.vec3, device=scene.device)
+    wp.launch(render_kernel, dim=rays.shape[0], device=scene.device,
+              inputs=[scene.data, scene.lights, wp.vec3d(*position), rays, tree.compact,
+                      tree.first_child, state.exitant, int(options.smooth), image])
+    return image.numpy().reshape(camera.height, camera.width, 3).astype(np.float32)
+
+
+class FusedBounce:
+    """``f(scene, tree, recoded, light) -> light``: gather -> push -> local -> pull as one call.
+
+    On CUDA the four stages are captured in a CUDA graph the first time a combination of light
+    state, recoded links and tree arrays is seen, and replayed afterwards (later bounces, and
+    later frames whose init_light reused the state's arrays); on the CPU they run directly. A
+    graph is keyed by every device address and launch size it captured, so a replay reads
+    exactly the arrays it was given. The most recent ``MAX_GRAPHS`` graphs are kept.
+    """
+
+    MAX_GRAPHS = 4
+
+    def __init__(self):
+        self.graphs: dict[tuple, object] = {}
+
+    def __call__(self, scene: WarpScene, tree: WarpTree, recoded: WarpRecoded,
+                 state: WarpLight) -> WarpLight:
+        if not wp.get_device(scene.device).is_cuda:
+            return self._bounce(scene, tree, recoded, state)
+        key = _graph_key(scene, tree, recoded, state)
+        graph = self.graphs.get(key)
+        if graph is None:
+            with wp.ScopedCapture(device=scene.device) as capture:
+                self._bounce(scene, tree, recoded, state)
+            graph = self.graphs[key] = capture.graph
+            while len(self.graphs) > self.MAX_GRAPHS:
+                self.graphs.pop(next(iter(self.graphs)))
+        wp.capture_launch(graph)
+        return state
+
+    @staticmethod
+    def _bounce(scene, tree, recoded, state):
+        state = gather(scene, recoded, state)
+        state = push(scene, tree, state)
+        state = local(scene, tree, state, state.direct)
+        return pull(scene, tree, state)
+
+
+def _graph_key(scene: WarpScene, tree: WarpTree, recoded: WarpRecoded, state: WarpLight) -> tuple:
+    """Everything a captured bounce depends on: array addresses, launch sizes, scalars."""
+    arrays = [scene.data.faces, scene.data.offset, scene.data.cosine_weight, scene.albedo,
+              scene.emission, tree.key, tree.level, tree.parent, tree.first_child, recoded.src,
+              recoded.dst, recoded.kind, recoded.weight, recoded.dist, recoded.count,
+              state.incident, state.exitant, state.previous, state.dmin, state.direct]
+    pointers = tuple(None if a is None else a.ptr for a in arrays)
+    return (str(scene.device), pointers, recoded.launch_dim(), state.num_patches, state.half,
+            scene.geometry.tree.depth, scene.geometry.config.method)

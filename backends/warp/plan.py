@@ -1,0 +1,262 @@
+"""Recorded launch sequences of the fast paths, sized to fixed capacities, counts on the device.
+
+A plan owns copies of the scene's arrays (refreshed before each replay, so a moved scene with
+the same TREE layout replays the same graph), every buffer, and on CUDA the captured graph.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import warp as wp
+
+from backends.warp import kernels_recode as kr
+from backends.warp import kernels_refine as kf
+from backends.warp import kernels_tree as kt
+from backends.warp.arrays import WarpLinks, WarpRecoded, WarpScene, WarpTree
+from backends.warp.linkgen import empty_links
+from backends.warp.patch import SceneData
+
+STATUS_FIELDS = ("overflow", "links", "rounds", "patches", "recoded")
+
+
+@dataclass(frozen=True)
+class Status:
+    """What a replay reports in one read: overflow flag and lengths."""
+
+    overflow: bool
+    links: int
+    rounds: int
+    patches: int
+    recoded: int
+
+
+def _own_copy(data: SceneData) -> SceneData:
+    copy = SceneData()
+    for name in ("num_faces", "eps", "omega_bin", "k", "half", "method"):
+        setattr(copy, name, getattr(data, name))
+    copy.faces = wp.clone(data.faces)
+    copy.offset = wp.clone(data.offset)
+    copy.cosine_weight = wp.clone(data.cosine_weight)
+    return copy
+
+
+class RefinementPlan:
+    """Oracle -> scan -> refine for ``len(capacities)`` rounds.
+
+    Args:
+        scene: the scene whose layout this plan serves.
+        capacities: launch size of each round's queue; round 0 is the root links. Children
+            beyond the last round's successor capacity (0) raise the overflow flag.
+        link_capacity: slots of the final link list.
+    """
+
+    def __init__(self, scene: WarpScene, capacities: list[int], link_capacity: int):
+        device = self.device = scene.device
+        self.data = _own_copy(scene.data)
+        self.capacities = list(capacities)
+        self.initial = _initial_links(self.data, scene.num_faces, device)
+        largest = max(self.capacities)
+        self.queues = [empty_links(max(self.capacities[1:] + [1]), device) for _ in range(2)]
+        self.decision = wp.empty(largest, dtype=wp.int32, device=device)
+        self.counts = wp.empty(largest, dtype=wp.vec2i, device=device)
+        self.offsets = wp.empty(largest, dtype=wp.vec2i, device=device)
+        self.totals = wp.zeros(1, dtype=wp.vec2i, device=device)
+        self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
+        self.rounds = wp.zeros(1, dtype=wp.int32, device=device)
+        self.links = empty_links(link_capacity, device)
+        self.status = wp.zeros(len(STATUS_FIELDS), dtype=wp.int32, device=device)
+        self.graph = None
+        self._build()
+
+    def _build(self) -> None:
+        if wp.get_device(self.device).is_cuda:
+            with wp.ScopedCapture(device=self.device) as capture:
+                self.record()
+            self.graph = capture.graph
+
+    def record(self) -> None:
+        """Issues every launch of the plan (captured on CUDA, run directly on the CPU)."""
+        self.overflow.zero_()
+        self.rounds.zero_()
+        self.links.count.zero_()
+        self.record_refinement()
+        self.record_status(self.links.count, self.links.count, self.links.count)
+
+    def record_refinement(self) -> None:
+        for index, dim in enumerate(self.capacities):
+            queue = self.initial if index == 0 else self.queues[(index - 1) % 2]
+            nxt = self.queues[index % 2]
+            following = self.capacities[index + 1] if index + 1 < len(self.capacities) else 0
+            wp.launch(kf.oracle_kernel, dim=dim, device=self.device,
+                      inputs=[self.data, queue.sender, queue.receiver, queue.count,
+                              self.decision, self.counts])
+            wp.utils.array_scan(self.counts[:dim], self.offsets[:dim], inclusive=False)
+            wp.launch(kf.totals_kernel, dim=1, device=self.device,
+                      inputs=[self.counts, self.offsets, dim, self.links.count, following,
+                              self.links.capacity, self.totals, self.overflow])
+            wp.launch(kf.refine_kernel, dim=dim, device=self.device,
+                      inputs=[self.data, queue.sender, queue.receiver, queue.count,
+                              self.decision, self.offsets, self.links.count, nxt.sender,
+                              nxt.receiver, self.links.sender, self.links.receiver])
+            wp.launch(kf.advance_kernel, dim=1, device=self.device,
+                      inputs=[queue.count, self.totals, self.overflow, nxt.count,
+                              self.links.count, self.rounds])
+
+    def record_status(self, patches: wp.array, recoded: wp.array, links: wp.array) -> None:
+        for slot, source in enumerate((self.overflow, links, self.rounds, patches, recoded)):
+            wp.copy(self.status, source, dest_offset=slot, count=1)
+
+    def replay(self, scene: WarpScene) -> Status:
+        """Refreshes the scene arrays, runs the plan and reads its status (one small read)."""
+        wp.copy(self.data.faces, scene.data.faces)
+        if self.graph is not None:
+            wp.capture_launch(self.graph)
+        else:
+            self.record()
+        values = self.status.numpy()
+        return Status(bool(values[0]), *(int(v) for v in values[1:]))
+
+    def links_result(self, status: Status) -> WarpLinks:
+        return WarpLinks(self.links.sender, self.links.receiver, self.links.count, status.links)
+
+
+class LinkCreationPlan(RefinementPlan):
+    """Refinement followed by mark, topology, push-down, bin search, recode and IV reduction.
+
+    Args:
+        pushed_capacities: link slots after each push-down round.
+        patch_capacity: NP bound for the IV minimum array (at most T).
+    """
+
+    def __init__(self, scene: WarpScene, capacities: list[int], link_capacity: int,
+                 pushed_capacities: list[int], patch_capacity: int):
+        device = scene.device
+        self.tree_size = scene.tree_size
+        self.half = scene.data.half
+        self.iv = scene.geometry.config.method == "iv"
+        self.patch_capacity = patch_capacity
+        self.occupied = wp.zeros(self.tree_size, dtype=wp.int32, device=device)
+        self.marks = wp.empty(self.tree_size, dtype=wp.int32, device=device)
+        self.scanned = wp.empty(self.tree_size, dtype=wp.int32, device=device)
+        self.tree = WarpTree(*(wp.empty(self.tree_size, dtype=wp.int32, device=device)
+                               for _ in range(5)), count=wp.zeros(1, dtype=wp.int32,
+                                                                  device=device))
+        self.pushed = [empty_links(c, device) for c in pushed_capacities]
+        final = max([link_capacity] + list(pushed_capacities))
+        self.scratch = wp.empty(final, dtype=wp.int32, device=device)
+        self.scratch_offsets = wp.empty(final, dtype=wp.int32, device=device)
+        self.recoded = _recoded_buffers(final, device)
+        self.reduced = _recoded_buffers(final, device)
+        self.fb = [wp.empty(final, dtype=wp.int32, device=device) for _ in range(2)]
+        self.minimum = wp.empty(patch_capacity * self.half if self.iv else 1, dtype=wp.uint64,
+                                device=device)
+        super().__init__(scene, capacities, link_capacity)
+
+    def record(self) -> None:
+        self.overflow.zero_()
+        self.rounds.zero_()
+        self.links.count.zero_()
+        self.occupied.zero_()
+        self.record_refinement()
+        self.record_tree()
+        links = self.links
+        for out in self.pushed:
+            self.record_push_down(links, out)
+            links = out
+        self.final_links = links
+        self.record_recode(links)
+        result = self.recoded
+        if self.iv:
+            self.record_reduce()
+            result = self.reduced
+        self.record_status(self.tree.count, result.count, links.count)
+
+    def _launch(self, kernel, dim: int, inputs: list) -> None:
+        wp.launch(kernel, dim=dim, device=self.device, inputs=inputs)
+
+    def record_tree(self) -> None:
+        tree = self.tree
+        self._launch(kt.occupy_kernel, self.links.capacity,
+                     [self.data, self.links.sender, self.links.receiver, self.links.count,
+                      self.occupied])
+        self._launch(kt.close_marks_kernel, self.tree_size, [self.data, self.occupied, self.marks])
+        wp.utils.array_scan(self.marks, self.scanned, inclusive=False)
+        self._launch(kt.patch_count_kernel, 1, [self.marks, self.scanned, tree.count])
+        self._launch(kt.topology_kernel, self.tree_size,
+                     [self.data, self.marks, self.scanned, tree.compact, tree.key, tree.level,
+                      tree.parent, tree.first_child])
+
+    def record_push_down(self, links: WarpLinks, out: WarpLinks) -> None:
+        dim, tree = links.capacity, self.tree
+        pushed, offsets = self.scratch[:dim], self.scratch_offsets[:dim]
+        self._launch(kt.push_down_count_kernel, dim,
+                     [links.receiver, links.count, tree.compact, tree.first_child, pushed])
+        wp.utils.array_scan(pushed, offsets, inclusive=False)
+        self._launch(kt.scan_total_kernel, 1,
+                     [pushed, offsets, dim, out.capacity, out.count, self.overflow])
+        self._launch(kt.push_down_kernel, dim,
+                     [links.sender, links.receiver, links.count, tree.compact, tree.first_child,
+                      tree.key, offsets, out.sender, out.receiver])
+
+    def record_recode(self, links: WarpLinks) -> None:
+        dim, out = links.capacity, self.recoded
+        self._launch(kr.bin_search_kernel, dim,
+                     [self.data, links.sender, links.receiver, links.count, self.fb[0],
+                      self.fb[1], out.kind])
+        self._launch(kr.recode_kernel, dim,
+                     [self.data, links.sender, links.receiver, links.count, self.tree.compact,
+                      self.fb[0], self.fb[1], out.src, out.dst, out.weight, out.dist,
+                      out.sender])
+        wp.copy(out.count, links.count)
+        self.recode_dim = dim
+
+    def record_reduce(self) -> None:
+        dim, links, out = self.recode_dim, self.recoded, self.reduced
+        self._launch(kt.check_capacity_kernel, 1,
+                     [self.tree.count, self.patch_capacity, self.overflow])
+        self._launch(kr.clear_minimum_kernel, self.minimum.shape[0],
+                     [self.minimum, self.tree.count, self.half])
+        self._launch(kr.write_minimum_kernel, dim,
+                     [links.dst, links.dist, links.sender, links.count, self.minimum])
+        keep, offsets = self.scratch[:dim], self.scratch_offsets[:dim]
+        self._launch(kr.mark_longer_kernel, dim,
+                     [links.dst, links.dist, links.sender, links.count, self.minimum, keep])
+        wp.utils.array_scan(keep, offsets, inclusive=False)
+        self._launch(kt.scan_total_kernel, 1,
+                     [keep, offsets, dim, out.capacity, out.count, self.overflow])
+        self._launch(kr.compact_links_kernel, dim,
+                     [keep, offsets, links.count, links.src, links.dst, links.kind, links.weight,
+                      links.dist, links.sender, out.src, out.dst, out.kind, out.weight, out.dist,
+                      out.sender])
+
+    def links_result(self, status: Status) -> WarpLinks:
+        links = self.final_links
+        return WarpLinks(links.sender, links.receiver, links.count, status.links)
+
+    def tree_result(self, status: Status) -> WarpTree:
+        tree = self.tree
+        return WarpTree(tree.compact, tree.key, tree.level, tree.parent, tree.first_child,
+                        tree.count, status.patches)
+
+    def recoded_result(self, status: Status) -> WarpRecoded:
+        out = self.reduced if self.iv else self.recoded
+        return WarpRecoded(out.src, out.dst, out.kind, out.weight, out.dist, out.sender,
+                           out.count, status.recoded)
+
+
+def _recoded_buffers(capacity: int, device: str) -> WarpRecoded:
+    ints = [wp.empty(capacity, dtype=wp.int32, device=device) for _ in range(4)]
+    floats = [wp.empty(capacity, dtype=wp.float32, device=device) for _ in range(2)]
+    return WarpRecoded(ints[0], ints[1], ints[2], floats[0], floats[1], ints[3],
+                       wp.zeros(1, dtype=wp.int32, device=device))
+
+
+def _initial_links(data: SceneData, num_faces: int, device: str) -> WarpLinks:
+    count = num_faces * (num_faces - 1)
+    queue = empty_links(max(count, 1), device)
+    wp.launch(kf.initial_links_kernel, dim=count, device=device,
+              inputs=[data.offset, num_faces, queue.sender, queue.receiver])
+    queue.count.fill_(count)
+    queue.size = count
+    return queue

@@ -1,0 +1,156 @@
+"""Warp backend specifics: the fused fast paths (on every Warp device present, the CPU too),
+capacity overflow handling, plan reuse for a moved scene, and the IV tie rule."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+wp = pytest.importorskip("warp")
+
+from backends.warp import WarpBackend
+from backends.warp.arrays import WarpRecoded
+from backends.warp.fused import SLACK, plan_key
+from backends.warp.linkgen import mark_longer_links, write_minimum
+from backends.warp.plan import RefinementPlan
+from framework.config import LinkConfig
+from framework.conformance import compare_link_creation
+from framework.geometry import SceneGeometry
+from framework.runs import link_creation
+from framework.scene import Scene
+from framework.stages import StageGroup
+from tests.conftest import cornell_box
+
+DEVICES = [d.name for d in WarpBackend.devices()]
+CONFIGS = [LinkConfig(64, 1 / 16, "ar"), LinkConfig(64, 1 / 64, "iv", push_down=1)]
+
+
+def _compare(backend: WarpBackend, scene: Scene, config: LinkConfig) -> None:
+    _, staged = link_creation(backend, scene, config, "staged")
+    _, fast = link_creation(backend, scene, config, "fast")
+    result = compare_link_creation(fast, staged)
+    assert result.ok and result.mismatched_links == 0, str(result)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+@pytest.mark.parametrize("config", CONFIGS, ids=lambda c: c.label().replace(" ", "_"))
+def test_fused_link_creation_matches_staged(device, config):
+    backend = WarpBackend(device)
+    _compare(backend, cornell_box(), config)      # first call: staged discovery, plan built
+    _compare(backend, cornell_box(), config)      # second call: the plan is replayed
+    fused = backend.fused(StageGroup.LINK_CREATION)
+    assert (fused.rebuilds, fused.replays) == (1, 1)
+
+
+def _links_of(backend: WarpBackend, geometry: SceneGeometry) -> set:
+    links, rounds = backend.fused(StageGroup.LINK_REFINEMENT)(backend.upload(geometry))
+    assert rounds > 1
+    return backend.links_to_host(links).as_set()
+
+
+def _staged_links(backend: WarpBackend, scene: Scene, config: LinkConfig) -> set:
+    _, host = link_creation(backend, scene, config, "staged")
+    return host.links.as_set()
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_fused_refinement_replays_for_a_moved_scene(device):
+    config = LinkConfig(64, 1 / 64, "ar")
+    backend = WarpBackend(device)
+    box = cornell_box()
+    shift = np.array([0.0, 0.0, 0.0])
+    moved_faces = []
+    for face in box.faces:      # move the short block: same TREE layout, other links
+        if face.name.startswith("short"):
+            shift = np.array([-0.1, 0.0, 0.05])
+        origin = tuple((np.asarray(face.origin) + shift).tolist())
+        moved_faces.append(dataclasses.replace(face, origin=origin))
+        shift = np.zeros(3)
+    moved = dataclasses.replace(box, faces=tuple(moved_faces))
+    first = _links_of(backend, SceneGeometry.build(box, config))
+    second = _links_of(backend, SceneGeometry.build(moved, config))
+    fused = backend.fused(StageGroup.LINK_REFINEMENT)
+    assert (fused.rebuilds, fused.replays) == (1, 1)
+    assert first == _staged_links(backend, box, config)
+    assert second == _staged_links(backend, moved, config)
+    assert first != second
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_capacity_overflow_reruns_and_grows(device):
+    config = LinkConfig(64, 1 / 64, "ar")
+    backend = WarpBackend(device)
+    geometry = SceneGeometry.build(cornell_box(), config)
+    scene = backend.upload(geometry)
+    fused = backend.fused(StageGroup.LINK_REFINEMENT)
+    count = scene.num_faces * (scene.num_faces - 1)
+    small = RefinementPlan(scene, [count, SLACK, SLACK], SLACK)
+    status = small.replay(scene)
+    assert status.overflow
+    fused.cache.put(plan_key(scene), small)
+    links, _ = fused(scene)
+    assert fused.rebuilds == 1 and fused.replays == 0
+    assert backend.links_to_host(links).as_set() == _staged_links(backend, cornell_box(), config)
+    links, _ = fused(scene)     # the rebuilt plan fits
+    assert fused.replays == 1
+    assert backend.links_to_host(links).as_set() == _staged_links(backend, cornell_box(), config)
+
+
+def test_write_minimum_ties_go_to_the_smallest_sender():
+    backend = WarpBackend("cpu")
+    geometry = SceneGeometry.build(cornell_box(), LinkConfig(4, 1.0, "iv"))
+    scene = backend.upload(geometry)
+    tree = backend.compute_topology(scene, wp.ones(scene.tree_size, dtype=wp.int32))
+    # Receiver bin 5: links from senders 7 and 3 at the same distance, 2 farther away;
+    # receiver bin 6: a single link.
+    dst = [5, 5, 5, 6]
+    dist = [0.5, 0.5, 0.25 + 0.5, 0.1]
+    sender = [7, 3, 2, 9]
+    ints = lambda values: wp.array(values, dtype=wp.int32, device="cpu")
+    floats = lambda values: wp.array(values, dtype=wp.float32, device="cpu")
+    recoded = WarpRecoded(ints([0] * 4), ints(dst), ints([0] * 4), floats([1.0] * 4),
+                          floats(dist), ints(sender), ints([4]), 4)
+    keep = mark_longer_links(recoded, write_minimum(scene, tree, recoded)).numpy()
+    assert keep.tolist() == [0, 1, 0, 1]
+
+
+def test_warmup_and_clock():
+    backend = WarpBackend("cpu")
+    assert backend.warmup() >= 0.0
+    assert backend.clock().method == "host_perf_counter"
+    assert backend.peak_memory_bytes() is None
+
+
+@pytest.mark.parametrize("device", DEVICES)
+@pytest.mark.parametrize("method", ["ar", "iv"])
+def test_fused_bounce_matches_staged(device, method):
+    from framework.conformance import compare_light
+    from framework.runs import light_run
+    config = LinkConfig(64, 1 / 16, method)
+    backend = WarpBackend(device)
+    staged = light_run(backend, cornell_box(), config, 3, "staged").field
+    fast = light_run(backend, cornell_box(), config, 3, "fast").field
+    result = compare_light(fast, staged, rtol=1e-6)
+    assert result.ok, str(result)
+    assert np.abs(fast.exitant).max() > 0.0
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_light_state_reused_for_the_same_tree(device):
+    from framework.timing import StageTimer
+    from framework.transport import transport
+    backend = WarpBackend(device)
+    creation, _ = link_creation(backend, cornell_box(), LinkConfig(64, 1 / 16, "ar"), "fast")
+    fields, states = [], []
+    for _ in range(2):
+        run = transport(backend, creation.scene, creation.tree, creation.recoded, 3,
+                        StageTimer(backend.clock(), enabled=False), "fast")
+        fields.append(backend.light_to_host(run.light, run.direct))
+        states.append(run.light)
+    assert np.array_equal(fields[0].exitant, fields[1].exitant)
+    assert np.array_equal(fields[0].direct, fields[1].direct)
+    assert states[0] is states[1]       # the second frame reused the first one's arrays
+    if wp.get_device(device).is_cuda:
+        assert len(backend.fused(StageGroup.BOUNCE).graphs) == 1
