@@ -147,7 +147,7 @@ def compare_light(got: LightField, want: LightField, result: Comparison | None =
         if a.shape != b.shape:
             result.fail(f"light.{name}: shape {a.shape} vs {b.shape}")
             continue
-        scale = float(np.max(np.abs(b))) or 1.0
+        scale = (float(np.max(np.abs(b))) if b.size else 0.0) or 1.0
         worst = float(np.max(np.abs(a - b))) / scale if a.size else 0.0
         if worst > rtol:
             result.fail(f"light.{name}: worst error {worst:.3g} of the maximum > {rtol}")

@@ -164,8 +164,10 @@ class Backend(abc.ABC):
 
     def fused(self, group: StageGroup) -> Callable[..., Any] | None:
         """A fused fast path for ``group``, or None. LINK_REFINEMENT is called as
-        ``f(scene) -> links``; LINK_CREATION as ``f(scene) -> (links, tree, recoded)``;
-        BOUNCE as ``f(scene, tree, recoded, light) -> light``."""
+        ``f(scene) -> (links, rounds)``; LINK_CREATION as
+        ``f(scene) -> (links, tree, recoded, rounds)``; BOUNCE as
+        ``f(scene, tree, recoded, light) -> light`` (E_direct stays in the light state).
+        Results of a fused path may live in buffers that the next call reuses."""
         return None
 
     # ----- link creation (ALGORITHM.md section 4) ---------------------------------------------
