@@ -1,0 +1,134 @@
+"""Rendering in torch, float32 (ALGORITHM.md section 7): nearest hit, tree descent, bin lookup
+towards the camera and optional bilinear smoothing, all on the device; rays from
+``framework.image.camera_rays``."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from backends.torch.linkgen import Tree, dot
+from backends.torch.recode import front_bin
+from backends.torch.scene import FLOAT, INDEX, TorchScene, constant
+from framework.image import camera_rays
+from framework.scene import Camera
+from framework.stages import RenderOptions
+
+
+def nearest_hits(start: torch.Tensor, direction: torch.Tensor, origin: torch.Tensor,
+                 u: torch.Tensor, v: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """Nearest hit of N rays among M parallelograms whose front (u x v side) faces the ray.
+
+    Args:
+        start: (3,) float32; direction: (N, 3) float32; origin, u, v: (M, 3) float32.
+    Returns:
+        (index (N,) int64, -1 for none; t, a, b (N,) float32, t = +inf for none).
+    """
+    count = direction.shape[0]
+    if origin.shape[0] == 0:
+        none = torch.full((count,), -1, dtype=INDEX, device=direction.device)
+        inf = torch.full((count,), torch.inf, dtype=FLOAT, device=direction.device)
+        return none, inf, torch.zeros_like(inf), torch.zeros_like(inf)
+    normal = torch.linalg.cross(u, v, dim=-1)
+    norm2 = dot(normal, normal)
+    denom = direction @ normal.T                                      # (N, M)
+    t = ((origin - start) * normal).sum(dim=1) / denom
+    hit = start + t.unsqueeze(-1) * direction.unsqueeze(1) - origin   # (N, M, 3)
+    a = dot(torch.linalg.cross(hit, v.expand_as(hit), dim=-1), normal) / norm2
+    b = dot(torch.linalg.cross(u.expand_as(hit), hit, dim=-1), normal) / norm2
+    inside = (denom < 0.0) & (t > 0.0) & (a >= 0.0) & (a <= 1.0) & (b >= 0.0) & (b <= 1.0)
+    t = torch.where(inside, t, torch.inf)
+    best, index = t.min(dim=1)
+    rows = torch.arange(count, device=direction.device)
+    return (torch.where(torch.isfinite(best), index, -1), best, a[rows, index], b[rows, index])
+
+
+def deepest_patches(scene: TorchScene, tree: Tree, face: torch.Tensor, a: torch.Tensor,
+                    b: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Descends the compact tree from each face's root to the deepest patch containing (a, b),
+    one step per level of the deepest face (no host reads).
+
+    Args:
+        face: (N,) int64, -1 for none; a, b: (N,) float32 in [0, 1].
+    Returns:
+        (patch (N,) int64 compact index, -1 where there is none; level (N,) int64).
+    """
+    level = torch.zeros_like(face)
+    if tree.num_patches == 0:
+        return torch.full_like(face, -1), level
+    offset = constant(tuple(scene.geometry.tree.offset.tolist()), INDEX, scene.device)
+    roots = offset[face.clamp(min=0)]
+    slot = torch.searchsorted(tree.key, roots).clamp(max=tree.num_patches - 1)
+    patch = torch.where((face >= 0) & (tree.key[slot] == roots), slot, -1)
+    for _ in range(scene.geometry.tree.depth):
+        child = torch.where(patch >= 0, tree.first_child[patch.clamp(min=0)], -1)
+        down = child >= 0
+        scale = torch.pow(2.0, (level + 1).to(FLOAT))
+        qa = torch.minimum(torch.floor(a * scale), scale - 1).to(INDEX) & 1
+        qb = torch.minimum(torch.floor(b * scale), scale - 1).to(INDEX) & 1
+        patch = torch.where(down, child + qa + 2 * qb, patch)
+        level = level + down.to(INDEX)
+    return patch, level
+
+
+def _lookup(exitant: torch.Tensor, patch: torch.Tensor, front: torch.Tensor) -> torch.Tensor:
+    """Lout[patch, front] ((N, 3) float32), zero where patch is -1."""
+    value = exitant[patch.clamp(min=0), front]
+    return torch.where((patch >= 0).unsqueeze(1), value, 0.0)
+
+
+def _smoothed(scene: TorchScene, tree: Tree, exitant: torch.Tensor, face: torch.Tensor,
+              a: torch.Tensor, b: torch.Tensor, level: torch.Tensor,
+              front: torch.Tensor) -> torch.Tensor:
+    """Bilinear interpolation in face parameter space between the values at the centres of the
+    4 nearest cells of the hit leaf's own level (clamped to the face); each cell centre takes
+    the deepest patch containing it. Shapes as ``deepest_patches``; returns (N, 3) float32."""
+    cells = torch.pow(2.0, level.to(FLOAT))
+    ca, cb = a * cells - 0.5, b * cells - 0.5
+    ia, ib = torch.floor(ca), torch.floor(cb)
+    fa, fb = ca - ia, cb - ib
+    total = torch.zeros((face.shape[0], 3), dtype=FLOAT, device=scene.device)
+    for da, wa in ((0, 1.0 - fa), (1, fa)):
+        for db, wb in ((0, 1.0 - fb), (1, fb)):
+            sa = (torch.minimum((ia + da).clamp(min=0), cells - 1) + 0.5) / cells
+            sb = (torch.minimum((ib + db).clamp(min=0), cells - 1) + 0.5) / cells
+            patch, _ = deepest_patches(scene, tree, face, sa, sb)
+            total += (wa * wb).unsqueeze(1) * _lookup(exitant, patch, front)
+    return total
+
+
+def render(scene: TorchScene, tree: Tree, state, camera: Camera,
+           options: RenderOptions) -> np.ndarray:
+    """Linear RGB radiance seen through every pixel centre.
+
+    Faces show Lout of the deepest patch containing the hit, in the front bin towards the
+    camera (bilinearly smoothed if ``options.smooth``); lights show their radiance; misses are
+    black. Outlines are the framework's.
+
+    Returns:
+        (height, width, 3) float32 NumPy array on the host.
+    """
+    position, directions = camera_rays(camera)
+    start = torch.as_tensor(position).to(device=scene.device, dtype=FLOAT)
+    direction = torch.as_tensor(directions.reshape(-1, 3)).to(device=scene.device, dtype=FLOAT)
+    faces = scene.faces
+    face, t_face, a, b = nearest_hits(start, direction, faces.origin, faces.u, faces.v)
+    lights = scene.geometry.lights
+    as_device = lambda x: torch.as_tensor(x).to(device=scene.device, dtype=FLOAT)
+    light, t_light, _, _ = nearest_hits(start, direction, as_device(lights.origin),
+                                        as_device(lights.u), as_device(lights.v))
+    light = torch.where(t_light < t_face, light, -1)
+    face = torch.where(light >= 0, -1, face)
+    frame = face.clamp(min=0)
+    front = front_bin(-direction, faces.tangent[frame], faces.bitangent[frame],
+                      faces.normal[frame], scene.geometry.bins.k)
+    patch, level = deepest_patches(scene, tree, face, a, b)
+    if options.smooth:
+        value = _smoothed(scene, tree, state.exitant, face, a, b, level, front)
+        value = torch.where((patch >= 0).unsqueeze(1), value, 0.0)
+    else:
+        value = _lookup(state.exitant, patch, front)
+    if lights.count:
+        radiance = as_device(lights.radiance)[light.clamp(min=0)]
+        value = torch.where((light >= 0).unsqueeze(1), radiance, value)
+    return value.view(camera.height, camera.width, 3).cpu().numpy().astype(np.float32)

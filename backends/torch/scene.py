@@ -1,0 +1,204 @@
+"""The uploaded scene: per-face, per-face-pair and per-TREE-node tables as torch tensors.
+
+Patch geometry follows from a TREE index alone (ALGORITHM.md section 2); on the device it is
+looked up from node tables built once per upload instead of being decoded per link in every
+round. The tables are computed in float64 on the host and rounded to float32 once, so patch
+centres carry one rounding instead of the several of an on-device float32 evaluation.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from framework.geometry import SceneGeometry, level_start
+from framework.treeindex import decode
+
+FLOAT = torch.float32
+INDEX = torch.int64
+
+
+@dataclass(frozen=True)
+class FaceTable:
+    """Per-face arrays, F faces, float32 on the scene's device.
+
+    Attributes:
+        origin, u, v: (F, 3) parallelogram ``origin + a u + b v``.
+        normal, tangent, bitangent: (F, 3) the local frame (t, b, n).
+        plane: (F,) ``n . origin``, the offset of the face's plane.
+        albedo, emission: (F, 3) linear RGB.
+        extent: (F * F,) for the pair ``p = f_s * F + f_r``: ``|n_r . u_s| + |n_r . v_s|``, so
+            that the highest corner of a sender patch of half-size h above the receiver's plane
+            is ``n_r . c_s - plane_r + h extent[p]``.
+        u_in_receiver, v_in_receiver: (F * F, 3) for the pair p: u_s and v_s in the receiver's
+            frame (t_r, b_r, n_r).
+    """
+
+    origin: torch.Tensor
+    u: torch.Tensor
+    v: torch.Tensor
+    normal: torch.Tensor
+    tangent: torch.Tensor
+    bitangent: torch.Tensor
+    plane: torch.Tensor
+    albedo: torch.Tensor
+    emission: torch.Tensor
+    extent: torch.Tensor
+    u_in_receiver: torch.Tensor
+    v_in_receiver: torch.Tensor
+
+
+@dataclass(frozen=True)
+class NodeTable:
+    """Per-TREE-node arrays, T nodes, on the scene's device.
+
+    Attributes:
+        face: (T,) int64 face of the node.
+        level: (T,) int64 level l.
+        parent: (T,) int64 global TREE index of the parent, -1 for roots.
+        child0: (T,) int64 global TREE index of child 0, -1 at level L_f.
+        centre: (T, 3) float32 patch centre.
+        half: (T,) float32 half the patch's side in face parameters, ``0.5 / 2^l``.
+        split_area: (T,) float32 patch area where the patch may be split (level < L_f), else 0,
+            so that the oracle's split test ``w > Omega_bin`` fails for unsplittable patches.
+    """
+
+    face: torch.Tensor
+    level: torch.Tensor
+    parent: torch.Tensor
+    child0: torch.Tensor
+    centre: torch.Tensor
+    half: torch.Tensor
+    split_area: torch.Tensor
+
+
+@dataclass(frozen=True)
+class TorchScene:
+    """Everything the stages read, on one device.
+
+    Attributes:
+        geometry: the host SceneGeometry this was built from.
+        device: the torch device.
+        faces: FaceTable.
+        nodes: NodeTable.
+        level_nodes: per level l >= 1 of the deepest face, (n_l,) int64 global TREE indices of
+            the level-l nodes of every face with L_f >= l, face-major and in child order, so
+            that rows of 4 are the children of one parent.
+        level_parents: per level l >= 1, (n_l / 4,) int64 the parent of each such row.
+        cosine_weight: (n/2,) float32 C_fb.
+        eps, omega_bin: () float32 the oracle's tolerance and Omega_bin, tensors rather than
+            Python floats so that a compiled oracle takes them as inputs (a moving scene
+            changes eps every frame).
+        initial_sender, initial_receiver: (F (F - 1),) int64 root links.
+    """
+
+    geometry: SceneGeometry
+    device: torch.device
+    faces: FaceTable
+    nodes: NodeTable
+    level_nodes: tuple[torch.Tensor, ...]
+    level_parents: tuple[torch.Tensor, ...]
+    cosine_weight: torch.Tensor
+    eps: torch.Tensor
+    omega_bin: torch.Tensor
+    initial_sender: torch.Tensor
+    initial_receiver: torch.Tensor
+
+    @property
+    def num_faces(self) -> int:
+        return self.geometry.faces.count
+
+    @property
+    def method(self) -> str:
+        return self.geometry.config.method
+
+    @property
+    def front_bins(self) -> int:
+        return self.geometry.config.front_bins
+
+
+def gather(table: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """Rows ``table[index]`` for a (N,) int64 index: ``index_select``, which on the CPU is 3 to 10
+    times faster than advanced indexing."""
+    return torch.index_select(table, 0, index)
+
+
+@functools.lru_cache(maxsize=64)
+def constant(values: tuple, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    """A small constant table on ``device``, made once (a fresh host-to-device copy per call
+    would sit in every kernel's stream on CUDA). Callers must not modify it."""
+    return torch.tensor(values, dtype=dtype, device=device)
+
+
+def _tensor(array: np.ndarray, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
+    return torch.as_tensor(np.ascontiguousarray(array)).to(device=device, dtype=dtype)
+
+
+def face_table(geometry: SceneGeometry, device: torch.device) -> FaceTable:
+    """FaceTable of ``geometry`` (float64 host values rounded to float32 on ``device``)."""
+    f = geometry.faces
+    along_u = np.abs(f.normal @ f.u.T).T   # [s, r] = |n_r . u_s|
+    along_v = np.abs(f.normal @ f.v.T).T
+    plane = np.einsum("fi,fi->f", f.normal, f.origin)
+    frame = np.stack([f.tangent, f.bitangent, f.normal], axis=1)      # (F, 3 axes, 3)
+    u_in = np.einsum("rai,si->sra", frame, f.u).reshape(-1, 3)
+    v_in = np.einsum("rai,si->sra", frame, f.v).reshape(-1, 3)
+    arrays = {"origin": f.origin, "u": f.u, "v": f.v, "normal": f.normal, "tangent": f.tangent,
+              "bitangent": f.bitangent, "plane": plane, "albedo": f.albedo,
+              "emission": f.emission, "extent": (along_u + along_v).reshape(-1),
+              "u_in_receiver": u_in, "v_in_receiver": v_in}
+    return FaceTable(**{name: _tensor(a, device, FLOAT) for name, a in arrays.items()})
+
+
+def node_table(geometry: SceneGeometry, device: torch.device) -> NodeTable:
+    """NodeTable of every TREE node of ``geometry`` on ``device``."""
+    tree, faces = geometry.tree, geometry.faces
+    index = np.arange(tree.size, dtype=np.int64)
+    face, level, i, j = decode(tree, index)
+    t = index - tree.offset[face]
+    size = 1.0 / (1 << level).astype(np.float64)
+    a, b = ((i + 0.5) * size)[:, None], ((j + 0.5) * size)[:, None]
+    centre = faces.origin[face] + a * faces.u[face] + b * faces.v[face]
+    splittable = level < tree.levels[face]
+    parent = np.where(t > 0, tree.offset[face] + (t - 1) // 4, -1)
+    child0 = np.where(splittable, tree.offset[face] + 4 * t + 1, -1)
+    area = faces.area[face] * size * size
+    return NodeTable(face=_tensor(face, device, INDEX), level=_tensor(level, device, INDEX),
+                     parent=_tensor(parent, device, INDEX), child0=_tensor(child0, device, INDEX),
+                     centre=_tensor(centre, device, FLOAT), half=_tensor(0.5 * size, device, FLOAT),
+                     split_area=_tensor(np.where(splittable, area, 0.0), device, FLOAT))
+
+
+def level_rows(geometry: SceneGeometry) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Per level l = 1..depth: the level-l nodes (int64, face-major, child order) of the faces
+    with L_f >= l, and the parent of each row of 4 (int64)."""
+    tree = geometry.tree
+    nodes, parents = [], []
+    for level in range(1, tree.depth + 1):
+        faces = np.flatnonzero(tree.levels >= level)
+        first, count = level_start(level), 1 << (2 * level)
+        local = first + np.arange(count, dtype=np.int64)
+        rows = (tree.offset[faces][:, None] + local[None, :]).reshape(-1)
+        nodes.append(rows)
+        parents.append(tree.offset[faces].repeat(count // 4)
+                       + np.tile((local[::4] - 1) // 4, faces.shape[0]))
+    return nodes, parents
+
+
+def upload(geometry: SceneGeometry, device: torch.device) -> TorchScene:
+    """Builds the TorchScene of ``geometry`` on ``device``."""
+    nodes, parents = level_rows(geometry)
+    sender, receiver = geometry.initial_links
+    return TorchScene(
+        geometry=geometry, device=device, faces=face_table(geometry, device),
+        nodes=node_table(geometry, device),
+        level_nodes=tuple(_tensor(n, device, INDEX) for n in nodes),
+        level_parents=tuple(_tensor(p, device, INDEX) for p in parents),
+        cosine_weight=_tensor(geometry.bins.cosine_weight, device, FLOAT),
+        eps=_tensor(np.float64(geometry.faces.eps), device, FLOAT),
+        omega_bin=_tensor(np.float64(geometry.bins.omega_bin), device, FLOAT),
+        initial_sender=_tensor(sender, device, INDEX),
+        initial_receiver=_tensor(receiver, device, INDEX))
