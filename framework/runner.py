@@ -5,9 +5,9 @@ from __future__ import annotations
 import datetime as dt
 import functools
 import traceback
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Iterable
 
 from framework.config import format_amin
 from framework.environment import environment

@@ -83,7 +83,7 @@ def test_furnace_converges_to_le_over_one_minus_rho(method):
     _, _, area = _leaf_geometry(geometry, host.tree.key[leaves])
     limit = le / (1.0 - rho)
     errors, means = [], []
-    for k, field in _bounces(backend, creation, (1, 2, 4, 8)).items():
+    for _k, field in _bounces(backend, creation, (1, 2, 4, 8)).items():
         value = field.exitant[leaves, :, 0]
         assert np.ptp(value, axis=1).max() < 1e-12, "Lout of a leaf differs between bins"
         relative = (value[:, 0] - limit) / limit

@@ -98,7 +98,7 @@ def stage_breakdown(m: Measurements, path: Path) -> Path:
     figure, ax = plt.subplots(figsize=(8, 0.3 * len(bars) + 1.2))
     colours = plt.get_cmap("tab20")(np.linspace(0, 1, max(len(stages), 1)))
     labelled: set[str] = set()
-    for row, (name, values) in enumerate(bars):
+    for row, (_name, values) in enumerate(bars):
         total, left = sum(values.values()), 0.0
         for colour, (label, stage) in zip(colours, stages):
             share = 100 * values.get(stage, 0.0) / total if total else 0.0
