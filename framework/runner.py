@@ -13,6 +13,7 @@ from framework.config import format_amin
 from framework.environment import environment
 from framework.geometry import SceneGeometry
 from framework.measure import measure_point
+from framework.errors import BackendUnavailableError
 from framework.registry import get_backend, registry, resolve_devices
 from framework.results import RunDirectory, point_id
 from framework.runs import link_creation
@@ -67,6 +68,12 @@ def plan(scenario: Scenario, backends: list[str] | None = None,
         points = [Point(c, b, d) for c in configs for b in (backends or ["all"])
                   for d in (devices or ["all"])]
     jobs = [Job(p, t) for p in points for t in expand_targets(p)]
+    if not jobs:
+        present = {name: [d.name for d in entry.devices()] for name, entry in registry().items()
+                   if entry.available}
+        wanted = sorted({(p.backend, p.device) for p in points})
+        raise BackendUnavailableError(f"{scenario.source}: no backend and device match "
+                                      f"(backend, device) {wanted}; present: {present}")
     return sorted(dict.fromkeys(jobs), key=lambda j: (j.target.backend, j.target.device.name))
 
 

@@ -71,3 +71,12 @@ def test_bad_amin_on_the_command_line_is_a_clear_error(tmp_path):
                                  "--out", str(tmp_path / "x.npz")])
     assert result.exit_code != 0
     assert "--amin" in str(result.exception)
+
+
+def test_run_with_no_matching_device_is_a_clear_error(tmp_path):
+    out = tmp_path / "run"
+    result = runner.invoke(app, ["run", str(_scenario(tmp_path)), "--device", "nosuchkind",
+                                 "--backend", "reference", "--out", str(out)])
+    assert result.exit_code != 0
+    assert "nosuchkind" in str(result.exception)
+    assert not out.exists()
