@@ -106,7 +106,8 @@ class Backend(abc.ABC):
     """A backend bound to one device.
 
     Subclasses set ``name`` and ``capabilities``, implement ``devices`` and every abstract
-    stage. Array arguments named ``scene``, ``queue``, ``links``, ``tree``, ``recoded``, ``light``
+    stage. ``capabilities`` may be narrowed per instance where it depends on the device (e.g. a
+    fused path only on CUDA); the framework always reads it from the instance. Array arguments named ``scene``, ``queue``, ``links``, ``tree``, ``recoded``, ``light``
     are the backend's own objects, made by its earlier stages.
     """
 
