@@ -50,6 +50,18 @@ class WarpScene:
         return self.geometry.faces.count
 
 
+def _counted_length(self) -> int:
+    """Host length of a device list with a ``count`` array (read once, then kept in ``size``)."""
+    if self.size is None:
+        self.size = read_int(self.count)
+    return self.size
+
+
+def _counted_launch_dim(self) -> int:
+    """Threads to launch over a device list: its length if known, else its capacity."""
+    return self.size if self.size is not None else self.capacity
+
+
 @dataclass
 class WarpLinks:
     """A queue or list of links on the device.
@@ -69,15 +81,8 @@ class WarpLinks:
     def capacity(self) -> int:
         return int(self.sender.shape[0])
 
-    def length(self) -> int:
-        """Host length (reads ``count`` once if unknown)."""
-        if self.size is None:
-            self.size = read_int(self.count)
-        return self.size
-
-    def launch_dim(self) -> int:
-        """Threads to launch over these links: the length if known, else the capacity."""
-        return self.size if self.size is not None else self.capacity
+    length = _counted_length
+    launch_dim = _counted_launch_dim
 
 
 @dataclass
@@ -141,13 +146,8 @@ class WarpRecoded:
     def capacity(self) -> int:
         return int(self.src.shape[0])
 
-    def length(self) -> int:
-        if self.size is None:
-            self.size = read_int(self.count)
-        return self.size
-
-    def launch_dim(self) -> int:
-        return self.size if self.size is not None else self.capacity
+    length = _counted_length
+    launch_dim = _counted_launch_dim
 
 
 def _face_structs(geometry: SceneGeometry) -> list[Face]:
