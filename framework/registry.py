@@ -93,7 +93,7 @@ def resolve_devices(cls: type[Backend], wanted: str = "all") -> list[DeviceInfo]
 
 
 def create_backend(name: str, device: str) -> Backend:
-    """An instance of backend ``name`` bound to ``device`` (checked against its devices)."""
+    """An instance of backend ``name`` bound to ``device``: a device name, or a kind (``cpu``,
+    ``gpu``) or platform (``opencl``), which picks the first device that matches it."""
     cls = get_backend(name)
-    resolve_devices(cls, device)
-    return cls(device)
+    return cls(resolve_devices(cls, device)[0].name)

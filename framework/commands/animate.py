@@ -114,7 +114,7 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
         raise ConfigError("command line", "--mode", mode, f"one of {list(MODES)}")
     scenario = with_overrides(load_animated_scenario(scenario_file), bounces, push_down, size)
     check_encoder(out, force)
-    device = device or resolve_devices(get_backend(backend))[0].name
+    device = resolve_devices(get_backend(backend), device or "all")[0].name
     chosen = create_backend(backend, device)
     results = results or default_results(scenario, backend, device)
     refuse_existing(results)
@@ -174,7 +174,7 @@ def figure7(out: Annotated[Path, typer.Option("--out", help="PNG to write.")] = 
     configs = fig.panel_configs(check_bins(bins, key="--bins"), parse_amin(many, key="--many"),
                                 parse_amin(few, key="--few"), push_down)
     scene = load_scene_or_scenario(scene_file)
-    device = device or resolve_devices(get_backend(backend))[0].name
+    device = resolve_devices(get_backend(backend), device or "all")[0].name
     chosen = create_backend(backend, device)
     console = make_console()
     panels = []

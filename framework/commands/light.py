@@ -81,7 +81,7 @@ def _config(method: str, bins: int, amin: str, push_down: int) -> LinkConfig:
 
 def _run(scene: Scene, config: LinkConfig, bounces: int, backend_name: str,
          device: str | None) -> tuple[Backend, LightRun]:
-    device = device or resolve_devices(get_backend(backend_name))[0].name
+    device = resolve_devices(get_backend(backend_name), device or "all")[0].name
     backend = create_backend(backend_name, device)
     started = time.perf_counter()
     run = light_run(backend, scene, config, bounces)

@@ -7,6 +7,7 @@
 # resuming it if it exists, so a run cut short by a time limit continues where it stopped when the
 # script is called again with the same RUN_DIR. Writes OUT_DIR/card.txt (nvidia-smi),
 # OUT_DIR/backends.txt and OUT_DIR/site/ (tables as Markdown and CSV, plots, index.html).
+# LINKBENCH_RUN_TIMEOUT (seconds) stops the sweep in time for the reports of what it finished.
 # Needs the backends' packages (warp-lang, torch with CUDA, pyopencl with the NVIDIA platform).
 set -euo pipefail
 out=${1:?usage: $0 OUT_DIR [RUN_DIR]}
@@ -17,7 +18,8 @@ nvidia-smi --query-gpu=name,driver_version,memory.total,clocks.max.sm,clocks.max
 python -m framework backends | tee "$out/backends.txt"
 resume=()
 [[ -f "$run_dir/manifest.json" ]] && resume=(--resume)
-python -m framework run scenarios/table1.yaml --device gpu --out "$run_dir" "${resume[@]}" || true
+timeout "${LINKBENCH_RUN_TIMEOUT:-0}" python -m framework run scenarios/table1.yaml --device gpu \
+    --out "$run_dir" "${resume[@]}" || echo "run: stopped (exit $?); call again to resume $run_dir"
 python -m framework report "$run_dir" --site "$out/site"
 python -m framework report "$run_dir" --table 1
 python -m framework report "$run_dir" --table 2
