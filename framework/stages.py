@@ -106,9 +106,11 @@ class Backend(abc.ABC):
     """A backend bound to one device.
 
     Subclasses set ``name`` and ``capabilities``, implement ``devices`` and every abstract
-    stage. ``capabilities`` may be narrowed per instance where it depends on the device (e.g. a
-    fused path only on CUDA); the framework always reads it from the instance. Array arguments named ``scene``, ``queue``, ``links``, ``tree``, ``recoded``, ``light``
-    are the backend's own objects, made by its earlier stages.
+    stage (``framework.delegate.delegate_stages`` writes the stages that only call a module's
+    function of the same name). ``capabilities`` may be narrowed per instance where it depends on
+    the device (e.g. a fused path only on CUDA); the framework always reads it from the instance.
+    Array arguments named ``scene``, ``queue``, ``links``, ``tree``, ``recoded``, ``light`` are
+    the backend's own objects, made by its earlier stages.
     """
 
     name: ClassVar[str]

@@ -13,19 +13,28 @@ import numpy as np
 from backends.opencl import light, linkgen, recode
 from backends.opencl.devices import find_device, named_devices
 from backends.opencl.runtime import MarkerClock, Runtime
+from framework.delegate import delegate_stages
 from framework.geometry import SceneGeometry
 from framework.outputs import CompactTree, LightField, LinkCounts, LinkSet, RecodedLinks
-from framework.scene import Camera
 from framework.stages import (
     Backend,
     Capabilities,
     DeviceInfo,
-    RenderOptions,
-    ScanResult,
     StageGroup,
 )
 
 
+def _runtime(backend: "OpenCLBackend") -> tuple:
+    """The leading argument of every OpenCL stage function: the backend's runtime."""
+    return (backend.runtime,)
+
+
+@delegate_stages(linkgen, "oracle", "scan", "refine", "mark_used_patches", "compute_topology",
+                 context=_runtime)
+@delegate_stages(recode, "bin_search", "recode_links", "mark_longer_links", "compact_links",
+                 context=_runtime)
+@delegate_stages(light, "direct_light", "init_light", "gather", "push", "local", "pull", "render",
+                 context=_runtime)
 class OpenCLBackend(Backend):
     """PyOpenCL on any OpenCL 1.2 device (PoCL on CPUs, NVIDIA's platform on GPUs).
 
@@ -107,39 +116,12 @@ class OpenCLBackend(Backend):
     def initial_links(self, scene: linkgen.DeviceScene) -> linkgen.Links:
         return scene.roots
 
-    def oracle(self, scene, queue):
-        return linkgen.oracle(self.runtime, scene, queue)
-
-    def scan(self, decisions) -> ScanResult:
-        return linkgen.scan(self.runtime, decisions)
-
-    def refine(self, scene, queue, decisions, scan, links):
-        return linkgen.refine(self.runtime, scene, queue, decisions, scan, links)
-
-    def mark_used_patches(self, scene, links):
-        return linkgen.mark_used_patches(self.runtime, scene, links)
-
-    def compute_topology(self, scene, marks):
-        return linkgen.compute_topology(self.runtime, scene, marks)
-
     def push_down(self, scene, tree, links):
         return linkgen.push_down(self.runtime, tree, links)
-
-    def bin_search(self, scene, links):
-        return recode.bin_search(self.runtime, scene, links)
-
-    def recode_links(self, scene, tree, links, bins):
-        return recode.recode_links(self.runtime, scene, tree, links, bins)
 
     def write_minimum(self, scene, tree, recoded):
         num_bins = tree.num_patches * scene.geometry.config.front_bins
         return recode.write_minimum(self.runtime, num_bins, recoded)
-
-    def mark_longer_links(self, recoded, minimum):
-        return recode.mark_longer_links(self.runtime, recoded, minimum)
-
-    def compact_links(self, recoded, keep):
-        return recode.compact_links(self.runtime, recoded, keep)
 
     def num_links(self, links) -> int:
         return int(links.count)
@@ -165,27 +147,6 @@ class OpenCLBackend(Backend):
                             host(recoded.dist, np.float64))
 
     # ----- light ------------------------------------------------------------------------------
-    def direct_light(self, scene, tree):
-        return light.direct_light(self.runtime, scene, tree)
-
-    def init_light(self, scene, tree, direct):
-        return light.init_light(self.runtime, scene, tree, direct)
-
-    def gather(self, scene, recoded, state):
-        return light.gather(self.runtime, scene, recoded, state)
-
-    def push(self, scene, tree, state):
-        return light.push(self.runtime, scene, tree, state)
-
-    def local(self, scene, tree, state, direct):
-        return light.local(self.runtime, scene, tree, state, direct)
-
-    def pull(self, scene, tree, state):
-        return light.pull(self.runtime, scene, tree, state)
-
     def light_to_host(self, state, direct) -> LightField:
         return light.to_host(self.runtime, state, direct)
-
-    def render(self, scene, tree, state, camera: Camera, options: RenderOptions) -> np.ndarray:
-        return light.render(self.runtime, scene, tree, state, camera, options)
 

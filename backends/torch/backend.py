@@ -13,15 +13,13 @@ from backends.torch import device as devices
 from backends.torch import fused as fast_path
 from backends.torch import light, linkgen, recode
 from backends.torch.scene import TorchScene, upload
+from framework.delegate import delegate_stages
 from framework.geometry import SceneGeometry
 from framework.outputs import CompactTree, LightField, LinkSet, RecodedLinks
-from framework.scene import Camera
 from framework.stages import (
     Backend,
     Capabilities,
     DeviceInfo,
-    RenderOptions,
-    ScanResult,
     StageGroup,
 )
 from framework.timing import Clock, HostClock
@@ -31,6 +29,11 @@ def _host(tensor: torch.Tensor, dtype: type) -> np.ndarray:
     return tensor.detach().cpu().numpy().astype(dtype, copy=True)
 
 
+@delegate_stages(linkgen, "initial_links", "oracle", "scan", "refine", "mark_used_patches",
+                 "compute_topology", "push_down")
+@delegate_stages(recode, "bin_search", "recode_links", "write_minimum", "mark_longer_links",
+                 "compact_links")
+@delegate_stages(light, "direct_light", "init_light", "gather", "push", "local", "pull", "render")
 class TorchBackend(Backend):
     """PyTorch on ``cpu`` or ``cuda:N``; each stage calls ``linkgen``, ``recode`` or ``light``.
 
@@ -94,42 +97,6 @@ class TorchBackend(Backend):
     def upload(self, geometry: SceneGeometry) -> TorchScene:
         return upload(geometry, self.torch_device)
 
-    def initial_links(self, scene: TorchScene) -> linkgen.Links:
-        return linkgen.initial_links(scene)
-
-    def oracle(self, scene: TorchScene, queue: linkgen.Links) -> linkgen.Decisions:
-        return linkgen.oracle(scene, queue)
-
-    def scan(self, decisions: linkgen.Decisions) -> ScanResult:
-        return linkgen.scan(decisions)
-
-    def refine(self, scene, queue, decisions, scan, links):
-        return linkgen.refine(scene, queue, decisions, scan, links)
-
-    def mark_used_patches(self, scene: TorchScene, links: linkgen.Links) -> torch.Tensor:
-        return linkgen.mark_used_patches(scene, links)
-
-    def compute_topology(self, scene: TorchScene, marks: torch.Tensor) -> linkgen.Tree:
-        return linkgen.compute_topology(scene, marks)
-
-    def push_down(self, scene, tree, links):
-        return linkgen.push_down(scene, tree, links)
-
-    def bin_search(self, scene, links):
-        return recode.bin_search(scene, links)
-
-    def recode_links(self, scene, tree, links, bins):
-        return recode.recode_links(scene, tree, links, bins)
-
-    def write_minimum(self, scene, tree, recoded):
-        return recode.write_minimum(scene, tree, recoded)
-
-    def mark_longer_links(self, recoded, minimum):
-        return recode.mark_longer_links(recoded, minimum)
-
-    def compact_links(self, recoded, keep):
-        return recode.compact_links(recoded, keep)
-
     def num_links(self, links) -> int:
         return len(links) if isinstance(links, linkgen.Links) else int(links.src.shape[0])
 
@@ -149,26 +116,6 @@ class TorchBackend(Backend):
                             _host(recoded.dist, np.float64))
 
     # ----- light ------------------------------------------------------------------------------
-    def direct_light(self, scene, tree):
-        return light.direct_light(scene, tree)
-
-    def init_light(self, scene, tree, direct):
-        return light.init_light(scene, tree, direct)
-
-    def gather(self, scene, recoded, state):
-        return light.gather(scene, recoded, state)
-
-    def push(self, scene, tree, state):
-        return light.push(scene, tree, state)
-
-    def local(self, scene, tree, state, direct):
-        return light.local(scene, tree, state, direct)
-
-    def pull(self, scene, tree, state):
-        return light.pull(scene, tree, state)
-
     def light_to_host(self, state, direct) -> LightField:
         return light.to_host(state, direct)
 
-    def render(self, scene, tree, state, camera: Camera, options: RenderOptions) -> np.ndarray:
-        return light.render(scene, tree, state, camera, options)

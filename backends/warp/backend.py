@@ -13,15 +13,13 @@ from backends.warp import light, linkgen
 from backends.warp.arrays import WarpLinks, WarpRecoded, WarpScene, WarpTree, upload_scene
 from backends.warp.device import CudaEventClock, MempoolPeak, init_warp
 from backends.warp.fused import FusedLinkCreation, FusedRefinement
+from framework.delegate import delegate_stages
 from framework.geometry import SceneGeometry
 from framework.outputs import CompactTree, LightField, LinkSet, RecodedLinks
-from framework.scene import Camera
 from framework.stages import (
     Backend,
     Capabilities,
     DeviceInfo,
-    RenderOptions,
-    ScanResult,
     StageGroup,
 )
 from framework.timing import Clock, HostClock
@@ -31,6 +29,10 @@ KERNEL_MODULES = ("backends.warp.kernels_refine", "backends.warp.kernels_tree",
                   "backends.warp.kernels_render")
 
 
+@delegate_stages(linkgen, "initial_links", "oracle", "scan", "refine", "mark_used_patches",
+                 "compute_topology", "push_down", "bin_search", "recode_links", "write_minimum",
+                 "mark_longer_links", "compact_links")
+@delegate_stages(light, "gather", "push", "local", "pull", "render")
 class WarpBackend(Backend):
     """NVIDIA Warp kernels, one thread per link or per tree node, float32.
 
@@ -117,42 +119,6 @@ class WarpBackend(Backend):
     def upload(self, geometry: SceneGeometry) -> WarpScene:
         return upload_scene(geometry, self.device)
 
-    def initial_links(self, scene: WarpScene) -> WarpLinks:
-        return linkgen.initial_links(scene)
-
-    def oracle(self, scene, queue):
-        return linkgen.oracle(scene, queue)
-
-    def scan(self, decisions) -> ScanResult:
-        return linkgen.scan(decisions)
-
-    def refine(self, scene, queue, decisions, scan, links):
-        return linkgen.refine(scene, queue, decisions, scan, links)
-
-    def mark_used_patches(self, scene, links):
-        return linkgen.mark_used_patches(scene, links)
-
-    def compute_topology(self, scene, marks):
-        return linkgen.compute_topology(scene, marks)
-
-    def push_down(self, scene, tree, links):
-        return linkgen.push_down(scene, tree, links)
-
-    def bin_search(self, scene, links):
-        return linkgen.bin_search(scene, links)
-
-    def recode_links(self, scene, tree, links, bins):
-        return linkgen.recode_links(scene, tree, links, bins)
-
-    def write_minimum(self, scene, tree, recoded):
-        return linkgen.write_minimum(scene, tree, recoded)
-
-    def mark_longer_links(self, recoded, minimum):
-        return linkgen.mark_longer_links(recoded, minimum)
-
-    def compact_links(self, recoded, keep):
-        return linkgen.compact_links(recoded, keep)
-
     def num_links(self, links: WarpLinks | WarpRecoded) -> int:
         return links.length()
 
@@ -184,20 +150,6 @@ class WarpBackend(Backend):
     def init_light(self, scene, tree, direct):
         return light.init_light(scene, tree, direct, self._light_states)
 
-    def gather(self, scene, recoded, state):
-        return light.gather(scene, recoded, state)
-
-    def push(self, scene, tree, state):
-        return light.push(scene, tree, state)
-
-    def local(self, scene, tree, state, direct):
-        return light.local(scene, tree, state, direct)
-
-    def pull(self, scene, tree, state):
-        return light.pull(scene, tree, state)
-
     def light_to_host(self, state, direct) -> LightField:
         return light.to_host(state, direct)
 
-    def render(self, scene, tree, state, camera: Camera, options: RenderOptions) -> np.ndarray:
-        return light.render(scene, tree, state, camera, options)
