@@ -16,6 +16,7 @@ from backends.opencl.runtime import MarkerClock, Runtime
 from framework.delegate import delegate_stages
 from framework.geometry import SceneGeometry
 from framework.outputs import CompactTree, LightField, LinkCounts, LinkSet, RecodedLinks
+from framework.traffic import bounce_bytes_of
 from framework.stages import (
     Backend,
     Capabilities,
@@ -82,13 +83,11 @@ class OpenCLBackend(Backend):
         self.build()
 
     def bytes_moved(self, group: StageGroup, scene, counts: LinkCounts) -> int | None:
-        """BOUNCE: ``light.bounce_bytes`` (faces taken as the roots of the compact tree). Link
-        creation's traffic depends on every round's queue length, which the counts do not
-        give: None."""
+        """BOUNCE: ``framework.traffic`` with float4 bins. Link creation's traffic depends on
+        every round's queue length, which the counts do not give: None."""
         if group != StageGroup.BOUNCE:
             return None
-        return light.bounce_bytes(counts.num_links, counts.num_patches, scene.num_faces,
-                                  scene.geometry.config.front_bins, scene.method_iv)
+        return bounce_bytes_of(scene.geometry, counts, light.BIN_BYTES)
 
     def copy_probe(self, nbytes: int):
         """A device-to-device copy of ``nbytes`` between two buffers allocated here."""

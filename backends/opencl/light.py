@@ -21,35 +21,6 @@ from framework.stages import RenderOptions
 
 VEC4 = np.dtype((np.float32, 4))
 BIN_BYTES = 16      # one float4 of light
-INDEX_BYTES = 4
-
-
-def bounce_bytes(num_links: int, num_patches: int, num_roots: int, nb: int,
-                 method_iv: bool) -> int:
-    """Bytes the kernels of one bounce read plus write (a model of their access patterns).
-
-    gather: the fill of Lin (and IV dmin), per link its src, dst, weight, (AR kind / IV dist),
-    the source bin, and the write (AR: a read-modify-write of 3 floats). push: per inner bin the
-    parent's bin and 4 read-modify-writes of children's bins. local: per leaf bin Lin read and
-    Lout written, plus C_b. pull: per inner bin 4 children read and the parent written (AR: Lout
-    and Lin).
-
-    Args:
-        num_roots: patches without a parent (faces present in the compact tree).
-    """
-    inner = (num_patches - num_roots) // 4
-    leaves = num_patches - inner
-    bins, inner_bins, leaf_bins = num_patches * nb, inner * nb, leaves * nb
-    if method_iv:
-        gather = bins * (BIN_BYTES + 4) + num_links * (4 * 4 + BIN_BYTES + BIN_BYTES + 4)
-        push = inner_bins * (INDEX_BYTES + BIN_BYTES + 4 + 4 * (4 + BIN_BYTES + 4))
-        pull = inner_bins * (INDEX_BYTES + 5 * BIN_BYTES)
-    else:
-        gather = bins * BIN_BYTES + num_links * (3 * 4 + 1 + BIN_BYTES + 2 * 12)
-        push = inner_bins * (INDEX_BYTES + BIN_BYTES + 4 * 2 * BIN_BYTES)
-        pull = inner_bins * (INDEX_BYTES + 10 * BIN_BYTES)
-    local = leaf_bins * (2 * BIN_BYTES + 4)
-    return gather + push + local + pull
 
 
 @dataclass(frozen=True)

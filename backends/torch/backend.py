@@ -15,7 +15,8 @@ from backends.torch import light, linkgen, recode
 from backends.torch.scene import TorchScene, upload
 from framework.delegate import delegate_stages
 from framework.geometry import SceneGeometry
-from framework.outputs import CompactTree, LightField, LinkSet, RecodedLinks
+from framework.outputs import CompactTree, LightField, LinkCounts, LinkSet, RecodedLinks
+from framework.traffic import bounce_bytes_of
 from framework.stages import (
     Backend,
     Capabilities,
@@ -87,6 +88,14 @@ class TorchBackend(Backend):
         if group in self.capabilities.fused:
             return functools.partial(fast_path.link_creation, fast_path.compiled_kernels())
         return None
+
+    def bytes_moved(self, group: StageGroup, scene, counts: LinkCounts) -> int | None:
+        """BOUNCE: ``framework.traffic`` with float32 RGB bins, a floor (tensor operations also
+        move their intermediates). Link creation's traffic depends on every round's queue
+        length, which the counts do not give: None."""
+        if group != StageGroup.BOUNCE:
+            return None
+        return bounce_bytes_of(scene.geometry, counts)
 
     def copy_probe(self, nbytes: int) -> Callable[[], None]:
         source = torch.empty(nbytes, dtype=torch.uint8, device=self.torch_device)

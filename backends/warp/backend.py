@@ -15,7 +15,8 @@ from backends.warp.device import CudaEventClock, MempoolPeak, init_warp
 from backends.warp.fused import FusedLinkCreation, FusedRefinement
 from framework.delegate import delegate_stages
 from framework.geometry import SceneGeometry
-from framework.outputs import CompactTree, LightField, LinkSet, RecodedLinks
+from framework.outputs import CompactTree, LightField, LinkCounts, LinkSet, RecodedLinks
+from framework.traffic import bounce_bytes_of
 from framework.stages import (
     Backend,
     Capabilities,
@@ -99,6 +100,13 @@ class WarpBackend(Backend):
         """Loads every kernel module on the device (``warmup``); the harness times it as
         ``build``."""
         self.warmup()
+
+    def bytes_moved(self, group: StageGroup, scene, counts: LinkCounts) -> int | None:
+        """BOUNCE: ``framework.traffic`` with float32 RGB bins. Link creation's traffic
+        depends on every round's queue length, which the counts do not give: None."""
+        if group != StageGroup.BOUNCE:
+            return None
+        return bounce_bytes_of(scene.geometry, counts)
 
     def copy_probe(self, nbytes: int) -> Callable[[], None]:
         """A device-to-device copy of ``nbytes`` bytes between two buffers allocated here."""
