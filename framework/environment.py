@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import datetime as dt
 import importlib.metadata
+import os
 import platform
 import subprocess
 from pathlib import Path
@@ -32,6 +33,11 @@ def _cpu_model() -> str:
 
 
 def _git_commit() -> str | None:
+    """The checkout's commit (``+dirty`` with uncommitted changes to tracked files); the
+    variable LINKBENCH_COMMIT, where set, names it instead, for a copy of the sources whose git
+    metadata is not theirs (an exported tree, a copy on another machine)."""
+    if os.environ.get("LINKBENCH_COMMIT"):
+        return os.environ["LINKBENCH_COMMIT"]
     root = Path(__file__).resolve().parent.parent
     try:
         out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,

@@ -9,6 +9,7 @@ whichever backend rendered the radiance.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,8 +31,12 @@ class OutputExistsError(LinkbenchError, FileExistsError):
     """An output file exists and overwriting was not asked for."""
 
 
+@functools.lru_cache(maxsize=8)
 def camera_rays(camera: Camera) -> tuple[np.ndarray, np.ndarray]:
     """One ray through the centre of every pixel of a pinhole camera.
+
+    Cached per camera (a fixed camera is the rule across the frames of an animation): the
+    arrays are shared and read-only.
 
     Returns:
         (origin (3,), directions (height, width, 3)), float64 on the host; directions are unit
@@ -49,7 +54,10 @@ def camera_rays(camera: Camera) -> tuple[np.ndarray, np.ndarray]:
     y = (1.0 - (np.arange(camera.height) + 0.5) / camera.height * 2.0) * half_height
     directions = (forward[None, None, :] + x[None, :, None] * right[None, None, :]
                   + y[:, None, None] * up[None, None, :])
-    return position, directions / np.linalg.norm(directions, axis=-1, keepdims=True)
+    directions /= np.linalg.norm(directions, axis=-1, keepdims=True)
+    for array in (position, directions):
+        array.setflags(write=False)
+    return position, directions
 
 
 def ray_parallelogram(start: np.ndarray, direction: np.ndarray, origin: np.ndarray,
@@ -187,15 +195,22 @@ def patch_image(geometry: SceneGeometry, tree: Any, camera: Camera) -> np.ndarra
 
 
 def tone_map(radiance: np.ndarray, exposure: float = 1.0) -> np.ndarray:
-    """``clamp(exposure L, 0, 1)^(1/2.2)`` to 8 bits.
+    """``round(255 clamp(exposure L, 0, 1)^(1/2.2))`` to 8 bits.
+
+    Evaluated in float32 (a frame's display step, on the host): a value within float32 rounding
+    of a level's boundary may land one level from the float64 result.
 
     Args:
         radiance: (height, width, 3) linear RGB, any float dtype.
     Returns:
         (height, width, 3) uint8.
     """
-    display = np.clip(exposure * np.asarray(radiance, dtype=np.float64), 0.0, 1.0) ** (1.0 / GAMMA)
-    return np.round(display * 255.0).astype(np.uint8)
+    display = np.multiply(radiance, np.float32(exposure), dtype=np.float32)
+    np.clip(display, 0.0, 1.0, out=display)
+    np.power(display, np.float32(1.0 / GAMMA), out=display)
+    display *= np.float32(255.0)
+    display += np.float32(0.5)
+    return display.astype(np.uint8)
 
 
 def draw_outlines(pixels: np.ndarray, mask: np.ndarray,

@@ -3,12 +3,15 @@ IV write minimum, the form factor precision, program caching and the marker cloc
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
 cl = pytest.importorskip("pyopencl")
 
 from backends.opencl import OpenCLBackend
+from backends.opencl import devices as cl_devices
 from backends.opencl.devices import device_names, named_devices, platform_short_name
 from backends.opencl.scan import exclusive_scan, scan_total
 from framework.config import LinkConfig
@@ -46,6 +49,19 @@ def test_device_names_and_kinds():
 
 
 @needs_device
+def _fake_platform(name, *device_names_):
+    found = [SimpleNamespace(name=d, global_mem_size=80 << 30) for d in device_names_]
+    return SimpleNamespace(name=name, version="OpenCL 3.0 CUDA 13.0", vendor="NVIDIA Corporation",
+                           get_devices=lambda: found)
+
+
+def test_a_driver_listed_twice_by_the_icd_loader_is_one_platform():
+    twice = [_fake_platform("NVIDIA CUDA", "H100"), _fake_platform("NVIDIA CUDA", "H100")]
+    assert len(cl_devices._distinct(twice)) == 1
+    two_cards = [_fake_platform("NVIDIA CUDA", "H100", "H100")]
+    assert len(cl_devices._distinct(two_cards)[0][1]) == 2
+
+
 def test_unknown_device_lists_present_ones():
     with pytest.raises(BackendUnavailableError) as error:
         OpenCLBackend("opencl:nosuchplatform")

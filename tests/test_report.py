@@ -104,6 +104,9 @@ def test_site_writes_tables_plots_and_a_page(run_dir, tmp_path):
         assert data.startswith(b"\x89PNG") and len(data) < PNG_LIMIT
     page = (site / "index.html").read_text()
     assert "links_per_second.png" in page and "<table" in page
+    derived_csv = pd.read_csv(site / "derived.csv")
+    assert list(derived_csv.columns[:3]) == ["backend", "device", "bins"]
+    assert "all" not in set(derived_csv["backend"])
     assert "![links per second](links_per_second.png)" in (site / "table1.md").read_text()
 
 

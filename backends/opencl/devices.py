@@ -87,11 +87,33 @@ def device_names(platforms: list[tuple[str, int]]) -> list[list[str]]:
     return names
 
 
+def platform_identity(platform_name: str, version: str, vendor: str,
+                      devices: list[str]) -> tuple:
+    """What makes a platform distinct: the same driver registered twice with the ICD loader
+    (two vendor files naming one library) shows up as two platforms with equal identities.
+    Several cards of one vendor are several devices of one platform, not several platforms."""
+    return (platform_name, version, vendor, tuple(devices))
+
+
+def _distinct(platforms: list[cl.Platform]) -> list[tuple[cl.Platform, list[cl.Device]]]:
+    seen, kept = set(), []
+    for platform in platforms:
+        devices = _platform_devices(platform)
+        identity = platform_identity(platform.name, platform.version, platform.vendor,
+                                     [f"{d.name}/{d.global_mem_size}" for d in devices])
+        if identity not in seen:
+            seen.add(identity)
+            kept.append((platform, devices))
+    return kept
+
+
 @functools.cache
 def named_devices() -> tuple[NamedDevice, ...]:
-    """Every OpenCL device present, named (``device_names``). Cached for the process."""
-    platforms = _platforms()
-    devices = [_platform_devices(platform) for platform in platforms]
+    """Every OpenCL device present, named (``device_names``), each platform once even where the
+    ICD loader lists its driver twice. Cached for the process."""
+    distinct = _distinct(_platforms())
+    platforms = [platform for platform, _ in distinct]
+    devices = [found for _, found in distinct]
     names = device_names([(p.name, len(d)) for p, d in zip(platforms, devices)])
     return tuple(NamedDevice(name, device) for platform_names, platform_devices
                  in zip(names, devices) for name, device in zip(platform_names, platform_devices))

@@ -7,6 +7,7 @@ pull update the state's buffers in place and return the state.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -165,12 +166,20 @@ def to_host(runtime: Runtime, state: LightState, direct: DeviceArray) -> LightFi
                       direct=runtime.to_host(direct)[:, :3].astype(np.float64))
 
 
+@functools.lru_cache(maxsize=4)
+def device_rays(runtime: Runtime, camera: Camera) -> DeviceArray:
+    """``camera_rays(camera)``'s directions as float4 on the runtime's device, uploaded once per
+    runtime and camera (an animation renders every frame from one camera)."""
+    _, directions = camera_rays(camera)
+    return runtime.upload(vec4(directions.reshape(-1, 3)))
+
+
 def render(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState, camera: Camera,
            options: RenderOptions) -> np.ndarray:
     """Linear RGB radiance per pixel (section 7), (height, width, 3) float32 on the host.
     Outlines are drawn by the framework."""
-    position, directions = camera_rays(camera)
-    rays = runtime.upload(vec4(directions.reshape(-1, 3)))
+    position, _ = camera_rays(camera)
+    rays = device_rays(runtime, camera)
     pixels = camera.width * camera.height
     image = runtime.empty(pixels, VEC4)
     runtime.launch("light", "render", pixels, rays, pixels, *(float(x) for x in position),

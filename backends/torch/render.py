@@ -4,6 +4,8 @@ towards the camera and optional bilinear smoothing, all on the device; rays from
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import torch
 
@@ -97,6 +99,15 @@ def _smoothed(scene: TorchScene, tree: Tree, exitant: torch.Tensor, face: torch.
     return total
 
 
+@functools.lru_cache(maxsize=4)
+def device_rays(camera: Camera, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+    """``camera_rays(camera)`` on ``device`` as float32: origin (3,) and directions (N, 3),
+    uploaded once per camera and device (an animation renders every frame from one camera)."""
+    position, directions = camera_rays(camera)
+    return (torch.tensor(position, dtype=FLOAT, device=device),
+            torch.tensor(directions.reshape(-1, 3), dtype=FLOAT, device=device))
+
+
 def render(scene: TorchScene, tree: Tree, state, camera: Camera,
            options: RenderOptions) -> np.ndarray:
     """Linear RGB radiance seen through every pixel centre.
@@ -108,9 +119,7 @@ def render(scene: TorchScene, tree: Tree, state, camera: Camera,
     Returns:
         (height, width, 3) float32 NumPy array on the host.
     """
-    position, directions = camera_rays(camera)
-    start = torch.as_tensor(position).to(device=scene.device, dtype=FLOAT)
-    direction = torch.as_tensor(directions.reshape(-1, 3)).to(device=scene.device, dtype=FLOAT)
+    start, direction = device_rays(camera, scene.device)
     faces = scene.faces
     face, t_face, a, b = nearest_hits(start, direction, faces.origin, faces.u, faces.v)
     lights = scene.geometry.lights

@@ -7,6 +7,7 @@ run one launch per tree level; gather uses atomics (AR) or plain writes (IV, one
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -185,12 +186,20 @@ def to_host(state: WarpLight, direct: wp.array) -> LightField:
                       direct=direct.numpy().astype(np.float64).reshape(-1, 3))
 
 
+@functools.lru_cache(maxsize=4)
+def device_rays(camera: Camera, device: str) -> wp.array:
+    """``camera_rays(camera)``'s directions on ``device``, (height * width,) vec3d, uploaded
+    once per camera and device (an animation renders every frame from one camera)."""
+    _, directions = camera_rays(camera)
+    return wp.array(directions.reshape(-1, 3), dtype=wp.vec3d, device=device)
+
+
 def render(scene: WarpScene, tree: WarpTree, state: WarpLight, camera: Camera,
            options: RenderOptions) -> np.ndarray:
     """Linear RGB radiance per pixel, (height, width, 3) float32 on the host; rays from
     ``framework.image.camera_rays``. ``options.outlines`` is drawn by the framework."""
-    position, directions = camera_rays(camera)
-    rays = wp.array(directions.reshape(-1, 3), dtype=wp.vec3d, device=scene.device)
+    position, _ = camera_rays(camera)
+    rays = device_rays(camera, str(scene.device))
     image = wp.empty(rays.shape[0], dtype=wp.vec3, device=scene.device)
     wp.launch(render_kernel, dim=rays.shape[0], device=scene.device,
               inputs=[scene.data, scene.lights, wp.vec3d(*position), rays, tree.compact,

@@ -9,7 +9,7 @@ import pandas as pd
 
 from framework.errors import ConfigError
 from framework.report.load import Measurements
-from framework.report.tables import RATIO, Table
+from framework.report.tables import RATIO, Block, Table
 
 FORMATS = ("md", "csv", "html", "latex")
 _COUNT_COLUMNS = ("NL", "n", "rounds")
@@ -114,12 +114,21 @@ def _markdown(table: Table, m: Measurements) -> str:
     return "\n".join(parts) + "\n" + markdown_body(table)
 
 
+def _with_target(block: Block) -> pd.DataFrame:
+    """The block's frame with backend and device as its first columns (kept where the frame
+    has them already, as the cross-target blocks do)."""
+    frame = block.frame
+    if {"backend", "device"} <= set(frame.columns):
+        return frame
+    frame = frame.assign(backend=block.backend, device=block.device)
+    return frame[["backend", "device", *block.frame.columns]]
+
+
 def csv_text(table: Table) -> str:
     """The per-target blocks (or the one cross-target block) in one numeric CSV, with backend
     and device columns."""
     blocks = [b for b in table.blocks if b.backend != "all"] or table.blocks
-    frames = [block.frame.assign(backend=block.backend, device=block.device)[
-        ["backend", "device", *block.frame.columns]] for block in blocks]
+    frames = [_with_target(block) for block in blocks]
     return pd.concat(frames, ignore_index=True).to_csv(index=False, float_format="%.6g") \
         if frames else ""
 
