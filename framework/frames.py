@@ -2,8 +2,8 @@
 
 Every frame starts from the scene at time t and rebuilds everything (ALGORITHM.md section 8):
 the host geometry, upload, links and compact tree (``framework.pipeline.create_links``), direct
-light and K bounces (``framework.transport.transport``), then the backend's ``render`` and the
-framework's tone mapping. Stage times come from the backend's clock through ``StageTimer``; the
+light and K bounces (``framework.transport.transport``), then the backend's ``render_display``
+(render and tone mapping). Stage times come from the backend's clock through ``StageTimer``; the
 whole frame is also timed on the host (``perf_counter`` after a synchronisation), which is what the
 frame rate is computed from.
 """
@@ -20,7 +20,6 @@ import numpy as np
 
 from framework.animation_file import AnimatedScenario
 from framework.geometry import SceneGeometry
-from framework.image import tone_map
 from framework.outputs import LinkCounts
 from framework.pipeline import create_links
 from framework.scene import Camera
@@ -104,8 +103,8 @@ def render_frame(backend: Backend, scenario: AnimatedScenario, t: float, camera:
                       scenario.bounces, timer, mode)
     options = RenderOptions(smooth=scenario.render.smooth)
     with timer.measure(Stage.RENDER):
-        radiance = backend.render(creation.scene, creation.tree, light.light, camera, options)
-    pixels = tone_map(radiance, scenario.render.exposure)
+        pixels = backend.render_display(creation.scene, creation.tree, light.light, camera,
+                                        options, scenario.render.exposure)
     backend.synchronize()
     end = time.perf_counter()
     stages = timer.times() if timed else {}

@@ -285,3 +285,13 @@ class Backend(abc.ABC):
                options: RenderOptions) -> np.ndarray:
         """Linear RGB radiance image, (height, width, 3) float32 on the host. Rays may come
         from ``framework.image.camera_rays(camera)``; outlines are not drawn here."""
+
+    def render_display(self, scene: Any, tree: Any, light: Any, camera: Camera,
+                       options: RenderOptions, exposure: float = 1.0) -> np.ndarray:
+        """The displayed image, (height, width, 3) uint8 sRGB on the host: by default
+        ``framework.image.tone_map`` of ``render`` on the host. Optional: a backend may tone-map
+        on its device and read back the 8-bit pixels (a quarter of the bytes); its result must
+        stay within one level of ``tone_map`` of its own ``render``."""
+        from framework.image import tone_map
+
+        return tone_map(self.render(scene, tree, light, camera, options), exposure)

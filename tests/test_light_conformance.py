@@ -85,3 +85,20 @@ def test_light_matches_reference(other_backend_device, scene_key, config):
 def test_render_matches_reference(other_backend_device, smooth):
     fraction, _ = check_render(other_backend_device, smooth)
     assert fraction <= PIXEL_MISMATCH_FRACTION, f"{fraction:.3%} of pixels differ"
+
+
+def test_render_display_is_the_tone_mapped_render(other_backend_device):
+    """A backend's displayed image is ``tone_map`` of its own render, within one level (a
+    device-side tone map rounds in float32 as the host's does, but may differ at a boundary)."""
+    from framework.image import tone_map
+
+    config = LinkConfig(64, 1 / 16, "ar")
+    camera = dataclasses.replace(cornell_box().camera, width=IMAGE_SIZE, height=IMAGE_SIZE)
+    backend, run = _run(*other_backend_device, "box", config)
+    created, options = run.creation, RenderOptions(smooth=True)
+    shown = backend.render_display(created.scene, created.tree, run.light.light, camera, options,
+                                   exposure=1.5)
+    want = tone_map(_image(backend, run, camera, smooth=True), 1.5)
+    assert shown.shape == want.shape and shown.dtype == np.uint8
+    assert np.abs(shown.astype(np.int16) - want).max() <= 1
+    assert shown.max() > 0

@@ -150,27 +150,18 @@ class WarpRecoded:
     launch_dim = _counted_launch_dim
 
 
-def _face_structs(geometry: SceneGeometry) -> list[Face]:
+def _face_records(geometry: SceneGeometry) -> np.ndarray:
+    """(F,) NumPy records in the layout of the ``Face`` struct (one vectorised fill, no
+    per-face Python objects: a dynamic scene uploads its faces every frame)."""
     faces = geometry.faces
-    structs = []
-    for index in range(faces.count):
-        face = Face()
-        face.origin = wp.vec3(*faces.origin[index])
-        face.u = wp.vec3(*faces.u[index])
-        face.v = wp.vec3(*faces.v[index])
-        face.normal = wp.vec3(*faces.normal[index])
-        face.tangent = wp.vec3(*faces.tangent[index])
-        face.bitangent = wp.vec3(*faces.bitangent[index])
-        face.area = float(faces.area[index])
-        face.levels = int(geometry.tree.levels[index])
-        face.origin64 = wp.vec3d(*faces.origin[index])
-        face.u64 = wp.vec3d(*faces.u[index])
-        face.v64 = wp.vec3d(*faces.v[index])
-        face.normal64 = wp.vec3d(*faces.normal[index])
-        face.tangent64 = wp.vec3d(*faces.tangent[index])
-        face.bitangent64 = wp.vec3d(*faces.bitangent[index])
-        structs.append(face)
-    return structs
+    records = np.zeros(faces.count, dtype=np.dtype(Face.numpy_dtype()))
+    for name in ("origin", "u", "v", "normal", "tangent", "bitangent"):
+        vectors = getattr(faces, name)
+        records[name] = vectors
+        records[name + "64"] = vectors
+    records["area"] = faces.area
+    records["levels"] = geometry.tree.levels
+    return records
 
 
 def upload_scene(geometry: SceneGeometry, device: str) -> WarpScene:
@@ -185,7 +176,7 @@ def upload_scene(geometry: SceneGeometry, device: str) -> WarpScene:
         raise ValueError(f"TREE of {tree_size} nodes x {half} front bins = {tree_size * half} "
                          f"bins exceeds the int32 indices of the warp backend ({INT32_LIMIT})")
     data = SceneData()
-    data.faces = wp.array(_face_structs(geometry), dtype=Face, device=device)
+    data.faces = wp.array(_face_records(geometry), dtype=Face, device=device)
     data.offset = wp.array(geometry.tree.offset.astype(np.int32), dtype=wp.int32, device=device)
     data.num_faces = geometry.faces.count
     data.eps = float(geometry.faces.eps)
@@ -205,22 +196,9 @@ def upload_scene(geometry: SceneGeometry, device: str) -> WarpScene:
 
 
 def _light_array(geometry: SceneGeometry, device: str) -> wp.array:
-    structs = _light_structs(geometry)
-    if not structs:
-        return wp.empty(0, dtype=AreaLight, device=device)
-    return wp.array(structs, dtype=AreaLight, device=device)
-
-
-def _light_structs(geometry: SceneGeometry) -> list[AreaLight]:
+    """(L,) ``AreaLight`` structs on ``device``, filled from NumPy records."""
     lights = geometry.lights
-    structs = []
-    for index in range(lights.count):
-        light = AreaLight()
-        light.origin = wp.vec3d(*lights.origin[index])
-        light.u = wp.vec3d(*lights.u[index])
-        light.v = wp.vec3d(*lights.v[index])
-        light.normal = wp.vec3d(*lights.normal[index])
-        light.area = float(lights.area[index])
-        light.radiance = wp.vec3(*lights.radiance[index])
-        structs.append(light)
-    return structs
+    records = np.zeros(lights.count, dtype=np.dtype(AreaLight.numpy_dtype()))
+    for name in ("origin", "u", "v", "normal", "area", "radiance"):
+        records[name] = getattr(lights, name)
+    return wp.array(records, dtype=AreaLight, device=device)

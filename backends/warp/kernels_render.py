@@ -147,3 +147,15 @@ def render_kernel(scene: SceneData, lights: wp.array(dtype=AreaLight), position:
     if smooth != 0 and cell[0] >= 0:
         value = smoothed(scene, compact, first_child, exitant, face, hit[1], hit[2], cell[1], fb)
     image[pixel] = value
+
+
+@wp.kernel
+def tone_map_kernel(image: wp.array(dtype=wp.vec3), exposure: wp.float32, inverse_gamma: wp.float32,
+                    pixels: wp.array(dtype=wp.uint8)):
+    """Per pixel: ``round(255 clamp(exposure L, 0, 1)^(1/gamma))`` of each channel to 8 bits,
+    as ``framework.image.tone_map`` does on the host (float32)."""
+    pixel = wp.tid()
+    value = image[pixel]
+    for channel in range(3):
+        display = wp.pow(wp.clamp(exposure * value[channel], 0.0, 1.0), inverse_gamma)
+        pixels[3 * pixel + channel] = wp.uint8(int(display * 255.0 + 0.5))

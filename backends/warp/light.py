@@ -15,8 +15,8 @@ import warp as wp
 
 from backends.warp import kernels_light as kl
 from backends.warp.arrays import WarpRecoded, WarpScene, WarpTree
-from backends.warp.kernels_render import render_kernel
-from framework.image import camera_rays
+from backends.warp.kernels_render import render_kernel, tone_map_kernel
+from framework.image import GAMMA, camera_rays
 from framework.outputs import LightField
 from framework.scene import Camera
 from framework.stages import RenderOptions
@@ -194,17 +194,35 @@ def device_rays(camera: Camera, device: str) -> wp.array:
     return wp.array(directions.reshape(-1, 3), dtype=wp.vec3d, device=device)
 
 
-def render(scene: WarpScene, tree: WarpTree, state: WarpLight, camera: Camera,
-           options: RenderOptions) -> np.ndarray:
-    """Linear RGB radiance per pixel, (height, width, 3) float32 on the host; rays from
-    ``framework.image.camera_rays``. ``options.outlines`` is drawn by the framework."""
+def _render_image(scene: WarpScene, tree: WarpTree, state: WarpLight, camera: Camera,
+                  options: RenderOptions) -> wp.array:
+    """Linear RGB radiance per pixel on the device, (height * width,) vec3, row-major."""
     position, _ = camera_rays(camera)
     rays = device_rays(camera, str(scene.device))
     image = wp.empty(rays.shape[0], dtype=wp.vec3, device=scene.device)
     wp.launch(render_kernel, dim=rays.shape[0], device=scene.device,
               inputs=[scene.data, scene.lights, wp.vec3d(*position), rays, tree.compact,
                       tree.first_child, state.exitant, int(options.smooth), image])
+    return image
+
+
+def render(scene: WarpScene, tree: WarpTree, state: WarpLight, camera: Camera,
+           options: RenderOptions) -> np.ndarray:
+    """Linear RGB radiance per pixel, (height, width, 3) float32 on the host; rays from
+    ``framework.image.camera_rays``. ``options.outlines`` is drawn by the framework."""
+    image = _render_image(scene, tree, state, camera, options)
     return image.numpy().reshape(camera.height, camera.width, 3).astype(np.float32)
+
+
+def render_display(scene: WarpScene, tree: WarpTree, state: WarpLight, camera: Camera,
+                   options: RenderOptions, exposure: float = 1.0) -> np.ndarray:
+    """``render`` tone-mapped on the device (``tone_map_kernel``): (height, width, 3) uint8 on
+    the host, a quarter of the bytes of the radiance."""
+    image = _render_image(scene, tree, state, camera, options)
+    pixels = wp.empty(3 * image.shape[0], dtype=wp.uint8, device=scene.device)
+    wp.launch(tone_map_kernel, dim=image.shape[0], device=scene.device,
+              inputs=[image, float(exposure), 1.0 / GAMMA, pixels])
+    return pixels.numpy().reshape(camera.height, camera.width, 3)
 
 
 class FusedBounce:
