@@ -40,6 +40,7 @@ class PointMeasurement:
     comparison: Comparison | None
     peak_bytes: int | None
     error: str | None = None
+    lc_peak_bytes: int | None = None
 
 
 def relative_iqr(samples: list[float] | np.ndarray) -> float:
@@ -162,8 +163,11 @@ def _measure_mode(backend: Backend, geometry: SceneGeometry, scene: Any, measure
 def measure_point(backend: Backend, geometry: SceneGeometry, measure: Measure,
                   reference: ReferenceLookup | None) -> PointMeasurement:
     """Measures one point: the copy-bandwidth probe, upload, build and the first run, the
-    correctness gate, then warm-up and repetitions of each mode, then the light half. The peak
-    memory covers all of it (one window from after the probe).
+    correctness gate, then warm-up and repetitions of each mode, then the light half.
+    ``peak_bytes`` is the peak device memory over all of it (from after the probe);
+    ``lc_peak_bytes`` the peak during the last mode's link-creation runs alone (its window
+    starts with that mode, so what earlier modes freed does not count; what stays allocated,
+    the uploaded scene and a fast path's buffers, does).
 
     Raises:
         Exception: whatever a backend's link-creation stage raises (the sweep records the point
@@ -179,10 +183,15 @@ def measure_point(backend: Backend, geometry: SceneGeometry, measure: Measure,
     if reference is not None:
         comparison = compare_link_creation(host_copies(backend, result), reference(geometry),
                                            geometry.bins.cosine_weight)
+    point_peak = backend.peak_memory_bytes()
     per_mode: dict[str, LinkCreation] = {}
+    lc_peak = None
     for mode in measure.modes:
+        backend.reset_peak_memory()
         mode_rows, per_mode[mode] = _measure_mode(backend, geometry, scene, measure, mode)
         rows += mode_rows
+        lc_peak = backend.peak_memory_bytes()
+        point_peak = _larger(point_peak, lc_peak)
     error = None
     if measure.bounces > 0 and backend.capabilities.transport:
         try:
@@ -190,5 +199,10 @@ def measure_point(backend: Backend, geometry: SceneGeometry, measure: Measure,
         except Exception as failure:  # kept as the point's error; link creation rows stay
             error = f"light: {type(failure).__name__}: {failure}"
     return PointMeasurement(rows=rows, result=per_mode[measure.modes[-1]],
-                            comparison=comparison, peak_bytes=backend.peak_memory_bytes(),
-                            error=error)
+                            comparison=comparison,
+                            peak_bytes=_larger(point_peak, backend.peak_memory_bytes()),
+                            error=error, lc_peak_bytes=lc_peak)
+
+
+def _larger(a: int | None, b: int | None) -> int | None:
+    return b if a is None else a if b is None else max(a, b)

@@ -26,14 +26,17 @@ import pandas as pd
 from framework.atomic import write_file
 from framework.errors import ResultsError
 
-SCHEMA_VERSION = 2  # 2: the ``bytes`` row column, light and IT rows, probe rows
+SCHEMA_VERSION = 3  # 2: the ``bytes`` row column, light and IT rows, probe rows; 3: lc_peak_bytes
+READABLE_SCHEMAS = (2, 3)  # older runs are read (reports, compare); only the current is resumed
 ROW_COLUMNS = ("run_id", "point", "scenario", "bins", "a_min", "a_min_label", "method",
                "push_down", "backend", "device", "device_kind", "mode", "phase", "repetition",
                "stage", "ms", "timing", "bytes")
 SUMMARY_COLUMNS = ("run_id", "point", "scenario", "bins", "a_min", "a_min_label", "method",
                    "push_down", "backend", "device", "device_kind", "status", "NP", "NL",
-                   "NL_before_reduction", "MB", "rounds", "peak_bytes", "mismatched_links",
-                   "notes")
+                   "NL_before_reduction", "MB", "rounds", "peak_bytes", "lc_peak_bytes",
+                   "mismatched_links", "notes")
+# Summary columns a point of an older schema may lack (read as missing values).
+ADDED_SUMMARY_COLUMNS = {3: ("lc_peak_bytes",)}
 STATUSES = ("ok", "unchecked", "mismatch", "error")
 
 
@@ -91,10 +94,19 @@ class RunDirectory:
         except (OSError, json.JSONDecodeError) as error:
             raise ResultsError(f"{self.manifest_path}: unreadable ({error})") from None
         version = manifest.get("schema_version") if isinstance(manifest, dict) else None
-        if version != SCHEMA_VERSION:
+        if version not in READABLE_SCHEMAS:
             raise ResultsError(f"{self.manifest_path}: schema_version {version!r}, "
-                               f"expected {SCHEMA_VERSION}")
+                               f"expected one of {list(READABLE_SCHEMAS)}")
         return manifest
+
+    def check_resumable(self) -> None:
+        """Raises ResultsError unless the run was written with the current schema (a resumed
+        run must not mix point files of two schemas)."""
+        version = self.manifest().get("schema_version")
+        if version != SCHEMA_VERSION:
+            raise ResultsError(f"{self.manifest_path}: schema_version {version}, written by an "
+                               f"older linkbench; it can be reported but not resumed (expected "
+                               f"{SCHEMA_VERSION})")
 
     def finished(self) -> set[str]:
         """Identifiers of the points already written."""
@@ -144,16 +156,22 @@ def _read_point(path: Path) -> dict[str, Any]:
         document = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as error:
         raise ResultsError(f"{path}: unreadable point file ({error})") from None
-    if not isinstance(document, dict) or document.get("schema_version") != SCHEMA_VERSION:
-        raise ResultsError(f"{path}: schema_version "
-                           f"{document.get('schema_version') if isinstance(document, dict) else None!r}, "
-                           f"expected {SCHEMA_VERSION}")
+    version = document.get("schema_version") if isinstance(document, dict) else None
+    if version not in READABLE_SCHEMAS:
+        raise ResultsError(f"{path}: schema_version {version!r}, expected one of "
+                           f"{list(READABLE_SCHEMAS)}")
     missing = [k for k in ("summary", "rows") if k not in document]
     if missing:
         raise ResultsError(f"{path}: missing {missing}")
-    _check_columns(path, "summary", [document["summary"]], SUMMARY_COLUMNS)
+    _check_columns(path, "summary", [document["summary"]], summary_columns(version))
     _check_columns(path, "rows", document["rows"], ROW_COLUMNS)
     return document
+
+
+def summary_columns(version: int) -> tuple[str, ...]:
+    """The summary columns a point of schema ``version`` must have."""
+    added = {c for v, columns in ADDED_SUMMARY_COLUMNS.items() if v > version for c in columns}
+    return tuple(c for c in SUMMARY_COLUMNS if c not in added)
 
 
 def _check_columns(path: Path, key: str, records: Iterable[Any], columns: tuple[str, ...]) -> None:

@@ -83,7 +83,8 @@ def unavailable_backends() -> dict[str, str]:
 
 
 def _summary(job: Job, run_id: str, scenario: Scenario, status: str, counts: Any = None,
-             peak: int | None = None, mismatched: int = 0, notes: str = "") -> dict[str, Any]:
+             peak: int | None = None, mismatched: int = 0, notes: str = "",
+             lc_peak: int | None = None) -> dict[str, Any]:
     c = job.point.config
     return {"run_id": run_id, "point": job.point.key, "scenario": scenario.name, "bins": c.bins,
             "a_min": c.a_min, "a_min_label": format_amin(c.a_min), "method": c.method,
@@ -93,7 +94,8 @@ def _summary(job: Job, run_id: str, scenario: Scenario, status: str, counts: Any
             "NL": getattr(counts, "num_links", None),
             "NL_before_reduction": getattr(counts, "num_links_before_reduction", None),
             "MB": getattr(counts, "megabytes", None), "rounds": getattr(counts, "rounds", None),
-            "peak_bytes": peak, "mismatched_links": mismatched, "notes": notes}
+            "peak_bytes": peak, "lc_peak_bytes": lc_peak, "mismatched_links": mismatched,
+            "notes": notes}
 
 
 @functools.cache
@@ -145,7 +147,8 @@ class Sweep:
         if m.error:
             status, notes = "error", [m.error, *notes]
         summary = _summary(job, self.run_id, self.scenario, status, m.result.counts, m.peak_bytes,
-                           comparison.mismatched_links if comparison else 0, "; ".join(notes))
+                           comparison.mismatched_links if comparison else 0, "; ".join(notes),
+                           lc_peak=m.lc_peak_bytes)
         base = {k: summary[k] for k in ("run_id", "point", "scenario", "bins", "a_min",
                                          "a_min_label", "method", "push_down", "backend",
                                          "device", "device_kind")}
@@ -162,6 +165,7 @@ def start_or_resume(scenario: Scenario, out: Path, resume: bool, command: str) -
     run_dir = RunDirectory(out)
     if resume and run_dir.manifest_path.exists():
         manifest = run_dir.manifest()
+        run_dir.check_resumable()
         if manifest.get("scenario", {}).get("name") != scenario.name:
             from framework.errors import ResultsError
             raise ResultsError(f"{out}: holds scenario {manifest.get('scenario', {}).get('name')!r}, "

@@ -121,7 +121,8 @@ def test_derived_figures_and_roofline():
         *[{**base, "mode": "fast", "phase": "measure", "repetition": i, "stage": "link_creation",
            "ms": ms, "bytes": 2e7} for i, ms in enumerate([10.0, 20.0, 30.0])]])
     summaries = pd.DataFrame([{"point": "p", "backend": "b", "device": "cpu", "NL": 1e5,
-                               "peak_bytes": 4e6, "status": "ok"}])
+                               "MB": 1.0, "peak_bytes": 4e6, "lc_peak_bytes": 3e6,
+                               "status": "ok"}])
     table = derived(rows, summaries, stage_stats(rows)).iloc[0]
     assert table["LC_ms"] == 20.0 and table["LC_min_ms"] == 10.0
     assert table["LC_rel_iqr"] == pytest.approx(10.0 / 20.0)
@@ -129,6 +130,8 @@ def test_derived_figures_and_roofline():
     assert table["copy_GBps"] == pytest.approx(10.0)  # the fastest probe: 1e9 B in 100 ms
     assert table["moved_GBps"] == pytest.approx(1.0) and table["roofline"] == pytest.approx(0.1)
     assert table["bytes_per_link"] == pytest.approx(40.0)
+    assert table["lc_bytes_per_link"] == pytest.approx(30.0)
+    assert table["floor_bytes_per_link"] == pytest.approx(32.0 + 2 ** 20 / 1e5)
 
 
 def test_compare_detects_a_synthetic_regression(run_dir, tmp_path):

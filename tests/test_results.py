@@ -40,3 +40,19 @@ def test_malformed_results_give_clear_errors(tmp_path):
     (run.path / "manifest.json").write_text(json.dumps({"schema_version": 99}))
     with pytest.raises(ResultsError, match="schema_version 99"):
         run.manifest()
+
+
+def test_a_run_of_the_previous_schema_is_read_but_not_resumed(tmp_path):
+    from framework.results import SUMMARY_COLUMNS, summary_columns
+
+    run = RunDirectory(tmp_path / "run")
+    run.create({"run_id": "r"})
+    (run.path / "manifest.json").write_text(json.dumps({"schema_version": 2, "run_id": "r"}))
+    old_summary = {column: 1 for column in summary_columns(2)}
+    assert "lc_peak_bytes" in SUMMARY_COLUMNS and "lc_peak_bytes" not in old_summary
+    (run.path / "points" / "p.json").write_text(json.dumps(
+        {"schema_version": 2, "summary": old_summary, "rows": []}))
+    _, summaries = run.read_points()
+    assert summaries["lc_peak_bytes"].isna().all() and (summaries["NL"] == 1).all()
+    with pytest.raises(ResultsError, match="can be reported but not resumed"):
+        run.check_resumable()

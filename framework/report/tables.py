@@ -171,7 +171,9 @@ DERIVED_COLUMNS = {"backend": "backend", "device": "device", "bins": "bins", "a_
                    "method": "method", "mode": "mode", "status": "status", "NP": "NP", "MB": "MB",
                    "NL": "NL", "LC_ms": "LC ms", "LC_min_ms": "LC min ms",
                    "LC_rel_iqr": "LC IQR %", "first_ms": "first run ms",
-                   "links_per_s": "Mlinks/s", "peak_MB": "peak MB", "bytes_per_link": "B/link",
+                   "links_per_s": "Mlinks/s", "peak_MB": "peak MB",
+                   "bytes_per_link": "B/link", "lc_peak_MB": "LC peak MB",
+                   "lc_bytes_per_link": "LC B/link", "floor_bytes_per_link": "32 B/link + bins",
                    "moved_GBps": "moved GB/s", "copy_GBps": "copy GB/s", "roofline": "roofline",
                    "light_moved_GBps": "light GB/s", "light_roofline": "light roofline"}
 
@@ -187,10 +189,12 @@ def derived_table(m: Measurements) -> Table:
              "interquartile range over median; first run: upload excluded, JIT and first "
              "allocations included",
              "peak MB: peak device memory over the point (backend's count; - where unknown); "
-             "B/link: peak bytes per link; moved GB/s: bytes the backend says link creation "
-             "moves, over LC; copy GB/s: measured device copy bandwidth (read + write); "
-             "roofline: moved / copy bandwidth; light GB/s, light roofline: the same for the "
-             "K bounces of the last IT column"]
+             "B/link: peak bytes per link; LC peak MB, LC B/link: the same during link "
+             "creation alone (the last mode measured); 32 B/link + bins: the memory target, "
+             "32 B per final link plus NP x n x 16 B of bins, per link; moved GB/s: bytes the "
+             "backend says link creation moves, over LC; copy GB/s: measured device copy "
+             "bandwidth (read + write); roofline: moved / copy bandwidth; light GB/s, light "
+             "roofline: the same for the K bounces of the last IT column"]
     block = Block("all", "all", frame.reset_index(drop=True), notes, heading="Derived figures")
     return Table("derived", "Derived figures", [block])
 
