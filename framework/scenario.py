@@ -249,6 +249,19 @@ def _memory_limit(raw: Mapping[str, Any], source: str) -> float:
     return float(limit)
 
 
+def expand_axes(raw: Mapping[str, Any], source: str) -> list[dict[str, Any]]:
+    """The points (one mapping of axis -> value each) that a scenario document's ``axes``,
+    ``zip`` and ``exclude`` give, in the order ``linkbench run`` measures them.
+
+    Raises:
+        ConfigError: a malformed axis, zip group or exclusion, naming ``source`` and the key.
+    """
+    axes = _axes(raw.get("axes"), source)
+    rules = _exclusions(raw.get("exclude"), source)
+    return [c for c in _expand(axes, _axis_groups(axes, raw.get("zip"), source))
+            if not _excluded(c, rules)]
+
+
 def load_scenario(path: str | Path, memory_limit_gb: float | None = None) -> Scenario:
     """Reads, validates and expands a scenario file.
 
@@ -266,12 +279,10 @@ def load_scenario(path: str | Path, memory_limit_gb: float | None = None) -> Sce
     for name in raw:
         if name not in _TOP_KEYS:
             raise ConfigError(source, name, "unknown key", f"one of {sorted(_TOP_KEYS)}")
-    axes = _axes(raw.get("axes"), source)
-    rules = _exclusions(raw.get("exclude"), source)
-    combos = [c for c in _expand(axes, _axis_groups(axes, raw.get("zip"), source))
-              if not _excluded(c, rules)]
+    combos = expand_axes(raw, source)
     if not combos:
-        raise ConfigError(source, "exclude", len(rules), "exclusions that leave at least one point")
+        raise ConfigError(source, "exclude", len(raw.get("exclude") or []),
+                          "exclusions that leave at least one point")
     scene = _scene_of(raw, path)
     limit = memory_limit_gb if memory_limit_gb is not None else _memory_limit(raw, source)
     points = []

@@ -16,7 +16,7 @@ import pandas as pd
 from framework.config import LinkConfig
 from framework.errors import ConfigError, ResultsError
 from framework.results import ROW_COLUMNS, SUMMARY_COLUMNS, RunDirectory
-from framework.scenario import Point, _axes, _axis_groups, _excluded, _exclusions, _expand
+from framework.scenario import Point, expand_axes
 
 BENCHMARK_KEYS = ("point", "bins", "a_min", "a_min_label", "method", "push_down", "backend",
                   "device", "device_kind", "mode", "timing", "stage_ms", "NP", "NL",
@@ -101,10 +101,7 @@ def planned_keys(manifest: dict[str, Any], source: str) -> list[str]:
     """
     raw = (manifest.get("scenario") or {}).get("raw") or {}
     try:
-        axes = _axes(raw.get("axes"), source)
-        rules = _exclusions(raw.get("exclude"), source)
-        combos = [c for c in _expand(axes, _axis_groups(axes, raw.get("zip"), source))
-                  if not _excluded(c, rules)]
+        combos = expand_axes(raw, source)
     except ConfigError as error:
         raise ResultsError(f"{source}: scenario.raw: {error}") from None
     configs = {LinkConfig(c["bins"], c["a_min"], c["method"], c["push_down"]) for c in combos}
