@@ -41,6 +41,7 @@ class PointMeasurement:
     peak_bytes: int | None
     error: str | None = None
     lc_peak_bytes: int | None = None
+    queue_lengths: tuple[int, ...] = ()
 
 
 def relative_iqr(samples: list[float] | np.ndarray) -> float:
@@ -201,7 +202,9 @@ def measure_point(backend: Backend, geometry: SceneGeometry, measure: Measure,
     return PointMeasurement(rows=rows, result=per_mode[measure.modes[-1]],
                             comparison=comparison,
                             peak_bytes=_larger(point_peak, backend.peak_memory_bytes()),
-                            error=error, lc_peak_bytes=lc_peak)
+                            error=error, lc_peak_bytes=lc_peak,
+                            queue_lengths=next((r.counts.queue_lengths for r in per_mode.values()
+                                                if r.counts.queue_lengths), ()))
 
 
 def _larger(a: int | None, b: int | None) -> int | None:

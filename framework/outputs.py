@@ -100,6 +100,7 @@ class LinkCounts:
     megabytes: float
     rounds: int
     num_links_before_reduction: int
+    queue_lengths: tuple[int, ...] = ()  # links queued per round, where the run saw them (staged)
 
 
 def bins_megabytes(num_patches: int, bins: int) -> float:

@@ -42,14 +42,20 @@ def _use_fused(backend: Backend, mode: Mode, group: StageGroup):
     return backend.fused(group)
 
 
-def refine_links(backend: Backend, scene: Any, timer: StageTimer) -> tuple[Any, int]:
+def refine_links(backend: Backend, scene: Any, timer: StageTimer,
+                 queue_lengths: list[int] | None = None) -> tuple[Any, int]:
     """Breadth-first refinement: oracle -> scan -> refine until the queue is empty.
 
+    Args:
+        queue_lengths: if given, receives the number of links queued in each round (the
+            first from the backend's count, the others from the scans' totals).
     Returns:
         (final links, number of rounds).
     """
     queue = backend.initial_links(scene)
     links = None
+    lengths = queue_lengths if queue_lengths is not None else []
+    lengths.append(backend.num_links(queue))
     for rounds in range(1, MAX_ROUNDS + 1):
         with timer.measure(Stage.ORACLE):
             decisions = backend.oracle(scene, queue)
@@ -59,6 +65,7 @@ def refine_links(backend: Backend, scene: Any, timer: StageTimer) -> tuple[Any, 
             queue, links = backend.refine(scene, queue, decisions, scan, links)
         if scan.num_children == 0:
             return links, rounds
+        lengths.append(scan.num_children)
     raise RefinementDidNotEndError(f"{backend.name}: queue not empty after {MAX_ROUNDS} rounds")
 
 
@@ -73,13 +80,13 @@ def reduce_links(backend: Backend, scene: Any, tree: Any, recoded: Any, timer: S
 
 
 def _staged_link_creation(backend: Backend, scene: Any, config: LinkConfig, timer: StageTimer,
-                          mode: Mode) -> tuple[Any, Any, Any, int, int]:
+                          mode: Mode, queue_lengths: list[int]) -> tuple[Any, Any, Any, int, int]:
     fused_refinement = _use_fused(backend, mode, StageGroup.LINK_REFINEMENT)
     if fused_refinement is not None:
         with timer.measure(StageGroup.LINK_REFINEMENT):
             links, rounds = fused_refinement(scene)
     else:
-        links, rounds = refine_links(backend, scene, timer)
+        links, rounds = refine_links(backend, scene, timer, queue_lengths)
     with timer.measure(Stage.MARK):
         marks = backend.mark_used_patches(scene, links)
     with timer.measure(Stage.TOPOLOGY):
@@ -110,16 +117,18 @@ def create_links(backend: Backend, geometry: SceneGeometry, timer: StageTimer, m
         with timer.measure(Stage.UPLOAD):
             scene = backend.upload(geometry)
     fused = _use_fused(backend, mode, StageGroup.LINK_CREATION)
+    queue_lengths: list[int] = []
     if fused is not None:
         with timer.measure(StageGroup.LINK_CREATION):
             links, tree, recoded, rounds = fused(scene)
         before = -1
     else:
         links, tree, recoded, rounds, before = _staged_link_creation(
-            backend, scene, geometry.config, timer, mode)
+            backend, scene, geometry.config, timer, mode, queue_lengths)
     num_patches = backend.num_patches(tree)
     num_links = backend.num_links(recoded)
     counts = LinkCounts(num_patches=num_patches, num_links=num_links,
                         megabytes=bins_megabytes(num_patches, geometry.config.bins), rounds=rounds,
-                        num_links_before_reduction=before if before >= 0 else num_links)
+                        num_links_before_reduction=before if before >= 0 else num_links,
+                        queue_lengths=tuple(queue_lengths))
     return LinkCreation(scene=scene, links=links, tree=tree, recoded=recoded, counts=counts)

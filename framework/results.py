@@ -26,7 +26,7 @@ import pandas as pd
 from framework.atomic import write_file
 from framework.errors import ResultsError
 
-SCHEMA_VERSION = 3  # 2: the ``bytes`` row column, light and IT rows, probe rows; 3: lc_peak_bytes
+SCHEMA_VERSION = 3  # 2: the bytes row column, light, IT and probe rows; 3: LC peak, queue lengths
 READABLE_SCHEMAS = (2, 3)  # older runs are read (reports, compare); only the current is resumed
 ROW_COLUMNS = ("run_id", "point", "scenario", "bins", "a_min", "a_min_label", "method",
                "push_down", "backend", "device", "device_kind", "mode", "phase", "repetition",
@@ -34,9 +34,9 @@ ROW_COLUMNS = ("run_id", "point", "scenario", "bins", "a_min", "a_min_label", "m
 SUMMARY_COLUMNS = ("run_id", "point", "scenario", "bins", "a_min", "a_min_label", "method",
                    "push_down", "backend", "device", "device_kind", "status", "NP", "NL",
                    "NL_before_reduction", "MB", "rounds", "peak_bytes", "lc_peak_bytes",
-                   "mismatched_links", "notes")
+                   "tree_size", "queue_lengths", "mismatched_links", "notes")
 # Summary columns a point of an older schema may lack (read as missing values).
-ADDED_SUMMARY_COLUMNS = {3: ("lc_peak_bytes",)}
+ADDED_SUMMARY_COLUMNS = {3: ("lc_peak_bytes", "tree_size", "queue_lengths")}
 STATUSES = ("ok", "unchecked", "mismatch", "error")
 
 

@@ -84,7 +84,10 @@ def unavailable_backends() -> dict[str, str]:
 
 def _summary(job: Job, run_id: str, scenario: Scenario, status: str, counts: Any = None,
              peak: int | None = None, mismatched: int = 0, notes: str = "",
-             lc_peak: int | None = None) -> dict[str, Any]:
+             lc_peak: int | None = None, tree_size: int | None = None,
+             queue_lengths: tuple[int, ...] = ()) -> dict[str, Any]:
+    """One point's summary row (``framework.results.SUMMARY_COLUMNS``); ``queue_lengths`` is
+    written as ``;``-separated integers (empty where the run did not see them)."""
     c = job.point.config
     return {"run_id": run_id, "point": job.point.key, "scenario": scenario.name, "bins": c.bins,
             "a_min": c.a_min, "a_min_label": format_amin(c.a_min), "method": c.method,
@@ -94,8 +97,9 @@ def _summary(job: Job, run_id: str, scenario: Scenario, status: str, counts: Any
             "NL": getattr(counts, "num_links", None),
             "NL_before_reduction": getattr(counts, "num_links_before_reduction", None),
             "MB": getattr(counts, "megabytes", None), "rounds": getattr(counts, "rounds", None),
-            "peak_bytes": peak, "lc_peak_bytes": lc_peak, "mismatched_links": mismatched,
-            "notes": notes}
+            "peak_bytes": peak, "lc_peak_bytes": lc_peak, "tree_size": tree_size,
+            "queue_lengths": ";".join(str(n) for n in queue_lengths),
+            "mismatched_links": mismatched, "notes": notes}
 
 
 @functools.cache
@@ -148,7 +152,8 @@ class Sweep:
             status, notes = "error", [m.error, *notes]
         summary = _summary(job, self.run_id, self.scenario, status, m.result.counts, m.peak_bytes,
                            comparison.mismatched_links if comparison else 0, "; ".join(notes),
-                           lc_peak=m.lc_peak_bytes)
+                           lc_peak=m.lc_peak_bytes, tree_size=geometry.tree.size,
+                           queue_lengths=m.queue_lengths)
         base = {k: summary[k] for k in ("run_id", "point", "scenario", "bins", "a_min",
                                          "a_min_label", "method", "push_down", "backend",
                                          "device", "device_kind")}

@@ -59,3 +59,53 @@ def bounce_bytes_of(geometry: SceneGeometry, counts: LinkCounts, bin_bytes: int 
     config = geometry.config
     return bounce_bytes(counts.num_links, counts.num_patches, geometry.faces.count,
                         config.front_bins, config.method == "iv", bin_bytes)
+
+
+# Bytes per item of the link-creation stages, one pass each (ALGORITHM.md sections 2-4): links
+# are two int32 patch indices, a queued link's patch data (face, centre, split area) is 20 B an
+# end, a recoded link is src, dst, weight, dist (4 B each) and a kind byte.
+LINK_BYTES = 2 * INDEX_BYTES
+NODE_BYTES = INDEX_BYTES + RGB_BYTES + FLOAT_BYTES
+RECODED_BYTES = 4 * INDEX_BYTES + 1
+
+
+def link_creation_bytes(queue_lengths: tuple[int, ...] | list[int], refined_links: int,
+                        tree_size: int, num_patches: int, recoded_links: int,
+                        method_iv: bool) -> dict[str, int]:
+    """Bytes each link-creation stage must read plus write, summed over its calls.
+
+    oracle: per queued link its two indices, both ends' patch data, the decision written.
+    scan: the decision read, the child and final offsets written. refine: per queued link its
+    indices, decision and offsets; each child and final link written. mark: per final link
+    its indices and two marks; the TREE's marks cleared. topology: per TREE node its mark, the
+    scan in and out and the compact index; per compact patch its key, level, parent and first
+    child. bin search: per link its indices, both centres, the bin written. recode: per link
+    its indices, bin and two compact indices read, the recoded link written. IV: write
+    minimum reads dst and dist and updates the minimum; mark longer reads them and the minimum
+    and writes a flag; compact reads the flags, scans them and copies the kept links (counted
+    as all of them).
+
+    Args:
+        queue_lengths: links queued in each refinement round (the first is the initial links).
+        refined_links: final links of the refinement (before push-down).
+        tree_size, num_patches: TREE nodes and compact patches (NP).
+        recoded_links: recoded links before the IV reduction.
+    Returns:
+        stage name (``framework.stages.Stage`` values) -> bytes.
+    """
+    queued = sum(queue_lengths)
+    children = sum(queue_lengths[1:])
+    moved = {
+        "oracle": queued * (LINK_BYTES + 2 * NODE_BYTES + INDEX_BYTES),
+        "scan": queued * 3 * INDEX_BYTES,
+        "refine": queued * (LINK_BYTES + 3 * INDEX_BYTES) + (children + refined_links) * LINK_BYTES,
+        "mark_used_patches": refined_links * (LINK_BYTES + 2 * INDEX_BYTES) + tree_size * INDEX_BYTES,
+        "compute_topology": tree_size * 4 * INDEX_BYTES + num_patches * 4 * INDEX_BYTES,
+        "bin_search": recoded_links * (LINK_BYTES + 2 * RGB_BYTES + INDEX_BYTES),
+        "recode_links": recoded_links * (LINK_BYTES + 3 * INDEX_BYTES + RECODED_BYTES),
+    }
+    if method_iv:
+        moved["write_minimum"] = recoded_links * 3 * FLOAT_BYTES
+        moved["mark_longer_links"] = recoded_links * 4 * FLOAT_BYTES
+        moved["compact_links"] = recoded_links * (3 * INDEX_BYTES + 2 * RECODED_BYTES)
+    return moved

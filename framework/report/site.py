@@ -9,17 +9,19 @@ from framework.errors import ConfigError
 from framework.report import plots
 from framework.report.load import Measurements
 from framework.report.render import csv_text, html_fragment, markdown_body, page, render
+from framework.report.floor import floor_table
 from framework.report.table2 import table2
 from framework.report.tables import Table, derived_table, stats_table, table1
 from framework.results import write_atomic
 
 TABLES: dict[str, Callable[[Measurements], Table]] = {
-    "1": table1, "2": table2, "derived": derived_table, "stats": stats_table}
+    "1": table1, "2": table2, "derived": derived_table, "floor": floor_table,
+    "stats": stats_table}
 PLOTS = {"links_per_second.png": plots.links_per_second, "stages.png": plots.stage_breakdown}
 
 
 def build_table(m: Measurements, name: str) -> Table:
-    """The table ``name`` (1, 2, derived or stats) of ``m``.
+    """The table ``name`` (1, 2, derived, floor or stats) of ``m``.
 
     Raises:
         ConfigError: an unknown table name.
@@ -35,8 +37,8 @@ def _with_plots(markdown: str, images: list[str]) -> str:
 
 def write_site(m: Measurements, directory: Path) -> list[Path]:
     """Writes table1.md (Table 1 with the derived figures and the links-per-second plot),
-    table2.md (Table 2 and the stage breakdown), a CSV of each table, stats.csv, the PNG plots
-    and index.html (everything on one page). Files are rewritten atomically.
+    table2.md (Table 2, the bandwidth floor and the stage breakdown), a CSV of each table,
+    stats.csv, the PNG plots and index.html (everything on one page). Files are rewritten atomically.
 
     Returns:
         The paths written.
@@ -47,10 +49,12 @@ def write_site(m: Measurements, directory: Path) -> list[Path]:
     documents = {
         "table1.md": _with_plots(render(tables["1"], m, "md") + markdown_body(tables["derived"]),
                                  ["links_per_second.png"]),
-        "table2.md": _with_plots(render(tables["2"], m, "md"), ["stages.png"]),
+        "table2.md": _with_plots(render(tables["2"], m, "md") + markdown_body(tables["floor"]),
+                                 ["stages.png"]),
         **{f"{'table' + n if n in ('1', '2') else n}.csv": csv_text(t) for n, t in tables.items()},
     }
-    body = "\n".join(html_fragment(tables[n], m, 2, header=n == "1") for n in ("1", "2", "derived"))
+    body = "\n".join(html_fragment(tables[n], m, 2, header=n == "1")
+                     for n in ("1", "2", "floor", "derived"))
     body += "".join(f"<h2>{name[:-4].replace('_', ' ')}</h2><img src='{name}' alt='{name}'>"
                     for name in PLOTS)
     documents["index.html"] = page(f"linkbench report: {m.meta['run_id']}", body)

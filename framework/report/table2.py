@@ -15,12 +15,13 @@ METHODS = ("ar", "iv")
 ONCE_PER_FRAME = ("direct_light", "init_light")  # the others run once per bounce
 
 
-def _stage_stats(stats: pd.DataFrame, point: str, backend: str, device: str) -> pd.DataFrame:
-    """The stats of one point, staged mode where measured (it has every stage)."""
-    mine = stats[(stats["point"] == point) & (stats["backend"] == backend)
-                 & (stats["device"] == device)]
-    mode = "staged" if (mine["mode"] == "staged").any() else mine["mode"].iloc[0]
-    return mine[mine["mode"] == mode].set_index("stage")
+def stage_stats_of(stats: pd.DataFrame, point: pd.Series, mode: str = "staged") -> pd.DataFrame:
+    """The stats of one point x backend x device (a row of the per-method table), indexed by
+    stage: ``mode`` where measured (staged has every stage), else the first mode present."""
+    mine = stats[(stats["point"] == point["point"]) & (stats["backend"] == point["backend"])
+                 & (stats["device"] == point["device"])]
+    chosen = mode if (mine["mode"] == mode).any() else mine["mode"].iloc[0]
+    return mine[mine["mode"] == chosen].set_index("stage")
 
 
 def _bounces(stats: pd.DataFrame) -> int:
@@ -72,8 +73,7 @@ def table2(m: Measurements) -> Table:
         mine = per[(per["backend"] == backend) & (per["device"] == device)]
         chosen = {method: table2_point(mine, method) for method in METHODS}
         per_method = {method: None if p is None or pd.isna(p["mode"])
-                      else _stage_stats(stats, p["point"], backend, device)
-                      for method, p in chosen.items()}
+                      else stage_stats_of(stats, p) for method, p in chosen.items()}
         notes = [_note(method, point) for method, point in chosen.items()]
         blocks.append(Block(backend, device, _block_frame(per_method), notes))
     notes = ["ms: median of the staged-mode repetitions (fast mode where only that ran), each "
