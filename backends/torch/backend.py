@@ -128,3 +128,7 @@ class TorchBackend(Backend):
     def light_to_host(self, state, direct) -> LightField:
         return light.to_host(state, direct)
 
+    def render_display(self, scene, tree, state, camera, options, exposure: float = 1.0):
+        """Rendered and tone-mapped on the device; 8-bit pixels read back."""
+        return light.render_display(scene, tree, state, camera, options, exposure)
+

@@ -17,7 +17,7 @@ import torch
 from backends.torch.direct import direct_light
 from backends.torch.linkgen import Tree
 from backends.torch.recode import Recoded
-from backends.torch.render import render
+from backends.torch.render import render, render_display
 from backends.torch.scene import FLOAT, INDEX, TorchScene
 from backends.torch.scene import gather as rows
 from framework.outputs import RADIANCE, LightField
@@ -32,6 +32,7 @@ __all__ = [
     "pull",
     "push",
     "render",
+    "render_display",
     "to_host",
 ]
 

@@ -12,7 +12,7 @@ import torch
 from backends.torch.linkgen import Tree, dot
 from backends.torch.recode import front_bin
 from backends.torch.scene import FLOAT, INDEX, TorchScene, constant
-from framework.image import camera_rays
+from framework.image import GAMMA, camera_rays
 from framework.scene import Camera
 from framework.stages import RenderOptions
 
@@ -119,6 +119,22 @@ def render(scene: TorchScene, tree: Tree, state, camera: Camera,
     Returns:
         (height, width, 3) float32 NumPy array on the host.
     """
+    image = _radiance(scene, tree, state, camera, options)
+    return image.view(camera.height, camera.width, 3).cpu().numpy().astype(np.float32)
+
+
+def render_display(scene: TorchScene, tree: Tree, state, camera: Camera, options: RenderOptions,
+                   exposure: float = 1.0) -> np.ndarray:
+    """``render`` tone-mapped on the device as ``framework.image.tone_map`` does (float32):
+    (height, width, 3) uint8 on the host, a quarter of the bytes of the radiance."""
+    image = _radiance(scene, tree, state, camera, options)
+    display = (image * exposure).clamp(0.0, 1.0).pow(1.0 / GAMMA) * 255.0 + 0.5
+    return display.to(torch.uint8).view(camera.height, camera.width, 3).cpu().numpy()
+
+
+def _radiance(scene: TorchScene, tree: Tree, state, camera: Camera,
+              options: RenderOptions) -> torch.Tensor:
+    """(height * width, 3) float32 radiance on the device (see ``render``)."""
     start, direction = device_rays(camera, scene.device)
     faces = scene.faces
     face, t_face, a, b = nearest_hits(start, direction, faces.origin, faces.u, faces.v)
@@ -140,4 +156,4 @@ def render(scene: TorchScene, tree: Tree, state, camera: Camera,
     if lights.count:
         radiance = as_device(lights.radiance)[light.clamp(min=0)]
         value = torch.where((light >= 0).unsqueeze(1), radiance, value)
-    return value.view(camera.height, camera.width, 3).cpu().numpy().astype(np.float32)
+    return value
