@@ -149,3 +149,7 @@ class OpenCLBackend(Backend):
     def light_to_host(self, state, direct) -> LightField:
         return light.to_host(self.runtime, state, direct)
 
+    def render_display(self, scene, tree, state, camera, options, exposure: float = 1.0):
+        """Rendered and tone-mapped on the device; 8-bit pixels read back."""
+        return light.render_display(self.runtime, scene, tree, state, camera, options, exposure)
+

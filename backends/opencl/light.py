@@ -15,7 +15,7 @@ import numpy as np
 from backends.opencl.linkgen import DeviceScene, Recoded, Tree, vec4
 from backends.opencl.runtime import DeviceArray, Runtime
 from backends.opencl.scan import exclusive_scan, scan_total
-from framework.image import camera_rays
+from framework.image import GAMMA, camera_rays
 from framework.outputs import LightField
 from framework.scene import Camera
 from framework.stages import RenderOptions
@@ -174,10 +174,9 @@ def device_rays(runtime: Runtime, camera: Camera) -> DeviceArray:
     return runtime.upload(vec4(directions.reshape(-1, 3)))
 
 
-def render(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState, camera: Camera,
-           options: RenderOptions) -> np.ndarray:
-    """Linear RGB radiance per pixel (section 7), (height, width, 3) float32 on the host.
-    Outlines are drawn by the framework."""
+def _render_image(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState,
+                  camera: Camera, options: RenderOptions) -> DeviceArray:
+    """Linear RGB radiance per pixel on the device, (height * width,) float4, row-major."""
     position, _ = camera_rays(camera)
     rays = device_rays(runtime, camera)
     pixels = camera.width * camera.height
@@ -186,4 +185,24 @@ def render(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState, 
                    *scene.args, tree.compact, tree.first_child, state.exitant,
                    scene.geometry.config.front_bins, scene.geometry.bins.k, scene.lights,
                    scene.geometry.lights.count, bool(options.smooth), image)
+    return image
+
+
+def render(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState, camera: Camera,
+           options: RenderOptions) -> np.ndarray:
+    """Linear RGB radiance per pixel (section 7), (height, width, 3) float32 on the host.
+    Outlines are drawn by the framework."""
+    image = _render_image(runtime, scene, tree, state, camera, options)
     return runtime.to_host(image)[:, :3].reshape(camera.height, camera.width, 3).copy()
+
+
+def render_display(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState,
+                   camera: Camera, options: RenderOptions, exposure: float = 1.0) -> np.ndarray:
+    """``render`` tone-mapped on the device (kernel ``tone_map``): (height, width, 3) uint8 on
+    the host, a sixteenth of the bytes of the float4 radiance."""
+    image = _render_image(runtime, scene, tree, state, camera, options)
+    count = camera.width * camera.height
+    pixels = runtime.empty(3 * count, np.uint8)
+    runtime.launch("light", "tone_map", count, image, count, float(exposure), 1.0 / GAMMA,
+                   pixels)
+    return runtime.to_host(pixels).reshape(camera.height, camera.width, 3)

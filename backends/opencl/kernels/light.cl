@@ -323,3 +323,18 @@ __kernel void render(__global const float4 *rays, const int num_pixels, const fl
     }
     image[gid] = (float4)(value, 0.0f);
 }
+
+/* Per pixel: round(255 clamp(exposure L, 0, 1)^(1/gamma)) of each channel to 8 bits, as the
+   framework's tone_map does on the host (float32). */
+__kernel void tone_map(__global const float4 *image, const int num_pixels, const float exposure,
+                       const float inverse_gamma, __global uchar *pixels)
+{
+    int gid = get_global_id(0);
+    if (gid >= num_pixels) return;
+    float4 value = image[gid];
+    float channel[3] = {value.x, value.y, value.z};
+    for (int c = 0; c < 3; ++c) {
+        float display = pow(clamp(exposure * channel[c], 0.0f, 1.0f), inverse_gamma);
+        pixels[3 * gid + c] = (uchar)(int)(display * 255.0f + 0.5f);
+    }
+}
