@@ -135,6 +135,7 @@ class Sweep:
         check = self.scenario.measure.check and job.target.backend != "reference"
         try:
             backend = self.backend(job.target)
+            backend.release_caches()  # the point's peak memory is then its own
             m = measure_point(backend, geometry, self.scenario.measure,
                               self.reference if check else None)
         except Exception as error:  # recorded, never hidden: the row says what failed

@@ -144,6 +144,13 @@ class Backend(abc.ABC):
         """Compiles or loads the kernels or programs that ``scene`` needs (JIT, program build,
         module load), so that the harness times it apart as ``build``. Default: nothing."""
 
+    def release_caches(self) -> None:
+        """Drops what the backend keeps for reuse across calls (fast-path plans, captured
+        graphs, pooled light states), so that the next work starts from its own memory. The
+        sweep calls it between points: a point's peak memory is then its own, and a long sweep
+        does not hold every configuration's buffers. Kernels and programs stay built. Default:
+        nothing kept."""
+
     def bytes_moved(self, group: StageGroup, scene: Any, counts: LinkCounts) -> int | None:
         """Bytes of device memory this backend's kernels read plus write in one run of ``group``.
 

@@ -208,3 +208,21 @@ def test_a_failing_light_half_keeps_the_link_creation_rows(tmp_path, monkeypatch
     assert "gather exploded" in summary["notes"][0]
     rows = pd.read_csv(out / "results.csv")
     assert "oracle" in set(rows["stage"])
+
+
+def test_the_sweep_releases_backend_caches_before_every_point(tmp_path, monkeypatch):
+    from framework.registry import get_backend
+    from framework.runner import Sweep, plan, start_or_resume
+    from framework.scenario import load_scenario
+
+    reference = get_backend("reference")
+    calls = []
+    monkeypatch.setattr(reference, "release_caches", lambda self: calls.append(self.device),
+                        raising=False)
+    scenario = load_scenario("scenarios/smoke.yaml")
+    jobs = [j for j in plan(scenario) if j.target.backend == "reference"]
+    run_dir, run_id = start_or_resume(scenario, tmp_path / "run", False, "test")
+    sweep = Sweep(scenario, run_dir, run_id)
+    for job in jobs:
+        sweep.run_job(job)
+    assert len(calls) == len(jobs) > 1

@@ -154,3 +154,11 @@ def test_light_state_reused_for_the_same_tree(device):
     assert states[0] is states[1]       # the second frame reused the first one's arrays
     if wp.get_device(device).is_cuda:
         assert len(backend.fused(StageGroup.BOUNCE).graphs) == 1
+
+
+def test_release_caches_drops_plans_and_graphs():
+    backend = WarpBackend("cpu")
+    link_creation(backend, cornell_box(), LinkConfig(64, 1 / 16, "ar"), "fast")
+    assert backend.fused(StageGroup.LINK_CREATION).cache.plans
+    backend.release_caches()
+    assert not backend.fused(StageGroup.LINK_CREATION).cache.plans

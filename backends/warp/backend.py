@@ -64,10 +64,7 @@ class WarpBackend(Backend):
         super().__init__(device)
         self._device = wp.get_device(device)
         self._peak = MempoolPeak(device)
-        self._refinement = FusedRefinement()
-        self._creation = FusedLinkCreation(self._refinement)
-        self._bounce = light.FusedBounce()
-        self._light_states = light.StatePool()
+        self.release_caches()
 
     # ----- devices, synchronisation, timing, memory -------------------------------------------
     def synchronize(self) -> None:
@@ -83,6 +80,13 @@ class WarpBackend(Backend):
 
     def reset_peak_memory(self) -> None:
         self._peak.reset()
+
+    def release_caches(self) -> None:
+        """Drops the fused paths' plans and graphs and the pooled light states."""
+        self._refinement = FusedRefinement()
+        self._creation = FusedLinkCreation(self._refinement)
+        self._bounce = light.FusedBounce()
+        self._light_states = light.StatePool()
 
     def warmup(self) -> float:
         """Loads (compiling if not cached) every kernel module of this backend on the device.
