@@ -11,7 +11,7 @@ After link creation, ``measure.bounces > 0`` adds the light half (``framework.me
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Callable
 
 import numpy as np
@@ -41,7 +41,6 @@ class PointMeasurement:
     peak_bytes: int | None
     error: str | None = None
     lc_peak_bytes: int | None = None
-    queue_lengths: tuple[int, ...] = ()
 
 
 def relative_iqr(samples: list[float] | np.ndarray) -> float:
@@ -199,12 +198,24 @@ def measure_point(backend: Backend, geometry: SceneGeometry, measure: Measure,
             rows += measure_light.measure_light(backend, geometry, per_mode, measure, comparison)
         except Exception as failure:  # kept as the point's error; link creation rows stay
             error = f"light: {type(failure).__name__}: {failure}"
-    return PointMeasurement(rows=rows, result=per_mode[measure.modes[-1]],
+    return PointMeasurement(rows=rows, result=_with_staged_counts(per_mode, measure.modes[-1]),
                             comparison=comparison,
                             peak_bytes=_larger(point_peak, backend.peak_memory_bytes()),
-                            error=error, lc_peak_bytes=lc_peak,
-                            queue_lengths=next((r.counts.queue_lengths for r in per_mode.values()
-                                                if r.counts.queue_lengths), ()))
+                            error=error, lc_peak_bytes=lc_peak)
+
+
+def _with_staged_counts(per_mode: dict[str, LinkCreation], last: str) -> LinkCreation:
+    """The last mode's result, with what only a staged run sees (IV's link count before the
+    reduction, the queue length of every round) taken from the staged mode where measured:
+    a fused link creation reports neither."""
+    staged = per_mode.get("staged")
+    result = per_mode[last]
+    if staged is None or staged is result:
+        return result
+    counts = replace(result.counts,
+                     num_links_before_reduction=staged.counts.num_links_before_reduction,
+                     queue_lengths=staged.counts.queue_lengths)
+    return replace(result, counts=counts)
 
 
 def _larger(a: int | None, b: int | None) -> int | None:

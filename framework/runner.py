@@ -154,7 +154,7 @@ class Sweep:
         summary = _summary(job, self.run_id, self.scenario, status, m.result.counts, m.peak_bytes,
                            comparison.mismatched_links if comparison else 0, "; ".join(notes),
                            lc_peak=m.lc_peak_bytes, tree_size=geometry.tree.size,
-                           queue_lengths=m.queue_lengths)
+                           queue_lengths=m.result.counts.queue_lengths)
         base = {k: summary[k] for k in ("run_id", "point", "scenario", "bins", "a_min",
                                          "a_min_label", "method", "push_down", "backend",
                                          "device", "device_kind")}

@@ -35,6 +35,15 @@ def _with_plots(markdown: str, images: list[str]) -> str:
     return markdown + "".join(f"\n![{name[:-4].replace('_', ' ')}]({name})\n" for name in images)
 
 
+def _section(table: Table) -> str:
+    """A further table inside a page: its title as a heading, its notes, its blocks (nothing
+    for a table without blocks)."""
+    if not table.blocks:
+        return ""
+    notes = "".join(f"- {note}\n" for note in table.notes)
+    return f"\n# {table.title}\n\n{notes}\n" + markdown_body(table)
+
+
 def write_site(m: Measurements, directory: Path) -> list[Path]:
     """Writes table1.md (Table 1 with the derived figures and the links-per-second plot),
     table2.md (Table 2, the bandwidth floor and the stage breakdown), a CSV of each table,
@@ -49,7 +58,7 @@ def write_site(m: Measurements, directory: Path) -> list[Path]:
     documents = {
         "table1.md": _with_plots(render(tables["1"], m, "md") + markdown_body(tables["derived"]),
                                  ["links_per_second.png"]),
-        "table2.md": _with_plots(render(tables["2"], m, "md") + markdown_body(tables["floor"]),
+        "table2.md": _with_plots(render(tables["2"], m, "md") + _section(tables["floor"]),
                                  ["stages.png"]),
         **{f"{'table' + n if n in ('1', '2') else n}.csv": csv_text(t) for n, t in tables.items()},
     }
