@@ -162,3 +162,24 @@ def test_release_caches_drops_plans_and_graphs():
     assert backend.fused(StageGroup.LINK_CREATION).cache.plans
     backend.release_caches()
     assert not backend.fused(StageGroup.LINK_CREATION).cache.plans
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_iv_reduction_overflow_reruns_exactly(device):
+    """The reduced links get their own capacity (the kept count seen, grown); a frame keeping
+    more overflows it, and the staged re-run gives the exact result."""
+    from backends.warp.plan import LinkCreationPlan
+
+    config = LinkConfig(64, 1 / 16, "iv")
+    backend = WarpBackend(device)
+    _compare(backend, cornell_box(), config)            # discovery: the plan is sized
+    fused = backend.fused(StageGroup.LINK_CREATION)
+    key, plan = next(iter(fused.cache.plans.items()))
+    assert plan.reduced.capacity < plan.recoded.capacity
+    scene = backend.upload(SceneGeometry.build(cornell_box(), config))
+    tiny = LinkCreationPlan(scene, plan.capacities, plan.links.capacity,
+                            [p.capacity for p in plan.pushed], plan.patch_capacity, SLACK)
+    assert tiny.replay(scene).overflow
+    fused.cache.put(key, tiny)
+    _compare(backend, cornell_box(), config)            # overflow: staged re-run, exact
+    assert fused.rebuilds == 2

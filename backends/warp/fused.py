@@ -35,13 +35,14 @@ def grow(size: int) -> int:
 
 @dataclass(frozen=True)
 class Sizes:
-    """Sizes observed in a staged run: queue length per round, final links, NP, and the link
-    count after each push-down round."""
+    """Sizes observed in a staged run: queue length per round, final links, NP, the link
+    count after each push-down round, and IV's links kept by the reduction."""
 
     rounds: tuple[int, ...]
     links: int
     patches: int = 0
     pushed: tuple[int, ...] = ()
+    kept: int = 0  # IV: links kept by the reduction
 
 
 def discover_refinement(scene: WarpScene) -> tuple[WarpLinks, int, list[int]]:
@@ -129,7 +130,8 @@ class FusedLinkCreation:
         capacities = [sizes.rounds[0]] + [grow(n) for n in sizes.rounds[1:]] + [SLACK]
         self.cache.put(key, LinkCreationPlan(scene, capacities, grow(sizes.links),
                                              [grow(n) for n in sizes.pushed],
-                                             min(grow(sizes.patches), scene.tree_size)))
+                                             min(grow(sizes.patches), scene.tree_size),
+                                             grow(sizes.kept)))
         return result
 
 
@@ -145,10 +147,12 @@ def discover_link_creation(scene: WarpScene) -> tuple[tuple, Sizes]:
         pushed.append(links.size)
     bins = linkgen.bin_search(scene, links)
     recoded = linkgen.recode_links(scene, tree, links, bins)
+    kept = 0
     if scene.geometry.config.method == "iv":
         minimum = linkgen.write_minimum(scene, tree, recoded)
         recoded = linkgen.compact_links(recoded, linkgen.mark_longer_links(recoded, minimum))
+        kept = recoded.length()
     sizes = Sizes(rounds=tuple(lengths), links=link_count, patches=tree.length(),
-                  pushed=tuple(pushed))
+                  pushed=tuple(pushed), kept=kept)
     wp.synchronize_device(scene.device)
     return (links, tree, recoded, rounds), sizes

@@ -127,10 +127,11 @@ class LinkCreationPlan(RefinementPlan):
     Args:
         pushed_capacities: link slots after each push-down round.
         patch_capacity: NP bound for the IV minimum array (at most T).
+        kept_capacity: IV: slots of the reduced links (more raise the overflow flag).
     """
 
     def __init__(self, scene: WarpScene, capacities: list[int], link_capacity: int,
-                 pushed_capacities: list[int], patch_capacity: int):
+                 pushed_capacities: list[int], patch_capacity: int, kept_capacity: int = 0):
         device = scene.device
         self.tree_size = scene.tree_size
         self.half = scene.data.half
@@ -147,7 +148,7 @@ class LinkCreationPlan(RefinementPlan):
         self.scratch = wp.empty(final, dtype=wp.int32, device=device)
         self.scratch_offsets = wp.empty(final, dtype=wp.int32, device=device)
         self.recoded = _recoded_buffers(final, device)
-        self.reduced = _recoded_buffers(final, device)
+        self.reduced = _recoded_buffers(kept_capacity, device) if self.iv else None
         self.fb = [wp.empty(final, dtype=wp.int32, device=device) for _ in range(2)]
         self.minimum = wp.empty(patch_capacity * self.half if self.iv else 1, dtype=wp.uint64,
                                 device=device)
