@@ -183,3 +183,29 @@ def test_iv_reduction_overflow_reruns_exactly(device):
     fused.cache.put(key, tiny)
     _compare(backend, cornell_box(), config)            # overflow: staged re-run, exact
     assert fused.rebuilds == 2
+
+
+def test_round_capacities_floor_the_small_last_rounds():
+    from backends.warp.fused import round_capacities
+
+    caps = round_capacities([240, 1596, 35000, 1040, 68])
+    floor = int(35000 * 0.1) + SLACK
+    assert caps[0] == 240 and caps[2] == int(35000 * 1.5) + SLACK
+    assert caps[3:] == [floor, floor, floor]        # two small rounds and one more
+    assert max(caps[1:]) == caps[2]                  # no larger queue buffer than before
+
+
+def test_a_moving_scene_replays_the_plan_of_its_first_frame():
+    """The dynamic box gains a ninth, larger tail of rounds at t = 1 s (the block nears a
+    wall); the planned capacities absorb it without a rebuild."""
+    from framework.animation_file import load_animated_scenario
+
+    scenario = load_animated_scenario("scenarios/dynamic.yaml")
+    backend = WarpBackend("cpu")
+    fused = backend.fused(StageGroup.LINK_CREATION)
+    for t in (0.0, 1.0):
+        geometry = SceneGeometry.build(scenario.animation.frame(t), scenario.config)
+        _, host = link_creation(backend, geometry.scene, geometry.config, "fast")
+        _, staged = link_creation(backend, geometry.scene, geometry.config, "staged")
+        assert host.links.as_set() == staged.links.as_set()
+    assert (fused.rebuilds, fused.replays) == (1, 1)

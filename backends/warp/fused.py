@@ -25,12 +25,26 @@ from backends.warp.plan import LinkCreationPlan, RefinementPlan
 
 GROWTH = 1.5
 SLACK = 256
+TAIL_FRACTION = 0.1
 MAX_PLANS = 8
 
 
 def grow(size: int) -> int:
     """Capacity planned for an observed size."""
     return int(size * GROWTH) + SLACK
+
+
+def round_capacities(lengths: list[int] | tuple[int, ...]) -> list[int]:
+    """Launch sizes of the refinement rounds planned from the observed queue lengths.
+
+    Round 0 is the root links (fixed). Every later round gets its length grown, but no less
+    than TAIL_FRACTION of the largest round (plus SLACK), and one more round of that size
+    follows. The last rounds of a moving scene are small and vary by several times from frame
+    to frame (a block nearing a wall adds a level); the floor absorbs that. It costs threads
+    that exit at once, not memory: the queues are two buffers of the largest capacity.
+    """
+    floor = int(max(lengths[1:], default=0) * TAIL_FRACTION) + SLACK
+    return [lengths[0]] + [max(grow(n), floor) for n in lengths[1:]] + [floor]
 
 
 @dataclass(frozen=True)
@@ -101,8 +115,7 @@ class FusedRefinement:
                 return plan.links_result(status), status.rounds
         self.rebuilds += 1
         links, rounds, lengths = discover_refinement(scene)
-        capacities = [lengths[0]] + [grow(n) for n in lengths[1:]] + [SLACK]
-        self.cache.put(key, RefinementPlan(scene, capacities, grow(links.size)))
+        self.cache.put(key, RefinementPlan(scene, round_capacities(lengths), grow(links.size)))
         return links, rounds
 
 
@@ -127,8 +140,8 @@ class FusedLinkCreation:
                         plan.recoded_result(status), status.rounds)
         self.rebuilds += 1
         result, sizes = discover_link_creation(scene)
-        capacities = [sizes.rounds[0]] + [grow(n) for n in sizes.rounds[1:]] + [SLACK]
-        self.cache.put(key, LinkCreationPlan(scene, capacities, grow(sizes.links),
+        self.cache.put(key, LinkCreationPlan(scene, round_capacities(sizes.rounds),
+                                             grow(sizes.links),
                                              [grow(n) for n in sizes.pushed],
                                              min(grow(sizes.patches), scene.tree_size),
                                              grow(sizes.kept)))
