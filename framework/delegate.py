@@ -10,7 +10,8 @@ here, instead of in every backend::
 
 Each generated method calls ``module.<stage>(*context(self), *args, **kwargs)`` and carries the
 function's docstring. A method the class defines itself is never replaced, and a name that is not
-one of ``Backend``'s abstract stages is refused, so a typo cannot pass silently.
+one of ``Backend``'s methods (its abstract stages, or an optional one such as ``render_display``)
+is refused, so a typo cannot pass silently.
 """
 
 from __future__ import annotations
@@ -30,6 +31,12 @@ def _no_context(_backend: Any) -> tuple:
     return ()
 
 
+def _backend_methods() -> set[str]:
+    """Public instance methods of ``Backend``: the abstract stages and the optional ones."""
+    return {name for name, value in vars(Backend).items()
+            if not name.startswith("_") and callable(value)}
+
+
 def _forward(function: Callable[..., Any], context: Context, name: str,
              owner: type) -> Callable[..., Any]:
     def method(self, *args, **kwargs):
@@ -47,19 +54,21 @@ def delegate_stages(module: ModuleType, *stages: str,
 
     Args:
         module: the backend's module holding one function per stage.
-        stages: names of abstract ``Backend`` methods (e.g. ``"oracle"``, ``"gather"``).
+        stages: names of ``Backend`` methods (e.g. ``"oracle"``, ``"gather"``,
+            ``"render_display"``).
         context: ``context(self)`` gives leading arguments passed before the stage's own (e.g.
             an OpenCL runtime); by default none.
 
     Raises:
-        TypeError: a name is not an abstract stage of ``Backend``, the module lacks it, or the
-            class already defines it.
+        TypeError: a name is not a method of ``Backend``, the module lacks it, or the class
+            already defines it.
     """
     def decorate(cls: B) -> B:
+        allowed = _backend_methods()
         for name in stages:
-            if name not in Backend.__abstractmethods__:
+            if name not in allowed:
                 raise TypeError(f"{cls.__name__}: {name!r} is not a Backend stage; expected one "
-                                f"of {sorted(Backend.__abstractmethods__)}")
+                                f"of {sorted(allowed)}")
             if name in vars(cls):
                 raise TypeError(f"{cls.__name__}.{name} is defined in the class and delegated "
                                 f"to {module.__name__}; keep one")

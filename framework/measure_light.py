@@ -21,6 +21,7 @@ from framework.geometry import SceneGeometry
 from framework.measure import Row, repeat, rows_of
 from framework.outputs import LightField
 from framework.pipeline import LinkCreation
+from framework.traffic import bounce_bytes_of
 from framework.scenario import Measure
 from framework.scene import Scene
 from framework.stages import Backend, StageGroup
@@ -53,8 +54,13 @@ def run_transport(backend: Backend, creation: LinkCreation, bounces: int, mode: 
     return {**timer.times(), **light.iteration_ms()}, light
 
 
-def _bounce_bytes(backend: Backend, creation: LinkCreation, bounces: int) -> dict[str, int | None]:
+def _bounce_bytes(backend: Backend, geometry: SceneGeometry, creation: LinkCreation,
+                  bounces: int) -> dict[str, int | None]:
+    """Bytes of 1..K bounces: the backend's own count, else the framework's model for its
+    light layout (``Backend.light_bin_bytes``), else none."""
     per_bounce = backend.bytes_moved(StageGroup.BOUNCE, creation.scene, creation.counts)
+    if per_bounce is None and backend.light_bin_bytes is not None:
+        per_bounce = bounce_bytes_of(geometry, creation.counts, backend.light_bin_bytes)
     if per_bounce is None:
         return {}
     moved: dict[str, int | None] = {iteration_stage(k): k * per_bounce
@@ -84,13 +90,13 @@ def light_gate(backend: Backend, geometry: SceneGeometry, creation: LinkCreation
                   comparison)
 
 
-def _measure_mode(backend: Backend, creation: LinkCreation, measure: Measure, mode: str
-                  ) -> list[Row]:
+def _measure_mode(backend: Backend, geometry: SceneGeometry, creation: LinkCreation,
+                  measure: Measure, mode: str) -> list[Row]:
     for _ in range(measure.warmup):
         run_transport(backend, creation, measure.bounces, mode)
     samples = repeat(lambda: run_transport(backend, creation, measure.bounces, mode)[0],
                      measure, iteration_stage(measure.bounces))
-    moved = _bounce_bytes(backend, creation, measure.bounces)
+    moved = _bounce_bytes(backend, geometry, creation, measure.bounces)
     method = backend.clock().method
     return [row for index, times in enumerate(samples)
             for row in rows_of(times, mode, "measure", index, method, moved)]
@@ -113,7 +119,7 @@ def measure_light(backend: Backend, geometry: SceneGeometry, creations: dict[str
     if comparison is not None and comparison.ok:
         light_gate(backend, geometry, creations[first_mode], light, comparison)
     for mode, creation in creations.items():
-        rows += _measure_mode(backend, creation, measure, mode)
+        rows += _measure_mode(backend, geometry, creation, measure, mode)
     return rows
 
 

@@ -115,6 +115,10 @@ class Backend(abc.ABC):
 
     name: ClassVar[str]
     capabilities: ClassVar[Capabilities] = Capabilities()
+    # Bytes of one bin's light in the backend's layout (12: three float32, 16: a float4). With
+    # it the harness models a bounce's traffic (``framework.traffic``) where ``bytes_moved``
+    # gives none; None: no model.
+    light_bin_bytes: ClassVar[int | None] = None
 
     def __init__(self, device: str):
         self.device = device
@@ -154,7 +158,8 @@ class Backend(abc.ABC):
     def bytes_moved(self, group: StageGroup, scene: Any, counts: LinkCounts) -> int | None:
         """Bytes of device memory this backend's kernels read plus write in one run of ``group``.
 
-        Optional, for the roofline ratio of results: the harness divides it by the measured time
+        Optional, for the roofline ratio of results (for a bounce, ``light_bin_bytes`` lets the
+        harness use the framework's model instead): the harness divides it by the measured time
         and by the device's copy bandwidth (``copy_probe``). ``group`` is ``LINK_CREATION`` (all
         of link creation, for a run that produced ``counts`` on ``scene``) or ``BOUNCE`` (one
         bounce on that result). Count what the kernels' access patterns move, not allocations.

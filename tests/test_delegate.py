@@ -25,6 +25,17 @@ def test_forwards_with_context_and_keeps_docstring():
     assert Fake.oracle.__doc__ == "Fake oracle."
 
 
+def test_an_optional_stage_is_delegated_too():
+    def render_display(*args):
+        return args
+
+    @delegate_stages(_module(render_display=render_display), "render_display")
+    class Fake(ReferenceBackend):
+        pass
+
+    assert Fake("cpu").render_display("scene", "tree") == ("scene", "tree")
+
+
 def test_refuses_a_name_that_is_not_a_stage():
     with pytest.raises(TypeError, match="not a Backend stage"):
         delegate_stages(_module(orcale=len), "orcale")(type("Fake", (ReferenceBackend,), {}))

@@ -15,13 +15,11 @@ from backends.opencl.devices import find_device, named_devices
 from backends.opencl.runtime import MarkerClock, Runtime
 from framework.delegate import delegate_stages
 from framework.geometry import SceneGeometry
-from framework.outputs import CompactTree, LightField, LinkCounts, LinkSet, RecodedLinks
-from framework.traffic import bounce_bytes_of
+from framework.outputs import CompactTree, LightField, LinkSet, RecodedLinks
 from framework.stages import (
     Backend,
     Capabilities,
     DeviceInfo,
-    StageGroup,
 )
 
 
@@ -35,7 +33,7 @@ def _runtime(backend: "OpenCLBackend") -> tuple:
 @delegate_stages(recode, "bin_search", "recode_links", "mark_longer_links", "compact_links",
                  context=_runtime)
 @delegate_stages(light, "direct_light", "init_light", "gather", "push", "local", "pull", "render",
-                 context=_runtime)
+                 "render_display", context=_runtime)
 class OpenCLBackend(Backend):
     """PyOpenCL on any OpenCL 1.2 device (PoCL on CPUs, NVIDIA's platform on GPUs).
 
@@ -57,6 +55,7 @@ class OpenCLBackend(Backend):
 
     name = "opencl"
     capabilities = Capabilities(float64=False, atomics=True)
+    light_bin_bytes = light.BIN_BYTES  # float4
 
     def __init__(self, device: str = "opencl", use_int64_atomics: bool | None = None,
                  use_float_atomic_add: bool | None = None,
@@ -81,13 +80,6 @@ class OpenCLBackend(Backend):
     def prepare(self, scene) -> None:
         """Builds every program ahead of the timed run (see ``build``)."""
         self.build()
-
-    def bytes_moved(self, group: StageGroup, scene, counts: LinkCounts) -> int | None:
-        """BOUNCE: ``framework.traffic`` with float4 bins. Link creation's traffic depends on
-        every round's queue length, which the counts do not give: None."""
-        if group != StageGroup.BOUNCE:
-            return None
-        return bounce_bytes_of(scene.geometry, counts, light.BIN_BYTES)
 
     def copy_probe(self, nbytes: int):
         """A device-to-device copy of ``nbytes`` between two buffers allocated here."""
@@ -148,8 +140,3 @@ class OpenCLBackend(Backend):
     # ----- light ------------------------------------------------------------------------------
     def light_to_host(self, state, direct) -> LightField:
         return light.to_host(self.runtime, state, direct)
-
-    def render_display(self, scene, tree, state, camera, options, exposure: float = 1.0):
-        """Rendered and tone-mapped on the device; 8-bit pixels read back."""
-        return light.render_display(self.runtime, scene, tree, state, camera, options, exposure)
-

@@ -15,8 +15,7 @@ from backends.torch import light, linkgen, recode
 from backends.torch.scene import TorchScene, upload
 from framework.delegate import delegate_stages
 from framework.geometry import SceneGeometry
-from framework.outputs import CompactTree, LightField, LinkCounts, LinkSet, RecodedLinks
-from framework.traffic import bounce_bytes_of
+from framework.outputs import CompactTree, LightField, LinkSet, RecodedLinks
 from framework.stages import (
     Backend,
     Capabilities,
@@ -34,7 +33,8 @@ def _host(tensor: torch.Tensor, dtype: type) -> np.ndarray:
                  "compute_topology", "push_down")
 @delegate_stages(recode, "bin_search", "recode_links", "write_minimum", "mark_longer_links",
                  "compact_links")
-@delegate_stages(light, "direct_light", "init_light", "gather", "push", "local", "pull", "render")
+@delegate_stages(light, "direct_light", "init_light", "gather", "push", "local", "pull", "render",
+                 "render_display")
 class TorchBackend(Backend):
     """PyTorch on ``cpu`` or ``cuda:N``; each stage calls ``linkgen``, ``recode`` or ``light``.
 
@@ -47,6 +47,7 @@ class TorchBackend(Backend):
     # On CUDA devices the instance declares the compiled fast path (``fused``); not on the CPU.
     cuda_capabilities = Capabilities(float64=False, atomics=True,
                                      fused=frozenset({StageGroup.LINK_CREATION}))
+    light_bin_bytes = 12  # (N, 3) float32
 
     @classmethod
     def devices(cls) -> list[DeviceInfo]:
@@ -89,14 +90,6 @@ class TorchBackend(Backend):
             return functools.partial(fast_path.link_creation, fast_path.compiled_kernels())
         return None
 
-    def bytes_moved(self, group: StageGroup, scene, counts: LinkCounts) -> int | None:
-        """BOUNCE: ``framework.traffic`` with float32 RGB bins, a floor (tensor operations also
-        move their intermediates). Link creation's traffic depends on every round's queue
-        length, which the counts do not give: None."""
-        if group != StageGroup.BOUNCE:
-            return None
-        return bounce_bytes_of(scene.geometry, counts)
-
     def copy_probe(self, nbytes: int) -> Callable[[], None]:
         source = torch.empty(nbytes, dtype=torch.uint8, device=self.torch_device)
         target = torch.empty_like(source)
@@ -127,8 +120,3 @@ class TorchBackend(Backend):
     # ----- light ------------------------------------------------------------------------------
     def light_to_host(self, state, direct) -> LightField:
         return light.to_host(state, direct)
-
-    def render_display(self, scene, tree, state, camera, options, exposure: float = 1.0):
-        """Rendered and tone-mapped on the device; 8-bit pixels read back."""
-        return light.render_display(scene, tree, state, camera, options, exposure)
-

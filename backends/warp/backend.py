@@ -15,8 +15,7 @@ from backends.warp.device import CudaEventClock, MempoolPeak, init_warp
 from backends.warp.fused import FusedLinkCreation, FusedRefinement
 from framework.delegate import delegate_stages
 from framework.geometry import SceneGeometry
-from framework.outputs import CompactTree, LightField, LinkCounts, LinkSet, RecodedLinks
-from framework.traffic import bounce_bytes_of
+from framework.outputs import CompactTree, LightField, LinkSet, RecodedLinks
 from framework.stages import (
     Backend,
     Capabilities,
@@ -33,7 +32,7 @@ KERNEL_MODULES = ("backends.warp.kernels_refine", "backends.warp.kernels_tree",
 @delegate_stages(linkgen, "initial_links", "oracle", "scan", "refine", "mark_used_patches",
                  "compute_topology", "push_down", "bin_search", "recode_links", "write_minimum",
                  "mark_longer_links", "compact_links")
-@delegate_stages(light, "gather", "push", "local", "pull", "render")
+@delegate_stages(light, "gather", "push", "local", "pull", "render", "render_display")
 class WarpBackend(Backend):
     """NVIDIA Warp kernels, one thread per link or per tree node, float32.
 
@@ -48,6 +47,7 @@ class WarpBackend(Backend):
     capabilities = Capabilities(float64=False, atomics=True,
                                 fused=frozenset({StageGroup.LINK_REFINEMENT,
                                                  StageGroup.LINK_CREATION, StageGroup.BOUNCE}))
+    light_bin_bytes = 12  # wp.vec3
 
     @classmethod
     def devices(cls) -> list[DeviceInfo]:
@@ -105,13 +105,6 @@ class WarpBackend(Backend):
         ``build``."""
         self.warmup()
 
-    def bytes_moved(self, group: StageGroup, scene, counts: LinkCounts) -> int | None:
-        """BOUNCE: ``framework.traffic`` with float32 RGB bins. Link creation's traffic
-        depends on every round's queue length, which the counts do not give: None."""
-        if group != StageGroup.BOUNCE:
-            return None
-        return bounce_bytes_of(scene.geometry, counts)
-
     def copy_probe(self, nbytes: int) -> Callable[[], None]:
         """A device-to-device copy of ``nbytes`` bytes between two buffers allocated here."""
         source = wp.zeros(nbytes, dtype=wp.uint8, device=self._device)
@@ -164,8 +157,3 @@ class WarpBackend(Backend):
 
     def light_to_host(self, state, direct) -> LightField:
         return light.to_host(state, direct)
-
-    def render_display(self, scene, tree, state, camera, options, exposure: float = 1.0):
-        """Rendered and tone-mapped on the device; 8-bit pixels read back."""
-        return light.render_display(scene, tree, state, camera, options, exposure)
-
