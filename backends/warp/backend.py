@@ -84,7 +84,7 @@ class WarpBackend(Backend):
     def release_caches(self) -> None:
         """Drops the fused paths' plans and graphs and the pooled light states."""
         self._refinement = FusedRefinement()
-        self._creation = FusedLinkCreation(self._refinement)
+        self._creation = FusedLinkCreation()
         self._bounce = light.FusedBounce()
         self._light_states = light.StatePool()
 

@@ -14,6 +14,7 @@ same layout overwrites them.
 
 from __future__ import annotations
 
+import abc
 from collections import OrderedDict
 from dataclasses import dataclass
 
@@ -21,7 +22,7 @@ import warp as wp
 
 from backends.warp import linkgen
 from backends.warp.arrays import WarpLinks, WarpScene, WarpTree
-from backends.warp.plan import LinkCreationPlan, RefinementPlan
+from backends.warp.plan import LinkCreationPlan, RefinementPlan, Status
 
 GROWTH = 1.5
 SLACK = 256
@@ -97,34 +98,12 @@ class _PlanCache:
             self.plans.popitem(last=False)
 
 
-class FusedRefinement:
-    """``f(scene) -> (links, rounds)``: oracle -> scan -> refine, all rounds, one graph."""
+class _FusedPath(abc.ABC):
+    """``f(scene)``: replays the plan cached for the scene's layout; without one, or when a
+    replay overflows its capacities, runs the staged discovery (exact) and caches a new plan
+    sized from it. Subclasses say what a replay returns and how discovery plans."""
 
     def __init__(self):
-        self.cache = _PlanCache()
-        self.replays = 0
-        self.rebuilds = 0
-
-    def __call__(self, scene: WarpScene) -> tuple[WarpLinks, int]:
-        key = plan_key(scene)
-        plan = self.cache.get(key)
-        if plan is not None:
-            status = plan.replay(scene)
-            if not status.overflow:
-                self.replays += 1
-                return plan.links_result(status), status.rounds
-        self.rebuilds += 1
-        links, rounds, lengths = discover_refinement(scene)
-        self.cache.put(key, RefinementPlan(scene, round_capacities(lengths), grow(links.size)))
-        return links, rounds
-
-
-class FusedLinkCreation:
-    """``f(scene) -> (links, tree, recoded, rounds)``: refinement, mark, topology, push-down,
-    bin search, recode and IV reduction in one graph."""
-
-    def __init__(self, refinement: FusedRefinement):
-        self.refinement = refinement
         self.cache = _PlanCache()
         self.replays = 0
         self.rebuilds = 0
@@ -136,16 +115,47 @@ class FusedLinkCreation:
             status = plan.replay(scene)
             if not status.overflow:
                 self.replays += 1
-                return (plan.links_result(status), plan.tree_result(status),
-                        plan.recoded_result(status), status.rounds)
+                return self.result(plan, status)
         self.rebuilds += 1
-        result, sizes = discover_link_creation(scene)
-        self.cache.put(key, LinkCreationPlan(scene, round_capacities(sizes.rounds),
-                                             grow(sizes.links),
-                                             [grow(n) for n in sizes.pushed],
-                                             min(grow(sizes.patches), scene.tree_size),
-                                             grow(sizes.kept)))
+        result, plan = self.discover(scene)
+        self.cache.put(key, plan)
         return result
+
+    @abc.abstractmethod
+    def result(self, plan, status: Status) -> tuple:
+        """What a replay of ``plan`` returns, given its status read."""
+
+    @abc.abstractmethod
+    def discover(self, scene: WarpScene) -> tuple[tuple, RefinementPlan]:
+        """The staged run's result and the plan sized from what it saw."""
+
+
+class FusedRefinement(_FusedPath):
+    """``f(scene) -> (links, rounds)``: oracle -> scan -> refine, all rounds, one graph."""
+
+    def result(self, plan: RefinementPlan, status: Status) -> tuple[WarpLinks, int]:
+        return plan.links_result(status), status.rounds
+
+    def discover(self, scene: WarpScene) -> tuple[tuple, RefinementPlan]:
+        links, rounds, lengths = discover_refinement(scene)
+        return (links, rounds), RefinementPlan(scene, round_capacities(lengths),
+                                               grow(links.size))
+
+
+class FusedLinkCreation(_FusedPath):
+    """``f(scene) -> (links, tree, recoded, rounds)``: refinement, mark, topology, push-down,
+    bin search, recode and IV reduction in one graph."""
+
+    def result(self, plan: LinkCreationPlan, status: Status) -> tuple:
+        return (plan.links_result(status), plan.tree_result(status),
+                plan.recoded_result(status), status.rounds)
+
+    def discover(self, scene: WarpScene) -> tuple[tuple, LinkCreationPlan]:
+        result, sizes = discover_link_creation(scene)
+        plan = LinkCreationPlan(scene, round_capacities(sizes.rounds), grow(sizes.links),
+                                [grow(n) for n in sizes.pushed],
+                                min(grow(sizes.patches), scene.tree_size), grow(sizes.kept))
+        return result, plan
 
 
 def discover_link_creation(scene: WarpScene) -> tuple[tuple, Sizes]:
