@@ -165,16 +165,24 @@ def point_at(face: Face, a: wp.float32, b: wp.float32) -> wp.vec3:
 
 
 @wp.func
+def corner_offset(q: wp.int32) -> wp.vec2i:
+    """Cell offsets (da, db) of corner q: (0, 0), (1, 0), (1, 1), (0, 1) for q = 0..3."""
+    da = int(0)
+    if q == 1 or q == 2:
+        da = 1
+    db = int(0)
+    if q >= 2:
+        db = 1
+    return wp.vec2i(da, db)
+
+
+@wp.func
 def corner(scene: SceneData, p: Patch, q: wp.int32) -> wp.vec3:
     """Corner q of a patch, in the order (i, j), (i+1, j), (i+1, j+1), (i, j+1)."""
     size = 1.0 / float(1 << p.level)
-    qa = int(0)
-    if q == 1 or q == 2:
-        qa = 1
-    qb = int(0)
-    if q >= 2:
-        qb = 1
-    return point_at(scene.faces[p.face], float(p.i + qa) * size, float(p.j + qb) * size)
+    offset = corner_offset(q)
+    return point_at(scene.faces[p.face], float(p.i + offset[0]) * size,
+                    float(p.j + offset[1]) * size)
 
 
 @wp.func
@@ -218,13 +226,9 @@ def point_at64(face: Face, a: wp.float64, b: wp.float64) -> wp.vec3d:
 def corner64(face: Face, p: Patch, q: wp.int32) -> wp.vec3d:
     """Corner q of a patch (order as ``corner``), evaluated in float64."""
     size = wp.float64(1.0) / wp.float64(1 << p.level)
-    qa = int(0)
-    if q == 1 or q == 2:
-        qa = 1
-    qb = int(0)
-    if q >= 2:
-        qb = 1
-    return point_at64(face, wp.float64(p.i + qa) * size, wp.float64(p.j + qb) * size)
+    offset = corner_offset(q)
+    return point_at64(face, wp.float64(p.i + offset[0]) * size,
+                      wp.float64(p.j + offset[1]) * size)
 
 
 @wp.func
