@@ -1,5 +1,5 @@
 """``python -m framework`` is the ``linkbench`` command."""
 
-from framework.cli import main
+from framework.cli.app import main
 
 main()

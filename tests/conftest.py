@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from framework.registry import registry
+from framework.core.registry import registry
 
 ROOT = Path(__file__).resolve().parent.parent
 CORNELL_BOX = ROOT / "scenarios" / "scenes" / "cornell_box.yaml"
@@ -45,7 +45,7 @@ def pytest_generate_tests(metafunc):
 
 @functools.cache
 def cornell_box():
-    from framework.scene import load_scene
+    from framework.core.scene import load_scene
     return load_scene(CORNELL_BOX)
 
 

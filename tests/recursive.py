@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from framework.geometry import SceneGeometry
+from framework.core.geometry import SceneGeometry
 
 
 def _sub(a, b):

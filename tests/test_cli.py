@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 from typer.testing import CliRunner
 
-from framework.cli import app
+from framework.cli.app import app
 from tests.conftest import CORNELL_BOX
 
 runner = CliRunner()

@@ -1,6 +1,6 @@
 """Every backend against the reference, stage outputs compared as host arrays.
 
-Tolerances are those of framework.conformance (link sets as sets with a near-tie budget, trees
+Tolerances are those of framework.harness.conformance (link sets as sets with a near-tie budget, trees
 exactly, weights within 2e-4 relative or 1e-6 in form-factor units, sliver outliers counted).
 """
 
@@ -10,11 +10,11 @@ import functools
 
 import pytest
 
-from framework.config import LinkConfig
-from framework.conformance import compare_link_creation
-from framework.geometry import BinTables
-from framework.randomscene import random_scene
-from framework.runs import host_link_creation
+from framework.core.config import LinkConfig
+from framework.core.geometry import BinTables
+from framework.core.randomscene import random_scene
+from framework.harness.conformance import compare_link_creation
+from framework.harness.runs import host_link_creation
 from tests.conftest import cornell_box
 
 BOX_CONFIGS = [LinkConfig(64, 1 / 16, "ar"), LinkConfig(64, 1 / 64, "iv"),

@@ -1,11 +1,11 @@
-"""``framework.delegate.delegate_stages``: forwarding stage methods and the mistakes it refuses."""
+"""``framework.core.delegate.delegate_stages``: forwarding stage methods and the mistakes it refuses."""
 
 import types
 
 import pytest
 
 from backends.reference import ReferenceBackend
-from framework.delegate import delegate_stages
+from framework.core.delegate import delegate_stages
 
 
 def _module(**functions):
@@ -53,6 +53,6 @@ def test_refuses_a_stage_the_class_defines():
 
 
 def test_first_party_backends_have_no_abstract_stage_left():
-    from framework.registry import available_backends
+    from framework.core.registry import available_backends
     for cls in available_backends().values():
         assert not cls.__abstractmethods__, cls.__name__

@@ -14,11 +14,11 @@ import pytest
 from PIL import Image
 from typer.testing import CliRunner
 
-from framework.animation import KeyframeTrack, LinearPath, OrbitPath, SpinPath
-from framework.animation_file import load_animated_scenario
-from framework.cli import app
-from framework.errors import ConfigError
-from framework.rigid import corners, rotation_matrix, rotation_vector
+from framework.cli.app import app
+from framework.core.errors import ConfigError
+from framework.dynamic.animation import KeyframeTrack, LinearPath, OrbitPath, SpinPath
+from framework.dynamic.rigid import corners, rotation_matrix, rotation_vector
+from framework.harness.animation_file import load_animated_scenario
 from tests.conftest import CORNELL_BOX, ROOT
 
 runner = CliRunner()
@@ -203,7 +203,7 @@ def test_animate_writes_a_gif_and_the_per_frame_table(tmp_path):
 
 
 def test_animate_refuses_mp4_without_an_encoder(tmp_path, monkeypatch):
-    monkeypatch.setattr("framework.movie.shutil.which", lambda name: None)
+    monkeypatch.setattr("framework.dynamic.movie.shutil.which", lambda name: None)
     result = runner.invoke(app, ["animate", _write(tmp_path, GOOD), "--out",
                                  str(tmp_path / "a.mp4"), "--results", str(tmp_path / "r")])
     assert result.exit_code != 0
@@ -229,7 +229,7 @@ def test_figure7_writes_the_png_and_the_report(tmp_path):
 
 
 def test_mp4_frames_go_to_ffmpeg_as_raw_rgb(tmp_path, monkeypatch):
-    from framework.movie import write_movie
+    from framework.dynamic.movie import write_movie
 
     fake = tmp_path / "bin" / "ffmpeg"
     fake.parent.mkdir()

@@ -6,10 +6,10 @@ import textwrap
 
 import pytest
 
-from framework.config import LinkConfig, check_bins, parse_amin
-from framework.errors import ConfigError
-from framework.scenario import load_scenario
-from framework.scene import load_scene
+from framework.core.config import LinkConfig, check_bins, parse_amin
+from framework.core.errors import ConfigError
+from framework.core.scene import load_scene
+from framework.harness.scenario import load_scenario
 from tests.conftest import CORNELL_BOX
 
 GOOD_FACE = "{name: a, origin: [0, 0, 0], u: [1, 0, 0], v: [0, 1, 0], albedo: [0.5, 0.5, 0.5]}"

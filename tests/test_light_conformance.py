@@ -1,6 +1,6 @@
 """Every backend's light half against the reference: light fields after 3 bounces and images.
 
-Light fields are compared with framework.conformance.compare_light (exitant and direct light
+Light fields are compared with framework.harness.conformance.compare_light (exitant and direct light
 within 2e-3 of the reference's largest value). Images may differ where a float32 ray lands on
 the other side of a patch edge, so only a small fraction of pixels may differ.
 """
@@ -13,12 +13,12 @@ import functools
 import numpy as np
 import pytest
 
-from framework.config import LinkConfig
-from framework.conformance import Comparison, compare_light, compare_trees
-from framework.randomscene import random_scene
-from framework.registry import create_backend
-from framework.runs import LightRun, light_run
-from framework.stages import RenderOptions
+from framework.core.config import LinkConfig
+from framework.core.randomscene import random_scene
+from framework.core.registry import create_backend
+from framework.core.stages import RenderOptions
+from framework.harness.conformance import Comparison, compare_light, compare_trees
+from framework.harness.runs import LightRun, light_run
 from tests.conftest import cornell_box
 
 BOUNCES = 3
@@ -90,7 +90,7 @@ def test_render_matches_reference(other_backend_device, smooth):
 def test_render_display_is_the_tone_mapped_render(other_backend_device):
     """A backend's displayed image is ``tone_map`` of its own render, within one level (a
     device-side tone map rounds in float32 as the host's does, but may differ at a boundary)."""
-    from framework.image import tone_map
+    from framework.core.image import tone_map
 
     config = LinkConfig(64, 1 / 16, "ar")
     camera = dataclasses.replace(cornell_box().camera, width=IMAGE_SIZE, height=IMAGE_SIZE)

@@ -15,17 +15,17 @@ from typer.testing import CliRunner
 
 from backends.reference import ReferenceBackend, light, linkgen
 from backends.reference.direct import direct_light
-from framework.cli import app
-from framework.config import LinkConfig
-from framework.geometry import SceneGeometry
-from framework.image import OutputExistsError, camera_rays, first_hits, outline_mask, tone_map
-from framework.outputs import RADIANCE
-from framework.runs import link_creation
-from framework.scene import Face, Light, Scene
-from framework.stages import Capabilities, RenderOptions, StageGroup
-from framework.timing import StageTimer
-from framework.transport import bounce, transport
-from framework.treeindex import decode
+from framework.cli.app import app
+from framework.core.config import LinkConfig
+from framework.core.geometry import SceneGeometry
+from framework.core.image import OutputExistsError, camera_rays, first_hits, outline_mask, tone_map
+from framework.core.outputs import RADIANCE
+from framework.core.scene import Face, Light, Scene
+from framework.core.stages import Capabilities, RenderOptions, StageGroup
+from framework.core.timing import StageTimer
+from framework.core.treeindex import decode
+from framework.flow.transport import bounce, transport
+from framework.harness.runs import link_creation
 from tests.conftest import CORNELL_BOX, cornell_box
 
 GREY = (0.5, 0.5, 0.5)
@@ -372,11 +372,11 @@ def test_fast_mode_uses_a_fused_bounce_with_the_same_light():
 
 def test_render_of_a_scene_without_links_is_black_but_for_the_light():
     """Two faces back to back: every link is culled, the compact tree is empty."""
-    from framework.config import LinkConfig
-    from framework.runs import light_run
-    from framework.scene import Camera, Face, Light, Scene
-    from framework.stages import RenderOptions
-    from framework.registry import create_backend
+    from framework.core.config import LinkConfig
+    from framework.core.registry import create_backend
+    from framework.core.scene import Camera, Face, Light, Scene
+    from framework.core.stages import RenderOptions
+    from framework.harness.runs import light_run
     faces = (Face("a", (0, 0, 0), (1, 0, 0), (0, 1, 0), (0.5, 0.5, 0.5)),
              Face("b", (0, 0, 0), (0, 1, 0), (1, 0, 0), (0.5, 0.5, 0.5)))
     scene = Scene(faces=faces, lights=(Light("l", (0, 0, 2), (0.1, 0, 0), (0, 0.1, 0),

@@ -10,18 +10,18 @@ import pandas as pd
 import pytest
 
 from backends.reference import ReferenceBackend
-from framework.config import LinkConfig
-from framework.errors import ConfigError
-from framework.geometry import SceneGeometry
-from framework.measure import (LINK_CREATION, enough_repeats, measure_point, relative_iqr,
-                               repeat)
-from framework.measure_light import PROBE_RUNS
-from framework.outputs import LightField
-from framework.results import RunDirectory
-from framework.runner import Sweep, plan
-from framework.runs import link_creation
-from framework.scenario import Measure, load_scenario
-from framework.stages import StageGroup
+from framework.core.config import LinkConfig
+from framework.core.errors import ConfigError
+from framework.core.geometry import SceneGeometry
+from framework.core.outputs import LightField
+from framework.core.stages import StageGroup
+from framework.harness.measure import measure_point
+from framework.harness.measure_light import PROBE_RUNS
+from framework.harness.repetition import LINK_CREATION, enough_repeats, relative_iqr, repeat
+from framework.harness.results import RunDirectory
+from framework.harness.runner import Sweep, plan
+from framework.harness.runs import link_creation
+from framework.harness.scenario import Measure, load_scenario
 from tests.conftest import CORNELL_BOX, cornell_box
 
 TINY = LinkConfig(16, 1 / 4, "ar", 0)
@@ -187,7 +187,7 @@ def test_a_failing_light_half_keeps_the_link_creation_rows(tmp_path, monkeypatch
     from typer.testing import CliRunner
 
     from backends.reference import ReferenceBackend
-    from framework.cli import app
+    from framework.cli.app import app
     from tests.conftest import CORNELL_BOX
 
     def broken_gather(self, scene, recoded, state):
@@ -211,9 +211,9 @@ def test_a_failing_light_half_keeps_the_link_creation_rows(tmp_path, monkeypatch
 
 
 def test_the_sweep_releases_backend_caches_before_every_point(tmp_path, monkeypatch):
-    from framework.registry import get_backend
-    from framework.runner import Sweep, plan, start_or_resume
-    from framework.scenario import load_scenario
+    from framework.core.registry import get_backend
+    from framework.harness.runner import Sweep, plan, start_or_resume
+    from framework.harness.scenario import load_scenario
 
     reference = get_backend("reference")
     calls = []

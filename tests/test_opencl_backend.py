@@ -14,11 +14,11 @@ from backends.opencl import OpenCLBackend
 from backends.opencl import devices as cl_devices
 from backends.opencl.devices import device_names, named_devices, platform_short_name
 from backends.opencl.scan import exclusive_scan, scan_total
-from framework.config import LinkConfig
-from framework.errors import BackendUnavailableError
-from framework.runs import light_run, link_creation
-from framework.scene import Camera, Face, Scene
-from framework.stages import RenderOptions
+from framework.core.config import LinkConfig
+from framework.core.errors import BackendUnavailableError
+from framework.core.scene import Camera, Face, Scene
+from framework.core.stages import RenderOptions
+from framework.harness.runs import light_run, link_creation
 from tests.conftest import cornell_box
 
 DEVICES = [d.name for d in OpenCLBackend.devices()]

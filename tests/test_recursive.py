@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import pytest
 
-from framework.config import LinkConfig
-from framework.geometry import SceneGeometry
-from framework.randomscene import random_scene
-from framework.runs import host_link_creation
-from framework.treeindex import decode
+from framework.core.config import LinkConfig
+from framework.core.geometry import SceneGeometry
+from framework.core.randomscene import random_scene
+from framework.core.treeindex import decode
+from framework.harness.runs import host_link_creation
 from tests.conftest import cornell_box
 from tests.recursive import recursive_links
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from framework.config import LinkConfig
-from framework.runs import host_link_creation
+from framework.core.config import LinkConfig
+from framework.harness.runs import host_link_creation
 from tests.conftest import cornell_box
 
 

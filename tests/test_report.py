@@ -11,8 +11,8 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
-from framework.cli import app
-from framework.errors import ConfigError, ResultsError
+from framework.cli.app import app
+from framework.core.errors import ConfigError, ResultsError
 from framework.report import compare_runs, load
 from framework.report.compare import verdict
 from framework.report.stats import derived, stage_stats

@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from framework.errors import ResultsError
-from framework.results import SCHEMA_VERSION, RunDirectory, write_atomic
+from framework.core.errors import ResultsError
+from framework.harness.results import SCHEMA_VERSION, RunDirectory, write_atomic
 
 
 def test_write_atomic_refuses_to_overwrite(tmp_path):
@@ -43,7 +43,7 @@ def test_malformed_results_give_clear_errors(tmp_path):
 
 
 def test_a_run_of_the_previous_schema_is_read_but_not_resumed(tmp_path):
-    from framework.results import SUMMARY_COLUMNS, summary_columns
+    from framework.harness.results import SUMMARY_COLUMNS, summary_columns
 
     run = RunDirectory(tmp_path / "run")
     run.create({"run_id": "r"})

@@ -9,10 +9,10 @@ import pytest
 
 from backends.reference import linkgen
 from backends.reference.patches import form_factor, front_bin
-from framework.config import LinkConfig
-from framework.geometry import BinTables, PerfectTree, SceneGeometry, max_levels
-from framework.scene import Face, Scene
-from framework.treeindex import decode, demorton, encode, local_index, morton
+from framework.core.config import LinkConfig
+from framework.core.geometry import BinTables, PerfectTree, SceneGeometry, max_levels
+from framework.core.scene import Face, Scene
+from framework.core.treeindex import decode, demorton, encode, local_index, morton
 
 X, Y, Z = np.eye(3)
 

@@ -7,9 +7,9 @@ from __future__ import annotations
 
 import pytest
 
-from framework.config import LinkConfig
-from framework.paper import paper_row
-from framework.runs import host_link_creation
+from framework.core.config import LinkConfig
+from framework.harness.runs import host_link_creation
+from framework.report.paper import paper_row
 from tests.conftest import cornell_box
 
 CASES = [(bins, a_min, method) for bins in (64, 256) for a_min in (1 / 16, 1 / 64)

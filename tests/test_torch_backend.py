@@ -16,12 +16,12 @@ from backends.torch import TorchBackend
 from backends.torch import fused as fast_path
 from backends.torch.formfactor import form_factor
 from backends.torch.recode import Recoded, _order_key
-from framework.config import LinkConfig
-from framework.conformance import HostLinkCreation, compare_link_creation
-from framework.errors import BackendUnavailableError
-from framework.geometry import SceneGeometry
-from framework.randomscene import random_scene
-from framework.runs import light_run, link_creation
+from framework.core.config import LinkConfig
+from framework.core.errors import BackendUnavailableError
+from framework.core.geometry import SceneGeometry
+from framework.core.randomscene import random_scene
+from framework.harness.conformance import HostLinkCreation, compare_link_creation
+from framework.harness.runs import light_run, link_creation
 from tests.conftest import cornell_box
 
 CORNER_U = np.array([-1.0, 1.0, 1.0, -1.0])

@@ -15,12 +15,12 @@ from backends.warp.arrays import WarpRecoded
 from backends.warp.fused import SLACK, plan_key
 from backends.warp.linkgen import mark_longer_links, write_minimum
 from backends.warp.plan import RefinementPlan
-from framework.config import LinkConfig
-from framework.conformance import compare_link_creation
-from framework.geometry import SceneGeometry
-from framework.runs import link_creation
-from framework.scene import Scene
-from framework.stages import StageGroup
+from framework.core.config import LinkConfig
+from framework.core.geometry import SceneGeometry
+from framework.core.scene import Scene
+from framework.core.stages import StageGroup
+from framework.harness.conformance import compare_link_creation
+from framework.harness.runs import link_creation
 from tests.conftest import cornell_box
 
 DEVICES = [d.name for d in WarpBackend.devices()]
@@ -126,8 +126,8 @@ def test_warmup_and_clock():
 @pytest.mark.parametrize("device", DEVICES)
 @pytest.mark.parametrize("method", ["ar", "iv"])
 def test_fused_bounce_matches_staged(device, method):
-    from framework.conformance import compare_light
-    from framework.runs import light_run
+    from framework.harness.conformance import compare_light
+    from framework.harness.runs import light_run
     config = LinkConfig(64, 1 / 16, method)
     backend = WarpBackend(device)
     staged = light_run(backend, cornell_box(), config, 3, "staged").field
@@ -139,8 +139,8 @@ def test_fused_bounce_matches_staged(device, method):
 
 @pytest.mark.parametrize("device", DEVICES)
 def test_light_state_reused_for_the_same_tree(device):
-    from framework.timing import StageTimer
-    from framework.transport import transport
+    from framework.core.timing import StageTimer
+    from framework.flow.transport import transport
     backend = WarpBackend(device)
     creation, _ = link_creation(backend, cornell_box(), LinkConfig(64, 1 / 16, "ar"), "fast")
     fields, states = [], []
@@ -198,7 +198,7 @@ def test_round_capacities_floor_the_small_last_rounds():
 def test_a_moving_scene_replays_the_plan_of_its_first_frame():
     """The dynamic box gains a ninth, larger tail of rounds at t = 1 s (the block nears a
     wall); the planned capacities absorb it without a rebuild."""
-    from framework.animation_file import load_animated_scenario
+    from framework.harness.animation_file import load_animated_scenario
 
     scenario = load_animated_scenario("scenarios/dynamic.yaml")
     backend = WarpBackend("cpu")

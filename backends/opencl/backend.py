@@ -13,10 +13,10 @@ import numpy as np
 from backends.opencl import light, linkgen, recode
 from backends.opencl.devices import find_device, named_devices
 from backends.opencl.runtime import MarkerClock, Runtime
-from framework.delegate import delegate_stages
-from framework.geometry import SceneGeometry
-from framework.outputs import CompactTree, LightField, LinkSet, RecodedLinks
-from framework.stages import (
+from framework.core.delegate import delegate_stages
+from framework.core.geometry import SceneGeometry
+from framework.core.outputs import CompactTree, LightField, LinkSet, RecodedLinks
+from framework.core.stages import (
     Backend,
     Capabilities,
     DeviceInfo,

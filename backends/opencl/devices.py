@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import pyopencl as cl
 
-from framework.errors import BackendUnavailableError
-from framework.stages import DeviceInfo
+from framework.core.errors import BackendUnavailableError
+from framework.core.stages import DeviceInfo
 
 PREFIX = "opencl"
 PLATFORM_ALIASES = {"portable computing language": "pocl"}

@@ -15,10 +15,10 @@ import numpy as np
 from backends.opencl.linkgen import DeviceScene, Recoded, Tree, vec4
 from backends.opencl.runtime import DeviceArray, Runtime
 from backends.opencl.scan import exclusive_scan, scan_total
-from framework.image import GAMMA, camera_rays
-from framework.outputs import LightField
-from framework.scene import Camera
-from framework.stages import RenderOptions
+from framework.core.image import GAMMA, camera_rays
+from framework.core.outputs import LightField
+from framework.core.scene import Camera
+from framework.core.stages import RenderOptions
 
 VEC4 = np.dtype((np.float32, 4))
 BIN_BYTES = 16      # one float4 of light

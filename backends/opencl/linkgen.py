@@ -10,9 +10,9 @@ import numpy as np
 
 from backends.opencl.runtime import DeviceArray, Runtime
 from backends.opencl.scan import exclusive_scan, scan_total
-from framework.errors import LinkbenchError
-from framework.geometry import SceneGeometry
-from framework.stages import ScanResult
+from framework.core.errors import LinkbenchError
+from framework.core.geometry import SceneGeometry
+from framework.core.stages import ScanResult
 
 INT32_LIMIT = 2 ** 31 - 1
 #: Initial capacity (links) of the growing list of final links.

@@ -7,10 +7,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from backends.reference import light, linkgen
-from framework.geometry import SceneGeometry
-from framework.outputs import CompactTree, LightField, LinkSet, RecodedLinks
-from framework.scene import Camera
-from framework.stages import Backend, Capabilities, DeviceInfo, RenderOptions, ScanResult
+from framework.core.geometry import SceneGeometry
+from framework.core.outputs import CompactTree, LightField, LinkSet, RecodedLinks
+from framework.core.scene import Camera
+from framework.core.stages import Backend, Capabilities, DeviceInfo, RenderOptions, ScanResult
 
 
 @dataclass(frozen=True)

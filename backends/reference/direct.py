@@ -10,8 +10,8 @@ import numpy as np
 
 from backends.reference.linkgen import Tree
 from backends.reference.patches import dot, patches
-from framework.geometry import LightArrays, SceneGeometry
-from framework.image import ray_parallelogram
+from framework.core.geometry import LightArrays, SceneGeometry
+from framework.core.image import ray_parallelogram
 
 SAMPLES_PER_SIDE = 4
 SHADOW_OFFSET = 1e-5      # m, along the receiver normal, so a segment never hits its own face

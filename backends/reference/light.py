@@ -14,8 +14,8 @@ import numpy as np
 from backends.reference.direct import direct_light
 from backends.reference.linkgen import Recoded, Tree
 from backends.reference.render import render
-from framework.geometry import SceneGeometry
-from framework.outputs import RADIANCE, LightField
+from framework.core.geometry import SceneGeometry
+from framework.core.outputs import RADIANCE, LightField
 
 __all__ = ["LightState", "direct_light", "init_light", "gather", "push", "local", "pull",
            "to_host", "render", "patch_faces"]

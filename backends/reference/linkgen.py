@@ -8,10 +8,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from backends.reference.patches import Patches, dot, form_factor, front_bin, patches
-from framework.geometry import SceneGeometry
-from framework.outputs import ANTIRADIANCE, RADIANCE
-from framework.stages import ScanResult
-from framework.treeindex import level_of
+from framework.core.geometry import SceneGeometry
+from framework.core.outputs import ANTIRADIANCE, RADIANCE
+from framework.core.stages import ScanResult
+from framework.core.treeindex import level_of
 
 CULL, FINAL, SPLIT_SENDER, SPLIT_RECEIVER, SPLIT_BOTH = 0, 1, 2, 3, 4
 CHILD_COUNT = np.array([0, 0, 4, 4, 16], dtype=np.int64)

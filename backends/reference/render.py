@@ -1,7 +1,7 @@
 """Rendering on NumPy, float64 (ALGORITHM.md section 7): the per-pixel work.
 
 The reference's device is the host, so it takes the framework's host ray cast
-(``framework.image.first_hits``) and tree descent (``deepest_patches``) as they are, and adds the
+(``framework.core.image.first_hits``) and tree descent (``deepest_patches``) as they are, and adds the
 bin lookup towards the camera and the optional bilinear smoothing of leaf values.
 """
 
@@ -11,10 +11,10 @@ import numpy as np
 
 from backends.reference.linkgen import Tree
 from backends.reference.patches import front_bin
-from framework.geometry import SceneGeometry
-from framework.image import camera_rays, deepest_patches, first_hits
-from framework.scene import Camera
-from framework.stages import RenderOptions
+from framework.core.geometry import SceneGeometry
+from framework.core.image import camera_rays, deepest_patches, first_hits
+from framework.core.scene import Camera
+from framework.core.stages import RenderOptions
 
 
 def _lookup(exitant: np.ndarray, patch: np.ndarray, front: np.ndarray) -> np.ndarray:
@@ -55,7 +55,7 @@ def render(geometry: SceneGeometry, tree: Tree, state, camera: Camera,
 
     Faces show Lout of the deepest patch containing the hit, in the front bin towards the camera
     (bilinearly smoothed if ``options.smooth``); lights show their radiance; misses are black.
-    ``options.outlines`` is drawn by the framework (``framework.image``), not here.
+    ``options.outlines`` is drawn by the framework (``framework.core.image``), not here.
 
     Returns:
         (height, width, 3) float32 on the host.

@@ -13,16 +13,16 @@ from backends.torch import device as devices
 from backends.torch import fused as fast_path
 from backends.torch import light, linkgen, recode
 from backends.torch.scene import TorchScene, upload
-from framework.delegate import delegate_stages
-from framework.geometry import SceneGeometry
-from framework.outputs import CompactTree, LightField, LinkSet, RecodedLinks
-from framework.stages import (
+from framework.core.delegate import delegate_stages
+from framework.core.geometry import SceneGeometry
+from framework.core.outputs import CompactTree, LightField, LinkSet, RecodedLinks
+from framework.core.stages import (
     Backend,
     Capabilities,
     DeviceInfo,
     StageGroup,
 )
-from framework.timing import Clock, HostClock
+from framework.core.timing import Clock, HostClock
 
 
 def _host(tensor: torch.Tensor, dtype: type) -> np.ndarray:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import torch
 
-from framework.errors import BackendUnavailableError
-from framework.stages import DeviceInfo
+from framework.core.errors import BackendUnavailableError
+from framework.core.stages import DeviceInfo
 
 
 def present_devices() -> list[DeviceInfo]:

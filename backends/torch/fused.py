@@ -19,7 +19,7 @@ import torch
 
 from backends.torch import formfactor, linkgen, recode
 from backends.torch.scene import TorchScene
-from framework.pipeline import MAX_ROUNDS, RefinementDidNotEndError
+from framework.flow.pipeline import MAX_ROUNDS, RefinementDidNotEndError
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from backends.torch.recode import Recoded
 from backends.torch.render import render, render_display
 from backends.torch.scene import FLOAT, INDEX, TorchScene
 from backends.torch.scene import gather as rows
-from framework.outputs import RADIANCE, LightField
+from framework.core.outputs import RADIANCE, LightField
 
 __all__ = [
     "Hierarchy",

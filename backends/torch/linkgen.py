@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import torch
 
 from backends.torch.scene import INDEX, TorchScene, constant, gather
-from framework.stages import ScanResult
+from framework.core.stages import ScanResult
 
 CULL, FINAL, SPLIT_SENDER, SPLIT_RECEIVER, SPLIT_BOTH = 0, 1, 2, 3, 4
 # Per decision code: child count, and how a child's rank within its parent picks the sender
@@ -82,7 +82,7 @@ class Tree:
 
     Attributes:
         compact: (T,) int64 compact index of each TREE node, -1 where unused.
-        key, level, parent, first_child: (NP,) int64, as in framework.outputs.CompactTree.
+        key, level, parent, first_child: (NP,) int64, as in framework.core.outputs.CompactTree.
         num_patches: NP (host int).
     """
 

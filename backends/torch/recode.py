@@ -14,7 +14,7 @@ import torch
 from backends.torch.formfactor import Vec, form_factor
 from backends.torch.linkgen import Links, Tree, dot
 from backends.torch.scene import INDEX, TorchScene, gather
-from framework.outputs import ANTIRADIANCE, RADIANCE
+from framework.core.outputs import ANTIRADIANCE, RADIANCE
 
 NO_LINK = torch.iinfo(torch.int64).max
 CPU_BLOCK = 1 << 14      # links per form-factor block on the CPU

@@ -1,6 +1,6 @@
 """Rendering in torch, float32 (ALGORITHM.md section 7): nearest hit, tree descent, bin lookup
 towards the camera and optional bilinear smoothing, all on the device; rays from
-``framework.image.camera_rays``."""
+``framework.core.image.camera_rays``."""
 
 from __future__ import annotations
 
@@ -12,9 +12,9 @@ import torch
 from backends.torch.linkgen import Tree, dot
 from backends.torch.recode import front_bin
 from backends.torch.scene import FLOAT, INDEX, TorchScene, constant
-from framework.image import GAMMA, camera_rays
-from framework.scene import Camera
-from framework.stages import RenderOptions
+from framework.core.image import GAMMA, camera_rays
+from framework.core.scene import Camera
+from framework.core.stages import RenderOptions
 
 
 def nearest_hits(start: torch.Tensor, direction: torch.Tensor, origin: torch.Tensor,
@@ -125,7 +125,7 @@ def render(scene: TorchScene, tree: Tree, state, camera: Camera,
 
 def render_display(scene: TorchScene, tree: Tree, state, camera: Camera, options: RenderOptions,
                    exposure: float = 1.0) -> np.ndarray:
-    """``render`` tone-mapped on the device as ``framework.image.tone_map`` does (float32):
+    """``render`` tone-mapped on the device as ``framework.core.image.tone_map`` does (float32):
     (height, width, 3) uint8 on the host, a quarter of the bytes of the radiance."""
     image = _radiance(scene, tree, state, camera, options)
     display = (image * exposure).clamp(0.0, 1.0).pow(1.0 / GAMMA) * 255.0 + 0.5

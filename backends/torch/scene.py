@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from framework.geometry import SceneGeometry, level_start
-from framework.treeindex import decode
+from framework.core.geometry import SceneGeometry, level_start
+from framework.core.treeindex import decode
 
 FLOAT = torch.float32
 INDEX = torch.int64

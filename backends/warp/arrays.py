@@ -9,7 +9,7 @@ import warp as wp
 
 from backends.warp.kernels_light import AreaLight
 from backends.warp.patch import METHOD_AR, METHOD_IV, Face, SceneData
-from framework.geometry import SceneGeometry
+from framework.core.geometry import SceneGeometry
 
 INT32_LIMIT = 2 ** 31 - 1
 

@@ -13,16 +13,16 @@ from backends.warp import light, linkgen
 from backends.warp.arrays import WarpLinks, WarpRecoded, WarpScene, WarpTree, upload_scene
 from backends.warp.device import CudaEventClock, MempoolPeak, init_warp
 from backends.warp.fused import FusedLinkCreation, FusedRefinement
-from framework.delegate import delegate_stages
-from framework.geometry import SceneGeometry
-from framework.outputs import CompactTree, LightField, LinkSet, RecodedLinks
-from framework.stages import (
+from framework.core.delegate import delegate_stages
+from framework.core.geometry import SceneGeometry
+from framework.core.outputs import CompactTree, LightField, LinkSet, RecodedLinks
+from framework.core.stages import (
     Backend,
     Capabilities,
     DeviceInfo,
     StageGroup,
 )
-from framework.timing import Clock, HostClock
+from framework.core.timing import Clock, HostClock
 
 KERNEL_MODULES = ("backends.warp.kernels_refine", "backends.warp.kernels_tree",
                   "backends.warp.kernels_recode", "backends.warp.kernels_light",

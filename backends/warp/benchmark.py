@@ -23,14 +23,14 @@ from pathlib import Path
 import numpy as np
 
 from backends.warp import WarpBackend
-from framework.config import LinkConfig, parse_amin
-from framework.geometry import SceneGeometry
-from framework.pipeline import create_links
-from framework.registry import create_backend
-from framework.scene import load_scene
-from framework.stages import StageGroup
-from framework.timing import StageTimer
-from framework.transport import transport
+from framework.core.config import LinkConfig, parse_amin
+from framework.core.geometry import SceneGeometry
+from framework.core.registry import create_backend
+from framework.core.scene import load_scene
+from framework.core.stages import StageGroup
+from framework.core.timing import StageTimer
+from framework.flow.pipeline import create_links
+from framework.flow.transport import transport
 
 BOX = Path(__file__).resolve().parents[2] / "scenarios" / "scenes" / "cornell_box.yaml"
 

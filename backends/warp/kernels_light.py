@@ -36,7 +36,7 @@ class AreaLight:
 @wp.func
 def segment_blocked(faces: wp.array(dtype=Face), start: wp.vec3d, end: wp.vec3d) -> wp.bool:
     """Whether the open segment start -> end crosses any face (closed parallelogram), from
-    either side; the parametrisation of ``framework.image.ray_parallelogram``."""
+    either side; the parametrisation of ``framework.core.image.ray_parallelogram``."""
     direction = end - start
     zero = wp.float64(0.0)
     one = wp.float64(1.0)

@@ -1,6 +1,6 @@
 """Rendering kernel (ALGORITHM.md section 7), one thread per pixel.
 
-The ray cast and the descent of the compact tree follow ``framework.image.first_hits`` and
+The ray cast and the descent of the compact tree follow ``framework.core.image.first_hits`` and
 ``deepest_patches`` and run in float64 (the hit's face and cell must be those of the reference),
 the looked-up radiance is float32.
 """
@@ -153,7 +153,7 @@ def render_kernel(scene: SceneData, lights: wp.array(dtype=AreaLight), position:
 def tone_map_kernel(image: wp.array(dtype=wp.vec3), exposure: wp.float32, inverse_gamma: wp.float32,
                     pixels: wp.array(dtype=wp.uint8)):
     """Per pixel: ``round(255 clamp(exposure L, 0, 1)^(1/gamma))`` of each channel to 8 bits,
-    as ``framework.image.tone_map`` does on the host (float32)."""
+    as ``framework.core.image.tone_map`` does on the host (float32)."""
     pixel = wp.tid()
     value = image[pixel]
     for channel in range(3):

@@ -16,10 +16,10 @@ import warp as wp
 from backends.warp import kernels_light as kl
 from backends.warp.arrays import WarpRecoded, WarpScene, WarpTree
 from backends.warp.kernels_render import render_kernel, tone_map_kernel
-from framework.image import GAMMA, camera_rays
-from framework.outputs import LightField
-from framework.scene import Camera
-from framework.stages import RenderOptions
+from framework.core.image import GAMMA, camera_rays
+from framework.core.outputs import LightField
+from framework.core.scene import Camera
+from framework.core.stages import RenderOptions
 
 
 @dataclass
@@ -209,7 +209,7 @@ def _render_image(scene: WarpScene, tree: WarpTree, state: WarpLight, camera: Ca
 def render(scene: WarpScene, tree: WarpTree, state: WarpLight, camera: Camera,
            options: RenderOptions) -> np.ndarray:
     """Linear RGB radiance per pixel, (height, width, 3) float32 on the host; rays from
-    ``framework.image.camera_rays``. ``options.outlines`` is drawn by the framework."""
+    ``framework.core.image.camera_rays``. ``options.outlines`` is drawn by the framework."""
     image = _render_image(scene, tree, state, camera, options)
     return image.numpy().reshape(camera.height, camera.width, 3).astype(np.float32)
 

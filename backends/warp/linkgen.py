@@ -23,7 +23,7 @@ from backends.warp.arrays import (
     device_int,
     read_int,
 )
-from framework.stages import ScanResult
+from framework.core.stages import ScanResult
 
 
 def empty_links(capacity: int, device: str) -> WarpLinks:

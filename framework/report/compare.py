@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import pandas as pd
 
-from framework.errors import ConfigError
+from framework.core.errors import ConfigError
 from framework.report.load import Measurements
 from framework.report.stats import stage_stats
 

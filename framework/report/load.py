@@ -1,7 +1,7 @@
 """Reading measurements for reports: a run directory or a pytest-benchmark JSON file.
 
 Both become one ``Measurements``: the tidy timing rows and per-point summaries of
-``framework.results``, metadata for report headers, and what is missing or failed.
+``framework.harness.results``, metadata for report headers, and what is missing or failed.
 """
 
 from __future__ import annotations
@@ -13,10 +13,10 @@ from typing import Any
 
 import pandas as pd
 
-from framework.config import LinkConfig
-from framework.errors import ConfigError, ResultsError
-from framework.results import ROW_COLUMNS, SUMMARY_COLUMNS, RunDirectory
-from framework.scenario import Point, expand_axes
+from framework.core.config import LinkConfig
+from framework.core.errors import ConfigError, ResultsError
+from framework.harness.results import ROW_COLUMNS, SUMMARY_COLUMNS, RunDirectory
+from framework.harness.scenario import Point, expand_axes
 
 BENCHMARK_KEYS = ("point", "bins", "a_min", "a_min_label", "method", "push_down", "backend",
                   "device", "device_kind", "mode", "timing", "stage_ms", "NP", "NL",
@@ -30,7 +30,7 @@ class Measurements:
     Attributes:
         source: the run directory or JSON file read.
         meta: run id, date, command, machine, versions, commit, measure settings (strings).
-        rows: tidy timing rows (``framework.results.ROW_COLUMNS``).
+        rows: tidy timing rows (``framework.harness.results.ROW_COLUMNS``).
         summaries: one row per point x backend x device (``SUMMARY_COLUMNS``).
         missing: planned point x backend x device that have no point file (interrupted run).
     """

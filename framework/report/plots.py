@@ -9,16 +9,16 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after choosing the Agg backend)
-from matplotlib.ticker import NullFormatter  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+from matplotlib.ticker import NullFormatter  # noqa: E402
 
-from framework.paper import paper_row, table2_ms  # noqa: E402
+from framework.harness.results import write_atomic  # noqa: E402
 from framework.report.load import Measurements  # noqa: E402
+from framework.report.paper import paper_row, table2_ms  # noqa: E402
 from framework.report.render import significant  # noqa: E402
-from framework.report.tables import LINK_STAGES, _per_method, table2_point, targets  # noqa: E402
 from framework.report.stats import stage_stats  # noqa: E402
-from framework.results import write_atomic  # noqa: E402
+from framework.report.tables import LINK_STAGES, _per_method, table2_point, targets  # noqa: E402
 
 DPI = 100
 _PAPER_COLOUR = "black"

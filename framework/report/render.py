@@ -7,7 +7,7 @@ import math
 
 import pandas as pd
 
-from framework.errors import ConfigError
+from framework.core.errors import ConfigError
 from framework.report.load import Measurements
 from framework.report.tables import RATIO, Block, Table
 

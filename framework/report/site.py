@@ -5,14 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Callable
 
-from framework.errors import ConfigError
+from framework.core.errors import ConfigError
+from framework.harness.results import write_atomic
 from framework.report import plots
+from framework.report.floor import floor_table
 from framework.report.load import Measurements
 from framework.report.render import csv_text, html_fragment, markdown_body, page, render
-from framework.report.floor import floor_table
 from framework.report.table2 import table2
 from framework.report.tables import Table, derived_table, stats_table, table1
-from framework.results import write_atomic
 
 TABLES: dict[str, Callable[[Measurements], Table]] = {
     "1": table1, "2": table2, "derived": derived_table, "floor": floor_table,

@@ -5,11 +5,20 @@ from __future__ import annotations
 
 import pandas as pd
 
-from framework.paper import PAPER_CARD, TABLE2_LINKS, table2_ms
 from framework.report.load import Measurements
+from framework.report.paper import PAPER_CARD, TABLE2_LINKS, table2_ms
 from framework.report.stats import stage_stats
-from framework.report.tables import (LIGHT_STAGES, LINK_STAGES, PAPER, RATIO, Block, Table,
-                                     _per_method, table2_point, targets)
+from framework.report.tables import (
+    LIGHT_STAGES,
+    LINK_STAGES,
+    PAPER,
+    RATIO,
+    Block,
+    Table,
+    _per_method,
+    table2_point,
+    targets,
+)
 
 METHODS = ("ar", "iv")
 ONCE_PER_FRAME = ("direct_light", "init_light")  # the others run once per bounce

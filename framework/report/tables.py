@@ -13,9 +13,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from framework.measure import LINK_CREATION
-from framework.paper import PAPER_CARD, paper_row
+from framework.harness.repetition import LINK_CREATION
 from framework.report.load import Measurements
+from framework.report.paper import PAPER_CARD, paper_row
 from framework.report.stats import derived, preferred_mode, stage_stats
 
 PAPER = "GTX 260"

@@ -6,7 +6,7 @@ Skipped by the default ``pytest`` run (``--benchmark-skip`` in pyproject). Run i
     pytest tests/benchmarks/test_dynamic_bench.py --benchmark-only --benchmark-json dynamic.json
 
 Each round is one frame of ``scenarios/dynamic.yaml`` at the next time of the loop, built from
-scratch (``framework.frames.render_frame``: pose, link creation, direct light, 3 Antiradiance
+scratch (``framework.dynamic.frames.render_frame``: pose, link creation, direct light, 3 Antiradiance
 bounces, render at 512 x 512). pytest-benchmark times the whole frame; ``extra_info`` holds the
 frame rate (median and worst frame), the median ms per phase on the backend's clock, and the
 range of NP and NL over the frames.
@@ -17,10 +17,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from framework.animation_file import load_animated_scenario
-from framework.frames import PHASES, FrameResult, frame_camera, prepare_ms, render_frame
-from framework.pipeline import MODES
-from framework.registry import create_backend
+from framework.core.registry import create_backend
+from framework.dynamic.frames import PHASES, FrameResult, frame_camera, prepare_ms, render_frame
+from framework.flow.pipeline import MODES
+from framework.harness.animation_file import load_animated_scenario
 from tests.conftest import ROOT
 
 DYNAMIC = ROOT / "scenarios" / "dynamic.yaml"

@@ -1,0 +1,33 @@
+"""The ``linkbench`` command line (also ``python -m framework``)."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+import typer
+
+from framework.cli.commands import COMMAND_MODULES
+from framework.core.errors import LinkbenchError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="Data-parallel hierarchical link creation for radiosity: run, compare, "
+                       "render and report.")
+
+for _module in COMMAND_MODULES:
+    try:
+        _commands = importlib.import_module(f"framework.cli.commands.{_module}")
+    except ModuleNotFoundError as error:
+        if error.name != f"framework.cli.commands.{_module}":
+            raise
+        continue
+    _commands.register(app)
+
+
+def main() -> None:
+    """Entry point: runs the app, turning linkbench's own errors into one clear line."""
+    try:
+        app()
+    except LinkbenchError as error:
+        typer.secho(f"error: {error}", fg=typer.colors.RED, err=True)
+        sys.exit(2)

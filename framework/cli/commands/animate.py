@@ -1,0 +1,208 @@
+"""``linkbench animate SCENARIO.yaml``: a fully dynamic scene, rebuilt and rendered every frame.
+
+Each frame poses the scene at its time, then creates links and the compact tree, computes direct
+light and K bounces, and renders, all from scratch; the per-frame times (LC, direct light, IT,
+render, whole frame) go to a tidy table and the frames to a GIF or mp4. ``linkbench figure7``
+(``framework.dynamic.figure7``) draws the paper's push-down comparison.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as dt
+import os
+import shlex
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+from rich.table import Table
+
+from framework.cli.commands.light import camera_for
+from framework.cli.console import make_console
+from framework.core.config import check_bins, parse_amin
+from framework.core.errors import ConfigError
+from framework.core.image import OutputExistsError
+from framework.core.registry import create_backend, get_backend, resolve_devices
+from framework.dynamic.animated import AnimatedScenario
+from framework.dynamic.frames import FrameResult, frame_camera, prepare_ms, run_frames
+from framework.dynamic.movie import check_encoder, write_movie
+from framework.flow.pipeline import MODES
+from framework.harness.animation_file import load_animated_scenario
+from framework.harness.environment import environment
+from framework.harness.frame_results import (
+    context_of,
+    frame_rows,
+    refuse_existing,
+    stage_rows,
+    summarize,
+    write_results,
+)
+
+FramesOpt = Annotated[Optional[int], typer.Option("--frames", min=1, help="Frames over one "
+                                                  "loop (default: the file's).")]
+BackendOpt = Annotated[str, typer.Option("--backend", help="Registered backend name.")]
+DeviceOpt = Annotated[Optional[str], typer.Option("--device", help="Device name or kind "
+                                                  "(default: the backend's first device).")]
+PushOpt = Annotated[Optional[int], typer.Option("--push-down", help="Push-down rounds m (0, 1, "
+                                                "2), overrides the file.")]
+SizeOpt = Annotated[Optional[str], typer.Option("--size", help="WIDTHxHEIGHT.")]
+ResultsOpt = Annotated[Optional[Path], typer.Option("--results", help="Directory of the "
+                                                    "per-frame tables (new files only).")]
+ModeOpt = Annotated[str, typer.Option("--mode", help="staged or fast.")]
+WarmupOpt = Annotated[int, typer.Option("--warmup", min=0, help="Untimed frames first.")]
+PHASE_LABELS = {"scene": "scene (host)", "lc": "LC", "direct": "direct light", "it": "IT",
+                "render": "render", "frame": "frame"}
+
+
+def with_overrides(scenario: AnimatedScenario, bounces: int | None, push_down: int | None,
+                   size: str | None) -> AnimatedScenario:
+    """The scenario with the command line's bounces, push-down rounds and image size.
+
+    Raises:
+        ConfigError: a bad override, naming the option.
+    """
+    config, render = scenario.config, scenario.render
+    if push_down is not None:
+        if push_down not in (0, 1, 2):
+            raise ConfigError("command line", "--push-down", push_down, "0, 1 or 2")
+        config = dataclasses.replace(config, push_down=push_down)
+    if size is not None:
+        camera = camera_for(scenario.scene, None, None, None, size)
+        render = dataclasses.replace(render, width=camera.width, height=camera.height)
+    if bounces is not None and bounces < 0:
+        raise ConfigError("command line", "--bounces", bounces, "an integer >= 0")
+    return dataclasses.replace(scenario, config=config, render=render,
+                               bounces=scenario.bounces if bounces is None else bounces)
+
+
+def default_results(scenario: AnimatedScenario, backend: str, device: str) -> Path:
+    """``results/animate/<scenario>-<backend>-<device>-<UTC time>``."""
+    stamp = dt.datetime.now(dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    name = f"{scenario.name}-{backend}-{device.replace(':', '-')}-{stamp}"
+    return Path("results") / "animate" / name
+
+
+def _summary_table(summary: dict, title: str) -> Table:
+    table = Table(title=title)
+    for column in ("phase", "median ms"):
+        table.add_column(column, justify="right")
+    for phase, ms in summary["median_ms"].items():
+        table.add_row(PHASE_LABELS.get(phase, phase), f"{ms:.1f}")
+    return table
+
+
+def _progress(console) -> Progress:
+    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                    TextColumn("{task.fields[last]}"), TimeElapsedColumn(), TimeRemainingColumn(),
+                    console=console, transient=False)
+
+
+def _last(result: FrameResult) -> str:
+    c = result.counts
+    return f"NP {c.num_patches} NL {c.num_links} {result.phases['frame']:.0f} ms"
+
+
+def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenario YAML.")],
+            out: Annotated[Path, typer.Option("--out", help="Animation to write: .gif or .mp4.")],
+            frames: FramesOpt = None, backend: BackendOpt = "reference", device: DeviceOpt = None,
+            bounces: Annotated[Optional[int], typer.Option("--bounces", min=0)] = None,
+            push_down: PushOpt = None, size: SizeOpt = None, results: ResultsOpt = None,
+            mode: ModeOpt = "staged", warmup: WarmupOpt = 1,
+            force: Annotated[bool, typer.Option("--force", help="Overwrite --out.")] = False,
+            ) -> None:
+    """Animate a fully dynamic scene: every frame rebuilds links, tree, direct light and K
+    bounces, then renders. Writes the animation and per-frame times (CSV + JSON); reports the
+    median and the worst frame rate."""
+    if mode not in MODES:
+        raise ConfigError("command line", "--mode", mode, f"one of {list(MODES)}")
+    scenario = with_overrides(load_animated_scenario(scenario_file), bounces, push_down, size)
+    check_encoder(out, force)
+    device = resolve_devices(get_backend(backend), device or "all")[0].name
+    chosen = create_backend(backend, device)
+    results = results or default_results(scenario, backend, device)
+    refuse_existing(results)
+    count = frames or scenario.frames
+    console = make_console()
+    console.print(f"{scenario.name}: {scenario.config.label()} K={scenario.bounces} "
+                  f"{scenario.render.width}x{scenario.render.height}, {count} frames on "
+                  f"{backend}/{device}")
+    build = prepare_ms(chosen, scenario)
+    with _progress(console) as progress:
+        task = progress.add_task("frames", total=count, last="")
+        done = run_frames(chosen, scenario, count, frame_camera(scenario), mode, warmup,
+                          on_frame=lambda r: progress.update(task, advance=1, last=_last(r)))
+    context = context_of(results.name, scenario, backend, device)
+    table = frame_rows(context, done)
+    summary = summarize(table, build, warmup)
+    manifest = {"command": shlex.join(["linkbench", *sys.argv[1:]]), "scenario": str(scenario_file),
+                "mode": mode, "output": str(out), "playback_fps": scenario.playback_fps,
+                "environment": environment()}
+    paths = write_results(results, manifest, summary, table, stage_rows(context, done))
+    movie = write_movie(out, [r.pixels for r in done], scenario.playback_fps, force)
+    console.print(_summary_table(summary, f"median per frame ({backend}/{device})"))
+    console.print(f"fps: median {summary['fps_median']:.2f}, worst frame "
+                  f"{summary['fps_worst']:.2f} ({summary['frame_ms_worst']:.0f} ms); "
+                  f"NP {summary['NP']}, NL {summary['NL']}")
+    console.print(f"wrote {movie}; results: {', '.join(str(p) for p in paths)}")
+
+
+def figure7(out: Annotated[Path, typer.Option("--out", help="PNG to write.")] = Path(
+                "reports/figures/figure7.png"),
+            report: Annotated[Path, typer.Option("--report", help="Markdown to write.")] = Path(
+                "reports/figure7.md"),
+            scene_file: Annotated[Path, typer.Option("--scene", help="Scene or scenario.")] = Path(
+                "scenarios/scenes/cornell_box.yaml"),
+            bins: Annotated[int, typer.Option("--bins")] = 256,
+            many: Annotated[str, typer.Option("--many", help="A_min of panel (a).")] = "1/1024",
+            few: Annotated[str, typer.Option("--few", help="A_min of (b) and (c).")] = "1/256",
+            push_down: Annotated[int, typer.Option("--push-down", help="1 or 2, panel (c).")] = 1,
+            bounces: Annotated[int, typer.Option("--bounces", min=0)] = 3,
+            size: Annotated[int, typer.Option("--size", min=16, help="Panel side, px.")] = 320,
+            repeats: Annotated[int, typer.Option("--repeats", min=1, help="Timed frames per "
+                                                 "panel (the median is shown).")] = 1,
+            backend: Annotated[str, typer.Option("--backend")] = "reference",
+            device: Annotated[Optional[str], typer.Option("--device")] = None,
+            force: Annotated[bool, typer.Option("--force", help="Overwrite outputs.")] = False,
+            ) -> None:
+    """The paper's Figure 7: more patches without push-down against fewer patches with it,
+    side by side with NP, NL and frame times; writes a PNG and a short markdown report."""
+    from framework.cli.commands.light import load_scene_or_scenario
+    from framework.dynamic import figure7 as fig
+
+    if push_down not in (1, 2):
+        raise ConfigError("command line", "--push-down", push_down, "1 or 2")
+    for path in (out, report):
+        if path.exists() and not force:
+            raise OutputExistsError(f"{path}: exists; pass --force to overwrite it")
+    configs = fig.panel_configs(check_bins(bins, key="--bins"), parse_amin(many, key="--many"),
+                                parse_amin(few, key="--few"), push_down)
+    scene = load_scene_or_scenario(scene_file)
+    device = resolve_devices(get_backend(backend), device or "all")[0].name
+    chosen = create_backend(backend, device)
+    console = make_console()
+    panels = []
+    for label, config in configs:
+        console.print(f"{label}: {config.label()} ...")
+        panels.append(fig.measure_panel(chosen, scene, label, config, bounces, size, repeats))
+    fig.write_figure(out, fig.compose(panels), force)
+    command = shlex.join(["linkbench", *sys.argv[1:]])
+    figure = os.path.relpath(out, report.parent)
+    fig.write_markdown(report, fig.markdown(panels, figure, backend, device, bounces, command),
+                       force)
+    console.print(f"wrote {out} ({out.stat().st_size / 1024:.0f} KB) and {report}")
+
+
+def register(app: typer.Typer) -> None:
+    """Adds ``animate`` and ``figure7`` to the ``linkbench`` app."""
+    app.command("animate")(animate)
+    app.command("figure7")(figure7)

@@ -1,0 +1,30 @@
+"""``linkbench backends``: what is installed, on which devices, and why something is not."""
+
+from __future__ import annotations
+
+import typer
+from rich.table import Table
+
+from framework.cli.console import make_console
+from framework.harness.environment import backend_inventory
+
+
+def backends() -> None:
+    """List registered backends, their devices, and the reason any is unavailable."""
+    table = Table(title="linkbench backends")
+    for column in ("backend", "status", "device", "kind", "description"):
+        table.add_column(column)
+    for name, info in backend_inventory().items():
+        if not info["available"]:
+            table.add_row(name, "[red]unavailable[/red]", "", "", info["error"])
+            continue
+        if not info["devices"]:
+            table.add_row(name, "[yellow]no device[/yellow]", "", "", "")
+        for device in info["devices"]:
+            table.add_row(name, "[green]ok[/green]", device["name"], device["kind"],
+                          device["description"])
+    make_console().print(table)
+
+
+def register(app: typer.Typer) -> None:
+    app.command()(backends)

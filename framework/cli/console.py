@@ -1,0 +1,81 @@
+"""Terminal tables: Table 1's count columns next to the paper's, with timing medians, their
+noise (relative IQR) and the light's last IT column."""
+
+from __future__ import annotations
+
+import pandas as pd
+from rich.table import Table
+
+from framework.harness.repetition import LINK_CREATION
+from framework.report.paper import paper_row
+
+
+def _ratio(ours: float | None, paper: float | None) -> str:
+    if ours is None or paper in (None, 0) or pd.isna(ours):
+        return "-"
+    return f"{ours / paper:.2f}"
+
+
+def _count(value: float | None) -> str:
+    if value is None or pd.isna(value):
+        return "-"
+    return f"{value / 1e3:.1f}k" if value >= 1e4 else f"{value:.0f}"
+
+
+def median_link_creation_ms(rows: pd.DataFrame) -> pd.Series:
+    """Median measured link-creation ms per (point, backend, device, mode)."""
+    measured = rows[(rows["phase"] == "measure") & (rows["stage"] == LINK_CREATION)]
+    return measured.groupby(["point", "backend", "device", "mode"])["ms"].median()
+
+
+def _noise_and_light(rows: pd.DataFrame) -> tuple[pd.Series, pd.Series, str | None]:
+    """Relative IQR of link creation and median ms of the last IT stage, per (point, backend,
+    device, mode); the IT stage's name (None without light rows)."""
+    measured = rows[rows["phase"] == "measure"]
+    keys = ["point", "backend", "device", "mode"]
+    lc = measured[measured["stage"] == LINK_CREATION].groupby(keys)["ms"]
+    noise = (lc.quantile(0.75) - lc.quantile(0.25)) / lc.median()
+    its = sorted({s for s in measured["stage"] if s.startswith("IT") and s[2:].isdigit()},
+                 key=lambda s: int(s[2:]))
+    if not its:
+        return noise, pd.Series(dtype=float), None
+    light = measured[measured["stage"] == its[-1]].groupby(keys)["ms"].median()
+    return noise, light, its[-1]
+
+
+def counts_table(summaries: pd.DataFrame, rows: pd.DataFrame) -> Table:
+    """One row per point x backend x device: NP, MB, NL beside the paper's, LC and links/s."""
+    table = Table(title="Table 1: counts (ours / paper) and link creation")
+    medians = median_link_creation_ms(rows) if len(rows) else pd.Series(dtype=float)
+    noise, light, it = _noise_and_light(rows) if len(rows) else (medians, medians, None)
+    for column in ("backend", "device", "bins", "A_min", "method", "NP", "paper", "MB", "paper",
+                   "NL", "paper", "NL ratio", "LC ms", "IQR %", "links/s", f"{it or 'IT'} ms",
+                   "status"):
+        table.add_column(column, justify="right")
+    ordered = summaries.sort_values(["backend", "device", "method", "bins", "a_min"],
+                                    ascending=[True, True, True, True, False])
+    for s in ordered.itertuples():
+        paper = paper_row(int(s.bins), float(s.a_min), s.method) or {}
+        key = (s.point, s.backend, s.device)
+        mode = next((m for m in ("fast", "staged") if key + (m,) in medians), None)
+        lc = None if mode is None else medians[key + (mode,)]
+        spread = "-" if mode is None else f"{100 * noise.get(key + (mode,), float('nan')):.1f}"
+        lit = light.get(key + (mode,)) if mode is not None else None
+        rate = f"{s.NL / (lc * 1e-3) / 1e6:.1f}M" if lc and s.NL and not pd.isna(s.NL) else "-"
+        status = s.status if s.status == "ok" else f"[red]{s.status}[/red]"
+        table.add_row(s.backend, s.device, str(s.bins), s.a_min_label, s.method,
+                      _count(s.NP), _count(paper.get("NP")),
+                      "-" if pd.isna(s.MB) else f"{s.MB:.2f}", f"{paper.get('MB', '-')}",
+                      _count(s.NL), _count(paper.get("NL")), _ratio(s.NL, paper.get("NL")),
+                      "-" if lc is None else f"{lc:.2f}", spread, rate,
+                      "-" if lit is None or pd.isna(lit) else f"{lit:.2f}", status)
+    return table
+
+
+def make_console(stderr: bool = False):
+    """A rich Console that keeps wide tables readable when output is not a terminal."""
+    from rich.console import Console
+    console = Console(stderr=stderr)
+    if not console.is_terminal:
+        console = Console(stderr=stderr, width=max(console.width, 180))
+    return console

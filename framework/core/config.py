@@ -1,0 +1,97 @@
+"""Parameters of one link-creation configuration (one row of the paper's Table 1)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import Literal
+
+from framework.core.errors import ConfigError
+
+Method = Literal["ar", "iv"]
+METHODS: tuple[str, ...] = ("ar", "iv")
+SPLIT_RELATIVE_TOLERANCE = 1e-6
+
+
+def parse_amin(value: object, source: str = "command line", key: str = "a_min") -> float:
+    """Reads A_min in square metres from a number or a fraction such as ``"1/1024"``.
+
+    Raises:
+        ConfigError: the value is not a positive finite number.
+    """
+    if isinstance(value, bool):
+        raise ConfigError(source, key, value, "a positive number of square metres, e.g. 1/1024")
+    if isinstance(value, (int, float)):
+        number = float(value)
+    elif isinstance(value, str):
+        try:
+            number = float(Fraction(value.strip()))
+        except (ValueError, ZeroDivisionError):
+            raise ConfigError(source, key, value, "a number or a fraction such as 1/1024") from None
+    else:
+        raise ConfigError(source, key, value, "a number or a fraction such as 1/1024")
+    if not math.isfinite(number) or number <= 0:
+        raise ConfigError(source, key, value, "A_min > 0")
+    return number
+
+
+def check_bins(value: object, source: str = "command line", key: str = "bins") -> int:
+    """Checks that ``value`` is a bin count n = 4 k^2 (k >= 1) and returns it.
+
+    Raises:
+        ConfigError: naming the observed value and the nearest valid counts.
+    """
+    if isinstance(value, bool) or not isinstance(value, int) or value < 4:
+        raise ConfigError(source, key, value, "an integer n = 4 k^2 with k >= 1 (4, 16, 36, 64, ...)")
+    k = math.isqrt(value // 4)
+    if 4 * k * k != value:
+        raise ConfigError(source, key, value,
+                          f"n = 4 k^2 with k >= 1, e.g. {4 * k * k} or {4 * (k + 1) ** 2}")
+    return value
+
+
+def format_amin(a_min: float) -> str:
+    """Writes A_min as the paper does (``1/1024``) when it is 1/N, else as a number."""
+    inverse = 1.0 / a_min
+    if abs(inverse - round(inverse)) < 1e-9 * inverse:
+        return f"1/{round(inverse)}"
+    return f"{a_min:g}"
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    """One configuration: n bins, A_min (m^2), method and push-down rounds m (0-2)."""
+
+    bins: int
+    a_min: float
+    method: Method = "ar"
+    push_down: int = 0
+
+    def __post_init__(self) -> None:
+        check_bins(self.bins, "LinkConfig", "bins")
+        parse_amin(self.a_min, "LinkConfig", "a_min")
+        if self.method not in METHODS:
+            raise ConfigError("LinkConfig", "method", self.method, f"one of {list(METHODS)}")
+        if isinstance(self.push_down, bool) or self.push_down not in (0, 1, 2):
+            raise ConfigError("LinkConfig", "push_down", self.push_down, "0, 1 or 2")
+
+    @property
+    def k(self) -> int:
+        """Bands of z (and half the sectors of phi) per hemisphere: n = 4 k^2."""
+        return math.isqrt(self.bins // 4)
+
+    @property
+    def front_bins(self) -> int:
+        """Bins stored per patch, n / 2."""
+        return self.bins // 2
+
+    @property
+    def omega_bin(self) -> float:
+        """Solid angle of one bin, 4 pi / n (the whole sphere)."""
+        return 4.0 * math.pi / self.bins
+
+    def label(self) -> str:
+        """Short text such as ``ar n=256 A_min=1/1024``."""
+        text = f"{self.method} n={self.bins} A_min={format_amin(self.a_min)}"
+        return text + (f" push-down={self.push_down}" if self.push_down else "")

@@ -1,0 +1,99 @@
+"""Backend discovery through the ``linkbench.backends`` entry-point group.
+
+First-party backends are registered the same way as third-party plugins (pyproject.toml). A
+backend whose module fails to import is kept as *unavailable* with its reason; nothing is hidden.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from importlib.metadata import entry_points
+
+from framework.core.errors import BackendUnavailableError, UnknownBackendError
+from framework.core.stages import Backend, DeviceInfo
+
+ENTRY_POINT_GROUP = "linkbench.backends"
+
+
+@dataclass(frozen=True)
+class BackendEntry:
+    """One registered backend: its class, or the reason it cannot be loaded."""
+
+    name: str
+    target: str
+    cls: type[Backend] | None = None
+    error: str | None = None
+
+    @property
+    def available(self) -> bool:
+        return self.cls is not None
+
+    def devices(self) -> list[DeviceInfo]:
+        """Devices present for this backend; empty if unavailable or none found."""
+        return self.cls.devices() if self.cls is not None else []
+
+
+def _load(entry_point) -> BackendEntry:
+    try:
+        cls = entry_point.load()
+    except Exception as error:  # a plugin's import failure must not hide the others
+        return BackendEntry(entry_point.name, entry_point.value,
+                            error=f"{type(error).__name__}: {error}")
+    if not (isinstance(cls, type) and issubclass(cls, Backend)):
+        return BackendEntry(entry_point.name, entry_point.value,
+                            error=f"{entry_point.value} is not a framework.core.stages.Backend subclass")
+    return BackendEntry(entry_point.name, entry_point.value, cls=cls)
+
+
+@functools.cache
+def registry() -> dict[str, BackendEntry]:
+    """All registered backends by name, loaded once (cached)."""
+    found = entry_points(group=ENTRY_POINT_GROUP)
+    return {ep.name: _load(ep) for ep in sorted(found, key=lambda ep: ep.name)}
+
+
+def available_backends() -> dict[str, type[Backend]]:
+    """Backends whose module imported, by name."""
+    return {name: entry.cls for name, entry in registry().items() if entry.cls is not None}
+
+
+def get_backend(name: str) -> type[Backend]:
+    """The backend class registered as ``name``.
+
+    Raises:
+        UnknownBackendError: no such name; the message lists the registered ones.
+        BackendUnavailableError: registered but failed to import; the message gives why.
+    """
+    entries = registry()
+    if name not in entries:
+        raise UnknownBackendError(f"unknown backend {name!r}; registered: {sorted(entries)}")
+    entry = entries[name]
+    if entry.cls is None:
+        raise BackendUnavailableError(f"backend {name!r} is unavailable: {entry.error}")
+    return entry.cls
+
+
+def resolve_devices(cls: type[Backend], wanted: str = "all") -> list[DeviceInfo]:
+    """Devices of ``cls`` matching ``wanted``: ``all``, a kind (``cpu``/``gpu``) or a name.
+
+    Raises:
+        BackendUnavailableError: a named device is absent; the message lists those present.
+    """
+    present = cls.devices()
+    if wanted == "all":
+        return present
+    chosen = [d for d in present if wanted in (d.name, d.kind)]
+    if not chosen and ":" not in wanted and wanted not in ("cpu", "gpu"):
+        chosen = [d for d in present if d.name.split(":")[0] == wanted]
+    if not chosen:
+        raise BackendUnavailableError(f"backend {cls.name!r} has no device {wanted!r}; "
+                                      f"present: {[d.name for d in present]}")
+    return chosen
+
+
+def create_backend(name: str, device: str) -> Backend:
+    """An instance of backend ``name`` bound to ``device``: a device name, or a kind (``cpu``,
+    ``gpu``) or platform (``opencl``), which picks the first device that matches it."""
+    cls = get_backend(name)
+    return cls(resolve_devices(cls, device)[0].name)

@@ -1,0 +1,151 @@
+"""One frame of a fully dynamic scene, timed: pose -> link creation -> light -> render.
+
+Every frame starts from the scene at time t and rebuilds everything (ALGORITHM.md section 8):
+the host geometry, upload, links and compact tree (``framework.flow.pipeline.create_links``), direct
+light and K bounces (``framework.flow.transport.transport``), then the backend's ``render_display``
+(render and tone mapping). Stage times come from the backend's clock through ``StageTimer``; the
+whole frame is also timed on the host (``perf_counter`` after a synchronisation), which is what the
+frame rate is computed from.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from framework.core.geometry import SceneGeometry
+from framework.core.outputs import LinkCounts
+from framework.core.scene import Camera
+from framework.core.stages import Backend, RenderOptions, Stage, StageGroup
+from framework.core.timing import StageTimer
+from framework.dynamic.animated import AnimatedScenario
+from framework.flow.pipeline import create_links
+from framework.flow.transport import transport
+
+HOST_TIMING = "host_perf_counter"
+PHASES = ("scene", "lc", "direct", "it", "render", "frame")
+_DIRECT = {str(Stage.DIRECT_LIGHT), str(Stage.INIT_LIGHT)}
+_IT = {str(Stage.GATHER), str(Stage.PUSH), str(Stage.LOCAL), str(Stage.PULL),
+       str(StageGroup.BOUNCE)}
+_RENDER = {str(Stage.RENDER)}
+
+
+def phase_of(stage: str) -> str:
+    """The per-frame phase of a stage: ``direct`` (direct and initial light), ``it`` (the
+    bounces), ``render``, or ``lc`` (upload and every link-creation stage or fused group)."""
+    if stage in _DIRECT:
+        return "direct"
+    if stage in _IT:
+        return "it"
+    if stage in _RENDER:
+        return "render"
+    return "lc"
+
+
+@dataclass
+class FrameResult:
+    """One timed frame.
+
+    Attributes:
+        index, t: frame number and animation time (s).
+        stages: stage -> ms on the backend's clock (``timing`` names the clock), summed over
+            the stage's calls (refinement rounds, bounces); ``calls`` counts them.
+        phases: phase -> ms, for PHASES: ``scene`` (host pose and geometry arrays), ``lc``,
+            ``direct``, ``it``, ``render`` (sums of their stages) and ``frame`` (host wall time of
+            the whole frame, tone mapping included).
+        counts: NP, NL of the frame.
+        pixels: (height, width, 3) uint8 sRGB image.
+    """
+
+    index: int
+    t: float
+    stages: dict[str, float]
+    calls: dict[str, int]
+    phases: dict[str, float]
+    timing: str
+    counts: LinkCounts
+    pixels: np.ndarray
+
+
+def frame_camera(scenario: AnimatedScenario) -> Camera:
+    """The scene's camera at the scenario's render size."""
+    return dataclasses.replace(scenario.scene.camera, width=scenario.render.width,
+                               height=scenario.render.height)
+
+
+def _phases(stages: dict[str, float]) -> dict[str, float]:
+    totals = {name: 0.0 for name in ("lc", "direct", "it", "render")}
+    for stage, ms in stages.items():
+        totals[phase_of(stage)] += ms
+    return totals
+
+
+def render_frame(backend: Backend, scenario: AnimatedScenario, t: float, camera: Camera,
+                 mode: str = "staged", timed: bool = True) -> FrameResult:
+    """Builds, lights and renders the scene at time ``t`` (s) from scratch on ``backend``.
+
+    Args:
+        camera: the camera (``frame_camera`` unless overridden).
+        mode: ``staged`` (every stage timed) or ``fast`` (a backend's fused paths).
+        timed: False runs without stage marks (warm-up); ``stages`` is then empty.
+    """
+    start = time.perf_counter()
+    geometry = SceneGeometry.build(scenario.animation.frame(t), scenario.config)
+    posed = time.perf_counter()
+    timer = StageTimer(backend.clock(), enabled=timed)
+    creation = create_links(backend, geometry, timer, mode)
+    light = transport(backend, creation.scene, creation.tree, creation.recoded,
+                      scenario.bounces, timer, mode)
+    options = RenderOptions(smooth=scenario.render.smooth)
+    with timer.measure(Stage.RENDER):
+        pixels = backend.render_display(creation.scene, creation.tree, light.light, camera,
+                                        options, scenario.render.exposure)
+    backend.synchronize()
+    end = time.perf_counter()
+    stages = timer.times() if timed else {}
+    phases = {"scene": (posed - start) * 1e3, **_phases(stages), "frame": (end - start) * 1e3}
+    return FrameResult(index=-1, t=float(t), stages=stages, calls=dict(timer.calls),
+                       phases=phases, timing=timer.clock.method, counts=creation.counts,
+                       pixels=pixels)
+
+
+def prepare_ms(backend: Backend, scenario: AnimatedScenario) -> float:
+    """Host ms of the backend's kernel build (JIT, program build) for the rest scene, so that
+    it is reported apart and not counted in any frame."""
+    geometry = SceneGeometry.build(scenario.scene, scenario.config)
+    scene = backend.upload(geometry)
+    backend.synchronize()
+    start = time.perf_counter()
+    backend.prepare(scene)
+    backend.synchronize()
+    return (time.perf_counter() - start) * 1e3
+
+
+def run_frames(backend: Backend, scenario: AnimatedScenario, frames: int, camera: Camera,
+               mode: str = "staged", warmup: int = 1,
+               on_frame: Callable[[FrameResult], Any] | None = None) -> list[FrameResult]:
+    """``warmup`` untimed frames at t = 0, then ``frames`` timed frames over one loop.
+
+    Args:
+        on_frame: called after every timed frame (e.g. to advance a progress bar).
+    Raises:
+        ValueError: ``frames`` < 1 or ``warmup`` < 0.
+    """
+    if isinstance(warmup, bool) or not isinstance(warmup, int) or warmup < 0:
+        raise ValueError(f"warmup: got {warmup!r}, expected an integer >= 0")
+    times = scenario.animation.times(frames)
+    for _ in range(warmup):
+        render_frame(backend, scenario, 0.0, camera, mode, timed=False)
+    results = []
+    for index, t in enumerate(times):
+        result = render_frame(backend, scenario, float(t), camera, mode)
+        result.index = index
+        results.append(result)
+        if on_frame is not None:
+            on_frame(result)
+    return results

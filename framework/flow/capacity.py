@@ -1,0 +1,220 @@
+"""Capacity planning for fast paths that run without host reads: observe, plan, replay, rebuild.
+
+A fast path with device-side counts launches every kernel at a size fixed in advance. Those sizes
+come from a staged run of the same scene layout and configuration (``observe_*``: the
+framework's own flow, with a host read per round) grown by ``GROWTH`` and ``SLACK``
+(``plan_capacities``). A backend records its launches against such a plan, once (on CUDA: one
+graph); each later call replays it and reads back one small ``ReplayStatus``. If a capacity
+overflowed (or the queue was not empty after the planned rounds), ``PlannedPath`` repeats the
+staged run, which is exact, and plans anew from what it saw. Every backend's fast path uses this
+module; it only supplies how a plan is built and replayed (``PlannedRefinement.build``,
+``PlannedLinkCreation.build``).
+"""
+
+from __future__ import annotations
+
+import abc
+from collections import OrderedDict
+from collections.abc import Callable, Hashable
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from framework.core.geometry import SceneGeometry
+from framework.core.stages import Backend
+from framework.flow.pipeline import create_links, refine_links, untimed
+
+GROWTH = 1.5
+SLACK = 256
+TAIL_FRACTION = 0.1
+MAX_PLANS = 8
+
+
+def grow(size: int) -> int:
+    """Capacity planned for an observed size."""
+    return int(size * GROWTH) + SLACK
+
+
+def round_capacities(lengths: list[int] | tuple[int, ...]) -> tuple[int, ...]:
+    """Launch sizes of the refinement rounds planned from the observed queue lengths.
+
+    Round 0 is the root links (fixed). Every later round gets its length grown, but no less
+    than TAIL_FRACTION of the largest round (plus SLACK), and one more round of that size
+    follows. The last rounds of a moving scene are small and vary by several times from frame
+    to frame (a block nearing a wall adds a level); the floor absorbs that. It costs threads
+    that exit at once, not memory: the queues are two buffers of the largest capacity.
+    """
+    floor = int(max(lengths[1:], default=0) * TAIL_FRACTION) + SLACK
+    return (lengths[0], *(max(grow(n), floor) for n in lengths[1:]), floor)
+
+
+@dataclass(frozen=True)
+class Sizes:
+    """Sizes observed in a staged run (host ints).
+
+    Attributes:
+        rounds: queue length of each refinement round, the root links first.
+        links: final links after refinement.
+        patches: NP of the compact tree (0: not observed).
+        pushed: final links after each push-down round.
+        kept: IV: links kept by the reduction (0 for AR).
+    """
+
+    rounds: tuple[int, ...]
+    links: int
+    patches: int = 0
+    pushed: tuple[int, ...] = ()
+    kept: int = 0
+
+
+@dataclass(frozen=True)
+class CapacityPlan:
+    """Launch sizes and buffer slots a fast path records its kernels with.
+
+    Attributes:
+        rounds: launch size of each refinement round's queue (round 0: the root links); children
+            beyond the last round raise the overflow flag.
+        links: slots of the final link list.
+        pushed: link slots after each push-down round.
+        patches: NP bound (at most the TREE size): slots of per-patch arrays such as IV's
+            minimum per receiver bin.
+        kept: IV: slots of the reduced links.
+    """
+
+    rounds: tuple[int, ...]
+    links: int
+    pushed: tuple[int, ...] = ()
+    patches: int = 0
+    kept: int = 0
+
+
+def plan_capacities(sizes: Sizes, tree_size: int) -> CapacityPlan:
+    """Capacities with growth and floors for what a staged run saw (``tree_size``: T)."""
+    return CapacityPlan(rounds=round_capacities(sizes.rounds), links=grow(sizes.links),
+                        pushed=tuple(grow(n) for n in sizes.pushed),
+                        patches=min(grow(sizes.patches), tree_size), kept=grow(sizes.kept))
+
+
+@dataclass(frozen=True)
+class ReplayStatus:
+    """What one replay reports in a single small read: the overflow flag and the lengths."""
+
+    overflow: bool
+    links: int
+    rounds: int
+    patches: int = 0
+    recoded: int = 0
+
+
+class Plan(Protocol):
+    """A backend's recorded launches for one CapacityPlan (buffers and, on CUDA, a graph)."""
+
+    def replay(self, scene: Any) -> ReplayStatus:
+        """Refreshes the scene's arrays in the plan, runs it, reads its status."""
+
+    def result(self, status: ReplayStatus) -> tuple:
+        """What the fast path returns after a replay that did not overflow."""
+
+
+def observe_refinement(backend: Backend, scene: Any) -> tuple[tuple[Any, int], Sizes]:
+    """The framework's staged refinement on ``backend``, untimed: ((links, rounds), Sizes)."""
+    lengths: list[int] = []
+    links, rounds = refine_links(backend, scene, untimed(backend), lengths)
+    return (links, rounds), Sizes(rounds=tuple(lengths), links=backend.num_links(links))
+
+
+def observe_link_creation(backend: Backend, geometry: SceneGeometry, scene: Any
+                          ) -> tuple[tuple[Any, Any, Any, int], Sizes]:
+    """The framework's staged link creation on ``backend``, untimed.
+
+    Returns:
+        ((links, tree, recoded, rounds), Sizes): the result as ``fused(LINK_CREATION)`` returns
+        it, and every size a plan needs.
+    """
+    link_lengths: list[int] = []
+    run = create_links(backend, geometry, untimed(backend), "staged", scene, link_lengths)
+    counts = run.counts
+    kept = counts.num_links if geometry.config.method == "iv" else 0
+    sizes = Sizes(rounds=counts.queue_lengths, links=link_lengths[0],
+                  patches=counts.num_patches, pushed=tuple(link_lengths[1:]), kept=kept)
+    backend.synchronize()
+    return (run.links, run.tree, run.recoded, counts.rounds), sizes
+
+
+class PlanCache:
+    """Plans by key, the most recent MAX_PLANS kept."""
+
+    def __init__(self, size: int = MAX_PLANS):
+        self.size = size
+        self.plans: OrderedDict[Hashable, Plan] = OrderedDict()
+
+    def get(self, key: Hashable) -> Plan | None:
+        plan = self.plans.get(key)
+        if plan is not None:
+            self.plans.move_to_end(key)
+        return plan
+
+    def put(self, key: Hashable, plan: Plan) -> None:
+        self.plans[key] = plan
+        while len(self.plans) > self.size:
+            self.plans.popitem(last=False)
+
+
+class PlannedPath(abc.ABC):
+    """A fused path ``f(scene)``: replays the plan cached for the scene's key; without one, or
+    when a replay overflows, runs the staged observation (exact) and caches a new plan.
+
+    Args:
+        backend: whose stages the observation runs (the same backend as the plan's kernels).
+        key: what a plan depends on for ``scene`` (device, TREE layout, configuration, eps):
+            scenes with equal keys replay the same plan.
+        build: ``build(scene, capacities) -> Plan``, the backend's recording.
+
+    Attributes:
+        replays, rebuilds: how often a call replayed a plan or observed and planned anew.
+    """
+
+    def __init__(self, backend: Backend, key: Callable[[Any], Hashable],
+                 build: Callable[[Any, CapacityPlan], Plan]):
+        self.backend = backend
+        self.key = key
+        self.build = build
+        self.cache = PlanCache()
+        self.replays = 0
+        self.rebuilds = 0
+
+    def __call__(self, scene: Any) -> tuple:
+        key = self.key(scene)
+        plan = self.cache.get(key)
+        if plan is not None:
+            status = plan.replay(scene)
+            if not status.overflow:
+                self.replays += 1
+                return plan.result(status)
+        self.rebuilds += 1
+        result, sizes = self.observe(scene)
+        self.cache.put(key, self.build(scene, plan_capacities(sizes, self.tree_size(scene))))
+        return result
+
+    @abc.abstractmethod
+    def observe(self, scene: Any) -> tuple[tuple, Sizes]:
+        """The staged run's result (as the fused path returns it) and the sizes it saw."""
+
+    def tree_size(self, scene: Any) -> int:
+        """T, the bound of ``CapacityPlan.patches``: from ``scene.geometry`` (the host
+        SceneGeometry a backend's uploaded scene keeps)."""
+        return int(scene.geometry.tree.size)
+
+
+class PlannedRefinement(PlannedPath):
+    """``fused(LINK_REFINEMENT)``: ``f(scene) -> (links, rounds)``."""
+
+    def observe(self, scene: Any) -> tuple[tuple, Sizes]:
+        return observe_refinement(self.backend, scene)
+
+
+class PlannedLinkCreation(PlannedPath):
+    """``fused(LINK_CREATION)``: ``f(scene) -> (links, tree, recoded, rounds)``; the uploaded
+    scene keeps its host SceneGeometry as ``scene.geometry``."""
+
+    def observe(self, scene: Any) -> tuple[tuple, Sizes]:
+        return observe_link_creation(self.backend, scene.geometry, scene)

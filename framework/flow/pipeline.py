@@ -1,0 +1,151 @@
+"""The algorithm's flow, owned by the framework: stages in the paper's order, each timed.
+
+``create_links`` is the link-creation half (ALGORITHM.md section 4), ``transport`` the light half
+(sections 5-6). In ``staged`` mode every stage is called and timed on its own (Table 2); in
+``fast`` mode a backend's fused paths replace the groups it declares, timed as one row each.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from collections.abc import Callable
+from typing import Any, Literal
+
+from framework.core.config import LinkConfig
+from framework.core.geometry import SceneGeometry
+from framework.core.outputs import LinkCounts, bins_megabytes
+from framework.core.stages import Backend, Stage, StageGroup
+from framework.core.timing import StageTimer
+
+Mode = Literal["staged", "fast"]
+MODES: tuple[str, ...] = ("staged", "fast")
+MAX_ROUNDS = 64
+
+
+class RefinementDidNotEndError(RuntimeError):
+    """The queue was still not empty after MAX_ROUNDS rounds (a backend bug)."""
+
+
+@dataclass
+class LinkCreation:
+    """Backend-native outputs of link creation, plus the counts (host ints)."""
+
+    scene: Any
+    links: Any
+    tree: Any
+    recoded: Any
+    counts: LinkCounts
+
+
+def select_fused(backend: Backend, mode: Mode, group: StageGroup) -> Callable[..., Any] | None:
+    """The fused path that replaces ``group`` in ``mode``: the backend's ``fused(group)`` in
+    ``fast`` mode where its capabilities (read from the instance) declare the group, else None
+    (the stages run one by one)."""
+    if mode != "fast" or group not in backend.capabilities.fused:
+        return None
+    return backend.fused(group)
+
+
+def untimed(backend: Backend) -> StageTimer:
+    """A timer that marks nothing (no synchronisation added), for flows run outside a
+    measurement: a fast path's discovery run, an export, a test."""
+    return StageTimer(backend.clock(), enabled=False)
+
+
+def refine_links(backend: Backend, scene: Any, timer: StageTimer,
+                 queue_lengths: list[int] | None = None) -> tuple[Any, int]:
+    """Breadth-first refinement: oracle -> scan -> refine until the queue is empty.
+
+    Args:
+        queue_lengths: if given, receives the number of links queued in each round (the
+            first from the backend's count, the others from the scans' totals).
+    Returns:
+        (final links, number of rounds).
+    """
+    queue = backend.initial_links(scene)
+    links = None
+    lengths = queue_lengths if queue_lengths is not None else []
+    lengths.append(backend.num_links(queue))
+    for rounds in range(1, MAX_ROUNDS + 1):
+        with timer.measure(Stage.ORACLE):
+            decisions = backend.oracle(scene, queue)
+        with timer.measure(Stage.SCAN):
+            scan = backend.scan(decisions)
+        with timer.measure(Stage.REFINE):
+            queue, links = backend.refine(scene, queue, decisions, scan, links)
+        if scan.num_children == 0:
+            return links, rounds
+        lengths.append(scan.num_children)
+    raise RefinementDidNotEndError(f"{backend.name}: queue not empty after {MAX_ROUNDS} rounds")
+
+
+def reduce_links(backend: Backend, scene: Any, tree: Any, recoded: Any, timer: StageTimer) -> Any:
+    """Implicit Visibility: keep one link per receiver bin (write minimum, mark, compact)."""
+    with timer.measure(Stage.WRITE_MINIMUM):
+        minimum = backend.write_minimum(scene, tree, recoded)
+    with timer.measure(Stage.MARK_LONGER):
+        keep = backend.mark_longer_links(recoded, minimum)
+    with timer.measure(Stage.COMPACT):
+        return backend.compact_links(recoded, keep)
+
+
+def _staged_link_creation(backend: Backend, scene: Any, config: LinkConfig, timer: StageTimer,
+                          mode: Mode, queue_lengths: list[int], link_lengths: list[int] | None
+                          ) -> tuple[Any, Any, Any, int, int]:
+    fused_refinement = select_fused(backend, mode, StageGroup.LINK_REFINEMENT)
+    if fused_refinement is not None:
+        with timer.measure(StageGroup.LINK_REFINEMENT):
+            links, rounds = fused_refinement(scene)
+    else:
+        links, rounds = refine_links(backend, scene, timer, queue_lengths)
+    if link_lengths is not None:
+        link_lengths.append(backend.num_links(links))
+    with timer.measure(Stage.MARK):
+        marks = backend.mark_used_patches(scene, links)
+    with timer.measure(Stage.TOPOLOGY):
+        tree = backend.compute_topology(scene, marks)
+    for _ in range(config.push_down):
+        with timer.measure(Stage.PUSH_DOWN):
+            links = backend.push_down(scene, tree, links)
+        if link_lengths is not None:
+            link_lengths.append(backend.num_links(links))
+    with timer.measure(Stage.BIN_SEARCH):
+        bins = backend.bin_search(scene, links)
+    with timer.measure(Stage.RECODE):
+        recoded = backend.recode_links(scene, tree, links, bins)
+    before = -1
+    if config.method == "iv":
+        before = backend.num_links(recoded)
+        recoded = reduce_links(backend, scene, tree, recoded, timer)
+    return links, tree, recoded, rounds, before
+
+
+def create_links(backend: Backend, geometry: SceneGeometry, timer: StageTimer, mode: Mode = "staged",
+                 scene: Any = None, link_lengths: list[int] | None = None) -> LinkCreation:
+    """Runs link creation for ``geometry`` (a SceneGeometry) on ``backend``.
+
+    Args:
+        scene: an already uploaded scene (from ``backend.upload(geometry)``), to leave the upload
+            out of the timed work; uploaded (and timed as ``upload``) when None.
+        link_lengths: if given (staged flow only), receives the number of final links after
+            refinement and after each push-down round (host reads; for capacity planning).
+    """
+    if scene is None:
+        with timer.measure(Stage.UPLOAD):
+            scene = backend.upload(geometry)
+    fused = select_fused(backend, mode, StageGroup.LINK_CREATION)
+    queue_lengths: list[int] = []
+    if fused is not None:
+        with timer.measure(StageGroup.LINK_CREATION):
+            links, tree, recoded, rounds = fused(scene)
+        before = -1
+    else:
+        links, tree, recoded, rounds, before = _staged_link_creation(
+            backend, scene, geometry.config, timer, mode, queue_lengths, link_lengths)
+    num_patches = backend.num_patches(tree)
+    num_links = backend.num_links(recoded)
+    counts = LinkCounts(num_patches=num_patches, num_links=num_links,
+                        megabytes=bins_megabytes(num_patches, geometry.config.bins), rounds=rounds,
+                        num_links_before_reduction=before if before >= 0 else num_links,
+                        queue_lengths=tuple(queue_lengths))
+    return LinkCreation(scene=scene, links=links, tree=tree, recoded=recoded, counts=counts)

@@ -1,0 +1,162 @@
+"""The light half of a point's measurement, and the device's copy-bandwidth probe.
+
+After link creation, each mode's result is lit: direct light, initial light and K bounces
+(``framework.flow.transport``), first once (phase ``first``: JIT and first allocations), then warm-up
+and repetitions like link creation. Rows: one per light stage (summed over the K bounces) and
+``IT1`` .. ``ITK``, the cumulative time after 1 .. K bounces (Table 1's IT columns). The light
+gate compares the first run's light with the reference backend's after the same bounces, on
+points small enough for the reference to be quick (``LIGHT_GATE_MAX_LINKS``).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Callable
+
+import numpy as np
+
+from framework.core.config import LinkConfig
+from framework.core.geometry import SceneGeometry
+from framework.core.outputs import LightField
+from framework.core.scene import Scene
+from framework.core.stages import Backend, StageGroup
+from framework.core.timing import Clock, HostClock, StageTimer
+from framework.flow.pipeline import LinkCreation
+from framework.flow.transport import LightTransport, transport
+from framework.harness.conformance import Comparison, compare_light
+from framework.harness.repetition import Row, repeat, rows_of
+from framework.harness.scenario import Measure
+from framework.harness.traffic import bounce_bytes_of
+
+LIGHT_GATE_MAX_LINKS = 250_000
+PROBE_BYTES = 256 * 2 ** 20  # above most CPUs' last-level cache share
+PROBE_RUNS = 3
+COPY_STAGE = "copy"
+PROBE = "probe"
+_PROBES: dict[tuple[str, str], list[Row]] = {}
+
+
+def iteration_stage(bounces: int) -> str:
+    """Row stage of the cumulative time after ``bounces`` bounces: ``IT1``, ``IT2``, ..."""
+    return f"IT{bounces}"
+
+
+def run_transport(backend: Backend, creation: LinkCreation, bounces: int, mode: str
+                  ) -> tuple[dict[str, float], LightTransport]:
+    """One timed light transport on a link-creation result: the harness's unit for the light.
+
+    Returns:
+        (stage -> ms, with ``IT1`` .. ``ITK``; the backend-native LightTransport).
+    """
+    timer = StageTimer(backend.clock())
+    light = transport(backend, creation.scene, creation.tree, creation.recoded, bounces, timer,
+                      mode)
+    return {**timer.times(), **light.iteration_ms()}, light
+
+
+def _bounce_bytes(backend: Backend, geometry: SceneGeometry, creation: LinkCreation,
+                  bounces: int) -> dict[str, int | None]:
+    """Bytes of 1..K bounces: the backend's own count, else the framework's model for its
+    light layout (``Backend.light_bin_bytes``), else none."""
+    per_bounce = backend.bytes_moved(StageGroup.BOUNCE, creation.scene, creation.counts)
+    if per_bounce is None and backend.light_bin_bytes is not None:
+        per_bounce = bounce_bytes_of(geometry, creation.counts, backend.light_bin_bytes)
+    if per_bounce is None:
+        return {}
+    moved: dict[str, int | None] = {iteration_stage(k): k * per_bounce
+                                    for k in range(1, bounces + 1)}
+    moved[str(StageGroup.BOUNCE)] = bounces * per_bounce
+    return moved
+
+
+@functools.lru_cache(maxsize=8)
+def reference_light(scene: Scene, config: LinkConfig, bounces: int) -> LightField:
+    """The reference backend's light after ``bounces`` bounces (cached per configuration)."""
+    from framework.core.registry import create_backend
+    from framework.harness.runs import light_run
+    return light_run(create_backend("reference", "cpu"), scene, config, bounces).field
+
+
+def light_gate(backend: Backend, geometry: SceneGeometry, creation: LinkCreation,
+               light: LightTransport, comparison: Comparison) -> None:
+    """Adds the light comparison to ``comparison`` (a note only, where it would be slow)."""
+    num_links = creation.counts.num_links
+    if num_links > LIGHT_GATE_MAX_LINKS:
+        comparison.notes.append(f"light: not checked (NL {num_links} > {LIGHT_GATE_MAX_LINKS}, "
+                                "the reference's light would be slow)")
+        return
+    got = backend.light_to_host(light.light, light.direct)
+    compare_light(got, reference_light(geometry.scene, geometry.config, light.bounces),
+                  comparison)
+
+
+def _measure_mode(backend: Backend, geometry: SceneGeometry, creation: LinkCreation,
+                  measure: Measure, mode: str) -> list[Row]:
+    for _ in range(measure.warmup):
+        run_transport(backend, creation, measure.bounces, mode)
+    samples = repeat(lambda: run_transport(backend, creation, measure.bounces, mode)[0],
+                     measure, iteration_stage(measure.bounces))
+    moved = _bounce_bytes(backend, geometry, creation, measure.bounces)
+    method = backend.clock().method
+    return [row for index, times in enumerate(samples)
+            for row in rows_of(times, mode, "measure", index, method, moved)]
+
+
+def measure_light(backend: Backend, geometry: SceneGeometry, creations: dict[str, LinkCreation],
+                  measure: Measure, comparison: Comparison | None) -> list[Row]:
+    """The light rows of one point: a first run, the light gate, then each mode's repetitions.
+
+    Args:
+        creations: mode -> that mode's link-creation result (backend-native), lit in that mode.
+        comparison: the link gate's outcome, extended with the light gate's (None: unchecked;
+            the light is compared only where the links and tree agree).
+    Raises:
+        Exception: whatever a light stage of the backend raises.
+    """
+    first_mode = next(iter(creations))
+    times, light = run_transport(backend, creations[first_mode], measure.bounces, first_mode)
+    rows = rows_of(times, first_mode, "first", 0, backend.clock().method)
+    if comparison is not None and comparison.ok:
+        light_gate(backend, geometry, creations[first_mode], light, comparison)
+    for mode, creation in creations.items():
+        rows += _measure_mode(backend, geometry, creation, measure, mode)
+    return rows
+
+
+def _device_kind(backend: Backend) -> str | None:
+    return next((d.kind for d in type(backend).devices() if d.name == backend.device), None)
+
+
+def _host_copy(nbytes: int) -> Callable[[], None]:
+    source = np.ones(nbytes // 8)
+    target = np.empty_like(source)
+    return lambda: np.copyto(target, source)
+
+
+def _probe(backend: Backend) -> list[Row]:
+    copy = backend.copy_probe(PROBE_BYTES)
+    clock: Clock = backend.clock()
+    if copy is None:
+        if _device_kind(backend) != "cpu":
+            return []
+        copy, clock = _host_copy(PROBE_BYTES), HostClock()
+    copy()  # first touch and page faults, untimed
+    rows = []
+    for index in range(PROBE_RUNS):
+        start = clock.mark()
+        copy()
+        end = clock.mark()
+        rows.append({"mode": PROBE, "phase": PROBE, "repetition": index, "stage": COPY_STAGE,
+                     "ms": clock.elapsed_ms(start, end), "timing": clock.method,
+                     "bytes": 2 * PROBE_BYTES})
+    return rows
+
+
+def copy_bandwidth_rows(backend: Backend) -> list[Row]:
+    """Rows timing one ``PROBE_BYTES`` device-to-device copy (read + write), measured once per
+    backend and device in a process and repeated in every point file; empty where the device's
+    bandwidth cannot be measured (a non-CPU device whose backend has no ``copy_probe``)."""
+    key = (backend.name, backend.device)
+    if key not in _PROBES:
+        _PROBES[key] = _probe(backend)
+    return [dict(row) for row in _PROBES[key]]

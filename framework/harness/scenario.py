@@ -1,0 +1,304 @@
+"""Scenario YAMLs: a scene, axes expanded as a product (zipped where asked), exclusions, and how
+to measure. See README "Scenario files" for the format.
+
+    name: table1
+    scene: scenes/cornell_box.yaml        # relative to this file
+    axes:
+      bins: [64, 256]
+      a_min: [1/16, 1/64, 1/256, 1/1024]
+      method: [ar, iv]
+      push_down: [0]
+      backend: [all]                        # or names
+      device: [all]                         # all, cpu, gpu or device names
+    zip: [[bins, a_min]]                    # optional: axes paired element-wise
+    exclude: [{bins: 64, method: iv}]       # optional
+    measure: {modes: [staged], warmup: 1, repeats: 5, bounces: 3, check: true,
+              min_time_s: 0, noise: 0.05, max_repeats: 50}
+    memory_limit_gb: 8
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
+
+from framework.core.config import METHODS, LinkConfig, check_bins, format_amin, parse_amin
+from framework.core.errors import ConfigError
+from framework.core.scene import Scene, load_scene, scene_from_dict
+from framework.flow.pipeline import MODES
+from framework.harness.memory import check_memory
+
+CONFIG_AXES = ("bins", "a_min", "method", "push_down")
+TARGET_AXES = ("backend", "device")
+AXES = CONFIG_AXES + TARGET_AXES
+DEFAULT_MEMORY_LIMIT_GB = 8.0
+_TOP_KEYS = {"name", "description", "scene", "axes", "zip", "exclude", "measure",
+             "memory_limit_gb", "note"}
+_MEASURE_KEYS = {"modes", "warmup", "repeats", "bounces", "check", "min_time_s", "noise",
+                 "max_repeats"}
+DEFAULT_MAX_REPEATS = 100
+
+
+@dataclass(frozen=True)
+class Measure:
+    """How each point is measured.
+
+    Attributes:
+        modes: ``staged`` and/or ``fast``.
+        warmup: untimed runs per mode before the repetitions.
+        repeats: the fewest timed repetitions per mode.
+        bounces: light bounces after link creation (0: none); the IT1..ITK rows.
+        check: the correctness gate against the reference backend.
+        min_time_s: the least measured time per mode; repetitions go on until it is reached.
+        noise: target relative IQR (IQR / median) of the total; repetitions go on until it
+            is met (None: no target).
+        max_repeats: the most timed repetitions per mode, whatever ``min_time_s`` and ``noise``
+            still ask for.
+    """
+
+    modes: tuple[str, ...] = ("staged",)
+    warmup: int = 1
+    repeats: int = 3
+    bounces: int = 0
+    check: bool = True
+    min_time_s: float = 0.0
+    noise: float | None = None
+    max_repeats: int = DEFAULT_MAX_REPEATS
+
+
+@dataclass(frozen=True)
+class Point:
+    """One scenario point: a configuration on one backend selector and device selector."""
+
+    config: LinkConfig
+    backend: str
+    device: str
+
+    @property
+    def key(self) -> str:
+        """Stable identifier of the configuration, e.g. ``ar-n256-a1_1024-p0``."""
+        c = self.config
+        return f"{c.method}-n{c.bins}-a{format_amin(c.a_min).replace('/', '_')}-p{c.push_down}"
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A parsed, validated scenario file."""
+
+    name: str
+    source: str
+    scene: Scene
+    points: tuple[Point, ...]
+    measure: Measure = field(default_factory=Measure)
+    memory_limit_gb: float = DEFAULT_MEMORY_LIMIT_GB
+    description: str = ""
+    raw: Mapping[str, Any] = field(default_factory=dict)
+
+
+def _as_list(value: Any, source: str, key: str) -> list:
+    items = value if isinstance(value, list) else [value]
+    if not items:
+        raise ConfigError(source, key, value, "a non-empty list of values")
+    return items
+
+
+def _check_axis(name: str, values: list, source: str) -> list:
+    key = f"axes.{name}"
+    if name == "bins":
+        return [check_bins(v, source, f"{key}[{i}]") for i, v in enumerate(values)]
+    if name == "a_min":
+        return [parse_amin(v, source, f"{key}[{i}]") for i, v in enumerate(values)]
+    if name == "method":
+        for i, v in enumerate(values):
+            if v not in METHODS:
+                raise ConfigError(source, f"{key}[{i}]", v, f"one of {list(METHODS)}")
+        return values
+    if name == "push_down":
+        for i, v in enumerate(values):
+            if isinstance(v, bool) or v not in (0, 1, 2):
+                raise ConfigError(source, f"{key}[{i}]", v, "0, 1 or 2")
+        return values
+    for i, v in enumerate(values):
+        if not isinstance(v, str) or not v:
+            raise ConfigError(source, f"{key}[{i}]", v, "a backend/device name or 'all'")
+    return values
+
+
+def _axis_groups(axes: Mapping[str, list], zips: Any, source: str) -> list[tuple[str, ...]]:
+    zips = [] if zips is None else zips
+    if not isinstance(zips, list) or not all(isinstance(z, list) for z in zips):
+        raise ConfigError(source, "zip", zips, "a list of lists of axis names")
+    grouped: list[tuple[str, ...]] = []
+    for index, group in enumerate(zips):
+        for name in group:
+            if name not in axes or any(name in g for g in grouped):
+                raise ConfigError(source, f"zip[{index}]", name,
+                                  f"an axis of {list(AXES)} in at most one zip group")
+        lengths = {len(axes[name]) for name in group}
+        if len(lengths) != 1:
+            raise ConfigError(source, f"zip[{index}]", {n: len(axes[n]) for n in group},
+                              "axes of equal length")
+        grouped.append(tuple(group))
+    return grouped + [(name,) for name in AXES if not any(name in g for g in grouped)]
+
+
+def _expand(axes: Mapping[str, list], groups: list[tuple[str, ...]]) -> list[dict[str, Any]]:
+    choices = [[dict(zip(group, values)) for values in zip(*(axes[n] for n in group))]
+               for group in groups]
+    return [{k: v for part in combo for k, v in part.items()} for combo in itertools.product(*choices)]
+
+
+def _excluded(point: Mapping[str, Any], rules: list[Mapping[str, Any]]) -> bool:
+    return any(all(point[k] == v for k, v in rule.items()) for rule in rules)
+
+
+def _exclusions(raw: Any, source: str) -> list[dict[str, Any]]:
+    rules = []
+    for index, rule in enumerate(raw or []):
+        if not isinstance(rule, Mapping) or not rule:
+            raise ConfigError(source, f"exclude[{index}]", rule, "a mapping of axis: value")
+        for name in rule:
+            if name not in AXES:
+                raise ConfigError(source, f"exclude[{index}].{name}", "unknown axis", f"one of {list(AXES)}")
+        rules.append({k: _check_axis(k, [v], source)[0] for k, v in rule.items()})
+    return rules
+
+
+def _measure(raw: Any, source: str) -> Measure:
+    raw = raw or {}
+    if not isinstance(raw, Mapping):
+        raise ConfigError(source, "measure", raw, "a mapping")
+    for name in raw:
+        if name not in _MEASURE_KEYS:
+            raise ConfigError(source, f"measure.{name}", "unknown key", f"one of {sorted(_MEASURE_KEYS)}")
+    modes = tuple(_as_list(raw.get("modes", ["staged"]), source, "measure.modes"))
+    for i, mode in enumerate(modes):
+        if mode not in MODES:
+            raise ConfigError(source, f"measure.modes[{i}]", mode, f"one of {list(MODES)}")
+    numbers = {}
+    for name, low in (("warmup", 0), ("repeats", 1), ("bounces", 0)):
+        value = raw.get(name, getattr(Measure, name))
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise ConfigError(source, f"measure.{name}", value, f"an integer >= {low}")
+        numbers[name] = value
+    check = raw.get("check", True)
+    if not isinstance(check, bool):
+        raise ConfigError(source, "measure.check", check, "true or false")
+    min_time = raw.get("min_time_s", 0.0)
+    if isinstance(min_time, bool) or not isinstance(min_time, (int, float)) or min_time < 0:
+        raise ConfigError(source, "measure.min_time_s", min_time, "a number >= 0")
+    return Measure(modes=modes, check=check, min_time_s=float(min_time),
+                   **_noise_target(raw, source, numbers["repeats"]), **numbers)
+
+
+def _noise_target(raw: Mapping[str, Any], source: str, repeats: int) -> dict[str, Any]:
+    """``noise`` (target relative IQR, or None) and ``max_repeats`` (>= ``repeats``)."""
+    noise = raw.get("noise")
+    if noise is not None and (isinstance(noise, bool) or not isinstance(noise, (int, float))
+                              or not 0 < noise < 1):
+        raise ConfigError(source, "measure.noise", noise,
+                          "a relative IQR between 0 and 1 (e.g. 0.05), or null")
+    max_repeats = raw.get("max_repeats", max(DEFAULT_MAX_REPEATS, repeats))
+    if isinstance(max_repeats, bool) or not isinstance(max_repeats, int) \
+            or max_repeats < repeats:
+        raise ConfigError(source, "measure.max_repeats", max_repeats,
+                          f"an integer >= measure.repeats ({repeats})")
+    return {"noise": None if noise is None else float(noise), "max_repeats": max_repeats}
+
+
+def _read_yaml(path: Path) -> Any:
+    try:
+        return yaml.safe_load(path.read_text())
+    except OSError as error:
+        raise ConfigError(path, "<file>", str(error), "a readable YAML file") from None
+    except yaml.YAMLError as error:
+        raise ConfigError(path, "<yaml>", str(error).splitlines()[0], "valid YAML") from None
+
+
+def _scene_of(raw: Mapping[str, Any], path: Path) -> Scene:
+    ref = raw.get("scene")
+    if isinstance(ref, str):
+        return load_scene(path.parent / ref)
+    if isinstance(ref, Mapping):
+        return scene_from_dict(ref, f"{path}:scene")
+    raise ConfigError(path, "scene", ref, "a path to a scene file or an inline scene mapping")
+
+
+def _axes(raw: Any, source: str) -> dict[str, list]:
+    if not isinstance(raw, Mapping):
+        raise ConfigError(source, "axes", raw, "a mapping of axis: list of values")
+    for name in raw:
+        if name not in AXES:
+            raise ConfigError(source, f"axes.{name}", "unknown axis", f"one of {list(AXES)}")
+    for name in ("bins", "a_min", "method"):
+        if name not in raw:
+            raise ConfigError(source, f"axes.{name}", "missing", "a list of values")
+    defaults = {"push_down": [0], "backend": ["all"], "device": ["all"]}
+    return {name: _check_axis(name, _as_list(raw.get(name, defaults.get(name)), source,
+                                             f"axes.{name}"), source) for name in AXES}
+
+
+def _memory_limit(raw: Mapping[str, Any], source: str) -> float:
+    limit = raw.get("memory_limit_gb", DEFAULT_MEMORY_LIMIT_GB)
+    if isinstance(limit, bool) or not isinstance(limit, (int, float)) or limit <= 0:
+        raise ConfigError(source, "memory_limit_gb", limit, "a positive number of GiB")
+    return float(limit)
+
+
+def expand_axes(raw: Mapping[str, Any], source: str) -> list[dict[str, Any]]:
+    """The points (one mapping of axis -> value each) that a scenario document's ``axes``,
+    ``zip`` and ``exclude`` give, in the order ``linkbench run`` measures them.
+
+    Raises:
+        ConfigError: a malformed axis, zip group or exclusion, naming ``source`` and the key.
+    """
+    axes = _axes(raw.get("axes"), source)
+    rules = _exclusions(raw.get("exclude"), source)
+    return [c for c in _expand(axes, _axis_groups(axes, raw.get("zip"), source))
+            if not _excluded(c, rules)]
+
+
+def load_scenario(path: str | Path, memory_limit_gb: float | None = None) -> Scenario:
+    """Reads, validates and expands a scenario file.
+
+    Args:
+        memory_limit_gb: overrides the file's ``memory_limit_gb``.
+    Raises:
+        ConfigError: naming the file and key of the first bad value, or a point whose memory
+            estimate is over the limit.
+    """
+    path = Path(path)
+    source = str(path)
+    raw = _read_yaml(path)
+    if not isinstance(raw, Mapping):
+        raise ConfigError(source, "<document>", type(raw).__name__, "a mapping")
+    for name in raw:
+        if name not in _TOP_KEYS:
+            raise ConfigError(source, name, "unknown key", f"one of {sorted(_TOP_KEYS)}")
+    combos = expand_axes(raw, source)
+    if not combos:
+        raise ConfigError(source, "exclude", len(raw.get("exclude") or []),
+                          "exclusions that leave at least one point")
+    scene = _scene_of(raw, path)
+    limit = memory_limit_gb if memory_limit_gb is not None else _memory_limit(raw, source)
+    points = []
+    for combo in combos:
+        config = LinkConfig(**{k: combo[k] for k in CONFIG_AXES})
+        check_memory(scene, config, limit, source)
+        points.append(Point(config, combo["backend"], combo["device"]))
+    return Scenario(name=str(raw.get("name", path.stem)), source=source, scene=scene,
+                    points=tuple(points), measure=_measure(raw.get("measure"), source),
+                    memory_limit_gb=limit, description=str(raw.get("description", "")), raw=raw)
+
+
+def load_scene_or_scenario(path: str | Path) -> Scene:
+    """The scene of a scene file, or of a scenario file (one with a ``scene`` key)."""
+    path = Path(path)
+    raw = _read_yaml(path)
+    if isinstance(raw, Mapping) and "scene" in raw and "faces" not in raw:
+        return _scene_of(raw, path)
+    return scene_from_dict(raw, str(path))

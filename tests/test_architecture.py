@@ -1,0 +1,116 @@
+"""The house plan (docs/architecture.md), checked on the source: the layers of ``framework/``
+import only downwards, nothing imports in a cycle, GPU libraries stay inside their backends, and
+every first-party backend has the same skeleton."""
+
+from __future__ import annotations
+
+import ast
+
+import pytest
+
+from tests.imports import ROOT, cycles, first_party, import_graph, modules
+
+# From the top down; a module may import its own layer or a lower one.
+LAYERS = ("cli", "report", "harness", "dynamic", "flow", "core")
+GPU_LIBRARIES = ("warp", "torch", "pyopencl", "cupy", "triton")
+BACKENDS = ("reference", "warp", "torch", "opencl")
+# Every backend's modules, one per stage group (docs/writing-a-backend.md).
+SKELETON = ("backend", "device", "scene", "patch", "refine", "tree", "recode", "reduce", "light",
+            "render")
+BACKEND_DECLARATION_MAX_LINES = 120
+
+
+def layer_of(module: str) -> str | None:
+    """``framework.harness.measure`` -> ``harness``; the facade ``framework`` sits on ``core``."""
+    parts = module.split(".")
+    if parts[0] != "framework":
+        return None
+    if len(parts) == 1 or parts[1] in ("__main__",):
+        return "core" if len(parts) == 1 else "cli"
+    return parts[1]
+
+
+def test_every_framework_module_is_in_a_layer():
+    stray = [name for name in modules() if name.startswith("framework.")
+             and layer_of(name) not in LAYERS and name != "framework.__main__"]
+    assert stray == [], f"modules outside the layers {LAYERS}: {stray}"
+
+
+def test_framework_imports_only_downwards():
+    known = set(modules())
+    upward = []
+    for imp in import_graph():
+        source, target = layer_of(imp.source), first_party(imp.target, known)
+        if source is None or target is None or layer_of(target) is None:
+            continue
+        if source in LAYERS and LAYERS.index(layer_of(target)) < LAYERS.index(source):
+            upward.append(f"{imp.source}:{imp.line} imports {target} "
+                          f"({source} -> {layer_of(target)})")
+    assert upward == [], "\n".join(upward)
+
+
+def test_backends_use_only_the_contract_layers():
+    """A backend builds on the contract and the flow (its fast paths reuse the framework's
+    capacity plans), never on the harness, the reports or the command line."""
+    known = set(modules())
+    wrong = [f"{imp.source}:{imp.line} imports {imp.target}" for imp in import_graph()
+             if imp.source.startswith("backends.")
+             and (target := first_party(imp.target, known)) is not None
+             and layer_of(target) not in (None, "core", "flow")]
+    assert wrong == [], "\n".join(wrong)
+
+
+def test_no_import_cycles():
+    known = set(modules())
+    edges: dict[str, set[str]] = {}
+    for imp in import_graph():
+        target = first_party(imp.target, known)
+        if target is not None and target != imp.source:
+            edges.setdefault(imp.source, set()).add(target)
+    assert cycles(edges) == []
+
+
+def test_framework_imports_no_gpu_library_at_module_level():
+    found = [f"{imp.source}:{imp.line} imports {imp.target}" for imp in import_graph()
+             if imp.source.startswith("framework") and imp.top_level
+             and imp.target.split(".")[0] in GPU_LIBRARIES]
+    assert found == [], "\n".join(found)
+
+
+def test_a_backend_imports_no_other_backend():
+    found = [f"{imp.source}:{imp.line} imports {imp.target}" for imp in import_graph()
+             if imp.source.startswith("backends.") and imp.target.startswith("backends.")
+             and imp.source.split(".")[1] != imp.target.split(".")[1]]
+    assert found == [], "\n".join(found)
+
+
+def test_no_command_line_or_main_block_under_backends():
+    offenders = []
+    for name, path in modules().items():
+        if not name.startswith("backends."):
+            continue
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.Import, ast.ImportFrom)):
+                names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                    [node.module or ""]
+                if any(n.split(".")[0] in ("argparse", "typer", "click") for n in names):
+                    offenders.append(f"{name}:{node.lineno} imports a command-line library")
+            if isinstance(node, ast.Compare) and isinstance(node.left, ast.Name) \
+                    and node.left.id == "__name__":
+                offenders.append(f"{name}:{node.lineno} has a __main__ block")
+    assert offenders == [], "\n".join(offenders)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_backend_has_the_common_skeleton(backend):
+    names = {name.split(".")[-1] for name in modules() if name.startswith(f"backends.{backend}.")}
+    missing = [m for m in SKELETON if m not in names]
+    assert missing == [], f"backends/{backend} lacks {missing} (docs/writing-a-backend.md)"
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_backend_declaration_is_short(backend):
+    lines = (ROOT / "backends" / backend / "backend.py").read_text().count("\n")
+    assert lines <= BACKEND_DECLARATION_MAX_LINES, (
+        f"backends/{backend}/backend.py has {lines} lines; the stages belong in its modules")
