@@ -17,6 +17,7 @@ BACKENDS = ("reference", "warp", "torch", "opencl")
 # Every backend's modules, one per stage group (docs/writing-a-backend.md).
 SKELETON = ("backend", "device", "scene", "patch", "refine", "tree", "recode", "reduce", "light",
             "render")
+OPTIONAL = ("fast",)  # where the backend declares a fused group
 BACKEND_DECLARATION_MAX_LINES = 120
 
 
@@ -107,6 +108,17 @@ def test_backend_has_the_common_skeleton(backend):
     names = {name.split(".")[-1] for name in modules() if name.startswith(f"backends.{backend}.")}
     missing = [m for m in SKELETON if m not in names]
     assert missing == [], f"backends/{backend} lacks {missing} (docs/writing-a-backend.md)"
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_backend_modules_are_named_for_the_skeleton(backend):
+    """Beyond the skeleton, a module is named for the one it serves (``fast_plan`` beside
+    ``fast``) or is device code under ``kernels/``, so two backends compare file by file."""
+    prefix = f"backends.{backend}."
+    odd = [name for name in modules() if name.startswith(prefix)
+           and not name[len(prefix):].startswith("kernels")
+           and name[len(prefix):].split("_")[0] not in SKELETON + OPTIONAL]
+    assert odd == [], f"backends/{backend} has modules outside the skeleton: {odd}"
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

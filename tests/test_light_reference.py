@@ -13,8 +13,10 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from backends.reference import ReferenceBackend, light, linkgen
-from backends.reference.direct import direct_light
+from backends.reference import ReferenceBackend, light
+from backends.reference import tree as reference_tree
+from backends.reference.light import direct_light
+from backends.reference.scene import ReferenceScene, Tree
 from framework.cli.app import app
 from framework.core.config import LinkConfig
 from framework.core.geometry import SceneGeometry
@@ -41,9 +43,9 @@ def _box_walls(albedo=GREY, emission=(0.0, 0.0, 0.0)) -> tuple[Face, ...]:
                  for f in cornell_box().faces[:6])
 
 
-def _full_tree(geometry: SceneGeometry) -> linkgen.Tree:
+def _full_tree(geometry: SceneGeometry) -> Tree:
     """Every patch of every face down to L_f, independent of link creation."""
-    return linkgen.compute_topology(geometry, np.ones(geometry.tree.size, dtype=bool))
+    return reference_tree.compute_topology(ReferenceScene(geometry), np.ones(geometry.tree.size, dtype=bool))
 
 
 def _leaf_geometry(geometry: SceneGeometry, key: np.ndarray):
@@ -112,7 +114,7 @@ def test_direct_light_of_one_patch_matches_the_analytic_form_factor():
     geometry = SceneGeometry.build(scene, LinkConfig(64, 10.0))
     tree = _full_tree(geometry)
     assert tree.key.tolist() == [0]
-    got = direct_light(geometry, tree)[0]
+    got = direct_light(ReferenceScene(geometry), tree)[0]
     want = np.array(radiance) * math.pi * _corner_form_factor(0.3, 0.2, 0.8)
     np.testing.assert_allclose(got, want, rtol=2e-3)
 
@@ -126,7 +128,7 @@ def test_blocker_darkens_exactly_the_patches_whose_samples_it_hides():
     geometry = SceneGeometry.build(Scene(faces=(floor, blocker), lights=(lamp,)), config)
     tree = _full_tree(geometry)
     leaves = np.flatnonzero((tree.first_child < 0) & (tree.key < geometry.tree.offset[1]))
-    got = direct_light(geometry, tree)[leaves, 0]
+    got = direct_light(ReferenceScene(geometry), tree)[leaves, 0]
     _, x, _ = _leaf_geometry(geometry, tree.key[leaves])
     grid = (np.arange(4) + 0.5) / 4
     ga, gb = np.meshgrid(grid, grid, indexing="ij")
@@ -172,7 +174,7 @@ def test_antiradiance_removes_light_leaking_under_a_block():
     assert ratio[1] > 0.2 and abs(ratio[6]) < 0.02, ratio
 
 
-def _random_state(geometry: SceneGeometry, tree: linkgen.Tree, seed: int) -> light.LightState:
+def _random_state(geometry: SceneGeometry, tree: Tree, seed: int) -> light.LightState:
     rng = np.random.default_rng(seed)
     shape = (tree.key.shape[0], geometry.config.front_bins, 3)
     dmin = rng.uniform(0.1, 2.0, shape[:2]) if geometry.config.method == "iv" else None
@@ -187,7 +189,7 @@ def test_iv_gathers_exactly_one_link_per_receiver_bin():
     geometry, recoded = creation.scene.geometry, creation.recoded
     assert np.unique(recoded.dst).size == recoded.dst.size
     state = _random_state(geometry, creation.tree, 7)
-    out = light.gather(geometry, recoded, state)
+    out = light.gather(ReferenceScene(geometry), recoded, state)
     incident, dmin = out.incident.reshape(-1, 3), out.dmin.reshape(-1)
     sent = state.exitant.reshape(-1, 3)[recoded.src]
     np.testing.assert_array_equal(incident[recoded.dst], recoded.weight[:, None] * sent)
@@ -208,11 +210,11 @@ def test_ar_gather_adds_radiance_and_subtracts_antiradiance():
     source = np.where(radiance, state.exitant.reshape(-1, 3)[recoded.src],
                       -state.incident_prev.reshape(-1, 3)[recoded.src])
     np.add.at(want, recoded.dst, recoded.weight[:, None] * source)
-    got = light.gather(geometry, recoded, state).incident.reshape(-1, 3)
+    got = light.gather(ReferenceScene(geometry), recoded, state).incident.reshape(-1, 3)
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
 
 
-def _ancestors(tree: linkgen.Tree, patch: int) -> list[int]:
+def _ancestors(tree: Tree, patch: int) -> list[int]:
     chain = [patch]
     while tree.parent[chain[-1]] >= 0:
         chain.append(int(tree.parent[chain[-1]]))
@@ -225,7 +227,7 @@ def test_push_then_pull_follow_the_tree(method):
     creation, _ = link_creation(ReferenceBackend(), cornell_box(), config)
     geometry, tree = creation.scene.geometry, creation.tree
     state = _random_state(geometry, tree, 11)
-    pushed = light.push(geometry, tree, state)
+    pushed = light.push(ReferenceScene(geometry), tree, state)
     leaves = np.flatnonzero(tree.first_child < 0)
     for leaf in leaves[:: max(1, leaves.size // 40)]:
         chain = _ancestors(tree, int(leaf))
@@ -236,7 +238,7 @@ def test_push_then_pull_follow_the_tree(method):
             want = state.incident[chain][nearest, np.arange(nearest.size)]
             np.testing.assert_array_equal(pushed.dmin[leaf], state.dmin[chain].min(axis=0))
         np.testing.assert_allclose(pushed.incident[leaf], want, rtol=1e-12)
-    pulled = light.pull(geometry, tree, pushed)
+    pulled = light.pull(ReferenceScene(geometry), tree, pushed)
     inner = np.flatnonzero(tree.first_child >= 0)
     kids = tree.first_child[inner][:, None] + np.arange(4)
     np.testing.assert_allclose(pulled.exitant[inner], pulled.exitant[kids].mean(axis=1), rtol=1e-12)

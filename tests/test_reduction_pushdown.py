@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -23,12 +25,16 @@ def test_iv_keeps_exactly_the_nearest_link_per_receiver_bin(bins, a_min):
 
 
 def test_iv_reduction_picks_the_smallest_distance():
-    from backends.reference import linkgen
-    recoded = linkgen.Recoded(src=np.array([0, 1, 2, 3]), dst=np.array([5, 5, 5, 7]),
-                              kind=np.zeros(4, np.int8), weight=np.ones(4),
-                              dist=np.array([0.5, 0.2, 0.2, 0.9]), sender=np.array([4, 3, 1, 0]))
-    minimum = linkgen.write_minimum(8, recoded)
-    keep = linkgen.mark_longer_links(recoded, minimum)
+    from backends.reference import reduce
+    from backends.reference.scene import Recoded
+    recoded = Recoded(src=np.array([0, 1, 2, 3]), dst=np.array([5, 5, 5, 7]),
+                      kind=np.zeros(4, np.int8), weight=np.ones(4),
+                      dist=np.array([0.5, 0.2, 0.2, 0.9]), sender=np.array([4, 3, 1, 0]))
+    # 4 patches x 2 front bins: receiver bins 0..7
+    scene = SimpleNamespace(geometry=SimpleNamespace(config=SimpleNamespace(front_bins=2)))
+    tree = SimpleNamespace(key=np.zeros(4, dtype=np.int64))
+    minimum = reduce.write_minimum(scene, tree, recoded)
+    keep = reduce.mark_longer_links(recoded, minimum)
     assert keep.tolist() == [False, False, True, True]  # tie at 0.2 goes to sender 1
 
 

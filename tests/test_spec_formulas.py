@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from backends.reference import linkgen
-from backends.reference.patches import form_factor, front_bin
+from backends.reference import refine
+from backends.reference.patch import form_factor, front_bin
+from backends.reference.scene import Links, ReferenceScene
 from framework.core.config import LinkConfig
 from framework.core.geometry import BinTables, PerfectTree, SceneGeometry, max_levels
 from framework.core.scene import Face, Scene
@@ -110,7 +111,7 @@ def _pair_scene(sender: Face, receiver: Face) -> Scene:
 def _decision(scene: Scene, method: str) -> int:
     geometry = SceneGeometry.build(scene, LinkConfig(64, 10.0, method))
     sender, receiver = geometry.tree.offset[:1], geometry.tree.offset[1:2]
-    return int(linkgen.oracle(geometry, linkgen.Links(sender, receiver)).decision[0])
+    return int(refine.oracle(ReferenceScene(geometry), Links(sender, receiver)).decision[0])
 
 
 FLOOR = Face("floor", (0, 0, 0), (0, 0, 1), (1, 0, 0), (0.5, 0.5, 0.5))          # normal +y
@@ -120,13 +121,13 @@ NEIGHBOUR = Face("neighbour", (1, 0, 0), (0, 0, 1), (1, 0, 0), (0.5, 0.5, 0.5)) 
 
 
 @pytest.mark.parametrize("sender, receiver, method, expected", [
-    (CEILING, FLOOR, "ar", linkgen.FINAL),   # facing each other
-    (CEILING, FLOOR, "iv", linkgen.FINAL),
-    (FLOOR, NEIGHBOUR, "ar", linkgen.CULL),  # coplanar: sender on the receiver's plane
-    (ABOVE_UP, FLOOR, "ar", linkgen.FINAL),  # receiver behind the sender: kept for antiradiance
-    (ABOVE_UP, FLOOR, "iv", linkgen.CULL),   # ... but IV culls it
-    (FLOOR, ABOVE_UP, "ar", linkgen.CULL),   # sender behind the receiver's plane
-    (FLOOR, CEILING, "iv", linkgen.FINAL),
+    (CEILING, FLOOR, "ar", refine.FINAL),   # facing each other
+    (CEILING, FLOOR, "iv", refine.FINAL),
+    (FLOOR, NEIGHBOUR, "ar", refine.CULL),  # coplanar: sender on the receiver's plane
+    (ABOVE_UP, FLOOR, "ar", refine.FINAL),  # receiver behind the sender: kept for antiradiance
+    (ABOVE_UP, FLOOR, "iv", refine.CULL),   # ... but IV culls it
+    (FLOOR, ABOVE_UP, "ar", refine.CULL),   # sender behind the receiver's plane
+    (FLOOR, CEILING, "iv", refine.FINAL),
 ])
 def test_oracle_culling(sender, receiver, method, expected):
     assert _decision(_pair_scene(sender, receiver), method) == expected

@@ -1,8 +1,10 @@
-"""Light transport on NumPy, float64 (ALGORITHM.md section 5): init, gather, push, local, pull.
+"""Light on NumPy, float64: direct light (ALGORITHM.md section 6), then transport (section 5):
+init, gather, push, local, pull.
 
 Every stage returns a new ``LightState`` and leaves its input untouched, so a test can hold the
-state before and after a stage. Direct light (section 6) lives in ``direct`` and rendering
-(section 7) in ``render``; both are re-exported here, the module the backend delegates to.
+state before and after a stage. E_direct at the centre of every compact leaf comes from each area
+light sampled on a 4 x 4 grid of sample centres, with two-sided visibility of the segment to each
+sample against all faces.
 """
 
 from __future__ import annotations
@@ -11,14 +13,15 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from backends.reference.direct import direct_light
-from backends.reference.linkgen import Recoded, Tree
-from backends.reference.render import render
-from framework.core.geometry import SceneGeometry
+from backends.reference.patch import dot, patches
+from backends.reference.scene import Recoded, ReferenceScene, Tree
+from framework.core.geometry import LightArrays
+from framework.core.image import ray_parallelogram
 from framework.core.outputs import RADIANCE, LightField
 
-__all__ = ["LightState", "direct_light", "init_light", "gather", "push", "local", "pull",
-           "to_host", "render", "patch_faces"]
+SAMPLES_PER_SIDE = 4
+SHADOW_OFFSET = 1e-5      # m, along the receiver normal, so a segment never hits its own face
+LEAF_CHUNK = 2048         # leaves per block: bounds memory at 16 samples x F faces per leaf
 
 
 @dataclass(frozen=True)
@@ -40,9 +43,75 @@ class LightState:
     dmin: np.ndarray | None
 
 
-def patch_faces(geometry: SceneGeometry, tree: Tree) -> np.ndarray:
+# ----- direct light (section 6) --------------------------------------------------------------
+def light_samples(lights: LightArrays) -> tuple[np.ndarray, ...]:
+    """The 4 x 4 sample centres of every light, light-major.
+
+    Returns:
+        (point (S, 3), normal (S, 3), radiance (S, 3), area dA (S,)), float64, S = 16 NLt.
+    """
+    centre = (np.arange(SAMPLES_PER_SIDE) + 0.5) / SAMPLES_PER_SIDE
+    a, b = (g.reshape(-1) for g in np.meshgrid(centre, centre, indexing="ij"))
+    point = (lights.origin[:, None] + a[None, :, None] * lights.u[:, None]
+             + b[None, :, None] * lights.v[:, None]).reshape(-1, 3)
+    per_light = SAMPLES_PER_SIDE ** 2
+    return (point, np.repeat(lights.normal, per_light, axis=0),
+            np.repeat(lights.radiance, per_light, axis=0),
+            np.repeat(lights.area / per_light, per_light))
+
+
+def segments_blocked(start: np.ndarray, end: np.ndarray, scene: ReferenceScene) -> np.ndarray:
+    """Whether each segment ``start -> end`` ((N, 3) float64 each) crosses a face, from either
+    side (the segment's open interior, t in (0, 1)). Returns (N,) bool."""
+    faces = scene.geometry.faces
+    t, a, b = ray_parallelogram(start, end - start, faces.origin, faces.u, faces.v)
+    crossing = (t > 0.0) & (t < 1.0) & (a >= 0.0) & (a <= 1.0) & (b >= 0.0) & (b <= 1.0)
+    return crossing.any(axis=1)
+
+
+def _irradiance(scene: ReferenceScene, centre: np.ndarray, normal: np.ndarray,
+                samples: tuple[np.ndarray, ...]) -> np.ndarray:
+    """E_direct at C receiver points (centre, normal: (C, 3)) from S light samples; (C, 3)."""
+    point, light_normal, radiance, area = samples
+    offset = point[None] - centre[:, None]                        # (C, S, 3)
+    dist2 = dot(offset, offset)
+    w = offset / np.sqrt(dist2)[..., None]
+    cos_r = np.maximum(0.0, dot(w, normal[:, None]))
+    cos_l = np.maximum(0.0, -dot(w, light_normal[None]))
+    geometric = cos_r * cos_l / dist2 * area[None]
+    lit = geometric > 0.0
+    start = np.broadcast_to((centre + SHADOW_OFFSET * normal)[:, None], offset.shape)
+    visible = np.zeros(lit.shape, dtype=bool)
+    # Only segments that carry light need the visibility test.
+    visible[lit] = ~segments_blocked(start[lit], np.broadcast_to(point[None], offset.shape)[lit],
+                                     scene)
+    return np.einsum("cs,sk->ck", geometric * visible, radiance)
+
+
+def direct_light(scene: ReferenceScene, tree: Tree) -> np.ndarray:
+    """E_direct per compact patch (ALGORITHM.md 6).
+
+    Returns:
+        (NP, 3) float64 irradiance in W/m^2 per unit radiance; zero at inner patches and when the
+        scene has no lights.
+    """
+    num = tree.key.shape[0]
+    direct = np.zeros((num, 3))
+    leaves = np.flatnonzero(tree.first_child < 0)
+    if scene.geometry.lights.count == 0 or leaves.size == 0:
+        return direct
+    samples = light_samples(scene.geometry.lights)
+    leaf = patches(scene.geometry.faces, scene.geometry.tree, tree.key[leaves])
+    for lo in range(0, leaves.size, LEAF_CHUNK):
+        part = slice(lo, lo + LEAF_CHUNK)
+        direct[leaves[part]] = _irradiance(scene, leaf.centre[part], leaf.normal[part], samples)
+    return direct
+
+
+# ----- transport (section 5) ------------------------------------------------------------------
+def patch_faces(scene: ReferenceScene, tree: Tree) -> np.ndarray:
     """Face of every compact patch, (NP,) int64, from its global TREE key."""
-    return np.searchsorted(geometry.tree.offset, tree.key, side="right").astype(np.int64) - 1
+    return np.searchsorted(scene.geometry.tree.offset, tree.key, side="right").astype(np.int64) - 1
 
 
 def _inner_by_level(tree: Tree) -> list[np.ndarray]:
@@ -66,13 +135,13 @@ def _pull_mean(tree: Tree, values: np.ndarray) -> np.ndarray:
     return out
 
 
-def _diffuse(geometry: SceneGeometry, face: np.ndarray, irradiance: np.ndarray) -> np.ndarray:
+def _diffuse(scene: ReferenceScene, face: np.ndarray, irradiance: np.ndarray) -> np.ndarray:
     """Diffuse exitant radiance ``Le + rho E / pi``, (M, 3) float64, of M patches on faces
     ``face`` ((M,) int64) with irradiance E ((M, 3) float64)."""
-    return geometry.faces.emission[face] + geometry.faces.albedo[face] * irradiance / np.pi
+    return scene.geometry.faces.emission[face] + scene.geometry.faces.albedo[face] * irradiance / np.pi
 
 
-def init_light(geometry: SceneGeometry, tree: Tree, direct: np.ndarray) -> LightState:
+def init_light(scene: ReferenceScene, tree: Tree, direct: np.ndarray) -> LightState:
     """Start of a frame: Lout at leaves from emission and direct light, pulled to the parents.
 
     Args:
@@ -80,20 +149,20 @@ def init_light(geometry: SceneGeometry, tree: Tree, direct: np.ndarray) -> Light
     Returns:
         Lin = Lin_prev = 0 (AR), dmin = +inf (IV); Lout (NP, n/2, 3) equal in every bin.
     """
-    half = geometry.config.front_bins
+    half = scene.geometry.config.front_bins
     num = tree.key.shape[0]
     # Inner patches get their Lout from the pull; E_direct is zero there anyway.
-    leaf_value = _diffuse(geometry, patch_faces(geometry, tree), direct)
+    leaf_value = _diffuse(scene, patch_faces(scene, tree), direct)
     exitant = np.repeat(leaf_value[:, None, :], half, axis=1)
     exitant = _pull_mean(tree, exitant)
     zeros = np.zeros((num, half, 3))
-    if geometry.config.method == "ar":
+    if scene.geometry.config.method == "ar":
         return LightState(incident=zeros, exitant=exitant, incident_prev=zeros.copy(), dmin=None)
     return LightState(incident=zeros, exitant=exitant, incident_prev=None,
                       dmin=np.full((num, half), np.inf))
 
 
-def gather(geometry: SceneGeometry, recoded: Recoded, state: LightState) -> LightState:
+def gather(scene: ReferenceScene, recoded: Recoded, state: LightState) -> LightState:
     """Moves light over every link into its receiver bin (section 5, step 1).
 
     AR: ``Lin[dst] = sum w Lout[src]`` over RADIANCE links ``- sum w Lin_prev[src]`` over
@@ -102,7 +171,7 @@ def gather(geometry: SceneGeometry, recoded: Recoded, state: LightState) -> Ligh
     """
     shape = state.incident.shape
     exitant = state.exitant.reshape(-1, 3)
-    if geometry.config.method == "iv":
+    if scene.geometry.config.method == "iv":
         incident = np.zeros((shape[0] * shape[1], 3))
         dmin = np.full(shape[0] * shape[1], np.inf)
         incident[recoded.dst] = recoded.weight[:, None] * exitant[recoded.src]
@@ -118,14 +187,14 @@ def gather(geometry: SceneGeometry, recoded: Recoded, state: LightState) -> Ligh
     return replace(state, incident=incident.reshape(shape))
 
 
-def push(geometry: SceneGeometry, tree: Tree, state: LightState) -> LightState:
+def push(scene: ReferenceScene, tree: Tree, state: LightState) -> LightState:
     """Incident light from parents to children, level by level from the roots down.
 
     AR adds the parent's Lin to each child's. IV applies the minimum-distance consistency rule:
     a child bin takes the parent's Lin and dmin where the parent's link is shorter.
     """
     incident = state.incident.copy()
-    if geometry.config.method == "ar":
+    if scene.geometry.config.method == "ar":
         for parents in _inner_by_level(tree):
             incident[_children(tree, parents)] += incident[parents][:, None]
         return replace(state, incident=incident)
@@ -138,7 +207,7 @@ def push(geometry: SceneGeometry, tree: Tree, state: LightState) -> LightState:
     return replace(state, incident=incident, dmin=dmin)
 
 
-def local(geometry: SceneGeometry, tree: Tree, state: LightState, direct: np.ndarray) -> LightState:
+def local(scene: ReferenceScene, tree: Tree, state: LightState, direct: np.ndarray) -> LightState:
     """At the leaves: ``E = sum_b C_b Lin[leaf, b]``, ``Lout = Le + rho (E_direct + E) / pi`` in
     every bin (diffuse). Inner patches keep their Lout until ``pull``.
 
@@ -146,24 +215,24 @@ def local(geometry: SceneGeometry, tree: Tree, state: LightState, direct: np.nda
         direct: (NP, 3) float64 E_direct.
     """
     leaves = np.flatnonzero(tree.first_child < 0)
-    cosine = geometry.bins.cosine_weight
+    cosine = scene.geometry.bins.cosine_weight
     irradiance = np.einsum("pbc,b->pc", state.incident[leaves], cosine) + direct[leaves]
     exitant = state.exitant.copy()
-    exitant[leaves] = _diffuse(geometry, patch_faces(geometry, tree)[leaves], irradiance)[:, None]
+    exitant[leaves] = _diffuse(scene, patch_faces(scene, tree)[leaves], irradiance)[:, None]
     return replace(state, exitant=exitant)
 
 
-def pull(geometry: SceneGeometry, tree: Tree, state: LightState) -> LightState:
+def pull(scene: ReferenceScene, tree: Tree, state: LightState) -> LightState:
     """Leaves up: Lout of a parent is the mean of its children's; AR also pulls Lin (so a coarse
     sender's antiradiance sees all the light its area received) and keeps it as Lin_prev."""
     exitant = _pull_mean(tree, state.exitant)
-    if geometry.config.method == "iv":
+    if scene.geometry.config.method == "iv":
         return replace(state, exitant=exitant)
     incident = _pull_mean(tree, state.incident)
     return replace(state, exitant=exitant, incident=incident, incident_prev=incident)
 
 
-def to_host(state: LightState, direct: np.ndarray) -> LightField:
+def light_to_host(state: LightState, direct: np.ndarray) -> LightField:
     """Copies of Lin, Lout (NP, n/2, 3) and E_direct (NP, 3), float64."""
     return LightField(incident=state.incident.copy(), exitant=state.exitant.copy(),
                       direct=np.array(direct, dtype=np.float64, copy=True))

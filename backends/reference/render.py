@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from backends.reference.linkgen import Tree
-from backends.reference.patches import front_bin
-from framework.core.geometry import SceneGeometry
+from backends.reference.light import LightState
+from backends.reference.patch import front_bin
+from backends.reference.scene import ReferenceScene, Tree
 from framework.core.image import camera_rays, deepest_patches, first_hits
 from framework.core.scene import Camera
 from framework.core.stages import RenderOptions
@@ -25,7 +25,7 @@ def _lookup(exitant: np.ndarray, patch: np.ndarray, front: np.ndarray) -> np.nda
     return np.where((patch >= 0)[:, None], value, 0.0)
 
 
-def _smoothed(geometry: SceneGeometry, tree: Tree, exitant: np.ndarray, face: np.ndarray,
+def _smoothed(scene: ReferenceScene, tree: Tree, exitant: np.ndarray, face: np.ndarray,
               a: np.ndarray, b: np.ndarray, level: np.ndarray, front: np.ndarray) -> np.ndarray:
     """Bilinear interpolation in face parameter space between the values at the centres of the
     4 nearest cells of the hit leaf's own level (cells clamped to the face, so light never
@@ -43,13 +43,13 @@ def _smoothed(geometry: SceneGeometry, tree: Tree, exitant: np.ndarray, face: np
         for db, wb in ((0, 1.0 - fb), (1, fb)):
             sa = (np.clip(ia + da, 0, cells - 1) + 0.5) / cells
             sb = (np.clip(ib + db, 0, cells - 1) + 0.5) / cells
-            patch, _ = deepest_patches(geometry.tree.offset, tree.key, tree.first_child, face,
+            patch, _ = deepest_patches(scene.geometry.tree.offset, tree.key, tree.first_child, face,
                                        sa, sb)
             total += (wa * wb)[:, None] * _lookup(exitant, patch, front)
     return total
 
 
-def render(geometry: SceneGeometry, tree: Tree, state, camera: Camera,
+def render(scene: ReferenceScene, tree: Tree, light: LightState, camera: Camera,
            options: RenderOptions) -> np.ndarray:
     """Linear RGB radiance seen through every pixel centre.
 
@@ -61,21 +61,22 @@ def render(geometry: SceneGeometry, tree: Tree, state, camera: Camera,
         (height, width, 3) float32 on the host.
     """
     _, directions = camera_rays(camera)
-    hits = first_hits(geometry, camera)
+    hits = first_hits(scene.geometry, camera)
     face, a, b = hits.face.reshape(-1), hits.a.reshape(-1), hits.b.reshape(-1)
     view = -directions.reshape(-1, 3)
     frame = np.maximum(face, 0)
-    faces = geometry.faces
+    faces = scene.geometry.faces
     front = front_bin(view, faces.tangent[frame], faces.bitangent[frame], faces.normal[frame],
-                      geometry.bins.k)
-    patch, level = deepest_patches(geometry.tree.offset, tree.key, tree.first_child, face, a, b)
+                      scene.geometry.bins.k)
+    offset = scene.geometry.tree.offset
+    patch, level = deepest_patches(offset, tree.key, tree.first_child, face, a, b)
     if options.smooth:
-        value = _smoothed(geometry, tree, state.exitant, face, a, b, level, front)
+        value = _smoothed(scene, tree, light.exitant, face, a, b, level, front)
         value = np.where((patch >= 0)[:, None], value, 0.0)
     else:
-        value = _lookup(state.exitant, patch, front)
-    light = hits.light.reshape(-1)
-    if geometry.lights.count:
-        radiance = geometry.lights.radiance[np.maximum(light, 0)]
-        value = np.where((light >= 0)[:, None], radiance, value)
+        value = _lookup(light.exitant, patch, front)
+    hit_light = hits.light.reshape(-1)
+    if scene.geometry.lights.count:
+        radiance = scene.geometry.lights.radiance[np.maximum(hit_light, 0)]
+        value = np.where((hit_light >= 0)[:, None], radiance, value)
     return value.reshape(camera.height, camera.width, 3).astype(np.float32)

@@ -1,0 +1,102 @@
+"""Breadth-first link refinement on NumPy (ALGORITHM.md section 4): oracle, scan, refine."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from backends.reference.patch import dot, patches
+from backends.reference.scene import Links, Recoded, ReferenceScene
+from framework.core.outputs import LinkSet
+from framework.core.stages import ScanResult
+
+CULL, FINAL, SPLIT_SENDER, SPLIT_RECEIVER, SPLIT_BOTH = 0, 1, 2, 3, 4
+CHILD_COUNT = np.array([0, 0, 4, 4, 16], dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class Decisions:
+    """Oracle output per queued link: decision (N,) int8 code, count (N,) int64 children."""
+
+    decision: np.ndarray
+    count: np.ndarray
+
+
+def _solid_angle(area: np.ndarray, normal: np.ndarray, direction: np.ndarray,
+                 dist2: np.ndarray) -> np.ndarray:
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(dist2 > 0, area * np.abs(dot(normal, direction)) / dist2, np.inf)
+
+
+def oracle(scene: ReferenceScene, queue: Links) -> Decisions:
+    """Decision and child count per queued link (ALGORITHM.md 4, Oracle)."""
+    faces, tree = scene.geometry.faces, scene.geometry.tree
+    s = patches(faces, tree, queue.sender)
+    r = patches(faces, tree, queue.receiver)
+    eps = faces.eps
+    h_s = dot(s.corners - faces.origin[r.face][:, None, :], r.normal[:, None, :])
+    h_r = dot(r.corners - faces.origin[s.face][:, None, :], s.normal[:, None, :])
+    cull = h_s.max(axis=1) <= eps
+    if scene.geometry.config.method == "ar":
+        cull |= np.abs(h_r).max(axis=1) <= eps
+    else:
+        cull |= h_r.max(axis=1) <= eps
+    d = s.centre - r.centre
+    dist2 = dot(d, d)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d_hat = d / np.sqrt(dist2)[:, None]
+    omega = scene.geometry.bins.omega_bin
+    split_s = (_solid_angle(s.area, s.normal, d_hat, dist2) > omega) & s.splittable
+    split_r = (_solid_angle(r.area, r.normal, d_hat, dist2) > omega) & r.splittable
+    decision = np.select([cull, split_s & split_r, split_s, split_r],
+                         [CULL, SPLIT_BOTH, SPLIT_SENDER, SPLIT_RECEIVER], FINAL).astype(np.int8)
+    return Decisions(decision=decision, count=CHILD_COUNT[decision])
+
+
+def scan(decisions: Decisions) -> ScanResult:
+    """Exclusive scans of child counts and FINAL flags."""
+    final = (decisions.decision == FINAL).astype(np.int64)
+    child_offset = np.cumsum(decisions.count) - decisions.count
+    final_offset = np.cumsum(final) - final
+    return ScanResult(offsets=(child_offset, final_offset),
+                      num_children=int(decisions.count.sum()), num_final=int(final.sum()))
+
+
+def children(scene: ReferenceScene, index: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Global TREE index of child q (0..3) of each patch: offset + 4 t + 1 + q (int64)."""
+    offset = scene.geometry.tree.offset
+    face = np.searchsorted(offset, index, side="right") - 1
+    return offset[face] + 4 * (index - offset[face]) + 1 + q
+
+
+def refine(scene: ReferenceScene, queue: Links, decisions: Decisions, scanned: ScanResult,
+           links: Links | None) -> tuple[Links, Links]:
+    """Children of split links (s-children major for 16) and FINAL links appended to ``links``."""
+    child_offset, _ = scanned.offsets
+    parent = np.repeat(np.arange(len(queue)), decisions.count)
+    rank = np.arange(scanned.num_children) - child_offset[parent]
+    decision = decisions.decision[parent]
+    q_s = np.where(decision == SPLIT_BOTH, rank // 4, rank)
+    q_r = np.where(decision == SPLIT_BOTH, rank % 4, rank)
+    sender, receiver = queue.sender[parent], queue.receiver[parent]
+    split_s = (decision == SPLIT_BOTH) | (decision == SPLIT_SENDER)
+    split_r = (decision == SPLIT_BOTH) | (decision == SPLIT_RECEIVER)
+    sender = np.where(split_s, children(scene, sender, q_s), sender)
+    receiver = np.where(split_r, children(scene, receiver, q_r), receiver)
+    final = decisions.decision == FINAL
+    new = Links(queue.sender[final], queue.receiver[final])
+    if links is not None:
+        new = Links(np.concatenate([links.sender, new.sender]),
+                    np.concatenate([links.receiver, new.receiver]))
+    return Links(sender, receiver), new
+
+
+def num_links(links: Links | Recoded) -> int:
+    """Length of a link list or of a recoded link list."""
+    return int(links.sender.shape[0])
+
+
+def links_to_host(links: Links) -> LinkSet:
+    """Copies of the final links' global TREE indices, (NL,) int64 each."""
+    return LinkSet(links.sender.copy(), links.receiver.copy())
