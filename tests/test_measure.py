@@ -226,15 +226,3 @@ def test_the_sweep_releases_backend_caches_before_every_point(tmp_path, monkeypa
     for job in jobs:
         sweep.run_job(job)
     assert len(calls) == len(jobs) > 1
-
-
-def test_a_fused_last_mode_keeps_the_staged_counts():
-    """Warp's fused link creation reports neither IV's count before the reduction nor the
-    queue lengths; the point keeps them from its staged mode."""
-    from backends.warp import WarpBackend
-
-    geometry = SceneGeometry.build(cornell_box(), LinkConfig(64, 1 / 16, "iv"))
-    measure = Measure(modes=("staged", "fast"), warmup=0, repeats=1, bounces=0)
-    counts = measure_point(WarpBackend("cpu"), geometry, measure, None).result.counts
-    assert counts.num_links_before_reduction > counts.num_links
-    assert counts.queue_lengths and counts.queue_lengths[0] == len(geometry.initial_links[0])

@@ -1,0 +1,1 @@
+"""The command line: ``linkbench`` and its commands (typer), and the console tables."""

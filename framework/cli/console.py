@@ -7,6 +7,7 @@ import pandas as pd
 from rich.table import Table
 
 from framework.harness.repetition import LINK_CREATION
+from framework.report.stats import MODE_PREFERENCE
 from framework.report.paper import paper_row
 
 
@@ -57,7 +58,7 @@ def counts_table(summaries: pd.DataFrame, rows: pd.DataFrame) -> Table:
     for s in ordered.itertuples():
         paper = paper_row(int(s.bins), float(s.a_min), s.method) or {}
         key = (s.point, s.backend, s.device)
-        mode = next((m for m in ("fast", "staged") if key + (m,) in medians), None)
+        mode = next((m for m in MODE_PREFERENCE if key + (m,) in medians), None)
         lc = None if mode is None else medians[key + (mode,)]
         spread = "-" if mode is None else f"{100 * noise.get(key + (mode,), float('nan')):.1f}"
         lit = light.get(key + (mode,)) if mode is not None else None

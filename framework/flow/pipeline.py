@@ -1,8 +1,12 @@
 """The algorithm's flow, owned by the framework: stages in the paper's order, each timed.
 
 ``create_links`` is the link-creation half (ALGORITHM.md section 4), ``transport`` the light half
-(sections 5-6). In ``staged`` mode every stage is called and timed on its own (Table 2); in
-``fast`` mode a backend's fused paths replace the groups it declares, timed as one row each.
+(sections 5-6). Modes:
+
+- ``staged``: every stage is called and timed on its own (Table 2).
+- ``refinement``: a declared fused LINK_REFINEMENT replaces oracle -> scan -> refine (one
+  ``link_refinement`` row); every later stage is staged, so its rows stay comparable.
+- ``fast``: the backend's fused paths replace every group it declares, timed as one row each.
 """
 
 from __future__ import annotations
@@ -17,8 +21,14 @@ from framework.core.outputs import LinkCounts, bins_megabytes
 from framework.core.stages import Backend, Stage, StageGroup
 from framework.core.timing import StageTimer
 
-Mode = Literal["staged", "fast"]
-MODES: tuple[str, ...] = ("staged", "fast")
+Mode = Literal["staged", "refinement", "fast"]
+MODES: tuple[str, ...] = ("staged", "refinement", "fast")
+# The groups each mode lets a backend fuse (where its capabilities declare them).
+FUSED_IN_MODE: dict[str, frozenset[StageGroup]] = {
+    "staged": frozenset(),
+    "refinement": frozenset({StageGroup.LINK_REFINEMENT}),
+    "fast": frozenset(StageGroup),
+}
 MAX_ROUNDS = 64
 
 
@@ -38,10 +48,10 @@ class LinkCreation:
 
 
 def select_fused(backend: Backend, mode: Mode, group: StageGroup) -> Callable[..., Any] | None:
-    """The fused path that replaces ``group`` in ``mode``: the backend's ``fused(group)`` in
-    ``fast`` mode where its capabilities (read from the instance) declare the group, else None
-    (the stages run one by one)."""
-    if mode != "fast" or group not in backend.capabilities.fused:
+    """The fused path that replaces ``group`` in ``mode``: the backend's ``fused(group)`` where
+    ``mode`` allows the group (``FUSED_IN_MODE``) and the backend's capabilities (read from the
+    instance) declare it, else None (the stages run one by one)."""
+    if group not in FUSED_IN_MODE[mode] or group not in backend.capabilities.fused:
         return None
     return backend.fused(group)
 

@@ -45,11 +45,12 @@ def run_link_creation(backend: Backend, geometry: SceneGeometry, scene: Any, mod
     """One timed link creation on an uploaded ``scene``: the harness's unit of measurement.
 
     Returns:
-        (stage -> ms, with the total as ``link_creation``; the result). ``staged`` mode times
-        every stage (their sum is the total); ``fast`` times the whole with two marks only.
+        (stage -> ms, with the total as ``link_creation``; the result). ``staged`` and
+        ``refinement`` time every stage or fused group (their sum is the total); ``fast`` times
+        the whole with two marks only.
     """
     clock = backend.clock()
-    if mode == "staged":
+    if mode != "fast":
         timer = StageTimer(clock)
         result = create_links(backend, geometry, timer, mode, scene=scene)
         times = timer.times()

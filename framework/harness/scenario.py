@@ -48,7 +48,7 @@ class Measure:
     """How each point is measured.
 
     Attributes:
-        modes: ``staged`` and/or ``fast``.
+        modes: any of ``staged``, ``refinement``, ``fast`` (``framework.flow.pipeline``).
         warmup: untimed runs per mode before the repetitions.
         repeats: the fewest timed repetitions per mode.
         bounces: light bounces after link creation (0: none); the IT1..ITK rows.

@@ -17,7 +17,7 @@ POINT_KEYS = ["point", "bins", "a_min", "a_min_label", "method", "push_down", "b
 STAT_KEYS = POINT_KEYS + ["mode", "stage"]
 STAT_COLUMNS = STAT_KEYS + ["n", "median_ms", "min_ms", "q1_ms", "q3_ms", "iqr_ms", "rel_iqr",
                             "timing", "bytes"]
-MODE_PREFERENCE = ("fast", "staged")
+MODE_PREFERENCE = ("fast", "refinement", "staged")
 
 
 def _timings(values: pd.Series) -> str:
@@ -44,7 +44,7 @@ def stage_stats(rows: pd.DataFrame) -> pd.DataFrame:
 
 def preferred_mode(stats: pd.DataFrame, stage: str) -> pd.DataFrame:
     """The rows of ``stage``, one per point x backend x device: ``fast`` where measured, else
-    ``staged`` (Table 1 reports the quickest way each backend has)."""
+    ``refinement``, else ``staged`` (Table 1 reports the quickest way each backend has)."""
     chosen = stats[stats["stage"] == stage].copy()
     chosen["rank"] = chosen["mode"].map({m: i for i, m in enumerate(MODE_PREFERENCE)})
     chosen = chosen.sort_values("rank").drop_duplicates(["point", "backend", "device"])
