@@ -1,8 +1,11 @@
 """OpenCL backend specifics: device naming, the float atomic add, the scan, the two forms of the
-IV write minimum, the form factor precision, program caching and the marker clock."""
+IV write minimum, the form factor precision, program caching, the kernel files of each program
+and the marker clock."""
 
 from __future__ import annotations
 
+import re
+from importlib import resources
 from types import SimpleNamespace
 
 import numpy as np
@@ -11,9 +14,10 @@ import pytest
 cl = pytest.importorskip("pyopencl")
 
 from backends.opencl import OpenCLBackend
-from backends.opencl import devices as cl_devices
-from backends.opencl.devices import device_names, named_devices, platform_short_name
-from backends.opencl.scan import exclusive_scan, scan_total
+from backends.opencl import device as cl_device
+from backends.opencl.device import device_names, named_devices, platform_short_name
+from backends.opencl.kernels.programs import PROGRAM_SOURCES
+from backends.opencl.kernels.scan import exclusive_scan, scan_total
 from framework.core.config import LinkConfig
 from framework.core.errors import BackendUnavailableError
 from framework.core.scene import Camera, Face, Scene
@@ -48,7 +52,6 @@ def test_device_names_and_kinds():
         assert entry.info().kind in ("cpu", "gpu")
 
 
-@needs_device
 def _fake_platform(name, *device_names_):
     found = [SimpleNamespace(name=d, global_mem_size=80 << 30) for d in device_names_]
     return SimpleNamespace(name=name, version="OpenCL 3.0 CUDA 13.0", vendor="NVIDIA Corporation",
@@ -57,9 +60,9 @@ def _fake_platform(name, *device_names_):
 
 def test_a_driver_listed_twice_by_the_icd_loader_is_one_platform():
     twice = [_fake_platform("NVIDIA CUDA", "H100"), _fake_platform("NVIDIA CUDA", "H100")]
-    assert len(cl_devices._distinct(twice)) == 1
+    assert len(cl_device._distinct(twice)) == 1
     two_cards = [_fake_platform("NVIDIA CUDA", "H100", "H100")]
-    assert len(cl_devices._distinct(two_cards)[0][1]) == 2
+    assert len(cl_device._distinct(two_cards)[0][1]) == 2
 
 
 def test_unknown_device_lists_present_ones():
@@ -141,6 +144,28 @@ def test_programs_are_built_once(backend):
     backend.build()
     again = OpenCLBackend(DEVICES[0]).build()
     assert again and all(seconds == 0.0 for seconds in again.values())
+
+
+def test_every_kernel_file_is_in_a_program():
+    folder = resources.files("backends.opencl.kernels")
+    files = {entry.name for entry in folder.iterdir() if entry.name.endswith(".cl")}
+    assert files == {name for sources in PROGRAM_SOURCES.values() for name in sources}
+
+
+def test_every_launched_kernel_is_in_its_program(backend):
+    """Each ``launch("<program>", "<kernel>", ...)`` of the backend's modules names a kernel
+    that the program's files define (the one-pass write minimum only with int64 atomics)."""
+    launch = re.compile(r'launch(?:_group)?\(\s*"(\w+)",\s*"(\w+)"')
+    folder = resources.files("backends.opencl")
+    sources = [entry.read_text() for entry in folder.iterdir() if entry.name.endswith(".py")]
+    sources += [entry.read_text() for entry in (folder / "kernels").iterdir()
+                if entry.name.endswith(".py")]
+    launched = {pair for text in sources for pair in launch.findall(text)}
+    assert len(launched) >= 28
+    if not backend.runtime.int64_atomics:
+        launched -= {("links", "write_minimum_key"), ("links", "mark_longer_key")}
+    for program, kernel in sorted(launched):
+        backend.runtime.programs.kernel(program, kernel)
 
 
 def test_marker_clock_times_device_work(backend):

@@ -1,4 +1,4 @@
-"""Light transport on OpenCL (ALGORITHM.md sections 5-7): host side of kernels/light.cl.
+"""Light transport on OpenCL (ALGORITHM.md sections 5-6): host side of ``kernels/light.cl``.
 
 Light per compact patch and front bin is float4 (RGB, 0) at ``p * nb + b`` (nb = n/2) on the
 device. ``gather`` writes a fresh Lin (AR keeps the previous one as Lin_prev); push, local and
@@ -7,18 +7,14 @@ pull update the state's buffers in place and return the state.
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, replace
 
 import numpy as np
 
-from backends.opencl.linkgen import DeviceScene, Recoded, Tree, vec4
-from backends.opencl.runtime import DeviceArray, Runtime
-from backends.opencl.scan import exclusive_scan, scan_total
-from framework.core.image import GAMMA, camera_rays
+from backends.opencl.device import DeviceArray, Runtime
+from backends.opencl.kernels.scan import exclusive_scan, scan_total
+from backends.opencl.scene import DeviceScene, Recoded, Tree
 from framework.core.outputs import LightField
-from framework.core.scene import Camera
-from framework.core.stages import RenderOptions
 
 VEC4 = np.dtype((np.float32, 4))
 BIN_BYTES = 16      # one float4 of light
@@ -157,52 +153,10 @@ def pull(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState) ->
     return replace(state, incident_prev=state.incident)
 
 
-def to_host(runtime: Runtime, state: LightState, direct: DeviceArray) -> LightField:
+def light_to_host(runtime: Runtime, state: LightState, direct: DeviceArray) -> LightField:
     """Lin, Lout (NP, nb, 3) and E_direct (NP, 3), float64 on the host."""
     num = direct.length
     def field(array: DeviceArray) -> np.ndarray:
         return runtime.to_host(array).reshape(num, state.front_bins, 4)[..., :3].astype(np.float64)
     return LightField(incident=field(state.incident), exitant=field(state.exitant),
                       direct=runtime.to_host(direct)[:, :3].astype(np.float64))
-
-
-@functools.lru_cache(maxsize=4)
-def device_rays(runtime: Runtime, camera: Camera) -> DeviceArray:
-    """``camera_rays(camera)``'s directions as float4 on the runtime's device, uploaded once per
-    runtime and camera (an animation renders every frame from one camera)."""
-    _, directions = camera_rays(camera)
-    return runtime.upload(vec4(directions.reshape(-1, 3)))
-
-
-def _render_image(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState,
-                  camera: Camera, options: RenderOptions) -> DeviceArray:
-    """Linear RGB radiance per pixel on the device, (height * width,) float4, row-major."""
-    position, _ = camera_rays(camera)
-    rays = device_rays(runtime, camera)
-    pixels = camera.width * camera.height
-    image = runtime.empty(pixels, VEC4)
-    runtime.launch("light", "render", pixels, rays, pixels, *(float(x) for x in position),
-                   *scene.args, tree.compact, tree.first_child, state.exitant,
-                   scene.geometry.config.front_bins, scene.geometry.bins.k, scene.lights,
-                   scene.geometry.lights.count, bool(options.smooth), image)
-    return image
-
-
-def render(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState, camera: Camera,
-           options: RenderOptions) -> np.ndarray:
-    """Linear RGB radiance per pixel (section 7), (height, width, 3) float32 on the host.
-    Outlines are drawn by the framework."""
-    image = _render_image(runtime, scene, tree, state, camera, options)
-    return runtime.to_host(image)[:, :3].reshape(camera.height, camera.width, 3).copy()
-
-
-def render_display(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState,
-                   camera: Camera, options: RenderOptions, exposure: float = 1.0) -> np.ndarray:
-    """``render`` tone-mapped on the device (kernel ``tone_map``): (height, width, 3) uint8 on
-    the host, a sixteenth of the bytes of the float4 radiance."""
-    image = _render_image(runtime, scene, tree, state, camera, options)
-    count = camera.width * camera.height
-    pixels = runtime.empty(3 * count, np.uint8)
-    runtime.launch("light", "tone_map", count, image, count, float(exposure), 1.0 / GAMMA,
-                   pixels)
-    return runtime.to_host(pixels).reshape(camera.height, camera.width, 3)

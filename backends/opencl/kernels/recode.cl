@@ -1,6 +1,5 @@
-/* Bin encoding (bin search, recode with the clipped-polygon form factor) and the Implicit
- * Visibility reduction (write minimum, mark longer links, compact). ALGORITHM.md section 4.
- * One work-item per final link. Requires common.cl. */
+/* Bin encoding (ALGORITHM.md section 4): bin search, and recode with the clipped-polygon form
+ * factor. One work-item per final link. Requires common.cl and patch.cl. */
 
 /* Bin search: receiver front bin of w^ = (c_s - c_r)/|c_s - c_r|, kind, and sender front bin
  * of -w^ (RADIANCE) or +w^ (ANTIRADIANCE). Directions within float32 rounding of a sector
@@ -134,97 +133,4 @@ __kernel void recode_links(__global const int2 *links, const int count, SCENE_AR
     float ratio = M_PI_F * form_factor(s.corner, r.centre, r.normal) / cosine_weight[bin_r];
     weight[gid] = method_iv ? fmax(1.0f, ratio) : ratio;
     dist[gid] = norm3(s.centre - r.centre);
-}
-
-#ifdef HAVE_INT64_ATOMICS
-#pragma OPENCL EXTENSION cl_khr_int64_base_atomics : enable
-#pragma OPENCL EXTENSION cl_khr_int64_extended_atomics : enable
-
-/* The key ordered by (dist, sender): the bits of a non-negative float order as the float. */
-inline ulong nearest_key(float d, int s) { return ((ulong)as_uint(d) << 32) | (uint)s; }
-
-/* Write minimum, one pass: atom_min of (dist bits, sender) per receiver bin.
- * alpha: ulong (NP * n/2), filled with ULONG_MAX first. */
-__kernel void write_minimum_key(__global const int *dst, __global const float *dist,
-                                __global const int *sender, const int count,
-                                __global ulong *alpha)
-{
-    int gid = get_global_id(0);
-    if (gid >= count)
-        return;
-    atom_min(alpha + dst[gid], nearest_key(dist[gid], sender[gid]));
-}
-
-/* Mark longer links, one-pass form: keep the link whose key is its bin's minimum.
- * keep: char (count). */
-__kernel void mark_longer_key(__global const int *dst, __global const float *dist,
-                              __global const int *sender, const int count,
-                              __global const ulong *alpha, __global char *keep)
-{
-    int gid = get_global_id(0);
-    if (gid >= count)
-        return;
-    keep[gid] = alpha[dst[gid]] == nearest_key(dist[gid], sender[gid]);
-}
-#endif
-
-/* Write minimum, two passes, pass 1: atomic_min of the dist bits per receiver bin.
- * alpha_dist: uint (NP * n/2), filled with UINT_MAX first. */
-__kernel void write_minimum_dist(__global const int *dst, __global const float *dist,
-                                 const int count, __global uint *alpha_dist)
-{
-    int gid = get_global_id(0);
-    if (gid >= count)
-        return;
-    atomic_min(alpha_dist + dst[gid], as_uint(dist[gid]));
-}
-
-/* Write minimum, pass 2: the smallest sender among the links at the bin's minimum dist.
- * alpha_sender: int (NP * n/2), filled with INT_MAX first. */
-__kernel void write_minimum_sender(__global const int *dst, __global const float *dist,
-                                   __global const int *sender, const int count,
-                                   __global const uint *alpha_dist, __global int *alpha_sender)
-{
-    int gid = get_global_id(0);
-    if (gid >= count)
-        return;
-    int bin = dst[gid];
-    if (as_uint(dist[gid]) == alpha_dist[bin])
-        atomic_min(alpha_sender + bin, sender[gid]);
-}
-
-/* Mark longer links, two-pass form. keep: char (count). */
-__kernel void mark_longer_pair(__global const int *dst, __global const float *dist,
-                               __global const int *sender, const int count,
-                               __global const uint *alpha_dist,
-                               __global const int *alpha_sender, __global char *keep)
-{
-    int gid = get_global_id(0);
-    if (gid >= count)
-        return;
-    int bin = dst[gid];
-    keep[gid] = as_uint(dist[gid]) == alpha_dist[bin] && sender[gid] == alpha_sender[bin];
-}
-
-/* Compact links: copies the kept recoded links to their offsets (exclusive scan of keep,
- * int (count + 1)); every array is (count) in and (kept) out. */
-__kernel void compact_links(__global const char *keep, __global const int *offsets,
-                            const int count,
-                            __global const int *src, __global const int *dst,
-                            __global const char *kind, __global const int *sender,
-                            __global const float *weight, __global const float *dist,
-                            __global int *src_out, __global int *dst_out,
-                            __global char *kind_out, __global int *sender_out,
-                            __global float *weight_out, __global float *dist_out)
-{
-    int gid = get_global_id(0);
-    if (gid >= count || !keep[gid])
-        return;
-    int at = offsets[gid];
-    src_out[at] = src[gid];
-    dst_out[at] = dst[gid];
-    kind_out[at] = kind[gid];
-    sender_out[at] = sender[gid];
-    weight_out[at] = weight[gid];
-    dist_out[at] = dist[gid];
 }

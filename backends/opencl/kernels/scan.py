@@ -1,14 +1,15 @@
-"""Exclusive scan on the device (kernels/scan.cl): chunk sums, one work-group over the chunk
-sums, chunk-wise write. Output has n + 1 elements; the last is the total."""
+"""Exclusive scan on the device (``scan.cl``): chunk sums, one work-group over the chunk sums,
+chunk-wise write. Output has n + 1 elements; the last is the total. Refinement, topology,
+push-down, compaction and the light's level lists all scan."""
 
 from __future__ import annotations
 
 import numpy as np
 import pyopencl as cl
 
-from backends.opencl.runtime import DeviceArray, Runtime
+from backends.opencl.device import DeviceArray, Runtime
 
-#: Scan variant -> (program, output dtype). See kernels/scan.cl.
+#: Scan variant -> (program, output dtype). See scan.cl.
 VARIANTS = {
     "decision": ("scan_decision", np.int64),
     "flag": ("scan_flag", np.int32),

@@ -1,5 +1,8 @@
-"""OpenCL programs of the backend: sources from ``kernels/*.cl``, built once per context and
-build options, and cached for the process.
+"""OpenCL programs of the backend: sources from this folder's ``*.cl``, built once per context
+and build options, and cached for the process.
+
+Two programs hold the kernels (``links``: link creation, ``light``: light and render) and three
+the scan variants; each is its files concatenated in order, the shared ones first.
 
 Build time is kept apart from run time: ``Programs.build`` compiles everything a run needs and
 returns the seconds each program took, so a harness can report it separately.
@@ -16,8 +19,8 @@ import pyopencl as cl
 
 #: Program name -> kernel source files, concatenated in order.
 PROGRAM_SOURCES: dict[str, tuple[str, ...]] = {
-    "links": ("common.cl", "links.cl", "recode.cl"),
-    "light": ("common.cl", "atomics.cl", "light.cl"),
+    "links": ("common.cl", "patch.cl", "refine.cl", "tree.cl", "recode.cl", "reduce.cl"),
+    "light": ("common.cl", "patch.cl", "atomics.cl", "ray.cl", "light.cl", "render.cl"),
     "scan_decision": ("scan.cl",),
     "scan_flag": ("scan.cl",),
     "scan_count": ("scan.cl",),
@@ -31,8 +34,8 @@ PROGRAM_DEFINES: dict[str, tuple[str, ...]] = {
 
 
 def kernel_source(files: tuple[str, ...]) -> str:
-    """The concatenated text of ``files`` from the package's ``kernels`` folder."""
-    folder = resources.files("backends.opencl") / "kernels"
+    """The concatenated text of ``files`` from this package's folder."""
+    folder = resources.files("backends.opencl.kernels")
     return "\n".join((folder / name).read_text() for name in files)
 
 

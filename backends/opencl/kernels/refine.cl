@@ -1,0 +1,84 @@
+/* Link refinement (ALGORITHM.md section 4): the oracle and the refine step, one work-item per
+ * queued link. Links are int2 (sender, receiver) global TREE indices. Requires common.cl and
+ * patch.cl. */
+
+/* Solid angle A |n . d^| / |d|^2 of a patch seen along d^ at squared distance dist2. */
+inline float solid_angle(float area, float3 normal, float3 d_hat, float dist2)
+{
+    return dist2 > 0.0f ? area * fabs(dot3(normal, d_hat)) / dist2 : INFINITY;
+}
+
+/* Max over the corners of the height n . (corner - origin) above a plane. */
+inline float max_height(const Patch *p, float3 origin, float3 normal, int absolute)
+{
+    float h = -INFINITY;
+    for (int c = 0; c < 4; ++c) {
+        float hc = dot3(p->corner[c] - origin, normal);
+        h = fmax(h, absolute ? fabs(hc) : hc);
+    }
+    return h;
+}
+
+/* Oracle: decision per queued link.
+ * queue: int2 (count); decision: char (count), one of CULL, FINAL, SPLIT_*. */
+__kernel void oracle(__global const int2 *queue, const int count, SCENE_ARGS, const float eps,
+                     const float omega_bin, const int method_iv, __global char *decision)
+{
+    int gid = get_global_id(0);
+    if (gid >= count)
+        return;
+    int2 link = queue[gid];
+    Patch s = patch_at(SCENE, link.x);
+    Patch r = patch_at(SCENE, link.y);
+    int cull = max_height(&s, r.origin, r.normal, 0) <= eps;
+    cull |= max_height(&r, s.origin, s.normal, !method_iv) <= eps;
+    float3 d = s.centre - r.centre;
+    float dist2 = dot3(d, d);
+    float3 d_hat = d / sqrt(dist2);
+    int split_s = solid_angle(s.area, s.normal, d_hat, dist2) > omega_bin && s.splittable;
+    int split_r = solid_angle(r.area, r.normal, d_hat, dist2) > omega_bin && r.splittable;
+    char code = FINAL;
+    if (cull)
+        code = CULL;
+    else if (split_s && split_r)
+        code = SPLIT_BOTH;
+    else if (split_s)
+        code = SPLIT_SENDER;
+    else if (split_r)
+        code = SPLIT_RECEIVER;
+    decision[gid] = code;
+}
+
+/* Refine: children of split links at their offsets, FINAL links appended to the output.
+ * offsets: long (count + 1), exclusive scan of (children << 32 | final) per link;
+ * next_queue: int2 (children total); links: int2, FINAL links go to links[first_final + ...]. */
+__kernel void refine(__global const int2 *queue, const int count,
+                     __global const char *decision, __global const long *offsets,
+                     __global const int *tree_offset, const int num_faces,
+                     __global int2 *next_queue, __global int2 *links, const int first_final)
+{
+    int gid = get_global_id(0);
+    if (gid >= count)
+        return;
+    char code = decision[gid];
+    long offset = offsets[gid];
+    int2 link = queue[gid];
+    if (code == FINAL) {
+        links[first_final + (int)(offset & 0xffffffffL)] = link;
+        return;
+    }
+    __global int2 *out = next_queue + (int)(offset >> 32);
+    if (code == SPLIT_BOTH) {
+        for (int qs = 0; qs < 4; ++qs) {
+            int sender = child_index(tree_offset, num_faces, link.x, qs);
+            for (int qr = 0; qr < 4; ++qr)
+                out[4 * qs + qr] = (int2)(sender, child_index(tree_offset, num_faces, link.y, qr));
+        }
+    } else if (code == SPLIT_SENDER) {
+        for (int q = 0; q < 4; ++q)
+            out[q] = (int2)(child_index(tree_offset, num_faces, link.x, q), link.y);
+    } else if (code == SPLIT_RECEIVER) {
+        for (int q = 0; q < 4; ++q)
+            out[q] = (int2)(link.x, child_index(tree_offset, num_faces, link.y, q));
+    }
+}

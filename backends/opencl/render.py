@@ -1,0 +1,58 @@
+"""Rendering on OpenCL (ALGORITHM.md section 7): host side of ``kernels/render.cl``. The
+framework's camera rays are cast on the device; ``render_display`` also tone-maps there."""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from backends.opencl.device import DeviceArray, Runtime
+from backends.opencl.light import VEC4, LightState
+from backends.opencl.patch import vec4
+from backends.opencl.scene import DeviceScene, Tree
+from framework.core.image import GAMMA, camera_rays
+from framework.core.scene import Camera
+from framework.core.stages import RenderOptions
+
+
+@functools.lru_cache(maxsize=4)
+def device_rays(runtime: Runtime, camera: Camera) -> DeviceArray:
+    """``camera_rays(camera)``'s directions as float4 on the runtime's device, uploaded once per
+    runtime and camera (an animation renders every frame from one camera)."""
+    _, directions = camera_rays(camera)
+    return runtime.upload(vec4(directions.reshape(-1, 3)))
+
+
+def _render_image(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState,
+                  camera: Camera, options: RenderOptions) -> DeviceArray:
+    """Linear RGB radiance per pixel on the device, (height * width,) float4, row-major."""
+    position, _ = camera_rays(camera)
+    rays = device_rays(runtime, camera)
+    pixels = camera.width * camera.height
+    image = runtime.empty(pixels, VEC4)
+    runtime.launch("light", "render", pixels, rays, pixels, *(float(x) for x in position),
+                   *scene.args, tree.compact, tree.first_child, state.exitant,
+                   scene.geometry.config.front_bins, scene.geometry.bins.k, scene.lights,
+                   scene.geometry.lights.count, bool(options.smooth), image)
+    return image
+
+
+def render(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState, camera: Camera,
+           options: RenderOptions) -> np.ndarray:
+    """Linear RGB radiance per pixel (section 7), (height, width, 3) float32 on the host.
+    Outlines are drawn by the framework."""
+    image = _render_image(runtime, scene, tree, state, camera, options)
+    return runtime.to_host(image)[:, :3].reshape(camera.height, camera.width, 3).copy()
+
+
+def render_display(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState,
+                   camera: Camera, options: RenderOptions, exposure: float = 1.0) -> np.ndarray:
+    """``render`` tone-mapped on the device (kernel ``tone_map``): (height, width, 3) uint8 on
+    the host, a sixteenth of the bytes of the float4 radiance."""
+    image = _render_image(runtime, scene, tree, state, camera, options)
+    count = camera.width * camera.height
+    pixels = runtime.empty(3 * count, np.uint8)
+    runtime.launch("light", "tone_map", count, image, count, float(exposure), 1.0 / GAMMA,
+                   pixels)
+    return runtime.to_host(pixels).reshape(camera.height, camera.width, 3)

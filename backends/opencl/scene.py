@@ -1,0 +1,153 @@
+"""The OpenCL backend's scene on the device and the array containers the stages pass on: links,
+the compact tree and the recoded links. Every array named here lives on the device; indices are
+int32 (the upload checks that TREE indices fit, recode that the bins do)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from backends.opencl import patch
+from backends.opencl.device import DeviceArray, Runtime
+from framework.core.errors import LinkbenchError
+from framework.core.geometry import SceneGeometry
+
+INT32_LIMIT = 2 ** 31 - 1
+LINK_DTYPE = np.dtype((np.int32, 2))
+
+
+class IndexRangeError(LinkbenchError, ValueError):
+    """A count or index would not fit the kernels' int32 indices."""
+
+
+def check_int32(what: str, value: int) -> None:
+    """Raises IndexRangeError naming ``what`` when ``value`` exceeds int32."""
+    if value > INT32_LIMIT:
+        raise IndexRangeError(f"{what} is {value}, more than the int32 limit {INT32_LIMIT}")
+
+
+@dataclass(frozen=True)
+class DeviceScene:
+    """A scene on the device (float32 / int32) and its host geometry.
+
+    Attributes:
+        faces: float4 (F * 6): (origin, area), u, v, normal, tangent, bitangent per face.
+        tree_offset: int32 (F + 1); face_levels: int32 (F).
+        node_ids: int4 (T), (face, level, i, j) of every TREE node.
+        cosine_weight: float32 (n/2), C_fb.
+        roots: int2 (F (F - 1)), the initial links.
+        materials: float4 (F * 2): (albedo, 0), (emission, 0) per face.
+        lights: float4 (NLt * 4): (origin, area), (u, 0), (v, 0), (radiance, 0) per light.
+    """
+
+    geometry: SceneGeometry
+    faces: DeviceArray
+    tree_offset: DeviceArray
+    face_levels: DeviceArray
+    node_ids: DeviceArray
+    cosine_weight: DeviceArray
+    roots: Links
+    materials: DeviceArray
+    lights: DeviceArray
+
+    @property
+    def num_faces(self) -> int:
+        return self.geometry.faces.count
+
+    @property
+    def args(self) -> tuple:
+        """SCENE_ARGS of the kernels."""
+        return self.faces, self.tree_offset, self.face_levels, self.node_ids, self.num_faces
+
+    @property
+    def coordinate_scale(self) -> float:
+        """Largest magnitude of a face corner coordinate (m), for rounding bounds."""
+        return patch.coordinate_scale(self.geometry.faces)
+
+    @property
+    def method_iv(self) -> bool:
+        return self.geometry.config.method == "iv"
+
+    @property
+    def tree_size(self) -> int:
+        return self.geometry.tree.size
+
+
+@dataclass(frozen=True)
+class Links:
+    """A queue or list of links: ``data`` int2 (capacity) (sender, receiver) global TREE
+    indices, of which the first ``count`` are valid."""
+
+    data: DeviceArray
+    count: int
+
+    @property
+    def capacity(self) -> int:
+        return self.data.length
+
+
+@dataclass(frozen=True)
+class Tree:
+    """Compact tree: ``compact`` int32 (T) compact index per TREE node (-1 if unused); key,
+    level, parent, first_child int32 (NP) per compact patch."""
+
+    compact: DeviceArray
+    key: DeviceArray
+    level: DeviceArray
+    parent: DeviceArray
+    first_child: DeviceArray
+    num_patches: int
+
+
+@dataclass(frozen=True)
+class Recoded:
+    """Recoded links: src, dst, sender (compact index of s) int32, kind char, weight and dist
+    float32, all (count)."""
+
+    src: DeviceArray
+    dst: DeviceArray
+    kind: DeviceArray
+    sender: DeviceArray
+    weight: DeviceArray
+    dist: DeviceArray
+    count: int
+
+
+def upload(runtime: Runtime, geometry: SceneGeometry) -> DeviceScene:
+    """Copies faces, materials, lights, TREE layout, bin weights and the root links to the
+    device.
+
+    Raises:
+        IndexRangeError: the TREE has more nodes than int32 indices reach.
+    """
+    check_int32("the TREE size", geometry.tree.size)
+    sender, receiver = geometry.initial_links
+    roots = np.stack([sender, receiver], axis=1).astype(np.int32)
+    tree_offset = runtime.upload(geometry.tree.offset.astype(np.int32))
+    node_ids = patch.node_ids(runtime, geometry, tree_offset)
+    return DeviceScene(
+        geometry=geometry,
+        faces=runtime.upload(patch.face_table(geometry)),
+        tree_offset=tree_offset,
+        node_ids=node_ids,
+        face_levels=runtime.upload(geometry.tree.levels.astype(np.int32)),
+        cosine_weight=runtime.upload(geometry.bins.cosine_weight.astype(np.float32)),
+        roots=Links(_upload_links(runtime, roots), roots.shape[0]),
+        materials=runtime.upload(patch.material_table(geometry)),
+        lights=runtime.upload(patch.light_table(geometry)))
+
+
+def initial_links(runtime: Runtime, scene: DeviceScene) -> Links:
+    """The root links, uploaded with the scene: int2 (F (F - 1)) on the device."""
+    return scene.roots
+
+
+def _upload_links(runtime: Runtime, pairs: np.ndarray) -> DeviceArray:
+    array = runtime.upload(pairs.reshape(-1))
+    return DeviceArray(array.buffer, LINK_DTYPE, pairs.shape[0])
+
+
+def empty_links(runtime: Runtime, capacity: int) -> DeviceArray:
+    """An uninitialised int2 (capacity) link buffer."""
+    return runtime.empty(capacity, LINK_DTYPE)
