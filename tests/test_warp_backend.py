@@ -11,14 +11,15 @@ import pytest
 wp = pytest.importorskip("warp")
 
 from backends.warp import WarpBackend
-from backends.warp.arrays import WarpRecoded
-from backends.warp.fused import SLACK, plan_key
-from backends.warp.linkgen import mark_longer_links, write_minimum
-from backends.warp.plan import RefinementPlan
+from backends.warp.fast import plan_key
+from backends.warp.fast_plan import LinkCreationPlan, RefinementPlan
+from backends.warp.reduce import mark_longer_links, write_minimum
+from backends.warp.scene import WarpRecoded
 from framework.core.config import LinkConfig
 from framework.core.geometry import SceneGeometry
 from framework.core.scene import Scene
 from framework.core.stages import StageGroup
+from framework.flow.capacity import SLACK, CapacityPlan, round_capacities
 from framework.harness.conformance import compare_link_creation
 from framework.harness.runs import link_creation
 from tests.conftest import cornell_box
@@ -86,7 +87,7 @@ def test_capacity_overflow_reruns_and_grows(device):
     scene = backend.upload(geometry)
     fused = backend.fused(StageGroup.LINK_REFINEMENT)
     count = scene.num_faces * (scene.num_faces - 1)
-    small = RefinementPlan(scene, [count, SLACK, SLACK], SLACK)
+    small = RefinementPlan(scene, CapacityPlan(rounds=(count, SLACK, SLACK), links=SLACK))
     status = small.replay(scene)
     assert status.overflow
     fused.cache.put(plan_key(scene), small)
@@ -168,8 +169,6 @@ def test_release_caches_drops_plans_and_graphs():
 def test_iv_reduction_overflow_reruns_exactly(device):
     """The reduced links get their own capacity (the kept count seen, grown); a frame keeping
     more overflows it, and the staged re-run gives the exact result."""
-    from backends.warp.plan import LinkCreationPlan
-
     config = LinkConfig(64, 1 / 16, "iv")
     backend = WarpBackend(device)
     _compare(backend, cornell_box(), config)            # discovery: the plan is sized
@@ -177,8 +176,7 @@ def test_iv_reduction_overflow_reruns_exactly(device):
     key, plan = next(iter(fused.cache.plans.items()))
     assert plan.reduced.capacity < plan.recoded.capacity
     scene = backend.upload(SceneGeometry.build(cornell_box(), config))
-    tiny = LinkCreationPlan(scene, plan.capacities, plan.links.capacity,
-                            [p.capacity for p in plan.pushed], plan.patch_capacity, SLACK)
+    tiny = LinkCreationPlan(scene, dataclasses.replace(plan.capacities, kept=SLACK))
     assert tiny.replay(scene).overflow
     fused.cache.put(key, tiny)
     _compare(backend, cornell_box(), config)            # overflow: staged re-run, exact
@@ -186,13 +184,31 @@ def test_iv_reduction_overflow_reruns_exactly(device):
 
 
 def test_round_capacities_floor_the_small_last_rounds():
-    from backends.warp.fused import round_capacities
-
     caps = round_capacities([240, 1596, 35000, 1040, 68])
     floor = int(35000 * 0.1) + SLACK
     assert caps[0] == 240 and caps[2] == int(35000 * 1.5) + SLACK
-    assert caps[3:] == [floor, floor, floor]        # two small rounds and one more
+    assert caps[3:] == (floor, floor, floor)        # two small rounds and one more
     assert max(caps[1:]) == caps[2]                  # no larger queue buffer than before
+
+
+def test_refinement_plan_is_sized_from_the_staged_rounds():
+    """The plan built on a first call launches each round at the capacity planned from the
+    queue lengths of the staged run, on two queue buffers of the largest later round, and
+    holds the grown count of final links."""
+    from framework.flow.capacity import grow
+    from framework.flow.pipeline import refine_links, untimed
+
+    backend = WarpBackend("cpu")
+    scene = backend.upload(SceneGeometry.build(cornell_box(), LinkConfig(64, 1 / 64, "ar")))
+    lengths: list[int] = []
+    links, rounds = refine_links(backend, scene, untimed(backend), lengths)
+    fused = backend.fused(StageGroup.LINK_REFINEMENT)
+    assert fused(scene)[1] == rounds
+    plan = fused.cache.get(plan_key(scene))
+    assert plan.capacities.rounds == round_capacities(lengths)
+    assert lengths[0] == plan.initial.size == scene.num_faces * (scene.num_faces - 1)
+    assert [q.capacity for q in plan.queues] == [max(plan.capacities.rounds[1:])] * 2
+    assert plan.links.capacity == grow(backend.num_links(links))
 
 
 def test_a_moving_scene_replays_the_plan_of_its_first_frame():

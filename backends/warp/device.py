@@ -1,11 +1,24 @@
-"""Warp runtime set-up, device discovery, the CUDA event clock and peak memory."""
+"""Warp runtime set-up, device discovery, the CUDA event clock, peak memory, the copy probe and
+the kernel module load (``prepare``)."""
 
 from __future__ import annotations
 
 import ctypes
 import functools
+import time
+from collections.abc import Callable
 
 import warp as wp
+
+from framework.core.stages import DeviceInfo
+
+# Before any module is built: no banner, no per-module load lines (warnings still shown).
+wp.config.quiet = True
+wp.config.log_level = wp.LOG_WARNING
+
+KERNEL_MODULES = ("backends.warp.kernels.refine", "backends.warp.kernels.tree",
+                  "backends.warp.kernels.recode", "backends.warp.kernels.reduce",
+                  "backends.warp.kernels.light", "backends.warp.kernels.render")
 
 # CUmemPool_attribute value of CU_MEMPOOL_ATTR_USED_MEM_HIGH in the CUDA driver API.
 _USED_MEM_HIGH = 8
@@ -16,6 +29,37 @@ def init_warp() -> None:
     """Initialises Warp once, quietly (it prints a banner otherwise)."""
     wp.config.quiet = True
     wp.init()
+
+
+def devices() -> list[DeviceInfo]:
+    """The host CPU and every CUDA device Warp finds, float32."""
+    init_warp()
+    found = [DeviceInfo("cpu", "cpu", f"Warp {wp.__version__} on the host CPU, float32")]
+    for device in wp.get_cuda_devices():
+        found.append(DeviceInfo(device.alias, "gpu",
+                                f"Warp {wp.__version__} on {device.name} "
+                                f"(sm_{device.arch}), float32"))
+    return found
+
+
+def warmup(device: wp.Device) -> float:
+    """Loads (compiling if not cached) every kernel module of this backend on ``device``.
+
+    Returns:
+        Seconds taken, host clock (the JIT / module load time, apart from stage times).
+    """
+    start = time.perf_counter()
+    for module in KERNEL_MODULES:
+        wp.load_module(module, device=device)
+    wp.synchronize_device(device)
+    return time.perf_counter() - start
+
+
+def copy_probe(device: wp.Device, nbytes: int) -> Callable[[], None]:
+    """A device-to-device copy of ``nbytes`` bytes between two buffers allocated here."""
+    source = wp.zeros(nbytes, dtype=wp.uint8, device=device)
+    target = wp.empty(nbytes, dtype=wp.uint8, device=device)
+    return lambda: wp.copy(target, source)
 
 
 class CudaEventClock:

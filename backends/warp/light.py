@@ -1,25 +1,22 @@
-"""Light transport and rendering stages on Warp (ALGORITHM.md sections 5-7).
+"""Light transport stages on Warp (ALGORITHM.md sections 5-6).
 
 The light state is updated in place on the device (a stage returns the state it was given);
 arrays are flat over (patch, front bin), NP * n/2 entries of vec3 (RGB, float32). Push and pull
 run one launch per tree level; gather uses atomics (AR) or plain writes (IV, one link per bin).
+``direct_light`` and ``init_light`` take their arrays from the backend's ``StatePool``, their
+leading argument.
 """
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import numpy as np
 import warp as wp
 
-from backends.warp import kernels_light as kl
-from backends.warp.arrays import WarpRecoded, WarpScene, WarpTree
-from backends.warp.kernels_render import render_kernel, tone_map_kernel
-from framework.core.image import GAMMA, camera_rays
+from backends.warp.kernels import light as kl
+from backends.warp.scene import WarpRecoded, WarpScene, WarpTree
 from framework.core.outputs import LightField
-from framework.core.scene import Camera
-from framework.core.stages import RenderOptions
 
 
 @dataclass
@@ -98,7 +95,7 @@ class StatePool:
         return state
 
 
-def direct_light(scene: WarpScene, tree: WarpTree, pool: StatePool) -> wp.array:
+def direct_light(pool: StatePool, scene: WarpScene, tree: WarpTree) -> wp.array:
     """E_direct per compact patch, (NP,) vec3 on the device (array from ``pool``); zero at
     inner patches."""
     direct = pool.direct(scene, tree)
@@ -120,8 +117,8 @@ def _pull_values(scene: WarpScene, tree: WarpTree, state: WarpLight, values: wp.
                   inputs=[tree.level, tree.first_child, state.half, level, values])
 
 
-def init_light(scene: WarpScene, tree: WarpTree, direct: wp.array,
-               pool: StatePool) -> WarpLight:
+def init_light(pool: StatePool, scene: WarpScene, tree: WarpTree,
+               direct: wp.array) -> WarpLight:
     """Lout at leaves from emission and E_direct (every bin), pulled to the parents (so every
     entry is written); Lin = Lin_prev = 0, IV dmin = +inf. The arrays come from ``pool``."""
     state = pool.take(scene, tree, direct)
@@ -178,97 +175,9 @@ def pull(scene: WarpScene, tree: WarpTree, state: WarpLight) -> WarpLight:
     return state
 
 
-def to_host(state: WarpLight, direct: wp.array) -> LightField:
+def light_to_host(state: WarpLight, direct: wp.array) -> LightField:
     """Lin, Lout (NP, n/2, 3) and E_direct (NP, 3), widened to float64."""
     shape = (state.num_patches, state.half, 3)
     return LightField(incident=state.incident.numpy().astype(np.float64).reshape(shape),
                       exitant=state.exitant.numpy().astype(np.float64).reshape(shape),
                       direct=direct.numpy().astype(np.float64).reshape(-1, 3))
-
-
-@functools.lru_cache(maxsize=4)
-def device_rays(camera: Camera, device: str) -> wp.array:
-    """``camera_rays(camera)``'s directions on ``device``, (height * width,) vec3d, uploaded
-    once per camera and device (an animation renders every frame from one camera)."""
-    _, directions = camera_rays(camera)
-    return wp.array(directions.reshape(-1, 3), dtype=wp.vec3d, device=device)
-
-
-def _render_image(scene: WarpScene, tree: WarpTree, state: WarpLight, camera: Camera,
-                  options: RenderOptions) -> wp.array:
-    """Linear RGB radiance per pixel on the device, (height * width,) vec3, row-major."""
-    position, _ = camera_rays(camera)
-    rays = device_rays(camera, str(scene.device))
-    image = wp.empty(rays.shape[0], dtype=wp.vec3, device=scene.device)
-    wp.launch(render_kernel, dim=rays.shape[0], device=scene.device,
-              inputs=[scene.data, scene.lights, wp.vec3d(*position), rays, tree.compact,
-                      tree.first_child, state.exitant, int(options.smooth), image])
-    return image
-
-
-def render(scene: WarpScene, tree: WarpTree, state: WarpLight, camera: Camera,
-           options: RenderOptions) -> np.ndarray:
-    """Linear RGB radiance per pixel, (height, width, 3) float32 on the host; rays from
-    ``framework.core.image.camera_rays``. ``options.outlines`` is drawn by the framework."""
-    image = _render_image(scene, tree, state, camera, options)
-    return image.numpy().reshape(camera.height, camera.width, 3).astype(np.float32)
-
-
-def render_display(scene: WarpScene, tree: WarpTree, state: WarpLight, camera: Camera,
-                   options: RenderOptions, exposure: float = 1.0) -> np.ndarray:
-    """``render`` tone-mapped on the device (``tone_map_kernel``): (height, width, 3) uint8 on
-    the host, a quarter of the bytes of the radiance."""
-    image = _render_image(scene, tree, state, camera, options)
-    pixels = wp.empty(3 * image.shape[0], dtype=wp.uint8, device=scene.device)
-    wp.launch(tone_map_kernel, dim=image.shape[0], device=scene.device,
-              inputs=[image, float(exposure), 1.0 / GAMMA, pixels])
-    return pixels.numpy().reshape(camera.height, camera.width, 3)
-
-
-class FusedBounce:
-    """``f(scene, tree, recoded, light) -> light``: gather -> push -> local -> pull as one call.
-
-    On CUDA the four stages are captured in a CUDA graph the first time a combination of light
-    state, recoded links and tree arrays is seen, and replayed afterwards (later bounces, and
-    later frames whose init_light reused the state's arrays); on the CPU they run directly. A
-    graph is keyed by every device address and launch size it captured, so a replay reads
-    exactly the arrays it was given. The most recent ``MAX_GRAPHS`` graphs are kept.
-    """
-
-    MAX_GRAPHS = 4
-
-    def __init__(self):
-        self.graphs: dict[tuple, object] = {}
-
-    def __call__(self, scene: WarpScene, tree: WarpTree, recoded: WarpRecoded,
-                 state: WarpLight) -> WarpLight:
-        if not wp.get_device(scene.device).is_cuda:
-            return self._bounce(scene, tree, recoded, state)
-        key = _graph_key(scene, tree, recoded, state)
-        graph = self.graphs.get(key)
-        if graph is None:
-            with wp.ScopedCapture(device=scene.device) as capture:
-                self._bounce(scene, tree, recoded, state)
-            graph = self.graphs[key] = capture.graph
-            while len(self.graphs) > self.MAX_GRAPHS:
-                self.graphs.pop(next(iter(self.graphs)))
-        wp.capture_launch(graph)
-        return state
-
-    @staticmethod
-    def _bounce(scene, tree, recoded, state):
-        state = gather(scene, recoded, state)
-        state = push(scene, tree, state)
-        state = local(scene, tree, state, state.direct)
-        return pull(scene, tree, state)
-
-
-def _graph_key(scene: WarpScene, tree: WarpTree, recoded: WarpRecoded, state: WarpLight) -> tuple:
-    """Everything a captured bounce depends on: array addresses, launch sizes, scalars."""
-    arrays = [scene.data.faces, scene.data.offset, scene.data.cosine_weight, scene.albedo,
-              scene.emission, tree.key, tree.level, tree.parent, tree.first_child, recoded.src,
-              recoded.dst, recoded.kind, recoded.weight, recoded.dist, recoded.count,
-              state.incident, state.exitant, state.previous, state.dmin, state.direct]
-    pointers = tuple(None if a is None else a.ptr for a in arrays)
-    return (str(scene.device), pointers, recoded.launch_dim(), state.num_patches, state.half,
-            scene.geometry.tree.depth, scene.geometry.config.method)

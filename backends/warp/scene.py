@@ -1,4 +1,5 @@
-"""The Warp backend's own objects (device arrays with their lengths) and the scene upload."""
+"""The Warp backend's own objects (device arrays with their lengths), the scene upload and the
+queue of root links."""
 
 from __future__ import annotations
 
@@ -7,7 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from backends.warp.kernels_light import AreaLight
+from backends.warp.kernels import refine as kf
+from backends.warp.kernels.light import AreaLight
 from backends.warp.patch import METHOD_AR, METHOD_IV, Face, SceneData
 from framework.core.geometry import SceneGeometry
 
@@ -164,7 +166,7 @@ def _face_records(geometry: SceneGeometry) -> np.ndarray:
     return records
 
 
-def upload_scene(geometry: SceneGeometry, device: str) -> WarpScene:
+def upload(geometry: SceneGeometry, device: str) -> WarpScene:
     """Copies faces, the TREE layout and the bin table to ``device`` (float32 / int32).
 
     Raises:
@@ -202,3 +204,27 @@ def _light_array(geometry: SceneGeometry, device: str) -> wp.array:
     for name in ("origin", "u", "v", "normal", "area", "radiance"):
         records[name] = getattr(lights, name)
     return wp.array(records, dtype=AreaLight, device=device)
+
+
+def empty_links(capacity: int, device: str) -> WarpLinks:
+    """A link list of ``capacity`` slots and length 0."""
+    return WarpLinks(wp.empty(capacity, dtype=wp.int32, device=device),
+                     wp.empty(capacity, dtype=wp.int32, device=device),
+                     device_int(0, device), 0)
+
+
+def root_links(offset: wp.array, num_faces: int, device: str) -> WarpLinks:
+    """All ordered pairs of distinct faces as root patches, sender-major, from the faces' first
+    TREE indices ``offset`` (F + 1,) int32 on ``device``."""
+    count = num_faces * (num_faces - 1)
+    queue = empty_links(max(count, 1), device)
+    wp.launch(kf.initial_links_kernel, dim=count, device=device,
+              inputs=[offset, num_faces, queue.sender, queue.receiver])
+    queue.count.fill_(count)
+    queue.size = count
+    return queue
+
+
+def initial_links(scene: WarpScene) -> WarpLinks:
+    """All ordered pairs of distinct faces as root patches, sender-major."""
+    return root_links(scene.data.offset, scene.num_faces, scene.device)

@@ -12,7 +12,7 @@ import warp as wp
 # Forward only: no adjoint kernels to generate and compile.
 wp.set_module_options({"enable_backward": False})
 
-from backends.warp.kernels_light import AreaLight
+from backends.warp.kernels.light import AreaLight
 from backends.warp.patch import Face, SceneData, front_bin
 
 

@@ -1,34 +1,26 @@
-"""Recorded launch sequences of the fast paths, sized to fixed capacities, counts on the device.
+"""Recorded launch sequences of the fast paths, sized to a ``CapacityPlan``, counts on the device.
 
 A plan owns copies of the scene's arrays (refreshed before each replay, so a moved scene with
-the same TREE layout replays the same graph), every buffer, and on CUDA the captured graph.
+the same TREE layout replays the same graph), every buffer, and on CUDA the captured graph. It is
+the ``Plan`` of ``framework.flow.capacity``: ``replay(scene)`` reads one ``ReplayStatus``,
+``result(status)`` is what the fused path returns.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
 
 import warp as wp
 
-from backends.warp import kernels_recode as kr
-from backends.warp import kernels_refine as kf
-from backends.warp import kernels_tree as kt
-from backends.warp.arrays import WarpLinks, WarpRecoded, WarpScene, WarpTree
-from backends.warp.linkgen import empty_links
+from backends.warp.kernels import recode as kr
+from backends.warp.kernels import reduce as kv
+from backends.warp.kernels import refine as kf
+from backends.warp.kernels import tree as kt
 from backends.warp.patch import SceneData
+from backends.warp.scene import WarpLinks, WarpRecoded, WarpScene, WarpTree, empty_links, root_links
+from framework.flow.capacity import CapacityPlan, ReplayStatus
 
-STATUS_FIELDS = ("overflow", "links", "rounds", "patches", "recoded")
-
-
-@dataclass(frozen=True)
-class Status:
-    """What a replay reports in one read: overflow flag and lengths."""
-
-    overflow: bool
-    links: int
-    rounds: int
-    patches: int
-    recoded: int
+STATUS_FIELDS = tuple(field.name for field in dataclasses.fields(ReplayStatus))
 
 
 def _own_copy(data: SceneData) -> SceneData:
@@ -42,29 +34,30 @@ def _own_copy(data: SceneData) -> SceneData:
 
 
 class RefinementPlan:
-    """Oracle -> scan -> refine for ``len(capacities)`` rounds.
+    """Oracle -> scan -> refine for ``len(capacities.rounds)`` rounds.
 
     Args:
         scene: the scene whose layout this plan serves.
-        capacities: launch size of each round's queue; round 0 is the root links. Children
-            beyond the last round's successor capacity (0) raise the overflow flag.
-        link_capacity: slots of the final link list.
+        capacities: ``rounds``, the launch size of each round's queue (round 0: the root links;
+            children beyond the last round's successor capacity, 0, raise the overflow flag),
+            and ``links``, the slots of the final link list.
     """
 
-    def __init__(self, scene: WarpScene, capacities: list[int], link_capacity: int):
+    def __init__(self, scene: WarpScene, capacities: CapacityPlan):
         device = self.device = scene.device
         self.data = _own_copy(scene.data)
-        self.capacities = list(capacities)
-        self.initial = _initial_links(self.data, scene.num_faces, device)
-        largest = max(self.capacities)
-        self.queues = [empty_links(max(self.capacities[1:] + [1]), device) for _ in range(2)]
+        self.capacities = capacities
+        self.initial = root_links(self.data.offset, scene.num_faces, device)
+        rounds = capacities.rounds
+        largest = max(rounds)
+        self.queues = [empty_links(max((*rounds[1:], 1)), device) for _ in range(2)]
         self.decision = wp.empty(largest, dtype=wp.int32, device=device)
         self.counts = wp.empty(largest, dtype=wp.vec2i, device=device)
         self.offsets = wp.empty(largest, dtype=wp.vec2i, device=device)
         self.totals = wp.zeros(1, dtype=wp.vec2i, device=device)
         self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
         self.rounds = wp.zeros(1, dtype=wp.int32, device=device)
-        self.links = empty_links(link_capacity, device)
+        self.links = empty_links(capacities.links, device)
         self.status = wp.zeros(len(STATUS_FIELDS), dtype=wp.int32, device=device)
         self.graph = None
         self._build()
@@ -84,10 +77,11 @@ class RefinementPlan:
         self.record_status(self.links.count, self.links.count, self.links.count)
 
     def record_refinement(self) -> None:
-        for index, dim in enumerate(self.capacities):
+        rounds = self.capacities.rounds
+        for index, dim in enumerate(rounds):
             queue = self.initial if index == 0 else self.queues[(index - 1) % 2]
             nxt = self.queues[index % 2]
-            following = self.capacities[index + 1] if index + 1 < len(self.capacities) else 0
+            following = rounds[index + 1] if index + 1 < len(rounds) else 0
             wp.launch(kf.oracle_kernel, dim=dim, device=self.device,
                       inputs=[self.data, queue.sender, queue.receiver, queue.count,
                               self.decision, self.counts])
@@ -107,7 +101,7 @@ class RefinementPlan:
         for slot, source in enumerate((self.overflow, links, self.rounds, patches, recoded)):
             wp.copy(self.status, source, dest_offset=slot, count=1)
 
-    def replay(self, scene: WarpScene) -> Status:
+    def replay(self, scene: WarpScene) -> ReplayStatus:
         """Refreshes the scene arrays, runs the plan and reads its status (one small read)."""
         wp.copy(self.data.faces, scene.data.faces)
         if self.graph is not None:
@@ -115,9 +109,14 @@ class RefinementPlan:
         else:
             self.record()
         values = self.status.numpy()
-        return Status(bool(values[0]), *(int(v) for v in values[1:]))
+        return ReplayStatus(bool(values[0]), *(int(v) for v in values[1:]))
 
-    def links_result(self, status: Status) -> WarpLinks:
+    def result(self, status: ReplayStatus) -> tuple[WarpLinks, int]:
+        """(links, rounds) of the replay that reported ``status``; the links live in the
+        plan's buffers."""
+        return self.links_result(status), status.rounds
+
+    def links_result(self, status: ReplayStatus) -> WarpLinks:
         return WarpLinks(self.links.sender, self.links.receiver, self.links.count, status.links)
 
 
@@ -125,34 +124,33 @@ class LinkCreationPlan(RefinementPlan):
     """Refinement followed by mark, topology, push-down, bin search, recode and IV reduction.
 
     Args:
-        pushed_capacities: link slots after each push-down round.
-        patch_capacity: NP bound for the IV minimum array (at most T).
-        kept_capacity: IV: slots of the reduced links (more raise the overflow flag).
+        capacities: as for ``RefinementPlan``, and ``pushed``, the link slots after each
+            push-down round; ``patches``, the NP bound for the IV minimum array (at most T);
+            ``kept``, IV: the slots of the reduced links (more raise the overflow flag).
     """
 
-    def __init__(self, scene: WarpScene, capacities: list[int], link_capacity: int,
-                 pushed_capacities: list[int], patch_capacity: int, kept_capacity: int = 0):
+    def __init__(self, scene: WarpScene, capacities: CapacityPlan):
         device = scene.device
         self.tree_size = scene.tree_size
         self.half = scene.data.half
         self.iv = scene.geometry.config.method == "iv"
-        self.patch_capacity = patch_capacity
+        self.patch_capacity = capacities.patches
         self.occupied = wp.zeros(self.tree_size, dtype=wp.int32, device=device)
         self.marks = wp.empty(self.tree_size, dtype=wp.int32, device=device)
         self.scanned = wp.empty(self.tree_size, dtype=wp.int32, device=device)
         self.tree = WarpTree(*(wp.empty(self.tree_size, dtype=wp.int32, device=device)
                                for _ in range(5)), count=wp.zeros(1, dtype=wp.int32,
                                                                   device=device))
-        self.pushed = [empty_links(c, device) for c in pushed_capacities]
-        final = max([link_capacity] + list(pushed_capacities))
+        self.pushed = [empty_links(c, device) for c in capacities.pushed]
+        final = max((capacities.links, *capacities.pushed))
         self.scratch = wp.empty(final, dtype=wp.int32, device=device)
         self.scratch_offsets = wp.empty(final, dtype=wp.int32, device=device)
         self.recoded = _recoded_buffers(final, device)
-        self.reduced = _recoded_buffers(kept_capacity, device) if self.iv else None
+        self.reduced = _recoded_buffers(capacities.kept, device) if self.iv else None
         self.fb = [wp.empty(final, dtype=wp.int32, device=device) for _ in range(2)]
-        self.minimum = wp.empty(patch_capacity * self.half if self.iv else 1, dtype=wp.uint64,
+        self.minimum = wp.empty(self.patch_capacity * self.half if self.iv else 1, dtype=wp.uint64,
                                 device=device)
-        super().__init__(scene, capacities, link_capacity)
+        super().__init__(scene, capacities)
 
     def record(self) -> None:
         self.overflow.zero_()
@@ -216,31 +214,37 @@ class LinkCreationPlan(RefinementPlan):
         dim, links, out = self.recode_dim, self.recoded, self.reduced
         self._launch(kt.check_capacity_kernel, 1,
                      [self.tree.count, self.patch_capacity, self.overflow])
-        self._launch(kr.clear_minimum_kernel, self.minimum.shape[0],
+        self._launch(kv.clear_minimum_kernel, self.minimum.shape[0],
                      [self.minimum, self.tree.count, self.half])
-        self._launch(kr.write_minimum_kernel, dim,
+        self._launch(kv.write_minimum_kernel, dim,
                      [links.dst, links.dist, links.sender, links.count, self.minimum])
         keep, offsets = self.scratch[:dim], self.scratch_offsets[:dim]
-        self._launch(kr.mark_longer_kernel, dim,
+        self._launch(kv.mark_longer_kernel, dim,
                      [links.dst, links.dist, links.sender, links.count, self.minimum, keep])
         wp.utils.array_scan(keep, offsets, inclusive=False)
         self._launch(kt.scan_total_kernel, 1,
                      [keep, offsets, dim, out.capacity, out.count, self.overflow])
-        self._launch(kr.compact_links_kernel, dim,
+        self._launch(kv.compact_links_kernel, dim,
                      [keep, offsets, links.count, links.src, links.dst, links.kind, links.weight,
                       links.dist, links.sender, out.src, out.dst, out.kind, out.weight, out.dist,
                       out.sender])
 
-    def links_result(self, status: Status) -> WarpLinks:
+    def result(self, status: ReplayStatus) -> tuple[WarpLinks, WarpTree, WarpRecoded, int]:
+        """(links, tree, recoded, rounds) of the replay that reported ``status``, in the plan's
+        buffers."""
+        return (self.links_result(status), self.tree_result(status),
+                self.recoded_result(status), status.rounds)
+
+    def links_result(self, status: ReplayStatus) -> WarpLinks:
         links = self.final_links
         return WarpLinks(links.sender, links.receiver, links.count, status.links)
 
-    def tree_result(self, status: Status) -> WarpTree:
+    def tree_result(self, status: ReplayStatus) -> WarpTree:
         tree = self.tree
         return WarpTree(tree.compact, tree.key, tree.level, tree.parent, tree.first_child,
                         tree.count, status.patches)
 
-    def recoded_result(self, status: Status) -> WarpRecoded:
+    def recoded_result(self, status: ReplayStatus) -> WarpRecoded:
         out = self.reduced if self.iv else self.recoded
         return WarpRecoded(out.src, out.dst, out.kind, out.weight, out.dist, out.sender,
                            out.count, status.recoded)
@@ -252,12 +256,3 @@ def _recoded_buffers(capacity: int, device: str) -> WarpRecoded:
     return WarpRecoded(ints[0], ints[1], ints[2], floats[0], floats[1], ints[3],
                        wp.zeros(1, dtype=wp.int32, device=device))
 
-
-def _initial_links(data: SceneData, num_faces: int, device: str) -> WarpLinks:
-    count = num_faces * (num_faces - 1)
-    queue = empty_links(max(count, 1), device)
-    wp.launch(kf.initial_links_kernel, dim=count, device=device,
-              inputs=[data.offset, num_faces, queue.sender, queue.receiver])
-    queue.count.fill_(count)
-    queue.size = count
-    return queue

@@ -1,0 +1,95 @@
+"""Fast paths: link refinement and whole link creation replayed from capacity plans, and the
+bounce as one CUDA graph.
+
+Link refinement and link creation are ``framework.flow.capacity``'s planned paths: the first
+call for a ``plan_key`` runs the framework's staged flow on this backend's own stages (exact,
+with host reads), which gives the result and the size of every round; ``plan_capacities`` grows
+those sizes, and ``fast_plan`` records every launch sized to them, counts kept on the device. On
+CUDA the recording is captured once in a CUDA graph and replayed; on the CPU the same launches
+run directly. A replay reads one small status (overflow flag and lengths); if a capacity
+overflowed (or the queue was not empty after the planned rounds), the staged run is repeated and
+the plan rebuilt from what it saw.
+
+The returned links, tree and recoded links live in the plan's buffers: the next call on the
+same layout overwrites them. The bounce (``FusedBounce``) needs no plan: its launch sizes are
+known (NP, the recoded links), and on CUDA its four stages are captured once per set of arrays.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import warp as wp
+
+from backends.warp.fast_plan import LinkCreationPlan, RefinementPlan
+from backends.warp.light import WarpLight, gather, local, pull, push
+from backends.warp.scene import WarpRecoded, WarpScene, WarpTree
+from framework.core.stages import Backend, StageGroup
+from framework.flow.capacity import PlannedLinkCreation, PlannedRefinement
+
+
+def plan_key(scene: WarpScene) -> tuple:
+    """What a plan's graph depends on: device, TREE layout, configuration and eps."""
+    geometry = scene.geometry
+    return (scene.device, geometry.tree.offset.tobytes(), geometry.config,
+            float(geometry.faces.eps))
+
+
+def fused_paths(backend: Backend) -> dict[StageGroup, Callable[..., Any]]:
+    """New fused paths for ``backend`` (a WarpBackend), by group, with empty plan and graph
+    caches: the planned LINK_REFINEMENT and LINK_CREATION, and the BOUNCE graph."""
+    return {StageGroup.LINK_REFINEMENT: PlannedRefinement(backend, key=plan_key,
+                                                          build=RefinementPlan),
+            StageGroup.LINK_CREATION: PlannedLinkCreation(backend, key=plan_key,
+                                                          build=LinkCreationPlan),
+            StageGroup.BOUNCE: FusedBounce()}
+
+
+class FusedBounce:
+    """``f(scene, tree, recoded, light) -> light``: gather -> push -> local -> pull as one call.
+
+    On CUDA the four stages are captured in a CUDA graph the first time a combination of light
+    state, recoded links and tree arrays is seen, and replayed afterwards (later bounces, and
+    later frames whose init_light reused the state's arrays); on the CPU they run directly. A
+    graph is keyed by every device address and launch size it captured, so a replay reads
+    exactly the arrays it was given. The most recent ``MAX_GRAPHS`` graphs are kept.
+    """
+
+    MAX_GRAPHS = 4
+
+    def __init__(self):
+        self.graphs: dict[tuple, object] = {}
+
+    def __call__(self, scene: WarpScene, tree: WarpTree, recoded: WarpRecoded,
+                 state: WarpLight) -> WarpLight:
+        if not wp.get_device(scene.device).is_cuda:
+            return self._bounce(scene, tree, recoded, state)
+        key = _graph_key(scene, tree, recoded, state)
+        graph = self.graphs.get(key)
+        if graph is None:
+            with wp.ScopedCapture(device=scene.device) as capture:
+                self._bounce(scene, tree, recoded, state)
+            graph = self.graphs[key] = capture.graph
+            while len(self.graphs) > self.MAX_GRAPHS:
+                self.graphs.pop(next(iter(self.graphs)))
+        wp.capture_launch(graph)
+        return state
+
+    @staticmethod
+    def _bounce(scene, tree, recoded, state):
+        state = gather(scene, recoded, state)
+        state = push(scene, tree, state)
+        state = local(scene, tree, state, state.direct)
+        return pull(scene, tree, state)
+
+
+def _graph_key(scene: WarpScene, tree: WarpTree, recoded: WarpRecoded, state: WarpLight) -> tuple:
+    """Everything a captured bounce depends on: array addresses, launch sizes, scalars."""
+    arrays = [scene.data.faces, scene.data.offset, scene.data.cosine_weight, scene.albedo,
+              scene.emission, tree.key, tree.level, tree.parent, tree.first_child, recoded.src,
+              recoded.dst, recoded.kind, recoded.weight, recoded.dist, recoded.count,
+              state.incident, state.exitant, state.previous, state.dmin, state.direct]
+    pointers = tuple(None if a is None else a.ptr for a in arrays)
+    return (str(scene.device), pointers, recoded.launch_dim(), state.num_patches, state.half,
+            scene.geometry.tree.depth, scene.geometry.config.method)
