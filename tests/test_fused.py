@@ -75,10 +75,14 @@ MODE_OF = {StageGroup.LINK_REFINEMENT: "refinement", StageGroup.LINK_CREATION: "
 def test_fused_link_paths_equal_staged_and_reference(target, group, scene_key, config):
     backend = _declaring(target, group)
     _, staged = link_creation(backend, _scene(scene_key), config, "staged")
+    results = []
     for call in range(2):  # the first call plans, the second replays
         _, fast = link_creation(backend, _scene(scene_key), config, MODE_OF[group])
         _agree(fast, staged, config, f"fast call {call} vs staged")
         _agree(fast, _reference(scene_key, config), config, f"fast call {call} vs reference")
+        results.append(fast)
+    replayed = compare_link_creation(results[1], results[0])
+    assert replayed.ok and replayed.mismatched_links == 0, f"replay vs first call: {replayed}"
 
 
 @pytest.mark.parametrize("target", TARGETS)

@@ -29,20 +29,11 @@ CONFIGS = [LinkConfig(64, 1 / 16, "ar"), LinkConfig(64, 1 / 64, "iv", push_down=
 
 
 def _compare(backend: WarpBackend, scene: Scene, config: LinkConfig) -> None:
+    """The fast path gives exactly the staged result (the same kernels run in both)."""
     _, staged = link_creation(backend, scene, config, "staged")
     _, fast = link_creation(backend, scene, config, "fast")
     result = compare_link_creation(fast, staged)
     assert result.ok and result.mismatched_links == 0, str(result)
-
-
-@pytest.mark.parametrize("device", DEVICES)
-@pytest.mark.parametrize("config", CONFIGS, ids=lambda c: c.label().replace(" ", "_"))
-def test_fused_link_creation_matches_staged(device, config):
-    backend = WarpBackend(device)
-    _compare(backend, cornell_box(), config)      # first call: staged discovery, plan built
-    _compare(backend, cornell_box(), config)      # second call: the plan is replayed
-    fused = backend.fused(StageGroup.LINK_CREATION)
-    assert (fused.rebuilds, fused.replays) == (1, 1)
 
 
 def _links_of(backend: WarpBackend, geometry: SceneGeometry) -> set:
@@ -117,25 +108,16 @@ def test_write_minimum_ties_go_to_the_smallest_sender():
     assert keep.tolist() == [0, 1, 0, 1]
 
 
-def test_warmup_and_clock():
+def test_warmup_loads_every_kernel_module_and_the_cpu_clock_is_the_host_s():
+    from backends.warp.device import KERNEL_MODULES
     backend = WarpBackend("cpu")
-    assert backend.warmup() >= 0.0
+    for name in KERNEL_MODULES:
+        wp.get_module(name).unload()
+    assert all(not wp.get_module(name).execs for name in KERNEL_MODULES)
+    backend.warmup()
+    assert all(wp.get_module(name).execs for name in KERNEL_MODULES)
     assert backend.clock().method == "host_perf_counter"
     assert backend.peak_memory_bytes() is None
-
-
-@pytest.mark.parametrize("device", DEVICES)
-@pytest.mark.parametrize("method", ["ar", "iv"])
-def test_fused_bounce_matches_staged(device, method):
-    from framework.harness.conformance import compare_light
-    from framework.harness.runs import light_run
-    config = LinkConfig(64, 1 / 16, method)
-    backend = WarpBackend(device)
-    staged = light_run(backend, cornell_box(), config, 3, "staged").field
-    fast = light_run(backend, cornell_box(), config, 3, "fast").field
-    result = compare_light(fast, staged, rtol=1e-6)
-    assert result.ok, str(result)
-    assert np.abs(fast.exitant).max() > 0.0
 
 
 @pytest.mark.parametrize("device", DEVICES)
