@@ -1,5 +1,6 @@
 """Torch-specific checks beyond the conformance matrix: the float32 form factor where Lambert's
-sum cancels, the IV ordering key, device validation and a scene without lights.
+sum cancels, the IV ordering key, device validation, a scene without lights, and the fast
+path's flow (eager kernels, on the CPU).
 
 Skipped as a whole where torch is not installed.
 """
@@ -11,16 +12,19 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from backends.reference.patches import form_factor as reference_form_factor
-from backends.torch import TorchBackend
-from backends.torch import fused as fast_path
-from backends.torch.formfactor import form_factor
-from backends.torch.recode import Recoded, _order_key
+from backends.reference.patch import form_factor as reference_form_factor
+from backends.torch import TorchBackend, fast, recode
+from backends.torch.patch import form_factor
+from backends.torch.reduce import order_key
+from backends.torch.scene import Recoded
 from framework.core.config import LinkConfig
 from framework.core.errors import BackendUnavailableError
 from framework.core.geometry import SceneGeometry
+from framework.core.outputs import RecodedLinks
 from framework.core.randomscene import random_scene
-from framework.harness.conformance import HostLinkCreation, compare_link_creation
+from framework.core.stages import StageGroup
+from framework.flow.pipeline import select_fused
+from framework.harness.conformance import HostLinkCreation
 from framework.harness.runs import light_run, link_creation
 from tests.conftest import cornell_box
 
@@ -67,7 +71,7 @@ def test_order_key_orders_by_distance_then_sender():
     empty = torch.zeros(5)
     recoded = Recoded(src=sender, dst=sender, kind=sender.to(torch.int8), weight=empty,
                       dist=dist2.sqrt(), dist2=dist2, sender=sender)
-    order = torch.argsort(_order_key(recoded)).tolist()
+    order = torch.argsort(order_key(recoded)).tolist()
     assert order == [4, 2, 1, 0, 3]
 
 
@@ -77,8 +81,12 @@ def test_absent_device_is_an_error_naming_the_present_ones():
 
 
 def test_capabilities_are_declared_honestly():
-    caps = TorchBackend.capabilities
+    """The CPU instance declares no fused group, so no flow reaches the compiled kernels."""
+    backend = TorchBackend("cpu")
+    caps = backend.capabilities
     assert caps.float64 is False and caps.atomics is True and not caps.fused
+    assert backend.fused(StageGroup.LINK_CREATION) is None
+    assert select_fused(backend, "fast", StageGroup.LINK_CREATION) is None
 
 
 def test_scene_without_lights_has_no_direct_light():
@@ -89,16 +97,49 @@ def test_scene_without_lights_has_no_direct_light():
     assert not np.any(run.field.exitant)
 
 
+def _sorted_recoded(recoded: RecodedLinks) -> np.ndarray:
+    """The recoded links as (NL, 5) float64 rows in lexicographic order."""
+    rows = np.stack([recoded.src, recoded.dst, recoded.kind, recoded.weight, recoded.dist], 1)
+    return rows[np.lexsort(rows.T[::-1])]
+
+
+def _assert_same_link_creation(got: HostLinkCreation, want: HostLinkCreation) -> None:
+    assert got.links.as_set() == want.links.as_set()
+    assert len(got.links) == len(want.links)
+    for name in ("key", "level", "parent", "first_child"):
+        np.testing.assert_array_equal(getattr(got.tree, name), getattr(want.tree, name), name)
+    np.testing.assert_array_equal(_sorted_recoded(got.recoded), _sorted_recoded(want.recoded))
+
+
+def _counting(kernels: fast.Kernels, calls: dict[str, int]) -> fast.Kernels:
+    """``kernels`` that count their calls in ``calls``, by kernel name."""
+    def counted(name):
+        def call(*args):
+            calls[name] = calls.get(name, 0) + 1
+            return getattr(kernels, name)(*args)
+        return call
+    return fast.Kernels(*(counted(name) for name in ("oracle", "bin_search", "form_factor")))
+
+
 @pytest.mark.parametrize("config", [LinkConfig(64, 1 / 64, "iv"), LinkConfig(64, 1 / 16, "ar", 1)],
                          ids=["iv", "ar-push-down"])
 def test_fast_path_flow_matches_the_staged_pipeline(config):
-    """The fast path's own stage flow, run with the eager kernels (compiling is for CUDA)."""
+    """The fast path with the eager kernels (compiling is for CUDA) gives exactly the staged
+    result, calling its kernels from the framework's flow: the oracle once per round, the bin
+    search once, the form factor once per CPU block of links. The backend declares the fast
+    path as it does on CUDA, so the stages must not declare it again."""
     backend = TorchBackend("cpu")
     scene = cornell_box()
-    _, staged = link_creation(backend, scene, config)
+    staged_run, staged = link_creation(backend, scene, config)
+    backend.capabilities = TorchBackend.cuda_capabilities
     uploaded = backend.upload(SceneGeometry.build(scene, config))
-    links, tree, recoded, _ = fast_path.link_creation(fast_path.EAGER, uploaded)
+    calls: dict[str, int] = {}
+    links, tree, recoded, rounds = fast.link_creation(
+        fast.KernelStages(backend, _counting(fast.EAGER, calls)), uploaded)
     got = HostLinkCreation(backend.links_to_host(links), backend.tree_to_host(tree),
                            backend.recoded_to_host(recoded))
-    result = compare_link_creation(got, staged)
-    assert result.ok and result.mismatched_links == 0, str(result)
+    _assert_same_link_creation(got, staged)
+    assert rounds == staged_run.counts.rounds
+    before = staged_run.counts.num_links_before_reduction
+    assert calls == {"oracle": rounds, "bin_search": 1,
+                     "form_factor": -(-before // recode.CPU_BLOCK)}

@@ -1,14 +1,21 @@
-"""Torch devices, CUDA-event timing and peak memory."""
+"""Torch devices: discovery, synchronisation, CUDA-event timing, peak memory and the copy probe.
+
+Every function but ``devices`` and ``resolve`` takes the backend's torch device first, so that
+``TorchBackend`` forwards its device methods here with that device as context.
+"""
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import torch
 
 from framework.core.errors import BackendUnavailableError
 from framework.core.stages import DeviceInfo
+from framework.core.timing import Clock, HostClock
 
 
-def present_devices() -> list[DeviceInfo]:
+def devices() -> list[DeviceInfo]:
     """``cpu`` and ``cuda:N`` for every visible CUDA device."""
     threads = torch.get_num_threads()
     found = [DeviceInfo("cpu", "cpu", f"torch {torch.__version__}, {threads} threads")]
@@ -25,7 +32,7 @@ def resolve(name: str) -> torch.device:
     Raises:
         BackendUnavailableError: ``name`` is not one of the present devices; lists them.
     """
-    present = [d.name for d in present_devices()]
+    present = [d.name for d in devices()]
     if name not in present:
         raise BackendUnavailableError(f"torch: no device {name!r}; present: {present}")
     return torch.device(name)
@@ -47,3 +54,36 @@ class CudaEventClock:
     def elapsed_ms(self, start: torch.cuda.Event, end: torch.cuda.Event) -> float:
         end.synchronize()
         return float(start.elapsed_time(end))
+
+
+def synchronize(device: torch.device) -> None:
+    """Waits for the work queued on a CUDA device; the CPU runs synchronously."""
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+def clock(device: torch.device) -> Clock:
+    """CUDA events on a CUDA device, else the host clock."""
+    if device.type == "cuda":
+        return CudaEventClock(device)
+    return HostClock(lambda: synchronize(device))
+
+
+def peak_memory_bytes(device: torch.device) -> int | None:
+    """Peak bytes allocated by torch on a CUDA device since the last reset; None on the CPU."""
+    if device.type == "cuda":
+        return int(torch.cuda.max_memory_allocated(device))
+    return None
+
+
+def reset_peak_memory(device: torch.device) -> None:
+    """Starts a new peak-memory window on a CUDA device (nothing on the CPU)."""
+    if device.type == "cuda":
+        torch.cuda.reset_peak_memory_stats(device)
+
+
+def copy_probe(device: torch.device, nbytes: int) -> Callable[[], None]:
+    """A copy of one ``nbytes`` uint8 tensor into another, both allocated here on ``device``."""
+    source = torch.empty(nbytes, dtype=torch.uint8, device=device)
+    target = torch.empty_like(source)
+    return lambda: target.copy_(source)

@@ -1,6 +1,5 @@
-"""Bin encoding and Implicit Visibility reduction in torch (ALGORITHM.md section 4): bin search,
-recode links (form factor of the clipped sender polygon), write minimum, mark longer links,
-compact links."""
+"""Bin encoding in torch (ALGORITHM.md section 4): bin search, recode links (form factor of the
+clipped sender polygon, ``patch.form_factor``), and the host copy of recoded links."""
 
 from __future__ import annotations
 
@@ -9,14 +8,13 @@ import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
-from backends.torch.formfactor import Vec, form_factor
-from backends.torch.linkgen import Links, Tree, dot
-from backends.torch.scene import INDEX, TorchScene, gather
-from framework.core.outputs import ANTIRADIANCE, RADIANCE
+from backends.torch.patch import Vec, dot, form_factor, front_bin
+from backends.torch.scene import Links, Recoded, TorchScene, Tree, gather, host_array
+from framework.core.outputs import ANTIRADIANCE, RADIANCE, RecodedLinks
 
-NO_LINK = torch.iinfo(torch.int64).max
 CPU_BLOCK = 1 << 14      # links per form-factor block on the CPU
 
 
@@ -37,52 +35,6 @@ class Bins:
     sender_face: torch.Tensor
     receiver_face: torch.Tensor
     offset: torch.Tensor
-
-
-@dataclass(frozen=True)
-class Recoded:
-    """Recoded links on the scene's device, NL links.
-
-    Attributes:
-        src, dst: (NL,) int64 sender and receiver bins.
-        kind: (NL,) int8 RADIANCE or ANTIRADIANCE.
-        weight, dist: (NL,) float32.
-        dist2: (NL,) float32 squared distance, the exact ordering key of the IV reduction.
-        sender: (NL,) int64 compact index of the sender (the IV tie rule).
-    """
-
-    src: torch.Tensor
-    dst: torch.Tensor
-    kind: torch.Tensor
-    weight: torch.Tensor
-    dist: torch.Tensor
-    dist2: torch.Tensor
-    sender: torch.Tensor
-
-    def take(self, index: torch.Tensor) -> Recoded:
-        """The links at ``index`` ((M,) int64)."""
-        return Recoded(*(gather(getattr(self, name), index) for name in
-                         ("src", "dst", "kind", "weight", "dist", "dist2", "sender")))
-
-
-def front_bin(direction: torch.Tensor, tangent: torch.Tensor, bitangent: torch.Tensor,
-              normal: torch.Tensor, k: int) -> torch.Tensor:
-    """Front bin fb in [0, n/2) of unit directions in the frames (t, b, n).
-
-    Args:
-        direction, tangent, bitangent, normal: (N, 3) float32.
-        k: bands of z per hemisphere.
-    Returns:
-        (N,) int64; z is clamped to >= 0 first (ALGORITHM.md 3).
-    """
-    # + 0.0 turns an exact -0 into +0, as the reference's sums do, so atan2 of an exact axis
-    # direction picks the same sector.
-    x = dot(direction, tangent) + 0.0
-    y = dot(direction, bitangent) + 0.0
-    z = dot(direction, normal).clamp(min=0.0)
-    iz = torch.floor((z + 1.0) * k).clamp(0, 2 * k - 1).to(INDEX)
-    ip = torch.floor((torch.atan2(y, x) + math.pi) * k / math.pi).clamp(0, 2 * k - 1).to(INDEX)
-    return (iz - k) * (2 * k) + ip
 
 
 def _offset(scene: TorchScene, links: Links) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -161,7 +113,7 @@ def _form_factors(scene: TorchScene, links: Links, bins: Bins,
 def recode_links(scene: TorchScene, tree: Tree, links: Links, bins: Bins,
                  factor_of: Callable[..., torch.Tensor] = form_factor) -> Recoded:
     """Bins of the compact tree, form-factor weight and distance of every final link;
-    ``factor_of`` is ``formfactor.form_factor`` or a compiled twin (the fast path)."""
+    ``factor_of`` is ``patch.form_factor`` or a compiled twin (the fast path)."""
     d = bins.offset
     half_bins = scene.front_bins
     s_idx, r_idx = gather(tree.compact, links.sender), gather(tree.compact, links.receiver)
@@ -174,29 +126,8 @@ def recode_links(scene: TorchScene, tree: Tree, links: Links, bins: Bins,
                    dist=dist2.sqrt(), dist2=dist2, sender=s_idx)
 
 
-def _order_key(recoded: Recoded) -> torch.Tensor:
-    """(NL,) int64 ``dist2 bits << 32 | sender``: ordered like (dist, sender), since the bits of a
-    non-negative float32 order like its value."""
-    bits = recoded.dist2.contiguous().view(torch.int32).to(INDEX)
-    return (bits << 32) | recoded.sender
-
-
-def write_minimum(scene: TorchScene, tree: Tree, recoded: Recoded) -> torch.Tensor:
-    """Per receiver bin the smallest order key (atomic minimum by scatter_reduce amin).
-
-    Returns:
-        (NP * n/2,) int64, NO_LINK where no link arrives.
-    """
-    minimum = torch.full((tree.num_patches * scene.front_bins,), NO_LINK, dtype=INDEX,
-                         device=scene.device)
-    return minimum.scatter_reduce_(0, recoded.dst, _order_key(recoded), reduce="amin")
-
-
-def mark_longer_links(recoded: Recoded, minimum: torch.Tensor) -> torch.Tensor:
-    """(NL,) bool: True for the one link kept per receiver bin."""
-    return _order_key(recoded) == gather(minimum, recoded.dst)
-
-
-def compact_links(recoded: Recoded, keep: torch.Tensor) -> Recoded:
-    """The kept links (boolean compaction; one host read of their number)."""
-    return recoded.take(torch.nonzero(keep).squeeze(1))
+def recoded_to_host(recoded: Recoded) -> RecodedLinks:
+    """src, dst (int64), kind (int8), weight and dist (float64) as (NL,) host arrays."""
+    return RecodedLinks(host_array(recoded.src, np.int64), host_array(recoded.dst, np.int64),
+                        host_array(recoded.kind, np.int8), host_array(recoded.weight, np.float64),
+                        host_array(recoded.dist, np.float64))

@@ -9,9 +9,8 @@ import functools
 import numpy as np
 import torch
 
-from backends.torch.linkgen import Tree, dot
-from backends.torch.recode import front_bin
-from backends.torch.scene import FLOAT, INDEX, TorchScene, constant
+from backends.torch.patch import dot, front_bin
+from backends.torch.scene import FLOAT, INDEX, TorchScene, Tree, constant
 from framework.core.image import GAMMA, camera_rays
 from framework.core.scene import Camera
 from framework.core.stages import RenderOptions

@@ -1,4 +1,5 @@
-"""The uploaded scene: per-face, per-face-pair and per-TREE-node tables as torch tensors.
+"""The uploaded scene (per-face, per-face-pair and per-TREE-node tables as torch tensors), the
+root links, and the containers the stages pass on: links, compact tree, recoded links.
 
 Patch geometry follows from a TREE index alone (ALGORITHM.md section 2); on the device it is
 looked up from node tables built once per upload instead of being decoded per link in every
@@ -120,6 +121,88 @@ class TorchScene:
         return self.geometry.config.front_bins
 
 
+@dataclass(frozen=True)
+class Links:
+    """A queue or list of links as global TREE indices, int64 on the scene's device.
+
+    The final list grows by one chunk per refinement round; ``sender``/``receiver`` join the
+    chunks (refine joins them once, in the last round).
+
+    Attributes:
+        senders, receivers: tuples of (N_c,) int64 chunks, N = sum of the N_c.
+    """
+
+    senders: tuple[torch.Tensor, ...]
+    receivers: tuple[torch.Tensor, ...]
+
+    @classmethod
+    def of(cls, sender: torch.Tensor, receiver: torch.Tensor) -> Links:
+        return cls((sender,), (receiver,))
+
+    def __len__(self) -> int:
+        return sum(int(c.shape[0]) for c in self.senders)
+
+    @property
+    def sender(self) -> torch.Tensor:
+        """(N,) int64 sender TREE indices."""
+        return self.senders[0] if len(self.senders) == 1 else torch.cat(self.senders)
+
+    @property
+    def receiver(self) -> torch.Tensor:
+        """(N,) int64 receiver TREE indices."""
+        return self.receivers[0] if len(self.receivers) == 1 else torch.cat(self.receivers)
+
+    def joined(self) -> Links:
+        return Links.of(self.sender, self.receiver)
+
+    def extended(self, sender: torch.Tensor, receiver: torch.Tensor) -> Links:
+        return Links(self.senders + (sender,), self.receivers + (receiver,))
+
+
+@dataclass(frozen=True)
+class Tree:
+    """The compact tree on the scene's device (NP patches, T TREE nodes).
+
+    Attributes:
+        compact: (T,) int64 compact index of each TREE node, -1 where unused.
+        key, level, parent, first_child: (NP,) int64, as in framework.core.outputs.CompactTree.
+        num_patches: NP (host int).
+    """
+
+    compact: torch.Tensor
+    key: torch.Tensor
+    level: torch.Tensor
+    parent: torch.Tensor
+    first_child: torch.Tensor
+    num_patches: int
+
+
+@dataclass(frozen=True)
+class Recoded:
+    """Recoded links on the scene's device, NL links.
+
+    Attributes:
+        src, dst: (NL,) int64 sender and receiver bins.
+        kind: (NL,) int8 RADIANCE or ANTIRADIANCE.
+        weight, dist: (NL,) float32.
+        dist2: (NL,) float32 squared distance, the exact ordering key of the IV reduction.
+        sender: (NL,) int64 compact index of the sender (the IV tie rule).
+    """
+
+    src: torch.Tensor
+    dst: torch.Tensor
+    kind: torch.Tensor
+    weight: torch.Tensor
+    dist: torch.Tensor
+    dist2: torch.Tensor
+    sender: torch.Tensor
+
+    def take(self, index: torch.Tensor) -> Recoded:
+        """The links at ``index`` ((M,) int64)."""
+        return Recoded(*(gather(getattr(self, name), index) for name in
+                         ("src", "dst", "kind", "weight", "dist", "dist2", "sender")))
+
+
 def gather(table: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
     """Rows ``table[index]`` for a (N,) int64 index: ``index_select``, which on the CPU is 3 to 10
     times faster than advanced indexing."""
@@ -202,3 +285,13 @@ def upload(geometry: SceneGeometry, device: torch.device) -> TorchScene:
         omega_bin=_tensor(np.float64(geometry.bins.omega_bin), device, FLOAT),
         initial_sender=_tensor(sender, device, INDEX),
         initial_receiver=_tensor(receiver, device, INDEX))
+
+
+def initial_links(scene: TorchScene) -> Links:
+    """All ordered pairs of distinct faces as root links, (F (F - 1),) int64 each."""
+    return Links.of(scene.initial_sender, scene.initial_receiver)
+
+
+def host_array(tensor: torch.Tensor, dtype: type) -> np.ndarray:
+    """A host copy of ``tensor`` as a NumPy array of ``dtype`` (synchronises on CUDA)."""
+    return tensor.detach().cpu().numpy().astype(dtype, copy=True)

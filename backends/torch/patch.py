@@ -1,9 +1,11 @@
-"""The point-to-polygon form factor of recode links (ALGORITHM.md 4): Lambert's formula over the
-sender quad clipped to the receiver's front half-space, vectorised over links.
+"""Patch geometry several stages share: the row-wise dot product, the front bin of a direction
+in a face's frame (ALGORITHM.md 3; bin search and render), and the point-to-polygon form factor
+of recode links (ALGORITHM.md 4): Lambert's formula over the sender quad clipped to the
+receiver's front half-space, vectorised over links.
 
-Vectors are tuples of their three components, each a contiguous tensor (structure of arrays),
-in the receiver's frame (t_r, b_r, n_r): the clipping height and ``n . (a x b)`` are then plain
-z components.
+Form-factor vectors are tuples of their three components, each a contiguous tensor (structure
+of arrays), in the receiver's frame (t_r, b_r, n_r): the clipping height and ``n . (a x b)`` are
+then plain z components.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import math
 
 import torch
 
-from backends.torch.scene import constant
+from backends.torch.scene import INDEX, constant
 
 Vec = tuple[torch.Tensor, torch.Tensor, torch.Tensor]
 
@@ -27,6 +29,31 @@ EDGE_V = (0.0, 2.0, 0.0, -2.0)
 # weight of such links is off by up to 5 % (1e-6 absolute at n = 64, more at n = 256); the
 # clipped vertices stay float32, only the edge terms and their sum use this dtype.
 LAMBERT_SUM_DTYPE = torch.float64
+
+
+def dot(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Row-wise dot product over the last axis of two (..., 3) float32 tensors."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
+def front_bin(direction: torch.Tensor, tangent: torch.Tensor, bitangent: torch.Tensor,
+              normal: torch.Tensor, k: int) -> torch.Tensor:
+    """Front bin fb in [0, n/2) of unit directions in the frames (t, b, n).
+
+    Args:
+        direction, tangent, bitangent, normal: (N, 3) float32.
+        k: bands of z per hemisphere.
+    Returns:
+        (N,) int64; z is clamped to >= 0 first (ALGORITHM.md 3).
+    """
+    # + 0.0 turns an exact -0 into +0, as the reference's sums do, so atan2 of an exact axis
+    # direction picks the same sector.
+    x = dot(direction, tangent) + 0.0
+    y = dot(direction, bitangent) + 0.0
+    z = dot(direction, normal).clamp(min=0.0)
+    iz = torch.floor((z + 1.0) * k).clamp(0, 2 * k - 1).to(INDEX)
+    ip = torch.floor((torch.atan2(y, x) + math.pi) * k / math.pi).clamp(0, 2 * k - 1).to(INDEX)
+    return (iz - k) * (2 * k) + ip
 
 
 def _combine(cu: tuple[float, ...], cv: tuple[float, ...], du: Vec, dv: Vec) -> Vec:

@@ -1,18 +1,20 @@
-"""Link refinement and the compact tree in torch (ALGORITHM.md section 4): oracle, scan,
-refine, mark used patches, compute topology, push-down.
+"""Link refinement in torch (ALGORITHM.md section 4): oracle, scan, refine; link counts and host
+copies of link lists.
 
-Every stage is a handful of whole-array tensor operations; the only loops run over refinement
-rounds (in the framework) and tree levels (mark used patches). Host reads: the scan's two
-totals once per round, NP once in compute_topology, the output length once per push-down.
+Every stage is a handful of whole-array tensor operations; the only loop runs over refinement
+rounds (in the framework). Host reads: the scan's two totals once per round.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
-from backends.torch.scene import INDEX, TorchScene, constant, gather
+from backends.torch.patch import dot
+from backends.torch.scene import INDEX, Links, Recoded, TorchScene, constant, gather, host_array
+from framework.core.outputs import LinkSet
 from framework.core.stages import ScanResult
 
 CULL, FINAL, SPLIT_SENDER, SPLIT_RECEIVER, SPLIT_BOTH = 0, 1, 2, 3, 4
@@ -23,44 +25,6 @@ CHILD_COUNT = (0, 0, 4, 4, 16)
 SHIFT_S = (0, 0, 0, 0, 2)
 MASK_S = (0, 0, 3, 0, 3)
 MASK_R = (0, 0, 0, 3, 3)
-
-
-@dataclass(frozen=True)
-class Links:
-    """A queue or list of links as global TREE indices, int64 on the scene's device.
-
-    The final list grows by one chunk per refinement round; ``sender``/``receiver`` join the
-    chunks (refine joins them once, in the last round).
-
-    Attributes:
-        senders, receivers: tuples of (N_c,) int64 chunks, N = sum of the N_c.
-    """
-
-    senders: tuple[torch.Tensor, ...]
-    receivers: tuple[torch.Tensor, ...]
-
-    @classmethod
-    def of(cls, sender: torch.Tensor, receiver: torch.Tensor) -> Links:
-        return cls((sender,), (receiver,))
-
-    def __len__(self) -> int:
-        return sum(int(c.shape[0]) for c in self.senders)
-
-    @property
-    def sender(self) -> torch.Tensor:
-        """(N,) int64 sender TREE indices."""
-        return self.senders[0] if len(self.senders) == 1 else torch.cat(self.senders)
-
-    @property
-    def receiver(self) -> torch.Tensor:
-        """(N,) int64 receiver TREE indices."""
-        return self.receivers[0] if len(self.receivers) == 1 else torch.cat(self.receivers)
-
-    def joined(self) -> Links:
-        return Links.of(self.sender, self.receiver)
-
-    def extended(self, sender: torch.Tensor, receiver: torch.Tensor) -> Links:
-        return Links(self.senders + (sender,), self.receivers + (receiver,))
 
 
 @dataclass(frozen=True)
@@ -76,36 +40,8 @@ class Decisions:
     count: torch.Tensor
 
 
-@dataclass(frozen=True)
-class Tree:
-    """The compact tree on the scene's device (NP patches, T TREE nodes).
-
-    Attributes:
-        compact: (T,) int64 compact index of each TREE node, -1 where unused.
-        key, level, parent, first_child: (NP,) int64, as in framework.core.outputs.CompactTree.
-        num_patches: NP (host int).
-    """
-
-    compact: torch.Tensor
-    key: torch.Tensor
-    level: torch.Tensor
-    parent: torch.Tensor
-    first_child: torch.Tensor
-    num_patches: int
-
-
 def _table(values: tuple[int, ...], device: torch.device) -> torch.Tensor:
     return constant(values, INDEX, device)
-
-
-def dot(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Row-wise dot product over the last axis of two (..., 3) float32 tensors."""
-    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
-
-
-def initial_links(scene: TorchScene) -> Links:
-    """All ordered pairs of distinct faces as root links, (F (F - 1),) int64 each."""
-    return Links.of(scene.initial_sender, scene.initial_receiver)
 
 
 def _solid_angle(area: torch.Tensor, normal: torch.Tensor, d_hat: torch.Tensor,
@@ -219,51 +155,11 @@ def refine(scene: TorchScene, queue: Links, decisions: Decisions, scanned: ScanR
     return children, (links.joined() if scanned.num_children == 0 else links)
 
 
-def mark_used_patches(scene: TorchScene, links: Links) -> torch.Tensor:
-    """TREE marks: linked patches, closed over ancestors and siblings.
-
-    One pass from the deepest level up: a row of 4 siblings is marked wholly if any of them is,
-    and then marks its parent, which the next level's pass closes over its own siblings.
-
-    Returns:
-        (T,) bool marks on the scene's device.
-    """
-    marks = torch.zeros(scene.geometry.tree.size, dtype=torch.bool, device=scene.device)
-    for chunk in links.senders + links.receivers:
-        marks.index_fill_(0, chunk, True)
-    for nodes, parents in zip(reversed(scene.level_nodes), reversed(scene.level_parents)):
-        row = gather(marks, nodes).view(-1, 4).any(dim=1)
-        marks.index_copy_(0, nodes, row.repeat_interleave(4))
-        marks.index_copy_(0, parents, gather(marks, parents) | row)
-    return marks
+def num_links(links: Links | Recoded) -> int:
+    """Length of a link list or of recoded links (no host read: shapes are on the host)."""
+    return len(links) if isinstance(links, Links) else int(links.src.shape[0])
 
 
-def compute_topology(scene: TorchScene, marks: torch.Tensor) -> Tree:
-    """Compact indices by an exclusive scan of the marks in TREE order, and per compact patch its
-    key, level, parent and first child (one host read: NP, through nonzero)."""
-    nodes = scene.nodes
-    compact = torch.cumsum(marks, 0, dtype=INDEX) - 1
-    compact = torch.where(marks, compact, -1)
-    key = torch.nonzero(marks).squeeze(1)
-    parent, child0 = gather(nodes.parent, key), gather(nodes.child0, key)
-    parent = torch.where(parent >= 0, gather(compact, parent.clamp(min=0)), -1)
-    first_child = torch.where(child0 >= 0, gather(compact, child0.clamp(min=0)), -1)
-    return Tree(compact=compact, key=key, level=gather(nodes.level, key), parent=parent,
-                first_child=first_child, num_patches=int(key.shape[0]))
-
-
-def push_down(scene: TorchScene, tree: Tree, links: Links) -> Links:
-    """Links whose receiver has children in the compact tree become 4 links to them, same
-    sender (one host read: the new length)."""
-    sender, receiver = links.sender, links.receiver
-    first = gather(tree.first_child, gather(tree.compact, receiver))
-    repeats = torch.where(first >= 0, 4, 1)
-    end = torch.cumsum(repeats, 0)
-    total = int(end[-1]) if end.shape[0] else 0
-    parent = torch.repeat_interleave(torch.arange(sender.shape[0], device=scene.device), repeats,
-                                     output_size=total)
-    rank = torch.arange(total, device=scene.device) - gather(end - repeats, parent)
-    first = gather(first, parent)
-    pushed = gather(tree.key, (first + rank).clamp(min=0))
-    receiver = torch.where(first >= 0, pushed, gather(receiver, parent))
-    return Links.of(gather(sender, parent), receiver)
+def links_to_host(links: Links) -> LinkSet:
+    """Final links as global TREE indices, (N,) int64 host arrays."""
+    return LinkSet(host_array(links.sender, np.int64), host_array(links.receiver, np.int64))
