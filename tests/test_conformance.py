@@ -19,7 +19,8 @@ from tests.conftest import cornell_box
 
 BOX_CONFIGS = [LinkConfig(64, 1 / 16, "ar"), LinkConfig(64, 1 / 64, "iv"),
                LinkConfig(256, 1 / 16, "ar"), LinkConfig(64, 1 / 64, "ar", push_down=1),
-               LinkConfig(256, 1 / 256, "ar"), LinkConfig(64, 1 / 1024, "ar")]
+               pytest.param(LinkConfig(256, 1 / 256, "ar"), marks=pytest.mark.slow),
+               LinkConfig(64, 1 / 1024, "ar")]
 RANDOM_SEEDS = [1, 2, 3]
 
 
@@ -38,7 +39,8 @@ def _check(other_backend_device, scene_key, config):
     assert result.ok, str(result)
 
 
-@pytest.mark.parametrize("config", BOX_CONFIGS, ids=lambda c: c.label().replace(" ", "_"))
+@pytest.mark.parametrize("config", BOX_CONFIGS, ids=lambda c: c.label().replace(" ", "_")
+                         if isinstance(c, LinkConfig) else None)
 def test_box_matches_reference(other_backend_device, config):
     _check(other_backend_device, "box", config)
 

@@ -12,7 +12,8 @@ from framework.harness.runs import host_link_creation
 from tests.conftest import cornell_box
 
 
-@pytest.mark.parametrize("bins, a_min", [(64, 1 / 16), (256, 1 / 64)])
+@pytest.mark.parametrize("bins, a_min", [(64, 1 / 16),
+                                          pytest.param(256, 1 / 64, marks=pytest.mark.slow)])
 def test_iv_keeps_exactly_the_nearest_link_per_receiver_bin(bins, a_min):
     box = cornell_box()
     before, _ = host_link_creation("reference", "cpu", box, LinkConfig(bins, a_min, "ar"))

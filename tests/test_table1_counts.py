@@ -12,8 +12,10 @@ from framework.harness.runs import host_link_creation
 from framework.report.paper import paper_row
 from tests.conftest import cornell_box
 
-CASES = [(bins, a_min, method) for bins in (64, 256) for a_min in (1 / 16, 1 / 64)
-         for method in ("ar", "iv")]
+# The largest case takes seconds on 2 cores: marked slow.
+CASES = [pytest.param(bins, a_min, method,
+                      marks=[pytest.mark.slow] if (bins, a_min) == (256, 1 / 64) else [])
+         for bins in (64, 256) for a_min in (1 / 16, 1 / 64) for method in ("ar", "iv")]
 # Counts of the reference on the canonical box (NP, NL); a change here is a change of the spec.
 EXPECTED = {
     (64, 1 / 16, "ar"): (560, 13844), (64, 1 / 16, "iv"): (560, 7526),

@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# The GPU half of the test suite on the card, then every fast path against the stages it
+# replaces (scenarios/fast_paths.yaml) with Table 2's report.
+#
+#   reports/gpu/check.sh OUT_DIR
+#
+# Writes OUT_DIR/card.txt, OUT_DIR/tests.txt (pytest's summary), OUT_DIR/fast_paths/ (the run)
+# and OUT_DIR/table2.md. LINKBENCH_TEST_TIMEOUT and LINKBENCH_RUN_TIMEOUT (seconds) bound the
+# two halves.
+set -uo pipefail
+out=${1:?usage: $0 OUT_DIR}
+mkdir -p "$out"
+nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv > "$out/card.txt" 2>&1
+python -m framework backends > "$out/backends.txt" 2>&1
+timeout "${LINKBENCH_TEST_TIMEOUT:-300}" python -m pytest -q -p no:cacheprovider -rs \
+    -k "cuda or nvidia" tests/test_fused.py tests/test_warp_backend.py tests/test_torch_backend.py \
+    tests/test_opencl_backend.py tests/test_conformance.py tests/test_light_conformance.py \
+    > "$out/tests.txt" 2>&1
+echo "tests: exit $?"; tail -n 5 "$out/tests.txt"
+timeout "${LINKBENCH_RUN_TIMEOUT:-240}" python -m framework run scenarios/fast_paths.yaml \
+    --device gpu --out "$out/fast_paths" > "$out/run.txt" 2>&1 || echo "run: exit $?"
+python -m framework report "$out/fast_paths" --table 2 > "$out/table2.md" 2>&1
+python -m framework report "$out/fast_paths" --table 1 > "$out/table1.md" 2>&1
+tail -n 30 "$out/run.txt"
