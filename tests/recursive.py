@@ -43,7 +43,7 @@ def _children(geometry: SceneGeometry, p: dict) -> list[dict]:
 
 def _decide(geometry: SceneGeometry, s: dict, r: dict) -> tuple[bool, bool, bool]:
     """(cull, split sender, split receiver) for one link."""
-    eps = geometry.faces.eps
+    eps = float(geometry.faces.pair_eps(s["face"], r["face"]))
     h_s = [_dot(r["normal"], _sub(c, r["origin"])) for c in s["corners"]]
     h_r = [_dot(s["normal"], _sub(c, s["origin"])) for c in r["corners"]]
     if max(h_s) <= eps:

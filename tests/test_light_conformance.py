@@ -29,7 +29,16 @@ PIXEL_RTOL = 5e-3           # of the reference image's largest face value
 PIXEL_MISMATCH_FRACTION = 0.02
 
 
+# An odd k (bins 4, 36, ...) gives n/2 = 2 k^2 front bins, twice an odd number: the open box
+# (no front wall, 15 faces, so an odd NP) then has light arrays of NP n/2 = 2 (mod 4) elements.
+ODD_K_CASES = [(scene, LinkConfig(bins, 1 / 16, method)) for scene in ("box", "open_box")
+               for bins in (4, 36) for method in ("ar", "iv")]
+
+
 def _scene(scene_key: str):
+    if scene_key == "open_box":
+        box = cornell_box()
+        return dataclasses.replace(box, faces=tuple(f for f in box.faces if f.name != "front"))
     return cornell_box() if scene_key == "box" else random_scene(int(scene_key))
 
 
@@ -77,6 +86,13 @@ def check_render(backend_device: tuple[str, str], smooth: bool) -> tuple[float, 
 @pytest.mark.parametrize("scene_key, config", CASES,
                          ids=[f"{s}-{c.label().replace(' ', '_')}" for s, c in CASES])
 def test_light_matches_reference(other_backend_device, scene_key, config):
+    result = check_light(other_backend_device, scene_key, config)
+    assert result.ok, str(result)
+
+
+@pytest.mark.parametrize("scene_key, config", ODD_K_CASES,
+                         ids=[f"{s}-{c.label().replace(' ', '_')}" for s, c in ODD_K_CASES])
+def test_light_of_an_odd_k_matches_reference(other_backend_device, scene_key, config):
     result = check_light(other_backend_device, scene_key, config)
     assert result.ok, str(result)
 

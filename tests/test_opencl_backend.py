@@ -1,6 +1,6 @@
 """OpenCL backend specifics: device naming, the float atomic add, the scan, the two forms of the
-IV write minimum, the form factor precision, program caching, the kernel files of each program
-and the marker clock."""
+IV write minimum, the form factor precision, program caching, the kernel files of each program,
+the marker clock, buffer fills and the face record layout."""
 
 from __future__ import annotations
 
@@ -181,6 +181,39 @@ def test_forcing_a_missing_feature_raises(backend):
         pytest.skip("device offers cl_ext_float_atomics")
     with pytest.raises(ValueError, match="float atomic add"):
         OpenCLBackend(DEVICES[0], use_float_atomic_add=True)
+
+
+@pytest.mark.parametrize("length", [1, 2, 3, 5, 4097])
+def test_full_fills_any_length_of_vector_elements(backend, length):
+    """One element is the fill pattern: a float4 fill of a length not a multiple of 4 (the
+    light arrays of an odd k) is valid OpenCL, and a 12-byte element (no valid pattern size)
+    is filled too."""
+    runtime = backend.runtime
+    value = np.array([1.0, -2.0, np.inf, 0.5], dtype=np.float32)
+    filled = runtime.to_host(runtime.full(length, np.dtype((np.float32, 4)), value))
+    np.testing.assert_array_equal(filled, np.tile(value, (length, 1)))
+    filled = runtime.to_host(runtime.full(length, np.dtype((np.float32, 3)), value[:3]))
+    np.testing.assert_array_equal(filled, np.tile(value[:3], (length, 1)))
+    filled = runtime.to_host(runtime.full(length, np.float32, np.inf))
+    assert filled.shape == (length,) and np.all(filled == np.inf)
+
+
+def test_face_records_match_the_kernels_stride():
+    """The host's face record (patch.FACE_ROWS float4 rows) is the kernels' FACE_STRIDE, and
+    its bounding-box rows are where the kernels read them."""
+    from backends.opencl.patch import FACE_ROWS, face_table
+    from framework.core.geometry import SceneGeometry
+
+    common = resources.files("backends.opencl.kernels").joinpath("common.cl").read_text()
+    defined = dict(re.findall(r"#define (FACE_\w+) (\d+)", common))
+    assert int(defined["FACE_STRIDE"]) == FACE_ROWS
+    geometry = SceneGeometry.build(cornell_box(), LinkConfig(16, 1 / 16, "ar"))
+    table = face_table(geometry)
+    assert table.shape == (geometry.faces.count, FACE_ROWS, 4)
+    np.testing.assert_array_equal(table[:, int(defined["FACE_BOX_MIN"]), :3],
+                                  geometry.faces.box_min.astype(np.float32))
+    np.testing.assert_array_equal(table[:, int(defined["FACE_BOX_MAX"]), :3],
+                                  geometry.faces.box_max.astype(np.float32))
 
 
 def test_device_names_number_several_devices():

@@ -2,8 +2,9 @@
 host at upload, and the table of TREE nodes that ``patch_at`` decodes patches from.
 
 A patch's geometry itself (corners, centre, frame, area, front bins) is evaluated on the device
-from these records; the host side only lays them out as ``float4`` rows and bounds the
-coordinates for the bin search's rounding tolerance.
+from these records; the host side only lays them out as ``float4`` rows. A face's bounding box
+rides in its record: the oracle's plane tolerance and the bin search's rounding bound of a link
+are taken from its two faces' boxes, so distant geometry changes neither.
 """
 
 from __future__ import annotations
@@ -11,10 +12,11 @@ from __future__ import annotations
 import numpy as np
 
 from backends.opencl.device import DeviceArray, Runtime
-from framework.core.geometry import FaceArrays, SceneGeometry
+from framework.core.geometry import SceneGeometry
 
-#: float4 rows per face: (origin, area), u, v, normal, tangent, bitangent (FACE_STRIDE).
-FACE_ROWS = 6
+#: float4 rows per face: (origin, area), u, v, normal, tangent, bitangent, box_min, box_max
+#: (``FACE_STRIDE`` of kernels/common.cl).
+FACE_ROWS = 8
 NODE_ID = np.dtype((np.int32, 4))
 
 
@@ -26,12 +28,14 @@ def vec4(array: np.ndarray) -> np.ndarray:
 
 
 def face_table(geometry: SceneGeometry) -> np.ndarray:
-    """(F, 6, 4) float32: (origin, area), (u, 0), (v, 0), (normal, 0), (tangent, 0),
-    (bitangent, 0) per face."""
+    """(F, 8, 4) float32: (origin, area), (u, 0), (v, 0), (normal, 0), (tangent, 0),
+    (bitangent, 0), (box_min, 0), (box_max, 0) per face; the bounding box gives the oracle's
+    per-link tolerance."""
     faces = geometry.faces
     table = np.zeros((faces.count, FACE_ROWS, 4), dtype=np.float32)
     for slot, vectors in enumerate((faces.origin, faces.u, faces.v, faces.normal,
-                                    faces.tangent, faces.bitangent)):
+                                    faces.tangent, faces.bitangent, faces.box_min,
+                                    faces.box_max)):
         table[:, slot, :3] = vectors
     table[:, 0, 3] = faces.area
     return table
@@ -50,13 +54,6 @@ def light_table(geometry: SceneGeometry) -> np.ndarray:
                       vec4(lights.radiance)], axis=1)
     table[:, 0, 3] = lights.area
     return table
-
-
-def coordinate_scale(faces: FaceArrays) -> float:
-    """Largest magnitude of a face corner coordinate (m), for rounding bounds."""
-    corners = np.concatenate([faces.origin, faces.origin + faces.u, faces.origin + faces.v,
-                              faces.origin + faces.u + faces.v])
-    return float(np.abs(corners).max(initial=0.0))
 
 
 def node_ids(runtime: Runtime, geometry: SceneGeometry, tree_offset: DeviceArray) -> DeviceArray:

@@ -28,8 +28,7 @@ def bin_search(runtime: Runtime, scene: DeviceScene, links: Links) -> Bins:
     fb_r = runtime.empty(links.count, np.int32)
     kind = runtime.empty(links.count, np.int8)
     runtime.launch("links", "bin_search", links.count, links.data, links.count, *scene.args,
-                   scene.geometry.bins.k, scene.method_iv, scene.coordinate_scale, fb_s, fb_r,
-                   kind)
+                   scene.geometry.bins.k, scene.method_iv, fb_s, fb_r, kind)
     return Bins(fb_s, fb_r, kind, links.count)
 
 

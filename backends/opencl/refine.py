@@ -10,6 +10,7 @@ import numpy as np
 from backends.opencl.device import DeviceArray, Runtime
 from backends.opencl.kernels.scan import exclusive_scan, scan_total
 from backends.opencl.scene import INT32_LIMIT, DeviceScene, Links, check_int32, empty_links
+from framework.core.geometry import EPS_RELATIVE_TO_DIAGONAL
 from framework.core.outputs import LinkSet
 from framework.core.stages import ScanResult
 
@@ -26,11 +27,12 @@ class Decisions:
 
 
 def oracle(runtime: Runtime, scene: DeviceScene, queue: Links) -> Decisions:
-    """Decision per queued link (ALGORITHM.md 4, Oracle)."""
+    """Decision per queued link (ALGORITHM.md 4, Oracle); each link's plane tolerance comes
+    from the bounding boxes in its two faces' records."""
     decision = runtime.empty(queue.count, np.int8)
     bins = scene.geometry.bins
     runtime.launch("links", "oracle", queue.count, queue.data, queue.count, *scene.args,
-                   float(scene.geometry.faces.eps), float(bins.omega_bin), scene.method_iv,
+                   EPS_RELATIVE_TO_DIAGONAL, float(bins.omega_bin), scene.method_iv,
                    decision)
     return Decisions(decision, queue.count)
 

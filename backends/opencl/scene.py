@@ -32,7 +32,8 @@ class DeviceScene:
     """A scene on the device (float32 / int32) and its host geometry.
 
     Attributes:
-        faces: float4 (F * 6): (origin, area), u, v, normal, tangent, bitangent per face.
+        faces: float4 (F * 8): (origin, area), u, v, normal, tangent, bitangent, box_min,
+            box_max per face (``patch.FACE_ROWS``).
         tree_offset: int32 (F + 1); face_levels: int32 (F).
         node_ids: int4 (T), (face, level, i, j) of every TREE node.
         cosine_weight: float32 (n/2), C_fb.
@@ -59,11 +60,6 @@ class DeviceScene:
     def args(self) -> tuple:
         """SCENE_ARGS of the kernels."""
         return self.faces, self.tree_offset, self.face_levels, self.node_ids, self.num_faces
-
-    @property
-    def coordinate_scale(self) -> float:
-        """Largest magnitude of a face corner coordinate (m), for rounding bounds."""
-        return patch.coordinate_scale(self.geometry.faces)
 
     @property
     def method_iv(self) -> bool:

@@ -34,7 +34,7 @@ def oracle(scene: ReferenceScene, queue: Links) -> Decisions:
     faces, tree = scene.geometry.faces, scene.geometry.tree
     s = patches(faces, tree, queue.sender)
     r = patches(faces, tree, queue.receiver)
-    eps = faces.eps
+    eps = faces.pair_eps(s.face, r.face)
     h_s = dot(s.corners - faces.origin[r.face][:, None, :], r.normal[:, None, :])
     h_r = dot(r.corners - faces.origin[s.face][:, None, :], s.normal[:, None, :])
     cull = h_s.max(axis=1) <= eps

@@ -14,6 +14,7 @@ import torch
 
 from backends.torch.patch import dot
 from backends.torch.scene import INDEX, Links, Recoded, TorchScene, constant, gather, host_array
+from framework.core.geometry import EPS_RELATIVE_TO_DIAGONAL
 from framework.core.outputs import LinkSet
 from framework.core.stages import ScanResult
 
@@ -51,10 +52,19 @@ def _solid_angle(area: torch.Tensor, normal: torch.Tensor, d_hat: torch.Tensor,
     return torch.where(dist2 > 0, w, torch.inf)
 
 
+def pair_eps(scene: TorchScene, fs: torch.Tensor, fr: torch.Tensor) -> torch.Tensor:
+    """The plane tolerance of each link, (N,) float32: 1e-5 times the diagonal of the bounding
+    box of its two root faces ``fs``, ``fr`` ((N,) int64) (ALGORITHM.md 4)."""
+    faces = scene.faces
+    low = torch.minimum(gather(faces.box_min, fs), gather(faces.box_min, fr))
+    high = torch.maximum(gather(faces.box_max, fs), gather(faces.box_max, fr))
+    return EPS_RELATIVE_TO_DIAGONAL * torch.linalg.vector_norm(high - low, dim=1)
+
+
 def _culled(scene: TorchScene, s: torch.Tensor, r: torch.Tensor, fs: torch.Tensor,
             fr: torch.Tensor, c_s: torch.Tensor, c_r: torch.Tensor) -> torch.Tensor:
-    """Oracle steps 1-2: (N,) bool, the highest corner heights against ``eps``."""
-    faces, nodes, eps = scene.faces, scene.nodes, scene.eps
+    """Oracle steps 1-2: (N,) bool, the highest corner heights against each link's ``eps``."""
+    faces, nodes, eps = scene.faces, scene.nodes, pair_eps(scene, fs, fr)
     n_s, n_r = gather(faces.normal, fs), gather(faces.normal, fr)
     pair = fs * scene.num_faces + fr
     pair_t = fr * scene.num_faces + fs

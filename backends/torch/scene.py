@@ -31,6 +31,8 @@ class FaceTable:
         normal, tangent, bitangent: (F, 3) the local frame (t, b, n).
         plane: (F,) ``n . origin``, the offset of the face's plane.
         albedo, emission: (F, 3) linear RGB.
+        box_min, box_max: (F, 3) the axis-aligned bounding box of each face, from which the
+            oracle takes each link's tolerance (``refine.pair_eps``).
         extent: (F * F,) for the pair ``p = f_s * F + f_r``: ``|n_r . u_s| + |n_r . v_s|``, so
             that the highest corner of a sender patch of half-size h above the receiver's plane
             is ``n_r . c_s - plane_r + h extent[p]``.
@@ -47,6 +49,8 @@ class FaceTable:
     plane: torch.Tensor
     albedo: torch.Tensor
     emission: torch.Tensor
+    box_min: torch.Tensor
+    box_max: torch.Tensor
     extent: torch.Tensor
     u_in_receiver: torch.Tensor
     v_in_receiver: torch.Tensor
@@ -90,9 +94,8 @@ class TorchScene:
             that rows of 4 are the children of one parent.
         level_parents: per level l >= 1, (n_l / 4,) int64 the parent of each such row.
         cosine_weight: (n/2,) float32 C_fb.
-        eps, omega_bin: () float32 the oracle's tolerance and Omega_bin, tensors rather than
-            Python floats so that a compiled oracle takes them as inputs (a moving scene
-            changes eps every frame).
+        omega_bin: () float32 Omega_bin, a tensor rather than a Python float so that a
+            compiled oracle takes it as an input.
         initial_sender, initial_receiver: (F (F - 1),) int64 root links.
     """
 
@@ -103,7 +106,6 @@ class TorchScene:
     level_nodes: tuple[torch.Tensor, ...]
     level_parents: tuple[torch.Tensor, ...]
     cosine_weight: torch.Tensor
-    eps: torch.Tensor
     omega_bin: torch.Tensor
     initial_sender: torch.Tensor
     initial_receiver: torch.Tensor
@@ -231,7 +233,8 @@ def face_table(geometry: SceneGeometry, device: torch.device) -> FaceTable:
     v_in = np.einsum("rai,si->sra", frame, f.v).reshape(-1, 3)
     arrays = {"origin": f.origin, "u": f.u, "v": f.v, "normal": f.normal, "tangent": f.tangent,
               "bitangent": f.bitangent, "plane": plane, "albedo": f.albedo,
-              "emission": f.emission, "extent": (along_u + along_v).reshape(-1),
+              "emission": f.emission, "box_min": f.box_min, "box_max": f.box_max,
+              "extent": (along_u + along_v).reshape(-1),
               "u_in_receiver": u_in, "v_in_receiver": v_in}
     return FaceTable(**{name: _tensor(a, device, FLOAT) for name, a in arrays.items()})
 
@@ -281,7 +284,6 @@ def upload(geometry: SceneGeometry, device: torch.device) -> TorchScene:
         level_nodes=tuple(_tensor(n, device, INDEX) for n in nodes),
         level_parents=tuple(_tensor(p, device, INDEX) for p in parents),
         cosine_weight=_tensor(geometry.bins.cosine_weight, device, FLOAT),
-        eps=_tensor(np.float64(geometry.faces.eps), device, FLOAT),
         omega_bin=_tensor(np.float64(geometry.bins.omega_bin), device, FLOAT),
         initial_sender=_tensor(sender, device, INDEX),
         initial_receiver=_tensor(receiver, device, INDEX))

@@ -30,10 +30,14 @@ from framework.flow.capacity import PlannedLinkCreation, PlannedRefinement
 
 
 def plan_key(scene: WarpScene) -> tuple:
-    """What a plan's graph depends on: device, TREE layout, configuration and eps."""
+    """What a plan's graph depends on: device, TREE layout and configuration.
+
+    The face records (geometry, bounding boxes and so the oracle's tolerances) are not part of
+    it: a plan copies them from the scene before every replay, so a moved scene with the same
+    layout replays the same graph, and a replay that outgrows its capacities is planned anew.
+    """
     geometry = scene.geometry
-    return (scene.device, geometry.tree.offset.tobytes(), geometry.config,
-            float(geometry.faces.eps))
+    return (scene.device, geometry.tree.offset.tobytes(), geometry.config)
 
 
 def fused_paths(backend: Backend) -> dict[StageGroup, Callable[..., Any]]:

@@ -25,7 +25,7 @@ STATUS_FIELDS = tuple(field.name for field in dataclasses.fields(ReplayStatus))
 
 def _own_copy(data: SceneData) -> SceneData:
     copy = SceneData()
-    for name in ("num_faces", "eps", "omega_bin", "k", "half", "method"):
+    for name in ("num_faces", "omega_bin", "k", "half", "method"):
         setattr(copy, name, getattr(data, name))
     copy.faces = wp.clone(data.faces)
     copy.offset = wp.clone(data.offset)

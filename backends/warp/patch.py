@@ -30,8 +30,9 @@ PI64 = wp.constant(wp.float64(3.141592653589793))
 
 @wp.struct
 class Face:
-    """One face: parallelogram ``origin + a u + b v``, its frame, area and deepest level, in
-    float32 (oracle, refine, tree) and in float64 (``*64``: bin search and recode)."""
+    """One face: parallelogram ``origin + a u + b v``, its frame, area, deepest level and
+    bounding box (``box_min``, ``box_max``: the oracle's per-link tolerance), in float32
+    (oracle, refine, tree) and in float64 (``*64``: bin search and recode)."""
 
     origin: wp.vec3
     u: wp.vec3
@@ -41,6 +42,8 @@ class Face:
     bitangent: wp.vec3
     area: wp.float32
     levels: wp.int32
+    box_min: wp.vec3
+    box_max: wp.vec3
     origin64: wp.vec3d
     u64: wp.vec3d
     v64: wp.vec3d
@@ -57,7 +60,6 @@ class SceneData:
         faces: (F,) Face on the device.
         offset: (F + 1,) int32 first global TREE index of each face.
         num_faces: F.
-        eps: oracle tolerance (m).
         omega_bin: 4 pi / n.
         k: bands of z per hemisphere (n = 4 k^2).
         half: n / 2 front bins.
@@ -68,7 +70,6 @@ class SceneData:
     faces: wp.array(dtype=Face)
     offset: wp.array(dtype=wp.int32)
     num_faces: wp.int32
-    eps: wp.float32
     omega_bin: wp.float32
     k: wp.int32
     half: wp.int32

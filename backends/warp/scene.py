@@ -163,6 +163,8 @@ def _face_records(geometry: SceneGeometry) -> np.ndarray:
         records[name + "64"] = vectors
     records["area"] = faces.area
     records["levels"] = geometry.tree.levels
+    records["box_min"] = faces.box_min
+    records["box_max"] = faces.box_max
     return records
 
 
@@ -181,7 +183,6 @@ def upload(geometry: SceneGeometry, device: str) -> WarpScene:
     data.faces = wp.array(_face_records(geometry), dtype=Face, device=device)
     data.offset = wp.array(geometry.tree.offset.astype(np.int32), dtype=wp.int32, device=device)
     data.num_faces = geometry.faces.count
-    data.eps = float(geometry.faces.eps)
     data.omega_bin = float(geometry.bins.omega_bin)
     data.k = geometry.bins.k
     data.half = half

@@ -37,3 +37,9 @@ class UnknownBackendError(LinkbenchError, ValueError):
 
 class ResultsError(LinkbenchError, ValueError):
     """A results directory or file is malformed or incomplete."""
+
+
+class ScaleWarning(UserWarning):
+    """A scene's sizes differ by orders of magnitude (a face of 1 cm in a scene of 100 km): the
+    float32 kernels resolve its small faces poorly. The message names the scene file and the
+    two faces."""

@@ -3,19 +3,32 @@
 These are computed once on the host (float64 NumPy) from a Scene and a LinkConfig; a backend
 converts them to its own arrays. Patch-level formulas (corners, oracle, bins of a direction) are
 the backends' own work; the reference backend defines them.
+
+The oracle's plane tolerance is taken per link from the bounding box of its two root faces
+(``FaceArrays.pair_eps``), so geometry far from a link cannot change it; a scene whose scales
+differ by more than ``SCALE_RATIO_LIMIT`` raises a ``ScaleWarning`` when its geometry is built.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
 from framework.core.config import SPLIT_RELATIVE_TOLERANCE, LinkConfig
+from framework.core.errors import ScaleWarning
 from framework.core.scene import Scene
 
 EPS_RELATIVE_TO_DIAGONAL = 1e-5
+#: Ratio of sizes (largest face or the whole scene over the smallest face) beyond which a scene
+#: is warned about: float32 coordinates resolve a face of 1e-4 of the scene to about 1e-3 of
+#: its size.
+SCALE_RATIO_LIMIT = 1e4
+# Warnings already shown, by message (``warnings.warn_explicit``'s registry): a sweep builds the
+# geometry of one scene many times.
+_SHOWN_WARNINGS: dict = {}
 
 
 @dataclass(frozen=True)
@@ -28,7 +41,8 @@ class FaceArrays:
             ``t = normalize(u)``, ``b = n x t``.
         area: (F,) ``|u x v|`` in m^2.
         albedo, emission: (F, 3) linear RGB.
-        eps: oracle tolerance, 1e-5 times the diagonal of the faces' bounding box (m).
+        box_min, box_max: (F, 3) the axis-aligned bounding box of each face's four corners (m);
+            the oracle's tolerance of a link is ``pair_eps`` of its two root faces.
     """
 
     origin: np.ndarray
@@ -40,11 +54,30 @@ class FaceArrays:
     area: np.ndarray
     albedo: np.ndarray
     emission: np.ndarray
-    eps: float
+    box_min: np.ndarray
+    box_max: np.ndarray
 
     @property
     def count(self) -> int:
         return int(self.area.shape[0])
+
+    @property
+    def size(self) -> np.ndarray:
+        """(F,) float64 diagonal of each face's bounding box (m)."""
+        return np.linalg.norm(self.box_max - self.box_min, axis=-1)
+
+    def pair_eps(self, sender_face: np.ndarray, receiver_face: np.ndarray) -> np.ndarray:
+        """The oracle's plane tolerance of links between the given faces (ALGORITHM.md 4):
+        ``1e-5 |diagonal of the bounding box of the two faces|``.
+
+        Args:
+            sender_face, receiver_face: face indices (int, any equal shapes S).
+        Returns:
+            float64 array of shape S (m).
+        """
+        low = np.minimum(self.box_min[sender_face], self.box_min[receiver_face])
+        high = np.maximum(self.box_max[sender_face], self.box_max[receiver_face])
+        return EPS_RELATIVE_TO_DIAGONAL * np.linalg.norm(high - low, axis=-1)
 
 
 @dataclass(frozen=True)
@@ -76,13 +109,49 @@ def face_arrays(scene: Scene) -> FaceArrays:
     cross = np.cross(u, v)
     normal = _normalize(cross)
     tangent = _normalize(u)
-    corners = np.concatenate([origin, origin + u, origin + v, origin + u + v])
-    diagonal = float(np.linalg.norm(corners.max(axis=0) - corners.min(axis=0)))
+    corners = np.stack([origin, origin + u, origin + v, origin + u + v])     # (4, F, 3)
     return FaceArrays(origin=origin, u=u, v=v, normal=normal, tangent=tangent,
                       bitangent=np.cross(normal, tangent), area=np.linalg.norm(cross, axis=1),
                       albedo=np.array([f.albedo for f in scene.faces], dtype=np.float64),
                       emission=np.array([f.emission for f in scene.faces], dtype=np.float64),
-                      eps=EPS_RELATIVE_TO_DIAGONAL * diagonal)
+                      box_min=corners.min(axis=0), box_max=corners.max(axis=0))
+
+
+def scale_warning(scene: Scene, faces: FaceArrays) -> str | None:
+    """Why ``scene``'s scales differ too much, naming the two faces, or None.
+
+    Checks the largest face over the smallest, then the whole scene's extent over the smallest
+    face (its bounding box diagonal), against SCALE_RATIO_LIMIT.
+    """
+    size = faces.size
+    small, large = int(np.argmin(size)), int(np.argmax(size))
+    extent = float(np.linalg.norm(faces.box_max.max(axis=0) - faces.box_min.min(axis=0)))
+
+    def name(index: int) -> str:
+        return f"faces[{index}]({scene.faces[index].name})"
+    if size[large] > SCALE_RATIO_LIMIT * size[small]:
+        other, ratio = f"{name(large)} is {size[large]:.3g} m", size[large] / size[small]
+    elif extent > SCALE_RATIO_LIMIT * size[small]:
+        centre = 0.5 * (faces.box_min + faces.box_max)
+        far = int(np.argmax(np.linalg.norm(centre - centre[small], axis=-1)))
+        other, ratio = f"the scene spans {extent:.3g} m to {name(far)}", extent / size[small]
+    else:
+        return None
+    return (f"{name(small)} is {size[small]:.3g} m across but {other} (ratio {ratio:.2g} > "
+            f"{SCALE_RATIO_LIMIT:g}): float32 coordinates resolve the small face poorly")
+
+
+def warn_of_scale(scene: Scene, faces: FaceArrays) -> None:
+    """Issues a ScaleWarning (once per message) where ``scale_warning`` finds one.
+
+    Its location is the scene file (``warning.filename`` is ``scene.source``) at line 0, so the
+    default display is one line, ``<scene file>:0: ScaleWarning: <message>``, with no source line
+    after it.
+    """
+    message = scale_warning(scene, faces)
+    if message is not None:
+        warnings.warn_explicit(message, ScaleWarning, filename=scene.source, lineno=0,
+                               module="framework.core.geometry", registry=_SHOWN_WARNINGS)
 
 
 def light_arrays(scene: Scene) -> LightArrays:
@@ -179,7 +248,10 @@ class BinTables:
 
 @dataclass(frozen=True)
 class SceneGeometry:
-    """Everything a backend uploads for one scene and one LinkConfig (float64/int64, host)."""
+    """Everything a backend uploads for one scene and one LinkConfig (float64/int64, host).
+
+    ``build`` warns (ScaleWarning) where the scene's sizes differ by more than SCALE_RATIO_LIMIT.
+    """
 
     scene: Scene
     config: LinkConfig
@@ -191,6 +263,7 @@ class SceneGeometry:
     @classmethod
     def build(cls, scene: Scene, config: LinkConfig) -> "SceneGeometry":
         faces = face_arrays(scene)
+        warn_of_scale(scene, faces)
         return cls(scene=scene, config=config, faces=faces, lights=light_arrays(scene),
                    tree=PerfectTree.build(faces.area, config.a_min), bins=BinTables.build(config))
 

@@ -165,7 +165,7 @@ class PlannedPath(abc.ABC):
 
     Args:
         backend: whose stages the observation runs (the same backend as the plan's kernels).
-        key: what a plan depends on for ``scene`` (device, TREE layout, configuration, eps):
+        key: what a plan depends on for ``scene`` (device, TREE layout, configuration):
             scenes with equal keys replay the same plan.
         build: ``build(scene, capacities) -> Plan``, the backend's recording.
 

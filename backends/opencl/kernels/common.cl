@@ -4,7 +4,8 @@
  *
  * Scene buffers, passed to every kernel as SCENE_ARGS:
  *   faces        float4 (F * FACE_STRIDE), per face: (origin, area), (u, 0), (v, 0), (n, 0),
- *                (t, 0), (b, 0) with the local frame t = normalize(u), b = n x t.
+ *                (t, 0), (b, 0), (box_min, 0), (box_max, 0) with the local frame
+ *                t = normalize(u), b = n x t and the face's axis-aligned bounding box.
  *   tree_offset  int (F + 1), first global TREE index of each face; tree_offset[F] = TREE size.
  *   face_levels  int (F), deepest level L_f of each face.
  *   node_ids     int4 (T), (face, level, i, j) of every TREE node (kernel node_ids).
@@ -15,7 +16,10 @@
  */
 #pragma OPENCL FP_CONTRACT OFF
 
-#define FACE_STRIDE 6
+#define FACE_STRIDE 8
+/* Rows of a face record holding its axis-aligned bounding box. */
+#define FACE_BOX_MIN 6
+#define FACE_BOX_MAX 7
 #define SCENE_ARGS __global const float4 *faces, __global const int *tree_offset, \
                    __global const int *face_levels, __global const int4 *node_ids, \
                    const int num_faces

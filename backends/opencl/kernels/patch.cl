@@ -129,9 +129,20 @@ inline int front_bin(float3 w, float3 t, float3 b, float3 n, int k, float tol)
     return (iz - k) * 2 * k + sector_of(x, y, k, tol);
 }
 
+/* Largest coordinate magnitude of the faces fs and fr (their bounding boxes): the scale of the
+ * float32 rounding of points on a link between them, whatever lies elsewhere in the scene. */
+inline float pair_scale(__global const float4 *faces, int fs, int fr)
+{
+    __global const float4 *a = faces + FACE_STRIDE * fs;
+    __global const float4 *b = faces + FACE_STRIDE * fr;
+    float3 m = fmax(fmax(fabs(a[FACE_BOX_MIN].xyz), fabs(a[FACE_BOX_MAX].xyz)),
+                    fmax(fabs(b[FACE_BOX_MIN].xyz), fabs(b[FACE_BOX_MAX].xyz)));
+    return fmax(fmax(m.x, m.y), m.z);
+}
+
 /* Rounding bound of the frame coordinates of the direction between two patch centres at
- * distance dist in a scene whose coordinates are at most `scale` in magnitude: the centres'
- * float32 rounding, divided by the distance, plus that of the frame. */
+ * distance dist whose coordinates are at most `scale` in magnitude: the centres' float32
+ * rounding, divided by the distance, plus that of the frame. */
 inline float direction_tolerance(float scale, float dist)
 {
     return 4.0f * FLT_EPSILON * (1.0f + scale / dist);

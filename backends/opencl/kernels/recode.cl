@@ -3,11 +3,11 @@
 
 /* Bin search: receiver front bin of w^ = (c_s - c_r)/|c_s - c_r|, kind, and sender front bin
  * of -w^ (RADIANCE) or +w^ (ANTIRADIANCE). Directions within float32 rounding of a sector
- * boundary count as on it; `scale` is the largest coordinate magnitude of the scene.
+ * boundary count as on it, the rounding of the coordinates of the link's two faces.
  * links: int2 (count); fb_s, fb_r: int (count); kind: char (count). */
 __kernel void bin_search(__global const int2 *links, const int count, SCENE_ARGS, const int k,
-                         const int method_iv, const float scale, __global int *fb_s,
-                         __global int *fb_r, __global char *kind)
+                         const int method_iv, __global int *fb_s, __global int *fb_r,
+                         __global char *kind)
 {
     int gid = get_global_id(0);
     if (gid >= count)
@@ -18,6 +18,7 @@ __kernel void bin_search(__global const int2 *links, const int count, SCENE_ARGS
     float3 d = s.centre - r.centre;
     float dist = norm3(d);
     float3 w_hat = d / dist;
+    float scale = pair_scale(faces, node_ids[link.x].x, node_ids[link.y].x);
     float tol = direction_tolerance(scale, dist);
     fb_r[gid] = front_bin(w_hat, r.tangent, r.bitangent, r.normal, k, tol);
     int radiance = method_iv || dot3(s.normal, -d) > 0.0f;

@@ -19,10 +19,23 @@ inline float max_height(const Patch *p, float3 origin, float3 normal, int absolu
     return h;
 }
 
+/* Plane tolerance of a link between faces fs and fr: eps_relative times the diagonal of the
+ * bounding box of the two faces. */
+inline float pair_eps(__global const float4 *faces, int fs, int fr, float eps_relative)
+{
+    __global const float4 *a = faces + FACE_STRIDE * fs;
+    __global const float4 *b = faces + FACE_STRIDE * fr;
+    float3 low = fmin(a[FACE_BOX_MIN].xyz, b[FACE_BOX_MIN].xyz);
+    float3 high = fmax(a[FACE_BOX_MAX].xyz, b[FACE_BOX_MAX].xyz);
+    return eps_relative * norm3(high - low);
+}
+
 /* Oracle: decision per queued link.
- * queue: int2 (count); decision: char (count), one of CULL, FINAL, SPLIT_*. */
-__kernel void oracle(__global const int2 *queue, const int count, SCENE_ARGS, const float eps,
-                     const float omega_bin, const int method_iv, __global char *decision)
+ * queue: int2 (count); decision: char (count), one of CULL, FINAL, SPLIT_*;
+ * eps_relative: the plane tolerance over the diagonal of the link's two faces (1e-5). */
+__kernel void oracle(__global const int2 *queue, const int count, SCENE_ARGS,
+                     const float eps_relative, const float omega_bin, const int method_iv,
+                     __global char *decision)
 {
     int gid = get_global_id(0);
     if (gid >= count)
@@ -30,6 +43,7 @@ __kernel void oracle(__global const int2 *queue, const int count, SCENE_ARGS, co
     int2 link = queue[gid];
     Patch s = patch_at(SCENE, link.x);
     Patch r = patch_at(SCENE, link.y);
+    float eps = pair_eps(faces, node_ids[link.x].x, node_ids[link.y].x, eps_relative);
     int cull = max_height(&s, r.origin, r.normal, 0) <= eps;
     cull |= max_height(&r, s.origin, s.normal, !method_iv) <= eps;
     float3 d = s.centre - r.centre;

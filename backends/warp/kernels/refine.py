@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import warp as wp
 
+from framework.core.geometry import EPS_RELATIVE_TO_DIAGONAL
+
 # Forward only: no adjoint kernels to generate and compile.
 wp.set_module_options({"enable_backward": False})
 
@@ -21,6 +23,7 @@ from backends.warp.patch import (
     SPLIT_BOTH,
     SPLIT_RECEIVER,
     SPLIT_SENDER,
+    Face,
     Patch,
     SceneData,
     centre,
@@ -53,14 +56,27 @@ def max_height(scene: SceneData, p: Patch, origin: wp.vec3, normal: wp.vec3,
     return best
 
 
+EPS_RELATIVE = wp.constant(EPS_RELATIVE_TO_DIAGONAL)
+
+
+@wp.func
+def pair_eps(fs: Face, fr: Face) -> wp.float32:
+    """The plane tolerance of a link between faces fs and fr: 1e-5 times the diagonal of the
+    bounding box of the two faces (ALGORITHM.md 4)."""
+    low = wp.min(fs.box_min, fr.box_min)
+    high = wp.max(fs.box_max, fr.box_max)
+    return wp.float32(EPS_RELATIVE) * wp.length(high - low)
+
+
 @wp.func
 def decide(scene: SceneData, s: Patch, r: Patch) -> wp.int32:
     """The oracle's decision for link s -> r: CULL, FINAL or a split."""
     fs = scene.faces[s.face]
     fr = scene.faces[r.face]
-    if max_height(scene, s, fr.origin, fr.normal, False) <= scene.eps:
+    eps = pair_eps(fs, fr)
+    if max_height(scene, s, fr.origin, fr.normal, False) <= eps:
         return CULL
-    if max_height(scene, r, fs.origin, fs.normal, scene.method == METHOD_AR) <= scene.eps:
+    if max_height(scene, r, fs.origin, fs.normal, scene.method == METHOD_AR) <= eps:
         return CULL
     d = centre(scene, s) - centre(scene, r)
     dist2 = wp.dot(d, d)
