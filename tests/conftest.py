@@ -43,6 +43,16 @@ def pytest_generate_tests(metafunc):
         metafunc.parametrize("other_backend_device", backend_device_params(False))
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _reference_cache(tmp_path_factory):
+    """The on-disk cache of reference results lives in the session's temporary directory, so
+    the tests write nothing outside it and start from no cache."""
+    patch = pytest.MonkeyPatch()
+    patch.setenv("LINKBENCH_CACHE", str(tmp_path_factory.mktemp("reference-cache")))
+    yield
+    patch.undo()
+
+
 @functools.cache
 def cornell_box():
     from framework.core.scene import load_scene

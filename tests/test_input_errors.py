@@ -31,7 +31,7 @@ def _write(tmp_path, name, text):
     ("{name: odd, origin: [0, 0, 0], u: [1, 0, 0], v: [0, 1, 0], albedo: [0.5, 0.5, 0.5], colour: 1}",
      "faces[1].colour", "unknown key"),
     ("{origin: [0, 0, 0], u: [1, 0, 0], v: [0, 1, 0], albedo: [0.5, 0.5, 0.5]}",
-     "faces[1].name", "non-empty string"),
+     "faces[1].name", "non-empty printable string"),
 ])
 def test_bad_faces_name_the_face_and_key(tmp_path, face, key, fragment):
     path = _write(tmp_path, "scene.yaml", f"faces:\n- {GOOD_FACE}\n- {face}\n")

@@ -126,7 +126,10 @@ def test_light_gate_catches_wrong_light():
     assert good.comparison.ok, good.comparison
     bad = measure_point(_WrongLight("cpu"), geometry, LIGHT, _reference)
     assert not bad.comparison.ok
-    assert any(note.startswith("light.exitant") for note in bad.comparison.notes)
+    assert any(note.startswith("staged: light.exitant") for note in bad.comparison.notes)
+    # every mode's light is gated, not only the first mode's
+    assert {name for name, gate in bad.gates.items() if not gate.ok} == {"staged", "fast"}
+    assert bad.gates["first"].ok
 
 
 class _BrokenLight(ReferenceBackend):
@@ -221,7 +224,7 @@ def test_the_sweep_releases_backend_caches_before_every_point(tmp_path, monkeypa
                         raising=False)
     scenario = load_scenario("scenarios/smoke.yaml")
     jobs = [j for j in plan(scenario) if j.target.backend == "reference"]
-    run_dir, run_id = start_or_resume(scenario, tmp_path / "run", False, "test")
+    run_dir, run_id, _ = start_or_resume(scenario, tmp_path / "run", False, "test")
     sweep = Sweep(scenario, run_dir, run_id)
     for job in jobs:
         sweep.run_job(job)

@@ -14,7 +14,8 @@ from typer.testing import CliRunner
 from framework.cli.app import app
 from framework.core.errors import ConfigError, ResultsError
 from framework.report import compare_runs, load
-from framework.report.compare import verdict
+from framework.report.compare import judge
+from framework.report.significance import mann_whitney_p, ratio_interval, smallest_p
 from framework.report.stats import derived, stage_stats
 from tests.conftest import CORNELL_BOX
 
@@ -32,7 +33,7 @@ def run_dir(tmp_path_factory):
         scene: {CORNELL_BOX}
         axes: {{bins: [16, 64], a_min: [1/4, 1/16], method: [ar, iv], backend: [reference]}}
         zip: [[bins, a_min]]
-        measure: {{modes: [staged, fast], warmup: 0, repeats: 3, bounces: 2}}
+        measure: {{modes: [staged, fast], warmup: 0, repeats: 5, bounces: 2}}
         """))
     out = root / "run"
     result = runner.invoke(app, ["run", str(scenario), "--out", str(out)])
@@ -158,11 +159,23 @@ def test_compare_fails_on_a_broken_point(run_dir, tmp_path):
     assert result.failed and len(result.broken) == 4 and len(result.regressions) == 0
 
 
-def test_noise_hides_changes_within_the_iqr():
-    row = {"ratio": 1.2, "q1_ms_a": 9.0, "q3_ms_a": 13.0, "q1_ms_b": 11.0, "q3_ms_b": 15.0}
-    assert verdict(pd.Series(row), 0.05) == "same"  # 20 % slower, but the IQRs overlap
-    assert verdict(pd.Series({**row, "q1_ms_b": 13.5}), 0.05) == "slower"
-    assert verdict(pd.Series({**row, "q1_ms_b": 13.5}), 0.25) == "same"
+def _judged(a, b, threshold=0.05):
+    stats = {"n_a": len(a), "n_b": len(b), "ratio": sorted(b)[len(b) // 2] / sorted(a)[len(a) // 2],
+             "p": mann_whitney_p(a, b), "decidable": smallest_p(len(a), len(b)) <= 0.05,
+             **dict(zip(("ratio_low", "ratio_high"), ratio_interval(a, b, 0.05)))}
+    return judge(pd.DataFrame([stats]), threshold).iloc[0]
+
+
+def test_verdicts_come_from_the_rank_test_and_the_threshold():
+    a = [10.0, 10.5, 9.8, 10.2, 10.1]
+    assert _judged(a, [v * 1.2 for v in a])["verdict"] == "slower"
+    assert _judged(a, [v / 1.2 for v in a])["verdict"] == "faster"
+    assert _judged(a, [v * 1.2 for v in a], threshold=0.25)["verdict"] == "same"
+    # 20 % slower in the median, but the samples overlap: the test cannot tell
+    noisy = _judged(a, [12.0, 9.0, 12.5, 9.5, 13.0])
+    assert noisy["verdict"] == "undecided" and "not significant" in noisy["note"]
+    few = _judged(a[:3], [v * 1.5 for v in a[:3]])
+    assert few["verdict"] == "undecided" and "4 each would do" in few["note"]
 
 
 def test_partial_run_reports_what_finished_and_what_is_missing(run_dir, tmp_path):

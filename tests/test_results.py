@@ -43,12 +43,15 @@ def test_malformed_results_give_clear_errors(tmp_path):
 
 
 def test_a_run_of_the_previous_schema_is_read_but_not_resumed(tmp_path):
+    from framework.harness.records import SUMMARY_TYPES
     from framework.harness.results import SUMMARY_COLUMNS, summary_columns
 
     run = RunDirectory(tmp_path / "run")
     run.create({"run_id": "r"})
     (run.path / "manifest.json").write_text(json.dumps({"schema_version": 2, "run_id": "r"}))
-    old_summary = {column: 1 for column in summary_columns(2)}
+    old_summary = {column: "x" if SUMMARY_TYPES[column][0] == (str,) else 1
+                   for column in summary_columns(2)}
+    old_summary["status"] = "ok"
     assert "lc_peak_bytes" in SUMMARY_COLUMNS and "lc_peak_bytes" not in old_summary
     (run.path / "points" / "p.json").write_text(json.dumps(
         {"schema_version": 2, "summary": old_summary, "rows": []}))

@@ -22,8 +22,8 @@ def _runtime(backend: OpenCLBackend) -> tuple:
     return (backend.runtime,)
 
 
-@delegate_stages(device, "prepare", "copy_probe", "synchronize", "clock", "peak_memory_bytes",
-                 "reset_peak_memory", context=_runtime)
+@delegate_stages(device, "prepare", "copy_probe", "cache_flusher", "synchronize", "clock",
+                 "peak_memory_bytes", "reset_peak_memory", context=_runtime)
 @delegate_stages(scene, "upload", "initial_links", context=_runtime)
 @delegate_stages(refine, "oracle", "scan", "refine", "num_links", "links_to_host",
                  context=_runtime)

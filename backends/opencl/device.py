@@ -184,6 +184,10 @@ class MarkerClock:
         return (end.profile.end - start.profile.end) * 1e-6
 
 
+#: The pattern sizes clEnqueueFillBuffer accepts (bytes).
+FILL_PATTERN_SIZES = frozenset(1 << shift for shift in range(8))
+
+
 class Runtime:
     """Queue, pool and programs on one named device.
 
@@ -244,12 +248,23 @@ class Runtime:
         return DeviceArray(buffer, dtype, length)
 
     def full(self, length: int, dtype, value) -> DeviceArray:
-        """A pooled array filled with ``value``."""
+        """A pooled array of ``length`` elements of ``dtype`` filled with ``value`` (a scalar,
+        or one element's components for a vector dtype such as ``(float32, 4)``).
+
+        The fill pattern is exactly one element (``np.array([value], dtype)`` would expand a
+        vector dtype to 4 elements, a 64-byte pattern that OpenCL refuses unless the buffer's
+        size is a multiple of it); an element whose size is not a valid OpenCL pattern size
+        (1, 2, 4, ..., 128 bytes) is filled by a copy from the host.
+        """
         array = self.empty(length, dtype)
         if length:
-            pattern = np.array([value], dtype=array.dtype)
-            cl.enqueue_fill_buffer(self.queue, array.buffer, pattern, 0,
-                                   length * array.dtype.itemsize)
+            pattern = np.empty(1, dtype=array.dtype)
+            pattern[0] = value
+            nbytes = length * array.dtype.itemsize
+            if pattern.nbytes in FILL_PATTERN_SIZES:
+                cl.enqueue_fill_buffer(self.queue, array.buffer, pattern, 0, nbytes)
+            else:
+                cl.enqueue_copy(self.queue, array.buffer, np.repeat(pattern, length, axis=0))
         return array
 
     def upload(self, host: np.ndarray) -> DeviceArray:
@@ -348,6 +363,14 @@ def copy_probe(runtime: Runtime, nbytes: int) -> Callable[[], None]:
     source = runtime.full(nbytes, np.uint8, 0)
     target = runtime.empty(nbytes, np.uint8)
     return lambda: runtime.copy(target, source, nbytes)
+
+
+def cache_flusher(runtime: Runtime, nbytes: int) -> Callable[[], None]:
+    """A fill of ``nbytes`` of device memory (``Backend.cache_flusher``), in a buffer outside
+    the pool, so the peak-memory window does not count it."""
+    buffer = cl.Buffer(runtime.context, cl.mem_flags.READ_WRITE, nbytes)
+    pattern = np.zeros(1, dtype=np.uint8)
+    return lambda: cl.enqueue_fill_buffer(runtime.queue, buffer, pattern, 0, nbytes)
 
 
 def synchronize(runtime: Runtime) -> None:

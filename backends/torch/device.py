@@ -87,3 +87,10 @@ def copy_probe(device: torch.device, nbytes: int) -> Callable[[], None]:
     source = torch.empty(nbytes, dtype=torch.uint8, device=device)
     target = torch.empty_like(source)
     return lambda: target.copy_(source)
+
+
+def cache_flusher(device: torch.device, nbytes: int) -> Callable[[], None]:
+    """A write of one ``nbytes`` uint8 tensor allocated here (``Backend.cache_flusher``); the
+    caching allocator counts it, so a cold point's peak memory includes it."""
+    buffer = torch.empty(nbytes, dtype=torch.uint8, device=device)
+    return buffer.zero_

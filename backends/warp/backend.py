@@ -93,6 +93,9 @@ class WarpBackend(Backend):
         """A device-to-device copy of ``nbytes`` bytes between two buffers allocated here."""
         return warp_device.copy_probe(self._device, nbytes)
 
+    def cache_flusher(self, nbytes: int) -> Callable[[], None]:
+        return warp_device.cache_flusher(self._device, nbytes)
+
     def fused(self, group: StageGroup) -> Callable[..., Any] | None:
         return self._fused.get(group)
 

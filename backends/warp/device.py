@@ -62,6 +62,17 @@ def copy_probe(device: wp.Device, nbytes: int) -> Callable[[], None]:
     return lambda: wp.copy(target, source)
 
 
+def cache_flusher(device: wp.Device, nbytes: int) -> Callable[[], None]:
+    """A write of ``nbytes`` bytes of device memory (``Backend.cache_flusher``); on CUDA the
+    buffer is allocated outside the mempool, so the peak-memory window does not count it."""
+    if device.is_cuda:
+        with wp.ScopedMempool(device, False):
+            buffer = wp.empty(nbytes, dtype=wp.uint8, device=device)
+    else:
+        buffer = wp.empty(nbytes, dtype=wp.uint8, device=device)
+    return buffer.zero_
+
+
 class CudaEventClock:
     """Marks with CUDA events on the device's current stream; ``elapsed_ms`` waits for the end
     event only."""

@@ -8,10 +8,13 @@ from fractions import Fraction
 from typing import Literal
 
 from framework.core.errors import ConfigError
+from framework.core.yamlfile import short
 
 Method = Literal["ar", "iv"]
 METHODS: tuple[str, ...] = ("ar", "iv")
 SPLIT_RELATIVE_TOLERANCE = 1e-6
+MAX_BINS = 4 * 256 ** 2  # k <= 256: the paper's largest count is 256 (k = 8)
+MAX_BOUNCES = 1000  # far above any figure's few bounces; a huge count would never end
 
 
 def parse_amin(value: object, source: str = "command line", key: str = "a_min") -> float:
@@ -22,17 +25,17 @@ def parse_amin(value: object, source: str = "command line", key: str = "a_min") 
     """
     if isinstance(value, bool):
         raise ConfigError(source, key, value, "a positive number of square metres, e.g. 1/1024")
-    if isinstance(value, (int, float)):
-        number = float(value)
-    elif isinstance(value, str):
-        try:
-            number = float(Fraction(value.strip()))
-        except (ValueError, ZeroDivisionError):
-            raise ConfigError(source, key, value, "a number or a fraction such as 1/1024") from None
-    else:
-        raise ConfigError(source, key, value, "a number or a fraction such as 1/1024")
+    shown = short(value)
+    if not isinstance(value, (int, float, str)):
+        raise ConfigError(source, key, shown, "a number or a fraction such as 1/1024")
+    try:
+        number = float(Fraction(value.strip()) if isinstance(value, str) else value)
+    except (ValueError, ZeroDivisionError):
+        raise ConfigError(source, key, shown, "a number or a fraction such as 1/1024") from None
+    except OverflowError:  # 1e400 as a fraction, or a 400-digit integer
+        number = math.inf
     if not math.isfinite(number) or number <= 0:
-        raise ConfigError(source, key, value, "A_min > 0")
+        raise ConfigError(source, key, shown, "A_min > 0 and finite")
     return number
 
 
@@ -42,12 +45,24 @@ def check_bins(value: object, source: str = "command line", key: str = "bins") -
     Raises:
         ConfigError: naming the observed value and the nearest valid counts.
     """
-    if isinstance(value, bool) or not isinstance(value, int) or value < 4:
-        raise ConfigError(source, key, value, "an integer n = 4 k^2 with k >= 1 (4, 16, 36, 64, ...)")
+    if isinstance(value, bool) or not isinstance(value, int) or not 4 <= value <= MAX_BINS:
+        raise ConfigError(source, key, short(value), "an integer n = 4 k^2 with k >= 1 (4, 16, 36, 64, "
+                          f"...), at most {MAX_BINS}")
     k = math.isqrt(value // 4)
     if 4 * k * k != value:
         raise ConfigError(source, key, value,
                           f"n = 4 k^2 with k >= 1, e.g. {4 * k * k} or {4 * (k + 1) ** 2}")
+    return value
+
+
+def check_bounces(value: object, source: str = "command line", key: str = "bounces") -> int:
+    """Checks a bounce count K: an integer in [0, MAX_BOUNCES].
+
+    Raises:
+        ConfigError: naming ``key``.
+    """
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_BOUNCES:
+        raise ConfigError(source, key, short(value), f"an integer in [0, {MAX_BOUNCES}]")
     return value
 
 

@@ -20,7 +20,7 @@ import numpy as np
 from framework.core.atomic import write_file
 from framework.core.errors import LinkbenchError
 from framework.core.geometry import SceneGeometry
-from framework.core.scene import Camera
+from framework.core.scene import Camera, check_camera
 
 GAMMA = 2.2
 RAY_CHUNK = 1 << 16
@@ -41,7 +41,11 @@ def camera_rays(camera: Camera) -> tuple[np.ndarray, np.ndarray]:
     Returns:
         (origin (3,), directions (height, width, 3)), float64 on the host; directions are unit
         vectors, row 0 is the top of the image.
+    Raises:
+        ConfigError: a camera ``check_camera`` refuses (``up`` zero or parallel to the view
+            direction, non-finite vectors, an image too large), however it was built.
     """
+    check_camera(camera)
     position = np.asarray(camera.position, dtype=np.float64)
     forward = np.asarray(camera.look_at, dtype=np.float64) - position
     forward /= np.linalg.norm(forward)

@@ -7,15 +7,18 @@ parallelogram ``origin + a u + b v`` (a, b in [0, 1]) whose front side is ``u x 
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
-import yaml
-
 from framework.core.errors import ConfigError
+from framework.core.yamlfile import key_text, load_yaml, short
 
 Vec3 = tuple[float, float, float]
+MAX_MAGNITUDE = 1e9
+MAX_IMAGE_SIDE = 32768
+MAX_PIXELS = 2 ** 26
 
 
 @dataclass(frozen=True)
@@ -80,33 +83,53 @@ _SCENE_KEYS = {"description", "faces", "lights", "camera", "note"}
 def _check_keys(data: Any, allowed: set[str], source: str, key: str) -> Mapping[str, Any]:
     if not isinstance(data, Mapping):
         raise ConfigError(source, key, type(data).__name__, "a mapping")
-    unknown = sorted(set(data) - allowed)
+    unknown = sorted(set(data) - allowed, key=str)
     if unknown:
-        raise ConfigError(source, f"{key}.{unknown[0]}" if key else unknown[0], "unknown key",
+        name = key_text(unknown[0])
+        raise ConfigError(source, f"{key}.{name}" if key else name, "unknown key",
                           f"one of {sorted(allowed)}")
     return data
 
 
+def is_number(value: Any, limit: float = MAX_MAGNITUDE) -> bool:
+    """True for a real number (an int, a float, a NumPy scalar; not a bool) with
+    ``|value| <= limit``.
+
+    NaN and the infinities fail; an int of any size is compared exactly, never converted to a
+    float (a 400-digit integer would overflow)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and abs(value) <= limit
+
+
+def vector3(value: Any, source: str, key: str, low: float = -MAX_MAGNITUDE,
+            high: float = MAX_MAGNITUDE) -> Vec3:
+    """Validates a list of 3 numbers with components in ``[low, high]``.
+
+    Raises:
+        ConfigError: not 3 numbers, or a component NaN, infinite or outside the bounds.
+    """
+    ok = isinstance(value, (list, tuple)) and len(value) == 3 and all(is_number(x) for x in value)
+    if not ok:
+        raise ConfigError(source, key, short(value),
+                          f"a list of 3 finite numbers, each within +-{MAX_MAGNITUDE:g}")
+    if any(not low <= x <= high for x in value):
+        raise ConfigError(source, key, short(value), f"components in [{low}, {high}]")
+    return (float(value[0]), float(value[1]), float(value[2]))
+
+
 def _vec3(data: Mapping[str, Any], name: str, source: str, key: str,
-          default: Vec3 | None = None, low: float = -math.inf, high: float = math.inf) -> Vec3:
+          default: Vec3 | None = None, low: float = -MAX_MAGNITUDE,
+          high: float = MAX_MAGNITUDE) -> Vec3:
     if name not in data:
         if default is None:
             raise ConfigError(source, f"{key}.{name}", "missing", "a list of 3 numbers")
         return default
-    value = data[name]
-    ok = isinstance(value, (list, tuple)) and len(value) == 3 and all(
-        isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in value)
-    if not ok:
-        raise ConfigError(source, f"{key}.{name}", value, "a list of 3 finite numbers")
-    if any(not low <= x <= high for x in value):
-        raise ConfigError(source, f"{key}.{name}", value, f"components in [{low}, {high}]")
-    return (float(value[0]), float(value[1]), float(value[2]))
+    return vector3(data[name], source, f"{key}.{name}", low, high)
 
 
 def _name(data: Mapping[str, Any], source: str, key: str) -> str:
     name = data.get("name")
-    if not isinstance(name, str) or not name:
-        raise ConfigError(source, f"{key}.name", name, "a non-empty string")
+    if not isinstance(name, str) or not name or not name.isprintable():
+        raise ConfigError(source, f"{key}.name", short(name), "a non-empty printable string")
     return name
 
 
@@ -144,28 +167,75 @@ def _parse_light(data: Any, source: str, key: str) -> Light:
                  radiance=_vec3(data, "radiance", source, key, low=0.0))
 
 
+def check_image_size(width: Any, height: Any, source: str, key: str = "size") -> tuple[int, int]:
+    """Validates an image size: positive ints of at most MAX_IMAGE_SIDE, MAX_PIXELS in all.
+
+    Raises:
+        ConfigError: naming ``key`` (``camera.width``, ``--size``...).
+    """
+    for value in (width, height):
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral) \
+                or not 0 < value <= MAX_IMAGE_SIDE:
+            raise ConfigError(source, key, short(value),
+                              f"a positive integer of at most {MAX_IMAGE_SIDE} pixels")
+    if width * height > MAX_PIXELS:
+        raise ConfigError(source, key, f"{width}x{height}", f"at most {MAX_PIXELS} pixels "
+                          f"(e.g. {math.isqrt(MAX_PIXELS)}x{math.isqrt(MAX_PIXELS)})")
+    return width, height
+
+
+def _norm(x: Vec3) -> float:
+    return math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])
+
+
+def check_camera(camera: Camera, source: str = "camera", key: str = "camera") -> Camera:
+    """Validates a camera however it was built: finite vectors, a field of view in (0, 180),
+    a bounded image size, a view direction, and ``up`` non-zero and not parallel to it (the
+    image's right-hand axis is ``view x up``).
+
+    Raises:
+        ConfigError: naming ``source`` and ``key.<field>``.
+    """
+    for name in ("position", "look_at", "up"):
+        vector3(getattr(camera, name), source, f"{key}.{name}")
+    if not is_number(camera.vertical_fov_deg) or not 0 < camera.vertical_fov_deg < 180:
+        raise ConfigError(source, f"{key}.vertical_fov_deg", camera.vertical_fov_deg,
+                          "a number in (0, 180)")
+    check_image_size(camera.width, camera.height, source, f"{key}.width x {key}.height")
+    view = tuple(b - a for a, b in zip(camera.position, camera.look_at))
+    if _norm(view) == 0.0:
+        raise ConfigError(source, f"{key}.look_at", camera.look_at, "a point other than the position")
+    right = _parallelogram_area(view, camera.up)
+    if right <= 1e-9 * _norm(view) * _norm(camera.up):
+        raise ConfigError(source, f"{key}.up", camera.up, "a non-zero vector not parallel to "
+                          f"the view direction look_at - position = {view}")
+    return camera
+
+
 def _positive_int(data: Mapping[str, Any], name: str, default: int, source: str, key: str) -> int:
     value = data.get(name, default)
     if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
-        raise ConfigError(source, f"{key}.{name}", value, "a positive integer")
+        raise ConfigError(source, f"{key}.{name}", short(value), "a positive integer")
     return value
 
 
 def parse_camera(data: Any, source: str, key: str = "camera") -> Camera:
-    """Validates a camera mapping (see ``Camera``); raises ConfigError naming the key."""
+    """Validates a camera mapping (see ``Camera`` and ``check_camera``).
+
+    Raises:
+        ConfigError: naming ``source`` and the key.
+    """
     data = _check_keys(data, _CAMERA_KEYS, source, key)
     fov = data.get("vertical_fov_deg", 40.0)
-    if isinstance(fov, bool) or not isinstance(fov, (int, float)) or not 0 < fov < 180:
-        raise ConfigError(source, f"{key}.vertical_fov_deg", fov, "a number in (0, 180)")
+    if not is_number(fov) or not 0 < fov < 180:
+        raise ConfigError(source, f"{key}.vertical_fov_deg", short(fov), "a number in (0, 180)")
     camera = Camera(position=_vec3(data, "position", source, key),
                     look_at=_vec3(data, "look_at", source, key),
                     up=_vec3(data, "up", source, key, default=(0.0, 1.0, 0.0)),
                     vertical_fov_deg=float(fov),
                     width=_positive_int(data, "width", 512, source, key),
                     height=_positive_int(data, "height", 512, source, key))
-    if camera.position == camera.look_at:
-        raise ConfigError(source, f"{key}.look_at", camera.look_at, "a point other than the position")
-    return camera
+    return check_camera(camera, source, key)
 
 
 def _unique_names(items: tuple, source: str, key: str) -> None:
@@ -185,8 +255,8 @@ def scene_from_dict(data: Any, source: str = "<memory>") -> Scene:
     data = _check_keys(data, _SCENE_KEYS, source, "")
     raw_faces = data.get("faces")
     if not isinstance(raw_faces, list) or len(raw_faces) < 2:
-        raise ConfigError(source, "faces", raw_faces if raw_faces is None else len(raw_faces or []),
-                          "a list of at least 2 faces")
+        raise ConfigError(source, "faces", len(raw_faces) if isinstance(raw_faces, list)
+                          else short(raw_faces), "a list of at least 2 faces")
     faces = tuple(_parse_face(f, source, f"faces[{i}]") for i, f in enumerate(raw_faces))
     raw_lights = data.get("lights") or []
     if not isinstance(raw_lights, list):
@@ -195,23 +265,17 @@ def scene_from_dict(data: Any, source: str = "<memory>") -> Scene:
     _unique_names(faces, source, "faces")
     _unique_names(lights, source, "lights")
     camera = parse_camera(data["camera"], source) if data.get("camera") is not None else None
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise ConfigError(source, "description", type(description).__name__, "a string")
     return Scene(faces=faces, lights=lights, camera=camera, source=source,
-                 description=str(data.get("description", "")))
+                 description=description)
 
 
 def load_scene(path: str | Path) -> Scene:
-    """Reads and validates a scene YAML file.
+    """Reads and validates a scene YAML file (``framework.core.yamlfile``).
 
     Raises:
         ConfigError: the file is missing, is not YAML, or holds a bad value.
     """
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as error:
-        raise ConfigError(path, "<file>", str(error), "a readable scene file") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        raise ConfigError(path, "<yaml>", str(error).splitlines()[0], "valid YAML") from None
-    return scene_from_dict(data, str(path))
+    return scene_from_dict(load_yaml(path, "scene file"), str(path))

@@ -177,6 +177,22 @@ class Backend(abc.ABC):
         """
         return None
 
+    def cache_flusher(self, nbytes: int) -> Callable[[], None] | None:
+        """A function that writes ``nbytes`` of this device's memory, so that the next timed
+        run starts with a cold last-level cache (``measure.cache: cold``; the harness calls it
+        before every repetition, outside the timed region, then ``synchronize()``).
+
+        Allocate the buffer here, not in the returned function, and where the backend can,
+        outside the memory that ``peak_memory_bytes`` counts. Default: on a device of kind
+        ``cpu``, a write of a host NumPy buffer; elsewhere None (the device's cache cannot be
+        flushed by the harness, and its rows say ``warm``).
+        """
+        kinds = {info.name: info.kind for info in type(self).devices()}
+        if kinds.get(self.device) != "cpu":
+            return None
+        buffer = np.empty(nbytes, dtype=np.uint8)
+        return lambda: buffer.fill(1)
+
     def fused(self, group: StageGroup) -> Callable[..., Any] | None:
         """A fused fast path for ``group``, or None. LINK_REFINEMENT is called as
         ``f(scene) -> (links, rounds)``; LINK_CREATION as

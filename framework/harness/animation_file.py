@@ -25,17 +25,16 @@ lights. Every error names the file and the key. Format (see docs/dynamic.md):
 from __future__ import annotations
 
 import fnmatch
-import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
-from framework.core.config import METHODS, LinkConfig, check_bins, parse_amin
+from framework.core.config import MAX_BOUNCES, METHODS, LinkConfig, check_bins, parse_amin
 from framework.core.errors import ConfigError
-from framework.core.scene import Scene
+from framework.core.scene import MAX_MAGNITUDE, Scene, check_image_size, is_number
+from framework.core.yamlfile import key_text, load_yaml, short
 from framework.dynamic.animated import AnimatedScenario, RenderSettings
 from framework.dynamic.animation import (
     Animation,
@@ -70,10 +69,11 @@ def _join(key: str, name: str) -> str:
 
 def _mapping(data: Any, allowed: set[str], source: str, key: str) -> Mapping[str, Any]:
     if not isinstance(data, Mapping):
-        raise ConfigError(source, key, data, "a mapping")
+        raise ConfigError(source, key, short(data), "a mapping")
     for name in data:
         if name not in allowed:
-            raise ConfigError(source, f"{key}.{name}", "unknown key", f"one of {sorted(allowed)}")
+            raise ConfigError(source, f"{key}.{key_text(name)}", "unknown key",
+                              f"one of {sorted(allowed)}")
     return data
 
 
@@ -82,29 +82,30 @@ def _number(data: Mapping[str, Any], name: str, source: str, key: str, default: 
     value = data.get(name, default)
     if value is None:
         raise ConfigError(source, _join(key, name), "missing", "a number")
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-    if not ok or (positive and value <= 0) or (nonzero and value == 0):
+    if not is_number(value) or (positive and value <= 0) or (nonzero and value == 0):
         wanted = "a number > 0" if positive else "a non-zero number" if nonzero else "a number"
-        raise ConfigError(source, _join(key, name), value, f"{wanted} (finite)")
+        raise ConfigError(source, _join(key, name), short(value), f"{wanted} (finite, of "
+                          f"magnitude at most {MAX_MAGNITUDE:g})")
     return float(value)
 
 
 def _integer(data: Mapping[str, Any], name: str, default: int, low: int, source: str,
-             key: str) -> int:
+             key: str, high: int | None = None) -> int:
     value = data.get(name, default)
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ConfigError(source, _join(key, name), value, f"an integer >= {low}")
+    if isinstance(value, bool) or not isinstance(value, int) or value < low \
+            or (high is not None and value > high):
+        wanted = f"an integer >= {low}" + ("" if high is None else f" and <= {high}")
+        raise ConfigError(source, _join(key, name), short(value), wanted)
     return value
 
 
 def _vector(data: Mapping[str, Any], name: str, source: str, key: str,
             default: tuple[float, ...] | None = None, unit: bool = False) -> np.ndarray:
     value = data.get(name, default)
-    ok = isinstance(value, (list, tuple)) and len(value) == 3 and all(
-        isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in value)
+    ok = isinstance(value, (list, tuple)) and len(value) == 3 and all(is_number(x) for x in value)
     if not ok:
-        raise ConfigError(source, f"{key}.{name}", "missing" if value is None else value,
-                          "a list of 3 finite numbers")
+        raise ConfigError(source, f"{key}.{name}", "missing" if value is None else short(value),
+                          f"a list of 3 finite numbers, each within +-{MAX_MAGNITUDE:g}")
     vector = np.asarray(value, dtype=np.float64)
     if unit:
         length = float(np.linalg.norm(vector))
@@ -202,8 +203,8 @@ def _pivot(raw: Any, scene: Scene, faces: tuple[int, ...], lights: tuple[int, ..
 def _group(raw: Any, scene: Scene, source: str, key: str) -> Group:
     raw = _mapping(raw, _GROUP_KEYS, source, key)
     name = raw.get("name")
-    if not isinstance(name, str) or not name:
-        raise ConfigError(source, f"{key}.name", name, "a non-empty string")
+    if not isinstance(name, str) or not name or not name.isprintable():
+        raise ConfigError(source, f"{key}.name", short(name), "a non-empty printable string")
     key = f"{key}({name})"
     faces = _members(raw.get("faces"), [f.name for f in scene.faces], "face", source,
                      f"{key}.faces")
@@ -276,26 +277,26 @@ def _config(raw: Any, source: str) -> LinkConfig:
 def _render(raw: Any, source: str) -> RenderSettings:
     raw = _mapping(raw or {}, _RENDER_KEYS, source, "render")
     exposure = _number(raw, "exposure", source, "render", default=1.0, positive=True)
-    return RenderSettings(width=_integer(raw, "width", 512, 1, source, "render"),
-                          height=_integer(raw, "height", 512, 1, source, "render"),
-                          exposure=exposure, smooth=_flag(raw, "smooth", False, source, "render"))
+    width, height = check_image_size(raw.get("width", 512), raw.get("height", 512), source,
+                                     "render.width x render.height")
+    return RenderSettings(width=width, height=height, exposure=exposure,
+                          smooth=_flag(raw, "smooth", False, source, "render"))
 
 
 def _document(path: Path) -> Mapping[str, Any]:
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except OSError as error:
-        raise ConfigError(path, "<file>", str(error), "a readable YAML file") from None
-    except yaml.YAMLError as error:
-        raise ConfigError(path, "<yaml>", str(error).splitlines()[0], "valid YAML") from None
+    raw = load_yaml(path, "YAML file")
     if not isinstance(raw, Mapping):
         raise ConfigError(path, "<document>", type(raw).__name__, "a mapping")
     return _mapping(raw, _TOP_KEYS, str(path), "<document>")
 
 
-def load_animated_scenario(path: str | Path) -> AnimatedScenario:
+def load_animated_scenario(path: str | Path, frames: int | None = None,
+                           size: tuple[int, int] | None = None) -> AnimatedScenario:
     """Reads and validates an animated scenario file.
 
+    Args:
+        frames, size: the frame count and (width, height) the run will use where they differ
+            from the file's (the command line's overrides); the memory estimate counts them.
     Raises:
         ConfigError: naming the file and the key of the first bad value (an unknown group member
             lists the scene's faces or lights), or a configuration over the memory limit.
@@ -307,16 +308,17 @@ def load_animated_scenario(path: str | Path) -> AnimatedScenario:
         if name not in raw:
             raise ConfigError(source, name, "missing", "a value (see docs/dynamic.md)")
     config = _config(raw["config"], source)
+    render = _render(raw.get("render"), source)
     scene = load_scene_or_scenario(path)
     if scene.camera is None:
         raise ConfigError(source, "scene.camera", None, "a scene with a camera")
     limit = _number(raw, "memory_limit_gb", source, "", default=DEFAULT_MEMORY_LIMIT_GB,
                     positive=True)
-    check_memory(scene, config, limit, source)
-    animation, frames, fps = parse_animation(raw["animation"], scene, source)
+    animation, default_frames, fps = parse_animation(raw["animation"], scene, source)
+    check_memory(scene, config, limit, source, image=size or (render.width, render.height),
+                 frames=frames or default_frames)
     return AnimatedScenario(name=str(raw.get("name", path.stem)), source=source,
                             animation=animation, config=config,
-                            bounces=_integer(raw, "bounces", 3, 0, source, ""),
-                            frames=frames, playback_fps=fps,
-                            render=_render(raw.get("render"), source),
+                            bounces=_integer(raw, "bounces", 3, 0, source, "", MAX_BOUNCES),
+                            frames=default_frames, playback_fps=fps, render=render,
                             description=str(raw.get("description", "")))

@@ -11,8 +11,10 @@ from pathlib import Path
 from typing import Any
 
 from framework.core.registry import registry
+from framework.harness.device_state import cpu_state
 
-PACKAGES = ("linkbench", "numpy", "pandas", "warp-lang", "torch", "pyopencl", "PyYAML")
+PACKAGES = ("linkbench", "numpy", "pandas", "warp-lang", "torch", "pyopencl", "PyYAML",
+            "nvidia-ml-py")
 
 
 def _version(package: str) -> str | None:
@@ -75,5 +77,5 @@ def environment() -> dict[str, Any]:
         "host": platform.node(), "platform": platform.platform(), "cpu": _cpu_model(),
         "cpu_count": os.cpu_count(), "python": platform.python_version(),
         "packages": {p: _version(p) for p in PACKAGES}, "commit": _git_commit(),
-        "backends": backend_inventory(),
+        "backends": backend_inventory(), "cpu_state": cpu_state(),
     }

@@ -4,23 +4,28 @@ It owns warm-up, repetitions and synchronisation; the backend's clock decides ho
 taken (device events or host perf_counter after a sync), and every row records it. The first run
 (JIT, kernel build, first allocations) is kept apart as phase ``first``. Repetitions go on until
 ``measure.repeats`` runs, ``measure.min_time_s`` of measured time and, where asked, the noise
-target ``measure.noise`` (relative IQR of the total) are reached, or ``measure.max_repeats``.
+target ``measure.noise`` (relative IQR of the total) are reached, or ``measure.max_repeats``;
+with ``measure.cache: cold`` the device's cache is flushed before each, outside the timed region.
 After link creation, ``measure.bounces > 0`` adds the light half (``framework.harness.measure_light``).
+Every result (the first run, each mode's last repetition and its light) is gated against the
+reference after the point's measurements.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
 from framework.core.geometry import SceneGeometry
+from framework.core.outputs import LightField
 from framework.core.stages import Backend, Stage, StageGroup
 from framework.core.timing import StageTimer
 from framework.flow.pipeline import LinkCreation, create_links
 from framework.harness import measure_light
 from framework.harness.conformance import Comparison, HostLinkCreation, compare_link_creation
-from framework.harness.repetition import HOST_TIMING, LINK_CREATION, Row, repeat, rows_of
+from framework.harness.repetition import (HOST_TIMING, LINK_CREATION, CacheControl, Row,
+                                          cache_control, repeat, rows_of)
 from framework.harness.scenario import Measure
 
 ReferenceLookup = Callable[[SceneGeometry], HostLinkCreation]
@@ -28,9 +33,19 @@ ReferenceLookup = Callable[[SceneGeometry], HostLinkCreation]
 
 @dataclass
 class PointMeasurement:
-    """Timing rows (mode, phase, repetition, stage, ms, timing, bytes) and the counts of one
-    point; ``comparison`` holds the link and light gates (None when unchecked); ``error`` says
-    why the light half failed (its link-creation rows are kept)."""
+    """Timing rows (mode, phase, repetition, stage, ms, timing, bytes, cache) and the counts of
+    one point.
+
+    Attributes:
+        gates: the correctness gate of each measured result against the reference: ``first``
+            (the first, staged run) and every mode of ``measure.modes`` (that mode's last
+            repetition: links, tree, recoded links, and its light where the light half runs);
+            empty when unchecked.
+        comparison: all of ``gates`` in one (ok only if every gate is; notes prefixed with
+            the gate's name); None when unchecked.
+        error: why the light half failed (its link-creation rows are kept).
+        notes: observations that are not failures (a cold cache that could not be had).
+    """
 
     rows: list[Row]
     result: LinkCreation
@@ -38,6 +53,18 @@ class PointMeasurement:
     peak_bytes: int | None
     error: str | None = None
     lc_peak_bytes: int | None = None
+    gates: dict[str, Comparison] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+
+def combined(gates: dict[str, Comparison]) -> Comparison | None:
+    """Every gate in one Comparison: failed if any failed, notes as ``<gate>: <note>``."""
+    if not gates:
+        return None
+    result = Comparison(ok=all(g.ok for g in gates.values()),
+                        mismatched_links=max(g.mismatched_links for g in gates.values()))
+    result.notes = [f"{name}: {note}" for name, gate in gates.items() for note in gate.notes]
+    return result
 
 
 def run_link_creation(backend: Backend, geometry: SceneGeometry, scene: Any, mode: str
@@ -89,8 +116,9 @@ def _first_run(backend: Backend, geometry: SceneGeometry) -> tuple[list[Row], An
 
 
 def _measure_mode(backend: Backend, geometry: SceneGeometry, scene: Any, measure: Measure,
-                  mode: str) -> tuple[list[Row], LinkCreation]:
-    """Warm-up then repetitions of one mode; rows carry the backend's bytes where known."""
+                  mode: str, cache: CacheControl) -> tuple[list[Row], LinkCreation]:
+    """Warm-up then repetitions of one mode (each after ``cache.before``, where cold); rows
+    carry the backend's bytes where known."""
     for _ in range(measure.warmup):
         run_link_creation(backend, geometry, scene, mode)
     results: list[LinkCreation] = []  # only the last: earlier ones' device memory is freed
@@ -100,20 +128,51 @@ def _measure_mode(backend: Backend, geometry: SceneGeometry, scene: Any, measure
         results[:] = [result]
         return times
 
-    samples = repeat(once, measure, LINK_CREATION)
+    samples = repeat(once, measure, LINK_CREATION, cache.before)
     moved = {LINK_CREATION: backend.bytes_moved(StageGroup.LINK_CREATION, scene,
                                                 results[-1].counts)}
     method = backend.clock().method
     rows = [row for index, times in enumerate(samples)
-            for row in rows_of(times, mode, "measure", index, method, moved)]
+            for row in rows_of(times, mode, "measure", index, method, moved, cache.state)]
     return rows, results[-1]
+
+
+def _gates(geometry: SceneGeometry, results: dict[str, HostLinkCreation],
+           lights: dict[str, LightField], creations: dict[str, LinkCreation], bounces: int,
+           reference: ReferenceLookup) -> dict[str, Comparison]:
+    """Each host result against the reference, and each mode's light where its links agree."""
+    gates = {name: compare_link_creation(host, reference(geometry), geometry.bins.cosine_weight)
+             for name, host in results.items()}
+    if bounces > 0:
+        for mode, creation in creations.items():
+            if gates[mode].ok:
+                measure_light.light_gate(geometry, creation, lights.get(mode), bounces,
+                                         gates[mode])
+    return gates
+
+
+def _light(backend: Backend, geometry: SceneGeometry, per_mode: dict[str, LinkCreation],
+           measure: Measure, read_back: bool, cache: CacheControl
+           ) -> tuple[list[Row], dict[str, LightField], str | None]:
+    """The light half, where asked and declared: (rows, host lights, error or None)."""
+    if measure.bounces == 0 or not backend.capabilities.transport:
+        return [], {}, None
+    try:
+        rows, lights = measure_light.measure_light(backend, geometry, per_mode, measure,
+                                                   read_back, cache)
+    except Exception as failure:  # kept as the point's error; link creation rows stay
+        return [], {}, f"light: {type(failure).__name__}: {failure}"
+    return rows, lights, None
 
 
 def measure_point(backend: Backend, geometry: SceneGeometry, measure: Measure,
                   reference: ReferenceLookup | None) -> PointMeasurement:
-    """Measures one point: the copy-bandwidth probe, upload, build and the first run, the
-    correctness gate, then warm-up and repetitions of each mode, then the light half.
-    ``peak_bytes`` is the peak device memory over all of it (from after the probe);
+    """Measures one point: the copy-bandwidth probe, upload, build and the first run, then
+    warm-up and repetitions of each mode, then the light half. Where ``reference`` is given,
+    every result is read back as it is made (the first run and each mode's last repetition,
+    and that mode's light) and gated against the reference after the point's measurements
+    (``PointMeasurement.gates``), so that the reference's work never falls between timed
+    runs. ``peak_bytes`` is the peak device memory over all of it (from after the probe);
     ``lc_peak_bytes`` the peak during the last mode's link-creation runs alone (its window
     starts with that mode, so what earlier modes freed does not count; what stays allocated,
     the uploaded scene and a fast path's buffers, does).
@@ -122,33 +181,33 @@ def measure_point(backend: Backend, geometry: SceneGeometry, measure: Measure,
         Exception: whatever a backend's link-creation stage raises (the sweep records the point
             as ``error``); a failure of the light half is returned in ``error`` instead.
     """
+    check = reference is not None
     rows = measure_light.copy_bandwidth_rows(backend)
+    cache = cache_control(backend, measure)  # its buffer is allocated before the window opens
     backend.reset_peak_memory()
     first, scene, result = _first_run(backend, geometry)
     rows += first
-    comparison = None
-    if reference is not None:
-        comparison = compare_link_creation(host_copies(backend, result), reference(geometry),
-                                           geometry.bins.cosine_weight)
+    hosts = {"first": host_copies(backend, result)} if check else {}
     point_peak = backend.peak_memory_bytes()
     per_mode: dict[str, LinkCreation] = {}
     lc_peak = None
     for mode in measure.modes:
         backend.reset_peak_memory()
-        mode_rows, per_mode[mode] = _measure_mode(backend, geometry, scene, measure, mode)
+        mode_rows, per_mode[mode] = _measure_mode(backend, geometry, scene, measure, mode, cache)
         rows += mode_rows
         lc_peak = backend.peak_memory_bytes()
         point_peak = _larger(point_peak, lc_peak)
-    error = None
-    if measure.bounces > 0 and backend.capabilities.transport:
-        try:
-            rows += measure_light.measure_light(backend, geometry, per_mode, measure, comparison)
-        except Exception as failure:  # kept as the point's error; link creation rows stay
-            error = f"light: {type(failure).__name__}: {failure}"
-    return PointMeasurement(rows=rows, result=_with_staged_counts(per_mode, measure.modes[-1]),
-                            comparison=comparison,
-                            peak_bytes=_larger(point_peak, backend.peak_memory_bytes()),
-                            error=error, lc_peak_bytes=lc_peak)
+        if check:  # read back now: a fused path's buffers are reused by its next call
+            hosts[mode] = host_copies(backend, per_mode[mode])
+    light_rows, lights, error = _light(backend, geometry, per_mode, measure, check, cache)
+    peak = _larger(point_peak, backend.peak_memory_bytes())
+    gates = _gates(geometry, hosts, lights, per_mode, measure.bounces if not error else 0,
+                   reference) if check else {}
+    return PointMeasurement(rows=rows + light_rows,
+                            result=_with_staged_counts(per_mode, measure.modes[-1]),
+                            comparison=combined(gates), peak_bytes=peak, error=error,
+                            lc_peak_bytes=lc_peak, gates=gates,
+                            notes=[cache.note] if cache.note else [])
 
 
 def _with_staged_counts(per_mode: dict[str, LinkCreation], last: str) -> LinkCreation:

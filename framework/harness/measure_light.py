@@ -4,13 +4,12 @@ After link creation, each mode's result is lit: direct light, initial light and 
 (``framework.flow.transport``), first once (phase ``first``: JIT and first allocations), then warm-up
 and repetitions like link creation. Rows: one per light stage (summed over the K bounces) and
 ``IT1`` .. ``ITK``, the cumulative time after 1 .. K bounces (Table 1's IT columns). The light
-gate compares the first run's light with the reference backend's after the same bounces, on
+gate compares each mode's last light with the reference backend's after the same bounces, on
 points small enough for the reference to be quick (``LIGHT_GATE_MAX_LINKS``).
 """
 
 from __future__ import annotations
 
-import functools
 from typing import Callable
 
 import numpy as np
@@ -24,7 +23,8 @@ from framework.core.timing import Clock, HostClock, StageTimer
 from framework.flow.pipeline import LinkCreation
 from framework.flow.transport import LightTransport, transport
 from framework.harness.conformance import Comparison, compare_light
-from framework.harness.repetition import Row, repeat, rows_of
+from framework.harness.reference_cache import REFERENCE
+from framework.harness.repetition import CacheControl, Row, repeat, rows_of
 from framework.harness.scenario import Measure
 from framework.harness.traffic import bounce_bytes_of
 
@@ -69,58 +69,71 @@ def _bounce_bytes(backend: Backend, geometry: SceneGeometry, creation: LinkCreat
     return moved
 
 
-@functools.lru_cache(maxsize=8)
 def reference_light(scene: Scene, config: LinkConfig, bounces: int) -> LightField:
-    """The reference backend's light after ``bounces`` bounces (cached per configuration)."""
-    from framework.core.registry import create_backend
-    from framework.harness.runs import light_run
-    return light_run(create_backend("reference", "cpu"), scene, config, bounces).field
+    """The reference backend's light after ``bounces`` bounces (``harness.reference_cache``:
+    computed once per scene x configuration x bounces)."""
+    return REFERENCE.light(scene, config, bounces)
 
 
-def light_gate(backend: Backend, geometry: SceneGeometry, creation: LinkCreation,
-               light: LightTransport, comparison: Comparison) -> None:
-    """Adds the light comparison to ``comparison`` (a note only, where it would be slow)."""
+def light_gate(geometry: SceneGeometry, creation: LinkCreation, got: LightField | None,
+               bounces: int, comparison: Comparison) -> None:
+    """Adds the light comparison of ``got`` (host light after ``bounces``; None where it was
+    not read back) to ``comparison``; a note only, where the reference would be slow."""
     num_links = creation.counts.num_links
-    if num_links > LIGHT_GATE_MAX_LINKS:
+    if got is None or num_links > LIGHT_GATE_MAX_LINKS:
         comparison.notes.append(f"light: not checked (NL {num_links} > {LIGHT_GATE_MAX_LINKS}, "
                                 "the reference's light would be slow)")
         return
-    got = backend.light_to_host(light.light, light.direct)
-    compare_light(got, reference_light(geometry.scene, geometry.config, light.bounces),
-                  comparison)
+    compare_light(got, reference_light(geometry.scene, geometry.config, bounces), comparison)
 
 
 def _measure_mode(backend: Backend, geometry: SceneGeometry, creation: LinkCreation,
-                  measure: Measure, mode: str) -> list[Row]:
+                  measure: Measure, mode: str, cache: CacheControl
+                  ) -> tuple[list[Row], LightTransport]:
+    """Warm-up and repetitions of one mode's light; returns the rows and the last light."""
     for _ in range(measure.warmup):
         run_transport(backend, creation, measure.bounces, mode)
-    samples = repeat(lambda: run_transport(backend, creation, measure.bounces, mode)[0],
-                     measure, iteration_stage(measure.bounces))
+    lights: list[LightTransport] = []
+
+    def once() -> dict[str, float]:
+        times, light = run_transport(backend, creation, measure.bounces, mode)
+        lights[:] = [light]
+        return times
+
+    samples = repeat(once, measure, iteration_stage(measure.bounces), cache.before)
     moved = _bounce_bytes(backend, geometry, creation, measure.bounces)
     method = backend.clock().method
-    return [row for index, times in enumerate(samples)
-            for row in rows_of(times, mode, "measure", index, method, moved)]
+    rows = [row for index, times in enumerate(samples)
+            for row in rows_of(times, mode, "measure", index, method, moved, cache.state)]
+    return rows, lights[-1]
 
 
 def measure_light(backend: Backend, geometry: SceneGeometry, creations: dict[str, LinkCreation],
-                  measure: Measure, comparison: Comparison | None) -> list[Row]:
-    """The light rows of one point: a first run, the light gate, then each mode's repetitions.
+                  measure: Measure, read_back: bool, cache: CacheControl = CacheControl()
+                  ) -> tuple[list[Row], dict[str, LightField]]:
+    """The light rows of one point: a first run, then each mode's repetitions.
 
     Args:
         creations: mode -> that mode's link-creation result (backend-native), lit in that mode.
-        comparison: the link gate's outcome, extended with the light gate's (None: unchecked;
-            the light is compared only where the links and tree agree).
+        read_back: whether to return each mode's last light on the host, for the light gate
+            (only where NL <= ``LIGHT_GATE_MAX_LINKS``; the caller compares it after the point,
+            so that the reference's work never falls between repetitions).
+        cache: how repetitions treat the device's cache (``repetition.cache_control``).
+    Returns:
+        (rows, mode -> host light after ``measure.bounces``).
     Raises:
         Exception: whatever a light stage of the backend raises.
     """
     first_mode = next(iter(creations))
-    times, light = run_transport(backend, creations[first_mode], measure.bounces, first_mode)
+    times, _ = run_transport(backend, creations[first_mode], measure.bounces, first_mode)
     rows = rows_of(times, first_mode, "first", 0, backend.clock().method)
-    if comparison is not None and comparison.ok:
-        light_gate(backend, geometry, creations[first_mode], light, comparison)
+    lights: dict[str, LightField] = {}
     for mode, creation in creations.items():
-        rows += _measure_mode(backend, geometry, creation, measure, mode)
-    return rows
+        mode_rows, light = _measure_mode(backend, geometry, creation, measure, mode, cache)
+        rows += mode_rows
+        if read_back and creation.counts.num_links <= LIGHT_GATE_MAX_LINKS:
+            lights[mode] = backend.light_to_host(light.light, light.direct)
+    return rows, lights
 
 
 def _device_kind(backend: Backend) -> str | None:
@@ -148,7 +161,7 @@ def _probe(backend: Backend) -> list[Row]:
         end = clock.mark()
         rows.append({"mode": PROBE, "phase": PROBE, "repetition": index, "stage": COPY_STAGE,
                      "ms": clock.elapsed_ms(start, end), "timing": clock.method,
-                     "bytes": 2 * PROBE_BYTES})
+                     "bytes": 2 * PROBE_BYTES, "cache": "warm"})
     return rows
 
 

@@ -1,41 +1,121 @@
 """A memory estimate for one configuration, checked before anything is allocated.
 
-The estimate bounds the bins by the perfect tree (every node used) and the links by one per
-front bin of every node (exact for IV after reduction, generous for AR on the scenes we know):
+The estimate adds up every allocation that grows with the input, in exact Python integers (a
+tiny A_min gives a perfect tree of 4^500 nodes: the estimate must refuse it, not overflow):
 
-    bytes = T * n * 16  +  T * (n / 2) * 32
+    bytes = T n 16 + T (n / 2) 32          the bins and the links of the tree
+          + F (F - 1) 1024                 the first refinement round
+          + W H 1024                       rendering an image (when one is rendered)
+          + frames W H 8                   the frames an animation keeps for its movie
 
-with T the perfect tree's node count, n the bins, 16 B per float4 bin (incident and exitant, as the
-paper counts) and 32 B per link (final link, recoded link and queue share).
+- T, the perfect tree's node count (every node used), bounds the bins: n float4 bins of 16 B
+  per node, incident and exitant, as the paper counts.
+- Links: one per front bin of every node (exact for IV after reduction, generous for AR on the
+  scenes we know), 32 B each (final link, recoded link and queue share).
+- The first round queues all F (F - 1) ordered pairs of root patches: their host pairs, the
+  queue and the oracle's working set on it (patch corners, centres, normals of both ends) take
+  about 930 B a link on the reference backend, the hungriest (torch about 200, OpenCL 80, Warp
+  40, on the CPU).
+- Rendering holds the rays, the hits and the radiance of every pixel: about 320 B a pixel on
+  the reference backend and 800 on torch, whose ray casting is not chunked.
+- An animation keeps every frame's uint8 sRGB pixels and the movie writer a palette image of
+  each: 8 B a pixel a frame with room to spare.
 """
 
 from __future__ import annotations
 
+from decimal import Decimal
+
+import numpy as np
+
 from framework.core.config import LinkConfig
 from framework.core.errors import ConfigError
-from framework.core.geometry import PerfectTree, face_arrays
+from framework.core.geometry import face_arrays, max_levels
 from framework.core.scene import Scene
+from framework.core.yamlfile import short
 
 BYTES_PER_BIN = 16
 BYTES_PER_LINK = 32
+BYTES_PER_ROOT_LINK = 1024
+BYTES_PER_PIXEL = 1024
+BYTES_PER_KEPT_PIXEL = 8
+MAX_LIMIT_GB = 1e9
 
 
-def estimate_bytes(scene: Scene, config: LinkConfig) -> int:
-    """The estimate above, in bytes, for ``scene`` under ``config``."""
-    nodes = PerfectTree.build(face_arrays(scene).area, config.a_min).size
-    return nodes * config.bins * BYTES_PER_BIN + nodes * config.front_bins * BYTES_PER_LINK
+def tree_nodes(scene: Scene, a_min: float) -> int:
+    """T, the perfect tree's node count, sum over faces of (4^(L_f + 1) - 1) / 3, exactly."""
+    levels, counts = np.unique(max_levels(face_arrays(scene).area, a_min), return_counts=True)
+    return sum(int(count) * ((4 ** (int(level) + 1) - 1) // 3)
+               for level, count in zip(levels, counts))
+
+
+def estimate_parts(scene: Scene, config: LinkConfig, image: tuple[int, int] | None = None,
+                   frames: int = 0) -> dict[str, int]:
+    """The estimate of the module docstring, term by term, in bytes (Python ints).
+
+    Args:
+        image: (width, height) of a rendered image, or None when nothing is rendered.
+        frames: frames kept in memory (an animation's), each of ``image``'s size.
+    Returns:
+        ``tree`` (bins and links), ``root links``, ``image`` and ``frames``, in bytes.
+    """
+    nodes = tree_nodes(scene, config.a_min)
+    faces = len(scene.faces)
+    pixels = 0 if image is None else int(image[0]) * int(image[1])
+    return {"tree": nodes * config.bins * BYTES_PER_BIN
+            + nodes * config.front_bins * BYTES_PER_LINK,
+            "root links": faces * (faces - 1) * BYTES_PER_ROOT_LINK,
+            "image": pixels * BYTES_PER_PIXEL,
+            "frames": int(frames) * pixels * BYTES_PER_KEPT_PIXEL}
+
+
+def estimate_bytes(scene: Scene, config: LinkConfig, image: tuple[int, int] | None = None,
+                   frames: int = 0) -> int:
+    """The estimate of the module docstring, in bytes, for ``scene`` under ``config``."""
+    return sum(estimate_parts(scene, config, image, frames).values())
+
+
+def gib(count: int) -> str:
+    """``count`` bytes in GiB with two decimals; in scientific notation when a float cannot
+    hold it."""
+    if count < 2 ** 80:
+        return f"{count / 2 ** 30:.2f}"
+    return f"{Decimal(count) / Decimal(2 ** 30):.2e}"
+
+
+def check_limit(limit_gb: object, source: str, key: str = "memory_limit_gb") -> float:
+    """Validates a memory limit: a number of GiB in (0, MAX_LIMIT_GB] (NaN would switch the
+    guard off).
+
+    Raises:
+        ConfigError: naming ``source`` and ``key``.
+    """
+    ok = isinstance(limit_gb, (int, float)) and not isinstance(limit_gb, bool)
+    if not ok or not 0 < limit_gb <= MAX_LIMIT_GB:  # NaN fails the comparison too
+        raise ConfigError(source, key, short(limit_gb),
+                          f"a positive finite number of GiB, at most {MAX_LIMIT_GB:g}")
+    return float(limit_gb)
 
 
 def check_memory(scene: Scene, config: LinkConfig, limit_gb: float, source: str,
-                 key: str = "memory_limit_gb") -> int:
+                 key: str = "memory_limit_gb", image: tuple[int, int] | None = None,
+                 frames: int = 0) -> int:
     """Returns the estimate, or raises ConfigError when it is above ``limit_gb`` GiB.
 
+    Call it before anything of the configuration is allocated (the root links included).
+
+    Args:
+        image, frames: see ``estimate_parts``.
     Raises:
-        ConfigError: naming the configuration, the estimate and the limit.
+        ConfigError: a bad ``limit_gb``, or the estimate over it, naming the configuration, the
+            estimate, its largest term and the limit.
     """
-    estimate = estimate_bytes(scene, config)
-    if estimate > limit_gb * 2 ** 30:
+    limit = check_limit(limit_gb, source, key)
+    parts = estimate_parts(scene, config, image, frames)
+    estimate = sum(parts.values())
+    if estimate > limit * 2 ** 30:
+        largest = max(parts, key=parts.get)
         raise ConfigError(source, key, f"{config.label()} needs an estimated "
-                          f"{estimate / 2 ** 30:.2f} GiB",
-                          f"at most {limit_gb:g} GiB (raise {key} or A_min)")
+                          f"{gib(estimate)} GiB ({largest}: {gib(parts[largest])} GiB)",
+                          f"at most {limit:g} GiB (raise {key} or A_min)")
     return estimate

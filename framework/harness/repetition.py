@@ -3,11 +3,12 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
 
-from framework.core.stages import StageGroup
+from framework.core.stages import Backend, StageGroup
 from framework.harness.scenario import Measure
 
 LINK_CREATION = str(StageGroup.LINK_CREATION)
@@ -47,18 +48,55 @@ def enough_repeats(totals: list[float], measure: Measure) -> bool:
     return measure.noise is None or relative_iqr(totals) <= measure.noise
 
 
-def repeat(run: Callable[[], dict[str, float]], measure: Measure, total: str
-           ) -> list[dict[str, float]]:
-    """Calls ``run`` (one timed repetition: stage -> ms) until ``enough_repeats``."""
+def repeat(run: Callable[[], dict[str, float]], measure: Measure, total: str,
+           before: Callable[[], None] | None = None) -> list[dict[str, float]]:
+    """Calls ``run`` (one timed repetition: stage -> ms) until ``enough_repeats``; ``before``
+    (untimed, e.g. a cache flush) before each call."""
     samples: list[dict[str, float]] = []
     while not enough_repeats([s[total] for s in samples], measure):
+        if before is not None:
+            before()
         samples.append(run())
     return samples
 
 
 def rows_of(times: dict[str, float], mode: str, phase: str, repetition: int, method: str,
-            moved: dict[str, int | None] | None = None) -> list[Row]:
-    """Timing rows of one run; ``moved`` gives the bytes of the stages that know them."""
+            moved: dict[str, int | None] | None = None, cache: str = "warm") -> list[Row]:
+    """Timing rows of one run; ``moved`` gives the bytes of the stages that know them;
+    ``cache`` is ``cold`` where the device's cache was flushed before the run."""
     moved = moved or {}
     return [{"mode": mode, "phase": phase, "repetition": repetition, "stage": stage, "ms": ms,
-             "timing": method, "bytes": moved.get(stage)} for stage, ms in times.items()]
+             "timing": method, "bytes": moved.get(stage), "cache": cache}
+            for stage, ms in times.items()]
+
+
+FLUSH_BYTES = 256 * 2 ** 20  # over five times an H100's or H200's 50 MB L2
+
+
+@dataclass(frozen=True)
+class CacheControl:
+    """How repetitions treat the device's cache: ``state`` is what the rows record, ``before``
+    flushes the cache and synchronises (None when warm), ``note`` says why a cold request
+    could not be met."""
+
+    state: str = "warm"
+    before: Callable[[], None] | None = None
+    note: str | None = None
+
+
+def cache_control(backend: Backend, measure: Measure) -> CacheControl:
+    """The cache treatment ``measure.cache`` asks for, as far as ``backend`` can give it.
+
+    Call it before the point's peak-memory window opens: the flush buffer is allocated here.
+    """
+    if measure.cache != "cold":
+        return CacheControl()
+    flush = backend.cache_flusher(FLUSH_BYTES)
+    if flush is None:
+        return CacheControl(note=f"cache: cold asked, but {backend.name} cannot flush the cache "
+                                 f"of {backend.device}; measured warm")
+
+    def before() -> None:
+        flush()
+        backend.synchronize()
+    return CacheControl("cold", before)

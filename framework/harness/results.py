@@ -2,7 +2,9 @@
 
 A run directory holds:
     manifest.json          schema version, run id, command, scenario, environment
-    points/<id>.json       one per finished (point x backend x device): summary + timing rows
+    points/<id>.json       one per finished (point x backend x device): summary, timing rows,
+                           the measure settings and the device state before and after
+    points/<id>.json.corrupt  a point file that could not be read back, set aside by a resume
     results.csv            every timing row of the finished points (tidy, one row per
                            point x backend x device x mode x phase x repetition x stage);
                            ``bytes`` is what the timed work moved (backend's own count, else
@@ -19,25 +21,18 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import pandas as pd
 
 from framework.core.atomic import write_file
 from framework.core.errors import ResultsError
+from framework.harness.records import (READABLE_SCHEMAS, ROW_COLUMNS, SCHEMA_VERSION, STATUSES,
+                                       SUMMARY_COLUMNS, read_manifest, read_point, summary_columns)
 
-SCHEMA_VERSION = 3  # 2: the bytes row column, light, IT and probe rows; 3: LC peak, queue lengths
-READABLE_SCHEMAS = (2, 3)  # older runs are read (reports, compare); only the current is resumed
-ROW_COLUMNS = ("run_id", "point", "scenario", "bins", "a_min", "a_min_label", "method",
-               "push_down", "backend", "device", "device_kind", "mode", "phase", "repetition",
-               "stage", "ms", "timing", "bytes")
-SUMMARY_COLUMNS = ("run_id", "point", "scenario", "bins", "a_min", "a_min_label", "method",
-                   "push_down", "backend", "device", "device_kind", "status", "NP", "NL",
-                   "NL_before_reduction", "MB", "rounds", "peak_bytes", "lc_peak_bytes",
-                   "tree_size", "queue_lengths", "mismatched_links", "notes")
-# Summary columns a point of an older schema may lack (read as missing values).
-ADDED_SUMMARY_COLUMNS = {3: ("lc_peak_bytes", "tree_size", "queue_lengths")}
-STATUSES = ("ok", "unchecked", "mismatch", "error")
+__all__ = ["ROW_COLUMNS", "SCHEMA_VERSION", "READABLE_SCHEMAS", "STATUSES", "SUMMARY_COLUMNS",
+           "RunDirectory", "point_id", "summary_columns", "write_atomic"]
+CORRUPT_SUFFIX = ".corrupt"
 
 
 def write_atomic(path: Path, data: str | bytes, overwrite: bool = True) -> None:
@@ -82,22 +77,19 @@ class RunDirectory:
                                                     indent=2, default=str), overwrite=False)
 
     def manifest(self) -> dict[str, Any]:
-        """The run's manifest, validated.
+        """The run's manifest, validated (``framework.harness.records.read_manifest``).
 
         Raises:
-            ResultsError: missing, unreadable or of another schema version.
+            ResultsError: missing, unreadable, of another schema version or malformed.
         """
         try:
-            manifest = json.loads(self.manifest_path.read_text())
+            return read_manifest(self.manifest_path)
         except FileNotFoundError:
             raise ResultsError(f"{self.path}: no manifest.json; not a linkbench run directory") from None
-        except (OSError, json.JSONDecodeError) as error:
-            raise ResultsError(f"{self.manifest_path}: unreadable ({error})") from None
-        version = manifest.get("schema_version") if isinstance(manifest, dict) else None
-        if version not in READABLE_SCHEMAS:
-            raise ResultsError(f"{self.manifest_path}: schema_version {version!r}, "
-                               f"expected one of {list(READABLE_SCHEMAS)}")
-        return manifest
+
+    def update_manifest(self, manifest: dict[str, Any]) -> None:
+        """Replaces the manifest (atomically): a resume that adds points records it."""
+        write_atomic(self.manifest_path, json.dumps(manifest, indent=2, default=str))
 
     def check_resumable(self) -> None:
         """Raises ResultsError unless the run was written with the current schema (a resumed
@@ -112,11 +104,45 @@ class RunDirectory:
         """Identifiers of the points already written."""
         return {p.stem for p in (self.path / "points").glob("*.json")}
 
-    def write_point(self, ident: str, summary: dict[str, Any], rows: list[dict[str, Any]]) -> None:
-        """Stores one finished point (atomically, never overwriting)."""
-        document = {"schema_version": SCHEMA_VERSION, "summary": summary, "rows": rows}
+    def set_aside_corrupt(self) -> list[str]:
+        """Moves every point file that cannot be read back aside, as ``<id>.json.corrupt``
+        (``.corrupt-2`` ... where taken), so that its point is measured again.
+
+        Returns:
+            One line per file moved: its name, the new name and what is wrong with it.
+        """
+        moved = []
+        for path in sorted((self.path / "points").glob("*.json")):
+            try:
+                read_point(path)
+            except ResultsError as error:
+                target = path.with_name(path.name + CORRUPT_SUFFIX)
+                counter = 2
+                while target.exists():
+                    target = path.with_name(f"{path.name}{CORRUPT_SUFFIX}-{counter}")
+                    counter += 1
+                path.rename(target)
+                reason = str(error).removeprefix(f"{path}: ")
+                moved.append(f"{path.name} -> {target.name} ({reason}); measured again")
+        return moved
+
+    def write_point(self, ident: str, summary: dict[str, Any], rows: list[dict[str, Any]],
+                    measure: dict[str, Any] | None = None,
+                    state: dict[str, Any] | None = None) -> None:
+        """Stores one finished point (atomically, never overwriting), with the measure
+        settings it was measured with and the device state before and after it."""
+        document = {"schema_version": SCHEMA_VERSION, "summary": summary, "rows": rows,
+                    "measure": measure, "state": state}
         write_atomic(self.path / "points" / f"{ident}.json",
                      json.dumps(document, default=_json_default), overwrite=False)
+
+    def point_files(self) -> list:
+        """Every point file, read back and checked (``records.PointFile``).
+
+        Raises:
+            ResultsError: a point file is malformed, naming it and the key.
+        """
+        return [read_point(path) for path in sorted((self.path / "points").glob("*.json"))]
 
     def read_points(self) -> tuple[pd.DataFrame, pd.DataFrame]:
         """(timing rows, summaries) of every finished point.
@@ -126,10 +152,9 @@ class RunDirectory:
         """
         rows: list[dict[str, Any]] = []
         summaries: list[dict[str, Any]] = []
-        for path in sorted((self.path / "points").glob("*.json")):
-            document = _read_point(path)
-            summaries.append(document["summary"])
-            rows.extend(document["rows"])
+        for point in self.point_files():
+            summaries.append(point.summary)
+            rows.extend(point.rows)
         return (pd.DataFrame(rows, columns=list(ROW_COLUMNS)),
                 pd.DataFrame(summaries, columns=list(SUMMARY_COLUMNS)))
 
@@ -149,35 +174,3 @@ def _json_default(value: Any) -> Any:
     if hasattr(value, "item"):
         return value.item()
     return str(value)
-
-
-def _read_point(path: Path) -> dict[str, Any]:
-    try:
-        document = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as error:
-        raise ResultsError(f"{path}: unreadable point file ({error})") from None
-    version = document.get("schema_version") if isinstance(document, dict) else None
-    if version not in READABLE_SCHEMAS:
-        raise ResultsError(f"{path}: schema_version {version!r}, expected one of "
-                           f"{list(READABLE_SCHEMAS)}")
-    missing = [k for k in ("summary", "rows") if k not in document]
-    if missing:
-        raise ResultsError(f"{path}: missing {missing}")
-    _check_columns(path, "summary", [document["summary"]], summary_columns(version))
-    _check_columns(path, "rows", document["rows"], ROW_COLUMNS)
-    return document
-
-
-def summary_columns(version: int) -> tuple[str, ...]:
-    """The summary columns a point of schema ``version`` must have."""
-    added = {c for v, columns in ADDED_SUMMARY_COLUMNS.items() if v > version for c in columns}
-    return tuple(c for c in SUMMARY_COLUMNS if c not in added)
-
-
-def _check_columns(path: Path, key: str, records: Iterable[Any], columns: tuple[str, ...]) -> None:
-    for index, record in enumerate(records):
-        if not isinstance(record, dict):
-            raise ResultsError(f"{path}: {key}[{index}] is {type(record).__name__}, expected a mapping")
-        absent = [c for c in columns if c not in record]
-        if absent:
-            raise ResultsError(f"{path}: {key}[{index}] lacks columns {absent}")

@@ -2,22 +2,26 @@
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
-import functools
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 from framework.core.config import format_amin
-from framework.core.errors import BackendUnavailableError
+from framework.core.errors import BackendUnavailableError, ResultsError
 from framework.core.geometry import SceneGeometry
 from framework.core.registry import get_backend, registry, resolve_devices
 from framework.core.stages import Backend, DeviceInfo
+from framework.harness import device_state
+from framework.harness.conformance import HostLinkCreation
 from framework.harness.environment import environment
-from framework.harness.measure import measure_point
+from framework.harness.measure import PointMeasurement, measure_point
+from framework.harness.reference_cache import REFERENCE
+from framework.harness.resolved import (added_points, differences, digest_of, only_points_added,
+                                        resolved_scenario)
 from framework.harness.results import RunDirectory, point_id
-from framework.harness.runs import link_creation
 from framework.harness.scenario import Point, Scenario
 
 
@@ -59,14 +63,22 @@ def expand_targets(point: Point) -> list[Target]:
     return targets
 
 
-def plan(scenario: Scenario, backends: list[str] | None = None,
-         devices: list[str] | None = None) -> list[Job]:
-    """Jobs of a scenario, with CLI overrides of the backend and device axes."""
-    points: Iterable[Point] = scenario.points
+def planned_points(scenario: Scenario, backends: list[str] | None = None,
+                   devices: list[str] | None = None) -> list[Point]:
+    """The scenario's points, with the command line's overrides of the backend and device axes."""
+    points = list(scenario.points)
     if backends or devices:
         configs = list(dict.fromkeys(p.config for p in points))
         points = [Point(c, b, d) for c in configs for b in (backends or ["all"])
                   for d in (devices or ["all"])]
+    return points
+
+
+def plan(scenario: Scenario, backends: list[str] | None = None,
+         devices: list[str] | None = None) -> list[Job]:
+    """Jobs of a scenario, with CLI overrides of the backend and device axes. A device that
+    two selectors match (``device: [cpu, opencl:pocl]``) is one job, not two."""
+    points = planned_points(scenario, backends, devices)
     jobs = [Job(p, t) for p in points for t in expand_targets(p)]
     if not jobs:
         present = {name: [d.name for d in entry.devices()] for name, entry in registry().items()
@@ -74,7 +86,8 @@ def plan(scenario: Scenario, backends: list[str] | None = None,
         wanted = sorted({(p.backend, p.device) for p in points})
         raise BackendUnavailableError(f"{scenario.source}: no backend and device match "
                                       f"(backend, device) {wanted}; present: {present}")
-    return sorted(dict.fromkeys(jobs), key=lambda j: (j.target.backend, j.target.device.name))
+    unique = {job.ident: job for job in reversed(jobs)}  # the first selector's job is kept
+    return sorted(unique.values(), key=lambda j: (j.target.backend, j.target.device.name))
 
 
 def unavailable_backends() -> dict[str, str]:
@@ -85,9 +98,11 @@ def unavailable_backends() -> dict[str, str]:
 def _summary(job: Job, run_id: str, scenario: Scenario, status: str, counts: Any = None,
              peak: int | None = None, mismatched: int = 0, notes: str = "",
              lc_peak: int | None = None, tree_size: int | None = None,
-             queue_lengths: tuple[int, ...] = ()) -> dict[str, Any]:
+             queue_lengths: tuple[int, ...] = (), gates: str = "",
+             throttled: bool | None = None) -> dict[str, Any]:
     """One point's summary row (``framework.harness.results.SUMMARY_COLUMNS``); ``queue_lengths`` is
-    written as ``;``-separated integers (empty where the run did not see them)."""
+    written as ``;``-separated integers (empty where the run did not see them), ``gates`` as
+    ``<gate>=ok|mismatch`` per gate, ``;``-separated (empty where unchecked)."""
     c = job.point.config
     return {"run_id": run_id, "point": job.point.key, "scenario": scenario.name, "bins": c.bins,
             "a_min": c.a_min, "a_min_label": format_amin(c.a_min), "method": c.method,
@@ -99,12 +114,8 @@ def _summary(job: Job, run_id: str, scenario: Scenario, status: str, counts: Any
             "MB": getattr(counts, "megabytes", None), "rounds": getattr(counts, "rounds", None),
             "peak_bytes": peak, "lc_peak_bytes": lc_peak, "tree_size": tree_size,
             "queue_lengths": ";".join(str(n) for n in queue_lengths),
-            "mismatched_links": mismatched, "notes": notes}
-
-
-@functools.cache
-def _reference_backend() -> Backend:
-    return get_backend("reference")("cpu")
+            "mismatched_links": mismatched, "notes": notes, "gates": gates,
+            "cache": scenario.measure.cache, "throttled": throttled}
 
 
 class Sweep:
@@ -115,7 +126,6 @@ class Sweep:
         self.run_dir = run_dir
         self.run_id = run_id
         self._backends: dict[tuple[str, str], Backend] = {}
-        self._reference: dict[Any, Any] = {}
 
     def backend(self, target: Target) -> Backend:
         key = (target.backend, target.device.name)
@@ -123,63 +133,120 @@ class Sweep:
             self._backends[key] = get_backend(target.backend)(target.device.name)
         return self._backends[key]
 
-    def reference(self, geometry: SceneGeometry):
-        if geometry.config not in self._reference:
-            self._reference[geometry.config] = link_creation(
-                _reference_backend(), geometry.scene, geometry.config)[1]
-        return self._reference[geometry.config]
+    def reference(self, geometry: SceneGeometry) -> HostLinkCreation:
+        """The reference's link creation for ``geometry`` (``reference_cache``)."""
+        return REFERENCE.links(geometry)
+
+    def _failed(self, job: Job, error: Exception, before: dict[str, Any]) -> dict[str, Any]:
+        notes = f"{type(error).__name__}: {error}\n{traceback.format_exc(limit=4)}"
+        summary = _summary(job, self.run_id, self.scenario, "error", notes=notes)
+        self.run_dir.write_point(job.ident, summary, [], self._settings,
+                                 {"before": before, "after": device_state.sample(job.target.device)})
+        return summary
 
     def run_job(self, job: Job) -> dict[str, Any]:
-        """Measures one job and writes its point file; returns its summary."""
+        """Measures one job and writes its point file (with the device state before and after
+        it); returns its summary."""
         geometry = SceneGeometry.build(self.scenario.scene, job.point.config)
         check = self.scenario.measure.check and job.target.backend != "reference"
+        before = device_state.sample(job.target.device)
         try:
             backend = self.backend(job.target)
             backend.release_caches()  # the point's peak memory is then its own
             m = measure_point(backend, geometry, self.scenario.measure,
                               self.reference if check else None)
         except Exception as error:  # recorded, never hidden: the row says what failed
-            notes = f"{type(error).__name__}: {error}\n{traceback.format_exc(limit=4)}"
-            summary = _summary(job, self.run_id, self.scenario, "error", notes=notes)
-            self.run_dir.write_point(job.ident, summary, [])
-            return summary
-        comparison = m.comparison
-        if not check:
-            status = "ok" if job.target.backend == "reference" else "unchecked"
-        else:
-            status = "ok" if comparison.ok else "mismatch"
-        notes = comparison.notes if comparison else []
-        if m.error:
-            status, notes = "error", [m.error, *notes]
-        summary = _summary(job, self.run_id, self.scenario, status, m.result.counts, m.peak_bytes,
-                           comparison.mismatched_links if comparison else 0, "; ".join(notes),
-                           lc_peak=m.lc_peak_bytes, tree_size=geometry.tree.size,
-                           queue_lengths=m.result.counts.queue_lengths)
+            return self._failed(job, error, before)
+        state = {"before": before, "after": device_state.sample(job.target.device)}
+        summary = _summary(job, self.run_id, self.scenario, _status(job, m, check),
+                           m.result.counts, m.peak_bytes,
+                           m.comparison.mismatched_links if m.comparison else 0,
+                           "; ".join(_notes(m)), lc_peak=m.lc_peak_bytes,
+                           tree_size=geometry.tree.size,
+                           queue_lengths=m.result.counts.queue_lengths,
+                           gates=";".join(f"{name}={'ok' if gate.ok else 'mismatch'}"
+                                          for name, gate in m.gates.items()),
+                           throttled=device_state.throttled(state["before"], state["after"]))
         base = {k: summary[k] for k in ("run_id", "point", "scenario", "bins", "a_min",
                                          "a_min_label", "method", "push_down", "backend",
                                          "device", "device_kind")}
-        self.run_dir.write_point(job.ident, summary, [{**base, **row} for row in m.rows])
+        self.run_dir.write_point(job.ident, summary, [{**base, **row} for row in m.rows],
+                                 self._settings, state)
         return summary
+
+    @property
+    def _settings(self) -> dict[str, Any]:
+        measure = dataclasses.asdict(self.scenario.measure)
+        return {**measure, "modes": list(measure["modes"])}
+
+
+def _status(job: Job, m: PointMeasurement, check: bool) -> str:
+    """``error`` (the light failed), ``mismatch`` (any gate failed), ``ok`` or ``unchecked``."""
+    if m.error:
+        return "error"
+    if not check:
+        return "ok" if job.target.backend == "reference" else "unchecked"
+    return "ok" if m.comparison.ok else "mismatch"
+
+
+def _notes(m: PointMeasurement) -> list[str]:
+    gate_notes = m.comparison.notes if m.comparison else []
+    return [*([m.error] if m.error else []), *gate_notes, *m.notes]
 
 
 def new_run_id(scenario: Scenario) -> str:
     return f"{scenario.name}-{dt.datetime.now().strftime('%Y%m%d-%H%M%S')}"
 
 
-def start_or_resume(scenario: Scenario, out: Path, resume: bool, command: str) -> tuple[RunDirectory, str]:
-    """Creates the run directory, or reopens it with ``resume`` (same scenario name)."""
+def start_or_resume(scenario: Scenario, out: Path, resume: bool, command: str,
+                    points: list[Point] | None = None, add_points: bool = False
+                    ) -> tuple[RunDirectory, str, list[str]]:
+    """Creates the run directory, or reopens it with ``resume``.
+
+    A resume must be of the same resolved scenario (``harness.resolved``): any change is
+    refused, naming it, before a file is touched; with ``add_points`` the scenario may add
+    points (and change measure settings, which every point file records), and the manifest
+    records the amendment. Point files that cannot be read back are set aside and measured
+    again.
+
+    Args:
+        points: the planned points (``planned_points``; default: the scenario's own).
+    Returns:
+        (run directory, run id, one message per thing the resume did).
+    Raises:
+        ResultsError: not resumable (another schema, another or changed scenario).
+    """
     run_dir = RunDirectory(out)
+    resolved = resolved_scenario(scenario, scenario.points if points is None else points)
     if resume and run_dir.manifest_path.exists():
         manifest = run_dir.manifest()
         run_dir.check_resumable()
-        if manifest.get("scenario", {}).get("name") != scenario.name:
-            from framework.core.errors import ResultsError
-            raise ResultsError(f"{out}: holds scenario {manifest.get('scenario', {}).get('name')!r}, "
-                               f"not {scenario.name!r}; cannot resume it with this scenario")
-        return run_dir, manifest["run_id"]
+        messages = _check_resume(run_dir, manifest, resolved, command, add_points)
+        return run_dir, manifest["run_id"], messages + run_dir.set_aside_corrupt()
     run_id = new_run_id(scenario)
     run_dir.create({"run_id": run_id, "command": command,
                     "scenario": {"name": scenario.name, "source": scenario.source,
                                  "description": scenario.description, "raw": scenario.raw},
+                    "resolved": resolved, "resolved_digest": digest_of(resolved),
                     "environment": environment(), "unavailable_backends": unavailable_backends()})
-    return run_dir, run_id
+    return run_dir, run_id, []
+
+
+def _check_resume(run_dir: RunDirectory, manifest: dict[str, Any], resolved: dict[str, Any],
+                  command: str, add_points: bool) -> list[str]:
+    """Refuses a resume whose resolved scenario differs from the run's (see start_or_resume)."""
+    stored = manifest.get("resolved") or {}
+    amendments = manifest.get("amendments") or []
+    current = amendments[-1]["resolved"] if amendments else stored
+    if digest_of(resolved) == digest_of(current):
+        return []
+    changes = differences(current, resolved)
+    if not (add_points and only_points_added(current, resolved)):
+        hint = " (--add-points accepts added points)" if only_points_added(current, resolved) else ""
+        raise ResultsError(f"{run_dir.path}: the scenario differs from the run's, refusing to "
+                           f"resume: {'; '.join(changes)}{hint}")
+    amendment = {"date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+                 "command": command, "resolved": resolved, "resolved_digest": digest_of(resolved),
+                 "added": added_points(current, resolved)}
+    run_dir.update_manifest({**manifest, "amendments": [*amendments, amendment]})
+    return [f"added to the run: {'; '.join(changes)}"]

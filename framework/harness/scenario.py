@@ -13,33 +13,35 @@ to measure. See README "Scenario files" for the format.
     zip: [[bins, a_min]]                    # optional: axes paired element-wise
     exclude: [{bins: 64, method: iv}]       # optional
     measure: {modes: [staged], warmup: 1, repeats: 5, bounces: 3, check: true,
-              min_time_s: 0, noise: 0.05, max_repeats: 50}
+              min_time_s: 0, noise: 0.05, max_repeats: 50, cache: warm}
     memory_limit_gb: 8
 """
 
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
-
-import yaml
 
 from framework.core.config import METHODS, LinkConfig, check_bins, format_amin, parse_amin
 from framework.core.errors import ConfigError
 from framework.core.scene import Scene, load_scene, scene_from_dict
 from framework.flow.pipeline import MODES
-from framework.harness.memory import check_memory
+from framework.core.yamlfile import key_text, load_yaml, short
+from framework.harness.memory import check_limit, check_memory
 
 CONFIG_AXES = ("bins", "a_min", "method", "push_down")
 TARGET_AXES = ("backend", "device")
 AXES = CONFIG_AXES + TARGET_AXES
 DEFAULT_MEMORY_LIMIT_GB = 8.0
+MAX_POINTS = 100_000  # the axes' product is expanded in memory: bound it before expanding
 _TOP_KEYS = {"name", "description", "scene", "axes", "zip", "exclude", "measure",
              "memory_limit_gb", "note"}
 _MEASURE_KEYS = {"modes", "warmup", "repeats", "bounces", "check", "min_time_s", "noise",
-                 "max_repeats"}
+                 "max_repeats", "cache"}
+CACHE_STATES = ("warm", "cold")
 DEFAULT_MAX_REPEATS = 100
 
 
@@ -58,16 +60,19 @@ class Measure:
             is met (None: no target).
         max_repeats: the most timed repetitions per mode, whatever ``min_time_s`` and ``noise``
             still ask for.
+        cache: ``warm`` (repetitions follow each other) or ``cold`` (the device's cache is
+            flushed before every repetition, outside the timed region).
     """
 
     modes: tuple[str, ...] = ("staged",)
     warmup: int = 1
-    repeats: int = 3
+    repeats: int = 5  # the fewest with which compare's rank test can decide (4 per side)
     bounces: int = 0
     check: bool = True
     min_time_s: float = 0.0
     noise: float | None = None
     max_repeats: int = DEFAULT_MAX_REPEATS
+    cache: str = "warm"
 
 
 @dataclass(frozen=True)
@@ -130,8 +135,9 @@ def _check_axis(name: str, values: list, source: str) -> list:
 
 def _axis_groups(axes: Mapping[str, list], zips: Any, source: str) -> list[tuple[str, ...]]:
     zips = [] if zips is None else zips
-    if not isinstance(zips, list) or not all(isinstance(z, list) for z in zips):
-        raise ConfigError(source, "zip", zips, "a list of lists of axis names")
+    if not isinstance(zips, list) or not all(
+            isinstance(z, list) and all(isinstance(n, str) for n in z) for z in zips):
+        raise ConfigError(source, "zip", short(zips), "a list of lists of axis names")
     grouped: list[tuple[str, ...]] = []
     for index, group in enumerate(zips):
         for name in group:
@@ -157,13 +163,16 @@ def _excluded(point: Mapping[str, Any], rules: list[Mapping[str, Any]]) -> bool:
 
 
 def _exclusions(raw: Any, source: str) -> list[dict[str, Any]]:
+    if raw is not None and not isinstance(raw, list):
+        raise ConfigError(source, "exclude", short(raw), "a list of mappings of axis: value")
     rules = []
     for index, rule in enumerate(raw or []):
         if not isinstance(rule, Mapping) or not rule:
             raise ConfigError(source, f"exclude[{index}]", rule, "a mapping of axis: value")
         for name in rule:
             if name not in AXES:
-                raise ConfigError(source, f"exclude[{index}].{name}", "unknown axis", f"one of {list(AXES)}")
+                raise ConfigError(source, f"exclude[{index}].{key_text(name)}", "unknown axis",
+                                  f"one of {list(AXES)}")
         rules.append({k: _check_axis(k, [v], source)[0] for k, v in rule.items()})
     return rules
 
@@ -174,11 +183,15 @@ def _measure(raw: Any, source: str) -> Measure:
         raise ConfigError(source, "measure", raw, "a mapping")
     for name in raw:
         if name not in _MEASURE_KEYS:
-            raise ConfigError(source, f"measure.{name}", "unknown key", f"one of {sorted(_MEASURE_KEYS)}")
+            raise ConfigError(source, f"measure.{key_text(name)}", "unknown key",
+                              f"one of {sorted(_MEASURE_KEYS)}")
     modes = tuple(_as_list(raw.get("modes", ["staged"]), source, "measure.modes"))
     for i, mode in enumerate(modes):
         if mode not in MODES:
             raise ConfigError(source, f"measure.modes[{i}]", mode, f"one of {list(MODES)}")
+        if mode in modes[:i]:
+            raise ConfigError(source, f"measure.modes[{i}]", mode,
+                              "each mode once (a duplicate would write duplicate rows)")
     numbers = {}
     for name, low in (("warmup", 0), ("repeats", 1), ("bounces", 0)):
         value = raw.get(name, getattr(Measure, name))
@@ -191,7 +204,10 @@ def _measure(raw: Any, source: str) -> Measure:
     min_time = raw.get("min_time_s", 0.0)
     if isinstance(min_time, bool) or not isinstance(min_time, (int, float)) or min_time < 0:
         raise ConfigError(source, "measure.min_time_s", min_time, "a number >= 0")
-    return Measure(modes=modes, check=check, min_time_s=float(min_time),
+    cache = raw.get("cache", "warm")
+    if cache not in CACHE_STATES:
+        raise ConfigError(source, "measure.cache", cache, f"one of {list(CACHE_STATES)}")
+    return Measure(modes=modes, check=check, min_time_s=float(min_time), cache=cache,
                    **_noise_target(raw, source, numbers["repeats"]), **numbers)
 
 
@@ -211,12 +227,7 @@ def _noise_target(raw: Mapping[str, Any], source: str, repeats: int) -> dict[str
 
 
 def _read_yaml(path: Path) -> Any:
-    try:
-        return yaml.safe_load(path.read_text())
-    except OSError as error:
-        raise ConfigError(path, "<file>", str(error), "a readable YAML file") from None
-    except yaml.YAMLError as error:
-        raise ConfigError(path, "<yaml>", str(error).splitlines()[0], "valid YAML") from None
+    return load_yaml(path, "YAML file")
 
 
 def _scene_of(raw: Mapping[str, Any], path: Path) -> Scene:
@@ -233,7 +244,7 @@ def _axes(raw: Any, source: str) -> dict[str, list]:
         raise ConfigError(source, "axes", raw, "a mapping of axis: list of values")
     for name in raw:
         if name not in AXES:
-            raise ConfigError(source, f"axes.{name}", "unknown axis", f"one of {list(AXES)}")
+            raise ConfigError(source, f"axes.{key_text(name)}", "unknown axis", f"one of {list(AXES)}")
     for name in ("bins", "a_min", "method"):
         if name not in raw:
             raise ConfigError(source, f"axes.{name}", "missing", "a list of values")
@@ -243,10 +254,7 @@ def _axes(raw: Any, source: str) -> dict[str, list]:
 
 
 def _memory_limit(raw: Mapping[str, Any], source: str) -> float:
-    limit = raw.get("memory_limit_gb", DEFAULT_MEMORY_LIMIT_GB)
-    if isinstance(limit, bool) or not isinstance(limit, (int, float)) or limit <= 0:
-        raise ConfigError(source, "memory_limit_gb", limit, "a positive number of GiB")
-    return float(limit)
+    return check_limit(raw.get("memory_limit_gb", DEFAULT_MEMORY_LIMIT_GB), source)
 
 
 def expand_axes(raw: Mapping[str, Any], source: str) -> list[dict[str, Any]]:
@@ -258,8 +266,12 @@ def expand_axes(raw: Mapping[str, Any], source: str) -> list[dict[str, Any]]:
     """
     axes = _axes(raw.get("axes"), source)
     rules = _exclusions(raw.get("exclude"), source)
-    return [c for c in _expand(axes, _axis_groups(axes, raw.get("zip"), source))
-            if not _excluded(c, rules)]
+    groups = _axis_groups(axes, raw.get("zip"), source)
+    count = math.prod(len(axes[group[0]]) for group in groups)
+    if count > MAX_POINTS:
+        raise ConfigError(source, "axes", f"{count} points before exclusions",
+                          f"at most {MAX_POINTS} points")
+    return [c for c in _expand(axes, groups) if not _excluded(c, rules)]
 
 
 def load_scenario(path: str | Path, memory_limit_gb: float | None = None) -> Scenario:
@@ -278,17 +290,20 @@ def load_scenario(path: str | Path, memory_limit_gb: float | None = None) -> Sce
         raise ConfigError(source, "<document>", type(raw).__name__, "a mapping")
     for name in raw:
         if name not in _TOP_KEYS:
-            raise ConfigError(source, name, "unknown key", f"one of {sorted(_TOP_KEYS)}")
+            raise ConfigError(source, key_text(name), "unknown key", f"one of {sorted(_TOP_KEYS)}")
     combos = expand_axes(raw, source)
     if not combos:
         raise ConfigError(source, "exclude", len(raw.get("exclude") or []),
                           "exclusions that leave at least one point")
     scene = _scene_of(raw, path)
-    limit = memory_limit_gb if memory_limit_gb is not None else _memory_limit(raw, source)
-    points = []
+    limit = (_memory_limit(raw, source) if memory_limit_gb is None
+             else check_limit(memory_limit_gb, "command line", "--memory-limit-gb"))
+    points, checked = [], set()
     for combo in combos:
         config = LinkConfig(**{k: combo[k] for k in CONFIG_AXES})
-        check_memory(scene, config, limit, source)
+        if config not in checked:  # the backend and device axes repeat a configuration
+            check_memory(scene, config, limit, source)
+            checked.add(config)
         points.append(Point(config, combo["backend"], combo["device"]))
     return Scenario(name=str(raw.get("name", path.stem)), source=source, scene=scene,
                     points=tuple(points), measure=_measure(raw.get("measure"), source),

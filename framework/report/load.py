@@ -15,8 +15,10 @@ import pandas as pd
 
 from framework.core.config import LinkConfig
 from framework.core.errors import ConfigError, ResultsError
+from framework.harness.device_state import describe
 from framework.harness.results import ROW_COLUMNS, SUMMARY_COLUMNS, RunDirectory
 from framework.harness.scenario import Point, expand_axes
+from framework.report.compare_context import run_context
 
 BENCHMARK_KEYS = ("point", "bins", "a_min", "a_min_label", "method", "push_down", "backend",
                   "device", "device_kind", "mode", "timing", "stage_ms", "NP", "NL",
@@ -33,6 +35,7 @@ class Measurements:
         rows: tidy timing rows (``framework.harness.results.ROW_COLUMNS``).
         summaries: one row per point x backend x device (``SUMMARY_COLUMNS``).
         missing: planned point x backend x device that have no point file (interrupted run).
+        context: what a fair comparison needs to match (``compare_context.run_context``).
     """
 
     source: Path
@@ -40,11 +43,20 @@ class Measurements:
     rows: pd.DataFrame
     summaries: pd.DataFrame
     missing: list[str] = field(default_factory=list)
+    context: dict[str, Any] = field(default_factory=dict)
 
     @property
     def failed(self) -> pd.DataFrame:
         """Summaries whose status is ``error`` or ``mismatch``."""
         return self.summaries[self.summaries["status"].isin(["error", "mismatch"])]
+
+    @property
+    def throttled(self) -> pd.DataFrame:
+        """Summaries of points during which the GPU was throttled."""
+        flags = self.summaries["throttled"] if "throttled" in self.summaries else None
+        if flags is None:
+            return self.summaries.iloc[0:0]
+        return self.summaries[flags.fillna(False).astype(bool)]
 
 
 def load(source: str | Path) -> Measurements:
@@ -81,11 +93,45 @@ def _devices(environment: dict[str, Any]) -> str:
     return "; ".join(found) or "-"
 
 
+def run_measure(manifest: dict[str, Any]) -> Any:
+    """The run's measure settings: resolved (every default filled in) where the manifest has
+    them, else as the scenario wrote them; ``varies per point`` after an amendment."""
+    if manifest.get("amendments"):
+        return "varies per point (see the point files' measure)"
+    resolved = manifest.get("resolved") or {}
+    if "measure" in resolved:
+        return resolved["measure"]
+    return ((manifest.get("scenario") or {}).get("raw") or {}).get("measure", {})
+
+
+def _states(points: list) -> dict[str, dict[str, Any]]:
+    """backend:device -> the device state of its first point that has one."""
+    states: dict[str, dict[str, Any]] = {}
+    for point in points:
+        key = f"{point.summary['backend']}:{point.summary['device']}"
+        if point.state and key not in states:
+            states[key] = point.state
+    return states
+
+
+def _busiest_load(points: list) -> float | None:
+    """The highest 1-minute load average seen before or after any point (None: not read)."""
+    loads = [state["cpu"]["loadavg"][0] for point in points if point.state
+             for state in point.state.values()
+             if isinstance(state, dict) and (state.get("cpu") or {}).get("loadavg")]
+    return max(loads) if loads else None
+
+
+def _clock_state(states: dict[str, dict[str, Any]]) -> str:
+    return "; ".join(f"{key}: {describe(state.get('before'))}"
+                     for key, state in states.items()) or "-"
+
+
 def run_meta(manifest: dict[str, Any]) -> dict[str, Any]:
     """Report-header metadata from a run manifest."""
     environment = manifest.get("environment", {}) or {}
     scenario = manifest.get("scenario", {}) or {}
-    measure = (scenario.get("raw") or {}).get("measure", {})
+    measure = run_measure(manifest)
     return {"run_id": manifest.get("run_id", "?"), "date": environment.get("date", "?"),
             "command": manifest.get("command", "?"), "machine": _machine(environment),
             "versions": _versions(environment), "commit": environment.get("commit") or "-",
@@ -127,11 +173,17 @@ def load_run(path: Path) -> Measurements:
     manifest = run.manifest()
     if not (path / "points").is_dir():
         raise ResultsError(f"{path}: no points/ directory; not a linkbench run directory")
+    points = run.point_files()
     rows, summaries = run.read_points()
     if summaries.empty:
         raise ResultsError(f"{path / 'points'}: no finished point yet; nothing to report")
-    return Measurements(source=path, meta=run_meta(manifest), rows=rows, summaries=summaries,
-                        missing=_missing(manifest, summaries, str(run.manifest_path)))
+    states = _states(points)
+    meta = {**run_meta(manifest), "state": _clock_state(states)}
+    context = run_context(manifest.get("environment") or {}, run_measure(manifest), rows, states)
+    context["busiest_load"] = _busiest_load(points)
+    return Measurements(source=path, meta=meta, rows=rows, summaries=summaries,
+                        missing=_missing(manifest, summaries, str(run.manifest_path)),
+                        context=context)
 
 
 def _read_json(path: Path) -> dict[str, Any]:
@@ -195,7 +247,9 @@ def load_benchmark_json(path: Path) -> Measurements:
             "versions": f"Python {machine.get('python_version', '?')}, pytest-benchmark "
                         f"{document.get('version', '?')}",
             "commit": commit.get("id", "-"), "devices": "-", "scenario": "pytest-benchmark",
-            "measure": "pytest-benchmark rounds", "kind": "pytest-benchmark JSON"}
-    return Measurements(source=path, meta=meta, rows=pd.DataFrame(rows, columns=list(ROW_COLUMNS)),
+            "measure": "pytest-benchmark rounds", "kind": "pytest-benchmark JSON", "state": "-"}
+    frame = pd.DataFrame(rows, columns=list(ROW_COLUMNS))
+    context = run_context({"commit": commit.get("id")}, "pytest-benchmark rounds", frame, {})
+    return Measurements(source=path, meta=meta, rows=frame,
                         summaries=pd.DataFrame(list(summaries.values()),
-                                               columns=list(SUMMARY_COLUMNS)))
+                                               columns=list(SUMMARY_COLUMNS)), context=context)

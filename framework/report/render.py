@@ -87,6 +87,7 @@ def header_lines(m: Measurements) -> list[str]:
              f"Machine: {meta['machine']}", f"Devices: {meta['devices']}",
              f"Versions: {meta['versions']}", f"Commit: {meta['commit']}",
              f"Command: `{meta['command']}`", f"Measure: {meta['measure']}",
+             f"Device state: {meta.get('state', '-')}",
              f"Points: {len(m.summaries)} finished ({status})"]
     if m.missing:
         lines.append(f"Missing (interrupted run, not measured): {len(m.missing)}: "
@@ -95,6 +96,9 @@ def header_lines(m: Measurements) -> list[str]:
         first = str(row.notes).splitlines()[0] if isinstance(row.notes, str) and row.notes else ""
         lines.append(f"Failed: {row.backend}:{row.device} {row.point}: {row.status} "
                      f"{first}".rstrip())
+    for row in m.throttled.itertuples():
+        lines.append(f"Throttled: {row.backend}:{row.device} {row.point}: the GPU slowed its "
+                     "clocks during this point (see the point file's state)")
     return lines
 
 

@@ -27,9 +27,10 @@ from rich.progress import (
 )
 from rich.table import Table
 
-from framework.cli.commands.light import camera_for
+from framework.cli.commands.light import DEFAULT_MEMORY_LIMIT_GB, MemoryOpt, camera_for, parse_size
 from framework.cli.console import make_console
-from framework.core.config import check_bins, parse_amin
+from framework.core.config import check_bins, check_bounces, parse_amin
+from framework.core.scene import check_image_size
 from framework.core.errors import ConfigError
 from framework.core.image import OutputExistsError
 from framework.core.registry import create_backend, get_backend, resolve_devices
@@ -39,6 +40,7 @@ from framework.dynamic.movie import check_encoder, write_movie
 from framework.flow.pipeline import MODES
 from framework.harness.animation_file import load_animated_scenario
 from framework.harness.environment import environment
+from framework.harness.memory import check_memory
 from framework.harness.frame_results import (
     context_of,
     frame_rows,
@@ -60,6 +62,7 @@ ResultsOpt = Annotated[Optional[Path], typer.Option("--results", help="Directory
                                                     "per-frame tables (new files only).")]
 ModeOpt = Annotated[str, typer.Option("--mode", help="staged or fast.")]
 WarmupOpt = Annotated[int, typer.Option("--warmup", min=0, help="Untimed frames first.")]
+MAX_FRAMES = 100_000  # frames are kept for the movie; the memory estimate counts them too
 PHASE_LABELS = {"scene": "scene (host)", "lc": "LC", "direct": "direct light", "it": "IT",
                 "render": "render", "frame": "frame"}
 
@@ -79,8 +82,8 @@ def with_overrides(scenario: AnimatedScenario, bounces: int | None, push_down: i
     if size is not None:
         camera = camera_for(scenario.scene, None, None, None, size)
         render = dataclasses.replace(render, width=camera.width, height=camera.height)
-    if bounces is not None and bounces < 0:
-        raise ConfigError("command line", "--bounces", bounces, "an integer >= 0")
+    if bounces is not None:
+        check_bounces(bounces, key="--bounces")
     return dataclasses.replace(scenario, config=config, render=render,
                                bounces=scenario.bounces if bounces is None else bounces)
 
@@ -125,7 +128,10 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
     median and the worst frame rate."""
     if mode not in MODES:
         raise ConfigError("command line", "--mode", mode, f"one of {list(MODES)}")
-    scenario = with_overrides(load_animated_scenario(scenario_file), bounces, push_down, size)
+    if frames is not None and (frames < 1 or frames > MAX_FRAMES):
+        raise ConfigError("command line", "--frames", frames, f"an integer in [1, {MAX_FRAMES}]")
+    loaded = load_animated_scenario(scenario_file, frames=frames, size=parse_size(size))
+    scenario = with_overrides(loaded, bounces, push_down, size)
     check_encoder(out, force)
     device = resolve_devices(get_backend(backend), device or "all")[0].name
     chosen = create_backend(backend, device)
@@ -173,6 +179,7 @@ def figure7(out: Annotated[Path, typer.Option("--out", help="PNG to write.")] = 
             backend: Annotated[str, typer.Option("--backend")] = "reference",
             device: Annotated[Optional[str], typer.Option("--device")] = None,
             force: Annotated[bool, typer.Option("--force", help="Overwrite outputs.")] = False,
+            memory_limit_gb: MemoryOpt = DEFAULT_MEMORY_LIMIT_GB,
             ) -> None:
     """The paper's Figure 7: more patches without push-down against fewer patches with it,
     side by side with NP, NL and frame times; writes a PNG and a short markdown report."""
@@ -184,9 +191,16 @@ def figure7(out: Annotated[Path, typer.Option("--out", help="PNG to write.")] = 
     for path in (out, report):
         if path.exists() and not force:
             raise OutputExistsError(f"{path}: exists; pass --force to overwrite it")
+    check_bounces(bounces, key="--bounces")
+    check_image_size(size, size, "command line", "--size")
     configs = fig.panel_configs(check_bins(bins, key="--bins"), parse_amin(many, key="--many"),
                                 parse_amin(few, key="--few"), push_down)
     scene = load_scene_or_scenario(scene_file)
+    if scene.camera is None:
+        raise ConfigError(scene.source, "camera", None, "a scene with a camera (the panels' view)")
+    for _, config in configs:
+        check_memory(scene, config, memory_limit_gb, "command line", "--memory-limit-gb",
+                     image=(size, size), frames=len(configs) + repeats)
     device = resolve_devices(get_backend(backend), device or "all")[0].name
     chosen = create_backend(backend, device)
     console = make_console()

@@ -16,7 +16,8 @@ from typing import Annotated, Optional
 import numpy as np
 import typer
 
-from framework.core.config import LinkConfig, check_bins, format_amin, parse_amin
+from framework.cli.commands.links import config_from_options
+from framework.core.config import LinkConfig, check_bounces, format_amin
 from framework.core.errors import ConfigError
 from framework.core.geometry import SceneGeometry
 from framework.core.image import (
@@ -30,9 +31,10 @@ from framework.core.image import (
     write_raw,
 )
 from framework.core.registry import create_backend, get_backend, resolve_devices
-from framework.core.scene import Camera, Scene, load_scene
+from framework.core.scene import Camera, Scene, check_camera, check_image_size, is_number, load_scene, vector3
 from framework.core.stages import Backend, RenderOptions
 from framework.core.treeindex import decode
+from framework.harness.memory import check_memory
 from framework.harness.runs import LightRun, light_run
 
 SOLVE_ARRAYS = {
@@ -58,6 +60,9 @@ DeviceOpt = Annotated[Optional[str], typer.Option("--device", help="Device name 
                                                   "(default: the backend's first device).")]
 PushOpt = Annotated[int, typer.Option("--push-down", help="Push-down rounds m (0, 1, 2).")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite existing output files.")]
+MemoryOpt = Annotated[float, typer.Option("--memory-limit-gb", help="Refuse configurations "
+                                          "estimated above this (GiB).")]
+DEFAULT_MEMORY_LIMIT_GB = 8.0
 
 
 def load_scene_or_scenario(path: Path) -> Scene:
@@ -72,11 +77,15 @@ def load_scene_or_scenario(path: Path) -> Scene:
     return scenario.load_scene_or_scenario(path)
 
 
-def _config(method: str, bins: int, amin: str, push_down: int) -> LinkConfig:
-    if method not in ("ar", "iv"):
-        raise ConfigError("command line", "--method", method, "ar or iv")
-    return LinkConfig(check_bins(bins, key="--bins"), parse_amin(amin, key="--amin"), method,
-                      push_down)
+def _config(method: str, bins: int, amin: str, push_down: int, bounces: int) -> LinkConfig:
+    check_bounces(bounces, key="--bounces")
+    return config_from_options(bins, amin, method, push_down)
+
+
+def _check_exposure(exposure: float) -> float:
+    if not is_number(exposure) or exposure < 0:
+        raise ConfigError("command line", "--exposure", exposure, "a finite number >= 0")
+    return exposure
 
 
 def _run(scene: Scene, config: LinkConfig, bounces: int, backend_name: str,
@@ -105,19 +114,25 @@ def _vector(text: str | None, key: str) -> tuple[float, float, float] | None:
         values = tuple(float(x) for x in text.split(","))
     except ValueError:
         values = ()
-    if len(values) != 3 or not all(np.isfinite(values)):
+    if len(values) != 3:
         raise ConfigError("command line", key, text,
                           "three comma-separated numbers, e.g. 0.5,0.5,2")
-    return values
+    return vector3(values, "command line", key)
 
 
-def _size(text: str | None) -> tuple[int, int] | None:
+def parse_size(text: str | None) -> tuple[int, int] | None:
+    """``WIDTHxHEIGHT`` (ASCII digits) as (width, height), bounded like a scene's camera.
+
+    Raises:
+        ConfigError: naming ``--size``.
+    """
     if text is None:
         return None
     parts = text.lower().split("x")
-    if len(parts) != 2 or not all(p.isdigit() and int(p) > 0 for p in parts):
+    # str.isdigit() accepts '²' and other digits that int() refuses.
+    if len(parts) != 2 or not all(p.isascii() and p.isdigit() for p in parts):
         raise ConfigError("command line", "--size", text, "WIDTHxHEIGHT, e.g. 512x512")
-    return int(parts[0]), int(parts[1])
+    return check_image_size(int(parts[0]), int(parts[1]), "command line", "--size")
 
 
 def camera_for(scene: Scene, position: str | None, look_at: str | None, fov: float | None,
@@ -129,7 +144,7 @@ def camera_for(scene: Scene, position: str | None, look_at: str | None, fov: flo
             --look-at given.
     """
     pos, target = _vector(position, "--camera-position"), _vector(look_at, "--look-at")
-    dims = _size(size)
+    dims = parse_size(size)
     if scene.camera is None and (pos is None or target is None):
         raise ConfigError(scene.source, "camera", None,
                           "a camera in the scene, or --camera-position and --look-at")
@@ -138,12 +153,13 @@ def camera_for(scene: Scene, position: str | None, look_at: str | None, fov: flo
     if dims is not None:
         changes.update(width=dims[0], height=dims[1])
     camera = dataclasses.replace(camera, **{k: v for k, v in changes.items() if v is not None})
-    if not 0 < camera.vertical_fov_deg < 180:
+    if not is_number(camera.vertical_fov_deg) or not 0 < camera.vertical_fov_deg < 180:
         raise ConfigError("command line", "--fov", camera.vertical_fov_deg, "degrees in (0, 180)")
     if camera.position == camera.look_at:
         raise ConfigError("command line", "--look-at", camera.look_at,
                           "a point other than the camera position")
-    return camera
+    overridden = pos is not None or target is not None
+    return check_camera(camera, "command line" if overridden else scene.source, "camera")
 
 
 def leaf_results(geometry: SceneGeometry, run: LightRun) -> dict[str, np.ndarray]:
@@ -178,15 +194,18 @@ def render(scene_file: Scenario, out: Annotated[Path, typer.Option("--out", help
            look_at: Annotated[Optional[str], typer.Option("--look-at")] = None,
            fov: Annotated[Optional[float], typer.Option("--fov", help="Vertical fov, deg.")] = None,
            size: Annotated[Optional[str], typer.Option("--size", help="WIDTHxHEIGHT.")] = None,
-           force: ForceOpt = False) -> None:
+           force: ForceOpt = False, memory_limit_gb: MemoryOpt = DEFAULT_MEMORY_LIMIT_GB) -> None:
     """Create links, light the scene with K bounces and render it to a PNG.
 
     Display: clamp(exposure L, 0, 1)^(1/2.2) as 8-bit sRGB. The camera is the scene's unless
     overridden; --patches draws the compact tree's patch outlines (the paper's Figure 6)."""
-    config = _config(method, bins, amin, push_down)
+    config = _config(method, bins, amin, push_down, bounces)
+    _check_exposure(exposure)
     _refuse_existing(force, out, raw)
     scene = load_scene_or_scenario(scene_file)
     camera = camera_for(scene, camera_position, look_at, fov, size)
+    check_memory(scene, config, memory_limit_gb, "command line", "--memory-limit-gb",
+                 image=(camera.width, camera.height))
     chosen, run = _run(scene, config, bounces, backend, device)
     radiance = chosen.render(run.creation.scene, run.creation.tree, run.light.light, camera,
                              RenderOptions(smooth=smooth, outlines=patches))
@@ -203,11 +222,13 @@ def solve(scene_file: Scenario,
           out: Annotated[Path, typer.Option("--out", help="The .npz file to write.")],
           method: MethodOpt = "ar", bins: BinsOpt = 64, amin: AminOpt = "1/64",
           bounces: BouncesOpt = 3, backend: BackendOpt = "reference", device: DeviceOpt = None,
-          push_down: PushOpt = 0, force: ForceOpt = False) -> None:
+          push_down: PushOpt = 0, force: ForceOpt = False,
+          memory_limit_gb: MemoryOpt = DEFAULT_MEMORY_LIMIT_GB) -> None:
     """Create links and K bounces, and write the per-leaf results as a compressed .npz."""
-    config = _config(method, bins, amin, push_down)
+    config = _config(method, bins, amin, push_down, bounces)
     _refuse_existing(force, out)
     scene = load_scene_or_scenario(scene_file)
+    check_memory(scene, config, memory_limit_gb, "command line", "--memory-limit-gb")
     chosen, run = _run(scene, config, bounces, backend, device)
     arrays = leaf_results(SceneGeometry.build(scene, config), run)
     arrays.update(method=np.str_(method), bins=np.int64(bins), a_min=np.float64(config.a_min),

@@ -1,4 +1,8 @@
-"""``linkbench run SCENARIO.yaml``: the sweep, with a progress bar, then Table 1's counts."""
+"""``linkbench run SCENARIO.yaml``: the sweep, with a progress bar, then Table 1's counts.
+
+Ctrl-C stops the sweep after the point files already written (each is written whole or not at
+all), rebuilds the tables from them and prints the ``--resume`` command that continues it.
+"""
 
 from __future__ import annotations
 
@@ -11,10 +15,13 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from framework.cli.console import counts_table, make_console
-from framework.harness.runner import Sweep, new_run_id, plan, start_or_resume, unavailable_backends
+from framework.harness.results import RunDirectory
+from framework.harness.runner import (Job, Sweep, new_run_id, plan, planned_points,
+                                      start_or_resume, unavailable_backends)
 from framework.harness.scenario import load_scenario
 
 DEFAULT_SCENARIO = Path("scenarios/default.yaml")
+INTERRUPTED = 130  # the shell's status for a process ended by SIGINT
 
 
 def _split(values: Optional[list[str]]) -> list[str] | None:
@@ -23,31 +30,22 @@ def _split(values: Optional[list[str]]) -> list[str] | None:
     return [v for value in values for v in value.split(",") if v]
 
 
-def run(scenario: Path = typer.Argument(DEFAULT_SCENARIO, help="Scenario YAML file."),
-        backend: Optional[list[str]] = typer.Option(None, "--backend", "-b",
-                                                    help="Backend name(s), overrides the scenario."),
-        device: Optional[list[str]] = typer.Option(None, "--device", "-d",
-                                                   help="Device name(s) or kind (cpu, gpu)."),
-        out: Optional[Path] = typer.Option(None, "--out", "-o", help="Run directory (new)."),
-        resume: bool = typer.Option(False, help="Continue the run in --out, skipping finished points."),
-        memory_limit_gb: Optional[float] = typer.Option(None, help="Refuse points estimated above this."),
-        ) -> None:
-    """Run a scenario sweep and write a tidy results table (CSV and JSON)."""
-    console = make_console()
-    loaded = load_scenario(scenario, memory_limit_gb)
-    jobs = plan(loaded, _split(backend), _split(device))
-    for name, reason in unavailable_backends().items():
-        console.print(f"[yellow]skipped backend {name}: {reason}[/yellow]")
-    out = out or Path("results") / new_run_id(loaded)
-    run_dir, run_id = start_or_resume(loaded, out, resume, shlex.join(["linkbench", *sys.argv[1:]]))
-    done = run_dir.finished()
-    todo = [job for job in jobs if job.ident not in done]
-    if done:
-        console.print(f"resuming {run_id}: {len(jobs) - len(todo)} of {len(jobs)} points done")
-    sweep = Sweep(loaded, run_dir, run_id)
-    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+def resume_command(argv: list[str], out: Path) -> str:
+    """The command line that continues an interrupted run: ``argv`` with ``--resume`` and
+    ``--out`` (where it lacked them)."""
+    args = list(argv)
+    if not any(a in ("--out", "-o") or a.startswith("--out=") for a in args):
+        args += ["--out", str(out)]
+    if "--resume" not in args:
+        args.append("--resume")
+    return shlex.join(["linkbench", *args])
+
+
+def _sweep(console, sweep: Sweep, todo: list[Job], name: str) -> None:
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+               TimeElapsedColumn())
     with Progress(*columns, console=console, transient=False) as progress:
-        task = progress.add_task(loaded.name, total=len(todo))
+        task = progress.add_task(name, total=len(todo))
         for job in todo:
             progress.update(task, description=f"{job.target.backend}:{job.target.device.name} "
                                               f"{job.point.config.label()}")
@@ -55,8 +53,54 @@ def run(scenario: Path = typer.Argument(DEFAULT_SCENARIO, help="Scenario YAML fi
             if summary["status"] in ("error", "mismatch"):
                 progress.console.print(f"[red]{job.ident}: {summary['status']}: "
                                        f"{summary['notes'].splitlines()[0]}[/red]")
-            run_dir.write_tables()
+            if summary.get("throttled"):
+                progress.console.print(f"[yellow]{job.ident}: the GPU was throttled[/yellow]")
+            sweep.run_dir.write_tables()
             progress.advance(task)
+
+
+def _interrupted(console, run_dir: RunDirectory, total: int) -> None:
+    run_dir.write_tables()
+    done = len(run_dir.finished())
+    console.print(f"interrupted: {done} of {total} points written to {run_dir.path}; continue "
+                  f"with:\n  {resume_command(sys.argv[1:], run_dir.path)}")
+    raise typer.Exit(code=INTERRUPTED)
+
+
+def run(scenario: Path = typer.Argument(DEFAULT_SCENARIO, help="Scenario YAML file."),
+        backend: Optional[list[str]] = typer.Option(None, "--backend", "-b",
+                                                    help="Backend name(s), overrides the scenario."),
+        device: Optional[list[str]] = typer.Option(None, "--device", "-d",
+                                                   help="Device name(s) or kind (cpu, gpu)."),
+        out: Optional[Path] = typer.Option(None, "--out", "-o", help="Run directory (new)."),
+        resume: bool = typer.Option(False, help="Continue the run in --out, skipping finished "
+                                                "points; the scenario must be unchanged."),
+        add_points: bool = typer.Option(False, "--add-points",
+                                        help="With --resume: accept a scenario that adds points "
+                                             "(each point file records its measure settings)."),
+        memory_limit_gb: Optional[float] = typer.Option(None, help="Refuse points estimated above this."),
+        ) -> None:
+    """Run a scenario sweep and write a tidy results table (CSV and JSON)."""
+    console = make_console()
+    loaded = load_scenario(scenario, memory_limit_gb)
+    backends, devices = _split(backend), _split(device)
+    jobs = plan(loaded, backends, devices)
+    for name, reason in unavailable_backends().items():
+        console.print(f"[yellow]skipped backend {name}: {reason}[/yellow]")
+    out = out or Path("results") / new_run_id(loaded)
+    run_dir, run_id, messages = start_or_resume(
+        loaded, out, resume, shlex.join(["linkbench", *sys.argv[1:]]),
+        planned_points(loaded, backends, devices), add_points)
+    for message in messages:
+        console.print(f"[yellow]{message}[/yellow]")
+    done = run_dir.finished()
+    todo = [job for job in jobs if job.ident not in done]
+    if done:
+        console.print(f"resuming {run_id}: {len(jobs) - len(todo)} of {len(jobs)} points done")
+    try:
+        _sweep(console, Sweep(loaded, run_dir, run_id), todo, loaded.name)
+    except KeyboardInterrupt:
+        _interrupted(console, run_dir, len(jobs))
     rows, summaries = run_dir.write_tables()
     console.print(counts_table(summaries, rows))
     console.print(f"results: {run_dir.path}/results.csv, summary.csv, results.json")

@@ -1,0 +1,145 @@
+"""The reference backend's results, computed once per scene x configuration and reused.
+
+Every measured mode of every point is gated against the reference (``harness.measure``), on
+every backend and in every run, so the reference's link creation and light are kept: in memory
+for the process, and on disk (``$LINKBENCH_CACHE``, else ``$XDG_CACHE_HOME/linkbench`` or
+``~/.cache/linkbench``; ``LINKBENCH_CACHE=off`` keeps memory only). The key is a digest of the
+scene's content, the configuration, the bounces, the linkbench version and the reference
+backend's and the flow's sources, so an edit of either never serves a stale result. A file
+that cannot be read is computed again and replaced.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import importlib.metadata
+import inspect
+import io
+import os
+import zipfile
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from framework.core.atomic import write_file
+from framework.core.config import LinkConfig
+from framework.core.geometry import SceneGeometry
+from framework.core.outputs import CompactTree, LightField, LinkSet, RecodedLinks
+from framework.core.registry import create_backend, get_backend
+from framework.core.scene import Scene
+from framework.harness.conformance import HostLinkCreation
+from framework.harness.resolved import digest_of, scene_digest
+
+CACHE_VARIABLE = "LINKBENCH_CACHE"
+_LINK_FIELDS = {"links": ("sender", "receiver"), "tree": ("key", "level", "parent", "first_child"),
+                "recoded": ("src", "dst", "kind", "weight", "dist")}
+_LIGHT_FIELDS = ("incident", "exitant", "direct")
+
+
+def cache_directory() -> Path | None:
+    """Where reference results are kept on disk (None: memory only)."""
+    chosen = os.environ.get(CACHE_VARIABLE)
+    if chosen:
+        return None if chosen.lower() == "off" else Path(chosen)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "linkbench" / "reference"
+
+
+@functools.cache
+def code_identity() -> str:
+    """The linkbench version and a digest of the reference backend's and the flow's sources."""
+    try:
+        version = importlib.metadata.version("linkbench")
+    except importlib.metadata.PackageNotFoundError:
+        version = "unknown"
+    import framework.flow as flow
+    roots = [Path(inspect.getfile(get_backend("reference"))).parent,
+             Path(inspect.getfile(flow)).parent]
+    sources = hashlib.sha256()
+    for root in roots:
+        for path in sorted(root.rglob("*.py")):
+            sources.update(path.read_bytes())
+    return f"{version}+{sources.hexdigest()[:16]}"
+
+
+def key_of(scene: Scene, config: LinkConfig, bounces: int | None) -> str:
+    """The cache key of one reference result (``bounces`` None: link creation)."""
+    return digest_of({"scene": scene_digest(scene), "config": dataclasses.asdict(config),
+                      "bounces": bounces, "code": code_identity()})
+
+
+def _to_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    return buffer.getvalue()
+
+
+def _links_arrays(host: HostLinkCreation) -> dict[str, np.ndarray]:
+    return {f"{part}.{name}": getattr(getattr(host, part), name)
+            for part, names in _LINK_FIELDS.items() for name in names}
+
+
+def _links_from(arrays) -> HostLinkCreation:
+    parts = {part: [arrays[f"{part}.{name}"] for name in names]
+             for part, names in _LINK_FIELDS.items()}
+    return HostLinkCreation(links=LinkSet(*parts["links"]), tree=CompactTree(*parts["tree"]),
+                            recoded=RecodedLinks(*parts["recoded"]))
+
+
+class ReferenceResults:
+    """Reference link creation and light per scene x configuration, in memory and on disk.
+
+    Attributes:
+        computed: how many results this instance computed (not read from memory or disk).
+    """
+
+    def __init__(self):
+        self._memory: dict[str, object] = {}
+        self.computed = 0
+
+    def _get(self, key: str, compute: Callable[[], object], encode, decode):
+        if key in self._memory:
+            return self._memory[key]
+        directory = cache_directory()
+        path = None if directory is None else directory / f"{key}.npz"
+        value = None
+        if path is not None and path.exists():
+            try:
+                with np.load(path) as arrays:
+                    value = decode(arrays)
+            except (OSError, ValueError, KeyError, zipfile.BadZipFile):
+                value = None  # a damaged file: computed again below and replaced
+        if value is None:
+            value = compute()
+            self.computed += 1
+            if path is not None:
+                payload = _to_bytes(encode(value))
+                write_file(path, lambda stream: stream.write(payload))
+        self._memory[key] = value
+        return value
+
+    def links(self, geometry: SceneGeometry) -> HostLinkCreation:
+        """Host link creation of the reference backend for ``geometry``'s scene and config."""
+        from framework.harness.runs import link_creation
+
+        def compute() -> HostLinkCreation:
+            return link_creation(create_backend("reference", "cpu"), geometry.scene,
+                                 geometry.config)[1]
+        return self._get(key_of(geometry.scene, geometry.config, None), compute,
+                         _links_arrays, _links_from)
+
+    def light(self, scene: Scene, config: LinkConfig, bounces: int) -> LightField:
+        """The reference's light after ``bounces`` bounces."""
+        from framework.harness.runs import light_run
+
+        def compute() -> LightField:
+            return light_run(create_backend("reference", "cpu"), scene, config, bounces).field
+        return self._get(key_of(scene, config, bounces), compute,
+                         lambda f: {name: getattr(f, name) for name in _LIGHT_FIELDS},
+                         lambda a: LightField(*(a[name] for name in _LIGHT_FIELDS)))
+
+
+REFERENCE = ReferenceResults()
