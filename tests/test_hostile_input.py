@@ -324,3 +324,14 @@ def test_animate_checks_options_before_any_work(tmp_path, options, key):
     assert isinstance(result.exception, ConfigError), result.output
     assert result.exception.key == key
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.yaml"]
+
+
+@pytest.mark.parametrize("measure", ["{repeats: 10000000000}", "{warmup: 200000}",
+                                     "{min_time_s: .inf}", "{min_time_s: 1.0e+9}",
+                                     "{bounces: 5000}", "{repeats: 2, max_repeats: 10000000}"])
+def test_measure_settings_that_would_run_for_days_are_refused(tmp_path, measure):
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text(f"scene: {CORNELL_BOX}\naxes: {{bins: [16], a_min: [1/4]}}\n"
+                        f"measure: {measure}\n")
+    with pytest.raises(ConfigError, match="measure"):
+        load_scenario(scenario)

@@ -25,7 +25,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from framework.core.config import METHODS, LinkConfig, check_bins, format_amin, parse_amin
+from framework.core.config import (
+    MAX_BOUNCES,
+    METHODS,
+    LinkConfig,
+    check_bins,
+    format_amin,
+    parse_amin,
+)
 from framework.core.errors import ConfigError
 from framework.core.scene import Scene, load_scene, scene_from_dict
 from framework.flow.pipeline import MODES
@@ -177,6 +184,12 @@ def _exclusions(raw: Any, source: str) -> list[dict[str, Any]]:
     return rules
 
 
+# Bounds that keep a typo from asking for a run of days: runs per mode (warm-up, repetitions)
+# and the least measured time per mode; bounces as everywhere (config.MAX_BOUNCES).
+MAX_RUNS = 100_000
+MAX_MIN_TIME_S = 86_400
+
+
 def _measure(raw: Any, source: str) -> Measure:
     raw = raw or {}
     if not isinstance(raw, Mapping):
@@ -195,15 +208,19 @@ def _measure(raw: Any, source: str) -> Measure:
     numbers = {}
     for name, low in (("warmup", 0), ("repeats", 1), ("bounces", 0)):
         value = raw.get(name, getattr(Measure, name))
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise ConfigError(source, f"measure.{name}", value, f"an integer >= {low}")
+        high = MAX_BOUNCES if name == "bounces" else MAX_RUNS
+        if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+            raise ConfigError(source, f"measure.{name}", value,
+                              f"an integer from {low} to {high}")
         numbers[name] = value
     check = raw.get("check", True)
     if not isinstance(check, bool):
         raise ConfigError(source, "measure.check", check, "true or false")
     min_time = raw.get("min_time_s", 0.0)
-    if isinstance(min_time, bool) or not isinstance(min_time, (int, float)) or min_time < 0:
-        raise ConfigError(source, "measure.min_time_s", min_time, "a number >= 0")
+    if isinstance(min_time, bool) or not isinstance(min_time, (int, float)) \
+            or not 0 <= min_time <= MAX_MIN_TIME_S:
+        raise ConfigError(source, "measure.min_time_s", min_time,
+                          f"a number of seconds from 0 to {MAX_MIN_TIME_S}")
     cache = raw.get("cache", "warm")
     if cache not in CACHE_STATES:
         raise ConfigError(source, "measure.cache", cache, f"one of {list(CACHE_STATES)}")
@@ -220,9 +237,9 @@ def _noise_target(raw: Mapping[str, Any], source: str, repeats: int) -> dict[str
                           "a relative IQR between 0 and 1 (e.g. 0.05), or null")
     max_repeats = raw.get("max_repeats", max(DEFAULT_MAX_REPEATS, repeats))
     if isinstance(max_repeats, bool) or not isinstance(max_repeats, int) \
-            or max_repeats < repeats:
+            or not repeats <= max_repeats <= MAX_RUNS:
         raise ConfigError(source, "measure.max_repeats", max_repeats,
-                          f"an integer >= measure.repeats ({repeats})")
+                          f"an integer from measure.repeats ({repeats}) to {MAX_RUNS}")
     return {"noise": None if noise is None else float(noise), "max_repeats": max_repeats}
 
 
