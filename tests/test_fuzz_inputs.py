@@ -24,7 +24,7 @@ import pytest
 import yaml
 
 hypothesis = pytest.importorskip("hypothesis", reason="hypothesis (the test extra) is not installed")
-from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import HealthCheck, event, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 from typer.testing import CliRunner  # noqa: E402
 
@@ -34,6 +34,7 @@ from framework.core.scene import load_scene  # noqa: E402
 from framework.harness.animation_file import load_animated_scenario  # noqa: E402
 from framework.harness.scenario import load_scenario  # noqa: E402
 from tests.conftest import CORNELL_BOX, ROOT  # noqa: E402
+from tests.test_output_paths import PAIR  # noqa: E402
 
 EXAMPLES = int(os.environ.get("LINKBENCH_FUZZ_EXAMPLES", "0")) or None
 HANG_SECONDS = 60
@@ -247,3 +248,73 @@ def test_animate_options(workdir, monkeypatch, values):
     _invoke(["animate", str(scenario), "--out", str(workdir / "a.gif"), "--results",
              str(workdir / "r")], values)
     assert sorted(p.name for p in workdir.iterdir()) == ["dynamic.yaml"]
+
+
+# ----- scenario names and output paths: nothing lands outside the test's directory ----------
+NAMES = (st.sampled_from(["/tmp/escaped", "../x", "a/b/c", "../../../x", "..", ".", "", "~",
+                          "$HOME", "-rf", "a" * 300, "nul\x00", "c:\\x", "é/ü"])
+         | st.text(alphabet="ab./\\-_ é\x00~", max_size=12))
+PIECES = st.sampled_from(["..", ".", "x.png", "y.npy", "d", "f", "fifo", "new", "",
+                          "x.png", "y.npy", "new", "new"])  # new paths drawn more often
+PATHS = st.lists(PIECES, min_size=1, max_size=3).map(lambda parts: "/".join(parts))
+
+
+def _listing(directory: Path) -> set[str]:
+    return {p.name for p in directory.iterdir()}
+
+
+@pytest.fixture
+def deep(tmp_path, monkeypatch):
+    """A current directory three levels inside tmp_path (so ``../../..`` is still inside it),
+    with a directory ``d``, a regular file ``f`` and a FIFO ``fifo``."""
+    work = tmp_path / "a" / "b" / "c"
+    (work / "d").mkdir(parents=True)
+    (work / "f").write_text("f")
+    os.mkfifo(work / "fifo")
+    (tmp_path / "pair.yaml").write_text(PAIR)
+    monkeypatch.chdir(work)
+    return work
+
+
+def _outside_unchanged(tmp_path: Path, before: set[str]) -> None:
+    assert _listing(tmp_path.parent) == before
+    assert (tmp_path / "a" / "b" / "c" / "fifo").is_fifo()
+    assert (tmp_path / "a" / "b" / "c" / "d").is_dir()
+
+
+@fuzz(40)
+@given(name=NAMES)
+def test_scenario_names_stay_inside_results(tmp_path, deep, name):
+    before = _listing(tmp_path.parent)
+    scenario = dict(SCENARIO, name=name, scene=str(tmp_path / "pair.yaml"),
+                    axes={"bins": [16], "a_min": ["1/4"], "method": ["ar"],
+                          "backend": ["reference"]}, zip=[], exclude=[])
+    path = _write_yaml(tmp_path, scenario)
+    with no_hang():
+        result = runner.invoke(app, ["run", str(path)])
+    error = result.exception
+    assert result.exit_code == 0 or isinstance(error, LinkbenchError), (name, repr(error))
+    assert "\n" not in str(error or "")
+    event("run" if result.exit_code == 0 else type(error).__name__)
+    for run in (deep / "results").iterdir():
+        assert run.parent == deep / "results" and not run.name.startswith(".")
+    assert sorted(_listing(tmp_path)) == ["a", "input.yaml", "pair.yaml"]
+    _outside_unchanged(tmp_path, before)
+
+
+@fuzz(60)
+@given(out=PATHS, raw=st.none() | PATHS, force=st.booleans())
+def test_output_paths_are_checked_before_any_write(tmp_path, deep, out, raw, force):
+    before = _listing(tmp_path.parent)
+    args = ["render", str(tmp_path / "pair.yaml"), "--bins", "16", "--amin", "1/4", "--bounces",
+            "0", "--out", out, *(["--raw", raw] if raw is not None else []),
+            *(["--force"] if force else [])]
+    with no_hang():
+        result = runner.invoke(app, args)
+    error = result.exception
+    assert result.exit_code == 0 or isinstance(error, LinkbenchError), (args, repr(error))
+    assert "\n" not in str(error or "")
+    event("written" if result.exit_code == 0 else type(error).__name__)
+    if result.exit_code == 0:
+        assert all(Path(p).is_file() for p in (out, raw) if p is not None)
+    _outside_unchanged(tmp_path, before)

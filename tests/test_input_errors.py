@@ -75,7 +75,7 @@ def _scenario(tmp_path, body):
     ("axes: {bins: [64], a_min: [1/16], method: [ar]}\nrepeat: 3\n", "repeat", "unknown key"),
     ("axes: {bins: [64], a_min: [1/16]}\n", "axes.method", "missing"),
     ("axes: {bins: [64], a_min: [1/16], method: [ar]}\nmeasure: {repeats: 0}\n",
-     "measure.repeats", ">= 1"),
+     "measure.repeats", "an integer from 1 to"),
     ("axes: {bins: [64, 256], a_min: [1/16], method: [ar]}\nzip: [[bins, a_min]]\n",
      "zip[0]", "equal length"),
     ("axes: {bins: [64], a_min: [1/16], method: [ar]}\nexclude: [{bins: 64}]\n",

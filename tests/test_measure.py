@@ -205,7 +205,7 @@ def test_a_failing_light_half_keeps_the_link_creation_rows(tmp_path, monkeypatch
         """))
     out = tmp_path / "run"
     result = CliRunner().invoke(app, ["run", str(scenario), "--out", str(out)])
-    assert result.exit_code == 0, result.output
+    assert result.exit_code == 1, result.output  # a failed point fails the command
     summary = pd.read_csv(out / "summary.csv")
     assert summary["status"].tolist() == ["error"]
     assert "gather exploded" in summary["notes"][0]

@@ -11,14 +11,36 @@ import torch
 
 from backends.torch.patch import dot, front_bin
 from backends.torch.scene import FLOAT, INDEX, TorchScene, Tree, constant
-from framework.core.image import GAMMA, camera_rays
+from framework.core.image import GAMMA, RAY_CHUNK, camera_rays
 from framework.core.scene import Camera
 from framework.core.stages import RenderOptions
 
 
+def _nearest_chunk(start: torch.Tensor, direction: torch.Tensor, origin: torch.Tensor,
+                   u: torch.Tensor, v: torch.Tensor, normal: torch.Tensor,
+                   norm2: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """``nearest_hits`` for one chunk of N rays (M >= 1 faces): (N, M, 3) temporaries."""
+    # Elementwise, not a matmul: a BLAS product's rounding depends on N, so a chunk's
+    # results would depend on its size.
+    denom = dot(direction.unsqueeze(1), normal)                       # (N, M)
+    t = ((origin - start) * normal).sum(dim=1) / denom
+    hit = start + t.unsqueeze(-1) * direction.unsqueeze(1) - origin   # (N, M, 3)
+    a = dot(torch.linalg.cross(hit, v.expand_as(hit), dim=-1), normal) / norm2
+    b = dot(torch.linalg.cross(u.expand_as(hit), hit, dim=-1), normal) / norm2
+    inside = (denom < 0.0) & (t > 0.0) & (a >= 0.0) & (a <= 1.0) & (b >= 0.0) & (b <= 1.0)
+    t = torch.where(inside, t, torch.inf)
+    best, index = t.min(dim=1)
+    rows = torch.arange(direction.shape[0], device=direction.device)
+    return (torch.where(torch.isfinite(best), index, -1), best, a[rows, index], b[rows, index])
+
+
 def nearest_hits(start: torch.Tensor, direction: torch.Tensor, origin: torch.Tensor,
-                 u: torch.Tensor, v: torch.Tensor) -> tuple[torch.Tensor, ...]:
-    """Nearest hit of N rays among M parallelograms whose front (u x v side) faces the ray.
+                 u: torch.Tensor, v: torch.Tensor,
+                 chunk: int = RAY_CHUNK) -> tuple[torch.Tensor, ...]:
+    """Nearest hit of N rays among M parallelograms whose front (u x v side) faces the ray,
+    ``chunk`` rays at a time (as ``framework.core.image.first_hits``), so the (rays, M, 3)
+    temporaries grow with the faces, not with the pixels; each ray's result is its own, so
+    the chunk changes nothing but the memory.
 
     Args:
         start: (3,) float32; direction: (N, 3) float32; origin, u, v: (M, 3) float32.
@@ -32,16 +54,11 @@ def nearest_hits(start: torch.Tensor, direction: torch.Tensor, origin: torch.Ten
         return none, inf, torch.zeros_like(inf), torch.zeros_like(inf)
     normal = torch.linalg.cross(u, v, dim=-1)
     norm2 = dot(normal, normal)
-    denom = direction @ normal.T                                      # (N, M)
-    t = ((origin - start) * normal).sum(dim=1) / denom
-    hit = start + t.unsqueeze(-1) * direction.unsqueeze(1) - origin   # (N, M, 3)
-    a = dot(torch.linalg.cross(hit, v.expand_as(hit), dim=-1), normal) / norm2
-    b = dot(torch.linalg.cross(u.expand_as(hit), hit, dim=-1), normal) / norm2
-    inside = (denom < 0.0) & (t > 0.0) & (a >= 0.0) & (a <= 1.0) & (b >= 0.0) & (b <= 1.0)
-    t = torch.where(inside, t, torch.inf)
-    best, index = t.min(dim=1)
-    rows = torch.arange(count, device=direction.device)
-    return (torch.where(torch.isfinite(best), index, -1), best, a[rows, index], b[rows, index])
+    parts = [_nearest_chunk(start, direction[lo:lo + chunk], origin, u, v, normal, norm2)
+             for lo in range(0, count, chunk)]
+    if len(parts) == 1:
+        return parts[0]
+    return tuple(torch.cat(column) for column in zip(*parts))
 
 
 def deepest_patches(scene: TorchScene, tree: Tree, face: torch.Tensor, a: torch.Tensor,
@@ -73,7 +90,10 @@ def deepest_patches(scene: TorchScene, tree: Tree, face: torch.Tensor, a: torch.
 
 
 def _lookup(exitant: torch.Tensor, patch: torch.Tensor, front: torch.Tensor) -> torch.Tensor:
-    """Lout[patch, front] ((N, 3) float32), zero where patch is -1."""
+    """Lout[patch, front] ((N, 3) float32), zero where patch is -1 (everywhere in a scene
+    without links, whose compact tree, and so ``exitant``, is empty)."""
+    if exitant.shape[0] == 0:
+        return torch.zeros((patch.shape[0], 3), dtype=FLOAT, device=patch.device)
     value = exitant[patch.clamp(min=0), front]
     return torch.where((patch >= 0).unsqueeze(1), value, 0.0)
 

@@ -17,18 +17,13 @@ from typing import Any, Callable
 
 import numpy as np
 
-from framework.core.atomic import write_file
-from framework.core.errors import LinkbenchError
+from framework.core.atomic import OutputExistsError, write_file
 from framework.core.geometry import SceneGeometry
 from framework.core.scene import Camera, check_camera
 
 GAMMA = 2.2
 RAY_CHUNK = 1 << 16
 OUTLINE_COLOUR = (20, 20, 20)
-
-
-class OutputExistsError(LinkbenchError, FileExistsError):
-    """An output file exists and overwriting was not asked for."""
 
 
 @functools.lru_cache(maxsize=8)
@@ -230,7 +225,7 @@ def atomic_write(path: str | Path, write: Callable[[Any], None], force: bool = F
     (``framework.core.atomic.write_file``).
 
     Raises:
-        OutputExistsError: ``path`` exists and ``force`` is False.
+        OutputExistsError: ``path`` exists and ``force`` is False, or it is not a regular file.
     """
     path = Path(path)
     if path.exists() and not force:

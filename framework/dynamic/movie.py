@@ -2,7 +2,8 @@
 
 Both are written atomically (``framework.core.image.atomic_write``) and never overwrite a file unless
 asked. An mp4 needs ``ffmpeg`` on PATH (libx264); without it ``check_encoder`` says so before any
-frame is computed, and a GIF remains available.
+frame is computed, and a GIF remains available. A GIF stores each frame's delay in 1/100 s as a
+16-bit number, so its playback rate is at least 1 / 655.35 s (``MIN_GIF_FPS``).
 """
 
 from __future__ import annotations
@@ -16,22 +17,38 @@ from pathlib import Path
 
 import numpy as np
 
-from framework.core.errors import LinkbenchError
-from framework.core.image import OutputExistsError, atomic_write
+from framework.core.atomic import check_output_file
+from framework.core.errors import ConfigError, LinkbenchError
+from framework.core.image import atomic_write
 
 FORMATS = (".gif", ".mp4")
+MIN_GIF_DELAY_MS = 20  # what browsers show; shorter delays are drawn slower, not faster
+MAX_GIF_DELAY_MS = 655_350  # 65535 hundredths of a second
+MIN_GIF_FPS = 1000.0 / MAX_GIF_DELAY_MS
 
 
 class EncoderUnavailableError(LinkbenchError, RuntimeError):
     """No encoder for the requested animation format is installed."""
 
 
-def check_encoder(path: Path, force: bool = False) -> str:
-    """The format of ``path`` (``gif`` or ``mp4``), checked before any frame is computed.
+def gif_delay_ms(fps: float) -> int:
+    """A GIF frame's delay at ``fps`` frames per second, in ms (at least MIN_GIF_DELAY_MS)."""
+    return max(MIN_GIF_DELAY_MS, round(1000.0 / fps))
 
+
+def check_encoder(path: Path, force: bool = False, fps: float | None = None,
+                  source: str = "command line", key: str = "animation.playback_fps") -> str:
+    """The format of ``path`` (``gif`` or ``mp4``), checked with the output path and the
+    playback rate before any frame is computed.
+
+    Args:
+        fps: the playback rate (None: not checked); ``source`` and ``key`` name where it came
+            from in errors.
     Raises:
         EncoderUnavailableError: an unknown suffix, or mp4 without ``ffmpeg`` on PATH.
         OutputExistsError: ``path`` exists and ``force`` is False.
+        ConfigError: ``path`` is not a regular file or cannot be written (``check_output_file``),
+            or a GIF's ``fps`` is below MIN_GIF_FPS.
     """
     suffix = Path(path).suffix.lower()
     if suffix not in FORMATS:
@@ -39,8 +56,10 @@ def check_encoder(path: Path, force: bool = False) -> str:
     if suffix == ".mp4" and shutil.which("ffmpeg") is None:
         raise EncoderUnavailableError(f"{path}: writing mp4 needs the ffmpeg executable on PATH "
                                       "(none found); write a .gif instead")
-    if Path(path).exists() and not force:
-        raise OutputExistsError(f"{path}: exists; pass --force to overwrite it")
+    if suffix == ".gif" and fps is not None and gif_delay_ms(fps) > MAX_GIF_DELAY_MS:
+        raise ConfigError(source, key, fps, f"at least {MIN_GIF_FPS:.6g} frames per second for "
+                                            "a GIF (a frame shows for at most 655.35 s)")
+    check_output_file(path, "--out", force)
     return suffix[1:]
 
 
@@ -56,13 +75,23 @@ def palette_image(pixels: np.ndarray):
 
 
 def write_gif(path: Path, frames: Sequence[np.ndarray], fps: float, force: bool = False) -> Path:
-    """Writes (H, W, 3) uint8 frames as a looping GIF at ``fps`` frames per second."""
+    """Writes (H, W, 3) uint8 frames as a looping GIF at ``fps`` frames per second.
+
+    Raises:
+        EncoderUnavailableError: the GIF cannot hold the delays (identical frames are merged
+            into one whose delay is their sum, and a delay is at most 655.35 s).
+    """
     images = [palette_image(f) for f in frames]
-    duration = max(20, round(1000.0 / fps))
+    duration = gif_delay_ms(fps)
 
     def write(stream) -> None:
-        images[0].save(stream, format="GIF", save_all=True, append_images=images[1:],
-                       duration=duration, loop=0, optimize=True)
+        try:
+            images[0].save(stream, format="GIF", save_all=True, append_images=images[1:],
+                           duration=duration, loop=0, optimize=True)
+        except OverflowError:
+            raise EncoderUnavailableError(
+                f"{path}: {len(images)} frames at {fps:g} fps: identical frames merge into one "
+                "of more than 655.35 s, which a GIF cannot hold; raise playback_fps") from None
     return atomic_write(path, write, force)
 
 
@@ -81,13 +110,12 @@ def write_mp4(path: Path, frames: Sequence[np.ndarray], fps: float, force: bool 
     Raises:
         EncoderUnavailableError: ffmpeg is missing or fails (its last message is given).
         OutputExistsError: ``path`` exists and ``force`` is False.
+        ConfigError: ``path`` is not a regular file (``check_output_file``).
     """
     ffmpeg = shutil.which("ffmpeg")
     if ffmpeg is None:
         raise EncoderUnavailableError(f"{path}: writing mp4 needs ffmpeg on PATH (none found)")
-    path = Path(path)
-    if path.exists() and not force:
-        raise OutputExistsError(f"{path}: exists; pass --force to overwrite it")
+    path = check_output_file(path, "--out", force)  # os.replace below would replace a FIFO too
     path.parent.mkdir(parents=True, exist_ok=True)
     height, width = frames[0].shape[:2]
     data = b"".join(np.ascontiguousarray(f).tobytes() for f in frames)

@@ -60,7 +60,8 @@ def _bounce_bytes(backend: Backend, geometry: SceneGeometry, creation: LinkCreat
     light layout (``Backend.light_bin_bytes``), else none."""
     per_bounce = backend.bytes_moved(StageGroup.BOUNCE, creation.scene, creation.counts)
     if per_bounce is None and backend.light_bin_bytes is not None:
-        per_bounce = bounce_bytes_of(geometry, creation.counts, backend.light_bin_bytes)
+        per_bounce = bounce_bytes_of(geometry, creation.counts,
+                                     backend.tree_to_host(creation.tree), backend.light_bin_bytes)
     if per_bounce is None:
         return {}
     moved: dict[str, int | None] = {iteration_stage(k): k * per_bounce

@@ -15,24 +15,42 @@ A run directory holds:
 
 Point files are the source of truth; the tables are rebuilt from them after every point, so an
 interrupted sweep keeps what it finished and ``--resume`` continues it.
+
+A scenario's name becomes a path only through ``safe_name``: the default run directory is
+``results/<safe name>-<date>``, always one level inside ``results/``; the manifest keeps the name
+as it was written.
 """
 
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
-from framework.core.atomic import write_file
+from framework.core.atomic import check_output_directory, write_file
 from framework.core.errors import ResultsError
 from framework.harness.records import (READABLE_SCHEMAS, ROW_COLUMNS, SCHEMA_VERSION, STATUSES,
                                        SUMMARY_COLUMNS, read_manifest, read_point, summary_columns)
 
 __all__ = ["ROW_COLUMNS", "SCHEMA_VERSION", "READABLE_SCHEMAS", "STATUSES", "SUMMARY_COLUMNS",
-           "RunDirectory", "point_id", "summary_columns", "write_atomic"]
+           "RunDirectory", "point_id", "safe_name", "summary_columns", "write_atomic"]
 CORRUPT_SUFFIX = ".corrupt"
+MAX_NAME = 64
+_UNSAFE = re.compile(r"[^A-Za-z0-9._-]")
+
+
+def safe_name(name: str, fallback: str = "run") -> str:
+    """``name`` as one path component: every character outside ``[A-Za-z0-9._-]`` becomes
+    ``_``, leading dots and dashes are dropped (no hidden files, ``..`` or option-like names),
+    at most MAX_NAME characters; ``fallback`` where nothing is left.
+
+    ``/tmp/escaped`` -> ``_tmp_escaped``, ``../x`` -> ``_x``, ``a/b/c`` -> ``a_b_c``.
+    """
+    slug = _UNSAFE.sub("_", str(name)).lstrip(".-")[:MAX_NAME]
+    return slug or fallback
 
 
 def write_atomic(path: Path, data: str | bytes, overwrite: bool = True) -> None:
@@ -49,8 +67,8 @@ def write_atomic(path: Path, data: str | bytes, overwrite: bool = True) -> None:
 
 
 def point_id(point_key: str, backend: str, device: str) -> str:
-    """File-safe identifier of one point x backend x device."""
-    return f"{backend}__{device.replace(':', '-')}__{point_key}"
+    """File-safe identifier of one point x backend x device (no path separator in it)."""
+    return f"{backend}__{device.replace(':', '-')}__{point_key}".replace("/", "_")
 
 
 class RunDirectory:
@@ -68,7 +86,9 @@ class RunDirectory:
 
         Raises:
             ResultsError: the directory exists and is not empty.
+            ConfigError: the path is a file, lies below one, or cannot be written.
         """
+        check_output_directory(self.path, "--out")
         if self.path.exists() and any(self.path.iterdir()):
             raise ResultsError(f"{self.path} exists and is not empty; pass --resume to continue "
                                "that run, or choose another --out")

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from framework.core.config import format_amin
-from framework.core.errors import BackendUnavailableError, ResultsError
+from framework.core.errors import BackendUnavailableError, ConfigError, ResultsError
 from framework.core.geometry import SceneGeometry
 from framework.core.registry import get_backend, registry, resolve_devices
 from framework.core.stages import Backend, DeviceInfo
@@ -21,7 +21,7 @@ from framework.harness.measure import PointMeasurement, measure_point
 from framework.harness.reference_cache import REFERENCE
 from framework.harness.resolved import (added_points, differences, digest_of, only_points_added,
                                         resolved_scenario)
-from framework.harness.results import RunDirectory, point_id
+from framework.harness.results import RunDirectory, point_id, safe_name
 from framework.harness.scenario import Point, Scenario
 
 
@@ -74,11 +74,34 @@ def planned_points(scenario: Scenario, backends: list[str] | None = None,
     return points
 
 
+def check_point_names(scenario: Scenario, points: list[Point]) -> None:
+    """Refuses two configurations whose point names are one (A_min values that print alike,
+    ``1.234567e-4`` and ``1.234568e-4``): their point files would be one file.
+
+    Raises:
+        ConfigError: naming the scenario file and both values.
+    """
+    seen: dict[str, Any] = {}
+    for point in points:
+        other = seen.setdefault(point.key, point.config)
+        if other != point.config:
+            raise ConfigError(scenario.source, "axes.a_min", f"{other.a_min!r} and "
+                              f"{point.config.a_min!r} (both named {point.key})",
+                              "values whose point names differ (at most 6 significant digits "
+                              "are kept, and 1/N within 1e-9)")
+
+
 def plan(scenario: Scenario, backends: list[str] | None = None,
          devices: list[str] | None = None) -> list[Job]:
     """Jobs of a scenario, with CLI overrides of the backend and device axes. A device that
-    two selectors match (``device: [cpu, opencl:pocl]``) is one job, not two."""
+    two selectors match (``device: [cpu, opencl:pocl]``) is one job, not two.
+
+    Raises:
+        ConfigError: two configurations with one point name (``check_point_names``).
+        BackendUnavailableError: no backend and device match.
+    """
     points = planned_points(scenario, backends, devices)
+    check_point_names(scenario, points)
     jobs = [Job(p, t) for p in points for t in expand_targets(p)]
     if not jobs:
         present = {name: [d.name for d in entry.devices()] for name, entry in registry().items()
@@ -195,12 +218,14 @@ def _notes(m: PointMeasurement) -> list[str]:
 
 
 def new_run_id(scenario: Scenario) -> str:
-    return f"{scenario.name}-{dt.datetime.now().strftime('%Y%m%d-%H%M%S')}"
+    """``<safe name>-<local date and time>``: the scenario's name as one path component
+    (``results.safe_name``), so that the default run directory stays inside ``results/``."""
+    return f"{safe_name(scenario.name)}-{dt.datetime.now().strftime('%Y%m%d-%H%M%S')}"
 
 
 def start_or_resume(scenario: Scenario, out: Path, resume: bool, command: str,
-                    points: list[Point] | None = None, add_points: bool = False
-                    ) -> tuple[RunDirectory, str, list[str]]:
+                    points: list[Point] | None = None, add_points: bool = False,
+                    run_id: str | None = None) -> tuple[RunDirectory, str, list[str]]:
     """Creates the run directory, or reopens it with ``resume``.
 
     A resume must be of the same resolved scenario (``harness.resolved``): any change is
@@ -211,6 +236,8 @@ def start_or_resume(scenario: Scenario, out: Path, resume: bool, command: str,
 
     Args:
         points: the planned points (``planned_points``; default: the scenario's own).
+        run_id: the new run's id (default: ``new_run_id``), e.g. the one the default ``out``
+            was named after.
     Returns:
         (run directory, run id, one message per thing the resume did).
     Raises:
@@ -223,7 +250,7 @@ def start_or_resume(scenario: Scenario, out: Path, resume: bool, command: str,
         run_dir.check_resumable()
         messages = _check_resume(run_dir, manifest, resolved, command, add_points)
         return run_dir, manifest["run_id"], messages + run_dir.set_aside_corrupt()
-    run_id = new_run_id(scenario)
+    run_id = run_id or new_run_id(scenario)
     run_dir.create({"run_id": run_id, "command": command,
                     "scenario": {"name": scenario.name, "source": scenario.source,
                                  "description": scenario.description, "raw": scenario.raw},

@@ -10,8 +10,10 @@ backend that materialises intermediates (tensor libraries) it is a floor, not wh
 
 from __future__ import annotations
 
+import numpy as np
+
 from framework.core.geometry import SceneGeometry
-from framework.core.outputs import LinkCounts
+from framework.core.outputs import CompactTree, LinkCounts
 
 INDEX_BYTES = 4
 FLOAT_BYTES = 4
@@ -34,7 +36,13 @@ def bounce_bytes(num_links: int, num_patches: int, num_roots: int, nb: int, meth
         nb: front bins per patch (n / 2).
         method_iv: Implicit Visibility (else Antiradiance).
         bin_bytes: bytes of one bin's light in the backend's layout.
+    Raises:
+        ValueError: counts no compact tree has (more roots than patches, or inner patches
+            that are not whole quads).
     """
+    if not 0 <= num_roots <= num_patches or (num_patches - num_roots) % 4:
+        raise ValueError(f"{num_patches} patches with {num_roots} roots: not a compact tree "
+                         "(every inner patch has 4 children)")
     inner = (num_patches - num_roots) // 4
     leaves = num_patches - inner
     bins, inner_bins, leaf_bins = num_patches * nb, inner * nb, leaves * nb
@@ -53,11 +61,18 @@ def bounce_bytes(num_links: int, num_patches: int, num_roots: int, nb: int, meth
     return gather + push + local + pull
 
 
-def bounce_bytes_of(geometry: SceneGeometry, counts: LinkCounts, bin_bytes: int = RGB_BYTES) -> int:
-    """``bounce_bytes`` for a link-creation result of ``geometry`` with ``counts`` (the faces
-    taken as the roots of the compact tree)."""
+def num_roots(tree: CompactTree) -> int:
+    """Patches without a parent: the faces that are in the compact tree (a face without a link
+    has no patch, so this may be fewer than the scene's faces, down to none)."""
+    return int(np.count_nonzero(tree.parent < 0))
+
+
+def bounce_bytes_of(geometry: SceneGeometry, counts: LinkCounts, tree: CompactTree,
+                    bin_bytes: int = RGB_BYTES) -> int:
+    """``bounce_bytes`` for a link-creation result of ``geometry`` with ``counts`` and the host
+    compact ``tree`` (whose roots are counted, not the scene's faces)."""
     config = geometry.config
-    return bounce_bytes(counts.num_links, counts.num_patches, geometry.faces.count,
+    return bounce_bytes(counts.num_links, counts.num_patches, num_roots(tree),
                         config.front_bins, config.method == "iv", bin_bytes)
 
 

@@ -36,33 +36,54 @@ def _config_label(row: pd.Series) -> str:
     return f"{int(row['bins'])}\n{row['a_min_label']}"
 
 
+def _positive(values) -> np.ndarray:
+    """float values with everything not > 0 (no links, errored points) as NaN: a log axis
+    draws no such point."""
+    array = np.asarray(values, dtype=float)
+    return np.where(array > 0, array, np.nan)
+
+
+def _method_panel(ax, m: Measurements, per: pd.DataFrame, method: str) -> None:
+    """One method's links-per-second lines; a log axis only where some value is positive."""
+    mine = per[per["method"] == method].sort_values(["bins", "a_min"], ascending=[True, False])
+    configs = mine.drop_duplicates(["bins", "a_min"])[["bins", "a_min", "a_min_label"]]
+    x = np.arange(len(configs))
+    drawn = []
+    for backend, device in targets(m.summaries):
+        rows = mine[(mine["backend"] == backend) & (mine["device"] == device)]
+        values = configs.merge(rows[["bins", "a_min", "Mlinks/s"]], how="left",
+                               on=["bins", "a_min"])
+        drawn.append(_positive(values["Mlinks/s"]))
+        ax.plot(x, drawn[-1], "o-", markersize=3, linewidth=1, label=f"{backend}:{device}")
+    paper = [paper_row(int(r.bins), float(r.a_min), method) for r in configs.itertuples()]
+    drawn.append(_positive([p["links_per_s"] / 1e6 if p else np.nan for p in paper]))
+    ax.plot(x, drawn[-1], "D--", color=_PAPER_COLOUR, markersize=3, linewidth=0.8,
+            label="GTX 260 (paper)")
+    ax.set_xticks(x, [_config_label(r) for _, r in configs.iterrows()], fontsize=7)
+    if any(np.isfinite(values).any() for values in drawn):
+        ax.set_yscale("log")
+        ax.yaxis.set_minor_formatter(NullFormatter())
+    ax.set_title(f"{method.upper()}: links per second (bins, A_min)", fontsize=9)
+    ax.set_ylabel("M links/s", fontsize=8)
+    ax.tick_params(axis="y", which="both", labelsize=7)
+    ax.grid(alpha=0.3, which="both")
+
+
 def links_per_second(m: Measurements, path: Path) -> Path:
     """M links/s per configuration, one line per backend x device, the paper's GTX 260 dashed;
-    one panel per method (log scale)."""
+    one panel per method (log scale). A run without a measured point (every point errored)
+    gets one empty panel that says so."""
     per = _per_method(m)
     methods = [mt for mt in ("ar", "iv") if (per["method"] == mt).any()]
-    figure, axes = plt.subplots(1, len(methods), figsize=(4.2 * len(methods), 2.8), squeeze=False)
+    figure, axes = plt.subplots(1, max(len(methods), 1), figsize=(4.2 * max(len(methods), 1), 2.8),
+                                squeeze=False)
     for ax, method in zip(axes[0], methods):
-        mine = per[per["method"] == method].sort_values(["bins", "a_min"], ascending=[True, False])
-        configs = mine.drop_duplicates(["bins", "a_min"])[["bins", "a_min", "a_min_label"]]
-        x = np.arange(len(configs))
-        for backend, device in targets(m.summaries):
-            rows = mine[(mine["backend"] == backend) & (mine["device"] == device)]
-            values = configs.merge(rows[["bins", "a_min", "Mlinks/s"]], how="left",
-                                   on=["bins", "a_min"])
-            ax.plot(x, values["Mlinks/s"], "o-", markersize=3, linewidth=1,
-                    label=f"{backend}:{device}")
-        paper = [paper_row(int(r.bins), float(r.a_min), method) for r in configs.itertuples()]
-        ax.plot(x, [p["links_per_s"] / 1e6 if p else np.nan for p in paper], "D--",
-                color=_PAPER_COLOUR, markersize=3, linewidth=0.8, label="GTX 260 (paper)")
-        ax.set_xticks(x, [_config_label(r) for _, r in configs.iterrows()], fontsize=7)
-        ax.set_yscale("log")
-        ax.set_title(f"{method.upper()}: links per second (bins, A_min)", fontsize=9)
-        ax.set_ylabel("M links/s", fontsize=8)
-        ax.yaxis.set_minor_formatter(NullFormatter())
-        ax.tick_params(axis="y", which="both", labelsize=7)
-        ax.grid(alpha=0.3, which="both")
-    axes[0][-1].legend(fontsize=6, loc="best")
+        _method_panel(ax, m, per, method)
+    if methods:
+        axes[0][-1].legend(fontsize=6, loc="best")
+    else:
+        axes[0][0].text(0.5, 0.5, "no measured point", ha="center", va="center")
+        axes[0][0].set_axis_off()
     _save(figure, path)
     return path
 

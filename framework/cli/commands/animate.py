@@ -31,8 +31,8 @@ from framework.cli.commands.light import DEFAULT_MEMORY_LIMIT_GB, MemoryOpt, cam
 from framework.cli.console import make_console
 from framework.core.config import check_bins, check_bounces, parse_amin
 from framework.core.scene import check_image_size
+from framework.core.atomic import check_distinct, check_output_directory, check_outputs
 from framework.core.errors import ConfigError
-from framework.core.image import OutputExistsError
 from framework.core.registry import create_backend, get_backend, resolve_devices
 from framework.dynamic.animated import AnimatedScenario
 from framework.dynamic.frames import FrameResult, frame_camera, prepare_ms, run_frames
@@ -40,6 +40,7 @@ from framework.dynamic.movie import check_encoder, write_movie
 from framework.flow.pipeline import MODES
 from framework.harness.animation_file import load_animated_scenario
 from framework.harness.environment import environment
+from framework.harness.results import safe_name
 from framework.harness.memory import check_memory
 from framework.harness.frame_results import (
     context_of,
@@ -89,10 +90,26 @@ def with_overrides(scenario: AnimatedScenario, bounces: int | None, push_down: i
 
 
 def default_results(scenario: AnimatedScenario, backend: str, device: str) -> Path:
-    """``results/animate/<scenario>-<backend>-<device>-<UTC time>``."""
+    """``results/animate/<scenario>-<backend>-<device>-<UTC time>``, one directory inside
+    ``results/animate`` whatever the names hold (``results.safe_name``)."""
     stamp = dt.datetime.now(dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-    name = f"{scenario.name}-{backend}-{device.replace(':', '-')}-{stamp}"
-    return Path("results") / "animate" / name
+    name = f"{safe_name(scenario.name)}-{backend}-{device.replace(':', '-')}"
+    return Path("results") / "animate" / f"{safe_name(name)}-{stamp}"
+
+
+def check_animation_outputs(out: Path, results: Path, force: bool, fps: float,
+                            source: str) -> None:
+    """The animation file, its format and playback rate, and the results directory, all
+    checked before the frames run, and distinct.
+
+    Raises:
+        ConfigError, OutputExistsError, EncoderUnavailableError: see ``check_encoder``,
+            ``check_output_directory`` and ``refuse_existing``.
+    """
+    check_distinct({"--out": out, "--results": results})
+    check_encoder(out, force, fps, source)
+    check_output_directory(results, "--results")
+    refuse_existing(results)
 
 
 def _summary_table(summary: dict, title: str) -> Table:
@@ -132,11 +149,10 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
         raise ConfigError("command line", "--frames", frames, f"an integer in [1, {MAX_FRAMES}]")
     loaded = load_animated_scenario(scenario_file, frames=frames, size=parse_size(size))
     scenario = with_overrides(loaded, bounces, push_down, size)
-    check_encoder(out, force)
     device = resolve_devices(get_backend(backend), device or "all")[0].name
-    chosen = create_backend(backend, device)
     results = results or default_results(scenario, backend, device)
-    refuse_existing(results)
+    check_animation_outputs(out, results, force, scenario.playback_fps, scenario.source)
+    chosen = create_backend(backend, device)
     count = frames or scenario.frames
     console = make_console()
     console.print(f"{scenario.name}: {scenario.config.label()} K={scenario.bounces} "
@@ -153,8 +169,9 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
     manifest = {"command": shlex.join(["linkbench", *sys.argv[1:]]), "scenario": str(scenario_file),
                 "mode": mode, "output": str(out), "playback_fps": scenario.playback_fps,
                 "environment": environment()}
-    paths = write_results(results, manifest, summary, table, stage_rows(context, done))
+    # The movie first: should it fail, no results are left behind to refuse a re-run.
     movie = write_movie(out, [r.pixels for r in done], scenario.playback_fps, force)
+    paths = write_results(results, manifest, summary, table, stage_rows(context, done))
     console.print(_summary_table(summary, f"median per frame ({backend}/{device})"))
     console.print(f"fps: median {summary['fps_median']:.2f}, worst frame "
                   f"{summary['fps_worst']:.2f} ({summary['frame_ms_worst']:.0f} ms); "
@@ -188,9 +205,7 @@ def figure7(out: Annotated[Path, typer.Option("--out", help="PNG to write.")] = 
 
     if push_down not in (1, 2):
         raise ConfigError("command line", "--push-down", push_down, "1 or 2")
-    for path in (out, report):
-        if path.exists() and not force:
-            raise OutputExistsError(f"{path}: exists; pass --force to overwrite it")
+    check_outputs({"--out": out, "--report": report}, force)
     check_bounces(bounces, key="--bounces")
     check_image_size(size, size, "command line", "--size")
     configs = fig.panel_configs(check_bins(bins, key="--bins"), parse_amin(many, key="--many"),

@@ -2,7 +2,8 @@
 
 Both create links, compute direct light and K bounces on one backend and device; ``render`` writes
 an image, ``solve`` the per-leaf results. Outputs are written atomically and never overwrite an
-existing file unless ``--force``.
+existing file unless ``--force``; every output is checked before any work
+(``framework.core.atomic.check_outputs``).
 """
 
 from __future__ import annotations
@@ -17,11 +18,11 @@ import numpy as np
 import typer
 
 from framework.cli.commands.links import config_from_options
+from framework.core.atomic import check_outputs
 from framework.core.config import LinkConfig, check_bounces, format_amin
 from framework.core.errors import ConfigError
 from framework.core.geometry import SceneGeometry
 from framework.core.image import (
-    OutputExistsError,
     atomic_write,
     draw_outlines,
     outline_mask,
@@ -99,12 +100,6 @@ def _run(scene: Scene, config: LinkConfig, bounces: int, backend_name: str,
                f"NP={counts.num_patches} NL={counts.num_links} "
                f"({time.perf_counter() - started:.2f} s)")
     return backend, run
-
-
-def _refuse_existing(force: bool, *paths: Path | None) -> None:
-    for path in paths:
-        if path is not None and path.exists() and not force:
-            raise OutputExistsError(f"{path}: exists; pass --force to overwrite it")
 
 
 def _vector(text: str | None, key: str) -> tuple[float, float, float] | None:
@@ -201,7 +196,7 @@ def render(scene_file: Scenario, out: Annotated[Path, typer.Option("--out", help
     overridden; --patches draws the compact tree's patch outlines (the paper's Figure 6)."""
     config = _config(method, bins, amin, push_down, bounces)
     _check_exposure(exposure)
-    _refuse_existing(force, out, raw)
+    check_outputs({"--out": out, "--raw": raw}, force)
     scene = load_scene_or_scenario(scene_file)
     camera = camera_for(scene, camera_position, look_at, fov, size)
     check_memory(scene, config, memory_limit_gb, "command line", "--memory-limit-gb",
@@ -226,7 +221,7 @@ def solve(scene_file: Scenario,
           memory_limit_gb: MemoryOpt = DEFAULT_MEMORY_LIMIT_GB) -> None:
     """Create links and K bounces, and write the per-leaf results as a compressed .npz."""
     config = _config(method, bins, amin, push_down, bounces)
-    _refuse_existing(force, out)
+    check_outputs({"--out": out}, force)
     scene = load_scene_or_scenario(scene_file)
     check_memory(scene, config, memory_limit_gb, "command line", "--memory-limit-gb")
     chosen, run = _run(scene, config, bounces, backend, device)

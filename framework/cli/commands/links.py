@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 
 from framework.cli.console import make_console
+from framework.core.atomic import check_outputs
 from framework.core.config import LinkConfig, check_bins, parse_amin
 from framework.core.errors import ConfigError
 from framework.core.geometry import SceneGeometry
@@ -45,9 +46,8 @@ def links(scene: Path = typer.Argument(..., help="Scene or scenario YAML file.")
     """
     loaded = load_scene_or_scenario(scene)
     config = config_from_options(bins, amin, method, push_down)
+    check_outputs({"--out": out}, force)
     check_memory(loaded, config, memory_limit_gb, "command line", "--memory-limit-gb")
-    if out.exists() and not force:
-        raise ConfigError("command line", "--out", str(out), "a file that does not exist yet (or --force)")
     result, host = host_link_creation(backend, device, loaded, config)
     write_npz(out, link_arrays(SceneGeometry.build(loaded, config), host, result.counts), force)
     c = result.counts

@@ -12,6 +12,7 @@ from typing import Optional
 
 import typer
 
+from framework.core.atomic import check_outputs
 from framework.core.errors import ConfigError
 from framework.harness.results import write_atomic
 from framework.report import FORMATS, TABLES, build_table, load, render, write_site
@@ -36,6 +37,8 @@ def report(source: Path = typer.Argument(..., help="Run directory (linkbench run
     """
     if fmt not in FORMATS:
         raise ConfigError("command line", "--format", fmt, f"one of {list(FORMATS)}")
+    # Report files are derived, so an existing one is replaced (a regular file only).
+    check_outputs({"--out": out}, force=True, directories={"--site": site})
     measurements = load(source)
     if site is not None:
         for path in write_site(measurements, site):

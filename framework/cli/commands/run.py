@@ -2,6 +2,10 @@
 
 Ctrl-C stops the sweep after the point files already written (each is written whole or not at
 all), rebuilds the tables from them and prints the ``--resume`` command that continues it.
+
+Exit status: 0 when every point is ``ok`` or ``unchecked``, 1 when any ended in ``error`` or
+``mismatch`` (the tables are written all the same, and one line names the failed points), 2 on
+bad input (scenario, options, ``--out``), 130 when interrupted.
 """
 
 from __future__ import annotations
@@ -11,10 +15,12 @@ import sys
 from pathlib import Path
 from typing import Optional
 
+import pandas as pd
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from framework.cli.console import counts_table, make_console
+from framework.core.atomic import check_output_directory
 from framework.harness.results import RunDirectory
 from framework.harness.runner import (Job, Sweep, new_run_id, plan, planned_points,
                                       start_or_resume, unavailable_backends)
@@ -22,6 +28,9 @@ from framework.harness.scenario import load_scenario
 
 DEFAULT_SCENARIO = Path("scenarios/default.yaml")
 INTERRUPTED = 130  # the shell's status for a process ended by SIGINT
+FAILED = 1  # some points ended in error or mismatch
+FAILED_STATUSES = ("error", "mismatch")
+SHOWN_FAILURES = 5
 
 
 def _split(values: Optional[list[str]]) -> list[str] | None:
@@ -67,6 +76,18 @@ def _interrupted(console, run_dir: RunDirectory, total: int) -> None:
     raise typer.Exit(code=INTERRUPTED)
 
 
+def failed_points(summaries: pd.DataFrame) -> str | None:
+    """One line on the points that ended in ``error`` or ``mismatch`` (None when none did):
+    how many of how many, and the first SHOWN_FAILURES by backend, device and point."""
+    failed = summaries[summaries["status"].isin(FAILED_STATUSES)]
+    if failed.empty:
+        return None
+    names = [f"{r.backend}:{r.device} {r.point} ({r.status})"
+             for r in failed.itertuples()][:SHOWN_FAILURES]
+    more = f" and {len(failed) - SHOWN_FAILURES} more" if len(failed) > SHOWN_FAILURES else ""
+    return f"{len(failed)} of {len(summaries)} points failed: {', '.join(names)}{more}"
+
+
 def run(scenario: Path = typer.Argument(DEFAULT_SCENARIO, help="Scenario YAML file."),
         backend: Optional[list[str]] = typer.Option(None, "--backend", "-b",
                                                     help="Backend name(s), overrides the scenario."),
@@ -80,17 +101,20 @@ def run(scenario: Path = typer.Argument(DEFAULT_SCENARIO, help="Scenario YAML fi
                                              "(each point file records its measure settings)."),
         memory_limit_gb: Optional[float] = typer.Option(None, help="Refuse points estimated above this."),
         ) -> None:
-    """Run a scenario sweep and write a tidy results table (CSV and JSON)."""
+    """Run a scenario sweep and write a tidy results table (CSV and JSON).
+
+    Exits 1 when a point ends in error or mismatch (the tables are still written)."""
     console = make_console()
     loaded = load_scenario(scenario, memory_limit_gb)
+    new_id = new_run_id(loaded)
+    out = check_output_directory(out or Path("results") / new_id, "--out")
     backends, devices = _split(backend), _split(device)
     jobs = plan(loaded, backends, devices)
     for name, reason in unavailable_backends().items():
         console.print(f"[yellow]skipped backend {name}: {reason}[/yellow]")
-    out = out or Path("results") / new_run_id(loaded)
     run_dir, run_id, messages = start_or_resume(
         loaded, out, resume, shlex.join(["linkbench", *sys.argv[1:]]),
-        planned_points(loaded, backends, devices), add_points)
+        planned_points(loaded, backends, devices), add_points, new_id)
     for message in messages:
         console.print(f"[yellow]{message}[/yellow]")
     done = run_dir.finished()
@@ -104,6 +128,10 @@ def run(scenario: Path = typer.Argument(DEFAULT_SCENARIO, help="Scenario YAML fi
     rows, summaries = run_dir.write_tables()
     console.print(counts_table(summaries, rows))
     console.print(f"results: {run_dir.path}/results.csv, summary.csv, results.json")
+    failures = failed_points(summaries)
+    if failures:
+        typer.secho(failures, fg=typer.colors.RED, err=True)
+        raise typer.Exit(code=FAILED)
 
 
 def register(app: typer.Typer) -> None:
