@@ -14,7 +14,7 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
                   help="Data-parallel hierarchical link creation for radiosity: run, compare, "
                        "render and report.")
 
-for _module in COMMAND_MODULES:
+for _module in (*COMMAND_MODULES, "quality"):
     try:
         _commands = importlib.import_module(f"framework.cli.commands.{_module}")
     except ModuleNotFoundError as error:
