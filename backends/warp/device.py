@@ -3,8 +3,11 @@ the kernel module load (``prepare``)."""
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import functools
+import os
+import sys
 import time
 from collections.abc import Callable
 
@@ -24,11 +27,46 @@ KERNEL_MODULES = ("backends.warp.kernels.refine", "backends.warp.kernels.tree",
 _USED_MEM_HIGH = 8
 
 
+CUDA_DRIVERS = ("libcuda.so", "libcuda.so.1", "nvcuda.dll")
+
+
+@functools.cache
+def cuda_driver_present() -> bool:
+    """Whether the NVIDIA CUDA driver library loads (Warp needs it for ``cuda:N`` devices)."""
+    for name in CUDA_DRIVERS:
+        try:
+            ctypes.CDLL(name)
+        except OSError:
+            continue
+        return True
+    return False
+
+
+@contextlib.contextmanager
+def _stderr_discarded():
+    """Points file descriptor 2 at the null device: Warp's native code prints there directly."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
 @functools.cache
 def init_warp() -> None:
-    """Initialises Warp once, quietly (it prints a banner otherwise)."""
+    """Initialises Warp once, quietly (it prints a banner otherwise). Without a CUDA driver,
+    Warp's native warning that GPU execution is unavailable is not printed: no GPU is expected
+    there, and ``devices`` lists the host CPU alone."""
     wp.config.quiet = True
-    wp.init()
+    if cuda_driver_present():
+        wp.init()
+        return
+    with _stderr_discarded():
+        wp.init()
 
 
 def devices() -> list[DeviceInfo]:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 import sys
+from importlib.metadata import PackageNotFoundError, version as distribution_version
 
 import typer
 
@@ -14,6 +15,18 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
                   help="Data-parallel hierarchical link creation for radiosity: run, compare, "
                        "render and report.")
 
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"linkbench {package_version()}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                          help="Print linkbench's version and exit.")) -> None:
+    """Data-parallel hierarchical link creation for radiosity: run, compare, render and report."""
+
+
 for _module in (*COMMAND_MODULES, "quality"):
     try:
         _commands = importlib.import_module(f"framework.cli.commands.{_module}")
@@ -22,6 +35,14 @@ for _module in (*COMMAND_MODULES, "quality"):
             raise
         continue
     _commands.register(app)
+
+
+def package_version() -> str:
+    """The installed distribution's version ("unknown" when run from an uninstalled tree)."""
+    try:
+        return distribution_version("linkbench")
+    except PackageNotFoundError:
+        return "unknown"
 
 
 def main() -> None:

@@ -4,6 +4,7 @@ noise (relative IQR) and the light's last IT column."""
 from __future__ import annotations
 
 import pandas as pd
+from rich import box
 from rich.table import Table
 
 from framework.harness.repetition import LINK_CREATION
@@ -44,15 +45,74 @@ def _noise_and_light(rows: pd.DataFrame) -> tuple[pd.Series, pd.Series, str | No
     return noise, light, its[-1]
 
 
+def target_label(backend: str, device: str) -> str:
+    """The one label of a backend on a device, ``backend:device``: ``warp:cuda:0``,
+    ``reference:cpu``, and ``opencl:pocl`` (an OpenCL device's name already starts with its
+    backend's)."""
+    return device if device.startswith(f"{backend}:") else f"{backend}:{device}"
+
+
+def _label(bins: int, a_min_label: str) -> str:
+    return f"{bins} {a_min_label}"
+
+
+def _rate(links: float, ms: float | None) -> str:
+    if not ms or not links or pd.isna(links) or pd.isna(ms):
+        return "-"
+    rate = links / (ms * 1e-3)
+    return f"{rate / 1e9:.2f}G" if rate >= 1e9 else f"{rate / 1e6:.1f}M"
+
+
+def _lc_ms(medians: pd.Series, key: tuple) -> float | None:
+    mode = next((m for m in MODE_PREFERENCE if key + (m,) in medians), None)
+    return None if mode is None else float(medians[key + (mode,)])
+
+
+def _method_table(method: str, rows: pd.DataFrame, medians: pd.Series) -> Table:
+    """One method's rows, grouped by configuration: each backend:device beside the paper."""
+    table = Table(title=f"Table 1, {method.upper()}: links and link creation (LC), ours "
+                        f"beside the paper's GTX 260", box=box.SIMPLE_HEAD, show_edge=False,
+                  pad_edge=False, title_justify="left")
+    for column in ("backend:device", "config", "NL", "/paper", "LC ms", "links/s", "GTX 260",
+                   "status"):
+        table.add_column(column, justify="left" if column == "backend:device" else "right",
+                         overflow="fold")
+    ordered = rows.sort_values(["bins", "a_min", "backend", "device"],
+                               ascending=[True, False, True, True])
+    previous = None
+    for s in ordered.itertuples():
+        paper = paper_row(int(s.bins), float(s.a_min), s.method) or {}
+        if previous is not None and (s.bins, s.a_min) != previous:
+            table.add_section()
+        previous = (s.bins, s.a_min)
+        lc = _lc_ms(medians, (s.point, s.backend, s.device))
+        status = s.status if s.status == "ok" else f"[red]{s.status}[/red]"
+        table.add_row(target_label(s.backend, s.device), _label(int(s.bins), s.a_min_label), _count(s.NL),
+                      _ratio(s.NL, paper.get("NL")), "-" if lc is None else f"{lc:.2f}",
+                      _rate(s.NL, lc), _rate(paper.get("NL"), paper.get("LC_ms")), status)
+    return table
+
+
+def summary_tables(summaries: pd.DataFrame, rows: pd.DataFrame) -> list[Table]:
+    """The end-of-run summary, one narrow table per method (it fits 80 columns): per
+    configuration and backend:device, NL and its ratio to the paper's, the median link-creation
+    ms, links per second, the paper's links per second and the correctness status. The full
+    Table 1 (NP, MB, noise, light) is ``linkbench report``'s."""
+    medians = median_link_creation_ms(rows) if len(rows) else pd.Series(dtype=float)
+    return [_method_table(method, summaries[summaries["method"] == method], medians)
+            for method in sorted(set(summaries["method"]))]
+
+
 def counts_table(summaries: pd.DataFrame, rows: pd.DataFrame) -> Table:
-    """One row per point x backend x device: NP, MB, NL beside the paper's, LC and links/s."""
+    """One row per point x backend x device: NP, MB, NL beside the paper's, LC and links/s
+    (wide: about 150 columns; the run ends with ``summary_tables``)."""
     table = Table(title="Table 1: counts (ours / paper) and link creation")
     medians = median_link_creation_ms(rows) if len(rows) else pd.Series(dtype=float)
     noise, light, it = _noise_and_light(rows) if len(rows) else (medians, medians, None)
     for column in ("backend", "device", "bins", "A_min", "method", "NP", "paper", "MB", "paper",
                    "NL", "paper", "NL ratio", "LC ms", "IQR %", "links/s", f"{it or 'IT'} ms",
                    "status"):
-        table.add_column(column, justify="right")
+        table.add_column(column, justify="right", overflow="fold")
     ordered = summaries.sort_values(["backend", "device", "method", "bins", "a_min"],
                                     ascending=[True, True, True, True, False])
     for s in ordered.itertuples():
@@ -74,9 +134,12 @@ def counts_table(summaries: pd.DataFrame, rows: pd.DataFrame) -> Table:
 
 
 def make_console(stderr: bool = False):
-    """A rich Console that keeps wide tables readable when output is not a terminal."""
+    """A rich Console that keeps wide tables readable when output is not a terminal (unless
+    ``COLUMNS`` sets the width)."""
+    import os
+
     from rich.console import Console
     console = Console(stderr=stderr)
-    if not console.is_terminal:
+    if not console.is_terminal and not os.environ.get("COLUMNS"):
         console = Console(stderr=stderr, width=max(console.width, 180))
     return console

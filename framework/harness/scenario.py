@@ -50,6 +50,7 @@ _MEASURE_KEYS = {"modes", "warmup", "repeats", "bounces", "check", "min_time_s",
                  "max_repeats", "cache"}
 CACHE_STATES = ("warm", "cold")
 DEFAULT_MAX_REPEATS = 100
+SHIPPED = Path(__file__).resolve().parents[1] / "scenarios"  # package data, not a module
 
 
 @dataclass(frozen=True)
@@ -247,6 +248,46 @@ def _read_yaml(path: Path) -> Any:
     return load_yaml(path, "YAML file")
 
 
+def shipped_scenarios() -> dict[str, Path]:
+    """The scenarios that ship with linkbench (``framework/scenarios/*.yaml``), by name."""
+    return {path.stem: path for path in sorted(SHIPPED.glob("*.yaml"))}
+
+
+def shipped_scenes() -> dict[str, Path]:
+    """The scenes that ship with linkbench (``framework/scenarios/scenes/*.yaml``), by name."""
+    return {path.stem: path for path in sorted((SHIPPED / "scenes").glob("*.yaml"))}
+
+
+def resolve(path: str | Path, scenes: bool = False) -> Path:
+    """A scenario (or, with ``scenes``, also a scene) given as a path or as a shipped name.
+
+    An existing file wins; otherwise a bare name (``smoke``, ``table1.yaml``) names a shipped
+    scenario, then (with ``scenes``) a shipped scene; anything else is returned unchanged, so
+    that reading it reports the missing file.
+    """
+    path = Path(path)
+    if path.is_file() or len(path.parts) != 1 or path.suffix not in ("", ".yaml"):
+        return path
+    found = shipped_scenarios().get(path.stem)
+    if found is None and scenes:
+        found = shipped_scenes().get(path.stem)
+    return found or path
+
+
+def _unknown_name(path: Path) -> ConfigError:
+    names = ", ".join(shipped_scenarios())
+    return ConfigError(path, "<file>", "no such file or shipped scenario",
+                       f"a scenario file or one of the shipped names: {names}")
+
+
+def _not_a_scene(raw: Any, source: str) -> None:
+    """Names the mix-up of a scene file passed where a scenario belongs."""
+    if isinstance(raw, Mapping) and "faces" in raw and "scene" not in raw:
+        raise ConfigError(source, "<document>", "a scene (it has faces)",
+                          "a scenario (name, scene, axes, measure): this file is a scene; name "
+                          "it in a scenario's scene: key, or pass it to render, links or solve")
+
+
 def _scene_of(raw: Mapping[str, Any], path: Path) -> Scene:
     ref = raw.get("scene")
     if isinstance(ref, str):
@@ -300,9 +341,12 @@ def load_scenario(path: str | Path, memory_limit_gb: float | None = None) -> Sce
         ConfigError: naming the file and key of the first bad value, or a point whose memory
             estimate is over the limit.
     """
-    path = Path(path)
+    path = resolve(path)
     source = str(path)
+    if not path.is_file() and len(path.parts) == 1 and path.suffix in ("", ".yaml"):
+        raise _unknown_name(path)
     raw = _read_yaml(path)
+    _not_a_scene(raw, source)
     if not isinstance(raw, Mapping):
         raise ConfigError(source, "<document>", type(raw).__name__, "a mapping")
     for name in raw:
@@ -328,8 +372,9 @@ def load_scenario(path: str | Path, memory_limit_gb: float | None = None) -> Sce
 
 
 def load_scene_or_scenario(path: str | Path) -> Scene:
-    """The scene of a scene file, or of a scenario file (one with a ``scene`` key)."""
-    path = Path(path)
+    """The scene of a scene file, or of a scenario file (one with a ``scene`` key); either may
+    be given as a shipped name (``cornell_box``, ``smoke``)."""
+    path = resolve(path, scenes=True)
     raw = _read_yaml(path)
     if isinstance(raw, Mapping) and "scene" in raw and "faces" not in raw:
         return _scene_of(raw, path)

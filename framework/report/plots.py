@@ -100,9 +100,9 @@ def _paper_shares(method: str) -> dict[str, float]:
             if table2_ms(stage, method)}
 
 
-def stage_breakdown(m: Measurements, path: Path) -> Path:
-    """Stacked horizontal bars: each stage's share of link creation (staged mode, Table 2's
-    point) per backend x device and method, the paper's beside them; totals in ms."""
+def stage_bars(m: Measurements) -> list[tuple[str, dict[str, float]]]:
+    """(label, median ms per stage) of link creation, staged mode at Table 2's point: per method
+    the paper's GTX 260, then every backend x device that measured it."""
     stats, per = stage_stats(m.rows), _per_method(m)
     bars: list[tuple[str, dict[str, float]]] = []
     for method in ("ar", "iv"):
@@ -114,6 +114,13 @@ def stage_breakdown(m: Measurements, path: Path) -> Path:
                 shares = _stage_shares(stats, point["point"], backend, device)
                 if shares:
                     bars.append((f"{backend}:{device} {method.upper()}", shares))
+    return bars
+
+
+def stage_breakdown(m: Measurements, path: Path) -> Path:
+    """Stacked horizontal bars: each stage's share of link creation (staged mode, Table 2's
+    point) per backend x device and method, the paper's beside them; totals in ms."""
+    bars = stage_bars(m)
     stages = [(label, stage) for label, stage in LINK_STAGES[:-1]
               if any(stage in b for _, b in bars)]
     figure, ax = plt.subplots(figsize=(8, 0.3 * len(bars) + 1.2))

@@ -7,7 +7,7 @@ from typing import Callable
 
 from framework.core.errors import ConfigError
 from framework.harness.results import write_atomic
-from framework.report import plots
+from framework.report import interactive, plots
 from framework.report.floor import floor_table
 from framework.report.load import Measurements
 from framework.report.render import csv_text, html_fragment, markdown_body, page, render
@@ -47,7 +47,8 @@ def _section(table: Table) -> str:
 def write_site(m: Measurements, directory: Path) -> list[Path]:
     """Writes table1.md (Table 1 with the derived figures and the links-per-second plot),
     table2.md (Table 2, the bandwidth floor and the stage breakdown), a CSV of each table,
-    stats.csv, the PNG plots and index.html (everything on one page). Files are rewritten atomically.
+    stats.csv, the PNG plots and index.html (the interactive charts, with plotly, then the
+    tables and the PNG plots). Files are rewritten atomically.
 
     Returns:
         The paths written.
@@ -64,6 +65,8 @@ def write_site(m: Measurements, directory: Path) -> list[Path]:
     }
     body = "\n".join(html_fragment(tables[n], m, 2, header=n == "1")
                      for n in ("1", "2", "floor", "derived"))
+    charts = interactive.charts_html(m) if interactive.available() else ""
+    body = charts + "\n" + body  # the interactive charts open the page, the tables below
     body += "".join(f"<h2>{name[:-4].replace('_', ' ')}</h2><img src='{name}' alt='{name}'>"
                     for name in PLOTS)
     documents["index.html"] = page(f"linkbench report: {m.meta['run_id']}", body)

@@ -28,7 +28,7 @@ from rich.progress import (
 from rich.table import Table
 
 from framework.cli.commands.light import DEFAULT_MEMORY_LIMIT_GB, MemoryOpt, camera_for, parse_size
-from framework.cli.console import make_console
+from framework.cli.console import make_console, target_label
 from framework.core.config import check_bins, check_bounces, parse_amin
 from framework.core.scene import check_image_size
 from framework.core.atomic import check_distinct, check_output_directory, check_outputs
@@ -39,6 +39,7 @@ from framework.dynamic.frames import FrameResult, frame_camera, prepare_ms, run_
 from framework.dynamic.movie import check_encoder, write_movie
 from framework.flow.pipeline import MODES
 from framework.harness.animation_file import load_animated_scenario
+from framework.harness.scenario import resolve
 from framework.harness.environment import environment
 from framework.harness.results import safe_name
 from framework.harness.memory import check_memory
@@ -138,7 +139,7 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
             bounces: Annotated[Optional[int], typer.Option("--bounces", min=0)] = None,
             push_down: PushOpt = None, size: SizeOpt = None, results: ResultsOpt = None,
             mode: ModeOpt = "staged", warmup: WarmupOpt = 1,
-            force: Annotated[bool, typer.Option("--force", help="Overwrite --out.")] = False,
+            force: Annotated[bool, typer.Option("--force", metavar="", help="Overwrite --out.")] = False,
             ) -> None:
     """Animate a fully dynamic scene: every frame rebuilds links, tree, direct light and K
     bounces, then renders. Writes the animation and per-frame times (CSV + JSON); reports the
@@ -147,7 +148,8 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
         raise ConfigError("command line", "--mode", mode, f"one of {list(MODES)}")
     if frames is not None and (frames < 1 or frames > MAX_FRAMES):
         raise ConfigError("command line", "--frames", frames, f"an integer in [1, {MAX_FRAMES}]")
-    loaded = load_animated_scenario(scenario_file, frames=frames, size=parse_size(size))
+    loaded = load_animated_scenario(resolve(scenario_file, scenes=True), frames=frames,
+                                    size=parse_size(size))
     scenario = with_overrides(loaded, bounces, push_down, size)
     device = resolve_devices(get_backend(backend), device or "all")[0].name
     results = results or default_results(scenario, backend, device)
@@ -157,7 +159,7 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
     console = make_console()
     console.print(f"{scenario.name}: {scenario.config.label()} K={scenario.bounces} "
                   f"{scenario.render.width}x{scenario.render.height}, {count} frames on "
-                  f"{backend}/{device}")
+                  f"{target_label(backend, device)}")
     build = prepare_ms(chosen, scenario)
     with _progress(console) as progress:
         task = progress.add_task("frames", total=count, last="")
@@ -172,7 +174,7 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
     # The movie first: should it fail, no results are left behind to refuse a re-run.
     movie = write_movie(out, [r.pixels for r in done], scenario.playback_fps, force)
     paths = write_results(results, manifest, summary, table, stage_rows(context, done))
-    console.print(_summary_table(summary, f"median per frame ({backend}/{device})"))
+    console.print(_summary_table(summary, f"median per frame ({target_label(backend, device)})"))
     console.print(f"fps: median {summary['fps_median']:.2f}, worst frame "
                   f"{summary['fps_worst']:.2f} ({summary['frame_ms_worst']:.0f} ms); "
                   f"NP {summary['NP']}, NL {summary['NL']}")
@@ -184,7 +186,7 @@ def figure7(out: Annotated[Path, typer.Option("--out", help="PNG to write.")] = 
             report: Annotated[Path, typer.Option("--report", help="Markdown to write.")] = Path(
                 "reports/figure7.md"),
             scene_file: Annotated[Path, typer.Option("--scene", help="Scene or scenario.")] = Path(
-                "scenarios/scenes/cornell_box.yaml"),
+                "cornell_box"),
             bins: Annotated[int, typer.Option("--bins")] = 256,
             many: Annotated[str, typer.Option("--many", help="A_min of panel (a).")] = "1/1024",
             few: Annotated[str, typer.Option("--few", help="A_min of (b) and (c).")] = "1/256",
@@ -195,7 +197,7 @@ def figure7(out: Annotated[Path, typer.Option("--out", help="PNG to write.")] = 
                                                  "panel (the median is shown).")] = 1,
             backend: Annotated[str, typer.Option("--backend")] = "reference",
             device: Annotated[Optional[str], typer.Option("--device")] = None,
-            force: Annotated[bool, typer.Option("--force", help="Overwrite outputs.")] = False,
+            force: Annotated[bool, typer.Option("--force", metavar="", help="Overwrite outputs.")] = False,
             memory_limit_gb: MemoryOpt = DEFAULT_MEMORY_LIMIT_GB,
             ) -> None:
     """The paper's Figure 7: more patches without push-down against fewer patches with it,

@@ -42,9 +42,10 @@ def compare(baseline: Path = typer.Argument(..., help="Run A (baseline): run dir
                                                       help="Compare only these stages "
                                                            "(repeatable), e.g. link_creation."),
             metric: str = typer.Option("ms", help=f"What to compare: {', '.join(METRICS)}."),
-            strict: bool = typer.Option(False, help="Refuse (exit 2) runs that differ in card, "
+            strict: bool = typer.Option(False, "--strict", metavar="",
+                                        help="Refuse (exit 2) runs that differ in card, "
                                                     "driver, timing method or measure settings."),
-            show_all: bool = typer.Option(False, "--all", help="List unchanged keys too."),
+            show_all: bool = typer.Option(False, "--all", metavar="", help="List unchanged keys too."),
             ) -> None:
     """Faster / slower / same / undecided per key, from a rank test of the repetitions
     (Mann-Whitney U, false discoveries controlled over all keys) and the threshold.

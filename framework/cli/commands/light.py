@@ -18,6 +18,7 @@ import numpy as np
 import typer
 
 from framework.cli.commands.links import config_from_options
+from framework.cli.console import target_label
 from framework.core.atomic import check_outputs
 from framework.core.config import LinkConfig, check_bounces, format_amin
 from framework.core.errors import ConfigError
@@ -60,7 +61,7 @@ BackendOpt = Annotated[str, typer.Option("--backend", help="Registered backend n
 DeviceOpt = Annotated[Optional[str], typer.Option("--device", help="Device name or kind "
                                                   "(default: the backend's first device).")]
 PushOpt = Annotated[int, typer.Option("--push-down", help="Push-down rounds m (0, 1, 2).")]
-ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite existing output files.")]
+ForceOpt = Annotated[bool, typer.Option("--force", metavar="", help="Overwrite existing output files.")]
 MemoryOpt = Annotated[float, typer.Option("--memory-limit-gb", help="Refuse configurations "
                                           "estimated above this (GiB).")]
 DEFAULT_MEMORY_LIMIT_GB = 8.0
@@ -96,7 +97,7 @@ def _run(scene: Scene, config: LinkConfig, bounces: int, backend_name: str,
     started = time.perf_counter()
     run = light_run(backend, scene, config, bounces)
     counts = run.creation.counts
-    typer.echo(f"{config.label()} K={bounces} on {backend_name}/{device}: "
+    typer.echo(f"{config.label()} K={bounces} on {target_label(backend_name, device)}: "
                f"NP={counts.num_patches} NL={counts.num_links} "
                f"({time.perf_counter() - started:.2f} s)")
     return backend, run
@@ -181,8 +182,9 @@ def render(scene_file: Scenario, out: Annotated[Path, typer.Option("--out", help
            push_down: PushOpt = 0,
            raw: Annotated[Optional[Path], typer.Option("--raw", help="Also write linear radiance, "
                                                        "(H, W, 3) float32 .npy.")] = None,
-           patches: Annotated[bool, typer.Option("--patches", help="Draw patch outlines.")] = False,
-           smooth: Annotated[bool, typer.Option("--smooth", help="Bilinear smoothing of leaf "
+           patches: Annotated[bool, typer.Option("--patches", metavar="",
+                                                 help="Draw patch outlines.")] = False,
+           smooth: Annotated[bool, typer.Option("--smooth", metavar="", help="Bilinear smoothing of leaf "
                                                 "values.")] = False,
            exposure: Annotated[float, typer.Option("--exposure", min=0.0)] = 1.0,
            camera_position: Annotated[Optional[str], typer.Option("--camera-position")] = None,

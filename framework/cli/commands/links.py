@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Optional
 
 import typer
 
-from framework.cli.console import make_console
+from framework.cli.console import make_console, target_label
 from framework.core.atomic import check_outputs
 from framework.core.config import LinkConfig, check_bins, parse_amin
 from framework.core.errors import ConfigError
 from framework.core.geometry import SceneGeometry
+from framework.core.registry import get_backend, resolve_devices
 from framework.harness.export import link_arrays, write_npz
 from framework.harness.memory import check_memory
 from framework.harness.runs import host_link_creation
@@ -33,9 +35,10 @@ def links(scene: Path = typer.Argument(..., help="Scene or scenario YAML file.")
           method: str = typer.Option("ar", help="ar (Antiradiance) or iv (Implicit Visibility)."),
           push_down: int = typer.Option(0, help="Push-down rounds m (0, 1 or 2)."),
           backend: str = typer.Option("reference", help="Backend name."),
-          device: str = typer.Option("cpu", help="Device name."),
+          device: Optional[str] = typer.Option(None, help="Device name or kind (default: the "
+                                               "backend's first device)."),
           out: Path = typer.Option(..., help="Output .npz file (never overwritten without --force)."),
-          force: bool = typer.Option(False, help="Overwrite an existing --out."),
+          force: bool = typer.Option(False, "--force", metavar="", help="Overwrite an existing --out."),
           memory_limit_gb: float = typer.Option(8.0, help="Refuse configurations estimated above this."),
           ) -> None:
     """Export final links, compact tree and recoded links of one configuration as .npz.
@@ -48,10 +51,11 @@ def links(scene: Path = typer.Argument(..., help="Scene or scenario YAML file.")
     config = config_from_options(bins, amin, method, push_down)
     check_outputs({"--out": out}, force)
     check_memory(loaded, config, memory_limit_gb, "command line", "--memory-limit-gb")
+    device = resolve_devices(get_backend(backend), device or "all")[0].name
     result, host = host_link_creation(backend, device, loaded, config)
     write_npz(out, link_arrays(SceneGeometry.build(loaded, config), host, result.counts), force)
     c = result.counts
-    make_console().print(f"{config.label()} on {backend}:{device}: NP={c.num_patches} "
+    make_console().print(f"{config.label()} on {target_label(backend, device)}: NP={c.num_patches} "
                          f"NL={c.num_links} MB={c.megabytes:.2f} rounds={c.rounds} -> {out}")
 
 

@@ -19,14 +19,15 @@ import pandas as pd
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from framework.cli.console import counts_table, make_console
+from framework.cli.console import make_console, summary_tables, target_label
 from framework.core.atomic import check_output_directory
+from framework.core.errors import ConfigError
 from framework.harness.results import RunDirectory
 from framework.harness.runner import (Job, Sweep, new_run_id, plan, planned_points,
                                       start_or_resume, unavailable_backends)
 from framework.harness.scenario import load_scenario
 
-DEFAULT_SCENARIO = Path("scenarios/default.yaml")
+DEFAULT_SCENARIO = "default"  # a shipped scenario (framework/scenarios/default.yaml)
 INTERRUPTED = 130  # the shell's status for a process ended by SIGINT
 FAILED = 1  # some points ended in error or mismatch
 FAILED_STATUSES = ("error", "mismatch")
@@ -56,7 +57,7 @@ def _sweep(console, sweep: Sweep, todo: list[Job], name: str) -> None:
     with Progress(*columns, console=console, transient=False) as progress:
         task = progress.add_task(name, total=len(todo))
         for job in todo:
-            progress.update(task, description=f"{job.target.backend}:{job.target.device.name} "
+            progress.update(task, description=f"{target_label(job.target.backend, job.target.device.name)} "
                                               f"{job.point.config.label()}")
             summary = sweep.run_job(job)
             if summary["status"] in ("error", "mismatch"):
@@ -82,21 +83,23 @@ def failed_points(summaries: pd.DataFrame) -> str | None:
     failed = summaries[summaries["status"].isin(FAILED_STATUSES)]
     if failed.empty:
         return None
-    names = [f"{r.backend}:{r.device} {r.point} ({r.status})"
+    names = [f"{target_label(r.backend, r.device)} {r.point} ({r.status})"
              for r in failed.itertuples()][:SHOWN_FAILURES]
     more = f" and {len(failed) - SHOWN_FAILURES} more" if len(failed) > SHOWN_FAILURES else ""
     return f"{len(failed)} of {len(summaries)} points failed: {', '.join(names)}{more}"
 
 
-def run(scenario: Path = typer.Argument(DEFAULT_SCENARIO, help="Scenario YAML file."),
+def run(scenario: str = typer.Argument(DEFAULT_SCENARIO, help="A shipped scenario's name (linkbench "
+                                      "scenarios lists them) or a scenario YAML file."),
         backend: Optional[list[str]] = typer.Option(None, "--backend", "-b",
                                                     help="Backend name(s), overrides the scenario."),
         device: Optional[list[str]] = typer.Option(None, "--device", "-d",
                                                    help="Device name(s) or kind (cpu, gpu)."),
         out: Optional[Path] = typer.Option(None, "--out", "-o", help="Run directory (new)."),
-        resume: bool = typer.Option(False, help="Continue the run in --out, skipping finished "
+        resume: bool = typer.Option(False, "--resume", metavar="",
+                                    help="Continue the run in --out, skipping finished "
                                                 "points; the scenario must be unchanged."),
-        add_points: bool = typer.Option(False, "--add-points",
+        add_points: bool = typer.Option(False, "--add-points", metavar="",
                                         help="With --resume: accept a scenario that adds points "
                                              "(each point file records its measure settings)."),
         memory_limit_gb: Optional[float] = typer.Option(None, help="Refuse points estimated above this."),
@@ -104,8 +107,15 @@ def run(scenario: Path = typer.Argument(DEFAULT_SCENARIO, help="Scenario YAML fi
     """Run a scenario sweep and write a tidy results table (CSV and JSON).
 
     Exits 1 when a point ends in error or mismatch (the tables are still written)."""
+    if (resume or add_points) and out is None:
+        raise ConfigError("command line", "--resume" if resume else "--add-points", True,
+                          "--out DIR, the run directory to continue")
+    if add_points and not resume:
+        raise ConfigError("command line", "--add-points", True, "--resume as well")
     console = make_console()
     loaded = load_scenario(scenario, memory_limit_gb)
+    configs = len({point.config for point in loaded.points})
+    console.print(f"{loaded.name}: {configs} configurations; finding backends and devices ...")
     new_id = new_run_id(loaded)
     out = check_output_directory(out or Path("results") / new_id, "--out")
     backends, devices = _split(backend), _split(device)
@@ -126,8 +136,10 @@ def run(scenario: Path = typer.Argument(DEFAULT_SCENARIO, help="Scenario YAML fi
     except KeyboardInterrupt:
         _interrupted(console, run_dir, len(jobs))
     rows, summaries = run_dir.write_tables()
-    console.print(counts_table(summaries, rows))
-    console.print(f"results: {run_dir.path}/results.csv, summary.csv, results.json")
+    for table in summary_tables(summaries, rows):
+        console.print(table)
+    console.print(f"results: {run_dir.path}/results.csv, summary.csv, results.json; the full "
+                  f"Table 1: linkbench report {run_dir.path}")
     failures = failed_points(summaries)
     if failures:
         typer.secho(failures, fg=typer.colors.RED, err=True)

@@ -1,0 +1,83 @@
+"""``linkbench scenarios``: the scenarios that ship with linkbench, each with its description and
+an estimate of its time on this machine.
+
+The estimate is a cost model, not a measurement: a run of one configuration costs a fixed part
+plus a part proportional to the link estimate (perfect-tree nodes x front bins, the memory
+estimate's count), at a rate per backend fitted on a 2-core CPU; every job adds its start-up,
+and every configuration one reference run for the correctness gate (none once cached).
+"""
+
+from __future__ import annotations
+
+import typer
+from rich.table import Table
+
+from framework.cli.console import make_console
+from framework.core.errors import LinkbenchError
+from framework.harness.memory import tree_nodes
+from framework.harness.runner import plan
+from framework.harness.scenario import Scenario, load_scenario, shipped_scenarios
+
+START_S = 3.0  # imports, backend discovery, the first kernels' load
+JOB_S = 0.25  # per point x backend x device: set-up, the point file, the tables rewritten
+# Seconds per run: (fixed, per estimated link), on a CPU device; a GPU device is GPU_SPEEDUP
+# times quicker in the per-link part.
+RUN_COST = {"reference": (0.03, 2.4e-6)}
+ACCELERATED_RUN_COST = (0.01, 3e-7)
+GPU_SPEEDUP = 20.0
+BOUNCE_SHARE = 0.1  # each light bounce, as a share of link creation's time
+
+
+def _run_s(backend: str, gpu: bool, links: int, bounces: int) -> float:
+    fixed, per_link = RUN_COST.get(backend, ACCELERATED_RUN_COST)
+    per_link = per_link / GPU_SPEEDUP if gpu else per_link
+    return (fixed + per_link * links) * (1.0 + BOUNCE_SHARE * bounces)
+
+
+def estimate_seconds(scenario: Scenario) -> float:
+    """The cost model's seconds for ``linkbench run`` of ``scenario`` on this machine's
+    backends and devices, with an empty reference cache.
+
+    Raises:
+        LinkbenchError: a backend the scenario names is not available here.
+    """
+    measure = scenario.measure
+    runs = (measure.warmup + measure.repeats) * len(measure.modes)
+    links = {c: tree_nodes(scenario.scene, c.a_min) * c.front_bins
+             for c in {p.config for p in scenario.points}}
+    total = START_S + sum(_run_s("reference", False, n, measure.bounces) for n in links.values())
+    for job in plan(scenario):
+        gpu = job.target.device.kind == "gpu"
+        total += JOB_S + runs * _run_s(job.target.backend, gpu, links[job.point.config],
+                                       measure.bounces)
+    return total
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 90:
+        return f"~{max(1, round(seconds))} s"
+    if seconds < 5400:
+        return f"~{round(seconds / 60)} min"
+    return f"~{seconds / 3600:.1f} h"
+
+
+def scenarios() -> None:
+    """List the shipped scenarios (run one by name: linkbench run smoke) with what each does
+    and an estimate of its time here; animated ones are for linkbench animate."""
+    table = Table(title="shipped scenarios", title_justify="left")
+    for column in ("name", "points", "time here", "description"):
+        table.add_column(column, overflow="fold")
+    for name, path in shipped_scenarios().items():
+        try:
+            loaded = load_scenario(path)
+        except LinkbenchError:  # an animated scenario (its own format): linkbench animate
+            table.add_row(name, "-", "-", "animated: linkbench animate " + name)
+            continue
+        description = " ".join(loaded.description.split())
+        table.add_row(name, str(len(plan(loaded))), _duration(estimate_seconds(loaded)),
+                      description)
+    make_console().print(table)
+
+
+def register(app: typer.Typer) -> None:
+    app.command()(scenarios)
