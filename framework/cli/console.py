@@ -7,9 +7,10 @@ import pandas as pd
 from rich import box
 from rich.table import Table
 
+from framework.core.stages import target_label
 from framework.harness.repetition import LINK_CREATION
-from framework.report.stats import MODE_PREFERENCE
 from framework.report.paper import paper_row
+from framework.report.stats import MODE_PREFERENCE
 
 
 def _ratio(ours: float | None, paper: float | None) -> str:
@@ -43,13 +44,6 @@ def _noise_and_light(rows: pd.DataFrame) -> tuple[pd.Series, pd.Series, str | No
         return noise, pd.Series(dtype=float), None
     light = measured[measured["stage"] == its[-1]].groupby(keys)["ms"].median()
     return noise, light, its[-1]
-
-
-def target_label(backend: str, device: str) -> str:
-    """The one label of a backend on a device, ``backend:device``: ``warp:cuda:0``,
-    ``reference:cpu``, and ``opencl:pocl`` (an OpenCL device's name already starts with its
-    backend's)."""
-    return device if device.startswith(f"{backend}:") else f"{backend}:{device}"
 
 
 def _label(bins: int, a_min_label: str) -> str:

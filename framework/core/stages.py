@@ -72,6 +72,13 @@ class DeviceInfo:
     description: str = ""
 
 
+def target_label(backend: str, device: str) -> str:
+    """The one label of a backend on a device, ``backend:device``: ``warp:cuda:0``,
+    ``reference:cpu``, and ``opencl:pocl`` (an OpenCL device's name already starts with its
+    backend's)."""
+    return device if device.startswith(f"{backend}:") else f"{backend}:{device}"
+
+
 @dataclass(frozen=True)
 class Capabilities:
     """What a backend declares; tests and sweeps filter on these, never on names."""

@@ -24,8 +24,15 @@ from framework.core.timing import StageTimer
 from framework.flow.pipeline import LinkCreation, create_links
 from framework.harness import measure_light
 from framework.harness.conformance import Comparison, HostLinkCreation, compare_link_creation
-from framework.harness.repetition import (HOST_TIMING, LINK_CREATION, CacheControl, Row,
-                                          cache_control, repeat, rows_of)
+from framework.harness.repetition import (
+    HOST_TIMING,
+    LINK_CREATION,
+    CacheControl,
+    Row,
+    cache_control,
+    repeat,
+    rows_of,
+)
 from framework.harness.scenario import Measure
 
 ReferenceLookup = Callable[[SceneGeometry], HostLinkCreation]

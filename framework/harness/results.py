@@ -32,8 +32,16 @@ import pandas as pd
 
 from framework.core.atomic import check_output_directory, write_file
 from framework.core.errors import ResultsError
-from framework.harness.records import (READABLE_SCHEMAS, ROW_COLUMNS, SCHEMA_VERSION, STATUSES,
-                                       SUMMARY_COLUMNS, read_manifest, read_point, summary_columns)
+from framework.harness.records import (
+    READABLE_SCHEMAS,
+    ROW_COLUMNS,
+    SCHEMA_VERSION,
+    STATUSES,
+    SUMMARY_COLUMNS,
+    read_manifest,
+    read_point,
+    summary_columns,
+)
 
 __all__ = ["ROW_COLUMNS", "SCHEMA_VERSION", "READABLE_SCHEMAS", "STATUSES", "SUMMARY_COLUMNS",
            "RunDirectory", "point_id", "safe_name", "summary_columns", "write_atomic"]

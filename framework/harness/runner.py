@@ -19,8 +19,13 @@ from framework.harness.conformance import HostLinkCreation
 from framework.harness.environment import environment
 from framework.harness.measure import PointMeasurement, measure_point
 from framework.harness.reference_cache import REFERENCE
-from framework.harness.resolved import (added_points, differences, digest_of, only_points_added,
-                                        resolved_scenario)
+from framework.harness.resolved import (
+    added_points,
+    differences,
+    digest_of,
+    only_points_added,
+    resolved_scenario,
+)
 from framework.harness.results import RunDirectory, point_id, safe_name
 from framework.harness.scenario import Point, Scenario
 

@@ -35,8 +35,8 @@ from framework.core.config import (
 )
 from framework.core.errors import ConfigError
 from framework.core.scene import Scene, load_scene, scene_from_dict
-from framework.flow.pipeline import MODES
 from framework.core.yamlfile import key_text, load_yaml, short
+from framework.flow.pipeline import MODES
 from framework.harness.memory import check_limit, check_memory
 
 CONFIG_AXES = ("bins", "a_min", "method", "push_down")

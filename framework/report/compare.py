@@ -27,8 +27,13 @@ import pandas as pd
 from framework.core.errors import ConfigError, ResultsError
 from framework.report.compare_context import busy_warnings, context_differences
 from framework.report.load import Measurements
-from framework.report.significance import (benjamini_hochberg, mann_whitney_p,
-                                           ratio_interval, repetitions_needed, smallest_p)
+from framework.report.significance import (
+    benjamini_hochberg,
+    mann_whitney_p,
+    ratio_interval,
+    repetitions_needed,
+    smallest_p,
+)
 
 KEYS = ["point", "backend", "device", "mode", "stage"]
 GOOD = ("ok", "unchecked")

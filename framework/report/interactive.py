@@ -5,6 +5,7 @@ carries plotly.js inline, so the page needs no network."""
 
 from __future__ import annotations
 
+from framework.core.stages import target_label
 from framework.report.load import Measurements
 from framework.report.paper import paper_row
 from framework.report.plots import stage_bars
@@ -29,7 +30,7 @@ def _links_figure(m: Measurements):
               for r in per.drop_duplicates(["method", "bins", "a_min"]).itertuples()]
     for backend, device in targets(m.summaries):
         rows = per[(per["backend"] == backend) & (per["device"] == device)]
-        figure.add_bar(name=f"{backend}:{device}", y=rows["Mlinks/s"],
+        figure.add_bar(name=target_label(backend, device), y=rows["Mlinks/s"],
                        x=[f"{r.method.upper()} {int(r.bins)} {r.a_min_label}"
                           for r in rows.itertuples()],
                        hovertemplate="%{x}: %{y:.3g} M links/s<extra>%{fullData.name}</extra>")

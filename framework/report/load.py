@@ -15,6 +15,7 @@ import pandas as pd
 
 from framework.core.config import LinkConfig
 from framework.core.errors import ConfigError, ResultsError
+from framework.core.stages import target_label
 from framework.harness.device_state import describe
 from framework.harness.results import ROW_COLUMNS, SUMMARY_COLUMNS, RunDirectory
 from framework.harness.scenario import Point, expand_axes
@@ -158,7 +159,7 @@ def _missing(manifest: dict[str, Any], summaries: pd.DataFrame, source: str) -> 
     keys = planned_keys(manifest, source)
     missing = []
     for (backend, device), done in summaries.groupby(["backend", "device"])["point"]:
-        missing += [f"{backend}:{device} {key}" for key in keys if key not in set(done)]
+        missing += [f"{target_label(backend, device)} {key}" for key in keys if key not in set(done)]
     return missing
 
 

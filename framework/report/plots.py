@@ -13,6 +13,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.ticker import NullFormatter  # noqa: E402
 
+from framework.core.stages import target_label
 from framework.harness.results import write_atomic  # noqa: E402
 from framework.report.load import Measurements  # noqa: E402
 from framework.report.paper import paper_row, table2_ms  # noqa: E402
@@ -54,7 +55,7 @@ def _method_panel(ax, m: Measurements, per: pd.DataFrame, method: str) -> None:
         values = configs.merge(rows[["bins", "a_min", "Mlinks/s"]], how="left",
                                on=["bins", "a_min"])
         drawn.append(_positive(values["Mlinks/s"]))
-        ax.plot(x, drawn[-1], "o-", markersize=3, linewidth=1, label=f"{backend}:{device}")
+        ax.plot(x, drawn[-1], "o-", markersize=3, linewidth=1, label=target_label(backend, device))
     paper = [paper_row(int(r.bins), float(r.a_min), method) for r in configs.itertuples()]
     drawn.append(_positive([p["links_per_s"] / 1e6 if p else np.nan for p in paper]))
     ax.plot(x, drawn[-1], "D--", color=_PAPER_COLOUR, markersize=3, linewidth=0.8,
@@ -113,7 +114,7 @@ def stage_bars(m: Measurements) -> list[tuple[str, dict[str, float]]]:
             if point is not None:
                 shares = _stage_shares(stats, point["point"], backend, device)
                 if shares:
-                    bars.append((f"{backend}:{device} {method.upper()}", shares))
+                    bars.append((f"{target_label(backend, device)} {method.upper()}", shares))
     return bars
 
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from framework.core.stages import target_label
 from framework.harness.repetition import LINK_CREATION
 from framework.report.load import Measurements
 from framework.report.paper import PAPER_CARD, paper_row
@@ -148,7 +149,7 @@ def table1(m: Measurements) -> Table:
 def across_backends(m: Measurements) -> Table:
     """Link creation per configuration on every backend x device, over the fastest."""
     per = _per_method(m)
-    per = per.assign(target=per["backend"] + ":" + per["device"])
+    per = per.assign(target=[target_label(b, d) for b, d in zip(per["backend"], per["device"])])
     fastest = per.groupby("point")["LC"].transform("min")
     per = per.assign(**{"/ fastest": per["LC"] / fastest})
     wide = per.pivot_table(index=["bins", "a_min", "a_min_label", "method"], columns="target",

@@ -28,21 +28,19 @@ from rich.progress import (
 from rich.table import Table
 
 from framework.cli.commands.light import DEFAULT_MEMORY_LIMIT_GB, MemoryOpt, camera_for, parse_size
-from framework.cli.console import make_console, target_label
-from framework.core.config import check_bins, check_bounces, parse_amin
-from framework.core.scene import check_image_size
+from framework.cli.console import make_console
 from framework.core.atomic import check_distinct, check_output_directory, check_outputs
+from framework.core.config import check_bins, check_bounces, parse_amin
 from framework.core.errors import ConfigError
 from framework.core.registry import create_backend, get_backend, resolve_devices
+from framework.core.scene import check_image_size
+from framework.core.stages import target_label
 from framework.dynamic.animated import AnimatedScenario
 from framework.dynamic.frames import FrameResult, frame_camera, prepare_ms, run_frames
 from framework.dynamic.movie import check_encoder, write_movie
 from framework.flow.pipeline import MODES
 from framework.harness.animation_file import load_animated_scenario
-from framework.harness.scenario import resolve
 from framework.harness.environment import environment
-from framework.harness.results import safe_name
-from framework.harness.memory import check_memory
 from framework.harness.frame_results import (
     context_of,
     frame_rows,
@@ -51,6 +49,9 @@ from framework.harness.frame_results import (
     summarize,
     write_results,
 )
+from framework.harness.memory import check_memory
+from framework.harness.results import safe_name
+from framework.harness.scenario import resolve
 
 FramesOpt = Annotated[Optional[int], typer.Option("--frames", min=1, help="Frames over one "
                                                   "loop (default: the file's).")]

@@ -18,7 +18,6 @@ import numpy as np
 import typer
 
 from framework.cli.commands.links import config_from_options
-from framework.cli.console import target_label
 from framework.core.atomic import check_outputs
 from framework.core.config import LinkConfig, check_bounces, format_amin
 from framework.core.errors import ConfigError
@@ -34,7 +33,7 @@ from framework.core.image import (
 )
 from framework.core.registry import create_backend, get_backend, resolve_devices
 from framework.core.scene import Camera, Scene, check_camera, check_image_size, is_number, load_scene, vector3
-from framework.core.stages import Backend, RenderOptions
+from framework.core.stages import Backend, RenderOptions, target_label
 from framework.core.treeindex import decode
 from framework.harness.memory import check_memory
 from framework.harness.runs import LightRun, light_run

@@ -7,12 +7,13 @@ from typing import Optional
 
 import typer
 
-from framework.cli.console import make_console, target_label
+from framework.cli.console import make_console
 from framework.core.atomic import check_outputs
 from framework.core.config import LinkConfig, check_bins, parse_amin
 from framework.core.errors import ConfigError
 from framework.core.geometry import SceneGeometry
 from framework.core.registry import get_backend, resolve_devices
+from framework.core.stages import target_label
 from framework.harness.export import link_arrays, write_npz
 from framework.harness.memory import check_memory
 from framework.harness.runs import host_link_creation

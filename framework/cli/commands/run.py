@@ -19,12 +19,20 @@ import pandas as pd
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from framework.cli.console import make_console, summary_tables, target_label
+from framework.cli.console import make_console, summary_tables
 from framework.core.atomic import check_output_directory
 from framework.core.errors import ConfigError
+from framework.core.stages import target_label
 from framework.harness.results import RunDirectory
-from framework.harness.runner import (Job, Sweep, new_run_id, plan, planned_points,
-                                      start_or_resume, unavailable_backends)
+from framework.harness.runner import (
+    Job,
+    Sweep,
+    new_run_id,
+    plan,
+    planned_points,
+    start_or_resume,
+    unavailable_backends,
+)
 from framework.harness.scenario import load_scenario
 
 DEFAULT_SCENARIO = "default"  # a shipped scenario (framework/scenarios/default.yaml)
