@@ -147,3 +147,15 @@ def test_the_site_renders_in_a_headless_browser(site, tmp_path):
     errors = [line for line in done.stderr.splitlines()
               if "CONSOLE" in line and ("Error" in line or "ERROR" in line)]
     assert errors == []
+
+
+def test_a_scenario_names_a_shipped_scene_and_a_missing_file_is_said_once(tmp_path):
+    from framework.core.errors import ConfigError
+    from framework.harness.scenario import load_scenario
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text("scene: cornell_box\naxes: {bins: [16], a_min: [1/4], method: [ar]}\n")
+    assert load_scenario(scenario).scene.faces  # the shipped canonical box
+    scenario.write_text("scene: no_such_scene\naxes: {bins: [16], a_min: [1/4], method: [ar]}\n")
+    with pytest.raises(ConfigError) as info:
+        load_scenario(scenario)
+    assert str(info.value).count("got") == 1 and "missing" in str(info.value)

@@ -191,9 +191,13 @@ def read_text(path: str | Path, what: str = "YAML file") -> str:
     """
     path = Path(path)
     try:
-        if not path.is_file():
-            raise ConfigError(path, "<file>", "missing" if not path.exists() else "not a file",
-                              f"a readable {what}")
+        regular, exists = path.is_file(), path.exists()
+    except (OSError, ValueError) as error:  # ValueError: a NUL byte in the path
+        raise ConfigError(path, "<file>", str(error), f"a readable {what}") from None
+    if not regular:  # outside the try: ConfigError is a ValueError too
+        raise ConfigError(path, "<file>", "missing" if not exists else "not a file",
+                          f"a readable {what}")
+    try:
         with path.open("rb") as stream:
             data = stream.read(MAX_FILE_BYTES + 1)
     except (OSError, ValueError) as error:  # ValueError: a NUL byte in the path

@@ -291,7 +291,10 @@ def _not_a_scene(raw: Any, source: str) -> None:
 def _scene_of(raw: Mapping[str, Any], path: Path) -> Scene:
     ref = raw.get("scene")
     if isinstance(ref, str):
-        return load_scene(path.parent / ref)
+        relative = path.parent / ref
+        shipped = shipped_scenes().get(Path(ref).stem) if len(Path(ref).parts) == 1 else None
+        # a file beside the scenario wins; a bare name may name a shipped scene (cornell_box)
+        return load_scene(relative if relative.is_file() or shipped is None else shipped)
     if isinstance(ref, Mapping):
         return scene_from_dict(ref, f"{path}:scene")
     raise ConfigError(path, "scene", ref, "a path to a scene file or an inline scene mapping")
