@@ -159,3 +159,21 @@ def test_a_scenario_names_a_shipped_scene_and_a_missing_file_is_said_once(tmp_pa
     with pytest.raises(ConfigError) as info:
         load_scenario(scenario)
     assert str(info.value).count("got") == 1 and "missing" in str(info.value)
+
+
+def test_backends_says_in_one_short_line_why_a_gpu_is_absent():
+    from typer.testing import CliRunner
+
+    from framework.cli.app import app
+    from framework.harness.environment import backend_inventory
+    inventory = backend_inventory()
+    reasons = [r for info in inventory.values() if info["available"] for r in info["absent"]]
+    for name, info in inventory.items():
+        gpu = any(d["kind"] == "gpu" for d in info.get("devices", []))
+        assert not (gpu and info.get("absent")), f"{name} lists a GPU and says one is absent"
+    for reason in reasons:
+        assert "\n" not in reason and len(reason) <= 60, reason
+    if not reasons:
+        pytest.skip("every GPU-capable backend found its GPU here")
+    output = CliRunner().invoke(app, ["backends"], env={"COLUMNS": "200"}).output
+    assert all(reason in output for reason in reasons), output

@@ -68,6 +68,10 @@ class OpenCLBackend(Backend):
     def devices(cls) -> list[DeviceInfo]:
         return device.devices()
 
+    @classmethod
+    def absent_devices(cls) -> list[str]:
+        return device.absent_devices()
+
     def build(self) -> dict[str, float]:
         """Builds every program now; the host seconds per program (``device.build``)."""
         return device.build(self.runtime)

@@ -344,6 +344,15 @@ def devices() -> list[DeviceInfo]:
     return [entry.info() for entry in named_devices()]
 
 
+def absent_devices() -> list[str]:
+    """Why no OpenCL GPU is listed, where none is: the platforms that were found."""
+    present = named_devices()
+    if any(entry.kind == "gpu" for entry in present):
+        return []
+    platforms = sorted({entry.name.split(":")[1] for entry in present})
+    return [f"no OpenCL GPU: platforms found: {', '.join(platforms) or 'none'}"]
+
+
 def build(runtime: Runtime) -> dict[str, float]:
     """Builds every program now (nothing is built again for this device and options in this
     process). Returns the host seconds each program took to build, 0 for programs that were

@@ -53,6 +53,10 @@ class TorchBackend(Backend):
     def devices(cls) -> list[DeviceInfo]:
         return devices.devices()
 
+    @classmethod
+    def absent_devices(cls) -> list[str]:
+        return devices.absent_devices()
+
     def __init__(self, device: str = "cpu"):
         super().__init__(device)
         self.torch_device = devices.resolve(device)

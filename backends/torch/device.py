@@ -26,6 +26,15 @@ def devices() -> list[DeviceInfo]:
     return found
 
 
+def absent_devices() -> list[str]:
+    """Why no CUDA device is listed, where none is."""
+    if torch.cuda.is_available():
+        return []
+    if torch.version.cuda is None:
+        return [f"no CUDA device: torch {torch.__version__} is a CPU build"]
+    return ["no CUDA device visible (no NVIDIA driver or GPU)"]
+
+
 def resolve(name: str) -> torch.device:
     """The torch device called ``name``.
 

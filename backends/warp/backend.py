@@ -49,6 +49,10 @@ class WarpBackend(Backend):
     def devices(cls) -> list[DeviceInfo]:
         return warp_device.devices()
 
+    @classmethod
+    def absent_devices(cls) -> list[str]:
+        return warp_device.absent_devices()
+
     def __init__(self, device: str = "cpu"):
         warp_device.init_warp()
         super().__init__(device)

@@ -80,6 +80,16 @@ def devices() -> list[DeviceInfo]:
     return found
 
 
+def absent_devices() -> list[str]:
+    """Why no CUDA device is listed, where none is."""
+    init_warp()
+    if wp.get_cuda_devices():
+        return []
+    if not wp.is_cuda_available():
+        return ["no CUDA device: no NVIDIA driver found"]
+    return ["no CUDA device visible"]
+
+
 def warmup(device: wp.Device) -> float:
     """Loads (compiling if not cached) every kernel module of this backend on ``device``.
 

@@ -136,6 +136,12 @@ class Backend(abc.ABC):
     def devices(cls) -> list[DeviceInfo]:
         """Devices present on this machine (may be empty)."""
 
+    @classmethod
+    def absent_devices(cls) -> list[str]:
+        """One short line for each kind of device the backend supports but does not find here
+        (``no CUDA device: no NVIDIA driver``), for ``linkbench backends``. Default: none."""
+        return []
+
     def synchronize(self) -> None:
         """Waits until all work queued on the device is done (no-op for synchronous backends)."""
 

@@ -63,7 +63,8 @@ def backend_inventory() -> dict[str, Any]:
         try:
             devices = [{"name": d.name, "kind": d.kind, "description": d.description}
                        for d in entry.devices()]
-            inventory[name] = {"available": True, "devices": devices}
+            inventory[name] = {"available": True, "devices": devices,
+                               "absent": list(entry.cls.absent_devices())}
         except Exception as error:  # a broken driver is reported, not hidden
             inventory[name] = {"available": False, "error": f"{type(error).__name__}: {error}"}
     return inventory

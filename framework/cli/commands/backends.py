@@ -23,6 +23,8 @@ def backends() -> None:
         for device in info["devices"]:
             table.add_row(name, "[green]ok[/green]", device["name"], device["kind"],
                           device["description"])
+        for reason in info.get("absent", []):
+            table.add_row(name, "[yellow]absent[/yellow]", "", "gpu", reason)
     make_console().print(table)
 
 
