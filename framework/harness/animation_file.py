@@ -33,7 +33,7 @@ import numpy as np
 
 from framework.core.config import MAX_BOUNCES, METHODS, LinkConfig, check_bins, parse_amin
 from framework.core.errors import ConfigError
-from framework.core.scene import MAX_MAGNITUDE, Scene, check_image_size, is_number
+from framework.core.scene import MAX_MAGNITUDE, Scene, check_image_size, is_number, vector3
 from framework.core.yamlfile import key_text, load_yaml, short
 from framework.dynamic.animated import AnimatedScenario, RenderSettings
 from framework.dynamic.animation import (
@@ -102,11 +102,10 @@ def _integer(data: Mapping[str, Any], name: str, default: int, low: int, source:
 def _vector(data: Mapping[str, Any], name: str, source: str, key: str,
             default: tuple[float, ...] | None = None, unit: bool = False) -> np.ndarray:
     value = data.get(name, default)
-    ok = isinstance(value, (list, tuple)) and len(value) == 3 and all(is_number(x) for x in value)
-    if not ok:
-        raise ConfigError(source, f"{key}.{name}", "missing" if value is None else short(value),
+    if value is None:
+        raise ConfigError(source, f"{key}.{name}", "missing",
                           f"a list of 3 finite numbers, each within +-{MAX_MAGNITUDE:g}")
-    vector = np.asarray(value, dtype=np.float64)
+    vector = np.asarray(vector3(value, source, f"{key}.{name}"), dtype=np.float64)
     if unit:
         length = float(np.linalg.norm(vector))
         if length < 1e-12:

@@ -40,7 +40,7 @@ def _git_commit() -> str | None:
     metadata is not theirs (an exported tree, a copy on another machine)."""
     if os.environ.get("LINKBENCH_COMMIT"):
         return os.environ["LINKBENCH_COMMIT"]
-    root = Path(__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parents[2]  # the checkout, above framework/
     try:
         out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
                              text=True, timeout=5, check=False)

@@ -23,19 +23,17 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
-import io
 import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from framework.core.atomic import write_file
 from framework.core.errors import LinkbenchError
 from framework.core.geometry import face_arrays
 from framework.core.image import camera_rays, ray_parallelogram
 from framework.core.scene import Camera, Scene
-from framework.harness.reference_cache import cache_directory
+from framework.harness.reference_cache import cache_directory, cached_arrays
 from framework.harness.resolved import digest_of, scene_digest
 
 VARIANT = "scalar_rgb"
@@ -212,15 +210,8 @@ def path_traced(scene: Scene, camera: Camera, samples: int, depth: int,
         MitsubaMissingError: Mitsuba 3 is not installed.
     """
     path = _cache_path(reference_key(scene, camera, samples, depth, seed))
-    if path is not None and path.is_file():
-        try:
-            with np.load(path) as data:
-                return PathTraced(data["radiance"], data["occluded"], cached=True)
-        except (OSError, ValueError, KeyError):
-            pass  # unreadable: rendered again below and replaced
-    result = render_mitsuba(scene, camera, samples, depth, seed)
-    if path is not None:
-        buffer = io.BytesIO()
-        np.savez_compressed(buffer, radiance=result.radiance, occluded=result.occluded)
-        write_file(path, lambda stream: stream.write(buffer.getvalue()))
-    return result
+    result, read = cached_arrays(
+        path, lambda: render_mitsuba(scene, camera, samples, depth, seed),
+        lambda traced: {"radiance": traced.radiance, "occluded": traced.occluded},
+        lambda arrays: PathTraced(arrays["radiance"], arrays["occluded"]))
+    return dataclasses.replace(result, cached=read)

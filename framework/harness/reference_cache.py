@@ -20,7 +20,7 @@ import io
 import os
 import zipfile
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable, TypeVar
 
 import numpy as np
 
@@ -33,6 +33,7 @@ from framework.core.scene import Scene
 from framework.harness.conformance import HostLinkCreation
 from framework.harness.resolved import digest_of, scene_digest
 
+T = TypeVar("T")
 CACHE_VARIABLE = "LINKBENCH_CACHE"
 _LINK_FIELDS = {"links": ("sender", "receiver"), "tree": ("key", "level", "parent", "first_child"),
                 "recoded": ("src", "dst", "kind", "weight", "dist")}
@@ -77,6 +78,32 @@ def _to_bytes(arrays: dict[str, np.ndarray]) -> bytes:
     return buffer.getvalue()
 
 
+def cached_arrays(path: Path | None, compute: Callable[[], T],
+                  encode: Callable[[T], dict[str, np.ndarray]],
+                  decode: Callable[[Any], T]) -> tuple[T, bool]:
+    """A value kept on disk as the arrays of one ``.npz`` file.
+
+    Args:
+        path: the cache file; None keeps nothing on disk.
+        compute: makes the value where the file is absent or cannot be read.
+        encode, decode: the value to named arrays, and back from ``np.load``'s mapping.
+    Returns:
+        (the value, True when it was read from ``path``). A file that cannot be read is
+        computed again and replaced (written atomically).
+    """
+    if path is not None and path.is_file():
+        try:
+            with np.load(path) as arrays:
+                return decode(arrays), True
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile):
+            pass  # a damaged file: computed again below and replaced
+    value = compute()
+    if path is not None:
+        payload = _to_bytes(encode(value))
+        write_file(path, lambda stream: stream.write(payload))
+    return value, False
+
+
 def _links_arrays(host: HostLinkCreation) -> dict[str, np.ndarray]:
     return {f"{part}.{name}": getattr(getattr(host, part), name)
             for part, names in _LINK_FIELDS.items() for name in names}
@@ -105,19 +132,8 @@ class ReferenceResults:
             return self._memory[key]
         directory = cache_directory()
         path = None if directory is None else directory / f"{key}.npz"
-        value = None
-        if path is not None and path.exists():
-            try:
-                with np.load(path) as arrays:
-                    value = decode(arrays)
-            except (OSError, ValueError, KeyError, zipfile.BadZipFile):
-                value = None  # a damaged file: computed again below and replaced
-        if value is None:
-            value = compute()
-            self.computed += 1
-            if path is not None:
-                payload = _to_bytes(encode(value))
-                write_file(path, lambda stream: stream.write(payload))
+        value, read = cached_arrays(path, compute, encode, decode)
+        self.computed += not read
         self._memory[key] = value
         return value
 
