@@ -14,7 +14,7 @@ from framework.core.registry import registry
 from framework.harness.device_state import cpu_state
 
 PACKAGES = ("linkbench", "numpy", "pandas", "warp-lang", "torch", "pyopencl", "PyYAML",
-            "nvidia-ml-py")
+            "nvidia-ml-py", "ray")
 
 
 def _version(package: str) -> str | None:

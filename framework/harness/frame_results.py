@@ -116,6 +116,33 @@ def write_results(directory: Path, manifest: dict[str, Any], summary: dict[str, 
     return paths
 
 
+def read_results(directory: Path) -> tuple[dict[str, Any], pd.DataFrame]:
+    """The summary and the frames table of a results directory of ``linkbench animate``.
+
+    Returns:
+        (summary as ``summarize`` gives it, the frames table with FRAME_COLUMNS).
+    Raises:
+        ResultsError: no frames.json, unreadable JSON, another schema or missing columns,
+            naming the file.
+    """
+    path = Path(directory) / "frames.json"
+    try:
+        document = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ResultsError(f"{path}: missing; expected the --results directory of "
+                           "linkbench animate") from None
+    except (OSError, ValueError) as error:
+        raise ResultsError(f"{path}: not readable JSON: {error}") from None
+    if not isinstance(document, dict) or document.get("schema_version") != SCHEMA_VERSION:
+        found = document.get("schema_version") if isinstance(document, dict) else document
+        raise ResultsError(f"{path}: schema_version: got {found!r}, expected {SCHEMA_VERSION}")
+    frames = pd.DataFrame(document.get("frames") or [])
+    missing = [c for c in FRAME_COLUMNS if c not in frames.columns]
+    if missing or not isinstance(document.get("summary"), dict):
+        raise ResultsError(f"{path}: frames: missing columns {missing or ['summary']}")
+    return document["summary"], frames
+
+
 def _json_default(value: Any) -> Any:
     if hasattr(value, "item"):
         return value.item()

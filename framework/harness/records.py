@@ -15,8 +15,9 @@ from typing import Any, Iterable, Mapping
 
 from framework.core.errors import ResultsError
 
-SCHEMA_VERSION = 4  # 2: bytes, light, IT, probe; 3: LC peak, queue lengths; 4: gates, cache, state
-READABLE_SCHEMAS = (2, 3, 4)  # older runs are read (reports, compare); only the current is resumed
+SCHEMA_VERSION = 5  # 2: bytes, light, IT, probe; 3: LC peak, queue lengths; 4: gates, cache,
+# state; 5: the host that measured each point (a run over several hosts)
+READABLE_SCHEMAS = (2, 3, 4, 5)  # older runs are read (reports, compare); only the current is resumed
 STATUSES = ("ok", "unchecked", "mismatch", "error")
 
 _TEXT, _INT, _NUMBER, _FLAG = (str,), (int,), (int, float), (bool,)
@@ -28,7 +29,7 @@ ROW_TYPES: dict[str, tuple[tuple[type, ...], bool]] = {
     "device": (_TEXT, False), "device_kind": (_TEXT, True), "mode": (_TEXT, False),
     "phase": (_TEXT, False), "repetition": (_INT, False), "stage": (_TEXT, False),
     "ms": (_NUMBER, False), "timing": (_TEXT, False), "bytes": (_NUMBER, True),
-    "cache": (_TEXT, False),
+    "cache": (_TEXT, False), "host": (_TEXT, True),
 }
 SUMMARY_TYPES: dict[str, tuple[tuple[type, ...], bool]] = {
     "run_id": (_TEXT, False), "point": (_TEXT, False), "scenario": (_TEXT, False),
@@ -39,14 +40,14 @@ SUMMARY_TYPES: dict[str, tuple[tuple[type, ...], bool]] = {
     "MB": (_NUMBER, True), "rounds": (_INT, True), "peak_bytes": (_INT, True),
     "lc_peak_bytes": (_INT, True), "tree_size": (_INT, True), "queue_lengths": (_TEXT, True),
     "mismatched_links": (_INT, True), "notes": (_TEXT, True), "gates": (_TEXT, True),
-    "cache": (_TEXT, True), "throttled": (_FLAG, True),
+    "cache": (_TEXT, True), "throttled": (_FLAG, True), "host": (_TEXT, True),
 }
 ROW_COLUMNS = tuple(ROW_TYPES)
 SUMMARY_COLUMNS = tuple(SUMMARY_TYPES)
 # Columns a file of an older schema may lack (read as missing values).
 ADDED_SUMMARY_COLUMNS = {3: ("lc_peak_bytes", "tree_size", "queue_lengths"),
-                         4: ("gates", "cache", "throttled")}
-ADDED_ROW_COLUMNS = {4: ("cache",)}
+                         4: ("gates", "cache", "throttled"), 5: ("host",)}
+ADDED_ROW_COLUMNS = {4: ("cache",), 5: ("host",)}
 
 
 def _added_since(added: Mapping[int, tuple[str, ...]], version: int) -> set[str]:
@@ -179,7 +180,8 @@ def read_manifest(path: Path) -> dict[str, Any]:
     manifest = read_json(path, "manifest")
     version = _schema(path, manifest)
     for key, kind in (("run_id", str), ("command", str), ("scenario", dict),
-                      ("environment", dict), ("resolved", dict), ("amendments", list)):
+                      ("environment", dict), ("resolved", dict), ("amendments", list),
+                      ("hosts", dict)):
         if key in manifest and not isinstance(manifest[key], kind):
             raise ResultsError(f"{path}: {key}: got {type(manifest[key]).__name__}, expected "
                                f"{kind.__name__}")

@@ -1,7 +1,8 @@
 """Results on disk: a versioned, tidy schema, written atomically, never overwritten.
 
 A run directory holds:
-    manifest.json          schema version, run id, command, scenario, environment
+    manifest.json          schema version, run id, command, scenario, environment (and, for
+                           a run over a cluster, ``hosts``: one environment per host)
     points/<id>.json       one per finished (point x backend x device): summary, timing rows,
                            the measure settings and the device state before and after
     points/<id>.json.corrupt  a point file that could not be read back, set aside by a resume
@@ -74,9 +75,11 @@ def write_atomic(path: Path, data: str | bytes, overwrite: bool = True) -> None:
     write_file(path, lambda stream: stream.write(payload))
 
 
-def point_id(point_key: str, backend: str, device: str) -> str:
-    """File-safe identifier of one point x backend x device (no path separator in it)."""
-    return f"{backend}__{device.replace(':', '-')}__{point_key}".replace("/", "_")
+def point_id(point_key: str, backend: str, device: str, host: str | None = None) -> str:
+    """File-safe identifier of one point x backend x device (no path separator in it); a run
+    over several hosts names the host first (``<host>__<backend>__...``)."""
+    ident = f"{backend}__{device.replace(':', '-')}__{point_key}".replace("/", "_")
+    return f"{safe_name(host, 'host')}__{ident}" if host else ident
 
 
 class RunDirectory:

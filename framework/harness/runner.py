@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as dt
+import platform
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,12 +41,33 @@ class Target:
 
 @dataclass(frozen=True)
 class Job:
+    """One point on one target; ``host`` names the host that must run it where a run spans
+    several hosts (``harness.cluster``), and is then part of its point file's name."""
+
     point: Point
     target: Target
+    host: str | None = None
 
     @property
     def ident(self) -> str:
-        return point_id(self.point.key, self.target.backend, self.target.device.name)
+        return point_id(self.point.key, self.target.backend, self.target.device.name, self.host)
+
+
+@dataclass(frozen=True)
+class PointRecord:
+    """One measured job, as its point file will hold it (``RunDirectory.write_point``).
+
+    Attributes:
+        ident: the point file's name (``Job.ident``).
+        summary: its summary row (``SUMMARY_COLUMNS``); rows: its timing rows.
+        settings: the measure settings; state: the device state before and after it.
+    """
+
+    ident: str
+    summary: dict[str, Any]
+    rows: list[dict[str, Any]]
+    settings: dict[str, Any]
+    state: dict[str, Any]
 
 
 def _backend_names(selector: str) -> list[str]:
@@ -143,13 +165,18 @@ def _summary(job: Job, run_id: str, scenario: Scenario, status: str, counts: Any
             "peak_bytes": peak, "lc_peak_bytes": lc_peak, "tree_size": tree_size,
             "queue_lengths": ";".join(str(n) for n in queue_lengths),
             "mismatched_links": mismatched, "notes": notes, "gates": gates,
-            "cache": scenario.measure.cache, "throttled": throttled}
+            "cache": scenario.measure.cache, "throttled": throttled, "host": platform.node()}
 
 
 class Sweep:
-    """Runs jobs into a RunDirectory; a failing job is recorded as ``error`` and the sweep goes on."""
+    """Runs jobs into a RunDirectory; a failing job is recorded as ``error`` and the sweep goes on.
 
-    def __init__(self, scenario: Scenario, run_dir: RunDirectory, run_id: str):
+    ``measure_job`` (where the device is: this process, or a cluster's worker) and ``write``
+    (where the run directory is) are the two halves of ``run_job``, so a point measures the same
+    wherever it runs; a worker's Sweep has no run directory (``run_dir`` None).
+    """
+
+    def __init__(self, scenario: Scenario, run_dir: RunDirectory | None, run_id: str):
         self.scenario = scenario
         self.run_dir = run_dir
         self.run_id = run_id
@@ -165,16 +192,31 @@ class Sweep:
         """The reference's link creation for ``geometry`` (``reference_cache``)."""
         return REFERENCE.links(geometry)
 
-    def _failed(self, job: Job, error: Exception, before: dict[str, Any]) -> dict[str, Any]:
-        notes = f"{type(error).__name__}: {error}\n{traceback.format_exc(limit=4)}"
+    def failed(self, job: Job, error: BaseException, before: dict[str, Any] | None = None,
+               trace: str | None = None) -> PointRecord:
+        """The ``error`` record of a job whose measurement raised ``error`` (``trace``: its
+        traceback, default the one being handled)."""
+        trace = traceback.format_exc(limit=4) if trace is None else trace
+        notes = f"{type(error).__name__}: {error}\n{trace}"
         summary = _summary(job, self.run_id, self.scenario, "error", notes=notes)
-        self.run_dir.write_point(job.ident, summary, [], self._settings,
-                                 {"before": before, "after": device_state.sample(job.target.device)})
-        return summary
+        return PointRecord(job.ident, summary, [], self._settings,
+                           {"before": before, "after": device_state.sample(job.target.device)})
 
     def run_job(self, job: Job) -> dict[str, Any]:
         """Measures one job and writes its point file (with the device state before and after
         it); returns its summary."""
+        return self.write(self.measure_job(job))
+
+    def write(self, record: PointRecord) -> dict[str, Any]:
+        """Writes a measured job's point file (atomically, never overwriting); returns its
+        summary."""
+        self.run_dir.write_point(record.ident, record.summary, record.rows, record.settings,
+                                 record.state)
+        return record.summary
+
+    def measure_job(self, job: Job) -> PointRecord:
+        """Measures one job (on this process's device), with the device state before and
+        after it; an exception of the measurement is an ``error`` record."""
         geometry = SceneGeometry.build(self.scenario.scene, job.point.config)
         check = self.scenario.measure.check and job.target.backend != "reference"
         before = device_state.sample(job.target.device)
@@ -184,7 +226,7 @@ class Sweep:
             m = measure_point(backend, geometry, self.scenario.measure,
                               self.reference if check else None)
         except Exception as error:  # recorded, never hidden: the row says what failed
-            return self._failed(job, error, before)
+            return self.failed(job, error, before)
         state = {"before": before, "after": device_state.sample(job.target.device)}
         summary = _summary(job, self.run_id, self.scenario, _status(job, m, check),
                            m.result.counts, m.peak_bytes,
@@ -197,10 +239,9 @@ class Sweep:
                            throttled=device_state.throttled(state["before"], state["after"]))
         base = {k: summary[k] for k in ("run_id", "point", "scenario", "bins", "a_min",
                                          "a_min_label", "method", "push_down", "backend",
-                                         "device", "device_kind")}
-        self.run_dir.write_point(job.ident, summary, [{**base, **row} for row in m.rows],
-                                 self._settings, state)
-        return summary
+                                         "device", "device_kind", "host")}
+        return PointRecord(job.ident, summary, [{**base, **row} for row in m.rows],
+                           self._settings, state)
 
     @property
     def _settings(self) -> dict[str, Any]:
@@ -230,7 +271,8 @@ def new_run_id(scenario: Scenario) -> str:
 
 def start_or_resume(scenario: Scenario, out: Path, resume: bool, command: str,
                     points: list[Point] | None = None, add_points: bool = False,
-                    run_id: str | None = None) -> tuple[RunDirectory, str, list[str]]:
+                    run_id: str | None = None,
+                    hosts: dict[str, Any] | None = None) -> tuple[RunDirectory, str, list[str]]:
     """Creates the run directory, or reopens it with ``resume``.
 
     A resume must be of the same resolved scenario (``harness.resolved``): any change is
@@ -243,6 +285,9 @@ def start_or_resume(scenario: Scenario, out: Path, resume: bool, command: str,
         points: the planned points (``planned_points``; default: the scenario's own).
         run_id: the new run's id (default: ``new_run_id``), e.g. the one the default ``out``
             was named after.
+        hosts: a cluster run's hosts: ``{"environment": {host: environment}, "unavailable":
+            {backend: reason}}`` (``harness.cluster``), recorded as the manifest's ``hosts``
+            (and, for one host, as its ``environment``); None: this machine's.
     Returns:
         (run directory, run id, one message per thing the resume did).
     Raises:
@@ -256,12 +301,24 @@ def start_or_resume(scenario: Scenario, out: Path, resume: bool, command: str,
         messages = _check_resume(run_dir, manifest, resolved, command, add_points)
         return run_dir, manifest["run_id"], messages + run_dir.set_aside_corrupt()
     run_id = run_id or new_run_id(scenario)
+    where = _where(hosts)
     run_dir.create({"run_id": run_id, "command": command,
                     "scenario": {"name": scenario.name, "source": scenario.source,
                                  "description": scenario.description, "raw": scenario.raw},
-                    "resolved": resolved, "resolved_digest": digest_of(resolved),
-                    "environment": environment(), "unavailable_backends": unavailable_backends()})
+                    "resolved": resolved, "resolved_digest": digest_of(resolved), **where})
     return run_dir, run_id, []
+
+
+def _where(hosts: dict[str, Any] | None) -> dict[str, Any]:
+    """The manifest's ``environment`` and ``unavailable_backends`` (and a cluster run's
+    ``hosts``, one environment per host; its ``environment`` is the one host's, or the
+    driver's where there are several)."""
+    if hosts is None:
+        return {"environment": environment(), "unavailable_backends": unavailable_backends()}
+    per_host = hosts["environment"]
+    only = next(iter(per_host.values())) if len(per_host) == 1 else environment()
+    return {"environment": only, "unavailable_backends": hosts["unavailable"],
+            "hosts": per_host}
 
 
 def _check_resume(run_dir: RunDirectory, manifest: dict[str, Any], resolved: dict[str, Any],

@@ -14,6 +14,12 @@ import pandas as pd
 
 
 def _inventory(environment: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """backend:device -> its inventory entry; with several ``hosts`` (a cluster run),
+    backend:device@host, each with its host's CPU model as ``cpu``."""
+    hosts = environment.get("hosts") or {}
+    if len(hosts) > 1:
+        return {f"{key}@{host}": {**device, "cpu": (env or {}).get("cpu")}
+                for host, env in hosts.items() for key, device in _inventory(env or {}).items()}
     found = {}
     for backend, entry in (environment.get("backends") or {}).items():
         for device in entry.get("devices", []) if isinstance(entry, dict) else []:
@@ -42,9 +48,9 @@ def run_context(environment: dict[str, Any], measure: Any, rows: pd.DataFrame,
     cards, drivers, timing = {}, {}, {}
     for key in targets:
         device = inventory.get(key, {})
-        cpu = device.get("kind") == "cpu" or key.endswith(":cpu")
+        cpu = device.get("kind") == "cpu" or key.partition("@")[0].endswith(":cpu")
         cards[key] = _from_states(states, key, "name") or (
-            environment.get("cpu") if cpu else device.get("description")) or "?"
+            device.get("cpu") or environment.get("cpu") if cpu else device.get("description")) or "?"
         drivers[key] = _from_states(states, key, "driver") or "-"
         backend, _, name = key.partition(":")
         chosen = measured[(measured["backend"] == backend) & (measured["device"] == name)]

@@ -1,15 +1,48 @@
 """Interactive charts for the report's index.html (plotly): links per second per backend x
-configuration with the paper's GTX 260 beside them, and the per-stage stacked bars of Table 2.
-Hover shows the values, a click on a legend entry hides or shows that backend. The first chart
-carries plotly.js inline, so the page needs no network."""
+configuration with the paper's GTX 260 beside them, the per-stage stacked bars of Table 2, and
+the frame rates of ``linkbench animate`` runs beside the paper's 30-40 fps. Hover shows the
+values, a click on a legend entry hides or shows that backend.
+
+Each chart is its figure's JSON in the page, drawn once plotly.js is there (``plotly_js``:
+inline by default, so the page needs no network, or one shared compressed copy)."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import pandas as pd
+
 from framework.core.stages import target_label
+from framework.report import plotly_js
 from framework.report.load import Measurements
 from framework.report.paper import paper_row
 from framework.report.plots import stage_bars
 from framework.report.tables import LINK_STAGES, _per_method, targets
+
+PAPER_FPS = (30.0, 40.0)  # the paper's dynamic scenes on a GTX 260 (Figure 1, section 6)
+_DRAW = """<script>
+window.linkbenchPlotly.then(Plotly => {
+  for (const node of document.querySelectorAll("script.linkbench-chart")) {
+    const figure = JSON.parse(node.textContent);
+    Plotly.newPlot(node.dataset.target, figure.data, figure.layout,
+                   {displaylogo: false, responsive: true});
+  }
+});
+</script>"""
+
+
+@dataclass(frozen=True)
+class FrameRun:
+    """One ``linkbench animate`` results directory: its summary and frames table
+    (``framework.harness.frame_results.read_results``)."""
+
+    summary: dict
+    frames: pd.DataFrame
+
+    @property
+    def label(self) -> str:
+        row = self.frames.iloc[0]
+        return f"{target_label(row['backend'], row['device'])} {row['scenario']}"
 
 
 def available() -> bool:
@@ -67,15 +100,85 @@ def _stages_figure(m: Measurements):
     return figure
 
 
-def charts_html(m: Measurements) -> str:
-    """The charts as HTML fragments for index.html, plotly.js inline in the first; an empty
-    string for a run without measured points."""
-    if m.summaries.empty or _per_method(m).empty:
+def _frames_figure(runs: list[FrameRun]):
+    """Frames per second of every frame (1000 / the frame's host wall time), one line per run,
+    over the paper's 30-40 fps band."""
+    import plotly.graph_objects as go
+
+    figure = go.Figure()
+    low, high = PAPER_FPS
+    last = max(int(run.frames["frame"].max()) for run in runs)
+    figure.add_scatter(name=f"GTX 260 (paper): {low:.0f}-{high:.0f} fps", x=[0, last, last, 0, 0],
+                       y=[low, low, high, high, low], fill="toself", mode="lines",
+                       line={"width": 0}, fillcolor="rgba(0,0,0,0.15)", hoverinfo="name")
+    for run in runs:
+        totals = run.frames[run.frames["phase"] == "frame"]
+        figure.add_scatter(name=f"{run.label} (median {run.summary['fps_median']:.3g})",
+                           x=totals["frame"], y=1e3 / totals["ms"].astype(float),
+                           mode="lines+markers",
+                           customdata=totals[["NL"]].to_numpy(),
+                           hovertemplate="frame %{x}: %{y:.3g} fps, NL %{customdata[0]}"
+                                         "<extra>%{fullData.name}</extra>")
+    figure.update_layout(title="Frame rate of the dynamic scene (every frame rebuilt)",
+                         xaxis={"title": "frame", "tickformat": "d"},
+                         yaxis={"type": "log", "title": "fps"},
+                         height=420, showlegend=True)
+    return figure
+
+
+def _quality_figure(table: pd.DataFrame):
+    """Path-traced error against link-creation and frame time (``quality_times``), one colour
+    per backend x device, circles AR and diamonds IV; hover names the configuration."""
+    from plotly.subplots import make_subplots
+
+    figure = make_subplots(rows=1, cols=2, shared_yaxes=True, horizontal_spacing=0.04,
+                           subplot_titles=("link creation", "frame: links + K bounces"))
+    palette = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
+    for index, (target, rows) in enumerate(table.groupby("target", sort=True)):
+        names = [f"{r.method.upper()} {r.bins} {r.a_min_label} m={r.push_down}"
+                 for r in rows.itertuples()]
+        symbols = ["diamond" if m == "iv" else "circle" for m in rows["method"]]
+        for column, time in enumerate(("LC ms", "frame ms"), start=1):
+            figure.add_scatter(x=rows[time], y=100 * rows["error"], mode="markers",
+                               name=target, legendgroup=target, showlegend=column == 1,
+                               text=names, marker={"symbol": symbols, "size": 9,
+                                                   "color": palette[index % len(palette)]},
+                               hovertemplate="%{text}: %{y:.1f} % at %{x:.3g} ms"
+                                             "<extra>%{fullData.name}</extra>",
+                               row=1, col=column)
+    figure.update_xaxes(type="log", title="ms")
+    figure.update_yaxes(title="error against the path tracer (%)", col=1)
+    figure.update_layout(title=f"Quality against time (K = {int(table['K'].max())}; "
+                               "circles AR, diamonds IV)", height=440)
+    return figure
+
+
+def _embedded(figure, index: int) -> str:
+    """The figure's div and its JSON (``</`` escaped, so no string closes the script)."""
+    target = f"linkbench-chart-{index}"
+    data = figure.to_json().replace("</", "<\\/")
+    return (f"<div id='{target}' class='chart'></div>\n<script type='application/json' "
+            f"class='linkbench-chart' data-target='{target}'>{data}</script>")
+
+
+def charts_html(m: Measurements, frame_runs: list[FrameRun] = (),
+                shared_plotly: str | None = None, quality: pd.DataFrame | None = None) -> str:
+    """The charts as HTML for index.html: links per second and stages (where the run measured
+    points), frame rates (where ``frame_runs`` are given), quality against time (where
+    ``quality``, a ``quality_times`` table, has rows); plotly.js inline, or the shared
+    compressed copy at the relative URL ``shared_plotly``. An empty string with no chart."""
+    figures = []
+    if not m.summaries.empty and not _per_method(m).empty:
+        figures += [_links_figure(m), _stages_figure(m)]
+    if frame_runs:
+        figures.append(_frames_figure(list(frame_runs)))
+    if quality is not None and not quality.empty:
+        figures.append(_quality_figure(quality))
+    if not figures:
         return ""
-    figures = [_links_figure(m), _stages_figure(m)]
-    return "\n".join(figure.to_html(full_html=False, include_plotlyjs=index == 0,
-                                    config={"displaylogo": False})
-                     for index, figure in enumerate(figures))
+    script = (plotly_js.shared_script(shared_plotly) if shared_plotly
+              else plotly_js.inline_script())
+    return "\n".join([*(_embedded(f, i) for i, f in enumerate(figures)), script, _DRAW])
 
 
-__all__ = ["available", "charts_html"]
+__all__ = ["FrameRun", "PAPER_FPS", "available", "charts_html"]

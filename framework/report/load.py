@@ -2,6 +2,10 @@
 
 Both become one ``Measurements``: the tidy timing rows and per-point summaries of
 ``framework.harness.results``, metadata for report headers, and what is missing or failed.
+
+A run measured on several hosts (``linkbench run --cluster``) names each device with its host
+(``cuda:0@gpu-a``, ``host_labelled``), so that every table, chart and comparison keeps the hosts
+apart; ``by_card`` splits it into one part per card. A one-host run reads as it always has.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from framework.harness.results import ROW_COLUMNS, SUMMARY_COLUMNS, RunDirectory
 from framework.harness.scenario import Point, expand_axes
 from framework.report.compare_context import run_context
 
+HOST_MARK = "@"  # cuda:0@gpu-a: the device cuda:0 of host gpu-a
 BENCHMARK_KEYS = ("point", "bins", "a_min", "a_min_label", "method", "push_down", "backend",
                   "device", "device_kind", "mode", "timing", "stage_ms", "NP", "NL",
                   "NL_before_reduction", "MB", "rounds", "peak_bytes", "status")
@@ -74,6 +79,31 @@ def load(source: str | Path) -> Measurements:
     raise ResultsError(f"{path}: no such run directory or pytest-benchmark JSON file")
 
 
+def several_hosts(summaries: pd.DataFrame) -> bool:
+    """Whether more than one host measured these summaries (``host``, schema 5)."""
+    return "host" in summaries and summaries["host"].dropna().nunique() > 1
+
+
+def host_labelled(summaries: pd.DataFrame, rows: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(summaries, rows) with each ``device`` named ``<device>@<host>`` where several hosts
+    measured them; as they are otherwise."""
+    if not several_hosts(summaries):
+        return summaries, rows
+
+    def label(frame: pd.DataFrame) -> pd.DataFrame:
+        frame = frame.copy()
+        known = frame["host"].notna()
+        frame.loc[known, "device"] = frame.loc[known, "device"] + HOST_MARK + frame.loc[known, "host"]
+        return frame
+    return label(summaries), label(rows)
+
+
+def _hosts(manifest: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """The environment of each host of a cluster run over several hosts (else empty)."""
+    hosts = manifest.get("hosts") or {}
+    return hosts if len(hosts) > 1 else {}
+
+
 def _machine(environment: dict[str, Any]) -> str:
     return (f"{environment.get('host', '?')}: {environment.get('cpu', '?')}, "
             f"{environment.get('cpu_count', '?')} cores, {environment.get('platform', '?')}")
@@ -105,11 +135,14 @@ def run_measure(manifest: dict[str, Any]) -> Any:
     return ((manifest.get("scenario") or {}).get("raw") or {}).get("measure", {})
 
 
-def _states(points: list) -> dict[str, dict[str, Any]]:
-    """backend:device -> the device state of its first point that has one."""
+def _states(points: list, several: bool = False) -> dict[str, dict[str, Any]]:
+    """backend:device (``device@host`` with ``several`` hosts) -> the device state of its
+    first point that has one."""
     states: dict[str, dict[str, Any]] = {}
     for point in points:
-        key = f"{point.summary['backend']}:{point.summary['device']}"
+        host = point.summary.get("host")
+        where = f"{HOST_MARK}{host}" if several and host else ""
+        key = f"{point.summary['backend']}:{point.summary['device']}{where}"
         if point.state and key not in states:
             states[key] = point.state
     return states
@@ -125,7 +158,7 @@ def _busiest_load(points: list) -> float | None:
 
 def _clock_state(states: dict[str, dict[str, Any]]) -> str:
     return "; ".join(f"{key}: {describe(state.get('before'))}"
-                     for key, state in states.items()) or "-"
+                     for key, state in states.items()) or "not recorded (a run older than schema 4)"
 
 
 def run_meta(manifest: dict[str, Any]) -> dict[str, Any]:
@@ -133,10 +166,14 @@ def run_meta(manifest: dict[str, Any]) -> dict[str, Any]:
     environment = manifest.get("environment", {}) or {}
     scenario = manifest.get("scenario", {}) or {}
     measure = run_measure(manifest)
+    hosts = _hosts(manifest)
+    machine = "; ".join(_machine(env) for env in hosts.values()) if hosts else _machine(environment)
+    devices = "; ".join(f"{name}: {_devices(env)}" for name, env in hosts.items()) if hosts \
+        else _devices(environment)
     return {"run_id": manifest.get("run_id", "?"), "date": environment.get("date", "?"),
-            "command": manifest.get("command", "?"), "machine": _machine(environment),
+            "command": manifest.get("command", "?"), "machine": machine,
             "versions": _versions(environment), "commit": environment.get("commit") or "-",
-            "devices": _devices(environment), "scenario": scenario.get("name", "?"),
+            "devices": devices, "scenario": scenario.get("name", "?"),
             "measure": json.dumps(measure), "kind": "run directory"}
 
 
@@ -178,13 +215,47 @@ def load_run(path: Path) -> Measurements:
     rows, summaries = run.read_points()
     if summaries.empty:
         raise ResultsError(f"{path / 'points'}: no finished point yet; nothing to report")
-    states = _states(points)
+    several = several_hosts(summaries)
+    summaries, rows = host_labelled(summaries, rows)
+    states = _states(points, several)
     meta = {**run_meta(manifest), "state": _clock_state(states)}
-    context = run_context(manifest.get("environment") or {}, run_measure(manifest), rows, states)
+    environment = manifest.get("environment") or {}
+    if several:
+        environment = {**environment, "hosts": manifest.get("hosts") or {}}
+    context = run_context(environment, run_measure(manifest), rows, states)
     context["busiest_load"] = _busiest_load(points)
     return Measurements(source=path, meta=meta, rows=rows, summaries=summaries,
                         missing=_missing(manifest, summaries, str(run.manifest_path)),
                         context=context)
+
+
+def by_card(m: Measurements) -> list[tuple[str, Measurements]]:
+    """``m`` split into one part per card (``context["cards"]``), each titled with the card and
+    the hosts that have it, where several hosts measured it; else ``[("", m)]``.
+
+    Returns:
+        (title, the measurements of that card's backend x device pairs), by title.
+    """
+    if not several_hosts(m.summaries):
+        return [("", m)]
+    cards = (m.context or {}).get("cards") or {}
+    targets = m.summaries[["backend", "device"]].drop_duplicates().itertuples(index=False)
+    groups: dict[str, set[tuple[str, str]]] = {}
+    for backend, device in targets:
+        groups.setdefault(cards.get(f"{backend}:{device}", "?"), set()).add((backend, device))
+    parts = []
+    for card, pairs in sorted(groups.items()):
+        hosts = sorted({device.partition(HOST_MARK)[2] for _, device in pairs} - {""})
+        part = Measurements(source=m.source, meta=m.meta, rows=_of_pairs(m.rows, pairs),
+                            summaries=_of_pairs(m.summaries, pairs), missing=m.missing,
+                            context=m.context)
+        parts.append((f"{card} ({', '.join(hosts)})" if hosts else card, part))
+    return parts
+
+
+def _of_pairs(frame: pd.DataFrame, pairs: set[tuple[str, str]]) -> pd.DataFrame:
+    """The rows of ``frame`` whose (backend, device) is one of ``pairs``."""
+    return frame[[pair in pairs for pair in zip(frame["backend"], frame["device"])]]
 
 
 def _read_json(path: Path) -> dict[str, Any]:

@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import html
 from pathlib import Path
 from typing import Callable
+
+import pandas as pd
 
 from framework.core.errors import ConfigError
 from framework.harness.results import write_atomic
 from framework.report import interactive, plots
 from framework.report.floor import floor_table
-from framework.report.load import Measurements
+from framework.report.load import Measurements, by_card
+from framework.report.quality_times import quality_markdown
 from framework.report.render import csv_text, html_fragment, markdown_body, page, render
 from framework.report.table2 import table2
 from framework.report.tables import Table, derived_table, stats_table, table1
@@ -44,12 +48,67 @@ def _section(table: Table) -> str:
     return f"\n# {table.title}\n\n{notes}\n" + markdown_body(table)
 
 
-def write_site(m: Measurements, directory: Path) -> list[Path]:
+def frames_table(runs: list[interactive.FrameRun]) -> pd.DataFrame:
+    """One row per ``linkbench animate`` run: frames, NP and NL ranges, fps (median, worst) and
+    the median ms of each phase."""
+    rows = []
+    for run in runs:
+        s = run.summary
+        rows.append({"run": run.label, "frames": s["frames"],
+                     "NP": "-".join(map(str, s["NP"])), "NL": "-".join(map(str, s["NL"])),
+                     "fps median": round(s["fps_median"], 2),
+                     "fps worst": round(s["fps_worst"], 2),
+                     **{f"{phase} ms": round(ms, 3) for phase, ms in s["median_ms"].items()}})
+    return pd.DataFrame(rows)
+
+
+def _html_tables(m: Measurements, tables: dict[str, Table]) -> str:
+    """The tables of the HTML page; a run over several hosts has one section per card (the
+    card and its hosts), each with its own Tables 1 and 2, floor and derived figures."""
+    names = ("1", "2", "floor", "derived")
+    parts = by_card(m)
+    if len(parts) == 1 and not parts[0][0]:
+        return "\n".join(html_fragment(tables[n], m, 2, header=n == "1") for n in names)
+    sections = [html_fragment(Table("hosts", "Run over several hosts: one section per card",
+                                    []), m, 2)]
+    for title, part in parts:
+        sections.append(f"<h2>{html.escape(title)}</h2>")
+        sections += [html_fragment(TABLES[n](part), part, 3, header=False) for n in names]
+    return "\n".join(sections)
+
+
+def _frames_html(runs: list[interactive.FrameRun]) -> str:
+    if not runs:
+        return ""
+    table = frames_table(runs).to_html(index=False, classes="linkbench", border=0)
+    return ("<h2>Frame rates (linkbench animate)</h2><p>Medians over the frames after the "
+            "warm-up; the worst frame gives fps worst; phases in ms.</p>" + table)
+
+
+def _quality_html(table: pd.DataFrame) -> str:
+    if table.empty:
+        return ""
+    shown = table.drop(columns=["a_min"]).assign(error=(100 * table["error"]).round(1),
+                                                 bias=(100 * table["bias"]).round(1))
+    return ("<h2>Quality against time</h2><p>Error and bias (%) against the path tracer, from "
+            "quality.csv; LC and frame ms (links plus K bounces) from this run.</p>"
+            + shown.to_html(index=False, classes="linkbench", border=0, float_format="{:.3g}".format))
+
+
+def write_site(m: Measurements, directory: Path, frame_runs: list[interactive.FrameRun] = (),
+               shared_plotly: str | None = None, quality: pd.DataFrame | None = None
+               ) -> list[Path]:
     """Writes table1.md (Table 1 with the derived figures and the links-per-second plot),
     table2.md (Table 2, the bandwidth floor and the stage breakdown), a CSV of each table,
     stats.csv, the PNG plots and index.html (the interactive charts, with plotly, then the
-    tables and the PNG plots). Files are rewritten atomically.
+    tables and the PNG plots). With ``frame_runs`` (``linkbench animate`` results) also
+    frames.csv and a frame-rate chart and table; with ``quality`` (a ``quality_times`` table)
+    quality_times.md, quality_times.csv and a chart of error against time. Files are
+    rewritten atomically.
 
+    Args:
+        shared_plotly: the URL, relative to index.html, of a shared compressed plotly.js
+            (``plotly_js.write_shared``); default: plotly.js inline.
     Returns:
         The paths written.
     """
@@ -63,9 +122,16 @@ def write_site(m: Measurements, directory: Path) -> list[Path]:
                                  ["stages.png"]),
         **{f"{'table' + n if n in ('1', '2') else n}.csv": csv_text(t) for n, t in tables.items()},
     }
-    body = "\n".join(html_fragment(tables[n], m, 2, header=n == "1")
-                     for n in ("1", "2", "floor", "derived"))
-    charts = interactive.charts_html(m) if interactive.available() else ""
+    body = _html_tables(m, tables)
+    if frame_runs:
+        documents["frames.csv"] = frames_table(list(frame_runs)).to_csv(index=False)
+        body += _frames_html(list(frame_runs))
+    if quality is not None and not quality.empty:
+        documents["quality_times.md"] = quality_markdown(quality)
+        documents["quality_times.csv"] = quality.to_csv(index=False)
+        body += _quality_html(quality)
+    charts = (interactive.charts_html(m, frame_runs, shared_plotly, quality)
+              if interactive.available() else "")
     body = charts + "\n" + body  # the interactive charts open the page, the tables below
     body += "".join(f"<h2>{name[:-4].replace('_', ' ')}</h2><img src='{name}' alt='{name}'>"
                     for name in PLOTS)

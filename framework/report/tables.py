@@ -15,7 +15,7 @@ import pandas as pd
 
 from framework.core.stages import target_label
 from framework.harness.repetition import LINK_CREATION
-from framework.report.load import Measurements
+from framework.report.load import Measurements, several_hosts
 from framework.report.paper import PAPER_CARD, paper_row
 from framework.report.stats import derived, preferred_mode, stage_stats
 
@@ -128,17 +128,28 @@ def _table1_block(per: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(records)
 
 
+def _card_targets(m: Measurements) -> list[tuple[str, str, str | None]]:
+    """(backend, device, heading): ``targets``, or where several hosts measured ``m``, by card,
+    each block headed with its card (``backend on device@host (card)``)."""
+    if not several_hosts(m.summaries):
+        return [(backend, device, None) for backend, device in targets(m.summaries)]
+    cards = (m.context or {}).get("cards") or {}
+    headed = [(cards.get(f"{b}:{d}", "?"), b, d) for b, d in targets(m.summaries)]
+    return [(b, d, f"{b} on {d} ({card})") for card, b, d in sorted(headed)]
+
+
 def table1(m: Measurements) -> Table:
-    """Table 1 with one block per backend x device."""
+    """Table 1 with one block per backend x device (per host and card, where several hosts
+    measured the run)."""
     per = _per_method(m)
     blocks = []
-    for backend, device in targets(m.summaries):
+    for backend, device, heading in _card_targets(m):
         mine = per[(per["backend"] == backend) & (per["device"] == device)]
         modes = sorted(set(mine["mode"].dropna()))
         timing = sorted(set(mine["timing"].dropna()))
         notes = [f"LC and IT from mode {', '.join(modes) or '-'}; "
                  f"timed by {', '.join(timing) or '-'}"]
-        blocks.append(Block(backend, device, _table1_block(mine), notes))
+        blocks.append(Block(backend, device, _table1_block(mine), notes, heading))
     blocks += across_backends(m).blocks
     notes = ["NP and MB of AR (IV NP apart), NL links, LC link creation ms, IT1-IT3 ms for 1-3 "
              "bounces, all medians of the repetitions; Mlinks/s = NL / LC",

@@ -2,20 +2,26 @@
 
     linkbench report results/table1-... --table 1 --format md --out table1.md
     linkbench report results/table1-... --site reports/cpu      # tables, plots, index.html
+    linkbench report RUN --site OUT --frames ANIMATE_RESULTS     # with the frame rates
     linkbench report benchmarks.json --table 2                  # pytest-benchmark JSON
 """
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Optional
 
 import typer
 
 from framework.core.atomic import check_outputs
+from framework.harness.frame_results import read_results
 from framework.core.errors import ConfigError
 from framework.harness.results import write_atomic
 from framework.report import FORMATS, TABLES, build_table, load, render, write_site
+from framework.report.interactive import FrameRun
+from framework.report.plotly_js import write_shared
+from framework.report.quality_times import quality_times, read_quality
 
 
 def report(source: Path = typer.Argument(..., help="Run directory (linkbench run --out) or "
@@ -29,6 +35,18 @@ def report(source: Path = typer.Argument(..., help="Run directory (linkbench run
            site: Optional[Path] = typer.Option(None, "--site",
                                                help="Write every table (md, csv), the PNG plots "
                                                     "and index.html into this directory."),
+           frames: Optional[list[Path]] = typer.Option(
+               None, "--frames", help="With --site: a linkbench animate --results directory, "
+                                      "for the frame-rate chart and table (repeatable)."),
+           plotly_js: Optional[Path] = typer.Option(
+               None, "--plotly-js", help="With --site: write one shared compressed plotly.js "
+                                         "to this file and load it from there, instead of "
+                                         "inline in index.html (for several sites side by "
+                                         "side)."),
+           quality: Optional[Path] = typer.Option(
+               None, "--quality", help="With --site: a quality.csv of linkbench quality, set "
+                                       "against this run's times (error against ms per "
+                                       "backend x device)."),
            ) -> None:
     """Report a run: the paper's Table 1 or 2 beside the GTX 260 figures, with ratios.
 
@@ -38,18 +56,36 @@ def report(source: Path = typer.Argument(..., help="Run directory (linkbench run
     if fmt not in FORMATS:
         raise ConfigError("command line", "--format", fmt, f"one of {list(FORMATS)}")
     # Report files are derived, so an existing one is replaced (a regular file only).
-    check_outputs({"--out": out}, force=True, directories={"--site": site})
+    check_outputs({"--out": out, "--plotly-js": plotly_js}, force=True,
+                  directories={"--site": site})
     measurements = load(source)
     if site is not None:
-        for path in write_site(measurements, site):
-            typer.echo(f"wrote {path}")
+        _write_site(measurements, site, frames or [], plotly_js, quality)
         return
+    for key, value in (("--frames", frames), ("--plotly-js", plotly_js), ("--quality", quality)):
+        if value:
+            shown = value[0] if isinstance(value, list) else value
+            raise ConfigError("command line", key, str(shown), "--site DIR as well")
     text = render(build_table(measurements, table), measurements, fmt)
     if out is None:
         typer.echo(text, nl=False)
         return
     write_atomic(out, text)
     typer.echo(f"wrote {out}")
+
+
+def _write_site(measurements, site: Path, frames: list[Path], plotly_js: Path | None,
+                quality: Path | None) -> None:
+    """The site, with the frame runs and quality.csv read first (a bad --frames directory or
+    --quality file writes nothing)."""
+    runs = [FrameRun(*read_results(directory)) for directory in frames]
+    joined = None if quality is None else quality_times(measurements, read_quality(quality))
+    shared = None
+    if plotly_js is not None:
+        typer.echo(f"wrote {write_shared(plotly_js)}")
+        shared = Path(os.path.relpath(plotly_js.resolve(), site.resolve())).as_posix()
+    for path in write_site(measurements, site, runs, shared, joined):
+        typer.echo(f"wrote {path}")
 
 
 def register(app: typer.Typer) -> None:
