@@ -13,6 +13,9 @@ from tests.imports import ROOT, cycles, first_party, import_graph, modules
 # From the top down; a module may import its own layer or a lower one.
 LAYERS = ("cli", "report", "harness", "dynamic", "flow", "core")
 GPU_LIBRARIES = ("warp", "torch", "pyopencl", "cupy", "triton")
+# Optional extras that framework/ imports only where they are used, so that without them
+# nothing else changes (the cluster, the report's charts, the path tracer, NVML).
+OPTIONAL_LIBRARIES = ("ray", "plotly", "mitsuba", "pynvml")
 BACKENDS = ("reference", "warp", "torch", "opencl")
 # Every backend's modules, one per stage group (docs/writing-a-backend.md).
 SKELETON = ("backend", "device", "scene", "patch", "refine", "tree", "recode", "reduce", "light",
@@ -74,7 +77,7 @@ def test_no_import_cycles():
 def test_framework_imports_no_gpu_library_at_module_level():
     found = [f"{imp.source}:{imp.line} imports {imp.target}" for imp in import_graph()
              if imp.source.startswith("framework") and imp.top_level
-             and imp.target.split(".")[0] in GPU_LIBRARIES]
+             and imp.target.split(".")[0] in GPU_LIBRARIES + OPTIONAL_LIBRARIES]
     assert found == [], "\n".join(found)
 
 
