@@ -8,7 +8,8 @@
 # and index.html (`linkbench report RUN_DIR --site OUT_DIR`); each file's header gives the run's
 # date, machine, versions and exact command from its manifest. The sites share one compressed
 # plotly.js, reports/plotly.gz.js, instead of 4.8 MB inline in each index.html. Fails if a PNG
-# is over 150 KB. Set LINKBENCH to the command to use (default: linkbench on PATH).
+# is over 150 KB. Set LINKBENCH to the command to use (default: linkbench on PATH), and
+# QUALITY_CSV to a quality.csv of `linkbench quality` to set its errors against the run's times.
 set -euo pipefail
 
 usage="usage: $0 RUN_DIR [OUT_DIR [FRAMES_DIR ...]]"
@@ -24,7 +25,10 @@ if [[ ! -f "$run_dir/manifest.json" ]]; then
 fi
 frames=()
 for directory in "$@"; do frames+=(--frames "$directory"); done
-"$linkbench" report "$run_dir" --site "$out_dir" --plotly-js "$here/plotly.gz.js" "${frames[@]}"
+quality=()
+if [[ -n "${QUALITY_CSV:-}" ]]; then quality=(--quality "$QUALITY_CSV"); fi
+"$linkbench" report "$run_dir" --site "$out_dir" --plotly-js "$here/plotly.gz.js" "${frames[@]}" \
+    "${quality[@]}"
 for png in "$out_dir"/links_per_second.png "$out_dir"/stages.png; do
     size=$(stat -c %s "$png")
     if (( size > 150 * 1024 )); then
