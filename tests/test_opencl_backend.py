@@ -236,3 +236,115 @@ def test_scene_without_links_runs_through(backend, method):
                            Camera((0.5, 0.5, 3.0), (0.5, 0.5, 0.0), width=8, height=8),
                            RenderOptions(smooth=True))
     assert image.shape == (8, 8, 3) and not image.any()
+
+
+# ----- float atomics, bin search precision, work-group probe, fast path ------------------------
+@pytest.mark.parametrize("extensions, cl3, define, std", [
+    ({"cl_nv_device_attribute_query", "cl_khr_fp64"}, True, "-DHAVE_NV_FLOAT_ATOMIC_ADD",
+     "-cl-std=CL1.2"),
+    ({"cl_ext_float_atomics", "cl_nv_device_attribute_query"}, True, "-DHAVE_FLOAT_ATOMIC_ADD",
+     "-cl-std=CL3.0"),
+    ({"cl_ext_float_atomics"}, False, None, "-cl-std=CL1.2"),
+    ({"cl_khr_fp64"}, True, None, "-cl-std=CL1.2")])
+def test_native_float_add_is_chosen_from_the_extensions(extensions, cl3, define, std):
+    from backends.opencl.kernels.programs import DeviceFeatures, build_options
+
+    features = DeviceFeatures.from_extensions(extensions, cl3, True)
+    options = build_options(features, False, features.float_atomic_add, False)
+    assert features.float_atomic_add == (define is not None)
+    assert std in options
+    native = {"-DHAVE_NV_FLOAT_ATOMIC_ADD", "-DHAVE_FLOAT_ATOMIC_ADD"} & set(options)
+    assert native == ({define} if define else set())
+
+
+def test_bin_search_double_is_a_build_option(backend):
+    if not backend.runtime.features.fp64:
+        pytest.skip("device without cl_khr_fp64")
+    assert "-DBIN_SEARCH_DOUBLE" in backend.runtime.programs.options
+    single = OpenCLBackend(DEVICES[0], bin_search_double=False)
+    assert "-DBIN_SEARCH_DOUBLE" not in single.runtime.programs.options
+
+
+def test_float32_bin_search_still_matches_the_reference_on_the_box():
+    """The float32 bin search (devices without fp64) with its boundary tolerance."""
+    if not DEVICES:
+        pytest.skip("no OpenCL device present")
+    from framework.core.geometry import BinTables
+    from framework.harness.conformance import compare_link_creation
+    from framework.harness.runs import host_link_creation
+
+    config = LinkConfig(64, 1 / 64, "ar")
+    _, want = host_link_creation("reference", "cpu", cornell_box(), config)
+    _, got = link_creation(OpenCLBackend(DEVICES[0], bin_search_double=False), cornell_box(),
+                           config)
+    result = compare_link_creation(got, want, BinTables.build(config).cosine_weight)
+    assert result.ok, str(result)
+
+
+def test_work_group_choice_keeps_the_default_within_the_margin():
+    from backends.opencl.device_probe import MARGIN, candidates, pick
+
+    assert pick({32: 1.0, 64: 1.0 + MARGIN / 2, 128: 2.0}, 64) == 64
+    assert pick({32: 1.0, 64: 1.0 + 2 * MARGIN}, 64) == 32
+    assert pick({32: 1.0, 128: 0.5}, 64) == 128
+    assert candidates(1024) == (32, 64, 128, 256) and candidates(16) == (16,)
+
+
+def test_work_group_size_is_measured_once_per_device(backend, monkeypatch):
+    from backends.opencl import device_probe
+    from framework.core.geometry import SceneGeometry
+
+    geometry = SceneGeometry.build(cornell_box(), LinkConfig(64, 1 / 16, "ar"))
+    scene = backend.upload(geometry)
+    monkeypatch.setattr(device_probe, "_CHOSEN", {})
+    times = device_probe.measure(backend.runtime, scene)
+    assert set(times) == set(device_probe.candidates(backend.runtime.device.max_work_group_size))
+    assert all(ms > 0 for ms in times.values())
+    chosen = device_probe.choose_local_size(backend.runtime, scene)
+    assert chosen in times and backend.runtime.local_size == chosen
+    monkeypatch.setattr(device_probe, "measure", lambda *args: pytest.fail("measured again"))
+    assert device_probe.choose_local_size(OpenCLBackend(DEVICES[0]).runtime, scene) == chosen
+
+
+def _observed_plan(backend, config):
+    from framework.core.geometry import SceneGeometry
+    from framework.flow.capacity import observe_link_creation, plan_capacities
+
+    geometry = SceneGeometry.build(cornell_box(), config)
+    scene = backend.upload(geometry)
+    _, sizes = observe_link_creation(backend, geometry, scene)
+    return scene, sizes, plan_capacities(sizes, geometry.tree.size)
+
+
+@pytest.mark.parametrize("method", ["ar", "iv"])
+def test_fast_replay_reads_only_its_status(backend, monkeypatch, method):
+    """A replay of a link creation plan enqueues everything and reads 5 ints, once."""
+    from backends.opencl.fast_plan import LinkCreationPlan
+
+    scene, sizes, capacities = _observed_plan(backend, LinkConfig(64, 1 / 64, method,
+                                                                  push_down=1))
+    plan = LinkCreationPlan(backend.runtime, scene, capacities)
+    reads = []
+    runtime = backend.runtime
+    monkeypatch.setattr(runtime, "read_item", lambda *a: pytest.fail("read_item in a replay"))
+    original = type(runtime).to_host
+    monkeypatch.setattr(runtime, "to_host",
+                        lambda array, length=None: reads.append(array.length)
+                        or original(runtime, array, length))
+    status = plan.replay(scene)
+    assert reads == [5]
+    assert not status.overflow
+    assert (status.links, status.patches) == (sizes.pushed[-1], sizes.patches)
+
+
+def test_fast_replay_flags_an_overflow(backend):
+    import dataclasses
+
+    from backends.opencl.fast_plan import LinkCreationPlan
+
+    scene, sizes, capacities = _observed_plan(backend, LinkConfig(64, 1 / 64, "iv"))
+    for field, value in (("links", sizes.links // 2), ("kept", sizes.kept // 2),
+                         ("patches", sizes.patches // 2),
+                         ("rounds", capacities.rounds[:-2])):
+        tight = dataclasses.replace(capacities, **{field: value})
+        assert LinkCreationPlan(backend.runtime, scene, tight).replay(scene).overflow, field

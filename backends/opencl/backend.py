@@ -2,8 +2,9 @@
 
 Stages enqueue kernels on one in-order profiling queue and return device arrays; only scan
 totals (the next queue's length, NP, kept links) are read to the host, once per stage that needs
-them. Programs are built once per context and build options (``build`` does it ahead of a run
-and reports the seconds apart from run time).
+them. The fast paths (``fast``) keep those counts on the device, launch at planned capacities
+and read one status at the end. Programs are built once per context and build options
+(``build`` does it ahead of a run and reports the seconds apart from run time).
 
 Every stage function takes the backend's ``Runtime`` (``device.Runtime``) first; the others are
 the stage's own arguments.
@@ -11,10 +12,14 @@ the stage's own arguments.
 
 from __future__ import annotations
 
-from backends.opencl import device, light, recode, reduce, refine, render, scene, tree
-from backends.opencl.device import Runtime, find_device
+from collections.abc import Callable
+from typing import Any
+
+from backends.opencl import device, fast, light, recode, reduce, refine, render, scene, tree
+from backends.opencl.device import find_device
+from backends.opencl.device_runtime import Runtime
 from framework.core.delegate import delegate_stages
-from framework.core.stages import Backend, Capabilities, DeviceInfo
+from framework.core.stages import Backend, Capabilities, DeviceInfo, StageGroup
 
 
 def _runtime(backend: OpenCLBackend) -> tuple:
@@ -47,6 +52,10 @@ class OpenCLBackend(Backend):
             the receiver's plane) again in double (cl_khr_fp64); None: where the device offers
             it; False keeps them float32, which then misses the conformance weight tolerance
             on a few such links.
+        bin_search_double: bin search and link distances in double from float64 face records
+            (cl_khr_fp64), as the reference computes them; None: where the device offers it;
+            False keeps float32 with a tolerance at sector boundaries, which may put a
+            near-tie link in the neighbouring bin.
 
     Raises:
         BackendUnavailableError: no such device (the message lists those present).
@@ -54,15 +63,17 @@ class OpenCLBackend(Backend):
     """
 
     name = "opencl"
-    capabilities = Capabilities(float64=False, atomics=True)
+    capabilities = Capabilities(float64=False, atomics=True, fused=fast.FUSED_GROUPS)
     light_bin_bytes = light.BIN_BYTES  # float4
 
     def __init__(self, device: str = "opencl", use_int64_atomics: bool | None = None,
                  use_float_atomic_add: bool | None = None,
-                 form_factor_double: bool | None = None):
+                 form_factor_double: bool | None = None, bin_search_double: bool | None = None):
         named = find_device(device)
         super().__init__(named.name)
-        self.runtime = Runtime(named, use_int64_atomics, use_float_atomic_add, form_factor_double)
+        self.runtime = Runtime(named, use_int64_atomics, use_float_atomic_add, form_factor_double,
+                               bin_search_double)
+        self.release_caches()
 
     @classmethod
     def devices(cls) -> list[DeviceInfo]:
@@ -71,6 +82,13 @@ class OpenCLBackend(Backend):
     @classmethod
     def absent_devices(cls) -> list[str]:
         return device.absent_devices()
+
+    def release_caches(self) -> None:
+        """Drops the fast paths' capacity plans (``fast.fused_paths``)."""
+        self._fused = fast.fused_paths(self, self.runtime)
+
+    def fused(self, group: StageGroup) -> Callable[..., Any] | None:
+        return self._fused.get(group)
 
     def build(self) -> dict[str, float]:
         """Builds every program now; the host seconds per program (``device.build``)."""

@@ -11,7 +11,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from backends.opencl.device import DeviceArray, Runtime
+from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.kernels.scan import exclusive_scan, scan_total
 from backends.opencl.scene import DeviceScene, Recoded, Tree
 from framework.core.outputs import LightField
@@ -39,6 +39,8 @@ class LightState:
         dmin: float32 (NP * nb), IV distance of the link that wrote each bin; None for AR.
         levels: the tree's inner patches per level (push and pull go level by level).
         front_bins: nb.
+        direct: float4 (NP), the direct light init_light started from (the fused bounce's
+            local step reads it).
     """
 
     incident: DeviceArray
@@ -47,6 +49,7 @@ class LightState:
     dmin: DeviceArray | None
     levels: Levels
     front_bins: int
+    direct: DeviceArray | None = None
 
 
 def direct_light(runtime: Runtime, scene: DeviceScene, tree: Tree) -> DeviceArray:
@@ -101,7 +104,8 @@ def init_light(runtime: Runtime, scene: DeviceScene, tree: Tree,
         incident=runtime.full(bins, VEC4, zero), exitant=runtime.empty(bins, VEC4),
         incident_prev=None if scene.method_iv else runtime.full(bins, VEC4, zero),
         dmin=runtime.full(bins, np.float32, np.inf) if scene.method_iv else None,
-        levels=inner_levels(runtime, scene, tree), front_bins=scene.geometry.config.front_bins)
+        levels=inner_levels(runtime, scene, tree), front_bins=scene.geometry.config.front_bins,
+        direct=direct)
     _local(runtime, scene, tree, state, direct, use_incident=False)
     _pull(runtime, scene, tree, state, pull_incident=False)
     return state

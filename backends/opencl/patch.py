@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from backends.opencl.device import DeviceArray, Runtime
+from backends.opencl.device_runtime import DeviceArray, Runtime
 from framework.core.geometry import SceneGeometry
 
 #: float4 rows per face: (origin, area), u, v, normal, tangent, bitangent, box_min, box_max
 #: (``FACE_STRIDE`` of kernels/common.cl).
 FACE_ROWS = 8
+#: double4 rows per face of the float64 records: origin, u, v, normal, tangent, bitangent.
+FACE64_ROWS = 6
 NODE_ID = np.dtype((np.int32, 4))
 
 
@@ -38,6 +40,17 @@ def face_table(geometry: SceneGeometry) -> np.ndarray:
                                     faces.box_max)):
         table[:, slot, :3] = vectors
     table[:, 0, 3] = faces.area
+    return table
+
+
+def face_table64(geometry: SceneGeometry) -> np.ndarray:
+    """(F, 6, 4) float64: origin, u, v, normal, tangent, bitangent (w = 0) per face, the host's
+    float64 values, for the bin search in double (``FACE64_STRIDE`` of kernels/recode.cl)."""
+    faces = geometry.faces
+    table = np.zeros((faces.count, FACE64_ROWS, 4), dtype=np.float64)
+    for slot, vectors in enumerate((faces.origin, faces.u, faces.v, faces.normal,
+                                    faces.tangent, faces.bitangent)):
+        table[:, slot, :3] = vectors
     return table
 
 

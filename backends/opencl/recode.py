@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from backends.opencl.device import DeviceArray, Runtime
+from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.scene import DeviceScene, Links, Recoded, Tree, check_int32
 from framework.core.outputs import RecodedLinks
 
@@ -23,12 +23,13 @@ class Bins:
 
 
 def bin_search(runtime: Runtime, scene: DeviceScene, links: Links) -> Bins:
-    """fb_s, fb_r and kind per final link."""
+    """fb_s, fb_r and kind per final link (in double where ``runtime.bin_search_double``)."""
     fb_s = runtime.empty(links.count, np.int32)
     fb_r = runtime.empty(links.count, np.int32)
     kind = runtime.empty(links.count, np.int8)
-    runtime.launch("links", "bin_search", links.count, links.data, links.count, *scene.args,
-                   scene.geometry.bins.k, scene.method_iv, fb_s, fb_r, kind)
+    runtime.launch("links", "bin_search", links.count, links.data, links.count, links.count_at,
+                   *scene.args,
+                   scene.faces64, scene.geometry.bins.k, scene.method_iv, fb_s, fb_r, kind)
     return Bins(fb_s, fb_r, kind, links.count)
 
 
@@ -44,10 +45,10 @@ def recode_links(runtime: Runtime, scene: DeviceScene, tree: Tree, links: Links,
     n = links.count
     src, dst, sender = (runtime.empty(n, np.int32) for _ in range(3))
     weight, dist = runtime.empty(n, np.float32), runtime.empty(n, np.float32)
-    runtime.launch("links", "recode_links", n, links.data, n, *scene.args, tree.compact,
-                   front_bins, scene.cosine_weight, scene.method_iv, bins.fb_s, bins.fb_r,
-                   src, dst, sender, weight, dist)
-    return Recoded(src, dst, bins.kind, sender, weight, dist, n)
+    runtime.launch("links", "recode_links", n, links.data, n, links.count_at, *scene.args,
+                   scene.faces64, tree.compact, front_bins, scene.cosine_weight, scene.method_iv,
+                   bins.fb_s, bins.fb_r, src, dst, sender, weight, dist)
+    return Recoded(src, dst, bins.kind, sender, weight, dist, n, links.count_at)
 
 
 def recoded_to_host(runtime: Runtime, recoded: Recoded) -> RecodedLinks:

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from backends.opencl.device import DeviceArray, Runtime
+from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.kernels.scan import exclusive_scan, scan_total
 from backends.opencl.scene import DeviceScene, Recoded, Tree
 
@@ -40,13 +40,14 @@ def write_minimum(runtime: Runtime, scene: DeviceScene, tree: Tree, recoded: Rec
     if runtime.int64_atomics:
         key = runtime.full(num_bins, np.uint64, UINT64_MAX)
         runtime.launch("links", "write_minimum_key", n, recoded.dst, recoded.dist,
-                       recoded.sender, n, key)
+                       recoded.sender, n, recoded.count_at, key)
         return Minimum(key, None, None)
     dist_bits = runtime.full(num_bins, np.uint32, UINT32_MAX)
     sender = runtime.full(num_bins, np.int32, INT32_MAX)
-    runtime.launch("links", "write_minimum_dist", n, recoded.dst, recoded.dist, n, dist_bits)
+    runtime.launch("links", "write_minimum_dist", n, recoded.dst, recoded.dist, n,
+                   recoded.count_at, dist_bits)
     runtime.launch("links", "write_minimum_sender", n, recoded.dst, recoded.dist,
-                   recoded.sender, n, dist_bits, sender)
+                   recoded.sender, n, recoded.count_at, dist_bits, sender)
     return Minimum(None, dist_bits, sender)
 
 
@@ -56,22 +57,36 @@ def mark_longer_links(runtime: Runtime, recoded: Recoded, minimum: Minimum) -> D
     keep = runtime.empty(n, np.int8)
     if minimum.key is not None:
         runtime.launch("links", "mark_longer_key", n, recoded.dst, recoded.dist,
-                       recoded.sender, n, minimum.key, keep)
+                       recoded.sender, n, recoded.count_at, minimum.key, keep)
     else:
         runtime.launch("links", "mark_longer_pair", n, recoded.dst, recoded.dist,
-                       recoded.sender, n, minimum.dist_bits, minimum.sender, keep)
+                       recoded.sender, n, recoded.count_at, minimum.dist_bits,
+                       minimum.sender, keep)
     return keep
 
 
 def compact_links(runtime: Runtime, recoded: Recoded, keep: DeviceArray) -> Recoded:
     """The kept recoded links, in their order (scan of ``keep``, then a scatter)."""
-    n = recoded.count
-    offsets = exclusive_scan(runtime, "flag", keep, n)
+    offsets = exclusive_scan(runtime, "flag", keep, recoded.count)
     kept = scan_total(runtime, offsets)
-    src, dst, sender = (runtime.empty(kept, np.int32) for _ in range(3))
-    kind = runtime.empty(kept, np.int8)
-    weight, dist = runtime.empty(kept, np.float32), runtime.empty(kept, np.float32)
-    runtime.launch("links", "compact_links", n, keep, offsets, n, recoded.src, recoded.dst,
-                   recoded.kind, recoded.sender, recoded.weight, recoded.dist,
-                   src, dst, kind, sender, weight, dist)
-    return Recoded(src, dst, kind, sender, weight, dist, kept)
+    return compact_into(runtime, recoded, keep, offsets, kept)
+
+
+def compact_into(runtime: Runtime, recoded: Recoded, keep: DeviceArray, offsets: DeviceArray,
+                 capacity: int, guarded_at: DeviceArray | None = None,
+                 kept_at: DeviceArray | None = None) -> Recoded:
+    """Scatters the kept links to new arrays of ``capacity`` slots.
+
+    Args:
+        offsets: int32 (count + 1), the exclusive scan of ``keep``.
+        capacity: the kept links (staged), or the planned slots (fast path).
+        guarded_at, kept_at: fast path, int32 (1) each on the device: the input length, 0 where
+            the kept links overflowed ``capacity``; and the kept length.
+    """
+    src, dst, sender = (runtime.empty(capacity, np.int32) for _ in range(3))
+    kind = runtime.empty(capacity, np.int8)
+    weight, dist = runtime.empty(capacity, np.float32), runtime.empty(capacity, np.float32)
+    runtime.launch("links", "compact_links", recoded.count, keep, offsets, recoded.count,
+                   guarded_at, recoded.src, recoded.dst, recoded.kind, recoded.sender,
+                   recoded.weight, recoded.dist, src, dst, kind, sender, weight, dist)
+    return Recoded(src, dst, kind, sender, weight, dist, capacity, kept_at)

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from backends.opencl.device import DeviceArray, Runtime
+from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.kernels.scan import exclusive_scan, scan_total
 from backends.opencl.scene import INT32_LIMIT, DeviceScene, Links, check_int32, empty_links
 from framework.core.geometry import EPS_RELATIVE_TO_DIAGONAL
@@ -31,7 +31,8 @@ def oracle(runtime: Runtime, scene: DeviceScene, queue: Links) -> Decisions:
     from the bounding boxes in its two faces' records."""
     decision = runtime.empty(queue.count, np.int8)
     bins = scene.geometry.bins
-    runtime.launch("links", "oracle", queue.count, queue.data, queue.count, *scene.args,
+    runtime.launch("links", "oracle", queue.count, queue.data, queue.count, queue.count_at,
+                   *scene.args,
                    EPS_RELATIVE_TO_DIAGONAL, float(bins.omega_bin), scene.method_iv,
                    decision)
     return Decisions(decision, queue.count)
@@ -74,9 +75,9 @@ def refine(runtime: Runtime, scene: DeviceScene, queue: Links, decisions: Decisi
     """
     output = _grown(runtime, links, scanned.num_final)
     next_queue = empty_links(runtime, scanned.num_children)
-    runtime.launch("links", "refine", queue.count, queue.data, queue.count, decisions.decision,
-                   scanned.offsets, scene.tree_offset, scene.num_faces, next_queue,
-                   output.data, output.count)
+    runtime.launch("links", "refine", queue.count, queue.data, queue.count, None,
+                   decisions.decision, scanned.offsets, scene.tree_offset, scene.num_faces,
+                   next_queue, output.data, output.count, None)
     return (Links(next_queue, scanned.num_children),
             Links(output.data, output.count + scanned.num_final))
 

@@ -7,7 +7,7 @@ import functools
 
 import numpy as np
 
-from backends.opencl.device import DeviceArray, Runtime
+from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.light import VEC4, LightState
 from backends.opencl.patch import vec4
 from backends.opencl.scene import DeviceScene, Tree

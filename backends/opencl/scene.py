@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from backends.opencl import patch
-from backends.opencl.device import DeviceArray, Runtime
+from backends.opencl.device_runtime import DeviceArray, Runtime
 from framework.core.errors import LinkbenchError
 from framework.core.geometry import SceneGeometry
 
@@ -40,6 +40,9 @@ class DeviceScene:
         roots: int2 (F (F - 1)), the initial links.
         materials: float4 (F * 2): (albedo, 0), (emission, 0) per face.
         lights: float4 (NLt * 4): (origin, area), (u, 0), (v, 0), (radiance, 0) per light.
+        faces64: double4 (F * 6): origin, u, v, normal, tangent, bitangent per face in float64
+            (``patch.face_table64``) where the runtime searches bins in double, else a
+            one-element placeholder.
     """
 
     geometry: SceneGeometry
@@ -51,6 +54,7 @@ class DeviceScene:
     roots: Links
     materials: DeviceArray
     lights: DeviceArray
+    faces64: DeviceArray
 
     @property
     def num_faces(self) -> int:
@@ -73,10 +77,15 @@ class DeviceScene:
 @dataclass(frozen=True)
 class Links:
     """A queue or list of links: ``data`` int2 (capacity) (sender, receiver) global TREE
-    indices, of which the first ``count`` are valid."""
+    indices, of which the first ``count`` are valid.
+
+    In the fast path ``count_at`` (int32 (1) on the device) holds the length and ``count`` is
+    the launch size (a planned capacity, at least the length); kernels read the length there.
+    """
 
     data: DeviceArray
     count: int
+    count_at: DeviceArray | None = None
 
     @property
     def capacity(self) -> int:
@@ -99,7 +108,7 @@ class Tree:
 @dataclass(frozen=True)
 class Recoded:
     """Recoded links: src, dst, sender (compact index of s) int32, kind char, weight and dist
-    float32, all (count)."""
+    float32, all (count); ``count_at`` as for ``Links``."""
 
     src: DeviceArray
     dst: DeviceArray
@@ -108,6 +117,7 @@ class Recoded:
     weight: DeviceArray
     dist: DeviceArray
     count: int
+    count_at: DeviceArray | None = None
 
 
 def upload(runtime: Runtime, geometry: SceneGeometry) -> DeviceScene:
@@ -131,7 +141,9 @@ def upload(runtime: Runtime, geometry: SceneGeometry) -> DeviceScene:
         cosine_weight=runtime.upload(geometry.bins.cosine_weight.astype(np.float32)),
         roots=Links(_upload_links(runtime, roots), roots.shape[0]),
         materials=runtime.upload(patch.material_table(geometry)),
-        lights=runtime.upload(patch.light_table(geometry)))
+        lights=runtime.upload(patch.light_table(geometry)),
+        faces64=(runtime.upload(patch.face_table64(geometry)) if runtime.bin_search_double
+                 else runtime.full(1, np.float32, 0.0)))
 
 
 def initial_links(runtime: Runtime, scene: DeviceScene) -> Links:

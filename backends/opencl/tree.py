@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from backends.opencl.device import DeviceArray, Runtime
+from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.kernels.scan import exclusive_scan, scan_total
 from backends.opencl.scene import DeviceScene, Links, Tree, check_int32, empty_links
 from framework.core.outputs import CompactTree
@@ -15,7 +15,8 @@ def mark_used_patches(runtime: Runtime, scene: DeviceScene, links: Links) -> Dev
     """TREE marks, char (T): linked patches, closed level by level from the deepest up."""
     size = scene.tree_size
     marks = runtime.full(size, np.int8, 0)
-    runtime.launch("links", "mark_linked", links.count, links.data, links.count, marks)
+    runtime.launch("links", "mark_linked", links.count, links.data, links.count, links.count_at,
+                   marks)
     for level in range(scene.geometry.tree.depth, 0, -1):
         runtime.launch("links", "close_marks", size, marks, size, scene.tree_offset,
                        scene.num_faces, level)
@@ -42,14 +43,14 @@ def push_down(runtime: Runtime, scene: DeviceScene, tree: Tree, links: Links) ->
         IndexRangeError: the pushed-down links would exceed int32 indices.
     """
     counts = runtime.empty(links.count, np.int32)
-    runtime.launch("links", "push_count", links.count, links.data, links.count, tree.compact,
-                   tree.first_child, counts)
+    runtime.launch("links", "push_count", links.count, links.data, links.count, None,
+                   tree.compact, tree.first_child, counts)
     offsets = exclusive_scan(runtime, "count", counts, links.count)
     total = scan_total(runtime, offsets)
     check_int32("the number of pushed-down links", total)
     out = empty_links(runtime, total)
-    runtime.launch("links", "push_write", links.count, links.data, links.count, tree.compact,
-                   tree.first_child, tree.key, offsets, out)
+    runtime.launch("links", "push_write", links.count, links.data, links.count, None,
+                   tree.compact, tree.first_child, tree.key, offsets, out)
     return Links(out, total)
 
 

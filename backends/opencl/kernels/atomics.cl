@@ -1,7 +1,10 @@
 /* Float atomic add on global memory: the native cl_ext_float_atomics add where it is asked for
- * (HAVE_FLOAT_ATOMIC_ADD, built as OpenCL C 3.0) and the compiler reports global fp32 add, else
- * a compare-and-swap loop on the float's bits (OpenCL 1.1 core 32-bit atomics). The kernel
- * float_atomic_add_is_native tells the host which one was built. */
+ * (HAVE_FLOAT_ATOMIC_ADD, built as OpenCL C 3.0) and the compiler reports global fp32 add; on
+ * NVIDIA's platform (HAVE_NV_FLOAT_ATOMIC_ADD) the PTX reduction red.global.add.f32 inline,
+ * which NVIDIA's OpenCL compiler accepts (generic addressing of a __global pointer: the
+ * address is the pointer's value); else a compare-and-swap loop on the float's bits (OpenCL
+ * 1.1 core 32-bit atomics). The kernel float_atomic_add_is_native tells the host which one was
+ * built. */
 
 #if defined(HAVE_FLOAT_ATOMIC_ADD) && defined(__opencl_c_ext_fp32_global_atomic_add)
 #define NATIVE_FLOAT_ATOMIC_ADD 1
@@ -9,6 +12,12 @@ inline void atomic_add_float(volatile __global float *address, float value)
 {
     atomic_fetch_add_explicit((volatile __global atomic_float *)address, value,
                               memory_order_relaxed, memory_scope_device);
+}
+#elif defined(HAVE_NV_FLOAT_ATOMIC_ADD)
+#define NATIVE_FLOAT_ATOMIC_ADD 1
+inline void atomic_add_float(volatile __global float *address, float value)
+{
+    asm volatile("red.global.add.f32 [%0], %1;" :: "l"(address), "f"(value) : "memory");
 }
 #else
 #define NATIVE_FLOAT_ATOMIC_ADD 0

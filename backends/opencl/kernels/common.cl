@@ -35,6 +35,13 @@
 #define RADIANCE 0
 #define ANTIRADIANCE 1
 
+/* Element counts of the link kernels: the host's value `count_host`, or, where the pointer
+ * `count_at` is not NULL, the value the device holds there. The staged stages pass the host
+ * count and NULL; the fast path launches at its planned capacity and passes the count it keeps
+ * on the device, so no count is read to the host. */
+#define COUNT_ARGS const int count_host, __global const int *count_at
+#define COUNT_OF() (count_at ? count_at[0] : count_host)
+
 /* Summed from +0 in order x, y, z, as NumPy's einsum does: a sum of zero products is +0. */
 inline float dot3(float3 a, float3 b) { return ((0.0f + a.x * b.x) + a.y * b.y) + a.z * b.z; }
 

@@ -19,7 +19,8 @@ import pyopencl as cl
 
 #: Program name -> kernel source files, concatenated in order.
 PROGRAM_SOURCES: dict[str, tuple[str, ...]] = {
-    "links": ("common.cl", "patch.cl", "refine.cl", "tree.cl", "recode.cl", "reduce.cl"),
+    "links": ("common.cl", "patch.cl", "refine.cl", "tree.cl", "recode.cl", "reduce.cl",
+              "fast.cl"),
     "light": ("common.cl", "patch.cl", "atomics.cl", "ray.cl", "light.cl", "render.cl"),
     "scan_decision": ("scan.cl",),
     "scan_flag": ("scan.cl",),
@@ -46,26 +47,40 @@ class DeviceFeatures:
     Attributes:
         int64_atomics: cl_khr_int64_base_atomics and cl_khr_int64_extended_atomics (64-bit
             atom_min for the IV write minimum in one pass).
-        float_atomic_add: cl_ext_float_atomics and OpenCL C 3.0 (a native float add for the AR
-            gather may exist; the compiled program says whether it has global fp32 add).
+        float_atomic_add: a native float add for the AR gather may exist: cl_ext_float_atomics
+            and OpenCL C 3.0 (the compiled program says whether it has global fp32 add), or
+            NVIDIA's platform (``nvidia_float_atomic_add``).
         correctly_rounded_sqrt: CL_FP_CORRECTLY_ROUNDED_DIVIDE_SQRT for float.
-        fp64: cl_khr_fp64 (ill-conditioned recode form factors are evaluated again in double).
+        fp64: cl_khr_fp64 (the bin search in double; ill-conditioned recode form factors are
+            evaluated again in double).
+        nvidia_float_atomic_add: NVIDIA's platform (its ``cl_nv_*`` extensions) without
+            cl_ext_float_atomics: the float add is PTX ``red.global.add.f32`` inline, which
+            NVIDIA's OpenCL compiler accepts.
     """
 
     int64_atomics: bool
     float_atomic_add: bool
     correctly_rounded_sqrt: bool
     fp64: bool
+    nvidia_float_atomic_add: bool = False
 
     @classmethod
     def of(cls, device: cl.Device) -> DeviceFeatures:
         extensions = set(device.extensions.split())
         rounded = bool(device.single_fp_config & cl.device_fp_config.CORRECTLY_ROUNDED_DIVIDE_SQRT)
+        return cls.from_extensions(extensions, _opencl_c_3(device), rounded)
+
+    @classmethod
+    def from_extensions(cls, extensions: set[str], opencl_c_3: bool,
+                        correctly_rounded_sqrt: bool) -> DeviceFeatures:
+        """The features of a device with these extension names."""
+        ext_float = "cl_ext_float_atomics" in extensions and opencl_c_3
+        nvidia = not ext_float and "cl_nv_device_attribute_query" in extensions
         return cls(
             int64_atomics={"cl_khr_int64_base_atomics",
                            "cl_khr_int64_extended_atomics"} <= extensions,
-            float_atomic_add="cl_ext_float_atomics" in extensions and _opencl_c_3(device),
-            correctly_rounded_sqrt=rounded, fp64="cl_khr_fp64" in extensions)
+            float_atomic_add=ext_float or nvidia, correctly_rounded_sqrt=correctly_rounded_sqrt,
+            fp64="cl_khr_fp64" in extensions, nvidia_float_atomic_add=nvidia)
 
 
 def _opencl_c_3(device: cl.Device) -> bool:
@@ -79,18 +94,19 @@ def _opencl_c_3(device: cl.Device) -> bool:
 
 
 def build_options(features: DeviceFeatures, use_int64_atomics: bool,
-                  use_float_atomic_add: bool, form_factor_double: bool) -> tuple[str, ...]:
-    """Options shared by every program: OpenCL C 1.2 (3.0 where the native float add is used),
-    correctly rounded divide and sqrt where offered, and the feature defines."""
-    options = ["-cl-std=CL3.0" if use_float_atomic_add else "-cl-std=CL1.2"]
+                  use_float_atomic_add: bool, form_factor_double: bool,
+                  bin_search_double: bool = False) -> tuple[str, ...]:
+    """Options shared by every program: OpenCL C 1.2 (3.0 where cl_ext_float_atomics' add is
+    used), correctly rounded divide and sqrt where offered, and the feature defines."""
+    nvidia_add = use_float_atomic_add and features.nvidia_float_atomic_add
+    cl3 = use_float_atomic_add and not nvidia_add
+    options = ["-cl-std=CL3.0" if cl3 else "-cl-std=CL1.2"]
     if features.correctly_rounded_sqrt:
         options.append("-cl-fp32-correctly-rounded-divide-sqrt")
-    if use_int64_atomics:
-        options.append("-DHAVE_INT64_ATOMICS")
-    if use_float_atomic_add:
-        options.append("-DHAVE_FLOAT_ATOMIC_ADD")
-    if form_factor_double:
-        options.append("-DFORM_FACTOR_DOUBLE")
+    flags = {"-DHAVE_INT64_ATOMICS": use_int64_atomics, "-DHAVE_FLOAT_ATOMIC_ADD": cl3,
+             "-DHAVE_NV_FLOAT_ATOMIC_ADD": nvidia_add, "-DFORM_FACTOR_DOUBLE": form_factor_double,
+             "-DBIN_SEARCH_DOUBLE": bin_search_double}
+    options.extend(flag for flag, wanted in flags.items() if wanted)
     return tuple(options)
 
 

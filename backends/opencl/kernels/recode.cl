@@ -1,29 +1,131 @@
 /* Bin encoding (ALGORITHM.md section 4): bin search, and recode with the clipped-polygon form
  * factor. One work-item per final link. Requires common.cl and patch.cl. */
 
-/* Bin search: receiver front bin of w^ = (c_s - c_r)/|c_s - c_r|, kind, and sender front bin
- * of -w^ (RADIANCE) or +w^ (ANTIRADIANCE). Directions within float32 rounding of a sector
- * boundary count as on it, the rounding of the coordinates of the link's two faces.
- * links: int2 (count); fb_s, fb_r: int (count); kind: char (count). */
-__kernel void bin_search(__global const int2 *links, const int count, SCENE_ARGS, const int k,
-                         const int method_iv, __global int *fb_s, __global int *fb_r,
-                         __global char *kind)
+/* Bin search in double (BIN_SEARCH_DOUBLE, devices with cl_khr_fp64): the centres, the
+ * direction, its frame coordinates and atan2 from the float64 face records (faces64), in the
+ * reference's operation order, so a direction within float32 rounding of a bin boundary gets the
+ * reference's bin (no tolerance needed). It runs for the near-ties only: every link is searched
+ * in float32 first, and one whose band, sector or kind lies within the float32 error bound of a
+ * boundary is searched again in double (double atan2 is several times slower on CPU devices).
+ * faces64: double4 (F * FACE64_STRIDE) per face: origin, u, v, normal, tangent, bitangent
+ * (w = 0). */
+#define FACE64_STRIDE 6
+#ifdef BIN_SEARCH_DOUBLE
+#pragma OPENCL EXTENSION cl_khr_fp64 : enable
+#define FACES64_ARG __global const double4 *faces64
+#define BIN_TYPE double
+#define BIN_TYPE3 double3
+
+inline double dot3_d(double3 a, double3 b) { return ((0.0 + a.x * b.x) + a.y * b.y) + a.z * b.z; }
+
+/* Centre of the patch at a global TREE index: origin + a u + b v, a = (i + 1/2) / 2^level. */
+inline double3 centre_d(FACES64_ARG, __global const int4 *node_ids, int index)
 {
+    int4 id = node_ids[index];
+    __global const double4 *f = faces64 + FACE64_STRIDE * id.x;
+    double size = 1.0 / (double)(1 << id.y);
+    double a = ((double)id.z + 0.5) * size, b = ((double)id.w + 0.5) * size;
+    return (f[0].xyz + a * f[1].xyz) + b * f[2].xyz;
+}
+
+/* Front bin of unit direction w in the frame of face `face` (rows 4, 5, 3: t, b, n). */
+inline int front_bin_d(FACES64_ARG, int face, double3 w, int k)
+{
+    __global const double4 *f = faces64 + FACE64_STRIDE * face;
+    double x = dot3_d(w, f[4].xyz), y = dot3_d(w, f[5].xyz);
+    double z = fmax(dot3_d(w, f[3].xyz), 0.0);
+    int iz = clamp((int)floor((z + 1.0) * (double)k), 0, 2 * k - 1);
+    int ip = clamp((int)floor((atan2(y, x) + M_PI) * (double)k / M_PI), 0, 2 * k - 1);
+    return (iz - k) * 2 * k + ip;
+}
+
+/* c_s - c_r of a link in double. */
+inline double3 link_direction(FACES64_ARG, __global const int4 *node_ids, int2 link)
+{
+    return centre_d(faces64, node_ids, link.x) - centre_d(faces64, node_ids, link.y);
+}
+
+/* Bins and kind of a link in double (the exact search). */
+inline void bin_search_d(FACES64_ARG, __global const int4 *node_ids, int2 link, int k,
+                         int method_iv, int *fb_s, int *fb_r, char *kind)
+{
+    int face_s = node_ids[link.x].x, face_r = node_ids[link.y].x;
+    double3 d = link_direction(faces64, node_ids, link);
+    double3 w_hat = d / sqrt(dot3_d(d, d));
+    *fb_r = front_bin_d(faces64, face_r, w_hat, k);
+    int radiance = method_iv || dot3_d(faces64[FACE64_STRIDE * face_s + 3].xyz, -d) > 0.0;
+    *kind = radiance ? RADIANCE : ANTIRADIANCE;
+    *fb_s = front_bin_d(faces64, face_s, radiance ? -w_hat : w_hat, k);
+}
+
+/* Margin, in units of the float32 direction's rounding bound (direction_tolerance), within
+ * which a float32 band, sector or kind counts as a possible near-tie and the link is searched
+ * again in double. Wide: a false alarm costs one double search, a miss a wrong bin. */
+#define NEAR_TIE_MARGIN 16.0f
+
+inline int near_integer(float v, float bound) { return fabs(v - rint(v)) <= bound; }
+
+/* Front bin in float32 (plain floor, no boundary rule); *near is set where the band or the
+ * sector value lies within its error bound of an integer (a bin boundary), or the direction is
+ * too close to the pole for its sector to be known. */
+inline int front_bin_near(float3 w, float3 t, float3 b, float3 n, int k, float tol, int *near)
+{
+    float bound = NEAR_TIE_MARGIN * tol;
+    float x = dot3(w, t), y = dot3(w, b);
+    float z = fmax(dot3(w, n), 0.0f);
+    float band = (z + 1.0f) * (float)k;
+    float rho = sqrt(x * x + y * y);
+    float sector = (fast_atan2(y, x) + M_PI_F) * (float)k / M_PI_F;
+    *near |= near_integer(band, (float)k * bound) || rho <= bound
+             || near_integer(sector, (float)k / M_PI_F * (bound / rho + 1e-6f));
+    int iz = clamp((int)floor(band), 0, 2 * k - 1);
+    return (iz - k) * 2 * k + clamp((int)floor(sector), 0, 2 * k - 1);
+}
+#else
+#define FACES64_ARG __global const float4 *faces64
+#endif
+
+/* Bin search: receiver front bin of w^ = (c_s - c_r)/|c_s - c_r|, kind, and sender front bin
+ * of -w^ (RADIANCE) or +w^ (ANTIRADIANCE). Where BIN_SEARCH_DOUBLE is defined, near-ties are
+ * searched again in double; otherwise (float32 only) directions within float32 rounding of a
+ * sector boundary count as on it, the rounding of the coordinates of the link's two faces.
+ * links: int2 (count); fb_s, fb_r: int (count); kind: char (count). */
+__kernel void bin_search(__global const int2 *links, COUNT_ARGS, SCENE_ARGS,
+                         FACES64_ARG, const int k, const int method_iv, __global int *fb_s,
+                         __global int *fb_r, __global char *kind)
+{
+    const int count = COUNT_OF();
     int gid = get_global_id(0);
     if (gid >= count)
         return;
     int2 link = links[gid];
+    int face_s = node_ids[link.x].x, face_r = node_ids[link.y].x;
     Patch s = patch_at(SCENE, link.x);
     Patch r = patch_at(SCENE, link.y);
     float3 d = s.centre - r.centre;
     float dist = norm3(d);
     float3 w_hat = d / dist;
-    float scale = pair_scale(faces, node_ids[link.x].x, node_ids[link.y].x);
-    float tol = direction_tolerance(scale, dist);
+    float tol = direction_tolerance(pair_scale(faces, face_s, face_r), dist);
+#ifdef BIN_SEARCH_DOUBLE
+    int near = 0;
+    int bin_r = front_bin_near(w_hat, r.tangent, r.bitangent, r.normal, k, tol, &near);
+    float facing = dot3(s.normal, -d);
+    near |= !method_iv && fabs(facing) <= NEAR_TIE_MARGIN * tol * dist;
+    int radiance = method_iv || facing > 0.0f;
+    char code = radiance ? RADIANCE : ANTIRADIANCE;
+    int bin_s = front_bin_near(radiance ? -w_hat : w_hat, s.tangent, s.bitangent, s.normal, k,
+                               tol, &near);
+    if (near)
+        bin_search_d(faces64, node_ids, link, k, method_iv, &bin_s, &bin_r, &code);
+    fb_r[gid] = bin_r;
+    fb_s[gid] = bin_s;
+    kind[gid] = code;
+#else
     fb_r[gid] = front_bin(w_hat, r.tangent, r.bitangent, r.normal, k, tol);
     int radiance = method_iv || dot3(s.normal, -d) > 0.0f;
     kind[gid] = radiance ? RADIANCE : ANTIRADIANCE;
     fb_s[gid] = front_bin(radiance ? -w_hat : w_hat, s.tangent, s.bitangent, s.normal, k, tol);
+#endif
 }
 
 /* Clip and Lambert sum, defined for float and (with cl_khr_fp64) double:
@@ -112,14 +214,15 @@ inline float form_factor(const float3 *corner, float3 centre, float3 normal)
 /* Recode: bins of the compact tree, weight and distance of every final link.
  * compact: int (T); cosine_weight: float (n/2); fb_s, fb_r: int (count);
  * src, dst, sender: int (count) (sender is the sender's compact index, for the IV tie rule);
- * weight, dist: float (count). */
-__kernel void recode_links(__global const int2 *links, const int count, SCENE_ARGS,
-                           __global const int *compact, const int front_bins,
+ * weight, dist: float (count); dist from the float64 centres where BIN_SEARCH_DOUBLE is defined. */
+__kernel void recode_links(__global const int2 *links, COUNT_ARGS, SCENE_ARGS,
+                           FACES64_ARG, __global const int *compact, const int front_bins,
                            __global const float *cosine_weight, const int method_iv,
                            __global const int *fb_s, __global const int *fb_r,
                            __global int *src, __global int *dst, __global int *sender,
                            __global float *weight, __global float *dist)
 {
+    const int count = COUNT_OF();
     int gid = get_global_id(0);
     if (gid >= count)
         return;
@@ -133,5 +236,10 @@ __kernel void recode_links(__global const int2 *links, const int count, SCENE_AR
     sender[gid] = s_idx;
     float ratio = M_PI_F * form_factor(s.corner, r.centre, r.normal) / cosine_weight[bin_r];
     weight[gid] = method_iv ? fmax(1.0f, ratio) : ratio;
+#ifdef BIN_SEARCH_DOUBLE
+    double3 d = link_direction(faces64, node_ids, link);
+    dist[gid] = (float)sqrt(dot3_d(d, d));
+#else
     dist[gid] = norm3(s.centre - r.centre);
+#endif
 }

@@ -11,9 +11,10 @@ inline ulong nearest_key(float d, int s) { return ((ulong)as_uint(d) << 32) | (u
 /* Write minimum, one pass: atom_min of (dist bits, sender) per receiver bin.
  * alpha: ulong (NP * n/2), filled with ULONG_MAX first. */
 __kernel void write_minimum_key(__global const int *dst, __global const float *dist,
-                                __global const int *sender, const int count,
+                                __global const int *sender, COUNT_ARGS,
                                 __global ulong *alpha)
 {
+    const int count = COUNT_OF();
     int gid = get_global_id(0);
     if (gid >= count)
         return;
@@ -23,9 +24,10 @@ __kernel void write_minimum_key(__global const int *dst, __global const float *d
 /* Mark longer links, one-pass form: keep the link whose key is its bin's minimum.
  * keep: char (count). */
 __kernel void mark_longer_key(__global const int *dst, __global const float *dist,
-                              __global const int *sender, const int count,
+                              __global const int *sender, COUNT_ARGS,
                               __global const ulong *alpha, __global char *keep)
 {
+    const int count = COUNT_OF();
     int gid = get_global_id(0);
     if (gid >= count)
         return;
@@ -36,8 +38,9 @@ __kernel void mark_longer_key(__global const int *dst, __global const float *dis
 /* Write minimum, two passes, pass 1: atomic_min of the dist bits per receiver bin.
  * alpha_dist: uint (NP * n/2), filled with UINT_MAX first. */
 __kernel void write_minimum_dist(__global const int *dst, __global const float *dist,
-                                 const int count, __global uint *alpha_dist)
+                                 COUNT_ARGS, __global uint *alpha_dist)
 {
+    const int count = COUNT_OF();
     int gid = get_global_id(0);
     if (gid >= count)
         return;
@@ -47,9 +50,10 @@ __kernel void write_minimum_dist(__global const int *dst, __global const float *
 /* Write minimum, pass 2: the smallest sender among the links at the bin's minimum dist.
  * alpha_sender: int (NP * n/2), filled with INT_MAX first. */
 __kernel void write_minimum_sender(__global const int *dst, __global const float *dist,
-                                   __global const int *sender, const int count,
+                                   __global const int *sender, COUNT_ARGS,
                                    __global const uint *alpha_dist, __global int *alpha_sender)
 {
+    const int count = COUNT_OF();
     int gid = get_global_id(0);
     if (gid >= count)
         return;
@@ -60,10 +64,11 @@ __kernel void write_minimum_sender(__global const int *dst, __global const float
 
 /* Mark longer links, two-pass form. keep: char (count). */
 __kernel void mark_longer_pair(__global const int *dst, __global const float *dist,
-                               __global const int *sender, const int count,
+                               __global const int *sender, COUNT_ARGS,
                                __global const uint *alpha_dist,
                                __global const int *alpha_sender, __global char *keep)
 {
+    const int count = COUNT_OF();
     int gid = get_global_id(0);
     if (gid >= count)
         return;
@@ -74,7 +79,7 @@ __kernel void mark_longer_pair(__global const int *dst, __global const float *di
 /* Compact links: copies the kept recoded links to their offsets (exclusive scan of keep,
  * int (count + 1)); every array is (count) in and (kept) out. */
 __kernel void compact_links(__global const char *keep, __global const int *offsets,
-                            const int count,
+                            COUNT_ARGS,
                             __global const int *src, __global const int *dst,
                             __global const char *kind, __global const int *sender,
                             __global const float *weight, __global const float *dist,
@@ -82,6 +87,7 @@ __kernel void compact_links(__global const char *keep, __global const int *offse
                             __global char *kind_out, __global int *sender_out,
                             __global float *weight_out, __global float *dist_out)
 {
+    const int count = COUNT_OF();
     int gid = get_global_id(0);
     if (gid >= count || !keep[gid])
         return;

@@ -33,10 +33,11 @@ inline float pair_eps(__global const float4 *faces, int fs, int fr, float eps_re
 /* Oracle: decision per queued link.
  * queue: int2 (count); decision: char (count), one of CULL, FINAL, SPLIT_*;
  * eps_relative: the plane tolerance over the diagonal of the link's two faces (1e-5). */
-__kernel void oracle(__global const int2 *queue, const int count, SCENE_ARGS,
+__kernel void oracle(__global const int2 *queue, COUNT_ARGS, SCENE_ARGS,
                      const float eps_relative, const float omega_bin, const int method_iv,
                      __global char *decision)
 {
+    const int count = COUNT_OF();
     int gid = get_global_id(0);
     if (gid >= count)
         return;
@@ -65,15 +66,19 @@ __kernel void oracle(__global const int2 *queue, const int count, SCENE_ARGS,
 
 /* Refine: children of split links at their offsets, FINAL links appended to the output.
  * offsets: long (count + 1), exclusive scan of (children << 32 | final) per link;
- * next_queue: int2 (children total); links: int2, FINAL links go to links[first_final + ...]. */
-__kernel void refine(__global const int2 *queue, const int count,
+ * next_queue: int2 (children total); links: int2, FINAL links go to links[first_final + ...]
+ * (first_final: the host's value, or the device's at first_final_at where not NULL). */
+__kernel void refine(__global const int2 *queue, COUNT_ARGS,
                      __global const char *decision, __global const long *offsets,
                      __global const int *tree_offset, const int num_faces,
-                     __global int2 *next_queue, __global int2 *links, const int first_final)
+                     __global int2 *next_queue, __global int2 *links,
+                     const int first_final_host, __global const int *first_final_at)
 {
+    const int count = COUNT_OF();
     int gid = get_global_id(0);
     if (gid >= count)
         return;
+    int first_final = first_final_at ? first_final_at[0] : first_final_host;
     char code = decision[gid];
     long offset = offsets[gid];
     int2 link = queue[gid];

@@ -6,7 +6,12 @@
  *   SCAN_DECISION: char oracle decisions -> long (children << 32 | final), see common.cl codes;
  *   SCAN_FLAG:     char 0/1 flags -> int;
  *   SCAN_COUNT:    int counts -> int.
- * Output: SCAN_OUT_T (n + 1), out[i] = sum of the first i values, out[n] = total. */
+ * Output: SCAN_OUT_T (n + 1), out[i] = sum of the first i values, out[n] = total.
+ * n is the host's n_host, or where n_at is not NULL the device's value there (fast paths: the
+ * launch is sized for a capacity, the length is kept on the device). */
+
+#define N_ARGS const int n_host, __global const int *n_at
+#define N_OF() (n_at ? n_at[0] : n_host)
 
 #if defined(SCAN_DECISION)
 #define SCAN_IN_T char
@@ -25,9 +30,10 @@
 #endif
 
 /* partial: SCAN_OUT_T (num_chunks), the sum of each chunk of `chunk` values. */
-__kernel void scan_partials(__global const SCAN_IN_T *in, const int n, const int chunk,
+__kernel void scan_partials(__global const SCAN_IN_T *in, N_ARGS, const int chunk,
                             __global SCAN_OUT_T *partial)
 {
+    const int n = N_OF();
     int g = get_global_id(0);
     int begin = g * chunk;
     if (begin >= n)     /* past the last chunk (the launch is rounded up) */
@@ -39,12 +45,16 @@ __kernel void scan_partials(__global const SCAN_IN_T *in, const int n, const int
     partial[g] = sum;
 }
 
-/* One work-group: partial becomes its exclusive scan; out[n] gets the total.
- * scratch: local SCAN_OUT_T (local size). */
-__kernel void scan_partials_exclusive(__global SCAN_OUT_T *partial, const int num_chunks,
-                                      __global SCAN_OUT_T *out, const int n,
+/* One work-group: partial becomes its exclusive scan; out[n] gets the total, and so does
+ * total_at[0] where total_at is not NULL. num_chunks: the chunks launched (chunks past n hold
+ * no partial and are not read). scratch: local SCAN_OUT_T (local size). */
+__kernel void scan_partials_exclusive(__global SCAN_OUT_T *partial, const int chunks_launched,
+                                      const int chunk, __global SCAN_OUT_T *out, N_ARGS,
+                                      __global SCAN_OUT_T *total_at,
                                       __local SCAN_OUT_T *scratch)
 {
+    const int n = N_OF();
+    const int num_chunks = min(chunks_launched, (n + chunk - 1) / chunk);
     int lid = get_local_id(0);
     int size = get_local_size(0);
     int per = (num_chunks + size - 1) / size;
@@ -67,14 +77,18 @@ __kernel void scan_partials_exclusive(__global SCAN_OUT_T *partial, const int nu
         partial[i] = run;
         run += value;
     }
-    if (lid == size - 1)
+    if (lid == size - 1) {
         out[n] = scratch[size - 1];
+        if (total_at)
+            total_at[0] = scratch[size - 1];
+    }
 }
 
 /* out[i] for the chunk of work-item g, starting from the chunk's exclusive partial. */
-__kernel void scan_write(__global const SCAN_IN_T *in, const int n, const int chunk,
+__kernel void scan_write(__global const SCAN_IN_T *in, N_ARGS, const int chunk,
                          __global const SCAN_OUT_T *partial, __global SCAN_OUT_T *out)
 {
+    const int n = N_OF();
     int g = get_global_id(0);
     int begin = g * chunk;
     if (begin >= n)

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pyopencl as cl
 
-from backends.opencl.device import DeviceArray, Runtime
+from backends.opencl.device_runtime import DeviceArray, Runtime
 
 #: Scan variant -> (program, output dtype). See scan.cl.
 VARIANTS = {
@@ -30,29 +30,36 @@ def _chunking(runtime: Runtime, n: int) -> tuple[int, int]:
     return -(-n // chunk), chunk
 
 
-def exclusive_scan(runtime: Runtime, variant: str, values: DeviceArray, n: int) -> DeviceArray:
+def exclusive_scan(runtime: Runtime, variant: str, values: DeviceArray, n: int,
+                   n_at: DeviceArray | None = None,
+                   total_at: DeviceArray | None = None) -> DeviceArray:
     """Exclusive scan of the first ``n`` of ``values``.
 
     Args:
         variant: ``decision`` (char oracle codes -> int64 children << 32 | final), ``flag``
             (char 0/1 -> int32) or ``count`` (int32 -> int32).
         values: (>= n,) on the device, of the variant's input type.
+        n: the length; with ``n_at``, the capacity the launches are sized for.
+        n_at: int32 (1) on the device: the length, at most ``n`` (fast paths: no host read).
+        total_at: (1,) of the output type on the device: receives the total as well.
     Returns:
-        (n + 1,) on the device: out[i] = sum of the first i values; out[n] is the total.
+        (n + 1,) on the device: out[i] = sum of the first i values; out[length] is the total.
     """
     program, dtype = VARIANTS[variant]
     out = runtime.empty(n + 1, dtype)
     if n == 0:
-        cl.enqueue_fill_buffer(runtime.queue, out.buffer, np.zeros(1, dtype), 0,
-                               np.dtype(dtype).itemsize)
+        zero = np.zeros(1, dtype)
+        cl.enqueue_fill_buffer(runtime.queue, out.buffer, zero, 0, zero.nbytes)
+        if total_at is not None:
+            cl.enqueue_fill_buffer(runtime.queue, total_at.buffer, zero, 0, zero.nbytes)
         return out
     chunks, chunk = _chunking(runtime, n)
     partial = runtime.empty(chunks, dtype)
-    runtime.launch(program, "scan_partials", chunks, values, n, chunk, partial)
+    runtime.launch(program, "scan_partials", chunks, values, n, n_at, chunk, partial)
     group = min(PARTIAL_GROUP, runtime.device.max_work_group_size)
-    runtime.launch_group(program, "scan_partials_exclusive", group, partial, chunks, out, n,
-                         cl.LocalMemory(group * np.dtype(dtype).itemsize))
-    runtime.launch(program, "scan_write", chunks, values, n, chunk, partial, out)
+    runtime.launch_group(program, "scan_partials_exclusive", group, partial, chunks, chunk, out,
+                         n, n_at, total_at, cl.LocalMemory(group * np.dtype(dtype).itemsize))
+    runtime.launch(program, "scan_write", chunks, values, n, n_at, chunk, partial, out)
     return out
 
 

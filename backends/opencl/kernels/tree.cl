@@ -3,8 +3,9 @@
  * Requires common.cl. */
 
 /* Marks the sender and receiver of every final link. links: int2 (count); marks: char (T). */
-__kernel void mark_linked(__global const int2 *links, const int count, __global char *marks)
+__kernel void mark_linked(__global const int2 *links, COUNT_ARGS, __global char *marks)
 {
+    const int count = COUNT_OF();
     int gid = get_global_id(0);
     if (gid >= count)
         return;
@@ -62,10 +63,11 @@ __kernel void topology(__global const char *marks, __global const int *offsets,
 
 /* Push-down, count: 4 for a link whose receiver has children in the compact tree, else 1.
  * links: int2 (count); compact: int (T); first_child: int (NP); counts: int (count). */
-__kernel void push_count(__global const int2 *links, const int count,
+__kernel void push_count(__global const int2 *links, COUNT_ARGS,
                          __global const int *compact, __global const int *first_child,
                          __global int *counts)
 {
+    const int count = COUNT_OF();
     int gid = get_global_id(0);
     if (gid >= count)
         return;
@@ -74,11 +76,12 @@ __kernel void push_count(__global const int2 *links, const int count,
 
 /* Push-down, write: the link itself, or 4 links to the receiver's children (same sender).
  * offsets: int (count + 1) exclusive scan of push_count; key: int (NP); out: int2. */
-__kernel void push_write(__global const int2 *links, const int count,
+__kernel void push_write(__global const int2 *links, COUNT_ARGS,
                          __global const int *compact, __global const int *first_child,
                          __global const int *key, __global const int *offsets,
                          __global int2 *out)
 {
+    const int count = COUNT_OF();
     int gid = get_global_id(0);
     if (gid >= count)
         return;

@@ -1,0 +1,240 @@
+"""The runtime of one OpenCL device: the shared context, the in-order profiling queue, the memory
+pool, the programs and the launches, and the marker clock.
+
+Every stage function of the backend takes a ``Runtime`` first. Element-wise kernels are launched
+with the runtime's work-group size, chosen per device by a probe at prepare time
+(``kernels.worksize``) and cached per device name for the process.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+import numpy as np
+import pyopencl as cl
+import pyopencl.tools as cl_tools
+
+from backends.opencl.kernels.programs import DeviceFeatures, Programs, build_options
+from framework.core.stages import DeviceInfo
+
+#: Work-group size of element-wise kernels by device kind, until a probe has measured one.
+LOCAL_SIZE = {"cpu": 64, "gpu": 256}
+
+
+@dataclass(frozen=True)
+class NamedDevice:
+    """One OpenCL device and the name users pass for it."""
+
+    name: str
+    device: cl.Device
+
+    @property
+    def kind(self) -> str:
+        """``cpu`` for CPU devices, ``gpu`` for every other type (GPUs, accelerators)."""
+        return "cpu" if self.device.type & cl.device_type.CPU else "gpu"
+
+    def info(self) -> DeviceInfo:
+        device = self.device
+        description = (f"{device.name.strip()} ({device.platform.name.strip()}, "
+                       f"{device.max_compute_units} compute units)")
+        return DeviceInfo(self.name, self.kind, description)
+
+
+@functools.cache
+def shared_context(device: cl.Device) -> cl.Context:
+    """The process's context on ``device``."""
+    return cl.Context([device])
+
+
+@dataclass(frozen=True)
+class DeviceArray:
+    """A buffer of ``length`` elements of ``dtype`` on the device (pooled or plain)."""
+
+    buffer: cl.MemoryObjectHolder
+    dtype: np.dtype
+    length: int
+
+
+class MarkerClock:
+    """Times stages with ``enqueue_marker`` events of a profiling queue: a marker completes when
+    everything enqueued before it has, so the difference of two markers' end times is the device
+    time of the work between them."""
+
+    method = "opencl_marker"
+
+    def __init__(self, queue: cl.CommandQueue):
+        self._queue = queue
+
+    def mark(self) -> cl.Event:
+        return cl.enqueue_marker(self._queue)
+
+    def elapsed_ms(self, start: cl.Event, end: cl.Event) -> float:
+        end.wait()
+        return (end.profile.end - start.profile.end) * 1e-6
+
+
+#: The pattern sizes clEnqueueFillBuffer accepts (bytes).
+FILL_PATTERN_SIZES = frozenset(1 << shift for shift in range(8))
+
+
+class Runtime:
+    """Queue, pool and programs on one named device (``NamedDevice``).
+
+    Args:
+        named: the device.
+        use_int64_atomics: use the one-pass 64-bit atom_min where the device offers it; False
+            forces the two-pass form (None: decide from the device).
+        use_float_atomic_add: use the native float atomic add where the device offers it; False
+            forces the compare-and-swap loop (None: decide from the device).
+        form_factor_double: evaluate ill-conditioned recode form factors again in double
+            (cl_khr_fp64); False keeps them float32 (None: where the device offers it).
+        bin_search_double: bin search (and recode's distances) in double from float64 face
+            records (cl_khr_fp64); False keeps float32 with the boundary tolerance (None:
+            where the device offers it).
+
+    Raises:
+        ValueError: a feature was requested that the device lacks.
+    """
+
+    def __init__(self, named: NamedDevice, use_int64_atomics: bool | None = None,
+                 use_float_atomic_add: bool | None = None,
+                 form_factor_double: bool | None = None,
+                 bin_search_double: bool | None = None):
+        self.named = named
+        self.device = named.device
+        self.features = DeviceFeatures.of(self.device)
+        self.int64_atomics = _choose("int64 atomics", use_int64_atomics,
+                                     self.features.int64_atomics, named.name)
+        self.float_atomic_add = _choose("float atomic add", use_float_atomic_add,
+                                        self.features.float_atomic_add, named.name)
+        self.form_factor_double = _choose("double form factor (cl_khr_fp64)", form_factor_double,
+                                          self.features.fp64, named.name)
+        self.bin_search_double = _choose("double bin search (cl_khr_fp64)", bin_search_double,
+                                         self.features.fp64, named.name)
+        self.context = shared_context(self.device)
+        self.queue = cl.CommandQueue(
+            self.context, self.device, properties=cl.command_queue_properties.PROFILING_ENABLE)
+        self.pool = cl_tools.MemoryPool(cl_tools.ImmediateAllocator(self.queue))
+        self.programs = Programs(self.context, build_options(
+            self.features, self.int64_atomics, self.float_atomic_add, self.form_factor_double,
+            self.bin_search_double))
+        self.local_size = min(LOCAL_SIZE[named.kind], self.device.max_work_group_size)
+        self.peak_bytes = 0
+        if self.float_atomic_add:
+            self.float_atomic_add = self._native_float_add(forced=bool(use_float_atomic_add))
+
+    def _native_float_add(self, forced: bool) -> bool:
+        """Whether the built light program has the native float add (the compiler defines
+        __opencl_c_ext_fp32_global_atomic_add, or the NVIDIA form was built); raises ValueError
+        if it was forced on and is missing."""
+        flag = self.full(1, np.int32, 0)
+        self.launch_group("light", "float_atomic_add_is_native", 1, flag)
+        native = bool(self.read_item(flag, 0))
+        if forced and not native:
+            raise ValueError(f"float atomic add requested but the compiler for {self.named.name} "
+                             "has no global fp32 atomic add")
+        return native
+
+    # ----- memory -----------------------------------------------------------------------------
+    def empty(self, length: int, dtype) -> DeviceArray:
+        """An uninitialised pooled array of ``length`` (>= 0) elements."""
+        dtype = np.dtype(dtype)
+        buffer = self.pool.allocate(max(length, 1) * dtype.itemsize)
+        self.peak_bytes = max(self.peak_bytes, self.pool.active_bytes)
+        return DeviceArray(buffer, dtype, length)
+
+    def full(self, length: int, dtype, value) -> DeviceArray:
+        """A pooled array of ``length`` elements of ``dtype`` filled with ``value`` (a scalar,
+        or one element's components for a vector dtype such as ``(float32, 4)``).
+
+        The fill pattern is exactly one element (``np.array([value], dtype)`` would expand a
+        vector dtype to 4 elements, a 64-byte pattern that OpenCL refuses unless the buffer's
+        size is a multiple of it); an element whose size is not a valid OpenCL pattern size
+        (1, 2, 4, ..., 128 bytes) is filled by a copy from the host.
+        """
+        array = self.empty(length, dtype)
+        if length:
+            pattern = np.empty(1, dtype=array.dtype)
+            pattern[0] = value
+            nbytes = length * array.dtype.itemsize
+            if pattern.nbytes in FILL_PATTERN_SIZES:
+                cl.enqueue_fill_buffer(self.queue, array.buffer, pattern, 0, nbytes)
+            else:
+                cl.enqueue_copy(self.queue, array.buffer, np.repeat(pattern, length, axis=0))
+        return array
+
+    def fill(self, array: DeviceArray, value) -> None:
+        """Sets every element of ``array`` (a scalar dtype) to ``value`` on the device."""
+        pattern = np.full(1, value, dtype=array.dtype)
+        cl.enqueue_fill_buffer(self.queue, array.buffer, pattern, 0,
+                               max(array.length, 1) * array.dtype.itemsize)
+
+    def upload(self, host: np.ndarray) -> DeviceArray:
+        """A pooled copy of a contiguous host array (flattened)."""
+        host = np.ascontiguousarray(host)
+        array = self.empty(host.size, host.dtype)
+        if host.size:
+            cl.enqueue_copy(self.queue, array.buffer, host)
+        return array
+
+    def to_host(self, array: DeviceArray, length: int | None = None) -> np.ndarray:
+        """The first ``length`` (default all) elements on the host (blocking)."""
+        length = array.length if length is None else length
+        host = np.empty(length, dtype=array.dtype)
+        if length:
+            cl.enqueue_copy(self.queue, host, array.buffer)
+        return host
+
+    def read_item(self, array: DeviceArray, index: int):
+        """One element, read to the host (blocking)."""
+        host = np.empty(1, dtype=array.dtype)
+        cl.enqueue_copy(self.queue, host, array.buffer, src_offset=index * array.dtype.itemsize)
+        return host[0]
+
+    def copy(self, dst: DeviceArray, src: DeviceArray, length: int) -> None:
+        """Copies the first ``length`` elements of ``src`` into ``dst`` on the device."""
+        if length:
+            cl.enqueue_copy(self.queue, dst.buffer, src.buffer,
+                            byte_count=length * src.dtype.itemsize)
+
+    # ----- launches ---------------------------------------------------------------------------
+    def launch(self, program: str, kernel: str, count: int, *args) -> None:
+        """Runs ``kernel`` with one work-item per element of ``count`` (rounded up to the
+        work-group size; kernels test ``gid < count``). Python ints become int32, floats
+        float32, DeviceArrays their buffers. Nothing is launched for count 0."""
+        if count <= 0:
+            return
+        groups = -(-count // self.local_size)
+        knl = self.programs.kernel(program, kernel)
+        knl.set_args(*(_kernel_arg(a) for a in args))
+        cl.enqueue_nd_range_kernel(self.queue, knl, (groups * self.local_size,),
+                                   (self.local_size,))
+
+    def launch_group(self, program: str, kernel: str, local_size: int, *args) -> None:
+        """Runs ``kernel`` as a single work-group of ``local_size`` work-items."""
+        knl = self.programs.kernel(program, kernel)
+        knl.set_args(*(_kernel_arg(a) for a in args))
+        cl.enqueue_nd_range_kernel(self.queue, knl, (local_size,), (local_size,))
+
+    def finish(self) -> None:
+        self.queue.finish()
+
+
+def _kernel_arg(value):
+    if isinstance(value, DeviceArray):
+        return value.buffer
+    if isinstance(value, (bool, np.bool_)):
+        return np.int32(int(value))
+    if isinstance(value, int):
+        return np.int32(value)
+    if isinstance(value, float):
+        return np.float32(value)
+    return value
+
+
+def _choose(what: str, wanted: bool | None, offered: bool, device: str) -> bool:
+    if wanted is None:
+        return offered
+    if wanted and not offered:
+        raise ValueError(f"{what} requested but device {device} does not offer it")
+    return bool(wanted)
