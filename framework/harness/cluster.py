@@ -8,10 +8,15 @@ task pinned to its node (``NodeAffinitySchedulingStrategy``) that holds its devi
 GPU (``num_gpus=1``, and one CPU), or every CPU of the node for a CPU device, so CPU points run
 one at a time per node and never beside a GPU point's host work.
 
+With ``pool`` (``--pool``), hosts with the same devices form one pool that shares the points:
+each point runs once, on whichever node of its pool is free (``cluster_schedule.Slots``), and
+the run names the pool (its first host, ``+N`` for the others) where a local run names nothing;
+each point records the host that ran it (``ran_on``).
+
 A worker or node lost mid-point is Ray's to retry (``max_retries``); an exception of the task is
 not retried but recorded as an ``error`` point, as a local run records it. A point still lost
-after its retries is left unwritten, for ``--resume``. Ray is imported inside functions only:
-without it, nothing else changes.
+after its retries moves to another node of its pool, or is left unwritten, for ``--resume``.
+Ray is imported inside functions only: without it, nothing else changes.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from typing import Any, Callable, Iterator
 from framework.core.errors import BackendUnavailableError, ConfigError, LinkbenchError
 from framework.core.stages import target_label
 from framework.harness import cluster_task
+from framework.harness.cluster_schedule import Slots
 from framework.harness.runner import Job, PointRecord, Sweep
 from framework.harness.scenario import Scenario
 
@@ -50,15 +56,16 @@ class ClusterPlan:
     """The jobs of a sweep over a cluster, and where each runs.
 
     Attributes:
-        jobs: every job on every host (``Job.host`` set where there are several hosts).
-        nodes: job identifier -> the node that runs it.
-        hosts: ``{"environment": {host: environment}, "unavailable": {backend: reason}}``
+        jobs: every job on every host or pool (``Job.host`` set where there are several).
+        nodes: job identifier -> the nodes that may run it (its host's; its pool's).
+        hosts: ``{"environment": {host or pool: environment}, "unavailable": {backend:
+            reason}}``, and with pools ``"pools": {pool: {host: environment}}``
             (``runner.start_or_resume``'s ``hosts``).
-        messages: one line per host: its jobs, or why it has none.
+        messages: one line per host or pool: its jobs, or why it has none.
     """
 
     jobs: list[Job]
-    nodes: dict[str, Node]
+    nodes: dict[str, list[Node]]
     hosts: dict[str, Any]
     messages: list[str]
 
@@ -150,8 +157,8 @@ def _got(ray: Any, refs: list) -> list:
 
 
 def survey_cluster(ray: Any, scenario: Scenario, backends: list[str] | None,
-                   devices: list[str] | None) -> ClusterPlan:
-    """Surveys every node and plans the sweep's jobs on each.
+                   devices: list[str] | None, pool: bool = False) -> ClusterPlan:
+    """Surveys every node and plans the sweep's jobs on each host, or once per pool.
 
     Raises:
         BackendUnavailableError: no node, or no job on any node (each host's reason named).
@@ -166,22 +173,49 @@ def survey_cluster(ray: Any, scenario: Scenario, backends: list[str] | None,
             for node in nodes]
     surveys = dict(zip(_host_names(nodes), _got(ray, refs)))
     by_id = {node.node_id: node for node in nodes}
-    several = len(surveys) > 1
+    groups = _pools(surveys) if pool else {name: [name] for name in surveys}
+    several = len(groups) > 1
     jobs, where, messages = [], {}, []
-    for name, found in surveys.items():
-        mine = [replace(job, host=name) if several else job for job in found.jobs]
+    for group, members in groups.items():
+        found = surveys[members[0]]
+        mine = [replace(job, host=group) if several else job for job in found.jobs]
         jobs += mine
-        where.update({job.ident: by_id[found.node_id] for job in mine})
-        messages.append(f"host {name}: {len(mine)} points" if mine
-                        else f"host {name}: no points ({found.error})")
+        where.update({job.ident: [by_id[surveys[m].node_id] for m in members] for job in mine})
+        shared = f" shared by {', '.join(members)}" if pool else ""
+        messages.append(f"{'pool' if pool else 'host'} {group}: {len(mine)} points{shared}"
+                        if mine else f"host {group}: no points ({found.error})")
     if not jobs:
         raise BackendUnavailableError(f"{scenario.source}: no host of the cluster has a "
                                       f"matching backend and device: {'; '.join(messages)}")
-    unavailable = {(f"{b}@{name}" if several else b): reason
-                   for name, found in surveys.items() for b, reason in found.unavailable.items()}
-    hosts = {"environment": {name: found.environment for name, found in surveys.items()},
+    return ClusterPlan(jobs, where, _hosts(surveys, groups, several, pool), messages)
+
+
+def _pools(surveys: dict[str, Any]) -> dict[str, list[str]]:
+    """Hosts with the same devices (backend, device name and description of every job), as
+    ``{pool name: [host, ...]}``; a pool is named for its first host, ``+N`` for the others."""
+    signatures: dict[tuple, list[str]] = {}
+    for name, found in surveys.items():
+        key = tuple(sorted({(j.target.backend, j.target.device.name,
+                             j.target.device.description) for j in found.jobs}))
+        signatures.setdefault(key, []).append(name)
+    return {(members[0] + (f"+{len(members) - 1}" if len(members) > 1 else "")): members
+            for members in signatures.values()}
+
+
+def _hosts(surveys: dict[str, Any], groups: dict[str, list[str]], several: bool,
+           pool: bool) -> dict[str, Any]:
+    """The manifest's view of the hosts: one environment per host (per pool, its first
+    host's, with every member's under ``pools``) and the backends unavailable there."""
+    unavailable = {(f"{b}@{group}" if several else b): reason
+                   for group, members in groups.items()
+                   for b, reason in surveys[members[0]].unavailable.items()}
+    hosts = {"environment": {group: surveys[members[0]].environment
+                             for group, members in groups.items()},
              "unavailable": unavailable}
-    return ClusterPlan(jobs, where, hosts, messages)
+    if pool:
+        hosts["pools"] = {group: {m: surveys[m].environment for m in members}
+                          for group, members in groups.items()}
+    return hosts
 
 
 def _host_names(nodes: list[Node]) -> list[str]:
@@ -203,33 +237,54 @@ def task_options(ray: Any, job: Job, node: Node, retries: int) -> dict[str, Any]
 
 def dispatch(ray: Any, cluster: ClusterPlan, sweep: Sweep, todo: list[Job], retries: int,
              finished: Callable[[Job, dict[str, Any]], None]) -> list[str]:
-    """Runs ``todo`` as tasks and writes each point as it arrives (``sweep.write``), calling
-    ``finished(job, summary)`` after each. Ctrl-C cancels the tasks still running and keeps
-    what was written.
+    """Runs ``todo`` as tasks, at most a node's capacity at once on each (``Slots``), and
+    writes each point as it arrives (``sweep.write``), calling ``finished(job, summary)`` after
+    each. Ctrl-C cancels the tasks still running and keeps what was written.
 
     Returns:
-        One line per point lost after its retries (left unwritten, for ``--resume``).
+        One line per point lost after its retries on every node that may run it (left
+        unwritten, for ``--resume``).
     """
     remote = ray.remote(cluster_task.measure)
     scenario = ray.put(sweep.scenario)
-    pending = {remote.options(**task_options(ray, job, cluster.nodes[job.ident], retries))
-               .remote(scenario, sweep.run_id, job): job for job in todo}
+    nodes = {n.node_id: n for job in todo for n in cluster.nodes[job.ident]}
+    slots = Slots({job: [n.node_id for n in cluster.nodes[job.ident]] for job in todo},
+                  {node_id: max(1, int(n.gpus)) for node_id, n in nodes.items()})
+    pending: dict[Any, tuple[Job, Node]] = {}
     lost = []
     try:
-        while pending:
+        while True:
+            for job, node_id in slots.next_jobs():
+                node = nodes[node_id]
+                ref = remote.options(**task_options(ray, job, node, retries)).remote(
+                    scenario, sweep.run_id, job)
+                pending[ref] = (job, node)
+            if not pending:
+                return lost
             ready, _ = ray.wait(list(pending), num_returns=1)
-            for ref in ready:
-                job = pending.pop(ref)
-                record = _collect(ray, ref, job, sweep, cluster.nodes[job.ident])
-                if isinstance(record, str):
+            job, node = pending.pop(ready[0])
+            slots.done(node.node_id)
+            record = _collect(ray, ready[0], job, sweep, node)
+            if isinstance(record, str):
+                if not slots.lost(job, node.node_id):
                     lost.append(record)
-                else:
-                    finished(job, sweep.write(record))
+            else:
+                finished(job, sweep.write(_named(record, job, node, cluster)))
     except KeyboardInterrupt:
         for ref in pending:
             ray.cancel(ref, force=True)
         raise
-    return lost
+
+
+def _named(record: PointRecord, job: Job, node: Node, cluster: ClusterPlan) -> PointRecord:
+    """A pool's record names its pool as ``host`` (the run's label for the card) and the host
+    that measured it as ``ran_on``; a host's record is as its worker wrote it."""
+    if "pools" not in cluster.hosts:
+        return record
+    pool = job.host or next(iter(cluster.hosts["environment"]))
+    ran_on = record.summary.get("host")
+    return replace(record, summary={**record.summary, "host": pool, "ran_on": ran_on},
+                   rows=[{**row, "host": pool} for row in record.rows])
 
 
 def _collect(ray: Any, ref: Any, job: Job, sweep: Sweep, node: Node) -> PointRecord | str:

@@ -16,7 +16,8 @@ from typing import Any, Iterable, Mapping
 from framework.core.errors import ResultsError
 
 SCHEMA_VERSION = 5  # 2: bytes, light, IT, probe; 3: LC peak, queue lengths; 4: gates, cache,
-# state; 5: the host that measured each point (a run over several hosts)
+# state; 5: the host (or pool) that measured each point (a run over several hosts), the host
+# of a pool that ran it
 READABLE_SCHEMAS = (2, 3, 4, 5)  # older runs are read (reports, compare); only the current is resumed
 STATUSES = ("ok", "unchecked", "mismatch", "error")
 
@@ -41,12 +42,13 @@ SUMMARY_TYPES: dict[str, tuple[tuple[type, ...], bool]] = {
     "lc_peak_bytes": (_INT, True), "tree_size": (_INT, True), "queue_lengths": (_TEXT, True),
     "mismatched_links": (_INT, True), "notes": (_TEXT, True), "gates": (_TEXT, True),
     "cache": (_TEXT, True), "throttled": (_FLAG, True), "host": (_TEXT, True),
+    "ran_on": (_TEXT, True),
 }
 ROW_COLUMNS = tuple(ROW_TYPES)
 SUMMARY_COLUMNS = tuple(SUMMARY_TYPES)
 # Columns a file of an older schema may lack (read as missing values).
 ADDED_SUMMARY_COLUMNS = {3: ("lc_peak_bytes", "tree_size", "queue_lengths"),
-                         4: ("gates", "cache", "throttled"), 5: ("host",)}
+                         4: ("gates", "cache", "throttled"), 5: ("host", "ran_on")}
 ADDED_ROW_COLUMNS = {4: ("cache",), 5: ("host",)}
 
 
@@ -181,7 +183,7 @@ def read_manifest(path: Path) -> dict[str, Any]:
     version = _schema(path, manifest)
     for key, kind in (("run_id", str), ("command", str), ("scenario", dict),
                       ("environment", dict), ("resolved", dict), ("amendments", list),
-                      ("hosts", dict)):
+                      ("hosts", dict), ("pools", dict)):
         if key in manifest and not isinstance(manifest[key], kind):
             raise ResultsError(f"{path}: {key}: got {type(manifest[key]).__name__}, expected "
                                f"{kind.__name__}")

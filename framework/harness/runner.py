@@ -165,7 +165,8 @@ def _summary(job: Job, run_id: str, scenario: Scenario, status: str, counts: Any
             "peak_bytes": peak, "lc_peak_bytes": lc_peak, "tree_size": tree_size,
             "queue_lengths": ";".join(str(n) for n in queue_lengths),
             "mismatched_links": mismatched, "notes": notes, "gates": gates,
-            "cache": scenario.measure.cache, "throttled": throttled, "host": platform.node()}
+            "cache": scenario.measure.cache, "throttled": throttled, "host": platform.node(),
+            "ran_on": None}
 
 
 class Sweep:
@@ -317,8 +318,9 @@ def _where(hosts: dict[str, Any] | None) -> dict[str, Any]:
         return {"environment": environment(), "unavailable_backends": unavailable_backends()}
     per_host = hosts["environment"]
     only = next(iter(per_host.values())) if len(per_host) == 1 else environment()
+    pools = {"pools": hosts["pools"]} if hosts.get("pools") else {}
     return {"environment": only, "unavailable_backends": hosts["unavailable"],
-            "hosts": per_host}
+            "hosts": per_host, **pools}
 
 
 def _check_resume(run_dir: RunDirectory, manifest: dict[str, Any], resolved: dict[str, Any],

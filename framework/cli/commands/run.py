@@ -138,7 +138,7 @@ def failed_points(summaries: pd.DataFrame) -> str | None:
 
 
 def _check_options(out: Path | None, resume: bool, add_points: bool, cluster: str | None,
-                   address: str | None, retries: int | None) -> None:
+                   address: str | None, retries: int | None, pool: bool = False) -> None:
     """Raises ConfigError for options that do not go together (naming the option)."""
     if (resume or add_points) and out is None:
         raise ConfigError("command line", "--resume" if resume else "--add-points", True,
@@ -147,7 +147,8 @@ def _check_options(out: Path | None, resume: bool, add_points: bool, cluster: st
         raise ConfigError("command line", "--add-points", True, "--resume as well")
     if cluster is not None and cluster not in CLUSTERS:
         raise ConfigError("command line", "--cluster", cluster, f"one of {list(CLUSTERS)}")
-    for option, value in (("--address", address), ("--retries", retries)):
+    for option, value in (("--address", address), ("--retries", retries),
+                          ("--pool", pool or None)):
         if value is not None and cluster is None:
             raise ConfigError("command line", option, value, "--cluster as well")
     if retries is not None and retries < 0:
@@ -187,12 +188,13 @@ def _run_locally(console, loaded: Scenario, out: Path, resume: bool, add_points:
 
 def _run_on_ray(console, loaded: Scenario, out: Path, resume: bool, add_points: bool,
                 backends: list[str] | None, devices: list[str] | None, new_id: str,
-                address: str | None, retries: int) -> tuple[RunDirectory, list[str]]:
+                address: str | None, retries: int,
+                pool: bool = False) -> tuple[RunDirectory, list[str]]:
     """The sweep as tasks on a Ray cluster; returns the run directory and the lost points."""
     points = planned_points(loaded, backends, devices)
     check_point_names(loaded, points)  # before any worker is asked
     with ray_cluster.connected(address) as ray:
-        cluster = ray_cluster.survey_cluster(ray, loaded, backends, devices)
+        cluster = ray_cluster.survey_cluster(ray, loaded, backends, devices, pool)
         for line in cluster.messages:
             console.print(line)
         for name, reason in cluster.hosts["unavailable"].items():
@@ -231,11 +233,15 @@ def run(scenario: str = typer.Argument(DEFAULT_SCENARIO, help="A shipped scenari
                                               help="With --cluster: runs of a point again after "
                                                    f"its worker or node is lost (default "
                                                    f"{ray_cluster.RETRIES})."),
+        pool: bool = typer.Option(False, "--pool", metavar="",
+                                  help="With --cluster: hosts with the same devices share the "
+                                       "points (each runs once, where a node is free) instead "
+                                       "of each host running every point."),
         ) -> None:
     """Run a scenario sweep and write a tidy results table (CSV and JSON).
 
     Exits 1 when a point ends in error or mismatch (the tables are still written)."""
-    _check_options(out, resume, add_points, cluster, address, retries)
+    _check_options(out, resume, add_points, cluster, address, retries, pool)
     console = make_console()
     loaded = load_scenario(scenario, memory_limit_gb)
     configs = len({point.config for point in loaded.points})
@@ -249,7 +255,7 @@ def run(scenario: str = typer.Argument(DEFAULT_SCENARIO, help="A shipped scenari
     else:
         run_dir, lost = _run_on_ray(console, loaded, out, resume, add_points, backends,
                                     devices, new_id, address,
-                                    ray_cluster.RETRIES if retries is None else retries)
+                                    ray_cluster.RETRIES if retries is None else retries, pool)
     _finish(console, run_dir, lost, retries)
 
 
