@@ -4,6 +4,7 @@ capacity overflow handling, plan reuse for a moved scene, and the IV tie rule.""
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 import pytest
@@ -132,7 +133,11 @@ def test_light_state_reused_for_the_same_tree(device):
                         StageTimer(backend.clock(), enabled=False), "fast")
         fields.append(backend.light_to_host(run.light, run.direct))
         states.append(run.light)
-    assert np.array_equal(fields[0].exitant, fields[1].exitant)
+    # The AR gather adds with float atomics: on a GPU their order, and so the last bits of
+    # the sums, differ from run to run; on the CPU they are exact.
+    exact = not wp.get_device(device).is_cuda
+    same = np.array_equal if exact else functools.partial(np.allclose, rtol=1e-5, atol=1e-7)
+    assert same(fields[0].exitant, fields[1].exitant)
     assert np.array_equal(fields[0].direct, fields[1].direct)
     assert states[0] is states[1]       # the second frame reused the first one's arrays
     if wp.get_device(device).is_cuda:
