@@ -1,11 +1,14 @@
 """Torch-specific checks beyond the conformance matrix: the float32 form factor where Lambert's
-sum cancels, the IV ordering key, device validation, a scene without lights, and the fast
-path's flow (eager kernels, on the CPU).
+sum cancels, the IV ordering key, device validation, the CPU thread policy, a scene without
+lights, and the planned fast paths on the CPU (replay, overflow and rebuild, the bounce's
+buffers).
 
 Skipped as a whole where torch is not installed.
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -13,7 +16,8 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from backends.reference.patch import form_factor as reference_form_factor
-from backends.torch import TorchBackend, fast, recode
+from backends.torch import TorchBackend, fast, fast_plan
+from backends.torch import device as devices
 from backends.torch.patch import form_factor
 from backends.torch.reduce import order_key
 from backends.torch.scene import Recoded
@@ -80,13 +84,20 @@ def test_absent_device_is_an_error_naming_the_present_ones():
         TorchBackend("cuda:99")
 
 
-def test_capabilities_are_declared_honestly():
-    """The CPU instance declares no fused group, so no flow reaches the compiled kernels."""
-    backend = TorchBackend("cpu")
+def test_capabilities_declare_the_planned_paths_and_one_cpu_thread():
+    """Every device declares the planned paths (the CPU runs what CUDA captures), and a CPU
+    backend runs torch on one intra-op thread."""
+    threads = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        backend = TorchBackend("cpu")
+        assert torch.get_num_threads() == devices.CPU_THREADS
+    finally:
+        torch.set_num_threads(threads)
     caps = backend.capabilities
-    assert caps.float64 is False and caps.atomics is True and not caps.fused
-    assert backend.fused(StageGroup.LINK_CREATION) is None
-    assert select_fused(backend, "fast", StageGroup.LINK_CREATION) is None
+    assert caps.float64 is False and caps.atomics is True and caps.fused == fast.FUSED
+    for group in StageGroup:
+        assert select_fused(backend, "fast", group) is backend.fused_paths[group]
 
 
 def test_scene_without_lights_has_no_direct_light():
@@ -111,35 +122,88 @@ def _assert_same_link_creation(got: HostLinkCreation, want: HostLinkCreation) ->
     np.testing.assert_array_equal(_sorted_recoded(got.recoded), _sorted_recoded(want.recoded))
 
 
-def _counting(kernels: fast.Kernels, calls: dict[str, int]) -> fast.Kernels:
-    """``kernels`` that count their calls in ``calls``, by kernel name."""
-    def counted(name):
-        def call(*args):
-            calls[name] = calls.get(name, 0) + 1
-            return getattr(kernels, name)(*args)
-        return call
-    return fast.Kernels(*(counted(name) for name in ("oracle", "bin_search", "form_factor")))
+def _host(backend: TorchBackend, links, tree, recoded) -> HostLinkCreation:
+    return HostLinkCreation(backend.links_to_host(links), backend.tree_to_host(tree),
+                            backend.recoded_to_host(recoded))
 
 
 @pytest.mark.parametrize("config", [LinkConfig(64, 1 / 64, "iv"), LinkConfig(64, 1 / 16, "ar", 1)],
                          ids=["iv", "ar-push-down"])
-def test_fast_path_flow_matches_the_staged_pipeline(config):
-    """The fast path with the eager kernels (compiling is for CUDA) gives exactly the staged
-    result, calling its kernels from the framework's flow: the oracle once per round, the bin
-    search once, the form factor once per CPU block of links. The backend declares the fast
-    path as it does on CUDA, so the stages must not declare it again."""
+def test_planned_link_creation_replays_the_staged_result(config):
+    """The first call observes the staged flow and plans; the second replays the plan (counts
+    on the device, one status read) and gives exactly the staged links, tree and recoded
+    links, with the staged counts in its status."""
     backend = TorchBackend("cpu")
-    scene = cornell_box()
-    staged_run, staged = link_creation(backend, scene, config)
-    backend.capabilities = TorchBackend.cuda_capabilities
-    uploaded = backend.upload(SceneGeometry.build(scene, config))
-    calls: dict[str, int] = {}
-    links, tree, recoded, rounds = fast.link_creation(
-        fast.KernelStages(backend, _counting(fast.EAGER, calls)), uploaded)
-    got = HostLinkCreation(backend.links_to_host(links), backend.tree_to_host(tree),
-                           backend.recoded_to_host(recoded))
-    _assert_same_link_creation(got, staged)
-    assert rounds == staged_run.counts.rounds
-    before = staged_run.counts.num_links_before_reduction
-    assert calls == {"oracle": rounds, "bin_search": 1,
-                     "form_factor": -(-before // recode.CPU_BLOCK)}
+    staged_run, staged = link_creation(backend, cornell_box(), config)
+    scene = backend.upload(SceneGeometry.build(cornell_box(), config))
+    path = backend.fused_paths[StageGroup.LINK_CREATION]
+    path(scene)
+    links, tree, recoded, rounds = path(scene)
+    assert (path.rebuilds, path.replays) == (1, 1)
+    _assert_same_link_creation(_host(backend, links, tree, recoded), staged)
+    counts = staged_run.counts
+    assert rounds == counts.rounds and tree.num_patches == counts.num_patches
+    plan = next(iter(path.cache.plans.values()))
+    assert len(plan.capacities.rounds) > rounds  # the planned tail rounds ran empty
+
+
+def test_a_plan_too_small_reports_an_overflow_and_is_rebuilt():
+    """Capacities below what the scene needs raise the status's overflow flag (no error, no
+    write past a buffer); the planned path then runs the staged flow and plans anew."""
+    backend = TorchBackend("cpu")
+    config = LinkConfig(64, 1 / 16, "iv")
+    scene = backend.upload(SceneGeometry.build(cornell_box(), config))
+    _, staged = link_creation(backend, cornell_box(), config)
+    path = backend.fused_paths[StageGroup.LINK_CREATION]
+    path(scene)
+    key, plan = next(iter(path.cache.plans.items()))
+    capacities = plan.capacities
+    for tight in (replace(capacities, rounds=capacities.rounds[:-2]),
+                  replace(capacities, links=len(staged.links) // 2),
+                  replace(capacities, patches=len(staged.tree.key) - 1),
+                  replace(capacities, kept=len(staged.recoded.src) - 1)):
+        assert fast_plan.LinkCreationPlan(scene, tight).replay(scene).overflow, tight
+    path.cache.put(key, fast_plan.LinkCreationPlan(scene, replace(capacities, links=16)))
+    links, tree, recoded, _ = path(scene)
+    assert (path.rebuilds, path.replays) == (2, 0)
+    _assert_same_link_creation(_host(backend, links, tree, recoded), staged)
+
+
+def test_a_scene_without_final_links_replays_an_empty_plan():
+    """Two random faces that see no link at A_min 1/16: the replay's free slots hold a root
+    link, so the bin search and recode of the spare slots stay finite, and the result is empty
+    like the staged one."""
+    backend = TorchBackend("cpu")
+    config = LinkConfig(16, 1 / 16, "iv")
+    scene = random_scene(1, num_faces=2)
+    _, staged = link_creation(backend, scene, config)
+    assert len(staged.links) == 0
+    for _ in range(2):
+        _, fast = link_creation(backend, scene, config, "fast")
+        assert len(fast.links) == 0 and len(fast.recoded.src) == 0
+    path = backend.fused_paths[StageGroup.LINK_CREATION]
+    assert (path.rebuilds, path.replays) == (1, 1)
+
+
+def test_the_fused_bounce_reuses_two_buffers():
+    """Three fused AR bounces give the staged light, and gather writes into two alternating
+    buffers (the Lin_prev a bounce reads is never the one it writes)."""
+    backend = TorchBackend("cpu")
+    config = LinkConfig(64, 1 / 64, "ar")
+    staged = light_run(backend, cornell_box(), config, 3).field
+    creation, _ = link_creation(backend, cornell_box(), config)
+    scene, tree = creation.scene, creation.tree
+    direct = backend.direct_light(scene, tree)
+    state = backend.init_light(scene, tree, direct)
+    bounce = backend.fused_paths[StageGroup.BOUNCE]
+    written = []
+    for _ in range(3):
+        before = state.incident_prev.data_ptr()
+        state = bounce(scene, tree, creation.recoded, state)
+        assert state.incident.data_ptr() != before
+        written.append(state.incident.data_ptr())
+    assert written[0] == written[2] != written[1]
+    got = backend.light_to_host(state, direct)
+    for name in ("incident", "exitant"):
+        np.testing.assert_allclose(getattr(got, name), getattr(staged, name), rtol=1e-6,
+                                   atol=1e-9, err_msg=name)

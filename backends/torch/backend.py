@@ -2,7 +2,7 @@
 
 A declaration only: each stage is a function of the module named for it (``refine``, ``tree``,
 ``recode``, ``reduce``, ``light``, ``render``), the device methods are ``device``'s with the
-instance's torch device, and the CUDA fast path is ``fast``'s.
+instance's torch device, and the fast paths are ``fast``'s.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from backends.torch import fast, light, recode, reduce, refine, render, scene, t
 from backends.torch.scene import TorchScene
 from framework.core.delegate import delegate_stages
 from framework.core.geometry import SceneGeometry
-from framework.core.stages import Backend, Capabilities, DeviceInfo, StageGroup
+from framework.core.stages import Backend, Capabilities, DeviceInfo
 
 
 def _torch_device(backend: TorchBackend) -> tuple:
@@ -25,7 +25,7 @@ def _itself(backend: TorchBackend) -> tuple:
 
 @delegate_stages(devices, "synchronize", "clock", "peak_memory_bytes", "reset_peak_memory",
                  "copy_probe", "cache_flusher", context=_torch_device)
-@delegate_stages(fast, "prepare", "fused", context=_itself)
+@delegate_stages(fast, "fused", context=_itself)
 @delegate_stages(scene, "initial_links")
 @delegate_stages(refine, "oracle", "scan", "refine", "num_links", "links_to_host")
 @delegate_stages(tree, "mark_used_patches", "compute_topology", "push_down", "num_patches",
@@ -43,10 +43,9 @@ class TorchBackend(Backend):
     """
 
     name = "torch"
-    capabilities = Capabilities(float64=False, atomics=True)
-    # On CUDA devices the instance declares the compiled fast path (``fast``); not on the CPU.
-    cuda_capabilities = Capabilities(float64=False, atomics=True,
-                                     fused=frozenset({StageGroup.LINK_CREATION}))
+    # The fast paths (``fast``: planned refinement and link creation, the bounce) on every
+    # device: the CPU runs what CUDA captures in graphs.
+    capabilities = Capabilities(float64=False, atomics=True, fused=fast.FUSED)
     light_bin_bytes = 12  # (N, 3) float32
 
     @classmethod
@@ -60,9 +59,13 @@ class TorchBackend(Backend):
     def __init__(self, device: str = "cpu"):
         super().__init__(device)
         self.torch_device = devices.resolve(device)
+        devices.use_cpu_threads(self.torch_device)
         self.is_cuda = self.torch_device.type == "cuda"
-        if self.is_cuda:
-            self.capabilities = self.cuda_capabilities
+        self.fused_paths = fast.fused_paths(self)
+
+    def release_caches(self) -> None:
+        """Drops the fast paths' plans, graphs and spare light buffers."""
+        self.fused_paths = fast.fused_paths(self)
 
     def upload(self, geometry: SceneGeometry) -> TorchScene:
         return scene.upload(geometry, self.torch_device)

@@ -15,10 +15,12 @@ from framework.core.stages import DeviceInfo
 from framework.core.timing import Clock, HostClock
 
 
+CPU_THREADS = 1
+
+
 def devices() -> list[DeviceInfo]:
     """``cpu`` and ``cuda:N`` for every visible CUDA device."""
-    threads = torch.get_num_threads()
-    found = [DeviceInfo("cpu", "cpu", f"torch {torch.__version__}, {threads} threads")]
+    found = [DeviceInfo("cpu", "cpu", f"torch {torch.__version__}, {CPU_THREADS} thread")]
     if torch.cuda.is_available():
         for index in range(torch.cuda.device_count()):
             name = torch.cuda.get_device_name(index)
@@ -45,6 +47,19 @@ def resolve(name: str) -> torch.device:
     if name not in present:
         raise BackendUnavailableError(f"torch: no device {name!r}; present: {present}")
     return torch.device(name)
+
+
+def use_cpu_threads(device: torch.device) -> None:
+    """On the CPU, sets torch's intra-op threads (process-wide) to CPU_THREADS.
+
+    Torch's parallel CPU ops wait at a barrier for every thread of the pool; on a host whose
+    cores are also busy with other work each op then waits for a core (measured, 2 cores:
+    link creation 0.32 s on one thread against 1.5-1.7 s on two while other jobs ran; 0.29 s
+    against 0.32 s on an idle host). The stages' tensors are small enough that one thread
+    loses little where the host is idle.
+    """
+    if device.type == "cpu":
+        torch.set_num_threads(CPU_THREADS)
 
 
 class CudaEventClock:

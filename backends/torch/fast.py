@@ -1,106 +1,126 @@
-"""The fast path on CUDA (``StageGroup.LINK_CREATION``): the framework's own flow of link
-creation over the backend's stages, with the oracle, bin search and recode's form factor
-compiled by ``torch.compile``.
+"""Fast paths: link refinement and whole link creation replayed from capacity plans, and the
+bounce on reused buffers, on the CPU and on CUDA.
 
-Eager torch runs each of these as tens of small kernels; compiled, each becomes a few fused
-ones. Measured on one H200 (canonical box, 256 bins, A_min 1/1024): AR 18.8-22.5 ms staged,
-10.3-10.7 ms fused; IV 23.7-29.6 ms and 14.6-16.1 ms; the same links, tree and recoded links.
-Compiling (dynamic shapes) took 104 s for the first configuration and 8.4 s for the next method;
-``prepare`` does it, so the harness times it as ``build``. Off on the CPU, where it was not
-measured.
+Link refinement and link creation are ``framework.flow.capacity``'s planned paths: the first
+call for a ``plan_key`` runs the framework's staged flow on this backend's own stages (exact,
+with host reads), which gives the result and the size of every round; ``plan_capacities`` grows
+those sizes, and ``fast_plan`` records every operation sized to them, counts kept on the device.
+On CUDA the recording is captured once in a ``torch.cuda.CUDAGraph`` and replayed; on the CPU
+the same operations run directly, so the CPU tests cover the logic the graph replays. A replay
+reads one small status; on an overflow the staged run is repeated and the plan rebuilt.
+
+No kernel is compiled (an earlier ``torch.compile`` of three stages cost 104 s of ``prepare``).
+The returned links, tree and recoded links live in the plan's buffers: the next call on the same
+layout overwrites them.
 """
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any
 
 import torch
 
-from backends.torch import recode, refine
-from backends.torch.patch import form_factor
-from backends.torch.scene import Links, Recoded, TorchScene, Tree
+from backends.torch import light
+from backends.torch.fast_plan import LinkCreationPlan, RefinementPlan
+from backends.torch.light import LightState
+from backends.torch.scene import Recoded, TorchScene, Tree
 from framework.core.stages import Backend, StageGroup
-from framework.flow.pipeline import create_links, untimed
+from framework.flow.capacity import PlannedLinkCreation, PlannedRefinement
+
+FUSED = frozenset({StageGroup.LINK_REFINEMENT, StageGroup.LINK_CREATION, StageGroup.BOUNCE})
 
 
-@dataclass(frozen=True)
-class Kernels:
-    """The three functions the fast path swaps in, compiled or not (same signatures as
-    ``refine.oracle``, ``recode.bin_search`` and ``patch.form_factor``)."""
-
-    oracle: Callable
-    bin_search: Callable
-    form_factor: Callable
+def plan_key(scene: TorchScene) -> tuple:
+    """What a plan depends on: device, TREE layout and configuration (a plan copies the scene's
+    tables before each replay, so a moved scene with the same layout replays the same plan)."""
+    geometry = scene.geometry
+    return (str(scene.device), geometry.tree.offset.tobytes(), geometry.config)
 
 
-EAGER = Kernels(refine.oracle, recode.bin_search, form_factor)
+def fused_paths(backend: Backend) -> dict[StageGroup, Callable[..., Any]]:
+    """New fused paths for ``backend`` (a TorchBackend), by group, with empty caches."""
+    return {StageGroup.LINK_REFINEMENT: PlannedRefinement(backend, key=plan_key,
+                                                          build=RefinementPlan),
+            StageGroup.LINK_CREATION: PlannedLinkCreation(backend, key=plan_key,
+                                                          build=LinkCreationPlan),
+            StageGroup.BOUNCE: FusedBounce()}
 
 
-@functools.cache
-def compiled_kernels() -> Kernels:
-    """The kernels compiled once per process (dynamic shapes: queue lengths change per round);
-    each compiles on its first call."""
-    return Kernels(*(torch.compile(f, dynamic=True) for f in
-                     (refine.oracle, recode.bin_search, form_factor)))
+class FusedBounce:
+    """``f(scene, tree, recoded, light) -> light``: gather -> push -> local -> pull.
 
-
-class KernelStages:
-    """The stages of ``backend`` with the oracle, bin search and recode's form factor taken from
-    ``kernels``; every other attribute is the backend's own. Its capabilities declare no fused
-    group, so the framework's flow runs these stages one by one."""
-
-    def __init__(self, backend: Backend, kernels: Kernels):
-        self.backend = backend
-        self.kernels = kernels
-        self.capabilities = replace(backend.capabilities, fused=frozenset())
-
-    def __getattr__(self, name: str) -> Any:
-        if name == "backend":   # not set yet: no recursion through __getattr__
-            raise AttributeError(name)
-        return getattr(self.backend, name)
-
-    def oracle(self, scene: TorchScene, queue: Links) -> refine.Decisions:
-        return self.kernels.oracle(scene, queue)
-
-    def bin_search(self, scene: TorchScene, links: Links) -> recode.Bins:
-        return self.kernels.bin_search(scene, links)
-
-    def recode_links(self, scene: TorchScene, tree: Tree, links: Links,
-                     bins: recode.Bins) -> Recoded:
-        return recode.recode_links(scene, tree, links, bins, self.kernels.form_factor)
-
-
-def link_creation(stages: KernelStages, scene: TorchScene) -> tuple[Links, Tree, Recoded, int]:
-    """All of link creation on ``scene``: ``framework.flow.pipeline.create_links`` over
-    ``stages``, untimed.
-
-    Returns:
-        (final links, compact tree, recoded links (IV: reduced), rounds), as
-        ``Backend.fused(LINK_CREATION)`` promises.
-
-    Raises:
-        RefinementDidNotEndError: (from the framework's flow) the queue was not empty after
-            ``MAX_ROUNDS`` rounds.
+    Gather writes the new Lin into a buffer other than the state's Lin_prev (AR reads it), so
+    that a bounce allocates nothing: the state's Lin where it is not Lin_prev, else a spare of
+    the same shape, and the Lin_prev it consumed becomes the next spare. On CUDA each
+    combination of buffers is captured once in a CUDA graph and replayed (unverified on a card:
+    a graph is keyed by every address and size it read, so a replay reads the arrays it was
+    given); on the CPU the stages run directly. The most recent ``MAX_GRAPHS`` are kept.
     """
-    done = create_links(stages, scene.geometry, untimed(stages), "staged", scene)
-    return done.links, done.tree, done.recoded, done.counts.rounds
+
+    MAX_GRAPHS = 4
+
+    def __init__(self):
+        self.spare: torch.Tensor | None = None
+        self.graphs: dict[tuple, tuple[torch.cuda.CUDAGraph, LightState]] = {}
+
+    def __call__(self, scene: TorchScene, tree: Tree, recoded: Recoded,
+                 state: LightState) -> LightState:
+        out = self._target(state)
+        if scene.device.type != "cuda":
+            return light.bounce_into(scene, tree, recoded, state, out)
+        key = _graph_key(scene, recoded, state, out)
+        if key not in self.graphs:
+            self.graphs[key] = self._capture(scene, tree, recoded, state, out)
+            while len(self.graphs) > self.MAX_GRAPHS:
+                self.graphs.pop(next(iter(self.graphs)))
+        graph, result = self.graphs[key]
+        graph.replay()
+        return result
+
+    def _target(self, state: LightState) -> torch.Tensor:
+        if state.incident_prev is not state.incident:
+            return state.incident
+        if self.spare is None or self.spare.shape != state.incident.shape:
+            self.spare = torch.empty_like(state.incident)
+        out, self.spare = self.spare, state.incident_prev
+        return out
+
+    @staticmethod
+    def _capture(scene, tree, recoded, state, out) -> tuple[torch.cuda.CUDAGraph, LightState]:
+        """One warm-up bounce on copies of the light arrays (a side stream), then the captured
+        one (CUDA only). The bounce writes only into the state's arrays and ``out``, so each
+        replay gives the same result object."""
+        stream = torch.cuda.Stream(scene.device)
+        stream.wait_stream(torch.cuda.current_stream(scene.device))
+        with torch.cuda.stream(stream):
+            copies = {name: getattr(state, name).clone() for name in
+                      ("incident", "exitant", "incident_prev", "dmin")
+                      if getattr(state, name) is not None}
+            light.bounce_into(scene, tree, recoded, replace(state, **copies), out.clone())
+        torch.cuda.current_stream(scene.device).wait_stream(stream)
+        graph = torch.cuda.CUDAGraph()
+        with torch.cuda.graph(graph):
+            result = light.bounce_into(scene, tree, recoded, state, out)
+        return graph, result
+
+
+def _graph_key(scene: TorchScene, recoded: Recoded, state: LightState,
+               out: torch.Tensor) -> tuple:
+    """Everything a captured bounce reads or writes: every tensor's address and shape (the
+    scene's tables, the recoded links, the light arrays, the tree walk) and the method."""
+    walk = state.hierarchy
+    tensors = [scene.faces.emission, scene.faces.albedo, scene.cosine_weight, recoded.src,
+               recoded.dst, recoded.kind, recoded.weight, recoded.dist, state.incident,
+               state.exitant, state.incident_prev, state.dmin, state.direct, out, walk.face,
+               walk.leaves, *walk.parents, *walk.children]
+    pointers = tuple(None if t is None else (t.data_ptr(), tuple(t.shape)) for t in tensors)
+    return (str(scene.device), pointers, scene.method)
 
 
 def fused(backend: Backend, group: StageGroup) -> Callable[..., Any] | None:
-    """``f(scene) -> (links, tree, recoded, rounds)`` with the compiled kernels where
-    ``backend``'s capabilities declare ``group`` (LINK_CREATION, on CUDA), else None."""
+    """The fused path of ``group`` where ``backend``'s capabilities declare it, else None."""
     if group not in backend.capabilities.fused:
         return None
-    return functools.partial(link_creation, KernelStages(backend, compiled_kernels()))
-
-
-def prepare(backend: Backend, scene: TorchScene) -> None:
-    """Where the fast path is declared, compiles its kernels for ``scene`` by one fused link
-    creation, and waits for it."""
-    fast = fused(backend, StageGroup.LINK_CREATION)
-    if fast is not None:
-        fast(scene)
-        backend.synchronize()
+    return backend.fused_paths[group]

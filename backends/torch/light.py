@@ -129,6 +129,7 @@ class LightState:
         dmin: (NP, nb) IV: distance of the link that wrote each bin (+inf where none); None
             for AR.
         hierarchy: the tree walk of push and pull.
+        direct: (NP, 3) E_direct, for the fused bounce's local step.
     """
 
     incident: torch.Tensor
@@ -136,6 +137,7 @@ class LightState:
     incident_prev: torch.Tensor | None
     dmin: torch.Tensor | None
     hierarchy: Hierarchy
+    direct: torch.Tensor
 
 
 def hierarchy(scene: TorchScene, tree: Tree) -> Hierarchy:
@@ -161,11 +163,23 @@ def _diffuse(scene: TorchScene, face: torch.Tensor, irradiance: torch.Tensor) ->
     return scene.faces.emission[face] + scene.faces.albedo[face] * irradiance / math.pi
 
 
+def _take(values: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """``values[index]`` for an int64 index of any shape, by ``index_select`` (on the CPU
+    several times faster than advanced indexing of (NP, nb, 3) light)."""
+    picked = torch.index_select(values, 0, index.reshape(-1))
+    return picked.view(*index.shape, *values.shape[1:])
+
+
+def _put(values: torch.Tensor, index: torch.Tensor, new: torch.Tensor) -> None:
+    """``values[index] = new`` in place, by ``index_copy_`` (``new``: index.shape + rows)."""
+    values.index_copy_(0, index.reshape(-1), new.reshape(-1, *values.shape[1:]))
+
+
 def _pull_mean(walk: Hierarchy, values: torch.Tensor) -> torch.Tensor:
     """Every inner patch of ``values`` ((NP, ...) float32, in place) becomes the mean of its 4
     children, from the deepest level up. Returns ``values``."""
     for parents, children in zip(reversed(walk.parents), reversed(walk.children)):
-        values[parents] = values[children].mean(dim=1)
+        _put(values, parents, _take(values, children).mean(dim=1))
     return values
 
 
@@ -183,32 +197,41 @@ def init_light(scene: TorchScene, tree: Tree, direct: torch.Tensor) -> LightStat
     exitant = _pull_mean(walk, leaf_value.unsqueeze(1).expand(shape).contiguous())
     zeros = torch.zeros(shape, dtype=FLOAT, device=scene.device)
     if scene.method == "ar":
-        return LightState(zeros, exitant, torch.zeros_like(zeros), None, walk)
+        return LightState(zeros, exitant, torch.zeros_like(zeros), None, walk, direct)
     dmin = torch.full(shape[:2], math.inf, dtype=FLOAT, device=scene.device)
-    return LightState(zeros, exitant, None, dmin, walk)
+    return LightState(zeros, exitant, None, dmin, walk, direct)
 
 
-def gather(scene: TorchScene, recoded: Recoded, state: LightState) -> LightState:
-    """Moves light over every link into its receiver bin (section 5, step 1).
+def gather_into(scene: TorchScene, recoded: Recoded, state: LightState, incident: torch.Tensor,
+                dmin: torch.Tensor | None) -> LightState:
+    """Moves light over every link into its receiver bin (section 5, step 1), writing the new
+    Lin into ``incident`` ((NP, nb, 3) float32, not the state's Lin_prev) and IV's distances
+    into ``dmin`` ((NP, nb) float32).
 
     AR: ``Lin[dst] = sum w Lout[src]`` over RADIANCE links ``- sum w Lin_prev[src]`` over
     ANTIRADIANCE links, by ``index_add_`` (atomic adds on CUDA). IV: one link per bin,
     ``Lin[dst] = w Lout[src]``, ``dmin[dst] = dist``.
     """
-    shape = state.incident.shape
     exitant = state.exitant.view(-1, 3)
     weight = recoded.weight.unsqueeze(1)
-    incident = torch.zeros((shape[0] * shape[1], 3), dtype=FLOAT, device=scene.device)
+    flat = incident.view(-1, 3)
+    flat.zero_()
     if scene.method == "iv":
-        incident.index_copy_(0, recoded.dst, weight * rows(exitant, recoded.src))
-        dmin = torch.full((shape[0] * shape[1],), math.inf, dtype=FLOAT, device=scene.device)
-        dmin.index_copy_(0, recoded.dst, recoded.dist)
-        return replace(state, incident=incident.view(shape), dmin=dmin.view(shape[:2]))
+        flat.index_copy_(0, recoded.dst, weight * rows(exitant, recoded.src))
+        dmin.fill_(math.inf)
+        dmin.view(-1).index_copy_(0, recoded.dst, recoded.dist)
+        return replace(state, incident=incident, dmin=dmin)
     radiance = (recoded.kind == RADIANCE).unsqueeze(1)
     source = torch.where(radiance, rows(exitant, recoded.src),
                          -rows(state.incident_prev.view(-1, 3), recoded.src))
-    incident.index_add_(0, recoded.dst, weight * source)
-    return replace(state, incident=incident.view(shape))
+    flat.index_add_(0, recoded.dst, weight * source)
+    return replace(state, incident=incident)
+
+
+def gather(scene: TorchScene, recoded: Recoded, state: LightState) -> LightState:
+    """``gather_into`` new tensors (the stage)."""
+    dmin = None if state.dmin is None else torch.empty_like(state.dmin)
+    return gather_into(scene, recoded, state, torch.empty_like(state.incident), dmin)
 
 
 def push(scene: TorchScene, tree: Tree, state: LightState) -> LightState:
@@ -220,15 +243,17 @@ def push(scene: TorchScene, tree: Tree, state: LightState) -> LightState:
     walk, incident = state.hierarchy, state.incident
     if scene.method == "ar":
         for parents, children in zip(walk.parents, walk.children):
-            incident[children] += incident[parents].unsqueeze(1)
+            _put(incident, children, _take(incident, children)
+                 + _take(incident, parents).unsqueeze(1))
         return state
     dmin = state.dmin
     for parents, children in zip(walk.parents, walk.children):
-        parent_d = dmin[parents].unsqueeze(1)
-        shorter = parent_d < dmin[children]
-        incident[children] = torch.where(shorter.unsqueeze(3), incident[parents].unsqueeze(1),
-                                         incident[children])
-        dmin[children] = torch.where(shorter, parent_d, dmin[children])
+        parent_d, child_d = _take(dmin, parents).unsqueeze(1), _take(dmin, children)
+        shorter = parent_d < child_d
+        _put(incident, children, torch.where(shorter.unsqueeze(3),
+                                             _take(incident, parents).unsqueeze(1),
+                                             _take(incident, children)))
+        _put(dmin, children, torch.where(shorter, parent_d, child_d))
     return state
 
 
@@ -240,9 +265,10 @@ def local(scene: TorchScene, tree: Tree, state: LightState, direct: torch.Tensor
         direct: (NP, 3) float32 E_direct.
     """
     leaves = state.hierarchy.leaves
-    irradiance = torch.einsum("pbc,b->pc", state.incident[leaves], scene.cosine_weight)
-    value = _diffuse(scene, state.hierarchy.face[leaves], irradiance + direct[leaves])
-    state.exitant[leaves] = value.unsqueeze(1).expand(-1, scene.front_bins, -1)
+    irradiance = torch.einsum("pbc,b->pc", _take(state.incident, leaves), scene.cosine_weight)
+    value = _diffuse(scene, _take(state.hierarchy.face, leaves),
+                     irradiance + _take(direct, leaves))
+    _put(state.exitant, leaves, value.unsqueeze(1).expand(-1, scene.front_bins, -1))
     return state
 
 
@@ -254,6 +280,16 @@ def pull(scene: TorchScene, tree: Tree, state: LightState) -> LightState:
         return state
     incident = _pull_mean(state.hierarchy, state.incident)
     return replace(state, incident_prev=incident)
+
+
+def bounce_into(scene: TorchScene, tree: Tree, recoded: Recoded, state: LightState,
+                incident: torch.Tensor) -> LightState:
+    """One bounce that allocates no light arrays: gather into ``incident`` (not the state's
+    Lin_prev; IV's dmin in place), then push, local and pull in place (the fused bounce)."""
+    state = gather_into(scene, recoded, state, incident, state.dmin)
+    state = push(scene, tree, state)
+    state = local(scene, tree, state, state.direct)
+    return pull(scene, tree, state)
 
 
 def light_to_host(state: LightState, direct: torch.Tensor) -> LightField:

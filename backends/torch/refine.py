@@ -14,7 +14,6 @@ import torch
 
 from backends.torch.patch import dot
 from backends.torch.scene import INDEX, Links, Recoded, TorchScene, constant, gather, host_array
-from framework.core.geometry import EPS_RELATIVE_TO_DIAGONAL
 from framework.core.outputs import LinkSet
 from framework.core.stages import ScanResult
 
@@ -45,6 +44,11 @@ def _table(values: tuple[int, ...], device: torch.device) -> torch.Tensor:
     return constant(values, INDEX, device)
 
 
+def child_counts(decision: torch.Tensor) -> torch.Tensor:
+    """(N,) int64 child count of each decision code ((N,) int64)."""
+    return gather(_table(CHILD_COUNT, decision.device), decision)
+
+
 def _solid_angle(area: torch.Tensor, normal: torch.Tensor, d_hat: torch.Tensor,
                  dist2: torch.Tensor) -> torch.Tensor:
     """``A |n . d^| / |d|^2`` (N,) float32, +inf where the centres coincide."""
@@ -52,26 +56,18 @@ def _solid_angle(area: torch.Tensor, normal: torch.Tensor, d_hat: torch.Tensor,
     return torch.where(dist2 > 0, w, torch.inf)
 
 
-def pair_eps(scene: TorchScene, fs: torch.Tensor, fr: torch.Tensor) -> torch.Tensor:
-    """The plane tolerance of each link, (N,) float32: 1e-5 times the diagonal of the bounding
-    box of its two root faces ``fs``, ``fr`` ((N,) int64) (ALGORITHM.md 4)."""
-    faces = scene.faces
-    low = torch.minimum(gather(faces.box_min, fs), gather(faces.box_min, fr))
-    high = torch.maximum(gather(faces.box_max, fs), gather(faces.box_max, fr))
-    return EPS_RELATIVE_TO_DIAGONAL * torch.linalg.vector_norm(high - low, dim=1)
-
-
-def _culled(scene: TorchScene, s: torch.Tensor, r: torch.Tensor, fs: torch.Tensor,
-            fr: torch.Tensor, c_s: torch.Tensor, c_r: torch.Tensor) -> torch.Tensor:
-    """Oracle steps 1-2: (N,) bool, the highest corner heights against each link's ``eps``."""
-    faces, nodes, eps = scene.faces, scene.nodes, pair_eps(scene, fs, fr)
-    n_s, n_r = gather(faces.normal, fs), gather(faces.normal, fr)
-    pair = fs * scene.num_faces + fr
-    pair_t = fr * scene.num_faces + fs
-    spread_s = gather(nodes.half, s) * gather(faces.extent, pair)
+def _culled(scene: TorchScene, queue: Links, fs: torch.Tensor, fr: torch.Tensor,
+            n_s: torch.Tensor, n_r: torch.Tensor, c_s: torch.Tensor,
+            c_r: torch.Tensor) -> torch.Tensor:
+    """Oracle steps 1-2: (N,) bool, the highest corner heights against each link's tolerance
+    (faces fs, fr: (N,) int64; normals n_s, n_r and centres c_s, c_r: (N, 3) float32)."""
+    faces, nodes = scene.faces, scene.nodes
+    pair, pair_t = fs * scene.num_faces + fr, fr * scene.num_faces + fs
+    eps = gather(faces.eps, pair)
+    spread_s = gather(nodes.half, queue.sender) * gather(faces.extent, pair)
     h_s_max = dot(n_r, c_s) - gather(faces.plane, fr) + spread_s
     h_r_mid = dot(n_s, c_r) - gather(faces.plane, fs)
-    h_r_spread = gather(nodes.half, r) * gather(faces.extent, pair_t)
+    h_r_spread = gather(nodes.half, queue.receiver) * gather(faces.extent, pair_t)
     cull = h_s_max <= eps
     if scene.method == "ar":
         return cull | (h_r_mid.abs() + h_r_spread <= eps)
@@ -90,17 +86,18 @@ def oracle(scene: TorchScene, queue: Links) -> Decisions:
     s, r = queue.sender, queue.receiver
     fs, fr = gather(nodes.face, s), gather(nodes.face, r)
     c_s, c_r = gather(nodes.centre, s), gather(nodes.centre, r)
-    cull = _culled(scene, s, r, fs, fr, c_s, c_r)
+    n_s, n_r = gather(faces.normal, fs), gather(faces.normal, fr)
+    cull = _culled(scene, queue, fs, fr, n_s, n_r, c_s, c_r)
     d = c_s - c_r
     dist2 = dot(d, d)
     d_hat = d / dist2.sqrt().unsqueeze(1)
     omega = scene.omega_bin
     area_s, area_r = gather(nodes.split_area, s), gather(nodes.split_area, r)
-    split_s = (_solid_angle(area_s, gather(faces.normal, fs), d_hat, dist2) > omega) & (area_s > 0)
-    split_r = (_solid_angle(area_r, gather(faces.normal, fr), d_hat, dist2) > omega) & (area_r > 0)
+    split_s = (_solid_angle(area_s, n_s, d_hat, dist2) > omega) & (area_s > 0)
+    split_r = (_solid_angle(area_r, n_r, d_hat, dist2) > omega) & (area_r > 0)
     decision = FINAL + split_s.to(INDEX) + 2 * split_r.to(INDEX)
     decision = torch.where(cull, CULL, decision)
-    return Decisions(decision=decision, count=gather(_table(CHILD_COUNT, scene.device), decision))
+    return Decisions(decision=decision, count=child_counts(decision))
 
 
 def scan(decisions: Decisions) -> ScanResult:
@@ -120,22 +117,38 @@ def scan(decisions: Decisions) -> ScanResult:
                       num_children=int(num_children), num_final=int(num_final))
 
 
-def _children_of(scene: TorchScene, queue: Links, decisions: Decisions, child_offset: torch.Tensor,
-                 num_children: int) -> Links:
-    """The children of every split link, written at its offset (16: s-children major)."""
-    device, decision = scene.device, decisions.decision
+def children_at(scene: TorchScene, queue: Links, decision: torch.Tensor, parent: torch.Tensor,
+                rank: torch.Tensor) -> Links:
+    """The children of split links, one per slot: slot j is child ``rank[j]`` of queued link
+    ``parent[j]`` (16 children: s-children major).
+
+    Args:
+        queue: N links; decision: (N,) int64 codes.
+        parent: (M,) int64 in [0, N); rank: (M,) int64 (any value: only its low bits are used,
+            so a slot past the last child still names a valid TREE node).
+    Returns:
+        M links, (M,) int64 each.
+    """
+    device = scene.device
     s, r = queue.sender, queue.receiver
     splits_s = (decision == SPLIT_SENDER) | (decision == SPLIT_BOTH)
     splits_r = (decision == SPLIT_RECEIVER) | (decision == SPLIT_BOTH)
     s_base = torch.where(splits_s, gather(scene.nodes.child0, s), s)
     r_base = torch.where(splits_r, gather(scene.nodes.child0, r), r)
-    parent = torch.repeat_interleave(torch.arange(decision.shape[0], device=device),
-                                     decisions.count, output_size=num_children)
-    rank = torch.arange(num_children, device=device) - gather(child_offset, parent)
     code = gather(decision, parent)
     q_s = (rank >> gather(_table(SHIFT_S, device), code)) & gather(_table(MASK_S, device), code)
     q_r = rank & gather(_table(MASK_R, device), code)
     return Links.of(gather(s_base, parent) + q_s, gather(r_base, parent) + q_r)
+
+
+def _children_of(scene: TorchScene, queue: Links, decisions: Decisions, child_offset: torch.Tensor,
+                 num_children: int) -> Links:
+    """The children of every split link, written at its offset (16: s-children major)."""
+    device, decision = scene.device, decisions.decision
+    parent = torch.repeat_interleave(torch.arange(decision.shape[0], device=device),
+                                     decisions.count, output_size=num_children)
+    rank = torch.arange(num_children, device=device) - gather(child_offset, parent)
+    return children_at(scene, queue, decision, parent, rank)
 
 
 def _finals_of(queue: Links, decisions: Decisions, final_offset: torch.Tensor,

@@ -15,11 +15,16 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from framework.core.geometry import SceneGeometry, level_start
+from framework.core.geometry import EPS_RELATIVE_TO_DIAGONAL, SceneGeometry, level_start
 from framework.core.treeindex import decode
 
 FLOAT = torch.float32
 INDEX = torch.int64
+# The bin search's centre offsets d = c_s - c_r, directions and kinds: float32 centres of a
+# large scene (20-24 random faces) put links across a sector or band boundary, and receivers
+# almost in the sender's plane on the wrong side of it (23 of 162k bins, 6 kinds, against the
+# reference); from float64 centres every bin and kind matches.
+GEOMETRY = torch.float64
 
 
 @dataclass(frozen=True)
@@ -32,12 +37,18 @@ class FaceTable:
         plane: (F,) ``n . origin``, the offset of the face's plane.
         albedo, emission: (F, 3) linear RGB.
         box_min, box_max: (F, 3) the axis-aligned bounding box of each face, from which the
-            oracle takes each link's tolerance (``refine.pair_eps``).
+            oracle's tolerances (``eps``) are made.
         extent: (F * F,) for the pair ``p = f_s * F + f_r``: ``|n_r . u_s| + |n_r . v_s|``, so
             that the highest corner of a sender patch of half-size h above the receiver's plane
             is ``n_r . c_s - plane_r + h extent[p]``.
         u_in_receiver, v_in_receiver: (F * F, 3) for the pair p: u_s and v_s in the receiver's
             frame (t_r, b_r, n_r).
+        eps: (F * F,) for the pair p: the oracle's plane tolerance, 1e-5 times the diagonal of
+            the bounding box of both faces (ALGORITHM.md 4), from box_min and box_max.
+        normal64: (F, 3) the normal in GEOMETRY (the bin search's kind).
+        pair_sides: (F * F, 6) u_in_receiver, v_in_receiver side by side, so that recode
+            takes both in one gather (on the CPU, one (N, 6) gather costs what one (N, 3)
+            gather does).
     """
 
     origin: torch.Tensor
@@ -54,6 +65,9 @@ class FaceTable:
     extent: torch.Tensor
     u_in_receiver: torch.Tensor
     v_in_receiver: torch.Tensor
+    eps: torch.Tensor
+    pair_sides: torch.Tensor
+    normal64: torch.Tensor
 
 
 @dataclass(frozen=True)
@@ -66,6 +80,7 @@ class NodeTable:
         parent: (T,) int64 global TREE index of the parent, -1 for roots.
         child0: (T,) int64 global TREE index of child 0, -1 at level L_f.
         centre: (T, 3) float32 patch centre.
+        centre64: (T, 3) the same in GEOMETRY (the bin search's).
         half: (T,) float32 half the patch's side in face parameters, ``0.5 / 2^l``.
         split_area: (T,) float32 patch area where the patch may be split (level < L_f), else 0,
             so that the oracle's split test ``w > Omega_bin`` fails for unsplittable patches.
@@ -76,6 +91,7 @@ class NodeTable:
     parent: torch.Tensor
     child0: torch.Tensor
     centre: torch.Tensor
+    centre64: torch.Tensor
     half: torch.Tensor
     split_area: torch.Tensor
 
@@ -206,8 +222,12 @@ class Recoded:
 
 
 def gather(table: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
-    """Rows ``table[index]`` for a (N,) int64 index: ``index_select``, which on the CPU is 3 to 10
-    times faster than advanced indexing."""
+    """Rows ``table[index]`` for a (N,) int64 index. On the CPU, ``index_select`` is 3 to 10
+    times faster than advanced indexing for a 1-D table, and ``embedding`` twice as fast again
+    for the rows of a 2-D one (0.46 ms against 1.0 ms per million (N, 3) float32 rows, one
+    thread); both copy the same values."""
+    if table.dim() == 2:
+        return torch.nn.functional.embedding(index, table)
     return torch.index_select(table, 0, index)
 
 
@@ -236,7 +256,19 @@ def face_table(geometry: SceneGeometry, device: torch.device) -> FaceTable:
               "emission": f.emission, "box_min": f.box_min, "box_max": f.box_max,
               "extent": (along_u + along_v).reshape(-1),
               "u_in_receiver": u_in, "v_in_receiver": v_in}
-    return FaceTable(**{name: _tensor(a, device, FLOAT) for name, a in arrays.items()})
+    tables = {name: _tensor(a, device, FLOAT) for name, a in arrays.items()}
+    tables["eps"] = pair_eps(tables["box_min"], tables["box_max"])
+    tables["pair_sides"] = torch.cat([tables["u_in_receiver"], tables["v_in_receiver"]], 1)
+    tables["normal64"] = _tensor(f.normal, device, GEOMETRY)
+    return FaceTable(**tables)
+
+
+def pair_eps(box_min: torch.Tensor, box_max: torch.Tensor) -> torch.Tensor:
+    """The plane tolerance of every face pair, (F * F,) float32 (``FaceTable.eps``), from the
+    faces' (F, 3) float32 bounding boxes; the same float32 operations as per link, once."""
+    low = torch.minimum(box_min.unsqueeze(1), box_min.unsqueeze(0)).reshape(-1, 3)
+    high = torch.maximum(box_max.unsqueeze(1), box_max.unsqueeze(0)).reshape(-1, 3)
+    return EPS_RELATIVE_TO_DIAGONAL * torch.linalg.vector_norm(high - low, dim=1)
 
 
 def node_table(geometry: SceneGeometry, device: torch.device) -> NodeTable:
@@ -254,7 +286,8 @@ def node_table(geometry: SceneGeometry, device: torch.device) -> NodeTable:
     area = faces.area[face] * size * size
     return NodeTable(face=_tensor(face, device, INDEX), level=_tensor(level, device, INDEX),
                      parent=_tensor(parent, device, INDEX), child0=_tensor(child0, device, INDEX),
-                     centre=_tensor(centre, device, FLOAT), half=_tensor(0.5 * size, device, FLOAT),
+                     centre=_tensor(centre, device, FLOAT),
+                     centre64=_tensor(centre, device, GEOMETRY), half=_tensor(0.5 * size, device, FLOAT),
                      split_area=_tensor(np.where(splittable, area, 0.0), device, FLOAT))
 
 

@@ -14,11 +14,19 @@ from backends.torch.scene import INDEX, Links, TorchScene, Tree, gather, host_ar
 from framework.core.outputs import CompactTree
 
 
-def mark_used_patches(scene: TorchScene, links: Links) -> torch.Tensor:
-    """TREE marks: linked patches, closed over ancestors and siblings.
+def close_marks(scene: TorchScene, marks: torch.Tensor) -> torch.Tensor:
+    """Closes TREE marks ((T,) bool, in place) over ancestors and siblings: from the deepest
+    level up, a row of 4 siblings is marked wholly if any of them is, and then marks its parent,
+    which the next level's pass closes over its own siblings. Returns ``marks``."""
+    for nodes, parents in zip(reversed(scene.level_nodes), reversed(scene.level_parents)):
+        row = gather(marks, nodes).view(-1, 4).any(dim=1)
+        marks.index_copy_(0, nodes, row.unsqueeze(1).expand(-1, 4).reshape(-1))
+        marks.index_copy_(0, parents, gather(marks, parents) | row)
+    return marks
 
-    One pass from the deepest level up: a row of 4 siblings is marked wholly if any of them is,
-    and then marks its parent, which the next level's pass closes over its own siblings.
+
+def mark_used_patches(scene: TorchScene, links: Links) -> torch.Tensor:
+    """TREE marks: linked patches, closed over ancestors and siblings (``close_marks``).
 
     Returns:
         (T,) bool marks on the scene's device.
@@ -26,42 +34,61 @@ def mark_used_patches(scene: TorchScene, links: Links) -> torch.Tensor:
     marks = torch.zeros(scene.geometry.tree.size, dtype=torch.bool, device=scene.device)
     for chunk in links.senders + links.receivers:
         marks.index_fill_(0, chunk, True)
-    for nodes, parents in zip(reversed(scene.level_nodes), reversed(scene.level_parents)):
-        row = gather(marks, nodes).view(-1, 4).any(dim=1)
-        marks.index_copy_(0, nodes, row.repeat_interleave(4))
-        marks.index_copy_(0, parents, gather(marks, parents) | row)
-    return marks
+    return close_marks(scene, marks)
+
+
+def compact_indices(marks: torch.Tensor) -> torch.Tensor:
+    """(T,) int64 compact index of each marked TREE node (exclusive scan of ``marks``), -1
+    where unmarked."""
+    compact = torch.cumsum(marks, 0, dtype=INDEX) - 1
+    return torch.where(marks, compact, -1)
+
+
+def tree_of(scene: TorchScene, compact: torch.Tensor, key: torch.Tensor, num_patches: int) -> Tree:
+    """The Tree of compact indices ``compact`` ((T,) int64) and ``key`` ((P,) int64 TREE index
+    per compact slot; P may exceed NP, any valid node in the spare slots)."""
+    nodes = scene.nodes
+    parent, child0 = gather(nodes.parent, key), gather(nodes.child0, key)
+    parent = torch.where(parent >= 0, gather(compact, parent.clamp(min=0)), -1)
+    first_child = torch.where(child0 >= 0, gather(compact, child0.clamp(min=0)), -1)
+    return Tree(compact=compact, key=key, level=gather(nodes.level, key), parent=parent,
+                first_child=first_child, num_patches=num_patches)
 
 
 def compute_topology(scene: TorchScene, marks: torch.Tensor) -> Tree:
     """Compact indices by an exclusive scan of the marks in TREE order, and per compact patch its
     key, level, parent and first child (one host read: NP, through nonzero)."""
-    nodes = scene.nodes
-    compact = torch.cumsum(marks, 0, dtype=INDEX) - 1
-    compact = torch.where(marks, compact, -1)
     key = torch.nonzero(marks).squeeze(1)
-    parent, child0 = gather(nodes.parent, key), gather(nodes.child0, key)
-    parent = torch.where(parent >= 0, gather(compact, parent.clamp(min=0)), -1)
-    first_child = torch.where(child0 >= 0, gather(compact, child0.clamp(min=0)), -1)
-    return Tree(compact=compact, key=key, level=gather(nodes.level, key), parent=parent,
-                first_child=first_child, num_patches=int(key.shape[0]))
+    return tree_of(scene, compact_indices(marks), key, int(key.shape[0]))
+
+
+def push_repeats(tree: Tree, receiver: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per link ((N,) int64 receivers): the compact first child of its receiver (-1 for a leaf)
+    and how many links it becomes (4 or 1), (N,) int64 each."""
+    first = gather(tree.first_child, gather(tree.compact, receiver))
+    return first, torch.where(first >= 0, 4, 1)
+
+
+def pushed_links(tree: Tree, links: Links, first: torch.Tensor, parent: torch.Tensor,
+                 rank: torch.Tensor) -> Links:
+    """Slot j of the pushed list: link ``parent[j]`` ((M,) int64) to the ``rank[j]``-th child
+    of its receiver (rank in [0, 4)), or the link itself where the receiver is a leaf."""
+    first = gather(first, parent)
+    pushed = gather(tree.key, (first + rank).clamp(min=0))
+    receiver = torch.where(first >= 0, pushed, gather(links.receiver, parent))
+    return Links.of(gather(links.sender, parent), receiver)
 
 
 def push_down(scene: TorchScene, tree: Tree, links: Links) -> Links:
     """Links whose receiver has children in the compact tree become 4 links to them, same
     sender (one host read: the new length)."""
-    sender, receiver = links.sender, links.receiver
-    first = gather(tree.first_child, gather(tree.compact, receiver))
-    repeats = torch.where(first >= 0, 4, 1)
+    first, repeats = push_repeats(tree, links.receiver)
     end = torch.cumsum(repeats, 0)
     total = int(end[-1]) if end.shape[0] else 0
-    parent = torch.repeat_interleave(torch.arange(sender.shape[0], device=scene.device), repeats,
+    parent = torch.repeat_interleave(torch.arange(end.shape[0], device=scene.device), repeats,
                                      output_size=total)
     rank = torch.arange(total, device=scene.device) - gather(end - repeats, parent)
-    first = gather(first, parent)
-    pushed = gather(tree.key, (first + rank).clamp(min=0))
-    receiver = torch.where(first >= 0, pushed, gather(receiver, parent))
-    return Links.of(gather(sender, parent), receiver)
+    return pushed_links(tree, links, first, parent, rank)
 
 
 def num_patches(tree: Tree) -> int:

@@ -1,0 +1,268 @@
+"""Link refinement and link creation sized to a ``CapacityPlan``, counts kept on the device.
+
+Every tensor of a replay has a length fixed by the plan; the counts (queue, final links, NP,
+pushed and kept links) are 0-dim int64 tensors, and slots past a count hold placeholders that
+name valid TREE nodes. Nothing is read to the host until the one status read at the end, so on
+CUDA the whole recording is captured once in a ``torch.cuda.CUDAGraph`` and replayed; on the
+CPU the same operations run directly. A plan is the ``Plan`` of ``framework.flow.capacity``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import torch
+
+from backends.torch import recode, reduce, refine, tree
+from backends.torch.scene import INDEX, Links, Recoded, TorchScene, Tree, gather
+from framework.flow.capacity import CapacityPlan, ReplayStatus
+
+
+def _own_copy(value):
+    """A copy of the scene's tensors (dataclasses and tuples of them), for a plan to own."""
+    if isinstance(value, torch.Tensor):
+        return value.clone()
+    if isinstance(value, tuple):
+        return tuple(_own_copy(v) for v in value)
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        fields = {f.name: _own_copy(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        return dataclasses.replace(value, **fields)
+    return value
+
+
+def _refresh(own, new) -> None:
+    """Copies the tensors of ``new`` into the same-shaped tensors of ``own`` (in place)."""
+    if isinstance(own, torch.Tensor):
+        own.copy_(new)
+    elif isinstance(own, tuple):
+        for a, b in zip(own, new):
+            _refresh(a, b)
+    elif dataclasses.is_dataclass(own) and not isinstance(own, type):
+        for f in dataclasses.fields(own):
+            _refresh(getattr(own, f.name), getattr(new, f.name))
+
+
+def _slots(capacity: int, count: torch.Tensor, device: torch.device) -> torch.Tensor:
+    """(capacity,) bool: the slots below ``count`` (0-dim int64)."""
+    return torch.arange(capacity, device=device) < count
+
+
+def _expand(counts: torch.Tensor, ends: torch.Tensor,
+            capacity: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """For ``capacity`` output slots of a list where item i fills ``counts[i]`` slots up to
+    ``ends[i]`` (its inclusive scan; (N,) int64 each, N >= 1): the item of each slot and the
+    slot's rank within it, (capacity,) int64 each. Each item with slots writes its index at its
+    first slot and a running maximum fills the rest (``repeat_interleave`` without a host
+    size); slots past the total belong to the last item with slots."""
+    starts = ends - counts
+    first = torch.where((counts > 0) & (starts < capacity), starts, capacity)
+    marker = torch.zeros(capacity + 1, dtype=INDEX, device=counts.device)
+    marker.index_copy_(0, first, torch.arange(counts.shape[0], device=counts.device))
+    item = torch.cummax(marker[:capacity], 0).values
+    return item, torch.arange(capacity, device=counts.device) - gather(starts, item)
+
+
+def _root_pair(scene: TorchScene) -> torch.Tensor:
+    """(2,) int64: the first root link's sender and receiver (a scene file has 2 faces at
+    least); node 0 twice for a scene built with one face, which has no link to place."""
+    pair = torch.stack([scene.initial_sender[:1], scene.initial_receiver[:1]]).view(-1)
+    return pair if pair.shape[0] == 2 else torch.zeros(2, dtype=INDEX, device=scene.device)
+
+
+def _placeholder(links: Links, valid: torch.Tensor) -> Links:
+    """``links`` with the slots past ``valid`` replaced by slot 0 (a real link when any)."""
+    s, r = links.sender, links.receiver
+    return Links.of(torch.where(valid, s, s[:1]), torch.where(valid, r, r[:1]))
+
+
+class RefinementPlan:
+    """Oracle -> scan -> refine for ``len(capacities.rounds)`` rounds.
+
+    Args:
+        scene: the scene whose layout this plan serves; the plan keeps a copy of its tensors
+            and refreshes it from the scene of each replay.
+        capacities: ``rounds``, the queue slots of each round (round 0: the root links;
+            children past the next round's slots, or any after the last round, raise the
+            overflow flag), and ``links``, the slots of the final link list.
+    """
+
+    def __init__(self, scene: TorchScene, capacities: CapacityPlan):
+        self.scene = _own_copy(scene)
+        self.device = scene.device
+        self.capacities = capacities
+        self.graph = None
+        if self.device.type == "cuda":
+            self._capture()
+
+    def _capture(self) -> None:
+        """Records ``record`` in a CUDA graph after one warm-up run on a side stream (it makes
+        the constant tables and warms the allocator). Unverified on a card."""
+        stream = torch.cuda.Stream(self.device)
+        stream.wait_stream(torch.cuda.current_stream(self.device))
+        with torch.cuda.stream(stream):
+            self.record()
+        torch.cuda.current_stream(self.device).wait_stream(stream)
+        self.graph = torch.cuda.CUDAGraph()
+        with torch.cuda.graph(self.graph):
+            self.outputs = self.record()
+
+    def record(self) -> dict[str, torch.Tensor]:
+        """Every operation of the plan; returns its output tensors, the status last."""
+        out = self.record_refinement()
+        none = torch.zeros_like(out["count"])   # no tree, no recoded links
+        out["status"] = torch.stack([out["overflow"].to(INDEX), out["count"], out["rounds"],
+                                     none, none])
+        return out
+
+    def record_refinement(self) -> dict[str, torch.Tensor]:
+        """The refinement rounds: final links (``links`` + 1 slots, the last a spare), their
+        count, the rounds run and the overflow flag (0-dim tensors)."""
+        scene, capacity, device = self.scene, self.capacities.links, self.device
+        queue = Links.of(scene.initial_sender, scene.initial_receiver)
+        count = torch.full((), queue.sender.shape[0], dtype=INDEX, device=device)
+        # Free slots hold a root link (distinct faces, so every later gather and direction is
+        # finite) until a final link is written there.
+        final = _root_pair(scene).unsqueeze(1).repeat(1, capacity + 1)
+        num_final = torch.zeros((), dtype=INDEX, device=device)
+        rounds = torch.zeros((), dtype=INDEX, device=device)
+        overflow = torch.zeros((), dtype=torch.bool, device=device)
+        sizes = self.capacities.rounds
+        for index, dim in enumerate(sizes):
+            if dim == 0:   # no root links (one face): every round is empty
+                break
+            following = sizes[index + 1] if index + 1 < len(sizes) else 0
+            valid = _slots(dim, count, device)
+            rounds = rounds + (count > 0).to(INDEX)
+            decision = torch.where(valid, refine.oracle(scene, queue).decision, refine.CULL)
+            is_final = decision == refine.FINAL
+            final_end = num_final + torch.cumsum(is_final, 0)
+            slot = torch.where(is_final & (final_end <= capacity), final_end - 1, capacity)
+            final[0].index_copy_(0, slot, queue.sender)
+            final[1].index_copy_(0, slot, queue.receiver)
+            num_final = final_end[-1]
+            counts = refine.child_counts(decision)
+            ends = torch.cumsum(counts, 0)
+            children = ends[-1]
+            overflow = overflow | (children > following)
+            if following:
+                parent, rank = _expand(counts, ends, following)
+                queue = refine.children_at(scene, queue, decision, parent, rank)
+            count = torch.minimum(children, torch.full_like(children, following))
+        overflow = overflow | (num_final > capacity)
+        num_final = torch.minimum(num_final, torch.full_like(num_final, capacity))
+        links = _placeholder(Links.of(final[0, :capacity], final[1, :capacity]),
+                             _slots(capacity, num_final, device))
+        return {"sender": links.sender, "receiver": links.receiver, "count": num_final,
+                "rounds": rounds.clamp(min=1), "overflow": overflow}
+
+    def replay(self, scene: TorchScene) -> ReplayStatus:
+        """Refreshes the plan's copy of the scene, runs the plan, reads its status (one read)."""
+        _refresh(self.scene, scene)
+        if self.graph is not None:
+            self.graph.replay()
+        else:
+            self.outputs = self.record()
+        values = self.outputs["status"].tolist()
+        return ReplayStatus(bool(values[0]), *(int(v) for v in values[1:]))
+
+    def result(self, status: ReplayStatus) -> tuple[Links, int]:
+        """(links, rounds) of the replay that reported ``status``, in the plan's buffers."""
+        return self.links_result(status), status.rounds
+
+    def links_result(self, status: ReplayStatus) -> Links:
+        out = self.outputs
+        return Links.of(out["sender"][:status.links], out["receiver"][:status.links])
+
+
+class LinkCreationPlan(RefinementPlan):
+    """Refinement followed by mark, topology, push-down, bin search, recode and IV reduction.
+
+    Args:
+        capacities: as for ``RefinementPlan``, and ``pushed``, the link slots after each
+            push-down round; ``patches``, the NP bound of the compact arrays (at most T);
+            ``kept``, IV: the slots of the reduced links (more raise the overflow flag).
+    """
+
+    def record(self) -> dict[str, torch.Tensor]:
+        out = self.record_refinement()
+        overflow, links, count = out["overflow"], Links.of(out["sender"], out["receiver"]), out["count"]
+        compact_tree, num_patches, overflow = self.record_tree(links, count, overflow)
+        for capacity in self.capacities.pushed:
+            links, count, overflow = self.record_push_down(compact_tree, links, count, capacity,
+                                                           overflow)
+        recoded = recode.recode_links(self.scene, compact_tree, links,
+                                      recode.bin_search(self.scene, links))
+        recoded_count = count
+        if self.scene.method == "iv":
+            recoded, recoded_count, overflow = self.record_reduce(recoded, count, num_patches,
+                                                                  overflow)
+        status = torch.stack([overflow.to(INDEX), count, out["rounds"], num_patches,
+                              recoded_count])
+        fields = {f"tree.{name}": getattr(compact_tree, name)
+                  for name in ("compact", "key", "level", "parent", "first_child")}
+        fields.update({f"recoded.{f.name}": getattr(recoded, f.name)
+                       for f in dataclasses.fields(Recoded)})
+        return {"sender": links.sender, "receiver": links.receiver, "status": status, **fields}
+
+    def record_tree(self, links: Links, count: torch.Tensor, overflow: torch.Tensor
+                    ) -> tuple[Tree, torch.Tensor, torch.Tensor]:
+        """Marks of the first ``count`` links, the compact tree in ``patches`` slots, NP."""
+        scene, capacity = self.scene, self.capacities.patches
+        size = scene.geometry.tree.size
+        valid = _slots(links.sender.shape[0], count, self.device)
+        marks = torch.zeros(size + 1, dtype=torch.bool, device=self.device)
+        for chunk in (links.sender, links.receiver):
+            marks.index_fill_(0, torch.where(valid, chunk, size), True)
+        marks = tree.close_marks(scene, marks[:size])
+        compact = tree.compact_indices(marks)
+        num_patches = marks.sum(dtype=INDEX)
+        slot = torch.where(marks & (compact < capacity), compact, capacity)
+        key = torch.zeros(capacity + 1, dtype=INDEX, device=self.device)
+        key.index_copy_(0, slot, torch.arange(size, device=self.device))
+        compact_tree = tree.tree_of(scene, compact, key[:capacity], capacity)
+        return compact_tree, num_patches, overflow | (num_patches > capacity)
+
+    def record_push_down(self, compact_tree: Tree, links: Links, count: torch.Tensor,
+                         capacity: int, overflow: torch.Tensor
+                         ) -> tuple[Links, torch.Tensor, torch.Tensor]:
+        """One push-down round of the first ``count`` links into ``capacity`` slots."""
+        valid = _slots(links.sender.shape[0], count, self.device)
+        first, repeats = tree.push_repeats(compact_tree, links.receiver)
+        repeats = torch.where(valid, repeats, 0)
+        ends = torch.cumsum(repeats, 0)
+        parent, rank = _expand(repeats, ends, capacity)
+        pushed = tree.pushed_links(compact_tree, links, first, parent, rank.clamp(0, 3))
+        total = ends[-1]
+        pushed = _placeholder(pushed, _slots(capacity, total, self.device))
+        limit = torch.full_like(total, capacity)
+        return pushed, torch.minimum(total, limit), overflow | (total > capacity)
+
+    def record_reduce(self, recoded: Recoded, count: torch.Tensor, num_patches: torch.Tensor,
+                      overflow: torch.Tensor) -> tuple[Recoded, torch.Tensor, torch.Tensor]:
+        """IV: the shortest link per receiver bin among the first ``count``, in ``kept`` slots."""
+        capacity = self.capacities.kept
+        bins = self.capacities.patches * self.scene.front_bins
+        valid = _slots(recoded.dst.shape[0], count, self.device)
+        dst = torch.where(valid & (recoded.dst < bins), recoded.dst, bins)  # past NP: overflow
+        key = reduce.order_key(recoded)
+        minimum = torch.full((bins + 1,), reduce.NO_LINK, dtype=INDEX, device=self.device)
+        minimum.scatter_reduce_(0, dst, key, reduce="amin")
+        keep = valid & (key == gather(minimum, dst))
+        ends = torch.cumsum(keep, 0)
+        slot = torch.where(keep & (ends <= capacity), ends - 1, capacity)
+        index = torch.zeros(capacity + 1, dtype=INDEX, device=self.device)
+        index.index_copy_(0, slot, torch.arange(slot.shape[0], device=self.device))
+        total = ends[-1]
+        kept = torch.minimum(total, torch.full_like(total, capacity))
+        return recoded.take(index[:capacity]), kept, overflow | (total > capacity)
+
+    def result(self, status: ReplayStatus) -> tuple[Links, Tree, Recoded, int]:
+        """(links, tree, recoded, rounds) of the replay that reported ``status``, views of the
+        plan's buffers cut to the counts read."""
+        out, patches = self.outputs, status.patches
+        compact_tree = Tree(compact=out["tree.compact"], num_patches=patches,
+                            **{name: out[f"tree.{name}"][:patches]
+                               for name in ("key", "level", "parent", "first_child")})
+        recoded = Recoded(**{f.name: out[f"recoded.{f.name}"][:status.recoded]
+                             for f in dataclasses.fields(Recoded)})
+        return self.links_result(status), compact_tree, recoded, status.rounds
