@@ -28,6 +28,7 @@ from backends.torch.light import LightState
 from backends.torch.scene import Recoded, TorchScene, Tree
 from framework.core.stages import Backend, StageGroup
 from framework.flow.capacity import PlannedLinkCreation, PlannedRefinement
+from framework.flow.capture import collector_paused
 
 FUSED = frozenset({StageGroup.LINK_REFINEMENT, StageGroup.LINK_CREATION, StageGroup.BOUNCE})
 
@@ -101,7 +102,7 @@ class FusedBounce:
             light.bounce_into(scene, tree, recoded, replace(state, **copies), out.clone())
         torch.cuda.current_stream(scene.device).wait_stream(stream)
         graph = torch.cuda.CUDAGraph()
-        with torch.cuda.graph(graph):
+        with collector_paused(), torch.cuda.graph(graph):
             result = light.bounce_into(scene, tree, recoded, state, out)
         return graph, result
 

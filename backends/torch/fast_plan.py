@@ -16,6 +16,7 @@ import torch
 from backends.torch import recode, reduce, refine, tree
 from backends.torch.scene import INDEX, Links, Recoded, TorchScene, Tree, gather
 from framework.flow.capacity import CapacityPlan, ReplayStatus
+from framework.flow.capture import collector_paused
 
 
 def _own_copy(value):
@@ -103,7 +104,7 @@ class RefinementPlan:
             self.record()
         torch.cuda.current_stream(self.device).wait_stream(stream)
         self.graph = torch.cuda.CUDAGraph()
-        with torch.cuda.graph(self.graph):
+        with collector_paused(), torch.cuda.graph(self.graph):
             self.outputs = self.record()
 
     def record(self) -> dict[str, torch.Tensor]:

@@ -27,6 +27,7 @@ from backends.warp.light import WarpLight, gather, local, pull, push
 from backends.warp.scene import WarpRecoded, WarpScene, WarpTree
 from framework.core.stages import Backend, StageGroup
 from framework.flow.capacity import PlannedLinkCreation, PlannedRefinement
+from framework.flow.capture import collector_paused
 
 
 def plan_key(scene: WarpScene) -> tuple:
@@ -72,7 +73,7 @@ class FusedBounce:
         key = _graph_key(scene, tree, recoded, state)
         graph = self.graphs.get(key)
         if graph is None:
-            with wp.ScopedCapture(device=scene.device) as capture:
+            with collector_paused(), wp.ScopedCapture(device=scene.device) as capture:
                 self._bounce(scene, tree, recoded, state)
             graph = self.graphs[key] = capture.graph
             while len(self.graphs) > self.MAX_GRAPHS:

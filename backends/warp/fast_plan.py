@@ -19,6 +19,7 @@ from backends.warp.kernels import tree as kt
 from backends.warp.patch import SceneData
 from backends.warp.scene import WarpLinks, WarpRecoded, WarpScene, WarpTree, empty_links, root_links
 from framework.flow.capacity import CapacityPlan, ReplayStatus
+from framework.flow.capture import collector_paused
 
 STATUS_FIELDS = tuple(field.name for field in dataclasses.fields(ReplayStatus))
 
@@ -64,7 +65,7 @@ class RefinementPlan:
 
     def _build(self) -> None:
         if wp.get_device(self.device).is_cuda:
-            with wp.ScopedCapture(device=self.device) as capture:
+            with collector_paused(), wp.ScopedCapture(device=self.device) as capture:
                 self.record()
             self.graph = capture.graph
 
