@@ -52,15 +52,15 @@ def _expand(counts: torch.Tensor, ends: torch.Tensor,
             capacity: int) -> tuple[torch.Tensor, torch.Tensor]:
     """For ``capacity`` output slots of a list where item i fills ``counts[i]`` slots up to
     ``ends[i]`` (its inclusive scan; (N,) int64 each, N >= 1): the item of each slot and the
-    slot's rank within it, (capacity,) int64 each. Each item with slots writes its index at its
-    first slot and a running maximum fills the rest (``repeat_interleave`` without a host
-    size); slots past the total belong to the last item with slots."""
+    slot's rank within it, (capacity,) int64 each. A binary search of each slot in ``ends``
+    finds its item (``repeat_interleave`` without a host size; a running maximum, cummax,
+    took 0.66 ms a round on an H100 against tens of microseconds); slots past the total
+    belong to the last item with slots."""
     starts = ends - counts
-    first = torch.where((counts > 0) & (starts < capacity), starts, capacity)
-    marker = torch.zeros(capacity + 1, dtype=INDEX, device=counts.device)
-    marker.index_copy_(0, first, torch.arange(counts.shape[0], device=counts.device))
-    item = torch.cummax(marker[:capacity], 0).values
-    return item, torch.arange(capacity, device=counts.device) - gather(starts, item)
+    slots = torch.arange(capacity, device=counts.device)
+    last = torch.clamp(ends[-1] - 1, min=-1)  # the last filled slot (-1: none, item 0)
+    item = torch.searchsorted(ends, torch.minimum(slots, last), right=True)
+    return item, slots - gather(starts, item)
 
 
 def _root_pair(scene: TorchScene) -> torch.Tensor:
