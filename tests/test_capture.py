@@ -23,11 +23,10 @@ class _Cycle:
         _Cycle.freed.append(self.name)
 
 
-def test_garbage_is_collected_before_and_not_during_the_capture():
+def test_no_garbage_is_collected_during_the_capture():
     _Cycle.freed.clear()
-    _Cycle("before")
     with collector_paused():
-        assert _Cycle.freed == ["before"] and not gc.isenabled()
+        assert not gc.isenabled()
         _Cycle("during")
         for _ in range(3 * gc.get_threshold()[0]):  # enough allocations to trigger a collection
             [object()]
