@@ -27,7 +27,7 @@ from backends.torch.fast_plan import LinkCreationPlan, RefinementPlan
 from backends.torch.light import LightState
 from backends.torch.scene import Recoded, TorchScene, Tree
 from framework.core.stages import Backend, StageGroup
-from framework.flow.capacity import PlannedLinkCreation, PlannedRefinement
+from framework.flow.capacity import GROWTH, PlannedLinkCreation, PlannedRefinement
 from framework.flow.capture import collector_paused
 
 FUSED = frozenset({StageGroup.LINK_REFINEMENT, StageGroup.LINK_CREATION, StageGroup.BOUNCE})
@@ -40,12 +40,18 @@ def plan_key(scene: TorchScene) -> tuple:
     return (str(scene.device), geometry.tree.offset.tobytes(), geometry.config)
 
 
+CPU_GROWTH = 1.0  # on the CPU a padded slot costs what a real one does; a rebuild is cheap
+
+
 def fused_paths(backend: Backend) -> dict[StageGroup, Callable[..., Any]]:
-    """New fused paths for ``backend`` (a TorchBackend), by group, with empty caches."""
+    """New fused paths for ``backend`` (a TorchBackend), by group, with empty caches. On the
+    CPU the plans are the observed sizes plus the framework's slack (``CPU_GROWTH``): a scene
+    that outgrows them costs one staged run and a new plan, and no graph is captured there."""
+    growth = CPU_GROWTH if backend.torch_device.type == "cpu" else GROWTH
     return {StageGroup.LINK_REFINEMENT: PlannedRefinement(backend, key=plan_key,
-                                                          build=RefinementPlan),
+                                                          build=RefinementPlan, growth=growth),
             StageGroup.LINK_CREATION: PlannedLinkCreation(backend, key=plan_key,
-                                                          build=LinkCreationPlan),
+                                                          build=LinkCreationPlan, growth=growth),
             StageGroup.BOUNCE: FusedBounce()}
 
 

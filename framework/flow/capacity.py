@@ -29,12 +29,13 @@ TAIL_FRACTION = 0.1
 MAX_PLANS = 8
 
 
-def grow(size: int) -> int:
+def grow(size: int, growth: float = GROWTH) -> int:
     """Capacity planned for an observed size."""
-    return int(size * GROWTH) + SLACK
+    return int(size * growth) + SLACK
 
 
-def round_capacities(lengths: list[int] | tuple[int, ...]) -> tuple[int, ...]:
+def round_capacities(lengths: list[int] | tuple[int, ...],
+                     growth: float = GROWTH) -> tuple[int, ...]:
     """Launch sizes of the refinement rounds planned from the observed queue lengths.
 
     Round 0 is the root links (fixed). Every later round gets its length grown, but no less
@@ -44,7 +45,7 @@ def round_capacities(lengths: list[int] | tuple[int, ...]) -> tuple[int, ...]:
     that exit at once, not memory: the queues are two buffers of the largest capacity.
     """
     floor = int(max(lengths[1:], default=0) * TAIL_FRACTION) + SLACK
-    return (lengths[0], *(max(grow(n), floor) for n in lengths[1:]), floor)
+    return (lengths[0], *(max(grow(n, growth), floor) for n in lengths[1:]), floor)
 
 
 @dataclass(frozen=True)
@@ -87,11 +88,14 @@ class CapacityPlan:
     kept: int = 0
 
 
-def plan_capacities(sizes: Sizes, tree_size: int) -> CapacityPlan:
-    """Capacities with growth and floors for what a staged run saw (``tree_size``: T)."""
-    return CapacityPlan(rounds=round_capacities(sizes.rounds), links=grow(sizes.links),
-                        pushed=tuple(grow(n) for n in sizes.pushed),
-                        patches=min(grow(sizes.patches), tree_size), kept=grow(sizes.kept))
+def plan_capacities(sizes: Sizes, tree_size: int, growth: float = GROWTH) -> CapacityPlan:
+    """The plan for the observed ``sizes``: each grown by ``growth`` and SLACK (the patches no
+    more than the TREE size)."""
+    return CapacityPlan(rounds=round_capacities(sizes.rounds, growth),
+                        links=grow(sizes.links, growth),
+                        pushed=tuple(grow(n, growth) for n in sizes.pushed),
+                        patches=min(grow(sizes.patches, growth), tree_size),
+                        kept=grow(sizes.kept, growth))
 
 
 @dataclass(frozen=True)
@@ -168,14 +172,18 @@ class PlannedPath(abc.ABC):
         key: what a plan depends on for ``scene`` (device, TREE layout, configuration):
             scenes with equal keys replay the same plan.
         build: ``build(scene, capacities) -> Plan``, the backend's recording.
+        growth: how much larger than the observed sizes the plan is (GROWTH). Where a padded
+            slot costs what a real one does and a rebuild is cheap (a CPU, no graph to
+            capture), a backend may plan tighter and rebuild more often.
 
     Attributes:
         replays, rebuilds: how often a call replayed a plan or observed and planned anew.
     """
 
     def __init__(self, backend: Backend, key: Callable[[Any], Hashable],
-                 build: Callable[[Any, CapacityPlan], Plan]):
+                 build: Callable[[Any, CapacityPlan], Plan], growth: float = GROWTH):
         self.backend = backend
+        self.growth = growth
         self.key = key
         self.build = build
         self.cache = PlanCache()
@@ -192,7 +200,8 @@ class PlannedPath(abc.ABC):
                 return plan.result(status)
         self.rebuilds += 1
         result, sizes = self.observe(scene)
-        self.cache.put(key, self.build(scene, plan_capacities(sizes, self.tree_size(scene))))
+        self.cache.put(key, self.build(scene, plan_capacities(sizes, self.tree_size(scene),
+                                                              self.growth)))
         return result
 
     @abc.abstractmethod
