@@ -1,6 +1,7 @@
 """Sweeps on a local Ray of 2 CPUs (``linkbench run --cluster ray``): the same points, counts and
-gates as a local run; a worker lost mid-point is retried and nothing is lost; a point lost after
-its retries is left for ``--resume``. Skipped, by name, where Ray is not installed."""
+gates as a local run (the whole smoke scenario, every installed backend); a worker lost
+mid-point is retried and nothing is lost; a point lost after its retries is left for
+``--resume``. Skipped, by name, where Ray is not installed."""
 
 from __future__ import annotations
 
@@ -52,16 +53,15 @@ def _summaries(out) -> dict[str, dict]:
 def test_a_local_ray_run_of_smoke_has_the_local_runs_points_counts_and_gates(tmp_path,
                                                                            fault_file):
     local, cluster = tmp_path / "local", tmp_path / "cluster"
-    args = ["smoke", "--backend", "reference,warp"]  # warp's points are gated on reference's
-    assert _run(*args, "--out", local).exit_code == 0
-    result = _run(*args, "--out", cluster, "--cluster", "ray", "--address", "local")
+    assert _run("smoke", "--out", local).exit_code == 0
+    result = _run("smoke", "--out", cluster, "--cluster", "ray", "--address", "local")
     assert result.exit_code == 0, result.output
     a, b = _summaries(local), _summaries(cluster)
-    assert sorted(a) == sorted(b) and len(a) == 8
+    assert sorted(a) == sorted(b) and len(a) == 4 * len({s["backend"] for s in a.values()})
     for ident in a:
         assert {k: a[ident][k] for k in COMPARED} == {k: b[ident][k] for k in COMPARED}, ident
-    warp = [s for s in b.values() if s["backend"] == "warp"]
-    assert len(warp) == 4 and all(s["gates"] and s["status"] == "ok" for s in warp)
+    gated = [s for s in b.values() if s["backend"] != "reference"]
+    assert gated and all(s["gates"] and s["status"] == "ok" for s in gated)
     manifest = RunDirectory(cluster).manifest()
     assert list(manifest["hosts"]) == [manifest["environment"]["host"]]
 
