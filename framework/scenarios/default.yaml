@@ -1,9 +1,9 @@
 name: default
-description: "The main job, about a minute on a 2-core laptop: 64 bins at A_min 1/256 and 256 bins at 1/64 (Table 1's rows of about 70k and 200k AR links), AR and IV, staged and fused, on every backend and device present, beside the paper's GTX 260."
+description: "The main job, about half a minute on a 2-core laptop: 64 bins at A_min 1/256 and 256 bins at 1/16 (Table 1's rows of about 65k and 70k AR links, few and many bins), AR and IV, staged and fused, on every backend and device present, beside the paper's GTX 260."
 scene: scenes/cornell_box.yaml
 axes:
   bins: [64, 256]
-  a_min: [1/256, 1/64]
+  a_min: [1/256, 1/16]
   method: [ar, iv]
   backend: [all]
   device: [all]
