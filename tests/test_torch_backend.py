@@ -221,3 +221,19 @@ def test_the_cpu_plans_the_observed_sizes_and_replays_them():
     assert (path.rebuilds, path.replays) == (1, 1)
     assert plan.capacities.links == len(first.links) + SLACK  # no growth on the CPU
     assert again.links.as_set() == first.links.as_set()
+
+
+def test_the_cpu_threads_come_from_the_environment_where_set(monkeypatch):
+    from framework.core.errors import ConfigError
+
+    threads = torch.get_num_threads()
+    try:
+        monkeypatch.setenv(devices.THREADS_VARIABLE, "2")
+        TorchBackend("cpu")
+        assert torch.get_num_threads() == 2
+        assert "2 threads" in devices.devices()[0].description
+        monkeypatch.setenv(devices.THREADS_VARIABLE, "zero")
+        with pytest.raises(ConfigError, match="LINKBENCH_TORCH_THREADS: got 'zero'"):
+            TorchBackend("cpu")
+    finally:
+        torch.set_num_threads(threads)

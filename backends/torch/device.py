@@ -6,11 +6,12 @@ Every function but ``devices`` and ``resolve`` takes the backend's torch device 
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 
 import torch
 
-from framework.core.errors import BackendUnavailableError
+from framework.core.errors import BackendUnavailableError, ConfigError
 from framework.core.stages import DeviceInfo
 from framework.core.timing import Clock, HostClock
 
@@ -20,7 +21,9 @@ CPU_THREADS = 1
 
 def devices() -> list[DeviceInfo]:
     """``cpu`` and ``cuda:N`` for every visible CUDA device."""
-    found = [DeviceInfo("cpu", "cpu", f"torch {torch.__version__}, {CPU_THREADS} thread")]
+    threads = cpu_threads()
+    found = [DeviceInfo("cpu", "cpu", f"torch {torch.__version__}, {threads} "
+                                      f"thread{'s' if threads > 1 else ''}")]
     if torch.cuda.is_available():
         for index in range(torch.cuda.device_count()):
             name = torch.cuda.get_device_name(index)
@@ -49,8 +52,26 @@ def resolve(name: str) -> torch.device:
     return torch.device(name)
 
 
+THREADS_VARIABLE = "LINKBENCH_TORCH_THREADS"
+
+
+def cpu_threads() -> int:
+    """Torch's intra-op threads on the CPU: ``LINKBENCH_TORCH_THREADS`` where set (a dedicated
+    host may give torch its cores), else CPU_THREADS.
+
+    Raises:
+        ConfigError: the variable is not an integer of at least 1.
+    """
+    value = os.environ.get(THREADS_VARIABLE)
+    if value is None:
+        return CPU_THREADS
+    if not value.strip().isdigit() or int(value) < 1:
+        raise ConfigError("environment", THREADS_VARIABLE, value, "an integer >= 1")
+    return int(value)
+
+
 def use_cpu_threads(device: torch.device) -> None:
-    """On the CPU, sets torch's intra-op threads (process-wide) to CPU_THREADS.
+    """On the CPU, sets torch's intra-op threads (process-wide) to ``cpu_threads()``.
 
     Torch's parallel CPU ops wait at a barrier for every thread of the pool; on a host whose
     cores are also busy with other work each op then waits for a core (measured, 2 cores:
@@ -59,7 +80,7 @@ def use_cpu_threads(device: torch.device) -> None:
     loses little where the host is idle.
     """
     if device.type == "cpu":
-        torch.set_num_threads(CPU_THREADS)
+        torch.set_num_threads(cpu_threads())
 
 
 class CudaEventClock:
