@@ -237,3 +237,35 @@ def test_the_cpu_threads_come_from_the_environment_where_set(monkeypatch):
             TorchBackend("cpu")
     finally:
         torch.set_num_threads(threads)
+
+
+def test_a_cuda_bounce_captures_a_set_of_buffers_met_twice_and_replays_it(monkeypatch):
+    """The bookkeeping of the fused bounce on CUDA, with the capture and the stages counted
+    instead of run: a set of buffers met once runs eagerly, met again it is captured and
+    replayed, and after that only replayed."""
+    import dataclasses
+
+    calls = []
+
+    class Graph:
+        def replay(self):
+            calls.append("replay")
+
+    def bounce_into(scene, tree, recoded, state, out):
+        calls.append("eager")
+        return state
+
+    def capture(scene, tree, recoded, state, out):
+        calls.append("capture")
+        return Graph(), state
+
+    monkeypatch.setattr(fast.light, "bounce_into", bounce_into)
+    bounce = fast.FusedBounce()
+    monkeypatch.setattr(bounce, "_capture", capture)
+    backend = TorchBackend("cpu")
+    run = light_run(backend, cornell_box(), LinkConfig(16, 1 / 4, "iv"), 0)
+    scene = dataclasses.replace(run.creation.scene, device=torch.device("cuda"))
+    state = run.light.light
+    for _ in range(3):
+        bounce(scene, run.creation.tree, run.creation.recoded, state)
+    assert calls == ["eager", "capture", "replay", "replay"]

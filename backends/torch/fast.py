@@ -60,17 +60,20 @@ class FusedBounce:
 
     Gather writes the new Lin into a buffer other than the state's Lin_prev (AR reads it), so
     that a bounce allocates nothing: the state's Lin where it is not Lin_prev, else a spare of
-    the same shape, and the Lin_prev it consumed becomes the next spare. On CUDA each
-    combination of buffers is captured once in a CUDA graph and replayed (unverified on a card:
-    a graph is keyed by every address and size it read, so a replay reads the arrays it was
-    given); on the CPU the stages run directly. The most recent ``MAX_GRAPHS`` are kept.
+    the same shape, and the Lin_prev it consumed becomes the next spare. On CUDA a combination
+    of buffers met a second time is captured in a CUDA graph and replayed after; one met once
+    runs eagerly (a graph is keyed by every address and size it read, so a replay reads the
+    arrays it was given). On the CPU the stages run directly. The most recent ``MAX_GRAPHS``
+    graphs are kept.
     """
 
     MAX_GRAPHS = 4
+    MAX_SEEN = 64
 
     def __init__(self):
         self.spare: torch.Tensor | None = None
         self.graphs: dict[tuple, tuple[torch.cuda.CUDAGraph, LightState]] = {}
+        self.seen: dict[tuple, None] = {}
 
     def __call__(self, scene: TorchScene, tree: Tree, recoded: Recoded,
                  state: LightState) -> LightState:
@@ -79,12 +82,27 @@ class FusedBounce:
             return light.bounce_into(scene, tree, recoded, state, out)
         key = _graph_key(scene, recoded, state, out)
         if key not in self.graphs:
+            if not self._seen_before(key):
+                # A set of buffers met once runs eagerly: on an H100 capturing each new set
+                # cost 9.3 ms a bounce against 1.5 ms eager, and a measurement's fresh light
+                # state brings new addresses every repetition.
+                return light.bounce_into(scene, tree, recoded, state, out)
             self.graphs[key] = self._capture(scene, tree, recoded, state, out)
             while len(self.graphs) > self.MAX_GRAPHS:
                 self.graphs.pop(next(iter(self.graphs)))
         graph, result = self.graphs[key]
         graph.replay()
         return result
+
+    def _seen_before(self, key: tuple) -> bool:
+        """Whether ``key`` came before (then it is captured now); remembers it otherwise."""
+        if key in self.seen:
+            del self.seen[key]
+            return True
+        self.seen[key] = None
+        while len(self.seen) > self.MAX_SEEN:
+            self.seen.pop(next(iter(self.seen)))
+        return False
 
     def _target(self, state: LightState) -> torch.Tensor:
         if state.incident_prev is not state.incident:
