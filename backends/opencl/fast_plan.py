@@ -18,7 +18,7 @@ from backends.opencl import recode, reduce, refine, tree
 from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.kernels.scan import exclusive_scan
 from backends.opencl.scene import DeviceScene, Links, Recoded, Tree, empty_links
-from framework.flow.capacity import CapacityPlan, ReplayStatus
+from framework.flow.capacity import STATUS_WORDS, CapacityPlan, ReplayStatus
 
 
 class RefinementPlan:
@@ -39,7 +39,7 @@ class RefinementPlan:
         self.queues = [empty_links(runtime, max((*rounds[1:], 1))) for _ in range(2)]
         self.links = empty_links(runtime, capacities.links)
         self.decision_total = runtime.empty(1, np.int64)
-        self.status = runtime.empty(5, np.int32)
+        self.status = runtime.empty(STATUS_WORDS, np.int32)
         names = ("root_count", "queue_count_0", "queue_count_1", "link_count", "first_final",
                  "overflow", "rounds")
         self.counters = {name: runtime.empty(1, np.int32) for name in names}
@@ -51,7 +51,7 @@ class RefinementPlan:
         """Enqueues the plan's launches for ``scene`` and reads its status (one small read)."""
         self.record(scene)
         values = self.runtime.to_host(self.status)
-        return ReplayStatus(bool(values[0]), *(int(v) for v in values[1:]))
+        return ReplayStatus.from_words(values)
 
     def record(self, scene: DeviceScene) -> None:
         links = self.record_refinement(scene)

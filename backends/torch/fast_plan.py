@@ -164,7 +164,7 @@ class RefinementPlan:
         else:
             self.outputs = self.record()
         values = self.outputs["status"].tolist()
-        return ReplayStatus(bool(values[0]), *(int(v) for v in values[1:]))
+        return ReplayStatus.from_words(values)
 
     def result(self, status: ReplayStatus) -> tuple[Links, int]:
         """(links, rounds) of the replay that reported ``status``, in the plan's buffers."""

@@ -8,8 +8,6 @@ the ``Plan`` of ``framework.flow.capacity``: ``replay(scene)`` reads one ``Repla
 
 from __future__ import annotations
 
-import dataclasses
-
 import warp as wp
 
 from backends.warp.kernels import recode as kr
@@ -18,10 +16,8 @@ from backends.warp.kernels import refine as kf
 from backends.warp.kernels import tree as kt
 from backends.warp.patch import SceneData
 from backends.warp.scene import WarpLinks, WarpRecoded, WarpScene, WarpTree, empty_links, root_links
-from framework.flow.capacity import CapacityPlan, ReplayStatus
+from framework.flow.capacity import STATUS_WORDS, CapacityPlan, ReplayStatus
 from framework.flow.capture import collector_paused
-
-STATUS_FIELDS = tuple(field.name for field in dataclasses.fields(ReplayStatus))
 
 
 def _own_copy(data: SceneData) -> SceneData:
@@ -59,7 +55,7 @@ class RefinementPlan:
         self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
         self.rounds = wp.zeros(1, dtype=wp.int32, device=device)
         self.links = empty_links(capacities.links, device)
-        self.status = wp.zeros(len(STATUS_FIELDS), dtype=wp.int32, device=device)
+        self.status = wp.zeros(STATUS_WORDS, dtype=wp.int32, device=device)
         self.graph = None
         self._build()
 
@@ -110,7 +106,7 @@ class RefinementPlan:
         else:
             self.record()
         values = self.status.numpy()
-        return ReplayStatus(bool(values[0]), *(int(v) for v in values[1:]))
+        return ReplayStatus.from_words(values)
 
     def result(self, status: ReplayStatus) -> tuple[WarpLinks, int]:
         """(links, rounds) of the replay that reported ``status``; the links live in the

@@ -16,6 +16,7 @@ from __future__ import annotations
 import abc
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
+import dataclasses
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -107,6 +108,18 @@ class ReplayStatus:
     rounds: int
     patches: int = 0
     recoded: int = 0
+
+    @classmethod
+    def from_words(cls, words: Any) -> ReplayStatus:
+        """The status from its STATUS_WORDS integers as a plan wrote them on the device, in
+        field order (overflow as 0 or 1): a host list, tuple or array."""
+        values = [int(v) for v in words]
+        if len(values) != STATUS_WORDS:
+            raise ValueError(f"a replay status has {STATUS_WORDS} words, got {len(values)}")
+        return cls(bool(values[0]), *values[1:])
+
+
+STATUS_WORDS = len(dataclasses.fields(ReplayStatus))  # int32 words a plan's status buffer holds
 
 
 class Plan(Protocol):
