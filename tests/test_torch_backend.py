@@ -8,6 +8,7 @@ Skipped as a whole where torch is not installed.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import replace
 
 import numpy as np
@@ -269,3 +270,39 @@ def test_a_cuda_bounce_captures_a_set_of_buffers_met_twice_and_replays_it(monkey
     for _ in range(3):
         bounce(scene, run.creation.tree, run.creation.recoded, state)
     assert calls == ["eager", "capture", "replay", "replay"]
+
+
+def test_a_second_frame_on_the_same_tree_reuses_the_light_arrays():
+    """init_light hands out the pooled arrays for the same compact tree (zeroed), and direct
+    light its pooled E_direct, so the fused bounce meets the same buffers again: the light
+    equals the first frame's."""
+    from framework.core.timing import StageTimer
+    from framework.flow.transport import transport
+
+    backend = TorchBackend("cpu")
+    creation, _ = link_creation(backend, cornell_box(), LinkConfig(64, 1 / 16, "ar"), "fast")
+    fields, states, directs = [], [], []
+    for _ in range(2):
+        run = transport(backend, creation.scene, creation.tree, creation.recoded, 3,
+                        StageTimer(backend.clock(), enabled=False), "fast")
+        fields.append(backend.light_to_host(run.light, run.direct))
+        states.append(run.light)
+        directs.append(run.direct)
+    assert np.array_equal(fields[0].exitant, fields[1].exitant)
+    assert np.array_equal(fields[0].incident, fields[1].incident)
+    assert directs[0] is directs[1]
+    assert states[0].exitant is states[1].exitant
+    assert states[0].hierarchy is states[1].hierarchy
+
+
+def test_a_walk_with_new_level_sizes_is_not_refreshed_in_place():
+    """A tree whose level sizes differ from the kept walk's gets a new walk (a CUDA graph keyed
+    by the old one's tensors is then not replayed)."""
+    backend = TorchBackend("cpu")
+    pool = backend.light_states
+    small, _ = link_creation(backend, cornell_box(), LinkConfig(16, 1 / 4, "ar"))
+    kept = pool.walk(small.scene, small.tree)
+    assert pool.walk(small.scene, small.tree) is kept
+    moved = dataclasses.replace(small.tree, first_child=torch.full_like(small.tree.first_child, -1))
+    fresh = pool.walk(small.scene, moved)
+    assert fresh is not kept and fresh.children == ()

@@ -32,8 +32,8 @@ def _itself(backend: TorchBackend) -> tuple:
                  "tree_to_host")
 @delegate_stages(recode, "bin_search", "recode_links", "recoded_to_host")
 @delegate_stages(reduce, "write_minimum", "mark_longer_links", "compact_links")
-@delegate_stages(light, "direct_light", "init_light", "gather", "push", "local", "pull",
-                 "light_to_host")
+@delegate_stages(light, "direct_light", "init_light", context=lambda self: (self.light_states,))
+@delegate_stages(light, "gather", "push", "local", "pull", "light_to_host")
 @delegate_stages(render, "render", "render_display")
 class TorchBackend(Backend):
     """PyTorch on ``cpu`` or ``cuda:N``.
@@ -61,11 +61,13 @@ class TorchBackend(Backend):
         self.torch_device = devices.resolve(device)
         devices.use_cpu_threads(self.torch_device)
         self.is_cuda = self.torch_device.type == "cuda"
-        self.fused_paths = fast.fused_paths(self)
+        self.release_caches()
 
     def release_caches(self) -> None:
-        """Drops the fast paths' plans, graphs and spare light buffers."""
+        """Drops the fast paths' plans, graphs and spare light buffers, and the pooled light
+        states (``light.StatePool``)."""
         self.fused_paths = fast.fused_paths(self)
+        self.light_states = light.StatePool()
 
     def upload(self, geometry: SceneGeometry) -> TorchScene:
         return scene.upload(geometry, self.torch_device)

@@ -22,6 +22,7 @@ from backends.torch.patch import dot
 from backends.torch.scene import FLOAT, INDEX, Recoded, TorchScene, Tree, host_array
 from backends.torch.scene import gather as rows
 from framework.core.outputs import RADIANCE, LightField
+from framework.flow.recent import Recent
 
 SAMPLES_PER_SIDE = 4
 SHADOW_OFFSET = 1e-5       # m, along the receiver normal, so a segment never hits its own face
@@ -78,14 +79,15 @@ def _irradiance(scene: TorchScene, centre: torch.Tensor, normal: torch.Tensor,
     return (geometric * visible) @ radiance
 
 
-def direct_light(scene: TorchScene, tree: Tree) -> torch.Tensor:
-    """E_direct per compact patch (ALGORITHM.md 6), in blocks of leaves.
+def direct_light(pool: StatePool, scene: TorchScene, tree: Tree) -> torch.Tensor:
+    """E_direct per compact patch (ALGORITHM.md 6), in blocks of leaves, into ``pool``'s array
+    for ``tree``.
 
     Returns:
         (NP, 3) float32 irradiance per unit radiance; zero at inner patches and when the scene
         has no lights.
     """
-    direct = torch.zeros((tree.num_patches, 3), dtype=FLOAT, device=scene.device)
+    direct = pool.direct(scene, tree).zero_()
     if scene.geometry.lights.count == 0:
         return direct
     leaves = torch.nonzero(tree.first_child < 0).squeeze(1)
@@ -140,6 +142,67 @@ class LightState:
     direct: torch.Tensor
 
 
+class StatePool:
+    """Light arrays and tree walks kept per compact tree (its key tensor's address, NP, n/2,
+    method), the most recent MAX_STATES: a frame's ``init_light`` on the same tree hands out
+    the same tensors again (zeroed), and a walk whose level sizes did not change is refreshed
+    in place, so a CUDA graph of the fused bounce captured on them replays instead of being
+    captured anew. A state is therefore valid until the next ``init_light`` on the same tree
+    (take ``light_to_host`` copies to keep one)."""
+
+    MAX_STATES = 4
+
+    def __init__(self):
+        self.states: Recent[tuple] = Recent(self.MAX_STATES)
+        self.directs: Recent[torch.Tensor] = Recent(self.MAX_STATES)
+        self.walks: Recent[Hierarchy] = Recent(self.MAX_STATES)
+
+    @staticmethod
+    def _key(scene: TorchScene, tree: Tree) -> tuple:
+        return (str(scene.device), tree.key.data_ptr(), tree.num_patches)
+
+    def direct(self, scene: TorchScene, tree: Tree) -> torch.Tensor:
+        """The (NP, 3) float32 E_direct tensor for ``tree`` (contents to be written in full)."""
+        return self.directs.take(self._key(scene, tree), lambda: torch.empty(
+            (tree.num_patches, 3), dtype=FLOAT, device=scene.device))
+
+    def walk(self, scene: TorchScene, tree: Tree) -> Hierarchy:
+        """``hierarchy(scene, tree)``, in the kept walk's tensors where every shape matches."""
+        fresh, key = hierarchy(scene, tree), self._key(scene, tree)
+        kept = self.walks.get(key)
+        if kept is None or _shapes(kept) != _shapes(fresh):
+            return self.walks.put(key, fresh)
+        for old, new in zip(_tensors(kept), _tensors(fresh)):
+            old.copy_(new)
+        return kept
+
+    def take(self, scene: TorchScene, tree: Tree, direct: torch.Tensor) -> LightState:
+        """A state for ``tree``: Lin = Lin_prev = 0 (AR), dmin = +inf (IV); Lout to be written
+        in full by ``init_light``."""
+        shape = (tree.num_patches, scene.front_bins, 3)
+        key = (*self._key(scene, tree), scene.front_bins, scene.method)
+        incident, exitant, second = self.states.take(key, lambda: _light_arrays(scene, shape))
+        incident.zero_()
+        walk = self.walk(scene, tree)
+        if scene.method == "ar":
+            return LightState(incident, exitant, second.zero_(), None, walk, direct)
+        return LightState(incident, exitant, None, second.fill_(math.inf), walk, direct)
+
+
+def _light_arrays(scene: TorchScene, shape: tuple[int, int, int]) -> tuple[torch.Tensor, ...]:
+    """Lin, Lout and Lin_prev (AR, (NP, nb, 3)) or dmin (IV, (NP, nb)), uninitialised."""
+    second = shape if scene.method == "ar" else shape[:2]
+    return tuple(torch.empty(s, dtype=FLOAT, device=scene.device) for s in (shape, shape, second))
+
+
+def _tensors(walk: Hierarchy) -> tuple[torch.Tensor, ...]:
+    return (walk.face, walk.leaves, *walk.children, *walk.parents)
+
+
+def _shapes(walk: Hierarchy) -> tuple:
+    return (len(walk.children), tuple(t.shape for t in _tensors(walk)))
+
+
 def hierarchy(scene: TorchScene, tree: Tree) -> Hierarchy:
     """The Hierarchy of ``tree`` (host reads: the number of leaves and of inner patches per
     level)."""
@@ -183,23 +246,21 @@ def _pull_mean(walk: Hierarchy, values: torch.Tensor) -> torch.Tensor:
     return values
 
 
-def init_light(scene: TorchScene, tree: Tree, direct: torch.Tensor) -> LightState:
-    """Start of a frame: Lout at leaves from emission and direct light, pulled to the parents.
+def init_light(pool: StatePool, scene: TorchScene, tree: Tree,
+               direct: torch.Tensor) -> LightState:
+    """Start of a frame: Lout at leaves from emission and direct light, pulled to the parents,
+    in ``pool``'s arrays for ``tree``.
 
     Args:
         direct: (NP, 3) float32 E_direct (zero at inner patches).
     Returns:
         Lin = Lin_prev = 0 (AR), dmin = +inf (IV); Lout (NP, n/2, 3) equal in every bin.
     """
-    walk = hierarchy(scene, tree)
-    shape = (tree.num_patches, scene.front_bins, 3)
-    leaf_value = _diffuse(scene, walk.face, direct)
-    exitant = _pull_mean(walk, leaf_value.unsqueeze(1).expand(shape).contiguous())
-    zeros = torch.zeros(shape, dtype=FLOAT, device=scene.device)
-    if scene.method == "ar":
-        return LightState(zeros, exitant, torch.zeros_like(zeros), None, walk, direct)
-    dmin = torch.full(shape[:2], math.inf, dtype=FLOAT, device=scene.device)
-    return LightState(zeros, exitant, None, dmin, walk, direct)
+    state = pool.take(scene, tree, direct)
+    leaf_value = _diffuse(scene, state.hierarchy.face, direct)
+    state.exitant.copy_(leaf_value.unsqueeze(1).expand(state.exitant.shape))
+    _pull_mean(state.hierarchy, state.exitant)
+    return state
 
 
 def gather_into(scene: TorchScene, recoded: Recoded, state: LightState, incident: torch.Tensor,

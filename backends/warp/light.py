@@ -17,6 +17,7 @@ import warp as wp
 from backends.warp.kernels import light as kl
 from backends.warp.scene import WarpRecoded, WarpScene, WarpTree
 from framework.core.outputs import LightField
+from framework.flow.recent import Recent
 
 
 @dataclass
@@ -54,38 +55,21 @@ class StatePool:
     MAX_STATES = 4
 
     def __init__(self):
-        self.states: dict[tuple, WarpLight] = {}
-        self.directs: dict[tuple, wp.array] = {}
+        self.states: Recent[WarpLight] = Recent(self.MAX_STATES)
+        self.directs: Recent[wp.array] = Recent(self.MAX_STATES)
 
     def direct(self, scene: WarpScene, tree: WarpTree) -> wp.array:
         """The (NP,) vec3 E_direct array for ``tree`` (contents to be written in full)."""
         key = (str(scene.device), tree.key.ptr, tree.length())
-        array = self.directs.pop(key, None)
-        if array is None:
-            array = wp.empty(tree.length(), dtype=wp.vec3, device=scene.device)
-        self.directs[key] = array
-        while len(self.directs) > self.MAX_STATES:
-            self.directs.pop(next(iter(self.directs)))
-        return array
+        return self.directs.take(key, lambda: wp.empty(tree.length(), dtype=wp.vec3,
+                                                       device=scene.device))
 
     def take(self, scene: WarpScene, tree: WarpTree, direct: wp.array) -> WarpLight:
         """A state for ``tree`` with Lin = Lin_prev = 0 and IV dmin = +inf; Lout is left to be
         written in full by init_light."""
-        num, half, device = tree.length(), scene.data.half, scene.device
         iv = _is_iv(scene)
-        key = (str(device), tree.key.ptr, num, half, iv)
-        state = self.states.pop(key, None)
-        if state is None:
-            size = num * half
-            state = WarpLight(incident=wp.empty(size, dtype=wp.vec3, device=device),
-                              exitant=wp.empty(size, dtype=wp.vec3, device=device),
-                              previous=None if iv else wp.empty(size, dtype=wp.vec3,
-                                                                device=device),
-                              dmin=wp.empty(size, dtype=wp.float32, device=device) if iv else None,
-                              num_patches=num, half=half)
-        self.states[key] = state
-        while len(self.states) > self.MAX_STATES:
-            self.states.pop(next(iter(self.states)))
+        key = (str(scene.device), tree.key.ptr, tree.length(), scene.data.half, iv)
+        state = self.states.take(key, lambda: _new_state(scene, tree.length(), iv))
         state.incident.zero_()
         if iv:
             state.dmin.fill_(np.inf)
@@ -93,6 +77,19 @@ class StatePool:
             state.previous.zero_()
         state.direct = direct
         return state
+
+
+def _new_state(scene: WarpScene, num: int, iv: bool) -> WarpLight:
+    """Uninitialised arrays of a light state of ``num`` patches."""
+    half, device = scene.data.half, scene.device
+    size = num * half
+
+    def vec3() -> wp.array:
+        return wp.empty(size, dtype=wp.vec3, device=device)
+
+    return WarpLight(incident=vec3(), exitant=vec3(), previous=None if iv else vec3(),
+                     dmin=wp.empty(size, dtype=wp.float32, device=device) if iv else None,
+                     num_patches=num, half=half)
 
 
 def direct_light(pool: StatePool, scene: WarpScene, tree: WarpTree) -> wp.array:

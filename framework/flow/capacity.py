@@ -23,6 +23,7 @@ from typing import Any, Protocol
 from framework.core.geometry import SceneGeometry
 from framework.core.stages import Backend
 from framework.flow.pipeline import create_links, refine_links, untimed
+from framework.flow.recent import Recent
 
 GROWTH = 1.5
 SLACK = 256
@@ -157,23 +158,15 @@ def observe_link_creation(backend: Backend, geometry: SceneGeometry, scene: Any
     return (run.links, run.tree, run.recoded, counts.rounds), sizes
 
 
-class PlanCache:
-    """Plans by key, the most recent MAX_PLANS kept."""
+class PlanCache(Recent):
+    """Plans by key, the most recent MAX_PLANS kept (``plans``: least recent first)."""
 
     def __init__(self, size: int = MAX_PLANS):
-        self.size = size
-        self.plans: OrderedDict[Hashable, Plan] = OrderedDict()
+        super().__init__(size)
 
-    def get(self, key: Hashable) -> Plan | None:
-        plan = self.plans.get(key)
-        if plan is not None:
-            self.plans.move_to_end(key)
-        return plan
-
-    def put(self, key: Hashable, plan: Plan) -> None:
-        self.plans[key] = plan
-        while len(self.plans) > self.size:
-            self.plans.popitem(last=False)
+    @property
+    def plans(self) -> OrderedDict[Hashable, Plan]:
+        return self.items
 
 
 class PlannedPath(abc.ABC):
