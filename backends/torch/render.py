@@ -15,6 +15,8 @@ from framework.core.image import GAMMA, RAY_CHUNK, camera_rays
 from framework.core.scene import Camera
 from framework.core.stages import RenderOptions
 
+CUDA_RAY_ELEMENTS = 1 << 24  # rays x parallelograms of one render chunk on a GPU
+
 
 def _nearest_chunk(start: torch.Tensor, direction: torch.Tensor, origin: torch.Tensor,
                    u: torch.Tensor, v: torch.Tensor, normal: torch.Tensor,
@@ -61,32 +63,45 @@ def nearest_hits(start: torch.Tensor, direction: torch.Tensor, origin: torch.Ten
     return tuple(torch.cat(column) for column in zip(*parts))
 
 
+def _cell_bits(a: torch.Tensor, depth: int) -> torch.Tensor:
+    """(depth, N) int64: row l is the bit that picks the child along this axis at level l + 1,
+    ``min(floor(a 2^(l+1)), 2^(l+1) - 1) & 1`` for a (N,) float32 in [0, 1]. Scaling by a power
+    of two is exact, so the bits of the deepest cell index give every level's (one floor)."""
+    cells = float(2 ** depth)
+    index = torch.clamp(torch.floor(a * cells), max=cells - 1.0).to(INDEX)
+    shifts = torch.arange(depth - 1, -1, -1, dtype=INDEX, device=a.device).unsqueeze(1)
+    return (index.unsqueeze(0) >> shifts) & 1
+
+
 def deepest_patches(scene: TorchScene, tree: Tree, face: torch.Tensor, a: torch.Tensor,
                     b: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Descends the compact tree from each face's root to the deepest patch containing (a, b),
-    one step per level of the deepest face (no host reads).
+    one step per level of the deepest face (no host reads, four small kernels a level).
 
     Args:
         face: (N,) int64, -1 for none; a, b: (N,) float32 in [0, 1].
     Returns:
         (patch (N,) int64 compact index, -1 where there is none; level (N,) int64).
     """
-    level = torch.zeros_like(face)
     if tree.num_patches == 0:
-        return torch.full_like(face, -1), level
+        return torch.full_like(face, -1), torch.zeros_like(face)
+    depth = scene.geometry.tree.depth
     offset = constant(tuple(scene.geometry.tree.offset.tolist()), INDEX, scene.device)
     roots = offset[face.clamp(min=0)]
     slot = torch.searchsorted(tree.key, roots).clamp(max=tree.num_patches - 1)
-    patch = torch.where((face >= 0) & (tree.key[slot] == roots), slot, -1)
-    for _ in range(scene.geometry.tree.depth):
-        child = torch.where(patch >= 0, tree.first_child[patch.clamp(min=0)], -1)
-        down = child >= 0
-        scale = torch.pow(2.0, (level + 1).to(FLOAT))
-        qa = torch.minimum(torch.floor(a * scale), scale - 1).to(INDEX) & 1
-        qb = torch.minimum(torch.floor(b * scale), scale - 1).to(INDEX) & 1
-        patch = torch.where(down, child + qa + 2 * qb, patch)
-        level = level + down.to(INDEX)
-    return patch, level
+    # Patches are counted from 1 in the descent, 0 for none, and ``below[p]`` is the first
+    # child of patch p - 1 counted the same way (0 for a leaf and for none), so a step is one
+    # gather and one select without clamping.
+    patch = torch.where((face >= 0) & (tree.key[slot] == roots), slot + 1, 0)
+    below = torch.cat([torch.zeros(1, dtype=INDEX, device=scene.device),
+                       torch.where(tree.first_child >= 0, tree.first_child + 1, 0)])
+    if depth:
+        quadrant = _cell_bits(a, depth) + 2 * _cell_bits(b, depth)
+        for step in range(depth):
+            child = below[patch]
+            patch = torch.where(child > 0, child + quadrant[step], patch)
+    patch = patch - 1
+    return patch, torch.where(patch >= 0, tree.level[patch.clamp(min=0)], 0)
 
 
 def _lookup(exitant: torch.Tensor, patch: torch.Tensor, front: torch.Tensor) -> torch.Tensor:
@@ -103,18 +118,24 @@ def _smoothed(scene: TorchScene, tree: Tree, exitant: torch.Tensor, face: torch.
               front: torch.Tensor) -> torch.Tensor:
     """Bilinear interpolation in face parameter space between the values at the centres of the
     4 nearest cells of the hit leaf's own level (clamped to the face); each cell centre takes
-    the deepest patch containing it. Shapes as ``deepest_patches``; returns (N, 3) float32."""
+    the deepest patch containing it (one descent of the 4 N centres). Shapes as
+    ``deepest_patches``; returns (N, 3) float32."""
     cells = torch.pow(2.0, level.to(FLOAT))
     ca, cb = a * cells - 0.5, b * cells - 0.5
     ia, ib = torch.floor(ca), torch.floor(cb)
     fa, fb = ca - ia, cb - ib
-    total = torch.zeros((face.shape[0], 3), dtype=FLOAT, device=scene.device)
-    for da, wa in ((0, 1.0 - fa), (1, fa)):
-        for db, wb in ((0, 1.0 - fb), (1, fb)):
-            sa = (torch.minimum((ia + da).clamp(min=0), cells - 1) + 0.5) / cells
-            sb = (torch.minimum((ib + db).clamp(min=0), cells - 1) + 0.5) / cells
-            patch, _ = deepest_patches(scene, tree, face, sa, sb)
-            total += (wa * wb).unsqueeze(1) * _lookup(exitant, patch, front)
+    # Corners in the order (0, 0), (0, 1), (1, 0), (1, 1) of (da, db), as (4, N).
+    da = constant((0.0, 0.0, 1.0, 1.0), FLOAT, scene.device).unsqueeze(1)
+    db = constant((0.0, 1.0, 0.0, 1.0), FLOAT, scene.device).unsqueeze(1)
+    sa = (torch.minimum((ia + da).clamp(min=0), cells - 1) + 0.5) / cells
+    sb = (torch.minimum((ib + db).clamp(min=0), cells - 1) + 0.5) / cells
+    weight = torch.where(da > 0, fa, 1.0 - fa) * torch.where(db > 0, fb, 1.0 - fb)
+    count = face.shape[0]
+    patch, _ = deepest_patches(scene, tree, face.repeat(4), sa.reshape(-1), sb.reshape(-1))
+    value = _lookup(exitant, patch, front.repeat(4)).view(4, count, 3)
+    total = weight[0].unsqueeze(1) * value[0]
+    for corner in range(1, 4):   # summed in the corner order, as one running total
+        total = total + weight[corner].unsqueeze(1) * value[corner]
     return total
 
 
@@ -151,18 +172,45 @@ def render_display(scene: TorchScene, tree: Tree, state, camera: Camera, options
     return display.to(torch.uint8).view(camera.height, camera.width, 3).cpu().numpy()
 
 
+def _targets(scene: TorchScene) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(origin, u, v) of the faces followed by the lights, (F + NLt, 3) float32 each: one
+    nearest-hit pass over both (a tie goes to the face, the lower index, as a light is drawn
+    only where it is strictly nearer)."""
+    lights = scene.geometry.lights
+    as_device = lambda x: torch.as_tensor(x).to(device=scene.device, dtype=FLOAT)
+    faces = scene.faces
+    return tuple(torch.cat([f, as_device(x)]) for f, x in
+                 ((faces.origin, lights.origin), (faces.u, lights.u), (faces.v, lights.v)))
+
+
+def _ray_chunk(scene: TorchScene, targets: int) -> int:
+    """Rays rendered at a time: RAY_CHUNK on the CPU (its temporaries stay in cache); on a GPU
+    as many as keep the (rays, targets, 3) temporaries within CUDA_RAY_ELEMENTS, so a frame is
+    a few hundred kernels rather than a few hundred per chunk."""
+    if scene.device.type == "cpu":
+        return RAY_CHUNK
+    return max(RAY_CHUNK, CUDA_RAY_ELEMENTS // max(targets, 1))
+
+
 def _radiance(scene: TorchScene, tree: Tree, state, camera: Camera,
               options: RenderOptions) -> torch.Tensor:
     """(height * width, 3) float32 radiance on the device (see ``render``)."""
     start, direction = device_rays(camera, scene.device)
+    targets = _targets(scene)
+    chunk = _ray_chunk(scene, targets[0].shape[0])
+    parts = [_radiance_of(scene, tree, state, start, direction[lo:lo + chunk], targets, options)
+             for lo in range(0, direction.shape[0], chunk)]
+    return parts[0] if len(parts) == 1 else torch.cat(parts)
+
+
+def _radiance_of(scene: TorchScene, tree: Tree, state, start: torch.Tensor,
+                 direction: torch.Tensor, targets: tuple[torch.Tensor, ...],
+                 options: RenderOptions) -> torch.Tensor:
+    """Radiance of N rays ``start + t direction`` ((N, 3) float32), (N, 3) float32."""
     faces = scene.faces
-    face, t_face, a, b = nearest_hits(start, direction, faces.origin, faces.u, faces.v)
-    lights = scene.geometry.lights
-    as_device = lambda x: torch.as_tensor(x).to(device=scene.device, dtype=FLOAT)
-    light, t_light, _, _ = nearest_hits(start, direction, as_device(lights.origin),
-                                        as_device(lights.u), as_device(lights.v))
-    light = torch.where(t_light < t_face, light, -1)
-    face = torch.where(light >= 0, -1, face)
+    index, _, a, b = nearest_hits(start, direction, *targets, chunk=direction.shape[0])
+    is_light = index >= scene.num_faces
+    face = torch.where(is_light, -1, index)
     frame = face.clamp(min=0)
     front = front_bin(-direction, faces.tangent[frame], faces.bitangent[frame],
                       faces.normal[frame], scene.geometry.bins.k)
@@ -172,7 +220,9 @@ def _radiance(scene: TorchScene, tree: Tree, state, camera: Camera,
         value = torch.where((patch >= 0).unsqueeze(1), value, 0.0)
     else:
         value = _lookup(state.exitant, patch, front)
+    lights = scene.geometry.lights
     if lights.count:
-        radiance = as_device(lights.radiance)[light.clamp(min=0)]
-        value = torch.where((light >= 0).unsqueeze(1), radiance, value)
+        radiance = torch.as_tensor(lights.radiance).to(device=scene.device, dtype=FLOAT)
+        light = (index - scene.num_faces).clamp(0, lights.count - 1)
+        value = torch.where(is_light.unsqueeze(1), radiance[light], value)
     return value
