@@ -11,6 +11,7 @@ from collections.abc import Callable
 
 import torch
 
+from backends.torch import kernels
 from framework.core.errors import BackendUnavailableError, ConfigError
 from framework.core.stages import DeviceInfo
 from framework.core.timing import Clock, HostClock
@@ -27,7 +28,9 @@ def devices() -> list[DeviceInfo]:
     if torch.cuda.is_available():
         for index in range(torch.cuda.device_count()):
             name = torch.cuda.get_device_name(index)
-            found.append(DeviceInfo(f"cuda:{index}", "gpu", f"{name}, torch {torch.__version__}"))
+            kernels_used = kernels.status(torch.device("cuda", index))
+            found.append(DeviceInfo(f"cuda:{index}", "gpu",
+                                    f"{name}, torch {torch.__version__}, {kernels_used}"))
     return found
 
 

@@ -132,9 +132,8 @@ class RefinementPlan:
             if dim == 0:   # no root links (one face): every round is empty
                 break
             following = sizes[index + 1] if index + 1 < len(sizes) else 0
-            valid = _slots(dim, count, device)
             rounds = rounds + (count > 0).to(INDEX)
-            decision = torch.where(valid, refine.oracle(scene, queue).decision, refine.CULL)
+            decision = refine.oracle(scene, queue, count).decision
             is_final = decision == refine.FINAL
             final_end = num_final + torch.cumsum(is_final, 0)
             slot = torch.where(is_final & (final_end <= capacity), final_end - 1, capacity)

@@ -9,6 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from backends.torch import kernels
+from backends.torch.kernels.form_factor import form_factor_kernel
 from backends.torch.patch import Vec, dot, form_factor, front_bin, split_form_factor
 from backends.torch.scene import FLOAT, Links, Recoded, TorchScene, Tree, gather, host_array
 from framework.core.outputs import ANTIRADIANCE, RADIANCE, RecodedLinks
@@ -79,14 +81,20 @@ def _half_sides(scene: TorchScene, sender: torch.Tensor, fs: torch.Tensor,
 
 
 def _form_factors(scene: TorchScene, links: Links, bins: Bins) -> torch.Tensor:
-    """F of every final link, (NL,) float32. On the CPU in blocks of CPU_BLOCK links, so that
-    the form factor's (4, block) temporaries stay in cache (1.7x faster than one pass), each by
-    ``split_form_factor`` (1.7x faster again, the same values); elsewhere in one pass of
-    ``form_factor``, which reads nothing to the host."""
+    """F of every final link, (NL,) float32. On CUDA one Triton kernel
+    (``kernels.form_factor``) where ``kernels.enabled``. On the CPU in blocks of CPU_BLOCK
+    links, so that the form factor's (4, block) temporaries stay in cache (1.7x faster than one
+    pass), each by ``split_form_factor`` (1.7x faster again, the same values); elsewhere in one
+    pass of ``form_factor``, which reads nothing to the host."""
     count = bins.offset.shape[0]
+    factor = torch.empty(count, dtype=FLOAT, device=scene.device)
+    if kernels.enabled(scene.device):
+        kernels.launch(form_factor_kernel, count, *bins.local_offset, links.sender,
+                       bins.sender_face, bins.receiver_face, scene.nodes.half,
+                       scene.faces.pair_sides, scene.num_faces, factor, count)
+        return factor
     cpu = scene.device.type == "cpu"
     block, factor_of = (CPU_BLOCK, split_form_factor) if cpu else (max(count, 1), form_factor)
-    factor = torch.empty(count, dtype=FLOAT, device=scene.device)
     for lo in range(0, count, block):
         part = slice(lo, lo + block)
         du, dv = _half_sides(scene, links.sender[part], bins.sender_face[part],

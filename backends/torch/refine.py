@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from backends.torch import kernels
+from backends.torch.kernels.oracle import oracle_kernel
 from backends.torch.patch import dot
 from backends.torch.scene import INDEX, Links, Recoded, TorchScene, constant, gather, host_array
 from framework.core.outputs import LinkSet
@@ -74,14 +76,19 @@ def _culled(scene: TorchScene, queue: Links, fs: torch.Tensor, fr: torch.Tensor,
     return cull | (h_r_mid + h_r_spread <= eps)
 
 
-def oracle(scene: TorchScene, queue: Links) -> Decisions:
-    """Decision and child count per queued link (ALGORITHM.md 4, Oracle).
+def oracle(scene: TorchScene, queue: Links, count: torch.Tensor | None = None) -> Decisions:
+    """Decision and child count per queued link (ALGORITHM.md 4, Oracle); on CUDA one Triton
+    kernel (``kernels.oracle``) where ``kernels.enabled``, the same decisions.
 
     Args:
         queue: N links (one chunk).
+        count: 0-dim int64 on the device, or None: links at or past it are CULL (a planned
+            launch's padding slots).
     Returns:
         Decisions, (N,) int64 each.
     """
+    if kernels.enabled(scene.device):
+        return _oracle_kernel(scene, queue, count)
     nodes, faces = scene.nodes, scene.faces
     s, r = queue.sender, queue.receiver
     fs, fr = gather(nodes.face, s), gather(nodes.face, r)
@@ -96,8 +103,24 @@ def oracle(scene: TorchScene, queue: Links) -> Decisions:
     split_s = (_solid_angle(area_s, n_s, d_hat, dist2) > omega) & (area_s > 0)
     split_r = (_solid_angle(area_r, n_r, d_hat, dist2) > omega) & (area_r > 0)
     decision = FINAL + split_s.to(INDEX) + 2 * split_r.to(INDEX)
+    if count is not None:
+        cull = cull | (torch.arange(s.shape[0], device=s.device) >= count)
     decision = torch.where(cull, CULL, decision)
     return Decisions(decision=decision, count=child_counts(decision))
+
+
+def _oracle_kernel(scene: TorchScene, queue: Links, count: torch.Tensor | None) -> Decisions:
+    """``oracle`` by ``kernels.oracle.oracle_kernel`` (CUDA)."""
+    nodes, faces = scene.nodes, scene.faces
+    n = queue.sender.shape[0]
+    decision = torch.empty(n, dtype=INDEX, device=scene.device)
+    children = torch.empty(n, dtype=INDEX, device=scene.device)
+    kernels.launch(oracle_kernel, n, queue.sender, queue.receiver,
+                   decision if count is None else count, n, nodes.face, nodes.centre,
+                   nodes.half, nodes.split_area, faces.normal, faces.plane, faces.extent,
+                   faces.eps, scene.omega_bin, scene.num_faces, decision, children,
+                   IV=scene.method == "iv", HAS_COUNT=count is not None)
+    return Decisions(decision=decision, count=children)
 
 
 def scan(decisions: Decisions) -> ScanResult:

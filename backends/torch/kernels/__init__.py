@@ -1,0 +1,86 @@
+"""Triton kernels of the Torch backend's two costliest elementwise stages on CUDA: the oracle
+(``oracle.py``) and the recode form factor (``form_factor.py``), each one kernel where the eager
+tensor code is 60 and 150 kernels. Triton ships with PyTorch's CUDA builds; where it is missing,
+or ``LINKBENCH_TORCH_TRITON=0`` is set, the backend runs the eager code, and its device
+description says which (``linkbench backends``).
+
+Both kernels compute exactly the eager code's float32 operations in its order: they are built
+without floating-point contraction (no fused multiply-add), with IEEE division and square
+root, so the oracle's decisions equal the eager ones bit for bit. The form factor's edge terms
+are float64, as in the eager code.
+
+The kernels are plain functions until first use: ``compiled(fn)`` gives Triton's JIT of it for
+CUDA tensors and ``interpreted(fn)`` Triton's interpreter, which runs it on CPU tensors (the
+tests check the kernels against the eager code that way, without a GPU).
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+
+import torch
+
+from framework.core.errors import ConfigError
+
+VARIABLE = "LINKBENCH_TORCH_TRITON"
+BLOCK = 256
+
+try:
+    import triton
+except ImportError:   # a CPU build of torch comes without it
+    triton = None
+
+
+def wanted() -> bool:
+    """Whether ``LINKBENCH_TORCH_TRITON`` leaves the kernels on (unset or 1; 0 turns them off).
+
+    Raises:
+        ConfigError: the variable is set to anything else.
+    """
+    value = os.environ.get(VARIABLE, "1").strip()
+    if value not in ("0", "1"):
+        raise ConfigError(f"{VARIABLE}: got {value!r}, expected 0 or 1")
+    return value == "1"
+
+
+def enabled(device: torch.device) -> bool:
+    """Whether stages on ``device`` run the Triton kernels: CUDA, Triton installed, wanted."""
+    return device.type == "cuda" and triton is not None and wanted()
+
+
+def status(device: torch.device) -> str:
+    """A few words for the device description: which kernels the stages run."""
+    if device.type != "cuda":
+        return "eager tensor ops"
+    if triton is None:
+        return "eager tensor ops (Triton not installed)"
+    if not wanted():
+        return f"eager tensor ops ({VARIABLE}=0)"
+    return f"Triton {triton.__version__} oracle and form factor"
+
+
+@functools.cache
+def compiled(fn):
+    """Triton's JIT of the kernel function ``fn`` (CUDA tensors)."""
+    return triton.jit(fn)
+
+
+@functools.cache
+def interpreted(fn):
+    """Triton's interpreter of the kernel function ``fn`` (CPU tensors; for tests)."""
+    from triton.runtime.interpreter import InterpretedFunction
+    return InterpretedFunction(fn)
+
+
+def launch(fn, count: int, *args, **constants) -> None:
+    """Runs kernel ``fn`` over ``count`` items in programs of BLOCK, on the device of its first
+    tensor argument: compiled on CUDA (without contraction), interpreted on the CPU."""
+    if count <= 0:
+        return
+    device = next(a.device for a in args if isinstance(a, torch.Tensor))
+    grid = (triton.cdiv(count, BLOCK),)
+    if device.type == "cuda":
+        compiled(fn)[grid](*args, BLOCK=BLOCK, enable_fp_fusion=False, **constants)
+    else:
+        interpreted(fn)[grid](*args, BLOCK=BLOCK, **constants)
