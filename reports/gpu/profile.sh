@@ -1,16 +1,22 @@
 #!/usr/bin/env bash
 # Kernel times per phase of a fast-mode frame on every GPU backend (reports/gpu/kernel_profile.py),
-# for the canonical box at 256 bins, A_min 1/1024 and for the dynamic scene at t = 0.4 s.
+# for the canonical box at 256 bins, A_min 1/1024 and for the dynamic scene at t = 0.4 s. Torch
+# runs twice: with its Triton kernels (torch) and with LINKBENCH_TORCH_TRITON=0 (torch-eager).
 #   bash reports/gpu/profile.sh OUT
 set -uo pipefail
 out=${1:?usage: profile.sh OUT}
 mkdir -p "$out"
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader > "$out/card.txt"
+profile() {  # label backend device case [env assignments]
+  local label=$1 backend=$2 device=$3 case=$4
+  shift 4
+  env "$@" timeout "${LINKBENCH_PROFILE_TIMEOUT:-150}" python reports/gpu/kernel_profile.py \
+    "$backend" "$device" --case "$case" --out "$out/$label-$case.json" > "$out/$label-$case.txt" 2>&1 \
+    || echo "$label $case: exit $?" >> "$out/$label-$case.txt"
+}
 for case in fast dynamic; do
-  for backend in warp opencl torch; do
-    device=cuda:0; [ "$backend" = opencl ] && device=gpu
-    timeout "${LINKBENCH_PROFILE_TIMEOUT:-150}" python reports/gpu/kernel_profile.py "$backend" \
-      "$device" --case "$case" --out "$out/$backend-$case.json" > "$out/$backend-$case.txt" 2>&1 \
-      || echo "$backend $case: exit $?" >> "$out/$backend-$case.txt"
-  done
+  profile warp warp cuda:0 "$case"
+  profile opencl opencl gpu "$case"
+  profile torch torch cuda:0 "$case"
+  profile torch-eager torch cuda:0 "$case" LINKBENCH_TORCH_TRITON=0
 done
