@@ -1,6 +1,7 @@
-"""OpenCL backend specifics: device naming, the float atomic add, the scan, the two forms of the
-IV write minimum, the form factor precision, program caching, the kernel files of each program,
-the marker clock, buffer fills and the face record layout."""
+"""OpenCL backend specifics: device naming, the float atomic add, the two forms of the IV write
+minimum, the form factor precision, program caching, the kernel files of each program, the
+marker clock, buffer fills, the face record layout and the light's level lists (the scan:
+tests/test_opencl_scan.py)."""
 
 from __future__ import annotations
 
@@ -17,7 +18,6 @@ from backends.opencl import OpenCLBackend
 from backends.opencl import device as cl_device
 from backends.opencl.device import device_names, named_devices, platform_short_name
 from backends.opencl.kernels.programs import PROGRAM_SOURCES
-from backends.opencl.kernels.scan import exclusive_scan, scan_total
 from framework.core.config import LinkConfig
 from framework.core.errors import BackendUnavailableError
 from framework.core.scene import Camera, Face, Scene
@@ -95,27 +95,6 @@ def test_compare_and_swap_float_add_loses_no_update():
     np.testing.assert_allclose(runtime.to_host(out), want, rtol=0, atol=1e-2)
 
 
-@pytest.mark.parametrize("n", [0, 1, 5, 4097, 300_001])
-def test_scan_matches_cumsum(backend, n):
-    runtime = backend.runtime
-    flags = (np.random.default_rng(n).random(n) < 0.3).astype(np.int8)
-    scanned = exclusive_scan(runtime, "flag", runtime.upload(flags), n)
-    want = np.concatenate([[0], np.cumsum(flags)])
-    np.testing.assert_array_equal(runtime.to_host(scanned), want)
-    assert scan_total(runtime, scanned) == int(flags.sum())
-
-
-def test_decision_scan_packs_children_and_finals(backend):
-    runtime = backend.runtime
-    codes = np.random.default_rng(3).integers(0, 5, 10_001).astype(np.int8)
-    scanned = runtime.to_host(exclusive_scan(runtime, "decision", runtime.upload(codes),
-                                             codes.size))
-    children = np.array([0, 0, 4, 4, 16])[codes]
-    final = (codes == 1).astype(np.int64)
-    np.testing.assert_array_equal(scanned >> 32, np.concatenate([[0], np.cumsum(children)]))
-    np.testing.assert_array_equal(scanned & 0xFFFFFFFF, np.concatenate([[0], np.cumsum(final)]))
-
-
 def test_two_pass_write_minimum_equals_one_pass(backend):
     if not backend.runtime.int64_atomics:
         pytest.skip("device without 64-bit atomics: only the two-pass form exists")
@@ -155,7 +134,7 @@ def test_every_kernel_file_is_in_a_program():
 def test_every_launched_kernel_is_in_its_program(backend):
     """Each ``launch("<program>", "<kernel>", ...)`` of the backend's modules names a kernel
     that the program's files define (the one-pass write minimum only with int64 atomics)."""
-    launch = re.compile(r'launch(?:_group)?\(\s*"(\w+)",\s*"(\w+)"')
+    launch = re.compile(r'launch(?:_groups?)?\(\s*"(\w+)",\s*"(\w+)"')
     folder = resources.files("backends.opencl")
     sources = [entry.read_text() for entry in folder.iterdir() if entry.name.endswith(".py")]
     sources += [entry.read_text() for entry in (folder / "kernels").iterdir()
@@ -348,3 +327,25 @@ def test_fast_replay_flags_an_overflow(backend):
                          ("rounds", capacities.rounds[:-2])):
         tight = dataclasses.replace(capacities, **{field: value})
         assert LinkCreationPlan(backend.runtime, scene, tight).replay(scene).overflow, field
+
+
+# ----- the light's level lists -----------------------------------------------------------------
+@pytest.mark.parametrize("scene_name", ["box", "random"])
+def test_level_lists_hold_each_levels_inner_patches(backend, scene_name):
+    """As sets, each level's list is what the former flag scan per level listed (in ascending
+    order): the compact patches of that level with children."""
+    from backends.opencl import light
+    from framework.core.randomscene import random_scene
+
+    scene = cornell_box() if scene_name == "box" else random_scene(11, num_faces=12)
+    creation, host = link_creation(backend, scene, LinkConfig(64, 1 / 256, "ar"))
+    levels = light.inner_levels(backend.runtime, creation.scene, creation.tree)
+    depth = creation.scene.geometry.tree.depth
+    assert len(levels.parents) == len(levels.counts) == depth
+    inner = host.tree.first_child >= 0
+    for level, (parents, count) in enumerate(zip(levels.parents, levels.counts)):
+        want = np.flatnonzero(inner & (host.tree.level == level))
+        assert count == parents.length == want.size, level
+        got = backend.runtime.to_host(parents)
+        np.testing.assert_array_equal(np.sort(got), want, err_msg=f"level {level}")
+    assert sum(count > 0 for count in levels.counts) >= 3

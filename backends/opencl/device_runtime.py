@@ -212,9 +212,17 @@ class Runtime:
 
     def launch_group(self, program: str, kernel: str, local_size: int, *args) -> None:
         """Runs ``kernel`` as a single work-group of ``local_size`` work-items."""
+        self.launch_groups(program, kernel, 1, local_size, *args)
+
+    def launch_groups(self, program: str, kernel: str, groups: int, local_size: int,
+                      *args) -> None:
+        """Runs ``kernel`` as ``groups`` work-groups of ``local_size`` work-items (kernels that
+        share work within a group, such as the tiled scan). Nothing is launched for 0 groups."""
+        if groups <= 0:
+            return
         knl = self.programs.kernel(program, kernel)
         knl.set_args(*(_kernel_arg(a) for a in args))
-        cl.enqueue_nd_range_kernel(self.queue, knl, (local_size,), (local_size,))
+        cl.enqueue_nd_range_kernel(self.queue, knl, (groups * local_size,), (local_size,))
 
     def finish(self) -> None:
         self.queue.finish()

@@ -10,9 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
+import pyopencl as cl
 
 from backends.opencl.device_runtime import DeviceArray, Runtime
-from backends.opencl.kernels.scan import exclusive_scan, scan_total
 from backends.opencl.scene import DeviceScene, Recoded, Tree
 from framework.core.outputs import LightField
 
@@ -23,10 +23,15 @@ BIN_BYTES = 16      # one float4 of light
 @dataclass(frozen=True)
 class Levels:
     """Inner patches (with children) of each level l = 0 .. depth - 1: ``parents[l]`` int32
-    (``counts[l]``,) compact indices on the device."""
+    (``counts[l]``,) compact indices on the device, in no particular order within a level.
+
+    The lists are sub-buffers of one array, ``storage`` (kept here so that the pool does not
+    hand it out again while the lists are in use).
+    """
 
     parents: tuple[DeviceArray, ...]
     counts: tuple[int, ...]
+    storage: DeviceArray | None = None
 
 
 @dataclass(frozen=True)
@@ -62,20 +67,37 @@ def direct_light(runtime: Runtime, scene: DeviceScene, tree: Tree) -> DeviceArra
 
 
 def inner_levels(runtime: Runtime, scene: DeviceScene, tree: Tree) -> Levels:
-    """The inner patches of every level, by a flag scan per level."""
-    parents, counts = [], []
-    flags = runtime.empty(tree.num_patches, np.int8)
-    for level in range(scene.geometry.tree.depth):
-        runtime.launch("light", "inner_flags", tree.num_patches, tree.level, tree.first_child,
-                       tree.num_patches, level, flags)
-        offsets = exclusive_scan(runtime, "flag", flags, tree.num_patches)
-        count = scan_total(runtime, offsets)
-        indices = runtime.empty(count, np.int32)
-        runtime.launch("light", "flagged_indices", tree.num_patches, flags, offsets,
-                       tree.num_patches, indices)
-        parents.append(indices)
-        counts.append(count)
-    return Levels(tuple(parents), tuple(counts))
+    """The inner patches of every level: two launches and one host read of the depth counts.
+
+    ``inner_level_counts`` counts each level's inner patches, ``inner_level_write`` writes each
+    at its level's start (the counts above it, each rounded up to the device's sub-buffer
+    alignment) plus a slot from the level's atomic cursor, and the counts come back in one
+    read. The order within a level is that of the atomics, which does not matter: push and
+    pull treat every parent of a level independently (each child has one parent), so their
+    results do not depend on it.
+    """
+    depth, num = max(scene.geometry.tree.depth, 1), tree.num_patches
+    align = _sub_buffer_ints(runtime)
+    counters = runtime.full(2 * depth, np.int32, 0)
+    storage = runtime.empty(num + depth * align, np.int32)
+    args = (tree.level, tree.first_child, num, depth)
+    runtime.launch("light", "inner_level_counts", num, *args, counters,
+                   cl.LocalMemory(4 * depth))
+    runtime.launch("light", "inner_level_write", num, *args, align, counters, storage,
+                   cl.LocalMemory(8 * depth))
+    counts = tuple(int(c) for c in runtime.to_host(counters, depth))
+    starts = np.concatenate([[0], np.cumsum(-(-np.array(counts, np.int64) // align) * align)])
+    base = cl.Buffer.from_int_ptr(storage.buffer.int_ptr)
+    parents = tuple(
+        DeviceArray(base.get_sub_region(int(start) * 4, count * 4), np.dtype(np.int32), count)
+        if count else DeviceArray(storage.buffer, np.dtype(np.int32), 0)
+        for start, count in zip(starts, counts))
+    return Levels(parents, counts, storage)
+
+
+def _sub_buffer_ints(runtime: Runtime) -> int:
+    """The device's sub-buffer origin alignment (CL_DEVICE_MEM_BASE_ADDR_ALIGN, bits) in int32s."""
+    return max(1, runtime.device.mem_base_addr_align // 32)
 
 
 def _local(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState,

@@ -183,22 +183,65 @@ __kernel void gather_iv(__global const int *src, __global const int *dst,
     dmin[to] = dist[gid];
 }
 
-/* Inner patches of one level: flags[p] = 1 where level[p] == level and p has children. */
-__kernel void inner_flags(__global const int *level, __global const int *first_child,
-                          const int num_patches, const int wanted, __global char *flags)
+/* ----- the inner patches of every level (init_light's level lists) -------------------------
+ * counters: int (2 depth), zero first: counts[l] = counters[l], cursors at counters[depth + l].
+ * Each work-group counts in local memory (local_counts: local int (depth)) and adds to the
+ * global counter once per level, so that a few global counters do not take every atomic. */
+
+/* Whether patch p is an inner patch (has children) of a level within [0, depth). */
+inline int inner_patch(__global const int *level, __global const int *first_child, int p,
+                       int num_patches, int depth)
 {
-    int p = get_global_id(0);
-    if (p >= num_patches)
-        return;
-    flags[p] = level[p] == wanted && first_child[p] >= 0;
+    return p < num_patches && first_child[p] >= 0 && level[p] >= 0 && level[p] < depth;
 }
 
-/* Writes the indices of the flagged patches at their offsets (exclusive scan of flags). */
-__kernel void flagged_indices(__global const char *flags, __global const int *offsets,
-                              const int num_patches, __global int *out)
+/* counts[l] = the inner patches of level l. */
+__kernel void inner_level_counts(__global const int *level, __global const int *first_child,
+                                 const int num_patches, const int depth,
+                                 __global int *counters, __local int *local_counts)
 {
-    int p = get_global_id(0);
-    if (p >= num_patches || !flags[p])
-        return;
-    out[offsets[p]] = p;
+    const int p = get_global_id(0), lid = get_local_id(0), size = get_local_size(0);
+    for (int l = lid; l < depth; l += size)
+        local_counts[l] = 0;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (inner_patch(level, first_child, p, num_patches, depth))
+        atomic_inc(&local_counts[level[p]]);
+    barrier(CLK_LOCAL_MEM_FENCE);
+    for (int l = lid; l < depth; l += size)
+        if (local_counts[l])
+            atomic_add(&counters[l], local_counts[l]);
+}
+
+/* Where level l's list starts in parents: the counts of the levels above it, each rounded up
+ * to align ints (so that every list can be a sub-buffer). */
+inline int list_start(__global const int *counters, int l, int align)
+{
+    int start = 0;
+    for (int k = 0; k < l; ++k)
+        start += (counters[k] + align - 1) / align * align;
+    return start;
+}
+
+/* Every inner patch p of level l is written to parents[list_start(l) + slot], its slot taken
+ * from the level's cursor (the order within a level is the atomics'). local_slots: local int
+ * (2 depth), the group's counts and then its first slot per level. */
+__kernel void inner_level_write(__global const int *level, __global const int *first_child,
+                                const int num_patches, const int depth, const int align,
+                                __global int *counters, __global int *parents,
+                                __local int *local_slots)
+{
+    const int p = get_global_id(0), lid = get_local_id(0), size = get_local_size(0);
+    for (int l = lid; l < depth; l += size)
+        local_slots[l] = 0;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    const int inner = inner_patch(level, first_child, p, num_patches, depth);
+    const int l = inner ? level[p] : 0;
+    const int slot = inner ? atomic_inc(&local_slots[l]) : 0;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    for (int k = lid; k < depth; k += size)
+        local_slots[depth + k] = local_slots[k] == 0 ? 0
+            : list_start(counters, k, align) + atomic_add(&counters[depth + k], local_slots[k]);
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (inner)
+        parents[local_slots[depth + l] + slot] = p;
 }

@@ -1,12 +1,18 @@
-/* Exclusive scan in three kernels: per-chunk partial sums, one work-group scanning the partials,
- * and the chunk-wise write. Each work-item handles one contiguous chunk serially, which suits CPU
- * devices and keeps the GPU's partial scan small.
+/* Exclusive scan in three kernels, in two flavours (kernels/scan.py picks one per device kind):
+ *
+ * - chunks (CPUs): each work-item sums one contiguous chunk serially (scan_partials), one
+ *   work-group scans the chunk sums (scan_partials_exclusive), and each work-item writes its
+ *   chunk serially (scan_write). Few long serial loops suit a CPU's few threads.
+ * - tiled (GPUs): each work-group reduces a tile of local size x items consecutive values with
+ *   coalesced loads (scan_tile_sums), the same single work-group scans the tile sums, and each
+ *   work-group scans its tile slice by slice in local memory (scan_tile_write).
  *
  * A variant is chosen at build time:
  *   SCAN_DECISION: char oracle decisions -> long (children << 32 | final), see common.cl codes;
  *   SCAN_FLAG:     char 0/1 flags -> int;
  *   SCAN_COUNT:    int counts -> int.
- * Output: SCAN_OUT_T (n + 1), out[i] = sum of the first i values, out[n] = total.
+ * Output: SCAN_OUT_T (n + 1), out[i] = sum of the first i values, out[n] = total; nothing past
+ * out[n] is written.
  * n is the host's n_host, or where n_at is not NULL the device's value there (fast paths: the
  * launch is sized for a capacity, the length is kept on the device). */
 
@@ -46,8 +52,9 @@ __kernel void scan_partials(__global const SCAN_IN_T *in, N_ARGS, const int chun
 }
 
 /* One work-group: partial becomes its exclusive scan; out[n] gets the total, and so does
- * total_at[0] where total_at is not NULL. num_chunks: the chunks launched (chunks past n hold
- * no partial and are not read). scratch: local SCAN_OUT_T (local size). */
+ * total_at[0] where total_at is not NULL. chunks_launched: the chunks (or tiles) launched;
+ * those past n hold no partial and are not read. chunk: values per chunk (or tile).
+ * scratch: local SCAN_OUT_T (local size). */
 __kernel void scan_partials_exclusive(__global SCAN_OUT_T *partial, const int chunks_launched,
                                       const int chunk, __global SCAN_OUT_T *out, N_ARGS,
                                       __global SCAN_OUT_T *total_at,
@@ -98,5 +105,70 @@ __kernel void scan_write(__global const SCAN_IN_T *in, N_ARGS, const int chunk,
     for (int i = begin; i < end; ++i) {
         out[i] = run;
         run += SCAN_VALUE(in[i]);
+    }
+}
+
+/* ----- tiled flavour ------------------------------------------------------------------------
+ * Work-group g of L work-items (a power of two) owns the tile of L * items values from
+ * g * L * items; work-item i reads tile_base + i + j * L for j < items, so neighbouring
+ * work-items read neighbouring values. A tile at or past n returns at once (the whole group:
+ * its start is uniform), so no work-item skips a barrier that another reaches. */
+
+/* partial[g]: the sum of tile g, by a tree reduction in local memory.
+ * scratch: local SCAN_OUT_T (L). */
+__kernel void scan_tile_sums(__global const SCAN_IN_T *in, N_ARGS, const int items,
+                             __global SCAN_OUT_T *partial, __local SCAN_OUT_T *scratch)
+{
+    const int n = N_OF();
+    const int size = get_local_size(0), lid = get_local_id(0);
+    const int base = get_group_id(0) * size * items;
+    if (base >= n)
+        return;
+    SCAN_OUT_T sum = 0;
+    for (int j = 0, i = base + lid; j < items && i < n; ++j, i += size)
+        sum += SCAN_VALUE(in[i]);
+    scratch[lid] = sum;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    for (int stride = size >> 1; stride > 0; stride >>= 1) {
+        if (lid < stride)
+            scratch[lid] += scratch[lid + stride];
+        barrier(CLK_LOCAL_MEM_FENCE);
+    }
+    if (lid == 0)
+        partial[get_group_id(0)] = scratch[0];
+}
+
+/* out[i] for tile g: each slice of L values is scanned in local memory (Hillis-Steele,
+ * ping-pong between two halves of scratch: one barrier a step) and offset by the carry, which
+ * starts at the tile's exclusive partial and grows by each slice's total.
+ * scratch: local SCAN_OUT_T (2 L). */
+__kernel void scan_tile_write(__global const SCAN_IN_T *in, N_ARGS, const int items,
+                              __global const SCAN_OUT_T *partial, __global SCAN_OUT_T *out,
+                              __local SCAN_OUT_T *scratch)
+{
+    const int n = N_OF();
+    const int size = get_local_size(0), lid = get_local_id(0);
+    const int base = get_group_id(0) * size * items;
+    if (base >= n)
+        return;
+    const int end = min(base + size * items, n);
+    SCAN_OUT_T carry = partial[get_group_id(0)];
+    for (int slice = base; slice < end; slice += size) {
+        const int i = slice + lid;
+        const SCAN_OUT_T value = i < n ? SCAN_VALUE(in[i]) : 0;
+        int from = 0;
+        scratch[lid] = value;
+        barrier(CLK_LOCAL_MEM_FENCE);
+        for (int offset = 1; offset < size; offset <<= 1) {
+            const int to = size - from;
+            scratch[to + lid] = scratch[from + lid]
+                                + (lid >= offset ? scratch[from + lid - offset] : 0);
+            from = to;
+            barrier(CLK_LOCAL_MEM_FENCE);
+        }
+        if (i < n)
+            out[i] = carry + scratch[from + lid] - value;
+        carry += scratch[from + size - 1];
+        barrier(CLK_LOCAL_MEM_FENCE);   /* every carry is read before the next slice writes */
     }
 }
