@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Kernel times per phase of a fast-mode frame on every GPU backend (reports/gpu/kernel_profile.py),
 # for the canonical box at 256 bins, A_min 1/1024 and for the dynamic scene at t = 0.4 s. Torch
-# runs twice: with its Triton kernels (torch) and with LINKBENCH_TORCH_TRITON=0 (torch-eager).
+# runs twice: with its Triton kernels (torch) and with LINKBENCH_TORCH_TRITON=0 (torch-eager);
+# OpenCL with its GPU scan (opencl) and with the CPU's serial chunks (opencl-chunks).
 #   bash reports/gpu/profile.sh OUT
 set -uo pipefail
 out=${1:?usage: profile.sh OUT}
@@ -17,6 +18,7 @@ profile() {  # label backend device case [env assignments]
 for case in fast dynamic; do
   profile warp warp cuda:0 "$case"
   profile opencl opencl gpu "$case"
+  profile opencl-chunks opencl gpu "$case" LINKBENCH_OPENCL_SCAN=chunks
   profile torch torch cuda:0 "$case"
   profile torch-eager torch cuda:0 "$case" LINKBENCH_TORCH_TRITON=0
 done
