@@ -40,7 +40,7 @@ def wanted() -> bool:
     """
     value = os.environ.get(VARIABLE, "1").strip()
     if value not in ("0", "1"):
-        raise ConfigError(f"{VARIABLE}: got {value!r}, expected 0 or 1")
+        raise ConfigError("environment", VARIABLE, value, "0 or 1")
     return value == "1"
 
 

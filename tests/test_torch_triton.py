@@ -1,0 +1,114 @@
+"""The Torch backend's Triton kernels (``backends/torch/kernels``) against its eager code, run
+by Triton's interpreter on CPU tensors in a child process (the interpreter is chosen when
+``TRITON_INTERPRET=1`` is set before Triton is imported): the oracle's decisions and child
+counts equal, bit for bit, with and without a device-side count; the form factor within one
+float32 rounding of the eager float64 sum (FORM_FACTOR_ATOL below the conformance gate's).
+
+On CUDA the conformance tests run the kernels themselves. Skipped where Triton is absent.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("torch")
+pytest.importorskip("triton", reason="Triton not installed")
+
+ROOT = Path(__file__).resolve().parents[1]
+FORM_FACTOR_ATOL = 2e-7
+CASES = (("box", 64, 1 / 64, "ar"), ("box", 64, 1 / 64, "iv"), (11, 64, 1 / 64, "ar"),
+         (5, 16, 1 / 16, "iv"))
+
+
+def _case(scene, bins: int, a_min: float, method: str):
+    """(backend, uploaded scene, staged link creation) of one case."""
+    from backends.torch import TorchBackend
+    from framework.core.config import LinkConfig
+    from framework.core.geometry import SceneGeometry
+    from framework.core.randomscene import random_scene
+    from framework.flow.pipeline import create_links, untimed
+    from tests.conftest import cornell_box
+
+    backend = TorchBackend("cpu")
+    source = cornell_box() if scene == "box" else random_scene(scene, 10)
+    geometry = SceneGeometry.build(source, LinkConfig(bins, a_min, method))
+    creation = create_links(backend, geometry, untimed(backend), "staged")
+    return backend, creation.scene, creation
+
+
+def _check_oracle(scene, creation) -> str:
+    import torch
+
+    from backends.torch import refine
+    from backends.torch.scene import Links
+
+    links = creation.links
+    queue = Links.of(torch.cat([scene.initial_sender, links.sender]),
+                     torch.cat([scene.initial_receiver, links.receiver]))
+    want = refine.oracle(scene, queue)
+    count = torch.tensor(queue.sender.shape[0] // 2)
+    padded = refine.oracle(scene, queue, count)
+    got = refine._oracle_kernel(scene, queue, None)
+    got_padded = refine._oracle_kernel(scene, queue, count)
+    assert torch.equal(got.decision, want.decision), "oracle decisions differ"
+    assert torch.equal(got.count, want.count), "oracle child counts differ"
+    assert torch.equal(got_padded.decision, padded.decision), "padded decisions differ"
+    assert int((got_padded.decision[count:] != refine.CULL).sum()) == 0
+    return f"oracle {queue.sender.shape[0]} links equal"
+
+
+def _check_form_factor(scene, creation) -> str:
+    import torch
+
+    from backends.torch import kernels, patch, recode
+    from backends.torch.kernels.form_factor import form_factor_kernel
+
+    links = creation.links
+    bins = recode.bin_search(scene, links)
+    du, dv = recode._half_sides(scene, links.sender, bins.sender_face, bins.receiver_face)
+    want = patch.form_factor(bins.local_offset, du, dv)
+    got = torch.empty_like(want)
+    kernels.launch(form_factor_kernel, want.shape[0], *bins.local_offset, links.sender,
+                   bins.sender_face, bins.receiver_face, scene.nodes.half,
+                   scene.faces.pair_sides, scene.num_faces, got, want.shape[0])
+    error = float((got - want).abs().max())
+    assert error <= FORM_FACTOR_ATOL, f"form factor off by {error}"
+    return f"form factor {want.shape[0]} links within {error:.1e}"
+
+
+def _check() -> None:
+    """Runs in the child process (interpreter on)."""
+    for case in CASES:
+        _, scene, creation = _case(*case)
+        print(case, _check_oracle(scene, creation), _check_form_factor(scene, creation))
+
+
+@pytest.mark.slow
+def test_triton_kernels_equal_the_eager_code_in_the_interpreter():
+    env = {**os.environ, "TRITON_INTERPRET": "1", "PYTHONPATH": str(ROOT)}
+    run = subprocess.run([sys.executable, "-W", "ignore", "-c",
+                          "from tests.test_torch_triton import _check; _check()"],
+                         cwd=ROOT, env=env, capture_output=True, text=True, timeout=900)
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-4000:]
+    assert run.stdout.count("equal") == len(CASES)
+
+
+def test_the_kernels_are_off_on_the_cpu_and_switched_by_the_environment(monkeypatch):
+    import torch
+
+    from backends.torch import kernels
+    from framework.core.errors import ConfigError
+
+    assert not kernels.enabled(torch.device("cpu"))
+    assert kernels.status(torch.device("cpu")) == "eager tensor ops"
+    monkeypatch.setenv(kernels.VARIABLE, "0")
+    assert not kernels.enabled(torch.device("cuda"))
+    assert "LINKBENCH_TORCH_TRITON=0" in kernels.status(torch.device("cuda"))
+    monkeypatch.setenv(kernels.VARIABLE, "yes")
+    with pytest.raises(ConfigError, match="LINKBENCH_TORCH_TRITON: got 'yes', expected 0 or 1"):
+        kernels.wanted()
