@@ -16,6 +16,8 @@ from pathlib import Path
 
 import pytest
 
+from framework.core.stages import StageGroup
+
 pytest.importorskip("torch")
 pytest.importorskip("triton", reason="Triton not installed")
 
@@ -81,11 +83,46 @@ def _check_form_factor(scene, creation) -> str:
     return f"form factor {want.shape[0]} links within {error:.1e}"
 
 
+def _check_planned(case) -> str:
+    """The planned link creation with every kernel on (as on CUDA) against the staged eager
+    one: link sets, tree and recoded bins equal, weights within the form factor's rounding."""
+    import numpy as np
+
+    from backends.torch import kernels
+    from framework.core.config import LinkConfig
+    from framework.core.randomscene import random_scene
+    from framework.harness.runs import link_creation
+    from tests.conftest import cornell_box
+
+    scene, bins, a_min, method = case
+    source = cornell_box() if scene == "box" else random_scene(scene, 10)
+    config = LinkConfig(bins, a_min, method)
+    backend = _case(*case)[0]
+    _, staged = link_creation(backend, source, config, "staged")
+    enabled, kernels.enabled = kernels.enabled, lambda device: True
+    try:
+        for _ in range(2):   # the observation, then a replay of the plan
+            _, fast = link_creation(backend, source, config, "fast")
+    finally:
+        kernels.enabled = enabled
+    path = backend.fused_paths[StageGroup.LINK_CREATION]
+    assert path.replays == 1, "the second call did not replay the plan"
+    assert fast.links.as_set() == staged.links.as_set(), "planned links differ"
+    assert np.array_equal(fast.tree.key, staged.tree.key), "planned tree differs"
+    order = np.lexsort((fast.recoded.dst, fast.recoded.src))
+    want = np.lexsort((staged.recoded.dst, staged.recoded.src))
+    assert np.array_equal(fast.recoded.src[order], staged.recoded.src[want])
+    assert np.array_equal(fast.recoded.dst[order], staged.recoded.dst[want])
+    error = np.abs(fast.recoded.weight[order] - staged.recoded.weight[want]).max()
+    return f"planned {len(staged.links)} links equal, weights within {error:.1e}"
+
+
 def _check() -> None:
     """Runs in the child process (interpreter on)."""
     for case in CASES:
         _, scene, creation = _case(*case)
-        print(case, _check_oracle(scene, creation), _check_form_factor(scene, creation))
+        print(case, _check_oracle(scene, creation), _check_form_factor(scene, creation),
+              _check_planned(case))
 
 
 @pytest.mark.slow
@@ -95,7 +132,7 @@ def test_triton_kernels_equal_the_eager_code_in_the_interpreter():
                           "from tests.test_torch_triton import _check; _check()"],
                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=900)
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-4000:]
-    assert run.stdout.count("equal") == len(CASES)
+    assert run.stdout.count("equal") == 2 * len(CASES)
 
 
 def test_the_kernels_are_off_on_the_cpu_and_switched_by_the_environment(monkeypatch):

@@ -13,7 +13,8 @@ import dataclasses
 
 import torch
 
-from backends.torch import recode, reduce, refine, tree
+from backends.torch import kernels, recode, reduce, refine, tree
+from backends.torch.kernels.refine import refine_kernel
 from backends.torch.scene import INDEX, Links, Recoded, TorchScene, Tree, gather
 from framework.flow.capacity import CapacityPlan, ReplayStatus
 from framework.flow.capture import collector_paused
@@ -76,6 +77,52 @@ def _placeholder(links: Links, valid: torch.Tensor) -> Links:
     return Links.of(torch.where(valid, s, s[:1]), torch.where(valid, r, r[:1]))
 
 
+def _eager_round(scene: TorchScene, queue: Links, count: torch.Tensor, final: torch.Tensor,
+                 num_final: torch.Tensor, following: int
+                 ) -> tuple[Links, torch.Tensor, torch.Tensor]:
+    """One planned round in tensor ops: oracle of the first ``count`` queued links (0-dim
+    int64), FINAL links into ``final`` ((2, capacity + 1) int64, the last slot a spare) after
+    the ``num_final`` there, children into a queue of ``following`` slots.
+
+    Returns:
+        (next queue, children made, final links after this round), the counts 0-dim int64
+        (either may exceed its capacity: the caller raises the overflow flag).
+    """
+    capacity = final.shape[1] - 1
+    decision = refine.oracle(scene, queue, count).decision
+    is_final = decision == refine.FINAL
+    final_end = num_final + torch.cumsum(is_final, 0)
+    slot = torch.where(is_final & (final_end <= capacity), final_end - 1, capacity)
+    final[0].index_copy_(0, slot, queue.sender)
+    final[1].index_copy_(0, slot, queue.receiver)
+    counts = refine.child_counts(decision)
+    ends = torch.cumsum(counts, 0)
+    if following:
+        parent, rank = _expand(counts, ends, following)
+        queue = refine.children_at(scene, queue, decision, parent, rank)
+    return queue, ends[-1], final_end[-1]
+
+
+def _kernel_round(scene: TorchScene, queue: Links, count: torch.Tensor, final: torch.Tensor,
+                  num_final: torch.Tensor, following: int
+                  ) -> tuple[Links, torch.Tensor, torch.Tensor]:
+    """``_eager_round`` in two Triton kernels and a scan (CUDA): the oracle writes the packed
+    counts ``children << 32 | final``, ``torch.cumsum`` scans them, and ``refine_kernel``
+    writes finals and children at their offsets. Slots of the next queue past its count are
+    left as they are (the next oracle does not read them)."""
+    dim, device = queue.sender.shape[0], scene.device
+    packed = torch.empty(dim, dtype=INDEX, device=device)
+    decision = refine._oracle_kernel(scene, queue, count, packed).decision
+    ends = torch.cumsum(packed, 0)
+    total = ends[-1]
+    following_queue = Links.of(torch.empty(following, dtype=INDEX, device=device),
+                               torch.empty(following, dtype=INDEX, device=device))
+    kernels.launch(refine_kernel, dim, queue.sender, queue.receiver, decision, ends, count, dim,
+                   num_final, final.shape[1] - 1, scene.nodes.child0, final[0], final[1],
+                   following_queue.sender, following_queue.receiver, following)
+    return following_queue, total >> 32, num_final + (total & 0xFFFFFFFF)
+
+
 class RefinementPlan:
     """Oracle -> scan -> refine for ``len(capacities.rounds)`` rounds.
 
@@ -133,20 +180,10 @@ class RefinementPlan:
                 break
             following = sizes[index + 1] if index + 1 < len(sizes) else 0
             rounds = rounds + (count > 0).to(INDEX)
-            decision = refine.oracle(scene, queue, count).decision
-            is_final = decision == refine.FINAL
-            final_end = num_final + torch.cumsum(is_final, 0)
-            slot = torch.where(is_final & (final_end <= capacity), final_end - 1, capacity)
-            final[0].index_copy_(0, slot, queue.sender)
-            final[1].index_copy_(0, slot, queue.receiver)
-            num_final = final_end[-1]
-            counts = refine.child_counts(decision)
-            ends = torch.cumsum(counts, 0)
-            children = ends[-1]
+            one_round = _kernel_round if kernels.enabled(device) else _eager_round
+            queue, children, num_final = one_round(scene, queue, count, final, num_final,
+                                                   following)
             overflow = overflow | (children > following)
-            if following:
-                parent, rank = _expand(counts, ends, following)
-                queue = refine.children_at(scene, queue, decision, parent, rank)
             count = torch.minimum(children, torch.full_like(children, following))
         overflow = overflow | (num_final > capacity)
         num_final = torch.minimum(num_final, torch.full_like(num_final, capacity))

@@ -109,8 +109,10 @@ def oracle(scene: TorchScene, queue: Links, count: torch.Tensor | None = None) -
     return Decisions(decision=decision, count=child_counts(decision))
 
 
-def _oracle_kernel(scene: TorchScene, queue: Links, count: torch.Tensor | None) -> Decisions:
-    """``oracle`` by ``kernels.oracle.oracle_kernel`` (CUDA)."""
+def _oracle_kernel(scene: TorchScene, queue: Links, count: torch.Tensor | None,
+                   packed: torch.Tensor | None = None) -> Decisions:
+    """``oracle`` by ``kernels.oracle.oracle_kernel`` (CUDA); with ``packed`` ((N,) int64),
+    also writes ``children << 32 | (decision == FINAL)`` there."""
     nodes, faces = scene.nodes, scene.faces
     n = queue.sender.shape[0]
     decision = torch.empty(n, dtype=INDEX, device=scene.device)
@@ -119,7 +121,8 @@ def _oracle_kernel(scene: TorchScene, queue: Links, count: torch.Tensor | None) 
                    decision if count is None else count, n, nodes.face, nodes.centre,
                    nodes.half, nodes.split_area, faces.normal, faces.plane, faces.extent,
                    faces.eps, scene.omega_bin, scene.num_faces, decision, children,
-                   IV=scene.method == "iv", HAS_COUNT=count is not None)
+                   decision if packed is None else packed, IV=scene.method == "iv",
+                   HAS_COUNT=count is not None, PACKED=packed is not None)
     return Decisions(decision=decision, count=children)
 
 

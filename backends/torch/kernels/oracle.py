@@ -26,11 +26,18 @@ if triton is not None:
 
 def oracle_kernel(sender_ptr, receiver_ptr, count_ptr, n, node_face, centre, half, split_area,
                   normal, plane, extent, eps, omega_ptr, num_faces, decision_ptr, children_ptr,
-                  IV: tl.constexpr, HAS_COUNT: tl.constexpr, BLOCK: tl.constexpr):
+                  packed_ptr, IV: tl.constexpr, HAS_COUNT: tl.constexpr,
+                  PACKED: tl.constexpr, BLOCK: tl.constexpr):
     """Decision (int64 code of ``refine``) and child count (int64) of queued link i < n; with
-    HAS_COUNT, links at or past ``count_ptr[0]`` (a planned launch's padding) are CULL."""
+    PACKED also ``children << 32 | (decision == FINAL)`` (int64, what the planned refinement
+    scans). With HAS_COUNT, links at or past ``count_ptr[0]`` (a planned launch's padding,
+    whose slots may hold anything) are CULL and not read."""
     i = tl.program_id(0) * BLOCK + tl.arange(0, BLOCK)
-    live = i < n
+    store = i < n
+    if HAS_COUNT:
+        live = store & (i < tl.load(count_ptr))
+    else:
+        live = store
     s = tl.load(sender_ptr + i, mask=live, other=0)
     r = tl.load(receiver_ptr + i, mask=live, other=0)
     fs = tl.load(node_face + s, mask=live, other=0)
@@ -63,9 +70,9 @@ def oracle_kernel(sender_ptr, receiver_ptr, count_ptr, n, node_face, centre, hal
     split_s = (_solid_angle(area_s, nsx, nsy, nsz, hx, hy, hz, dist2) > omega) & (area_s > 0.0)
     split_r = (_solid_angle(area_r, nrx, nry, nrz, hx, hy, hz, dist2) > omega) & (area_r > 0.0)
     decision = 1 + split_s.to(tl.int64) + 2 * split_r.to(tl.int64)
-    if HAS_COUNT:
-        cull = cull | (i >= tl.load(count_ptr))
-    decision = tl.where(cull, 0, decision)
+    decision = tl.where(cull | (live == 0), 0, decision)
     children = tl.where(decision == 4, 16, tl.where(decision >= 2, 4, 0)).to(tl.int64)
-    tl.store(decision_ptr + i, decision, mask=live)
-    tl.store(children_ptr + i, children, mask=live)
+    tl.store(decision_ptr + i, decision, mask=store)
+    tl.store(children_ptr + i, children, mask=store)
+    if PACKED:
+        tl.store(packed_ptr + i, (children << 32) | (decision == 1).to(tl.int64), mask=store)
