@@ -3,7 +3,7 @@
 # for the canonical box at 256 bins, A_min 1/1024 and for the dynamic scene at t = 0.4 s. Torch
 # runs twice: with its Triton kernels (torch) and with LINKBENCH_TORCH_TRITON=0 (torch-eager);
 # OpenCL with its GPU scan (opencl) and with the CPU's serial chunks (opencl-chunks).
-#   bash reports/gpu/profile.sh OUT
+#   bash reports/gpu/profile.sh OUT      (LINKBENCH_PROFILE_CASES="fast" for one case)
 set -uo pipefail
 out=${1:?usage: profile.sh OUT}
 mkdir -p "$out"
@@ -15,7 +15,7 @@ profile() {  # label backend device case [env assignments]
     "$backend" "$device" --case "$case" --out "$out/$label-$case.json" > "$out/$label-$case.txt" 2>&1 \
     || echo "$label $case: exit $?" >> "$out/$label-$case.txt"
 }
-for case in fast dynamic; do
+for case in ${LINKBENCH_PROFILE_CASES:-fast dynamic}; do
   profile warp warp cuda:0 "$case"
   profile opencl opencl gpu "$case"
   profile opencl-chunks opencl gpu "$case" LINKBENCH_OPENCL_SCAN=chunks
