@@ -68,7 +68,7 @@ def _check_form_factor(scene, creation) -> str:
     import torch
 
     from backends.torch import kernels, patch, recode
-    from backends.torch.kernels.form_factor import form_factor_kernel
+    from backends.torch.kernels.recode import form_factor_kernel
 
     links = creation.links
     bins = recode.bin_search(scene, links)

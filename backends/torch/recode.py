@@ -10,7 +10,7 @@ import numpy as np
 import torch
 
 from backends.torch import kernels
-from backends.torch.kernels.form_factor import form_factor_kernel
+from backends.torch.kernels.recode import form_factor_kernel
 from backends.torch.patch import Vec, dot, form_factor, front_bin, split_form_factor
 from backends.torch.scene import FLOAT, Links, Recoded, TorchScene, Tree, gather, host_array
 from framework.core.outputs import ANTIRADIANCE, RADIANCE, RecodedLinks
@@ -82,7 +82,7 @@ def _half_sides(scene: TorchScene, sender: torch.Tensor, fs: torch.Tensor,
 
 def _form_factors(scene: TorchScene, links: Links, bins: Bins) -> torch.Tensor:
     """F of every final link, (NL,) float32. On CUDA one Triton kernel
-    (``kernels.form_factor``) where ``kernels.enabled``. On the CPU in blocks of CPU_BLOCK
+    (``kernels.recode``) where ``kernels.enabled``. On the CPU in blocks of CPU_BLOCK
     links, so that the form factor's (4, block) temporaries stay in cache (1.7x faster than one
     pass), each by ``split_form_factor`` (1.7x faster again, the same values); elsewhere in one
     pass of ``form_factor``, which reads nothing to the host."""

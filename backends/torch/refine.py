@@ -13,7 +13,7 @@ import numpy as np
 import torch
 
 from backends.torch import kernels
-from backends.torch.kernels.oracle import oracle_kernel
+from backends.torch.kernels.refine import oracle_kernel
 from backends.torch.patch import dot
 from backends.torch.scene import INDEX, Links, Recoded, TorchScene, constant, gather, host_array
 from framework.core.outputs import LinkSet
@@ -78,7 +78,7 @@ def _culled(scene: TorchScene, queue: Links, fs: torch.Tensor, fr: torch.Tensor,
 
 def oracle(scene: TorchScene, queue: Links, count: torch.Tensor | None = None) -> Decisions:
     """Decision and child count per queued link (ALGORITHM.md 4, Oracle); on CUDA one Triton
-    kernel (``kernels.oracle``) where ``kernels.enabled``, the same decisions.
+    kernel (``kernels.refine``) where ``kernels.enabled``, the same decisions.
 
     Args:
         queue: N links (one chunk).
@@ -111,7 +111,7 @@ def oracle(scene: TorchScene, queue: Links, count: torch.Tensor | None = None) -
 
 def _oracle_kernel(scene: TorchScene, queue: Links, count: torch.Tensor | None,
                    packed: torch.Tensor | None = None) -> Decisions:
-    """``oracle`` by ``kernels.oracle.oracle_kernel`` (CUDA); with ``packed`` ((N,) int64),
+    """``oracle`` by ``kernels.refine.oracle_kernel`` (CUDA); with ``packed`` ((N,) int64),
     also writes ``children << 32 | (decision == FINAL)`` there."""
     nodes, faces = scene.nodes, scene.faces
     n = queue.sender.shape[0]

@@ -1,10 +1,11 @@
-"""Triton kernels of the Torch backend's two costliest elementwise stages on CUDA: the oracle
-(``oracle.py``) and the recode form factor (``form_factor.py``), each one kernel where the eager
-tensor code is 60 and 150 kernels. Triton ships with PyTorch's CUDA builds; where it is missing,
-or ``LINKBENCH_TORCH_TRITON=0`` is set, the backend runs the eager code, and its device
-description says which (``linkbench backends``).
+"""Triton kernels of the Torch backend's costliest elementwise work on CUDA, named for the
+module they serve: the oracle and a planned round's writes (``refine.py``) and the recode form
+factor (``recode.py``), each one kernel where the eager tensor code is 60, 30 and 150 kernels.
+Triton ships with PyTorch's CUDA builds; where it is missing, or ``LINKBENCH_TORCH_TRITON=0``
+is set, the backend runs the eager code, and its device description says which (``linkbench
+backends``).
 
-Both kernels compute exactly the eager code's float32 operations in its order: they are built
+The kernels compute exactly the eager code's float32 operations in its order: they are built
 without floating-point contraction (no fused multiply-add), with IEEE division and square
 root, so the oracle's decisions equal the eager ones bit for bit. The form factor's edge terms
 are float64, as in the eager code.
