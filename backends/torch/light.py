@@ -13,6 +13,8 @@ take ``light_to_host`` copies to keep a state.
 from __future__ import annotations
 
 import math
+import weakref
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -90,7 +92,7 @@ def direct_light(pool: StatePool, scene: TorchScene, tree: Tree) -> torch.Tensor
     direct = pool.direct(scene, tree).zero_()
     if scene.geometry.lights.count == 0:
         return direct
-    leaves = torch.nonzero(tree.first_child < 0).squeeze(1)
+    leaves = pool.walk(scene, tree).leaves
     samples = light_samples(scene)
     key = tree.key[leaves]
     centre, normal = scene.nodes.centre[key], scene.faces.normal[scene.nodes.face[key]]
@@ -156,6 +158,7 @@ class StatePool:
         self.states: Recent[tuple] = Recent(self.MAX_STATES)
         self.directs: Recent[torch.Tensor] = Recent(self.MAX_STATES)
         self.walks: Recent[Hierarchy] = Recent(self.MAX_STATES)
+        self.last: tuple[Callable[[], Tree | None], Hierarchy | None] = (lambda: None, None)
 
     @staticmethod
     def _key(scene: TorchScene, tree: Tree) -> tuple:
@@ -167,13 +170,19 @@ class StatePool:
             (tree.num_patches, 3), dtype=FLOAT, device=scene.device))
 
     def walk(self, scene: TorchScene, tree: Tree) -> Hierarchy:
-        """``hierarchy(scene, tree)``, in the kept walk's tensors where every shape matches."""
+        """``hierarchy(scene, tree)``, in the kept walk's tensors where every shape matches;
+        made once for a tree object (direct light and init light of one frame share it)."""
+        last_tree, last_walk = self.last
+        if last_tree() is tree:
+            return last_walk
         fresh, key = hierarchy(scene, tree), self._key(scene, tree)
         kept = self.walks.get(key)
         if kept is None or _shapes(kept) != _shapes(fresh):
-            return self.walks.put(key, fresh)
-        for old, new in zip(_tensors(kept), _tensors(fresh)):
-            old.copy_(new)
+            kept = self.walks.put(key, fresh)
+        else:
+            for old, new in zip(_tensors(kept), _tensors(fresh)):
+                old.copy_(new)
+        self.last = (weakref.ref(tree), kept)
         return kept
 
     def take(self, scene: TorchScene, tree: Tree, direct: torch.Tensor) -> LightState:
