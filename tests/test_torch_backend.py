@@ -306,3 +306,23 @@ def test_a_walk_with_new_level_sizes_is_not_refreshed_in_place():
     moved = dataclasses.replace(small.tree, first_child=torch.full_like(small.tree.first_child, -1))
     fresh = pool.walk(small.scene, moved)
     assert fresh is not kept and fresh.children == ()
+
+
+def test_an_upload_batch_packs_every_array_into_one_copy_with_its_values():
+    """``scene.Batch`` packs arrays of three dtypes and shapes (a 0-d one included) into one
+    buffer, as an upload to CUDA does, and gives back the values the unpacked path gives."""
+    from backends.torch.scene import FLOAT, GEOMETRY, INDEX, Batch
+
+    rng = np.random.default_rng(4)
+    arrays = [(rng.normal(size=(5, 3)), FLOAT), (np.float64(0.1), FLOAT),
+              (rng.integers(-9, 9, size=7), INDEX), (rng.normal(size=(3,)), GEOMETRY),
+              (rng.normal(size=(0, 3)), FLOAT)]
+    batch = Batch()
+    for array, dtype in arrays:
+        batch.add(array, dtype)
+    packed = batch.send(torch.device("cpu"), pack=True)
+    plain = batch.send(torch.device("cpu"), pack=False)
+    for (array, dtype), a, b in zip(arrays, packed, plain):
+        assert a.dtype == b.dtype == dtype and a.shape == b.shape == np.shape(array)
+        assert torch.equal(a, b)
+        assert torch.equal(a, torch.as_tensor(array).to(dtype))   # torch's own rounding

@@ -238,12 +238,46 @@ def constant(values: tuple, dtype: torch.dtype, device: torch.device) -> torch.T
     return torch.tensor(values, dtype=dtype, device=device)
 
 
-def _tensor(array: np.ndarray, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
-    return torch.as_tensor(np.ascontiguousarray(array)).to(device=device, dtype=dtype)
+_NUMPY = {FLOAT: np.float32, INDEX: np.int64, GEOMETRY: np.float64}
+_ALIGN = 8   # bytes: every part of a batch starts at a multiple of the widest element
 
 
-def face_table(geometry: SceneGeometry, device: torch.device) -> FaceTable:
-    """FaceTable of ``geometry`` (float64 host values rounded to float32 on ``device``)."""
+class Batch:
+    """Host arrays sent to the device in one copy: each is rounded to its dtype on the host
+    (NumPy rounds float64 to float32 to nearest even, as torch does) and packed into one byte
+    buffer; ``send`` copies it once and returns views of the device copy. An upload is then
+    one transfer instead of one (pageable, synchronous) transfer and one cast per array."""
+
+    def __init__(self):
+        self.parts: list[np.ndarray] = []
+        self.dtypes: list[torch.dtype] = []
+
+    def add(self, array, dtype: torch.dtype) -> int:
+        """Queues ``array`` as ``dtype`` (FLOAT, INDEX or GEOMETRY); returns its slot."""
+        self.parts.append(np.array(array, dtype=_NUMPY[dtype], order="C"))  # 0-d stays 0-d
+        self.dtypes.append(dtype)
+        return len(self.parts) - 1
+
+    def send(self, device: torch.device, pack: bool | None = None) -> list[torch.Tensor]:
+        """The queued arrays on ``device``, in the order added, each of its own shape. Packed
+        into one copy unless ``pack`` is False; by default not on the CPU, which gets the host
+        arrays themselves (the batch made them for it)."""
+        if not (device.type != "cpu" if pack is None else pack):
+            return [torch.from_numpy(part) for part in self.parts]
+        starts, total = [], 0
+        for part in self.parts:
+            starts.append(total)
+            total += -(-part.nbytes // _ALIGN) * _ALIGN
+        buffer = np.zeros(max(total, _ALIGN), np.uint8)
+        for start, part in zip(starts, self.parts):
+            buffer[start:start + part.nbytes] = part.reshape(-1).view(np.uint8)
+        sent = torch.from_numpy(buffer).to(device)
+        return [sent[start:start + part.nbytes].view(dtype).view(part.shape)
+                for start, part, dtype in zip(starts, self.parts, self.dtypes)]
+
+
+def face_arrays(geometry: SceneGeometry) -> dict[str, np.ndarray]:
+    """The float32 columns of FaceTable as float64 host arrays, by field name."""
     f = geometry.faces
     along_u = np.abs(f.normal @ f.u.T).T   # [s, r] = |n_r . u_s|
     along_v = np.abs(f.normal @ f.v.T).T
@@ -251,15 +285,18 @@ def face_table(geometry: SceneGeometry, device: torch.device) -> FaceTable:
     frame = np.stack([f.tangent, f.bitangent, f.normal], axis=1)      # (F, 3 axes, 3)
     u_in = np.einsum("rai,si->sra", frame, f.u).reshape(-1, 3)
     v_in = np.einsum("rai,si->sra", frame, f.v).reshape(-1, 3)
-    arrays = {"origin": f.origin, "u": f.u, "v": f.v, "normal": f.normal, "tangent": f.tangent,
-              "bitangent": f.bitangent, "plane": plane, "albedo": f.albedo,
-              "emission": f.emission, "box_min": f.box_min, "box_max": f.box_max,
-              "extent": (along_u + along_v).reshape(-1),
-              "u_in_receiver": u_in, "v_in_receiver": v_in}
-    tables = {name: _tensor(a, device, FLOAT) for name, a in arrays.items()}
+    return {"origin": f.origin, "u": f.u, "v": f.v, "normal": f.normal, "tangent": f.tangent,
+            "bitangent": f.bitangent, "plane": plane, "albedo": f.albedo,
+            "emission": f.emission, "box_min": f.box_min, "box_max": f.box_max,
+            "extent": (along_u + along_v).reshape(-1), "u_in_receiver": u_in,
+            "v_in_receiver": v_in}
+
+
+def face_table(tables: dict[str, torch.Tensor]) -> FaceTable:
+    """FaceTable from ``face_arrays`` on the device (float32) and ``normal64`` (GEOMETRY)."""
+    tables = dict(tables)
     tables["eps"] = pair_eps(tables["box_min"], tables["box_max"])
     tables["pair_sides"] = torch.cat([tables["u_in_receiver"], tables["v_in_receiver"]], 1)
-    tables["normal64"] = _tensor(f.normal, device, GEOMETRY)
     return FaceTable(**tables)
 
 
@@ -271,8 +308,8 @@ def pair_eps(box_min: torch.Tensor, box_max: torch.Tensor) -> torch.Tensor:
     return EPS_RELATIVE_TO_DIAGONAL * torch.linalg.vector_norm(high - low, dim=1)
 
 
-def node_table(geometry: SceneGeometry, device: torch.device) -> NodeTable:
-    """NodeTable of every TREE node of ``geometry`` on ``device``."""
+def node_arrays(geometry: SceneGeometry) -> dict[str, tuple[np.ndarray, torch.dtype]]:
+    """Every NodeTable column of every TREE node of ``geometry``: host array and dtype."""
     tree, faces = geometry.tree, geometry.faces
     index = np.arange(tree.size, dtype=np.int64)
     face, level, i, j = decode(tree, index)
@@ -284,11 +321,9 @@ def node_table(geometry: SceneGeometry, device: torch.device) -> NodeTable:
     parent = np.where(t > 0, tree.offset[face] + (t - 1) // 4, -1)
     child0 = np.where(splittable, tree.offset[face] + 4 * t + 1, -1)
     area = faces.area[face] * size * size
-    return NodeTable(face=_tensor(face, device, INDEX), level=_tensor(level, device, INDEX),
-                     parent=_tensor(parent, device, INDEX), child0=_tensor(child0, device, INDEX),
-                     centre=_tensor(centre, device, FLOAT),
-                     centre64=_tensor(centre, device, GEOMETRY), half=_tensor(0.5 * size, device, FLOAT),
-                     split_area=_tensor(np.where(splittable, area, 0.0), device, FLOAT))
+    return {"face": (face, INDEX), "level": (level, INDEX), "parent": (parent, INDEX),
+            "child0": (child0, INDEX), "centre": (centre, FLOAT), "centre64": (centre, GEOMETRY),
+            "half": (0.5 * size, FLOAT), "split_area": (np.where(splittable, area, 0.0), FLOAT)}
 
 
 def level_rows(geometry: SceneGeometry) -> tuple[list[np.ndarray], list[np.ndarray]]:
@@ -308,18 +343,29 @@ def level_rows(geometry: SceneGeometry) -> tuple[list[np.ndarray], list[np.ndarr
 
 
 def upload(geometry: SceneGeometry, device: torch.device) -> TorchScene:
-    """Builds the TorchScene of ``geometry`` on ``device``."""
+    """Builds the TorchScene of ``geometry`` on ``device``: every table computed on the host
+    and sent in one copy (``Batch``)."""
     nodes, parents = level_rows(geometry)
     sender, receiver = geometry.initial_links
+    batch = Batch()
+    faces = {name: batch.add(a, FLOAT) for name, a in face_arrays(geometry).items()}
+    faces["normal64"] = batch.add(geometry.faces.normal, GEOMETRY)
+    node = {name: batch.add(a, dtype) for name, (a, dtype) in node_arrays(geometry).items()}
+    rows = [batch.add(n, INDEX) for n in nodes]
+    row_parents = [batch.add(p, INDEX) for p in parents]
+    rest = [batch.add(geometry.bins.cosine_weight, FLOAT),
+            batch.add(np.float64(geometry.bins.omega_bin), FLOAT),
+            batch.add(sender, INDEX), batch.add(receiver, INDEX)]
+    sent = batch.send(device)
+    cosine, omega, first_sender, first_receiver = (sent[k] for k in rest)
     return TorchScene(
-        geometry=geometry, device=device, faces=face_table(geometry, device),
-        nodes=node_table(geometry, device),
-        level_nodes=tuple(_tensor(n, device, INDEX) for n in nodes),
-        level_parents=tuple(_tensor(p, device, INDEX) for p in parents),
-        cosine_weight=_tensor(geometry.bins.cosine_weight, device, FLOAT),
-        omega_bin=_tensor(np.float64(geometry.bins.omega_bin), device, FLOAT),
-        initial_sender=_tensor(sender, device, INDEX),
-        initial_receiver=_tensor(receiver, device, INDEX))
+        geometry=geometry, device=device,
+        faces=face_table({name: sent[k] for name, k in faces.items()}),
+        nodes=NodeTable(**{name: sent[k] for name, k in node.items()}),
+        level_nodes=tuple(sent[k] for k in rows),
+        level_parents=tuple(sent[k] for k in row_parents),
+        cosine_weight=cosine, omega_bin=omega,
+        initial_sender=first_sender, initial_receiver=first_receiver)
 
 
 def initial_links(scene: TorchScene) -> Links:
