@@ -88,7 +88,7 @@ def form_factor_kernel(dx_ptr, dy_ptr, dz_ptr, sender_ptr, fs_ptr, fr_ptr, half_
     zero = tl.zeros([BLOCK], dtype=tl.float32)
     exit_x, exit_y, exit_z = zero, zero, zero
     entry_x, entry_y, entry_z = zero, zero, zero
-    any_leaving = dz < -1e30   # all false
+    any_leaving = ~live & live   # all false
     for k in tl.static_range(4):
         # Corner k is cu du + cv dv, the next corner nu du + nv dv, the edge between them
         # eu du + ev dv (``patch.CORNER_U`` .. ``EDGE_V``).
@@ -105,7 +105,7 @@ def form_factor_kernel(dx_ptr, dy_ptr, dz_ptr, sender_ptr, fs_ptr, fr_ptr, half_
         ex, ey, ez = eu * ux + ev * vx, eu * uy + ev * vy, eu * uz + ev * vz
         h, h_next = dz + cz, dz + nz
         inside, inside_next = h >= 0.0, h_next >= 0.0
-        t = tl.where(inside != inside_next, h / (h - h_next), 0.0)
+        t = tl.where(inside != inside_next, tl.div_rn(h, h - h_next), 0.0)
         cut_x, cut_y, cut_z = cx + t * ex, cy + t * ey, cz + t * ez
         leaving = inside & (h_next < 0.0)
         entering = (h < 0.0) & inside_next

@@ -17,6 +17,8 @@ from backends.torch.kernels import triton
 if triton is not None:
     import triton.language as tl
 
+    _INF: tl.constexpr = tl.constexpr(float("inf"))
+
     @triton.jit
     def _load3(table, row, live):
         """(x, y, z) of row ``row`` of a (rows, 3) float32 table."""
@@ -27,8 +29,8 @@ if triton is not None:
     @triton.jit
     def _solid_angle(area, nx, ny, nz, hx, hy, hz, dist2):
         """``A |n . d^| / |d|^2``, +inf where the centres coincide (``refine._solid_angle``)."""
-        w = area * tl.abs(nx * hx + ny * hy + nz * hz) / dist2
-        return tl.where(dist2 > 0.0, w, float("inf"))
+        w = tl.div_rn(area * tl.abs(nx * hx + ny * hy + nz * hz), dist2)
+        return tl.where(dist2 > 0.0, w, _INF)
 
 
 def oracle_kernel(sender_ptr, receiver_ptr, count_ptr, n, node_face, centre, half, split_area,
@@ -70,14 +72,14 @@ def oracle_kernel(sender_ptr, receiver_ptr, count_ptr, n, node_face, centre, hal
     dx, dy, dz = csx - crx, csy - cry, csz - crz
     dist2 = dx * dx + dy * dy + dz * dz
     length = tl.sqrt_rn(dist2)
-    hx, hy, hz = dx / length, dy / length, dz / length
+    hx, hy, hz = tl.div_rn(dx, length), tl.div_rn(dy, length), tl.div_rn(dz, length)
     omega = tl.load(omega_ptr)
     area_s = tl.load(split_area + s, mask=live, other=0.0)
     area_r = tl.load(split_area + r, mask=live, other=0.0)
     split_s = (_solid_angle(area_s, nsx, nsy, nsz, hx, hy, hz, dist2) > omega) & (area_s > 0.0)
     split_r = (_solid_angle(area_r, nrx, nry, nrz, hx, hy, hz, dist2) > omega) & (area_r > 0.0)
     decision = 1 + split_s.to(tl.int64) + 2 * split_r.to(tl.int64)
-    decision = tl.where(cull | (live == 0), 0, decision)
+    decision = tl.where(cull | ~live, 0, decision)
     children = tl.where(decision == 4, 16, tl.where(decision >= 2, 4, 0)).to(tl.int64)
     tl.store(decision_ptr + i, decision, mask=store)
     tl.store(children_ptr + i, children, mask=store)
