@@ -111,8 +111,10 @@ class Kernels:
                 rows.append((name, (event.profile.end - event.profile.start) * 1e-6))
 
 
-def wall_ms(backend, call, reps: int = REPS) -> float:
-    """Median host ms of ``call()`` followed by a synchronisation (after one warm call)."""
+def wall_ms(backend, call, reps: int | None = None) -> float:
+    """Median host ms of ``call()`` followed by a synchronisation (after one warm call), over
+    ``reps`` calls (REPS by default)."""
+    reps = REPS if reps is None else reps
     call()
     backend.synchronize()
     times = []
