@@ -141,11 +141,16 @@ def test_the_kernels_are_off_on_the_cpu_and_switched_by_the_environment(monkeypa
     from backends.torch import kernels
     from framework.core.errors import ConfigError
 
+    monkeypatch.setenv(kernels.VARIABLE, "1")
     assert not kernels.enabled(torch.device("cpu"))
     assert kernels.status(torch.device("cpu")) == "eager tensor ops"
+    assert kernels.enabled(torch.device("cuda"))
+    assert kernels.status(torch.device("cuda")).startswith("Triton ")
     monkeypatch.setenv(kernels.VARIABLE, "0")
     assert not kernels.enabled(torch.device("cuda"))
-    assert "LINKBENCH_TORCH_TRITON=0" in kernels.status(torch.device("cuda"))
+    assert "LINKBENCH_TORCH_TRITON=1 turns them on" in kernels.status(torch.device("cuda"))
+    monkeypatch.delenv(kernels.VARIABLE)
+    assert kernels.wanted() == (kernels.DEFAULT == "1")
     monkeypatch.setenv(kernels.VARIABLE, "yes")
     with pytest.raises(ConfigError, match="LINKBENCH_TORCH_TRITON: got 'yes', expected 0 or 1"):
         kernels.wanted()

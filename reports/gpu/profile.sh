@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Kernel times per phase of a fast-mode frame on every GPU backend (reports/gpu/kernel_profile.py),
 # for the canonical box at 256 bins, A_min 1/1024 and for the dynamic scene at t = 0.4 s. Torch
-# runs twice: with its Triton kernels (torch) and with LINKBENCH_TORCH_TRITON=0 (torch-eager);
+# runs twice: with its Triton kernels (torch, LINKBENCH_TORCH_TRITON=1) and without (torch-eager);
 # OpenCL with its GPU scan (opencl) and with the CPU's serial chunks (opencl-chunks).
 #   bash reports/gpu/profile.sh OUT      (LINKBENCH_PROFILE_CASES="fast" for one case)
 set -uo pipefail
@@ -19,6 +19,6 @@ for case in ${LINKBENCH_PROFILE_CASES:-fast dynamic}; do
   profile warp warp cuda:0 "$case"
   profile opencl opencl gpu "$case"
   profile opencl-chunks opencl gpu "$case" LINKBENCH_OPENCL_SCAN=chunks
-  profile torch torch cuda:0 "$case"
+  profile torch torch cuda:0 "$case" LINKBENCH_TORCH_TRITON=1
   profile torch-eager torch cuda:0 "$case" LINKBENCH_TORCH_TRITON=0
 done

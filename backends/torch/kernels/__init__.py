@@ -1,9 +1,10 @@
 """Triton kernels of the Torch backend's costliest elementwise work on CUDA, named for the
 module they serve: the oracle and a planned round's writes (``refine.py``) and the recode form
 factor (``recode.py``), each one kernel where the eager tensor code is 60, 30 and 150 kernels.
-Triton ships with PyTorch's CUDA builds; where it is missing, or ``LINKBENCH_TORCH_TRITON=0``
-is set, the backend runs the eager code, and its device description says which (``linkbench
-backends``).
+Triton ships with PyTorch's CUDA builds. ``LINKBENCH_TORCH_TRITON=1`` turns the kernels on
+(they are off by default until they have been compiled and gated on a card); where they are
+off or Triton is missing, the backend runs the eager code, and its device description says
+which (``linkbench backends``).
 
 The kernels compute exactly the eager code's float32 operations in its order: they are built
 without floating-point contraction (no fused multiply-add), with IEEE division and square
@@ -25,6 +26,9 @@ import torch
 from framework.core.errors import ConfigError
 
 VARIABLE = "LINKBENCH_TORCH_TRITON"
+# Off unless LINKBENCH_TORCH_TRITON=1 until the kernels have been compiled and gated on a card:
+# they are checked against the eager code in Triton's interpreter only so far.
+DEFAULT = "0"
 BLOCK = 256
 
 try:
@@ -34,12 +38,12 @@ except ImportError:   # a CPU build of torch comes without it
 
 
 def wanted() -> bool:
-    """Whether ``LINKBENCH_TORCH_TRITON`` leaves the kernels on (unset or 1; 0 turns them off).
+    """Whether ``LINKBENCH_TORCH_TRITON`` turns the kernels on (1) or off (0); unset: DEFAULT.
 
     Raises:
         ConfigError: the variable is set to anything else.
     """
-    value = os.environ.get(VARIABLE, "1").strip()
+    value = os.environ.get(VARIABLE, DEFAULT).strip()
     if value not in ("0", "1"):
         raise ConfigError("environment", VARIABLE, value, "0 or 1")
     return value == "1"
@@ -57,7 +61,7 @@ def status(device: torch.device) -> str:
     if triton is None:
         return "eager tensor ops (Triton not installed)"
     if not wanted():
-        return f"eager tensor ops ({VARIABLE}=0)"
+        return f"eager tensor ops (Triton kernels off; {VARIABLE}=1 turns them on)"
     return f"Triton {triton.__version__} oracle and form factor"
 
 
