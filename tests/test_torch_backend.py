@@ -326,3 +326,52 @@ def test_an_upload_batch_packs_every_array_into_one_copy_with_its_values():
         assert a.dtype == b.dtype == dtype and a.shape == b.shape == np.shape(array)
         assert torch.equal(a, b)
         assert torch.equal(a, torch.as_tensor(array).to(dtype))   # torch's own rounding
+
+
+def test_a_replay_copies_only_what_moves_with_the_faces():
+    """Two poses of the dynamic scene share a plan key; every scene tensor that a replay does
+    not copy (``fast_plan.refresh_scene``) is equal in both, and the posed ones differ."""
+    from backends.torch.scene import upload
+    from framework.harness.animation_file import load_animated_scenario
+    from tests.conftest import ROOT
+
+    scenario = load_animated_scenario(ROOT / "scenarios/dynamic.yaml")
+    scenes = [upload(SceneGeometry.build(scenario.animation.frame(t), scenario.config),
+                     torch.device("cpu")) for t in (0.0, 0.9)]
+    assert fast.plan_key(scenes[0]) == fast.plan_key(scenes[1])
+    a, b = scenes
+    fixed = [getattr(a.nodes, f.name) for f in dataclasses.fields(a.nodes)
+             if f.name not in fast_plan.POSED_NODE_FIELDS]
+    others = [getattr(b.nodes, f.name) for f in dataclasses.fields(b.nodes)
+              if f.name not in fast_plan.POSED_NODE_FIELDS]
+    fixed += [*a.level_nodes, *a.level_parents, a.initial_sender, a.initial_receiver,
+              a.cosine_weight, a.omega_bin]
+    others += [*b.level_nodes, *b.level_parents, b.initial_sender, b.initial_receiver,
+               b.cosine_weight, b.omega_bin]
+    assert all(torch.equal(x, y) for x, y in zip(fixed, others))
+    assert not torch.equal(a.nodes.centre, b.nodes.centre)
+    assert not torch.equal(a.faces.origin, b.faces.origin)
+
+
+def test_a_moving_scene_replays_one_plan_with_the_staged_links():
+    """Poses of the dynamic scene share a plan key: after the first, fast link creation replays
+    the plan (refreshed with the new pose) and gives each pose's staged link set and tree."""
+    from framework.core.timing import StageTimer
+    from framework.flow.pipeline import create_links
+    from framework.harness.animation_file import load_animated_scenario
+    from tests.conftest import ROOT
+
+    backend = TorchBackend("cpu")
+    scenario = load_animated_scenario(ROOT / "scenarios/dynamic.yaml")
+    config = LinkConfig(16, 1 / 64, "ar", push_down=1)
+    timer = StageTimer(backend.clock(), enabled=False)
+    for t in (0.0, 0.4, 1.1):
+        geometry = SceneGeometry.build(scenario.animation.frame(t), config)
+        staged = create_links(backend, geometry, timer, "staged")
+        fast = create_links(backend, geometry, timer, "fast")
+        assert (backend.links_to_host(fast.links).as_set()
+                == backend.links_to_host(staged.links).as_set()), t
+        assert np.array_equal(backend.tree_to_host(fast.tree).key,
+                              backend.tree_to_host(staged.tree).key), t
+    path = backend.fused_paths[StageGroup.LINK_CREATION]
+    assert path.replays >= 1 and len(path.cache.plans) == 1

@@ -44,6 +44,20 @@ def _refresh(own, new) -> None:
             _refresh(getattr(own, f.name), getattr(new, f.name))
 
 
+#: The NodeTable columns that move with the faces; the others (face, level, parent, child 0,
+#: half size), the level rows, the root links and the bins follow from the plan's key (TREE
+#: layout and configuration), so a replay does not copy them again.
+POSED_NODE_FIELDS = ("centre", "centre64", "split_area")
+
+
+def refresh_scene(own: TorchScene, new: TorchScene) -> None:
+    """Copies into the plan's scene ``own`` what may differ in ``new``, a scene of the same
+    plan key: the face table and the posed node columns (in place)."""
+    _refresh(own.faces, new.faces)
+    for name in POSED_NODE_FIELDS:
+        getattr(own.nodes, name).copy_(getattr(new.nodes, name))
+
+
 def _slots(capacity: int, count: torch.Tensor, device: torch.device) -> torch.Tensor:
     """(capacity,) bool: the slots below ``count`` (0-dim int64)."""
     return torch.arange(capacity, device=device) < count
@@ -194,7 +208,7 @@ class RefinementPlan:
 
     def replay(self, scene: TorchScene) -> ReplayStatus:
         """Refreshes the plan's copy of the scene, runs the plan, reads its status (one read)."""
-        _refresh(self.scene, scene)
+        refresh_scene(self.scene, scene)
         if self.graph is not None:
             self.graph.replay()
         else:
