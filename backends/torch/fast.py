@@ -29,6 +29,7 @@ from backends.torch.scene import Recoded, TorchScene, Tree
 from framework.core.stages import Backend, StageGroup
 from framework.flow.capacity import GROWTH, PlannedLinkCreation, PlannedRefinement
 from framework.flow.capture import collector_paused
+from framework.flow.recent import Recent
 
 FUSED = frozenset({StageGroup.LINK_REFINEMENT, StageGroup.LINK_CREATION, StageGroup.BOUNCE})
 
@@ -72,8 +73,8 @@ class FusedBounce:
 
     def __init__(self):
         self.spare: torch.Tensor | None = None
-        self.graphs: dict[tuple, tuple[torch.cuda.CUDAGraph, LightState]] = {}
-        self.seen: dict[tuple, None] = {}
+        self.graphs: Recent[tuple[torch.cuda.CUDAGraph, LightState]] = Recent(self.MAX_GRAPHS)
+        self.seen: Recent[bool] = Recent(self.MAX_SEEN)
 
     def __call__(self, scene: TorchScene, tree: Tree, recoded: Recoded,
                  state: LightState) -> LightState:
@@ -81,27 +82,23 @@ class FusedBounce:
         if scene.device.type != "cuda":
             return light.bounce_into(scene, tree, recoded, state, out)
         key = _graph_key(scene, recoded, state, out)
-        if key not in self.graphs:
+        captured = self.graphs.get(key)
+        if captured is None:
             if not self._seen_before(key):
                 # A set of buffers met once runs eagerly: on an H100 capturing each new set
                 # cost 9.3 ms a bounce against 1.5 ms eager, and a measurement's fresh light
                 # state brings new addresses every repetition.
                 return light.bounce_into(scene, tree, recoded, state, out)
-            self.graphs[key] = self._capture(scene, tree, recoded, state, out)
-            while len(self.graphs) > self.MAX_GRAPHS:
-                self.graphs.pop(next(iter(self.graphs)))
-        graph, result = self.graphs[key]
+            captured = self.graphs.put(key, self._capture(scene, tree, recoded, state, out))
+        graph, result = captured
         graph.replay()
         return result
 
     def _seen_before(self, key: tuple) -> bool:
         """Whether ``key`` came before (then it is captured now); remembers it otherwise."""
-        if key in self.seen:
-            del self.seen[key]
+        if self.seen.pop(key):
             return True
-        self.seen[key] = None
-        while len(self.seen) > self.MAX_SEEN:
-            self.seen.pop(next(iter(self.seen)))
+        self.seen.put(key, True)
         return False
 
     def _target(self, state: LightState) -> torch.Tensor:

@@ -15,7 +15,7 @@ import torch
 
 from backends.torch import kernels, recode, reduce, refine, tree
 from backends.torch.kernels.refine import refine_kernel
-from backends.torch.scene import INDEX, Links, Recoded, TorchScene, Tree, gather
+from backends.torch.scene import INDEX, Links, Recoded, TorchScene, Tree, gather, slots_below
 from framework.flow.capacity import CapacityPlan, ReplayStatus
 from framework.flow.capture import collector_paused
 
@@ -56,11 +56,6 @@ def refresh_scene(own: TorchScene, new: TorchScene) -> None:
     _refresh(own.faces, new.faces)
     for name in POSED_NODE_FIELDS:
         getattr(own.nodes, name).copy_(getattr(new.nodes, name))
-
-
-def _slots(capacity: int, count: torch.Tensor, device: torch.device) -> torch.Tensor:
-    """(capacity,) bool: the slots below ``count`` (0-dim int64)."""
-    return torch.arange(capacity, device=device) < count
 
 
 def _expand(counts: torch.Tensor, ends: torch.Tensor,
@@ -202,7 +197,7 @@ class RefinementPlan:
         overflow = overflow | (num_final > capacity)
         num_final = torch.minimum(num_final, torch.full_like(num_final, capacity))
         links = _placeholder(Links.of(final[0, :capacity], final[1, :capacity]),
-                             _slots(capacity, num_final, device))
+                             slots_below(capacity, num_final, device))
         return {"sender": links.sender, "receiver": links.receiver, "count": num_final,
                 "rounds": rounds.clamp(min=1), "overflow": overflow}
 
@@ -260,7 +255,7 @@ class LinkCreationPlan(RefinementPlan):
         """Marks of the first ``count`` links, the compact tree in ``patches`` slots, NP."""
         scene, capacity = self.scene, self.capacities.patches
         size = scene.geometry.tree.size
-        valid = _slots(links.sender.shape[0], count, self.device)
+        valid = slots_below(links.sender.shape[0], count, self.device)
         marks = torch.zeros(size + 1, dtype=torch.bool, device=self.device)
         for chunk in (links.sender, links.receiver):
             marks.index_fill_(0, torch.where(valid, chunk, size), True)
@@ -277,14 +272,14 @@ class LinkCreationPlan(RefinementPlan):
                          capacity: int, overflow: torch.Tensor
                          ) -> tuple[Links, torch.Tensor, torch.Tensor]:
         """One push-down round of the first ``count`` links into ``capacity`` slots."""
-        valid = _slots(links.sender.shape[0], count, self.device)
+        valid = slots_below(links.sender.shape[0], count, self.device)
         first, repeats = tree.push_repeats(compact_tree, links.receiver)
         repeats = torch.where(valid, repeats, 0)
         ends = torch.cumsum(repeats, 0)
         parent, rank = _expand(repeats, ends, capacity)
         pushed = tree.pushed_links(compact_tree, links, first, parent, rank.clamp(0, 3))
         total = ends[-1]
-        pushed = _placeholder(pushed, _slots(capacity, total, self.device))
+        pushed = _placeholder(pushed, slots_below(capacity, total, self.device))
         limit = torch.full_like(total, capacity)
         return pushed, torch.minimum(total, limit), overflow | (total > capacity)
 
@@ -293,7 +288,7 @@ class LinkCreationPlan(RefinementPlan):
         """IV: the shortest link per receiver bin among the first ``count``, in ``kept`` slots."""
         capacity = self.capacities.kept
         bins = self.capacities.patches * self.scene.front_bins
-        valid = _slots(recoded.dst.shape[0], count, self.device)
+        valid = slots_below(recoded.dst.shape[0], count, self.device)
         dst = torch.where(valid & (recoded.dst < bins), recoded.dst, bins)  # past NP: overflow
         key = reduce.order_key(recoded)
         minimum = torch.full((bins + 1,), reduce.NO_LINK, dtype=INDEX, device=self.device)

@@ -15,7 +15,8 @@ import torch
 from backends.torch import kernels
 from backends.torch.kernels.refine import oracle_kernel
 from backends.torch.patch import dot
-from backends.torch.scene import INDEX, Links, Recoded, TorchScene, constant, gather, host_array
+from backends.torch.scene import (INDEX, Links, Recoded, TorchScene, constant, gather,
+                                  host_array, slots_below)
 from framework.core.outputs import LinkSet
 from framework.core.stages import ScanResult
 
@@ -104,7 +105,7 @@ def oracle(scene: TorchScene, queue: Links, count: torch.Tensor | None = None) -
     split_r = (_solid_angle(area_r, n_r, d_hat, dist2) > omega) & (area_r > 0)
     decision = FINAL + split_s.to(INDEX) + 2 * split_r.to(INDEX)
     if count is not None:
-        cull = cull | (torch.arange(s.shape[0], device=s.device) >= count)
+        cull = cull | ~slots_below(s.shape[0], count, s.device)
     decision = torch.where(cull, CULL, decision)
     return Decisions(decision=decision, count=child_counts(decision))
 

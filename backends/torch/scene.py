@@ -231,6 +231,12 @@ def gather(table: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
     return torch.index_select(table, 0, index)
 
 
+def slots_below(capacity: int, count: torch.Tensor, device: torch.device) -> torch.Tensor:
+    """(capacity,) bool: the slots below ``count`` (0-dim int64), as a planned launch of
+    ``capacity`` slots tells its real items from its padding."""
+    return torch.arange(capacity, device=device) < count
+
+
 @functools.lru_cache(maxsize=64)
 def constant(values: tuple, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
     """A small constant table on ``device``, made once (a fresh host-to-device copy per call

@@ -28,6 +28,7 @@ from backends.warp.scene import WarpRecoded, WarpScene, WarpTree
 from framework.core.stages import Backend, StageGroup
 from framework.flow.capacity import PlannedLinkCreation, PlannedRefinement
 from framework.flow.capture import collector_paused
+from framework.flow.recent import Recent
 
 
 def plan_key(scene: WarpScene) -> tuple:
@@ -64,7 +65,7 @@ class FusedBounce:
     MAX_GRAPHS = 4
 
     def __init__(self):
-        self.graphs: dict[tuple, object] = {}
+        self.graphs: Recent[object] = Recent(self.MAX_GRAPHS)
 
     def __call__(self, scene: WarpScene, tree: WarpTree, recoded: WarpRecoded,
                  state: WarpLight) -> WarpLight:
@@ -75,9 +76,7 @@ class FusedBounce:
         if graph is None:
             with collector_paused(), wp.ScopedCapture(device=scene.device) as capture:
                 self._bounce(scene, tree, recoded, state)
-            graph = self.graphs[key] = capture.graph
-            while len(self.graphs) > self.MAX_GRAPHS:
-                self.graphs.pop(next(iter(self.graphs)))
+            graph = self.graphs.put(key, capture.graph)
         wp.capture_launch(graph)
         return state
 

@@ -45,5 +45,9 @@ class Recent(Generic[V]):
         value = self.get(key)
         return self.put(key, make()) if value is None else value
 
+    def pop(self, key: Hashable) -> V | None:
+        """Removes ``key``; its value, or None if it was not kept."""
+        return self.items.pop(key, None)
+
     def __len__(self) -> int:
         return len(self.items)
