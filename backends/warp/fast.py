@@ -22,7 +22,7 @@ from typing import Any
 
 import warp as wp
 
-from backends.warp.fast_plan import LinkCreationPlan, RefinementPlan
+from backends.warp.fast_plan import LinkCreationPlan, RefinementPlan, round_form
 from backends.warp.light import WarpLight, gather, local, pull, push
 from backends.warp.scene import WarpRecoded, WarpScene, WarpTree
 from framework.core.stages import Backend, StageGroup
@@ -32,14 +32,15 @@ from framework.flow.recent import Recent
 
 
 def plan_key(scene: WarpScene) -> tuple:
-    """What a plan's graph depends on: device, TREE layout and configuration.
+    """What a plan's graph depends on: device, TREE layout, configuration and round form.
 
     The face records (geometry, bounding boxes and so the oracle's tolerances) are not part of
     it: a plan copies them from the scene before every replay, so a moved scene with the same
     layout replays the same graph, and a replay that outgrows its capacities is planned anew.
     """
     geometry = scene.geometry
-    return (scene.device, geometry.tree.offset.tobytes(), geometry.config)
+    return (scene.device, geometry.tree.offset.tobytes(), geometry.config,
+            round_form(scene.device))
 
 
 def fused_paths(backend: Backend) -> dict[StageGroup, Callable[..., Any]]:

@@ -13,11 +13,25 @@ import warp as wp
 from backends.warp.kernels import recode as kr
 from backends.warp.kernels import reduce as kv
 from backends.warp.kernels import refine as kf
+from backends.warp.kernels import rounds as kround
 from backends.warp.kernels import tree as kt
 from backends.warp.patch import SceneData
 from backends.warp.scene import WarpLinks, WarpRecoded, WarpScene, WarpTree, empty_links, root_links
 from framework.flow.capacity import STATUS_WORDS, CapacityPlan, ReplayStatus
+from framework.core.switches import Switch
 from framework.flow.capture import collector_paused
+
+#: How a planned round runs: one fused pass (``kernels.rounds``) or oracle, scan and refine.
+#: Three passes on the CPU, where a block is one lane and the tile operations cost more than
+#: they save (AR refinement at 256 bins, A_min 1/256: 41 ms against 45 ms on 2 cores); three
+#: on CUDA too until the one-pass round has been gated and measured on a card.
+ROUNDS = Switch("LINKBENCH_WARP_ROUNDS", ("one-pass", "three-pass"),
+                {"cpu": "three-pass", "cuda": "three-pass"})
+
+
+def round_form(device: str) -> str:
+    """``one-pass`` or ``three-pass``: how a plan on ``device`` runs its rounds (``ROUNDS``)."""
+    return ROUNDS.value("cuda" if wp.get_device(device).is_cuda else "cpu")
 
 
 def _own_copy(data: SceneData) -> SceneData:
@@ -48,14 +62,17 @@ class RefinementPlan:
         rounds = capacities.rounds
         largest = max(rounds)
         self.queues = [empty_links(max((*rounds[1:], 1)), device) for _ in range(2)]
-        self.decision = wp.empty(largest, dtype=wp.int32, device=device)
-        self.counts = wp.empty(largest, dtype=wp.vec2i, device=device)
-        self.offsets = wp.empty(largest, dtype=wp.vec2i, device=device)
+        self.one_pass = round_form(device) == "one-pass"
+        per_link = 0 if self.one_pass else largest  # the three-pass round's decisions and counts
+        self.decision = wp.empty(per_link, dtype=wp.int32, device=device)
+        self.counts = wp.empty(per_link, dtype=wp.vec2i, device=device)
+        self.offsets = wp.empty(per_link, dtype=wp.vec2i, device=device)
         self.totals = wp.zeros(1, dtype=wp.vec2i, device=device)
         self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
         self.rounds = wp.zeros(1, dtype=wp.int32, device=device)
         self.links = empty_links(capacities.links, device)
         self.status = wp.zeros(STATUS_WORDS, dtype=wp.int32, device=device)
+        self.cursor = wp.zeros(1, dtype=wp.int64, device=device)
         self.graph = None
         self._build()
 
@@ -74,6 +91,30 @@ class RefinementPlan:
         self.record_status(self.links.count, self.links.count, self.links.count)
 
     def record_refinement(self) -> None:
+        if self.one_pass:
+            self.record_one_pass_rounds()
+        else:
+            self.record_three_pass_rounds()
+
+    def record_one_pass_rounds(self) -> None:
+        """Each round one fused kernel (``kernels.rounds``) and a one-thread advance."""
+        rounds = self.capacities.rounds
+        self._launch(kround.start_kernel, 1, [self.links.count, self.cursor])
+        for index, dim in enumerate(rounds):
+            queue = self.initial if index == 0 else self.queues[(index - 1) % 2]
+            nxt = self.queues[index % 2]
+            following = rounds[index + 1] if index + 1 < len(rounds) else 0
+            blocks = -(-dim // kround.ROUND_BLOCK)
+            wp.launch(kround.round_kernel, dim=blocks * kround.ROUND_BLOCK, block_dim=kround.ROUND_BLOCK,
+                      device=self.device,
+                      inputs=[self.data, queue.sender, queue.receiver, queue.count, self.cursor,
+                              following, self.links.capacity, nxt.sender, nxt.receiver,
+                              self.links.sender, self.links.receiver, self.overflow])
+            self._launch(kround.advance_kernel, 1, [queue.count, self.cursor, self.overflow,
+                                                 nxt.count, self.links.count, self.rounds])
+
+    def record_three_pass_rounds(self) -> None:
+        """Each round the oracle, a scan, the totals, refine and the advance."""
         rounds = self.capacities.rounds
         for index, dim in enumerate(rounds):
             queue = self.initial if index == 0 else self.queues[(index - 1) % 2]
@@ -93,6 +134,9 @@ class RefinementPlan:
             wp.launch(kf.advance_kernel, dim=1, device=self.device,
                       inputs=[queue.count, self.totals, self.overflow, nxt.count,
                               self.links.count, self.rounds])
+
+    def _launch(self, kernel, dim: int, inputs: list) -> None:
+        wp.launch(kernel, dim=dim, device=self.device, inputs=inputs)
 
     def record_status(self, patches: wp.array, recoded: wp.array, links: wp.array) -> None:
         for slot, source in enumerate((self.overflow, links, self.rounds, patches, recoded)):
@@ -167,9 +211,6 @@ class LinkCreationPlan(RefinementPlan):
             self.record_reduce()
             result = self.reduced
         self.record_status(self.tree.count, result.count, links.count)
-
-    def _launch(self, kernel, dim: int, inputs: list) -> None:
-        wp.launch(kernel, dim=dim, device=self.device, inputs=inputs)
 
     def record_tree(self) -> None:
         tree = self.tree

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from framework.core.registry import registry
+from framework.core.switches import switches_set
 from framework.harness.device_state import cpu_state
 
 PACKAGES = ("linkbench", "numpy", "pandas", "warp-lang", "torch", "pyopencl", "PyYAML",
@@ -78,5 +79,5 @@ def environment() -> dict[str, Any]:
         "host": platform.node(), "platform": platform.platform(), "cpu": _cpu_model(),
         "cpu_count": os.cpu_count(), "python": platform.python_version(),
         "packages": {p: _version(p) for p in PACKAGES}, "commit": _git_commit(),
-        "backends": backend_inventory(), "cpu_state": cpu_state(),
+        "backends": backend_inventory(), "cpu_state": cpu_state(), "switches": switches_set(),
     }

@@ -16,13 +16,11 @@ on every device; it exists so that the tests can run either flavour on any devic
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pyopencl as cl
 
 from backends.opencl.device_runtime import DeviceArray, Runtime
-from framework.core.errors import ConfigError
+from framework.core.switches import Switch
 
 #: Scan variant -> (program, output dtype). See scan.cl.
 VARIANTS = {
@@ -40,6 +38,7 @@ MIN_CHUNK = {"cpu": 4096, "gpu": 32}
 #: The scan flavour of each device kind, and the variable that overrides it.
 FLAVOUR = {"cpu": "chunks", "gpu": "tiled"}
 FLAVOUR_VARIABLE = "LINKBENCH_OPENCL_SCAN"
+SCAN = Switch(FLAVOUR_VARIABLE, ("chunks", "tiled"), FLAVOUR)
 #: Work-items of a tile's work-group by device kind (at most the device's and the kernels'
 #: limit, a power of two), and the values each work-item loads: a tile is their product.
 TILE_LOCAL = {"cpu": 64, "gpu": 256}
@@ -53,13 +52,7 @@ def flavour(runtime: Runtime) -> str:
     Raises:
         ConfigError: the variable holds another value.
     """
-    forced = os.environ.get(FLAVOUR_VARIABLE)
-    if not forced:
-        return FLAVOUR[runtime.named.kind]
-    if forced not in FLAVOUR.values():
-        raise ConfigError("environment", FLAVOUR_VARIABLE, forced,
-                          " or ".join(sorted(FLAVOUR.values())))
-    return forced
+    return SCAN.value(runtime.named.kind)
 
 
 def tile_local_size(runtime: Runtime, variant: str) -> int:

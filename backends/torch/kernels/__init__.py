@@ -19,16 +19,16 @@ tests check the kernels against the eager code that way, without a GPU).
 from __future__ import annotations
 
 import functools
-import os
 
 import torch
 
-from framework.core.errors import ConfigError
+from framework.core.switches import Switch
 
 VARIABLE = "LINKBENCH_TORCH_TRITON"
 # Off unless LINKBENCH_TORCH_TRITON=1 until the kernels have been compiled and gated on a card:
 # they are checked against the eager code in Triton's interpreter only so far.
 DEFAULT = "0"
+TRITON = Switch(VARIABLE, ("0", "1"), {"*": DEFAULT})
 BLOCK = 256
 
 try:
@@ -43,10 +43,7 @@ def wanted() -> bool:
     Raises:
         ConfigError: the variable is set to anything else.
     """
-    value = os.environ.get(VARIABLE, DEFAULT).strip()
-    if value not in ("0", "1"):
-        raise ConfigError("environment", VARIABLE, value, "0 or 1")
-    return value == "1"
+    return TRITON.value() == "1"
 
 
 def enabled(device: torch.device) -> bool:

@@ -132,27 +132,17 @@ def totals_kernel(counts: wp.array(dtype=wp.vec2i), offsets: wp.array(dtype=wp.v
         overflow[0] = 1
 
 
-@wp.kernel
-def refine_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
-                  receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
-                  decision: wp.array(dtype=wp.int32), offsets: wp.array(dtype=wp.vec2i),
-                  link_count: wp.array(dtype=wp.int32), next_sender: wp.array(dtype=wp.int32),
+@wp.func
+def write_refined(scene: SceneData, code: wp.int32, s: wp.int32, r: wp.int32,
+                  child_at: wp.int32, final_slot: wp.int32, next_sender: wp.array(dtype=wp.int32),
                   next_receiver: wp.array(dtype=wp.int32), link_sender: wp.array(dtype=wp.int32),
                   link_receiver: wp.array(dtype=wp.int32)):
-    """Per queued link: children at its child offset (s-children major for 16), or the link
-    itself appended to the final list at ``link_count[0]`` + its final offset."""
-    tid = wp.tid()
-    if tid >= count[0]:
-        return
-    code = decision[tid]
-    s = sender[tid]
-    r = receiver[tid]
-    at = offsets[tid]
+    """Link s -> r refined by ``code``: its children at ``child_at`` (s-children major for 16),
+    or itself at ``final_slot`` of the final list; writes past an array's end are skipped."""
     if code == FINAL:
-        slot = link_count[0] + at[1]
-        if slot < link_sender.shape[0]:
-            link_sender[slot] = s
-            link_receiver[slot] = r
+        if final_slot < link_sender.shape[0]:
+            link_sender[final_slot] = s
+            link_receiver[final_slot] = r
         return
     if code == CULL:
         return
@@ -166,7 +156,7 @@ def refine_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
             q_r = rank % 4
         elif rank >= 4:
             break
-        slot = at[0] + rank
+        slot = child_at + rank
         if slot < next_sender.shape[0]:
             child_s = s
             child_r = r
@@ -176,6 +166,23 @@ def refine_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
                 child_r = child_index(scene, pr, q_r)
             next_sender[slot] = child_s
             next_receiver[slot] = child_r
+
+
+@wp.kernel
+def refine_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
+                  receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
+                  decision: wp.array(dtype=wp.int32), offsets: wp.array(dtype=wp.vec2i),
+                  link_count: wp.array(dtype=wp.int32), next_sender: wp.array(dtype=wp.int32),
+                  next_receiver: wp.array(dtype=wp.int32), link_sender: wp.array(dtype=wp.int32),
+                  link_receiver: wp.array(dtype=wp.int32)):
+    """Per queued link: children at its child offset (s-children major for 16), or the link
+    itself appended to the final list at ``link_count[0]`` + its final offset."""
+    tid = wp.tid()
+    if tid >= count[0]:
+        return
+    at = offsets[tid]
+    write_refined(scene, decision[tid], sender[tid], receiver[tid], at[0], link_count[0] + at[1],
+                  next_sender, next_receiver, link_sender, link_receiver)
 
 
 @wp.kernel

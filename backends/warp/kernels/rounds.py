@@ -1,0 +1,107 @@
+"""A planned refinement round in one pass: oracle, scan and refine fused (ALGORITHM.md section 4).
+
+The three-pass round (``refine.oracle_kernel``, ``wp.utils.array_scan``, ``refine.refine_kernel``)
+writes each link's decision and counts, scans them over the whole queue and reads the link
+again to write its children. Here each block of ``ROUND_BLOCK`` links decides, scans its own
+counts in shared memory (``wp.tile_scan_exclusive``) and claims its output ranges with one
+64-bit atomic add on a cursor, ``finals << 32 | children``, then writes: the queue is read once
+and no per-link counts reach global memory.
+
+The output order across blocks is the order in which blocks claim their ranges, so it varies
+from run to run on a GPU; within a block it is the queue's order. Link sets, and everything
+computed from them, are the same (the conformance tests compare link lists as sets). On the
+CPU a block is one lane (Warp's CPU tile semantics) and the order is the queue's.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from backends.warp.kernels.refine import decide, write_refined
+from backends.warp.patch import CULL, FINAL, SPLIT_BOTH, SPLIT_RECEIVER, SPLIT_SENDER, SceneData, decode
+
+wp.set_module_options({"enable_backward": False})
+
+#: Links per block: the children of a block (at most 16 each) and its finals must fit the 16
+#: bits of a packed count.
+ROUND_BLOCK = 256
+FINAL_SHIFT = wp.constant(16)
+CHILD_MASK = wp.constant(0xFFFF)
+
+
+@wp.func
+def packed_count(code: wp.int32) -> wp.int32:
+    """A decision's (children, is FINAL) as ``final << 16 | children``."""
+    if code == SPLIT_BOTH:
+        return 16
+    if code == SPLIT_SENDER or code == SPLIT_RECEIVER:
+        return 4
+    if code == FINAL:
+        return 1 << FINAL_SHIFT
+    return 0
+
+
+@wp.func
+def cursor_step(packed: wp.int32) -> wp.int64:
+    """A block's packed totals as the cursor's ``finals << 32 | children``."""
+    finals = wp.int64(packed >> FINAL_SHIFT)
+    return (finals << wp.int64(32)) | wp.int64(packed & CHILD_MASK)
+
+
+@wp.kernel
+def round_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
+                 receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
+                 cursor: wp.array(dtype=wp.int64), queue_capacity: wp.int32,
+                 link_capacity: wp.int32, next_sender: wp.array(dtype=wp.int32),
+                 next_receiver: wp.array(dtype=wp.int32), link_sender: wp.array(dtype=wp.int32),
+                 link_receiver: wp.array(dtype=wp.int32), overflow: wp.array(dtype=wp.int32)):
+    """One thread per queue slot, launched over a multiple of ``ROUND_BLOCK`` slots (slots past
+    ``count[0]`` take part in the block's scan with nothing to write).
+
+    ``cursor`` (1,) int64 holds ``link_count << 32 | children written this round`` and
+    advances by each block's totals; ``overflow`` is raised where the next queue would exceed
+    ``queue_capacity`` or the final list ``link_capacity``.
+    """
+    tid = wp.tid()
+    code = int(CULL)
+    s = int(0)
+    r = int(0)
+    if tid < count[0]:
+        s = sender[tid]
+        r = receiver[tid]
+        code = decide(scene, decode(scene, s), decode(scene, r))
+    mine = packed_count(code)
+    counts = wp.tile(mine)
+    before = wp.untile(wp.tile_scan_exclusive(counts))
+    claimed = wp.tile_atomic_add(cursor, wp.tile_map(cursor_step, wp.tile_sum(counts)))
+    base = claimed[0]
+    child_at = int(base & wp.int64(0xFFFFFFFF)) + (before & CHILD_MASK)
+    final_slot = int(base >> wp.int64(32)) + (before >> FINAL_SHIFT)
+    if child_at + (mine & CHILD_MASK) > queue_capacity or (code == FINAL and final_slot >= link_capacity):
+        overflow[0] = 1
+    write_refined(scene, code, s, r, child_at, final_slot, next_sender, next_receiver,
+                  link_sender, link_receiver)
+
+
+@wp.kernel
+def start_kernel(link_count: wp.array(dtype=wp.int32), cursor: wp.array(dtype=wp.int64)):
+    """One thread, before the first round: the cursor at the final list's length."""
+    cursor[0] = wp.int64(link_count[0]) << wp.int64(32)
+
+
+@wp.kernel
+def advance_kernel(count: wp.array(dtype=wp.int32), cursor: wp.array(dtype=wp.int64),
+                   overflow: wp.array(dtype=wp.int32), next_count: wp.array(dtype=wp.int32),
+                   link_count: wp.array(dtype=wp.int32), rounds: wp.array(dtype=wp.int32)):
+    """One thread, after a round: the next queue's length (0 once a capacity overflowed, so
+    later rounds do nothing), the final list's length, the rounds with a non-empty queue, and
+    the cursor reset to no children."""
+    links = int(cursor[0] >> wp.int64(32))
+    link_count[0] = links
+    if count[0] > 0:
+        rounds[0] = rounds[0] + 1
+    if overflow[0] != 0:
+        next_count[0] = 0
+    else:
+        next_count[0] = int(cursor[0] & wp.int64(0xFFFFFFFF))
+    cursor[0] = wp.int64(links) << wp.int64(32)
