@@ -154,3 +154,21 @@ def test_different_cards_clocks_or_settings_are_named_and_strict_refuses(run_dir
             row["timing"] = "cuda_event"
     clock = _copy(run_dir, tmp_path / "clock", other_clock)
     assert "timing method of reference:cpu" in _compare(run_dir, clock).output
+
+
+def test_kernel_switches_are_recorded_shown_and_compared(run_dir, tmp_path, monkeypatch):
+    from framework.core.switches import Switch, switches_set
+    from framework.harness.environment import environment
+    from framework.report.load import load as load_results
+    switch = Switch("LINKBENCH_TEST_FORM", ("a", "b"), {"*": "a"})
+    monkeypatch.setenv(switch.variable, "b")
+    assert environment()["switches"] == {"LINKBENCH_TEST_FORM": "b"} == switches_set()
+
+    def switched(manifest):
+        manifest["environment"]["switches"] = {switch.variable: "b"}
+    other = _copy(run_dir, tmp_path / "switched", _times(lambda row: 1.0), switched)
+    header = load_results(other).meta["switches"]
+    assert header == "LINKBENCH_TEST_FORM=b"
+    assert load_results(run_dir).meta["switches"] == "-"
+    result = _compare(run_dir, other)
+    assert "switches: none in A, {'LINKBENCH_TEST_FORM': 'b'} in B" in result.output, result.output

@@ -2,8 +2,8 @@
 
 A switch is a ``LINKBENCH_*`` variable with a fixed set of values; unset or empty, each device
 kind has its own default (the form that has been gated and measured there). Every run records
-the switches that were set (``framework.harness.environment``), so a figure can be traced to
-the code that made it.
+the switches that were set (``framework.harness.environment``) and reports name them, so a
+figure can be traced to the code that made it.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from framework.core.errors import ConfigError
 
 PREFIX = "LINKBENCH_"
+_DECLARED: dict[str, "Switch"] = {}
 
 
 @dataclass(frozen=True)
@@ -37,6 +38,7 @@ class Switch:
         stray = set(self.defaults.values()) - set(self.choices)
         if stray:
             raise ValueError(f"switch {self.variable}: defaults {sorted(stray)} not in {self.choices}")
+        _DECLARED[self.variable] = self
 
     def value(self, kind: str = "*") -> str:
         """The switch's value on a device of ``kind``: the variable where set, else the default.
@@ -53,5 +55,7 @@ class Switch:
 
 
 def switches_set() -> dict[str, str]:
-    """Every ``LINKBENCH_*`` variable set in this process, by name (for run metadata)."""
-    return {name: value for name, value in sorted(os.environ.items()) if name.startswith(PREFIX)}
+    """The declared switches (of the backends imported so far) that are set in this process,
+    by variable, as set (for run metadata)."""
+    return {name: os.environ[name].strip() for name in sorted(_DECLARED)
+            if os.environ.get(name, "").strip()}

@@ -55,7 +55,8 @@ def run_context(environment: dict[str, Any], measure: Any, rows: pd.DataFrame,
         backend, _, name = key.partition(":")
         chosen = measured[(measured["backend"] == backend) & (measured["device"] == name)]
         timing[key] = ",".join(sorted({str(t) for t in chosen["timing"].dropna()}))
-    return {"commit": environment.get("commit") or "-", "cards": cards, "drivers": drivers,
+    return {"commit": environment.get("commit") or "-", "switches": environment.get("switches") or {},
+            "cards": cards, "drivers": drivers,
             "timing": timing, "measure": measure, "cpu_count": environment.get("cpu_count")}
 
 
@@ -69,6 +70,8 @@ def context_differences(a, b) -> tuple[list[str], tuple[str, str]]:
             if left[key] != right[key]:
                 lines.append(f"{what[:-1] if what != 'timing' else 'timing method'} of {key}: "
                              f"{left[key]!r} in A, {right[key]!r} in B")
+    if ca.get("switches", {}) != cb.get("switches", {}):
+        lines.append(f"switches: {ca.get('switches') or 'none'} in A, {cb.get('switches') or 'none'} in B")
     if ca.get("measure") != cb.get("measure"):
         lines.append(f"measure settings: {ca.get('measure')!r} in A, {cb.get('measure')!r} in B")
     return lines, (ca.get("commit", "-"), cb.get("commit", "-"))

@@ -161,6 +161,12 @@ def _clock_state(states: dict[str, dict[str, Any]]) -> str:
                      for key, state in states.items()) or "not recorded (a run older than schema 4)"
 
 
+def _switches(environment: dict[str, Any]) -> str:
+    """The kernel switches a run was made with, ``VARIABLE=value`` (``-``: none set)."""
+    chosen = environment.get("switches") or {}
+    return ", ".join(f"{name}={value}" for name, value in sorted(chosen.items())) or "-"
+
+
 def run_meta(manifest: dict[str, Any]) -> dict[str, Any]:
     """Report-header metadata from a run manifest."""
     environment = manifest.get("environment", {}) or {}
@@ -173,7 +179,7 @@ def run_meta(manifest: dict[str, Any]) -> dict[str, Any]:
     return {"run_id": manifest.get("run_id", "?"), "date": environment.get("date", "?"),
             "command": manifest.get("command", "?"), "machine": machine,
             "versions": _versions(environment), "commit": environment.get("commit") or "-",
-            "devices": devices, "scenario": scenario.get("name", "?"),
+            "switches": _switches(environment), "devices": devices, "scenario": scenario.get("name", "?"),
             "measure": json.dumps(measure), "kind": "run directory"}
 
 

@@ -86,6 +86,7 @@ def header_lines(m: Measurements) -> list[str]:
     lines = [f"Run: {meta['run_id']} ({meta['kind']}), {meta['date']}",
              f"Machine: {meta['machine']}", f"Devices: {meta['devices']}",
              f"Versions: {meta['versions']}", f"Commit: {meta['commit']}",
+             f"Switches: {meta.get('switches', '-')}",
              f"Command: `{meta['command']}`", f"Measure: {meta['measure']}",
              f"Device state: {meta.get('state', '-')}",
              f"Points: {len(m.summaries)} finished ({status})"]
