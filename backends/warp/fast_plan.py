@@ -109,9 +109,14 @@ class RefinementPlan:
                       device=self.device,
                       inputs=[self.data, queue.sender, queue.receiver, queue.count, self.cursor,
                               following, self.links.capacity, nxt.sender, nxt.receiver,
-                              self.links.sender, self.links.receiver, self.overflow])
+                              self.links.sender, self.links.receiver, self.overflow,
+                              *self.occupancy()])
             self._launch(kround.advance_kernel, 1, [queue.count, self.cursor, self.overflow,
                                                  nxt.count, self.links.count, self.rounds])
+
+    def occupancy(self) -> tuple[int, wp.array]:
+        """(mark, occupied) for the one-pass round: a refinement alone flags nothing."""
+        return 0, self.overflow
 
     def record_three_pass_rounds(self) -> None:
         """Each round the oracle, a scan, the totals, refine and the advance."""
@@ -212,11 +217,16 @@ class LinkCreationPlan(RefinementPlan):
             result = self.reduced
         self.record_status(self.tree.count, result.count, links.count)
 
+    def occupancy(self) -> tuple[int, wp.array]:
+        """The one-pass rounds flag the final links' subtrees as they write them."""
+        return 1, self.occupied
+
     def record_tree(self) -> None:
         tree = self.tree
-        self._launch(kt.occupy_kernel, self.links.capacity,
-                     [self.data, self.links.sender, self.links.receiver, self.links.count,
-                      self.occupied])
+        if not self.one_pass:
+            self._launch(kt.occupy_kernel, self.links.capacity,
+                         [self.data, self.links.sender, self.links.receiver, self.links.count,
+                          self.occupied])
         self._launch(kt.close_marks_kernel, self.tree_size, [self.data, self.occupied, self.marks])
         wp.utils.array_scan(self.marks, self.scanned, inclusive=False)
         self._launch(kt.patch_count_kernel, 1, [self.marks, self.scanned, tree.count])

@@ -5,7 +5,9 @@ writes each link's decision and counts, scans them over the whole queue and read
 again to write its children. Here each block of ``ROUND_BLOCK`` links decides, scans its own
 counts in shared memory (``wp.tile_scan_exclusive``) and claims its output ranges with one
 64-bit atomic add on a cursor, ``finals << 32 | children``, then writes: the queue is read once
-and no per-link counts reach global memory.
+and no per-link counts reach global memory. In a planned link creation the round also flags
+the subtrees of each final link (mark used patches' first pass), so the final links are not
+read again for it.
 
 The output order across blocks is the order in which blocks claim their ranges, so it varies
 from run to run on a GPU; within a block it is the queue's order. Link sets, and everything
@@ -18,6 +20,7 @@ from __future__ import annotations
 import warp as wp
 
 from backends.warp.kernels.refine import decide, write_refined
+from backends.warp.kernels.tree import occupy
 from backends.warp.patch import CULL, FINAL, SPLIT_BOTH, SPLIT_RECEIVER, SPLIT_SENDER, SceneData, decode
 
 wp.set_module_options({"enable_backward": False})
@@ -54,13 +57,16 @@ def round_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
                  cursor: wp.array(dtype=wp.int64), queue_capacity: wp.int32,
                  link_capacity: wp.int32, next_sender: wp.array(dtype=wp.int32),
                  next_receiver: wp.array(dtype=wp.int32), link_sender: wp.array(dtype=wp.int32),
-                 link_receiver: wp.array(dtype=wp.int32), overflow: wp.array(dtype=wp.int32)):
+                 link_receiver: wp.array(dtype=wp.int32), overflow: wp.array(dtype=wp.int32),
+                 mark: wp.int32, occupied: wp.array(dtype=wp.int32)):
     """One thread per queue slot, launched over a multiple of ``ROUND_BLOCK`` slots (slots past
     ``count[0]`` take part in the block's scan with nothing to write).
 
     ``cursor`` (1,) int64 holds ``link_count << 32 | children written this round`` and
     advances by each block's totals; ``overflow`` is raised where the next queue would exceed
-    ``queue_capacity`` or the final list ``link_capacity``.
+    ``queue_capacity`` or the final list ``link_capacity``. With ``mark`` 1, a final link also
+    flags the subtrees of its sender and receiver in ``occupied`` (T,), as
+    ``tree.occupy_kernel`` would after the last round (the first step of mark used patches).
     """
     tid = wp.tid()
     code = int(CULL)
@@ -81,6 +87,9 @@ def round_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
         overflow[0] = 1
     write_refined(scene, code, s, r, child_at, final_slot, next_sender, next_receiver,
                   link_sender, link_receiver)
+    if mark != 0 and code == FINAL:
+        occupy(scene, occupied, s)
+        occupy(scene, occupied, r)
 
 
 @wp.kernel
