@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import textwrap
@@ -240,3 +241,20 @@ def test_mp4_frames_go_to_ffmpeg_as_raw_rgb(tmp_path, monkeypatch):
     out = write_movie(tmp_path / "a.mp4", frames, 10.0)
     assert out.read_bytes() == b"".join(f.tobytes() for f in frames)
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".a.mp4")]
+
+
+def test_posing_ahead_gives_the_same_frames():
+    from framework.core.config import LinkConfig
+    from framework.core.registry import create_backend
+    from framework.dynamic.frames import frame_camera, run_frames
+    loaded = load_animated_scenario(DYNAMIC, frames=3)
+    scenario = dataclasses.replace(loaded, config=LinkConfig(16, 1 / 4, "ar"), bounces=1,
+                                   render=dataclasses.replace(loaded.render, width=24, height=20))
+    backend = create_backend("reference", "cpu")
+    runs = [run_frames(backend, scenario, 3, frame_camera(scenario), warmup=0, pose_ahead=ahead)
+            for ahead in (True, False)]
+    assert [r.t for r in runs[0]] == [r.t for r in runs[1]] and len(set(r.t for r in runs[0])) == 3
+    for ahead, serial in zip(*runs):
+        assert ahead.counts == serial.counts
+        np.testing.assert_array_equal(ahead.pixels, serial.pixels)
+    assert len({r.pixels.tobytes() for r in runs[0]}) == 3  # the frames differ: each was posed

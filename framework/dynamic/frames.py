@@ -1,18 +1,21 @@
 """One frame of a fully dynamic scene, timed: pose -> link creation -> light -> render.
 
 Every frame starts from the scene at time t and rebuilds everything (ALGORITHM.md section 8):
-the host geometry, upload, links and compact tree (``framework.flow.pipeline.create_links``), direct
-light and K bounces (``framework.flow.transport.transport``), then the backend's ``render_display``
-(render and tone mapping). Stage times come from the backend's clock through ``StageTimer``; the
-whole frame is also timed on the host (``perf_counter`` after a synchronisation), which is what the
+the host geometry (posed a frame ahead on a host thread by ``run_frames``), upload, links and
+compact tree (``framework.flow.pipeline.create_links``), direct light and K bounces
+(``framework.flow.transport.transport``), then the backend's ``render_display`` (render and
+tone mapping). Stage times come from the backend's clock through ``StageTimer``; the whole
+frame is also timed on the host (``perf_counter`` after a synchronisation), which is what the
 frame rate is computed from.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -85,18 +88,30 @@ def _phases(stages: dict[str, float]) -> dict[str, float]:
     return totals
 
 
+def pose(scenario: AnimatedScenario, t: float) -> SceneGeometry:
+    """The host geometry of the scene at time ``t`` (s): the pose and every table."""
+    return SceneGeometry.build(scenario.animation.frame(t), scenario.config)
+
+
 def render_frame(backend: Backend, scenario: AnimatedScenario, t: float, camera: Camera,
-                 mode: str = "staged", timed: bool = True) -> FrameResult:
+                 mode: str = "staged", timed: bool = True, posed: Future | None = None,
+                 on_posed: Callable[[], Any] | None = None) -> FrameResult:
     """Builds, lights and renders the scene at time ``t`` (s) from scratch on ``backend``.
 
     Args:
         camera: the camera (``frame_camera`` unless overridden).
         mode: ``staged`` (every stage timed) or ``fast`` (a backend's fused paths).
         timed: False runs without stage marks (warm-up); ``stages`` is then empty.
+        posed: ``pose(scenario, t)`` already under way (``run_frames`` poses a frame ahead);
+            the ``scene`` phase is then the wait for it.
+        on_posed: called once the geometry is there, before the device work (to start posing
+            the next frame).
     """
     start = time.perf_counter()
-    geometry = SceneGeometry.build(scenario.animation.frame(t), scenario.config)
-    posed = time.perf_counter()
+    geometry = posed.result() if posed is not None else pose(scenario, t)
+    if on_posed is not None:
+        on_posed()
+    posed_at = time.perf_counter()
     timer = StageTimer(backend.clock(), enabled=timed)
     creation = create_links(backend, geometry, timer, mode)
     light = transport(backend, creation.scene, creation.tree, creation.recoded,
@@ -108,7 +123,7 @@ def render_frame(backend: Backend, scenario: AnimatedScenario, t: float, camera:
     backend.synchronize()
     end = time.perf_counter()
     stages = timer.times() if timed else {}
-    phases = {"scene": (posed - start) * 1e3, **_phases(stages), "frame": (end - start) * 1e3}
+    phases = {"scene": (posed_at - start) * 1e3, **_phases(stages), "frame": (end - start) * 1e3}
     return FrameResult(index=-1, t=float(t), stages=stages, calls=dict(timer.calls),
                        phases=phases, timing=timer.clock.method, counts=creation.counts,
                        pixels=pixels)
@@ -128,24 +143,36 @@ def prepare_ms(backend: Backend, scenario: AnimatedScenario) -> float:
 
 def run_frames(backend: Backend, scenario: AnimatedScenario, frames: int, camera: Camera,
                mode: str = "staged", warmup: int = 1,
-               on_frame: Callable[[FrameResult], Any] | None = None) -> list[FrameResult]:
+               on_frame: Callable[[FrameResult], Any] | None = None,
+               pose_ahead: bool = True) -> list[FrameResult]:
     """``warmup`` untimed frames at t = 0, then ``frames`` timed frames over one loop.
 
     Args:
         on_frame: called after every timed frame (e.g. to advance a progress bar).
+        pose_ahead: pose frame n + 1 on a host thread while frame n runs on the device (its
+            launches and waits), as a renderer overlaps a frame's host work with the previous
+            frame; False poses each frame at its start. The frames are the same either way.
     Raises:
         ValueError: ``frames`` < 1 or ``warmup`` < 0.
     """
     if isinstance(warmup, bool) or not isinstance(warmup, int) or warmup < 0:
         raise ValueError(f"warmup: got {warmup!r}, expected an integer >= 0")
-    times = scenario.animation.times(frames)
+    times = [float(t) for t in scenario.animation.times(frames)]
     for _ in range(warmup):
         render_frame(backend, scenario, 0.0, camera, mode, timed=False)
     results = []
-    for index, t in enumerate(times):
-        result = render_frame(backend, scenario, float(t), camera, mode)
-        result.index = index
-        results.append(result)
-        if on_frame is not None:
-            on_frame(result)
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="pose") as poser:
+        ahead = {0: poser.submit(pose, scenario, times[0])} if pose_ahead else {}
+
+        def pose_next(index: int) -> None:
+            if pose_ahead and index + 1 < len(times):
+                ahead[index + 1] = poser.submit(pose, scenario, times[index + 1])
+
+        for index, t in enumerate(times):
+            result = render_frame(backend, scenario, t, camera, mode, posed=ahead.pop(index, None),
+                                  on_posed=functools.partial(pose_next, index))
+            result.index = index
+            results.append(result)
+            if on_frame is not None:
+                on_frame(result)
     return results

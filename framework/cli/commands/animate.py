@@ -141,6 +141,9 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
             push_down: PushOpt = None, size: SizeOpt = None, results: ResultsOpt = None,
             mode: ModeOpt = "staged", warmup: WarmupOpt = 1,
             force: Annotated[bool, typer.Option("--force", metavar="", help="Overwrite --out.")] = False,
+            pose_ahead: Annotated[bool, typer.Option(
+                "--pose-ahead/--no-pose-ahead", help="Pose the next frame on a host thread "
+                "while this one runs on the device.")] = True,
             ) -> None:
     """Animate a fully dynamic scene: every frame rebuilds links, tree, direct light and K
     bounces, then renders. Writes the animation and per-frame times (CSV + JSON); reports the
@@ -165,13 +168,14 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
     with _progress(console) as progress:
         task = progress.add_task("frames", total=count, last="")
         done = run_frames(chosen, scenario, count, frame_camera(scenario), mode, warmup,
-                          on_frame=lambda r: progress.update(task, advance=1, last=_last(r)))
+                          on_frame=lambda r: progress.update(task, advance=1, last=_last(r)),
+                          pose_ahead=pose_ahead)
     context = context_of(results.name, scenario, backend, device)
     table = frame_rows(context, done)
     summary = summarize(table, build, warmup)
     manifest = {"command": shlex.join(["linkbench", *sys.argv[1:]]), "scenario": str(scenario_file),
-                "mode": mode, "output": str(out), "playback_fps": scenario.playback_fps,
-                "environment": environment()}
+                "mode": mode, "pose_ahead": pose_ahead, "output": str(out),
+                "playback_fps": scenario.playback_fps, "environment": environment()}
     # The movie first: should it fail, no results are left behind to refuse a re-run.
     movie = write_movie(out, [r.pixels for r in done], scenario.playback_fps, force)
     paths = write_results(results, manifest, summary, table, stage_rows(context, done))
