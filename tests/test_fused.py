@@ -150,6 +150,30 @@ def test_a_planned_path_replays_then_rebuilds_on_overflow():
     assert (tight.creation.rebuilds, tight.creation.replays) == (2, 0)
 
 
+def test_an_overflowing_replay_is_replayed_regrown_before_any_staged_run():
+    backend = FusedReference()
+    config = LinkConfig(64, 1 / 64, "iv", push_down=1)
+    scene = backend.upload(SceneGeometry.build(cornell_box(), config))
+    path = backend.creation
+    path(scene)                                     # observes and plans
+    key, plan = next(iter(path.cache.plans.items()))
+    full = plan.capacities
+    small = capacity.CapacityPlan(rounds=full.rounds[:-2], links=full.links // 2,
+                                  pushed=tuple(n // 2 for n in full.pushed),
+                                  patches=full.patches, kept=full.kept // 2)
+    path.cache.put(key, type(plan)(backend, small, link_creation=True))
+    result = path(scene)
+    assert (path.rebuilds, path.regrowths, path.replays) == (1, 1, 0)
+    grown = path.cache.get(key).capacities
+    assert grown == capacity.regrown(small, int(scene.geometry.tree.size))
+    assert len(grown.rounds) == len(small.rounds) + 1 and grown.links == 2 * small.links + capacity.SLACK
+    staged = create_links(backend.stages, scene.geometry, untimed(backend), "staged", scene)
+    np.testing.assert_array_equal(backend.links_to_host(result[0]).sender,
+                                  backend.links_to_host(staged.links).sender)
+    path(scene)
+    assert (path.rebuilds, path.regrowths, path.replays) == (1, 1, 1)
+
+
 def test_capacities_grow_with_floors_and_one_more_round():
     sizes = capacity.Sizes(rounds=(30, 1000, 4000, 100), links=5000, patches=700, pushed=(9000,),
                            kept=0)

@@ -47,12 +47,14 @@ CPU_GROWTH = 1.0  # on the CPU a padded slot costs what a real one does; a rebui
 def fused_paths(backend: Backend) -> dict[StageGroup, Callable[..., Any]]:
     """New fused paths for ``backend`` (a TorchBackend), by group, with empty caches. On the
     CPU the plans are the observed sizes plus the framework's slack (``CPU_GROWTH``): a scene
-    that outgrows them costs one staged run and a new plan, and no graph is captured there."""
-    growth = CPU_GROWTH if backend.torch_device.type == "cpu" else GROWTH
+    that outgrows them costs one staged run and a new plan (no regrown plan, whose padded
+    slots would cost what real ones do), and no graph is captured there."""
+    cpu = backend.torch_device.type == "cpu"
+    sizing = {"growth": CPU_GROWTH, "regrowth": None} if cpu else {"growth": GROWTH}
     return {StageGroup.LINK_REFINEMENT: PlannedRefinement(backend, key=plan_key,
-                                                          build=RefinementPlan, growth=growth),
+                                                          build=RefinementPlan, **sizing),
             StageGroup.LINK_CREATION: PlannedLinkCreation(backend, key=plan_key,
-                                                          build=LinkCreationPlan, growth=growth),
+                                                          build=LinkCreationPlan, **sizing),
             StageGroup.BOUNCE: FusedBounce()}
 
 

@@ -5,8 +5,11 @@ come from a staged run of the same scene layout and configuration (``observe_*``
 framework's own flow, with a host read per round) grown by ``GROWTH`` and ``SLACK``
 (``plan_capacities``). A backend records its launches against such a plan, once (on CUDA: one
 graph); each later call replays it and reads back one small ``ReplayStatus``. If a capacity
-overflowed (or the queue was not empty after the planned rounds), ``PlannedPath`` repeats the
-staged run, which is exact, and plans anew from what it saw. Every backend's fast path uses this
+overflowed (or the queue was not empty after the planned rounds), ``PlannedPath`` records a plan
+``REGROWTH`` times larger with one more round (``regrown``) and replays that at once: a moving
+scene that outgrows its plan costs one recording, not a staged run with a host read per round.
+Should that overflow too, it repeats the staged run, which is exact, and plans anew from what it
+saw. Every backend's fast path uses this
 module; it only supplies how a plan is built and replayed (``PlannedRefinement.build``,
 ``PlannedLinkCreation.build``).
 """
@@ -26,6 +29,7 @@ from framework.flow.pipeline import create_links, refine_links, untimed
 from framework.flow.recent import Recent
 
 GROWTH = 1.5
+REGROWTH = 2.0
 SLACK = 256
 TAIL_FRACTION = 0.1
 MAX_PLANS = 8
@@ -100,6 +104,18 @@ def plan_capacities(sizes: Sizes, tree_size: int, growth: float = GROWTH) -> Cap
                         kept=grow(sizes.kept, growth))
 
 
+def regrown(plan: CapacityPlan, tree_size: int, factor: float = REGROWTH) -> CapacityPlan:
+    """The plan to record after ``plan`` overflowed: every capacity ``factor`` times larger
+    (plus SLACK), one more round of the last round's new size, the patches at most T; round 0,
+    the root links, stays."""
+    def larger(n: int) -> int:
+        return int(n * factor) + SLACK
+    rounds = (plan.rounds[0], *(larger(n) for n in plan.rounds[1:]), larger(plan.rounds[-1]))
+    return CapacityPlan(rounds=rounds, links=larger(plan.links),
+                        pushed=tuple(larger(n) for n in plan.pushed),
+                        patches=min(larger(plan.patches), tree_size), kept=larger(plan.kept))
+
+
 @dataclass(frozen=True)
 class ReplayStatus:
     """What one replay reports in a single small read: the overflow flag and the lengths."""
@@ -124,7 +140,13 @@ STATUS_WORDS = len(dataclasses.fields(ReplayStatus))  # int32 words a plan's sta
 
 
 class Plan(Protocol):
-    """A backend's recorded launches for one CapacityPlan (buffers and, on CUDA, a graph)."""
+    """A backend's recorded launches for one CapacityPlan (buffers and, on CUDA, a graph).
+
+    Attributes:
+        capacities: the CapacityPlan it was recorded for.
+    """
+
+    capacities: CapacityPlan
 
     def replay(self, scene: Any) -> ReplayStatus:
         """Refreshes the scene's arrays in the plan, runs it, reads its status."""
@@ -170,8 +192,9 @@ class PlanCache(Recent):
 
 
 class PlannedPath(abc.ABC):
-    """A fused path ``f(scene)``: replays the plan cached for the scene's key; without one, or
-    when a replay overflows, runs the staged observation (exact) and caches a new plan.
+    """A fused path ``f(scene)``: replays the plan cached for the scene's key; when a replay
+    overflows, records a ``regrown`` plan and replays it; without a plan, or when that
+    overflows too, runs the staged observation (exact) and caches a new plan.
 
     Args:
         backend: whose stages the observation runs (the same backend as the plan's kernels).
@@ -181,19 +204,25 @@ class PlannedPath(abc.ABC):
         growth: how much larger than the observed sizes the plan is (GROWTH). Where a padded
             slot costs what a real one does and a rebuild is cheap (a CPU, no graph to
             capture), a backend may plan tighter and rebuild more often.
+        regrowth: how much larger the plan recorded after an overflow is (REGROWTH); None
+            observes at once instead (where padded slots cost what real ones do).
 
     Attributes:
-        replays, rebuilds: how often a call replayed a plan or observed and planned anew.
+        replays, regrowths, rebuilds: how often a call replayed its plan, replayed a regrown
+            one after an overflow, or observed and planned anew.
     """
 
     def __init__(self, backend: Backend, key: Callable[[Any], Hashable],
-                 build: Callable[[Any, CapacityPlan], Plan], growth: float = GROWTH):
+                 build: Callable[[Any, CapacityPlan], Plan], growth: float = GROWTH,
+                 regrowth: float | None = REGROWTH):
         self.backend = backend
         self.growth = growth
+        self.regrowth = regrowth
         self.key = key
         self.build = build
         self.cache = PlanCache()
         self.replays = 0
+        self.regrowths = 0
         self.rebuilds = 0
 
     def __call__(self, scene: Any) -> tuple:
@@ -204,6 +233,14 @@ class PlannedPath(abc.ABC):
             if not status.overflow:
                 self.replays += 1
                 return plan.result(status)
+            if self.regrowth is not None:
+                plan = self.build(scene, regrown(plan.capacities, self.tree_size(scene),
+                                                 self.regrowth))
+                self.cache.put(key, plan)
+                status = plan.replay(scene)
+                if not status.overflow:
+                    self.regrowths += 1
+                    return plan.result(status)
         self.rebuilds += 1
         result, sizes = self.observe(scene)
         self.cache.put(key, self.build(scene, plan_capacities(sizes, self.tree_size(scene),
