@@ -2,7 +2,8 @@
 
 The light state is updated in place on the device (a stage returns the state it was given);
 arrays are flat over (patch, front bin), NP * n/2 entries of vec3 (RGB, float32). Push and pull
-run one launch per tree level; gather uses atomics (AR) or plain writes (IV, one link per bin).
+run one launch per tree level (AR's pull of Lout and Lin in one); gather uses atomics (AR) or
+plain writes (IV, one link per bin).
 ``direct_light`` and ``init_light`` take their arrays from the backend's ``StatePool``, their
 leading argument.
 """
@@ -103,15 +104,24 @@ def direct_light(pool: StatePool, scene: WarpScene, tree: WarpTree) -> wp.array:
 
 def _leaf_exitant(scene: WarpScene, tree: WarpTree, state: WarpLight, direct: wp.array,
                   use_incident: bool) -> None:
+    keep_previous = use_incident and state.previous is not None
     wp.launch(kl.leaf_exitant_kernel, dim=state.num_patches, device=scene.device,
               inputs=[scene.data, tree.key, tree.first_child, scene.albedo, scene.emission,
-                      direct, state.incident, int(use_incident), state.exitant])
+                      direct, state.incident, int(use_incident), state.exitant,
+                      state.previous if keep_previous else state.exitant, int(keep_previous)])
 
 
 def _pull_values(scene: WarpScene, tree: WarpTree, state: WarpLight, values: wp.array) -> None:
     for level in reversed(range(scene.geometry.tree.depth)):
         wp.launch(kl.pull_kernel, dim=values.shape[0], device=scene.device,
                   inputs=[tree.level, tree.first_child, state.half, level, values])
+
+
+def _pull_ar(scene: WarpScene, tree: WarpTree, state: WarpLight) -> None:
+    for level in reversed(range(scene.geometry.tree.depth)):
+        wp.launch(kl.pull_ar_kernel, dim=state.exitant.shape[0], device=scene.device,
+                  inputs=[tree.level, tree.first_child, state.half, level, state.exitant,
+                          state.incident, state.previous])
 
 
 def init_light(pool: StatePool, scene: WarpScene, tree: WarpTree,
@@ -157,18 +167,20 @@ def push(scene: WarpScene, tree: WarpTree, state: WarpLight) -> WarpLight:
 
 
 def local(scene: WarpScene, tree: WarpTree, state: WarpLight, direct: wp.array) -> WarpLight:
-    """At leaves: Lout = Le + rho (E_direct + sum_b C_b Lin) / pi in every bin."""
+    """At leaves: Lout = Le + rho (E_direct + sum_b C_b Lin) / pi in every bin; AR also keeps
+    the leaves' Lin as Lin_prev (pull keeps the inner patches')."""
     _leaf_exitant(scene, tree, state, direct, use_incident=True)
     return state
 
 
 def pull(scene: WarpScene, tree: WarpTree, state: WarpLight) -> WarpLight:
-    """Leaves up: Lout (AR also Lin) of a parent is the mean of its children; AR then copies
-    Lin to Lin_prev."""
-    _pull_values(scene, tree, state, state.exitant)
-    if not _is_iv(scene):
-        _pull_values(scene, tree, state, state.incident)
-        wp.copy(state.previous, state.incident)
+    """Leaves up: Lout (AR also Lin) of a parent is the mean of its children, one launch per
+    level; AR pulls both in the same launch and keeps the inner patches' Lin as Lin_prev
+    (``local`` kept the leaves'), so Lin_prev = Lin everywhere without a copy."""
+    if _is_iv(scene):
+        _pull_values(scene, tree, state, state.exitant)
+    else:
+        _pull_ar(scene, tree, state)
     return state
 
 

@@ -95,9 +95,12 @@ def leaf_exitant_kernel(scene: SceneData, key: wp.array(dtype=wp.int32),
                         first_child: wp.array(dtype=wp.int32), albedo: wp.array(dtype=wp.vec3),
                         emission: wp.array(dtype=wp.vec3), direct: wp.array(dtype=wp.vec3),
                         incident: wp.array(dtype=wp.vec3), use_incident: wp.int32,
-                        exitant: wp.array(dtype=wp.vec3)):
+                        exitant: wp.array(dtype=wp.vec3), previous: wp.array(dtype=wp.vec3),
+                        keep_previous: wp.int32):
     """Per compact leaf: ``Lout = Le + rho (E_direct + sum_b C_b Lin) / pi`` in every bin
-    (the Lin term only with ``use_incident``: init uses E_direct alone)."""
+    (the Lin term only with ``use_incident``: init uses E_direct alone). With
+    ``keep_previous`` (AR's local step) it also keeps the leaf's Lin as Lin_prev, the leaves'
+    share of the copy after pull."""
     p = wp.tid()
     if first_child[p] >= 0:
         return
@@ -110,6 +113,8 @@ def leaf_exitant_kernel(scene: SceneData, key: wp.array(dtype=wp.int32),
     value = emission[f] + wp.cw_mul(albedo[f], irradiance) / 3.14159265358979
     for b in range(half):
         exitant[p * half + b] = value
+        if keep_previous != 0:
+            previous[p * half + b] = incident[p * half + b]
 
 
 @wp.kernel
@@ -167,6 +172,15 @@ def push_iv_kernel(level: wp.array(dtype=wp.int32), parent: wp.array(dtype=wp.in
         dmin[tid] = dmin[up]
 
 
+@wp.func
+def children_mean(values: wp.array(dtype=wp.vec3), child: wp.int32, half: wp.int32,
+                  b: wp.int32) -> wp.vec3:
+    """The mean of bin b over the 4 children starting at compact index ``child``."""
+    total = (values[child * half + b] + values[(child + 1) * half + b]
+             + values[(child + 2) * half + b] + values[(child + 3) * half + b])
+    return total * 0.25
+
+
 @wp.kernel
 def pull_kernel(level: wp.array(dtype=wp.int32), first_child: wp.array(dtype=wp.int32),
                 half: wp.int32, depth: wp.int32, values: wp.array(dtype=wp.vec3)):
@@ -176,7 +190,22 @@ def pull_kernel(level: wp.array(dtype=wp.int32), first_child: wp.array(dtype=wp.
     child = first_child[p]
     if level[p] != depth or child < 0:
         return
+    values[tid] = children_mean(values, child, half, tid % half)
+
+
+@wp.kernel
+def pull_ar_kernel(level: wp.array(dtype=wp.int32), first_child: wp.array(dtype=wp.int32),
+                   half: wp.int32, depth: wp.int32, exitant: wp.array(dtype=wp.vec3),
+                   incident: wp.array(dtype=wp.vec3), previous: wp.array(dtype=wp.vec3)):
+    """AR, per (patch, bin) of an inner patch of level ``depth``: Lout and Lin the means of
+    its 4 children's, and Lin_prev = Lin (the inner patches' share of the copy after pull)."""
+    tid = wp.tid()
+    p = tid / half
+    child = first_child[p]
+    if level[p] != depth or child < 0:
+        return
     b = tid % half
-    total = (values[child * half + b] + values[(child + 1) * half + b]
-             + values[(child + 2) * half + b] + values[(child + 3) * half + b])
-    values[tid] = total * 0.25
+    exitant[tid] = children_mean(exitant, child, half, b)
+    mean = children_mean(incident, child, half, b)
+    incident[tid] = mean
+    previous[tid] = mean
