@@ -212,3 +212,53 @@ def test_a_moving_scene_replays_the_plan_of_its_first_frame():
         _, staged = link_creation(backend, geometry.scene, geometry.config, "staged")
         assert host.links.as_set() == staged.links.as_set()
     assert (fused.rebuilds, fused.replays) == (1, 1)
+
+
+def test_the_frames_of_a_moving_scene_share_one_bounce_graph(monkeypatch):
+    """After the first (staged) frame, every frame of the dynamic scene hands the fused bounce
+    the same arrays and launch sizes: scene arrays refilled in place, the plan's tree and
+    links, light states with room for each frame's NP. On CUDA that is one captured graph."""
+    from backends.warp import fast
+    from framework.dynamic.frames import frame_camera, run_frames
+    from framework.harness.animation_file import load_animated_scenario
+    from tests.conftest import ROOT
+
+    keys = []
+    bounce = fast.FusedBounce.__call__
+
+    def recording(self, scene, tree, recoded, state):
+        keys.append(fast.graph_key(scene, tree, self.sized_by_capacity(recoded), state))
+        return bounce(self, scene, tree, recoded, state)
+    monkeypatch.setattr(fast.FusedBounce, "__call__", recording)
+    loaded = load_animated_scenario(ROOT / "scenarios" / "dynamic.yaml", frames=5)
+    scenario = dataclasses.replace(loaded, bounces=2, config=LinkConfig(16, 1 / 64, "ar"),
+                                   render=dataclasses.replace(loaded.render, width=8, height=8))
+    frames = run_frames(WarpBackend("cpu"), scenario, 5, frame_camera(scenario), "fast", warmup=1)
+    assert len({f.counts.num_patches for f in frames}) > 1, "NP should vary over the frames"
+    planned = keys[scenario.bounces:]  # the warm-up frame ran the staged observation
+    assert len(planned) == 5 * scenario.bounces and len(set(planned)) == 1
+
+
+def test_upload_refills_only_the_arrays_of_freed_scenes():
+    from backends.warp.scene import UploadPool, upload
+    pool = UploadPool()
+    config = LinkConfig(16, 1 / 16, "ar")
+    geometry = SceneGeometry.build(cornell_box(), config)
+    first = upload(geometry, "cpu", pool)
+    pointers = {first.data.faces.ptr, first.albedo.ptr, first.lights.ptr}
+    second = upload(geometry, "cpu", pool)
+    assert not pointers & {second.data.faces.ptr, second.albedo.ptr, second.lights.ptr}
+    del first
+    box = cornell_box()
+    recoloured = dataclasses.replace(box, faces=tuple(
+        dataclasses.replace(face, albedo=(0.5, 0.25, 0.125)) for face in box.faces))
+    moved = SceneGeometry.build(recoloured, config)
+    third = upload(moved, "cpu", pool)
+    assert {third.data.faces.ptr, third.albedo.ptr, third.lights.ptr} == pointers
+    fresh = upload(moved, "cpu")
+    for name in ("faces", "offset", "cosine_weight"):
+        np.testing.assert_array_equal(getattr(third.data, name).numpy(),
+                                      getattr(fresh.data, name).numpy())
+    for name in ("albedo", "emission", "lights"):
+        np.testing.assert_array_equal(getattr(third, name).numpy(), getattr(fresh, name).numpy())
+    assert not np.array_equal(third.albedo.numpy(), second.albedo.numpy())

@@ -76,9 +76,11 @@ class WarpBackend(Backend):
         self._peak.reset()
 
     def release_caches(self) -> None:
-        """Drops the fused paths' plans and graphs and the pooled light states."""
+        """Drops the fused paths' plans and graphs, the pooled light states and the spare
+        scene arrays."""
         self._fused = fast.fused_paths(self)
         self._light_states = light.StatePool()
+        self._uploads = scene.UploadPool()
 
     def warmup(self) -> float:
         """Loads (compiling if not cached) every kernel module of this backend on the device.
@@ -104,4 +106,4 @@ class WarpBackend(Backend):
         return self._fused.get(group)
 
     def upload(self, geometry: SceneGeometry) -> WarpScene:
-        return scene.upload(geometry, self.device)
+        return scene.upload(geometry, self.device, self._uploads)

@@ -17,6 +17,8 @@ known (NP, the recoded links), and on CUDA its four stages are captured once per
 
 from __future__ import annotations
 
+import dataclasses
+
 from collections.abc import Callable
 from typing import Any
 
@@ -58,7 +60,9 @@ class FusedBounce:
 
     On CUDA the four stages are captured in a CUDA graph the first time a combination of light
     state, recoded links and tree arrays is seen, and replayed afterwards (later bounces, and
-    later frames whose init_light reused the state's arrays); on the CPU they run directly. A
+    later frames whose init_light reused the state's arrays: a moving scene's frames upload
+    into the same arrays, its plan returns the same tree and link arrays, and every launch is
+    sized by a capacity with the length read on the device); on the CPU they run directly. A
     graph is keyed by every device address and launch size it captured, so a replay reads
     exactly the arrays it was given. The most recent ``MAX_GRAPHS`` graphs are kept.
     """
@@ -72,7 +76,8 @@ class FusedBounce:
                  state: WarpLight) -> WarpLight:
         if not wp.get_device(scene.device).is_cuda:
             return self._bounce(scene, tree, recoded, state)
-        key = _graph_key(scene, tree, recoded, state)
+        recoded = self.sized_by_capacity(recoded)
+        key = graph_key(scene, tree, recoded, state)
         graph = self.graphs.get(key)
         if graph is None:
             with collector_paused(), wp.ScopedCapture(device=scene.device) as capture:
@@ -82,6 +87,12 @@ class FusedBounce:
         return state
 
     @staticmethod
+    def sized_by_capacity(recoded: WarpRecoded) -> WarpRecoded:
+        """The links launched over their capacity (the gather reads the length on the device),
+        so the frames of a moving scene, whose link counts differ, replay one graph."""
+        return dataclasses.replace(recoded, size=None)
+
+    @staticmethod
     def _bounce(scene, tree, recoded, state):
         state = gather(scene, recoded, state)
         state = push(scene, tree, state)
@@ -89,12 +100,13 @@ class FusedBounce:
         return pull(scene, tree, state)
 
 
-def _graph_key(scene: WarpScene, tree: WarpTree, recoded: WarpRecoded, state: WarpLight) -> tuple:
+def graph_key(scene: WarpScene, tree: WarpTree, recoded: WarpRecoded, state: WarpLight) -> tuple:
     """Everything a captured bounce depends on: array addresses, launch sizes, scalars."""
     arrays = [scene.data.faces, scene.data.offset, scene.data.cosine_weight, scene.albedo,
               scene.emission, tree.key, tree.level, tree.parent, tree.first_child, recoded.src,
               recoded.dst, recoded.kind, recoded.weight, recoded.dist, recoded.count,
-              state.incident, state.exitant, state.previous, state.dmin, state.direct]
+              state.incident, state.exitant, state.previous, state.dmin, state.direct,
+              state.count]
     pointers = tuple(None if a is None else a.ptr for a in arrays)
-    return (str(scene.device), pointers, recoded.launch_dim(), state.num_patches, state.half,
+    return (str(scene.device), pointers, recoded.launch_dim(), state.capacity, state.half,
             scene.geometry.tree.depth, scene.geometry.config.method)

@@ -18,6 +18,7 @@ import warp as wp
 from backends.warp.kernels import light as kl
 from backends.warp.scene import WarpRecoded, WarpScene, WarpTree
 from framework.core.outputs import LightField
+from framework.flow.capacity import grow
 from framework.flow.recent import Recent
 
 
@@ -26,11 +27,13 @@ class WarpLight:
     """Light per compact patch and front bin, on the device.
 
     Attributes:
-        incident, exitant: (NP * n/2,) vec3 Lin, Lout.
-        previous: (NP * n/2,) vec3 AR Lin_prev; None for IV.
-        dmin: (NP * n/2,) float32 IV distance of the link that wrote each bin; None for AR.
-        num_patches: NP; half: n/2.
-        direct: (NP,) vec3 E_direct the state was initialised with (the fused bounce gets no
+        incident, exitant: (C * n/2,) vec3 Lin, Lout, the first NP * n/2 entries valid.
+        previous: (C * n/2,) vec3 AR Lin_prev; None for IV.
+        dmin: (C * n/2,) float32 IV distance of the link that wrote each bin; None for AR.
+        num_patches: NP of the tree the state was last taken for; half: n/2.
+        capacity: C >= NP, the patch slots of the arrays.
+        count: (1,) int32 NP on the device (the tree's ``count``), read by the kernels.
+        direct: (C,) vec3 E_direct the state was initialised with (the fused bounce gets no
             E_direct argument).
     """
 
@@ -40,6 +43,8 @@ class WarpLight:
     dmin: wp.array | None
     num_patches: int
     half: int
+    capacity: int
+    count: wp.array | None = None
     direct: wp.array | None = None
 
 
@@ -47,11 +52,19 @@ def _is_iv(scene: WarpScene) -> bool:
     return scene.geometry.config.method == "iv"
 
 
+def fits(capacity: int, num_patches: int) -> bool:
+    """Whether arrays of ``capacity`` patch slots serve a tree of NP ``num_patches``: large
+    enough, and not more than twice the room a new state would get."""
+    return num_patches <= capacity <= 2 * grow(num_patches)
+
+
 class StatePool:
-    """Light state arrays kept per compact tree (its key array, NP, n/2, method), the most
-    recent MAX_STATES: a frame's ``init_light`` on the same tree reuses them, so a graph of the
-    fused bounce captured on them is replayed instead of captured again. A state is therefore
-    valid until the next ``init_light`` on the same tree."""
+    """Light state arrays kept per compact tree array (its key array, n/2, method), the most
+    recent MAX_STATES, with room for ``grow(NP)`` patches: a frame's ``init_light`` on the same
+    tree arrays reuses them while NP fits (a moving scene's plan returns the same tree arrays
+    every frame, with another NP), so a graph of the fused bounce captured on them is replayed
+    instead of captured again. A state is therefore valid until the next ``init_light`` on the
+    same tree arrays."""
 
     MAX_STATES = 4
 
@@ -60,17 +73,23 @@ class StatePool:
         self.directs: Recent[wp.array] = Recent(self.MAX_STATES)
 
     def direct(self, scene: WarpScene, tree: WarpTree) -> wp.array:
-        """The (NP,) vec3 E_direct array for ``tree`` (contents to be written in full)."""
-        key = (str(scene.device), tree.key.ptr, tree.length())
-        return self.directs.take(key, lambda: wp.empty(tree.length(), dtype=wp.vec3,
-                                                       device=scene.device))
+        """The (C,) vec3 E_direct array for ``tree`` (its first NP entries to be written)."""
+        key = (str(scene.device), tree.key.ptr)
+        found = self.directs.get(key)
+        if found is None or not fits(found.shape[0], tree.length()):
+            found = self.directs.put(key, wp.empty(grow(tree.length()), dtype=wp.vec3,
+                                                   device=scene.device))
+        return found
 
     def take(self, scene: WarpScene, tree: WarpTree, direct: wp.array) -> WarpLight:
         """A state for ``tree`` with Lin = Lin_prev = 0 and IV dmin = +inf; Lout is left to be
         written in full by init_light."""
         iv = _is_iv(scene)
-        key = (str(scene.device), tree.key.ptr, tree.length(), scene.data.half, iv)
-        state = self.states.take(key, lambda: _new_state(scene, tree.length(), iv))
+        key = (str(scene.device), tree.key.ptr, scene.data.half, iv)
+        state = self.states.get(key)
+        if state is None or not fits(state.capacity, tree.length()):
+            state = self.states.put(key, _new_state(scene, grow(tree.length()), iv))
+        state.num_patches, state.count = tree.length(), tree.count
         state.incident.zero_()
         if iv:
             state.dmin.fill_(np.inf)
@@ -80,24 +99,24 @@ class StatePool:
         return state
 
 
-def _new_state(scene: WarpScene, num: int, iv: bool) -> WarpLight:
-    """Uninitialised arrays of a light state of ``num`` patches."""
+def _new_state(scene: WarpScene, capacity: int, iv: bool) -> WarpLight:
+    """Uninitialised arrays of a light state of ``capacity`` patch slots."""
     half, device = scene.data.half, scene.device
-    size = num * half
+    size = capacity * half
 
     def vec3() -> wp.array:
         return wp.empty(size, dtype=wp.vec3, device=device)
 
     return WarpLight(incident=vec3(), exitant=vec3(), previous=None if iv else vec3(),
                      dmin=wp.empty(size, dtype=wp.float32, device=device) if iv else None,
-                     num_patches=num, half=half)
+                     num_patches=0, half=half, capacity=capacity)
 
 
 def direct_light(pool: StatePool, scene: WarpScene, tree: WarpTree) -> wp.array:
-    """E_direct per compact patch, (NP,) vec3 on the device (array from ``pool``); zero at
-    inner patches."""
+    """E_direct per compact patch, (C,) vec3 on the device (array from ``pool``, the first NP
+    entries written); zero at inner patches."""
     direct = pool.direct(scene, tree)
-    wp.launch(kl.direct_light_kernel, dim=direct.shape[0], device=scene.device,
+    wp.launch(kl.direct_light_kernel, dim=tree.length(), device=scene.device,
               inputs=[scene.data, scene.lights, tree.key, tree.first_child, direct])
     return direct
 
@@ -105,23 +124,24 @@ def direct_light(pool: StatePool, scene: WarpScene, tree: WarpTree) -> wp.array:
 def _leaf_exitant(scene: WarpScene, tree: WarpTree, state: WarpLight, direct: wp.array,
                   use_incident: bool) -> None:
     keep_previous = use_incident and state.previous is not None
-    wp.launch(kl.leaf_exitant_kernel, dim=state.num_patches, device=scene.device,
+    wp.launch(kl.leaf_exitant_kernel, dim=state.capacity, device=scene.device,
               inputs=[scene.data, tree.key, tree.first_child, scene.albedo, scene.emission,
                       direct, state.incident, int(use_incident), state.exitant,
-                      state.previous if keep_previous else state.exitant, int(keep_previous)])
+                      state.previous if keep_previous else state.exitant, int(keep_previous),
+                      state.count])
 
 
 def _pull_values(scene: WarpScene, tree: WarpTree, state: WarpLight, values: wp.array) -> None:
     for level in reversed(range(scene.geometry.tree.depth)):
         wp.launch(kl.pull_kernel, dim=values.shape[0], device=scene.device,
-                  inputs=[tree.level, tree.first_child, state.half, level, values])
+                  inputs=[tree.level, tree.first_child, state.half, level, values, state.count])
 
 
 def _pull_ar(scene: WarpScene, tree: WarpTree, state: WarpLight) -> None:
     for level in reversed(range(scene.geometry.tree.depth)):
         wp.launch(kl.pull_ar_kernel, dim=state.exitant.shape[0], device=scene.device,
                   inputs=[tree.level, tree.first_child, state.half, level, state.exitant,
-                          state.incident, state.previous])
+                          state.incident, state.previous, state.count])
 
 
 def init_light(pool: StatePool, scene: WarpScene, tree: WarpTree,
@@ -159,10 +179,11 @@ def push(scene: WarpScene, tree: WarpTree, state: WarpLight) -> WarpLight:
         if _is_iv(scene):
             wp.launch(kl.push_iv_kernel, dim=size, device=scene.device,
                       inputs=[tree.level, tree.parent, state.half, level, state.incident,
-                              state.dmin])
+                              state.dmin, state.count])
         else:
             wp.launch(kl.push_ar_kernel, dim=size, device=scene.device,
-                      inputs=[tree.level, tree.parent, state.half, level, state.incident])
+                      inputs=[tree.level, tree.parent, state.half, level, state.incident,
+                              state.count])
     return state
 
 
@@ -186,7 +207,12 @@ def pull(scene: WarpScene, tree: WarpTree, state: WarpLight) -> WarpLight:
 
 def light_to_host(state: WarpLight, direct: wp.array) -> LightField:
     """Lin, Lout (NP, n/2, 3) and E_direct (NP, 3), widened to float64."""
-    shape = (state.num_patches, state.half, 3)
-    return LightField(incident=state.incident.numpy().astype(np.float64).reshape(shape),
-                      exitant=state.exitant.numpy().astype(np.float64).reshape(shape),
-                      direct=direct.numpy().astype(np.float64).reshape(-1, 3))
+    n = state.num_patches
+    shape = (n, state.half, 3)
+
+    def host(values: wp.array, rows: int) -> np.ndarray:
+        return values.numpy()[:rows].astype(np.float64)
+
+    return LightField(incident=host(state.incident, n * state.half).reshape(shape),
+                      exitant=host(state.exitant, n * state.half).reshape(shape),
+                      direct=host(direct, n).reshape(-1, 3))

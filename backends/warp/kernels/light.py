@@ -1,5 +1,8 @@
 """Light transport kernels (ALGORITHM.md sections 5-6): direct light, init, gather, push, local,
-pull. Light state arrays are flat over (patch, front bin): index ``p * n/2 + b``.
+pull. Light state arrays are flat over (patch, front bin): index ``p * n/2 + b``. They have
+room for more patches than a tree's NP (a state is reused while the tree's NP varies from frame
+to frame), so local, push and pull are launched over that capacity and read NP from the
+tree's one-element device count: a captured bounce replays whatever NP the frame has.
 
 Transport computes in float32. Direct light evaluates its geometry (solid angles and the
 segment-face visibility test) in float64 from the faces' float64 data: a shadow segment that
@@ -96,13 +99,14 @@ def leaf_exitant_kernel(scene: SceneData, key: wp.array(dtype=wp.int32),
                         emission: wp.array(dtype=wp.vec3), direct: wp.array(dtype=wp.vec3),
                         incident: wp.array(dtype=wp.vec3), use_incident: wp.int32,
                         exitant: wp.array(dtype=wp.vec3), previous: wp.array(dtype=wp.vec3),
-                        keep_previous: wp.int32):
+                        keep_previous: wp.int32, num_patches: wp.array(dtype=wp.int32)):
     """Per compact leaf: ``Lout = Le + rho (E_direct + sum_b C_b Lin) / pi`` in every bin
     (the Lin term only with ``use_incident``: init uses E_direct alone). With
     ``keep_previous`` (AR's local step) it also keeps the leaf's Lin as Lin_prev, the leaves'
-    share of the copy after pull."""
+    share of the copy after pull. Launched over a state's capacity: patches from
+    ``num_patches[0]`` (NP on the device) on do nothing."""
     p = wp.tid()
-    if first_child[p] >= 0:
+    if p >= num_patches[0] or first_child[p] >= 0:
         return
     half = scene.half
     irradiance = direct[p]
@@ -147,11 +151,12 @@ def gather_iv_kernel(src: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.int32
 
 @wp.kernel
 def push_ar_kernel(level: wp.array(dtype=wp.int32), parent: wp.array(dtype=wp.int32),
-                   half: wp.int32, depth: wp.int32, incident: wp.array(dtype=wp.vec3)):
+                   half: wp.int32, depth: wp.int32, incident: wp.array(dtype=wp.vec3),
+                   num_patches: wp.array(dtype=wp.int32)):
     """Per (patch, bin) of level ``depth``: ``Lin[child] += Lin[parent]`` (parents final)."""
     tid = wp.tid()
     p = tid / half
-    if level[p] != depth:
+    if p >= num_patches[0] or level[p] != depth:
         return
     incident[tid] = incident[tid] + incident[parent[p] * half + tid % half]
 
@@ -159,12 +164,13 @@ def push_ar_kernel(level: wp.array(dtype=wp.int32), parent: wp.array(dtype=wp.in
 @wp.kernel
 def push_iv_kernel(level: wp.array(dtype=wp.int32), parent: wp.array(dtype=wp.int32),
                    half: wp.int32, depth: wp.int32, incident: wp.array(dtype=wp.vec3),
-                   dmin: wp.array(dtype=wp.float32)):
+                   dmin: wp.array(dtype=wp.float32),
+                   num_patches: wp.array(dtype=wp.int32)):
     """Per (patch, bin) of level ``depth``: takes the parent's Lin and dmin where the parent's
     link is strictly shorter."""
     tid = wp.tid()
     p = tid / half
-    if level[p] != depth:
+    if p >= num_patches[0] or level[p] != depth:
         return
     up = parent[p] * half + tid % half
     if dmin[up] < dmin[tid]:
@@ -183,10 +189,13 @@ def children_mean(values: wp.array(dtype=wp.vec3), child: wp.int32, half: wp.int
 
 @wp.kernel
 def pull_kernel(level: wp.array(dtype=wp.int32), first_child: wp.array(dtype=wp.int32),
-                half: wp.int32, depth: wp.int32, values: wp.array(dtype=wp.vec3)):
+                half: wp.int32, depth: wp.int32, values: wp.array(dtype=wp.vec3),
+                num_patches: wp.array(dtype=wp.int32)):
     """Per (patch, bin) of an inner patch of level ``depth``: the mean of its 4 children."""
     tid = wp.tid()
     p = tid / half
+    if p >= num_patches[0]:
+        return
     child = first_child[p]
     if level[p] != depth or child < 0:
         return
@@ -196,11 +205,14 @@ def pull_kernel(level: wp.array(dtype=wp.int32), first_child: wp.array(dtype=wp.
 @wp.kernel
 def pull_ar_kernel(level: wp.array(dtype=wp.int32), first_child: wp.array(dtype=wp.int32),
                    half: wp.int32, depth: wp.int32, exitant: wp.array(dtype=wp.vec3),
-                   incident: wp.array(dtype=wp.vec3), previous: wp.array(dtype=wp.vec3)):
+                   incident: wp.array(dtype=wp.vec3), previous: wp.array(dtype=wp.vec3),
+                   num_patches: wp.array(dtype=wp.int32)):
     """AR, per (patch, bin) of an inner patch of level ``depth``: Lout and Lin the means of
     its 4 children's, and Lin_prev = Lin (the inner patches' share of the copy after pull)."""
     tid = wp.tid()
     p = tid / half
+    if p >= num_patches[0]:
+        return
     child = first_child[p]
     if level[p] != depth or child < 0:
         return
