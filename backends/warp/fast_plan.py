@@ -17,8 +17,8 @@ from backends.warp.kernels import rounds as kround
 from backends.warp.kernels import tree as kt
 from backends.warp.patch import SceneData
 from backends.warp.scene import WarpLinks, WarpRecoded, WarpScene, WarpTree, empty_links, root_links
-from framework.flow.capacity import STATUS_WORDS, CapacityPlan, ReplayStatus
 from framework.core.switches import Switch
+from framework.flow.capacity import STATUS_WORDS, CapacityPlan, ReplayStatus
 from framework.flow.capture import collector_paused
 
 #: How a planned round runs: one fused pass (``kernels.rounds``) or oracle, scan and refine.
