@@ -44,6 +44,7 @@ def check_forms_agree(device: str) -> None:
     for key, config in CASES:
         scene = _scene(key)
         _, staged = link_creation(WarpBackend(device), scene, config, "staged")
+        outer = os.environ.get(ROUNDS.variable)
         for form in ROUNDS.choices:
             os.environ[ROUNDS.variable] = form
             try:
@@ -53,7 +54,10 @@ def check_forms_agree(device: str) -> None:
                 _, fast = link_creation(backend, scene, config, "fast")
                 assert backend.fused(StageGroup.LINK_CREATION).replays == 1
             finally:
-                del os.environ[ROUNDS.variable]
+                if outer is None:
+                    del os.environ[ROUNDS.variable]
+                else:
+                    os.environ[ROUNDS.variable] = outer
             result = compare_link_creation(fast, staged)
             assert result.ok and result.mismatched_links == 0, f"{key} {config} {form}: {result}"
 
