@@ -85,6 +85,38 @@ def test_fused_link_paths_equal_staged_and_reference(target, group, scene_key, c
     assert replayed.ok and replayed.mismatched_links == 0, f"replay vs first call: {replayed}"
 
 
+def _shrunk(plan: capacity.CapacityPlan, scale: float) -> capacity.CapacityPlan:
+    def s(n: int) -> int:
+        return int(n * scale)
+    return capacity.CapacityPlan(rounds=(plan.rounds[0], *(s(n) for n in plan.rounds[1:])),
+                                 links=s(plan.links), pushed=tuple(s(n) for n in plan.pushed),
+                                 patches=plan.patches, kept=s(plan.kept))
+
+
+@pytest.mark.parametrize("target", TARGETS)
+def test_a_plan_that_overflows_is_replayed_regrown_with_the_staged_links(target):
+    """Every backend's own plans: a plan at 0.6 of the planned capacities (below what the scene
+    needs) overflows; the regrown plan (twice that, one more round) replays the staged links,
+    or, where the backend observes at once instead, the staged run does."""
+    backend = _declaring(target, StageGroup.LINK_CREATION)
+    config = LinkConfig(64, 1 / 64, "iv", push_down=1)
+    geometry = SceneGeometry.build(cornell_box(), config)
+    scene = backend.upload(geometry)
+    # The fake counts its calls around the path; its path itself is ``creation``.
+    path = backend.creation if isinstance(backend, FusedReference) else backend.fused(
+        StageGroup.LINK_CREATION)
+    path(scene)
+    key, plan = next(iter(path.cache.plans.items()))
+    small = path.build(scene, _shrunk(plan.capacities, 0.6))
+    assert small.replay(scene).overflow
+    path.cache.put(key, small)
+    links = backend.links_to_host(path(scene)[0]).as_set()
+    expected = (1, 1, 0) if path.regrowth is not None else (2, 0, 0)
+    assert (path.rebuilds, path.regrowths, path.replays) == expected
+    _, staged = link_creation(backend, cornell_box(), config, "staged")
+    assert links == staged.links.as_set()
+
+
 @pytest.mark.parametrize("target", TARGETS)
 @pytest.mark.parametrize("method", ["ar", "iv"])
 def test_fused_bounce_equals_staged_and_reference(target, method):
