@@ -73,6 +73,7 @@ class RefinementPlan:
         self.links = empty_links(capacities.links, device)
         self.status = wp.zeros(STATUS_WORDS, dtype=wp.int32, device=device)
         self.cursor = wp.zeros(1, dtype=wp.int64, device=device)
+        self.unmarked = wp.empty(0, dtype=wp.int32, device=device)  # a refinement flags nothing
         self.graph = None
         self._build()
 
@@ -116,7 +117,7 @@ class RefinementPlan:
 
     def occupancy(self) -> tuple[int, wp.array]:
         """(mark, occupied) for the one-pass round: a refinement alone flags nothing."""
-        return 0, self.overflow
+        return 0, self.unmarked
 
     def record_three_pass_rounds(self) -> None:
         """Each round the oracle, a scan, the totals, refine and the advance."""

@@ -74,22 +74,20 @@ class StatePool:
 
     def direct(self, scene: WarpScene, tree: WarpTree) -> wp.array:
         """The (C,) vec3 E_direct array for ``tree`` (its first NP entries to be written)."""
-        key = (str(scene.device), tree.key.ptr)
-        found = self.directs.get(key)
-        if found is None or not fits(found.shape[0], tree.length()):
-            found = self.directs.put(key, wp.empty(grow(tree.length()), dtype=wp.vec3,
-                                                   device=scene.device))
-        return found
+        num = tree.length()
+        return self.directs.take((str(scene.device), tree.key.ptr),
+                                 lambda: wp.empty(grow(num), dtype=wp.vec3, device=scene.device),
+                                 usable=lambda direct: fits(direct.shape[0], num))
 
     def take(self, scene: WarpScene, tree: WarpTree, direct: wp.array) -> WarpLight:
         """A state for ``tree`` with Lin = Lin_prev = 0 and IV dmin = +inf; Lout is left to be
         written in full by init_light."""
         iv = _is_iv(scene)
-        key = (str(scene.device), tree.key.ptr, scene.data.half, iv)
-        state = self.states.get(key)
-        if state is None or not fits(state.capacity, tree.length()):
-            state = self.states.put(key, _new_state(scene, grow(tree.length()), iv))
-        state.num_patches, state.count = tree.length(), tree.count
+        num = tree.length()
+        state = self.states.take((str(scene.device), tree.key.ptr, scene.data.half, iv),
+                                 lambda: _new_state(scene, grow(num), iv),
+                                 usable=lambda kept: fits(kept.capacity, num))
+        state.num_patches, state.count = num, tree.count
         state.incident.zero_()
         if iv:
             state.dmin.fill_(np.inf)

@@ -40,10 +40,14 @@ class Recent(Generic[V]):
             self.items.popitem(last=False)
         return value
 
-    def take(self, key: Hashable, make: Callable[[], V]) -> V:
-        """The value of ``key``, made by ``make()`` and kept if there is none."""
+    def take(self, key: Hashable, make: Callable[[], V],
+             usable: Callable[[V], bool] | None = None) -> V:
+        """The value of ``key``, made by ``make()`` and kept if there is none (or, given
+        ``usable``, if the kept one is not usable)."""
         value = self.get(key)
-        return self.put(key, make()) if value is None else value
+        if value is None or (usable is not None and not usable(value)):
+            return self.put(key, make())
+        return value
 
     def pop(self, key: Hashable) -> V | None:
         """Removes ``key``; its value, or None if it was not kept."""
