@@ -1,10 +1,13 @@
-"""The Warp backend's two forms of a planned refinement round (``LINKBENCH_WARP_ROUNDS``): the
-one-pass round (``backends/warp/kernels/rounds.py``: oracle, block scan and refine in one
-kernel, one atomic per block) against the three-pass one (oracle, scan, refine), on every Warp
-device present, and on the CPU once more with Warp's CPU blocks on (in a child process, since
-that is a process-wide setting) so that blocks of ``ROUND_BLOCK`` lanes scan and claim their
-ranges as on a GPU. Link lists are compared as sets: across blocks the order is the order of
-their claims.
+"""The Warp backend's block kernels.
+
+The two forms of a planned refinement round (``LINKBENCH_WARP_ROUNDS``): the one-pass round
+(``backends/warp/kernels/rounds.py``: oracle, block scan and refine in one kernel, one atomic
+per block) against the three-pass one (oracle, scan, refine), on every Warp device present.
+Then, on the CPU once more with Warp's CPU blocks on (in a child process, since that is a
+process-wide setting), the rounds with blocks of ``ROUND_BLOCK`` lanes that scan and claim their
+ranges as on a GPU, and the light of ``kernels/per_patch.py`` (direct light, init and local)
+with ``PATCH_LANES`` lanes per patch against the reference. Link lists are compared as sets:
+across blocks the order is the order of their claims.
 """
 
 from __future__ import annotations
@@ -67,12 +70,26 @@ def test_one_pass_and_three_pass_rounds_give_the_staged_links(device):
     check_forms_agree(device)
 
 
+def check_per_patch_light() -> None:
+    """Warp's light on the CPU (direct, init and 3 bounces) against the reference, on the light
+    conformance cases; asserts that a block has PATCH_LANES lanes there."""
+    from backends.warp.kernels.per_patch import PATCH_LANES, patch_lanes
+    from tests.test_light_conformance import CASES as LIGHT_CASES
+    from tests.test_light_conformance import check_light
+
+    assert patch_lanes(wp.get_device("cpu")) == PATCH_LANES
+    for key, config in LIGHT_CASES:
+        result = check_light(("warp", "cpu"), key, config)
+        assert result.ok, f"{key} {config}: {result}"
+
+
 @pytest.mark.slow
-def test_one_pass_rounds_with_cpu_blocks_of_many_lanes():
+def test_block_kernels_with_cpu_blocks_of_many_lanes():
     if not hasattr(wp.config, "enable_cpu_blocks"):
         pytest.skip(f"Warp {wp.__version__} runs one lane per CPU block (no enable_cpu_blocks)")
     code = ("import warp as wp; wp.config.enable_cpu_blocks = True; wp.config.quiet = True\n"
-            "from tests.test_warp_rounds import check_forms_agree; check_forms_agree('cpu')\n")
+            "from tests.test_warp_rounds import check_forms_agree, check_per_patch_light\n"
+            "check_per_patch_light(); check_forms_agree('cpu')\n")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True,
                           text=True, timeout=900)

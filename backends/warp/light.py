@@ -16,6 +16,7 @@ import numpy as np
 import warp as wp
 
 from backends.warp.kernels import light as kl
+from backends.warp.kernels import per_patch
 from backends.warp.scene import WarpRecoded, WarpScene, WarpTree
 from framework.core.outputs import LightField
 from framework.flow.capacity import grow
@@ -112,21 +113,28 @@ def _new_state(scene: WarpScene, capacity: int, iv: bool) -> WarpLight:
 
 def direct_light(pool: StatePool, scene: WarpScene, tree: WarpTree) -> wp.array:
     """E_direct per compact patch, (C,) vec3 on the device (array from ``pool``, the first NP
-    entries written); zero at inner patches."""
+    entries written); zero at inner patches. Launched over C, NP read on the device."""
     direct = pool.direct(scene, tree)
-    wp.launch(kl.direct_light_kernel, dim=tree.length(), device=scene.device,
-              inputs=[scene.data, scene.lights, tree.key, tree.first_child, direct])
+    _per_patch(per_patch.direct_light_kernel, scene, direct.shape[0],
+               [scene.data, scene.lights, tree.key, tree.first_child, tree.count, direct])
     return direct
 
 
 def _leaf_exitant(scene: WarpScene, tree: WarpTree, state: WarpLight, direct: wp.array,
                   use_incident: bool) -> None:
     keep_previous = use_incident and state.previous is not None
-    wp.launch(kl.leaf_exitant_kernel, dim=state.capacity, device=scene.device,
-              inputs=[scene.data, tree.key, tree.first_child, scene.albedo, scene.emission,
-                      direct, state.incident, int(use_incident), state.exitant,
-                      state.previous if keep_previous else state.exitant, int(keep_previous),
-                      state.count])
+    _per_patch(per_patch.leaf_exitant_kernel, scene, state.capacity,
+               [scene.data, tree.key, tree.first_child, scene.albedo, scene.emission, direct,
+                state.incident, int(use_incident), state.exitant,
+                state.previous if keep_previous else state.exitant, int(keep_previous),
+                state.count])
+
+
+def _per_patch(kernel, scene: WarpScene, patches: int, inputs: list) -> None:
+    """Launches a ``per_patch`` kernel with one block for each of ``patches`` patches."""
+    device = wp.get_device(scene.device)
+    lanes = per_patch.patch_lanes(device)
+    wp.launch(kernel, dim=patches * lanes, block_dim=lanes, device=device, inputs=inputs)
 
 
 def _pull_values(scene: WarpScene, tree: WarpTree, state: WarpLight, values: wp.array) -> None:

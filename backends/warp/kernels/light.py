@@ -1,8 +1,11 @@
-"""Light transport kernels (ALGORITHM.md sections 5-6): direct light, init, gather, push, local,
-pull. Light state arrays are flat over (patch, front bin): index ``p * n/2 + b``. They have
-room for more patches than a tree's NP (a state is reused while the tree's NP varies from frame
-to frame), so local, push and pull are launched over that capacity and read NP from the
-tree's one-element device count: a captured bounce replays whatever NP the frame has.
+"""Light transport kernels (ALGORITHM.md sections 5-6): the area light and its shadow segments,
+gather, push and pull. Direct light and the leaves' exitant radiance (init and local), one
+block per patch, are in ``per_patch``.
+
+Light state arrays are flat over (patch, front bin): index ``p * n/2 + b``. They have room for
+more patches than a tree's NP (a state is reused while the tree's NP varies from frame to
+frame), so local, push and pull are launched over that capacity and read NP from the tree's
+one-element device count: a captured bounce replays whatever NP the frame has.
 
 Transport computes in float32. Direct light evaluates its geometry (solid angles and the
 segment-face visibility test) in float64 from the faces' float64 data: a shadow segment that
@@ -16,7 +19,7 @@ import warp as wp
 # Forward only: no adjoint kernels to generate and compile.
 wp.set_module_options({"enable_backward": False})
 
-from backends.warp.patch import RADIANCE, Face, SceneData, centre64, decode
+from backends.warp.patch import RADIANCE, Face
 
 SAMPLES_PER_SIDE = wp.constant(4)
 SAMPLES_PER_LIGHT = wp.constant(16)
@@ -57,68 +60,6 @@ def segment_blocked(faces: wp.array(dtype=Face), start: wp.vec3d, end: wp.vec3d)
                 if a >= zero and a <= one and b >= zero and b <= one:
                     return True
     return False
-
-
-@wp.kernel
-def direct_light_kernel(scene: SceneData, lights: wp.array(dtype=AreaLight),
-                        key: wp.array(dtype=wp.int32), first_child: wp.array(dtype=wp.int32),
-                        direct: wp.array(dtype=wp.vec3)):
-    """Per compact patch: E_direct at a leaf's centre from every light's 4 x 4 sample centres,
-    with visibility; 0 at inner patches."""
-    p = wp.tid()
-    total = wp.vec3d()
-    if first_child[p] < 0:
-        patch = decode(scene, key[p])
-        face = scene.faces[patch.face]
-        x = centre64(face, patch)
-        n = face.normal64
-        start = x + SHADOW_OFFSET * n
-        zero = wp.float64(0.0)
-        per_side = wp.float64(4.0)
-        for l in range(lights.shape[0]):
-            light = lights[l]
-            area = light.area / wp.float64(16.0)
-            for sample in range(SAMPLES_PER_LIGHT):
-                a = (wp.float64(sample / SAMPLES_PER_SIDE) + wp.float64(0.5)) / per_side
-                b = (wp.float64(sample % SAMPLES_PER_SIDE) + wp.float64(0.5)) / per_side
-                y = light.origin + a * light.u + b * light.v
-                offset = y - x
-                dist2 = wp.dot(offset, offset)
-                w = offset / wp.sqrt(dist2)
-                geometric = (wp.max(zero, wp.dot(w, n)) * wp.max(zero, -wp.dot(w, light.normal))
-                             / dist2 * area)
-                if geometric > zero:
-                    if not segment_blocked(scene.faces, start, y):
-                        total += geometric * wp.vec3d(light.radiance)
-    direct[p] = wp.vec3(total)
-
-
-@wp.kernel
-def leaf_exitant_kernel(scene: SceneData, key: wp.array(dtype=wp.int32),
-                        first_child: wp.array(dtype=wp.int32), albedo: wp.array(dtype=wp.vec3),
-                        emission: wp.array(dtype=wp.vec3), direct: wp.array(dtype=wp.vec3),
-                        incident: wp.array(dtype=wp.vec3), use_incident: wp.int32,
-                        exitant: wp.array(dtype=wp.vec3), previous: wp.array(dtype=wp.vec3),
-                        keep_previous: wp.int32, num_patches: wp.array(dtype=wp.int32)):
-    """Per compact leaf: ``Lout = Le + rho (E_direct + sum_b C_b Lin) / pi`` in every bin
-    (the Lin term only with ``use_incident``: init uses E_direct alone). With
-    ``keep_previous`` (AR's local step) it also keeps the leaf's Lin as Lin_prev, the leaves'
-    share of the copy after pull. Launched over a state's capacity: patches from
-    ``num_patches[0]`` (NP on the device) on do nothing."""
-    p = wp.tid()
-    if p >= num_patches[0] or first_child[p] >= 0:
-        return
-    half = scene.half
-    irradiance = direct[p]
-    if use_incident != 0:
-        for b in range(half):
-            irradiance += scene.cosine_weight[b] * incident[p * half + b]
-    f = decode(scene, key[p]).face
-    value = emission[f] + wp.cw_mul(albedo[f], irradiance) / 3.14159265358979
-    for b in range(half):
-        exitant[p * half + b] = value
-        if keep_previous != 0:
-            previous[p * half + b] = incident[p * half + b]
 
 
 @wp.kernel
