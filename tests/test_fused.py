@@ -225,3 +225,18 @@ def test_the_plan_cache_keeps_the_most_recent_plans():
     assert cache.get("a") is None and cache.get("b") == "B"
     cache.put("d", "D")  # "b" was used last, so "c" goes
     assert cache.get("c") is None and cache.get("b") == "B" and cache.get("d") == "D"
+
+
+def test_room_is_exact_at_first_then_grown_once_outgrown():
+    from framework.flow.room import Room, fits
+
+    room = Room(keys=2)
+    assert room.capacities("tree", (100, 10)) == (100, 10)       # exact the first time
+    assert room.capacities("tree", (90, 10)) == (100, 10)        # fits: kept
+    assert room.capacities("tree", (101, 9)) == (capacity.grow(101), capacity.grow(9))
+    assert room.capacities("tree", (140, 200)) == (capacity.grow(101), capacity.grow(9))
+    assert room.capacities("tree", (140, 10, 3)) == tuple(map(capacity.grow, (140, 10, 3)))
+    assert room.capacity("other", 7) == 7
+    assert fits(capacity.grow(10), 10) and not fits(2 * capacity.grow(10) + 1, 10)
+    assert room.capacity("big", 10_000) == 10_000
+    assert room.capacity("big", 1000) == capacity.grow(1000)     # far too large: grown anew

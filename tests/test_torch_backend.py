@@ -252,11 +252,11 @@ def test_a_cuda_bounce_captures_a_set_of_buffers_met_twice_and_replays_it(monkey
         def replay(self):
             calls.append("replay")
 
-    def bounce_into(scene, tree, recoded, state, out):
+    def bounce_into(scene, tree, recoded, state, out, slots):
         calls.append("eager")
         return state
 
-    def capture(scene, tree, recoded, state, out):
+    def capture(scene, tree, recoded, state, out, slots):
         calls.append("capture")
         return Graph(), state
 
@@ -272,10 +272,12 @@ def test_a_cuda_bounce_captures_a_set_of_buffers_met_twice_and_replays_it(monkey
     assert calls == ["eager", "capture", "replay", "replay"]
 
 
-def test_a_second_frame_on_the_same_tree_reuses_the_light_arrays():
+@pytest.mark.parametrize("bounces", [2, 3])
+def test_a_second_frame_on_the_same_tree_reuses_the_light_arrays(bounces):
     """init_light hands out the pooled arrays for the same compact tree (zeroed), and direct
     light its pooled E_direct, so the fused bounce meets the same buffers again: the light
-    equals the first frame's."""
+    equals the first frame's, whatever the parity of the bounces (the buffer a bounce writes
+    is never the Lin_prev it reads, though the pool brings the same buffers back)."""
     from framework.core.timing import StageTimer
     from framework.flow.transport import transport
 
@@ -283,7 +285,7 @@ def test_a_second_frame_on_the_same_tree_reuses_the_light_arrays():
     creation, _ = link_creation(backend, cornell_box(), LinkConfig(64, 1 / 16, "ar"), "fast")
     fields, states, directs = [], [], []
     for _ in range(2):
-        run = transport(backend, creation.scene, creation.tree, creation.recoded, 3,
+        run = transport(backend, creation.scene, creation.tree, creation.recoded, bounces,
                         StageTimer(backend.clock(), enabled=False), "fast")
         fields.append(backend.light_to_host(run.light, run.direct))
         states.append(run.light)
@@ -375,3 +377,58 @@ def test_a_moving_scene_replays_one_plan_with_the_staged_links():
                               backend.tree_to_host(staged.tree).key), t
     path = backend.fused_paths[StageGroup.LINK_CREATION]
     assert path.replays >= 1 and len(path.cache.plans) == 1
+
+
+def _dynamic_frames(backend, frames: int, config: LinkConfig, bounces: int = 2):
+    from framework.dynamic.frames import frame_camera, run_frames
+    from framework.harness.animation_file import load_animated_scenario
+    from tests.conftest import ROOT
+
+    loaded = load_animated_scenario(ROOT / "scenarios" / "dynamic.yaml", frames=frames)
+    scenario = dataclasses.replace(loaded, bounces=bounces, config=config,
+                                   render=dataclasses.replace(loaded.render, width=16, height=12))
+    return run_frames(backend, scenario, frames, frame_camera(scenario), "fast", warmup=1)
+
+
+@pytest.mark.parametrize("method", ["ar", "iv"])
+def test_a_bounce_over_the_plan_slots_gives_the_bounce_over_the_links(method):
+    """The slotted bounce (CUDA's default: every slot of the plan, those past the count made
+    harmless, light arrays and walk padded to their room) renders the frames of a moving scene
+    as the bounce over the links alone does."""
+    config = LinkConfig(16, 1 / 64, method)
+    runs = []
+    for slots in (True, False):
+        backend = TorchBackend("cpu")
+        backend.fused_paths[StageGroup.BOUNCE] = fast.FusedBounce(slots=slots)
+        runs.append(_dynamic_frames(backend, 4, config))
+    assert len({f.counts.num_patches for f in runs[0]}) > 1, "NP should vary over the frames"
+    for slotted, exact in zip(*runs):
+        assert slotted.counts == exact.counts
+        np.testing.assert_allclose(slotted.pixels, exact.pixels, atol=1)
+
+
+def test_the_frames_of_a_moving_scene_share_one_bounce_graph(monkeypatch):
+    """After the first (staged) frame, the frames of the dynamic scene hand the slotted bounce
+    the same tensors: the plan's scene and link slots, light arrays and walk with room for
+    each frame's sizes (exact at first, grown once outgrown). So the key of each bounce of a
+    frame changes once at most, then holds: on CUDA, its graph is replayed. (On the CPU a plan
+    records its operations anew at each replay, so there its link slots keep their shapes but
+    not their addresses; a CUDA graph's outputs keep both.)"""
+    keys = []
+    bounce_into = fast.light.bounce_into
+
+    def recording(scene, tree, recoded, state, out, slots):
+        device, links, arrays, method = fast.graph_key(scene, recoded, state, out, slots)
+        shapes = tuple(None if t is None else t[1] for t in links)
+        keys.append((device, shapes, links[:3], arrays, method))
+        return bounce_into(scene, tree, recoded, state, out, slots)
+    monkeypatch.setattr(fast.light, "bounce_into", recording)
+    backend = TorchBackend("cpu")
+    backend.fused_paths[StageGroup.BOUNCE] = fast.FusedBounce(slots=True)
+    bounces, frames = 2, 6
+    _dynamic_frames(backend, frames, LinkConfig(16, 1 / 64, "ar"), bounces)
+    per_frame = [tuple(keys[i:i + bounces]) for i in range(0, len(keys), bounces)]
+    planned = per_frame[1:]  # the warm-up frame ran the staged observation
+    assert len(planned) == frames
+    changes = sum(a != b for a, b in zip(planned, planned[1:]))
+    assert changes <= 1 and len(set(planned[-3:])) == 1

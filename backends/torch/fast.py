@@ -25,7 +25,7 @@ import torch
 from backends.torch import light
 from backends.torch.fast_plan import LinkCreationPlan, RefinementPlan
 from backends.torch.light import LightState
-from backends.torch.scene import Recoded, TorchScene, Tree
+from backends.torch.scene import PlannedSlots, Recoded, TorchScene, Tree
 from framework.core.stages import Backend, StageGroup
 from framework.flow.capacity import GROWTH, PlannedLinkCreation, PlannedRefinement
 from framework.flow.capture import collector_paused
@@ -55,25 +55,32 @@ def fused_paths(backend: Backend) -> dict[StageGroup, Callable[..., Any]]:
                                                           build=RefinementPlan, **sizing),
             StageGroup.LINK_CREATION: PlannedLinkCreation(backend, key=plan_key,
                                                           build=LinkCreationPlan, **sizing),
-            StageGroup.BOUNCE: FusedBounce()}
+            StageGroup.BOUNCE: FusedBounce(slots=not cpu)}
 
 
 class FusedBounce:
     """``f(scene, tree, recoded, light) -> light``: gather -> push -> local -> pull.
 
     Gather writes the new Lin into a buffer other than the state's Lin_prev (AR reads it), so
-    that a bounce allocates nothing: the state's Lin where it is not Lin_prev, else a spare of
-    the same shape, and the Lin_prev it consumed becomes the next spare. On CUDA a combination
+    that a bounce allocates nothing: the state's Lin where it is not Lin_prev (a frame's first
+    bounce), else the Lin_prev the previous bounce consumed (``_target``). On CUDA a combination
     of buffers met a second time is captured in a CUDA graph and replayed after; one met once
     runs eagerly (a graph is keyed by every address and size it read, so a replay reads the
     arrays it was given). On the CPU the stages run directly. The most recent ``MAX_GRAPHS``
     graphs are kept.
+
+    With ``slots`` (the default on CUDA), links from a planned link creation are gathered over
+    every slot of the plan with the plan's scene (``light.bounce_into``): with the pooled light
+    arrays and walk, the frames of a moving scene then meet the same buffers and replay one
+    graph. Without it, only the links themselves are read (the CPU, where a padded slot costs
+    what a real one does).
     """
 
     MAX_GRAPHS = 4
     MAX_SEEN = 64
 
-    def __init__(self):
+    def __init__(self, slots: bool = True):
+        self.slots = slots
         self.spare: torch.Tensor | None = None
         self.graphs: Recent[tuple[torch.cuda.CUDAGraph, LightState]] = Recent(self.MAX_GRAPHS)
         self.seen: Recent[bool] = Recent(self.MAX_SEEN)
@@ -81,17 +88,19 @@ class FusedBounce:
     def __call__(self, scene: TorchScene, tree: Tree, recoded: Recoded,
                  state: LightState) -> LightState:
         out = self._target(state)
+        slots = recoded.planned if self.slots else None
         if scene.device.type != "cuda":
-            return light.bounce_into(scene, tree, recoded, state, out)
-        key = _graph_key(scene, recoded, state, out)
+            return light.bounce_into(scene, tree, recoded, state, out, slots)
+        key = graph_key(scene, recoded, state, out, slots)
         captured = self.graphs.get(key)
         if captured is None:
             if not self._seen_before(key):
                 # A set of buffers met once runs eagerly: on an H100 capturing each new set
                 # cost 9.3 ms a bounce against 1.5 ms eager, and a measurement's fresh light
                 # state brings new addresses every repetition.
-                return light.bounce_into(scene, tree, recoded, state, out)
-            captured = self.graphs.put(key, self._capture(scene, tree, recoded, state, out))
+                return light.bounce_into(scene, tree, recoded, state, out, slots)
+            captured = self.graphs.put(key, self._capture(scene, tree, recoded, state, out,
+                                                          slots))
         graph, result = captured
         graph.replay()
         return result
@@ -104,15 +113,22 @@ class FusedBounce:
         return False
 
     def _target(self, state: LightState) -> torch.Tensor:
+        """The buffer this bounce's gather writes, never the Lin_prev it reads: the state's
+        Lin where that is not Lin_prev (a frame's first bounce, whose Lin_prev is then free
+        for the next), else the buffer the previous bounce read."""
         if state.incident_prev is not state.incident:
+            self.spare = state.incident_prev
             return state.incident
-        if self.spare is None or self.spare.shape != state.incident.shape:
-            self.spare = torch.empty_like(state.incident)
-        out, self.spare = self.spare, state.incident_prev
+        spare = self.spare
+        if (spare is None or spare.shape != state.incident.shape
+                or spare.data_ptr() == state.incident_prev.data_ptr()):
+            spare = torch.empty_like(state.incident)
+        out, self.spare = spare, state.incident_prev
         return out
 
     @staticmethod
-    def _capture(scene, tree, recoded, state, out) -> tuple[torch.cuda.CUDAGraph, LightState]:
+    def _capture(scene, tree, recoded, state, out,
+                 slots) -> tuple[torch.cuda.CUDAGraph, LightState]:
         """One warm-up bounce on copies of the light arrays (a side stream), then the captured
         one (CUDA only). The bounce writes only into the state's arrays and ``out``, so each
         replay gives the same result object."""
@@ -122,25 +138,32 @@ class FusedBounce:
             copies = {name: getattr(state, name).clone() for name in
                       ("incident", "exitant", "incident_prev", "dmin")
                       if getattr(state, name) is not None}
-            light.bounce_into(scene, tree, recoded, replace(state, **copies), out.clone())
+            light.bounce_into(scene, tree, recoded, replace(state, **copies), out.clone(), slots)
         torch.cuda.current_stream(scene.device).wait_stream(stream)
         graph = torch.cuda.CUDAGraph()
         with collector_paused(), torch.cuda.graph(graph):
-            result = light.bounce_into(scene, tree, recoded, state, out)
+            result = light.bounce_into(scene, tree, recoded, state, out, slots)
         return graph, result
 
 
-def _graph_key(scene: TorchScene, recoded: Recoded, state: LightState,
-               out: torch.Tensor) -> tuple:
-    """Everything a captured bounce reads or writes: every tensor's address and shape (the
-    scene's tables, the recoded links, the light arrays, the tree walk) and the method."""
+def graph_key(scene: TorchScene, recoded: Recoded, state: LightState, out: torch.Tensor,
+              slots: PlannedSlots | None = None) -> tuple:
+    """Everything a captured bounce reads or writes, as (device, the address and shape of
+    each link tensor and scene table, the same of each light array and walk tensor, method).
+    The links are the ``slots`` they were cut from where given."""
+    count = None
+    if slots is not None:
+        scene, recoded, count = slots.scene, slots.recoded, slots.count
     walk = state.hierarchy
-    tensors = [scene.faces.emission, scene.faces.albedo, scene.cosine_weight, recoded.src,
-               recoded.dst, recoded.kind, recoded.weight, recoded.dist, state.incident,
-               state.exitant, state.incident_prev, state.dmin, state.direct, out, walk.face,
-               walk.leaves, *walk.parents, *walk.children]
-    pointers = tuple(None if t is None else (t.data_ptr(), tuple(t.shape)) for t in tensors)
-    return (str(scene.device), pointers, scene.method)
+    links = [scene.faces.emission, scene.faces.albedo, scene.cosine_weight, recoded.src,
+             recoded.dst, recoded.kind, recoded.weight, recoded.dist, count]
+    arrays = [state.incident, state.exitant, state.incident_prev, state.dmin, state.direct, out,
+              walk.face, walk.leaves, *walk.parents, *walk.children]
+    return (str(scene.device), _addresses(links), _addresses(arrays), scene.method)
+
+
+def _addresses(tensors: list[torch.Tensor | None]) -> tuple:
+    return tuple(None if t is None else (t.data_ptr(), tuple(t.shape)) for t in tensors)
 
 
 def fused(backend: Backend, group: StageGroup) -> Callable[..., Any] | None:

@@ -15,7 +15,8 @@ import torch
 
 from backends.torch import kernels, recode, reduce, refine, tree
 from backends.torch.kernels.refine import refine_kernel
-from backends.torch.scene import INDEX, Links, Recoded, TorchScene, Tree, gather, slots_below
+from backends.torch.scene import (INDEX, Links, PlannedSlots, Recoded, TorchScene, Tree, gather,
+                                  slots_below)
 from framework.flow.capacity import CapacityPlan, ReplayStatus
 from framework.flow.capture import collector_paused
 
@@ -132,6 +133,10 @@ def _kernel_round(scene: TorchScene, queue: Links, count: torch.Tensor, final: t
     return following_queue, total >> 32, num_final + (total & 0xFFFFFFFF)
 
 
+#: The word of a status (``ReplayStatus`` field order) holding the recoded links' count.
+STATUS_RECODED = [f.name for f in dataclasses.fields(ReplayStatus)].index("recoded")
+
+
 class RefinementPlan:
     """Oracle -> scan -> refine for ``len(capacities.rounds)`` rounds.
 
@@ -148,6 +153,7 @@ class RefinementPlan:
         self.device = scene.device
         self.capacities = capacities
         self.graph = None
+        self.outputs: dict[str, torch.Tensor] | None = None
         if self.device.type == "cuda":
             self._capture()
 
@@ -207,9 +213,19 @@ class RefinementPlan:
         if self.graph is not None:
             self.graph.replay()
         else:
-            self.outputs = self.record()
+            self._keep(self.record())
         values = self.outputs["status"].tolist()
         return ReplayStatus.from_words(values)
+
+    def _keep(self, outputs: dict[str, torch.Tensor]) -> None:
+        """The outputs of a run without a graph, copied into the first run's tensors: as a
+        graph's outputs do, every replay's results live at the same addresses (so the light
+        arrays and bounce keyed by them are reused on the CPU as on CUDA)."""
+        if self.outputs is None:
+            self.outputs = outputs
+            return
+        for name, value in outputs.items():
+            self.outputs[name].copy_(value)
 
     def result(self, status: ReplayStatus) -> tuple[Links, int]:
         """(links, rounds) of the replay that reported ``status``, in the plan's buffers."""
@@ -246,8 +262,7 @@ class LinkCreationPlan(RefinementPlan):
                               recoded_count])
         fields = {f"tree.{name}": getattr(compact_tree, name)
                   for name in ("compact", "key", "level", "parent", "first_child")}
-        fields.update({f"recoded.{f.name}": getattr(recoded, f.name)
-                       for f in dataclasses.fields(Recoded)})
+        fields.update({f"recoded.{name}": getattr(recoded, name) for name in Recoded.COLUMNS})
         return {"sender": links.sender, "receiver": links.receiver, "status": status, **fields}
 
     def record_tree(self, links: Links, count: torch.Tensor, overflow: torch.Tensor
@@ -309,6 +324,8 @@ class LinkCreationPlan(RefinementPlan):
         compact_tree = Tree(compact=out["tree.compact"], num_patches=patches,
                             **{name: out[f"tree.{name}"][:patches]
                                for name in ("key", "level", "parent", "first_child")})
-        recoded = Recoded(**{f.name: out[f"recoded.{f.name}"][:status.recoded]
-                             for f in dataclasses.fields(Recoded)})
+        slots = Recoded(**{name: out[f"recoded.{name}"] for name in Recoded.COLUMNS})
+        planned = PlannedSlots(self.scene, slots, out["status"][STATUS_RECODED])
+        recoded = Recoded(**{name: getattr(slots, name)[:status.recoded]
+                             for name in Recoded.COLUMNS}, planned=planned)
         return self.links_result(status), compact_tree, recoded, status.rounds

@@ -21,10 +21,12 @@ import numpy as np
 import torch
 
 from backends.torch.patch import dot
-from backends.torch.scene import FLOAT, INDEX, Recoded, TorchScene, Tree, host_array
+from backends.torch.scene import (FLOAT, INDEX, PlannedSlots, Recoded, TorchScene, Tree, host_array,
+                                  slots_below)
 from backends.torch.scene import gather as rows
 from framework.core.outputs import RADIANCE, LightField
 from framework.flow.recent import Recent
+from framework.flow.room import Room
 
 SAMPLES_PER_SIDE = 4
 SHADOW_OFFSET = 1e-5       # m, along the receiver normal, so a segment never hits its own face
@@ -86,7 +88,8 @@ def direct_light(pool: StatePool, scene: TorchScene, tree: Tree) -> torch.Tensor
     for ``tree``.
 
     Returns:
-        (NP, 3) float32 irradiance per unit radiance; zero at inner patches and when the scene
+        (C, 3) float32 irradiance per unit radiance, the first NP rows valid (the pool's room
+        for the tree); zero at inner patches and when the scene
         has no lights.
     """
     direct = pool.direct(scene, tree).zero_()
@@ -107,8 +110,12 @@ def direct_light(pool: StatePool, scene: TorchScene, tree: Tree) -> torch.Tensor
 class Hierarchy:
     """How push and pull walk the compact tree, built once per frame by ``init_light``.
 
+    The pool pads every list to its room (``StatePool.walk``) by repeating its first entry: a
+    repeated patch computes and writes the same values as the first, so padding changes
+    nothing, and the tensors keep their shapes while a moving scene's sizes fit.
+
     Attributes:
-        face: (NP,) int64 face of every compact patch.
+        face: (C,) int64 face of every compact patch (rows past NP: the first patch's).
         leaves: (L,) int64 compact indices of the leaves.
         children: per level l = 0, 1, ... (roots first): (M_l, 4) int64 compact indices of the
             children of the M_l inner patches of level l.
@@ -123,17 +130,18 @@ class Hierarchy:
 
 @dataclass(frozen=True)
 class LightState:
-    """Light per compact patch and front bin, float32 on the scene's device (NP patches,
-    nb = n/2 front bins).
+    """Light per compact patch and front bin, float32 on the scene's device: C >= NP rows
+    (the pool's room for the tree, ``StatePool``), the first NP valid; nb = n/2 front bins.
 
     Attributes:
-        incident: (NP, nb, 3) Lin.
-        exitant: (NP, nb, 3) Lout.
-        incident_prev: (NP, nb, 3) AR: Lin of the previous bounce; None for IV.
-        dmin: (NP, nb) IV: distance of the link that wrote each bin (+inf where none); None
+        incident: (C, nb, 3) Lin.
+        exitant: (C, nb, 3) Lout.
+        incident_prev: (C, nb, 3) AR: Lin of the previous bounce; None for IV.
+        dmin: (C, nb) IV: distance of the link that wrote each bin (+inf where none); None
             for AR.
         hierarchy: the tree walk of push and pull.
-        direct: (NP, 3) E_direct, for the fused bounce's local step.
+        direct: (C, 3) E_direct, for the fused bounce's local step.
+        num_patches: NP.
     """
 
     incident: torch.Tensor
@@ -142,64 +150,75 @@ class LightState:
     dmin: torch.Tensor | None
     hierarchy: Hierarchy
     direct: torch.Tensor
+    num_patches: int
 
 
 class StatePool:
-    """Light arrays and tree walks kept per compact tree (its key tensor's address, NP, n/2,
-    method), the most recent MAX_STATES: a frame's ``init_light`` on the same tree hands out
-    the same tensors again (zeroed), and a walk whose level sizes did not change is refreshed
-    in place, so a CUDA graph of the fused bounce captured on them replays instead of being
-    captured anew. A state is therefore valid until the next ``init_light`` on the same tree
-    (take ``light_to_host`` copies to keep one)."""
+    """Light arrays, E_direct and tree walks kept per compact tree (its key tensor's address),
+    the most recent MAX_STATES, with room for the tree's sizes (``framework.flow.room``: NP
+    rows, and the leaves and inner patches of every level, exactly at first, grown once a
+    frame outgrew them). A frame's ``init_light`` on the same tree tensors (a planned link
+    creation returns the same ones every frame) hands out the same arrays again (zeroed) and
+    refreshes the walk in place while its sizes fit, so a CUDA graph of the fused bounce
+    captured on them replays instead of being captured anew. A state is therefore valid until
+    the next ``init_light`` on the same tree (take ``light_to_host`` copies to keep one)."""
 
     MAX_STATES = 4
 
     def __init__(self):
+        self.room = Room(2 * self.MAX_STATES)
         self.states: Recent[tuple] = Recent(self.MAX_STATES)
         self.directs: Recent[torch.Tensor] = Recent(self.MAX_STATES)
         self.walks: Recent[Hierarchy] = Recent(self.MAX_STATES)
-        self.last: tuple[Callable[[], Tree | None], Hierarchy | None] = (lambda: None, None)
+        self.last: tuple[Callable[[], Tree | None], tuple | None] = (lambda: None, None)
 
-    @staticmethod
-    def _key(scene: TorchScene, tree: Tree) -> tuple:
-        return (str(scene.device), tree.key.data_ptr(), tree.num_patches)
+    def _fitted(self, scene: TorchScene, tree: Tree) -> tuple[tuple, Hierarchy]:
+        """The key of ``tree``'s arrays (their rows C >= NP last) and its walk, padded to the
+        room for its sizes (NP, the leaves, the inner patches of each level: all grown at once
+        when one is outgrown) in the kept walk's tensors where that room is unchanged. Made
+        once for a tree object (direct light and init light of one frame share it)."""
+        last_tree, last = self.last
+        if last_tree() is tree:
+            return last
+        fresh, tree_key = hierarchy(scene, tree), (str(scene.device), tree.key.data_ptr())
+        rows, *room = self.room.capacities(tree_key, (tree.num_patches, *_sizes(fresh)))
+        key = (*tree_key, rows)
+        padded = _padded(fresh, rows, tuple(room))
+        kept = self.walks.get((*key, *room))
+        if kept is None:
+            kept = self.walks.put((*key, *room), padded)
+        else:
+            for old, new in zip(_tensors(kept), _tensors(padded)):
+                old.copy_(new)
+        self.last = (weakref.ref(tree), (key, kept))
+        return key, kept
 
     def direct(self, scene: TorchScene, tree: Tree) -> torch.Tensor:
-        """The (NP, 3) float32 E_direct tensor for ``tree`` (contents to be written in full)."""
-        return self.directs.take(self._key(scene, tree), lambda: torch.empty(
-            (tree.num_patches, 3), dtype=FLOAT, device=scene.device))
+        """The (C, 3) float32 E_direct tensor for ``tree`` (contents to be written in full)."""
+        key, _ = self._fitted(scene, tree)
+        return self.directs.take(key, lambda: torch.empty((key[-1], 3), dtype=FLOAT,
+                                                          device=scene.device))
 
     def walk(self, scene: TorchScene, tree: Tree) -> Hierarchy:
-        """``hierarchy(scene, tree)``, in the kept walk's tensors where every shape matches;
-        made once for a tree object (direct light and init light of one frame share it)."""
-        last_tree, last_walk = self.last
-        if last_tree() is tree:
-            return last_walk
-        fresh, key = hierarchy(scene, tree), self._key(scene, tree)
-        kept = self.walks.get(key)
-        if kept is None or _shapes(kept) != _shapes(fresh):
-            kept = self.walks.put(key, fresh)
-        else:
-            for old, new in zip(_tensors(kept), _tensors(fresh)):
-                old.copy_(new)
-        self.last = (weakref.ref(tree), kept)
-        return kept
+        """``hierarchy(scene, tree)`` padded to the room for its sizes (``_fitted``)."""
+        return self._fitted(scene, tree)[1]
 
     def take(self, scene: TorchScene, tree: Tree, direct: torch.Tensor) -> LightState:
         """A state for ``tree``: Lin = Lin_prev = 0 (AR), dmin = +inf (IV); Lout to be written
         in full by ``init_light``."""
-        shape = (tree.num_patches, scene.front_bins, 3)
-        key = (*self._key(scene, tree), scene.front_bins, scene.method)
-        incident, exitant, second = self.states.take(key, lambda: _light_arrays(scene, shape))
+        key, walk = self._fitted(scene, tree)
+        shape = (key[-1], scene.front_bins, 3)
+        incident, exitant, second = self.states.take(
+            (*key, scene.front_bins, scene.method), lambda: _light_arrays(scene, shape))
         incident.zero_()
-        walk = self.walk(scene, tree)
+        num = tree.num_patches
         if scene.method == "ar":
-            return LightState(incident, exitant, second.zero_(), None, walk, direct)
-        return LightState(incident, exitant, None, second.fill_(math.inf), walk, direct)
+            return LightState(incident, exitant, second.zero_(), None, walk, direct, num)
+        return LightState(incident, exitant, None, second.fill_(math.inf), walk, direct, num)
 
 
 def _light_arrays(scene: TorchScene, shape: tuple[int, int, int]) -> tuple[torch.Tensor, ...]:
-    """Lin, Lout and Lin_prev (AR, (NP, nb, 3)) or dmin (IV, (NP, nb)), uninitialised."""
+    """Lin, Lout and Lin_prev (AR, (C, nb, 3)) or dmin (IV, (C, nb)), uninitialised."""
     second = shape if scene.method == "ar" else shape[:2]
     return tuple(torch.empty(s, dtype=FLOAT, device=scene.device) for s in (shape, shape, second))
 
@@ -208,8 +227,26 @@ def _tensors(walk: Hierarchy) -> tuple[torch.Tensor, ...]:
     return (walk.face, walk.leaves, *walk.children, *walk.parents)
 
 
-def _shapes(walk: Hierarchy) -> tuple:
-    return (len(walk.children), tuple(t.shape for t in _tensors(walk)))
+def _sizes(walk: Hierarchy) -> tuple[int, ...]:
+    """What a walk's room covers: its leaves and the inner patches of every level."""
+    return (int(walk.leaves.shape[0]), *(int(p.shape[0]) for p in walk.parents))
+
+
+def _pad(index: torch.Tensor, size: int) -> torch.Tensor:
+    """``index`` ((M, ...) int64) to ``size`` rows, the first row repeated (0 if M = 0)."""
+    extra = size - index.shape[0]
+    if extra == 0:
+        return index
+    first = index[:1] if index.shape[0] else index.new_zeros((1, *index.shape[1:]))
+    return torch.cat([index, first.expand(extra, *index.shape[1:])])
+
+
+def _padded(walk: Hierarchy, rows: int, room: tuple[int, ...]) -> Hierarchy:
+    """``walk`` padded to ``rows`` faces, and to ``room``'s leaves and inner patches."""
+    leaves, *levels = room
+    return Hierarchy(face=_pad(walk.face, rows), leaves=_pad(walk.leaves, leaves),
+                     children=tuple(map(_pad, walk.children, levels)),
+                     parents=tuple(map(_pad, walk.parents, levels)))
 
 
 def hierarchy(scene: TorchScene, tree: Tree) -> Hierarchy:
@@ -237,7 +274,7 @@ def _diffuse(scene: TorchScene, face: torch.Tensor, irradiance: torch.Tensor) ->
 
 def _take(values: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
     """``values[index]`` for an int64 index of any shape, by ``index_select`` (on the CPU
-    several times faster than advanced indexing of (NP, nb, 3) light)."""
+    several times faster than advanced indexing of (C, nb, 3) light)."""
     picked = torch.index_select(values, 0, index.reshape(-1))
     return picked.view(*index.shape, *values.shape[1:])
 
@@ -248,7 +285,7 @@ def _put(values: torch.Tensor, index: torch.Tensor, new: torch.Tensor) -> None:
 
 
 def _pull_mean(walk: Hierarchy, values: torch.Tensor) -> torch.Tensor:
-    """Every inner patch of ``values`` ((NP, ...) float32, in place) becomes the mean of its 4
+    """Every inner patch of ``values`` ((C, ...) float32, in place) becomes the mean of its 4
     children, from the deepest level up. Returns ``values``."""
     for parents, children in zip(reversed(walk.parents), reversed(walk.children)):
         _put(values, parents, _take(values, children).mean(dim=1))
@@ -261,9 +298,9 @@ def init_light(pool: StatePool, scene: TorchScene, tree: Tree,
     in ``pool``'s arrays for ``tree``.
 
     Args:
-        direct: (NP, 3) float32 E_direct (zero at inner patches).
+        direct: (C, 3) float32 E_direct (zero at inner patches).
     Returns:
-        Lin = Lin_prev = 0 (AR), dmin = +inf (IV); Lout (NP, n/2, 3) equal in every bin.
+        Lin = Lin_prev = 0 (AR), dmin = +inf (IV); Lout (C, n/2, 3) equal in every bin.
     """
     state = pool.take(scene, tree, direct)
     leaf_value = _diffuse(scene, state.hierarchy.face, direct)
@@ -275,8 +312,8 @@ def init_light(pool: StatePool, scene: TorchScene, tree: Tree,
 def gather_into(scene: TorchScene, recoded: Recoded, state: LightState, incident: torch.Tensor,
                 dmin: torch.Tensor | None) -> LightState:
     """Moves light over every link into its receiver bin (section 5, step 1), writing the new
-    Lin into ``incident`` ((NP, nb, 3) float32, not the state's Lin_prev) and IV's distances
-    into ``dmin`` ((NP, nb) float32).
+    Lin into ``incident`` ((C, nb, 3) float32, not the state's Lin_prev) and IV's distances
+    into ``dmin`` ((C, nb) float32).
 
     AR: ``Lin[dst] = sum w Lout[src]`` over RADIANCE links ``- sum w Lin_prev[src]`` over
     ANTIRADIANCE links, by ``index_add_`` (atomic adds on CUDA). IV: one link per bin,
@@ -332,7 +369,7 @@ def local(scene: TorchScene, tree: Tree, state: LightState, direct: torch.Tensor
     every bin (diffuse); inner patches keep their Lout until ``pull``.
 
     Args:
-        direct: (NP, 3) float32 E_direct.
+        direct: (C, 3) float32 E_direct.
     """
     leaves = state.hierarchy.leaves
     irradiance = torch.einsum("pbc,b->pc", _take(state.incident, leaves), scene.cosine_weight)
@@ -352,10 +389,29 @@ def pull(scene: TorchScene, tree: Tree, state: LightState) -> LightState:
     return replace(state, incident_prev=incident)
 
 
+def valid_slots(slots: PlannedSlots) -> Recoded:
+    """Every slot of a plan's recoded links, those past its count made harmless: AR adds them
+    with weight 0; IV, whose gather writes, repeats slot 0 (a real link when there is one;
+    with none, weight 0 and distance +inf, what an unlinked bin holds). Device ops only."""
+    links = slots.recoded
+    valid = slots_below(links.weight.shape[0], slots.count, links.weight.device)
+    if slots.scene.method == "ar":
+        return replace(links, weight=torch.where(valid, links.weight, 0.0), planned=None)
+    pick = torch.where(valid, torch.arange(valid.shape[0], device=valid.device), 0)
+    some = slots.count > 0
+    picked = links.take(pick)
+    return replace(picked, weight=torch.where(some, picked.weight, 0.0),
+                   dist=torch.where(some, picked.dist, math.inf))
+
+
 def bounce_into(scene: TorchScene, tree: Tree, recoded: Recoded, state: LightState,
-                incident: torch.Tensor) -> LightState:
+                incident: torch.Tensor, slots: PlannedSlots | None = None) -> LightState:
     """One bounce that allocates no light arrays: gather into ``incident`` (not the state's
-    Lin_prev; IV's dmin in place), then push, local and pull in place (the fused bounce)."""
+    Lin_prev; IV's dmin in place), then push, local and pull in place (the fused bounce).
+    Given the ``slots`` ``recoded`` was cut from, it gathers over every slot (``valid_slots``)
+    with the plan's scene, so that the tensors it reads are the same from frame to frame."""
+    if slots is not None:
+        scene, recoded = slots.scene, valid_slots(slots)
     state = gather_into(scene, recoded, state, incident, state.dmin)
     state = push(scene, tree, state)
     state = local(scene, tree, state, state.direct)
@@ -364,6 +420,7 @@ def bounce_into(scene: TorchScene, tree: Tree, recoded: Recoded, state: LightSta
 
 def light_to_host(state: LightState, direct: torch.Tensor) -> LightField:
     """Host copies (float64) of Lin, Lout (NP, n/2, 3) and E_direct (NP, 3)."""
-    return LightField(incident=host_array(state.incident, np.float64),
-                      exitant=host_array(state.exitant, np.float64),
-                      direct=host_array(direct, np.float64))
+    rows = slice(0, state.num_patches)
+    return LightField(incident=host_array(state.incident[rows], np.float64),
+                      exitant=host_array(state.exitant[rows], np.float64),
+                      direct=host_array(direct[rows], np.float64))

@@ -10,7 +10,8 @@ centres carry one rounding instead of the several of an on-device float32 evalua
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 import torch
@@ -205,7 +206,11 @@ class Recoded:
         weight, dist: (NL,) float32.
         dist2: (NL,) float32 squared distance, the exact ordering key of the IV reduction.
         sender: (NL,) int64 compact index of the sender (the IV tie rule).
+        planned: where a planned link creation's links were cut from (None otherwise).
     """
+
+    COLUMNS: ClassVar[tuple[str, ...]] = ("src", "dst", "kind", "weight", "dist", "dist2",
+                                          "sender")
 
     src: torch.Tensor
     dst: torch.Tensor
@@ -214,11 +219,28 @@ class Recoded:
     dist: torch.Tensor
     dist2: torch.Tensor
     sender: torch.Tensor
+    planned: PlannedSlots | None = field(default=None, compare=False, repr=False)
 
     def take(self, index: torch.Tensor) -> Recoded:
         """The links at ``index`` ((M,) int64)."""
-        return Recoded(*(gather(getattr(self, name), index) for name in
-                         ("src", "dst", "kind", "weight", "dist", "dist2", "sender")))
+        return Recoded(*(gather(getattr(self, name), index) for name in self.COLUMNS))
+
+
+@dataclass(frozen=True)
+class PlannedSlots:
+    """The buffers a planned link creation's result lives in, valid until the plan's next
+    replay: what a bounce needs to run on the same tensors every frame.
+
+    Attributes:
+        scene: the plan's own copy of the scene (its face table refreshed before every replay).
+        recoded: every slot of the recoded links, (S,) per column, S the plan's link slots;
+            slots past ``count`` hold placeholders (valid bins, real weights).
+        count: 0-dim int64, the recoded links on the device.
+    """
+
+    scene: TorchScene
+    recoded: Recoded
+    count: torch.Tensor
 
 
 def gather(table: torch.Tensor, index: torch.Tensor) -> torch.Tensor:

@@ -19,8 +19,8 @@ from backends.warp.kernels import light as kl
 from backends.warp.kernels import per_patch
 from backends.warp.scene import WarpRecoded, WarpScene, WarpTree
 from framework.core.outputs import LightField
-from framework.flow.capacity import grow
 from framework.flow.recent import Recent
+from framework.flow.room import Room
 
 
 @dataclass
@@ -53,42 +53,41 @@ def _is_iv(scene: WarpScene) -> bool:
     return scene.geometry.config.method == "iv"
 
 
-def fits(capacity: int, num_patches: int) -> bool:
-    """Whether arrays of ``capacity`` patch slots serve a tree of NP ``num_patches``: large
-    enough, and not more than twice the room a new state would get."""
-    return num_patches <= capacity <= 2 * grow(num_patches)
-
-
 class StatePool:
     """Light state arrays kept per compact tree array (its key array, n/2, method), the most
-    recent MAX_STATES, with room for ``grow(NP)`` patches: a frame's ``init_light`` on the same
-    tree arrays reuses them while NP fits (a moving scene's plan returns the same tree arrays
-    every frame, with another NP), so a graph of the fused bounce captured on them is replayed
-    instead of captured again. A state is therefore valid until the next ``init_light`` on the
-    same tree arrays."""
+    recent MAX_STATES, with room for the tree's NP (``framework.flow.room``: exactly NP at
+    first, grown once a frame's NP outgrew it): a frame's ``init_light`` on the same tree arrays
+    reuses them while NP fits (a moving scene's plan returns the same tree arrays every frame,
+    with another NP), so a graph of the fused bounce captured on them is replayed instead of
+    captured again. A state is therefore valid until the next ``init_light`` on the same tree
+    arrays."""
 
     MAX_STATES = 4
 
     def __init__(self):
+        self.room = Room(self.MAX_STATES)
         self.states: Recent[WarpLight] = Recent(self.MAX_STATES)
         self.directs: Recent[wp.array] = Recent(self.MAX_STATES)
 
+    def _capacity(self, scene: WarpScene, tree: WarpTree) -> tuple[tuple, int]:
+        """The key of ``tree``'s arrays and their patch slots C >= NP."""
+        key = (str(scene.device), tree.key.ptr)
+        return key, self.room.capacity(key, tree.length())
+
     def direct(self, scene: WarpScene, tree: WarpTree) -> wp.array:
         """The (C,) vec3 E_direct array for ``tree`` (its first NP entries to be written)."""
-        num = tree.length()
-        return self.directs.take((str(scene.device), tree.key.ptr),
-                                 lambda: wp.empty(grow(num), dtype=wp.vec3, device=scene.device),
-                                 usable=lambda direct: fits(direct.shape[0], num))
+        key, capacity = self._capacity(scene, tree)
+        return self.directs.take((*key, capacity), lambda: wp.empty(
+            capacity, dtype=wp.vec3, device=scene.device))
 
     def take(self, scene: WarpScene, tree: WarpTree, direct: wp.array) -> WarpLight:
         """A state for ``tree`` with Lin = Lin_prev = 0 and IV dmin = +inf; Lout is left to be
         written in full by init_light."""
         iv = _is_iv(scene)
-        num = tree.length()
-        state = self.states.take((str(scene.device), tree.key.ptr, scene.data.half, iv),
-                                 lambda: _new_state(scene, grow(num), iv),
-                                 usable=lambda kept: fits(kept.capacity, num))
-        state.num_patches, state.count = num, tree.count
+        key, capacity = self._capacity(scene, tree)
+        state = self.states.take((*key, capacity, scene.data.half, iv),
+                                 lambda: _new_state(scene, capacity, iv))
+        state.num_patches, state.count = tree.length(), tree.count
         state.incident.zero_()
         if iv:
             state.dmin.fill_(np.inf)
