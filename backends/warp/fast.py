@@ -106,7 +106,7 @@ def graph_key(scene: WarpScene, tree: WarpTree, recoded: WarpRecoded, state: War
               scene.emission, tree.key, tree.level, tree.parent, tree.first_child, recoded.src,
               recoded.dst, recoded.kind, recoded.weight, recoded.dist, recoded.count,
               state.incident, state.exitant, state.previous, state.dmin, state.direct,
-              state.count]
+              state.count, state.levels.inner, state.levels.starts, state.levels.counts]
     pointers = tuple(None if a is None else a.ptr for a in arrays)
     return (str(scene.device), pointers, recoded.launch_dim(), state.capacity, state.half,
-            scene.geometry.tree.depth, scene.geometry.config.method)
+            state.levels.bounds, scene.geometry.config.method)

@@ -1,9 +1,10 @@
 """Light transport stages on Warp (ALGORITHM.md sections 5-6).
 
 The light state is updated in place on the device (a stage returns the state it was given);
-arrays are flat over (patch, front bin), NP * n/2 entries of vec3 (RGB, float32). Push and pull
-run one launch per tree level (AR's pull of Lout and Lin in one); gather uses atomics (AR) or
-plain writes (IV, one link per bin).
+arrays are flat over (patch, front bin), C * n/2 entries of vec3 (RGB, float32), C >= NP. Push
+and pull run one launch per tree level over that level's inner patches (``LevelList``, sorted
+by ``init_light``; AR's pull of Lout and Lin in one); gather uses atomics (AR) or plain writes
+(IV, one link per bin).
 ``direct_light`` and ``init_light`` take their arrays from the backend's ``StatePool``, their
 leading argument.
 """
@@ -15,12 +16,34 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
+from backends.warp.kernels import levels as kv
 from backends.warp.kernels import light as kl
 from backends.warp.kernels import per_patch
 from backends.warp.scene import WarpRecoded, WarpScene, WarpTree
 from framework.core.outputs import LightField
 from framework.flow.recent import Recent
 from framework.flow.room import Room
+
+
+@dataclass
+class LevelList:
+    """The inner patches of a compact tree sorted by level (``kernels.levels``), on the device.
+
+    Attributes:
+        inner: (C // 4 + 1,) int32 compact indices, level by level (a tree of NP patches has
+            (NP - roots) / 4 inner ones).
+        starts, counts: (depth,) int32 each level's first slot in ``inner`` and its length.
+        cursor: (depth,) int32 scratch of the scatter.
+        bounds: per level, the most inner patches it can have (faces deep enough times 4^l,
+            at most ``inner``'s length): a push or pull of the level launches that many
+            patches' bins.
+    """
+
+    inner: wp.array
+    starts: wp.array
+    counts: wp.array
+    cursor: wp.array
+    bounds: tuple[int, ...]
 
 
 @dataclass
@@ -36,6 +59,7 @@ class WarpLight:
         count: (1,) int32 NP on the device (the tree's ``count``), read by the kernels.
         direct: (C,) vec3 E_direct the state was initialised with (the fused bounce gets no
             E_direct argument).
+        levels: the tree's inner patches by level, which push and pull walk.
     """
 
     incident: wp.array
@@ -45,6 +69,7 @@ class WarpLight:
     num_patches: int
     half: int
     capacity: int
+    levels: LevelList
     count: wp.array | None = None
     direct: wp.array | None = None
 
@@ -88,6 +113,7 @@ class StatePool:
         state = self.states.take((*key, capacity, scene.data.half, iv),
                                  lambda: _new_state(scene, capacity, iv))
         state.num_patches, state.count = tree.length(), tree.count
+        _sort_levels(scene, tree, state)
         state.incident.zero_()
         if iv:
             state.dmin.fill_(np.inf)
@@ -107,7 +133,37 @@ def _new_state(scene: WarpScene, capacity: int, iv: bool) -> WarpLight:
 
     return WarpLight(incident=vec3(), exitant=vec3(), previous=None if iv else vec3(),
                      dmin=wp.empty(size, dtype=wp.float32, device=device) if iv else None,
-                     num_patches=0, half=half, capacity=capacity)
+                     num_patches=0, half=half, capacity=capacity,
+                     levels=_new_levels(scene, capacity))
+
+
+def _new_levels(scene: WarpScene, capacity: int) -> LevelList:
+    """An empty LevelList for states of ``capacity`` patch slots of ``scene``'s TREE layout."""
+    layout, device = scene.geometry.tree, scene.device
+    room = capacity // 4 + 1
+    bounds = tuple(min(int((layout.levels > l).sum()) * 4 ** l, room)
+                   for l in range(layout.depth))
+    depth = max(layout.depth, 1)
+
+    def per_level() -> wp.array:
+        return wp.zeros(depth, dtype=wp.int32, device=device)
+
+    return LevelList(inner=wp.zeros(room, dtype=wp.int32, device=device), starts=per_level(),
+                     counts=per_level(), cursor=per_level(), bounds=bounds)
+
+
+def _sort_levels(scene: WarpScene, tree: WarpTree, state: WarpLight) -> None:
+    """Fills ``state.levels`` with ``tree``'s inner patches (three launches over C, no host
+    read)."""
+    levels, device = state.levels, scene.device
+    inputs = [tree.level, tree.first_child, state.count]
+    levels.counts.zero_()
+    wp.launch(kv.level_count_kernel, dim=state.capacity, device=device,
+              inputs=[*inputs, levels.counts])
+    wp.launch(kv.level_start_kernel, dim=1, device=device,
+              inputs=[levels.counts, levels.starts, levels.cursor])
+    wp.launch(kv.level_scatter_kernel, dim=state.capacity, device=device,
+              inputs=[*inputs, levels.cursor, levels.inner])
 
 
 def direct_light(pool: StatePool, scene: WarpScene, tree: WarpTree) -> wp.array:
@@ -136,17 +192,19 @@ def _per_patch(kernel, scene: WarpScene, patches: int, inputs: list) -> None:
     wp.launch(kernel, dim=patches * lanes, block_dim=lanes, device=device, inputs=inputs)
 
 
-def _pull_values(scene: WarpScene, tree: WarpTree, state: WarpLight, values: wp.array) -> None:
-    for level in reversed(range(scene.geometry.tree.depth)):
-        wp.launch(kl.pull_kernel, dim=values.shape[0], device=scene.device,
-                  inputs=[tree.level, tree.first_child, state.half, level, values, state.count])
+def _by_level(kernel, scene: WarpScene, tree: WarpTree, state: WarpLight, order,
+              arrays: list) -> None:
+    """One launch of a ``kernels.levels`` kernel per level in ``order``, over the level's
+    bound on inner patches times n/2 bins."""
+    levels = state.levels
+    for level in order:
+        wp.launch(kernel, dim=levels.bounds[level] * state.half, device=scene.device,
+                  inputs=[levels.inner, levels.starts, levels.counts, level, tree.first_child,
+                          state.half, *arrays])
 
 
-def _pull_ar(scene: WarpScene, tree: WarpTree, state: WarpLight) -> None:
-    for level in reversed(range(scene.geometry.tree.depth)):
-        wp.launch(kl.pull_ar_kernel, dim=state.exitant.shape[0], device=scene.device,
-                  inputs=[tree.level, tree.first_child, state.half, level, state.exitant,
-                          state.incident, state.previous, state.count])
+def _deepest_first(scene: WarpScene) -> range:
+    return range(scene.geometry.tree.depth - 1, -1, -1)
 
 
 def init_light(pool: StatePool, scene: WarpScene, tree: WarpTree,
@@ -155,7 +213,7 @@ def init_light(pool: StatePool, scene: WarpScene, tree: WarpTree,
     entry is written); Lin = Lin_prev = 0, IV dmin = +inf. The arrays come from ``pool``."""
     state = pool.take(scene, tree, direct)
     _leaf_exitant(scene, tree, state, direct, use_incident=False)
-    _pull_values(scene, tree, state, state.exitant)
+    _by_level(kv.pull_kernel, scene, tree, state, _deepest_first(scene), [state.exitant])
     return state
 
 
@@ -177,18 +235,13 @@ def gather(scene: WarpScene, recoded: WarpRecoded, state: WarpLight) -> WarpLigh
 
 
 def push(scene: WarpScene, tree: WarpTree, state: WarpLight) -> WarpLight:
-    """Roots down, one launch per level: AR adds the parent's Lin; IV takes the parent's Lin
-    and dmin where its link is strictly shorter."""
-    size = state.incident.shape[0]
-    for level in range(1, scene.geometry.tree.depth + 1):
-        if _is_iv(scene):
-            wp.launch(kl.push_iv_kernel, dim=size, device=scene.device,
-                      inputs=[tree.level, tree.parent, state.half, level, state.incident,
-                              state.dmin, state.count])
-        else:
-            wp.launch(kl.push_ar_kernel, dim=size, device=scene.device,
-                      inputs=[tree.level, tree.parent, state.half, level, state.incident,
-                              state.count])
+    """Roots down, one launch per level of inner patches: AR adds a parent's Lin to its
+    children's; IV gives them the parent's Lin and dmin where its link is strictly shorter."""
+    roots_down = range(scene.geometry.tree.depth)
+    if _is_iv(scene):
+        _by_level(kv.push_iv_kernel, scene, tree, state, roots_down, [state.incident, state.dmin])
+    else:
+        _by_level(kv.push_ar_kernel, scene, tree, state, roots_down, [state.incident])
     return state
 
 
@@ -204,9 +257,10 @@ def pull(scene: WarpScene, tree: WarpTree, state: WarpLight) -> WarpLight:
     level; AR pulls both in the same launch and keeps the inner patches' Lin as Lin_prev
     (``local`` kept the leaves'), so Lin_prev = Lin everywhere without a copy."""
     if _is_iv(scene):
-        _pull_values(scene, tree, state, state.exitant)
+        _by_level(kv.pull_kernel, scene, tree, state, _deepest_first(scene), [state.exitant])
     else:
-        _pull_ar(scene, tree, state)
+        _by_level(kv.pull_ar_kernel, scene, tree, state, _deepest_first(scene),
+                  [state.exitant, state.incident, state.previous])
     return state
 
 
