@@ -148,7 +148,8 @@ def create_links(backend: Backend, geometry: SceneGeometry, timer: StageTimer, m
     if fused is not None:
         with timer.measure(StageGroup.LINK_CREATION):
             links, tree, recoded, rounds = fused(scene)
-        before = -1
+        # The final links (pushed down) are recoded one to one: IV's count before reduction.
+        before = backend.num_links(links) if geometry.config.method == "iv" else -1
     else:
         links, tree, recoded, rounds, before = _staged_link_creation(
             backend, scene, geometry.config, timer, mode, queue_lengths, link_lengths)

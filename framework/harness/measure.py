@@ -218,9 +218,9 @@ def measure_point(backend: Backend, geometry: SceneGeometry, measure: Measure,
 
 
 def _with_staged_counts(per_mode: dict[str, LinkCreation], last: str) -> LinkCreation:
-    """The last mode's result, with what only a staged run sees (IV's link count before the
-    reduction, the queue length of every round) taken from the staged mode where measured:
-    a fused link creation reports neither."""
+    """The last mode's result, with what only a staged run sees (the queue length of every
+    round) taken from the staged mode where measured, and IV's link count before the reduction
+    with it (a fused link creation reports the same count)."""
     staged = per_mode.get("staged")
     result = per_mode[last]
     if staged is None or staged is result:

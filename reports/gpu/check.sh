@@ -16,7 +16,7 @@ python -m framework backends > "$out/backends.txt" 2>&1
 tests=(tests/test_fused.py tests/test_warp_backend.py tests/test_warp_rounds.py
        tests/test_torch_backend.py tests/test_torch_triton.py tests/test_opencl_backend.py
        tests/test_opencl_scan.py tests/test_conformance.py tests/test_conformance_large.py
-       tests/test_light_conformance.py tests/test_capture.py)
+       tests/test_light_conformance.py tests/test_capture.py tests/test_dynamic_conformance.py)
 # Every kernel form on the card: the defaults, then Torch's Triton kernels and Warp's
 # one-pass rounds (each switch's other value).
 timeout "${LINKBENCH_TEST_TIMEOUT:-300}" python -m pytest -q -p no:cacheprovider -rs \
