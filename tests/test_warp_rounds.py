@@ -90,7 +90,8 @@ def test_block_kernels_with_cpu_blocks_of_many_lanes():
     code = ("import warp as wp; wp.config.enable_cpu_blocks = True; wp.config.quiet = True\n"
             "from tests.test_warp_rounds import check_forms_agree, check_per_patch_light\n"
             "check_per_patch_light(); check_forms_agree('cpu')\n")
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    path = [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(path)}  # Warp may come from there
     done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True,
                           text=True, timeout=900)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
