@@ -240,3 +240,4 @@ def test_room_is_exact_at_first_then_grown_once_outgrown():
     assert fits(capacity.grow(10), 10) and not fits(2 * capacity.grow(10) + 1, 10)
     assert room.capacity("big", 10_000) == 10_000
     assert room.capacity("big", 1000) == capacity.grow(1000)     # far too large: grown anew
+    assert Room(grow_first=True).capacity("tree", 100) == capacity.grow(100)

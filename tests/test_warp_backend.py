@@ -217,9 +217,8 @@ def test_a_moving_scene_replays_the_plan_of_its_first_frame():
 def test_the_frames_of_a_moving_scene_share_one_bounce_graph(monkeypatch):
     """After the first (staged) frame, the frames of the dynamic scene hand the fused bounce
     the same arrays and launch sizes: scene arrays refilled in place, the plan's tree and
-    links, light states with room for each frame's NP. The light states are sized exactly
-    at first and grown once outgrown, so the key changes once at most, then holds: on CUDA,
-    two captured graphs for the whole animation."""
+    links, light states with room for each frame's NP (grown from the first), so the key holds:
+    on CUDA, one captured graph for the whole animation."""
     from backends.warp import fast
     from framework.dynamic.frames import frame_camera, run_frames
     from framework.harness.animation_file import load_animated_scenario
@@ -238,9 +237,7 @@ def test_the_frames_of_a_moving_scene_share_one_bounce_graph(monkeypatch):
     frames = run_frames(WarpBackend("cpu"), scenario, 5, frame_camera(scenario), "fast", warmup=1)
     assert len({f.counts.num_patches for f in frames}) > 1, "NP should vary over the frames"
     planned = keys[scenario.bounces:]  # the warm-up frame ran the staged observation
-    assert len(planned) == 5 * scenario.bounces
-    changes = sum(a != b for a, b in zip(planned, planned[1:]))
-    assert changes <= 1 and len(set(planned[-3 * scenario.bounces:])) == 1
+    assert len(planned) == 5 * scenario.bounces and len(set(planned)) == 1
 
 
 def test_upload_refills_only_the_arrays_of_freed_scenes():

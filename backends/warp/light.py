@@ -80,8 +80,8 @@ def _is_iv(scene: WarpScene) -> bool:
 
 class StatePool:
     """Light state arrays kept per compact tree array (its key array, n/2, method), the most
-    recent MAX_STATES, with room for the tree's NP (``framework.flow.room``: exactly NP at
-    first, grown once a frame's NP outgrew it): a frame's ``init_light`` on the same tree arrays
+    recent MAX_STATES, with room for the tree's NP (``framework.flow.room``, grown from the
+    first: launches past NP cost next to nothing): a frame's ``init_light`` on the same tree arrays
     reuses them while NP fits (a moving scene's plan returns the same tree arrays every frame,
     with another NP), so a graph of the fused bounce captured on them is replayed instead of
     captured again. A state is therefore valid until the next ``init_light`` on the same tree
@@ -90,7 +90,7 @@ class StatePool:
     MAX_STATES = 4
 
     def __init__(self):
-        self.room = Room(self.MAX_STATES)
+        self.room = Room(self.MAX_STATES, grow_first=True)
         self.states: Recent[WarpLight] = Recent(self.MAX_STATES)
         self.directs: Recent[wp.array] = Recent(self.MAX_STATES)
 

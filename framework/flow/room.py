@@ -4,7 +4,9 @@ sizes fit instead of being captured anew.
 
 A key is first given exactly the room its sizes need: a static scene pays for no padding. Once
 a kept capacity is outgrown (or left far too large), the sizes vary, and the new room is grown
-as a plan's capacities are (``capacity.grow``), so that later frames fit it too.
+as a plan's capacities are (``capacity.grow``), so that later frames fit it too. A backend for
+which padding costs next to nothing (threads past a count that return at once) grows the first
+room too (``grow_first``), and so captures a moving scene's graphs once.
 """
 
 from __future__ import annotations
@@ -25,18 +27,20 @@ class Room:
     """Capacities by key, the most recent ``keys`` kept.
 
     ``capacities(key, sizes)`` returns the kept capacities while every size fits its own;
-    otherwise new ones: the sizes themselves the first time a key is seen, grown sizes after
-    that (also when the number of sizes changed).
+    otherwise new ones: the sizes themselves the first time a key is seen (grown with
+    ``grow_first``), grown sizes after that (also when the number of sizes changed).
     """
 
-    def __init__(self, keys: int = 8):
+    def __init__(self, keys: int = 8, grow_first: bool = False):
         self.kept: Recent[tuple[int, ...]] = Recent(keys)
+        self.grow_first = grow_first
 
     def capacities(self, key: Hashable, sizes: tuple[int, ...]) -> tuple[int, ...]:
         kept = self.kept.get(key)
         if kept is not None and len(kept) == len(sizes) and all(map(fits, kept, sizes)):
             return kept
-        new = sizes if kept is None else tuple(grow(size) for size in sizes)
+        exact = kept is None and not self.grow_first
+        new = sizes if exact else tuple(grow(size) for size in sizes)
         return self.kept.put(key, new)
 
     def capacity(self, key: Hashable, size: int) -> int:
