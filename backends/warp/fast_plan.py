@@ -194,7 +194,6 @@ class LinkCreationPlan(RefinementPlan):
         self.scratch_offsets = wp.empty(final, dtype=wp.int32, device=device)
         self.recoded = _recoded_buffers(final, device)
         self.reduced = _recoded_buffers(capacities.kept, device) if self.iv else None
-        self.fb = [wp.empty(final, dtype=wp.int32, device=device) for _ in range(2)]
         self.minimum = wp.empty(self.patch_capacity * self.half if self.iv else 1, dtype=wp.uint64,
                                 device=device)
         super().__init__(scene, capacities)
@@ -249,13 +248,9 @@ class LinkCreationPlan(RefinementPlan):
 
     def record_recode(self, links: WarpLinks) -> None:
         dim, out = links.capacity, self.recoded
-        self._launch(kr.bin_search_kernel, dim,
-                     [self.data, links.sender, links.receiver, links.count, self.fb[0],
-                      self.fb[1], out.kind])
-        self._launch(kr.recode_kernel, dim,
+        self._launch(kr.bin_search_recode_kernel, dim,
                      [self.data, links.sender, links.receiver, links.count, self.tree.compact,
-                      self.fb[0], self.fb[1], out.src, out.dst, out.weight, out.dist,
-                      out.sender])
+                      out.kind, out.src, out.dst, out.weight, out.dist, out.sender])
         wp.copy(out.count, links.count)
         self.recode_dim = dim
 

@@ -14,6 +14,8 @@ from backends.warp.patch import (
     METHOD_IV,
     PI,
     RADIANCE,
+    Face,
+    Patch,
     SceneData,
     centre64,
     decode,
@@ -22,13 +24,36 @@ from backends.warp.patch import (
 )
 
 
+@wp.func
+def link_bins(scene: SceneData, face_s: Face, face_r: Face, d: wp.vec3d) -> wp.vec3i:
+    """(fb_s, fb_r, kind) of a link whose centres differ by d = c_s - c_r (float64): the
+    receiver front bin of w^ = d / |d|, the kind, and the sender's front bin of -w^ (RADIANCE)
+    or +w^ (ANTIRADIANCE)."""
+    w = d / wp.length(d)
+    code = RADIANCE
+    if scene.method == METHOD_AR and not (wp.dot(face_s.normal64, -d) > wp.float64(0.0)):
+        code = ANTIRADIANCE
+    towards = -w
+    if code == ANTIRADIANCE:
+        towards = w
+    return wp.vec3i(front_bin(scene, face_s, towards), front_bin(scene, face_r, w), code)
+
+
+@wp.func
+def link_weight(scene: SceneData, s: Patch, r: Patch, fb_r: wp.int32) -> wp.float32:
+    """pi F / C_fb_r (IV: at least 1), F the clipped point-to-polygon form factor."""
+    ratio = PI * form_factor(scene, s, r) / scene.cosine_weight[fb_r]
+    if scene.method == METHOD_IV:
+        ratio = wp.max(1.0, ratio)
+    return ratio
+
+
 @wp.kernel
 def bin_search_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
                       receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
                       fb_s: wp.array(dtype=wp.int32), fb_r: wp.array(dtype=wp.int32),
                       kind: wp.array(dtype=wp.int32)):
-    """Per final link: receiver front bin of w^ = (c_s - c_r)/|c_s - c_r|, kind, and the
-    sender's front bin of -w^ (RADIANCE) or +w^ (ANTIRADIANCE); float64 geometry."""
+    """Per final link: ``link_bins``; float64 geometry."""
     tid = wp.tid()
     if tid >= count[0]:
         return
@@ -36,17 +61,10 @@ def bin_search_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
     r = decode(scene, receiver[tid])
     face_s = scene.faces[s.face]
     face_r = scene.faces[r.face]
-    d = centre64(face_s, s) - centre64(face_r, r)
-    w = d / wp.length(d)
-    fb_r[tid] = front_bin(scene, face_r, w)
-    code = RADIANCE
-    if scene.method == METHOD_AR and not (wp.dot(face_s.normal64, -d) > wp.float64(0.0)):
-        code = ANTIRADIANCE
-    kind[tid] = code
-    if code == RADIANCE:
-        fb_s[tid] = front_bin(scene, face_s, -w)
-    else:
-        fb_s[tid] = front_bin(scene, face_s, w)
+    bins = link_bins(scene, face_s, face_r, centre64(face_s, s) - centre64(face_r, r))
+    fb_s[tid] = bins[0]
+    fb_r[tid] = bins[1]
+    kind[tid] = bins[2]
 
 
 @wp.kernel
@@ -56,8 +74,8 @@ def recode_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
                   fb_r: wp.array(dtype=wp.int32), src: wp.array(dtype=wp.int32),
                   dst: wp.array(dtype=wp.int32), weight: wp.array(dtype=wp.float32),
                   dist: wp.array(dtype=wp.float32), sender_index: wp.array(dtype=wp.int32)):
-    """Per final link: src/dst bins of the compact tree, weight pi F / C_fb_r (IV: at least 1)
-    with F the clipped point-to-polygon form factor, and the centre distance."""
+    """Per final link: src/dst bins of the compact tree, ``link_weight`` and the centre
+    distance."""
     tid = wp.tid()
     if tid >= count[0]:
         return
@@ -67,9 +85,34 @@ def recode_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
     src[tid] = s_idx * scene.half + fb_s[tid]
     dst[tid] = compact[receiver[tid]] * scene.half + fb_r[tid]
     sender_index[tid] = s_idx
-    ratio = PI * form_factor(scene, s, r) / scene.cosine_weight[fb_r[tid]]
-    if scene.method == METHOD_IV:
-        ratio = wp.max(1.0, ratio)
-    weight[tid] = ratio
+    weight[tid] = link_weight(scene, s, r, fb_r[tid])
     d = centre64(scene.faces[s.face], s) - centre64(scene.faces[r.face], r)
+    dist[tid] = wp.float32(wp.length(d))
+
+
+@wp.kernel
+def bin_search_recode_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
+                             receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
+                             compact: wp.array(dtype=wp.int32), kind: wp.array(dtype=wp.int32),
+                             src: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.int32),
+                             weight: wp.array(dtype=wp.float32),
+                             dist: wp.array(dtype=wp.float32),
+                             sender_index: wp.array(dtype=wp.int32)):
+    """Per final link, bin search and recode in one pass (a planned link creation): what the
+    two kernels write, without the front bins going through memory between them."""
+    tid = wp.tid()
+    if tid >= count[0]:
+        return
+    s = decode(scene, sender[tid])
+    r = decode(scene, receiver[tid])
+    face_s = scene.faces[s.face]
+    face_r = scene.faces[r.face]
+    d = centre64(face_s, s) - centre64(face_r, r)
+    bins = link_bins(scene, face_s, face_r, d)
+    s_idx = compact[sender[tid]]
+    kind[tid] = bins[2]
+    src[tid] = s_idx * scene.half + bins[0]
+    dst[tid] = compact[receiver[tid]] * scene.half + bins[1]
+    sender_index[tid] = s_idx
+    weight[tid] = link_weight(scene, s, r, bins[1])
     dist[tid] = wp.float32(wp.length(d))
