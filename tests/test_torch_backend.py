@@ -400,6 +400,7 @@ def test_a_bounce_over_the_plan_slots_gives_the_bounce_over_the_links(method):
     for slots in (True, False):
         backend = TorchBackend("cpu")
         backend.fused_paths[StageGroup.BOUNCE] = fast.FusedBounce(slots=slots)
+        backend.light_states = fast.light.StatePool(padded=slots)
         runs.append(_dynamic_frames(backend, 4, config))
     assert len({f.counts.num_patches for f in runs[0]}) > 1, "NP should vary over the frames"
     for slotted, exact in zip(*runs):
@@ -425,6 +426,7 @@ def test_the_frames_of_a_moving_scene_share_one_bounce_graph(monkeypatch):
     monkeypatch.setattr(fast.light, "bounce_into", recording)
     backend = TorchBackend("cpu")
     backend.fused_paths[StageGroup.BOUNCE] = fast.FusedBounce(slots=True)
+    backend.light_states = fast.light.StatePool(padded=True)  # CUDA's pool
     bounces, frames = 2, 6
     _dynamic_frames(backend, frames, LinkConfig(16, 1 / 64, "ar"), bounces)
     per_frame = [tuple(keys[i:i + bounces]) for i in range(0, len(keys), bounces)]

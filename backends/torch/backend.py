@@ -67,7 +67,7 @@ class TorchBackend(Backend):
         """Drops the fast paths' plans, graphs and spare light buffers, and the pooled light
         states (``light.StatePool``)."""
         self.fused_paths = fast.fused_paths(self)
-        self.light_states = light.StatePool()
+        self.light_states = light.StatePool(padded=self.is_cuda)
 
     def upload(self, geometry: SceneGeometry) -> TorchScene:
         return scene.upload(geometry, self.torch_device)

@@ -194,12 +194,16 @@ class StatePool:
     creation returns the same ones every frame) hands out the same arrays again (zeroed) and
     refreshes the walk in place while its sizes fit, so a CUDA graph of the fused bounce
     captured on them replays instead of being captured anew. A state is therefore valid until
-    the next ``init_light`` on the same tree (take ``light_to_host`` copies to keep one)."""
+    the next ``init_light`` on the same tree (take ``light_to_host`` copies to keep one).
+
+    Without ``padded`` (the CPU, where no graph is captured and a padded slot costs what a real
+    one does), the room is always the sizes themselves: arrays are kept while the sizes repeat.
+    """
 
     MAX_STATES = 4
 
-    def __init__(self):
-        self.room = Room(2 * self.MAX_STATES)
+    def __init__(self, padded: bool = True):
+        self.room = Room(2 * self.MAX_STATES) if padded else None
         self.states: Recent[tuple] = Recent(self.MAX_STATES)
         self.directs: Recent[torch.Tensor] = Recent(self.MAX_STATES)
         self.walks: Recent[Hierarchy] = Recent(self.MAX_STATES)
@@ -214,7 +218,8 @@ class StatePool:
         if last_tree() is tree:
             return last
         fresh, tree_key = hierarchy(scene, tree), (str(scene.device), tree.key.data_ptr())
-        rows, *room = self.room.capacities(tree_key, (tree.num_patches, *_sizes(fresh)))
+        sizes = (tree.num_patches, *_sizes(fresh))
+        rows, *room = sizes if self.room is None else self.room.capacities(tree_key, sizes)
         key = (*tree_key, rows)
         padded = _padded(fresh, rows, tuple(room))
         kept = self.walks.get((*key, *room))
