@@ -21,8 +21,8 @@ import numpy as np
 import torch
 
 from backends.torch.patch import dot
-from backends.torch.scene import (FLOAT, GEOMETRY, INDEX, PlannedSlots, Recoded, TorchScene, Tree, host_array,
-                                  slots_below)
+from backends.torch.scene import (FLOAT, GEOMETRY, INDEX, PlannedSlots, Recoded, TorchScene, Tree,
+                                  host_array, slots_below)
 from backends.torch.scene import gather as rows
 from framework.core.outputs import RADIANCE, LightField
 from framework.flow.recent import Recent
@@ -123,8 +123,7 @@ def direct_light(pool: StatePool, scene: TorchScene, tree: Tree) -> torch.Tensor
 
     Returns:
         (C, 3) float32 irradiance per unit radiance, the first NP rows valid (the pool's room
-        for the tree); zero at inner patches and when the scene
-        has no lights.
+        for the tree); zero at inner patches and when the scene has no lights.
     """
     direct = pool.direct(scene, tree).zero_()
     if scene.geometry.lights.count == 0:
