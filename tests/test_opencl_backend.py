@@ -134,7 +134,7 @@ def test_every_kernel_file_is_in_a_program():
 def test_every_launched_kernel_is_in_its_program(backend):
     """Each ``launch("<program>", "<kernel>", ...)`` of the backend's modules names a kernel
     that the program's files define (the one-pass write minimum only with int64 atomics)."""
-    launch = re.compile(r'launch(?:_groups?)?\(\s*"(\w+)",\s*"(\w+)"')
+    launch = re.compile(r'launch(?:_groups?|_per_patch)?\(\s*"(\w+)",\s*"(\w+)"')
     folder = resources.files("backends.opencl")
     sources = [entry.read_text() for entry in folder.iterdir() if entry.name.endswith(".py")]
     sources += [entry.read_text() for entry in (folder / "kernels").iterdir()
@@ -145,6 +145,22 @@ def test_every_launched_kernel_is_in_its_program(backend):
         launched -= {("links", "write_minimum_key"), ("links", "mark_longer_key")}
     for program, kernel in sorted(launched):
         backend.runtime.programs.kernel(program, kernel)
+
+
+@needs_device
+def test_light_with_a_gpus_lanes_per_patch_matches_the_reference(monkeypatch):
+    """Direct light and local with a GPU's lanes per patch (``PATCH_LANES['gpu']``: a patch's
+    work-items split its loop and sum in local memory), forced on this device, against the
+    reference on the light conformance cases."""
+    from backends.opencl import device_runtime
+    from tests.test_light_conformance import CASES, check_light
+
+    lanes = device_runtime.PATCH_LANES["gpu"]
+    monkeypatch.setitem(device_runtime.PATCH_LANES, "cpu", lanes)
+    assert OpenCLBackend(DEVICES[0]).runtime.patch_lanes == lanes
+    for key, config in CASES:
+        result = check_light(("opencl", DEVICES[0]), key, config)
+        assert result.ok, f"{key} {config}: {result}"
 
 
 def test_marker_clock_times_device_work(backend):

@@ -19,6 +19,10 @@ from framework.core.stages import DeviceInfo
 
 #: Work-group size of element-wise kernels by device kind, until a probe has measured one.
 LOCAL_SIZE = {"cpu": 64, "gpu": 256}
+#: Work-items per compact patch of the per-patch light kernels (direct light, local) by device
+#: kind: a GPU's lanes split a patch's loop and store its bins side by side; a CPU's work-item
+#: runs the loop alone (its lanes would only add barriers).
+PATCH_LANES = {"cpu": 1, "gpu": 32}
 
 
 @dataclass(frozen=True)
@@ -119,6 +123,7 @@ class Runtime:
             self.features, self.int64_atomics, self.float_atomic_add, self.form_factor_double,
             self.bin_search_double))
         self.local_size = min(LOCAL_SIZE[named.kind], self.device.max_work_group_size)
+        self.patch_lanes = min(PATCH_LANES[named.kind], self.device.max_work_group_size)
         self.peak_bytes = 0
         if self.float_atomic_add:
             self.float_atomic_add = self._native_float_add(forced=bool(use_float_atomic_add))
@@ -209,6 +214,16 @@ class Runtime:
         knl.set_args(*(_kernel_arg(a) for a in args))
         cl.enqueue_nd_range_kernel(self.queue, knl, (groups * self.local_size,),
                                    (self.local_size,))
+
+    def launch_per_patch(self, program: str, kernel: str, patches: int, *args) -> None:
+        """Runs ``kernel`` with ``patch_lanes`` consecutive work-items for each of ``patches``
+        patches, in work-groups of a multiple of the lanes; the kernel's last two arguments are
+        the lanes and a local float4 scratch of the work-group size (``lanes_sum``)."""
+        lanes = self.patch_lanes
+        local = max(lanes, self.local_size - self.local_size % lanes)
+        groups = -(-patches * lanes // local)
+        self.launch_groups(program, kernel, groups, local, *args, lanes,
+                           cl.LocalMemory(16 * local))
 
     def launch_group(self, program: str, kernel: str, local_size: int, *args) -> None:
         """Runs ``kernel`` as a single work-group of ``local_size`` work-items."""

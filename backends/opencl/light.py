@@ -60,9 +60,9 @@ class LightState:
 def direct_light(runtime: Runtime, scene: DeviceScene, tree: Tree) -> DeviceArray:
     """E_direct per compact patch, float4 (NP); zero at inner patches."""
     direct = runtime.empty(tree.num_patches, VEC4)
-    runtime.launch("light", "direct_light", tree.num_patches, tree.key, tree.first_child,
-                   tree.num_patches, *scene.args, scene.lights, scene.geometry.lights.count,
-                   direct)
+    runtime.launch_per_patch("light", "direct_light", tree.num_patches, tree.key,
+                             tree.first_child, tree.num_patches, *scene.args, scene.lights,
+                             scene.geometry.lights.count, direct)
     return direct
 
 
@@ -102,10 +102,11 @@ def _sub_buffer_ints(runtime: Runtime) -> int:
 
 def _local(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState,
            direct: DeviceArray, use_incident: bool) -> None:
-    runtime.launch("light", "local_light", tree.num_patches, tree.key, tree.first_child,
-                   tree.num_patches, scene.tree_offset, scene.num_faces, scene.materials,
-                   scene.geometry.config.front_bins, scene.cosine_weight, state.incident,
-                   use_incident, direct, state.exitant)
+    runtime.launch_per_patch("light", "local_light", tree.num_patches, tree.key,
+                             tree.first_child, tree.num_patches, scene.tree_offset,
+                             scene.num_faces, scene.materials, scene.geometry.config.front_bins,
+                             scene.cosine_weight, state.incident, use_incident, direct,
+                             state.exitant)
 
 
 def _pull(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState,

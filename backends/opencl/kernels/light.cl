@@ -26,65 +26,95 @@ inline int segment_blocked(float3 start, float3 end, __global const float4 *face
     return 0;
 }
 
+/* The sum of part over the lanes work-items of a patch (consecutive work-items; lanes a power
+ * of two dividing the work-group size), for every one of them. scratch: local float4 (the
+ * work-group size). Every work-item of the group must call it (it has barriers), so callers
+ * return only after it; with one lane it returns part at once. */
+inline float3 lanes_sum(float3 part, __local float4 *scratch, const int lanes)
+{
+    if (lanes == 1)
+        return part;
+    const int lid = get_local_id(0), lane = lid % lanes;
+    scratch[lid] = (float4)(part, 0.0f);
+    barrier(CLK_LOCAL_MEM_FENCE);
+    for (int step = lanes / 2; step > 0; step /= 2) {
+        if (lane < step)
+            scratch[lid] += scratch[lid + step];
+        barrier(CLK_LOCAL_MEM_FENCE);
+    }
+    return scratch[lid - lane].xyz;
+}
+
+/* E from light sample s (of 4 x 4 per light) at the point centre (normal n), visibility from
+ * start. */
+inline float3 sample_irradiance(__global const float4 *light, const int s, float3 centre,
+                                float3 n, float3 start, __global const float4 *faces,
+                                const int num_faces)
+{
+    float3 u = light[1].xyz, v = light[2].xyz;
+    float3 light_normal = normalize(cross3(u, v));
+    float area = light[0].w / (float)(SAMPLES_PER_SIDE * SAMPLES_PER_SIDE);
+    float a = ((float)(s / SAMPLES_PER_SIDE) + 0.5f) / SAMPLES_PER_SIDE;
+    float b = ((float)(s % SAMPLES_PER_SIDE) + 0.5f) / SAMPLES_PER_SIDE;
+    float3 y = light[0].xyz + a * u + b * v;
+    float3 offset = y - centre;
+    float dist2 = dot3(offset, offset);
+    float3 w = offset / sqrt(dist2);
+    float geometric = fmax(0.0f, dot3(w, n)) * fmax(0.0f, -dot3(w, light_normal)) / dist2 * area;
+    if (geometric > 0.0f && !segment_blocked(start, y, faces, num_faces))
+        return geometric * light[3].xyz;
+    return (float3)(0.0f);
+}
+
 /* E_direct at the centre of every compact leaf from 4 x 4 samples of every light (section 6);
- * zero at inner patches. direct: float4 (NP). */
+ * zero at inner patches. lanes work-items per patch share its (light, sample) pairs (see
+ * lanes_sum). direct: float4 (NP). */
 __kernel void direct_light(__global const int *key, __global const int *first_child,
                            const int num_patches, SCENE_ARGS, __global const float4 *lights,
-                           const int num_lights, __global float4 *direct)
+                           const int num_lights, __global float4 *direct, const int lanes,
+                           __local float4 *scratch)
 {
-    int p = get_global_id(0);
-    if (p >= num_patches)
-        return;
-    float3 irradiance = (float3)(0.0f);
-    if (first_child[p] < 0 && num_lights > 0) {
+    const int p = get_global_id(0) / lanes, lane = get_global_id(0) % lanes;
+    const int leaf = p < num_patches && first_child[p] < 0;
+    float3 part = (float3)(0.0f);
+    if (leaf) {
         Patch r = patch_at(SCENE, key[p]);
         float3 start = r.centre + SHADOW_OFFSET * r.normal;
-        for (int l = 0; l < num_lights; ++l) {
-            __global const float4 *light = lights + 4 * l;
-            float3 u = light[1].xyz, v = light[2].xyz;
-            float3 light_normal = normalize(cross3(u, v));
-            float area = light[0].w / (float)(SAMPLES_PER_SIDE * SAMPLES_PER_SIDE);
-            for (int sa = 0; sa < SAMPLES_PER_SIDE; ++sa) {
-                for (int sb = 0; sb < SAMPLES_PER_SIDE; ++sb) {
-                    float a = ((float)sa + 0.5f) / SAMPLES_PER_SIDE;
-                    float b = ((float)sb + 0.5f) / SAMPLES_PER_SIDE;
-                    float3 y = light[0].xyz + a * u + b * v;
-                    float3 offset = y - r.centre;
-                    float dist2 = dot3(offset, offset);
-                    float3 w = offset / sqrt(dist2);
-                    float geometric = fmax(0.0f, dot3(w, r.normal))
-                                      * fmax(0.0f, -dot3(w, light_normal)) / dist2 * area;
-                    if (geometric > 0.0f && !segment_blocked(start, y, faces, num_faces))
-                        irradiance += geometric * light[3].xyz;
-                }
-            }
-        }
+        const int samples = SAMPLES_PER_SIDE * SAMPLES_PER_SIDE;
+        for (int pair = lane; pair < num_lights * samples; pair += lanes)
+            part += sample_irradiance(lights + 4 * (pair / samples), pair % samples, r.centre,
+                                      r.normal, start, faces, num_faces);
     }
-    direct[p] = (float4)(irradiance, 0.0f);
+    float3 irradiance = lanes_sum(part, scratch, lanes);
+    if (p < num_patches && lane == 0)
+        direct[p] = (float4)(irradiance, 0.0f);
 }
 
 /* Local pass at the leaves: Lout = Le + rho (E_direct + sum_b C_b Lin) / pi in every bin
- * (the sum is left out when use_incident is 0, at the start of a frame).
+ * (the sum is left out when use_incident is 0, at the start of a frame). lanes work-items per
+ * leaf sum every lanes-th bin and write them, side by side (see lanes_sum).
  * incident, exitant: float4 (NP * nb); direct: float4 (NP); cosine_weight: float (nb). */
 __kernel void local_light(__global const int *key, __global const int *first_child,
                           const int num_patches, __global const int *tree_offset,
                           const int num_faces, __global const float4 *materials, const int nb,
                           __global const float *cosine_weight, __global const float4 *incident,
                           const int use_incident, __global const float4 *direct,
-                          __global float4 *exitant)
+                          __global float4 *exitant, const int lanes, __local float4 *scratch)
 {
-    int p = get_global_id(0);
-    if (p >= num_patches || first_child[p] >= 0)
+    const int p = get_global_id(0) / lanes, lane = get_global_id(0) % lanes;
+    const int leaf = p < num_patches && first_child[p] < 0;
+    float3 part = (float3)(0.0f);
+    if (leaf && use_incident)
+        for (int b = lane; b < nb; b += lanes)
+            part += cosine_weight[b] * incident[p * nb + b].xyz;
+    float3 irradiance = lanes_sum(part, scratch, lanes);
+    if (!leaf)
         return;
-    float3 irradiance = (float3)(0.0f);
-    if (use_incident)
-        for (int b = 0; b < nb; ++b)
-            irradiance += cosine_weight[b] * incident[p * nb + b].xyz;
     irradiance += direct[p].xyz;
     int face = face_of(tree_offset, num_faces, key[p]);
     float3 value = materials[2 * face + 1].xyz + materials[2 * face].xyz * irradiance / M_PI_F;
     float4 out = (float4)(value, 0.0f);
-    for (int b = 0; b < nb; ++b)
+    for (int b = lane; b < nb; b += lanes)
         exitant[p * nb + b] = out;
 }
 
