@@ -24,7 +24,7 @@ from typing import Any
 
 import warp as wp
 
-from backends.warp.fast_plan import LinkCreationPlan, RefinementPlan, round_form
+from backends.warp.fast_plan import LinkCreationPlan, RefinementPlan, gather_form, round_form
 from backends.warp.light import WarpLight, gather, local, pull, push
 from backends.warp.scene import WarpRecoded, WarpScene, WarpTree
 from framework.core.stages import Backend, StageGroup
@@ -34,7 +34,8 @@ from framework.flow.recent import Recent
 
 
 def plan_key(scene: WarpScene) -> tuple:
-    """What a plan's graph depends on: device, TREE layout, configuration and round form.
+    """What a plan's graph depends on: device, TREE layout, configuration, round and gather
+    form.
 
     The face records (geometry, bounding boxes and so the oracle's tolerances) are not part of
     it: a plan copies them from the scene before every replay, so a moved scene with the same
@@ -42,7 +43,7 @@ def plan_key(scene: WarpScene) -> tuple:
     """
     geometry = scene.geometry
     return (scene.device, geometry.tree.offset.tobytes(), geometry.config,
-            round_form(scene.device))
+            round_form(scene.device), gather_form(scene.device))
 
 
 def fused_paths(backend: Backend) -> dict[StageGroup, Callable[..., Any]]:
@@ -104,7 +105,7 @@ def graph_key(scene: WarpScene, tree: WarpTree, recoded: WarpRecoded, state: War
     """Everything a captured bounce depends on: array addresses, launch sizes, scalars."""
     arrays = [scene.data.faces, scene.data.offset, scene.data.cosine_weight, scene.albedo,
               scene.emission, tree.key, tree.level, tree.parent, tree.first_child, recoded.src,
-              recoded.dst, recoded.kind, recoded.weight, recoded.dist, recoded.count,
+              recoded.dst, recoded.kind, recoded.weight, recoded.dist, recoded.count, recoded.ends,
               state.incident, state.exitant, state.previous, state.dmin, state.direct,
               state.count, state.levels.inner, state.levels.starts, state.levels.counts]
     pointers = tuple(None if a is None else a.ptr for a in arrays)

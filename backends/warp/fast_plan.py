@@ -29,9 +29,28 @@ ROUNDS = Switch("LINKBENCH_WARP_ROUNDS", ("one-pass", "three-pass"),
                 {"cpu": "three-pass", "cuda": "three-pass"})
 
 
+#: How an AR bounce gathers the links of a planned link creation: atomic adds into each
+#: receiver bin, or one thread per receiver bin over the links sorted by it (the plan recodes
+#: them into their bins' slots: a count, a scan and a claim per link). Atomic everywhere until
+#: the segmented form has been measured on a card; it costs the plan two arrays of the bins
+#: (about 29 B per link at 256 bins, A_min 1/1024).
+GATHER = Switch("LINKBENCH_WARP_GATHER", ("atomic", "segmented"),
+                {"cpu": "atomic", "cuda": "atomic"})
+
+
+def _kind(device: str) -> str:
+    return "cuda" if wp.get_device(device).is_cuda else "cpu"
+
+
 def round_form(device: str) -> str:
     """``one-pass`` or ``three-pass``: how a plan on ``device`` runs its rounds (``ROUNDS``)."""
-    return ROUNDS.value("cuda" if wp.get_device(device).is_cuda else "cpu")
+    return ROUNDS.value(_kind(device))
+
+
+def gather_form(device: str) -> str:
+    """``atomic`` or ``segmented``: how an AR bounce on ``device`` gathers a plan's links
+    (``GATHER``)."""
+    return GATHER.value(_kind(device))
 
 
 def _own_copy(data: SceneData) -> SceneData:
@@ -194,6 +213,10 @@ class LinkCreationPlan(RefinementPlan):
         self.scratch_offsets = wp.empty(final, dtype=wp.int32, device=device)
         self.recoded = _recoded_buffers(final, device)
         self.reduced = _recoded_buffers(capacities.kept, device) if self.iv else None
+        bins = self.patch_capacity * self.half
+        self.segmented = not self.iv and gather_form(device) == "segmented"
+        self.bin_counts = wp.empty(bins if self.segmented else 0, dtype=wp.int32, device=device)
+        self.bin_ends = wp.empty(bins if self.segmented else 0, dtype=wp.int32, device=device)
         self.minimum = wp.empty(self.patch_capacity * self.half if self.iv else 1, dtype=wp.uint64,
                                 device=device)
         super().__init__(scene, capacities)
@@ -248,11 +271,31 @@ class LinkCreationPlan(RefinementPlan):
 
     def record_recode(self, links: WarpLinks) -> None:
         dim, out = links.capacity, self.recoded
-        self._launch(kr.bin_search_recode_kernel, dim,
-                     [self.data, links.sender, links.receiver, links.count, self.tree.compact,
-                      out.kind, out.src, out.dst, out.weight, out.dist, out.sender])
+        if self.segmented:
+            self.record_recode_by_bin(links)
+        else:
+            self._launch(kr.bin_search_recode_kernel, dim,
+                         [self.data, links.sender, links.receiver, links.count,
+                          self.tree.compact, out.kind, out.src, out.dst, out.weight, out.dist,
+                          out.sender])
         wp.copy(out.count, links.count)
         self.recode_dim = dim
+
+    def record_recode_by_bin(self, links: WarpLinks) -> None:
+        """Recodes the links sorted by receiver bin (the segmented gather's order): each link's
+        bins (kept in the push-down scratch arrays) and a count per receiver bin, their scan,
+        then each link claims a slot of its bin and writes its record there."""
+        dim, out, compact = links.capacity, self.recoded, self.tree.compact
+        dst, sender_bin = self.scratch[:dim], self.scratch_offsets[:dim]
+        self.bin_counts.zero_()
+        self._launch(kr.bin_count_kernel, dim,
+                     [self.data, links.sender, links.receiver, links.count, compact, dst,
+                      sender_bin, self.bin_counts, self.overflow])
+        wp.utils.array_scan(self.bin_counts, self.bin_ends, inclusive=False)
+        self._launch(kr.recode_at_slot_kernel, dim,
+                     [self.data, links.sender, links.receiver, links.count, compact, dst,
+                      sender_bin, self.bin_ends, out.kind, out.src, out.dst, out.weight,
+                      out.dist, out.sender])
 
     def record_reduce(self) -> None:
         dim, links, out = self.recode_dim, self.recoded, self.reduced
@@ -291,7 +334,7 @@ class LinkCreationPlan(RefinementPlan):
     def recoded_result(self, status: ReplayStatus) -> WarpRecoded:
         out = self.reduced if self.iv else self.recoded
         return WarpRecoded(out.src, out.dst, out.kind, out.weight, out.dist, out.sender,
-                           out.count, status.recoded)
+                           out.count, status.recoded, self.bin_ends if self.segmented else None)
 
 
 def _recoded_buffers(capacity: int, device: str) -> WarpRecoded:

@@ -218,16 +218,22 @@ def init_light(pool: StatePool, scene: WarpScene, tree: WarpTree,
 
 
 def gather(scene: WarpScene, recoded: WarpRecoded, state: WarpLight) -> WarpLight:
-    """AR: Lin = sum w Lout[src] - sum w Lin_prev[src] (atomics). IV: Lin[dst] = w Lout[src],
-    dmin[dst] = dist; bins without a link hold 0 and +inf."""
-    state.incident.zero_()
+    """AR: Lin = sum w Lout[src] - sum w Lin_prev[src], by atomics, or per receiver bin where
+    the links are sorted by it (``recoded.ends``, the segmented gather). IV: Lin[dst] =
+    w Lout[src], dmin[dst] = dist; bins without a link hold 0 and +inf."""
     n = recoded.launch_dim()
     if _is_iv(scene):
+        state.incident.zero_()
         state.dmin.fill_(np.inf)
         wp.launch(kl.gather_iv_kernel, dim=n, device=scene.device,
                   inputs=[recoded.src, recoded.dst, recoded.weight, recoded.dist, recoded.count,
                           state.exitant, state.incident, state.dmin])
+    elif recoded.ends is not None:
+        wp.launch(kl.gather_ar_segments_kernel, dim=recoded.ends.shape[0], device=scene.device,
+                  inputs=[recoded.src, recoded.kind, recoded.weight, recoded.ends, state.count,
+                          state.half, state.exitant, state.previous, state.incident])
     else:
+        state.incident.zero_()
         wp.launch(kl.gather_ar_kernel, dim=n, device=scene.device,
                   inputs=[recoded.src, recoded.dst, recoded.kind, recoded.weight, recoded.count,
                           state.exitant, state.previous, state.incident])

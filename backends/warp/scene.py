@@ -134,7 +134,9 @@ class WarpBins:
 @dataclass
 class WarpRecoded:
     """Recoded links: src, dst, kind, sender (compact index) (N,) int32; weight, dist (N,)
-    float32; count (1,) int32 device length and its host copy ``size`` (None until read)."""
+    float32; count (1,) int32 device length and its host copy ``size`` (None until read).
+    ``ends``: where the links are sorted by receiver bin (a planned link creation with the
+    segmented gather), (B,) int32 the slot where each bin's links end; else None."""
 
     src: wp.array
     dst: wp.array
@@ -144,6 +146,7 @@ class WarpRecoded:
     sender: wp.array
     count: wp.array
     size: int | None = None
+    ends: wp.array | None = None
 
     @property
     def capacity(self) -> int:

@@ -3,7 +3,8 @@
 # for the canonical box at 256 bins, A_min 1/1024 and for the dynamic scene at t = 0.4 s. Torch
 # runs twice: with its Triton kernels (torch, LINKBENCH_TORCH_TRITON=1) and without (torch-eager);
 # OpenCL with its GPU scan (opencl) and with the CPU's serial chunks (opencl-chunks); Warp with
-# its three-pass rounds (warp) and its one-pass rounds (warp-one-pass, LINKBENCH_WARP_ROUNDS).
+# its three-pass rounds (warp), its one-pass rounds (warp-one-pass, LINKBENCH_WARP_ROUNDS) and its
+# segmented gather (warp-segmented, LINKBENCH_WARP_GATHER).
 #   bash reports/gpu/profile.sh OUT      (LINKBENCH_PROFILE_CASES="fast" for one case)
 set -uo pipefail
 out=${1:?usage: profile.sh OUT}
@@ -19,6 +20,7 @@ profile() {  # label backend device case [env assignments]
 for case in ${LINKBENCH_PROFILE_CASES:-fast dynamic}; do
   profile warp warp cuda:0 "$case" LINKBENCH_WARP_ROUNDS=three-pass
   profile warp-one-pass warp cuda:0 "$case" LINKBENCH_WARP_ROUNDS=one-pass
+  profile warp-segmented warp cuda:0 "$case" LINKBENCH_WARP_GATHER=segmented
   profile opencl opencl gpu "$case"
   profile opencl-chunks opencl gpu "$case" LINKBENCH_OPENCL_SCAN=chunks
   profile torch torch cuda:0 "$case" LINKBENCH_TORCH_TRITON=1

@@ -89,3 +89,29 @@ def gather_iv_kernel(src: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.int32
         return
     incident[dst[tid]] = weight[tid] * exitant[src[tid]]
     dmin[dst[tid]] = dist[tid]
+
+
+@wp.kernel
+def gather_ar_segments_kernel(src: wp.array(dtype=wp.int32), kind: wp.array(dtype=wp.int32),
+                              weight: wp.array(dtype=wp.float32),
+                              ends: wp.array(dtype=wp.int32),
+                              num_patches: wp.array(dtype=wp.int32), half: wp.int32,
+                              exitant: wp.array(dtype=wp.vec3), previous: wp.array(dtype=wp.vec3),
+                              incident: wp.array(dtype=wp.vec3)):
+    """Per receiver bin i below NP n/2, links sorted by receiver bin (``ends[i]``: where bin
+    i's links end, and bin i + 1's begin): ``Lin[i] = sum w Lout[src]`` over its RADIANCE
+    links ``- sum w Lin_prev[src]`` over its ANTIRADIANCE ones, summed by one thread and
+    written once (no atomics, and no zeroing before)."""
+    i = wp.tid()
+    if i >= num_patches[0] * half:
+        return
+    begin = int(0)
+    if i > 0:
+        begin = ends[i - 1]
+    total = wp.vec3()
+    for k in range(begin, ends[i]):
+        value = -previous[src[k]]
+        if kind[k] == RADIANCE:
+            value = exitant[src[k]]
+        total += weight[k] * value
+    incident[i] = total

@@ -116,3 +116,63 @@ def bin_search_recode_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
     sender_index[tid] = s_idx
     weight[tid] = link_weight(scene, s, r, bins[1])
     dist[tid] = wp.float32(wp.length(d))
+
+
+@wp.kernel
+def bin_count_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
+                     receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
+                     compact: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.int32),
+                     sender_bin: wp.array(dtype=wp.int32), bin_counts: wp.array(dtype=wp.int32),
+                     overflow: wp.array(dtype=wp.int32)):
+    """Per final link, the first pass of recoding links sorted by receiver bin: its dst bin
+    and ``fb_s << 1 | kind`` (kept for ``recode_at_slot_kernel``), and one more link in
+    ``bin_counts[dst]``. A dst past the counts' length raises ``overflow`` (NP outgrew the
+    plan's patches)."""
+    tid = wp.tid()
+    if tid >= count[0]:
+        return
+    s = decode(scene, sender[tid])
+    r = decode(scene, receiver[tid])
+    face_s = scene.faces[s.face]
+    face_r = scene.faces[r.face]
+    bins = link_bins(scene, face_s, face_r, centre64(face_s, s) - centre64(face_r, r))
+    at = compact[receiver[tid]] * scene.half + bins[1]
+    dst[tid] = at
+    sender_bin[tid] = (bins[0] << 1) | bins[2]
+    if at < bin_counts.shape[0]:
+        wp.atomic_add(bin_counts, at, 1)
+    else:
+        overflow[0] = 1
+
+
+@wp.kernel
+def recode_at_slot_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
+                          receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
+                          compact: wp.array(dtype=wp.int32), link_dst: wp.array(dtype=wp.int32),
+                          sender_bin: wp.array(dtype=wp.int32), ends: wp.array(dtype=wp.int32),
+                          kind: wp.array(dtype=wp.int32), src: wp.array(dtype=wp.int32),
+                          dst: wp.array(dtype=wp.int32), weight: wp.array(dtype=wp.float32),
+                          dist: wp.array(dtype=wp.float32),
+                          sender_index: wp.array(dtype=wp.int32)):
+    """Per final link, the second pass: its recoded record written at the next slot of its
+    receiver bin. ``ends`` holds each bin's first slot (the exclusive scan of the counts) and
+    each claim advances it, so afterwards ``ends[i]`` is where bin i's links end (and bin
+    i + 1's begin)."""
+    tid = wp.tid()
+    if tid >= count[0]:
+        return
+    at = link_dst[tid]
+    if at >= ends.shape[0]:
+        return
+    slot = wp.atomic_add(ends, at, 1)
+    s = decode(scene, sender[tid])
+    r = decode(scene, receiver[tid])
+    s_idx = compact[sender[tid]]
+    packed = sender_bin[tid]
+    kind[slot] = packed & 1
+    src[slot] = s_idx * scene.half + (packed >> 1)
+    dst[slot] = at
+    sender_index[slot] = s_idx
+    weight[slot] = link_weight(scene, s, r, at % scene.half)
+    d = centre64(scene.faces[s.face], s) - centre64(scene.faces[r.face], r)
+    dist[slot] = wp.float32(wp.length(d))
