@@ -40,12 +40,10 @@ class Recent(Generic[V]):
             self.items.popitem(last=False)
         return value
 
-    def take(self, key: Hashable, make: Callable[[], V],
-             usable: Callable[[V], bool] | None = None) -> V:
-        """The value of ``key``, made by ``make()`` and kept if there is none (or, given
-        ``usable``, if the kept one is not usable)."""
+    def take(self, key: Hashable, make: Callable[[], V]) -> V:
+        """The value of ``key``, made by ``make()`` and kept if there is none."""
         value = self.get(key)
-        if value is None or (usable is not None and not usable(value)):
+        if value is None:
             return self.put(key, make())
         return value
 
