@@ -48,6 +48,29 @@ def link_weight(scene: SceneData, s: Patch, r: Patch, fb_r: wp.int32) -> wp.floa
     return ratio
 
 
+@wp.func
+def pair_bins(scene: SceneData, s: Patch, r: Patch) -> wp.vec3i:
+    """``link_bins`` of the link from patch s to patch r, from their float64 centres."""
+    face_s = scene.faces[s.face]
+    face_r = scene.faces[r.face]
+    return link_bins(scene, face_s, face_r, centre64(face_s, s) - centre64(face_r, r))
+
+
+@wp.func
+def write_recoded(scene: SceneData, s: Patch, r: Patch, s_idx: wp.int32, fb_s: wp.int32,
+                  at: wp.int32, slot: wp.int32, src: wp.array(dtype=wp.int32),
+                  dst: wp.array(dtype=wp.int32), weight: wp.array(dtype=wp.float32),
+                  dist: wp.array(dtype=wp.float32), sender_index: wp.array(dtype=wp.int32)):
+    """The recoded record of the link s -> r at ``slot``: src bin of the compact sender
+    ``s_idx``, dst bin ``at``, sender index, ``link_weight`` and the centre distance."""
+    src[slot] = s_idx * scene.half + fb_s
+    dst[slot] = at
+    sender_index[slot] = s_idx
+    weight[slot] = link_weight(scene, s, r, at % scene.half)
+    d = centre64(scene.faces[s.face], s) - centre64(scene.faces[r.face], r)
+    dist[slot] = wp.float32(wp.length(d))
+
+
 @wp.kernel
 def bin_search_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
                       receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
@@ -57,11 +80,7 @@ def bin_search_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
     tid = wp.tid()
     if tid >= count[0]:
         return
-    s = decode(scene, sender[tid])
-    r = decode(scene, receiver[tid])
-    face_s = scene.faces[s.face]
-    face_r = scene.faces[r.face]
-    bins = link_bins(scene, face_s, face_r, centre64(face_s, s) - centre64(face_r, r))
+    bins = pair_bins(scene, decode(scene, sender[tid]), decode(scene, receiver[tid]))
     fb_s[tid] = bins[0]
     fb_r[tid] = bins[1]
     kind[tid] = bins[2]
@@ -74,20 +93,14 @@ def recode_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
                   fb_r: wp.array(dtype=wp.int32), src: wp.array(dtype=wp.int32),
                   dst: wp.array(dtype=wp.int32), weight: wp.array(dtype=wp.float32),
                   dist: wp.array(dtype=wp.float32), sender_index: wp.array(dtype=wp.int32)):
-    """Per final link: src/dst bins of the compact tree, ``link_weight`` and the centre
-    distance."""
+    """Per final link: its recoded record (``write_recoded``) from the bin search's bins."""
     tid = wp.tid()
     if tid >= count[0]:
         return
-    s = decode(scene, sender[tid])
-    r = decode(scene, receiver[tid])
-    s_idx = compact[sender[tid]]
-    src[tid] = s_idx * scene.half + fb_s[tid]
-    dst[tid] = compact[receiver[tid]] * scene.half + fb_r[tid]
-    sender_index[tid] = s_idx
-    weight[tid] = link_weight(scene, s, r, fb_r[tid])
-    d = centre64(scene.faces[s.face], s) - centre64(scene.faces[r.face], r)
-    dist[tid] = wp.float32(wp.length(d))
+    at = compact[receiver[tid]] * scene.half + fb_r[tid]
+    write_recoded(scene, decode(scene, sender[tid]), decode(scene, receiver[tid]),
+                  compact[sender[tid]], fb_s[tid], at, tid, src, dst, weight, dist,
+                  sender_index)
 
 
 @wp.kernel
@@ -105,17 +118,11 @@ def bin_search_recode_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
         return
     s = decode(scene, sender[tid])
     r = decode(scene, receiver[tid])
-    face_s = scene.faces[s.face]
-    face_r = scene.faces[r.face]
-    d = centre64(face_s, s) - centre64(face_r, r)
-    bins = link_bins(scene, face_s, face_r, d)
-    s_idx = compact[sender[tid]]
+    bins = pair_bins(scene, s, r)
     kind[tid] = bins[2]
-    src[tid] = s_idx * scene.half + bins[0]
-    dst[tid] = compact[receiver[tid]] * scene.half + bins[1]
-    sender_index[tid] = s_idx
-    weight[tid] = link_weight(scene, s, r, bins[1])
-    dist[tid] = wp.float32(wp.length(d))
+    write_recoded(scene, s, r, compact[sender[tid]], bins[0],
+                  compact[receiver[tid]] * scene.half + bins[1], tid, src, dst, weight, dist,
+                  sender_index)
 
 
 @wp.kernel
@@ -131,11 +138,7 @@ def bin_count_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
     tid = wp.tid()
     if tid >= count[0]:
         return
-    s = decode(scene, sender[tid])
-    r = decode(scene, receiver[tid])
-    face_s = scene.faces[s.face]
-    face_r = scene.faces[r.face]
-    bins = link_bins(scene, face_s, face_r, centre64(face_s, s) - centre64(face_r, r))
+    bins = pair_bins(scene, decode(scene, sender[tid]), decode(scene, receiver[tid]))
     at = compact[receiver[tid]] * scene.half + bins[1]
     dst[tid] = at
     sender_bin[tid] = (bins[0] << 1) | bins[2]
@@ -165,14 +168,8 @@ def recode_at_slot_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
     if at >= ends.shape[0]:
         return
     slot = wp.atomic_add(ends, at, 1)
-    s = decode(scene, sender[tid])
-    r = decode(scene, receiver[tid])
-    s_idx = compact[sender[tid]]
     packed = sender_bin[tid]
     kind[slot] = packed & 1
-    src[slot] = s_idx * scene.half + (packed >> 1)
-    dst[slot] = at
-    sender_index[slot] = s_idx
-    weight[slot] = link_weight(scene, s, r, at % scene.half)
-    d = centre64(scene.faces[s.face], s) - centre64(scene.faces[r.face], r)
-    dist[slot] = wp.float32(wp.length(d))
+    write_recoded(scene, decode(scene, sender[tid]), decode(scene, receiver[tid]),
+                  compact[sender[tid]], packed >> 1, at, slot, src, dst, weight, dist,
+                  sender_index)
