@@ -148,7 +148,7 @@ def test_the_kernels_are_off_on_the_cpu_and_switched_by_the_environment(monkeypa
     assert kernels.status(torch.device("cuda")).startswith("Triton ")
     monkeypatch.setenv(kernels.VARIABLE, "0")
     assert not kernels.enabled(torch.device("cuda"))
-    assert "LINKBENCH_TORCH_TRITON=1 turns them on" in kernels.status(torch.device("cuda"))
+    assert "Triton kernels off by LINKBENCH_TORCH_TRITON=0" in kernels.status(torch.device("cuda"))
     monkeypatch.delenv(kernels.VARIABLE)
     assert kernels.wanted() == (kernels.DEFAULT == "1")
     monkeypatch.setenv(kernels.VARIABLE, "yes")

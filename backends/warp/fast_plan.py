@@ -23,17 +23,20 @@ from framework.flow.capture import collector_paused
 
 #: How a planned round runs: one fused pass (``kernels.rounds``) or oracle, scan and refine.
 #: Three passes on the CPU, where a block is one lane and the tile operations cost more than
-#: they save (AR refinement at 256 bins, A_min 1/256: 41 ms against 45 ms on 2 cores); three
-#: on CUDA too until the one-pass round has been gated and measured on a card.
+#: they save (AR refinement at 256 bins, A_min 1/256: 41 ms against 45 ms on 2 cores); one pass
+#: on CUDA, gated on an H100 and faster there (AR link creation at 256 bins, A_min 1/1024:
+#: 0.476 ms against 0.592 ms, reports/gpu/h100-2026-12-15).
 ROUNDS = Switch("LINKBENCH_WARP_ROUNDS", ("one-pass", "three-pass"),
-                {"cpu": "three-pass", "cuda": "three-pass"})
+                {"cpu": "three-pass", "cuda": "one-pass"})
 
 
 #: How an AR bounce gathers the links of a planned link creation: atomic adds into each
 #: receiver bin, or one thread per receiver bin over the links sorted by it (the plan recodes
-#: them into their bins' slots: a count, a scan and a claim per link). Atomic everywhere until
-#: the segmented form has been measured on a card; it costs the plan two arrays of the bins
-#: (about 29 B per link at 256 bins, A_min 1/1024).
+#: them into their bins' slots: a count, a scan and a claim per link). Atomic everywhere: on
+#: an H100 at 256 bins, A_min 1/1024 the segmented bounce took 0.178 ms against 0.203 ms, but
+#: its link creation 0.668 ms against 0.592 ms, so one link creation and three bounces break
+#: even and link creation alone loses; it also costs the plan two arrays of the bins (about
+#: 29 B per link).
 GATHER = Switch("LINKBENCH_WARP_GATHER", ("atomic", "segmented"),
                 {"cpu": "atomic", "cuda": "atomic"})
 

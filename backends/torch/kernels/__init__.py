@@ -1,10 +1,9 @@
 """Triton kernels of the Torch backend's costliest elementwise work on CUDA, named for the
 module they serve: the oracle and a planned round's writes (``refine.py``) and the recode form
 factor (``recode.py``), each one kernel where the eager tensor code is 60, 30 and 150 kernels.
-Triton ships with PyTorch's CUDA builds. ``LINKBENCH_TORCH_TRITON=1`` turns the kernels on
-(they are off by default until they have been compiled and gated on a card); where they are
-off or Triton is missing, the backend runs the eager code, and its device description says
-which (``linkbench backends``).
+Triton ships with PyTorch's CUDA builds. The kernels are on by default on CUDA
+(``LINKBENCH_TORCH_TRITON=0`` turns them off); where they are off or Triton is missing, the
+backend runs the eager code, and its device description says which (``linkbench backends``).
 
 The kernels compute exactly the eager code's float32 operations in its order: they are built
 without floating-point contraction (no fused multiply-add), with IEEE division and square
@@ -25,9 +24,10 @@ import torch
 from framework.core.switches import Switch
 
 VARIABLE = "LINKBENCH_TORCH_TRITON"
-# Off unless LINKBENCH_TORCH_TRITON=1 until the kernels have been compiled and gated on a card:
-# they are checked against the eager code in Triton's interpreter only so far.
-DEFAULT = "0"
+# On: compiled and gated on an H100 (2026-12-15, Triton 3.6.0, torch 2.11: the CUDA tests pass
+# with and without them), where they cut a planned AR link creation at 256 bins, A_min 1/1024
+# from 8.77 to 2.24 ms (reports/gpu/h100-2026-12-15).
+DEFAULT = "1"
 TRITON = Switch(VARIABLE, ("0", "1"), {"*": DEFAULT})
 BLOCK = 256
 
@@ -58,7 +58,7 @@ def status(device: torch.device) -> str:
     if triton is None:
         return "eager tensor ops (Triton not installed)"
     if not wanted():
-        return f"eager tensor ops (Triton kernels off; {VARIABLE}=1 turns them on)"
+        return f"eager tensor ops (Triton kernels off by {VARIABLE}=0)"
     return f"Triton {triton.__version__} oracle and form factor"
 
 
