@@ -1,14 +1,14 @@
 """The PyTorch backend: float32 tensors on the CPU or a CUDA device, every stage vectorised.
 
 A declaration only: each stage is a function of the module named for it (``refine``, ``tree``,
-``recode``, ``reduce``, ``light``, ``render``), the device methods are ``device``'s with the
-instance's torch device, and the fast paths are ``fast``'s.
+``recode``, ``reduce``, ``light`` and ``light_direct``, ``render``), the device methods are
+``device``'s with the instance's torch device, and the fast paths are ``fast``'s.
 """
 
 from __future__ import annotations
 
 from backends.torch import device as devices
-from backends.torch import fast, light, recode, reduce, refine, render, scene, tree
+from backends.torch import fast, light, light_direct, recode, reduce, refine, render, scene, tree
 from backends.torch.scene import TorchScene
 from framework.core.delegate import delegate_stages
 from framework.core.geometry import SceneGeometry
@@ -32,7 +32,8 @@ def _itself(backend: TorchBackend) -> tuple:
                  "tree_to_host")
 @delegate_stages(recode, "bin_search", "recode_links", "recoded_to_host")
 @delegate_stages(reduce, "write_minimum", "mark_longer_links", "compact_links")
-@delegate_stages(light, "direct_light", "init_light", context=lambda self: (self.light_states,))
+@delegate_stages(light_direct, "direct_light", context=lambda self: (self.light_states,))
+@delegate_stages(light, "init_light", context=lambda self: (self.light_states,))
 @delegate_stages(light, "gather", "push", "local", "pull", "light_to_host")
 @delegate_stages(render, "render", "render_display")
 class TorchBackend(Backend):

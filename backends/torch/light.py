@@ -1,9 +1,5 @@
-"""Light in torch, float32: direct light (ALGORITHM.md section 6) and light transport
-(section 5): init, gather, push, local, pull, and host copies.
-
-Direct light is E_direct at the centre of every compact leaf from each area light, sampled on a
-4 x 4 grid of sample centres, with two-sided visibility of the segment to each sample against
-all faces.
+"""Light transport in torch, float32 (ALGORITHM.md section 5): the light states and their pool,
+init, gather, push, local, pull, and host copies (direct light, section 6, is ``light_direct``).
 
 A transport stage returns a new ``LightState`` but may update the tensors of its input in place
 (push, local and pull do), so that a bounce allocates only the new incident light of its gather;
@@ -20,123 +16,12 @@ from dataclasses import dataclass, replace
 import numpy as np
 import torch
 
-from backends.torch.patch import dot
-from backends.torch.scene import (FLOAT, GEOMETRY, INDEX, PlannedSlots, Recoded, TorchScene, Tree,
+from backends.torch.scene import (FLOAT, INDEX, PlannedSlots, Recoded, TorchScene, Tree,
                                   host_array, slots_below)
 from backends.torch.scene import gather as rows
 from framework.core.outputs import RADIANCE, LightField
 from framework.flow.recent import Recent
 from framework.flow.room import Room
-
-SAMPLES_PER_SIDE = 4
-SHADOW_OFFSET = 1e-5       # m, along the receiver normal, so a segment never hits its own face
-BLOCK_ELEMENTS = 1 << 22   # leaves x samples x faces per block: bounds the memory of the test
-
-
-def light_samples(scene: TorchScene) -> tuple[torch.Tensor, ...]:
-    """The 4 x 4 sample centres of every light, light-major.
-
-    Returns:
-        (point (S, 3), normal (S, 3), radiance (S, 3), area dA (S,)), float32 (rounded once
-        from float64 on the host), and point (S, 3) in GEOMETRY for the shadow segments;
-        S = 16 NLt.
-    """
-    lights = scene.geometry.lights
-    centre = (np.arange(SAMPLES_PER_SIDE) + 0.5) / SAMPLES_PER_SIDE
-    a, b = (g.reshape(-1) for g in np.meshgrid(centre, centre, indexing="ij"))
-    point = (lights.origin[:, None] + a[None, :, None] * lights.u[:, None]
-             + b[None, :, None] * lights.v[:, None]).reshape(-1, 3)
-    per_light = SAMPLES_PER_SIDE ** 2
-    arrays = (point, np.repeat(lights.normal, per_light, axis=0),
-              np.repeat(lights.radiance, per_light, axis=0),
-              np.repeat(lights.area / per_light, per_light))
-    rounded = tuple(torch.as_tensor(x).to(device=scene.device, dtype=FLOAT) for x in arrays)
-    return (*rounded, torch.as_tensor(point, dtype=GEOMETRY, device=scene.device))
-
-
-def face_planes(scene: TorchScene) -> tuple[torch.Tensor, torch.Tensor]:
-    """What the shadow test needs of the faces, in GEOMETRY from the host's float64 faces.
-
-    With n = u x v, A = (v x n) / |n|^2 and B = (n x u) / |n|^2, a point x of a face's plane
-    has parameters a = (x - o) . A and b = (x - o) . B (the triple products of
-    ``framework.core.image.ray_parallelogram``), so a segment's crossing of every face comes
-    from two small matrix products.
-
-    Returns:
-        (planes (3, 3F): the columns n, A, B of every face; offsets (3F,): o . n, o . A, o . B).
-    """
-    faces = scene.geometry.faces
-    normal = np.cross(faces.u, faces.v)
-    norm2 = np.einsum("fi,fi->f", normal, normal)[:, None]
-    columns = np.concatenate([normal, np.cross(faces.v, normal) / norm2,
-                              np.cross(normal, faces.u) / norm2])
-    offsets = np.einsum("fi,fi->f", np.tile(faces.origin, (3, 1)), columns)
-    return (torch.as_tensor(columns.T, dtype=GEOMETRY, device=scene.device),
-            torch.as_tensor(offsets, dtype=GEOMETRY, device=scene.device))
-
-
-def segments_blocked(planes: tuple[torch.Tensor, torch.Tensor], start: torch.Tensor,
-                     end: torch.Tensor) -> torch.Tensor:
-    """Whether each segment from ``start[c]`` to ``end[s]`` ((C, 3) and (S, 3) GEOMETRY)
-    crosses a face (closed parallelogram, ``face_planes``), from either side, within its open
-    interior t in (0, 1). Returns (C, S) bool.
-
-    Both ends are projected on the faces' planes once ((C, 3F) and (S, 3F) products); a
-    segment's plane distances are their differences."""
-    columns, offsets = planes
-    faces = offsets.shape[0] // 3
-
-    def projected(points: torch.Tensor) -> torch.Tensor:            # (3, N, F): n, A, B
-        return (points @ columns).view(-1, 3, faces).transpose(0, 1)
-
-    from_start = projected(start)
-    at_start = (from_start - offsets.view(3, 1, faces)).unsqueeze(2)  # (3, C, 1, F)
-    along = projected(end).unsqueeze(1) - from_start.unsqueeze(2)     # (3, C, S, F)
-    denom = along[0]
-    t = -at_start[0] / denom                                          # (C, S, F)
-    a = at_start[1] + t * along[1]
-    b = at_start[2] + t * along[2]
-    crossing = (denom != 0.0) & (t > 0.0) & (t < 1.0) & (a >= 0.0) & (a <= 1.0)
-    return (crossing & (b >= 0.0) & (b <= 1.0)).any(dim=-1)
-
-
-def _irradiance(scene: TorchScene, key: torch.Tensor, samples: tuple[torch.Tensor, ...],
-                planes: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:
-    """E_direct at the centres of C leaves (TREE keys ``key``, (C,) int64) from S samples;
-    (C, 3) float32. The light's geometry is float32, the shadow segments GEOMETRY."""
-    point, light_normal, radiance, area, point64 = samples
-    face = scene.nodes.face[key]
-    centre, normal = scene.nodes.centre[key], scene.faces.normal[face]
-    offset = point.unsqueeze(0) - centre.unsqueeze(1)                # (C, S, 3)
-    dist2 = dot(offset, offset)
-    w = offset / dist2.sqrt().unsqueeze(-1)
-    cos_r = dot(w, normal.unsqueeze(1)).clamp(min=0.0)
-    cos_l = (-dot(w, light_normal.unsqueeze(0))).clamp(min=0.0)
-    geometric = cos_r * cos_l / dist2 * area
-    start = scene.nodes.centre64[key] + SHADOW_OFFSET * scene.faces.normal64[face]
-    return (geometric * ~segments_blocked(planes, start, point64)) @ radiance
-
-
-def direct_light(pool: StatePool, scene: TorchScene, tree: Tree) -> torch.Tensor:
-    """E_direct per compact patch (ALGORITHM.md 6), in blocks of leaves, into ``pool``'s array
-    for ``tree``.
-
-    Returns:
-        (C, 3) float32 irradiance per unit radiance, the first NP rows valid (the pool's room
-        for the tree); zero at inner patches and when the scene has no lights.
-    """
-    direct = pool.direct(scene, tree).zero_()
-    if scene.geometry.lights.count == 0:
-        return direct
-    leaves = pool.walk(scene, tree).leaves
-    samples, planes = light_samples(scene), face_planes(scene)
-    key = tree.key[leaves]
-    block = max(1, BLOCK_ELEMENTS // (samples[0].shape[0] * scene.num_faces))
-    for lo in range(0, int(leaves.shape[0]), block):
-        part = slice(lo, lo + block)
-        direct[leaves[part]] = _irradiance(scene, key[part], samples, planes)
-    return direct
-
 
 @dataclass(frozen=True)
 class Hierarchy:
