@@ -108,12 +108,12 @@ def regrown(plan: CapacityPlan, tree_size: int, factor: float = REGROWTH) -> Cap
     """The plan to record after ``plan`` overflowed: every capacity ``factor`` times larger
     (plus SLACK), one more round of the last round's new size, the patches at most T; round 0,
     the root links, stays."""
-    def larger(n: int) -> int:
-        return int(n * factor) + SLACK
-    rounds = (plan.rounds[0], *(larger(n) for n in plan.rounds[1:]), larger(plan.rounds[-1]))
-    return CapacityPlan(rounds=rounds, links=larger(plan.links),
-                        pushed=tuple(larger(n) for n in plan.pushed),
-                        patches=min(larger(plan.patches), tree_size), kept=larger(plan.kept))
+    rounds = (plan.rounds[0], *(grow(n, factor) for n in plan.rounds[1:]),
+              grow(plan.rounds[-1], factor))
+    return CapacityPlan(rounds=rounds, links=grow(plan.links, factor),
+                        pushed=tuple(grow(n, factor) for n in plan.pushed),
+                        patches=min(grow(plan.patches, factor), tree_size),
+                        kept=grow(plan.kept, factor))
 
 
 @dataclass(frozen=True)

@@ -43,9 +43,7 @@ class Recent(Generic[V]):
     def take(self, key: Hashable, make: Callable[[], V]) -> V:
         """The value of ``key``, made by ``make()`` and kept if there is none."""
         value = self.get(key)
-        if value is None:
-            return self.put(key, make())
-        return value
+        return self.put(key, make()) if value is None else value
 
     def pop(self, key: Hashable) -> V | None:
         """Removes ``key``; its value, or None if it was not kept."""
