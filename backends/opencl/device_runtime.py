@@ -123,7 +123,8 @@ class Runtime:
             self.features, self.int64_atomics, self.float_atomic_add, self.form_factor_double,
             self.bin_search_double))
         self.local_size = min(LOCAL_SIZE[named.kind], self.device.max_work_group_size)
-        self.patch_lanes = min(PATCH_LANES[named.kind], self.device.max_work_group_size)
+        lanes = min(PATCH_LANES[named.kind], self.device.max_work_group_size)
+        self.patch_lanes = 1 << (lanes.bit_length() - 1)  # lanes_sum halves: a power of two
         self.peak_bytes = 0
         if self.float_atomic_add:
             self.float_atomic_add = self._native_float_add(forced=bool(use_float_atomic_add))
