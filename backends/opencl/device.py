@@ -187,10 +187,11 @@ def clock(runtime: Runtime) -> MarkerClock:
 
 
 def peak_memory_bytes(runtime: Runtime) -> int | None:
-    """Peak bytes in use in the backend's memory pool since the last reset."""
+    """Peak bytes in use since the last reset: the memory pool's active buffers and the pools of
+    the live recordings (``Runtime.live_bytes``)."""
     return runtime.peak_bytes
 
 
 def reset_peak_memory(runtime: Runtime) -> None:
-    """Starts the peak from the bytes the pool holds now."""
-    runtime.peak_bytes = runtime.pool.active_bytes
+    """Starts the peak from the bytes in use now."""
+    runtime.peak_bytes = runtime.live_bytes()

@@ -1,5 +1,5 @@
 """The runtime of one OpenCL device: the shared context, the in-order profiling queue, the memory
-pool, the programs and the launches, and the marker clock.
+pool, the programs and the launches, the recordings (``recording``) and the marker clock.
 
 Every stage function of the backend takes a ``Runtime`` first. Element-wise kernels are launched
 with the runtime's work-group size, chosen per device by a probe at prepare time
@@ -8,13 +8,18 @@ with the runtime's work-group size, chosen per device by a probe at prepare time
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import weakref
+from collections.abc import Iterator
 from dataclasses import dataclass
+
 import numpy as np
 import pyopencl as cl
 import pyopencl.tools as cl_tools
 
 from backends.opencl.kernels.programs import DeviceFeatures, Programs, build_options
+from backends.opencl.device_recording import Recording
 from framework.core.stages import DeviceInfo
 
 #: Work-group size of element-wise kernels by device kind, until a probe has measured one.
@@ -126,6 +131,8 @@ class Runtime:
         lanes = min(PATCH_LANES[named.kind], self.device.max_work_group_size)
         self.patch_lanes = 1 << (lanes.bit_length() - 1)  # lanes_sum halves: a power of two
         self.peak_bytes = 0
+        self._recording: Recording | None = None
+        self._recordings: weakref.WeakSet[Recording] = weakref.WeakSet()
         if self.float_atomic_add:
             self.float_atomic_add = self._native_float_add(forced=bool(use_float_atomic_add))
 
@@ -141,12 +148,37 @@ class Runtime:
                              "has no global fp32 atomic add")
         return native
 
+    # ----- recordings -------------------------------------------------------------------------
+    @contextlib.contextmanager
+    def recording(self) -> Iterator[Recording]:
+        """Inside the block, launches, fills and copies are recorded instead of enqueued, and
+        allocations come from the recording's pool (``device_recording.Recording``); reading the
+        device raises RuntimeError there. ``Recording.replay`` enqueues them afterwards."""
+        if self._recording is not None:
+            raise RuntimeError("the runtime is already recording")
+        self._recording = Recording(self.queue)
+        self._recordings.add(self._recording)
+        try:
+            yield self._recording
+        finally:
+            self._recording = None
+
+    def live_bytes(self) -> int:
+        """Device bytes in use: the pool's active buffers and every live recording's pool."""
+        return self.pool.active_bytes + sum(r.nbytes for r in self._recordings)
+
+    def _not_recording(self, what: str) -> None:
+        if self._recording is not None:
+            raise RuntimeError(f"{what} while recording: a replay cannot read the device")
+
     # ----- memory -----------------------------------------------------------------------------
     def empty(self, length: int, dtype) -> DeviceArray:
-        """An uninitialised pooled array of ``length`` (>= 0) elements."""
+        """An uninitialised pooled array of ``length`` (>= 0) elements (from the recording's
+        pool while recording)."""
         dtype = np.dtype(dtype)
-        buffer = self.pool.allocate(max(length, 1) * dtype.itemsize)
-        self.peak_bytes = max(self.peak_bytes, self.pool.active_bytes)
+        pool = self.pool if self._recording is None else self._recording.pool
+        buffer = pool.allocate(max(length, 1) * dtype.itemsize)
+        self.peak_bytes = max(self.peak_bytes, self.live_bytes())
         return DeviceArray(buffer, dtype, length)
 
     def full(self, length: int, dtype, value) -> DeviceArray:
@@ -164,27 +196,27 @@ class Runtime:
             pattern[0] = value
             nbytes = length * array.dtype.itemsize
             if pattern.nbytes in FILL_PATTERN_SIZES:
-                cl.enqueue_fill_buffer(self.queue, array.buffer, pattern, 0, nbytes)
+                self._fill(array.buffer, pattern, nbytes)
             else:
-                cl.enqueue_copy(self.queue, array.buffer, np.repeat(pattern, length, axis=0))
+                self._copy(array.buffer, np.repeat(pattern, length, axis=0))
         return array
 
     def fill(self, array: DeviceArray, value) -> None:
         """Sets every element of ``array`` (a scalar dtype) to ``value`` on the device."""
         pattern = np.full(1, value, dtype=array.dtype)
-        cl.enqueue_fill_buffer(self.queue, array.buffer, pattern, 0,
-                               max(array.length, 1) * array.dtype.itemsize)
+        self._fill(array.buffer, pattern, max(array.length, 1) * array.dtype.itemsize)
 
     def upload(self, host: np.ndarray) -> DeviceArray:
         """A pooled copy of a contiguous host array (flattened)."""
         host = np.ascontiguousarray(host)
         array = self.empty(host.size, host.dtype)
         if host.size:
-            cl.enqueue_copy(self.queue, array.buffer, host)
+            self._copy(array.buffer, host)
         return array
 
     def to_host(self, array: DeviceArray, length: int | None = None) -> np.ndarray:
         """The first ``length`` (default all) elements on the host (blocking)."""
+        self._not_recording("to_host")
         length = array.length if length is None else length
         host = np.empty(length, dtype=array.dtype)
         if length:
@@ -193,6 +225,7 @@ class Runtime:
 
     def read_item(self, array: DeviceArray, index: int):
         """One element, read to the host (blocking)."""
+        self._not_recording("read_item")
         host = np.empty(1, dtype=array.dtype)
         cl.enqueue_copy(self.queue, host, array.buffer, src_offset=index * array.dtype.itemsize)
         return host[0]
@@ -200,21 +233,28 @@ class Runtime:
     def copy(self, dst: DeviceArray, src: DeviceArray, length: int) -> None:
         """Copies the first ``length`` elements of ``src`` into ``dst`` on the device."""
         if length:
-            cl.enqueue_copy(self.queue, dst.buffer, src.buffer,
-                            byte_count=length * src.dtype.itemsize)
+            self._copy(dst.buffer, src.buffer, byte_count=length * src.dtype.itemsize)
+
+    def _fill(self, buffer, pattern: np.ndarray, nbytes: int) -> None:
+        if self._recording is not None:
+            self._recording.fill(buffer, pattern, nbytes)
+        else:
+            cl.enqueue_fill_buffer(self.queue, buffer, pattern, 0, nbytes)
+
+    def _copy(self, dst, src, **kwargs) -> None:
+        if self._recording is not None:
+            self._recording.copy(dst, src, **kwargs)
+        else:
+            cl.enqueue_copy(self.queue, dst, src, **kwargs)
 
     # ----- launches ---------------------------------------------------------------------------
     def launch(self, program: str, kernel: str, count: int, *args) -> None:
         """Runs ``kernel`` with one work-item per element of ``count`` (rounded up to the
         work-group size; kernels test ``gid < count``). Python ints become int32, floats
         float32, DeviceArrays their buffers. Nothing is launched for count 0."""
-        if count <= 0:
-            return
-        groups = -(-count // self.local_size)
-        knl = self.programs.kernel(program, kernel)
-        knl.set_args(*(_kernel_arg(a) for a in args))
-        cl.enqueue_nd_range_kernel(self.queue, knl, (groups * self.local_size,),
-                                   (self.local_size,))
+        if count > 0:
+            self.launch_groups(program, kernel, -(-count // self.local_size), self.local_size,
+                               *args)
 
     def launch_per_patch(self, program: str, kernel: str, patches: int, *args) -> None:
         """Runs ``kernel`` with ``patch_lanes`` consecutive work-items for each of ``patches``
@@ -233,11 +273,17 @@ class Runtime:
     def launch_groups(self, program: str, kernel: str, groups: int, local_size: int,
                       *args) -> None:
         """Runs ``kernel`` as ``groups`` work-groups of ``local_size`` work-items (kernels that
-        share work within a group, such as the tiled scan). Nothing is launched for 0 groups."""
+        share work within a group, such as the tiled scan). Nothing is launched for 0 groups.
+        While recording, the launch gets a kernel object of its own (``Recording.launch``)."""
         if groups <= 0:
             return
+        values = tuple(_kernel_arg(a) for a in args)
+        if self._recording is not None:
+            self._recording.launch(self.programs.new_kernel(program, kernel), values,
+                                   groups * local_size, local_size)
+            return
         knl = self.programs.kernel(program, kernel)
-        knl.set_args(*(_kernel_arg(a) for a in args))
+        knl.set_args(*values)
         cl.enqueue_nd_range_kernel(self.queue, knl, (groups * local_size,), (local_size,))
 
     def finish(self) -> None:

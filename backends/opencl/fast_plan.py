@@ -1,16 +1,20 @@
 """Launch sequences of the fast paths, sized to a ``CapacityPlan``, counts kept on the device.
 
-A plan is the ``Plan`` of ``framework.flow.capacity``: ``replay(scene)`` enqueues every launch of
-link refinement (and, for link creation, mark, topology, push-down, bin search, recode and the IV
-reduction) on the runtime's one in-order queue, each at its planned size, with the lengths kept
-in int32 (1) device buffers that the kernels read (``COUNT_ARGS`` of kernels/common.cl); the
-only host read is the 5-int ``ReplayStatus`` at the end. A capacity that overflows raises the
-flag and empties the following launches; ``PlannedPath`` then reruns the staged flow. OpenCL has
-no graphs to capture, so a replay enqueues the launches again; it reads the scene's buffers
-directly, so a moved scene with the same TREE layout replays the same plan.
+A plan is the ``Plan`` of ``framework.flow.capacity``. It records every launch of link
+refinement (and, for link creation, mark, topology, push-down, bin search, recode and the IV
+reduction) once, at its planned size, with the lengths kept in int32 (1) device buffers that
+the kernels read (``COUNT_ARGS`` of kernels/common.cl): a ``device_recording.Recording``,
+OpenCL's stand-in for a captured graph. ``replay(scene)`` copies the scene's face records into the
+plan's own (so a moved scene with the same TREE layout replays the same recording), enqueues
+the recording on the runtime's one in-order queue and reads the 5-int ``ReplayStatus``, the
+only host read. A capacity that overflows raises the flag and empties the following launches;
+``PlannedPath`` then reruns the staged flow. ``record(scene)`` issues the same launches
+directly (the kernel profiler times them one by one).
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
@@ -32,6 +36,10 @@ class RefinementPlan:
             of the final link list.
     """
 
+    #: The int32 (1) device counters of the launches.
+    COUNTERS = ("root_count", "queue_count_0", "queue_count_1", "link_count", "first_final",
+                "overflow", "rounds")
+
     def __init__(self, runtime: Runtime, scene: DeviceScene, capacities: CapacityPlan):
         self.runtime = runtime
         self.capacities = capacities
@@ -40,22 +48,32 @@ class RefinementPlan:
         self.links = empty_links(runtime, capacities.links)
         self.decision_total = runtime.empty(1, np.int64)
         self.status = runtime.empty(STATUS_WORDS, np.int32)
-        names = ("root_count", "queue_count_0", "queue_count_1", "link_count", "first_final",
-                 "overflow", "rounds")
-        self.counters = {name: runtime.empty(1, np.int32) for name in names}
+        self.counters = {name: runtime.empty(1, np.int32) for name in self.COUNTERS}
+        self.scene = dataclasses.replace(scene, faces=_own_copy(runtime, scene.faces),
+                                         faces64=_own_copy(runtime, scene.faces64))
+        with runtime.recording() as recorded:
+            self.outputs = self.record(self.scene)
+        self.recorded = recorded
 
     def counter(self, name: str) -> DeviceArray:
         return self.counters[name]
 
     def replay(self, scene: DeviceScene) -> ReplayStatus:
-        """Enqueues the plan's launches for ``scene`` and reads its status (one small read)."""
-        self.record(scene)
+        """Copies ``scene``'s face records into the plan's, enqueues the recording and reads
+        the status (one small read)."""
+        for name in ("faces", "faces64"):
+            own, given = getattr(self.scene, name), getattr(scene, name)
+            if given is not own:
+                self.runtime.copy(own, given, given.length)
+        self.recorded.replay()
         values = self.runtime.to_host(self.status)
         return ReplayStatus.from_words(values)
 
-    def record(self, scene: DeviceScene) -> None:
+    def record(self, scene: DeviceScene) -> Links:
+        """Issues every launch of the plan for ``scene``; returns the final links."""
         links = self.record_refinement(scene)
         self.record_status(links.count_at, links.count_at)    # no NP, no recoded links here
+        return links
 
     def _set(self, name: str, value: int) -> None:
         self.runtime.fill(self.counter(name), value)
@@ -96,6 +114,13 @@ class RefinementPlan:
         return Links(self.links, status.links), status.rounds
 
 
+def _own_copy(runtime: Runtime, array: DeviceArray) -> DeviceArray:
+    """A new device array with the contents of ``array`` (enqueued)."""
+    copy = runtime.empty(array.length, array.dtype)
+    runtime.copy(copy, array, array.length)
+    return copy
+
+
 class LinkCreationPlan(RefinementPlan):
     """Refinement followed by mark, topology, push-down, bin search, recode and IV reduction.
 
@@ -105,14 +130,15 @@ class LinkCreationPlan(RefinementPlan):
             IV: the slots of the reduced links (more raise the overflow flag).
     """
 
-    def __init__(self, runtime: Runtime, scene: DeviceScene, capacities: CapacityPlan):
-        super().__init__(runtime, scene, capacities)
-        self.iv = scene.method_iv
-        names = ("patches", "total", "guarded", "pushed_0", "pushed_1", "recoded")
-        self.counters.update({name: runtime.empty(1, np.int32) for name in names})
-        self.outputs: tuple[Links, Tree, Recoded] | None = None
+    COUNTERS = RefinementPlan.COUNTERS + ("patches", "total", "guarded", "pushed_0",
+                                          "pushed_1", "recoded")
 
-    def record(self, scene: DeviceScene) -> None:
+    def __init__(self, runtime: Runtime, scene: DeviceScene, capacities: CapacityPlan):
+        self.iv = scene.method_iv
+        super().__init__(runtime, scene, capacities)
+
+    def record(self, scene: DeviceScene) -> tuple[Links, Tree, Recoded]:
+        """Issues every launch of the plan for ``scene``; returns (links, tree, recoded)."""
         links = self.record_refinement(scene)
         marks = tree.mark_used_patches(self.runtime, scene, links)
         compact_tree = self.record_topology(scene, marks)
@@ -122,8 +148,8 @@ class LinkCreationPlan(RefinementPlan):
         recoded = recode.recode_links(self.runtime, scene, compact_tree, links, bins)
         if self.iv:
             recoded = self.record_reduce(scene, compact_tree, recoded)
-        self.outputs = (links, compact_tree, recoded)
         self.record_status(self.counter("patches"), recoded.count_at, links.count_at)
+        return links, compact_tree, recoded
 
     def record_topology(self, scene: DeviceScene, marks: DeviceArray) -> Tree:
         """Compact indices and per-patch arrays of T slots (NP stays on the device); the
@@ -178,7 +204,7 @@ class LinkCreationPlan(RefinementPlan):
 
     def result(self, status: ReplayStatus) -> tuple[Links, Tree, Recoded, int]:
         """(links, tree, recoded, rounds) of the replay that reported ``status``, host counts
-        from the status; the arrays are the replay's (the next replay allocates anew)."""
+        from the status; the arrays are the recording's (the next replay overwrites them)."""
         links, compact_tree, recoded = self.outputs
         fields = (recoded.src, recoded.dst, recoded.kind, recoded.sender, recoded.weight,
                   recoded.dist)

@@ -173,6 +173,12 @@ class Programs:
             raise KeyError(f"program {program!r} has no kernel {name!r}; "
                            f"it has {sorted(built.kernels)}") from None
 
+    def new_kernel(self, program: str, name: str) -> cl.Kernel:
+        """A new kernel object for ``name`` of ``program``, its arguments its own (a recorded
+        launch sets them once and keeps them)."""
+        self.kernel(program, name)  # the same KeyError for an unknown name
+        return cl.Kernel(self._get(program).program, name)
+
     def build(self, names: tuple[str, ...] | None = None) -> dict[str, float]:
         """Builds ``names`` (all programs by default) now; returns seconds per program built by
         this call (0 for programs already cached)."""

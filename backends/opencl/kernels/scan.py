@@ -109,10 +109,9 @@ def exclusive_scan(runtime: Runtime, variant: str, values: DeviceArray, n: int,
     program, dtype = VARIANTS[variant]
     out = runtime.empty(n + 1, dtype)
     if n == 0:
-        zero = np.zeros(1, dtype)
-        cl.enqueue_fill_buffer(runtime.queue, out.buffer, zero, 0, zero.nbytes)
+        runtime.fill(out, 0)
         if total_at is not None:
-            cl.enqueue_fill_buffer(runtime.queue, total_at.buffer, zero, 0, zero.nbytes)
+            runtime.fill(total_at, 0)
         return out
     scan = _tiled if flavour(runtime) == "tiled" else _chunked
     scan(runtime, program, values, n, n_at, total_at, out)

@@ -1,0 +1,110 @@
+"""OpenCL's recorded command sequences (``device_recording``): a replay computes what the live
+run did on the buffers' current contents, a recording's temporaries are reused within it and
+never handed outside it, reading the device while recording raises, and a fast link creation
+replays without converting or setting a single kernel argument."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+cl = pytest.importorskip("pyopencl")
+
+from backends.opencl import OpenCLBackend
+from backends.opencl.kernels.scan import exclusive_scan
+from framework.core.config import LinkConfig
+from framework.core.geometry import SceneGeometry
+from framework.flow.pipeline import create_links, untimed
+from framework.harness.runs import link_creation
+from tests.conftest import cornell_box
+
+DEVICES = [d.name for d in OpenCLBackend.devices()]
+
+
+@pytest.fixture(scope="module")
+def runtime():
+    if not DEVICES:
+        pytest.skip("no OpenCL device present")
+    return OpenCLBackend(DEVICES[0]).runtime
+
+
+def _scan_of(values: np.ndarray) -> np.ndarray:
+    return np.concatenate([[0], np.cumsum(values)]).astype(np.int32)
+
+
+def test_a_replay_scans_the_inputs_current_contents(runtime):
+    rng = np.random.default_rng(3)
+    first = rng.integers(0, 2, 5000).astype(np.int8)
+    values = runtime.upload(first)
+    total = runtime.empty(1, np.int32)
+    with runtime.recording() as recorded:
+        out = exclusive_scan(runtime, "flag", values, first.size, None, total)
+    runtime.finish()
+    assert recorded.launches >= 1
+    for _ in range(2):
+        again = rng.integers(0, 2, first.size).astype(np.int8)
+        runtime.copy(values, runtime.upload(again), again.size)
+        recorded.replay()
+        np.testing.assert_array_equal(runtime.to_host(out), _scan_of(again))
+        assert runtime.read_item(total, 0) == again.sum()
+
+
+def test_an_empty_scan_is_recorded_too(runtime):
+    """The zero fills of a scan of length 0 are commands of the recording, not run once."""
+    values = runtime.full(4, np.int8, 1)
+    total = runtime.full(1, np.int32, 7)
+    with runtime.recording() as recorded:
+        out = exclusive_scan(runtime, "flag", values, 0, None, total)
+    runtime.fill(total, 7)
+    recorded.replay()
+    assert runtime.read_item(total, 0) == 0 and runtime.read_item(out, 0) == 0
+
+
+def test_temporaries_are_reused_within_a_recording_only(runtime):
+    with runtime.recording() as recorded:
+        temporary = runtime.empty(1000, np.int32)
+        handle = temporary.buffer.int_ptr
+        del temporary
+        again = runtime.empty(1000, np.int32)
+        assert again.buffer.int_ptr == handle
+        del again
+    outside = [runtime.empty(1000, np.int32) for _ in range(4)]
+    assert handle not in {array.buffer.int_ptr for array in outside}
+    assert recorded.nbytes >= 4000
+    assert runtime.live_bytes() >= recorded.nbytes
+
+
+@pytest.mark.parametrize("read", ["to_host", "read_item"])
+def test_reading_the_device_while_recording_raises(runtime, read):
+    array = runtime.full(2, np.int32, 1)
+    with runtime.recording(), pytest.raises(RuntimeError, match="while recording"):
+        getattr(runtime, read)(*((array,) if read == "to_host" else (array, 0)))
+
+
+def test_recordings_do_not_nest(runtime):
+    with runtime.recording(), pytest.raises(RuntimeError, match="already recording"):
+        with runtime.recording():
+            pass
+
+
+@pytest.mark.parametrize("method", ["ar", "iv"])
+def test_fast_link_creation_replays_without_setting_arguments(monkeypatch, method):
+    """The second fast call replays the recording: no kernel is looked up, no argument set,
+    and the links, tree and recoded links equal the staged run's."""
+    if not DEVICES:
+        pytest.skip("no OpenCL device present")
+    backend = OpenCLBackend(DEVICES[0])
+    config = LinkConfig(64, 1 / 256, method, push_down=1)
+    _, staged = link_creation(backend, cornell_box(), config, "staged")
+    geometry = SceneGeometry.build(cornell_box(), config)
+    timer = untimed(backend)
+    scene = create_links(backend, geometry, timer, "fast").scene    # observes, plans, records
+    programs = backend.runtime.programs
+    for name in ("kernel", "new_kernel"):
+        monkeypatch.setattr(programs, name, lambda *a: pytest.fail("a kernel looked up"))
+    monkeypatch.setattr(cl.Kernel, "set_args", lambda *a: pytest.fail("arguments set"))
+    fast = create_links(backend, geometry, timer, "fast", scene)
+    monkeypatch.undo()
+    assert backend.links_to_host(fast.links).as_set() == staged.links.as_set()
+    np.testing.assert_array_equal(backend.tree_to_host(fast.tree).key, staged.tree.key)
+    assert backend.recoded_to_host(fast.recoded).src.size == staged.recoded.src.size
