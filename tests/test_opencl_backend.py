@@ -365,3 +365,23 @@ def test_level_lists_hold_each_levels_inner_patches(backend, scene_name):
         got = backend.runtime.to_host(parents)
         np.testing.assert_array_equal(np.sort(got), want, err_msg=f"level {level}")
     assert sum(count > 0 for count in levels.counts) >= 3
+
+
+def test_scenes_of_one_layout_share_its_arrays_only(backend):
+    """A moved scene with the same TREE layout reuses the layout arrays (node ids, roots, ...)
+    and gets face records of its own; another configuration uploads its own layout."""
+    from framework.core.geometry import SceneGeometry
+    from framework.harness.animation_file import load_animated_scenario
+    from tests.conftest import ROOT
+
+    animation = load_animated_scenario(ROOT / "scenarios" / "dynamic.yaml").animation
+    config = LinkConfig(16, 1 / 64, "ar")
+    first = backend.upload(SceneGeometry.build(animation.frame(0.0), config))
+    moved = backend.upload(SceneGeometry.build(animation.frame(0.3), config))
+    for name in ("tree_offset", "face_levels", "node_ids", "cosine_weight", "roots"):
+        assert getattr(moved, name) is getattr(first, name), name
+    assert moved.faces.buffer.int_ptr != first.faces.buffer.int_ptr
+    runtime = backend.runtime
+    assert not np.array_equal(runtime.to_host(moved.faces), runtime.to_host(first.faces))
+    other = backend.upload(SceneGeometry.build(animation.frame(0.0), LinkConfig(4, 1 / 64, "ar")))
+    assert other.cosine_weight is not first.cosine_weight

@@ -19,6 +19,7 @@ from backends.opencl import device, fast, light, recode, reduce, refine, render,
 from backends.opencl.device import find_device
 from backends.opencl.device_runtime import Runtime
 from framework.core.delegate import delegate_stages
+from framework.core.geometry import SceneGeometry
 from framework.core.stages import Backend, Capabilities, DeviceInfo, StageGroup
 
 
@@ -29,7 +30,7 @@ def _runtime(backend: OpenCLBackend) -> tuple:
 
 @delegate_stages(device, "prepare", "copy_probe", "cache_flusher", "synchronize", "clock",
                  "peak_memory_bytes", "reset_peak_memory", context=_runtime)
-@delegate_stages(scene, "upload", "initial_links", context=_runtime)
+@delegate_stages(scene, "initial_links", context=_runtime)
 @delegate_stages(refine, "oracle", "scan", "refine", "num_links", "links_to_host",
                  context=_runtime)
 @delegate_stages(tree, "mark_used_patches", "compute_topology", "push_down", "num_patches",
@@ -84,8 +85,13 @@ class OpenCLBackend(Backend):
         return device.absent_devices()
 
     def release_caches(self) -> None:
-        """Drops the fast paths' capacity plans (``fast.fused_paths``)."""
+        """Drops the fast paths' capacity plans (``fast.fused_paths``) and the uploaded
+        layouts (``scene.Layouts``)."""
         self._fused = fast.fused_paths(self, self.runtime)
+        self._layouts = scene.Layouts()
+
+    def upload(self, geometry: SceneGeometry) -> scene.DeviceScene:
+        return scene.upload(self.runtime, geometry, self._layouts)
 
     def fused(self, group: StageGroup) -> Callable[..., Any] | None:
         return self._fused.get(group)

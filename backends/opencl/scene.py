@@ -12,6 +12,7 @@ from backends.opencl import patch
 from backends.opencl.device_runtime import DeviceArray, Runtime
 from framework.core.errors import LinkbenchError
 from framework.core.geometry import SceneGeometry
+from framework.flow.recent import Recent
 
 INT32_LIMIT = 2 ** 31 - 1
 LINK_DTYPE = np.dtype((np.int32, 2))
@@ -120,26 +121,70 @@ class Recoded:
     count_at: DeviceArray | None = None
 
 
-def upload(runtime: Runtime, geometry: SceneGeometry) -> DeviceScene:
+@dataclass(frozen=True)
+class Layout:
+    """The device arrays of a scene that depend only on its TREE layout and bin table, not on
+    where its faces are: tree_offset int32 (F + 1), face_levels int32 (F), node_ids int4 (T),
+    cosine_weight float32 (n/2), roots int2 (F (F - 1)). No kernel writes them, so every scene
+    of the layout shares one copy (``Layouts``)."""
+
+    tree_offset: DeviceArray
+    face_levels: DeviceArray
+    node_ids: DeviceArray
+    cosine_weight: DeviceArray
+    roots: Links
+
+
+class Layouts(Recent[Layout]):
+    """The ``Layout`` of the most recent layouts by ``layout_key``, so that the frames of a
+    moving scene upload only their face, material and light records."""
+
+    SIZE = 4
+
+    def __init__(self):
+        super().__init__(self.SIZE)
+
+
+def layout_key(geometry: SceneGeometry) -> tuple:
+    """What a ``Layout`` is made of: the TREE offsets and levels and the bins' weights."""
+    return (geometry.tree.offset.tobytes(), geometry.tree.levels.tobytes(),
+            geometry.bins.cosine_weight.tobytes())
+
+
+def upload_layout(runtime: Runtime, geometry: SceneGeometry) -> Layout:
+    """The layout arrays of ``geometry`` on the device (``node_ids`` computed there)."""
+    sender, receiver = geometry.initial_links
+    roots = np.stack([sender, receiver], axis=1).astype(np.int32)
+    tree_offset = runtime.upload(geometry.tree.offset.astype(np.int32))
+    return Layout(tree_offset=tree_offset,
+                  face_levels=runtime.upload(geometry.tree.levels.astype(np.int32)),
+                  node_ids=patch.node_ids(runtime, geometry, tree_offset),
+                  cosine_weight=runtime.upload(geometry.bins.cosine_weight.astype(np.float32)),
+                  roots=Links(_upload_links(runtime, roots), roots.shape[0]))
+
+
+def upload(runtime: Runtime, geometry: SceneGeometry,
+           layouts: Layouts | None = None) -> DeviceScene:
     """Copies faces, materials, lights, TREE layout, bin weights and the root links to the
-    device.
+    device; the layout arrays come from ``layouts`` where it holds them (shared with the
+    scenes uploaded before), and are added to it otherwise.
 
     Raises:
         IndexRangeError: the TREE has more nodes than int32 indices reach.
     """
     check_int32("the TREE size", geometry.tree.size)
-    sender, receiver = geometry.initial_links
-    roots = np.stack([sender, receiver], axis=1).astype(np.int32)
-    tree_offset = runtime.upload(geometry.tree.offset.astype(np.int32))
-    node_ids = patch.node_ids(runtime, geometry, tree_offset)
+    if layouts is None:
+        layout = upload_layout(runtime, geometry)
+    else:
+        layout = layouts.take(layout_key(geometry), lambda: upload_layout(runtime, geometry))
     return DeviceScene(
         geometry=geometry,
         faces=runtime.upload(patch.face_table(geometry)),
-        tree_offset=tree_offset,
-        node_ids=node_ids,
-        face_levels=runtime.upload(geometry.tree.levels.astype(np.int32)),
-        cosine_weight=runtime.upload(geometry.bins.cosine_weight.astype(np.float32)),
-        roots=Links(_upload_links(runtime, roots), roots.shape[0]),
+        tree_offset=layout.tree_offset,
+        node_ids=layout.node_ids,
+        face_levels=layout.face_levels,
+        cosine_weight=layout.cosine_weight,
+        roots=layout.roots,
         materials=runtime.upload(patch.material_table(geometry)),
         lights=runtime.upload(patch.light_table(geometry)),
         faces64=(runtime.upload(patch.face_table64(geometry)) if runtime.bin_search_double
