@@ -12,7 +12,7 @@ from typing import Any
 import warp as wp
 
 from backends.warp import device as warp_device
-from backends.warp import fast, light, recode, reduce, refine, render, scene, tree
+from backends.warp import fast, light, recode, reduce, refine, render, scene, tree, upload
 from backends.warp.scene import WarpScene
 from framework.core.delegate import delegate_stages
 from framework.core.geometry import SceneGeometry
@@ -80,7 +80,7 @@ class WarpBackend(Backend):
         scene arrays."""
         self._fused = fast.fused_paths(self)
         self._light_states = light.StatePool()
-        self._uploads = scene.UploadPool()
+        self._uploads = upload.UploadPool()
 
     def warmup(self) -> float:
         """Loads (compiling if not cached) every kernel module of this backend on the device.
@@ -106,4 +106,4 @@ class WarpBackend(Backend):
         return self._fused.get(group)
 
     def upload(self, geometry: SceneGeometry) -> WarpScene:
-        return scene.upload(geometry, self.device, self._uploads)
+        return upload.upload(geometry, self.device, self._uploads)

@@ -1,17 +1,14 @@
-"""The Warp backend's own objects (device arrays with their lengths), the scene upload and the
-queue of root links."""
+"""The Warp backend's own objects (device arrays with their lengths) and the queue of root links;
+the upload is in ``upload``."""
 
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass
 
-import numpy as np
 import warp as wp
 
 from backends.warp.kernels import refine as kf
-from backends.warp.kernels.light import AreaLight
-from backends.warp.patch import METHOD_AR, METHOD_IV, Face, SceneData
+from backends.warp.patch import SceneData
 from framework.core.geometry import SceneGeometry
 
 INT32_LIMIT = 2 ** 31 - 1
@@ -154,105 +151,6 @@ class WarpRecoded:
 
     length = _counted_length
     launch_dim = _counted_launch_dim
-
-
-def _face_records(geometry: SceneGeometry) -> np.ndarray:
-    """(F,) NumPy records in the layout of the ``Face`` struct (one vectorised fill, no
-    per-face Python objects: a dynamic scene uploads its faces every frame)."""
-    faces = geometry.faces
-    records = np.zeros(faces.count, dtype=np.dtype(Face.numpy_dtype()))
-    for name in ("origin", "u", "v", "normal", "tangent", "bitangent"):
-        vectors = getattr(faces, name)
-        records[name] = vectors
-        records[name + "64"] = vectors
-    records["area"] = faces.area
-    records["levels"] = geometry.tree.levels
-    records["box_min"] = faces.box_min
-    records["box_max"] = faces.box_max
-    return records
-
-
-class UploadPool:
-    """Device arrays of uploaded scenes that are gone, by (device, role, dtype, length), for the
-    next upload of that layout to fill in place: the frames of a moving scene then live in the same
-    device memory, so a graph captured on one frame's arrays (the fused bounce) replays on the
-    next. An array comes back only when the WarpScene that held it has been freed, so no live
-    scene's arrays are ever overwritten. At most ``SPARE`` arrays are kept per key."""
-
-    SPARE = 2
-
-    def __init__(self):
-        self.spare: dict[tuple, list[wp.array]] = {}
-
-    @staticmethod
-    def _key(device: str, role: str, dtype, length: int) -> tuple:
-        return (str(device), role, dtype, length)
-
-    def filled(self, role: str, values: np.ndarray, dtype, device: str) -> wp.array:
-        """A (len(values),) ``dtype`` array on ``device`` holding ``values``: a spare one of
-        the same ``role`` (which scene array it is) filled in place, else a new one."""
-        spares = self.spare.get(self._key(device, role, dtype, len(values)))
-        if not spares:
-            return wp.array(values, dtype=dtype, device=device)
-        array = spares.pop()
-        array.assign(values)
-        return array
-
-    def give_back(self, arrays: dict[str, wp.array]) -> None:
-        """The arrays of a freed scene by role (called by its finalizer)."""
-        for role, array in arrays.items():
-            key = self._key(array.device, role, array.dtype, array.shape[0])
-            spares = self.spare.setdefault(key, [])
-            if len(spares) < self.SPARE:
-                spares.append(array)
-
-
-def upload(geometry: SceneGeometry, device: str, pool: UploadPool | None = None) -> WarpScene:
-    """Copies faces, the TREE layout and the bin table to ``device`` (float32 / int32), into
-    spare arrays of ``pool`` where it has them (and back to it when the scene is freed).
-
-    Raises:
-        ValueError: the TREE or the bins of the compact tree do not fit int32 indices.
-    """
-    tree_size = geometry.tree.size
-    half = geometry.config.front_bins
-    if tree_size * half > INT32_LIMIT:
-        raise ValueError(f"TREE of {tree_size} nodes x {half} front bins = {tree_size * half} "
-                         f"bins exceeds the int32 indices of the warp backend ({INT32_LIMIT})")
-    pool = pool or UploadPool()
-    faces = geometry.faces
-
-    arrays: dict[str, wp.array] = {}
-
-    def put(role: str, values: np.ndarray, dtype) -> wp.array:
-        arrays[role] = pool.filled(role, values, dtype, device)
-        return arrays[role]
-
-    data = SceneData()
-    data.faces = put("faces", _face_records(geometry), Face)
-    data.offset = put("offset", geometry.tree.offset.astype(np.int32), wp.int32)
-    data.num_faces = faces.count
-    data.omega_bin = float(geometry.bins.omega_bin)
-    data.k = geometry.bins.k
-    data.half = half
-    data.method = METHOD_AR if geometry.config.method == "ar" else METHOD_IV
-    data.cosine_weight = put("cosine_weight", geometry.bins.cosine_weight.astype(np.float32),
-                             wp.float32)
-    scene = WarpScene(geometry=geometry, data=data, device=device, tree_size=tree_size,
-                      albedo=put("albedo", faces.albedo.astype(np.float32), wp.vec3),
-                      emission=put("emission", faces.emission.astype(np.float32), wp.vec3),
-                      lights=put("lights", _light_records(geometry), AreaLight))
-    weakref.finalize(scene, pool.give_back, arrays)
-    return scene
-
-
-def _light_records(geometry: SceneGeometry) -> np.ndarray:
-    """(L,) NumPy records in the layout of the ``AreaLight`` struct."""
-    lights = geometry.lights
-    records = np.zeros(lights.count, dtype=np.dtype(AreaLight.numpy_dtype()))
-    for name in ("origin", "u", "v", "normal", "area", "radiance"):
-        records[name] = getattr(lights, name)
-    return records
 
 
 def empty_links(capacity: int, device: str) -> WarpLinks:
