@@ -229,3 +229,40 @@ def test_the_sweep_releases_backend_caches_before_every_point(tmp_path, monkeypa
     for job in jobs:
         sweep.run_job(job)
     assert len(calls) == len(jobs) > 1
+
+
+class _Metered(ReferenceBackend):
+    """The reference with a simulated device memory: 50 B of scene, and per link creation
+    (its ``mark_used_patches`` call) a transient of 100 B; the staged mode's warm-up keeps 30 B
+    of results, the fast mode's warm-up keeps 70 B of plan after a 10 kB observation."""
+
+    def __init__(self):
+        super().__init__("cpu")
+        self.used, self.high, self.calls = 50, 50, 0
+
+    def memory_in_use_bytes(self):
+        return self.used
+
+    def peak_memory_bytes(self):
+        return self.high
+
+    def reset_peak_memory(self):
+        self.high = self.used
+
+    def mark_used_patches(self, scene, links):
+        self.calls += 1
+        kept, transient = {2: (30, 100), 5: (70, 10_000)}.get(self.calls, (0, 100))
+        self.high = max(self.high, self.used + kept + transient)
+        self.used += kept
+        return super().mark_used_patches(scene, links)
+
+
+def test_link_creation_memory_is_its_own_and_its_steady_state():
+    """Calls: the first run, then staged (warm-up, 2 repetitions), then fast (the same): the
+    LC peak is the fast repetitions' (the 10 kB warm-up observation is only in the point's
+    peak), and what link creation owns excludes the scene and the staged results."""
+    measure = Measure(modes=("staged", "fast"), warmup=1, repeats=2, bounces=0, check=False)
+    m = measure_point(_Metered(), _geometry(), measure, None)
+    assert m.lc_peak_bytes == 50 + 30 + 70 + 100
+    assert m.lc_own_bytes == 70 + 100
+    assert m.peak_bytes == 50 + 30 + 70 + 10_000

@@ -29,7 +29,8 @@ def _runtime(backend: OpenCLBackend) -> tuple:
 
 
 @delegate_stages(device, "prepare", "copy_probe", "cache_flusher", "synchronize", "clock",
-                 "peak_memory_bytes", "reset_peak_memory", context=_runtime)
+                 "peak_memory_bytes", "reset_peak_memory", "memory_in_use_bytes",
+                 context=_runtime)
 @delegate_stages(scene, "initial_links", context=_runtime)
 @delegate_stages(refine, "oracle", "scan", "refine", "num_links", "links_to_host",
                  context=_runtime)

@@ -192,6 +192,11 @@ def peak_memory_bytes(runtime: Runtime) -> int | None:
     return runtime.peak_bytes
 
 
+def memory_in_use_bytes(runtime: Runtime) -> int:
+    """Bytes in use now, as ``peak_memory_bytes`` counts them (``Runtime.live_bytes``)."""
+    return runtime.live_bytes()
+
+
 def reset_peak_memory(runtime: Runtime) -> None:
     """Starts the peak from the bytes in use now."""
     runtime.peak_bytes = runtime.live_bytes()

@@ -157,6 +157,11 @@ class Backend(abc.ABC):
     def reset_peak_memory(self) -> None:
         """Starts a new peak-memory window (no-op where unknown)."""
 
+    def memory_in_use_bytes(self) -> int | None:
+        """Device memory in use now, counted as ``peak_memory_bytes`` counts it, or None if
+        unknown (the harness then reports no link-creation memory of its own)."""
+        return None
+
     def prepare(self, scene: Any) -> None:
         """Compiles or loads the kernels or programs that ``scene`` needs (JIT, program build,
         module load), so that the harness times it apart as ``build``. Default: nothing."""

@@ -60,6 +60,7 @@ class PointMeasurement:
     peak_bytes: int | None
     error: str | None = None
     lc_peak_bytes: int | None = None
+    lc_own_bytes: int | None = None
     gates: dict[str, Comparison] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
 
@@ -122,12 +123,53 @@ def _first_run(backend: Backend, geometry: SceneGeometry) -> tuple[list[Row], An
     return rows_of(times, "staged", "first", 0, HOST_TIMING), scene, result
 
 
+@dataclass
+class ModeMemory:
+    """Device memory of one mode's link creation: ``in_use`` as the mode begins (the scene,
+    earlier modes' results), the warm-up's peak (a fused path's first call observes and plans
+    there), and ``peak``, the high water of the timed repetitions (plans built, the steady
+    state). None where the backend cannot say."""
+
+    backend: Backend
+    in_use: int | None = None
+    warmup_peak: int | None = None
+    peak: int | None = None
+
+    def begin(self) -> None:
+        self.backend.reset_peak_memory()
+        self.in_use = self.backend.memory_in_use_bytes()
+
+    def warmed(self) -> None:
+        self.warmup_peak = self.backend.peak_memory_bytes()
+        self.backend.reset_peak_memory()
+
+    def end(self) -> None:
+        self.peak = self.backend.peak_memory_bytes()
+
+    @property
+    def highest(self) -> int | None:
+        return _larger(self.warmup_peak, self.peak)
+
+    @property
+    def own(self) -> int | None:
+        """What the repetitions add to what was in use as the mode began: the link
+        creation's plans, temporaries and results."""
+        if self.peak is None or self.in_use is None:
+            return None
+        return max(self.peak - self.in_use, 0)
+
+
 def _measure_mode(backend: Backend, geometry: SceneGeometry, scene: Any, measure: Measure,
-                  mode: str, cache: CacheControl) -> tuple[list[Row], LinkCreation]:
+                  mode: str, cache: CacheControl, memory: ModeMemory | None = None
+                  ) -> tuple[list[Row], LinkCreation]:
     """Warm-up then repetitions of one mode (each after ``cache.before``, where cold); rows
-    carry the backend's bytes where known."""
+    carry the backend's bytes where known. ``memory`` (where given) begins before the
+    warm-up, is ``warmed`` after it and ends after the repetitions."""
+    memory = memory or ModeMemory(backend)
+    memory.begin()
     for _ in range(measure.warmup):
         run_link_creation(backend, geometry, scene, mode)
+    memory.warmed()
     results: list[LinkCreation] = []  # only the last: earlier ones' device memory is freed
 
     def once() -> dict[str, float]:
@@ -136,6 +178,7 @@ def _measure_mode(backend: Backend, geometry: SceneGeometry, scene: Any, measure
         return times
 
     samples = repeat(once, measure, LINK_CREATION, cache.before)
+    memory.end()
     moved = {LINK_CREATION: backend.bytes_moved(StageGroup.LINK_CREATION, scene,
                                                 results[-1].counts)}
     method = backend.clock().method
@@ -180,9 +223,10 @@ def measure_point(backend: Backend, geometry: SceneGeometry, measure: Measure,
     and that mode's light) and gated against the reference after the point's measurements
     (``PointMeasurement.gates``), so that the reference's work never falls between timed
     runs. ``peak_bytes`` is the peak device memory over all of it (from after the probe);
-    ``lc_peak_bytes`` the peak during the last mode's link-creation runs alone (its window
-    starts with that mode, so what earlier modes freed does not count; what stays allocated,
-    the uploaded scene and a fast path's buffers, does).
+    ``lc_peak_bytes`` the peak during the last mode's timed link-creation runs (its window
+    opens after that mode's warm-up, so what earlier modes freed does not count; what stays
+    allocated, the uploaded scene, earlier modes' results and a fast path's buffers, does);
+    ``lc_own_bytes`` that peak less what was in use as the mode began (``ModeMemory.own``).
 
     Raises:
         Exception: whatever a backend's link-creation stage raises (the sweep records the point
@@ -197,13 +241,13 @@ def measure_point(backend: Backend, geometry: SceneGeometry, measure: Measure,
     hosts = {"first": host_copies(backend, result)} if check else {}
     point_peak = backend.peak_memory_bytes()
     per_mode: dict[str, LinkCreation] = {}
-    lc_peak = None
+    memory = ModeMemory(backend)
     for mode in measure.modes:
-        backend.reset_peak_memory()
-        mode_rows, per_mode[mode] = _measure_mode(backend, geometry, scene, measure, mode, cache)
+        memory = ModeMemory(backend)
+        mode_rows, per_mode[mode] = _measure_mode(backend, geometry, scene, measure, mode, cache,
+                                                  memory)
         rows += mode_rows
-        lc_peak = backend.peak_memory_bytes()
-        point_peak = _larger(point_peak, lc_peak)
+        point_peak = _larger(point_peak, memory.highest)
         if check:  # read back now: a fused path's buffers are reused by its next call
             hosts[mode] = host_copies(backend, per_mode[mode])
     light_rows, lights, error = _light(backend, geometry, per_mode, measure, check, cache)
@@ -213,7 +257,7 @@ def measure_point(backend: Backend, geometry: SceneGeometry, measure: Measure,
     return PointMeasurement(rows=rows + light_rows,
                             result=_with_staged_counts(per_mode, measure.modes[-1]),
                             comparison=combined(gates), peak_bytes=peak, error=error,
-                            lc_peak_bytes=lc_peak, gates=gates,
+                            lc_peak_bytes=memory.peak, lc_own_bytes=memory.own, gates=gates,
                             notes=[cache.note] if cache.note else [])
 
 

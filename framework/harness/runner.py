@@ -147,7 +147,8 @@ def unavailable_backends() -> dict[str, str]:
 
 def _summary(job: Job, run_id: str, scenario: Scenario, status: str, counts: Any = None,
              peak: int | None = None, mismatched: int = 0, notes: str = "",
-             lc_peak: int | None = None, tree_size: int | None = None,
+             lc_peak: int | None = None, lc_own: int | None = None,
+             tree_size: int | None = None,
              queue_lengths: tuple[int, ...] = (), gates: str = "",
              throttled: bool | None = None) -> dict[str, Any]:
     """One point's summary row (``framework.harness.results.SUMMARY_COLUMNS``); ``queue_lengths`` is
@@ -162,7 +163,8 @@ def _summary(job: Job, run_id: str, scenario: Scenario, status: str, counts: Any
             "NL": getattr(counts, "num_links", None),
             "NL_before_reduction": getattr(counts, "num_links_before_reduction", None),
             "MB": getattr(counts, "megabytes", None), "rounds": getattr(counts, "rounds", None),
-            "peak_bytes": peak, "lc_peak_bytes": lc_peak, "tree_size": tree_size,
+            "peak_bytes": peak, "lc_peak_bytes": lc_peak, "lc_own_bytes": lc_own,
+            "tree_size": tree_size,
             "queue_lengths": ";".join(str(n) for n in queue_lengths),
             "mismatched_links": mismatched, "notes": notes, "gates": gates,
             "cache": scenario.measure.cache, "throttled": throttled, "host": platform.node(),
@@ -232,7 +234,7 @@ class Sweep:
         summary = _summary(job, self.run_id, self.scenario, _status(job, m, check),
                            m.result.counts, m.peak_bytes,
                            m.comparison.mismatched_links if m.comparison else 0,
-                           "; ".join(_notes(m)), lc_peak=m.lc_peak_bytes,
+                           "; ".join(_notes(m)), lc_peak=m.lc_peak_bytes, lc_own=m.lc_own_bytes,
                            tree_size=geometry.tree.size,
                            queue_lengths=m.result.counts.queue_lengths,
                            gates=";".join(f"{name}={'ok' if gate.ok else 'mismatch'}"

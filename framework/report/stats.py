@@ -73,7 +73,9 @@ def derived(rows: pd.DataFrame, summaries: pd.DataFrame, stats: pd.DataFrame) ->
 
     Columns added to the summary's: mode, LC_ms, LC_min_ms, LC_rel_iqr, first_ms, timing,
     links_per_s (NL / LC), peak_MB, bytes_per_link (peak device memory / NL), lc_peak_MB and
-    lc_bytes_per_link (the same during link creation alone, where recorded), floor_bytes_per_link
+    lc_bytes_per_link (the same during link creation alone, where recorded), lc_own_MB and
+    lc_own_bytes_per_link (what link creation adds to what was in use, where recorded),
+    floor_bytes_per_link
     (32 B per link plus the bins, NP x n x 16 B, per link), moved_GBps
     (bytes the backend says it moved / LC), copy_GBps, roofline (moved / copy bandwidth), and
     light_moved_GBps / light_roofline the same for the last ITK (K bounces).
@@ -86,13 +88,16 @@ def derived(rows: pd.DataFrame, summaries: pd.DataFrame, stats: pd.DataFrame) ->
     table = table.merge(copy_bandwidth(rows), on=["backend", "device"], how="left")
     nl = pd.to_numeric(table["NL"], errors="coerce")
     peak = pd.to_numeric(table["peak_bytes"], errors="coerce")
-    lc_peak = pd.to_numeric(table["lc_peak_bytes"], errors="coerce") \
-        if "lc_peak_bytes" in table else pd.Series(np.nan, index=table.index)
+    lc_peak, lc_own = (pd.to_numeric(table[column], errors="coerce") if column in table
+                       else pd.Series(np.nan, index=table.index)
+                       for column in ("lc_peak_bytes", "lc_own_bytes"))
     table["links_per_s"] = nl / (table["LC_ms"] * 1e-3)
     table["peak_MB"] = peak / 2 ** 20
     table["lc_peak_MB"] = lc_peak / 2 ** 20
     table["bytes_per_link"] = peak / nl
     table["lc_bytes_per_link"] = lc_peak / nl
+    table["lc_own_MB"] = lc_own / 2 ** 20
+    table["lc_own_bytes_per_link"] = lc_own / nl
     bins_bytes = pd.to_numeric(table["MB"], errors="coerce") * 2 ** 20  # NP x n x 16 B
     table["floor_bytes_per_link"] = (32 * nl + bins_bytes) / nl
     table["moved_GBps"] = pd.to_numeric(table["bytes"], errors="coerce") / table["LC_ms"] / 1e6

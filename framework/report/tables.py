@@ -185,7 +185,8 @@ DERIVED_COLUMNS = {"backend": "backend", "device": "device", "bins": "bins", "a_
                    "LC_rel_iqr": "LC IQR %", "first_ms": "first run ms",
                    "links_per_s": "Mlinks/s", "peak_MB": "peak MB",
                    "bytes_per_link": "B/link", "lc_peak_MB": "LC peak MB",
-                   "lc_bytes_per_link": "LC B/link", "floor_bytes_per_link": "32 B/link + bins",
+                   "lc_bytes_per_link": "LC B/link", "lc_own_bytes_per_link": "LC own B/link",
+                   "floor_bytes_per_link": "32 B/link + bins",
                    "moved_GBps": "moved GB/s", "copy_GBps": "copy GB/s", "roofline": "roofline",
                    "light_moved_GBps": "light GB/s", "light_roofline": "light roofline"}
 
@@ -202,7 +203,9 @@ def derived_table(m: Measurements) -> Table:
              "allocations included",
              "peak MB: peak device memory over the point (backend's count; - where unknown); "
              "B/link: peak bytes per link; LC peak MB, LC B/link: the same during link "
-             "creation alone (the last mode measured); 32 B/link + bins: the memory target, "
+             "creation alone (the last mode's timed runs); LC own B/link: what those runs "
+             "add to what was in use as the mode began (its plans, temporaries and results; "
+             "the scene and earlier modes' results excluded); 32 B/link + bins: the memory target, "
              "32 B per final link plus NP x n x 16 B of bins, per link; moved GB/s: bytes the "
              "backend says link creation moves, over LC; copy GB/s: measured device copy "
              "bandwidth (read + write); roofline: moved / copy bandwidth; light GB/s, light "
