@@ -94,6 +94,9 @@ class RefinementPlan:
         self.rounds = wp.zeros(1, dtype=wp.int32, device=device)
         self.links = empty_links(capacities.links, device)
         self.status = wp.zeros(STATUS_WORDS, dtype=wp.int32, device=device)
+        on_host = not wp.get_device(device).is_cuda
+        self.host_status = self.status if on_host else wp.zeros(
+            STATUS_WORDS, dtype=wp.int32, device="cpu", pinned=True)
         self.cursor = wp.zeros(1, dtype=wp.int64, device=device)
         self.unmarked = wp.empty(0, dtype=wp.int32, device=device)  # a refinement flags nothing
         self.graph = None
@@ -171,14 +174,17 @@ class RefinementPlan:
             wp.copy(self.status, source, dest_offset=slot, count=1)
 
     def replay(self, scene: WarpScene) -> ReplayStatus:
-        """Refreshes the scene arrays, runs the plan and reads its status (one small read)."""
+        """Refreshes the scene arrays, runs the plan and reads its status (one small read, on
+        CUDA into the plan's pinned host words)."""
         wp.copy(self.data.faces, scene.data.faces)
         if self.graph is not None:
             wp.capture_launch(self.graph)
         else:
             self.record()
-        values = self.status.numpy()
-        return ReplayStatus.from_words(values)
+        if self.host_status is not self.status:
+            wp.copy(self.host_status, self.status)
+            wp.synchronize_stream(wp.get_device(self.device).stream)
+        return ReplayStatus.from_words(self.host_status.numpy())
 
     def result(self, status: ReplayStatus) -> tuple[WarpLinks, int]:
         """(links, rounds) of the replay that reported ``status``; the links live in the
