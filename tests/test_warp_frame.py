@@ -1,9 +1,12 @@
 """The Warp backend's per-frame buffers: upload slots refilled in place for a moved scene (never
-a live scene's)."""
+a live scene's), and the graphs of direct light, init light, bounce and render keyed by the
+same arrays frame after frame (on CUDA: one capture each for a whole animation)."""
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -11,9 +14,12 @@ import pytest
 wp = pytest.importorskip("warp")
 
 from backends.warp import WarpBackend
+from backends.warp.graphs import Graphs
 from backends.warp.upload import UploadPool, upload
 from framework.core.config import LinkConfig
 from framework.core.geometry import SceneGeometry
+from framework.core.stages import StageGroup
+from framework.dynamic.frames import frame_camera, run_frames
 from framework.harness.animation_file import load_animated_scenario
 from tests.conftest import ROOT
 
@@ -87,3 +93,76 @@ def test_a_slot_serves_one_layout():
     other = upload(fine, "cpu", pool)              # another TREE layout and bin table
     assert not set(pointers) & set(_pointers(other))
     _assert_uploaded(other, fine)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_the_frames_of_a_moving_scene_replay_one_graph_per_stage(device, monkeypatch):
+    """After the warm-up frame (the staged observation, on its own tree and link arrays) every
+    frame gives direct light, init light and the render the same keys, so on CUDA each is
+    captured once (the bounce's keys, sized by the links' capacity on CUDA only, are checked in
+    test_warp_backend)."""
+    keys: list[tuple] = []
+    run = Graphs.run
+
+    def recording(self, on, key, issue):
+        keys.append(key)
+        return run(self, on, key, issue)
+    monkeypatch.setattr(Graphs, "run", recording)
+    scenario = _scenario(5)
+    backend = WarpBackend(device)
+    frames = run_frames(backend, scenario, 5, frame_camera(scenario), "fast", warmup=1)
+    assert len({f.counts.num_patches for f in frames}) > 1, "NP should vary over the frames"
+    per_frame = 3 + scenario.bounces
+    timed = keys[per_frame:]
+    assert len(timed) == 5 * per_frame
+    by_stage: dict[str, set] = {}
+    for key in timed:
+        by_stage.setdefault(key[0], set()).add(key)
+    assert sorted(by_stage) == ["bounce", "direct", "init", "render"]
+    assert [len(by_stage[stage]) for stage in ("direct", "init", "render")] == [1, 1, 1]
+    if wp.get_device(device).is_cuda:
+        captured = (len(backend._light_states.graphs) + len(backend._canvases.graphs)
+                    + len(backend.fused(StageGroup.BOUNCE).graphs))
+        assert captured == len({key for key in keys if keys.count(key) > 1})
+
+
+def test_graphs_capture_a_key_on_its_second_use_and_replay_it_after(monkeypatch):
+    """A fake CUDA device: the first use of a key issues its launches directly, the second
+    captures and replays them, later ones replay; the CPU always issues directly."""
+    from backends.warp import graphs
+
+    events: list[str] = []
+
+    class Capture:
+        def __init__(self, device):
+            self.graph = f"graph {len(events)}"
+
+        def __enter__(self):
+            events.append("capture")
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+    fake = SimpleNamespace(get_device=lambda name: SimpleNamespace(is_cuda=name == "cuda:0"),
+                           ScopedCapture=Capture,
+                           capture_launch=lambda graph: events.append(f"replay {graph}"))
+    monkeypatch.setattr(graphs, "wp", fake)
+    cache = graphs.Graphs(2)
+    issue = functools.partial(events.append, "issue")
+    for _ in range(3):
+        cache.run("cuda:0", "a", issue)
+    assert events == ["issue", "capture", "issue", "replay graph 1", "replay graph 1"]
+    events.clear()
+    for _ in range(3):
+        cache.run("cpu", "b", issue)
+    assert events == ["issue"] * 3 and len(cache) == 1
+
+
+def test_render_display_returns_pixels_of_their_own():
+    scenario = _scenario(3, bounces=1)
+    frames = run_frames(WarpBackend("cpu"), scenario, 3, frame_camera(scenario), "fast",
+                        warmup=0)
+    pixels = [f.pixels for f in frames]
+    assert not any(np.shares_memory(a, b) for a, b in zip(pixels, pixels[1:]))
+    assert not np.array_equal(pixels[0], pixels[1])

@@ -28,7 +28,7 @@ from framework.core.timing import Clock, HostClock
 @delegate_stages(reduce, "write_minimum", "mark_longer_links", "compact_links")
 @delegate_stages(light, "direct_light", "init_light", context=lambda self: (self._light_states,))
 @delegate_stages(light, "gather", "push", "local", "pull", "light_to_host")
-@delegate_stages(render, "render", "render_display")
+@delegate_stages(render, "render", "render_display", context=lambda self: (self._canvases,))
 class WarpBackend(Backend):
     """NVIDIA Warp kernels, one thread per link or per tree node, float32.
 
@@ -76,10 +76,11 @@ class WarpBackend(Backend):
         self._peak.reset()
 
     def release_caches(self) -> None:
-        """Drops the fused paths' plans and graphs, the pooled light states and the spare
-        scene arrays."""
+        """Drops the fused paths' plans and graphs, the pooled light states, image buffers and
+        spare scene arrays, and their graphs."""
         self._fused = fast.fused_paths(self)
         self._light_states = light.StatePool()
+        self._canvases = render.Canvases()
         self._uploads = upload.UploadPool()
 
     def warmup(self) -> float:

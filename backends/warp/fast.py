@@ -25,12 +25,11 @@ from typing import Any
 import warp as wp
 
 from backends.warp.fast_plan import LinkCreationPlan, RefinementPlan, gather_form, round_form
+from backends.warp.graphs import Graphs
 from backends.warp.light import WarpLight, gather, local, pull, push
 from backends.warp.scene import WarpRecoded, WarpScene, WarpTree
 from framework.core.stages import Backend, StageGroup
 from framework.flow.capacity import PlannedLinkCreation, PlannedRefinement
-from framework.flow.capture import collector_paused
-from framework.flow.recent import Recent
 
 
 def plan_key(scene: WarpScene) -> tuple:
@@ -71,20 +70,14 @@ class FusedBounce:
     MAX_GRAPHS = 4
 
     def __init__(self):
-        self.graphs: Recent[object] = Recent(self.MAX_GRAPHS)
+        self.graphs = Graphs(self.MAX_GRAPHS)
 
     def __call__(self, scene: WarpScene, tree: WarpTree, recoded: WarpRecoded,
                  state: WarpLight) -> WarpLight:
-        if not wp.get_device(scene.device).is_cuda:
-            return self._bounce(scene, tree, recoded, state)
-        recoded = self.sized_by_capacity(recoded)
-        key = graph_key(scene, tree, recoded, state)
-        graph = self.graphs.get(key)
-        if graph is None:
-            with collector_paused(), wp.ScopedCapture(device=scene.device) as capture:
-                self._bounce(scene, tree, recoded, state)
-            graph = self.graphs.put(key, capture.graph)
-        wp.capture_launch(graph)
+        if wp.get_device(scene.device).is_cuda:
+            recoded = self.sized_by_capacity(recoded)
+        self.graphs.run(scene.device, graph_key(scene, tree, recoded, state),
+                        lambda: self._bounce(scene, tree, recoded, state))
         return state
 
     @staticmethod
@@ -102,12 +95,7 @@ class FusedBounce:
 
 
 def graph_key(scene: WarpScene, tree: WarpTree, recoded: WarpRecoded, state: WarpLight) -> tuple:
-    """Everything a captured bounce depends on: array addresses, launch sizes, scalars."""
-    arrays = [scene.data.faces, scene.data.offset, scene.data.cosine_weight, scene.albedo,
-              scene.emission, tree.key, tree.level, tree.parent, tree.first_child, recoded.src,
-              recoded.dst, recoded.kind, recoded.weight, recoded.dist, recoded.count, recoded.ends,
-              state.incident, state.exitant, state.previous, state.dmin, state.direct,
-              state.count, state.levels.inner, state.levels.starts, state.levels.counts]
-    pointers = tuple(None if a is None else a.ptr for a in arrays)
-    return (str(scene.device), pointers, recoded.launch_dim(), state.capacity, state.half,
-            state.levels.bounds, scene.geometry.config.method)
+    """Everything a captured bounce depends on: array addresses and lengths, launch sizes,
+    scalars."""
+    return ("bounce", scene.graph_key(), tree.graph_key(), recoded.graph_key(),
+            state.graph_key())

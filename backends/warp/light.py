@@ -6,7 +6,8 @@ and pull run one launch per tree level over that level's inner patches (``LevelL
 by ``init_light``; AR's pull of Lout and Lin in one); gather uses atomics (AR) or plain writes
 (IV, one link per bin).
 ``direct_light`` and ``init_light`` take their arrays from the backend's ``StatePool``, their
-leading argument.
+leading argument, and replay their launches from the pool's graphs on CUDA (``graphs``): the
+frames of a moving scene meet the same arrays, so each captures once.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
+from backends.warp.graphs import Graphs, arrays_key
 from backends.warp.kernels import levels as kv
 from backends.warp.kernels import light as kl
 from backends.warp.kernels import per_patch
@@ -73,6 +75,14 @@ class WarpLight:
     count: wp.array | None = None
     direct: wp.array | None = None
 
+    def graph_key(self) -> tuple:
+        """The addresses and lengths of the state's arrays (E_direct and NP included), its
+        capacity, n/2 and the levels' launch bounds."""
+        levels = self.levels
+        return (*arrays_key(self.incident, self.exitant, self.previous, self.dmin, self.direct,
+                            self.count, levels.inner, levels.starts, levels.counts,
+                            levels.cursor), self.capacity, self.half, levels.bounds)
+
 
 def _is_iv(scene: WarpScene) -> bool:
     return scene.geometry.config.method == "iv"
@@ -85,7 +95,7 @@ class StatePool:
     reuses them while NP fits (a moving scene's plan returns the same tree arrays every frame,
     with another NP), so a graph of the fused bounce captured on them is replayed instead of
     captured again. A state is therefore valid until the next ``init_light`` on the same tree
-    arrays."""
+    arrays. ``graphs`` keeps the direct and initial light's graphs on those arrays."""
 
     MAX_STATES = 4
 
@@ -93,6 +103,7 @@ class StatePool:
         self.room = Room(self.MAX_STATES, grow_first=True)
         self.states: Recent[WarpLight] = Recent(self.MAX_STATES)
         self.directs: Recent[wp.array] = Recent(self.MAX_STATES)
+        self.graphs = Graphs(2 * self.MAX_STATES)
 
     def _capacity(self, scene: WarpScene, tree: WarpTree) -> tuple[tuple, int]:
         """The key of ``tree``'s arrays and their patch slots C >= NP."""
@@ -106,19 +117,13 @@ class StatePool:
             capacity, dtype=wp.vec3, device=scene.device))
 
     def take(self, scene: WarpScene, tree: WarpTree, direct: wp.array) -> WarpLight:
-        """A state for ``tree`` with Lin = Lin_prev = 0 and IV dmin = +inf; Lout is left to be
-        written in full by init_light."""
+        """A state for ``tree`` and ``direct``, its arrays as the last state on them left them
+        (``init_light`` writes them in full)."""
         iv = _is_iv(scene)
         key, capacity = self._capacity(scene, tree)
         state = self.states.take((*key, capacity, scene.data.half, iv),
                                  lambda: _new_state(scene, capacity, iv))
         state.num_patches, state.count = tree.length(), tree.count
-        _sort_levels(scene, tree, state)
-        state.incident.zero_()
-        if iv:
-            state.dmin.fill_(np.inf)
-        else:
-            state.previous.zero_()
         state.direct = direct
         return state
 
@@ -168,10 +173,16 @@ def _sort_levels(scene: WarpScene, tree: WarpTree, state: WarpLight) -> None:
 
 def direct_light(pool: StatePool, scene: WarpScene, tree: WarpTree) -> wp.array:
     """E_direct per compact patch, (C,) vec3 on the device (array from ``pool``, the first NP
-    entries written); zero at inner patches. Launched over C, NP read on the device."""
+    entries written); zero at inner patches. Launched over C, NP read on the device (on CUDA
+    from a graph of ``pool``)."""
     direct = pool.direct(scene, tree)
-    _per_patch(per_patch.direct_light_kernel, scene, direct.shape[0],
-               [scene.data, scene.lights, tree.key, tree.first_child, tree.count, direct])
+
+    def issue() -> None:
+        _per_patch(per_patch.direct_light_kernel, scene, direct.shape[0],
+                   [scene.data, scene.lights, tree.key, tree.first_child, tree.count, direct])
+
+    key = ("direct", scene.graph_key(), tree.graph_key(), *arrays_key(direct))
+    pool.graphs.run(scene.device, key, issue)
     return direct
 
 
@@ -210,10 +221,22 @@ def _deepest_first(scene: WarpScene) -> range:
 def init_light(pool: StatePool, scene: WarpScene, tree: WarpTree,
                direct: wp.array) -> WarpLight:
     """Lout at leaves from emission and E_direct (every bin), pulled to the parents (so every
-    entry is written); Lin = Lin_prev = 0, IV dmin = +inf. The arrays come from ``pool``."""
+    entry is written); Lin = Lin_prev = 0, IV dmin = +inf. The arrays come from ``pool``, the
+    launches on CUDA from a graph of ``pool``."""
     state = pool.take(scene, tree, direct)
-    _leaf_exitant(scene, tree, state, direct, use_incident=False)
-    _by_level(kv.pull_kernel, scene, tree, state, _deepest_first(scene), [state.exitant])
+
+    def issue() -> None:
+        _sort_levels(scene, tree, state)
+        state.incident.zero_()
+        if state.dmin is not None:
+            state.dmin.fill_(np.inf)
+        else:
+            state.previous.zero_()
+        _leaf_exitant(scene, tree, state, direct, use_incident=False)
+        _by_level(kv.pull_kernel, scene, tree, state, _deepest_first(scene), [state.exitant])
+
+    key = ("init", scene.graph_key(), tree.graph_key(), state.graph_key())
+    pool.graphs.run(scene.device, key, issue)
     return state
 
 

@@ -1,20 +1,28 @@
 """Rendering on Warp (ALGORITHM.md section 7): one thread per pixel casts its camera ray, finds
 the deepest compact patch hit and looks up its exitant light; tone mapping to 8-bit sRGB can run
-on the device too (``render_display``)."""
+on the device too (``render_display``).
+
+The image buffers are kept per device and image size (``Canvases``, the backend's, the leading
+argument of both stages), and on CUDA the render (and tone map) is replayed from a graph
+captured on them, so a frame allocates nothing and reads only its pixels to the host.
+"""
 
 from __future__ import annotations
 
 import functools
+from dataclasses import dataclass
 
 import numpy as np
 import warp as wp
 
+from backends.warp.graphs import Graphs, arrays_key
 from backends.warp.kernels.render import render_kernel, tone_map_kernel
 from backends.warp.light import WarpLight
 from backends.warp.scene import WarpScene, WarpTree
 from framework.core.image import GAMMA, camera_rays
 from framework.core.scene import Camera
 from framework.core.stages import RenderOptions
+from framework.flow.recent import Recent
 
 
 @functools.lru_cache(maxsize=4)
@@ -25,32 +33,71 @@ def device_rays(camera: Camera, device: str) -> wp.array:
     return wp.array(directions.reshape(-1, 3), dtype=wp.vec3d, device=device)
 
 
-def _render_image(scene: WarpScene, tree: WarpTree, state: WarpLight, camera: Camera,
-                  options: RenderOptions) -> wp.array:
-    """Linear RGB radiance per pixel on the device, (height * width,) vec3, row-major."""
+@dataclass
+class Canvas:
+    """The device buffers of one image size: ``image`` (height * width,) vec3 linear RGB,
+    ``pixels`` (3 * height * width,) uint8 sRGB, row-major."""
+
+    image: wp.array
+    pixels: wp.array
+
+
+class Canvases:
+    """Canvases by (device, width, height), and the graphs of the renders on them; the most
+    recent MAX_SIZES sizes kept. A canvas is overwritten by the next render of its size, so
+    each stage returns pixels the canvas does not hold: a host copy from a GPU."""
+
+    MAX_SIZES = 4
+
+    def __init__(self):
+        self.canvases: Recent[Canvas] = Recent(self.MAX_SIZES)
+        self.graphs = Graphs(2 * self.MAX_SIZES)
+
+    def canvas(self, camera: Camera, device: str) -> Canvas:
+        """The buffers for ``camera``'s image size on ``device``."""
+        pixels = camera.width * camera.height
+        return self.canvases.take((str(device), camera.width, camera.height), lambda: Canvas(
+            wp.empty(pixels, dtype=wp.vec3, device=device),
+            wp.empty(3 * pixels, dtype=wp.uint8, device=device)))
+
+
+def _render_image(canvases: Canvases, scene: WarpScene, tree: WarpTree, state: WarpLight,
+                  camera: Camera, options: RenderOptions, exposure: float | None) -> Canvas:
+    """Linear RGB radiance per pixel into the canvas's ``image`` and, where ``exposure`` is
+    given, its tone-mapped ``pixels``; on CUDA from a graph."""
     position, _ = camera_rays(camera)
     rays = device_rays(camera, str(scene.device))
-    image = wp.empty(rays.shape[0], dtype=wp.vec3, device=scene.device)
-    wp.launch(render_kernel, dim=rays.shape[0], device=scene.device,
-              inputs=[scene.data, scene.lights, wp.vec3d(*position), rays, tree.compact,
-                      tree.first_child, state.exitant, int(options.smooth), image])
-    return image
+    canvas = canvases.canvas(camera, scene.device)
+    image, device = canvas.image, scene.device
+
+    def issue() -> None:
+        wp.launch(render_kernel, dim=rays.shape[0], device=device,
+                  inputs=[scene.data, scene.lights, wp.vec3d(*position), rays, tree.compact,
+                          tree.first_child, state.exitant, int(options.smooth), image])
+        if exposure is not None:
+            wp.launch(tone_map_kernel, dim=image.shape[0], device=device,
+                      inputs=[image, float(exposure), 1.0 / GAMMA, canvas.pixels])
+
+    arrays = arrays_key(rays, tree.compact, tree.first_child, state.exitant, image, canvas.pixels)
+    key = ("render", scene.graph_key(), *arrays, tuple(position), bool(options.smooth), exposure)
+    canvases.graphs.run(device, key, issue)
+    return canvas
 
 
-def render(scene: WarpScene, tree: WarpTree, state: WarpLight, camera: Camera,
-           options: RenderOptions) -> np.ndarray:
+def render(canvases: Canvases, scene: WarpScene, tree: WarpTree, state: WarpLight,
+           camera: Camera, options: RenderOptions) -> np.ndarray:
     """Linear RGB radiance per pixel, (height, width, 3) float32 on the host; rays from
     ``framework.core.image.camera_rays``. ``options.outlines`` is drawn by the framework."""
-    image = _render_image(scene, tree, state, camera, options)
-    return image.numpy().reshape(camera.height, camera.width, 3).astype(np.float32)
+    canvas = _render_image(canvases, scene, tree, state, camera, options, None)
+    return canvas.image.numpy().reshape(camera.height, camera.width, 3).astype(np.float32)
 
 
-def render_display(scene: WarpScene, tree: WarpTree, state: WarpLight, camera: Camera,
-                   options: RenderOptions, exposure: float = 1.0) -> np.ndarray:
+def render_display(canvases: Canvases, scene: WarpScene, tree: WarpTree, state: WarpLight,
+                   camera: Camera, options: RenderOptions, exposure: float = 1.0) -> np.ndarray:
     """``render`` tone-mapped on the device (``tone_map_kernel``): (height, width, 3) uint8 on
     the host, a quarter of the bytes of the radiance."""
-    image = _render_image(scene, tree, state, camera, options)
-    pixels = wp.empty(3 * image.shape[0], dtype=wp.uint8, device=scene.device)
-    wp.launch(tone_map_kernel, dim=image.shape[0], device=scene.device,
-              inputs=[image, float(exposure), 1.0 / GAMMA, pixels])
-    return pixels.numpy().reshape(camera.height, camera.width, 3)
+    canvas = _render_image(canvases, scene, tree, state, camera, options, float(exposure))
+    pixels = canvas.pixels.numpy()  # a new host array from a GPU; the canvas itself on the CPU
+    if not canvas.pixels.device.is_cuda:
+        pixels = pixels.copy()
+    return pixels.reshape(camera.height, camera.width, 3)

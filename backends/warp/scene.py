@@ -1,5 +1,5 @@
-"""The Warp backend's own objects (device arrays with their lengths) and the queue of root links;
-the upload is in ``upload``."""
+"""The Warp backend's own objects (device arrays with their lengths, and the keys of the graphs
+captured on them) and the queue of root links; the upload is in ``upload``."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import warp as wp
 
+from backends.warp.graphs import arrays_key
 from backends.warp.kernels import refine as kf
 from backends.warp.patch import SceneData
 from framework.core.geometry import SceneGeometry
@@ -48,6 +49,14 @@ class WarpScene:
     @property
     def num_faces(self) -> int:
         return self.geometry.faces.count
+
+    def graph_key(self) -> tuple:
+        """What a launch captured with this scene's arrays depends on: their addresses and
+        lengths, and the SceneData scalars (passed by value)."""
+        data = self.data
+        return (str(self.device), *arrays_key(data.faces, data.offset, data.cosine_weight,
+                                              self.albedo, self.emission, self.lights),
+                data.num_faces, data.omega_bin, data.k, data.half, data.method)
 
 
 def _counted_length(self) -> int:
@@ -118,6 +127,11 @@ class WarpTree:
             self.size = read_int(self.count)
         return self.size
 
+    def graph_key(self) -> tuple:
+        """The addresses and lengths of the tree's arrays (NP is read on the device)."""
+        return arrays_key(self.compact, self.key, self.level, self.parent, self.first_child,
+                          self.count)
+
 
 @dataclass
 class WarpBins:
@@ -151,6 +165,11 @@ class WarpRecoded:
 
     length = _counted_length
     launch_dim = _counted_launch_dim
+
+    def graph_key(self) -> tuple:
+        """The addresses and lengths of the links' arrays, and the threads launched over them."""
+        return (*arrays_key(self.src, self.dst, self.kind, self.weight, self.dist, self.sender,
+                            self.count, self.ends), self.launch_dim())
 
 
 def empty_links(capacity: int, device: str) -> WarpLinks:

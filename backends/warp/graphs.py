@@ -1,0 +1,64 @@
+"""CUDA graphs of this backend's launch sequences, captured once per key and replayed.
+
+A light stage, the fused bounce or the render issues the same launches frame after frame on the
+same arrays (pooled light states, the plan's tree and links, scene arrays refilled in place).
+On CUDA such a sequence is captured in a graph the second time its key is seen and replayed
+after that: one ``wp.capture_launch`` instead of a Python ``wp.launch`` (and memsets) per
+kernel. The first time it runs directly, so arrays met once (a staged run's new tree and links)
+cost no capture. A key holds every device address, array length and scalar the launches were
+issued with (``arrays_key`` and the objects' ``graph_key``), so a replay reads exactly the
+arrays it was given. On the CPU the launches always run directly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Hashable
+
+import warp as wp
+
+from framework.flow.capture import collector_paused
+from framework.flow.recent import Recent
+
+
+def arrays_key(*arrays: wp.array | None) -> tuple:
+    """(address, length) of each array (None stays None): what a captured launch reads."""
+    return tuple(None if a is None else (a.ptr, a.size) for a in arrays)
+
+
+class Graphs:
+    """Captured graphs by key, the most recent ``size`` kept.
+
+    Args:
+        size: how many graphs to keep (least recently used dropped first).
+    """
+
+    def __init__(self, size: int):
+        self.graphs: Recent[object] = Recent(size)
+        self.seen: Recent[bool] = Recent(size)
+
+    def run(self, device: str, key: Hashable, issue: Callable[[], None]) -> None:
+        """Runs the launches ``issue()`` makes on ``device``: on CUDA by replaying the graph
+        of ``key`` (captured from ``issue()`` on the key's second use; the first runs them
+        directly), on the CPU directly.
+
+        Args:
+            device: Warp device name of every launch ``issue`` makes.
+            key: everything the launches depend on (addresses, lengths, scalars).
+            issue: makes the launches; allocates nothing and reads nothing to the host.
+        """
+        if not wp.get_device(device).is_cuda:
+            issue()
+            return
+        graph = self.graphs.get(key)
+        if graph is None:
+            if self.seen.pop(key) is None:
+                self.seen.put(key, True)
+                issue()
+                return
+            with collector_paused(), wp.ScopedCapture(device=device) as capture:
+                issue()
+            graph = self.graphs.put(key, capture.graph)
+        wp.capture_launch(graph)
+
+    def __len__(self) -> int:
+        return len(self.graphs)
