@@ -311,9 +311,10 @@ def test_a_walk_with_new_level_sizes_is_not_refreshed_in_place():
 
 
 def test_an_upload_batch_packs_every_array_into_one_copy_with_its_values():
-    """``scene.Batch`` packs arrays of three dtypes and shapes (a 0-d one included) into one
+    """``upload.Batch`` packs arrays of three dtypes and shapes (a 0-d one included) into one
     buffer, as an upload to CUDA does, and gives back the values the unpacked path gives."""
-    from backends.torch.scene import FLOAT, GEOMETRY, INDEX, Batch
+    from backends.torch.scene import FLOAT, GEOMETRY, INDEX
+    from backends.torch.upload import Batch
 
     rng = np.random.default_rng(4)
     arrays = [(rng.normal(size=(5, 3)), FLOAT), (np.float64(0.1), FLOAT),
@@ -331,26 +332,24 @@ def test_an_upload_batch_packs_every_array_into_one_copy_with_its_values():
 
 
 def test_a_replay_copies_only_what_moves_with_the_faces():
-    """Two poses of the dynamic scene share a plan key; every scene tensor that a replay does
-    not copy (``fast_plan.refresh_scene``) is equal in both, and the posed ones differ."""
-    from backends.torch.scene import upload
+    """Two poses of the dynamic scene share a plan key and one Layout: every table that a replay
+    does not copy (``upload.refresh``, the posed buffer) is the layout's own tensor in both,
+    and the posed ones differ."""
+    from backends.torch.upload import Uploads
     from framework.harness.animation_file import load_animated_scenario
     from tests.conftest import ROOT
 
     scenario = load_animated_scenario(ROOT / "scenarios/dynamic.yaml")
-    scenes = [upload(SceneGeometry.build(scenario.animation.frame(t), scenario.config),
-                     torch.device("cpu")) for t in (0.0, 0.9)]
+    uploads = Uploads()
+    scenes = [uploads.upload(SceneGeometry.build(scenario.animation.frame(t), scenario.config),
+                             torch.device("cpu")) for t in (0.0, 0.9)]
     assert fast.plan_key(scenes[0]) == fast.plan_key(scenes[1])
     a, b = scenes
-    fixed = [getattr(a.nodes, f.name) for f in dataclasses.fields(a.nodes)
-             if f.name not in fast_plan.POSED_NODE_FIELDS]
-    others = [getattr(b.nodes, f.name) for f in dataclasses.fields(b.nodes)
-              if f.name not in fast_plan.POSED_NODE_FIELDS]
-    fixed += [*a.level_nodes, *a.level_parents, a.initial_sender, a.initial_receiver,
-              a.cosine_weight, a.omega_bin]
-    others += [*b.level_nodes, *b.level_parents, b.initial_sender, b.initial_receiver,
-               b.cosine_weight, b.omega_bin]
-    assert all(torch.equal(x, y) for x, y in zip(fixed, others))
+    assert a.layout is b.layout
+    fixed = ["face", "level", "parent", "child0", "half"]
+    assert all(getattr(a.nodes, name) is getattr(b.nodes, name) for name in fixed)
+    assert a.level_nodes is b.level_nodes and a.initial_sender is b.initial_sender
+    assert a.posed.data_ptr() != b.posed.data_ptr()   # both alive: two buffers
     assert not torch.equal(a.nodes.centre, b.nodes.centre)
     assert not torch.equal(a.faces.origin, b.faces.origin)
 

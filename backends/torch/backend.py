@@ -8,7 +8,8 @@ A declaration only: each stage is a function of the module named for it (``refin
 from __future__ import annotations
 
 from backends.torch import device as devices
-from backends.torch import fast, light, light_direct, recode, reduce, refine, render, scene, tree
+from backends.torch import (fast, light, light_direct, recode, reduce, refine, render, scene,
+                            tree, upload)
 from backends.torch.scene import TorchScene
 from framework.core.delegate import delegate_stages
 from framework.core.geometry import SceneGeometry
@@ -65,10 +66,12 @@ class TorchBackend(Backend):
         self.release_caches()
 
     def release_caches(self) -> None:
-        """Drops the fast paths' plans, graphs and spare light buffers, and the pooled light
-        states (``light.StatePool``)."""
+        """Drops the fast paths' plans, graphs and spare light buffers, the pooled light
+        states (``light.StatePool``) and the layouts and spare posed buffers of uploads
+        (``upload.Uploads``)."""
         self.fused_paths = fast.fused_paths(self)
         self.light_states = light.StatePool(padded=self.is_cuda)
+        self.uploads = upload.Uploads()
 
     def upload(self, geometry: SceneGeometry) -> TorchScene:
-        return scene.upload(geometry, self.torch_device)
+        return self.uploads.upload(geometry, self.torch_device)

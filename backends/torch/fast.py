@@ -26,6 +26,7 @@ from backends.torch import light
 from backends.torch.fast_plan import LinkCreationPlan, RefinementPlan
 from backends.torch.light import LightState
 from backends.torch.scene import PlannedSlots, Recoded, TorchScene, Tree
+from backends.torch.upload import layout_key
 from framework.core.stages import Backend, StageGroup
 from framework.flow.capacity import GROWTH, PlannedLinkCreation, PlannedRefinement
 from framework.flow.capture import collector_paused
@@ -35,10 +36,10 @@ FUSED = frozenset({StageGroup.LINK_REFINEMENT, StageGroup.LINK_CREATION, StageGr
 
 
 def plan_key(scene: TorchScene) -> tuple:
-    """What a plan depends on: device, TREE layout and configuration (a plan copies the scene's
-    tables before each replay, so a moved scene with the same layout replays the same plan)."""
-    geometry = scene.geometry
-    return (str(scene.device), geometry.tree.offset.tobytes(), geometry.config)
+    """What a plan depends on: the scene's layout (``upload.layout_key``: device, TREE layout,
+    configuration, lights). A plan copies the scene's posed tables before each replay, so a
+    moved scene with the same layout replays the same plan."""
+    return layout_key(scene.geometry, scene.device)
 
 
 CPU_GROWTH = 1.0  # on the CPU a padded slot costs what a real one does; a rebuild is cheap

@@ -15,48 +15,11 @@ import torch
 
 from backends.torch import kernels, recode, reduce, refine, tree
 from backends.torch.kernels.refine import refine_kernel
+from backends.torch.upload import owned, refresh
 from backends.torch.scene import (INDEX, Links, PlannedSlots, Recoded, TorchScene, Tree, gather,
                                   slots_below)
-from framework.flow.capacity import CapacityPlan, ReplayStatus
+from framework.flow.capacity import STATUS_WORDS, CapacityPlan, ReplayStatus
 from framework.flow.capture import collector_paused
-
-
-def _own_copy(value):
-    """A copy of the scene's tensors (dataclasses and tuples of them), for a plan to own."""
-    if isinstance(value, torch.Tensor):
-        return value.clone()
-    if isinstance(value, tuple):
-        return tuple(_own_copy(v) for v in value)
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        fields = {f.name: _own_copy(getattr(value, f.name)) for f in dataclasses.fields(value)}
-        return dataclasses.replace(value, **fields)
-    return value
-
-
-def _refresh(own, new) -> None:
-    """Copies the tensors of ``new`` into the same-shaped tensors of ``own`` (in place)."""
-    if isinstance(own, torch.Tensor):
-        own.copy_(new)
-    elif isinstance(own, tuple):
-        for a, b in zip(own, new):
-            _refresh(a, b)
-    elif dataclasses.is_dataclass(own) and not isinstance(own, type):
-        for f in dataclasses.fields(own):
-            _refresh(getattr(own, f.name), getattr(new, f.name))
-
-
-#: The NodeTable columns that move with the faces; the others (face, level, parent, child 0,
-#: half size), the level rows, the root links and the bins follow from the plan's key (TREE
-#: layout and configuration), so a replay does not copy them again.
-POSED_NODE_FIELDS = ("centre", "centre64", "split_area")
-
-
-def refresh_scene(own: TorchScene, new: TorchScene) -> None:
-    """Copies into the plan's scene ``own`` what may differ in ``new``, a scene of the same
-    plan key: the face table and the posed node columns (in place)."""
-    _refresh(own.faces, new.faces)
-    for name in POSED_NODE_FIELDS:
-        getattr(own.nodes, name).copy_(getattr(new.nodes, name))
 
 
 def _expand(counts: torch.Tensor, ends: torch.Tensor,
@@ -141,19 +104,20 @@ class RefinementPlan:
     """Oracle -> scan -> refine for ``len(capacities.rounds)`` rounds.
 
     Args:
-        scene: the scene whose layout this plan serves; the plan keeps a copy of its tensors
-            and refreshes it from the scene of each replay.
+        scene: the scene whose layout this plan serves; the plan keeps a copy of its posed
+            tables (``upload.owned``) and refreshes it from the scene of each replay.
         capacities: ``rounds``, the queue slots of each round (round 0: the root links;
             children past the next round's slots, or any after the last round, raise the
             overflow flag), and ``links``, the slots of the final link list.
     """
 
     def __init__(self, scene: TorchScene, capacities: CapacityPlan):
-        self.scene = _own_copy(scene)
+        self.scene = owned(scene)
         self.device = scene.device
         self.capacities = capacities
         self.graph = None
         self.outputs: dict[str, torch.Tensor] | None = None
+        self.extra: list[int] = []   # the last status read's words past ReplayStatus's
         if self.device.type == "cuda":
             self._capture()
 
@@ -208,14 +172,16 @@ class RefinementPlan:
                 "rounds": rounds.clamp(min=1), "overflow": overflow}
 
     def replay(self, scene: TorchScene) -> ReplayStatus:
-        """Refreshes the plan's copy of the scene, runs the plan, reads its status (one read)."""
-        refresh_scene(self.scene, scene)
+        """Refreshes the plan's copy of the scene (one copy), runs the plan, reads its status
+        (one read; the words past ReplayStatus's are kept in ``extra`` for ``result``)."""
+        refresh(self.scene, scene)
         if self.graph is not None:
             self.graph.replay()
         else:
             self._keep(self.record())
         values = self.outputs["status"].tolist()
-        return ReplayStatus.from_words(values)
+        self.extra = values[STATUS_WORDS:]
+        return ReplayStatus.from_words(values[:STATUS_WORDS])
 
     def _keep(self, outputs: dict[str, torch.Tensor]) -> None:
         """The outputs of a run without a graph, copied into the first run's tensors: as a

@@ -1,7 +1,9 @@
 """Direct light in torch (ALGORITHM.md section 6): E_direct at the centre of every compact leaf
 from each area light, sampled on a 4 x 4 grid of sample centres, with two-sided visibility of
 the segment to each sample against all faces. The light's cosines are float32, the shadow
-segments float64 (``GEOMETRY``), as the reference's.
+segments float64 (``GEOMETRY``), as the reference's. The samples and the faces' planes are
+tables of the uploaded scene (``LightTable``): a frame's direct light reads nothing from the
+host.
 """
 
 from __future__ import annotations
@@ -11,36 +13,34 @@ import torch
 
 from backends.torch.light import StatePool
 from backends.torch.patch import dot
-from backends.torch.scene import FLOAT, GEOMETRY, TorchScene, Tree
+from backends.torch.scene import TorchScene, Tree
+from framework.core.geometry import SceneGeometry
 
 SAMPLES_PER_SIDE = 4
 SHADOW_OFFSET = 1e-5       # m, along the receiver normal, so a segment never hits its own face
 BLOCK_ELEMENTS = 1 << 22   # leaves x samples x faces per block: bounds the memory of the test
 
 
-def light_samples(scene: TorchScene) -> tuple[torch.Tensor, ...]:
-    """The 4 x 4 sample centres of every light, light-major.
+def sample_arrays(geometry: SceneGeometry) -> tuple[np.ndarray, ...]:
+    """The 4 x 4 sample centres of every light, light-major, as float64 host arrays (``upload``
+    rounds them once into ``LightTable``'s sample columns).
 
     Returns:
-        (point (S, 3), normal (S, 3), radiance (S, 3), area dA (S,)), float32 (rounded once
-        from float64 on the host), and point (S, 3) in GEOMETRY for the shadow segments;
-        S = 16 NLt.
+        (point (S, 3), normal (S, 3), radiance (S, 3), area dA (S,)), S = 16 NLt.
     """
-    lights = scene.geometry.lights
+    lights = geometry.lights
     centre = (np.arange(SAMPLES_PER_SIDE) + 0.5) / SAMPLES_PER_SIDE
     a, b = (g.reshape(-1) for g in np.meshgrid(centre, centre, indexing="ij"))
     point = (lights.origin[:, None] + a[None, :, None] * lights.u[:, None]
              + b[None, :, None] * lights.v[:, None]).reshape(-1, 3)
     per_light = SAMPLES_PER_SIDE ** 2
-    arrays = (point, np.repeat(lights.normal, per_light, axis=0),
-              np.repeat(lights.radiance, per_light, axis=0),
-              np.repeat(lights.area / per_light, per_light))
-    rounded = tuple(torch.as_tensor(x).to(device=scene.device, dtype=FLOAT) for x in arrays)
-    return (*rounded, torch.as_tensor(point, dtype=GEOMETRY, device=scene.device))
+    return (point, np.repeat(lights.normal, per_light, axis=0),
+            np.repeat(lights.radiance, per_light, axis=0),
+            np.repeat(lights.area / per_light, per_light))
 
 
-def face_planes(scene: TorchScene) -> tuple[torch.Tensor, torch.Tensor]:
-    """What the shadow test needs of the faces, in GEOMETRY from the host's float64 faces.
+def plane_arrays(geometry: SceneGeometry) -> tuple[np.ndarray, np.ndarray]:
+    """What the shadow test needs of the faces, float64 host arrays from the host's faces.
 
     With n = u x v, A = (v x n) / |n|^2 and B = (n x u) / |n|^2, a point x of a face's plane
     has parameters a = (x - o) . A and b = (x - o) . B (the triple products of
@@ -48,22 +48,22 @@ def face_planes(scene: TorchScene) -> tuple[torch.Tensor, torch.Tensor]:
     from two small matrix products.
 
     Returns:
-        (planes (3, 3F): the columns n, A, B of every face; offsets (3F,): o . n, o . A, o . B).
+        (planes (3F, 3): the rows n, A, B of every face, the columns of the projection; offsets
+        (3F,): o . n, o . A, o . B).
     """
-    faces = scene.geometry.faces
+    faces = geometry.faces
     normal = np.cross(faces.u, faces.v)
     norm2 = np.einsum("fi,fi->f", normal, normal)[:, None]
     columns = np.concatenate([normal, np.cross(faces.v, normal) / norm2,
                               np.cross(normal, faces.u) / norm2])
     offsets = np.einsum("fi,fi->f", np.tile(faces.origin, (3, 1)), columns)
-    return (torch.as_tensor(columns.T, dtype=GEOMETRY, device=scene.device),
-            torch.as_tensor(offsets, dtype=GEOMETRY, device=scene.device))
+    return columns, offsets
 
 
 def segments_blocked(planes: tuple[torch.Tensor, torch.Tensor], start: torch.Tensor,
                      end: torch.Tensor) -> torch.Tensor:
     """Whether each segment from ``start[c]`` to ``end[s]`` ((C, 3) and (S, 3) GEOMETRY)
-    crosses a face (closed parallelogram, ``face_planes``), from either side, within its open
+    crosses a face (closed parallelogram, ``plane_arrays``), from either side, within its open
     interior t in (0, 1). Returns (C, S) bool.
 
     Both ends are projected on the faces' planes once ((C, 3F) and (S, 3F) products); a
@@ -113,8 +113,10 @@ def direct_light(pool: StatePool, scene: TorchScene, tree: Tree) -> torch.Tensor
     direct = pool.direct(scene, tree).zero_()
     if scene.geometry.lights.count == 0:
         return direct
-    leaves = pool.walk(scene, tree).leaves
-    samples, planes = light_samples(scene), face_planes(scene)
+    leaves, lights = pool.walk(scene, tree).leaves, scene.lights
+    samples = (lights.sample_point, lights.sample_normal, lights.sample_radiance,
+               lights.sample_area, lights.sample_point64)
+    planes = (lights.face_planes.T, lights.face_offsets)
     key = tree.key[leaves]
     block = max(1, BLOCK_ELEMENTS // (samples[0].shape[0] * scene.num_faces))
     for lo in range(0, int(leaves.shape[0]), block):

@@ -1,6 +1,7 @@
 """Rendering in torch, float32 (ALGORITHM.md section 7): nearest hit, tree descent, bin lookup
 towards the camera and optional bilinear smoothing, all on the device; rays from
-``framework.core.image.camera_rays``."""
+``framework.core.image.camera_rays``, the faces and lights from the uploaded scene's tables (a
+frame's render reads nothing from the host but its image)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import torch
 
 from backends.torch.patch import dot, front_bin
 from backends.torch.scene import FLOAT, INDEX, TorchScene, Tree, constant
+from framework.core.geometry import SceneGeometry
 from framework.core.image import GAMMA, RAY_CHUNK, camera_rays
 from framework.core.scene import Camera
 from framework.core.stages import RenderOptions
@@ -86,8 +88,7 @@ def deepest_patches(scene: TorchScene, tree: Tree, face: torch.Tensor, a: torch.
     if tree.num_patches == 0:
         return torch.full_like(face, -1), torch.zeros_like(face)
     depth = scene.geometry.tree.depth
-    offset = constant(tuple(scene.geometry.tree.offset.tolist()), INDEX, scene.device)
-    roots = offset[face.clamp(min=0)]
+    roots = scene.tree_offset[face.clamp(min=0)]
     slot = torch.searchsorted(tree.key, roots).clamp(max=tree.num_patches - 1)
     # Patches are counted from 1 in the descent, 0 for none, and ``below[p]`` is the first
     # child of patch p - 1 counted the same way (0 for a leaf and for none), so a step is one
@@ -172,15 +173,14 @@ def render_display(scene: TorchScene, tree: Tree, state, camera: Camera, options
     return display.to(torch.uint8).view(camera.height, camera.width, 3).cpu().numpy()
 
 
-def _targets(scene: TorchScene) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """(origin, u, v) of the faces followed by the lights, (F + NLt, 3) float32 each: one
-    nearest-hit pass over both (a tie goes to the face, the lower index, as a light is drawn
-    only where it is strictly nearer)."""
-    lights = scene.geometry.lights
-    as_device = lambda x: torch.as_tensor(x).to(device=scene.device, dtype=FLOAT)
-    faces = scene.faces
-    return tuple(torch.cat([f, as_device(x)]) for f, x in
-                 ((faces.origin, lights.origin), (faces.u, lights.u), (faces.v, lights.v)))
+def target_arrays(geometry: SceneGeometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(origin, u, v) of the faces followed by the lights, (F + NLt, 3) float64 host arrays
+    (``upload`` rounds them into ``LightTable``'s targets): one nearest-hit pass over both (a
+    tie goes to the face, the lower index, as a light is drawn only where it is strictly
+    nearer)."""
+    faces, lights = geometry.faces, geometry.lights
+    return tuple(np.concatenate([getattr(faces, name), getattr(lights, name)])
+                 for name in ("origin", "u", "v"))
 
 
 def _ray_chunk(scene: TorchScene, targets: int) -> int:
@@ -196,7 +196,8 @@ def _radiance(scene: TorchScene, tree: Tree, state, camera: Camera,
               options: RenderOptions) -> torch.Tensor:
     """(height * width, 3) float32 radiance on the device (see ``render``)."""
     start, direction = device_rays(camera, scene.device)
-    targets = _targets(scene)
+    lights = scene.lights
+    targets = (lights.target_origin, lights.target_u, lights.target_v)
     chunk = _ray_chunk(scene, targets[0].shape[0])
     parts = [_radiance_of(scene, tree, state, start, direction[lo:lo + chunk], targets, options)
              for lo in range(0, direction.shape[0], chunk)]
@@ -220,9 +221,8 @@ def _radiance_of(scene: TorchScene, tree: Tree, state, start: torch.Tensor,
         value = torch.where((patch >= 0).unsqueeze(1), value, 0.0)
     else:
         value = _lookup(state.exitant, patch, front)
-    lights = scene.geometry.lights
-    if lights.count:
-        radiance = torch.as_tensor(lights.radiance).to(device=scene.device, dtype=FLOAT)
-        light = (index - scene.num_faces).clamp(0, lights.count - 1)
-        value = torch.where(is_light.unsqueeze(1), radiance[light], value)
+    count = scene.geometry.lights.count
+    if count:
+        light = (index - scene.num_faces).clamp(0, count - 1)
+        value = torch.where(is_light.unsqueeze(1), scene.lights.light_radiance[light], value)
     return value

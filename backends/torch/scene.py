@@ -1,23 +1,21 @@
-"""The uploaded scene (per-face, per-face-pair and per-TREE-node tables as torch tensors), the
-root links, and the containers the stages pass on: links, compact tree, recoded links.
+"""The uploaded scene (per-face, per-face-pair, per-TREE-node and light tables as torch tensors),
+the root links, and the containers the stages pass on: links, compact tree, recoded links.
 
 Patch geometry follows from a TREE index alone (ALGORITHM.md section 2); on the device it is
-looked up from node tables built once per upload instead of being decoded per link in every
-round. The tables are computed in float64 on the host and rounded to float32 once, so patch
-centres carry one rounding instead of the several of an on-device float32 evaluation.
+looked up from node tables instead of being decoded per link in every round. ``upload`` builds
+them: the tables of a TREE layout once, the posed ones (faces, lights, node centres) per scene.
 """
 
 from __future__ import annotations
 
 import functools
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
 
-from framework.core.geometry import EPS_RELATIVE_TO_DIAGONAL, SceneGeometry, level_start
-from framework.core.treeindex import decode
+from framework.core.geometry import SceneGeometry
 
 FLOAT = torch.float32
 INDEX = torch.int64
@@ -98,14 +96,51 @@ class NodeTable:
 
 
 @dataclass(frozen=True)
+class LightTable:
+    """What direct light and render read of the lights and faces, on the scene's device, made by
+    ``upload`` from the host's float64 geometry (rounded once), S = 16 NLt light samples.
+
+    Attributes:
+        sample_point, sample_normal, sample_radiance: (S, 3) float32 sample centres of every
+            light (``light_direct.sample_arrays``), light-major, their light's normal and
+            radiance.
+        sample_area: (S,) float32 dA of each sample.
+        sample_point64: (S, 3) GEOMETRY the sample centres, ends of the shadow segments.
+        face_planes: (3F, 3) GEOMETRY the rows n, A, B of every face (its transpose is the
+            shadow test's projection), and
+        face_offsets: (3F,) GEOMETRY o . n, o . A, o . B (``light_direct.plane_arrays``).
+        target_origin, target_u, target_v: (F + NLt, 3) float32 the faces followed by the
+            lights, the parallelograms render's rays hit (``render.target_arrays``).
+        light_radiance: (NLt, 3) float32.
+    """
+
+    sample_point: torch.Tensor
+    sample_normal: torch.Tensor
+    sample_radiance: torch.Tensor
+    sample_area: torch.Tensor
+    sample_point64: torch.Tensor
+    face_planes: torch.Tensor
+    face_offsets: torch.Tensor
+    target_origin: torch.Tensor
+    target_u: torch.Tensor
+    target_v: torch.Tensor
+    light_radiance: torch.Tensor
+
+
+@dataclass(frozen=True)
 class TorchScene:
     """Everything the stages read, on one device.
+
+    The tables of the TREE layout (node face, level, parent, child 0, half size, level rows,
+    bins, root links, ``tree_offset``) are shared, read only, by every scene of the layout;
+    the posed ones (faces, lights, node centres and split areas) are views of ``posed``.
 
     Attributes:
         geometry: the host SceneGeometry this was built from.
         device: the torch device.
         faces: FaceTable.
         nodes: NodeTable.
+        lights: LightTable.
         level_nodes: per level l >= 1 of the deepest face, (n_l,) int64 global TREE indices of
             the level-l nodes of every face with L_f >= l, face-major and in child order, so
             that rows of 4 are the children of one parent.
@@ -114,18 +149,26 @@ class TorchScene:
         omega_bin: () float32 Omega_bin, a tensor rather than a Python float so that a
             compiled oracle takes it as an input.
         initial_sender, initial_receiver: (F (F - 1),) int64 root links.
+        tree_offset: (F + 1,) int64 the first TREE index of every face, then T.
+        posed: (B,) uint8 the buffer every posed table is a view of (one copy refreshes a
+            scene of the same layout from another, ``upload.refresh``).
+        layout: the ``upload.Layout`` the scene was built on.
     """
 
     geometry: SceneGeometry
     device: torch.device
     faces: FaceTable
     nodes: NodeTable
+    lights: LightTable
     level_nodes: tuple[torch.Tensor, ...]
     level_parents: tuple[torch.Tensor, ...]
     cosine_weight: torch.Tensor
     omega_bin: torch.Tensor
     initial_sender: torch.Tensor
     initial_receiver: torch.Tensor
+    tree_offset: torch.Tensor
+    posed: torch.Tensor = field(compare=False, repr=False)
+    layout: Any = field(compare=False, repr=False)
 
     @property
     def num_faces(self) -> int:
@@ -264,136 +307,6 @@ def constant(values: tuple, dtype: torch.dtype, device: torch.device) -> torch.T
     """A small constant table on ``device``, made once (a fresh host-to-device copy per call
     would sit in every kernel's stream on CUDA). Callers must not modify it."""
     return torch.tensor(values, dtype=dtype, device=device)
-
-
-_NUMPY = {FLOAT: np.float32, INDEX: np.int64, GEOMETRY: np.float64}
-_ALIGN = 8   # bytes: every part of a batch starts at a multiple of the widest element
-
-
-class Batch:
-    """Host arrays sent to the device in one copy: each is rounded to its dtype on the host
-    (NumPy rounds float64 to float32 to nearest even, as torch does) and packed into one byte
-    buffer; ``send`` copies it once and returns views of the device copy. An upload is then
-    one transfer instead of one (pageable, synchronous) transfer and one cast per array."""
-
-    def __init__(self):
-        self.parts: list[np.ndarray] = []
-        self.dtypes: list[torch.dtype] = []
-
-    def add(self, array, dtype: torch.dtype) -> int:
-        """Queues ``array`` as ``dtype`` (FLOAT, INDEX or GEOMETRY); returns its slot."""
-        self.parts.append(np.array(array, dtype=_NUMPY[dtype], order="C"))  # 0-d stays 0-d
-        self.dtypes.append(dtype)
-        return len(self.parts) - 1
-
-    def send(self, device: torch.device, pack: bool | None = None) -> list[torch.Tensor]:
-        """The queued arrays on ``device``, in the order added, each of its own shape. Packed
-        into one copy unless ``pack`` is False; by default not on the CPU, which gets the host
-        arrays themselves (the batch made them for it)."""
-        if not (device.type != "cpu" if pack is None else pack):
-            return [torch.from_numpy(part) for part in self.parts]
-        starts, total = [], 0
-        for part in self.parts:
-            starts.append(total)
-            total += -(-part.nbytes // _ALIGN) * _ALIGN
-        buffer = np.zeros(max(total, _ALIGN), np.uint8)
-        for start, part in zip(starts, self.parts):
-            buffer[start:start + part.nbytes] = part.reshape(-1).view(np.uint8)
-        sent = torch.from_numpy(buffer).to(device)
-        return [sent[start:start + part.nbytes].view(dtype).view(part.shape)
-                for start, part, dtype in zip(starts, self.parts, self.dtypes)]
-
-
-def face_arrays(geometry: SceneGeometry) -> dict[str, np.ndarray]:
-    """The float32 columns of FaceTable as float64 host arrays, by field name."""
-    f = geometry.faces
-    along_u = np.abs(f.normal @ f.u.T).T   # [s, r] = |n_r . u_s|
-    along_v = np.abs(f.normal @ f.v.T).T
-    plane = np.einsum("fi,fi->f", f.normal, f.origin)
-    frame = np.stack([f.tangent, f.bitangent, f.normal], axis=1)      # (F, 3 axes, 3)
-    u_in = np.einsum("rai,si->sra", frame, f.u).reshape(-1, 3)
-    v_in = np.einsum("rai,si->sra", frame, f.v).reshape(-1, 3)
-    return {"origin": f.origin, "u": f.u, "v": f.v, "normal": f.normal, "tangent": f.tangent,
-            "bitangent": f.bitangent, "plane": plane, "albedo": f.albedo,
-            "emission": f.emission, "box_min": f.box_min, "box_max": f.box_max,
-            "extent": (along_u + along_v).reshape(-1), "u_in_receiver": u_in,
-            "v_in_receiver": v_in}
-
-
-def face_table(tables: dict[str, torch.Tensor]) -> FaceTable:
-    """FaceTable from ``face_arrays`` on the device (float32) and ``normal64`` (GEOMETRY)."""
-    tables = dict(tables)
-    tables["eps"] = pair_eps(tables["box_min"], tables["box_max"])
-    tables["pair_sides"] = torch.cat([tables["u_in_receiver"], tables["v_in_receiver"]], 1)
-    return FaceTable(**tables)
-
-
-def pair_eps(box_min: torch.Tensor, box_max: torch.Tensor) -> torch.Tensor:
-    """The plane tolerance of every face pair, (F * F,) float32 (``FaceTable.eps``), from the
-    faces' (F, 3) float32 bounding boxes; the same float32 operations as per link, once."""
-    low = torch.minimum(box_min.unsqueeze(1), box_min.unsqueeze(0)).reshape(-1, 3)
-    high = torch.maximum(box_max.unsqueeze(1), box_max.unsqueeze(0)).reshape(-1, 3)
-    return EPS_RELATIVE_TO_DIAGONAL * torch.linalg.vector_norm(high - low, dim=1)
-
-
-def node_arrays(geometry: SceneGeometry) -> dict[str, tuple[np.ndarray, torch.dtype]]:
-    """Every NodeTable column of every TREE node of ``geometry``: host array and dtype."""
-    tree, faces = geometry.tree, geometry.faces
-    index = np.arange(tree.size, dtype=np.int64)
-    face, level, i, j = decode(tree, index)
-    t = index - tree.offset[face]
-    size = 1.0 / (1 << level).astype(np.float64)
-    a, b = ((i + 0.5) * size)[:, None], ((j + 0.5) * size)[:, None]
-    centre = faces.origin[face] + a * faces.u[face] + b * faces.v[face]
-    splittable = level < tree.levels[face]
-    parent = np.where(t > 0, tree.offset[face] + (t - 1) // 4, -1)
-    child0 = np.where(splittable, tree.offset[face] + 4 * t + 1, -1)
-    area = faces.area[face] * size * size
-    return {"face": (face, INDEX), "level": (level, INDEX), "parent": (parent, INDEX),
-            "child0": (child0, INDEX), "centre": (centre, FLOAT), "centre64": (centre, GEOMETRY),
-            "half": (0.5 * size, FLOAT), "split_area": (np.where(splittable, area, 0.0), FLOAT)}
-
-
-def level_rows(geometry: SceneGeometry) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """Per level l = 1..depth: the level-l nodes (int64, face-major, child order) of the faces
-    with L_f >= l, and the parent of each row of 4 (int64)."""
-    tree = geometry.tree
-    nodes, parents = [], []
-    for level in range(1, tree.depth + 1):
-        faces = np.flatnonzero(tree.levels >= level)
-        first, count = level_start(level), 1 << (2 * level)
-        local = first + np.arange(count, dtype=np.int64)
-        rows = (tree.offset[faces][:, None] + local[None, :]).reshape(-1)
-        nodes.append(rows)
-        parents.append(tree.offset[faces].repeat(count // 4)
-                       + np.tile((local[::4] - 1) // 4, faces.shape[0]))
-    return nodes, parents
-
-
-def upload(geometry: SceneGeometry, device: torch.device) -> TorchScene:
-    """Builds the TorchScene of ``geometry`` on ``device``: every table computed on the host
-    and sent in one copy (``Batch``)."""
-    nodes, parents = level_rows(geometry)
-    sender, receiver = geometry.initial_links
-    batch = Batch()
-    faces = {name: batch.add(a, FLOAT) for name, a in face_arrays(geometry).items()}
-    faces["normal64"] = batch.add(geometry.faces.normal, GEOMETRY)
-    node = {name: batch.add(a, dtype) for name, (a, dtype) in node_arrays(geometry).items()}
-    rows = [batch.add(n, INDEX) for n in nodes]
-    row_parents = [batch.add(p, INDEX) for p in parents]
-    rest = [batch.add(geometry.bins.cosine_weight, FLOAT),
-            batch.add(np.float64(geometry.bins.omega_bin), FLOAT),
-            batch.add(sender, INDEX), batch.add(receiver, INDEX)]
-    sent = batch.send(device)
-    cosine, omega, first_sender, first_receiver = (sent[k] for k in rest)
-    return TorchScene(
-        geometry=geometry, device=device,
-        faces=face_table({name: sent[k] for name, k in faces.items()}),
-        nodes=NodeTable(**{name: sent[k] for name, k in node.items()}),
-        level_nodes=tuple(sent[k] for k in rows),
-        level_parents=tuple(sent[k] for k in row_parents),
-        cosine_weight=cosine, omega_bin=omega,
-        initial_sender=first_sender, initial_receiver=first_receiver)
 
 
 def initial_links(scene: TorchScene) -> Links:
