@@ -119,3 +119,20 @@ def test_a_posed_table_of_another_shape_is_refused():
     packing = upload.Packing([("faces.origin", (2, 3), torch.float32)])
     with pytest.raises(ValueError, match=r"faces.origin has shape \(3, 3\)"):
         packing.pack({"faces.origin": np.zeros((3, 3))}, np.zeros(packing.nbytes, np.uint8))
+
+
+def test_a_planned_tree_carries_its_walk_sizes():
+    """A replayed link creation's tree has its walk's sizes from the status read, and the walk
+    built from them is the one built from a read of the tree (``light.hierarchy``)."""
+    from backends.torch import light
+
+    backend = TorchBackend("cpu")
+    timer = StageTimer(backend.clock(), enabled=False)
+    for t in (0.0, 0.7):
+        fast = create_links(backend, _pose(t), timer, "fast")
+    assert fast.tree.walk_sizes is not None
+    planned = light.hierarchy(fast.scene, fast.tree)
+    read = light.hierarchy(fast.scene, dataclasses.replace(fast.tree, walk_sizes=None))
+    assert len(planned.parents) == len(read.parents) > 0
+    for a, b in zip(light._tensors(planned), light._tensors(read)):
+        assert torch.equal(a, b)

@@ -13,7 +13,7 @@ import dataclasses
 
 import torch
 
-from backends.torch import kernels, recode, reduce, refine, tree
+from backends.torch import kernels, light, recode, reduce, refine, tree
 from backends.torch.kernels.refine import refine_kernel
 from backends.torch.upload import owned, refresh
 from backends.torch.scene import (INDEX, Links, PlannedSlots, Recoded, TorchScene, Tree, gather,
@@ -226,6 +226,10 @@ class LinkCreationPlan(RefinementPlan):
                                                                   overflow)
         status = torch.stack([overflow.to(INDEX), count, out["rounds"], num_patches,
                               recoded_count])
+        valid = slots_below(self.capacities.patches, num_patches, self.device)
+        walk = light.walk_counts(compact_tree.level, compact_tree.first_child, valid,
+                                 self.scene.geometry.tree.depth)
+        status = torch.cat([status, walk])
         fields = {f"tree.{name}": getattr(compact_tree, name)
                   for name in ("compact", "key", "level", "parent", "first_child")}
         fields.update({f"recoded.{name}": getattr(recoded, name) for name in Recoded.COLUMNS})
@@ -285,9 +289,10 @@ class LinkCreationPlan(RefinementPlan):
 
     def result(self, status: ReplayStatus) -> tuple[Links, Tree, Recoded, int]:
         """(links, tree, recoded, rounds) of the replay that reported ``status``, views of the
-        plan's buffers cut to the counts read."""
+        plan's buffers cut to the counts read; the tree has its walk's sizes (``extra``)."""
         out, patches = self.outputs, status.patches
         compact_tree = Tree(compact=out["tree.compact"], num_patches=patches,
+                            walk_sizes=light.walk_sizes(self.extra),
                             **{name: out[f"tree.{name}"][:patches]
                                for name in ("key", "level", "parent", "first_child")})
         slots = Recoded(**{name: out[f"recoded.{name}"] for name in Recoded.COLUMNS})

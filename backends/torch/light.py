@@ -171,20 +171,44 @@ def _padded(walk: Hierarchy, rows: int, room: tuple[int, ...]) -> Hierarchy:
                      parents=tuple(map(_pad, walk.parents, levels)))
 
 
+def walk_counts(level: torch.Tensor, first_child: torch.Tensor, valid: torch.Tensor,
+                depth: int) -> torch.Tensor:
+    """What a tree walk's shapes need, counted on the device (no host read): (depth + 1,)
+    int64, the leaves, then the inner patches of each level 0..depth - 1, among the compact
+    slots where ``valid``. level, first_child: (P,) int64 of P compact slots; valid: (P,) bool;
+    depth: the deepest level of the TREE layout (an inner patch lies above it)."""
+    slot = torch.where(first_child >= 0, level + 1, 0)
+    slot = torch.where(valid, slot, depth + 1)   # a spare entry for the invalid slots
+    counts = torch.zeros(depth + 2, dtype=INDEX, device=level.device)
+    return counts.index_add_(0, slot, torch.ones_like(slot))[:-1]
+
+
+def walk_sizes(counts: list[int]) -> tuple[int, ...]:
+    """``Tree.walk_sizes`` from the host's ``walk_counts``: the leaves, then the inner patches
+    of every level down to the deepest that has any."""
+    inner = counts[1:]
+    while inner and inner[-1] == 0:
+        inner = inner[:-1]
+    return (counts[0], *inner)
+
+
 def hierarchy(scene: TorchScene, tree: Tree) -> Hierarchy:
-    """The Hierarchy of ``tree`` (host reads: the number of leaves and of inner patches per
-    level)."""
-    inner = torch.nonzero(tree.first_child >= 0).squeeze(1)
-    level = tree.level[inner]
-    order = torch.argsort(level, stable=True)
-    inner, level = inner[order], level[order]
-    depth = int(tree.level.max()) if tree.num_patches else 0
-    sizes = torch.bincount(level, minlength=depth).tolist()
-    parents = tuple(torch.split(inner, sizes)) if inner.numel() else ()
+    """The Hierarchy of ``tree``. Its shapes come from ``tree.walk_sizes`` where the tree has
+    them (no host read), else from one read of ``walk_counts``. Inner patches are ordered by
+    level, then by compact index, and the leaves by compact index (one stable sort)."""
+    sizes = tree.walk_sizes
+    if sizes is None:
+        depth = scene.geometry.tree.depth
+        valid = torch.ones_like(tree.level, dtype=torch.bool)
+        sizes = walk_sizes(walk_counts(tree.level, tree.first_child, valid, depth).tolist())
+    leaves, levels = sizes[0], list(sizes[1:])
+    inner = tree.num_patches - leaves
+    rank = torch.where(tree.first_child >= 0, tree.level, len(levels))
+    order = torch.argsort(rank, stable=True)
+    parents = tuple(torch.split(order[:inner], levels)) if inner else ()
     quad = torch.arange(4, dtype=INDEX, device=scene.device)
-    children = tuple(tree.first_child[p].unsqueeze(1) + quad for p in parents)
-    return Hierarchy(face=scene.nodes.face[tree.key],
-                     leaves=torch.nonzero(tree.first_child < 0).squeeze(1),
+    children = tuple(rows(tree.first_child, p).unsqueeze(1) + quad for p in parents)
+    return Hierarchy(face=rows(scene.nodes.face, tree.key), leaves=order[inner:],
                      children=children, parents=parents)
 
 

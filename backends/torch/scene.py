@@ -229,6 +229,9 @@ class Tree:
         compact: (T,) int64 compact index of each TREE node, -1 where unused.
         key, level, parent, first_child: (NP,) int64, as in framework.core.outputs.CompactTree.
         num_patches: NP (host int).
+        walk_sizes: the leaves, then the inner patches of every level from the roots down to
+            the deepest level that has any (host ints, ``light.walk_counts``), where the
+            tree's maker read them with its counts (a planned link creation); None otherwise.
     """
 
     compact: torch.Tensor
@@ -237,6 +240,7 @@ class Tree:
     parent: torch.Tensor
     first_child: torch.Tensor
     num_patches: int
+    walk_sizes: tuple[int, ...] | None = None
 
 
 @dataclass(frozen=True)
