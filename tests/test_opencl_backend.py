@@ -357,13 +357,15 @@ def test_level_lists_hold_each_levels_inner_patches(backend, scene_name):
     creation, host = link_creation(backend, scene, LinkConfig(64, 1 / 256, "ar"))
     levels = light.inner_levels(backend.runtime, creation.scene, creation.tree)
     depth = creation.scene.geometry.tree.depth
-    assert len(levels.parents) == len(levels.counts) == depth
+    assert len(levels.starts) == len(levels.counts) == depth
     inner = host.tree.first_child >= 0
-    for level, (parents, count) in enumerate(zip(levels.parents, levels.counts)):
+    parents = backend.runtime.to_host(levels.parents)
+    for level, (start, count) in enumerate(levels):
         want = np.flatnonzero(inner & (host.tree.level == level))
-        assert count == parents.length == want.size, level
-        got = backend.runtime.to_host(parents)
+        assert count == want.size, level
+        got = parents[start:start + count]
         np.testing.assert_array_equal(np.sort(got), want, err_msg=f"level {level}")
+    assert levels.starts[-1] + levels.counts[-1] == inner.sum()
     assert sum(count > 0 for count in levels.counts) >= 3
 
 

@@ -22,16 +22,18 @@ BIN_BYTES = 16      # one float4 of light
 
 @dataclass(frozen=True)
 class Levels:
-    """Inner patches (with children) of each level l = 0 .. depth - 1: ``parents[l]`` int32
-    (``counts[l]``,) compact indices on the device, in no particular order within a level.
+    """Inner patches (with children) of each level l = 0 .. depth - 1, one list after the
+    other in ``parents`` (int32 (NP,) compact indices on the device): level l's are
+    ``parents[starts[l] : starts[l] + counts[l]]``, in no particular order within a level.
+    The kernels read a level at its start, so the lists need no buffers of their own."""
 
-    The lists are sub-buffers of one array, ``storage`` (kept here so that the pool does not
-    hand it out again while the lists are in use).
-    """
-
-    parents: tuple[DeviceArray, ...]
+    parents: DeviceArray
+    starts: tuple[int, ...]
     counts: tuple[int, ...]
-    storage: DeviceArray | None = None
+
+    def __iter__(self):
+        """(start, count) of every level, from the roots down."""
+        return iter(zip(self.starts, self.counts))
 
 
 @dataclass(frozen=True)
@@ -70,34 +72,22 @@ def inner_levels(runtime: Runtime, scene: DeviceScene, tree: Tree) -> Levels:
     """The inner patches of every level: two launches and one host read of the depth counts.
 
     ``inner_level_counts`` counts each level's inner patches, ``inner_level_write`` writes each
-    at its level's start (the counts above it, each rounded up to the device's sub-buffer
-    alignment) plus a slot from the level's atomic cursor, and the counts come back in one
-    read. The order within a level is that of the atomics, which does not matter: push and
-    pull treat every parent of a level independently (each child has one parent), so their
-    results do not depend on it.
+    at its level's start (the counts above it) plus a slot from the level's atomic cursor, and
+    the counts come back in one read. The order within a level is that of the atomics, which
+    does not matter: push and pull treat every parent of a level independently (each child has
+    one parent), so their results do not depend on it.
     """
     depth, num = max(scene.geometry.tree.depth, 1), tree.num_patches
-    align = _sub_buffer_ints(runtime)
     counters = runtime.full(2 * depth, np.int32, 0)
-    storage = runtime.empty(num + depth * align, np.int32)
+    parents = runtime.empty(num, np.int32)
     args = (tree.level, tree.first_child, num, depth)
     runtime.launch("light", "inner_level_counts", num, *args, counters,
                    cl.LocalMemory(4 * depth))
-    runtime.launch("light", "inner_level_write", num, *args, align, counters, storage,
+    runtime.launch("light", "inner_level_write", num, *args, counters, parents,
                    cl.LocalMemory(8 * depth))
     counts = tuple(int(c) for c in runtime.to_host(counters, depth))
-    starts = np.concatenate([[0], np.cumsum(-(-np.array(counts, np.int64) // align) * align)])
-    base = cl.Buffer.from_int_ptr(storage.buffer.int_ptr)
-    parents = tuple(
-        DeviceArray(base.get_sub_region(int(start) * 4, count * 4), np.dtype(np.int32), count)
-        if count else DeviceArray(storage.buffer, np.dtype(np.int32), 0)
-        for start, count in zip(starts, counts))
-    return Levels(parents, counts, storage)
-
-
-def _sub_buffer_ints(runtime: Runtime) -> int:
-    """The device's sub-buffer origin alignment (CL_DEVICE_MEM_BASE_ADDR_ALIGN, bits) in int32s."""
-    return max(1, runtime.device.mem_base_addr_align // 32)
+    starts = tuple(int(start) for start in np.cumsum((0, *counts[:-1])))
+    return Levels(parents, starts, counts)
 
 
 def _local(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState,
@@ -111,10 +101,10 @@ def _local(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState,
 
 def _pull(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState,
           pull_incident: bool) -> None:
-    nb = scene.geometry.config.front_bins
-    for parents, count in reversed(list(zip(state.levels.parents, state.levels.counts))):
-        runtime.launch("light", "pull_level", count * nb, parents, count, tree.first_child, nb,
-                       state.exitant, state.incident, pull_incident)
+    nb, levels = scene.geometry.config.front_bins, state.levels
+    for start, count in reversed(list(levels)):
+        runtime.launch("light", "pull_level", count * nb, levels.parents, start, count,
+                       tree.first_child, nb, state.exitant, state.incident, pull_incident)
 
 
 def init_light(runtime: Runtime, scene: DeviceScene, tree: Tree,
@@ -153,13 +143,13 @@ def gather(runtime: Runtime, scene: DeviceScene, recoded: Recoded,
 
 def push(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState) -> LightState:
     """Incident light from parents to children, level by level from the roots down."""
-    nb = scene.geometry.config.front_bins
-    for parents, count in zip(state.levels.parents, state.levels.counts):
+    nb, levels = scene.geometry.config.front_bins, state.levels
+    for start, count in levels:
         if scene.method_iv:
-            runtime.launch("light", "push_level_iv", count * nb, parents, count,
+            runtime.launch("light", "push_level_iv", count * nb, levels.parents, start, count,
                            tree.first_child, nb, state.incident, state.dmin)
         else:
-            runtime.launch("light", "push_level_ar", count * nb, parents, count,
+            runtime.launch("light", "push_level_ar", count * nb, levels.parents, start, count,
                            tree.first_child, nb, state.incident)
     return state
 

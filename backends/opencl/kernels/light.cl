@@ -125,8 +125,9 @@ inline float4 mean4(__global const float4 *x, int first, int nb, int b)
 }
 
 /* Pull, one level: every listed parent's Lout (and Lin when pull_incident) becomes the mean of
- * its 4 children. One work-item per (parent, bin). parents: int (count). */
-__kernel void pull_level(__global const int *parents, const int count,
+ * its 4 children. One work-item per (parent, bin). The level's parents are parents[start ..
+ * start + count). */
+__kernel void pull_level(__global const int *parents, const int start, const int count,
                          __global const int *first_child, const int nb,
                          __global float4 *exitant, __global float4 *incident,
                          const int pull_incident)
@@ -134,7 +135,7 @@ __kernel void pull_level(__global const int *parents, const int count,
     int gid = get_global_id(0);
     if (gid >= count * nb)
         return;
-    int p = parents[gid / nb], b = gid % nb;
+    int p = parents[start + gid / nb], b = gid % nb;
     int first = first_child[p];
     exitant[p * nb + b] = mean4(exitant, first, nb, b);
     if (pull_incident)
@@ -142,14 +143,14 @@ __kernel void pull_level(__global const int *parents, const int count,
 }
 
 /* Push, one level, Antiradiance: Lin[child] += Lin[parent]. */
-__kernel void push_level_ar(__global const int *parents, const int count,
+__kernel void push_level_ar(__global const int *parents, const int start, const int count,
                             __global const int *first_child, const int nb,
                             __global float4 *incident)
 {
     int gid = get_global_id(0);
     if (gid >= count * nb)
         return;
-    int p = parents[gid / nb], b = gid % nb;
+    int p = parents[start + gid / nb], b = gid % nb;
     int first = first_child[p];
     float4 value = incident[p * nb + b];
     for (int q = 0; q < 4; ++q)
@@ -158,14 +159,14 @@ __kernel void push_level_ar(__global const int *parents, const int count,
 
 /* Push, one level, Implicit Visibility: a child bin takes the parent's Lin and dmin where the
  * parent's link is shorter. dmin: float (NP * nb). */
-__kernel void push_level_iv(__global const int *parents, const int count,
+__kernel void push_level_iv(__global const int *parents, const int start, const int count,
                             __global const int *first_child, const int nb,
                             __global float4 *incident, __global float *dmin)
 {
     int gid = get_global_id(0);
     if (gid >= count * nb)
         return;
-    int p = parents[gid / nb], b = gid % nb;
+    int p = parents[start + gid / nb], b = gid % nb;
     int first = first_child[p];
     float d = dmin[p * nb + b];
     float4 value = incident[p * nb + b];
@@ -242,13 +243,12 @@ __kernel void inner_level_counts(__global const int *level, __global const int *
             atomic_add(&counters[l], local_counts[l]);
 }
 
-/* Where level l's list starts in parents: the counts of the levels above it, each rounded up
- * to align ints (so that every list can be a sub-buffer). */
-inline int list_start(__global const int *counters, int l, int align)
+/* Where level l's list starts in parents: the counts of the levels above it. */
+inline int list_start(__global const int *counters, int l)
 {
     int start = 0;
     for (int k = 0; k < l; ++k)
-        start += (counters[k] + align - 1) / align * align;
+        start += counters[k];
     return start;
 }
 
@@ -256,7 +256,7 @@ inline int list_start(__global const int *counters, int l, int align)
  * from the level's cursor (the order within a level is the atomics'). local_slots: local int
  * (2 depth), the group's counts and then its first slot per level. */
 __kernel void inner_level_write(__global const int *level, __global const int *first_child,
-                                const int num_patches, const int depth, const int align,
+                                const int num_patches, const int depth,
                                 __global int *counters, __global int *parents,
                                 __local int *local_slots)
 {
@@ -270,7 +270,7 @@ __kernel void inner_level_write(__global const int *level, __global const int *f
     barrier(CLK_LOCAL_MEM_FENCE);
     for (int k = lid; k < depth; k += size)
         local_slots[depth + k] = local_slots[k] == 0 ? 0
-            : list_start(counters, k, align) + atomic_add(&counters[depth + k], local_slots[k]);
+            : list_start(counters, k) + atomic_add(&counters[depth + k], local_slots[k]);
     barrier(CLK_LOCAL_MEM_FENCE);
     if (inner)
         parents[local_slots[depth + l] + slot] = p;
