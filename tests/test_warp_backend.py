@@ -241,7 +241,7 @@ def test_the_frames_of_a_moving_scene_share_one_bounce_graph(monkeypatch):
 
 
 def test_upload_refills_only_the_arrays_of_freed_scenes():
-    from backends.warp.upload import UploadPool, upload
+    from backends.warp.scene_upload import UploadPool, upload
     pool = UploadPool()
     config = LinkConfig(16, 1 / 16, "ar")
     geometry = SceneGeometry.build(cornell_box(), config)

@@ -14,8 +14,8 @@ import pytest
 wp = pytest.importorskip("warp")
 
 from backends.warp import WarpBackend
-from backends.warp.graphs import Graphs
-from backends.warp.upload import UploadPool, upload
+from backends.warp.device_graphs import Graphs
+from backends.warp.scene_upload import UploadPool, upload
 from framework.core.config import LinkConfig
 from framework.core.geometry import SceneGeometry
 from framework.core.stages import StageGroup
@@ -129,7 +129,7 @@ def test_the_frames_of_a_moving_scene_replay_one_graph_per_stage(device, monkeyp
 def test_graphs_capture_a_key_on_its_second_use_and_replay_it_after(monkeypatch):
     """A fake CUDA device: the first use of a key issues its launches directly, the second
     captures and replays them, later ones replay; the CPU always issues directly."""
-    from backends.warp import graphs
+    from backends.warp import device_graphs as graphs
 
     events: list[str] = []
 

@@ -12,7 +12,7 @@ from typing import Any
 import warp as wp
 
 from backends.warp import device as warp_device
-from backends.warp import fast, light, recode, reduce, refine, render, scene, tree, upload
+from backends.warp import fast, light, recode, reduce, refine, render, scene, scene_upload, tree
 from backends.warp.scene import WarpScene
 from framework.core.delegate import delegate_stages
 from framework.core.geometry import SceneGeometry
@@ -81,7 +81,7 @@ class WarpBackend(Backend):
         self._fused = fast.fused_paths(self)
         self._light_states = light.StatePool()
         self._canvases = render.Canvases()
-        self._uploads = upload.UploadPool()
+        self._uploads = scene_upload.UploadPool()
 
     def warmup(self) -> float:
         """Loads (compiling if not cached) every kernel module of this backend on the device.
@@ -107,4 +107,4 @@ class WarpBackend(Backend):
         return self._fused.get(group)
 
     def upload(self, geometry: SceneGeometry) -> WarpScene:
-        return upload.upload(geometry, self.device, self._uploads)
+        return scene_upload.upload(geometry, self.device, self._uploads)

@@ -25,7 +25,7 @@ from typing import Any
 import warp as wp
 
 from backends.warp.fast_plan import LinkCreationPlan, RefinementPlan, gather_form, round_form
-from backends.warp.graphs import Graphs
+from backends.warp.device_graphs import Graphs
 from backends.warp.light import WarpLight, gather, local, pull, push
 from backends.warp.scene import WarpRecoded, WarpScene, WarpTree
 from framework.core.stages import Backend, StageGroup

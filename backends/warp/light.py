@@ -6,7 +6,7 @@ and pull run one launch per tree level over that level's inner patches (``LevelL
 by ``init_light``; AR's pull of Lout and Lin in one); gather uses atomics (AR) or plain writes
 (IV, one link per bin).
 ``direct_light`` and ``init_light`` take their arrays from the backend's ``StatePool``, their
-leading argument, and replay their launches from the pool's graphs on CUDA (``graphs``): the
+leading argument, and replay their launches from the pool's graphs on CUDA (``device_graphs``): the
 frames of a moving scene meet the same arrays, so each captures once.
 """
 
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from backends.warp.graphs import Graphs, arrays_key
+from backends.warp.device_graphs import Graphs, arrays_key
 from backends.warp.kernels import levels as kv
 from backends.warp.kernels import light as kl
 from backends.warp.kernels import per_patch

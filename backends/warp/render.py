@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from backends.warp.graphs import Graphs, arrays_key
+from backends.warp.device_graphs import Graphs, arrays_key
 from backends.warp.kernels.render import render_kernel, tone_map_kernel
 from backends.warp.light import WarpLight
 from backends.warp.scene import WarpScene, WarpTree

@@ -1,5 +1,5 @@
 """The Warp backend's own objects (device arrays with their lengths, and the keys of the graphs
-captured on them) and the queue of root links; the upload is in ``upload``."""
+captured on them) and the queue of root links; the upload is in ``scene_upload``."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import warp as wp
 
-from backends.warp.graphs import arrays_key
+from backends.warp.device_graphs import arrays_key
 from backends.warp.kernels import refine as kf
 from backends.warp.patch import SceneData
 from framework.core.geometry import SceneGeometry
