@@ -108,3 +108,39 @@ def test_fast_link_creation_replays_without_setting_arguments(monkeypatch, metho
     assert backend.links_to_host(fast.links).as_set() == staged.links.as_set()
     np.testing.assert_array_equal(backend.tree_to_host(fast.tree).key, staged.tree.key)
     assert backend.recoded_to_host(fast.recoded).src.size == staged.recoded.src.size
+
+
+def test_scalars_are_packed_as_the_kernel_declares_them(runtime):
+    """Python and NumPy scalars of any width go into the parameters' own types (``count``
+    is an int, ``value`` a float): the live launch and a recorded one agree."""
+    from backends.opencl.kernels.programs import declare_scalars
+
+    source = ("__kernel void put(__global float *out, const int count, const float value) {"
+              " if (get_global_id(0) < count) out[get_global_id(0)] = value * count; }")
+    kernel = declare_scalars(cl.Program(runtime.context, source).build(
+        options=["-cl-kernel-arg-info"]).put)
+    out = runtime.full(4, np.float32, 0.0)
+    kernel(runtime.queue, (4,), None, out.buffer, np.int64(3), 0.5)
+    np.testing.assert_array_equal(runtime.to_host(out), [1.5, 1.5, 1.5, 0.0])
+
+
+def test_a_vector_passed_by_value_is_refused(runtime):
+    from backends.opencl.kernels.programs import declare_scalars
+
+    source = "__kernel void k(__global float *out, const float4 v) { out[0] = v.x; }"
+    program = cl.Program(runtime.context, source).build(options=["-cl-kernel-arg-info"])
+    with pytest.raises(TypeError, match="float4"):
+        declare_scalars(program.k)
+
+
+def test_live_launches_are_listed_with_their_events(runtime):
+    values = runtime.upload(np.ones(300, np.int8))
+    runtime.launched = []
+    try:
+        exclusive_scan(runtime, "flag", values, 300)
+        names = [name for name, _ in runtime.launched]
+        for _, event in runtime.launched:
+            event.wait()
+    finally:
+        runtime.launched = None
+    assert names and all(name.startswith("scan_") for name in names)

@@ -132,6 +132,9 @@ class Runtime:
         self.patch_lanes = 1 << (lanes.bit_length() - 1)  # lanes_sum halves: a power of two
         self.peak_bytes = 0
         self._recording: Recording | None = None
+        #: Where set to a list, each live launch appends (kernel name, its event) to it (the
+        #: kernel profiler's times).
+        self.launched: list[tuple[str, cl.Event]] | None = None
         self._recordings: weakref.WeakSet[Recording] = weakref.WeakSet()
         if self.float_atomic_add:
             self.float_atomic_add = self._native_float_add(forced=bool(use_float_atomic_add))
@@ -250,8 +253,9 @@ class Runtime:
     # ----- launches ---------------------------------------------------------------------------
     def launch(self, program: str, kernel: str, count: int, *args) -> None:
         """Runs ``kernel`` with one work-item per element of ``count`` (rounded up to the
-        work-group size; kernels test ``gid < count``). Python ints become int32, floats
-        float32, DeviceArrays their buffers. Nothing is launched for count 0."""
+        work-group size; kernels test ``gid < count``). Scalars are packed as the kernel's
+        parameters declare them, DeviceArrays pass their buffers. Nothing is launched for
+        count 0."""
         if count > 0:
             self.launch_groups(program, kernel, -(-count // self.local_size), self.local_size,
                                *args)
@@ -282,23 +286,22 @@ class Runtime:
             self._recording.launch(self.programs.new_kernel(program, kernel), values,
                                    groups * local_size, local_size)
             return
-        knl = self.programs.kernel(program, kernel)
-        knl.set_args(*values)
-        cl.enqueue_nd_range_kernel(self.queue, knl, (groups * local_size,), (local_size,))
+        event = self.programs.kernel(program, kernel)(self.queue, (groups * local_size,),
+                                                      (local_size,), *values)
+        if self.launched is not None:
+            self.launched.append((kernel, event))
 
     def finish(self) -> None:
         self.queue.finish()
 
 
 def _kernel_arg(value):
+    """A launch argument as PyOpenCL takes it: a DeviceArray's buffer; scalars as they are
+    (packed into the parameter's declared type, ``programs.declare_scalars``)."""
     if isinstance(value, DeviceArray):
         return value.buffer
-    if isinstance(value, (bool, np.bool_)):
-        return np.int32(int(value))
-    if isinstance(value, int):
-        return np.int32(value)
-    if isinstance(value, float):
-        return np.float32(value)
+    if isinstance(value, np.bool_):
+        return int(value)
     return value
 
 

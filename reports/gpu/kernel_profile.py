@@ -92,20 +92,12 @@ class Kernels:
 
     @contextlib.contextmanager
     def _opencl(self, rows):
-        import pyopencl as cl
-        original = cl.enqueue_nd_range_kernel
-        events = []
-
-        def recording(queue, kernel, *args, **kwargs):
-            event = original(queue, kernel, *args, **kwargs)
-            events.append((kernel.function_name, event))
-            return event
-
-        cl.enqueue_nd_range_kernel = recording
+        runtime = self.backend.runtime
+        events = runtime.launched = []
         try:
             yield
         finally:
-            cl.enqueue_nd_range_kernel = original
+            runtime.launched = None
             for name, event in events:
                 event.wait()
                 rows.append((name, (event.profile.end - event.profile.start) * 1e-6))

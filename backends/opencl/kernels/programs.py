@@ -6,6 +6,11 @@ the scan variants; each is its files concatenated in order, the shared ones firs
 
 Build time is kept apart from run time: ``Programs.build`` compiles everything a run needs and
 returns the seconds each program took, so a harness can report it separately.
+
+Every kernel's by-value parameters are declared to PyOpenCL from the kernel's own argument
+information (``declare_scalars``; the programs keep it, ``-cl-kernel-arg-info``), so that a
+launch packs Python ints and floats straight into them: setting six arguments then costs
+about 0.5 us on the host instead of 24 us through NumPy scalars.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ import warnings
 from dataclasses import dataclass, field
 from importlib import resources
 
+import numpy as np
 import pyopencl as cl
 
 #: Program name -> kernel source files, concatenated in order.
@@ -32,6 +38,34 @@ PROGRAM_DEFINES: dict[str, tuple[str, ...]] = {
     "scan_flag": ("-DSCAN_FLAG",),
     "scan_count": ("-DSCAN_COUNT",),
 }
+#: The OpenCL C types of by-value kernel parameters, as the NumPy scalars they are packed as.
+SCALAR_TYPES = {"char": np.int8, "uchar": np.uint8, "short": np.int16, "ushort": np.uint16,
+                "int": np.int32, "uint": np.uint32, "long": np.int64, "ulong": np.uint64,
+                "float": np.float32, "double": np.float64}
+#: Build option that keeps each kernel's argument information.
+ARG_INFO = "-cl-kernel-arg-info"
+
+
+def declare_scalars(kernel: cl.Kernel) -> cl.Kernel:
+    """Declares ``kernel``'s by-value parameter types (``SCALAR_TYPES``; buffers and local
+    memory None) from its argument information; returns the kernel.
+
+    Raises:
+        TypeError: a by-value parameter of a type without a NumPy scalar (a vector or struct).
+    """
+    dtypes = []
+    for index in range(kernel.num_args):
+        qualifier = kernel.get_arg_info(index, cl.kernel_arg_info.ADDRESS_QUALIFIER)
+        if qualifier != cl.kernel_arg_address_qualifier.PRIVATE:
+            dtypes.append(None)
+            continue
+        name = kernel.get_arg_info(index, cl.kernel_arg_info.TYPE_NAME).strip()
+        if name not in SCALAR_TYPES:
+            raise TypeError(f"kernel {kernel.function_name!r} argument {index} is a {name!r} by "
+                            f"value; launches pass only {sorted(SCALAR_TYPES)}")
+        dtypes.append(SCALAR_TYPES[name])
+    kernel.set_scalar_arg_dtypes(dtypes)
+    return kernel
 
 
 def kernel_source(files: tuple[str, ...]) -> str:
@@ -125,7 +159,7 @@ _BUILT: dict[tuple[cl.Context, str, tuple[str, ...]], BuiltProgram] = {}
 
 def _build(context: cl.Context, name: str, options: tuple[str, ...]) -> BuiltProgram:
     source = kernel_source(PROGRAM_SOURCES[name])
-    full_options = list(options) + list(PROGRAM_DEFINES.get(name, ()))
+    full_options = list(options) + list(PROGRAM_DEFINES.get(name, ())) + [ARG_INFO]
     start = time.perf_counter()
     with warnings.catch_warnings():
         # A non-empty build log is kept in BuiltProgram.log, not printed.
@@ -134,7 +168,7 @@ def _build(context: cl.Context, name: str, options: tuple[str, ...]) -> BuiltPro
     seconds = time.perf_counter() - start
     log = "\n".join(program.get_build_info(device, cl.program_build_info.LOG)
                     for device in context.devices)
-    kernels = {kernel.function_name: kernel for kernel in program.all_kernels()}
+    kernels = {kernel.function_name: declare_scalars(kernel) for kernel in program.all_kernels()}
     return BuiltProgram(program, kernels, log, seconds)
 
 
@@ -175,9 +209,9 @@ class Programs:
 
     def new_kernel(self, program: str, name: str) -> cl.Kernel:
         """A new kernel object for ``name`` of ``program``, its arguments its own (a recorded
-        launch sets them once and keeps them)."""
+        launch sets them once and keeps them), its scalars declared (``declare_scalars``)."""
         self.kernel(program, name)  # the same KeyError for an unknown name
-        return cl.Kernel(self._get(program).program, name)
+        return declare_scalars(cl.Kernel(self._get(program).program, name))
 
     def build(self, names: tuple[str, ...] | None = None) -> dict[str, float]:
         """Builds ``names`` (all programs by default) now; returns seconds per program built by
