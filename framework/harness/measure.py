@@ -170,9 +170,10 @@ def _measure_mode(backend: Backend, geometry: SceneGeometry, scene: Any, measure
     for _ in range(measure.warmup):
         run_link_creation(backend, geometry, scene, mode)
     memory.warmed()
-    results: list[LinkCreation] = []  # only the last: earlier ones' device memory is freed
+    results: list[LinkCreation] = []  # only the last, freed before the next is made
 
     def once() -> dict[str, float]:
+        results.clear()  # a repetition holds one result, as a user's call would
         times, result = run_link_creation(backend, geometry, scene, mode)
         results[:] = [result]
         return times

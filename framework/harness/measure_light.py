@@ -97,6 +97,7 @@ def _measure_mode(backend: Backend, geometry: SceneGeometry, creation: LinkCreat
     lights: list[LightTransport] = []
 
     def once() -> dict[str, float]:
+        lights.clear()  # the previous light is freed first: a backend may reuse its arrays
         times, light = run_transport(backend, creation, measure.bounces, mode)
         lights[:] = [light]
         return times
