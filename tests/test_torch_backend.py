@@ -256,20 +256,22 @@ def test_a_cuda_bounce_captures_a_set_of_buffers_met_twice_and_replays_it(monkey
         calls.append("eager")
         return state
 
-    def capture(scene, tree, recoded, state, out, slots):
+    def capture(device, run, warm):
         calls.append("capture")
-        return Graph(), state
+        return Graph(), run()
+
+    from backends.torch import graphs
 
     monkeypatch.setattr(fast.light, "bounce_into", bounce_into)
+    monkeypatch.setattr(graphs, "capture", capture)
     bounce = fast.FusedBounce()
-    monkeypatch.setattr(bounce, "_capture", capture)
     backend = TorchBackend("cpu")
     run = light_run(backend, cornell_box(), LinkConfig(16, 1 / 4, "iv"), 0)
     scene = dataclasses.replace(run.creation.scene, device=torch.device("cuda"))
     state = run.light.light
     for _ in range(3):
         bounce(scene, run.creation.tree, run.creation.recoded, state)
-    assert calls == ["eager", "capture", "replay", "replay"]
+    assert calls == ["eager", "capture", "eager", "replay", "replay"]
 
 
 @pytest.mark.parametrize("bounces", [2, 3])

@@ -8,8 +8,8 @@ A declaration only: each stage is a function of the module named for it (``refin
 from __future__ import annotations
 
 from backends.torch import device as devices
-from backends.torch import (fast, light, light_direct, recode, reduce, refine, render, scene,
-                            tree, upload)
+from backends.torch import (fast, graphs, light, light_direct, recode, reduce, refine, render,
+                            scene, tree, upload)
 from backends.torch.scene import TorchScene
 from framework.core.delegate import delegate_stages
 from framework.core.geometry import SceneGeometry
@@ -36,7 +36,7 @@ def _itself(backend: TorchBackend) -> tuple:
 @delegate_stages(light_direct, "direct_light", context=lambda self: (self.light_states,))
 @delegate_stages(light, "init_light", context=lambda self: (self.light_states,))
 @delegate_stages(light, "gather", "push", "local", "pull", "light_to_host")
-@delegate_stages(render, "render", "render_display")
+@delegate_stages(render, "render", "render_display", context=lambda self: (self.render_graphs,))
 class TorchBackend(Backend):
     """PyTorch on ``cpu`` or ``cuda:N``.
 
@@ -67,11 +67,12 @@ class TorchBackend(Backend):
 
     def release_caches(self) -> None:
         """Drops the fast paths' plans, graphs and spare light buffers, the pooled light
-        states (``light.StatePool``) and the layouts and spare posed buffers of uploads
-        (``upload.Uploads``)."""
+        states (``light.StatePool``), the layouts and spare posed buffers of uploads
+        (``upload.Uploads``) and the render's graphs."""
         self.fused_paths = fast.fused_paths(self)
         self.light_states = light.StatePool(padded=self.is_cuda)
         self.uploads = upload.Uploads()
+        self.render_graphs = graphs.Graphs()
 
     def upload(self, geometry: SceneGeometry) -> TorchScene:
         return self.uploads.upload(geometry, self.torch_device)

@@ -16,6 +16,7 @@ layout overwrites them.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
@@ -23,14 +24,13 @@ from typing import Any
 import torch
 
 from backends.torch import light
+from backends.torch.graphs import Graphs
 from backends.torch.fast_plan import LinkCreationPlan, RefinementPlan
 from backends.torch.light import LightState
 from backends.torch.scene import PlannedSlots, Recoded, TorchScene, Tree
 from backends.torch.upload import layout_key
 from framework.core.stages import Backend, StageGroup
 from framework.flow.capacity import GROWTH, PlannedLinkCreation, PlannedRefinement
-from framework.flow.capture import collector_paused
-from framework.flow.recent import Recent
 
 FUSED = frozenset({StageGroup.LINK_REFINEMENT, StageGroup.LINK_CREATION, StageGroup.BOUNCE})
 
@@ -83,35 +83,18 @@ class FusedBounce:
     def __init__(self, slots: bool = True):
         self.slots = slots
         self.spare: torch.Tensor | None = None
-        self.graphs: Recent[tuple[torch.cuda.CUDAGraph, LightState]] = Recent(self.MAX_GRAPHS)
-        self.seen: Recent[bool] = Recent(self.MAX_SEEN)
+        self.graphs = Graphs(self.MAX_GRAPHS, self.MAX_SEEN)
 
     def __call__(self, scene: TorchScene, tree: Tree, recoded: Recoded,
                  state: LightState) -> LightState:
         out = self._target(state)
         slots = recoded.planned if self.slots else None
+        bounce = functools.partial(light.bounce_into, scene, tree, recoded, state, out, slots)
         if scene.device.type != "cuda":
-            return light.bounce_into(scene, tree, recoded, state, out, slots)
-        key = graph_key(scene, recoded, state, out, slots)
-        captured = self.graphs.get(key)
-        if captured is None:
-            if not self._seen_before(key):
-                # A set of buffers met once runs eagerly: on an H100 capturing each new set
-                # cost 9.3 ms a bounce against 1.5 ms eager, and a measurement's fresh light
-                # state brings new addresses every repetition.
-                return light.bounce_into(scene, tree, recoded, state, out, slots)
-            captured = self.graphs.put(key, self._capture(scene, tree, recoded, state, out,
-                                                          slots))
-        graph, result = captured
-        graph.replay()
-        return result
-
-    def _seen_before(self, key: tuple) -> bool:
-        """Whether ``key`` came before (then it is captured now); remembers it otherwise."""
-        if self.seen.pop(key):
-            return True
-        self.seen.put(key, True)
-        return False
+            return bounce()
+        return self.graphs.run(graph_key(scene, recoded, state, out, slots), scene.device,
+                               bounce, functools.partial(_warm, scene, tree, recoded, state,
+                                                         out, slots))
 
     def _target(self, state: LightState) -> torch.Tensor:
         """The buffer this bounce's gather writes, never the Lin_prev it reads: the state's
@@ -127,24 +110,14 @@ class FusedBounce:
         out, self.spare = spare, state.incident_prev
         return out
 
-    @staticmethod
-    def _capture(scene, tree, recoded, state, out,
-                 slots) -> tuple[torch.cuda.CUDAGraph, LightState]:
-        """One warm-up bounce on copies of the light arrays (a side stream), then the captured
-        one (CUDA only). The bounce writes only into the state's arrays and ``out``, so each
-        replay gives the same result object."""
-        stream = torch.cuda.Stream(scene.device)
-        stream.wait_stream(torch.cuda.current_stream(scene.device))
-        with torch.cuda.stream(stream):
-            copies = {name: getattr(state, name).clone() for name in
-                      ("incident", "exitant", "incident_prev", "dmin")
-                      if getattr(state, name) is not None}
-            light.bounce_into(scene, tree, recoded, replace(state, **copies), out.clone(), slots)
-        torch.cuda.current_stream(scene.device).wait_stream(stream)
-        graph = torch.cuda.CUDAGraph()
-        with collector_paused(), torch.cuda.graph(graph):
-            result = light.bounce_into(scene, tree, recoded, state, out, slots)
-        return graph, result
+
+def _warm(scene, tree, recoded, state: LightState, out: torch.Tensor, slots) -> None:
+    """The warm-up of a bounce's capture: the bounce on copies of the light arrays, so the
+    state's own are only written by the captured bounce (each replay then gives the same
+    result object)."""
+    copies = {name: getattr(state, name).clone() for name in
+              ("incident", "exitant", "incident_prev", "dmin") if getattr(state, name) is not None}
+    light.bounce_into(scene, tree, recoded, replace(state, **copies), out.clone(), slots)
 
 
 def graph_key(scene: TorchScene, recoded: Recoded, state: LightState, out: torch.Tensor,

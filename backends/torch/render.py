@@ -10,8 +10,9 @@ import functools
 import numpy as np
 import torch
 
+from backends.torch.graphs import Graphs
 from backends.torch.patch import dot, front_bin
-from backends.torch.scene import FLOAT, INDEX, TorchScene, Tree, constant
+from backends.torch.scene import FLOAT, INDEX, TorchScene, Tree, constant, gather
 from framework.core.geometry import SceneGeometry
 from framework.core.image import GAMMA, RAY_CHUNK, camera_rays
 from framework.core.scene import Camera
@@ -80,29 +81,39 @@ def deepest_patches(scene: TorchScene, tree: Tree, face: torch.Tensor, a: torch.
     """Descends the compact tree from each face's root to the deepest patch containing (a, b),
     one step per level of the deepest face (no host reads, four small kernels a level).
 
+    The descent walks TREE indices and reads the T-long ``tree.compact`` and node table, never
+    the compact arrays of NP rows, so its shapes do not change with NP (a captured render
+    replays from frame to frame, ``RenderGraphs``). A patch's children are in the compact
+    tree together, as consecutive compact indices, so this is the compact tree's own descent.
+
     Args:
         face: (N,) int64, -1 for none; a, b: (N,) float32 in [0, 1].
     Returns:
         (patch (N,) int64 compact index, -1 where there is none; level (N,) int64).
     """
-    if tree.num_patches == 0:
-        return torch.full_like(face, -1), torch.zeros_like(face)
-    depth = scene.geometry.tree.depth
+    depth, child0 = scene.geometry.tree.depth, scene.nodes.child0
+    in_tree = functools.partial(_in_tree, tree)
     roots = scene.tree_offset[face.clamp(min=0)]
-    slot = torch.searchsorted(tree.key, roots).clamp(max=tree.num_patches - 1)
-    # Patches are counted from 1 in the descent, 0 for none, and ``below[p]`` is the first
-    # child of patch p - 1 counted the same way (0 for a leaf and for none), so a step is one
-    # gather and one select without clamping.
-    patch = torch.where((face >= 0) & (tree.key[slot] == roots), slot + 1, 0)
+    # Nodes are counted from 1 in the descent, 0 for none, and ``below[t]`` is the child 0 of
+    # node t - 1 counted the same way where its children are in the compact tree (else 0), so
+    # a step is one gather and one select without clamping.
+    node = torch.where((face >= 0) & in_tree(roots), roots + 1, 0)
     below = torch.cat([torch.zeros(1, dtype=INDEX, device=scene.device),
-                       torch.where(tree.first_child >= 0, tree.first_child + 1, 0)])
+                       torch.where((child0 >= 0) & in_tree(child0), child0 + 1, 0)])
     if depth:
         quadrant = _cell_bits(a, depth) + 2 * _cell_bits(b, depth)
         for step in range(depth):
-            child = below[patch]
-            patch = torch.where(child > 0, child + quadrant[step], patch)
-    patch = patch - 1
-    return patch, torch.where(patch >= 0, tree.level[patch.clamp(min=0)], 0)
+            child = below[node]
+            node = torch.where(child > 0, child + quadrant[step], node)
+    node = node - 1
+    found = node >= 0
+    return (torch.where(found, gather(tree.compact, node.clamp(min=0)), -1),
+            torch.where(found, gather(scene.nodes.level, node.clamp(min=0)), 0))
+
+
+def _in_tree(tree: Tree, node: torch.Tensor) -> torch.Tensor:
+    """Whether the TREE nodes ``node`` ((N,) int64, >= 0 where it matters) are compact patches."""
+    return gather(tree.compact, node.clamp(min=0)) >= 0
 
 
 def _lookup(exitant: torch.Tensor, patch: torch.Tensor, front: torch.Tensor) -> torch.Tensor:
@@ -149,28 +160,64 @@ def device_rays(camera: Camera, device: torch.device) -> tuple[torch.Tensor, tor
             torch.tensor(directions.reshape(-1, 3), dtype=FLOAT, device=device))
 
 
-def render(scene: TorchScene, tree: Tree, state, camera: Camera,
+def render(graphs: Graphs, scene: TorchScene, tree: Tree, state, camera: Camera,
            options: RenderOptions) -> np.ndarray:
     """Linear RGB radiance seen through every pixel centre.
 
     Faces show Lout of the deepest patch containing the hit, in the front bin towards the
     camera (bilinearly smoothed if ``options.smooth``); lights show their radiance; misses are
-    black. Outlines are the framework's.
+    black. Outlines are the framework's. On CUDA the device's work replays from ``graphs``
+    where the same tensors come again (``_on_device``).
 
     Returns:
         (height, width, 3) float32 NumPy array on the host.
     """
-    image = _radiance(scene, tree, state, camera, options)
+    image = _on_device(graphs, scene, tree, state, camera, options, None)
     return image.view(camera.height, camera.width, 3).cpu().numpy().astype(np.float32)
 
 
-def render_display(scene: TorchScene, tree: Tree, state, camera: Camera, options: RenderOptions,
-                   exposure: float = 1.0) -> np.ndarray:
+def render_display(graphs: Graphs, scene: TorchScene, tree: Tree, state, camera: Camera,
+                   options: RenderOptions, exposure: float = 1.0) -> np.ndarray:
     """``render`` tone-mapped on the device as ``framework.core.image.tone_map`` does (float32):
     (height, width, 3) uint8 on the host, a quarter of the bytes of the radiance."""
+    display = _on_device(graphs, scene, tree, state, camera, options, float(exposure))
+    return display.view(camera.height, camera.width, 3).cpu().numpy()
+
+
+def _image(scene: TorchScene, tree: Tree, state, camera: Camera, options: RenderOptions,
+           exposure: float | None) -> torch.Tensor:
+    """(height * width, 3) on the device: float32 radiance (``exposure`` None) or uint8 sRGB
+    tone-mapped at ``exposure``."""
     image = _radiance(scene, tree, state, camera, options)
+    if exposure is None:
+        return image
     display = (image * exposure).clamp(0.0, 1.0).pow(1.0 / GAMMA) * 255.0 + 0.5
-    return display.to(torch.uint8).view(camera.height, camera.width, 3).cpu().numpy()
+    return display.to(torch.uint8)
+
+
+def _on_device(graphs: Graphs, scene: TorchScene, tree: Tree, state, camera: Camera,
+               options: RenderOptions, exposure: float | None) -> torch.Tensor:
+    """``_image``: on CUDA through ``graphs`` under ``render_key`` (the frames of a moving scene
+    in fast mode bring the same posed buffer, compact indices and light arrays, so one graph
+    replays); the result is then the graph's output tensor, overwritten by its next replay."""
+    run = functools.partial(_image, scene, tree, state, camera, options, exposure)
+    if scene.device.type != "cuda":
+        return run()
+    return graphs.run(render_key(scene, tree, state, camera, options, exposure), scene.device,
+                      run)
+
+
+def render_key(scene: TorchScene, tree: Tree, state, camera: Camera, options: RenderOptions,
+               exposure: float | None) -> tuple:
+    """Everything a render reads, as (device, camera, options, exposure, the scene's layout
+    sizes, and the address and shape of the rays, the posed buffer, the node and offset tables,
+    the compact indices and Lout)."""
+    geometry = scene.geometry
+    tensors = [*device_rays(camera, scene.device), scene.posed, scene.nodes.child0,
+               scene.nodes.level, scene.tree_offset, tree.compact, state.exitant]
+    return (str(scene.device), camera, options, exposure, geometry.tree.depth,
+            geometry.faces.count, geometry.lights.count, geometry.bins.k,
+            tuple((t.data_ptr(), tuple(t.shape)) for t in tensors))
 
 
 def target_arrays(geometry: SceneGeometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
