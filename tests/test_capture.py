@@ -65,3 +65,22 @@ def test_warp_captures_after_torchs_graphs_became_garbage():
     del holder
     field = light_run(WarpBackend("cuda:0"), cornell_box(), config, 2, "fast").field
     assert field.exitant.size
+
+
+def test_a_key_runs_directly_once_then_is_captured_and_replayed():
+    from framework.flow.capture import SecondUse
+
+    calls = []
+    uses = SecondUse(kept=2, seen=8)
+
+    def run(key):
+        return uses.run(key, lambda: calls.append(("direct", key)) or "direct",
+                        lambda: calls.append(("capture", key)) or f"graph {key}",
+                        lambda graph: calls.append(("replay", graph)) or "replayed")
+
+    assert [run("a"), run("a"), run("a")] == ["direct", "replayed", "replayed"]
+    assert calls == [("direct", "a"), ("capture", "a"), ("replay", "graph a"),
+                     ("replay", "graph a")]
+    assert (uses.direct, uses.captured, uses.replayed) == (1, 1, 1)
+    run("b"), run("b"), run("c"), run("c")     # b and c captured: a, least recent, dropped
+    assert len(uses) == 2 and run("a") == "direct"

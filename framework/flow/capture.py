@@ -1,4 +1,5 @@
-"""Device-graph capture without garbage collection in the middle of it.
+"""Device-graph capture: without garbage collection in the middle of it, and on a key's second
+use (``SecondUse``).
 
 While a stream is being captured (``wp.ScopedCapture``, ``torch.cuda.graph``) no other CUDA call
 may synchronise or free on the device. Python's collector may run at any allocation and call
@@ -12,8 +13,14 @@ before each capture cost a dynamic frame, which captures anew, 0.5 s on an H100.
 from __future__ import annotations
 
 import gc
+from collections.abc import Callable, Hashable
 from contextlib import contextmanager
-from typing import Iterator
+from typing import Generic, Iterator, TypeVar
+
+from framework.flow.recent import Recent
+
+G = TypeVar("G")
+R = TypeVar("R")
 
 
 @contextmanager
@@ -28,4 +35,46 @@ def collector_paused() -> Iterator[None]:
             gc.enable()
 
 
-__all__ = ["collector_paused"]
+class SecondUse(Generic[G]):
+    """Captures of a backend's work by key, each made on the key's second use and replayed from
+    then on: a CUDA graph, or an OpenCL recording, of work whose key holds every address,
+    length and scalar it reads and writes, so that a replay works on exactly the arrays it was
+    given.
+
+    A key met once runs directly: arrays met once (a staged run's new tree and links, fresh
+    buffers) cost no capture, which for a Torch bounce on an H100 took 9.3 ms against 1.5 ms
+    run directly. The captures of the ``kept`` most recent keys and the ``seen`` most recent
+    keys met once are remembered.
+
+    Attributes:
+        direct, captured, replayed: how many calls ran directly, captured (and replayed), or
+            replayed a capture made before.
+    """
+
+    def __init__(self, kept: int = 4, seen: int = 64):
+        self.captures: Recent[G] = Recent(kept)
+        self.seen: Recent[bool] = Recent(seen)
+        self.direct = self.captured = self.replayed = 0
+
+    def run(self, key: Hashable, direct: Callable[[], R], capture: Callable[[], G],
+            replay: Callable[[G], R]) -> R:
+        """``direct()`` on ``key``'s first use; else ``replay(c)`` of the key's capture ``c``,
+        made now by ``capture()`` (which must not run the work: ``replay`` does) if the key
+        has none."""
+        made = self.captures.get(key)
+        if made is None:
+            if self.seen.pop(key) is None:
+                self.seen.put(key, True)
+                self.direct += 1
+                return direct()
+            made = self.captures.put(key, capture())
+            self.captured += 1
+        else:
+            self.replayed += 1
+        return replay(made)
+
+    def __len__(self) -> int:
+        return len(self.captures)
+
+
+__all__ = ["SecondUse", "collector_paused"]
