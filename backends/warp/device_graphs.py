@@ -16,8 +16,7 @@ from collections.abc import Callable, Hashable
 
 import warp as wp
 
-from framework.flow.capture import collector_paused
-from framework.flow.recent import Recent
+from framework.flow.capture import SecondUse, collector_paused
 
 
 def arrays_key(*arrays: wp.array | None) -> tuple:
@@ -26,15 +25,15 @@ def arrays_key(*arrays: wp.array | None) -> tuple:
 
 
 class Graphs:
-    """Captured graphs by key, the most recent ``size`` kept.
+    """Captured graphs by key (``framework.flow.capture.SecondUse``: captured on a key's second
+    use), the most recent ``size`` kept.
 
     Args:
         size: how many graphs to keep (least recently used dropped first).
     """
 
     def __init__(self, size: int):
-        self.graphs: Recent[object] = Recent(size)
-        self.seen: Recent[bool] = Recent(size)
+        self.uses: SecondUse[object] = SecondUse(kept=size)
 
     def run(self, device: str, key: Hashable, issue: Callable[[], None]) -> None:
         """Runs the launches ``issue()`` makes on ``device``: on CUDA by replaying the graph
@@ -49,16 +48,15 @@ class Graphs:
         if not wp.get_device(device).is_cuda:
             issue()
             return
-        graph = self.graphs.get(key)
-        if graph is None:
-            if self.seen.pop(key) is None:
-                self.seen.put(key, True)
-                issue()
-                return
-            with collector_paused(), wp.ScopedCapture(device=device) as capture:
-                issue()
-            graph = self.graphs.put(key, capture.graph)
-        wp.capture_launch(graph)
+        self.uses.run(key, issue, lambda: _captured(device, issue),
+                      lambda graph: wp.capture_launch(graph))
 
     def __len__(self) -> int:
-        return len(self.graphs)
+        return len(self.uses)
+
+
+def _captured(device: str, issue: Callable[[], None]) -> object:
+    """The graph of ``issue()``'s launches on ``device`` (captured, not run)."""
+    with collector_paused(), wp.ScopedCapture(device=device) as capture:
+        issue()
+    return capture.graph
