@@ -260,7 +260,7 @@ def test_a_cuda_bounce_captures_a_set_of_buffers_met_twice_and_replays_it(monkey
         calls.append("capture")
         return Graph(), run()
 
-    from backends.torch import graphs
+    from backends.torch import device_graphs as graphs
 
     monkeypatch.setattr(fast.light, "bounce_into", bounce_into)
     monkeypatch.setattr(graphs, "capture", capture)
@@ -316,7 +316,7 @@ def test_an_upload_batch_packs_every_array_into_one_copy_with_its_values():
     """``upload.Batch`` packs arrays of three dtypes and shapes (a 0-d one included) into one
     buffer, as an upload to CUDA does, and gives back the values the unpacked path gives."""
     from backends.torch.scene import FLOAT, GEOMETRY, INDEX
-    from backends.torch.upload import Batch
+    from backends.torch.scene_upload import Batch
 
     rng = np.random.default_rng(4)
     arrays = [(rng.normal(size=(5, 3)), FLOAT), (np.float64(0.1), FLOAT),
@@ -337,7 +337,7 @@ def test_a_replay_copies_only_what_moves_with_the_faces():
     """Two poses of the dynamic scene share a plan key and one Layout: every table that a replay
     does not copy (``upload.refresh``, the posed buffer) is the layout's own tensor in both,
     and the posed ones differ."""
-    from backends.torch.upload import Uploads
+    from backends.torch.scene_upload import Uploads
     from framework.harness.animation_file import load_animated_scenario
     from tests.conftest import ROOT
 

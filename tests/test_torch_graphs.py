@@ -1,4 +1,4 @@
-"""Torch's render graphs (``backends.torch.graphs``, ``render._on_device``): their bookkeeping,
+"""Torch's render graphs (``backends.torch.device_graphs``, ``render._on_device``): their bookkeeping,
 with the capture counted instead of run (no GPU needed), and the key that the frames of a
 moving scene give the render.
 
@@ -14,7 +14,8 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from backends.torch import TorchBackend, fast, graphs, render
+from backends.torch import TorchBackend, fast, render
+from backends.torch import device_graphs as graphs
 from framework.core.config import LinkConfig
 from framework.core.stages import RenderOptions, StageGroup
 from framework.dynamic.frames import frame_camera, run_frames

@@ -1,5 +1,5 @@
 """Torch's upload: the tables of a TREE layout made once and shared, the posed tables in buffers
-that freed scenes give back (``backends.torch.upload``).
+that freed scenes give back (``backends.torch.scene_upload``).
 
 Skipped as a whole where torch is not installed.
 """
@@ -15,7 +15,8 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from backends.torch import TorchBackend, upload
+from backends.torch import TorchBackend
+from backends.torch import scene_upload as upload
 from framework.core.config import LinkConfig
 from framework.core.geometry import SceneGeometry
 from framework.core.registry import create_backend

@@ -8,8 +8,8 @@ A declaration only: each stage is a function of the module named for it (``refin
 from __future__ import annotations
 
 from backends.torch import device as devices
-from backends.torch import (fast, graphs, light, light_direct, recode, reduce, refine, render,
-                            scene, tree, upload)
+from backends.torch import (device_graphs, fast, light, light_direct, recode, reduce, refine,
+                            render, scene, scene_upload, tree)
 from backends.torch.scene import TorchScene
 from framework.core.delegate import delegate_stages
 from framework.core.geometry import SceneGeometry
@@ -68,11 +68,11 @@ class TorchBackend(Backend):
     def release_caches(self) -> None:
         """Drops the fast paths' plans, graphs and spare light buffers, the pooled light
         states (``light.StatePool``), the layouts and spare posed buffers of uploads
-        (``upload.Uploads``) and the render's graphs."""
+        (``scene_upload.Uploads``) and the render's graphs."""
         self.fused_paths = fast.fused_paths(self)
         self.light_states = light.StatePool(padded=self.is_cuda)
-        self.uploads = upload.Uploads()
-        self.render_graphs = graphs.Graphs()
+        self.uploads = scene_upload.Uploads()
+        self.render_graphs = device_graphs.Graphs()
 
     def upload(self, geometry: SceneGeometry) -> TorchScene:
         return self.uploads.upload(geometry, self.torch_device)

@@ -24,11 +24,11 @@ from typing import Any
 import torch
 
 from backends.torch import light
-from backends.torch.graphs import Graphs
+from backends.torch.device_graphs import Graphs
 from backends.torch.fast_plan import LinkCreationPlan, RefinementPlan
 from backends.torch.light import LightState
 from backends.torch.scene import PlannedSlots, Recoded, TorchScene, Tree
-from backends.torch.upload import layout_key
+from backends.torch.scene_upload import layout_key
 from framework.core.stages import Backend, StageGroup
 from framework.flow.capacity import GROWTH, PlannedLinkCreation, PlannedRefinement
 
@@ -36,7 +36,7 @@ FUSED = frozenset({StageGroup.LINK_REFINEMENT, StageGroup.LINK_CREATION, StageGr
 
 
 def plan_key(scene: TorchScene) -> tuple:
-    """What a plan depends on: the scene's layout (``upload.layout_key``: device, TREE layout,
+    """What a plan depends on: the scene's layout (``scene_upload.layout_key``: device, TREE layout,
     configuration, lights). A plan copies the scene's posed tables before each replay, so a
     moved scene with the same layout replays the same plan."""
     return layout_key(scene.geometry, scene.device)

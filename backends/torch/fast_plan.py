@@ -15,7 +15,7 @@ import torch
 
 from backends.torch import kernels, light, recode, reduce, refine, tree
 from backends.torch.kernels.refine import refine_kernel
-from backends.torch.upload import owned, refresh
+from backends.torch.scene_upload import owned, refresh
 from backends.torch.scene import (INDEX, Links, PlannedSlots, Recoded, TorchScene, Tree, gather,
                                   slots_below)
 from framework.flow.capacity import STATUS_WORDS, CapacityPlan, ReplayStatus
@@ -105,7 +105,7 @@ class RefinementPlan:
 
     Args:
         scene: the scene whose layout this plan serves; the plan keeps a copy of its posed
-            tables (``upload.owned``) and refreshes it from the scene of each replay.
+            tables (``scene_upload.owned``) and refreshes it from the scene of each replay.
         capacities: ``rounds``, the queue slots of each round (round 0: the root links;
             children past the next round's slots, or any after the last round, raise the
             overflow flag), and ``links``, the slots of the final link list.

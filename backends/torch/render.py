@@ -10,7 +10,7 @@ import functools
 import numpy as np
 import torch
 
-from backends.torch.graphs import Graphs
+from backends.torch.device_graphs import Graphs
 from backends.torch.patch import dot, front_bin
 from backends.torch.scene import FLOAT, INDEX, TorchScene, Tree, constant, gather
 from framework.core.geometry import SceneGeometry
