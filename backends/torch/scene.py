@@ -151,8 +151,8 @@ class TorchScene:
         initial_sender, initial_receiver: (F (F - 1),) int64 root links.
         tree_offset: (F + 1,) int64 the first TREE index of every face, then T.
         posed: (B,) uint8 the buffer every posed table is a view of (one copy refreshes a
-            scene of the same layout from another, ``upload.refresh``).
-        layout: the ``upload.Layout`` the scene was built on.
+            scene of the same layout from another, ``scene_upload.refresh``).
+        layout: the ``scene_upload.Layout`` the scene was built on.
     """
 
     geometry: SceneGeometry
