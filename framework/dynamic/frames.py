@@ -104,18 +104,20 @@ def render_frame(backend: Backend, scenario: AnimatedScenario, t: float, camera:
         timed: False runs without stage marks (warm-up); ``stages`` is then empty.
         posed: ``pose(scenario, t)`` already under way (``run_frames`` poses a frame ahead);
             the ``scene`` phase is then the wait for it.
-        on_posed: called once the geometry is there, before the device work (to start posing
-            the next frame).
+        on_posed: called once the light transport is issued, before the render (to start
+            posing the next frame while the device renders and the host waits for the pixels:
+            posed from the start of the frame, one stage of most Warp frames on an H100 took
+            1.6 to 3 ms longer, most likely while the pose's Python held the interpreter).
     """
     start = time.perf_counter()
     geometry = posed.result() if posed is not None else pose(scenario, t)
-    if on_posed is not None:
-        on_posed()
     posed_at = time.perf_counter()
     timer = StageTimer(backend.clock(), enabled=timed)
     creation = create_links(backend, geometry, timer, mode)
     light = transport(backend, creation.scene, creation.tree, creation.recoded,
                       scenario.bounces, timer, mode)
+    if on_posed is not None:
+        on_posed()
     options = RenderOptions(smooth=scenario.render.smooth)
     with timer.measure(Stage.RENDER):
         pixels = backend.render_display(creation.scene, creation.tree, light.light, camera,
@@ -149,9 +151,10 @@ def run_frames(backend: Backend, scenario: AnimatedScenario, frames: int, camera
 
     Args:
         on_frame: called after every timed frame (e.g. to advance a progress bar).
-        pose_ahead: pose frame n + 1 on a host thread while frame n runs on the device (its
-            launches and waits), as a renderer overlaps a frame's host work with the previous
-            frame; False poses each frame at its start. The frames are the same either way.
+        pose_ahead: pose frame n + 1 on a host thread while frame n renders on the device
+            (``render_frame``'s ``on_posed``), as a renderer overlaps a frame's host work with
+            the previous frame; False poses each frame at its start. The frames are the same
+            either way.
     Raises:
         ValueError: ``frames`` < 1 or ``warmup`` < 0.
     """

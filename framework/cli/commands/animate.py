@@ -143,7 +143,7 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
             force: Annotated[bool, typer.Option("--force", metavar="", help="Overwrite --out.")] = False,
             pose_ahead: Annotated[bool, typer.Option(
                 "--pose-ahead/--no-pose-ahead", help="Pose the next frame on a host thread "
-                "while this one runs on the device.")] = True,
+                "while this one renders on the device.")] = True,
             ) -> None:
     """Animate a fully dynamic scene: every frame rebuilds links, tree, direct light and K
     bounces, then renders. Writes the animation and per-frame times (CSV + JSON); reports the
