@@ -124,6 +124,14 @@ def peak_memory_bytes(device: torch.device) -> int | None:
     return None
 
 
+def memory_in_use_bytes(device: torch.device) -> int | None:
+    """Bytes allocated by torch on a CUDA device now (as ``peak_memory_bytes`` counts them);
+    None on the CPU."""
+    if device.type == "cuda":
+        return int(torch.cuda.memory_allocated(device))
+    return None
+
+
 def reset_peak_memory(device: torch.device) -> None:
     """Starts a new peak-memory window on a CUDA device (nothing on the CPU)."""
     if device.type == "cuda":

@@ -75,6 +75,9 @@ class WarpBackend(Backend):
     def reset_peak_memory(self) -> None:
         self._peak.reset()
 
+    def memory_in_use_bytes(self) -> int | None:
+        return self._peak.in_use()
+
     def release_caches(self) -> None:
         """Drops the fused paths' plans and graphs, the pooled light states, image buffers and
         spare scene arrays, and their graphs."""

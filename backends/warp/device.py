@@ -155,6 +155,13 @@ class MempoolPeak:
             return None
         return int(wp.get_mempool_used_mem_high(self.device))
 
+    def in_use(self) -> int | None:
+        """The pool's bytes in use now (``wp.get_mempool_used_mem_current``), or None if not
+        known."""
+        if not self.valid:
+            return None
+        return int(wp.get_mempool_used_mem_current(self.device))
+
     def reset(self) -> None:
         """Sets the high-water mark to the current use; marks the peak unknown if the driver
         call is not available."""
