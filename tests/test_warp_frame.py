@@ -166,3 +166,18 @@ def test_render_display_returns_pixels_of_their_own():
     pixels = [f.pixels for f in frames]
     assert not any(np.shares_memory(a, b) for a, b in zip(pixels, pixels[1:]))
     assert not np.array_equal(pixels[0], pixels[1])
+
+
+@pytest.mark.skipif(not DEVICES, reason="Warp has no device")
+def test_a_tree_at_a_freed_address_of_another_layout_gets_its_own_state():
+    """The light-state pool's level bounds come from the TREE layout: a tree of another layout
+    whose arrays land at a freed tree's address must not be handed the old layout's state."""
+    from backends.warp.light import StatePool
+
+    backend = WarpBackend(DEVICES[0])
+    scenario = _scenario(4)
+    coarse, fine = (backend.upload(SceneGeometry.build(scenario.animation.frame(0.0), config))
+                    for config in (CONFIG, dataclasses.replace(CONFIG, a_min=1 / 256)))
+    tree = SimpleNamespace(key=SimpleNamespace(ptr=4096), length=lambda: 10)
+    pool = StatePool()
+    assert pool._capacity(coarse, tree)[0] != pool._capacity(fine, tree)[0]

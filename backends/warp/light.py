@@ -106,8 +106,11 @@ class StatePool:
         self.graphs = Graphs(2 * self.MAX_STATES)
 
     def _capacity(self, scene: WarpScene, tree: WarpTree) -> tuple[tuple, int]:
-        """The key of ``tree``'s arrays and their patch slots C >= NP."""
-        key = (str(scene.device), tree.key.ptr)
+        """The key of ``tree``'s arrays (their address and the TREE layout, which the level
+        lists' bounds come from: another layout's tree may be allocated at a freed address)
+        and their patch slots C >= NP."""
+        layout = scene.geometry.tree
+        key = (str(scene.device), tree.key.ptr, layout.offset.tobytes(), layout.levels.tobytes())
         return key, self.room.capacity(key, tree.length())
 
     def direct(self, scene: WarpScene, tree: WarpTree) -> wp.array:
