@@ -14,8 +14,7 @@ from typing import Any
 
 import torch
 
-from framework.flow.capture import collector_paused
-from framework.flow.recent import Recent
+from framework.flow.capture import SecondUse, collector_paused
 
 
 def capture(device: torch.device, run: Callable[[], Any],
@@ -34,28 +33,23 @@ def capture(device: torch.device, run: Callable[[], Any],
 
 
 class Graphs:
-    """The graphs of the most recent ``max_graphs`` keys, and the ``max_seen`` keys met once."""
+    """The graphs of the most recent ``max_graphs`` keys, each captured on its key's second use
+    (``framework.flow.capture.SecondUse``: ``uses`` counts direct runs, captures, replays)."""
 
     def __init__(self, max_graphs: int = 4, max_seen: int = 64):
-        self.graphs: Recent[tuple[torch.cuda.CUDAGraph, Any]] = Recent(max_graphs)
-        self.seen: Recent[bool] = Recent(max_seen)
+        self.uses: SecondUse[tuple[torch.cuda.CUDAGraph, Any]] = SecondUse(max_graphs, max_seen)
 
     def run(self, key: Hashable, device: torch.device, run: Callable[[], Any],
             warm: Callable[[], Any] | None = None) -> Any:
         """``run()``'s result: eagerly for a key met once, else from the key's graph (captured
         now if it has none, after ``warm()``, by default ``run()``)."""
-        captured = self.graphs.get(key)
-        if captured is None:
-            if not self._seen_before(key):
-                return run()
-            captured = self.graphs.put(key, capture(device, run, warm or run))
-        graph, result = captured
-        graph.replay()
-        return result
+        return self.uses.run(key, run, lambda: capture(device, run, warm or run), _replay)
 
-    def _seen_before(self, key: Hashable) -> bool:
-        """Whether ``key`` came before (then it is captured now); remembers it otherwise."""
-        if self.seen.pop(key):
-            return True
-        self.seen.put(key, True)
-        return False
+    def __len__(self) -> int:
+        return len(self.uses)
+
+
+def _replay(captured: tuple[torch.cuda.CUDAGraph, Any]) -> Any:
+    graph, result = captured
+    graph.replay()
+    return result

@@ -306,10 +306,12 @@ def slots_below(capacity: int, count: torch.Tensor, device: torch.device) -> tor
     return torch.arange(capacity, device=device) < count
 
 
-@functools.lru_cache(maxsize=64)
+@functools.cache
 def constant(values: tuple, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
     """A small constant table on ``device``, made once (a fresh host-to-device copy per call
-    would sit in every kernel's stream on CUDA). Callers must not modify it."""
+    would sit in every kernel's stream on CUDA) and kept for the process: the CUDA graphs of
+    the bounce and render read it by address, so it must never be freed. The callers pass a
+    handful of fixed tuples. Callers must not modify it."""
     return torch.tensor(values, dtype=dtype, device=device)
 
 
