@@ -1,8 +1,9 @@
 """The Torch backend's Triton kernels (``backends/torch/kernels``) against its eager code, run
 by Triton's interpreter on CPU tensors in a child process (the interpreter is chosen when
 ``TRITON_INTERPRET=1`` is set before Triton is imported): the oracle's decisions and child
-counts equal, bit for bit, with and without a device-side count; the form factor within one
-float32 rounding of the eager float64 sum (FORM_FACTOR_ATOL below the conformance gate's).
+counts equal, bit for bit, with and without a device-side count; the planned link creation
+with every kernel on (oracle, refine, bin search and recode) equal to the staged eager one.
+The bin search and recode kernel alone: ``test_torch_triton_recode``.
 
 On CUDA the conformance tests run the kernels themselves. Skipped where Triton is absent.
 """
@@ -22,7 +23,6 @@ pytest.importorskip("torch")
 pytest.importorskip("triton", reason="Triton not installed")
 
 ROOT = Path(__file__).resolve().parents[1]
-FORM_FACTOR_ATOL = 2e-7
 CASES = (("box", 64, 1 / 64, "ar"), ("box", 64, 1 / 64, "iv"), (11, 64, 1 / 64, "ar"),
          (5, 16, 1 / 16, "iv"))
 
@@ -64,25 +64,6 @@ def _check_oracle(scene, creation) -> str:
     return f"oracle {queue.sender.shape[0]} links equal"
 
 
-def _check_form_factor(scene, creation) -> str:
-    import torch
-
-    from backends.torch import kernels, patch, recode
-    from backends.torch.kernels.recode import form_factor_kernel
-
-    links = creation.links
-    bins = recode.bin_search(scene, links)
-    du, dv = recode._half_sides(scene, links.sender, bins.sender_face, bins.receiver_face)
-    want = patch.form_factor(bins.local_offset, du, dv)
-    got = torch.empty_like(want)
-    kernels.launch(form_factor_kernel, want.shape[0], *bins.local_offset, links.sender,
-                   bins.sender_face, bins.receiver_face, scene.nodes.half,
-                   scene.faces.pair_sides, scene.num_faces, got, want.shape[0])
-    error = float((got - want).abs().max())
-    assert error <= FORM_FACTOR_ATOL, f"form factor off by {error}"
-    return f"form factor {want.shape[0]} links within {error:.1e}"
-
-
 def _check_planned(case) -> str:
     """The planned link creation with every kernel on (as on CUDA) against the staged eager
     one: link sets, tree and recoded bins equal, weights within the form factor's rounding."""
@@ -121,8 +102,7 @@ def _check() -> None:
     """Runs in the child process (interpreter on)."""
     for case in CASES:
         _, scene, creation = _case(*case)
-        print(case, _check_oracle(scene, creation), _check_form_factor(scene, creation),
-              _check_planned(case))
+        print(case, _check_oracle(scene, creation), _check_planned(case))
 
 
 @pytest.mark.slow

@@ -1,5 +1,11 @@
 """Bin encoding in torch (ALGORITHM.md section 4): bin search, recode links (form factor of the
-clipped sender polygon, ``patch.form_factor``), and the host copy of recoded links."""
+clipped sender polygon, ``patch.form_factor``), and the host copy of recoded links.
+
+On CUDA, where ``kernels.enabled``, bin search and recode are one Triton kernel
+(``kernels.recode.bin_search_recode_kernel``): ``bin_search`` defers its work to
+``recode_links`` (``DeferredBins``), so the front bins never go through memory and the stage
+timings put the whole of it in recode.
+"""
 
 from __future__ import annotations
 
@@ -10,23 +16,25 @@ import numpy as np
 import torch
 
 from backends.torch import kernels
-from backends.torch.kernels.recode import form_factor_kernel
+from backends.torch.kernels.recode import bin_search_recode_kernel
 from backends.torch.patch import Vec, dot, form_factor, front_bin, split_form_factor
-from backends.torch.scene import FLOAT, Links, Recoded, TorchScene, Tree, gather, host_array
+from backends.torch.scene import (FLOAT, INDEX, Links, Recoded, TorchScene, Tree, gather,
+                                  host_array)
 from framework.core.outputs import ANTIRADIANCE, RADIANCE, RecodedLinks
 
 CPU_BLOCK = 1 << 13      # links per form-factor block on the CPU: its temporaries stay in L2
+RECODED_DTYPES = (INDEX, INDEX, torch.int8, FLOAT, FLOAT, FLOAT, INDEX)   # of Recoded.COLUMNS
 
 
 @dataclass(frozen=True)
 class Bins:
-    """Bin search output per final link, NL links.
+    """Bin search output per final link, NL links (the eager code).
 
     Attributes:
         sender_bin, receiver_bin: (NL,) int64 fb_s, fb_r.
         kind: (NL,) int8 RADIANCE or ANTIRADIANCE.
         sender_face, receiver_face: (NL,) int64, kept for recode.
-        offset: (NL, 3) GEOMETRY ``d = c_s - c_r``, kept for recode (distances).
+        dist2: (NL,) GEOMETRY ``|d|^2`` of ``d = c_s - c_r``, kept for recode (distances).
         local_offset: ``d`` in the receiver's frame (t_r, b_r, n_r), (NL,) float32 per
             component, kept for recode's form factor.
     """
@@ -36,8 +44,22 @@ class Bins:
     kind: torch.Tensor
     sender_face: torch.Tensor
     receiver_face: torch.Tensor
-    offset: torch.Tensor
+    dist2: torch.Tensor
     local_offset: Vec
+
+
+@dataclass(frozen=True)
+class DeferredBins:
+    """Bin search left to ``recode_links``, which runs it with recode in one Triton kernel
+    (CUDA, ``kernels.enabled``).
+
+    Attributes:
+        count: 0-dim int64 on the device, the real links of a planned launch (the kernel
+            reads none past it and gives those slots the record of no link), or None: every
+            link is real.
+    """
+
+    count: torch.Tensor | None = None
 
 
 def _offset(scene: TorchScene, links: Links) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -49,13 +71,25 @@ def _offset(scene: TorchScene, links: Links) -> tuple[torch.Tensor, torch.Tensor
     return gather(nodes.face, s), gather(nodes.face, r), d
 
 
-def bin_search(scene: TorchScene, links: Links) -> Bins:
+def bin_search(scene: TorchScene, links: Links,
+               count: torch.Tensor | None = None) -> Bins | DeferredBins:
     """Per final link the receiver's front bin of ``w^``, the sender's front bin of ``-w^``
-    (RADIANCE) or ``+w^`` (ANTIRADIANCE), and the kind: ``d`` and the kind in GEOMETRY,
-    ``w^`` rounded to float32 once, the bins in float32."""
+    (RADIANCE) or ``+w^`` (ANTIRADIANCE), and the kind: ``d``, ``|d|`` and the kind in
+    GEOMETRY, ``w^`` rounded to float32 once, the bins in float32.
+
+    Args:
+        links: NL final links.
+        count: 0-dim int64 on the device, the real links (a planned launch), or None. The
+            eager code computes every slot (a plan's padding holds real links).
+    Returns:
+        Bins, or DeferredBins where ``kernels.enabled`` (``recode_links`` does the work).
+    """
+    if kernels.enabled(scene.device):
+        return DeferredBins(count)
     faces, k = scene.faces, scene.geometry.bins.k
     fs, fr, d = _offset(scene, links)
-    w_hat = (d / torch.linalg.vector_norm(d, dim=1, keepdim=True)).to(FLOAT)
+    dist2 = dot(d, d)
+    w_hat = (d / dist2.sqrt().unsqueeze(1)).to(FLOAT)
     frame_r = (gather(faces.tangent, fr), gather(faces.bitangent, fr), gather(faces.normal, fr))
     fb_r = front_bin(w_hat, *frame_r, k)
     n_s = gather(faces.normal, fs)
@@ -68,7 +102,7 @@ def bin_search(scene: TorchScene, links: Links) -> Bins:
     fb_s = front_bin(w_hat, gather(faces.tangent, fs), gather(faces.bitangent, fs), n_s, k, towards)
     offset = d.to(FLOAT)
     return Bins(sender_bin=fb_s, receiver_bin=fb_r, kind=kind, sender_face=fs, receiver_face=fr,
-                offset=d, local_offset=tuple(dot(offset, axis) for axis in frame_r))
+                dist2=dist2, local_offset=tuple(dot(offset, axis) for axis in frame_r))
 
 
 def _half_sides(scene: TorchScene, sender: torch.Tensor, fs: torch.Tensor,
@@ -81,18 +115,12 @@ def _half_sides(scene: TorchScene, sender: torch.Tensor, fs: torch.Tensor,
 
 
 def _form_factors(scene: TorchScene, links: Links, bins: Bins) -> torch.Tensor:
-    """F of every final link, (NL,) float32. On CUDA one Triton kernel
-    (``kernels.recode``) where ``kernels.enabled``. On the CPU in blocks of CPU_BLOCK
-    links, so that the form factor's (4, block) temporaries stay in cache (1.7x faster than one
-    pass), each by ``split_form_factor`` (1.7x faster again, the same values); elsewhere in one
-    pass of ``form_factor``, which reads nothing to the host."""
-    count = bins.offset.shape[0]
+    """F of every final link, (NL,) float32. On the CPU in blocks of CPU_BLOCK links, so that
+    the form factor's (4, block) temporaries stay in cache (1.7x faster than one pass), each
+    by ``split_form_factor`` (1.7x faster again, the same values); elsewhere in one pass of
+    ``form_factor``, which reads nothing to the host."""
+    count = bins.dist2.shape[0]
     factor = torch.empty(count, dtype=FLOAT, device=scene.device)
-    if kernels.enabled(scene.device):
-        kernels.launch(form_factor_kernel, count, *bins.local_offset, links.sender,
-                       bins.sender_face, bins.receiver_face, scene.nodes.half,
-                       scene.faces.pair_sides, scene.num_faces, factor, count)
-        return factor
     cpu = scene.device.type == "cpu"
     block, factor_of = (CPU_BLOCK, split_form_factor) if cpu else (max(count, 1), form_factor)
     for lo in range(0, count, block):
@@ -103,19 +131,39 @@ def _form_factors(scene: TorchScene, links: Links, bins: Bins) -> torch.Tensor:
     return factor
 
 
-def recode_links(scene: TorchScene, tree: Tree, links: Links, bins: Bins) -> Recoded:
+def recode_links(scene: TorchScene, tree: Tree, links: Links,
+                 bins: Bins | DeferredBins) -> Recoded:
     """Bins of the compact tree, form-factor weight (``patch.form_factor``) and distance of
-    every final link."""
-    d = bins.offset
+    every final link; with DeferredBins, bin search and recode by one Triton kernel."""
+    if isinstance(bins, DeferredBins):
+        return _recoded_by_kernel(scene, tree, links, bins.count)
     half_bins = scene.front_bins
     s_idx, r_idx = gather(tree.compact, links.sender), gather(tree.compact, links.receiver)
     factor = _form_factors(scene, links, bins)
     ratio = math.pi * factor / gather(scene.cosine_weight, bins.receiver_bin)
     weight = ratio if scene.method == "ar" else ratio.clamp(min=1.0)
-    dist2 = dot(d, d)
     return Recoded(src=s_idx * half_bins + bins.sender_bin,
                    dst=r_idx * half_bins + bins.receiver_bin, kind=bins.kind, weight=weight,
-                   dist=dist2.sqrt().to(FLOAT), dist2=dist2.to(FLOAT), sender=s_idx)
+                   dist=bins.dist2.sqrt().to(FLOAT), dist2=bins.dist2.to(FLOAT), sender=s_idx)
+
+
+def _recoded_by_kernel(scene: TorchScene, tree: Tree, links: Links,
+                       count: torch.Tensor | None) -> Recoded:
+    """``recode_links`` of ``bin_search`` by ``kernels.recode.bin_search_recode_kernel``, one
+    launch over the NL links (CUDA; the interpreter on the CPU); ``count`` as DeferredBins'."""
+    nodes, faces, device = scene.nodes, scene.faces, scene.device
+    sender, receiver = links.sender, links.receiver
+    n = sender.shape[0]
+    out = Recoded(**{name: torch.empty(n, dtype=dtype, device=device)
+                     for name, dtype in zip(Recoded.COLUMNS, RECODED_DTYPES)})
+    kernels.launch(bin_search_recode_kernel, n, sender, receiver,
+                   sender if count is None else count, n, nodes.face, nodes.centre64,
+                   nodes.half, tree.compact, faces.normal64, faces.tangent, faces.bitangent,
+                   faces.normal, faces.pair_sides, scene.cosine_weight, scene.num_faces,
+                   scene.geometry.bins.k, scene.front_bins, out.src, out.dst, out.kind,
+                   out.weight, out.dist, out.dist2, out.sender, IV=scene.method == "iv",
+                   HAS_COUNT=count is not None)
+    return out
 
 
 def recoded_to_host(recoded: Recoded) -> RecodedLinks:

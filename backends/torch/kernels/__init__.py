@@ -1,14 +1,15 @@
 """Triton kernels of the Torch backend's costliest elementwise work on CUDA, named for the
-module they serve: the oracle and a planned round's writes (``refine.py``) and the recode form
-factor (``recode.py``), each one kernel where the eager tensor code is 60, 30 and 150 kernels.
+module they serve: the oracle and a planned round's writes (``refine.py``), and bin search with
+recode, form factor included (``recode.py``), each one kernel where the eager tensor code is
+60, 30 and about 220 kernels (bin search about 90 of them).
 Triton ships with PyTorch's CUDA builds. The kernels are on by default on CUDA
 (``LINKBENCH_TORCH_TRITON=0`` turns them off); where they are off or Triton is missing, the
 backend runs the eager code, and its device description says which (``linkbench backends``).
 
 The kernels compute exactly the eager code's float32 operations in its order: they are built
 without floating-point contraction (no fused multiply-add), with IEEE division and square
-root, so the oracle's decisions equal the eager ones bit for bit. The form factor's edge terms
-are float64, as in the eager code.
+root, so the oracle's decisions equal the eager ones bit for bit. Bin search's offsets and
+the form factor's edge terms are float64, as in the eager code.
 
 The kernels are plain functions until first use: ``compiled(fn)`` gives Triton's JIT of it for
 CUDA tensors and ``interpreted(fn)`` Triton's interpreter, which runs it on CPU tensors (the
@@ -59,7 +60,7 @@ def status(device: torch.device) -> str:
         return "eager tensor ops (Triton not installed)"
     if not wanted():
         return f"eager tensor ops (Triton kernels off by {VARIABLE}=0)"
-    return f"Triton {triton.__version__} oracle and form factor"
+    return f"Triton {triton.__version__} oracle and recode"
 
 
 @functools.cache

@@ -20,7 +20,7 @@ if triton is not None:
     _INF: tl.constexpr = tl.constexpr(float("inf"))
 
     @triton.jit
-    def _load3(table, row, live):
+    def load3(table, row, live):
         """(x, y, z) of row ``row`` of a (rows, 3) float32 table."""
         return (tl.load(table + row * 3, mask=live, other=0.0),
                 tl.load(table + row * 3 + 1, mask=live, other=0.0),
@@ -51,10 +51,10 @@ def oracle_kernel(sender_ptr, receiver_ptr, count_ptr, n, node_face, centre, hal
     r = tl.load(receiver_ptr + i, mask=live, other=0)
     fs = tl.load(node_face + s, mask=live, other=0)
     fr = tl.load(node_face + r, mask=live, other=0)
-    csx, csy, csz = _load3(centre, s, live)
-    crx, cry, crz = _load3(centre, r, live)
-    nsx, nsy, nsz = _load3(normal, fs, live)
-    nrx, nry, nrz = _load3(normal, fr, live)
+    csx, csy, csz = load3(centre, s, live)
+    crx, cry, crz = load3(centre, r, live)
+    nsx, nsy, nsz = load3(normal, fs, live)
+    nrx, nry, nrz = load3(normal, fr, live)
     pair = fs * num_faces + fr
     pair_t = fr * num_faces + fs
     tolerance = tl.load(eps + pair, mask=live, other=0.0)
