@@ -219,7 +219,7 @@ class LinkCreationPlan(RefinementPlan):
             links, count, overflow = self.record_push_down(compact_tree, links, count, capacity,
                                                            overflow)
         recoded = recode.recode_links(self.scene, compact_tree, links,
-                                      recode.bin_search(self.scene, links))
+                                      recode.bin_search(self.scene, links, count))
         recoded_count = count
         if self.scene.method == "iv":
             recoded, recoded_count, overflow = self.record_reduce(recoded, count, num_patches,

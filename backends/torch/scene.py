@@ -281,7 +281,8 @@ class PlannedSlots:
     Attributes:
         scene: the plan's own copy of the scene (its face table refreshed before every replay).
         recoded: every slot of the recoded links, (S,) per column, S the plan's link slots;
-            slots past ``count`` hold placeholders (valid bins, real weights).
+            slots past ``count`` hold placeholders (valid bins and real weights eagerly; bin
+            0, weight 0 and distance +inf from the Triton kernel, which skips them).
         count: 0-dim int64, the recoded links on the device.
     """
 
