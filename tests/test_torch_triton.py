@@ -105,14 +105,20 @@ def _check() -> None:
         print(case, _check_oracle(scene, creation), _check_planned(case))
 
 
-@pytest.mark.slow
-def test_triton_kernels_equal_the_eager_code_in_the_interpreter():
+def interpreted(module: str) -> str:
+    """The output of ``module._check()`` run in a child process with Triton's interpreter on
+    (the test fails with the child's output if it fails)."""
     env = {**os.environ, "TRITON_INTERPRET": "1", "PYTHONPATH": str(ROOT)}
     run = subprocess.run([sys.executable, "-W", "ignore", "-c",
-                          "from tests.test_torch_triton import _check; _check()"],
+                          f"from {module} import _check; _check()"],
                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=900)
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-4000:]
-    assert run.stdout.count("equal") == 2 * len(CASES)
+    return run.stdout
+
+
+@pytest.mark.slow
+def test_triton_kernels_equal_the_eager_code_in_the_interpreter():
+    assert interpreted("tests.test_torch_triton").count("equal") == 2 * len(CASES)
 
 
 def test_the_kernels_are_off_on_the_cpu_and_switched_by_the_environment(monkeypatch):

@@ -15,17 +15,11 @@ On CUDA the conformance tests run the compiled kernel. Skipped where Triton is a
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-from pathlib import Path
-
 import pytest
 
 pytest.importorskip("torch")
 pytest.importorskip("triton", reason="Triton not installed")
 
-ROOT = Path(__file__).resolve().parents[1]
 WEIGHT_ATOL_F = 2e-7
 WEIGHT_RTOL = 2.0 ** -22   # two float32 roundings
 CASES = (("box", 64, 1 / 64, "ar"), ("box", 64, 1 / 64, "iv"), ("box", 256, 1 / 4, "ar"),
@@ -92,12 +86,9 @@ def _check() -> None:
 
 @pytest.mark.slow
 def test_bin_search_recode_kernel_equals_the_eager_code_in_the_interpreter():
-    env = {**os.environ, "TRITON_INTERPRET": "1", "PYTHONPATH": str(ROOT)}
-    run = subprocess.run([sys.executable, "-W", "ignore", "-c",
-                          "from tests.test_torch_triton_recode import _check; _check()"],
-                         cwd=ROOT, env=env, capture_output=True, text=True, timeout=900)
-    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-4000:]
-    assert run.stdout.count("equal") == len(CASES)
+    from tests.test_torch_triton import interpreted
+
+    assert interpreted("tests.test_torch_triton_recode").count("equal") == len(CASES)
 
 
 def test_bin_search_defers_to_the_kernel_only_where_the_kernels_are_on(monkeypatch):
