@@ -144,3 +144,47 @@ def test_live_launches_are_listed_with_their_events(runtime):
     finally:
         runtime.launched = None
     assert names and all(name.startswith("scan_") for name in names)
+
+
+@pytest.mark.parametrize("method", ["ar", "iv"])
+def test_the_fused_bounce_replays_its_recording_from_the_second_transport(monkeypatch,
+                                                                           method):
+    """The light states of one tree are the same arrays every transport, so the fused
+    bounces' keys repeat: a key met again is recorded, and then replays without looking up
+    a kernel or setting an argument, and its light equals the staged transport's."""
+    from framework.core.stages import StageGroup
+    from framework.flow.transport import transport
+
+    if not DEVICES:
+        pytest.skip("no OpenCL device present")
+    backend = OpenCLBackend(DEVICES[0])
+    geometry = SceneGeometry.build(cornell_box(), LinkConfig(16, 1 / 64, method))
+    timer = untimed(backend)
+    creation = create_links(backend, geometry, timer, "fast")
+    creation = create_links(backend, geometry, timer, "fast", creation.scene)
+
+    def lit(mode):
+        light = transport(backend, creation.scene, creation.tree, creation.recoded, 3, timer,
+                          mode)
+        return backend.light_to_host(light.light, light.direct)
+
+    staged = lit("staged")
+    lit("fast"), lit("fast")
+    bounces = backend.fused(StageGroup.BOUNCE)
+    uses = bounces.uses
+    assert uses.captured >= 1
+    replayed = uses.replayed
+    light = backend.init_light(creation.scene, creation.tree,
+                               backend.direct_light(creation.scene, creation.tree))
+    for name in ("kernel", "new_kernel"):
+        monkeypatch.setattr(backend.runtime.programs, name,
+                            lambda *a: pytest.fail("a kernel looked up"))
+    monkeypatch.setattr(cl.Kernel, "set_args", lambda *a: pytest.fail("arguments set"))
+    for _ in range(3):
+        light = bounces(creation.scene, creation.tree, creation.recoded, light)
+    monkeypatch.undo()
+    fast = backend.light_to_host(light, light.direct)
+    assert uses.replayed == replayed + 3
+    for name in ("incident", "exitant"):
+        np.testing.assert_allclose(getattr(fast, name), getattr(staged, name), rtol=1e-5,
+                                   atol=1e-6, err_msg=name)

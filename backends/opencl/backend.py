@@ -15,9 +15,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from backends.opencl import device, fast, light, recode, reduce, refine, render, scene, tree
+from backends.opencl import (device, fast, light, light_states, recode, reduce, refine, render,
+                             scene, tree)
 from backends.opencl.device import find_device
-from backends.opencl.device_runtime import Runtime
+from backends.opencl.device_runtime import DeviceArray, Runtime
+from backends.opencl.scene import DeviceScene, Tree
 from framework.core.delegate import delegate_stages
 from framework.core.geometry import SceneGeometry
 from framework.core.stages import Backend, Capabilities, DeviceInfo, StageGroup
@@ -38,7 +40,7 @@ def _runtime(backend: OpenCLBackend) -> tuple:
                  "tree_to_host", context=_runtime)
 @delegate_stages(recode, "bin_search", "recode_links", "recoded_to_host", context=_runtime)
 @delegate_stages(reduce, "write_minimum", "mark_longer_links", "compact_links", context=_runtime)
-@delegate_stages(light, "direct_light", "init_light", "gather", "push", "local", "pull",
+@delegate_stages(light, "gather", "push", "local", "pull",
                  "light_to_host", context=_runtime)
 @delegate_stages(render, "render", "render_display", context=_runtime)
 class OpenCLBackend(Backend):
@@ -90,9 +92,18 @@ class OpenCLBackend(Backend):
         layouts (``scene.Layouts``)."""
         self._fused = fast.fused_paths(self, self.runtime)
         self._layouts = scene.Layouts()
+        self._light_states = light_states.StatePool()
 
-    def upload(self, geometry: SceneGeometry) -> scene.DeviceScene:
+    def upload(self, geometry: SceneGeometry) -> DeviceScene:
         return scene.upload(self.runtime, geometry, self._layouts)
+
+    def direct_light(self, scene: DeviceScene, tree: Tree) -> DeviceArray:
+        arrays = self._light_states.take(self.runtime, scene, tree)
+        return light.direct_light(self.runtime, scene, tree, arrays.direct)
+
+    def init_light(self, scene: DeviceScene, tree: Tree, direct: DeviceArray) -> light.LightState:
+        arrays = self._light_states.take(self.runtime, scene, tree)
+        return light.init_light(self.runtime, scene, tree, direct, arrays)
 
     def fused(self, group: StageGroup) -> Callable[..., Any] | None:
         return self._fused.get(group)

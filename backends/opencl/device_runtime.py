@@ -205,7 +205,8 @@ class Runtime:
         return array
 
     def fill(self, array: DeviceArray, value) -> None:
-        """Sets every element of ``array`` (a scalar dtype) to ``value`` on the device."""
+        """Sets every element of ``array`` to ``value`` on the device (a vector dtype such as
+        ``(float32, 4)``: every component)."""
         pattern = np.full(1, value, dtype=array.dtype)
         self._fill(array.buffer, pattern, max(array.length, 1) * array.dtype.itemsize)
 

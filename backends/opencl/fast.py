@@ -9,8 +9,11 @@ the one in-order queue, counts kept on the device, and reads one small status at
 capacity overflowed (or the queue was not empty after the planned rounds), the staged run is
 repeated and the plan rebuilt from what it saw.
 
-The bounce (``fused_bounce``) has no host read to remove: its launch sizes (NP, the recoded
+The bounce (``FusedBounce``) has no host read to remove: its launch sizes (NP, the recoded
 links, the inner patches per level) are known on the host since link creation and init light.
+It is recorded (``device_recording``) for a set of buffers and sizes met a second time and
+replayed after (``framework.flow.capture.SecondUse``), gathering into the Lin buffer of the
+state's pair that is not Lin_prev, so that it allocates nothing.
 """
 
 from __future__ import annotations
@@ -20,11 +23,13 @@ from collections.abc import Callable
 from typing import Any
 
 from backends.opencl import light
-from backends.opencl.device_runtime import Runtime
+from backends.opencl.device_recording import Recording
+from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.fast_plan import LinkCreationPlan, RefinementPlan
 from backends.opencl.scene import DeviceScene, Recoded, Tree
 from framework.core.stages import Backend, StageGroup
 from framework.flow.capacity import PlannedLinkCreation, PlannedRefinement
+from framework.flow.capture import SecondUse
 
 #: The groups the backend fuses.
 FUSED_GROUPS = frozenset({StageGroup.LINK_REFINEMENT, StageGroup.LINK_CREATION,
@@ -47,14 +52,57 @@ def fused_paths(backend: Backend, runtime: Runtime) -> dict[StageGroup, Callable
                 backend, key=key, build=functools.partial(RefinementPlan, runtime)),
             StageGroup.LINK_CREATION: PlannedLinkCreation(
                 backend, key=key, build=functools.partial(LinkCreationPlan, runtime)),
-            StageGroup.BOUNCE: functools.partial(fused_bounce, runtime)}
+            StageGroup.BOUNCE: FusedBounce(runtime)}
 
 
-def fused_bounce(runtime: Runtime, scene: DeviceScene, tree: Tree, recoded: Recoded,
-                 state: light.LightState) -> light.LightState:
-    """``f(scene, tree, recoded, light) -> light``: gather -> push -> local -> pull, enqueued
-    back to back (the direct light rides in the state since ``init_light``)."""
-    state = light.gather(runtime, scene, recoded, state)
+def bounce_into(runtime: Runtime, scene: DeviceScene, tree: Tree, recoded: Recoded,
+                state: light.LightState, incident: DeviceArray) -> light.LightState:
+    """gather (into ``incident``; IV's dmin in the state's own) -> push -> local -> pull,
+    enqueued back to back (the direct light rides in the state since ``init_light``)."""
+    state = light.gather_into(runtime, scene, recoded, state, incident, state.dmin)
     state = light.push(runtime, scene, tree, state)
     state = light.local(runtime, scene, tree, state, state.direct)
     return light.pull(runtime, scene, tree, state)
+
+
+class FusedBounce:
+    """``f(scene, tree, recoded, light) -> light``: ``bounce_into`` the state's other Lin
+    buffer (``LightState.other_incident``), recorded under ``bounce_key`` on the key's second
+    use and replayed after; a replay returns the state the recording returned, its buffers
+    overwritten. ``uses`` counts direct runs, recordings and replays."""
+
+    def __init__(self, runtime: Runtime, kept: int = 8):
+        self.runtime = runtime
+        self.uses: SecondUse[tuple[Recording, light.LightState]] = SecondUse(kept)
+
+    def __call__(self, scene: DeviceScene, tree: Tree, recoded: Recoded,
+                 state: light.LightState) -> light.LightState:
+        incident = state.other_incident()
+        run = functools.partial(bounce_into, self.runtime, scene, tree, recoded, state, incident)
+        return self.uses.run(bounce_key(scene, tree, recoded, state, incident), run,
+                             functools.partial(self._record, run), _replay)
+
+    def _record(self, run: Callable[[], light.LightState]
+                ) -> tuple[Recording, light.LightState]:
+        with self.runtime.recording() as recorded:
+            result = run()
+        return recorded, result
+
+
+def _replay(made: tuple[Recording, light.LightState]) -> light.LightState:
+    recorded, result = made
+    recorded.replay()
+    return result
+
+
+def bounce_key(scene: DeviceScene, tree: Tree, recoded: Recoded, state: light.LightState,
+               incident: DeviceArray) -> tuple:
+    """Everything a bounce reads or writes: the handle and length of every buffer (scene,
+    tree, recoded links, light state, the Lin written), the launch sizes and the method."""
+    arrays = (scene.materials, scene.tree_offset, scene.cosine_weight, tree.key,
+              tree.first_child, recoded.src, recoded.dst, recoded.kind, recoded.weight,
+              recoded.dist, state.incident, state.exitant, state.incident_prev, state.dmin,
+              state.direct, state.levels.parents, incident)
+    handles = tuple(None if a is None else (a.buffer.int_ptr, a.length) for a in arrays)
+    return (handles, recoded.count, tree.num_patches, state.levels.starts, state.levels.counts,
+            scene.num_faces, state.front_bins, scene.method_iv)

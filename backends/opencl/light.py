@@ -48,6 +48,8 @@ class LightState:
         front_bins: nb.
         direct: float4 (NP), the direct light init_light started from (the fused bounce's
             local step reads it).
+        pair: AR, the two float4 (NP * nb) Lin buffers init_light made: a fused bounce
+            gathers into the one that is not Lin_prev (``other_incident``); None for IV.
     """
 
     incident: DeviceArray
@@ -57,29 +59,69 @@ class LightState:
     levels: Levels
     front_bins: int
     direct: DeviceArray | None = None
+    pair: tuple[DeviceArray, DeviceArray] | None = None
+
+    def other_incident(self) -> DeviceArray:
+        """AR: the buffer of ``pair`` that Lin_prev is not (gather may write it); IV: Lin."""
+        if self.pair is None:
+            return self.incident
+        first, second = self.pair
+        return second if self.incident_prev is first else first
 
 
-def direct_light(runtime: Runtime, scene: DeviceScene, tree: Tree) -> DeviceArray:
-    """E_direct per compact patch, float4 (NP); zero at inner patches."""
-    direct = runtime.empty(tree.num_patches, VEC4)
+@dataclass(frozen=True)
+class LightArrays:
+    """The arrays a light state is made of, (NP * nb) float4 each unless said: ``direct``
+    float4 (NP), ``incident``, ``exitant``, ``second`` (AR: Lin_prev float4, IV: dmin float32),
+    ``parents`` int32 (NP) of the level lists and ``counters`` int32 (2 depth) of their
+    counts (``light_states.StatePool`` hands out the same ones again)."""
+
+    direct: DeviceArray
+    incident: DeviceArray
+    exitant: DeviceArray
+    second: DeviceArray
+    parents: DeviceArray
+    counters: DeviceArray
+
+
+def new_arrays(runtime: Runtime, scene: DeviceScene, tree: Tree) -> LightArrays:
+    """Uninitialised ``LightArrays`` for ``tree``."""
+    num, bins = tree.num_patches, tree.num_patches * scene.geometry.config.front_bins
+    depth = max(scene.geometry.tree.depth, 1)
+    return LightArrays(direct=runtime.empty(num, VEC4), incident=runtime.empty(bins, VEC4),
+                       exitant=runtime.empty(bins, VEC4),
+                       second=runtime.empty(bins, np.float32 if scene.method_iv else VEC4),
+                       parents=runtime.empty(num, np.int32),
+                       counters=runtime.empty(2 * depth, np.int32))
+
+
+def direct_light(runtime: Runtime, scene: DeviceScene, tree: Tree,
+                 direct: DeviceArray | None = None) -> DeviceArray:
+    """E_direct per compact patch, float4 (NP), written into ``direct`` (default: a new
+    array); zero at inner patches."""
+    direct = runtime.empty(tree.num_patches, VEC4) if direct is None else direct
     runtime.launch_per_patch("light", "direct_light", tree.num_patches, tree.key,
                              tree.first_child, tree.num_patches, *scene.args, scene.lights,
                              scene.geometry.lights.count, direct)
     return direct
 
 
-def inner_levels(runtime: Runtime, scene: DeviceScene, tree: Tree) -> Levels:
+def inner_levels(runtime: Runtime, scene: DeviceScene, tree: Tree,
+                 parents: DeviceArray | None = None,
+                 counters: DeviceArray | None = None) -> Levels:
     """The inner patches of every level: two launches and one host read of the depth counts.
 
     ``inner_level_counts`` counts each level's inner patches, ``inner_level_write`` writes each
     at its level's start (the counts above it) plus a slot from the level's atomic cursor, and
     the counts come back in one read. The order within a level is that of the atomics, which
     does not matter: push and pull treat every parent of a level independently (each child has
-    one parent), so their results do not depend on it.
+    one parent), so their results do not depend on it. ``parents`` int32 (NP) and
+    ``counters`` int32 (2 depth) are written if given, else made.
     """
     depth, num = max(scene.geometry.tree.depth, 1), tree.num_patches
-    counters = runtime.full(2 * depth, np.int32, 0)
-    parents = runtime.empty(num, np.int32)
+    counters = runtime.empty(2 * depth, np.int32) if counters is None else counters
+    runtime.fill(counters, 0)
+    parents = runtime.empty(num, np.int32) if parents is None else parents
     args = (tree.level, tree.first_child, num, depth)
     runtime.launch("light", "inner_level_counts", num, *args, counters,
                    cl.LocalMemory(4 * depth))
@@ -107,18 +149,21 @@ def _pull(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState,
                        tree.first_child, nb, state.exitant, state.incident, pull_incident)
 
 
-def init_light(runtime: Runtime, scene: DeviceScene, tree: Tree,
-               direct: DeviceArray) -> LightState:
+def init_light(runtime: Runtime, scene: DeviceScene, tree: Tree, direct: DeviceArray,
+               arrays: LightArrays | None = None) -> LightState:
     """Start of a frame: Lout at leaves from emission and direct light, pulled to the parents;
-    Lin = Lin_prev = 0 (AR), dmin = +inf (IV)."""
-    bins = tree.num_patches * scene.geometry.config.front_bins
-    zero = np.zeros(4, np.float32)
+    Lin = Lin_prev = 0 (AR), dmin = +inf (IV). The state is made of ``arrays`` (default: new
+    ones)."""
+    arrays = new_arrays(runtime, scene, tree) if arrays is None else arrays
+    runtime.fill(arrays.incident, 0.0)
+    runtime.fill(arrays.second, np.inf if scene.method_iv else 0.0)
+    previous = None if scene.method_iv else arrays.second
     state = LightState(
-        incident=runtime.full(bins, VEC4, zero), exitant=runtime.empty(bins, VEC4),
-        incident_prev=None if scene.method_iv else runtime.full(bins, VEC4, zero),
-        dmin=runtime.full(bins, np.float32, np.inf) if scene.method_iv else None,
-        levels=inner_levels(runtime, scene, tree), front_bins=scene.geometry.config.front_bins,
-        direct=direct)
+        incident=arrays.incident, exitant=arrays.exitant, incident_prev=previous,
+        dmin=arrays.second if scene.method_iv else None,
+        levels=inner_levels(runtime, scene, tree, arrays.parents, arrays.counters),
+        front_bins=scene.geometry.config.front_bins, direct=direct,
+        pair=None if previous is None else (arrays.incident, previous))
     _local(runtime, scene, tree, state, direct, use_incident=False)
     _pull(runtime, scene, tree, state, pull_incident=False)
     return state
@@ -129,10 +174,18 @@ def gather(runtime: Runtime, scene: DeviceScene, recoded: Recoded,
     """AR: Lin = sum of w Lout[src] and -w Lin_prev[src] (float atomic adds).
     IV: Lin[dst] = w Lout[src], dmin[dst] = dist (one link per bin)."""
     bins = state.exitant.length
-    incident = runtime.full(bins, VEC4, np.zeros(4, np.float32))
+    dmin = runtime.empty(bins, np.float32) if scene.method_iv else None
+    return gather_into(runtime, scene, recoded, state, runtime.empty(bins, VEC4), dmin)
+
+
+def gather_into(runtime: Runtime, scene: DeviceScene, recoded: Recoded, state: LightState,
+                incident: DeviceArray, dmin: DeviceArray | None) -> LightState:
+    """``gather`` writing Lin into ``incident`` (not the state's Lin_prev, which AR reads)
+    and, IV, dmin into ``dmin`` (float4 and float32 (NP * nb)); nothing is allocated."""
     n = recoded.count
+    runtime.fill(incident, 0.0)
     if scene.method_iv:
-        dmin = runtime.full(bins, np.float32, np.inf)
+        runtime.fill(dmin, np.inf)
         runtime.launch("light", "gather_iv", n, recoded.src, recoded.dst, recoded.weight,
                        recoded.dist, n, state.exitant, incident, dmin)
         return replace(state, incident=incident, dmin=dmin)
