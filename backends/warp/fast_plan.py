@@ -21,7 +21,9 @@ from framework.core.switches import Switch
 from framework.flow.capacity import STATUS_WORDS, CapacityPlan, ReplayStatus
 from framework.flow.capture import collector_paused
 
-#: How a planned round runs: one fused pass (``kernels.rounds``) or oracle, scan and refine.
+#: How a planned round runs: one fused pass (``kernels.rounds``) or oracle, scan and refine;
+#: in one-pass form the IV reduction also marks and compacts in one block pass
+#: (``kernels.reduce.keep_shortest_kernel``).
 #: Three passes on the CPU, where a block is one lane and the tile operations cost more than
 #: they save (AR refinement at 256 bins, A_min 1/256: 41 ms against 45 ms on 2 cores); one pass
 #: on CUDA, gated on an H100 and faster there (AR link creation at 256 bins, A_min 1/1024:
@@ -314,6 +316,9 @@ class LinkCreationPlan(RefinementPlan):
                      [self.minimum, self.tree.count, self.half])
         self._launch(kv.write_minimum_kernel, dim,
                      [links.dst, links.dist, links.sender, links.count, self.minimum])
+        if self.one_pass:
+            self.record_keep_shortest()
+            return
         keep, offsets = self.scratch[:dim], self.scratch_offsets[:dim]
         self._launch(kv.mark_longer_kernel, dim,
                      [links.dst, links.dist, links.sender, links.count, self.minimum, keep])
@@ -324,6 +329,19 @@ class LinkCreationPlan(RefinementPlan):
                      [keep, offsets, links.count, links.src, links.dst, links.kind, links.weight,
                       links.dist, links.sender, out.src, out.dst, out.kind, out.weight, out.dist,
                       out.sender])
+
+    def record_keep_shortest(self) -> None:
+        """Mark longer links and compact in one pass (``kernels.reduce.keep_shortest_kernel``),
+        then the overflow check of the kept count."""
+        dim, links, out = self.recode_dim, self.recoded, self.reduced
+        out.count.zero_()
+        blocks = -(-dim // kv.REDUCE_BLOCK)
+        wp.launch(kv.keep_shortest_kernel, dim=blocks * kv.REDUCE_BLOCK,
+                  block_dim=kv.REDUCE_BLOCK, device=self.device,
+                  inputs=[links.dst, links.dist, links.sender, links.count, self.minimum,
+                          links.src, links.kind, links.weight, out.src, out.dst, out.kind,
+                          out.weight, out.dist, out.sender, out.count])
+        self._launch(kt.check_capacity_kernel, 1, [out.count, out.capacity, self.overflow])
 
     def result(self, status: ReplayStatus) -> tuple[WarpLinks, WarpTree, WarpRecoded, int]:
         """(links, tree, recoded, rounds) of the replay that reported ``status``, in the plan's

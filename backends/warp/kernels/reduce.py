@@ -5,6 +5,12 @@ Write minimum packs ``(float bits of dist) << 32 | sender compact index`` into o
 takes its atomic minimum per receiver bin: for non-negative floats the bits order like the
 values, so the minimum is the nearest sender with ties to the smallest compact index, in one
 pass.
+
+``keep_shortest_kernel`` marks and compacts in one pass for a planned link creation in one-pass
+form: each block of ``REDUCE_BLOCK`` links scans its kept flags in shared memory and claims its
+output range with one atomic add, instead of a flag per link, a scan over all of them and a
+second read. Across blocks the output order is the order of the claims (within a block the
+input's); IV keeps one link per receiver bin, so nothing computed from the links depends on it.
 """
 
 from __future__ import annotations
@@ -51,10 +57,53 @@ def mark_longer_kernel(dst: wp.array(dtype=wp.int32), dist: wp.array(dtype=wp.fl
                        minimum: wp.array(dtype=wp.uint64), keep: wp.array(dtype=wp.int32)):
     """Per recoded link: 1 if it holds its receiver bin's minimum, else 0 (0 past count)."""
     tid = wp.tid()
-    keep[tid] = 0
+    keep[tid] = holds_minimum(dst, dist, sender_index, count, minimum, tid)
+
+
+#: Links per block of the one-pass mark and compact.
+REDUCE_BLOCK = 256
+
+
+@wp.func
+def holds_minimum(dst: wp.array(dtype=wp.int32), dist: wp.array(dtype=wp.float32),
+                  sender_index: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
+                  minimum: wp.array(dtype=wp.uint64), tid: wp.int32) -> wp.int32:
+    """1 if link ``tid`` (below ``count[0]``) holds its receiver bin's minimum, else 0."""
     if tid < count[0] and dst[tid] < minimum.shape[0]:
         if minimum[dst[tid]] == distance_key(dist[tid], sender_index[tid]):
-            keep[tid] = 1
+            return 1
+    return 0
+
+
+@wp.kernel
+def keep_shortest_kernel(dst: wp.array(dtype=wp.int32), dist: wp.array(dtype=wp.float32),
+                         sender_index: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
+                         minimum: wp.array(dtype=wp.uint64), src: wp.array(dtype=wp.int32),
+                         kind: wp.array(dtype=wp.int32), weight: wp.array(dtype=wp.float32),
+                         out_src: wp.array(dtype=wp.int32), out_dst: wp.array(dtype=wp.int32),
+                         out_kind: wp.array(dtype=wp.int32),
+                         out_weight: wp.array(dtype=wp.float32),
+                         out_dist: wp.array(dtype=wp.float32),
+                         out_sender_index: wp.array(dtype=wp.int32),
+                         kept: wp.array(dtype=wp.int32)):
+    """Mark longer links and compact in one pass, one thread per recoded link, launched over a
+    multiple of ``REDUCE_BLOCK`` (slots past ``count[0]`` keep nothing). ``kept`` (1,), zero
+    before, ends as the number of kept links; those past the output's capacity are not
+    written (the caller raises the overflow flag)."""
+    tid = wp.tid()
+    keep = holds_minimum(dst, dist, sender_index, count, minimum, tid)
+    flags = wp.tile(keep)
+    before = wp.untile(wp.tile_scan_exclusive(flags))
+    claimed = wp.tile_atomic_add(kept, wp.tile_sum(flags))
+    at = claimed[0] + before
+    if keep == 0 or at >= out_src.shape[0]:
+        return
+    out_src[at] = src[tid]
+    out_dst[at] = dst[tid]
+    out_kind[at] = kind[tid]
+    out_weight[at] = weight[tid]
+    out_dist[at] = dist[tid]
+    out_sender_index[at] = sender_index[tid]
 
 
 @wp.kernel
