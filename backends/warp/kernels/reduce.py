@@ -60,6 +60,25 @@ def mark_longer_kernel(dst: wp.array(dtype=wp.int32), dist: wp.array(dtype=wp.fl
     keep[tid] = holds_minimum(dst, dist, sender_index, count, minimum, tid)
 
 
+@wp.func
+def copy_link(tid: wp.int32, at: wp.int32, src: wp.array(dtype=wp.int32),
+              dst: wp.array(dtype=wp.int32), kind: wp.array(dtype=wp.int32),
+              weight: wp.array(dtype=wp.float32), dist: wp.array(dtype=wp.float32),
+              sender_index: wp.array(dtype=wp.int32), out_src: wp.array(dtype=wp.int32),
+              out_dst: wp.array(dtype=wp.int32), out_kind: wp.array(dtype=wp.int32),
+              out_weight: wp.array(dtype=wp.float32), out_dist: wp.array(dtype=wp.float32),
+              out_sender_index: wp.array(dtype=wp.int32)):
+    """Recoded link ``tid`` written at slot ``at`` of the output (nothing past its capacity)."""
+    if at >= out_src.shape[0]:
+        return
+    out_src[at] = src[tid]
+    out_dst[at] = dst[tid]
+    out_kind[at] = kind[tid]
+    out_weight[at] = weight[tid]
+    out_dist[at] = dist[tid]
+    out_sender_index[at] = sender_index[tid]
+
+
 #: Links per block of the one-pass mark and compact.
 REDUCE_BLOCK = 256
 
@@ -96,14 +115,9 @@ def keep_shortest_kernel(dst: wp.array(dtype=wp.int32), dist: wp.array(dtype=wp.
     before = wp.untile(wp.tile_scan_exclusive(flags))
     claimed = wp.tile_atomic_add(kept, wp.tile_sum(flags))
     at = claimed[0] + before
-    if keep == 0 or at >= out_src.shape[0]:
-        return
-    out_src[at] = src[tid]
-    out_dst[at] = dst[tid]
-    out_kind[at] = kind[tid]
-    out_weight[at] = weight[tid]
-    out_dist[at] = dist[tid]
-    out_sender_index[at] = sender_index[tid]
+    if keep == 1:
+        copy_link(tid, at, src, dst, kind, weight, dist, sender_index, out_src, out_dst,
+                  out_kind, out_weight, out_dist, out_sender_index)
 
 
 @wp.kernel
@@ -119,14 +133,6 @@ def compact_links_kernel(keep: wp.array(dtype=wp.int32), offsets: wp.array(dtype
                          out_sender_index: wp.array(dtype=wp.int32)):
     """Per recoded link: kept links written at their scanned offsets."""
     tid = wp.tid()
-    if tid >= count[0] or keep[tid] == 0:
-        return
-    at = offsets[tid]
-    if at >= out_src.shape[0]:
-        return
-    out_src[at] = src[tid]
-    out_dst[at] = dst[tid]
-    out_kind[at] = kind[tid]
-    out_weight[at] = weight[tid]
-    out_dist[at] = dist[tid]
-    out_sender_index[at] = sender_index[tid]
+    if tid < count[0] and keep[tid] != 0:
+        copy_link(tid, offsets[tid], src, dst, kind, weight, dist, sender_index, out_src,
+                  out_dst, out_kind, out_weight, out_dist, out_sender_index)
