@@ -84,3 +84,15 @@ def test_a_key_runs_directly_once_then_is_captured_and_replayed():
     assert (uses.direct, uses.captured, uses.replayed) == (1, 1, 1)
     run("b"), run("b"), run("c"), run("c")     # b and c captured: a, least recent, dropped
     assert len(uses) == 2 and run("a") == "direct"
+
+
+def test_a_key_may_run_directly_more_than_once_before_its_capture():
+    from framework.flow.capture import SecondUse
+
+    uses = SecondUse(direct_uses=2)
+    got = [uses.run("k", lambda: "direct", lambda: "graph", lambda graph: graph)
+           for _ in range(4)]
+    assert got == ["direct", "direct", "graph", "graph"]
+    assert (uses.direct, uses.captured, uses.replayed) == (2, 1, 1)
+    with pytest.raises(ValueError, match="direct_uses"):
+        SecondUse(direct_uses=0)

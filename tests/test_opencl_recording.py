@@ -147,11 +147,10 @@ def test_live_launches_are_listed_with_their_events(runtime):
 
 
 @pytest.mark.parametrize("method", ["ar", "iv"])
-def test_the_fused_bounce_replays_its_recording_from_the_second_transport(monkeypatch,
-                                                                           method):
+def test_the_fused_bounce_replays_its_recording_once_its_keys_repeat(monkeypatch, method):
     """The light states of one tree are the same arrays every transport, so the fused
-    bounces' keys repeat: a key met again is recorded, and then replays without looking up
-    a kernel or setting an argument, and its light equals the staged transport's."""
+    bounces' keys repeat: a key met a third time is recorded, and then replays without
+    looking up a kernel or setting an argument, and its light equals the staged one's."""
     from framework.core.stages import StageGroup
     from framework.flow.transport import transport
 
@@ -169,7 +168,7 @@ def test_the_fused_bounce_replays_its_recording_from_the_second_transport(monkey
         return backend.light_to_host(light.light, light.direct)
 
     staged = lit("staged")
-    lit("fast"), lit("fast")
+    lit("fast"), lit("fast"), lit("fast")
     bounces = backend.fused(StageGroup.BOUNCE)
     uses = bounces.uses
     assert uses.captured >= 1

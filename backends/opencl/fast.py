@@ -11,7 +11,7 @@ repeated and the plan rebuilt from what it saw.
 
 The bounce (``FusedBounce``) has no host read to remove: its launch sizes (NP, the recoded
 links, the inner patches per level) are known on the host since link creation and init light.
-It is recorded (``device_recording``) for a set of buffers and sizes met a second time and
+It is recorded (``device_recording``) for a set of buffers and sizes met a third time and
 replayed after (``framework.flow.capture.SecondUse``), gathering into the Lin buffer of the
 state's pair that is not Lin_prev, so that it allocates nothing.
 """
@@ -67,13 +67,19 @@ def bounce_into(runtime: Runtime, scene: DeviceScene, tree: Tree, recoded: Recod
 
 class FusedBounce:
     """``f(scene, tree, recoded, light) -> light``: ``bounce_into`` the state's other Lin
-    buffer (``LightState.other_incident``), recorded under ``bounce_key`` on the key's second
-    use and replayed after; a replay returns the state the recording returned, its buffers
+    buffer (``LightState.other_incident``), recorded under ``bounce_key`` on the key's third
+    use (``DIRECT_USES``) and replayed after; a replay returns the state the recording returned, its buffers
     overwritten. ``uses`` counts direct runs, recordings and replays."""
+
+    #: Uses of a key run directly before it is recorded: a recording makes a kernel object per
+    #: launch, so it costs more than one live bounce, and a moving scene's bounces of one frame
+    #: meet a key twice (bounces 1 and 3) and never again (the next frame has another NP).
+    DIRECT_USES = 2
 
     def __init__(self, runtime: Runtime, kept: int = 8):
         self.runtime = runtime
-        self.uses: SecondUse[tuple[Recording, light.LightState]] = SecondUse(kept)
+        self.uses: SecondUse[tuple[Recording, light.LightState]] = SecondUse(
+            kept, direct_uses=self.DIRECT_USES)
 
     def __call__(self, scene: DeviceScene, tree: Tree, recoded: Recoded,
                  state: light.LightState) -> light.LightState:

@@ -44,27 +44,34 @@ class SecondUse(Generic[G]):
     A key met once runs directly: arrays met once (a staged run's new tree and links, fresh
     buffers) cost no capture, which for a Torch bounce on an H100 took 9.3 ms against 1.5 ms
     run directly. The captures of the ``kept`` most recent keys and the ``seen`` most recent
-    keys met once are remembered.
+    keys not captured yet are remembered. ``direct_uses`` (1: capture on the second use) is
+    how many uses of a key run directly first: where a capture costs more than a direct run
+    and keys often come back only once (OpenCL's bounces within one frame), a later capture
+    pays only for keys that keep coming.
 
     Attributes:
         direct, captured, replayed: how many calls ran directly, captured (and replayed), or
             replayed a capture made before.
     """
 
-    def __init__(self, kept: int = 4, seen: int = 64):
+    def __init__(self, kept: int = 4, seen: int = 64, direct_uses: int = 1):
+        if direct_uses < 1:
+            raise ValueError(f"direct_uses: got {direct_uses}, expected at least 1")
         self.captures: Recent[G] = Recent(kept)
-        self.seen: Recent[bool] = Recent(seen)
+        self.seen: Recent[int] = Recent(seen)
+        self.direct_uses = direct_uses
         self.direct = self.captured = self.replayed = 0
 
     def run(self, key: Hashable, direct: Callable[[], R], capture: Callable[[], G],
             replay: Callable[[G], R]) -> R:
-        """``direct()`` on ``key``'s first use; else ``replay(c)`` of the key's capture ``c``,
-        made now by ``capture()`` (which must not run the work: ``replay`` does) if the key
-        has none."""
+        """``direct()`` on ``key``'s first ``direct_uses`` uses; else ``replay(c)`` of the key's
+        capture ``c``, made now by ``capture()`` (which must not run the work: ``replay`` does)
+        if the key has none."""
         made = self.captures.get(key)
         if made is None:
-            if self.seen.pop(key) is None:
-                self.seen.put(key, True)
+            uses = self.seen.pop(key) or 0
+            if uses < self.direct_uses:
+                self.seen.put(key, uses + 1)
                 self.direct += 1
                 return direct()
             made = self.captures.put(key, capture())
