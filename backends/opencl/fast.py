@@ -68,8 +68,8 @@ def bounce_into(runtime: Runtime, scene: DeviceScene, tree: Tree, recoded: Recod
 class FusedBounce:
     """``f(scene, tree, recoded, light) -> light``: ``bounce_into`` the state's other Lin
     buffer (``LightState.other_incident``), recorded under ``bounce_key`` on the key's third
-    use (``DIRECT_USES``) and replayed after; a replay returns the state the recording returned, its buffers
-    overwritten. ``uses`` counts direct runs, recordings and replays."""
+    use (``DIRECT_USES``) and replayed after; a replay returns the state the recording
+    returned, its buffers overwritten. ``uses`` counts direct runs, recordings and replays."""
 
     #: Uses of a key run directly before it is recorded: a recording makes a kernel object per
     #: launch, so it costs more than one live bounce, and a moving scene's bounces of one frame
