@@ -15,11 +15,10 @@ import numpy as np
 
 from backends.reference.patch import dot, patches
 from backends.reference.scene import Recoded, ReferenceScene, Tree
-from framework.core.geometry import LightArrays
+from framework.core.geometry import light_samples
 from framework.core.image import ray_parallelogram
 from framework.core.outputs import RADIANCE, LightField
 
-SAMPLES_PER_SIDE = 4
 SHADOW_OFFSET = 1e-5      # m, along the receiver normal, so a segment never hits its own face
 LEAF_CHUNK = 2048         # leaves per block: bounds memory at 16 samples x F faces per leaf
 
@@ -44,22 +43,6 @@ class LightState:
 
 
 # ----- direct light (section 6) --------------------------------------------------------------
-def light_samples(lights: LightArrays) -> tuple[np.ndarray, ...]:
-    """The 4 x 4 sample centres of every light, light-major.
-
-    Returns:
-        (point (S, 3), normal (S, 3), radiance (S, 3), area dA (S,)), float64, S = 16 NLt.
-    """
-    centre = (np.arange(SAMPLES_PER_SIDE) + 0.5) / SAMPLES_PER_SIDE
-    a, b = (g.reshape(-1) for g in np.meshgrid(centre, centre, indexing="ij"))
-    point = (lights.origin[:, None] + a[None, :, None] * lights.u[:, None]
-             + b[None, :, None] * lights.v[:, None]).reshape(-1, 3)
-    per_light = SAMPLES_PER_SIDE ** 2
-    return (point, np.repeat(lights.normal, per_light, axis=0),
-            np.repeat(lights.radiance, per_light, axis=0),
-            np.repeat(lights.area / per_light, per_light))
-
-
 def segments_blocked(start: np.ndarray, end: np.ndarray, scene: ReferenceScene) -> np.ndarray:
     """Whether each segment ``start -> end`` ((N, 3) float64 each) crosses a face, from either
     side (the segment's open interior, t in (0, 1)). Returns (N,) bool."""

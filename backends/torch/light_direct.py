@@ -16,27 +16,8 @@ from backends.torch.patch import dot
 from backends.torch.scene import TorchScene, Tree
 from framework.core.geometry import SceneGeometry
 
-SAMPLES_PER_SIDE = 4
 SHADOW_OFFSET = 1e-5       # m, along the receiver normal, so a segment never hits its own face
 BLOCK_ELEMENTS = 1 << 22   # leaves x samples x faces per block: bounds the memory of the test
-
-
-def sample_arrays(geometry: SceneGeometry) -> tuple[np.ndarray, ...]:
-    """The 4 x 4 sample centres of every light, light-major, as float64 host arrays (``upload``
-    rounds them once into ``LightTable``'s sample columns).
-
-    Returns:
-        (point (S, 3), normal (S, 3), radiance (S, 3), area dA (S,)), S = 16 NLt.
-    """
-    lights = geometry.lights
-    centre = (np.arange(SAMPLES_PER_SIDE) + 0.5) / SAMPLES_PER_SIDE
-    a, b = (g.reshape(-1) for g in np.meshgrid(centre, centre, indexing="ij"))
-    point = (lights.origin[:, None] + a[None, :, None] * lights.u[:, None]
-             + b[None, :, None] * lights.v[:, None]).reshape(-1, 3)
-    per_light = SAMPLES_PER_SIDE ** 2
-    return (point, np.repeat(lights.normal, per_light, axis=0),
-            np.repeat(lights.radiance, per_light, axis=0),
-            np.repeat(lights.area / per_light, per_light))
 
 
 def plane_arrays(geometry: SceneGeometry) -> tuple[np.ndarray, np.ndarray]:

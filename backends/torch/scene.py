@@ -102,7 +102,7 @@ class LightTable:
 
     Attributes:
         sample_point, sample_normal, sample_radiance: (S, 3) float32 sample centres of every
-            light (``light_direct.sample_arrays``), light-major, their light's normal and
+            light (``framework.core.geometry.light_samples``), light-major, their light's normal and
             radiance.
         sample_area: (S,) float32 dA of each sample.
         sample_point64: (S, 3) GEOMETRY the sample centres, ends of the shadow segments.

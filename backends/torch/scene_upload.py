@@ -22,11 +22,12 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from backends.torch.light_direct import plane_arrays, sample_arrays
+from backends.torch.light_direct import plane_arrays
 from backends.torch.render import target_arrays
 from backends.torch.scene import (FLOAT, GEOMETRY, INDEX, FaceTable, LightTable, NodeTable,
                                   TorchScene, gather)
-from framework.core.geometry import EPS_RELATIVE_TO_DIAGONAL, SceneGeometry, level_start
+from framework.core.geometry import (EPS_RELATIVE_TO_DIAGONAL, SceneGeometry, level_start,
+                                     light_samples)
 from framework.core.treeindex import decode
 from framework.flow.recent import Recent
 
@@ -137,7 +138,7 @@ def posed_arrays(geometry: SceneGeometry) -> dict[str, tuple[np.ndarray, torch.d
     arrays["faces.normal64"] = (faces.normal, GEOMETRY)
     arrays.update({f"frame.{name}": (getattr(faces, name), GEOMETRY)
                    for name in ("origin", "u", "v", "area")})
-    point, normal, radiance, area = sample_arrays(geometry)
+    point, normal, radiance, area = light_samples(geometry.lights)
     columns, offsets = plane_arrays(geometry)
     origin, u, v = target_arrays(geometry)
     arrays.update({"lights.sample_point": (point, FLOAT), "lights.sample_normal": (normal, FLOAT),

@@ -97,6 +97,27 @@ class LightArrays:
         return int(self.area.shape[0])
 
 
+#: Direct light samples each area light on a grid of this many sample centres per side.
+SAMPLES_PER_SIDE = 4
+
+
+def light_samples(lights: LightArrays) -> tuple[np.ndarray, ...]:
+    """The ``SAMPLES_PER_SIDE`` x ``SAMPLES_PER_SIDE`` sample centres of every light,
+    light-major (direct light's samples, ALGORITHM.md).
+
+    Returns:
+        (point (S, 3), normal (S, 3), radiance (S, 3), area dA (S,)), float64, S = 16 NLt.
+    """
+    centre = (np.arange(SAMPLES_PER_SIDE) + 0.5) / SAMPLES_PER_SIDE
+    a, b = (g.reshape(-1) for g in np.meshgrid(centre, centre, indexing="ij"))
+    point = (lights.origin[:, None] + a[None, :, None] * lights.u[:, None]
+             + b[None, :, None] * lights.v[:, None]).reshape(-1, 3)
+    per_light = SAMPLES_PER_SIDE ** 2
+    return (point, np.repeat(lights.normal, per_light, axis=0),
+            np.repeat(lights.radiance, per_light, axis=0),
+            np.repeat(lights.area / per_light, per_light))
+
+
 def _normalize(x: np.ndarray) -> np.ndarray:
     return x / np.linalg.norm(x, axis=-1, keepdims=True)
 
