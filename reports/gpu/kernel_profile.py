@@ -199,7 +199,17 @@ def profile(backend_name: str, device: str, case: str) -> dict:
         render()
     for phase, rows in kernels.rows.items():
         out["phases"][phase] = summarise(walls[phase], rows)
+    out["captures"] = {"bounce": capture_counts(bounce)}
     return out
+
+
+def capture_counts(path) -> dict | None:
+    """How often a fused path ran directly, captured and replayed (its ``SecondUse``), if it
+    keeps captures: Warp's and Torch's ``graphs.uses``, OpenCL's ``uses``."""
+    uses = getattr(getattr(path, "graphs", None), "uses", None) or getattr(path, "uses", None)
+    if uses is None:
+        return None
+    return {"direct": uses.direct, "captured": uses.captured, "replayed": uses.replayed}
 
 
 def summarise(wall: float, rows: list[tuple[str, float]]) -> dict:
@@ -219,6 +229,8 @@ def print_table(result: dict) -> None:
               f"{row['kernel_ms']:.3f} ms in {row['kernels']} launches")
         for item in row["top"]:
             print(f"   {item['ms']:8.3f} ms {item['calls']:5d}x  {item['name']}")
+    for path, counts in result.get("captures", {}).items():
+        print(f"-- {path} captures: {counts}")
 
 
 def main() -> None:
