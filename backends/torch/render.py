@@ -181,7 +181,25 @@ def render_display(graphs: Graphs, scene: TorchScene, tree: Tree, state, camera:
     """``render`` tone-mapped on the device as ``framework.core.image.tone_map`` does (float32):
     (height, width, 3) uint8 on the host, a quarter of the bytes of the radiance."""
     display = _on_device(graphs, scene, tree, state, camera, options, float(exposure))
-    return display.view(camera.height, camera.width, 3).cpu().numpy()
+    shape = (camera.height, camera.width, 3)
+    if display.device.type != "cuda":
+        return display.view(shape).numpy()  # a new tensor of this render
+    return read_pinned(display).view(shape).numpy().copy()
+
+
+@functools.lru_cache(maxsize=4)
+def _pinned(shape: tuple[int, ...], dtype: torch.dtype) -> torch.Tensor:
+    return torch.empty(shape, dtype=dtype, pin_memory=True)
+
+
+def read_pinned(tensor: torch.Tensor) -> torch.Tensor:
+    """A CUDA ``tensor`` copied into a pinned host tensor kept per shape and dtype (a copy into
+    pinned memory runs at the link's bandwidth; one into pageable memory is staged by the
+    driver), once the copy is done. The result is overwritten by the next read of that shape."""
+    host = _pinned(tuple(tensor.shape), tensor.dtype)
+    host.copy_(tensor, non_blocking=True)
+    torch.cuda.current_stream(tensor.device).synchronize()
+    return host
 
 
 def _image(scene: TorchScene, tree: Tree, state, camera: Camera, options: RenderOptions,

@@ -35,11 +35,14 @@ def device_rays(camera: Camera, device: str) -> wp.array:
 
 @dataclass
 class Canvas:
-    """The device buffers of one image size: ``image`` (height * width,) vec3 linear RGB,
-    ``pixels`` (3 * height * width,) uint8 sRGB, row-major."""
+    """The buffers of one image size: ``image`` (height * width,) vec3 linear RGB and
+    ``pixels`` (3 * height * width,) uint8 sRGB, row-major, on the device; ``host`` the pixels'
+    pinned host copy on CUDA (None on the CPU), which a read goes through: a copy from pinned
+    memory runs at the link's bandwidth, one into pageable memory is staged by the driver."""
 
     image: wp.array
     pixels: wp.array
+    host: wp.array | None
 
 
 class Canvases:
@@ -56,9 +59,14 @@ class Canvases:
     def canvas(self, camera: Camera, device: str) -> Canvas:
         """The buffers for ``camera``'s image size on ``device``."""
         pixels = camera.width * camera.height
-        return self.canvases.take((str(device), camera.width, camera.height), lambda: Canvas(
-            wp.empty(pixels, dtype=wp.vec3, device=device),
-            wp.empty(3 * pixels, dtype=wp.uint8, device=device)))
+
+        def new() -> Canvas:
+            host = (wp.empty(3 * pixels, dtype=wp.uint8, device="cpu", pinned=True)
+                    if wp.get_device(device).is_cuda else None)
+            return Canvas(wp.empty(pixels, dtype=wp.vec3, device=device),
+                          wp.empty(3 * pixels, dtype=wp.uint8, device=device), host)
+
+        return self.canvases.take((str(device), camera.width, camera.height), new)
 
 
 def _render_image(canvases: Canvases, scene: WarpScene, tree: WarpTree, state: WarpLight,
@@ -97,7 +105,9 @@ def render_display(canvases: Canvases, scene: WarpScene, tree: WarpTree, state: 
     """``render`` tone-mapped on the device (``tone_map_kernel``): (height, width, 3) uint8 on
     the host, a quarter of the bytes of the radiance."""
     canvas = _render_image(canvases, scene, tree, state, camera, options, float(exposure))
-    pixels = canvas.pixels.numpy()  # a new host array from a GPU; the canvas itself on the CPU
-    if not canvas.pixels.device.is_cuda:
-        pixels = pixels.copy()
+    if canvas.host is not None:
+        wp.copy(canvas.host, canvas.pixels)
+        wp.synchronize_stream(canvas.pixels.device.stream)
+    # a copy the canvas does not hold: the next render of this size overwrites the canvas
+    pixels = (canvas.host if canvas.host is not None else canvas.pixels).numpy().copy()
     return pixels.reshape(camera.height, camera.width, 3)
