@@ -91,3 +91,34 @@ def test_the_frames_of_a_moving_scene_share_one_render_key(monkeypatch):
     planned = keys[1:]  # the warm-up frame ran the staged observation
     changes = sum(a != b for a, b in zip(planned, planned[1:]))
     assert changes <= 1 and len(set(planned[-3:])) == 1
+
+
+
+def test_direct_and_initial_light_replay_their_graphs_over_a_moving_scene(monkeypatch):
+    """On CUDA, direct light and initial light replay graphs keyed by the tensors they read
+    (``light_direct.direct_key``, ``light.init_key``): over the frames of the moving scene in
+    fast mode the keys come back and the graphs replay. (The capture is counted, not run; the
+    card's ``test_dynamic_conformance`` checks the replayed frames' pixels.)"""
+    from backends.torch import light, light_direct
+    from framework.core.geometry import SceneGeometry
+    from framework.flow.pipeline import create_links, untimed
+
+    class Graph:
+        def replay(self):
+            pass
+
+    monkeypatch.setattr(graphs, "capture", lambda device, run, warm: (Graph(), run()))
+    monkeypatch.setattr(graphs, "captures_on", lambda device: True)
+    scenario = load_animated_scenario(ROOT / "scenarios" / "dynamic.yaml", frames=6)
+    config = LinkConfig(16, 1 / 64, "ar")
+    backend = _cuda_like_backend()
+    pool = backend.light_states
+    for t in (0.0, 0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 0.25, 0.75):
+        geometry = SceneGeometry.build(scenario.animation.frame(t), config)
+        creation = create_links(backend, geometry, untimed(backend), "fast")
+        scene, tree = creation.scene, creation.tree
+        light.init_light(pool, scene, tree, light_direct.direct_light(pool, scene, tree))
+        del creation, scene, tree  # as a frame frees its scene: its buffers come back
+    uses = pool.graphs.uses
+    counts = (uses.direct, uses.captured, uses.replayed)
+    assert uses.direct <= 6 and uses.captured <= 4 and uses.replayed >= 8, counts

@@ -1,4 +1,5 @@
-"""CUDA graphs of eager work keyed by everything it reads and writes (the fused bounce, render).
+"""CUDA graphs of eager work keyed by everything it reads and writes (the fused bounce, direct
+and initial light, render).
 
 A key met once runs eagerly: a measurement's fresh arrays bring new addresses every repetition,
 and on an H100 capturing each new set of bounce buffers cost 9.3 ms against 1.5 ms eager. Met
@@ -47,6 +48,17 @@ class Graphs:
 
     def __len__(self) -> int:
         return len(self.uses)
+
+
+def captures_on(device: torch.device) -> bool:
+    """Whether work on ``device`` runs through graphs (CUDA; the CPU runs it eagerly)."""
+    return device.type == "cuda"
+
+
+def addresses(tensors) -> tuple:
+    """The (address, shape) of each tensor (None stays None): what a graph's key holds of the
+    tensors it reads and writes."""
+    return tuple(None if t is None else (t.data_ptr(), tuple(t.shape)) for t in tensors)
 
 
 def _replay(captured: tuple[torch.cuda.CUDAGraph, Any]) -> Any:

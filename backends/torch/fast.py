@@ -24,7 +24,7 @@ from typing import Any
 import torch
 
 from backends.torch import light
-from backends.torch.device_graphs import Graphs
+from backends.torch.device_graphs import Graphs, addresses
 from backends.torch.fast_plan import LinkCreationPlan, RefinementPlan
 from backends.torch.light import LightState
 from backends.torch.scene import PlannedSlots, Recoded, TorchScene, Tree
@@ -133,11 +133,7 @@ def graph_key(scene: TorchScene, recoded: Recoded, state: LightState, out: torch
              recoded.dst, recoded.kind, recoded.weight, recoded.dist, count]
     arrays = [state.incident, state.exitant, state.incident_prev, state.dmin, state.direct, out,
               walk.face, walk.leaves, *walk.parents, *walk.children]
-    return (str(scene.device), _addresses(links), _addresses(arrays), scene.method)
-
-
-def _addresses(tensors: list[torch.Tensor | None]) -> tuple:
-    return tuple(None if t is None else (t.data_ptr(), tuple(t.shape)) for t in tensors)
+    return (str(scene.device), addresses(links), addresses(arrays), scene.method)
 
 
 def fused(backend: Backend, group: StageGroup) -> Callable[..., Any] | None:

@@ -8,6 +8,7 @@ take ``light_to_host`` copies to keep a state.
 
 from __future__ import annotations
 
+import functools
 import math
 import weakref
 from collections.abc import Callable
@@ -16,6 +17,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 import torch
 
+from backends.torch import device_graphs
+from backends.torch.device_graphs import Graphs, addresses
 from backends.torch.scene import (FLOAT, INDEX, PlannedSlots, Recoded, TorchScene, Tree,
                                   host_array, slots_below)
 from backends.torch.scene import gather as rows
@@ -77,8 +80,9 @@ class StatePool:
     frame outgrew them). A frame's ``init_light`` on the same tree tensors (a planned link
     creation returns the same ones every frame) hands out the same arrays again (zeroed) and
     refreshes the walk in place while its sizes fit, so a CUDA graph of the fused bounce
-    captured on them replays instead of being captured anew. A state is therefore valid until
-    the next ``init_light`` on the same tree (take ``light_to_host`` copies to keep one).
+    captured on them replays instead of being captured anew, as do the graphs of direct and
+    initial light the pool keeps (``graphs``). A state is therefore valid until the next
+    ``init_light`` on the same tree (take ``light_to_host`` copies to keep one).
 
     Without ``padded`` (the CPU, where no graph is captured and a padded slot costs what a real
     one does), the room is always the sizes themselves: arrays are kept while the sizes repeat.
@@ -92,6 +96,7 @@ class StatePool:
         self.directs: Recent[torch.Tensor] = Recent(self.MAX_STATES)
         self.walks: Recent[Hierarchy] = Recent(self.MAX_STATES)
         self.last: tuple[Callable[[], Tree | None], tuple | None] = (lambda: None, None)
+        self.graphs = Graphs(2 * self.MAX_STATES)  # direct and init light on CUDA, per state
 
     def _fitted(self, scene: TorchScene, tree: Tree) -> tuple[tuple, Hierarchy]:
         """The key of ``tree``'s arrays (their rows C >= NP last) and its walk, padded to the
@@ -249,10 +254,27 @@ def init_light(pool: StatePool, scene: TorchScene, tree: Tree,
         Lin = Lin_prev = 0 (AR), dmin = +inf (IV); Lout (C, n/2, 3) equal in every bin.
     """
     state = pool.take(scene, tree, direct)
-    leaf_value = _diffuse(scene, state.hierarchy.face, direct)
+    run = functools.partial(_init_exitant, scene, state)
+    if not device_graphs.captures_on(scene.device):
+        run()
+    else:
+        pool.graphs.run(init_key(scene, state), scene.device, run)
+    return state
+
+
+def _init_exitant(scene: TorchScene, state: LightState) -> None:
+    leaf_value = _diffuse(scene, state.hierarchy.face, state.direct)
     state.exitant.copy_(leaf_value.unsqueeze(1).expand(state.exitant.shape))
     _pull_mean(state.hierarchy, state.exitant)
-    return state
+
+
+def init_key(scene: TorchScene, state: LightState) -> tuple:
+    """Everything ``init_light``'s graph reads and writes: (device, the address and shape of
+    the faces' emission and albedo, the walk's tensors, E_direct and Lout)."""
+    walk = state.hierarchy
+    return ("init", str(scene.device), addresses(
+        [scene.faces.emission, scene.faces.albedo, walk.face, *walk.parents, *walk.children,
+         state.direct, state.exitant]))
 
 
 def gather_into(scene: TorchScene, recoded: Recoded, state: LightState, incident: torch.Tensor,

@@ -8,12 +8,16 @@ host.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import torch
 
+from backends.torch import device_graphs
+from backends.torch.device_graphs import addresses
 from backends.torch.light import StatePool
 from backends.torch.patch import dot
-from backends.torch.scene import TorchScene, Tree
+from backends.torch.scene import TorchScene, Tree, whole
 from framework.core.geometry import SceneGeometry
 
 SHADOW_OFFSET = 1e-5       # m, along the receiver normal, so a segment never hits its own face
@@ -85,22 +89,44 @@ def _irradiance(scene: TorchScene, key: torch.Tensor, samples: tuple[torch.Tenso
 
 def direct_light(pool: StatePool, scene: TorchScene, tree: Tree) -> torch.Tensor:
     """E_direct per compact patch (ALGORITHM.md 6), in blocks of leaves, into ``pool``'s array
-    for ``tree``.
+    for ``tree``; on CUDA replayed from the pool's graphs where the same tensors come again
+    (``direct_key``: the frames of a moving scene in fast mode bring the same ones).
 
     Returns:
         (C, 3) float32 irradiance per unit radiance, the first NP rows valid (the pool's room
         for the tree); zero at inner patches and when the scene has no lights.
     """
-    direct = pool.direct(scene, tree).zero_()
+    direct, leaves = pool.direct(scene, tree), pool.walk(scene, tree).leaves
+    if not device_graphs.captures_on(scene.device):
+        return _fill(scene, tree.key, leaves, direct)
+    key = whole(tree.key)  # a planned tree's keys are a cut of one buffer for every frame
+    return pool.graphs.run(direct_key(scene, key, leaves, direct), scene.device,
+                           functools.partial(_fill, scene, key, leaves, direct))
+
+
+def direct_key(scene: TorchScene, key: torch.Tensor, leaves: torch.Tensor,
+               direct: torch.Tensor) -> tuple:
+    """Everything direct light reads and writes: (device, the layout's sizes, the address and
+    shape of the posed buffer, the node faces, the compact keys, the leaves and E_direct)."""
+    geometry = scene.geometry
+    return ("direct", str(scene.device), geometry.faces.count, geometry.lights.count,
+            addresses([scene.posed, scene.nodes.face, key, leaves, direct]))
+
+
+def _fill(scene: TorchScene, key: torch.Tensor, leaves: torch.Tensor,
+          direct: torch.Tensor) -> torch.Tensor:
+    """``direct`` ((C, 3) float32) zeroed, then E_direct at ``leaves`` ((L,) int64 compact
+    indices; ``key`` (C,) int64 their TREE keys by compact index). Returns ``direct``."""
+    direct.zero_()
     if scene.geometry.lights.count == 0:
         return direct
-    leaves, lights = pool.walk(scene, tree).leaves, scene.lights
+    lights = scene.lights
     samples = (lights.sample_point, lights.sample_normal, lights.sample_radiance,
                lights.sample_area, lights.sample_point64)
     planes = (lights.face_planes.T, lights.face_offsets)
-    key = tree.key[leaves]
+    leaf_key = key[leaves]
     block = max(1, BLOCK_ELEMENTS // (samples[0].shape[0] * scene.num_faces))
     for lo in range(0, int(leaves.shape[0]), block):
         part = slice(lo, lo + block)
-        direct[leaves[part]] = _irradiance(scene, key[part], samples, planes)
+        direct[leaves[part]] = _irradiance(scene, leaf_key[part], samples, planes)
     return direct

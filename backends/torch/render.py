@@ -10,7 +10,7 @@ import functools
 import numpy as np
 import torch
 
-from backends.torch.device_graphs import Graphs
+from backends.torch.device_graphs import Graphs, addresses
 from backends.torch.patch import dot, front_bin
 from backends.torch.scene import FLOAT, INDEX, TorchScene, Tree, constant, gather
 from framework.core.geometry import SceneGeometry
@@ -235,7 +235,7 @@ def render_key(scene: TorchScene, tree: Tree, state, camera: Camera, options: Re
                scene.nodes.level, scene.tree_offset, tree.compact, state.exitant]
     return (str(scene.device), camera, options, exposure, geometry.tree.depth,
             geometry.faces.count, geometry.lights.count, geometry.bins.k,
-            tuple((t.data_ptr(), tuple(t.shape)) for t in tensors))
+            addresses(tensors))
 
 
 def target_arrays(geometry: SceneGeometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

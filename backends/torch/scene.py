@@ -221,6 +221,17 @@ class Links:
         return Links(self.senders + (sender,), self.receivers + (receiver,))
 
 
+def whole(tensor: torch.Tensor) -> torch.Tensor:
+    """The 1-D contiguous ``tensor`` extended to the end of its storage: a cut ``t[:n]`` of a
+    buffer becomes the buffer from the cut's start, whose address and shape stay the same
+    while ``n`` changes (what a graph's key may hold)."""
+    if tensor.dim() != 1 or tensor.stride(0) != 1:
+        raise ValueError(f"whole: got shape {tuple(tensor.shape)}, stride {tensor.stride()}, "
+                         "expected a contiguous 1-D tensor")
+    length = tensor.untyped_storage().nbytes() // tensor.element_size() - tensor.storage_offset()
+    return tensor.as_strided((length,), (1,))
+
+
 @dataclass(frozen=True)
 class Tree:
     """The compact tree on the scene's device (NP patches, T TREE nodes).
