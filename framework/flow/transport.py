@@ -8,6 +8,7 @@ kept: Table 1's IT1, IT2, IT3 are the times for 1, 2 and 3 bounces.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,14 +25,25 @@ class LightTransport:
         direct: the backend's E_direct, (NP, 3).
         light: the backend's light state after the last bounce.
         bounces: K.
-        cumulative_ms: (K,) host floats, ms from the start of bounce 1 to the end of bounce
-            k + 1 (so ``cumulative_ms[2]`` is IT3); empty when the timer is disabled.
+        marks: the timer clock's marks at the start of bounce 1 and at the end of every
+            bounce (empty when the timer is disabled), resolved only when ``cumulative_ms`` is
+            read: on a device clock that waits for the last bounce, which a frame must not do
+            before it has issued its render.
+        clock: the clock the marks are on.
     """
 
     direct: Any
     light: Any
     bounces: int
-    cumulative_ms: tuple[float, ...] = ()
+    marks: tuple[Any, ...] = ()
+    clock: Any = None
+
+    @functools.cached_property
+    def cumulative_ms(self) -> tuple[float, ...]:
+        """(K,) host floats, ms from the start of bounce 1 to the end of bounce k + 1 (so
+        ``cumulative_ms[2]`` is IT3); empty when the timer was disabled. May synchronise."""
+        start, *ends = self.marks or (None,)
+        return tuple(self.clock.elapsed_ms(start, end) for end in ends)
 
     def iteration_ms(self) -> dict[str, float]:
         """Table 1's columns: ``{"IT1": ms, "IT2": ms, ...}`` for the bounces that ran."""
@@ -79,5 +91,5 @@ def transport(backend: Backend, scene: Any, tree: Any, recoded: Any, bounces: in
             light = bounce(backend, scene, tree, recoded, light, direct, timer)
         if timer.enabled:
             ends.append(clock.mark())
-    cumulative = tuple(clock.elapsed_ms(start, end) for end in ends)
-    return LightTransport(direct=direct, light=light, bounces=bounces, cumulative_ms=cumulative)
+    marks = (start, *ends) if timer.enabled else ()
+    return LightTransport(direct=direct, light=light, bounces=bounces, marks=marks, clock=clock)
