@@ -178,6 +178,6 @@ def test_a_tree_at_a_freed_address_of_another_layout_gets_its_own_state():
     scenario = _scenario(4)
     coarse, fine = (backend.upload(SceneGeometry.build(scenario.animation.frame(0.0), config))
                     for config in (CONFIG, dataclasses.replace(CONFIG, a_min=1 / 256)))
-    tree = SimpleNamespace(key=SimpleNamespace(ptr=4096), length=lambda: 10)
+    tree = SimpleNamespace(key=SimpleNamespace(ptr=4096), slots=lambda: 10)
     pool = StatePool()
     assert pool._capacity(coarse, tree)[0] != pool._capacity(fine, tree)[0]

@@ -178,6 +178,12 @@ class RefinementPlan:
     def replay(self, scene: WarpScene) -> ReplayStatus:
         """Refreshes the scene arrays, runs the plan and reads its status (one small read, on
         CUDA into the plan's pinned host words)."""
+        self.issue(scene)
+        return self.settle()
+
+    def issue(self, scene: WarpScene) -> None:
+        """``replay`` without the wait: the scene's arrays copied in, the plan launched and, on
+        CUDA, its status copied to the pinned host words, all enqueued on the device's stream."""
         wp.copy(self.data.faces, scene.data.faces)
         if self.graph is not None:
             wp.capture_launch(self.graph)
@@ -185,6 +191,10 @@ class RefinementPlan:
             self.record()
         if self.host_status is not self.status:
             wp.copy(self.host_status, self.status)
+
+    def settle(self) -> ReplayStatus:
+        """The status of the last ``issue``, once the stream has reached it."""
+        if self.host_status is not self.status:
             wp.synchronize_stream(wp.get_device(self.device).stream)
         return ReplayStatus.from_words(self.host_status.numpy())
 
@@ -267,6 +277,8 @@ class LinkCreationPlan(RefinementPlan):
         self._launch(kt.topology_kernel, self.tree_size,
                      [self.data, self.marks, self.scanned, tree.compact, tree.key, tree.level,
                       tree.parent, tree.first_child])
+        # NP past the patch capacity overflows: IV's minimum array and a pending tree's bound
+        self._launch(kt.check_capacity_kernel, 1, [tree.count, self.patch_capacity, self.overflow])
 
     def record_push_down(self, links: WarpLinks, out: WarpLinks) -> None:
         dim, tree = links.capacity, self.tree
@@ -310,8 +322,6 @@ class LinkCreationPlan(RefinementPlan):
 
     def record_reduce(self) -> None:
         dim, links, out = self.recode_dim, self.recoded, self.reduced
-        self._launch(kt.check_capacity_kernel, 1,
-                     [self.tree.count, self.patch_capacity, self.overflow])
         self._launch(kv.clear_minimum_kernel, self.minimum.shape[0],
                      [self.minimum, self.tree.count, self.half])
         self._launch(kv.write_minimum_kernel, dim,
@@ -349,6 +359,13 @@ class LinkCreationPlan(RefinementPlan):
         return (self.links_result(status), self.tree_result(status),
                 self.recoded_result(status), status.rounds)
 
+    def pending(self) -> tuple[WarpLinks, WarpTree, WarpRecoded]:
+        """(links, tree, recoded) of the last ``issue`` before its status is read: lengths on
+        the device only (``size`` None), the tree's NP at most its ``bound``, the plan's patch
+        capacity (``record_tree`` raises the overflow flag past it)."""
+        unread = ReplayStatus(False, None, None, None, None)
+        return self.links_result(unread), self.tree_result(unread), self.recoded_result(unread)
+
     def links_result(self, status: ReplayStatus) -> WarpLinks:
         links = self.final_links
         return WarpLinks(links.sender, links.receiver, links.count, status.links)
@@ -356,7 +373,7 @@ class LinkCreationPlan(RefinementPlan):
     def tree_result(self, status: ReplayStatus) -> WarpTree:
         tree = self.tree
         return WarpTree(tree.compact, tree.key, tree.level, tree.parent, tree.first_child,
-                        tree.count, status.patches)
+                        tree.count, status.patches, bound=self.patch_capacity)
 
     def recoded_result(self, status: ReplayStatus) -> WarpRecoded:
         out = self.reduced if self.iv else self.recoded

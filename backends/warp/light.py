@@ -21,7 +21,7 @@ from backends.warp.device_graphs import Graphs, arrays_key
 from backends.warp.kernels import levels as kv
 from backends.warp.kernels import light as kl
 from backends.warp.kernels import per_patch
-from backends.warp.scene import WarpRecoded, WarpScene, WarpTree
+from backends.warp.scene import WarpRecoded, WarpScene, WarpTree, read_int
 from framework.core.outputs import LightField
 from framework.flow.recent import Recent
 from framework.flow.room import Room
@@ -56,7 +56,8 @@ class WarpLight:
         incident, exitant: (C * n/2,) vec3 Lin, Lout, the first NP * n/2 entries valid.
         previous: (C * n/2,) vec3 AR Lin_prev; None for IV.
         dmin: (C * n/2,) float32 IV distance of the link that wrote each bin; None for AR.
-        num_patches: NP of the tree the state was last taken for; half: n/2.
+        num_patches: NP of the tree the state was last taken for (None where it was taken
+            before NP was read: ``count`` holds it); half: n/2.
         capacity: C >= NP, the patch slots of the arrays.
         count: (1,) int32 NP on the device (the tree's ``count``), read by the kernels.
         direct: (C,) vec3 E_direct the state was initialised with (the fused bounce gets no
@@ -68,7 +69,7 @@ class WarpLight:
     exitant: wp.array
     previous: wp.array | None
     dmin: wp.array | None
-    num_patches: int
+    num_patches: int | None
     half: int
     capacity: int
     levels: LevelList
@@ -111,7 +112,7 @@ class StatePool:
         and their patch slots C >= NP."""
         layout = scene.geometry.tree
         key = (str(scene.device), tree.key.ptr, layout.offset.tobytes(), layout.levels.tobytes())
-        return key, self.room.capacity(key, tree.length())
+        return key, self.room.capacity(key, tree.slots())
 
     def direct(self, scene: WarpScene, tree: WarpTree) -> wp.array:
         """The (C,) vec3 E_direct array for ``tree`` (its first NP entries to be written)."""
@@ -126,7 +127,7 @@ class StatePool:
         key, capacity = self._capacity(scene, tree)
         state = self.states.take((*key, capacity, scene.data.half, iv),
                                  lambda: _new_state(scene, capacity, iv))
-        state.num_patches, state.count = tree.length(), tree.count
+        state.num_patches, state.count = tree.size, tree.count
         state.direct = direct
         return state
 
@@ -298,7 +299,7 @@ def pull(scene: WarpScene, tree: WarpTree, state: WarpLight) -> WarpLight:
 
 def light_to_host(state: WarpLight, direct: wp.array) -> LightField:
     """Lin, Lout (NP, n/2, 3) and E_direct (NP, 3), widened to float64."""
-    n = state.num_patches
+    n = state.num_patches if state.num_patches is not None else read_int(state.count)
     shape = (n, state.half, 3)
 
     def host(values: wp.array, rows: int) -> np.ndarray:

@@ -112,6 +112,8 @@ class WarpTree:
         key, level, parent, first_child: (T,) int32, the first NP entries valid.
         count: (1,) int32 NP on the device.
         size: NP on the host, or None until read.
+        bound: a bound of NP known without a read (a plan's patch capacity, which its replay
+            checks), or None.
     """
 
     compact: wp.array
@@ -121,11 +123,19 @@ class WarpTree:
     first_child: wp.array
     count: wp.array
     size: int | None = None
+    bound: int | None = None
 
     def length(self) -> int:
         if self.size is None:
             self.size = read_int(self.count)
         return self.size
+
+    def slots(self) -> int:
+        """Patch slots that serve this tree without reading NP: NP where known, else the
+        bound, else NP read."""
+        if self.size is None and self.bound is not None:
+            return self.bound
+        return self.length()
 
     def graph_key(self) -> tuple:
         """The addresses and lengths of the tree's arrays (NP is read on the device)."""

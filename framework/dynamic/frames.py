@@ -27,6 +27,7 @@ from framework.core.scene import Camera
 from framework.core.stages import Backend, RenderOptions, Stage, StageGroup
 from framework.core.timing import StageTimer
 from framework.dynamic.animated import AnimatedScenario
+from framework.flow.deferred import PendingCreation, start_link_creation
 from framework.flow.pipeline import create_links
 from framework.flow.transport import transport
 
@@ -113,15 +114,14 @@ def render_frame(backend: Backend, scenario: AnimatedScenario, t: float, camera:
     geometry = posed.result() if posed is not None else pose(scenario, t)
     posed_at = time.perf_counter()
     timer = StageTimer(backend.clock(), enabled=timed)
-    creation = create_links(backend, geometry, timer, mode)
-    light = transport(backend, creation.scene, creation.tree, creation.recoded,
-                      scenario.bounces, timer, mode)
-    if on_posed is not None:
-        on_posed()
-    options = RenderOptions(smooth=scenario.render.smooth)
-    with timer.measure(Stage.RENDER):
-        pixels = backend.render_display(creation.scene, creation.tree, light.light, camera,
-                                        options, scenario.render.exposure)
+    started = start_link_creation(backend, geometry, timer, mode)
+    pixels = _light_and_render(backend, scenario, started, camera, timer, mode, on_posed)
+    creation = started
+    if isinstance(started, PendingCreation):
+        creation = started.settle()
+        if creation is None:  # the plan overflowed: the frame again, on the regrown plan
+            creation = create_links(backend, geometry, timer, mode, started.scene)
+            pixels = _light_and_render(backend, scenario, creation, camera, timer, mode)
     backend.synchronize()
     end = time.perf_counter()
     stages = timer.times() if timed else {}
@@ -129,6 +129,22 @@ def render_frame(backend: Backend, scenario: AnimatedScenario, t: float, camera:
     return FrameResult(index=-1, t=float(t), stages=stages, calls=dict(timer.calls),
                        phases=phases, timing=timer.clock.method, counts=creation.counts,
                        pixels=pixels)
+
+
+def _light_and_render(backend: Backend, scenario: AnimatedScenario, creation: Any,
+                      camera: Camera, timer: StageTimer, mode: str,
+                      on_posed: Callable[[], Any] | None = None) -> np.ndarray:
+    """Direct light, the bounces and the render of ``creation`` (a LinkCreation or a
+    PendingCreation); ``on_posed`` is called once the light transport is issued. Returns the
+    (height, width, 3) uint8 pixels."""
+    light = transport(backend, creation.scene, creation.tree, creation.recoded,
+                      scenario.bounces, timer, mode)
+    if on_posed is not None:
+        on_posed()
+    options = RenderOptions(smooth=scenario.render.smooth)
+    with timer.measure(Stage.RENDER):
+        return backend.render_display(creation.scene, creation.tree, light.light, camera,
+                                      options, scenario.render.exposure)
 
 
 def prepare_ms(backend: Backend, scenario: AnimatedScenario) -> float:

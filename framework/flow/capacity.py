@@ -233,10 +233,8 @@ class PlannedPath(abc.ABC):
             if not status.overflow:
                 self.replays += 1
                 return plan.result(status)
-            if self.regrowth is not None:
-                plan = self.build(scene, regrown(plan.capacities, self.tree_size(scene),
-                                                 self.regrowth))
-                self.cache.put(key, plan)
+            plan = self.regrow(scene, plan)
+            if plan is not None:
                 status = plan.replay(scene)
                 if not status.overflow:
                     self.regrowths += 1
@@ -246,6 +244,18 @@ class PlannedPath(abc.ABC):
         self.cache.put(key, self.build(scene, plan_capacities(sizes, self.tree_size(scene),
                                                               self.growth)))
         return result
+
+    def regrow(self, scene: Any, plan: Plan) -> Plan | None:
+        """After ``plan`` overflowed on ``scene``: the plan ``regrowth`` times larger, recorded
+        and cached in its place (None where ``regrowth`` is None)."""
+        if self.regrowth is None:
+            return None
+        grown = self.build(scene, regrown(plan.capacities, self.tree_size(scene), self.regrowth))
+        return self.cache.put(self.key(scene), grown)
+
+    def cached(self, scene: Any) -> Plan | None:
+        """The plan a call for ``scene`` would replay, if one is cached."""
+        return self.cache.get(self.key(scene))
 
     @abc.abstractmethod
     def observe(self, scene: Any) -> tuple[tuple, Sizes]:

@@ -147,16 +147,29 @@ def create_links(backend: Backend, geometry: SceneGeometry, timer: StageTimer, m
     queue_lengths: list[int] = []
     if fused is not None:
         with timer.measure(StageGroup.LINK_CREATION):
-            links, tree, recoded, rounds = fused(scene)
-        # The final links (pushed down) are recoded one to one: IV's count before reduction.
-        before = backend.num_links(links) if geometry.config.method == "iv" else -1
-    else:
-        links, tree, recoded, rounds, before = _staged_link_creation(
-            backend, scene, geometry.config, timer, mode, queue_lengths, link_lengths)
+            return fused_creation(backend, geometry, scene, fused(scene))
+    links, tree, recoded, rounds, before = _staged_link_creation(
+        backend, scene, geometry.config, timer, mode, queue_lengths, link_lengths)
+    return _creation(backend, geometry, scene, links, tree, recoded, rounds, before,
+                     tuple(queue_lengths))
+
+
+def fused_creation(backend: Backend, geometry: SceneGeometry, scene: Any,
+                   result: tuple) -> LinkCreation:
+    """The LinkCreation of a fused link creation's ``(links, tree, recoded, rounds)``."""
+    links, tree, recoded, rounds = result
+    # The final links (pushed down) are recoded one to one: IV's count before reduction.
+    before = backend.num_links(links) if geometry.config.method == "iv" else -1
+    return _creation(backend, geometry, scene, links, tree, recoded, rounds, before, ())
+
+
+def _creation(backend: Backend, geometry: SceneGeometry, scene: Any, links: Any, tree: Any,
+              recoded: Any, rounds: int, before: int,
+              queue_lengths: tuple[int, ...]) -> LinkCreation:
     num_patches = backend.num_patches(tree)
     num_links = backend.num_links(recoded)
     counts = LinkCounts(num_patches=num_patches, num_links=num_links,
                         megabytes=bins_megabytes(num_patches, geometry.config.bins), rounds=rounds,
                         num_links_before_reduction=before if before >= 0 else num_links,
-                        queue_lengths=tuple(queue_lengths))
+                        queue_lengths=queue_lengths)
     return LinkCreation(scene=scene, links=links, tree=tree, recoded=recoded, counts=counts)
