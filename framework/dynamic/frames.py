@@ -4,7 +4,9 @@ Every frame starts from the scene at time t and rebuilds everything (ALGORITHM.m
 the host geometry (posed a frame ahead on a host thread by ``run_frames``), upload, links and
 compact tree (``framework.flow.pipeline.create_links``), direct light and K bounces
 (``framework.flow.transport.transport``), then the backend's ``render_display`` (render and
-tone mapping). Stage times come from the backend's clock through ``StageTimer``; the whole
+tone mapping). In fast mode, where a backend's plans allow it, link creation's counts are read
+after the pixels (``framework.flow.deferred``), so that the frame waits on the device once.
+Stage times come from the backend's clock through ``StageTimer``; the whole
 frame is also timed on the host (``perf_counter`` after a synchronisation), which is what the
 frame rate is computed from.
 """
