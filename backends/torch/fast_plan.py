@@ -14,7 +14,7 @@ import dataclasses
 import torch
 
 from backends.torch import kernels, light, recode, reduce, refine, tree
-from backends.torch.kernels.refine import refine_kernel
+from backends.torch.kernels.refine import advance_kernel, refine_kernel
 from backends.torch.scene_upload import owned, refresh
 from backends.torch.scene import (INDEX, Links, PlannedSlots, Recoded, TorchScene, Tree, gather,
                                   slots_below)
@@ -50,6 +50,27 @@ def _placeholder(links: Links, valid: torch.Tensor) -> Links:
     return Links.of(torch.where(valid, s, s[:1]), torch.where(valid, r, r[:1]))
 
 
+def _eager_rounds(scene: TorchScene, queue: Links, final: torch.Tensor,
+                  sizes: tuple[int, ...]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The planned rounds in tensor ops (``_eager_round`` each), from the root links ``queue``:
+    (final links, rounds, overflow) as ``_kernel_rounds`` returns them."""
+    device = scene.device
+    count = torch.full((), queue.sender.shape[0], dtype=INDEX, device=device)
+    num_final = torch.zeros((), dtype=INDEX, device=device)
+    rounds = torch.zeros((), dtype=INDEX, device=device)
+    overflow = torch.zeros((), dtype=torch.bool, device=device)
+    for index, dim in enumerate(sizes):
+        if dim == 0:   # no root links (one face): every round is empty
+            break
+        following = sizes[index + 1] if index + 1 < len(sizes) else 0
+        rounds = rounds + (count > 0).to(INDEX)
+        queue, children, num_final = _eager_round(scene, queue, count, final, num_final,
+                                                  following)
+        overflow = overflow | (children > following)
+        count = torch.minimum(children, torch.full_like(children, following))
+    return num_final, rounds, overflow
+
+
 def _eager_round(scene: TorchScene, queue: Links, count: torch.Tensor, final: torch.Tensor,
                  num_final: torch.Tensor, following: int
                  ) -> tuple[Links, torch.Tensor, torch.Tensor]:
@@ -76,24 +97,38 @@ def _eager_round(scene: TorchScene, queue: Links, count: torch.Tensor, final: to
     return queue, ends[-1], final_end[-1]
 
 
-def _kernel_round(scene: TorchScene, queue: Links, count: torch.Tensor, final: torch.Tensor,
-                  num_final: torch.Tensor, following: int
-                  ) -> tuple[Links, torch.Tensor, torch.Tensor]:
-    """``_eager_round`` in two Triton kernels and a scan (CUDA): the oracle writes the packed
-    counts ``children << 32 | final``, ``torch.cumsum`` scans them, and ``refine_kernel``
-    writes finals and children at their offsets. Slots of the next queue past its count are
-    left as they are (the next oracle does not read them)."""
-    dim, device = queue.sender.shape[0], scene.device
-    packed = torch.empty(dim, dtype=INDEX, device=device)
-    decision = refine._oracle_kernel(scene, queue, count, packed).decision
-    ends = torch.cumsum(packed, 0)
-    total = ends[-1]
-    following_queue = Links.of(torch.empty(following, dtype=INDEX, device=device),
-                               torch.empty(following, dtype=INDEX, device=device))
-    kernels.launch(refine_kernel, dim, queue.sender, queue.receiver, decision, ends, count, dim,
-                   num_final, final.shape[1] - 1, scene.nodes.child0, final[0], final[1],
-                   following_queue.sender, following_queue.receiver, following)
-    return following_queue, total >> 32, num_final + (total & 0xFFFFFFFF)
+def _kernel_rounds(scene: TorchScene, queue: Links, final: torch.Tensor,
+                   sizes: tuple[int, ...]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The planned rounds in Triton kernels (CUDA), three a round and a scan: the oracle writes
+    the packed counts ``children << 32 | final``, ``torch.cumsum`` scans them, ``refine_kernel``
+    writes finals into ``final`` ((2, capacity + 1) int64) and children at their offsets, and
+    ``advance_kernel`` updates the round's state (count, final links, rounds, overflow: one
+    int64 tensor) in place. Slots of the next queue past its count are left as they are (the
+    next oracle does not read them).
+
+    Returns:
+        (final links, rounds, overflow) as 0-dim tensors, int64, int64 and bool, the final
+        links unclamped.
+    """
+    device = scene.device
+    state = torch.zeros(4, dtype=INDEX, device=device)
+    state[0] = queue.sender.shape[0]
+    count, num_final = state[0:1], state[1:2]
+    for index, dim in enumerate(sizes):
+        if dim == 0:   # no root links (one face): every round is empty
+            break
+        following = sizes[index + 1] if index + 1 < len(sizes) else 0
+        packed = torch.empty(dim, dtype=INDEX, device=device)
+        decision = refine._oracle_kernel(scene, queue, count, packed).decision
+        ends = torch.cumsum(packed, 0)
+        nxt = Links.of(torch.empty(following, dtype=INDEX, device=device),
+                       torch.empty(following, dtype=INDEX, device=device))
+        kernels.launch(refine_kernel, dim, queue.sender, queue.receiver, decision, ends, count,
+                       dim, num_final, final.shape[1] - 1, scene.nodes.child0, final[0],
+                       final[1], nxt.sender, nxt.receiver, following)
+        kernels.launch(advance_kernel, 1, ends, dim - 1, state, following)
+        queue = nxt
+    return state[1], state[2], state[3] != 0
 
 
 #: The word of a status (``ReplayStatus`` field order) holding the recoded links' count.
@@ -146,24 +181,14 @@ class RefinementPlan:
         count, the rounds run and the overflow flag (0-dim tensors)."""
         scene, capacity, device = self.scene, self.capacities.links, self.device
         queue = Links.of(scene.initial_sender, scene.initial_receiver)
-        count = torch.full((), queue.sender.shape[0], dtype=INDEX, device=device)
         # Free slots hold a root link (distinct faces, so every later gather and direction is
         # finite) until a final link is written there.
         final = _root_pair(scene).unsqueeze(1).repeat(1, capacity + 1)
-        num_final = torch.zeros((), dtype=INDEX, device=device)
-        rounds = torch.zeros((), dtype=INDEX, device=device)
-        overflow = torch.zeros((), dtype=torch.bool, device=device)
         sizes = self.capacities.rounds
-        for index, dim in enumerate(sizes):
-            if dim == 0:   # no root links (one face): every round is empty
-                break
-            following = sizes[index + 1] if index + 1 < len(sizes) else 0
-            rounds = rounds + (count > 0).to(INDEX)
-            one_round = _kernel_round if kernels.enabled(device) else _eager_round
-            queue, children, num_final = one_round(scene, queue, count, final, num_final,
-                                                   following)
-            overflow = overflow | (children > following)
-            count = torch.minimum(children, torch.full_like(children, following))
+        if kernels.enabled(device):
+            num_final, rounds, overflow = _kernel_rounds(scene, queue, final, sizes)
+        else:
+            num_final, rounds, overflow = _eager_rounds(scene, queue, final, sizes)
         overflow = overflow | (num_final > capacity)
         num_final = torch.minimum(num_final, torch.full_like(num_final, capacity))
         links = _placeholder(Links.of(final[0, :capacity], final[1, :capacity]),

@@ -119,3 +119,17 @@ def refine_kernel(sender_ptr, receiver_ptr, decision_ptr, ends_ptr, count_ptr, n
         q_r = tl.where(decision == 4, rank & 3, tl.where(decision == 3, rank, 0))
         tl.store(next_s_ptr + slot, s_base + q_s, mask=write)
         tl.store(next_r_ptr + slot, r_base + q_r, mask=write)
+
+
+def advance_kernel(ends_ptr, last, state_ptr, following, BLOCK: tl.constexpr):
+    """A planned round's bookkeeping in one program: from the scan's total ``ends[last]``
+    (``children << 32 | finals``) and the round's ``state`` (int64 count, final links, rounds,
+    overflow), the next state: rounds + 1 where the round had links, finals added, overflow
+    where the children pass ``following``, the count the children clamped to ``following``."""
+    total = tl.load(ends_ptr + last)
+    count = tl.load(state_ptr)
+    children = total >> 32
+    tl.store(state_ptr + 1, tl.load(state_ptr + 1) + (total & 0xFFFFFFFF))
+    tl.store(state_ptr + 2, tl.load(state_ptr + 2) + (count > 0).to(tl.int64))
+    tl.store(state_ptr + 3, tl.load(state_ptr + 3) | (children > following).to(tl.int64))
+    tl.store(state_ptr, tl.minimum(children, following))
