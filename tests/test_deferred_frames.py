@@ -27,7 +27,7 @@ from framework.flow.pipeline import LinkCreation, untimed
 from framework.harness.animation_file import load_animated_scenario
 from tests.conftest import ROOT
 
-DEVICE = WarpBackend.devices()[0].name
+DEVICES = [d.name for d in WarpBackend.devices()]
 CONFIG = LinkConfig(16, 1 / 64, "ar")
 
 
@@ -49,17 +49,18 @@ def _settles(monkeypatch) -> list:
     return settled
 
 
+@pytest.mark.parametrize("device", DEVICES)
 @pytest.mark.parametrize("method", ["ar", "iv"])
 def test_fast_frames_read_their_counts_after_the_pixels_and_match_the_staged_ones(
-        monkeypatch, method):
+        monkeypatch, method, device):
     """After the warm-up has planned link creation, every fast frame is issued without waiting
     for its counts and settles after its pixels; counts and pixels are the staged frames'."""
     scenario = dataclasses.replace(_scenario(), config=dataclasses.replace(CONFIG, method=method))
     camera = frame_camera(scenario)
     settled = _settles(monkeypatch)
-    fast = run_frames(WarpBackend(DEVICE), scenario, 4, camera, "fast", warmup=1)
+    fast = run_frames(WarpBackend(device), scenario, 4, camera, "fast", warmup=1)
     assert len(settled) == 4 and all(isinstance(c, LinkCreation) for c in settled)
-    staged = run_frames(WarpBackend(DEVICE), scenario, 4, camera, "staged", warmup=0)
+    staged = run_frames(WarpBackend(device), scenario, 4, camera, "staged", warmup=0)
     for a, b in zip(fast, staged):
         assert a.counts.num_patches == b.counts.num_patches
         assert a.counts.num_links == b.counts.num_links
@@ -67,12 +68,13 @@ def test_fast_frames_read_their_counts_after_the_pixels_and_match_the_staged_one
         np.testing.assert_array_equal(a.pixels, b.pixels)
 
 
-def test_a_frame_that_overflows_its_plan_runs_again_on_a_regrown_one(monkeypatch):
+@pytest.mark.parametrize("device", DEVICES)
+def test_a_frame_that_overflows_its_plan_runs_again_on_a_regrown_one(monkeypatch, device):
     """A deferred frame whose replay overflows settles to None; the plan is regrown and the
     frame runs again: its counts and pixels are the staged frame's."""
     scenario = _scenario()
     camera = frame_camera(scenario)
-    backend = WarpBackend(DEVICE)
+    backend = WarpBackend(device)
     render_frame(backend, scenario, 0.0, camera, "fast", timed=False)  # observes and plans
     path = backend.fused(StageGroup.LINK_CREATION)
     scene = backend.upload(SceneGeometry.build(scenario.animation.frame(0.5), scenario.config))
@@ -85,7 +87,7 @@ def test_a_frame_that_overflows_its_plan_runs_again_on_a_regrown_one(monkeypatch
     frame = render_frame(backend, scenario, 0.5, camera, "fast")
     assert settled == [None], "the small plan should overflow"
     assert path.regrowths + path.rebuilds >= 1
-    staged = render_frame(WarpBackend(DEVICE), scenario, 0.5, camera, "staged")
+    staged = render_frame(WarpBackend(device), scenario, 0.5, camera, "staged")
     assert frame.counts.num_patches == staged.counts.num_patches
     assert frame.counts.num_links == staged.counts.num_links
     np.testing.assert_array_equal(frame.pixels, staged.pixels)
