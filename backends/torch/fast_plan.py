@@ -15,6 +15,7 @@ import torch
 
 from backends.torch import kernels, light, recode, reduce, refine, tree
 from backends.torch.kernels.refine import advance_kernel, refine_kernel
+from backends.torch.kernels.tree import close_kernel, occupy_kernel
 from backends.torch.scene_upload import owned, refresh
 from backends.torch.scene import (INDEX, Links, PlannedSlots, Recoded, TorchScene, Tree, gather,
                                   slots_below)
@@ -129,6 +130,31 @@ def _kernel_rounds(scene: TorchScene, queue: Links, final: torch.Tensor,
         kernels.launch(advance_kernel, 1, ends, dim - 1, state, following)
         queue = nxt
     return state[1], state[2], state[3] != 0
+
+
+def _eager_marks(scene: TorchScene, links: Links, count: torch.Tensor) -> torch.Tensor:
+    """(T,) bool marks of the patches of the first ``count`` links (0-dim int64), closed
+    (``tree.close_marks``)."""
+    size, device = scene.geometry.tree.size, scene.device
+    valid = slots_below(links.sender.shape[0], count, device)
+    marks = torch.zeros(size + 1, dtype=torch.bool, device=device)
+    for chunk in (links.sender, links.receiver):
+        marks.index_fill_(0, torch.where(valid, chunk, size), True)
+    return tree.close_marks(scene, marks[:size])
+
+
+def _kernel_marks(scene: TorchScene, links: Links, count: torch.Tensor) -> torch.Tensor:
+    """``_eager_marks`` in two Triton kernels (CUDA): the linked patches' paths to their roots
+    flagged (``occupy_kernel``), then each node marked from its siblings' flags
+    (``close_kernel``)."""
+    size, device, nodes = scene.geometry.tree.size, scene.device, scene.nodes
+    occupied = torch.zeros(size, dtype=torch.int8, device=device)
+    marks = torch.empty(size, dtype=torch.int8, device=device)
+    kernels.launch(occupy_kernel, links.sender.shape[0], links.sender, links.receiver, count,
+                   links.sender.shape[0], nodes.parent, occupied,
+                   DEPTH=scene.geometry.tree.depth)
+    kernels.launch(close_kernel, size, occupied, nodes.parent, nodes.child0, size, marks)
+    return marks.view(torch.bool)
 
 
 #: The word of a status (``ReplayStatus`` field order) holding the recoded links' count.
@@ -265,11 +291,8 @@ class LinkCreationPlan(RefinementPlan):
         """Marks of the first ``count`` links, the compact tree in ``patches`` slots, NP."""
         scene, capacity = self.scene, self.capacities.patches
         size = scene.geometry.tree.size
-        valid = slots_below(links.sender.shape[0], count, self.device)
-        marks = torch.zeros(size + 1, dtype=torch.bool, device=self.device)
-        for chunk in (links.sender, links.receiver):
-            marks.index_fill_(0, torch.where(valid, chunk, size), True)
-        marks = tree.close_marks(scene, marks[:size])
+        marks = (_kernel_marks if kernels.enabled(self.device) else _eager_marks)(
+            scene, links, count)
         compact = tree.compact_indices(marks)
         num_patches = marks.sum(dtype=INDEX)
         slot = torch.where(marks & (compact < capacity), compact, capacity)
