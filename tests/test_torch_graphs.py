@@ -93,7 +93,6 @@ def test_the_frames_of_a_moving_scene_share_one_render_key(monkeypatch):
     assert changes <= 1 and len(set(planned[-3:])) == 1
 
 
-
 def test_direct_and_initial_light_replay_their_graphs_over_a_moving_scene(monkeypatch):
     """On CUDA, direct light and initial light replay graphs keyed by the tensors they read
     (``light_direct.direct_key``, ``light.init_key``): over the frames of the moving scene in

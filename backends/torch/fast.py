@@ -23,7 +23,7 @@ from typing import Any
 
 import torch
 
-from backends.torch import light
+from backends.torch import device_graphs, light
 from backends.torch.device_graphs import Graphs, addresses
 from backends.torch.fast_plan import LinkCreationPlan, RefinementPlan
 from backends.torch.light import LightState
@@ -90,7 +90,7 @@ class FusedBounce:
         out = self._target(state)
         slots = recoded.planned if self.slots else None
         bounce = functools.partial(light.bounce_into, scene, tree, recoded, state, out, slots)
-        if scene.device.type != "cuda":
+        if not device_graphs.captures_on(scene.device):
             return bounce()
         return self.graphs.run(graph_key(scene, recoded, state, out, slots), scene.device,
                                bounce, functools.partial(_warm, scene, tree, recoded, state,

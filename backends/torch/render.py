@@ -10,6 +10,7 @@ import functools
 import numpy as np
 import torch
 
+from backends.torch import device_graphs
 from backends.torch.device_graphs import Graphs, addresses
 from backends.torch.patch import dot, front_bin
 from backends.torch.scene import FLOAT, INDEX, TorchScene, Tree, constant, gather
@@ -219,7 +220,7 @@ def _on_device(graphs: Graphs, scene: TorchScene, tree: Tree, state, camera: Cam
     in fast mode bring the same posed buffer, compact indices and light arrays, so one graph
     replays); the result is then the graph's output tensor, overwritten by its next replay."""
     run = functools.partial(_image, scene, tree, state, camera, options, exposure)
-    if scene.device.type != "cuda":
+    if not device_graphs.captures_on(scene.device):
         return run()
     return graphs.run(render_key(scene, tree, state, camera, options, exposure), scene.device,
                       run)

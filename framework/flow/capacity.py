@@ -253,6 +253,16 @@ class PlannedPath(abc.ABC):
         grown = self.build(scene, regrown(plan.capacities, self.tree_size(scene), self.regrowth))
         return self.cache.put(self.key(scene), grown)
 
+    def settled(self, scene: Any, plan: Plan, status: ReplayStatus) -> tuple | None:
+        """What the path returns for a replay of ``plan`` on ``scene`` issued earlier and read
+        now (``status``), counted as a replay; None if it overflowed, with the plan regrown
+        (``regrow``) for the call that runs the work again."""
+        if status.overflow:
+            self.regrow(scene, plan)
+            return None
+        self.replays += 1
+        return plan.result(status)
+
     def cached(self, scene: Any) -> Plan | None:
         """The plan a call for ``scene`` would replay, if one is cached."""
         return self.cache.get(self.key(scene))

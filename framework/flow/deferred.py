@@ -61,12 +61,10 @@ class PendingCreation:
     def settle(self) -> LinkCreation | None:
         """The LinkCreation with its counts, once the status is read; None if the replay
         overflowed (the path then holds a regrown plan: run the work again)."""
-        status = self.plan.settle()
-        if status.overflow:
-            self.path.regrow(self.scene, self.plan)
+        result = self.path.settled(self.scene, self.plan, self.plan.settle())
+        if result is None:
             return None
-        self.path.replays += 1
-        return fused_creation(self.backend, self.geometry, self.scene, self.plan.result(status))
+        return fused_creation(self.backend, self.geometry, self.scene, result)
 
 
 def start_link_creation(backend: Backend, geometry: SceneGeometry, timer: StageTimer,
