@@ -2,7 +2,9 @@
 by Triton's interpreter on CPU tensors in a child process (the interpreter is chosen when
 ``TRITON_INTERPRET=1`` is set before Triton is imported): the oracle's decisions and child
 counts equal, bit for bit, with and without a device-side count; the planned link creation
-with every kernel on (oracle, refine, bin search and recode) equal to the staged eager one.
+with every kernel on (oracle, refine, marks, topology, bin search, recode and the IV reduction)
+equal to the staged eager one; marks, compact tree and reduction equal to the planned tensor
+ops slot for slot.
 The bin search and recode kernel alone: ``test_torch_triton_recode``.
 
 On CUDA the conformance tests run the kernels themselves. Skipped where Triton is absent.
@@ -98,11 +100,61 @@ def _check_planned(case) -> str:
     return f"planned {len(staged.links)} links equal, weights within {error:.1e}"
 
 
+def _both(fn, *args):
+    """``fn(*args)`` with the kernels off, then on."""
+    from backends.torch import kernels
+
+    enabled = kernels.enabled
+    try:
+        kernels.enabled = lambda device: False
+        eager = fn(*args)
+        kernels.enabled = lambda device: True
+        return eager, fn(*args)
+    finally:
+        kernels.enabled = enabled
+
+
+def _check_compact(scene, creation) -> str:
+    """Marks, compact tree and IV reduction of the planned link creation, kernels against
+    tensor ops, every slot (spare slots and overflowing capacities included): a padded link
+    list (the last 3 slots past the count), the tree in NP + 5 and NP - 2 slots, the AR
+    recoded links reduced into half and twice their number of slots."""
+    import torch
+
+    from backends.torch.fast_compact import planned_marks, planned_reduce, planned_tree
+    from backends.torch.scene import Links
+
+    links = creation.links
+    padded = Links.of(torch.cat([links.sender, links.sender[:3]]),
+                      torch.cat([links.receiver, links.receiver[:3]]))
+    count = torch.tensor(links.sender.shape[0])
+    eager, kernel = _both(planned_marks, scene, padded, count)
+    assert torch.equal(eager, kernel), "marks differ"
+    patches = int(eager.sum())
+    for capacity in (patches + 5, patches - 2):
+        (tree_e, np_e, walk_e), (tree_k, np_k, walk_k) = _both(planned_tree, scene, eager,
+                                                               capacity)
+        for name in ("compact", "key", "level", "parent", "first_child"):
+            assert torch.equal(getattr(tree_e, name), getattr(tree_k, name)), f"tree {name}"
+        assert int(np_e) == int(np_k) == patches and torch.equal(walk_e, walk_k), "NP, walk"
+    recoded = creation.recoded
+    bins = patches * scene.front_bins
+    short = torch.tensor(recoded.dst.shape[0] - 7)
+    for capacity in (recoded.dst.shape[0] // 2, 2 * recoded.dst.shape[0]):
+        (kept_e, total_e), (kept_k, total_k) = _both(planned_reduce, recoded, short, bins,
+                                                     capacity)
+        assert int(total_e) == int(total_k), "kept totals differ"
+        for name in kept_e.COLUMNS:
+            assert torch.equal(getattr(kept_e, name), getattr(kept_k, name)), f"kept {name}"
+    return f"compact tree of {patches} patches and {int(total_e)} kept links equal"
+
+
 def _check() -> None:
     """Runs in the child process (interpreter on)."""
     for case in CASES:
         _, scene, creation = _case(*case)
-        print(case, _check_oracle(scene, creation), _check_planned(case))
+        print(case, _check_oracle(scene, creation), _check_planned(case),
+              _check_compact(scene, creation) if case[3] == "ar" else "")
 
 
 def interpreted(module: str) -> str:
@@ -118,7 +170,9 @@ def interpreted(module: str) -> str:
 
 @pytest.mark.slow
 def test_triton_kernels_equal_the_eager_code_in_the_interpreter():
-    assert interpreted("tests.test_torch_triton").count("equal") == 2 * len(CASES)
+    out = interpreted("tests.test_torch_triton")
+    ar = sum(case[3] == "ar" for case in CASES)
+    assert out.count("equal") == 2 * len(CASES) + ar, out
 
 
 def test_the_kernels_are_off_on_the_cpu_and_switched_by_the_environment(monkeypatch):

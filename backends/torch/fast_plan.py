@@ -13,9 +13,9 @@ import dataclasses
 
 import torch
 
-from backends.torch import kernels, light, recode, reduce, refine, tree
+from backends.torch import kernels, light, recode, refine, tree
+from backends.torch.fast_compact import planned_marks, planned_reduce, planned_tree
 from backends.torch.kernels.refine import advance_kernel, refine_kernel
-from backends.torch.kernels.tree import close_kernel, occupy_kernel
 from backends.torch.scene_upload import owned, refresh
 from backends.torch.scene import (INDEX, Links, PlannedSlots, Recoded, TorchScene, Tree, gather,
                                   slots_below)
@@ -132,31 +132,6 @@ def _kernel_rounds(scene: TorchScene, queue: Links, final: torch.Tensor,
     return state[1], state[2], state[3] != 0
 
 
-def _eager_marks(scene: TorchScene, links: Links, count: torch.Tensor) -> torch.Tensor:
-    """(T,) bool marks of the patches of the first ``count`` links (0-dim int64), closed
-    (``tree.close_marks``)."""
-    size, device = scene.geometry.tree.size, scene.device
-    valid = slots_below(links.sender.shape[0], count, device)
-    marks = torch.zeros(size + 1, dtype=torch.bool, device=device)
-    for chunk in (links.sender, links.receiver):
-        marks.index_fill_(0, torch.where(valid, chunk, size), True)
-    return tree.close_marks(scene, marks[:size])
-
-
-def _kernel_marks(scene: TorchScene, links: Links, count: torch.Tensor) -> torch.Tensor:
-    """``_eager_marks`` in two Triton kernels (CUDA): the linked patches' paths to their roots
-    flagged (``occupy_kernel``), then each node marked from its siblings' flags
-    (``close_kernel``)."""
-    size, device, nodes = scene.geometry.tree.size, scene.device, scene.nodes
-    occupied = torch.zeros(size, dtype=torch.int8, device=device)
-    marks = torch.empty(size, dtype=torch.int8, device=device)
-    kernels.launch(occupy_kernel, links.sender.shape[0], links.sender, links.receiver, count,
-                   links.sender.shape[0], nodes.parent, occupied,
-                   DEPTH=scene.geometry.tree.depth)
-    kernels.launch(close_kernel, size, occupied, nodes.parent, nodes.child0, size, marks)
-    return marks.view(torch.bool)
-
-
 #: The word of a status (``ReplayStatus`` field order) holding the recoded links' count.
 STATUS_RECODED = [f.name for f in dataclasses.fields(ReplayStatus)].index("recoded")
 
@@ -265,7 +240,9 @@ class LinkCreationPlan(RefinementPlan):
     def record(self) -> dict[str, torch.Tensor]:
         out = self.record_refinement()
         overflow, links, count = out["overflow"], Links.of(out["sender"], out["receiver"]), out["count"]
-        compact_tree, num_patches, overflow = self.record_tree(links, count, overflow)
+        compact_tree, num_patches, walk = planned_tree(self.scene, planned_marks(
+            self.scene, links, count), self.capacities.patches)
+        overflow = overflow | (num_patches > self.capacities.patches)
         for capacity in self.capacities.pushed:
             links, count, overflow = self.record_push_down(compact_tree, links, count, capacity,
                                                            overflow)
@@ -273,33 +250,13 @@ class LinkCreationPlan(RefinementPlan):
                                       recode.bin_search(self.scene, links, count))
         recoded_count = count
         if self.scene.method == "iv":
-            recoded, recoded_count, overflow = self.record_reduce(recoded, count, num_patches,
-                                                                  overflow)
-        status = torch.stack([overflow.to(INDEX), count, out["rounds"], num_patches,
-                              recoded_count])
-        valid = slots_below(self.capacities.patches, num_patches, self.device)
-        walk = light.walk_counts(compact_tree.level, compact_tree.first_child, valid,
-                                 self.scene.geometry.tree.depth)
-        status = torch.cat([status, walk])
+            recoded, recoded_count, overflow = self.record_reduce(recoded, count, overflow)
+        status = torch.cat([torch.stack([overflow.to(INDEX), count, out["rounds"], num_patches,
+                                         recoded_count]), walk])
         fields = {f"tree.{name}": getattr(compact_tree, name)
                   for name in ("compact", "key", "level", "parent", "first_child")}
         fields.update({f"recoded.{name}": getattr(recoded, name) for name in Recoded.COLUMNS})
         return {"sender": links.sender, "receiver": links.receiver, "status": status, **fields}
-
-    def record_tree(self, links: Links, count: torch.Tensor, overflow: torch.Tensor
-                    ) -> tuple[Tree, torch.Tensor, torch.Tensor]:
-        """Marks of the first ``count`` links, the compact tree in ``patches`` slots, NP."""
-        scene, capacity = self.scene, self.capacities.patches
-        size = scene.geometry.tree.size
-        marks = (_kernel_marks if kernels.enabled(self.device) else _eager_marks)(
-            scene, links, count)
-        compact = tree.compact_indices(marks)
-        num_patches = marks.sum(dtype=INDEX)
-        slot = torch.where(marks & (compact < capacity), compact, capacity)
-        key = torch.zeros(capacity + 1, dtype=INDEX, device=self.device)
-        key.index_copy_(0, slot, torch.arange(size, device=self.device))
-        compact_tree = tree.tree_of(scene, compact, key[:capacity], capacity)
-        return compact_tree, num_patches, overflow | (num_patches > capacity)
 
     def record_push_down(self, compact_tree: Tree, links: Links, count: torch.Tensor,
                          capacity: int, overflow: torch.Tensor
@@ -316,24 +273,14 @@ class LinkCreationPlan(RefinementPlan):
         limit = torch.full_like(total, capacity)
         return pushed, torch.minimum(total, limit), overflow | (total > capacity)
 
-    def record_reduce(self, recoded: Recoded, count: torch.Tensor, num_patches: torch.Tensor,
-                      overflow: torch.Tensor) -> tuple[Recoded, torch.Tensor, torch.Tensor]:
+    def record_reduce(self, recoded: Recoded, count: torch.Tensor, overflow: torch.Tensor
+                      ) -> tuple[Recoded, torch.Tensor, torch.Tensor]:
         """IV: the shortest link per receiver bin among the first ``count``, in ``kept`` slots."""
         capacity = self.capacities.kept
-        bins = self.capacities.patches * self.scene.front_bins
-        valid = slots_below(recoded.dst.shape[0], count, self.device)
-        dst = torch.where(valid & (recoded.dst < bins), recoded.dst, bins)  # past NP: overflow
-        key = reduce.order_key(recoded)
-        minimum = torch.full((bins + 1,), reduce.NO_LINK, dtype=INDEX, device=self.device)
-        minimum.scatter_reduce_(0, dst, key, reduce="amin")
-        keep = valid & (key == gather(minimum, dst))
-        ends = torch.cumsum(keep, 0)
-        slot = torch.where(keep & (ends <= capacity), ends - 1, capacity)
-        index = torch.zeros(capacity + 1, dtype=INDEX, device=self.device)
-        index.index_copy_(0, slot, torch.arange(slot.shape[0], device=self.device))
-        total = ends[-1]
-        kept = torch.minimum(total, torch.full_like(total, capacity))
-        return recoded.take(index[:capacity]), kept, overflow | (total > capacity)
+        kept, total = planned_reduce(recoded, count,
+                                     self.capacities.patches * self.scene.front_bins, capacity)
+        limit = torch.full_like(total, capacity)
+        return kept, torch.minimum(total, limit), overflow | (total > capacity)
 
     def result(self, status: ReplayStatus) -> tuple[Links, Tree, Recoded, int]:
         """(links, tree, recoded, rounds) of the replay that reported ``status``, views of the

@@ -1,12 +1,15 @@
-"""Triton kernels of ``backends.torch.tree``'s marks in a planned link creation: the used patches
-closed over ancestors and siblings in two launches, where the eager ``tree.close_marks`` makes
-three launches and two gathers per level.
+"""Triton kernels of ``backends.torch.tree`` in a planned link creation: the used patches closed
+over ancestors and siblings in two launches, where the eager ``tree.close_marks`` makes three
+launches and two gathers per level, and compute topology in one launch after a scan of the
+marks, where the eager code makes about 25.
 
 ``occupy_kernel`` flags, per final link, every TREE node on the paths from its sender and its
 receiver up to their roots (a walk stops at a node already flagged: whoever flagged it walks on
 to the root). ``close_kernel`` then marks a node where its own subtree (a root) or a sibling's
 holds a linked patch, which is ``close_marks``' result: a row of 4 siblings is marked wholly if
-any of them is, and so is their parent.
+any of them is, and so is their parent. ``topology_kernel`` writes each marked node's compact
+index and its compact slot's key, level, parent and first child, and counts the tree walk's
+shapes (``light.walk_counts``) per program, one atomic add per level.
 """
 
 from __future__ import annotations
@@ -27,6 +30,28 @@ if triton is not None:
             tl.store(occupied_ptr + node, tl.full(node.shape, 1, tl.int8), mask=walking)
             node = tl.load(parent_ptr + node, mask=walking, other=-1)
             walking = walking & (node >= 0)
+
+    @triton.jit
+    def _compact_of(node, marks_ptr, ends_ptr):
+        """The compact index of TREE node ``node`` (-1 for -1 or an unmarked node)."""
+        some = node >= 0
+        marked = tl.load(marks_ptr + node, mask=some, other=0) != 0
+        return tl.where(some & marked, tl.load(ends_ptr + node, mask=some, other=0) - 1, -1)
+
+    @triton.jit
+    def _entry(x, slot, live, marks_ptr, ends_ptr, level_ptr, parent_ptr, child0_ptr, key_ptr,
+               level_out, parent_out, first_child_out):
+        """Writes compact slot ``slot``'s entry of TREE node ``x`` where ``live``: key, level,
+        compact parent and compact first child; returns the walk's bin of each (the leaves 0,
+        an inner patch its level + 1)."""
+        level = tl.load(level_ptr + x, mask=live, other=0)
+        parent = _compact_of(tl.load(parent_ptr + x, mask=live, other=-1), marks_ptr, ends_ptr)
+        first = _compact_of(tl.load(child0_ptr + x, mask=live, other=-1), marks_ptr, ends_ptr)
+        tl.store(key_ptr + slot, x, mask=live)
+        tl.store(level_out + slot, level, mask=live)
+        tl.store(parent_out + slot, parent, mask=live)
+        tl.store(first_child_out + slot, first, mask=live)
+        return tl.where(first >= 0, level + 1, 0)
 
 
 def occupy_kernel(sender_ptr, receiver_ptr, count_ptr, n, parent_ptr, occupied_ptr,
@@ -54,3 +79,28 @@ def close_kernel(occupied_ptr, parent_ptr, child0_ptr, n, marks_ptr, BLOCK: tl.c
     for k in tl.static_range(4):
         mark = mark | tl.load(occupied_ptr + first + k, mask=live & ~root, other=0)
     tl.store(marks_ptr + x, mark, mask=live)
+
+
+
+def topology_kernel(marks_ptr, ends_ptr, level_ptr, parent_ptr, child0_ptr, n, capacity,
+                    compact_ptr, key_ptr, level_out, parent_out, first_child_out, walk_ptr,
+                    DEPTH: tl.constexpr, BLOCK: tl.constexpr):
+    """Compute topology of a planned link creation, item i < max(n, capacity); n TREE nodes,
+    ``ends`` the inclusive scan (int64) of the marks (int8, 0 or 1). Node i < n: its compact
+    index ``compact[i]`` (-1 unmarked) and, marked with a slot below ``capacity``, that slot's
+    entry (``_entry``), counted into ``walk`` ((DEPTH + 1,) int64, by the walk's bin). Slot
+    i below ``capacity`` and past NP (``ends[n - 1]``): node 0's entry, uncounted, as
+    ``tree.tree_of`` gives a spare slot's key 0."""
+    i = tl.program_id(0) * BLOCK + tl.arange(0, BLOCK)
+    node = i < n
+    marked = tl.load(marks_ptr + i, mask=node, other=0) != 0
+    slot = tl.load(ends_ptr + i, mask=node, other=0) - 1
+    tl.store(compact_ptr + i, tl.where(marked, slot, -1), mask=node)
+    write = marked & (slot < capacity)
+    walk = _entry(i, slot, write, marks_ptr, ends_ptr, level_ptr, parent_ptr, child0_ptr,
+                  key_ptr, level_out, parent_out, first_child_out)
+    for k in tl.static_range(DEPTH + 1):
+        tl.atomic_add(walk_ptr + k, tl.sum((write & (walk == k)).to(tl.int64)))
+    spare = (i < capacity) & (i >= tl.load(ends_ptr + n - 1))
+    _entry(i * 0, i, spare, marks_ptr, ends_ptr, level_ptr, parent_ptr, child0_ptr, key_ptr,
+           level_out, parent_out, first_child_out)
