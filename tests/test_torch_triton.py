@@ -25,11 +25,11 @@ pytest.importorskip("torch")
 pytest.importorskip("triton", reason="Triton not installed")
 
 ROOT = Path(__file__).resolve().parents[1]
-CASES = (("box", 64, 1 / 64, "ar"), ("box", 64, 1 / 64, "iv"), (11, 64, 1 / 64, "ar"),
-         (5, 16, 1 / 16, "iv"))
+CASES = (("box", 64, 1 / 64, "ar", 0), ("box", 64, 1 / 64, "iv", 0), (11, 64, 1 / 64, "ar", 0),
+         (5, 16, 1 / 16, "iv", 0), ("box", 16, 1 / 64, "ar", 2))
 
 
-def _case(scene, bins: int, a_min: float, method: str):
+def _case(scene, bins: int, a_min: float, method: str, push_down: int):
     """(backend, uploaded scene, staged link creation) of one case."""
     from backends.torch import TorchBackend
     from framework.core.config import LinkConfig
@@ -40,7 +40,7 @@ def _case(scene, bins: int, a_min: float, method: str):
 
     backend = TorchBackend("cpu")
     source = cornell_box() if scene == "box" else random_scene(scene, 10)
-    geometry = SceneGeometry.build(source, LinkConfig(bins, a_min, method))
+    geometry = SceneGeometry.build(source, LinkConfig(bins, a_min, method, push_down=push_down))
     creation = create_links(backend, geometry, untimed(backend), "staged")
     return backend, creation.scene, creation
 
@@ -77,9 +77,9 @@ def _check_planned(case) -> str:
     from framework.harness.runs import link_creation
     from tests.conftest import cornell_box
 
-    scene, bins, a_min, method = case
+    scene, bins, a_min, method, push_down = case
     source = cornell_box() if scene == "box" else random_scene(scene, 10)
-    config = LinkConfig(bins, a_min, method)
+    config = LinkConfig(bins, a_min, method, push_down=push_down)
     backend = _case(*case)[0]
     _, staged = link_creation(backend, source, config, "staged")
     enabled, kernels.enabled = kernels.enabled, lambda device: True
@@ -117,11 +117,13 @@ def _both(fn, *args):
 def _check_compact(scene, creation) -> str:
     """Marks, compact tree and IV reduction of the planned link creation, kernels against
     tensor ops, every slot (spare slots and overflowing capacities included): a padded link
-    list (the last 3 slots past the count), the tree in NP + 5 and NP - 2 slots, the AR
-    recoded links reduced into half and twice their number of slots."""
+    list (the last 3 slots past the count), the tree in NP - 2 and NP + 5 slots, a push-down
+    round into 4 and 1 slots a link, the AR recoded links reduced into half and twice their
+    number of slots."""
     import torch
 
     from backends.torch.fast_compact import planned_marks, planned_reduce, planned_tree
+    from backends.torch.fast_plan import planned_push_down
     from backends.torch.scene import Links
 
     links = creation.links
@@ -131,12 +133,19 @@ def _check_compact(scene, creation) -> str:
     eager, kernel = _both(planned_marks, scene, padded, count)
     assert torch.equal(eager, kernel), "marks differ"
     patches = int(eager.sum())
-    for capacity in (patches + 5, patches - 2):
+    for capacity in (patches - 2, patches + 5):   # the last, with room, for the push-down
         (tree_e, np_e, walk_e), (tree_k, np_k, walk_k) = _both(planned_tree, scene, eager,
                                                                capacity)
         for name in ("compact", "key", "level", "parent", "first_child"):
             assert torch.equal(getattr(tree_e, name), getattr(tree_k, name)), f"tree {name}"
         assert int(np_e) == int(np_k) == patches and torch.equal(walk_e, walk_k), "NP, walk"
+    pushes = 4 * links.sender.shape[0]
+    for capacity in (pushes, links.sender.shape[0]):
+        (pushed_e, total_e), (pushed_k, total_k) = _both(planned_push_down, tree_e, padded,
+                                                         count, capacity)
+        assert int(total_e) == int(total_k), "pushed totals differ"
+        assert torch.equal(pushed_e.sender, pushed_k.sender), "pushed senders differ"
+        assert torch.equal(pushed_e.receiver, pushed_k.receiver), "pushed receivers differ"
     recoded = creation.recoded
     bins = patches * scene.front_bins
     short = torch.tensor(recoded.dst.shape[0] - 7)
@@ -146,7 +155,7 @@ def _check_compact(scene, creation) -> str:
         assert int(total_e) == int(total_k), "kept totals differ"
         for name in kept_e.COLUMNS:
             assert torch.equal(getattr(kept_e, name), getattr(kept_k, name)), f"kept {name}"
-    return f"compact tree of {patches} patches and {int(total_e)} kept links equal"
+    return f"compact tree of {patches} patches, push-down and {int(total_e)} kept links equal"
 
 
 def _check() -> None:
@@ -154,7 +163,7 @@ def _check() -> None:
     for case in CASES:
         _, scene, creation = _case(*case)
         print(case, _check_oracle(scene, creation), _check_planned(case),
-              _check_compact(scene, creation) if case[3] == "ar" else "")
+              _check_compact(scene, creation) if case[3:] == ("ar", 0) else "")
 
 
 def interpreted(module: str) -> str:
@@ -171,7 +180,7 @@ def interpreted(module: str) -> str:
 @pytest.mark.slow
 def test_triton_kernels_equal_the_eager_code_in_the_interpreter():
     out = interpreted("tests.test_torch_triton")
-    ar = sum(case[3] == "ar" for case in CASES)
+    ar = sum(case[3:] == ("ar", 0) for case in CASES)
     assert out.count("equal") == 2 * len(CASES) + ar, out
 
 

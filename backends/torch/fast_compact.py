@@ -1,7 +1,8 @@
 """The compact tree and the Implicit Visibility reduction of a planned link creation
-(``fast_plan.LinkCreationPlan``), every length fixed by the plan and the counts kept on the
-device: in tensor ops, or in Triton kernels where ``kernels.enabled`` (``kernels.tree``,
-``kernels.reduce``; the same results, slot for slot, spare slots included).
+and its push-down (``fast_plan.LinkCreationPlan``), every length fixed by the plan and the counts
+kept on the device: in tensor ops, or in Triton kernels where ``kernels.enabled``
+(``kernels.tree``, ``kernels.reduce``; the same results, slot for slot, spare slots included).
+The tensor-op push-down is the plan's own (it shares the refinement's slot expansion).
 """
 
 from __future__ import annotations
@@ -10,7 +11,8 @@ import torch
 
 from backends.torch import kernels, light, reduce, tree
 from backends.torch.kernels.reduce import compact_kernel, keep_kernel, minimum_kernel
-from backends.torch.kernels.tree import close_kernel, occupy_kernel, topology_kernel
+from backends.torch.kernels.tree import (close_kernel, occupy_kernel, push_count_kernel,
+                                         push_kernel, topology_kernel)
 from backends.torch.scene import INDEX, Links, Recoded, TorchScene, Tree, gather, slots_below
 
 
@@ -82,6 +84,25 @@ def _kernel_tree(scene: TorchScene, marks: torch.Tensor,
     compact_tree = Tree(compact=compact, key=key, level=level, parent=parent,
                         first_child=first_child, num_patches=capacity)
     return compact_tree, ends[-1], walk
+
+
+def kernel_push_down(compact_tree: Tree, links: Links, count: torch.Tensor,
+                     capacity: int) -> tuple[Links, torch.Tensor]:
+    """One planned push-down round of the first ``count`` links (0-dim int64) into
+    ``capacity`` slots in Triton kernels: the repeats (``push_count_kernel``), their scan and
+    the pushed links (``push_kernel``). Returns the (capacity,) int64 links, slots past the
+    pushed ones holding slot 0's, and their total (0-dim int64; it may pass ``capacity``)."""
+    n, device = links.sender.shape[0], links.sender.device
+    repeats = torch.empty(n, dtype=INDEX, device=device)
+    kernels.launch(push_count_kernel, n, links.receiver, count, n, compact_tree.compact,
+                   compact_tree.first_child, repeats)
+    ends = torch.cumsum(repeats, 0)
+    pushed = Links.of(torch.empty(capacity, dtype=INDEX, device=device),
+                      torch.empty(capacity, dtype=INDEX, device=device))
+    kernels.launch(push_kernel, max(n, capacity), links.sender, links.receiver, count, n,
+                   compact_tree.compact, compact_tree.first_child, compact_tree.key, ends,
+                   capacity, pushed.sender, pushed.receiver)
+    return pushed, ends[-1]
 
 
 def planned_reduce(recoded: Recoded, count: torch.Tensor, bins: int,

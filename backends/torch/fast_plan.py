@@ -14,7 +14,8 @@ import dataclasses
 import torch
 
 from backends.torch import kernels, light, recode, refine, tree
-from backends.torch.fast_compact import planned_marks, planned_reduce, planned_tree
+from backends.torch.fast_compact import (kernel_push_down, planned_marks, planned_reduce,
+                                         planned_tree)
 from backends.torch.kernels.refine import advance_kernel, refine_kernel
 from backends.torch.scene_upload import owned, refresh
 from backends.torch.scene import (INDEX, Links, PlannedSlots, Recoded, TorchScene, Tree, gather,
@@ -130,6 +131,25 @@ def _kernel_rounds(scene: TorchScene, queue: Links, final: torch.Tensor,
         kernels.launch(advance_kernel, 1, ends, dim - 1, state, following)
         queue = nxt
     return state[1], state[2], state[3] != 0
+
+
+def planned_push_down(compact_tree: Tree, links: Links, count: torch.Tensor,
+                      capacity: int) -> tuple[Links, torch.Tensor]:
+    """One push-down round of the first ``count`` links (0-dim int64) into ``capacity`` slots,
+    in Triton kernels where ``kernels.enabled`` (``fast_compact.kernel_push_down``). Returns
+    the (capacity,) int64 links, slots past the pushed ones holding slot 0's, and their total
+    (0-dim int64; it may pass ``capacity``)."""
+    device = links.sender.device
+    if kernels.enabled(device):
+        return kernel_push_down(compact_tree, links, count, capacity)
+    valid = slots_below(links.sender.shape[0], count, device)
+    first, repeats = tree.push_repeats(compact_tree, links.receiver)
+    repeats = torch.where(valid, repeats, 0)
+    ends = torch.cumsum(repeats, 0)
+    parent, rank = _expand(repeats, ends, capacity)
+    pushed = tree.pushed_links(compact_tree, links, first, parent, rank.clamp(0, 3))
+    total = ends[-1]
+    return _placeholder(pushed, slots_below(capacity, total, device)), total
 
 
 #: The word of a status (``ReplayStatus`` field order) holding the recoded links' count.
@@ -262,14 +282,7 @@ class LinkCreationPlan(RefinementPlan):
                          capacity: int, overflow: torch.Tensor
                          ) -> tuple[Links, torch.Tensor, torch.Tensor]:
         """One push-down round of the first ``count`` links into ``capacity`` slots."""
-        valid = slots_below(links.sender.shape[0], count, self.device)
-        first, repeats = tree.push_repeats(compact_tree, links.receiver)
-        repeats = torch.where(valid, repeats, 0)
-        ends = torch.cumsum(repeats, 0)
-        parent, rank = _expand(repeats, ends, capacity)
-        pushed = tree.pushed_links(compact_tree, links, first, parent, rank.clamp(0, 3))
-        total = ends[-1]
-        pushed = _placeholder(pushed, slots_below(capacity, total, self.device))
+        pushed, total = planned_push_down(compact_tree, links, count, capacity)
         limit = torch.full_like(total, capacity)
         return pushed, torch.minimum(total, limit), overflow | (total > capacity)
 

@@ -53,6 +53,13 @@ if triton is not None:
         tl.store(first_child_out + slot, first, mask=live)
         return tl.where(first >= 0, level + 1, 0)
 
+    @triton.jit
+    def _first_child(receiver_ptr, i, valid, compact_ptr, first_child_ptr):
+        """The compact first child of link slot i's receiver where ``valid`` (-1: a leaf)."""
+        receiver = tl.load(receiver_ptr + i, mask=valid, other=0)
+        compact = tl.load(compact_ptr + receiver, mask=valid, other=0)
+        return tl.load(first_child_ptr + compact, mask=valid, other=-1)
+
 
 def occupy_kernel(sender_ptr, receiver_ptr, count_ptr, n, parent_ptr, occupied_ptr,
                   DEPTH: tl.constexpr, BLOCK: tl.constexpr):
@@ -104,3 +111,44 @@ def topology_kernel(marks_ptr, ends_ptr, level_ptr, parent_ptr, child0_ptr, n, c
     spare = (i < capacity) & (i >= tl.load(ends_ptr + n - 1))
     _entry(i * 0, i, spare, marks_ptr, ends_ptr, level_ptr, parent_ptr, child0_ptr, key_ptr,
            level_out, parent_out, first_child_out)
+
+
+def push_count_kernel(receiver_ptr, count_ptr, n, compact_ptr, first_child_ptr, repeats_ptr,
+                      BLOCK: tl.constexpr):
+    """Link slot i < n: ``repeats[i]`` (int64) = 4 where the receiver has children in the
+    compact tree, 1 where it is a leaf, 0 at or past ``count_ptr[0]``."""
+    i = tl.program_id(0) * BLOCK + tl.arange(0, BLOCK)
+    valid = (i < n) & (i < tl.load(count_ptr))
+    first = _first_child(receiver_ptr, i, valid, compact_ptr, first_child_ptr)
+    tl.store(repeats_ptr + i, tl.where(valid, tl.where(first >= 0, 4, 1), 0).to(tl.int64),
+             mask=i < n)
+
+
+def push_kernel(sender_ptr, receiver_ptr, count_ptr, n, compact_ptr, first_child_ptr, key_ptr,
+                ends_ptr, capacity, sender_out, receiver_out, BLOCK: tl.constexpr):
+    """Push-down of link slot i < ``count_ptr[0]`` (of n): its 4 links to the receiver's
+    children, or itself where the receiver is a leaf, at the slots from its offset (``ends``:
+    the inclusive scan of ``push_count_kernel``'s repeats) below ``capacity``. Slot i below
+    ``capacity`` past the total ``ends[n - 1]``: slot 0's pushed link (link 0 to its
+    receiver's first child, or link 0), as ``tree.pushed_links`` and the plan's placeholders
+    give."""
+    i = tl.program_id(0) * BLOCK + tl.arange(0, BLOCK)
+    valid = (i < n) & (i < tl.load(count_ptr))
+    first = _first_child(receiver_ptr, i, valid, compact_ptr, first_child_ptr)
+    s = tl.load(sender_ptr + i, mask=valid, other=0)
+    r = tl.load(receiver_ptr + i, mask=valid, other=0)
+    start = tl.load(ends_ptr + i, mask=valid, other=0) - tl.where(first >= 0, 4, 1)
+    for rank in tl.static_range(4):
+        slot = start + rank
+        write = valid & ((first >= 0) | (rank == 0)) & (slot < capacity)
+        child = tl.load(key_ptr + first + rank, mask=write & (first >= 0), other=0)
+        tl.store(sender_out + slot, s, mask=write)
+        tl.store(receiver_out + slot, tl.where(first >= 0, child, r), mask=write)
+    spare = (i < capacity) & (i >= tl.load(ends_ptr + n - 1))
+    zero = i * 0
+    first = _first_child(receiver_ptr, zero, spare, compact_ptr, first_child_ptr)
+    child = tl.load(key_ptr + first, mask=spare & (first >= 0), other=0)
+    tl.store(sender_out + i, tl.load(sender_ptr + zero, mask=spare, other=0), mask=spare)
+    tl.store(receiver_out + i, tl.where(first >= 0, child,
+                                        tl.load(receiver_ptr + zero, mask=spare, other=0)),
+             mask=spare)
