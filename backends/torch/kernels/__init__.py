@@ -1,7 +1,9 @@
 """Triton kernels of the Torch backend's costliest elementwise work on CUDA, named for the
-module they serve: the oracle and a planned round's writes (``refine.py``), and bin search with
+module they serve: the oracle and a planned round's writes (``refine.py``), bin search with
 recode, form factor included (``recode.py``), each one kernel where the eager tensor code is
-60, 30 and about 220 kernels (bin search about 90 of them).
+60, 30 and about 220 kernels (bin search about 90 of them); a planned link creation's marks,
+topology and push-down (``tree.py``) and IV reduction (``reduce.py``), a few kernels each where
+the eager code is about 25.
 Triton ships with PyTorch's CUDA builds. The kernels are on by default on CUDA
 (``LINKBENCH_TORCH_TRITON=0`` turns them off); where they are off or Triton is missing, the
 backend runs the eager code, and its device description says which (``linkbench backends``).
