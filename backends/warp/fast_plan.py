@@ -99,7 +99,8 @@ class RefinementPlan:
         on_host = not wp.get_device(device).is_cuda
         self.host_status = self.status if on_host else wp.zeros(
             STATUS_WORDS, dtype=wp.int32, device="cpu", pinned=True)
-        self.cursor = wp.zeros(1, dtype=wp.int64, device=device)
+        # one-pass: each round's cursor, then each round's queue length
+        self.cursors = wp.zeros(2 * len(rounds), dtype=wp.int64, device=device)
         self.unmarked = wp.empty(0, dtype=wp.int32, device=device)  # a refinement flags nothing
         self.graph = None
         self._build()
@@ -112,9 +113,7 @@ class RefinementPlan:
 
     def record(self) -> None:
         """Issues every launch of the plan (captured on CUDA, run directly on the CPU)."""
-        self.overflow.zero_()
-        self.rounds.zero_()
-        self.links.count.zero_()
+        self.record_start()
         self.record_refinement()
         self.record_status(self.links.count, self.links.count, self.links.count)
 
@@ -125,22 +124,25 @@ class RefinementPlan:
             self.record_three_pass_rounds()
 
     def record_one_pass_rounds(self) -> None:
-        """Each round one fused kernel (``kernels.rounds``) and a one-thread advance."""
+        """Each round one fused kernel (``kernels.rounds``) on a cursor of its own, then one
+        thread for the final list's length and the rounds run."""
         rounds = self.capacities.rounds
-        self._launch(kround.start_kernel, 1, [self.links.count, self.cursor])
+        cursors, counts = self.cursors[:len(rounds)], self.cursors[len(rounds):]
+        self.cursors.zero_()
         for index, dim in enumerate(rounds):
             queue = self.initial if index == 0 else self.queues[(index - 1) % 2]
             nxt = self.queues[index % 2]
             following = rounds[index + 1] if index + 1 < len(rounds) else 0
             blocks = -(-dim // kround.ROUND_BLOCK)
-            wp.launch(kround.round_kernel, dim=blocks * kround.ROUND_BLOCK, block_dim=kround.ROUND_BLOCK,
-                      device=self.device,
-                      inputs=[self.data, queue.sender, queue.receiver, queue.count, self.cursor,
-                              following, self.links.capacity, nxt.sender, nxt.receiver,
+            wp.launch(kround.round_kernel, dim=blocks * kround.ROUND_BLOCK,
+                      block_dim=kround.ROUND_BLOCK, device=self.device,
+                      inputs=[self.data, queue.sender, queue.receiver, self.initial.count,
+                              cursors, index, self.cursors[index:index + 1], following,
+                              self.links.capacity, nxt.sender, nxt.receiver,
                               self.links.sender, self.links.receiver, self.overflow,
-                              *self.occupancy()])
-            self._launch(kround.advance_kernel, 1, [queue.count, self.cursor, self.overflow,
-                                                 nxt.count, self.links.count, self.rounds])
+                              *self.occupancy(), counts])
+        self._launch(kround.close_rounds_kernel, 1,
+                     [cursors, counts, len(rounds), self.links.count, self.rounds])
 
     def occupancy(self) -> tuple[int, wp.array]:
         """(mark, occupied) for the one-pass round: a refinement alone flags nothing."""
@@ -172,8 +174,17 @@ class RefinementPlan:
         wp.launch(kernel, dim=dim, device=self.device, inputs=inputs)
 
     def record_status(self, patches: wp.array, recoded: wp.array, links: wp.array) -> None:
-        for slot, source in enumerate((self.overflow, links, self.rounds, patches, recoded)):
-            wp.copy(self.status, source, dest_offset=slot, count=1)
+        """The replay's status words in one thread (``ReplayStatus`` field order)."""
+        self._launch(kf.status_kernel, 1, [self.overflow, links, self.rounds, patches, recoded,
+                                           self.status])
+
+    def record_start(self) -> None:
+        """The flags and counters a replay starts from; the one-pass rounds set the final
+        list's length and the rounds run themselves."""
+        self.overflow.zero_()
+        if not self.one_pass:
+            self.rounds.zero_()
+            self.links.count.zero_()
 
     def replay(self, scene: WarpScene) -> ReplayStatus:
         """Refreshes the scene arrays, runs the plan and reads its status (one small read, on
@@ -243,9 +254,7 @@ class LinkCreationPlan(RefinementPlan):
         super().__init__(scene, capacities)
 
     def record(self) -> None:
-        self.overflow.zero_()
-        self.rounds.zero_()
-        self.links.count.zero_()
+        self.record_start()
         self.occupied.zero_()
         self.record_refinement()
         self.record_tree()
@@ -273,12 +282,12 @@ class LinkCreationPlan(RefinementPlan):
                           self.occupied])
         self._launch(kt.close_marks_kernel, self.tree_size, [self.data, self.occupied, self.marks])
         wp.utils.array_scan(self.marks, self.scanned, inclusive=False)
-        self._launch(kt.patch_count_kernel, 1, [self.marks, self.scanned, tree.count])
+        # NP past the patch capacity overflows: IV's minimum array and a pending tree's bound
+        self._launch(kt.planned_patch_count_kernel, 1,
+                     [self.marks, self.scanned, self.patch_capacity, tree.count, self.overflow])
         self._launch(kt.topology_kernel, self.tree_size,
                      [self.data, self.marks, self.scanned, tree.compact, tree.key, tree.level,
                       tree.parent, tree.first_child])
-        # NP past the patch capacity overflows: IV's minimum array and a pending tree's bound
-        self._launch(kt.check_capacity_kernel, 1, [tree.count, self.patch_capacity, self.overflow])
 
     def record_push_down(self, links: WarpLinks, out: WarpLinks) -> None:
         dim, tree = links.capacity, self.tree

@@ -203,6 +203,19 @@ def advance_kernel(count: wp.array(dtype=wp.int32), totals: wp.array(dtype=wp.ve
 
 
 @wp.kernel
+def status_kernel(overflow: wp.array(dtype=wp.int32), links: wp.array(dtype=wp.int32),
+                  rounds: wp.array(dtype=wp.int32), patches: wp.array(dtype=wp.int32),
+                  recoded: wp.array(dtype=wp.int32), status: wp.array(dtype=wp.int32)):
+    """One thread, at the end of a planned replay: its status words (``ReplayStatus``'s
+    order: overflow, links, rounds, NP, recoded links), one launch for what five copies did."""
+    status[0] = overflow[0]
+    status[1] = links[0]
+    status[2] = rounds[0]
+    status[3] = patches[0]
+    status[4] = recoded[0]
+
+
+@wp.kernel
 def initial_links_kernel(offset: wp.array(dtype=wp.int32), num_faces: wp.int32,
                          sender: wp.array(dtype=wp.int32), receiver: wp.array(dtype=wp.int32)):
     """One thread per ordered pair of distinct faces (sender-major): root patch indices."""

@@ -4,8 +4,10 @@ The three-pass round (``refine.oracle_kernel``, ``wp.utils.array_scan``, ``refin
 writes each link's decision and counts, scans them over the whole queue and reads the link
 again to write its children. Here each block of ``ROUND_BLOCK`` links decides, scans its own
 counts in shared memory (``wp.tile_scan_exclusive``) and claims its output ranges with one
-64-bit atomic add on a cursor, ``finals << 32 | children``, then writes: the queue is read once
-and no per-link counts reach global memory. In a planned link creation the round also flags
+64-bit atomic add on its round's cursor, ``finals << 32 | children``, then writes: the queue is
+read once and no per-link counts reach global memory. A round takes its queue length and its
+final links' offset from the earlier rounds' cursors, so nothing runs between rounds
+(``close_rounds_kernel`` sums them once after the last). In a planned link creation the round also flags
 the subtrees of each final link (mark used patches' first pass), so the final links are not
 read again for it.
 
@@ -51,38 +53,69 @@ def cursor_step(packed: wp.int32) -> wp.int64:
     return (finals << wp.int64(32)) | wp.int64(packed & CHILD_MASK)
 
 
+@wp.func
+def round_count(first_count: wp.array(dtype=wp.int32), cursors: wp.array(dtype=wp.int64),
+                overflow: wp.array(dtype=wp.int32), index: wp.int32) -> wp.int32:
+    """The queue's length in round ``index``: the root links' in round 0, else the children
+    the round before claimed, 0 once a capacity overflowed (the later rounds then do nothing)."""
+    if index == 0:
+        return first_count[0]
+    if overflow[0] != 0:
+        return 0
+    return int(cursors[index - 1] & wp.int64(0xFFFFFFFF))
+
+
+@wp.func
+def links_before(cursors: wp.array(dtype=wp.int64), index: wp.int32) -> wp.int32:
+    """The final links the rounds before ``index`` wrote (the high words of their cursors)."""
+    links = int(0)
+    for q in range(index):
+        links += int(cursors[q] >> wp.int64(32))
+    return links
+
+
 @wp.kernel
 def round_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
-                 receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
+                 receiver: wp.array(dtype=wp.int32), first_count: wp.array(dtype=wp.int32),
+                 cursors: wp.array(dtype=wp.int64), index: wp.int32,
                  cursor: wp.array(dtype=wp.int64), queue_capacity: wp.int32,
                  link_capacity: wp.int32, next_sender: wp.array(dtype=wp.int32),
                  next_receiver: wp.array(dtype=wp.int32), link_sender: wp.array(dtype=wp.int32),
                  link_receiver: wp.array(dtype=wp.int32), overflow: wp.array(dtype=wp.int32),
-                 mark: wp.int32, occupied: wp.array(dtype=wp.int32)):
-    """One thread per queue slot, launched over a multiple of ``ROUND_BLOCK`` slots (slots past
-    ``count[0]`` take part in the block's scan with nothing to write).
+                 mark: wp.int32, occupied: wp.array(dtype=wp.int32),
+                 counts: wp.array(dtype=wp.int64)):
+    """Round ``index``, one thread per queue slot, launched over a multiple of ``ROUND_BLOCK``
+    slots (slots past the queue's length take part in the block's scan with nothing to write).
 
-    ``cursor`` (1,) int64 holds ``link_count << 32 | children written this round`` and
-    advances by each block's totals; ``overflow`` is raised where the next queue would exceed
+    Each round has a cursor of its own, ``cursors[index]`` (int64, zero before the first
+    round, as ``counts``; ``cursor`` is that element as a one-element array): blocks advance it by their
+    packed totals, ``finals << 32 | children``. The round's queue length and the final list's
+    length before it come from the earlier rounds' cursors (``round_count``,
+    ``links_before``), so no bookkeeping launch runs between rounds; thread 0 records the
+    length in ``counts[index]``. ``overflow`` is raised where the next queue would exceed
     ``queue_capacity`` or the final list ``link_capacity``. With ``mark`` 1, a final link also
     flags the subtrees of its sender and receiver in ``occupied`` (T,), as
     ``tree.occupy_kernel`` would after the last round (the first step of mark used patches).
     """
     tid = wp.tid()
+    count = round_count(first_count, cursors, overflow, index)
+    if tid == 0:
+        counts[index] = wp.int64(count)
     code = int(CULL)
     s = int(0)
     r = int(0)
-    if tid < count[0]:
+    if tid < count:
         s = sender[tid]
         r = receiver[tid]
         code = decide(scene, decode(scene, s), decode(scene, r))
     mine = packed_count(code)
-    counts = wp.tile(mine)
-    before = wp.untile(wp.tile_scan_exclusive(counts))
-    claimed = wp.tile_atomic_add(cursor, wp.tile_map(cursor_step, wp.tile_sum(counts)))
+    tile = wp.tile(mine)
+    before = wp.untile(wp.tile_scan_exclusive(tile))
+    claimed = wp.tile_atomic_add(cursor, wp.tile_map(cursor_step, wp.tile_sum(tile)))
     base = claimed[0]
     child_at = int(base & wp.int64(0xFFFFFFFF)) + (before & CHILD_MASK)
-    final_slot = int(base >> wp.int64(32)) + (before >> FINAL_SHIFT)
+    final_slot = (links_before(cursors, index) + int(base >> wp.int64(32))
+                  + (before >> FINAL_SHIFT))
     if child_at + (mine & CHILD_MASK) > queue_capacity or (code == FINAL and final_slot >= link_capacity):
         overflow[0] = 1
     write_refined(scene, code, s, r, child_at, final_slot, next_sender, next_receiver,
@@ -93,24 +126,14 @@ def round_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
 
 
 @wp.kernel
-def start_kernel(link_count: wp.array(dtype=wp.int32), cursor: wp.array(dtype=wp.int64)):
-    """One thread, before the first round: the cursor at the final list's length."""
-    cursor[0] = wp.int64(link_count[0]) << wp.int64(32)
-
-
-@wp.kernel
-def advance_kernel(count: wp.array(dtype=wp.int32), cursor: wp.array(dtype=wp.int64),
-                   overflow: wp.array(dtype=wp.int32), next_count: wp.array(dtype=wp.int32),
-                   link_count: wp.array(dtype=wp.int32), rounds: wp.array(dtype=wp.int32)):
-    """One thread, after a round: the next queue's length (0 once a capacity overflowed, so
-    later rounds do nothing), the final list's length, the rounds with a non-empty queue, and
-    the cursor reset to no children."""
-    links = int(cursor[0] >> wp.int64(32))
-    link_count[0] = links
-    if count[0] > 0:
-        rounds[0] = rounds[0] + 1
-    if overflow[0] != 0:
-        next_count[0] = 0
-    else:
-        next_count[0] = int(cursor[0] & wp.int64(0xFFFFFFFF))
-    cursor[0] = wp.int64(links) << wp.int64(32)
+def close_rounds_kernel(cursors: wp.array(dtype=wp.int64), counts: wp.array(dtype=wp.int64),
+                        num_rounds: wp.int32, link_count: wp.array(dtype=wp.int32),
+                        rounds: wp.array(dtype=wp.int32)):
+    """One thread, after the last of ``num_rounds`` rounds: the final list's length and the
+    rounds with a non-empty queue."""
+    link_count[0] = links_before(cursors, num_rounds)
+    ran = int(0)
+    for q in range(num_rounds):
+        if counts[q] > wp.int64(0):
+            ran += 1
+    rounds[0] = ran

@@ -69,6 +69,20 @@ def patch_count_kernel(marks: wp.array(dtype=wp.int32), compact: wp.array(dtype=
 
 
 @wp.kernel
+def planned_patch_count_kernel(marks: wp.array(dtype=wp.int32),
+                               compact: wp.array(dtype=wp.int32), capacity: wp.int32,
+                               num_patches: wp.array(dtype=wp.int32),
+                               overflow: wp.array(dtype=wp.int32)):
+    """One thread: NP from the exclusive scan of the marks; the overflow flag raised where NP
+    exceeds a plan's patch capacity."""
+    last = marks.shape[0] - 1
+    count = compact[last] + marks[last]
+    num_patches[0] = count
+    if count > capacity:
+        overflow[0] = 1
+
+
+@wp.kernel
 def topology_kernel(scene: SceneData, marks: wp.array(dtype=wp.int32),
                     scanned: wp.array(dtype=wp.int32), compact: wp.array(dtype=wp.int32),
                     key: wp.array(dtype=wp.int32), level: wp.array(dtype=wp.int32),
