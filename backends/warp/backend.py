@@ -12,12 +12,14 @@ from typing import Any
 import warp as wp
 
 from backends.warp import device as warp_device
-from backends.warp import fast, light, recode, reduce, refine, render, scene, scene_upload, tree
+from backends.warp import (fast, light, recode, reduce, refine, render, scene, scene_pose,
+                           scene_upload, tree)
 from backends.warp.scene import WarpScene
 from framework.core.delegate import delegate_stages
 from framework.core.geometry import SceneGeometry
 from framework.core.stages import Backend, Capabilities, DeviceInfo, StageGroup
 from framework.core.timing import Clock, HostClock
+from framework.dynamic.rigid import PoseTable
 
 
 @delegate_stages(scene, "initial_links")
@@ -42,7 +44,8 @@ class WarpBackend(Backend):
     name = "warp"
     capabilities = Capabilities(float64=False, atomics=True,
                                 fused=frozenset({StageGroup.LINK_REFINEMENT,
-                                                 StageGroup.LINK_CREATION, StageGroup.BOUNCE}))
+                                                 StageGroup.LINK_CREATION, StageGroup.BOUNCE}),
+                                device_posing=True)
     light_bin_bytes = 12  # wp.vec3
 
     @classmethod
@@ -85,6 +88,7 @@ class WarpBackend(Backend):
         self._light_states = light.StatePool()
         self._canvases = render.Canvases()
         self._uploads = scene_upload.UploadPool()
+        self._rests = scene_pose.RestScenes()
 
     def warmup(self) -> float:
         """Loads (compiling if not cached) every kernel module of this backend on the device.
@@ -111,3 +115,6 @@ class WarpBackend(Backend):
 
     def upload(self, geometry: SceneGeometry) -> WarpScene:
         return scene_upload.upload(geometry, self.device, self._uploads)
+
+    def upload_posed(self, rest: SceneGeometry, poses: PoseTable) -> WarpScene:
+        return scene_pose.upload_posed(rest, poses, self.device, self._uploads, self._rests)

@@ -136,6 +136,10 @@ class UploadSlot:
         self.host["emission"][:] = faces.emission
         if self.staging is not self.buffer:
             wp.copy(self.buffer, self.staging, count=self.posed)
+        self.fill_settings(geometry)
+
+    def fill_settings(self, geometry: SceneGeometry) -> None:
+        """Sets the configuration's scalars of the kernels' SceneData."""
         data = self.data
         data.omega_bin = float(geometry.bins.omega_bin)
         data.k = geometry.bins.k
@@ -165,6 +169,14 @@ class UploadPool:
             spares.append(slot)
 
 
+def check_indices(geometry: SceneGeometry) -> None:
+    """Raises ValueError where the TREE or the bins of the compact tree do not fit int32."""
+    tree_size, half = geometry.tree.size, geometry.config.front_bins
+    if tree_size * half > INT32_LIMIT:
+        raise ValueError(f"TREE of {tree_size} nodes x {half} front bins = {tree_size * half} "
+                         f"bins exceeds the int32 indices of the warp backend ({INT32_LIMIT})")
+
+
 def upload(geometry: SceneGeometry, device: str, pool: UploadPool | None = None) -> WarpScene:
     """Uploads faces, lights, materials, the TREE layout and the bin table to ``device``
     (float32 / int32, and the faces' float64 frames) into a slot of ``pool``, which gets it
@@ -173,16 +185,13 @@ def upload(geometry: SceneGeometry, device: str, pool: UploadPool | None = None)
     Raises:
         ValueError: the TREE or the bins of the compact tree do not fit int32 indices.
     """
-    tree_size = geometry.tree.size
-    half = geometry.config.front_bins
-    if tree_size * half > INT32_LIMIT:
-        raise ValueError(f"TREE of {tree_size} nodes x {half} front bins = {tree_size * half} "
-                         f"bins exceeds the int32 indices of the warp backend ({INT32_LIMIT})")
+    check_indices(geometry)
     pool = pool or UploadPool()
     slot = pool.take(geometry, device)
     slot.fill(geometry)
     arrays = slot.arrays
-    scene = WarpScene(geometry=geometry, data=slot.data, device=device, tree_size=tree_size,
+    scene = WarpScene(geometry=geometry, data=slot.data, device=device,
+                      tree_size=geometry.tree.size,
                       albedo=arrays["albedo"], emission=arrays["emission"],
                       lights=arrays["lights"])
     weakref.finalize(scene, pool.give_back, slot)

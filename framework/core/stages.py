@@ -13,7 +13,7 @@ from __future__ import annotations
 import abc
 import enum
 from dataclasses import dataclass, field
-from typing import Any, Callable, ClassVar
+from typing import TYPE_CHECKING, Any, Callable, ClassVar
 
 import numpy as np
 
@@ -21,6 +21,9 @@ from framework.core.geometry import SceneGeometry
 from framework.core.outputs import CompactTree, LightField, LinkCounts, LinkSet, RecodedLinks
 from framework.core.scene import Camera
 from framework.core.timing import Clock, HostClock
+
+if TYPE_CHECKING:
+    from framework.dynamic.rigid import PoseTable
 
 
 class Stage(str, enum.Enum):
@@ -87,6 +90,8 @@ class Capabilities:
     atomics: bool = True
     fused: frozenset[StageGroup] = field(default_factory=frozenset)
     transport: bool = True
+    #: ``upload_posed``: the frames of a moving scene posed on the device in fast mode.
+    device_posing: bool = False
 
 
 @dataclass(frozen=True)
@@ -223,6 +228,18 @@ class Backend(abc.ABC):
     @abc.abstractmethod
     def upload(self, geometry: SceneGeometry) -> Any:
         """Copies the scene's face, light, tree and bin arrays to the device."""
+
+    def upload_posed(self, rest: SceneGeometry, poses: PoseTable) -> Any:
+        """The scene ``rest`` with its moving groups in ``poses``, posed on the device: the
+        same scene, bit for bit, as ``upload`` of the host's geometry of the posed scene
+        (``framework.dynamic.rigid``'s float64 operations in their order, rounded once), on
+        ``rest``'s TREE layout. Declared by ``capabilities.device_posing``.
+
+        Raises:
+            NotImplementedError: the backend does not declare ``device_posing``.
+        """
+        raise NotImplementedError(f"{self.name}: no device posing (capabilities.device_posing "
+                                  "is False); upload the host's posed geometry instead")
 
     @abc.abstractmethod
     def initial_links(self, scene: Any) -> Any:

@@ -17,7 +17,7 @@ from typing import Protocol
 import numpy as np
 
 from framework.core.scene import Scene
-from framework.dynamic.rigid import Pose, rotation_matrix
+from framework.dynamic.rigid import Pose, PoseTable, rotation_matrix
 
 
 class Track(Protocol):
@@ -177,6 +177,16 @@ class Animation:
             for index in group.lights:
                 lights[index] = pose.apply(lights[index])
         return dataclasses.replace(self.scene, faces=tuple(faces), lights=tuple(lights))
+
+    def poses(self, t: float) -> PoseTable:
+        """Every group's pose at time ``t`` (s) and its members: ``frame(t)`` is the rest scene
+        with each face and light of group g mapped by pose g."""
+        faces = np.full(len(self.scene.faces), -1, dtype=np.int32)
+        lights = np.full(len(self.scene.lights), -1, dtype=np.int32)
+        for index, group in enumerate(self.groups):
+            faces[list(group.faces)] = index
+            lights[list(group.lights)] = index
+        return PoseTable.of([group.pose(t) for group in self.groups], faces, lights)
 
     def times(self, frames: int) -> np.ndarray:
         """``frames`` times evenly over one loop, ``duration * i / frames`` ((frames,) float64),

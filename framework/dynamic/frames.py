@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from framework.core.errors import ConfigError
 from framework.core.geometry import SceneGeometry
 from framework.core.outputs import LinkCounts
 from framework.core.scene import Camera
@@ -35,6 +36,8 @@ from framework.flow.transport import transport
 
 HOST_TIMING = "host_perf_counter"
 PHASES = ("scene", "lc", "direct", "it", "render", "frame")
+#: Where a frame is posed (``device_posing``).
+POSING = ("auto", "host", "device")
 _DIRECT = {str(Stage.DIRECT_LIGHT), str(Stage.INIT_LIGHT)}
 _IT = {str(Stage.GATHER), str(Stage.PUSH), str(Stage.LOCAL), str(Stage.PULL),
        str(StageGroup.BOUNCE)}
@@ -96,9 +99,26 @@ def pose(scenario: AnimatedScenario, t: float) -> SceneGeometry:
     return SceneGeometry.build(scenario.animation.frame(t), scenario.config)
 
 
+def device_posing(backend: Backend, posing: str = "auto") -> bool:
+    """Whether frames on ``backend`` are posed on its device: ``posing`` ``device``, or
+    ``auto`` where the backend declares it (``capabilities.device_posing``); ``host`` never.
+
+    Raises:
+        ConfigError: ``posing`` is none of those, or ``device`` on a backend without it.
+    """
+    if posing not in POSING:
+        raise ConfigError("frames", "posing", posing, f"one of {list(POSING)}")
+    declared = backend.capabilities.device_posing
+    if posing == "device" and not declared:
+        raise ConfigError("frames", "posing", posing,
+                          f"host or auto: {backend.name} declares no device posing")
+    return posing != "host" and declared
+
+
 def render_frame(backend: Backend, scenario: AnimatedScenario, t: float, camera: Camera,
                  mode: str = "staged", timed: bool = True, posed: Future | None = None,
-                 on_posed: Callable[[], Any] | None = None) -> FrameResult:
+                 on_posed: Callable[[], Any] | None = None,
+                 rest: SceneGeometry | None = None) -> FrameResult:
     """Builds, lights and renders the scene at time ``t`` (s) from scratch on ``backend``.
 
     Args:
@@ -111,12 +131,22 @@ def render_frame(backend: Backend, scenario: AnimatedScenario, t: float, camera:
             posing the next frame while the device renders and the host waits for the pixels:
             posed from the start of the frame, one stage of most Warp frames on an H100 took
             1.6 to 3 ms longer, most likely while the pose's Python held the interpreter).
+        rest: the rest scene's geometry, to pose the frame on the device
+            (``Backend.upload_posed`` of the groups' poses, ``device_posing``); the ``scene``
+            phase is then the host's pose table and ``upload`` the posing.
     """
     start = time.perf_counter()
-    geometry = posed.result() if posed is not None else pose(scenario, t)
-    posed_at = time.perf_counter()
     timer = StageTimer(backend.clock(), enabled=timed)
-    started = start_link_creation(backend, geometry, timer, mode)
+    if rest is not None:
+        geometry, poses = rest, scenario.animation.poses(t)
+        posed_at = time.perf_counter()
+        with timer.measure(Stage.UPLOAD):
+            scene = backend.upload_posed(rest, poses)
+        started = start_link_creation(backend, geometry, timer, mode, scene)
+    else:
+        geometry = posed.result() if posed is not None else pose(scenario, t)
+        posed_at = time.perf_counter()
+        started = start_link_creation(backend, geometry, timer, mode)
     pixels = _light_and_render(backend, scenario, started, camera, timer, mode, on_posed)
     creation = started
     if isinstance(started, PendingCreation):
@@ -164,7 +194,7 @@ def prepare_ms(backend: Backend, scenario: AnimatedScenario) -> float:
 def run_frames(backend: Backend, scenario: AnimatedScenario, frames: int, camera: Camera,
                mode: str = "staged", warmup: int = 1,
                on_frame: Callable[[FrameResult], Any] | None = None,
-               pose_ahead: bool = True) -> list[FrameResult]:
+               pose_ahead: bool = True, posing: str = "auto") -> list[FrameResult]:
     """``warmup`` untimed frames at t = 0, then ``frames`` timed frames over one loop.
 
     Args:
@@ -173,12 +203,17 @@ def run_frames(backend: Backend, scenario: AnimatedScenario, frames: int, camera
             (``render_frame``'s ``on_posed``), as a renderer overlaps a frame's host work with
             the previous frame; False poses each frame at its start. The frames are the same
             either way.
+        posing: ``auto``, ``host`` or ``device`` (``device_posing``): posed on the device, a
+            frame needs no host geometry, and nothing is posed ahead.
     Raises:
         ValueError: ``frames`` < 1 or ``warmup`` < 0.
+        ConfigError: ``posing`` is not allowed (``device_posing``).
     """
     if isinstance(warmup, bool) or not isinstance(warmup, int) or warmup < 0:
         raise ValueError(f"warmup: got {warmup!r}, expected an integer >= 0")
     times = [float(t) for t in scenario.animation.times(frames)]
+    if device_posing(backend, posing):
+        return _posed_on_device(backend, scenario, times, camera, mode, warmup, on_frame)
     for _ in range(warmup):
         render_frame(backend, scenario, 0.0, camera, mode, timed=False)
     results = []
@@ -196,4 +231,21 @@ def run_frames(backend: Backend, scenario: AnimatedScenario, frames: int, camera
             results.append(result)
             if on_frame is not None:
                 on_frame(result)
+    return results
+
+
+def _posed_on_device(backend: Backend, scenario: AnimatedScenario, times: list[float],
+                     camera: Camera, mode: str, warmup: int,
+                     on_frame: Callable[[FrameResult], Any] | None) -> list[FrameResult]:
+    """``run_frames`` with every frame posed on the device from the rest scene's geometry."""
+    rest = SceneGeometry.build(scenario.scene, scenario.config)
+    for _ in range(warmup):
+        render_frame(backend, scenario, 0.0, camera, mode, timed=False, rest=rest)
+    results = []
+    for index, t in enumerate(times):
+        result = render_frame(backend, scenario, t, camera, mode, rest=rest)
+        result.index = index
+        results.append(result)
+        if on_frame is not None:
+            on_frame(result)
     return results

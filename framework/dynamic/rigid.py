@@ -3,6 +3,10 @@
 A pose maps a rest point ``x`` to ``pivot + translation + R (x - pivot)``; edge vectors ``u`` and
 ``v`` only rotate. Parallelograms therefore keep their area and shape, and faces that share
 corners at rest share them in every pose (a closed block stays closed).
+
+``R x`` is taken in one fixed order of float64 operations (``rotate``), without a fused
+multiply-add, so that a backend posing on its device (``PoseTable``, ``Capabilities.
+device_posing``) computes the same bits as the host.
 """
 
 from __future__ import annotations
@@ -37,6 +41,13 @@ def rotation_matrix(rotation_vector: Vec3 | np.ndarray) -> np.ndarray:
     return np.eye(3) + math.sin(angle) * cross + (1.0 - math.cos(angle)) * (cross @ cross)
 
 
+def rotate(rotation: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``R x`` for (3, 3) ``rotation`` and (3,) ``x``, float64, as ``(R[:, 0] x0 + R[:, 1] x1)
+    + R[:, 2] x2`` in separate multiplies and adds (a matrix product may fuse or reorder them;
+    a device's posing kernels follow this order)."""
+    return rotation[:, 0] * x[0] + rotation[:, 1] * x[1] + rotation[:, 2] * x[2]
+
+
 def rotation_vector(axis: Vec3, angle_deg: float) -> np.ndarray:
     """Axis (any non-zero length) and angle in degrees as a (3,) float64 rotation vector."""
     a = np.asarray(axis, dtype=np.float64)
@@ -64,11 +75,11 @@ class Pose:
     def point(self, x: Vec3) -> Vec3:
         """The image of a rest point."""
         p = np.asarray(x, dtype=np.float64) - self.pivot
-        return _vec(self.pivot + self.translation + self.rotation @ p)
+        return _vec(self.pivot + self.translation + rotate(self.rotation, p))
 
     def vector(self, d: Vec3) -> Vec3:
         """The image of a rest edge vector (rotation only)."""
-        return _vec(self.rotation @ np.asarray(d, dtype=np.float64))
+        return _vec(rotate(self.rotation, np.asarray(d, dtype=np.float64)))
 
     def apply(self, item: Item) -> Item:
         """A copy of a Face or Light in this pose (albedo, emission, radiance unchanged)."""
@@ -91,3 +102,34 @@ def bounding_box_centre(items: Iterable[Face | Light]) -> np.ndarray:
     """Centre of the axis-aligned bounding box of the items' corners, (3,) float64."""
     points = np.concatenate([corners(item) for item in items])
     return (points.min(axis=0) + points.max(axis=0)) / 2.0
+
+
+@dataclass(frozen=True)
+class PoseTable:
+    """Every moving group's pose at one time and the faces and lights each moves: what a
+    backend that poses on its device (``Capabilities.device_posing``) reads instead of a posed
+    scene. A face or light of group g maps as ``Pose.apply`` with group g's pose; one of group
+    -1 stays at rest.
+
+    Attributes:
+        rotation: (G, 3, 3) float64 R of each group.
+        pivot, translation: (G, 3) float64 (m).
+        face_group: (F,) int32 group of each face of the rest scene, -1 at rest.
+        light_group: (L,) int32 group of each light, -1 at rest.
+    """
+
+    rotation: np.ndarray
+    pivot: np.ndarray
+    translation: np.ndarray
+    face_group: np.ndarray
+    light_group: np.ndarray
+
+    @classmethod
+    def of(cls, poses: list[Pose], face_group: np.ndarray, light_group: np.ndarray) -> PoseTable:
+        """The table of one ``Pose`` per group (G >= 0) and the groups' members."""
+        def rows(name: str, shape: tuple[int, ...]) -> np.ndarray:
+            return np.array([getattr(p, name) for p in poses], dtype=np.float64).reshape(shape)
+        count = len(poses)
+        return cls(rows("rotation", (count, 3, 3)), rows("pivot", (count, 3)),
+                   rows("translation", (count, 3)), np.asarray(face_group, dtype=np.int32),
+                   np.asarray(light_group, dtype=np.int32))

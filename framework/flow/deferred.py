@@ -68,13 +68,14 @@ class PendingCreation:
 
 
 def start_link_creation(backend: Backend, geometry: SceneGeometry, timer: StageTimer,
-                        mode: Mode) -> PendingCreation | LinkCreation:
-    """Uploads ``geometry`` (timed as ``upload``) and issues its link creation: a
-    PendingCreation where ``mode`` fuses link creation through a cached plan that can be issued
-    apart from its status (timed as ``link_creation``, the device's time on a device clock),
-    else the finished ``create_links``."""
-    with timer.measure(Stage.UPLOAD):
-        scene = backend.upload(geometry)
+                        mode: Mode, scene: Any = None) -> PendingCreation | LinkCreation:
+    """Uploads ``geometry`` (timed as ``upload``) unless ``scene`` is its upload already, and
+    issues its link creation: a PendingCreation where ``mode`` fuses link creation through a
+    cached plan that can be issued apart from its status (timed as ``link_creation``, the
+    device's time on a device clock), else the finished ``create_links``."""
+    if scene is None:
+        with timer.measure(Stage.UPLOAD):
+            scene = backend.upload(geometry)
     fused = select_fused(backend, mode, StageGroup.LINK_CREATION)
     plan = fused.cached(scene) if isinstance(fused, PlannedLinkCreation) else None
     if not isinstance(plan, DeferredPlan):

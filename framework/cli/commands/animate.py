@@ -36,7 +36,8 @@ from framework.core.registry import create_backend, get_backend, resolve_devices
 from framework.core.scene import check_image_size
 from framework.core.stages import target_label
 from framework.dynamic.animated import AnimatedScenario
-from framework.dynamic.frames import FrameResult, frame_camera, prepare_ms, run_frames
+from framework.dynamic.frames import (FrameResult, device_posing, frame_camera, prepare_ms,
+                                     run_frames)
 from framework.dynamic.movie import check_encoder, write_movie
 from framework.flow.pipeline import MODES
 from framework.harness.animation_file import load_animated_scenario
@@ -144,6 +145,9 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
             pose_ahead: Annotated[bool, typer.Option(
                 "--pose-ahead/--no-pose-ahead", help="Pose the next frame on a host thread "
                 "while this one renders on the device.")] = True,
+            posing: Annotated[str, typer.Option(
+                "--posing", metavar="auto|host|device", help="Pose each frame on the device "
+                "from the groups' poses (auto: where the backend can) or on the host.")] = "auto",
             ) -> None:
     """Animate a fully dynamic scene: every frame rebuilds links, tree, direct light and K
     bounces, then renders. Writes the animation and per-frame times (CSV + JSON); reports the
@@ -159,22 +163,25 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
     results = results or default_results(scenario, backend, device)
     check_animation_outputs(out, results, force, scenario.playback_fps, scenario.source)
     chosen = create_backend(backend, device)
+    on_device = device_posing(chosen, posing)
     count = frames or scenario.frames
     console = make_console()
     console.print(f"{scenario.name}: {scenario.config.label()} K={scenario.bounces} "
                   f"{scenario.render.width}x{scenario.render.height}, {count} frames on "
-                  f"{target_label(backend, device)}")
+                  f"{target_label(backend, device)}, posed on the "
+                  f"{'device' if on_device else 'host'}")
     build = prepare_ms(chosen, scenario)
     with _progress(console) as progress:
         task = progress.add_task("frames", total=count, last="")
         done = run_frames(chosen, scenario, count, frame_camera(scenario), mode, warmup,
                           on_frame=lambda r: progress.update(task, advance=1, last=_last(r)),
-                          pose_ahead=pose_ahead)
+                          pose_ahead=pose_ahead, posing=posing)
     context = context_of(results.name, scenario, backend, device)
     table = frame_rows(context, done)
     summary = summarize(table, build, warmup)
     manifest = {"command": shlex.join(["linkbench", *sys.argv[1:]]), "scenario": str(scenario_file),
-                "mode": mode, "pose_ahead": pose_ahead, "output": str(out),
+                "mode": mode, "pose_ahead": pose_ahead and not on_device,
+                "posing": "device" if on_device else "host", "output": str(out),
                 "playback_fps": scenario.playback_fps, "environment": environment()}
     # The movie first: should it fail, no results are left behind to refuse a re-run.
     movie = write_movie(out, [r.pixels for r in done], scenario.playback_fps, force)

@@ -1,0 +1,129 @@
+"""Device posing (``Backend.upload_posed``): a frame of a moving scene uploaded as its groups'
+poses, the face and light records computed on the device (``kernels.pose``).
+
+The host's frame (``framework.dynamic.frames.pose``: the posed scene and every table of its
+geometry, about a millisecond of Python) and the upload of its records become one copy of the
+poses (15 float64 a group, from pinned memory on CUDA) and two launches. The rest scene's
+float64 corners and edges, materials and light radiance, and the group of every face and light,
+are copied to the device once per rest geometry and pose table layout (``RestScene``). The
+records are written into an ``UploadSlot`` of the rest layout, so a posed scene is a WarpScene
+like any other: the same arrays, graphs and plans serve both.
+"""
+
+from __future__ import annotations
+
+import weakref
+
+import numpy as np
+import warp as wp
+
+from backends.warp.kernels import pose as kp
+from backends.warp.scene import WarpScene
+from backends.warp.scene_upload import UploadPool, UploadSlot, check_indices
+from framework.core.geometry import SceneGeometry
+from framework.dynamic.rigid import PoseTable
+
+
+class RestScene:
+    """The rest scene's float64 origins and edges, materials, radiance and group members on
+    one device, and the poses' arrays (device, and pinned host staging on CUDA), G groups.
+
+    Args:
+        rest: the rest scene's geometry.
+        poses: a pose table of the animation (its members and group count are kept).
+        device: Warp device name.
+    """
+
+    def __init__(self, rest: SceneGeometry, poses: PoseTable, device: str):
+        self.key = _rest_key(rest, poses, device)
+        self.device = device
+        faces, lights = rest.faces, rest.lights
+
+        def put(array: np.ndarray, dtype) -> wp.array:
+            return wp.array(np.ascontiguousarray(array), dtype=dtype, device=device)
+        self.faces = [put(getattr(faces, n), wp.vec3d) for n in ("origin", "u", "v")]
+        self.materials = [put(faces.albedo.astype(np.float32), wp.vec3),
+                          put(faces.emission.astype(np.float32), wp.vec3)]
+        self.lights = [put(getattr(lights, n), wp.vec3d) for n in ("origin", "u", "v")]
+        self.radiance = put(lights.radiance.astype(np.float32), wp.vec3)
+        self.face_group = put(poses.face_group, wp.int32)
+        self.light_group = put(poses.light_group, wp.int32)
+        groups = max(poses.rotation.shape[0], 1)
+        self.poses = wp.zeros(groups * 15, dtype=wp.float64, device=device)
+        on_cuda = wp.get_device(device).is_cuda
+        self.host = (wp.zeros(groups * 15, dtype=wp.float64, device="cpu", pinned=True)
+                     if on_cuda else self.poses)
+        self.copied = wp.Event(device) if on_cuda else None
+        start = self.poses.ptr
+        self.rotation = wp.array(ptr=start, dtype=wp.mat33d, shape=(groups,), device=device)
+        self.pivot = wp.array(ptr=start + groups * 72, dtype=wp.vec3d, shape=(groups,),
+                              device=device)
+        self.translation = wp.array(ptr=start + groups * 96, dtype=wp.vec3d, shape=(groups,),
+                                    device=device)
+
+    def send(self, poses: PoseTable) -> None:
+        """Writes ``poses`` (its G groups) into the device's pose arrays: one copy from pinned
+        memory on CUDA, which the host does not wait for (it waits, before writing the staging
+        again, for the copy before)."""
+        groups = poses.rotation.shape[0]
+        if groups == 0:
+            return
+        host = self.host.numpy()
+        if self.copied is not None:
+            wp.synchronize_event(self.copied)
+        host[:groups * 9] = poses.rotation.reshape(-1)
+        host[groups * 9:groups * 12] = poses.pivot.reshape(-1)
+        host[groups * 12:] = poses.translation.reshape(-1)
+        if self.copied is not None:
+            wp.copy(self.poses, self.host)
+            wp.record_event(self.copied)
+
+    def pose(self, slot: UploadSlot) -> None:
+        """Launches the posing of every face and light into ``slot``'s records."""
+        arrays, poses = slot.arrays, (self.rotation, self.pivot, self.translation)
+        wp.launch(kp.pose_faces_kernel, dim=arrays["faces"].shape[0], device=self.device,
+                  inputs=[*self.faces, *self.materials, self.face_group, *poses,
+                          arrays["faces"], arrays["albedo"], arrays["emission"]])
+        wp.launch(kp.pose_lights_kernel, dim=arrays["lights"].shape[0], device=self.device,
+                  inputs=[*self.lights, self.radiance, self.light_group, *poses,
+                          arrays["lights"]])
+
+
+def _rest_key(rest: SceneGeometry, poses: PoseTable, device: str) -> tuple:
+    """What a RestScene depends on: the device, the rest scene (by identity) and the groups."""
+    return (str(device), id(rest), poses.rotation.shape[0], poses.face_group.tobytes(),
+            poses.light_group.tobytes())
+
+
+class RestScenes:
+    """The RestScene of the most recent rest geometry and pose layout (a run animates one)."""
+
+    def __init__(self):
+        self.current: RestScene | None = None
+        self._rest: weakref.ref | None = None
+
+    def take(self, rest: SceneGeometry, poses: PoseTable, device: str) -> RestScene:
+        """The RestScene of ``rest`` and ``poses``' members on ``device``, made if new."""
+        current = self.current
+        if (current is None or self._rest is None or self._rest() is not rest
+                or current.key != _rest_key(rest, poses, device)):
+            current = self.current = RestScene(rest, poses, device)
+            self._rest = weakref.ref(rest)
+        return current
+
+
+def upload_posed(rest: SceneGeometry, poses: PoseTable, device: str, pool: UploadPool,
+                 rests: RestScenes) -> WarpScene:
+    """The WarpScene of ``rest`` posed by ``poses`` on the device, in a slot of ``pool``: the
+    records ``upload`` of the host's posed geometry would hold, bit for bit."""
+    check_indices(rest)
+    slot = pool.take(rest, device)
+    slot.fill_settings(rest)
+    scene_rest = rests.take(rest, poses, device)
+    scene_rest.send(poses)
+    scene_rest.pose(slot)
+    scene = WarpScene(geometry=rest, data=slot.data, device=device, tree_size=rest.tree.size,
+                      albedo=slot.arrays["albedo"], emission=slot.arrays["emission"],
+                      lights=slot.arrays["lights"])
+    weakref.finalize(scene, pool.give_back, slot)
+    return scene

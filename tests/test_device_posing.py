@@ -1,0 +1,132 @@
+"""Frames posed on the device (``Backend.upload_posed``, ``Capabilities.device_posing``): Warp's
+posed records equal, byte for byte, those of the host's posed geometry, on every frame of the
+dynamic scene and of an animation with every kind of track; frames posed on the device equal
+those posed on the host; the choice of posing is checked.
+
+The Warp cases are skipped where Warp is not installed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from framework.core.config import LinkConfig
+from framework.core.errors import ConfigError
+from framework.core.geometry import SceneGeometry
+from framework.core.registry import create_backend
+from framework.dynamic.animation import Animation, Group, KeyframeTrack, LinearPath, OrbitPath, SpinPath
+from framework.dynamic.frames import device_posing, frame_camera, pose, run_frames
+from framework.dynamic.rigid import rotation_vector
+from framework.harness.animation_file import load_animated_scenario
+from tests.conftest import ROOT, cornell_box
+
+CONFIG = LinkConfig(16, 1 / 64, "ar")
+
+
+def _warp_devices() -> list[str]:
+    try:
+        from backends.warp import WarpBackend
+    except ImportError:
+        return []
+    return [d.name for d in WarpBackend.devices()]
+
+
+DEVICES = _warp_devices()
+needs_warp = pytest.mark.skipif(not DEVICES, reason="Warp not installed")
+
+
+def _dynamic(frames: int = 4):
+    loaded = load_animated_scenario(ROOT / "scenarios" / "dynamic.yaml", frames=frames)
+    return dataclasses.replace(loaded, bounces=2, config=CONFIG,
+                               render=dataclasses.replace(loaded.render, width=12, height=8))
+
+
+def _every_track() -> Animation:
+    """The box with its short block spinning about a tilted axis, the tall block on keyframes,
+    the back wall sliding to and fro and the light orbiting."""
+    scene = cornell_box()
+    names = [f.name for f in scene.faces]
+    short = tuple(i for i, n in enumerate(names) if n.startswith("short_"))
+    tall = tuple(i for i, n in enumerate(names) if n.startswith("tall_"))
+    keys = KeyframeTrack(np.array([0.0, 0.4, 1.0]), np.array([[0, 0, 0], [0.02, 0, -0.03],
+                                                             [0, 0.01, 0]], dtype=float),
+                         np.stack([rotation_vector((0, 1, 0), a) for a in (0, 70, 200)]))
+    axis = np.array([0.3, 1.0, 0.2]) / np.linalg.norm([0.3, 1.0, 0.2])
+    groups = (Group("short", short, (), np.array([0.3, 0.1, 0.3]), SpinPath(axis, 1.7, 12.0)),
+              Group("tall", tall, (), np.array([0.65, 0.3, 0.6]), keys),
+              Group("back", (names.index("back"),), (), np.zeros(3),
+                    LinearPath(np.zeros(3), np.array([0, 0, -0.01]), 0.5, pingpong=True)),
+              Group("light", (), (0,), np.array([0.5, 0.995, 0.5]),
+                    OrbitPath(np.array([0.5, 0.995, 0.5]), np.array([0.0, 1.0, 0.0]), 0.1,
+                              1.0, 30.0)))
+    return Animation(scene, groups, 1.0)
+
+
+def _records(scene) -> dict[str, bytes]:
+    return {"faces": scene.data.faces.numpy().tobytes(), "lights": scene.lights.numpy().tobytes(),
+            "albedo": scene.albedo.numpy().tobytes(),
+            "emission": scene.emission.numpy().tobytes()}
+
+
+def _differing(backend, animation: Animation, times) -> list[tuple[float, str]]:
+    rest = SceneGeometry.build(animation.scene, CONFIG)
+    wrong = []
+    for t in times:
+        host = _records(backend.upload(SceneGeometry.build(animation.frame(t), CONFIG)))
+        device = _records(backend.upload_posed(rest, animation.poses(t)))
+        wrong += [(float(t), role) for role in host if host[role] != device[role]]
+    return wrong
+
+
+@needs_warp
+@pytest.mark.parametrize("device", DEVICES)
+def test_warp_poses_every_frame_as_the_host_does(device):
+    from backends.warp import WarpBackend
+
+    backend = WarpBackend(device)
+    dynamic = _dynamic().animation
+    assert _differing(backend, dynamic, dynamic.times(36)) == []
+    animation = _every_track()
+    assert _differing(backend, animation, np.linspace(0.0, 2.3, 24)) == []
+
+
+@needs_warp
+@pytest.mark.parametrize("device", DEVICES)
+def test_frames_posed_on_the_device_equal_those_posed_on_the_host(device):
+    from backends.warp import WarpBackend
+
+    scenario = _dynamic()
+    camera = frame_camera(scenario)
+    host = run_frames(WarpBackend(device), scenario, 4, camera, "fast", posing="host")
+    posed = run_frames(WarpBackend(device), scenario, 4, camera, "fast", posing="device")
+    for a, b in zip(host, posed):
+        assert a.counts == b.counts
+        np.testing.assert_array_equal(a.pixels, b.pixels)
+
+
+def test_posing_choices_are_checked():
+    reference = create_backend("reference", "cpu")
+    assert not device_posing(reference, "auto") and not device_posing(reference, "host")
+    with pytest.raises(ConfigError, match="posing.*reference declares no device posing"):
+        device_posing(reference, "device")
+    with pytest.raises(ConfigError, match="posing.*'sideways'.*auto"):
+        device_posing(reference, "sideways")
+    with pytest.raises(NotImplementedError, match="no device posing"):
+        reference.upload_posed(SceneGeometry.build(cornell_box(), CONFIG),
+                               _dynamic().animation.poses(0.0))
+
+
+def test_the_pose_table_poses_as_the_scene_frame_does():
+    animation = _every_track()
+    table = animation.poses(0.37)
+    framed = pose(dataclasses.replace(_dynamic(), animation=animation), 0.37)
+    assert table.rotation.shape == (4, 3, 3) and table.face_group.dtype == np.int32
+    assert list(table.light_group) == [3]
+    moved = np.flatnonzero(table.face_group >= 0)
+    rest = SceneGeometry.build(animation.scene, CONFIG)
+    assert not np.array_equal(framed.faces.origin[moved], rest.faces.origin[moved])
+    still = np.flatnonzero(table.face_group < 0)
+    np.testing.assert_array_equal(framed.faces.origin[still], rest.faces.origin[still])
