@@ -23,7 +23,8 @@ KERNEL_MODULES = ("backends.warp.kernels.refine", "backends.warp.kernels.rounds"
                   "backends.warp.kernels.tree", "backends.warp.kernels.recode",
                   "backends.warp.kernels.reduce", "backends.warp.kernels.light",
                   "backends.warp.kernels.levels",
-                  "backends.warp.kernels.per_patch", "backends.warp.kernels.render")
+                  "backends.warp.kernels.per_patch", "backends.warp.kernels.render",
+                  "backends.warp.kernels.pose")
 
 # CUmemPool_attribute value of CU_MEMPOOL_ATTR_USED_MEM_HIGH in the CUDA driver API.
 _USED_MEM_HIGH = 8
