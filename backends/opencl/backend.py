@@ -16,7 +16,7 @@ from collections.abc import Callable
 from typing import Any
 
 from backends.opencl import (device, fast, light, light_states, recode, reduce, refine, render,
-                             scene, tree)
+                             scene, scene_pose, tree)
 from backends.opencl.device import find_device
 from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.scene import DeviceScene, Tree
@@ -34,6 +34,7 @@ def _runtime(backend: OpenCLBackend) -> tuple:
                  "peak_memory_bytes", "reset_peak_memory", "memory_in_use_bytes",
                  context=_runtime)
 @delegate_stages(scene, "initial_links", context=_runtime)
+@delegate_stages(scene_pose, "upload_posed", context=lambda b: (b.runtime, b._layouts, b._rests))
 @delegate_stages(refine, "oracle", "scan", "refine", "num_links", "links_to_host",
                  context=_runtime)
 @delegate_stages(tree, "mark_used_patches", "compute_topology", "push_down", "num_patches",
@@ -67,7 +68,8 @@ class OpenCLBackend(Backend):
     """
 
     name = "opencl"
-    capabilities = Capabilities(float64=False, atomics=True, fused=fast.FUSED_GROUPS)
+    capabilities = Capabilities(float64=False, atomics=True, fused=fast.FUSED_GROUPS,
+                                device_posing=True)
     light_bin_bytes = light.BIN_BYTES  # float4
 
     def __init__(self, device: str = "opencl", use_int64_atomics: bool | None = None,
@@ -77,6 +79,7 @@ class OpenCLBackend(Backend):
         super().__init__(named.name)
         self.runtime = Runtime(named, use_int64_atomics, use_float_atomic_add, form_factor_double,
                                bin_search_double)
+        self.capabilities = scene_pose.narrowed(type(self).capabilities, self.runtime)  # fp64
         self.release_caches()
 
     @classmethod
@@ -88,10 +91,11 @@ class OpenCLBackend(Backend):
         return device.absent_devices()
 
     def release_caches(self) -> None:
-        """Drops the fast paths' capacity plans (``fast.fused_paths``) and the uploaded
-        layouts (``scene.Layouts``)."""
+        """Drops the fast paths' capacity plans (``fast.fused_paths``), the uploaded layouts
+        (``scene.Layouts``) and device posing's rest scene (``scene_pose.RestScenes``)."""
         self._fused = fast.fused_paths(self, self.runtime)
         self._layouts = scene.Layouts()
+        self._rests = scene_pose.RestScenes()
         self._light_states = light_states.StatePool()
 
     def upload(self, geometry: SceneGeometry) -> DeviceScene:

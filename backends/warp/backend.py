@@ -17,9 +17,9 @@ from backends.warp import (fast, light, recode, reduce, refine, render, scene, s
 from backends.warp.scene import WarpScene
 from framework.core.delegate import delegate_stages
 from framework.core.geometry import SceneGeometry
+from framework.core.poses import PoseTable
 from framework.core.stages import Backend, Capabilities, DeviceInfo, StageGroup
 from framework.core.timing import Clock, HostClock
-from framework.dynamic.rigid import PoseTable
 
 
 @delegate_stages(scene, "initial_links")

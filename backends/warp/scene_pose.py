@@ -21,7 +21,7 @@ from backends.warp.kernels import pose as kp
 from backends.warp.scene import WarpScene
 from backends.warp.scene_upload import UploadPool, UploadSlot, check_indices
 from framework.core.geometry import SceneGeometry
-from framework.dynamic.rigid import PoseTable
+from framework.core.poses import PoseTable
 
 
 class RestScene:

@@ -13,17 +13,15 @@ from __future__ import annotations
 import abc
 import enum
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Callable, ClassVar
+from typing import Any, Callable, ClassVar
 
 import numpy as np
 
 from framework.core.geometry import SceneGeometry
 from framework.core.outputs import CompactTree, LightField, LinkCounts, LinkSet, RecodedLinks
+from framework.core.poses import PoseTable
 from framework.core.scene import Camera
 from framework.core.timing import Clock, HostClock
-
-if TYPE_CHECKING:
-    from framework.dynamic.rigid import PoseTable
 
 
 class Stage(str, enum.Enum):

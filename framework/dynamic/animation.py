@@ -16,8 +16,9 @@ from typing import Protocol
 
 import numpy as np
 
+from framework.core.poses import PoseTable
 from framework.core.scene import Scene
-from framework.dynamic.rigid import Pose, PoseTable, rotation_matrix
+from framework.dynamic.rigid import Pose, rotation_matrix
 
 
 class Track(Protocol):

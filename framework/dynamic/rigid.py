@@ -5,8 +5,8 @@ A pose maps a rest point ``x`` to ``pivot + translation + R (x - pivot)``; edge 
 corners at rest share them in every pose (a closed block stays closed).
 
 ``R x`` is taken in one fixed order of float64 operations (``rotate``), without a fused
-multiply-add, so that a backend posing on its device (``PoseTable``, ``Capabilities.
-device_posing``) computes the same bits as the host.
+multiply-add, so that a backend posing on its device (``Capabilities.device_posing``, from a
+``framework.core.poses.PoseTable``) computes the same bits as the host.
 """
 
 from __future__ import annotations
@@ -103,33 +103,3 @@ def bounding_box_centre(items: Iterable[Face | Light]) -> np.ndarray:
     points = np.concatenate([corners(item) for item in items])
     return (points.min(axis=0) + points.max(axis=0)) / 2.0
 
-
-@dataclass(frozen=True)
-class PoseTable:
-    """Every moving group's pose at one time and the faces and lights each moves: what a
-    backend that poses on its device (``Capabilities.device_posing``) reads instead of a posed
-    scene. A face or light of group g maps as ``Pose.apply`` with group g's pose; one of group
-    -1 stays at rest.
-
-    Attributes:
-        rotation: (G, 3, 3) float64 R of each group.
-        pivot, translation: (G, 3) float64 (m).
-        face_group: (F,) int32 group of each face of the rest scene, -1 at rest.
-        light_group: (L,) int32 group of each light, -1 at rest.
-    """
-
-    rotation: np.ndarray
-    pivot: np.ndarray
-    translation: np.ndarray
-    face_group: np.ndarray
-    light_group: np.ndarray
-
-    @classmethod
-    def of(cls, poses: list[Pose], face_group: np.ndarray, light_group: np.ndarray) -> PoseTable:
-        """The table of one ``Pose`` per group (G >= 0) and the groups' members."""
-        def rows(name: str, shape: tuple[int, ...]) -> np.ndarray:
-            return np.array([getattr(p, name) for p in poses], dtype=np.float64).reshape(shape)
-        count = len(poses)
-        return cls(rows("rotation", (count, 3, 3)), rows("pivot", (count, 3)),
-                   rows("translation", (count, 3)), np.asarray(face_group, dtype=np.int32),
-                   np.asarray(light_group, dtype=np.int32))

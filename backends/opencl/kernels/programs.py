@@ -1,8 +1,11 @@
 """OpenCL programs of the backend: sources from this folder's ``*.cl``, built once per context
 and build options, and cached for the process.
 
-Two programs hold the kernels (``links``: link creation, ``light``: light and render) and three
-the scan variants; each is its files concatenated in order, the shared ones first.
+Two programs hold the kernels (``links``: link creation, ``light``: light and render), three
+the scan variants and one device posing (``pose``, with cl_khr_fp64); each is its files
+concatenated in order, the shared ones first. The programs of ``EXACT_PROGRAMS`` are built
+without the options that let the compiler contract or reorder floating-point operations
+(``exact_options``).
 
 Build time is kept apart from run time: ``Programs.build`` compiles everything a run needs and
 returns the seconds each program took, so a harness can report it separately.
@@ -31,7 +34,15 @@ PROGRAM_SOURCES: dict[str, tuple[str, ...]] = {
     "scan_decision": ("scan.cl",),
     "scan_flag": ("scan.cl",),
     "scan_count": ("scan.cl",),
+    "pose": ("common.cl", "pose.cl"),
 }
+#: Programs whose float64 results must equal the host's bit for bit (``exact_options``).
+EXACT_PROGRAMS = frozenset({"pose"})
+#: Build options that allow fused multiply-adds or value-changing rewrites; never passed to an
+#: exact program.
+INEXACT_OPTIONS = frozenset({"-cl-mad-enable", "-cl-fast-relaxed-math",
+                             "-cl-unsafe-math-optimizations", "-cl-no-signed-zeros",
+                             "-cl-finite-math-only", "-cl-denorms-are-zero"})
 #: Extra defines per program.
 PROGRAM_DEFINES: dict[str, tuple[str, ...]] = {
     "scan_decision": ("-DSCAN_DECISION",),
@@ -144,6 +155,14 @@ def build_options(features: DeviceFeatures, use_int64_atomics: bool,
     return tuple(options)
 
 
+def exact_options(name: str, options: tuple[str, ...]) -> tuple[str, ...]:
+    """``options`` for program ``name``: without ``INEXACT_OPTIONS`` for an exact program
+    (``EXACT_PROGRAMS``), unchanged for the others."""
+    if name not in EXACT_PROGRAMS:
+        return options
+    return tuple(option for option in options if option not in INEXACT_OPTIONS)
+
+
 @dataclass
 class BuiltProgram:
     """A built program, its kernels by name, the build log and the build time (s)."""
@@ -159,7 +178,7 @@ _BUILT: dict[tuple[cl.Context, str, tuple[str, ...]], BuiltProgram] = {}
 
 def _build(context: cl.Context, name: str, options: tuple[str, ...]) -> BuiltProgram:
     source = kernel_source(PROGRAM_SOURCES[name])
-    full_options = list(options) + list(PROGRAM_DEFINES.get(name, ())) + [ARG_INFO]
+    full_options = [*exact_options(name, options), *PROGRAM_DEFINES.get(name, ()), ARG_INFO]
     start = time.perf_counter()
     with warnings.catch_warnings():
         # A non-empty build log is kept in BuiltProgram.log, not printed.

@@ -45,6 +45,21 @@ def scaled(x: wp.vec3d, divisor: wp.float64) -> wp.vec3d:
 
 
 @wp.func
+def fold_min(m: wp.vec3d, c: wp.vec3d) -> wp.vec3d:
+    """One step of NumPy's minimum over the corners: ``m`` where strictly smaller, else ``c``
+    (of +0 and -0 the later corner wins, as in ``corners.min(axis=0)``)."""
+    return wp.vec3d(wp.where(m[0] < c[0], m[0], c[0]), wp.where(m[1] < c[1], m[1], c[1]),
+                    wp.where(m[2] < c[2], m[2], c[2]))
+
+
+@wp.func
+def fold_max(m: wp.vec3d, c: wp.vec3d) -> wp.vec3d:
+    """``fold_min`` for the maximum."""
+    return wp.vec3d(wp.where(m[0] > c[0], m[0], c[0]), wp.where(m[1] > c[1], m[1], c[1]),
+                    wp.where(m[2] > c[2], m[2], c[2]))
+
+
+@wp.func
 def posed_point(x: wp.vec3d, r: wp.mat33d, pivot: wp.vec3d, shift: wp.vec3d) -> wp.vec3d:
     """``(pivot + translation) + R (x - pivot)`` (``Pose.point``), ``shift`` the translation."""
     return (pivot + shift) + rotate(r, x - pivot)
@@ -88,8 +103,8 @@ def pose_faces_kernel(origin: wp.array(dtype=wp.vec3d), u: wp.array(dtype=wp.vec
     record.tangent = wp.vec3(tangent)
     record.bitangent = wp.vec3(bitangent)
     record.area = wp.float32(area)
-    record.box_min = wp.vec3(wp.min(wp.min(o, ou), wp.min(ov, ouv)))
-    record.box_max = wp.vec3(wp.max(wp.max(o, ou), wp.max(ov, ouv)))
+    record.box_min = wp.vec3(fold_min(fold_min(fold_min(o, ou), ov), ouv))
+    record.box_max = wp.vec3(fold_max(fold_max(fold_max(o, ou), ov), ouv))
     record.origin64 = o
     record.u64 = a
     record.v64 = b

@@ -1,0 +1,51 @@
+"""The poses of a moving scene's groups at one time, as a backend that poses on its device
+reads them (``Capabilities.device_posing``, ``Backend.upload_posed``); made by
+``framework.dynamic.animation.Animation.poses`` from the rigid poses of
+``framework.dynamic.rigid``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+
+class RigidPose(Protocol):
+    """What a table row is made of (``framework.dynamic.rigid.Pose``)."""
+
+    rotation: np.ndarray
+    pivot: np.ndarray
+    translation: np.ndarray
+
+
+@dataclass(frozen=True)
+class PoseTable:
+    """Every moving group's pose at one time and the faces and lights each moves: what a
+    backend that poses on its device (``Capabilities.device_posing``) reads instead of a posed
+    scene. A face or light of group g maps as ``rigid.Pose.apply`` with group g's pose; one of
+    group -1 stays at rest.
+
+    Attributes:
+        rotation: (G, 3, 3) float64 R of each group.
+        pivot, translation: (G, 3) float64 (m).
+        face_group: (F,) int32 group of each face of the rest scene, -1 at rest.
+        light_group: (L,) int32 group of each light, -1 at rest.
+    """
+
+    rotation: np.ndarray
+    pivot: np.ndarray
+    translation: np.ndarray
+    face_group: np.ndarray
+    light_group: np.ndarray
+
+    @classmethod
+    def of(cls, poses: list[RigidPose], face_group: np.ndarray, light_group: np.ndarray) -> PoseTable:
+        """The table of one pose per group (G >= 0) and the groups' members."""
+        def rows(name: str, shape: tuple[int, ...]) -> np.ndarray:
+            return np.array([getattr(p, name) for p in poses], dtype=np.float64).reshape(shape)
+        count = len(poses)
+        return cls(rows("rotation", (count, 3, 3)), rows("pivot", (count, 3)),
+                   rows("translation", (count, 3)), np.asarray(face_group, dtype=np.int32),
+                   np.asarray(light_group, dtype=np.int32))
