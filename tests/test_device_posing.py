@@ -9,6 +9,7 @@ The Warp cases are skipped where Warp is not installed.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 import pytest
@@ -71,12 +72,17 @@ def _records(scene) -> dict[str, bytes]:
             "emission": scene.emission.numpy().tobytes()}
 
 
-def _differing(backend, animation: Animation, times) -> list[tuple[float, str]]:
+def _differing(make, animation: Animation, times) -> list[tuple[float, str]]:
+    """(t, table) of every table that device posing on a backend of ``make()`` writes
+    differently from the host upload on another. Both keep their scenes alive, so neither
+    reuses a slot the other filled (a fresh slot holds only what its own upload wrote)."""
     rest = SceneGeometry.build(animation.scene, CONFIG)
-    wrong = []
+    host_backend, device_backend = make(), make()
+    wrong, alive = [], []
     for t in times:
-        host = _records(backend.upload(SceneGeometry.build(animation.frame(t), CONFIG)))
-        device = _records(backend.upload_posed(rest, animation.poses(t)))
+        alive.append(host_backend.upload(SceneGeometry.build(animation.frame(t), CONFIG)))
+        alive.append(device_backend.upload_posed(rest, animation.poses(t)))
+        host, device = _records(alive[-2]), _records(alive[-1])
         wrong += [(float(t), role) for role in host if host[role] != device[role]]
     return wrong
 
@@ -86,16 +92,16 @@ def _differing(backend, animation: Animation, times) -> list[tuple[float, str]]:
 def test_warp_poses_every_frame_as_the_host_does(device):
     from backends.warp import WarpBackend
 
-    backend = WarpBackend(device)
+    make = functools.partial(WarpBackend, device)
     dynamic = _dynamic().animation
-    assert _differing(backend, dynamic, dynamic.times(36)) == []
+    assert _differing(make, dynamic, dynamic.times(36)) == []
     animation = _every_track()
-    assert _differing(backend, animation, np.linspace(0.0, 2.3, 24)) == []
+    assert _differing(make, animation, np.linspace(0.0, 2.3, 24)) == []
 
 
 @needs_warp
 @pytest.mark.parametrize("device", DEVICES)
-def test_frames_posed_on_the_device_equal_those_posed_on_the_host(device):
+def test_warp_frames_posed_on_the_device_equal_those_posed_on_the_host(device):
     from backends.warp import WarpBackend
 
     scenario = _dynamic()

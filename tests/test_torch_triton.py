@@ -29,7 +29,7 @@ CASES = (("box", 64, 1 / 64, "ar", 0), ("box", 64, 1 / 64, "iv", 0), (11, 64, 1 
          (5, 16, 1 / 16, "iv", 0), ("box", 16, 1 / 64, "ar", 2))
 
 
-def _case(scene, bins: int, a_min: float, method: str, push_down: int):
+def _case(scene, bins: int, a_min: float, method: str, push_down: int = 0):
     """(backend, uploaded scene, staged link creation) of one case."""
     from backends.torch import TorchBackend
     from framework.core.config import LinkConfig

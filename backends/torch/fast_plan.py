@@ -114,7 +114,7 @@ def _kernel_rounds(scene: TorchScene, queue: Links, final: torch.Tensor,
     """
     device = scene.device
     state = torch.zeros(4, dtype=INDEX, device=device)
-    state[0] = queue.sender.shape[0]
+    state[0].fill_(queue.sender.shape[0])   # a fill, not a host copy (graph capture)
     count, num_final = state[0:1], state[1:2]
     for index, dim in enumerate(sizes):
         if dim == 0:   # no root links (one face): every round is empty

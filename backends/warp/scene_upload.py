@@ -102,14 +102,15 @@ class UploadSlot:
         self.data = self._scene_data()
 
     def _write_layout(self, geometry: SceneGeometry) -> None:
-        """Writes what depends on the layout only, and copies it to the device."""
+        """Writes what depends on the layout only, each face's deepest level included (in
+        the face records), and copies the whole buffer to the device: a slot that device
+        posing fills (``scene_pose``) is never filled from the host, and its kernels keep
+        the levels they find in the records."""
         self.host["offset"][:] = geometry.tree.offset
         self.host["cosine_weight"][:] = geometry.bins.cosine_weight
         self.host["faces"]["levels"] = geometry.tree.levels
         if self.staging is not self.buffer:
-            size = self.buffer.shape[0] - self.posed
-            wp.copy(self.buffer, self.staging, dest_offset=self.posed, src_offset=self.posed,
-                    count=size)
+            wp.copy(self.buffer, self.staging)
 
     def _scene_data(self) -> SceneData:
         data = SceneData()
