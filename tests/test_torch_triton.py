@@ -158,12 +158,50 @@ def _check_compact(scene, creation) -> str:
     return f"compact tree of {patches} patches, push-down and {int(total_e)} kept links equal"
 
 
+def _check_walk(backend, creation) -> str:
+    """AR push and pull of one gathered light state, the kernels against the eager code, on
+    the level lists as they are and padded by repeating each level's first entry (as the
+    light pool's room pads them); pull's means may differ by the order of their sums."""
+    import dataclasses
+
+    import torch
+
+    from backends.torch import light
+
+    scene, tree, recoded = creation.scene, creation.tree, creation.recoded
+    state = backend.init_light(scene, tree, backend.direct_light(scene, tree))
+    state = light.gather(scene, recoded, state)
+    walk = state.hierarchy
+    padded = dataclasses.replace(
+        walk, parents=tuple(torch.cat([p, p[:1], p[:1]]) for p in walk.parents),
+        children=tuple(torch.cat([c, c[:1], c[:1]]) for c in walk.children))
+    largest = 0.0
+    for hierarchy in (walk, padded):
+        def walked(hierarchy=hierarchy):
+            copy = dataclasses.replace(state, hierarchy=hierarchy,
+                                       incident=state.incident.clone(),
+                                       exitant=state.exitant.clone())
+            light.push(scene, tree, copy)
+            pushed = copy.incident.clone()
+            light.pull(scene, tree, copy)
+            return pushed, copy.incident, copy.exitant
+        eager, kernel = _both(walked)
+        assert torch.equal(eager[0], kernel[0]), "pushed Lin differs"
+        for want, got in zip(eager[1:], kernel[1:]):
+            scale = float(want.abs().max())
+            largest = max(largest, float((want - got).abs().max()) / scale)
+    assert largest < 1e-6, f"pulled light differs by {largest:.1e} of its largest value"
+    return f"walk of {len(walk.parents)} levels equal, pulls within {largest:.1e}"
+
+
 def _check() -> None:
     """Runs in the child process (interpreter on)."""
     for case in CASES:
         _, scene, creation = _case(*case)
+        ar = case[3:] == ("ar", 0)
         print(case, _check_oracle(scene, creation), _check_planned(case),
-              _check_compact(scene, creation) if case[3:] == ("ar", 0) else "")
+              _check_compact(scene, creation) if ar else "",
+              _check_walk(_case(*case)[0], creation) if ar else "")
 
 
 def interpreted(module: str) -> str:
@@ -181,7 +219,7 @@ def interpreted(module: str) -> str:
 def test_triton_kernels_equal_the_eager_code_in_the_interpreter():
     out = interpreted("tests.test_torch_triton")
     ar = sum(case[3:] == ("ar", 0) for case in CASES)
-    assert out.count("equal") == 2 * len(CASES) + ar, out
+    assert out.count("equal") == 2 * len(CASES) + 2 * ar, out
 
 
 def test_the_kernels_are_off_on_the_cpu_and_switched_by_the_environment(monkeypatch):

@@ -17,7 +17,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 import torch
 
-from backends.torch import device_graphs
+from backends.torch import device_graphs, kernels
+from backends.torch.kernels.light import pull_kernel, push_ar_kernel
 from backends.torch.device_graphs import Graphs, addresses
 from backends.torch.scene import (FLOAT, INDEX, PlannedSlots, Recoded, TorchScene, Tree,
                                   host_array, slots_below)
@@ -235,11 +236,21 @@ def _put(values: torch.Tensor, index: torch.Tensor, new: torch.Tensor) -> None:
     values.index_copy_(0, index.reshape(-1), new.reshape(-1, *values.shape[1:]))
 
 
-def _pull_mean(walk: Hierarchy, values: torch.Tensor) -> torch.Tensor:
-    """Every inner patch of ``values`` ((C, ...) float32, in place) becomes the mean of its 4
-    children, from the deepest level up. Returns ``values``."""
-    for parents, children in zip(reversed(walk.parents), reversed(walk.children)):
-        _put(values, parents, _take(values, children).mean(dim=1))
+def _pull_mean(walk: Hierarchy, values: torch.Tensor,
+               second: torch.Tensor | None = None) -> torch.Tensor:
+    """Every inner patch of ``values`` ((C, ...) float32, in place), and of ``second`` (of the
+    same shape) where given, becomes the mean of its 4 children, from the deepest level up:
+    one Triton launch per level where ``kernels.enabled``. Returns ``values``."""
+    if kernels.enabled(values.device):
+        row = values[0].numel()
+        for parents, children in zip(reversed(walk.parents), reversed(walk.children)):
+            kernels.launch(pull_kernel, parents.shape[0] * row, values,
+                           values if second is None else second, parents, children,
+                           parents.shape[0], row, PAIR=second is not None)
+        return values
+    for array in (values,) if second is None else (values, second):
+        for parents, children in zip(reversed(walk.parents), reversed(walk.children)):
+            _put(array, parents, _take(array, children).mean(dim=1))
     return values
 
 
@@ -316,6 +327,12 @@ def push(scene: TorchScene, tree: Tree, state: LightState) -> LightState:
     takes the parent's Lin and dmin where the parent's link is shorter.
     """
     walk, incident = state.hierarchy, state.incident
+    if scene.method == "ar" and kernels.enabled(scene.device):
+        row = incident[0].numel()
+        for parents, children in zip(walk.parents, walk.children):
+            kernels.launch(push_ar_kernel, parents.shape[0] * row, incident, parents, children,
+                           parents.shape[0], row)
+        return state
     if scene.method == "ar":
         for parents, children in zip(walk.parents, walk.children):
             _put(incident, children, _take(incident, children)
@@ -350,11 +367,11 @@ def local(scene: TorchScene, tree: Tree, state: LightState, direct: torch.Tensor
 def pull(scene: TorchScene, tree: Tree, state: LightState) -> LightState:
     """Leaves up: Lout of a parent is the mean of its children's; AR also pulls Lin (so a coarse
     sender's antiradiance sees all the light its area received) and keeps it as Lin_prev."""
-    _pull_mean(state.hierarchy, state.exitant)
     if scene.method == "iv":
+        _pull_mean(state.hierarchy, state.exitant)
         return state
-    incident = _pull_mean(state.hierarchy, state.incident)
-    return replace(state, incident_prev=incident)
+    _pull_mean(state.hierarchy, state.exitant, state.incident)
+    return replace(state, incident_prev=state.incident)
 
 
 def valid_slots(slots: PlannedSlots) -> Recoded:
