@@ -158,10 +158,17 @@ def _check_compact(scene, creation) -> str:
     return f"compact tree of {patches} patches, push-down and {int(total_e)} kept links equal"
 
 
+def _close(want, got) -> float:
+    """The largest difference of ``got`` from ``want`` over ``want``'s largest magnitude."""
+    return float((want - got).abs().max()) / max(float(want.abs().max()), 1e-30)
+
+
 def _check_walk(backend, creation) -> str:
-    """AR push and pull of one gathered light state, the kernels against the eager code, on
-    the level lists as they are and padded by repeating each level's first entry (as the
-    light pool's room pads them); pull's means may differ by the order of their sums."""
+    """One AR bounce's steps, the kernels against the eager code: gather (all links, and the
+    links below a device-side count), push and pull on the level lists as they are and padded
+    by repeating each level's first entry (as the light pool's room pads them), local. Push
+    is exact; sums in another order (atomic gathers, the bins of local, the means of pull)
+    agree within 1e-6 of the largest value."""
     import dataclasses
 
     import torch
@@ -170,12 +177,23 @@ def _check_walk(backend, creation) -> str:
 
     scene, tree, recoded = creation.scene, creation.tree, creation.recoded
     state = backend.init_light(scene, tree, backend.direct_light(scene, tree))
-    state = light.gather(scene, recoded, state)
+    worst = []
+
+    def gathered(links=recoded, count=None):
+        return light.gather_into(scene, links, state, torch.empty_like(state.incident), None,
+                                 count).incident
+    eager, kernel = _both(gathered)
+    worst.append(_close(eager, kernel))
+    short = recoded.weight.shape[0] - 5
+    cut = dataclasses.replace(recoded, **{n: getattr(recoded, n)[:short] for n in recoded.COLUMNS})
+    eager, kernel = _both(lambda: gathered(cut) if not _on() else gathered(recoded,
+                                                                           torch.tensor(short)))
+    worst.append(_close(eager, kernel))
+    state = dataclasses.replace(state, incident=eager)
     walk = state.hierarchy
     padded = dataclasses.replace(
         walk, parents=tuple(torch.cat([p, p[:1], p[:1]]) for p in walk.parents),
         children=tuple(torch.cat([c, c[:1], c[:1]]) for c in walk.children))
-    largest = 0.0
     for hierarchy in (walk, padded):
         def walked(hierarchy=hierarchy):
             copy = dataclasses.replace(state, hierarchy=hierarchy,
@@ -183,15 +201,21 @@ def _check_walk(backend, creation) -> str:
                                        exitant=state.exitant.clone())
             light.push(scene, tree, copy)
             pushed = copy.incident.clone()
+            light.local(scene, tree, copy, state.direct)
+            local = copy.exitant.clone()
             light.pull(scene, tree, copy)
-            return pushed, copy.incident, copy.exitant
+            return pushed, local, copy.incident, copy.exitant
         eager, kernel = _both(walked)
         assert torch.equal(eager[0], kernel[0]), "pushed Lin differs"
-        for want, got in zip(eager[1:], kernel[1:]):
-            scale = float(want.abs().max())
-            largest = max(largest, float((want - got).abs().max()) / scale)
-    assert largest < 1e-6, f"pulled light differs by {largest:.1e} of its largest value"
-    return f"walk of {len(walk.parents)} levels equal, pulls within {largest:.1e}"
+        worst += [_close(want, got) for want, got in zip(eager[1:], kernel[1:])]
+    assert max(worst) < 1e-6, f"light differs by {max(worst):.1e} of its largest value"
+    return f"bounce of {len(walk.parents)} levels equal, sums within {max(worst):.1e}"
+
+
+def _on() -> bool:
+    from backends.torch import kernels
+
+    return kernels.enabled(None)
 
 
 def _check() -> None:

@@ -18,7 +18,8 @@ import numpy as np
 import torch
 
 from backends.torch import device_graphs, kernels
-from backends.torch.kernels.light import pull_kernel, push_ar_kernel
+from backends.torch.kernels.light import (gather_ar_kernel, local_kernel, pull_kernel,
+                                          push_ar_kernel)
 from backends.torch.device_graphs import Graphs, addresses
 from backends.torch.scene import (FLOAT, INDEX, PlannedSlots, Recoded, TorchScene, Tree,
                                   host_array, slots_below)
@@ -289,14 +290,15 @@ def init_key(scene: TorchScene, state: LightState) -> tuple:
 
 
 def gather_into(scene: TorchScene, recoded: Recoded, state: LightState, incident: torch.Tensor,
-                dmin: torch.Tensor | None) -> LightState:
+                dmin: torch.Tensor | None, count: torch.Tensor | None = None) -> LightState:
     """Moves light over every link into its receiver bin (section 5, step 1), writing the new
     Lin into ``incident`` ((C, nb, 3) float32, not the state's Lin_prev) and IV's distances
     into ``dmin`` ((C, nb) float32).
 
     AR: ``Lin[dst] = sum w Lout[src]`` over RADIANCE links ``- sum w Lin_prev[src]`` over
-    ANTIRADIANCE links, by ``index_add_`` (atomic adds on CUDA). IV: one link per bin,
-    ``Lin[dst] = w Lout[src]``, ``dmin[dst] = dist``.
+    ANTIRADIANCE links, by ``index_add_`` (atomic adds on CUDA), or one Triton launch where
+    ``kernels.enabled`` (then only the links below ``count``, 0-dim int64, where given). IV:
+    one link per bin, ``Lin[dst] = w Lout[src]``, ``dmin[dst] = dist``.
     """
     exitant = state.exitant.view(-1, 3)
     weight = recoded.weight.unsqueeze(1)
@@ -307,6 +309,13 @@ def gather_into(scene: TorchScene, recoded: Recoded, state: LightState, incident
         dmin.fill_(math.inf)
         dmin.view(-1).index_copy_(0, recoded.dst, recoded.dist)
         return replace(state, incident=incident, dmin=dmin)
+    if kernels.enabled(scene.device):
+        links = recoded.weight.shape[0]
+        kernels.launch(gather_ar_kernel, links, recoded.src, recoded.dst, recoded.kind,
+                       recoded.weight, recoded.weight if count is None else count, links,
+                       exitant, state.incident_prev.view(-1, 3), flat,
+                       HAS_COUNT=count is not None)
+        return replace(state, incident=incident)
     radiance = (recoded.kind == RADIANCE).unsqueeze(1)
     source = torch.where(radiance, rows(exitant, recoded.src),
                          -rows(state.incident_prev.view(-1, 3), recoded.src))
@@ -357,6 +366,12 @@ def local(scene: TorchScene, tree: Tree, state: LightState, direct: torch.Tensor
         direct: (C, 3) float32 E_direct.
     """
     leaves = state.hierarchy.leaves
+    if kernels.enabled(scene.device):
+        kernels.launch(local_kernel, leaves.shape[0], leaves, leaves.shape[0],
+                       state.hierarchy.face, state.incident, direct, scene.cosine_weight,
+                       scene.faces.emission, scene.faces.albedo, state.exitant,
+                       scene.front_bins)
+        return state
     irradiance = torch.einsum("pbc,b->pc", _take(state.incident, leaves), scene.cosine_weight)
     value = _diffuse(scene, _take(state.hierarchy.face, leaves),
                      irradiance + _take(direct, leaves))
@@ -395,9 +410,12 @@ def bounce_into(scene: TorchScene, tree: Tree, recoded: Recoded, state: LightSta
     Lin_prev; IV's dmin in place), then push, local and pull in place (the fused bounce).
     Given the ``slots`` ``recoded`` was cut from, it gathers over every slot (``valid_slots``)
     with the plan's scene, so that the tensors it reads are the same from frame to frame."""
-    if slots is not None:
+    count = None
+    if slots is not None and scene.method == "ar" and kernels.enabled(scene.device):
+        scene, recoded, count = slots.scene, slots.recoded, slots.count  # the kernel skips
+    elif slots is not None:
         scene, recoded = slots.scene, valid_slots(slots)
-    state = gather_into(scene, recoded, state, incident, state.dmin)
+    state = gather_into(scene, recoded, state, incident, state.dmin, count)
     state = push(scene, tree, state)
     state = local(scene, tree, state, state.direct)
     return pull(scene, tree, state)

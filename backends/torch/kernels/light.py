@@ -60,3 +60,44 @@ def pull_kernel(values_ptr, second_ptr, parents_ptr, children_ptr, m, row,
         tl.store(second_ptr + parent * row + element,
                  _mean_of_children(second_ptr, children_ptr, entry, element, row, live),
                  mask=live)
+
+
+def gather_ar_kernel(src_ptr, dst_ptr, kind_ptr, weight_ptr, count_ptr, n, exitant_ptr,
+                     previous_ptr, incident_ptr, HAS_COUNT: tl.constexpr, BLOCK: tl.constexpr):
+    """AR gather of link slot i < n (and below ``count_ptr[0]`` with HAS_COUNT): Lin[dst] +=
+    w Lout[src] for a RADIANCE link, -w Lin_prev[src] for an ANTIRADIANCE one, by atomic adds
+    of each of the 3 channels (``light.gather_into``); bins are flat (patch * nb + bin)."""
+    i = tl.program_id(0) * BLOCK + tl.arange(0, BLOCK)
+    live = i < n
+    if HAS_COUNT:
+        live = live & (i < tl.load(count_ptr))
+    src = tl.load(src_ptr + i, mask=live, other=0)
+    dst = tl.load(dst_ptr + i, mask=live, other=0)
+    radiance = tl.load(kind_ptr + i, mask=live, other=0) == 0
+    weight = tl.load(weight_ptr + i, mask=live, other=0.0)
+    for c in tl.static_range(3):
+        out = tl.load(exitant_ptr + src * 3 + c, mask=live & radiance, other=0.0)
+        back = tl.load(previous_ptr + src * 3 + c, mask=live & ~radiance, other=0.0)
+        tl.atomic_add(incident_ptr + dst * 3 + c, weight * tl.where(radiance, out, -back),
+                      mask=live)
+
+
+def local_kernel(leaves_ptr, count, face_ptr, incident_ptr, direct_ptr, cosine_ptr,
+                 emission_ptr, albedo_ptr, exitant_ptr, nb, BLOCK: tl.constexpr):
+    """Local step at leaf slot j < count (``light.local``): E = sum_b C_b Lin[leaf, b] (bins
+    in order), Lout = Le + rho (E + E_direct) / pi written to every bin of the leaf."""
+    j = tl.program_id(0) * BLOCK + tl.arange(0, BLOCK)
+    live = j < count
+    leaf = tl.load(leaves_ptr + j, mask=live, other=0)
+    face = tl.load(face_ptr + leaf, mask=live, other=0)
+    for c in tl.static_range(3):
+        irradiance = tl.zeros((BLOCK,), dtype=tl.float32)
+        for b in range(nb):
+            irradiance += tl.load(cosine_ptr + b) * tl.load(
+                incident_ptr + (leaf * nb + b) * 3 + c, mask=live, other=0.0)
+        total = irradiance + tl.load(direct_ptr + leaf * 3 + c, mask=live, other=0.0)
+        value = (tl.load(emission_ptr + face * 3 + c, mask=live, other=0.0)
+                 + tl.load(albedo_ptr + face * 3 + c, mask=live, other=0.0) * total
+                 / 3.141592653589793)
+        for b in range(nb):
+            tl.store(exitant_ptr + (leaf * nb + b) * 3 + c, value, mask=live)
