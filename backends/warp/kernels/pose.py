@@ -65,6 +65,24 @@ def posed_point(x: wp.vec3d, r: wp.mat33d, pivot: wp.vec3d, shift: wp.vec3d) -> 
     return (pivot + shift) + rotate(r, x - pivot)
 
 
+@wp.func
+def posed_item(index: wp.int32, origin: wp.array(dtype=wp.vec3d), u: wp.array(dtype=wp.vec3d),
+               v: wp.array(dtype=wp.vec3d), group: wp.array(dtype=wp.int32),
+               rotation: wp.array(dtype=wp.mat33d), pivot: wp.array(dtype=wp.vec3d),
+               translation: wp.array(dtype=wp.vec3d)):
+    """(origin, u, v) of rest face or light ``index`` in its group's pose (group -1: at rest)."""
+    o = origin[index]
+    a = u[index]
+    b = v[index]
+    g = group[index]
+    if g >= 0:
+        r = rotation[g]
+        o = posed_point(o, r, pivot[g], translation[g])
+        a = rotate(r, a)
+        b = rotate(r, b)
+    return o, a, b
+
+
 @wp.kernel
 def pose_faces_kernel(origin: wp.array(dtype=wp.vec3d), u: wp.array(dtype=wp.vec3d),
                       v: wp.array(dtype=wp.vec3d), albedo: wp.array(dtype=wp.vec3),
@@ -78,15 +96,7 @@ def pose_faces_kernel(origin: wp.array(dtype=wp.vec3d), u: wp.array(dtype=wp.vec
     ``u x v / |u x v|``, tangent ``u / |u|``, bitangent ``n x t``, area, the corners' box); its
     TREE depth (``levels``) stays. Albedo and emission are copied."""
     f = wp.tid()
-    o = origin[f]
-    a = u[f]
-    b = v[f]
-    g = group[f]
-    if g >= 0:
-        r = rotation[g]
-        o = posed_point(o, r, pivot[g], translation[g])
-        a = rotate(r, a)
-        b = rotate(r, b)
+    o, a, b = posed_item(f, origin, u, v, group, rotation, pivot, translation)
     c = cross(a, b)
     area = length(c)
     normal = scaled(c, area)
@@ -125,15 +135,7 @@ def pose_lights_kernel(origin: wp.array(dtype=wp.vec3d), u: wp.array(dtype=wp.ve
     """Light l posed as a face is, then its record as ``geometry.light_arrays`` makes it
     (area ``|u x v|``, normal ``u x v / area``, or ``u x v`` for a degenerate light)."""
     index = wp.tid()
-    o = origin[index]
-    a = u[index]
-    b = v[index]
-    g = group[index]
-    if g >= 0:
-        r = rotation[g]
-        o = posed_point(o, r, pivot[g], translation[g])
-        a = rotate(r, a)
-        b = rotate(r, b)
+    o, a, b = posed_item(index, origin, u, v, group, rotation, pivot, translation)
     c = cross(a, b)
     area = length(c)
     divisor = area
