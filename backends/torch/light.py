@@ -243,7 +243,7 @@ def _pull_mean(walk: Hierarchy, values: torch.Tensor,
     same shape) where given, becomes the mean of its 4 children, from the deepest level up:
     one Triton launch per level where ``kernels.enabled``. Returns ``values``."""
     if kernels.enabled(values.device):
-        row = values[0].numel()
+        row = math.prod(values.shape[1:])
         for parents, children in zip(reversed(walk.parents), reversed(walk.children)):
             kernels.launch(pull_kernel, parents.shape[0] * row, values,
                            values if second is None else second, parents, children,
@@ -337,7 +337,7 @@ def push(scene: TorchScene, tree: Tree, state: LightState) -> LightState:
     """
     walk, incident = state.hierarchy, state.incident
     if scene.method == "ar" and kernels.enabled(scene.device):
-        row = incident[0].numel()
+        row = math.prod(incident.shape[1:])
         for parents, children in zip(walk.parents, walk.children):
             kernels.launch(push_ar_kernel, parents.shape[0] * row, incident, parents, children,
                            parents.shape[0], row)
