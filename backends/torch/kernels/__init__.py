@@ -66,9 +66,12 @@ def status(device: torch.device) -> str:
 
 
 @functools.cache
-def compiled(fn):
-    """Triton's JIT of the kernel function ``fn`` (CUDA tensors)."""
-    return triton.jit(fn)
+def compiled(fn, sizes: tuple[int, ...] = ()):
+    """Triton's JIT of the kernel function ``fn`` (CUDA tensors), not specialised on the
+    integer arguments at the positions ``sizes``: Triton otherwise compiles a variant per
+    value class (1, a multiple of 16, other) of each, so the first frame of a moving scene
+    whose count fell in a new class compiled it mid-run (a 177 ms Torch frame on an H100)."""
+    return triton.jit(fn, do_not_specialize=sizes)
 
 
 @functools.cache
@@ -86,6 +89,7 @@ def launch(fn, count: int, *args, **constants) -> None:
     device = next(a.device for a in args if isinstance(a, torch.Tensor))
     grid = (triton.cdiv(count, BLOCK),)
     if device.type == "cuda":
-        compiled(fn)[grid](*args, BLOCK=BLOCK, enable_fp_fusion=False, **constants)
+        sizes = tuple(k for k, a in enumerate(args) if isinstance(a, int) and not isinstance(a, bool))
+        compiled(fn, sizes)[grid](*args, BLOCK=BLOCK, enable_fp_fusion=False, **constants)
     else:
         interpreted(fn)[grid](*args, BLOCK=BLOCK, **constants)
