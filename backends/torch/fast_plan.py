@@ -179,7 +179,7 @@ class RefinementPlan:
 
     def _capture(self) -> None:
         """Records ``record`` in a CUDA graph after one warm-up run on a side stream (it makes
-        the constant tables and warms the allocator). Unverified on a card."""
+        the constant tables and warms the allocator)."""
         stream = torch.cuda.Stream(self.device)
         stream.wait_stream(torch.cuda.current_stream(self.device))
         with torch.cuda.stream(stream):
