@@ -58,8 +58,8 @@ def _differing(backend: OpenCLBackend, animation: Animation, times) -> list[tupl
         posed_scene = backend.upload_posed(rest, animation.poses(t))
         assert posed_scene.faces.buffer.int_ptr != host_scene.faces.buffer.int_ptr
         assert posed_scene.tree_offset is host_scene.tree_offset  # the layout is shared
-        kept = kept or backend._rests.current
-        assert backend._rests.current is kept
+        kept = kept or backend._rests.value
+        assert backend._rests.value is kept
         device = _tables(backend, posed_scene)
         wrong += [(float(t), name) for name in TABLES if host[name] != device[name]]
         moved += host["faces"] != at_rest

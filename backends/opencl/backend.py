@@ -23,6 +23,7 @@ from backends.opencl.scene import DeviceScene, Tree
 from framework.core.delegate import delegate_stages
 from framework.core.geometry import SceneGeometry
 from framework.core.stages import Backend, Capabilities, DeviceInfo, StageGroup
+from framework.flow.recent import PerRest
 
 
 def _runtime(backend: OpenCLBackend) -> tuple:
@@ -92,10 +93,10 @@ class OpenCLBackend(Backend):
 
     def release_caches(self) -> None:
         """Drops the fast paths' capacity plans (``fast.fused_paths``), the uploaded layouts
-        (``scene.Layouts``) and device posing's rest scene (``scene_pose.RestScenes``)."""
+        (``scene.Layouts``) and device posing's rest scene (``flow.recent.PerRest``)."""
         self._fused = fast.fused_paths(self, self.runtime)
         self._layouts = scene.Layouts()
-        self._rests = scene_pose.RestScenes()
+        self._rests = PerRest()
         self._light_states = light_states.StatePool()
 
     def upload(self, geometry: SceneGeometry) -> DeviceScene:

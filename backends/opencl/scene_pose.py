@@ -13,7 +13,6 @@ double), the layout arrays shared through ``scene.Layouts``. Needs cl_khr_fp64.
 from __future__ import annotations
 
 import dataclasses
-import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +23,7 @@ from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.scene import DeviceScene, Layouts, check_int32, layout_key, upload_layout
 from framework.core.geometry import SceneGeometry
 from framework.core.poses import PoseTable
+from framework.flow.recent import PerRest
 from framework.core.stages import Capabilities
 
 #: float64 a group in the pose buffer: R row-major (9), pivot (3), translation (3)
@@ -94,7 +94,6 @@ class RestScene:
     """
 
     def __init__(self, runtime: Runtime, rest: SceneGeometry, poses: PoseTable):
-        self.key = rest_key(rest, poses)
         self.runtime = runtime
         faces, lights = rest.faces, rest.lights
         self.faces = runtime.upload(rest_rows(faces.origin, faces.u, faces.v))
@@ -132,29 +131,6 @@ class RestScene:
                        self.poses, self.radiance, num_lights, records.lights)
 
 
-def rest_key(rest: SceneGeometry, poses: PoseTable) -> tuple:
-    """What a RestScene depends on: the rest scene (by identity) and the groups."""
-    return (id(rest), poses.rotation.shape[0], poses.face_group.tobytes(),
-            poses.light_group.tobytes())
-
-
-class RestScenes:
-    """The RestScene of the most recent rest geometry and pose layout (a run animates one)."""
-
-    def __init__(self):
-        self.current: RestScene | None = None
-        self._rest: weakref.ref | None = None
-
-    def take(self, runtime: Runtime, rest: SceneGeometry, poses: PoseTable) -> RestScene:
-        """The RestScene of ``rest`` and ``poses``' members on ``runtime``, made if new."""
-        current = self.current
-        if (current is None or self._rest is None or self._rest() is not rest
-                or current.key != rest_key(rest, poses)):
-            current = self.current = RestScene(runtime, rest, poses)
-            self._rest = weakref.ref(rest)
-        return current
-
-
 def narrowed(capabilities: Capabilities, runtime: Runtime) -> Capabilities:
     """``capabilities`` with ``device_posing`` only where ``runtime``'s device has
     cl_khr_fp64 (the pose program's kernels are double precision)."""
@@ -162,7 +138,7 @@ def narrowed(capabilities: Capabilities, runtime: Runtime) -> Capabilities:
                                and runtime.features.fp64)
 
 
-def upload_posed(runtime: Runtime, layouts: Layouts, rests: RestScenes, rest: SceneGeometry,
+def upload_posed(runtime: Runtime, layouts: Layouts, rests: PerRest[RestScene], rest: SceneGeometry,
                  poses: PoseTable) -> DeviceScene:
     """The DeviceScene of ``rest`` posed by ``poses`` on the device: the records that
     ``scene.upload`` of the host's posed geometry would hold, bit for bit, on ``rest``'s
@@ -179,7 +155,7 @@ def upload_posed(runtime: Runtime, layouts: Layouts, rests: RestScenes, rest: Sc
     check_int32("the TREE size", rest.tree.size)
     check_members(rest, poses)
     layout = layouts.take(layout_key(rest), lambda: upload_layout(runtime, rest))
-    scene_rest = rests.take(runtime, rest, poses)
+    scene_rest = rests.take(rest, poses.layout(), lambda: RestScene(runtime, rest, poses))
     scene_rest.send(poses)
     faces, lights = rest.faces.count, rest.lights.count
     records = PosedRecords(

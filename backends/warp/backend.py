@@ -17,12 +17,14 @@ from backends.warp import (fast, light, recode, reduce, refine, render, scene, s
 from backends.warp.scene import WarpScene
 from framework.core.delegate import delegate_stages
 from framework.core.geometry import SceneGeometry
-from framework.core.poses import PoseTable
 from framework.core.stages import Backend, Capabilities, DeviceInfo, StageGroup
 from framework.core.timing import Clock, HostClock
+from framework.flow.recent import PerRest
 
 
 @delegate_stages(scene, "initial_links")
+@delegate_stages(scene_pose, "upload_posed",
+                 context=lambda self: (self.device, self._uploads, self._rests))
 @delegate_stages(refine, "oracle", "scan", "refine", "num_links", "links_to_host")
 @delegate_stages(tree, "mark_used_patches", "compute_topology", "push_down", "num_patches",
                  "tree_to_host")
@@ -88,7 +90,7 @@ class WarpBackend(Backend):
         self._light_states = light.StatePool()
         self._canvases = render.Canvases()
         self._uploads = scene_upload.UploadPool()
-        self._rests = scene_pose.RestScenes()
+        self._rests = PerRest()
 
     def warmup(self) -> float:
         """Loads (compiling if not cached) every kernel module of this backend on the device.
@@ -116,5 +118,3 @@ class WarpBackend(Backend):
     def upload(self, geometry: SceneGeometry) -> WarpScene:
         return scene_upload.upload(geometry, self.device, self._uploads)
 
-    def upload_posed(self, rest: SceneGeometry, poses: PoseTable) -> WarpScene:
-        return scene_pose.upload_posed(rest, poses, self.device, self._uploads, self._rests)

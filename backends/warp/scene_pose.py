@@ -22,6 +22,7 @@ from backends.warp.scene import WarpScene
 from backends.warp.scene_upload import UploadPool, UploadSlot, check_indices
 from framework.core.geometry import SceneGeometry
 from framework.core.poses import PoseTable
+from framework.flow.recent import PerRest
 
 
 class RestScene:
@@ -35,7 +36,6 @@ class RestScene:
     """
 
     def __init__(self, rest: SceneGeometry, poses: PoseTable, device: str):
-        self.key = _rest_key(rest, poses, device)
         self.device = device
         faces, lights = rest.faces, rest.lights
 
@@ -89,37 +89,14 @@ class RestScene:
                           arrays["lights"]])
 
 
-def _rest_key(rest: SceneGeometry, poses: PoseTable, device: str) -> tuple:
-    """What a RestScene depends on: the device, the rest scene (by identity) and the groups."""
-    return (str(device), id(rest), poses.rotation.shape[0], poses.face_group.tobytes(),
-            poses.light_group.tobytes())
-
-
-class RestScenes:
-    """The RestScene of the most recent rest geometry and pose layout (a run animates one)."""
-
-    def __init__(self):
-        self.current: RestScene | None = None
-        self._rest: weakref.ref | None = None
-
-    def take(self, rest: SceneGeometry, poses: PoseTable, device: str) -> RestScene:
-        """The RestScene of ``rest`` and ``poses``' members on ``device``, made if new."""
-        current = self.current
-        if (current is None or self._rest is None or self._rest() is not rest
-                or current.key != _rest_key(rest, poses, device)):
-            current = self.current = RestScene(rest, poses, device)
-            self._rest = weakref.ref(rest)
-        return current
-
-
-def upload_posed(rest: SceneGeometry, poses: PoseTable, device: str, pool: UploadPool,
-                 rests: RestScenes) -> WarpScene:
+def upload_posed(device: str, pool: UploadPool, rests: PerRest[RestScene], rest: SceneGeometry,
+                 poses: PoseTable) -> WarpScene:
     """The WarpScene of ``rest`` posed by ``poses`` on the device, in a slot of ``pool``: the
     records ``upload`` of the host's posed geometry would hold, bit for bit."""
     check_indices(rest)
     slot = pool.take(rest, device)
     slot.fill_settings(rest)
-    scene_rest = rests.take(rest, poses, device)
+    scene_rest = rests.take(rest, poses.layout(), lambda: RestScene(rest, poses, device))
     scene_rest.send(poses)
     scene_rest.pose(slot)
     scene = WarpScene(geometry=rest, data=slot.data, device=device, tree_size=rest.tree.size,

@@ -40,6 +40,11 @@ class PoseTable:
     face_group: np.ndarray
     light_group: np.ndarray
 
+    def layout(self) -> tuple:
+        """What a device's copy of the rest scene depends on besides the scene: the number of
+        groups and every face's and light's group."""
+        return (self.rotation.shape[0], self.face_group.tobytes(), self.light_group.tobytes())
+
     @classmethod
     def of(cls, poses: list[RigidPose], face_group: np.ndarray, light_group: np.ndarray) -> PoseTable:
         """The table of one pose per group (G >= 0) and the groups' members."""

@@ -1,13 +1,14 @@
 """A small cache of the most recently used values by key, for what a fast path keeps between
 calls: capacity plans (``capacity.PlanCache``) and the light-state arrays a backend hands out
 again for the same compact tree, so that a graph captured on them replays instead of being
-captured anew."""
+captured anew; and ``PerRest``, what device posing keeps of the rest scene it animates."""
 
 from __future__ import annotations
 
+import weakref
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
-from typing import Generic, TypeVar
+from typing import Any, Generic, TypeVar
 
 V = TypeVar("V")
 
@@ -51,3 +52,23 @@ class Recent(Generic[V]):
 
     def __len__(self) -> int:
         return len(self.items)
+
+
+class PerRest(Generic[V]):
+    """The value a backend made for the most recent rest scene and pose-table layout (device
+    posing: its rest arrays on the device; a run animates one scene), made anew when either
+    changes. The rest geometry is compared by identity and held weakly."""
+
+    def __init__(self):
+        self.value: V | None = None
+        self._rest: weakref.ref | None = None
+        self._layout: Hashable = None
+
+    def take(self, rest: Any, layout: Hashable, make: Callable[[], V]) -> V:
+        """The value for ``rest`` (a SceneGeometry) and ``layout`` (``PoseTable.layout()``):
+        the kept one, else ``make()``'s, kept."""
+        if (self.value is None or self._rest is None or self._rest() is not rest
+                or self._layout != layout):
+            self.value = make()
+            self._rest, self._layout = weakref.ref(rest), layout
+        return self.value
