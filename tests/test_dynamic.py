@@ -203,6 +203,23 @@ def test_animate_writes_a_gif_and_the_per_frame_table(tmp_path):
     assert again.exit_code != 0 and "never overwritten" in str(again.exception)
 
 
+def test_animate_records_where_it_posed_and_checks_the_choice(tmp_path):
+    scenario = _write(tmp_path, GOOD)
+    args = ["animate", scenario, "--frames", "2", "--warmup", "0", "--size", "8x8"]
+    wrong = runner.invoke(app, [*args, "--out", str(tmp_path / "w.gif"), "--posing", "gpu"])
+    assert wrong.exit_code != 0
+    assert "--posing" in str(wrong.exception) and "'gpu'" in str(wrong.exception)
+    refused = runner.invoke(app, [*args, "--out", str(tmp_path / "r.gif"), "--posing", "device"])
+    assert refused.exit_code != 0
+    assert "reference declares no device posing" in str(refused.exception)
+    results = tmp_path / "host"
+    done = runner.invoke(app, [*args, "--out", str(tmp_path / "h.gif"), "--results",
+                               str(results)])
+    assert done.exit_code == 0, done.output
+    assert "posed on the host" in done.output
+    assert json.loads((results / "frames.json").read_text())["manifest"]["posing"] == "host"
+
+
 def test_animate_refuses_mp4_without_an_encoder(tmp_path, monkeypatch):
     monkeypatch.setattr("framework.dynamic.movie.shutil.which", lambda name: None)
     result = runner.invoke(app, ["animate", _write(tmp_path, GOOD), "--out",

@@ -88,7 +88,7 @@ class Capabilities:
     atomics: bool = True
     fused: frozenset[StageGroup] = field(default_factory=frozenset)
     transport: bool = True
-    #: ``upload_posed``: the frames of a moving scene posed on the device in fast mode.
+    #: ``upload_posed``: the frames of a moving scene posed on the device.
     device_posing: bool = False
 
 

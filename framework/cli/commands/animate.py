@@ -36,8 +36,8 @@ from framework.core.registry import create_backend, get_backend, resolve_devices
 from framework.core.scene import check_image_size
 from framework.core.stages import target_label
 from framework.dynamic.animated import AnimatedScenario
-from framework.dynamic.frames import (FrameResult, device_posing, frame_camera, prepare_ms,
-                                     run_frames)
+from framework.dynamic.frames import (POSING, FrameResult, device_posing, frame_camera,
+                                     prepare_ms, run_frames)
 from framework.dynamic.movie import check_encoder, write_movie
 from framework.flow.pipeline import MODES
 from framework.harness.animation_file import load_animated_scenario
@@ -154,6 +154,8 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
     median and the worst frame rate."""
     if mode not in MODES:
         raise ConfigError("command line", "--mode", mode, f"one of {list(MODES)}")
+    if posing not in POSING:
+        raise ConfigError("command line", "--posing", posing, f"one of {list(POSING)}")
     if frames is not None and (frames < 1 or frames > MAX_FRAMES):
         raise ConfigError("command line", "--frames", frames, f"an integer in [1, {MAX_FRAMES}]")
     loaded = load_animated_scenario(resolve(scenario_file, scenes=True), frames=frames,
