@@ -16,7 +16,9 @@ from backends.warp.kernels import refine as kf
 from backends.warp.kernels import rounds as kround
 from backends.warp.kernels import tree as kt
 from backends.warp.patch import SceneData
-from backends.warp.scene import WarpLinks, WarpRecoded, WarpScene, WarpTree, empty_links, root_links
+from backends.warp.plan_memory import Part, PhaseMemory
+from backends.warp.scene import (WarpLinks, WarpRecoded, WarpScene, WarpTree, device_int,
+                                 empty_links, root_links)
 from framework.core.switches import Switch
 from framework.flow.capacity import STATUS_WORDS, CapacityPlan, ReplayStatus
 from framework.flow.capture import collector_paused
@@ -85,12 +87,8 @@ class RefinementPlan:
         self.initial = root_links(self.data.offset, scene.num_faces, device)
         rounds = capacities.rounds
         largest = max(rounds)
-        self.queues = [empty_links(max((*rounds[1:], 1)), device) for _ in range(2)]
         self.one_pass = round_form(device) == "one-pass"
-        per_link = 0 if self.one_pass else largest  # the three-pass round's decisions and counts
-        self.decision = wp.empty(per_link, dtype=wp.int32, device=device)
-        self.counts = wp.empty(per_link, dtype=wp.vec2i, device=device)
-        self.offsets = wp.empty(per_link, dtype=wp.vec2i, device=device)
+        self._share_memory(max((*rounds[1:], 1)), 0 if self.one_pass else largest)
         self.totals = wp.zeros(1, dtype=wp.vec2i, device=device)
         self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
         self.rounds = wp.zeros(1, dtype=wp.int32, device=device)
@@ -104,6 +102,25 @@ class RefinementPlan:
         self.unmarked = wp.empty(0, dtype=wp.int32, device=device)  # a refinement flags nothing
         self.graph = None
         self._build()
+
+    def _share_memory(self, queue_slots: int, per_link: int) -> None:
+        """The refinement's queues and, three-pass, its per-link decisions, counts and offsets
+        (``per_link`` each), and the arrays of ``after_refinement``, in one ``PhaseMemory``."""
+        refinement = [(f"queue{k}.{end}", queue_slots, wp.int32) for k in range(2)
+                      for end in ("sender", "receiver")]
+        refinement += [("decision", per_link, wp.int32), ("counts", per_link, wp.vec2i),
+                       ("offsets", per_link, wp.vec2i)]
+        after = self.after_refinement()
+        self.memory = PhaseMemory(self.device, [refinement, after])
+        arrays = self.memory.arrays
+        self.queues = [WarpLinks(arrays[f"queue{k}.sender"], arrays[f"queue{k}.receiver"],
+                                 device_int(0, self.device), 0) for k in range(2)]
+        for name in ("decision", "counts", "offsets", *(part[0] for part in after)):
+            setattr(self, name, arrays[name])
+
+    def after_refinement(self) -> list[Part]:
+        """The arrays used only after the refinement rounds (none for a refinement alone)."""
+        return []
 
     def _build(self) -> None:
         if wp.get_device(self.device).is_cuda:
@@ -241,17 +258,21 @@ class LinkCreationPlan(RefinementPlan):
                                                                   device=device))
         self.pushed = [empty_links(c, device) for c in capacities.pushed]
         final = max((capacities.links, *capacities.pushed))
-        self.scratch = wp.empty(final, dtype=wp.int32, device=device)
-        self.scratch_offsets = wp.empty(final, dtype=wp.int32, device=device)
+        self.final_slots = final
         self.recoded = _recoded_buffers(final, device)
         self.reduced = _recoded_buffers(capacities.kept, device) if self.iv else None
         bins = self.patch_capacity * self.half
         self.segmented = not self.iv and gather_form(device) == "segmented"
         self.bin_counts = wp.empty(bins if self.segmented else 0, dtype=wp.int32, device=device)
         self.bin_ends = wp.empty(bins if self.segmented else 0, dtype=wp.int32, device=device)
-        self.minimum = wp.empty(self.patch_capacity * self.half if self.iv else 1, dtype=wp.uint64,
-                                device=device)
         super().__init__(scene, capacities)
+
+    def after_refinement(self) -> list[Part]:
+        """The push-down scratch (a segmented recode's bins; three-pass IV's flags and
+        offsets) and the IV minimum per bin, over the refinement's memory."""
+        bins = self.patch_capacity * self.half if self.iv else 1
+        return [("scratch", self.final_slots, wp.int32),
+                ("scratch_offsets", self.final_slots, wp.int32), ("minimum", bins, wp.uint64)]
 
     def record(self) -> None:
         self.record_start()
