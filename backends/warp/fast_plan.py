@@ -16,7 +16,7 @@ from backends.warp.kernels import refine as kf
 from backends.warp.kernels import rounds as kround
 from backends.warp.kernels import tree as kt
 from backends.warp.patch import SceneData
-from backends.warp.plan_memory import Part, PhaseMemory
+from backends.warp.fast_memory import Part, PhaseMemory
 from backends.warp.scene import (WarpLinks, WarpRecoded, WarpScene, WarpTree, device_int,
                                  empty_links, root_links)
 from framework.core.switches import Switch
