@@ -136,3 +136,18 @@ def test_the_pose_table_poses_as_the_scene_frame_does():
     assert not np.array_equal(framed.faces.origin[moved], rest.faces.origin[moved])
     still = np.flatnonzero(table.face_group < 0)
     np.testing.assert_array_equal(framed.faces.origin[still], rest.faces.origin[still])
+
+
+def test_a_pose_table_lays_out_its_rows_and_checks_its_members():
+    table = _every_track().poses(0.37)
+    rows = np.zeros(4 * 15)
+    table.rows(rows)
+    np.testing.assert_array_equal(rows.reshape(4, 15)[:, :9], table.rotation.reshape(4, 9))
+    np.testing.assert_array_equal(rows.reshape(4, 15)[:, 12:], table.translation)
+    table.check_members(table.face_group.shape[0], 1)
+    with pytest.raises(ValueError, match="pose table for 16 faces and 1 lights; the rest scene "
+                                         "has 15 and 1"):
+        table.check_members(15, 1)
+    wrong = dataclasses.replace(table, light_group=np.array([4], dtype=np.int32))
+    with pytest.raises(ValueError, match="names group 4 of 4"):
+        wrong.check_members(16, 1)

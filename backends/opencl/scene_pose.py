@@ -22,13 +22,10 @@ from backends.opencl import patch
 from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.scene import DeviceScene, Layouts, check_int32, layout_key, upload_layout
 from framework.core.geometry import SceneGeometry
-from framework.core.poses import PoseTable
+from framework.core.poses import POSE_STRIDE, PoseTable
 from framework.flow.recent import PerRest
 from framework.core.stages import Capabilities
 
-#: float64 a group in the pose buffer: R row-major (9), pivot (3), translation (3)
-#: (``POSE_STRIDE`` of kernels/pose.cl).
-POSE_STRIDE = 15
 #: float4 rows per face of the material table and per light record (patch.material_table,
 #: patch.light_table).
 MATERIAL_ROWS = 2
@@ -55,30 +52,6 @@ def rest_rows(origin: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     for slot, vectors in enumerate((origin, u, v)):
         rows[:, slot, :3] = vectors
     return rows
-
-
-def pose_rows(poses: PoseTable, out: np.ndarray) -> None:
-    """Writes ``poses``' G groups into ``out``, (>= G * POSE_STRIDE,) float64 host: per group
-    R row-major, pivot, translation."""
-    groups = poses.rotation.shape[0]
-    table = out[:groups * POSE_STRIDE].reshape(groups, POSE_STRIDE)
-    table[:, :9] = poses.rotation.reshape(groups, 9)
-    table[:, 9:12] = poses.pivot
-    table[:, 12:] = poses.translation
-
-
-def check_members(rest: SceneGeometry, poses: PoseTable) -> None:
-    """Raises ValueError where ``poses``' members do not match ``rest``'s faces and lights or
-    name a group it does not have."""
-    faces, lights = rest.faces.count, rest.lights.count
-    groups = poses.rotation.shape[0]
-    if poses.face_group.shape != (faces,) or poses.light_group.shape != (lights,):
-        raise ValueError(f"pose table for {poses.face_group.shape[0]} faces and "
-                         f"{poses.light_group.shape[0]} lights; the rest scene has {faces} "
-                         f"and {lights}")
-    members = np.concatenate([poses.face_group, poses.light_group])
-    if members.size and int(members.max()) >= groups:
-        raise ValueError(f"pose table names group {int(members.max())} of {groups}")
 
 
 class RestScene:
@@ -115,7 +88,7 @@ class RestScene:
             return
         if self._written is not None:
             self._written.wait()
-        pose_rows(poses, self.host)
+        poses.rows(self.host)
         self._written = cl.enqueue_copy(self.runtime.queue, self.poses.buffer, self.host,
                                         is_blocking=False)
 
@@ -147,13 +120,13 @@ def upload_posed(runtime: Runtime, layouts: Layouts, rests: PerRest[RestScene], 
     Raises:
         NotImplementedError: the device has no cl_khr_fp64 (no device posing).
         IndexRangeError: the TREE has more nodes than int32 indices reach.
-        ValueError: the pose table does not fit the rest scene (``check_members``).
+        ValueError: the pose table does not fit the rest scene (``PoseTable.check_members``).
     """
     if not runtime.features.fp64:
         raise NotImplementedError(f"opencl: no device posing on {runtime.named.name} (no "
                                   "cl_khr_fp64); upload the host's posed geometry instead")
     check_int32("the TREE size", rest.tree.size)
-    check_members(rest, poses)
+    poses.check_members(rest.faces.count, rest.lights.count)
     layout = layouts.take(layout_key(rest), lambda: upload_layout(runtime, rest))
     scene_rest = rests.take(rest, poses.layout(), lambda: RestScene(runtime, rest, poses))
     scene_rest.send(poses)

@@ -21,7 +21,7 @@ from backends.warp.kernels import pose as kp
 from backends.warp.scene import WarpScene
 from backends.warp.scene_upload import UploadPool, UploadSlot, check_indices
 from framework.core.geometry import SceneGeometry
-from framework.core.poses import PoseTable
+from framework.core.poses import POSE_STRIDE, PoseTable
 from framework.flow.recent import PerRest
 
 
@@ -49,51 +49,47 @@ class RestScene:
         self.face_group = put(poses.face_group, wp.int32)
         self.light_group = put(poses.light_group, wp.int32)
         groups = max(poses.rotation.shape[0], 1)
-        self.poses = wp.zeros(groups * 15, dtype=wp.float64, device=device)
+        self.poses = wp.zeros(groups * POSE_STRIDE, dtype=wp.float64, device=device)
         on_cuda = wp.get_device(device).is_cuda
-        self.host = (wp.zeros(groups * 15, dtype=wp.float64, device="cpu", pinned=True)
+        self.host = (wp.zeros(groups * POSE_STRIDE, dtype=wp.float64, device="cpu", pinned=True)
                      if on_cuda else self.poses)
         self.copied = wp.Event(device) if on_cuda else None
-        start = self.poses.ptr
-        self.rotation = wp.array(ptr=start, dtype=wp.mat33d, shape=(groups,), device=device)
-        self.pivot = wp.array(ptr=start + groups * 72, dtype=wp.vec3d, shape=(groups,),
-                              device=device)
-        self.translation = wp.array(ptr=start + groups * 96, dtype=wp.vec3d, shape=(groups,),
-                                    device=device)
 
     def send(self, poses: PoseTable) -> None:
         """Writes ``poses`` (its G groups) into the device's pose arrays: one copy from pinned
         memory on CUDA, which the host does not wait for (it waits, before writing the staging
         again, for the copy before)."""
-        groups = poses.rotation.shape[0]
-        if groups == 0:
+        if poses.rotation.shape[0] == 0:
             return
-        host = self.host.numpy()
         if self.copied is not None:
             wp.synchronize_event(self.copied)
-        host[:groups * 9] = poses.rotation.reshape(-1)
-        host[groups * 9:groups * 12] = poses.pivot.reshape(-1)
-        host[groups * 12:] = poses.translation.reshape(-1)
+        poses.rows(self.host.numpy())
         if self.copied is not None:
             wp.copy(self.poses, self.host)
             wp.record_event(self.copied)
 
     def pose(self, slot: UploadSlot) -> None:
         """Launches the posing of every face and light into ``slot``'s records."""
-        arrays, poses = slot.arrays, (self.rotation, self.pivot, self.translation)
+        arrays = slot.arrays
         wp.launch(kp.pose_faces_kernel, dim=arrays["faces"].shape[0], device=self.device,
-                  inputs=[*self.faces, *self.materials, self.face_group, *poses,
+                  inputs=[*self.faces, *self.materials, self.face_group, self.poses,
                           arrays["faces"], arrays["albedo"], arrays["emission"]])
         wp.launch(kp.pose_lights_kernel, dim=arrays["lights"].shape[0], device=self.device,
-                  inputs=[*self.lights, self.radiance, self.light_group, *poses,
+                  inputs=[*self.lights, self.radiance, self.light_group, self.poses,
                           arrays["lights"]])
 
 
 def upload_posed(device: str, pool: UploadPool, rests: PerRest[RestScene], rest: SceneGeometry,
                  poses: PoseTable) -> WarpScene:
     """The WarpScene of ``rest`` posed by ``poses`` on the device, in a slot of ``pool``: the
-    records ``upload`` of the host's posed geometry would hold, bit for bit."""
+    records ``upload`` of the host's posed geometry would hold, bit for bit.
+
+    Raises:
+        ValueError: the TREE does not fit int32 indices, or the pose table does not fit the
+            rest scene (``PoseTable.check_members``).
+    """
     check_indices(rest)
+    poses.check_members(rest.faces.count, rest.lights.count)
     slot = pool.take(rest, device)
     slot.fill_settings(rest)
     scene_rest = rests.take(rest, poses.layout(), lambda: RestScene(rest, poses, device))

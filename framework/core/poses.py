@@ -20,6 +20,10 @@ class RigidPose(Protocol):
     translation: np.ndarray
 
 
+#: float64 per group in ``PoseTable.rows``: R row-major (9), pivot (3), translation (3).
+POSE_STRIDE = 15
+
+
 @dataclass(frozen=True)
 class PoseTable:
     """Every moving group's pose at one time and the faces and lights each moves: what a
@@ -44,6 +48,27 @@ class PoseTable:
         """What a device's copy of the rest scene depends on besides the scene: the number of
         groups and every face's and light's group."""
         return (self.rotation.shape[0], self.face_group.tobytes(), self.light_group.tobytes())
+
+    def rows(self, out: np.ndarray) -> None:
+        """Writes the G groups' poses into ``out`` ((>= G * POSE_STRIDE,) float64, host), the
+        layout a device's posing kernels read: per group R row-major, pivot, translation."""
+        groups = self.rotation.shape[0]
+        table = out[:groups * POSE_STRIDE].reshape(groups, POSE_STRIDE)
+        table[:, :9] = self.rotation.reshape(groups, 9)
+        table[:, 9:12] = self.pivot
+        table[:, 12:] = self.translation
+
+    def check_members(self, faces: int, lights: int) -> None:
+        """Raises ValueError where the table's members are not one per face and light of a
+        scene of ``faces`` faces and ``lights`` lights, or name a group it does not have."""
+        groups = self.rotation.shape[0]
+        if self.face_group.shape != (faces,) or self.light_group.shape != (lights,):
+            raise ValueError(f"pose table for {self.face_group.shape[0]} faces and "
+                             f"{self.light_group.shape[0]} lights; the rest scene has {faces} "
+                             f"and {lights}")
+        members = np.concatenate([self.face_group, self.light_group])
+        if members.size and int(members.max()) >= groups:
+            raise ValueError(f"pose table names group {int(members.max())} of {groups}")
 
     @classmethod
     def of(cls, poses: list[RigidPose], face_group: np.ndarray, light_group: np.ndarray) -> PoseTable:

@@ -212,10 +212,11 @@ def run_frames(backend: Backend, scenario: AnimatedScenario, frames: int, camera
     if isinstance(warmup, bool) or not isinstance(warmup, int) or warmup < 0:
         raise ValueError(f"warmup: got {warmup!r}, expected an integer >= 0")
     times = [float(t) for t in scenario.animation.times(frames)]
+    rest = None
     if device_posing(backend, posing):
-        return _posed_on_device(backend, scenario, times, camera, mode, warmup, on_frame)
+        rest, pose_ahead = SceneGeometry.build(scenario.scene, scenario.config), False
     for _ in range(warmup):
-        render_frame(backend, scenario, 0.0, camera, mode, timed=False)
+        render_frame(backend, scenario, 0.0, camera, mode, timed=False, rest=rest)
     results = []
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="pose") as poser:
         ahead = {0: poser.submit(pose, scenario, times[0])} if pose_ahead else {}
@@ -226,26 +227,9 @@ def run_frames(backend: Backend, scenario: AnimatedScenario, frames: int, camera
 
         for index, t in enumerate(times):
             result = render_frame(backend, scenario, t, camera, mode, posed=ahead.pop(index, None),
-                                  on_posed=functools.partial(pose_next, index))
+                                  on_posed=functools.partial(pose_next, index), rest=rest)
             result.index = index
             results.append(result)
             if on_frame is not None:
                 on_frame(result)
-    return results
-
-
-def _posed_on_device(backend: Backend, scenario: AnimatedScenario, times: list[float],
-                     camera: Camera, mode: str, warmup: int,
-                     on_frame: Callable[[FrameResult], Any] | None) -> list[FrameResult]:
-    """``run_frames`` with every frame posed on the device from the rest scene's geometry."""
-    rest = SceneGeometry.build(scenario.scene, scenario.config)
-    for _ in range(warmup):
-        render_frame(backend, scenario, 0.0, camera, mode, timed=False, rest=rest)
-    results = []
-    for index, t in enumerate(times):
-        result = render_frame(backend, scenario, t, camera, mode, rest=rest)
-        result.index = index
-        results.append(result)
-        if on_frame is not None:
-            on_frame(result)
     return results

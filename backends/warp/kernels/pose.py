@@ -65,19 +65,30 @@ def posed_point(x: wp.vec3d, r: wp.mat33d, pivot: wp.vec3d, shift: wp.vec3d) -> 
     return (pivot + shift) + rotate(r, x - pivot)
 
 
+#: float64 per group of the pose rows (``framework.core.poses.POSE_STRIDE``).
+POSE_STRIDE = wp.constant(15)
+
+
+@wp.func
+def pose_vector(poses: wp.array(dtype=wp.float64), start: wp.int32) -> wp.vec3d:
+    return wp.vec3d(poses[start], poses[start + 1], poses[start + 2])
+
+
 @wp.func
 def posed_item(index: wp.int32, origin: wp.array(dtype=wp.vec3d), u: wp.array(dtype=wp.vec3d),
                v: wp.array(dtype=wp.vec3d), group: wp.array(dtype=wp.int32),
-               rotation: wp.array(dtype=wp.mat33d), pivot: wp.array(dtype=wp.vec3d),
-               translation: wp.array(dtype=wp.vec3d)):
-    """(origin, u, v) of rest face or light ``index`` in its group's pose (group -1: at rest)."""
+               poses: wp.array(dtype=wp.float64)):
+    """(origin, u, v) of rest face or light ``index`` in its group's pose (group -1: at rest),
+    from the pose rows (``PoseTable.rows``: per group R row-major, pivot, translation)."""
     o = origin[index]
     a = u[index]
     b = v[index]
     g = group[index]
     if g >= 0:
-        r = rotation[g]
-        o = posed_point(o, r, pivot[g], translation[g])
+        p = g * POSE_STRIDE
+        r = wp.mat33d(poses[p], poses[p + 1], poses[p + 2], poses[p + 3], poses[p + 4],
+                      poses[p + 5], poses[p + 6], poses[p + 7], poses[p + 8])
+        o = posed_point(o, r, pose_vector(poses, p + 9), pose_vector(poses, p + 12))
         a = rotate(r, a)
         b = rotate(r, b)
     return o, a, b
@@ -87,8 +98,7 @@ def posed_item(index: wp.int32, origin: wp.array(dtype=wp.vec3d), u: wp.array(dt
 def pose_faces_kernel(origin: wp.array(dtype=wp.vec3d), u: wp.array(dtype=wp.vec3d),
                       v: wp.array(dtype=wp.vec3d), albedo: wp.array(dtype=wp.vec3),
                       emission: wp.array(dtype=wp.vec3), group: wp.array(dtype=wp.int32),
-                      rotation: wp.array(dtype=wp.mat33d), pivot: wp.array(dtype=wp.vec3d),
-                      translation: wp.array(dtype=wp.vec3d), faces: wp.array(dtype=Face),
+                      poses: wp.array(dtype=wp.float64), faces: wp.array(dtype=Face),
                       albedo_out: wp.array(dtype=wp.vec3),
                       emission_out: wp.array(dtype=wp.vec3)):
     """Face f: its rest ``origin``, ``u``, ``v`` (float64) posed by its group's pose (group -1:
@@ -96,7 +106,7 @@ def pose_faces_kernel(origin: wp.array(dtype=wp.vec3d), u: wp.array(dtype=wp.vec
     ``u x v / |u x v|``, tangent ``u / |u|``, bitangent ``n x t``, area, the corners' box); its
     TREE depth (``levels``) stays. Albedo and emission are copied."""
     f = wp.tid()
-    o, a, b = posed_item(f, origin, u, v, group, rotation, pivot, translation)
+    o, a, b = posed_item(f, origin, u, v, group, poses)
     c = cross(a, b)
     area = length(c)
     normal = scaled(c, area)
@@ -129,13 +139,12 @@ def pose_faces_kernel(origin: wp.array(dtype=wp.vec3d), u: wp.array(dtype=wp.vec
 @wp.kernel
 def pose_lights_kernel(origin: wp.array(dtype=wp.vec3d), u: wp.array(dtype=wp.vec3d),
                        v: wp.array(dtype=wp.vec3d), radiance: wp.array(dtype=wp.vec3),
-                       group: wp.array(dtype=wp.int32), rotation: wp.array(dtype=wp.mat33d),
-                       pivot: wp.array(dtype=wp.vec3d), translation: wp.array(dtype=wp.vec3d),
+                       group: wp.array(dtype=wp.int32), poses: wp.array(dtype=wp.float64),
                        lights: wp.array(dtype=AreaLight)):
     """Light l posed as a face is, then its record as ``geometry.light_arrays`` makes it
     (area ``|u x v|``, normal ``u x v / area``, or ``u x v`` for a degenerate light)."""
     index = wp.tid()
-    o, a, b = posed_item(index, origin, u, v, group, rotation, pivot, translation)
+    o, a, b = posed_item(index, origin, u, v, group, poses)
     c = cross(a, b)
     area = length(c)
     divisor = area
