@@ -297,8 +297,9 @@ def gather_into(scene: TorchScene, recoded: Recoded, state: LightState, incident
 
     AR: ``Lin[dst] = sum w Lout[src]`` over RADIANCE links ``- sum w Lin_prev[src]`` over
     ANTIRADIANCE links, by ``index_add_`` (atomic adds on CUDA), or one Triton launch where
-    ``kernels.enabled`` (then only the links below ``count``, 0-dim int64, where given). IV:
-    one link per bin, ``Lin[dst] = w Lout[src]``, ``dmin[dst] = dist``.
+    ``kernels.enabled``; given ``count`` (0-dim int64, a plan's slots), only the links below it
+    add (the kernel skips the others, the eager code adds them with weight 0). IV: one link per
+    bin, ``Lin[dst] = w Lout[src]``, ``dmin[dst] = dist``.
     """
     exitant = state.exitant.view(-1, 3)
     weight = recoded.weight.unsqueeze(1)
@@ -316,6 +317,9 @@ def gather_into(scene: TorchScene, recoded: Recoded, state: LightState, incident
                        exitant, state.incident_prev.view(-1, 3), flat,
                        HAS_COUNT=count is not None)
         return replace(state, incident=incident)
+    if count is not None:
+        valid = slots_below(recoded.weight.shape[0], count, recoded.weight.device)
+        weight = torch.where(valid, recoded.weight, 0.0).unsqueeze(1)
     radiance = (recoded.kind == RADIANCE).unsqueeze(1)
     source = torch.where(radiance, rows(exitant, recoded.src),
                          -rows(state.incident_prev.view(-1, 3), recoded.src))
@@ -390,13 +394,12 @@ def pull(scene: TorchScene, tree: Tree, state: LightState) -> LightState:
 
 
 def valid_slots(slots: PlannedSlots) -> Recoded:
-    """Every slot of a plan's recoded links, those past its count made harmless: AR adds them
-    with weight 0; IV, whose gather writes, repeats slot 0 (a real link when there is one;
-    with none, weight 0 and distance +inf, what an unlinked bin holds). Device ops only."""
+    """IV: every slot of a plan's recoded links, those past its count made harmless: the
+    gather writes, so they repeat slot 0 (a real link when there is one; with none, weight 0
+    and distance +inf, what an unlinked bin holds). Device ops only. (AR's gather takes the
+    count itself, ``gather_into``.)"""
     links = slots.recoded
     valid = slots_below(links.weight.shape[0], slots.count, links.weight.device)
-    if slots.scene.method == "ar":
-        return replace(links, weight=torch.where(valid, links.weight, 0.0), planned=None)
     pick = torch.where(valid, torch.arange(valid.shape[0], device=valid.device), 0)
     some = slots.count > 0
     picked = links.take(pick)
@@ -411,8 +414,8 @@ def bounce_into(scene: TorchScene, tree: Tree, recoded: Recoded, state: LightSta
     Given the ``slots`` ``recoded`` was cut from, it gathers over every slot (``valid_slots``)
     with the plan's scene, so that the tensors it reads are the same from frame to frame."""
     count = None
-    if slots is not None and scene.method == "ar" and kernels.enabled(scene.device):
-        scene, recoded, count = slots.scene, slots.recoded, slots.count  # the kernel skips
+    if slots is not None and scene.method == "ar":
+        scene, recoded, count = slots.scene, slots.recoded, slots.count
     elif slots is not None:
         scene, recoded = slots.scene, valid_slots(slots)
     state = gather_into(scene, recoded, state, incident, state.dmin, count)
