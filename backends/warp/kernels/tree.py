@@ -64,8 +64,14 @@ def close_marks_kernel(scene: SceneData, occupied: wp.array(dtype=wp.int32),
 def patch_count_kernel(marks: wp.array(dtype=wp.int32), compact: wp.array(dtype=wp.int32),
                        num_patches: wp.array(dtype=wp.int32)):
     """One thread: NP from the exclusive scan of the marks."""
+    num_patches[0] = patch_count(marks, compact)
+
+
+@wp.func
+def patch_count(marks: wp.array(dtype=wp.int32), compact: wp.array(dtype=wp.int32)) -> wp.int32:
+    """NP: the exclusive scan of the marks at the last node, plus its mark."""
     last = marks.shape[0] - 1
-    num_patches[0] = compact[last] + marks[last]
+    return compact[last] + marks[last]
 
 
 @wp.kernel
@@ -75,8 +81,7 @@ def planned_patch_count_kernel(marks: wp.array(dtype=wp.int32),
                                overflow: wp.array(dtype=wp.int32)):
     """One thread: NP from the exclusive scan of the marks; the overflow flag raised where NP
     exceeds a plan's patch capacity."""
-    last = marks.shape[0] - 1
-    count = compact[last] + marks[last]
+    count = patch_count(marks, compact)
     num_patches[0] = count
     if count > capacity:
         overflow[0] = 1
