@@ -189,7 +189,7 @@ def test_animate_writes_a_gif_and_the_per_frame_table(tmp_path):
         assert gif.n_frames == 3 and gif.size == (20, 16)
     frames = pd.read_csv(results / "frames.csv")
     assert sorted(frames["frame"].unique()) == [0, 1, 2]
-    assert set(frames["phase"]) == {"scene", "lc", "direct", "it", "render", "frame"}
+    assert set(frames["phase"]) == {"scene", "lc", "direct", "it", "render", "device", "frame"}
     assert (frames["ms"] > 0).all() and (frames["NL"] > 0).all()
     stages = pd.read_csv(results / "stages.csv")
     assert {"oracle", "recode_links", "gather", "render"} <= set(stages["stage"])
@@ -217,7 +217,20 @@ def test_animate_records_where_it_posed_and_checks_the_choice(tmp_path):
                                str(results)])
     assert done.exit_code == 0, done.output
     assert "posed on the host" in done.output
-    assert json.loads((results / "frames.json").read_text())["manifest"]["posing"] == "host"
+    manifest = json.loads((results / "frames.json").read_text())["manifest"]
+    assert manifest["posing"] == "host" and manifest["frame_graph"] is False
+
+
+def test_animate_checks_the_frame_graph_choice(tmp_path):
+    scenario = _write(tmp_path, GOOD)
+    args = ["animate", scenario, "--frames", "2", "--warmup", "0", "--size", "8x8"]
+    wrong = runner.invoke(app, [*args, "--out", str(tmp_path / "w.gif"), "--frame-graph", "yes"])
+    assert wrong.exit_code != 0
+    assert "--frame-graph" in str(wrong.exception) and "'yes'" in str(wrong.exception)
+    refused = runner.invoke(app, [*args, "--out", str(tmp_path / "r.gif"), "--mode", "fast",
+                                  "--frame-graph", "on"])
+    assert refused.exit_code != 0
+    assert "needs frames posed on the device" in str(refused.exception)
 
 
 def test_animate_refuses_mp4_without_an_encoder(tmp_path, monkeypatch):

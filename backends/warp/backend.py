@@ -1,8 +1,7 @@
 """The Warp backend: every stage as Warp kernels (float32) on ``cpu`` or ``cuda:N``.
 
 This class declares the backend and forwards each stage to its module (``refine``, ``tree``,
-``recode``, ``reduce``, ``light``, ``render``); the fused paths are built in ``fast``.
-"""
+``recode``, ``reduce``, ``light``, ``render``); fused paths: ``fast``, frames: ``device_graphs``."""
 
 from __future__ import annotations
 
@@ -12,13 +11,14 @@ from typing import Any
 import warp as wp
 
 from backends.warp import device as warp_device
-from backends.warp import (fast, light, recode, reduce, refine, render, scene, scene_pose,
-                           scene_upload, tree)
+from backends.warp import (device_graphs, fast, light, recode, reduce, refine, render, scene,
+                           scene_pose, scene_upload, tree)
 from backends.warp.scene import WarpScene
 from framework.core.delegate import delegate_stages
 from framework.core.geometry import SceneGeometry
 from framework.core.stages import Backend, Capabilities, DeviceInfo, StageGroup
 from framework.core.timing import Clock, HostClock
+from framework.flow.frame_graph import FrameGraphs
 from framework.flow.recent import PerRest
 
 
@@ -32,15 +32,15 @@ from framework.flow.recent import PerRest
 @delegate_stages(reduce, "write_minimum", "mark_longer_links", "compact_links")
 @delegate_stages(light, "direct_light", "init_light", context=lambda self: (self._light_states,))
 @delegate_stages(light, "gather", "push", "local", "pull", "light_to_host")
-@delegate_stages(render, "render", "render_display", context=lambda self: (self._canvases,))
+@delegate_stages(render, "render", "render_display", "issue_display",
+                 context=lambda self: (self._canvases,))
 class WarpBackend(Backend):
     """NVIDIA Warp kernels, one thread per link or per tree node, float32.
 
     ``fused(LINK_REFINEMENT)`` and ``fused(LINK_CREATION)`` run with preallocated capacities
     and device-side counts; on CUDA the rounds are captured once per scene layout and
     configuration in a CUDA graph and replayed. ``fused(BOUNCE)`` replays a graph of one
-    bounce per light state. ``warmup()`` loads (JIT-compiles) the kernel
-    modules so that the harness can time it apart.
+    bounce per light state; ``frame_graphs()`` a moving scene's whole frame (CUDA).
     """
 
     name = "warp"
@@ -84,25 +84,22 @@ class WarpBackend(Backend):
         return self._peak.in_use()
 
     def release_caches(self) -> None:
-        """Drops the fused paths' plans and graphs, the pooled light states, image buffers and
-        spare scene arrays, and their graphs."""
+        """Drops the fused paths' plans and graphs, the pooled light states, image buffers,
+        spare scene arrays and frame graphs, and their graphs."""
         self._fused = fast.fused_paths(self)
         self._light_states = light.StatePool()
         self._canvases = render.Canvases()
         self._uploads = scene_upload.UploadPool()
         self._rests = PerRest()
+        self._frames = device_graphs.frame_graphs(self.device)
 
     def warmup(self) -> float:
-        """Loads (compiling if not cached) every kernel module of this backend on the device.
-
-        Returns:
-            Seconds taken, host clock (the JIT / module load time, apart from stage times).
-        """
+        """Loads (compiling if not cached) every kernel module on the device; returns the
+        seconds taken, host clock (the JIT / module load time, apart from stage times)."""
         return warp_device.warmup(self._device)
 
     def prepare(self, scene: WarpScene) -> None:
-        """Loads every kernel module on the device (``warmup``); the harness times it as
-        ``build``."""
+        """``warmup``, which the harness times as ``build``."""
         self.warmup()
 
     def copy_probe(self, nbytes: int) -> Callable[[], None]:
@@ -114,6 +111,9 @@ class WarpBackend(Backend):
 
     def fused(self, group: StageGroup) -> Callable[..., Any] | None:
         return self._fused.get(group)
+
+    def frame_graphs(self) -> FrameGraphs | None:
+        return self._frames
 
     def upload(self, geometry: SceneGeometry) -> WarpScene:
         return scene_upload.upload(geometry, self.device, self._uploads)

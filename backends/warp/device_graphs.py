@@ -8,6 +8,10 @@ kernel. The first time it runs directly, so arrays met once (a staged run's new 
 cost no capture. A key holds every device address, array length and scalar the launches were
 issued with (``arrays_key`` and the objects' ``graph_key``), so a replay reads exactly the
 arrays it was given. On the CPU the launches always run directly.
+
+A frame of a moving scene may be captured whole (``framework.flow.frame_graph``, ``FrameCapture``
+below): each run then notes its key to the frame's trace and, while the frame is being captured,
+issues its launches inline (a graph cannot be launched into a stream under capture).
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from collections.abc import Callable, Hashable
 
 import warp as wp
 
+from framework.flow import frame_graph
 from framework.flow.capture import SecondUse, collector_paused
 
 
@@ -45,7 +50,8 @@ class Graphs:
             key: everything the launches depend on (addresses, lengths, scalars).
             issue: makes the launches; allocates nothing and reads nothing to the host.
         """
-        if not wp.get_device(device).is_cuda:
+        frame_graph.note(key, issue)  # the closure holds the arrays the launches read
+        if frame_graph.inlined() or not wp.get_device(device).is_cuda:
             issue()
             return
         self.uses.run(key, issue, lambda: _captured(device, issue),
@@ -55,8 +61,35 @@ class Graphs:
         return len(self.uses)
 
 
-def _captured(device: str, issue: Callable[[], None]) -> object:
+def _captured(device: str, issue: Callable[[], object]) -> object:
     """The graph of ``issue()``'s launches on ``device`` (captured, not run)."""
     with collector_paused(), wp.ScopedCapture(device=device) as capture:
         issue()
     return capture.graph
+
+
+class FrameCapture:
+    """The primitives of ``FrameGraphs`` on one CUDA device: capture, launch, and the wait for
+    the last launch (an event recorded after it)."""
+
+    def __init__(self, device: str):
+        self.device = device
+        self.launched = wp.Event(device)
+
+    def capture(self, issue: Callable[[], object]) -> object:
+        return _captured(self.device, issue)
+
+    def launch(self, graph: object) -> None:
+        wp.capture_launch(graph)
+        wp.record_event(self.launched)
+
+    def finished(self) -> None:
+        wp.synchronize_event(self.launched)
+
+
+def frame_graphs(device: str) -> frame_graph.FrameGraphs | None:
+    """New frame graphs on ``device`` (CUDA), or None on the CPU (no graphs there)."""
+    if not wp.get_device(device).is_cuda:
+        return None
+    primitives = FrameCapture(device)
+    return frame_graph.FrameGraphs(primitives.capture, primitives.launch, primitives.finished)

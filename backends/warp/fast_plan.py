@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import warp as wp
 
+from backends.warp.device_graphs import arrays_key
 from backends.warp.kernels import recode as kr
 from backends.warp.kernels import reduce as kv
 from backends.warp.kernels import refine as kf
@@ -21,6 +22,7 @@ from backends.warp.scene import (WarpLinks, WarpRecoded, WarpScene, WarpTree, de
                                  empty_links, root_links)
 from framework.core.switches import Switch
 from framework.flow.capacity import STATUS_WORDS, CapacityPlan, ReplayStatus
+from framework.flow import frame_graph
 from framework.flow.capture import collector_paused
 
 #: How a planned round runs: one fused pass (``kernels.rounds``) or oracle, scan and refine;
@@ -213,7 +215,8 @@ class RefinementPlan:
         """``replay`` without the wait: the scene's arrays copied in, the plan launched and, on
         CUDA, its status copied to the pinned host words, all enqueued on the device's stream."""
         wp.copy(self.data.faces, scene.data.faces)
-        if self.graph is not None:
+        frame_graph.note(("plan", id(self), *arrays_key(scene.data.faces)), self)
+        if self.graph is not None and not frame_graph.inlined():
             wp.capture_launch(self.graph)
         else:
             self.record()

@@ -10,6 +10,7 @@ captured on them, so a frame allocates nothing and reads only its pixels to the 
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,6 +23,7 @@ from backends.warp.scene import WarpScene, WarpTree
 from framework.core.image import GAMMA, camera_rays
 from framework.core.scene import Camera
 from framework.core.stages import RenderOptions
+from framework.flow import frame_graph
 from framework.flow.recent import Recent
 
 
@@ -104,10 +106,25 @@ def render_display(canvases: Canvases, scene: WarpScene, tree: WarpTree, state: 
                    camera: Camera, options: RenderOptions, exposure: float = 1.0) -> np.ndarray:
     """``render`` tone-mapped on the device (``tone_map_kernel``): (height, width, 3) uint8 on
     the host, a quarter of the bytes of the radiance."""
+    return issue_display(canvases, scene, tree, state, camera, options, exposure)()
+
+
+def issue_display(canvases: Canvases, scene: WarpScene, tree: WarpTree, state: WarpLight,
+                  camera: Camera, options: RenderOptions,
+                  exposure: float = 1.0) -> Callable[[], np.ndarray]:
+    """``render_display`` enqueued, the copy of its pixels to the canvas's pinned host memory
+    included (on CUDA; nothing waits): returns the function that waits for the pixels and
+    returns a (height, width, 3) uint8 host copy of them."""
     canvas = _render_image(canvases, scene, tree, state, camera, options, float(exposure))
     if canvas.host is not None:
         wp.copy(canvas.host, canvas.pixels)
-        wp.synchronize_stream(canvas.pixels.device.stream)
-    # a copy the canvas does not hold: the next render of this size overwrites the canvas
-    pixels = (canvas.host if canvas.host is not None else canvas.pixels).numpy().copy()
-    return pixels.reshape(camera.height, camera.width, 3)
+    frame_graph.note(("pixels", *arrays_key(canvas.pixels, canvas.host)), canvas)
+
+    def read() -> np.ndarray:
+        if canvas.host is not None:
+            wp.synchronize_stream(canvas.pixels.device.stream)
+        # a copy the canvas does not hold: the next render of this size overwrites the canvas
+        pixels = (canvas.host if canvas.host is not None else canvas.pixels).numpy().copy()
+        return pixels.reshape(camera.height, camera.width, 3)
+
+    return read

@@ -17,11 +17,13 @@ import weakref
 import numpy as np
 import warp as wp
 
+from backends.warp.device_graphs import arrays_key
 from backends.warp.kernels import pose as kp
 from backends.warp.scene import WarpScene
 from backends.warp.scene_upload import UploadPool, UploadSlot, check_indices
 from framework.core.geometry import SceneGeometry
 from framework.core.poses import POSE_STRIDE, PoseTable
+from framework.flow import frame_graph
 from framework.flow.recent import PerRest
 
 
@@ -61,12 +63,22 @@ class RestScene:
         again, for the copy before)."""
         if poses.rotation.shape[0] == 0:
             return
-        if self.copied is not None:
-            wp.synchronize_event(self.copied)
-        poses.rows(self.host.numpy())
+        frame_graph.note(("poses", *arrays_key(self.poses, self.host)), self)
+        if frame_graph.inlined():  # a frame graph copies the staging that each replay writes
+            frame_graph.host_input(self.write)
+            wp.copy(self.poses, self.host)
+            return
+        self.write(poses)
         if self.copied is not None:
             wp.copy(self.poses, self.host)
             wp.record_event(self.copied)
+
+    def write(self, poses: PoseTable) -> None:
+        """``poses``' rows into the host staging (the device's pose array on the CPU), once
+        the copy of the staging before has run."""
+        if self.copied is not None:
+            wp.synchronize_event(self.copied)
+        poses.rows(self.host.numpy())
 
     def pose(self, slot: UploadSlot) -> None:
         """Launches the posing of every face and light into ``slot``'s records."""

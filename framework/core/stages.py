@@ -222,6 +222,11 @@ class Backend(abc.ABC):
         Results of a fused path may live in buffers that the next call reuses."""
         return None
 
+    def frame_graphs(self) -> Any:
+        """This backend's ``framework.flow.frame_graph.FrameGraphs`` (a moving scene's frames
+        posed on the device, each replayed as one graph), or None where it has none (default)."""
+        return None
+
     # ----- link creation (ALGORITHM.md section 4) ---------------------------------------------
     @abc.abstractmethod
     def upload(self, geometry: SceneGeometry) -> Any:
@@ -356,3 +361,12 @@ class Backend(abc.ABC):
         from framework.core.image import tone_map
 
         return tone_map(self.render(scene, tree, light, camera, options), exposure)
+
+    def issue_display(self, scene: Any, tree: Any, light: Any, camera: Camera,
+                      options: RenderOptions, exposure: float = 1.0) -> Callable[[], np.ndarray]:
+        """``render_display`` issued without waiting for its pixels: returns a function that
+        waits for them and returns them, (height, width, 3) uint8 on the host. A backend with
+        ``frame_graphs`` issues the render and the copy of its pixels into host memory here (no
+        wait: a frame's graph holds them); by default the pixels are made at once."""
+        pixels = self.render_display(scene, tree, light, camera, options, exposure)
+        return lambda: pixels

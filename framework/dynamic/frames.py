@@ -5,16 +5,19 @@ the host geometry (posed a frame ahead on a host thread by ``run_frames``), uplo
 compact tree (``framework.flow.pipeline.create_links``), direct light and K bounces
 (``framework.flow.transport.transport``), then the backend's ``render_display`` (render and
 tone mapping). In fast mode, where a backend's plans allow it, link creation's counts are read
-after the pixels (``framework.flow.deferred``), so that the frame waits on the device once.
-Stage times come from the backend's clock through ``StageTimer``; the whole
-frame is also timed on the host (``perf_counter`` after a synchronisation), which is what the
-frame rate is computed from.
+after the pixels (``framework.flow.deferred``), so that the frame waits on the device once; and
+where the backend has frame graphs and poses on the device, the whole frame is one graph
+replay (``framework.flow.frame_graph``), whose stages are then not timed apart. Stage times come
+from the backend's clock through ``StageTimer``; the whole frame is also timed on the host
+(``perf_counter`` after a synchronisation), which is what the frame rate is computed from.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
+import gc
+import math
 import time
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -31,13 +34,18 @@ from framework.core.stages import Backend, RenderOptions, Stage, StageGroup
 from framework.core.timing import StageTimer
 from framework.dynamic.animated import AnimatedScenario
 from framework.flow.deferred import PendingCreation, start_link_creation
+from framework.flow.frame_graph import FrameGraphs, Same
 from framework.flow.pipeline import create_links
 from framework.flow.transport import transport
 
 HOST_TIMING = "host_perf_counter"
-PHASES = ("scene", "lc", "direct", "it", "render", "frame")
+PHASES = ("scene", "lc", "direct", "it", "render", "device", "frame")
 #: Where a frame is posed (``device_posing``).
 POSING = ("auto", "host", "device")
+#: Whether a frame is one graph replay (``frame_graphs``).
+FRAME_GRAPH = ("auto", "on", "off")
+#: The phases a frame graph does not time apart.
+_IN_GRAPH = ("lc", "direct", "it", "render")
 _DIRECT = {str(Stage.DIRECT_LIGHT), str(Stage.INIT_LIGHT)}
 _IT = {str(Stage.GATHER), str(Stage.PUSH), str(Stage.LOCAL), str(Stage.PULL),
        str(StageGroup.BOUNCE)}
@@ -65,8 +73,10 @@ class FrameResult:
         stages: stage -> ms on the backend's clock (``timing`` names the clock), summed over
             the stage's calls (refinement rounds, bounces); ``calls`` counts them.
         phases: phase -> ms, for PHASES: ``scene`` (host pose and geometry arrays), ``lc``,
-            ``direct``, ``it``, ``render`` (sums of their stages) and ``frame`` (host wall time of
-            the whole frame, tone mapping included).
+            ``direct``, ``it``, ``render`` (sums of their stages; NaN in a frame graph, which
+            does not time them apart), ``device`` (the frame's device time: their sum, or the
+            frame graph's from its launch to its pixels) and ``frame`` (host wall time of the
+            whole frame, tone mapping included).
         counts: NP, NL of the frame.
         pixels: (height, width, 3) uint8 sRGB image.
     """
@@ -88,10 +98,10 @@ def frame_camera(scenario: AnimatedScenario) -> Camera:
 
 
 def _phases(stages: dict[str, float]) -> dict[str, float]:
-    totals = {name: 0.0 for name in ("lc", "direct", "it", "render")}
+    totals = {name: 0.0 for name in _IN_GRAPH}
     for stage, ms in stages.items():
         totals[phase_of(stage)] += ms
-    return totals
+    return {**totals, "device": sum(totals.values())}
 
 
 def pose(scenario: AnimatedScenario, t: float) -> SceneGeometry:
@@ -115,10 +125,37 @@ def device_posing(backend: Backend, posing: str = "auto") -> bool:
     return posing != "host" and declared
 
 
+def frame_graphs(backend: Backend, mode: str, posing: str = "auto",
+                 graph: str = "auto") -> FrameGraphs | None:
+    """The backend's frame graphs where each frame is to be one graph replay: ``graph`` ``on``,
+    or ``auto`` where the frames are fast, posed on the device (``device_posing``) and the
+    backend has them (``Backend.frame_graphs``); None for ``off`` or where ``auto`` finds one
+    of those missing.
+
+    Raises:
+        ConfigError: ``graph`` is none of FRAME_GRAPH, or ``on`` where one of those is missing
+            (the message names it); ``posing`` as ``device_posing`` raises.
+    """
+    if graph not in FRAME_GRAPH:
+        raise ConfigError("frames", "frame_graph", graph, f"one of {list(FRAME_GRAPH)}")
+    on_device = device_posing(backend, posing)
+    if graph == "off":
+        return None
+    graphs = backend.frame_graphs()
+    missing = ("fast mode" if mode != "fast" else
+               "frames posed on the device" if not on_device else
+               f"frame graphs, which {backend.name} on {backend.device} has not"
+               if graphs is None else None)
+    if missing is not None and graph == "on":
+        raise ConfigError("frames", "frame_graph", graph, f"auto or off: it needs {missing}")
+    return None if missing is not None else graphs
+
+
 def render_frame(backend: Backend, scenario: AnimatedScenario, t: float, camera: Camera,
                  mode: str = "staged", timed: bool = True, posed: Future | None = None,
                  on_posed: Callable[[], Any] | None = None,
-                 rest: SceneGeometry | None = None) -> FrameResult:
+                 rest: SceneGeometry | None = None,
+                 graphs: FrameGraphs | None = None) -> FrameResult:
     """Builds, lights and renders the scene at time ``t`` (s) from scratch on ``backend``.
 
     Args:
@@ -135,6 +172,8 @@ def render_frame(backend: Backend, scenario: AnimatedScenario, t: float, camera:
             (``Backend.upload_posed`` of the groups' poses, ``device_posing``); the ``scene``
             phase is then the host's pose table and ``upload`` the posing.
     """
+    if graphs is not None:
+        return _graphed_frame(backend, graphs, scenario, t, camera, mode, rest)
     start = time.perf_counter()
     timer = StageTimer(backend.clock(), enabled=timed)
     if rest is not None:
@@ -163,20 +202,65 @@ def render_frame(backend: Backend, scenario: AnimatedScenario, t: float, camera:
                        pixels=pixels)
 
 
-def _light_and_render(backend: Backend, scenario: AnimatedScenario, creation: Any,
-                      camera: Camera, timer: StageTimer, mode: str,
-                      on_posed: Callable[[], Any] | None = None) -> np.ndarray:
+def _graphed_frame(backend: Backend, graphs: FrameGraphs, scenario: AnimatedScenario, t: float,
+                   camera: Camera, mode: str, rest: SceneGeometry) -> FrameResult:
+    """``render_frame`` as one graph replay of ``graphs`` (from the key's third use on: the
+    first runs directly, the second is captured): posing from the poses of ``t``, link creation,
+    light, render and the copies of the pixels and the status to the host, then one wait. The
+    stages are not timed apart; ``device`` is the device's time from the frame's start to its
+    pixels. A replay that overflowed its plan forgets the graph and runs the frame again."""
+    start = time.perf_counter()
+    poses = scenario.animation.poses(t)
+    posed_at = time.perf_counter()
+    timer, clock = StageTimer(backend.clock(), enabled=False), backend.clock()
+    settings = scenario.render
+    key = ("frame", Same(rest), poses.layout(), camera, settings.smooth, settings.exposure,
+           scenario.bounces, mode)
+
+    def issue() -> tuple[Any, Callable[[], np.ndarray]]:
+        scene = backend.upload_posed(rest, poses)
+        started = start_link_creation(backend, rest, timer, mode, scene)
+        return started, _light_and_issue(backend, scenario, started, camera, timer, mode)
+
+    begin = clock.mark()
+    started, read = graphs.run(key, issue, poses)
+    end = clock.mark()
+    pixels = read()
+    creation = started.settle() if isinstance(started, PendingCreation) else started
+    if creation is None:  # the plan overflowed: the frame again, on the regrown plan
+        graphs.forget(key)
+        creation = create_links(backend, rest, timer, mode, started.scene)
+        pixels = _light_and_render(backend, scenario, creation, camera, timer, mode)
+        end = clock.mark()
+    backend.synchronize()
+    finish = time.perf_counter()
+    phases = {"scene": (posed_at - start) * 1e3, **{name: math.nan for name in _IN_GRAPH},
+              "device": clock.elapsed_ms(begin, end), "frame": (finish - start) * 1e3}
+    return FrameResult(index=-1, t=float(t), stages={}, calls={}, phases=phases,
+                       timing=clock.method, counts=creation.counts, pixels=pixels)
+
+
+def _light_and_issue(backend: Backend, scenario: AnimatedScenario, creation: Any,
+                     camera: Camera, timer: StageTimer, mode: str,
+                     on_posed: Callable[[], Any] | None = None) -> Callable[[], np.ndarray]:
     """Direct light, the bounces and the render of ``creation`` (a LinkCreation or a
-    PendingCreation); ``on_posed`` is called once the light transport is issued. Returns the
-    (height, width, 3) uint8 pixels."""
+    PendingCreation) issued; ``on_posed`` is called once the light transport is issued. Returns
+    the function that waits for the (height, width, 3) uint8 pixels (``Backend.issue_display``)."""
     light = transport(backend, creation.scene, creation.tree, creation.recoded,
                       scenario.bounces, timer, mode)
     if on_posed is not None:
         on_posed()
     options = RenderOptions(smooth=scenario.render.smooth)
     with timer.measure(Stage.RENDER):
-        return backend.render_display(creation.scene, creation.tree, light.light, camera,
-                                      options, scenario.render.exposure)
+        return backend.issue_display(creation.scene, creation.tree, light.light, camera,
+                                     options, scenario.render.exposure)
+
+
+def _light_and_render(backend: Backend, scenario: AnimatedScenario, creation: Any,
+                      camera: Camera, timer: StageTimer, mode: str,
+                      on_posed: Callable[[], Any] | None = None) -> np.ndarray:
+    """``_light_and_issue``'s pixels, waited for."""
+    return _light_and_issue(backend, scenario, creation, camera, timer, mode, on_posed)()
 
 
 def prepare_ms(backend: Backend, scenario: AnimatedScenario) -> float:
@@ -194,7 +278,8 @@ def prepare_ms(backend: Backend, scenario: AnimatedScenario) -> float:
 def run_frames(backend: Backend, scenario: AnimatedScenario, frames: int, camera: Camera,
                mode: str = "staged", warmup: int = 1,
                on_frame: Callable[[FrameResult], Any] | None = None,
-               pose_ahead: bool = True, posing: str = "auto") -> list[FrameResult]:
+               pose_ahead: bool = True, posing: str = "auto",
+               frame_graph: str = "auto") -> list[FrameResult]:
     """``warmup`` untimed frames at t = 0, then ``frames`` timed frames over one loop.
 
     Args:
@@ -205,18 +290,41 @@ def run_frames(backend: Backend, scenario: AnimatedScenario, frames: int, camera
             either way.
         posing: ``auto``, ``host`` or ``device`` (``device_posing``): posed on the device, a
             frame needs no host geometry, and nothing is posed ahead.
+        frame_graph: ``auto``, ``on`` or ``off`` (``frame_graphs``): each frame one graph
+            replay, its stages not timed apart (the warm-up frames capture it).
+
+    The timed frames run with the objects made before them frozen (``gc.freeze``, undone at
+    the end): a full collection over every object the libraries and the warm-up made can take
+    milliseconds (one frame of a 1.2 ms Warp run on an H100 once took 6.5 ms in its host pose
+    step, most likely such a collection); frozen, the collector visits only the frames' objects.
+
     Raises:
         ValueError: ``frames`` < 1 or ``warmup`` < 0.
-        ConfigError: ``posing`` is not allowed (``device_posing``).
+        ConfigError: ``posing`` or ``frame_graph`` is not allowed (``device_posing``,
+            ``frame_graphs``).
     """
     if isinstance(warmup, bool) or not isinstance(warmup, int) or warmup < 0:
         raise ValueError(f"warmup: got {warmup!r}, expected an integer >= 0")
     times = [float(t) for t in scenario.animation.times(frames)]
-    rest = None
+    rest, graphs = None, frame_graphs(backend, mode, posing, frame_graph)
     if device_posing(backend, posing):
         rest, pose_ahead = SceneGeometry.build(scenario.scene, scenario.config), False
     for _ in range(warmup):
-        render_frame(backend, scenario, 0.0, camera, mode, timed=False, rest=rest)
+        render_frame(backend, scenario, 0.0, camera, mode, timed=False, rest=rest, graphs=graphs)
+    gc.collect()
+    gc.freeze()
+    try:
+        return _timed_frames(backend, scenario, times, camera, mode, on_frame, pose_ahead, rest,
+                             graphs)
+    finally:
+        gc.unfreeze()
+
+
+def _timed_frames(backend: Backend, scenario: AnimatedScenario, times: list[float],
+                  camera: Camera, mode: str, on_frame: Callable[[FrameResult], Any] | None,
+                  pose_ahead: bool, rest: SceneGeometry | None,
+                  graphs: FrameGraphs | None) -> list[FrameResult]:
+    """``run_frames``' timed frames at ``times``."""
     results = []
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="pose") as poser:
         ahead = {0: poser.submit(pose, scenario, times[0])} if pose_ahead else {}
@@ -227,7 +335,8 @@ def run_frames(backend: Backend, scenario: AnimatedScenario, frames: int, camera
 
         for index, t in enumerate(times):
             result = render_frame(backend, scenario, t, camera, mode, posed=ahead.pop(index, None),
-                                  on_posed=functools.partial(pose_next, index), rest=rest)
+                                  on_posed=functools.partial(pose_next, index), rest=rest,
+                                  graphs=graphs)
             result.index = index
             results.append(result)
             if on_frame is not None:

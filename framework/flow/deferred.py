@@ -22,6 +22,7 @@ from typing import Any, Protocol, runtime_checkable
 from framework.core.geometry import SceneGeometry
 from framework.core.stages import Backend, Stage, StageGroup
 from framework.core.timing import StageTimer
+from framework.flow import frame_graph
 from framework.flow.capacity import PlannedLinkCreation, ReplayStatus
 from framework.flow.pipeline import LinkCreation, Mode, create_links, fused_creation, select_fused
 
@@ -79,6 +80,7 @@ def start_link_creation(backend: Backend, geometry: SceneGeometry, timer: StageT
     fused = select_fused(backend, mode, StageGroup.LINK_CREATION)
     plan = fused.cached(scene) if isinstance(fused, PlannedLinkCreation) else None
     if not isinstance(plan, DeferredPlan):
+        frame_graph.refuse("link creation reads its counts (no plan issued apart from them)")
         return create_links(backend, geometry, timer, mode, scene)
     with timer.measure(StageGroup.LINK_CREATION):
         plan.issue(scene)

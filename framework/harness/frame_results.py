@@ -1,7 +1,8 @@
 """Per-frame results of ``linkbench animate``: tidy tables and the frame-rate summary.
 
 A results directory holds, written atomically and never overwritten:
-    frames.csv    one row per frame x phase (scene, lc, direct, it, render, frame): ms, NP, NL
+    frames.csv    one row per frame x phase (scene, lc, direct, it, render, device, frame) the
+                  frame timed: ms, NP, NL
     stages.csv    one row per frame x stage, with the stage's phase
     frames.json   schema version, manifest (command, scenario, environment), summary, both tables
 
@@ -45,11 +46,14 @@ def _keys(context: dict[str, Any], result: FrameResult) -> dict[str, Any]:
 
 
 def frame_rows(context: dict[str, Any], results: list[FrameResult]) -> pd.DataFrame:
-    """The frames table (FRAME_COLUMNS): one row per frame x phase. ``context`` holds the
-    KEY_COLUMNS other than frame and t."""
+    """The frames table (FRAME_COLUMNS): one row per frame x phase that the frame timed (a
+    frame graph times no ``lc``, ``direct``, ``it`` or ``render`` apart: NaN, no row).
+    ``context`` holds the KEY_COLUMNS other than frame and t."""
     rows = []
     for result in results:
         for phase in PHASES:
+            if np.isnan(result.phases[phase]):
+                continue
             timing = HOST_TIMING if phase in ("scene", "frame") else result.timing
             rows.append({**_keys(context, result), "phase": phase, "ms": result.phases[phase],
                          "timing": timing, "NP": result.counts.num_patches,

@@ -36,8 +36,8 @@ from framework.core.registry import create_backend, get_backend, resolve_devices
 from framework.core.scene import check_image_size
 from framework.core.stages import target_label
 from framework.dynamic.animated import AnimatedScenario
-from framework.dynamic.frames import (POSING, FrameResult, device_posing, frame_camera,
-                                     prepare_ms, run_frames)
+from framework.dynamic.frames import (FRAME_GRAPH, POSING, FrameResult, device_posing,
+                                     frame_camera, frame_graphs, prepare_ms, run_frames)
 from framework.dynamic.movie import check_encoder, write_movie
 from framework.flow.pipeline import MODES
 from framework.harness.animation_file import load_animated_scenario
@@ -68,7 +68,7 @@ ModeOpt = Annotated[str, typer.Option("--mode", help="staged or fast.")]
 WarmupOpt = Annotated[int, typer.Option("--warmup", min=0, help="Untimed frames first.")]
 MAX_FRAMES = 100_000  # frames are kept for the movie; the memory estimate counts them too
 PHASE_LABELS = {"scene": "scene (host)", "lc": "LC", "direct": "direct light", "it": "IT",
-                "render": "render", "frame": "frame"}
+                "render": "render", "device": "device", "frame": "frame"}
 
 
 def with_overrides(scenario: AnimatedScenario, bounces: int | None, push_down: int | None,
@@ -148,6 +148,10 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
             posing: Annotated[str, typer.Option(
                 "--posing", metavar="auto|host|device", help="Pose each frame on the device "
                 "from the groups' poses (auto: where the backend can) or on the host.")] = "auto",
+            frame_graph: Annotated[str, typer.Option(
+                "--frame-graph", metavar="auto|on|off", help="Replay each fast frame posed on "
+                "the device as one graph (auto: where the backend can); its stages are then "
+                "not timed apart: off times them.")] = "auto",
             ) -> None:
     """Animate a fully dynamic scene: every frame rebuilds links, tree, direct light and K
     bounces, then renders. Writes the animation and per-frame times (CSV + JSON); reports the
@@ -156,6 +160,9 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
         raise ConfigError("command line", "--mode", mode, f"one of {list(MODES)}")
     if posing not in POSING:
         raise ConfigError("command line", "--posing", posing, f"one of {list(POSING)}")
+    if frame_graph not in FRAME_GRAPH:
+        raise ConfigError("command line", "--frame-graph", frame_graph,
+                          f"one of {list(FRAME_GRAPH)}")
     if frames is not None and (frames < 1 or frames > MAX_FRAMES):
         raise ConfigError("command line", "--frames", frames, f"an integer in [1, {MAX_FRAMES}]")
     loaded = load_animated_scenario(resolve(scenario_file, scenes=True), frames=frames,
@@ -166,24 +173,27 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
     check_animation_outputs(out, results, force, scenario.playback_fps, scenario.source)
     chosen = create_backend(backend, device)
     on_device = device_posing(chosen, posing)
+    graphed = frame_graphs(chosen, mode, posing, frame_graph) is not None
     count = frames or scenario.frames
     console = make_console()
     console.print(f"{scenario.name}: {scenario.config.label()} K={scenario.bounces} "
                   f"{scenario.render.width}x{scenario.render.height}, {count} frames on "
                   f"{target_label(backend, device)}, posed on the "
-                  f"{'device' if on_device else 'host'}")
+                  f"{'device' if on_device else 'host'}"
+                  f"{', each frame one graph' if graphed else ''}")
     build = prepare_ms(chosen, scenario)
     with _progress(console) as progress:
         task = progress.add_task("frames", total=count, last="")
         done = run_frames(chosen, scenario, count, frame_camera(scenario), mode, warmup,
                           on_frame=lambda r: progress.update(task, advance=1, last=_last(r)),
-                          pose_ahead=pose_ahead, posing=posing)
+                          pose_ahead=pose_ahead, posing=posing, frame_graph=frame_graph)
     context = context_of(results.name, scenario, backend, device)
     table = frame_rows(context, done)
     summary = summarize(table, build, warmup)
     manifest = {"command": shlex.join(["linkbench", *sys.argv[1:]]), "scenario": str(scenario_file),
                 "mode": mode, "pose_ahead": pose_ahead and not on_device,
-                "posing": "device" if on_device else "host", "output": str(out),
+                "posing": "device" if on_device else "host", "frame_graph": graphed,
+                "output": str(out),
                 "playback_fps": scenario.playback_fps, "environment": environment()}
     # The movie first: should it fail, no results are left behind to refuse a re-run.
     movie = write_movie(out, [r.pixels for r in done], scenario.playback_fps, force)
