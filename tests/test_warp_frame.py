@@ -110,7 +110,8 @@ def test_the_frames_of_a_moving_scene_replay_one_graph_per_stage(device, monkeyp
     monkeypatch.setattr(Graphs, "run", recording)
     scenario = _scenario(5)
     backend = WarpBackend(device)
-    frames = run_frames(backend, scenario, 5, frame_camera(scenario), "fast", warmup=1)
+    frames = run_frames(backend, scenario, 5, frame_camera(scenario), "fast", warmup=1,
+                        frame_graph="off")  # each stage its own graph (test_frame_graphs: one)
     assert len({f.counts.num_patches for f in frames}) > 1, "NP should vary over the frames"
     per_frame = 3 + scenario.bounces
     timed = keys[per_frame:]
