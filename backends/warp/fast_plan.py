@@ -107,21 +107,22 @@ class RefinementPlan:
 
     def _share_memory(self, queue_slots: int, per_link: int) -> None:
         """The refinement's queues and, three-pass, its per-link decisions, counts and offsets
-        (``per_link`` each), and the arrays of ``after_refinement``, in one ``PhaseMemory``."""
+        (``per_link`` each), and the phases of ``after_refinement``, in one ``PhaseMemory``."""
         refinement = [(f"queue{k}.{end}", queue_slots, wp.int32) for k in range(2)
                       for end in ("sender", "receiver")]
         refinement += [("decision", per_link, wp.int32), ("counts", per_link, wp.vec2i),
                        ("offsets", per_link, wp.vec2i)]
         after = self.after_refinement()
-        self.memory = PhaseMemory(self.device, [refinement, after])
+        self.memory = PhaseMemory(self.device, [refinement, *after])
         arrays = self.memory.arrays
         self.queues = [WarpLinks(arrays[f"queue{k}.sender"], arrays[f"queue{k}.receiver"],
                                  device_int(0, self.device), 0) for k in range(2)]
-        for name in ("decision", "counts", "offsets", *(part[0] for part in after)):
+        for name in ("decision", "counts", "offsets", *(p[0] for phase in after for p in phase)):
             setattr(self, name, arrays[name])
 
-    def after_refinement(self) -> list[Part]:
-        """The arrays used only after the refinement rounds (none for a refinement alone)."""
+    def after_refinement(self) -> list[list[Part]]:
+        """The phases after the refinement rounds, each its arrays used in no other phase
+        (none for a refinement alone)."""
         return []
 
     def _build(self) -> None:
@@ -254,8 +255,6 @@ class LinkCreationPlan(RefinementPlan):
         self.iv = scene.geometry.config.method == "iv"
         self.patch_capacity = capacities.patches
         self.occupied = wp.zeros(self.tree_size, dtype=wp.int32, device=device)
-        self.marks = wp.empty(self.tree_size, dtype=wp.int32, device=device)
-        self.scanned = wp.empty(self.tree_size, dtype=wp.int32, device=device)
         self.tree = WarpTree(*(wp.empty(self.tree_size, dtype=wp.int32, device=device)
                                for _ in range(5)), count=wp.zeros(1, dtype=wp.int32,
                                                                   device=device))
@@ -270,12 +269,20 @@ class LinkCreationPlan(RefinementPlan):
         self.bin_ends = wp.empty(bins if self.segmented else 0, dtype=wp.int32, device=device)
         super().__init__(scene, capacities)
 
-    def after_refinement(self) -> list[Part]:
-        """The push-down scratch (a segmented recode's bins; three-pass IV's flags and
-        offsets) and the IV minimum per bin, over the refinement's memory."""
+    def after_refinement(self) -> list[list[Part]]:
+        """Over the refinement's memory: the topology's marks and their scan (T each); the
+        scratch pair of the push-down rounds and a segmented recode; the IV minimum per bin
+        with the reduction's flags and offsets. One-pass IV keeps its reduction's flags in no
+        array, so its minimum is a phase apart from the scratch (at 256 bins, A_min 1/1024
+        without push-down and with the atomic gather: no scratch at all)."""
         bins = self.patch_capacity * self.half if self.iv else 1
-        return [("scratch", self.final_slots, wp.int32),
-                ("scratch_offsets", self.final_slots, wp.int32), ("minimum", bins, wp.uint64)]
+        flags_in_scratch = self.iv and not self.one_pass
+        uses = bool(self.pushed) or self.segmented or flags_in_scratch
+        slots = self.final_slots if uses else 0
+        tree = [("marks", self.tree_size, wp.int32), ("scanned", self.tree_size, wp.int32)]
+        scratch = [("scratch", slots, wp.int32), ("scratch_offsets", slots, wp.int32)]
+        minimum = [("minimum", bins, wp.uint64)]
+        return [tree, *([scratch + minimum] if flags_in_scratch else [scratch, minimum])]
 
     def record(self) -> None:
         self.record_start()
