@@ -18,6 +18,7 @@ from framework.core.registry import create_backend
 from framework.dynamic.frames import frame_camera, frame_graphs
 from framework.flow import frame_graph
 from framework.flow.frame_graph import FrameGraphs
+from framework.flow.recent import Recent
 from framework.harness.animation_file import load_animated_scenario
 from tests.conftest import ROOT
 
@@ -40,9 +41,11 @@ class Toy:
 
     def capture(self, issue) -> list:
         self.recording = []
-        issue()
-        graph, self.recording = self.recording, None
-        return graph
+        try:  # a capture ends however its work ends (as wp.ScopedCapture does)
+            issue()
+            return self.recording
+        finally:
+            self.recording = None
 
     def launch(self, graph: list) -> None:
         for fn in graph:
@@ -112,11 +115,37 @@ def test_a_refused_run_is_not_captured_after_and_the_next_runs_are():
     assert out[-1] == 10 and graphs.direct == 3 and len(graphs) == 0
 
 
+def test_a_capture_that_would_make_a_device_object_stops_and_the_frame_runs_directly():
+    """A cache miss under capture (the previous frame's slot still held elsewhere) raises
+    CaptureRefused before anything is made; the frame runs directly, the cache holds only what
+    direct runs made, and the outputs are right."""
+    toy, staging, out = Toy(), [0], []
+    graphs, slots = toy.graphs(), Recent(8)
+
+    def frame(value):
+        issue = _toy_frame(toy, staging, out, value)
+
+        def run():
+            slots.take(value, lambda: f"slot {value}")  # each frame a new slot
+            return issue()
+        return run
+
+    for value in (1, 2, 3):
+        graphs.run("k", frame(value), value)
+    assert out == [2, 4, 6] and graphs.direct == 3 and len(graphs) == 0
+    assert "would make a new value of a cache" in graphs.refused["k"]
+    assert sorted(slots.items) == [1, 2, 3]
+    with pytest.raises(frame_graph.CaptureRefused, match="would make a new upload slot"):
+        with frame_graph.tracing(frame_graph.Trace(inline=True)):
+            frame_graph.creating("a new upload slot")
+
+
 def test_outside_a_frame_the_capture_points_note_nothing():
     assert frame_graph.current() is None and not frame_graph.inlined()
     frame_graph.note("k", object())
     frame_graph.refuse("nothing to refuse")
     frame_graph.host_input(lambda inputs: None)
+    frame_graph.creating("anything")
 
 
 def test_frame_graphs_are_chosen_only_where_every_condition_holds():

@@ -31,6 +31,7 @@ from framework.flow.recent import Recent
 def device_rays(camera: Camera, device: str) -> wp.array:
     """``camera_rays(camera)``'s directions on ``device``, (height * width,) vec3d, uploaded
     once per camera and device (an animation renders every frame from one camera)."""
+    frame_graph.creating("the rays of a new camera")  # a cache miss: the upload would be captured
     _, directions = camera_rays(camera)
     return wp.array(directions.reshape(-1, 3), dtype=wp.vec3d, device=device)
 

@@ -25,6 +25,7 @@ from backends.warp.kernels.light import AreaLight
 from backends.warp.patch import METHOD_AR, METHOD_IV, Face, SceneData
 from backends.warp.scene import INT32_LIMIT, WarpScene
 from framework.core.geometry import SceneGeometry
+from framework.flow import frame_graph
 
 #: Bytes between the starts of the views: the alignment of any dtype they hold.
 ALIGN = 256
@@ -161,7 +162,10 @@ class UploadPool:
     def take(self, geometry: SceneGeometry, device: str) -> UploadSlot:
         """A free slot of ``geometry``'s layout on ``device``: a spare one, else a new one."""
         spares = self.spare.get(layout_key(geometry, device))
-        return spares.pop() if spares else UploadSlot(geometry, device)
+        if spares:
+            return spares.pop()
+        frame_graph.creating("a new upload slot")
+        return UploadSlot(geometry, device)
 
     def give_back(self, slot: UploadSlot) -> None:
         """The slot of a freed scene (called by its finalizer)."""

@@ -20,6 +20,9 @@ copies from: each capture point that reads a host input registers its writer
 
 A frame whose work cannot be captured (a link creation that reads its counts to the host:
 no plan yet, a staged mode) says so (``refuse``); its key's next use then runs directly too.
+A capture that would make a new device object (a cache miss: a new upload slot, light state,
+canvas) stops at once (``creating`` raises ``CaptureRefused``), since the object's first writes
+would go into the graph rather than run; the frame then runs directly.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ from contextvars import ContextVar
 from dataclasses import dataclass, field
 from typing import Any, Generic, TypeVar
 
-from framework.flow.recent import Recent
+from framework.flow import recent  # recent's caches call ``creating``: imported as a module
 
 G = TypeVar("G")
 R = TypeVar("R")
@@ -86,6 +89,20 @@ def host_input(writer: Callable[[Any], None]) -> None:
     trace = _TRACE.get()
     if trace is not None:
         trace.writers.append(writer)
+
+
+class CaptureRefused(Exception):
+    """Raised under a frame's capture where the frame would make a new device object: the
+    object's first writes (its upload, its clears) would be recorded into the graph instead of
+    run, and the object, kept by its cache, would hold garbage. The capture is dropped and the
+    frame runs directly (``FrameGraphs``)."""
+
+
+def creating(what: str) -> None:
+    """Called where a capture point is about to make a new device object (a pooled array, an
+    upload slot): raises CaptureRefused while a frame is being captured."""
+    if inlined():
+        raise CaptureRefused(f"a frame under capture would make {what}")
 
 
 def refuse(reason: str) -> None:
@@ -152,8 +169,8 @@ class FrameGraphs(Generic[G]):
     def __init__(self, capture: Callable[[Callable[[], Any]], G], launch: Callable[[G], None],
                  finished: Callable[[], None], kept: int = 2):
         self._capture, self._launch, self._finished = capture, launch, finished
-        self.graphs: Recent[FrameGraph] = Recent(kept)
-        self.traces: Recent[list] = Recent(4 * kept)
+        self.graphs: recent.Recent[FrameGraph] = recent.Recent(kept)
+        self.traces: recent.Recent[list] = recent.Recent(4 * kept)
         self.refused: dict[Hashable, str] = {}
         self.direct = self.captured = self.replayed = 0
 
@@ -201,8 +218,12 @@ class FrameGraphs(Generic[G]):
         directly again."""
         trace = Trace(inline=True)
         results = []
-        with tracing(trace):
-            graph = self._capture(lambda: results.append(issue()))
+        try:
+            with tracing(trace):
+                graph = self._capture(lambda: results.append(issue()))
+        except CaptureRefused as refused:
+            self.refused[key] = str(refused)
+            return None
         if trace.refused is not None or trace.keys != before:
             self.refused[key] = trace.refused or "differs"
             return None
@@ -218,5 +239,5 @@ class FrameGraphs(Generic[G]):
         return len(self.graphs)
 
 
-__all__ = ["FrameGraph", "FrameGraphs", "Same", "Trace", "current", "host_input", "inlined", "note",
-           "refuse", "tracing"]
+__all__ = ["CaptureRefused", "FrameGraph", "FrameGraphs", "Same", "Trace", "creating", "current",
+           "host_input", "inlined", "note", "refuse", "tracing"]

@@ -10,6 +10,8 @@ from collections import OrderedDict
 from collections.abc import Callable, Hashable
 from typing import Any, Generic, TypeVar
 
+from framework.flow import frame_graph
+
 V = TypeVar("V")
 
 
@@ -44,7 +46,10 @@ class Recent(Generic[V]):
     def take(self, key: Hashable, make: Callable[[], V]) -> V:
         """The value of ``key``, made by ``make()`` and kept if there is none."""
         value = self.get(key)
-        return self.put(key, make()) if value is None else value
+        if value is None:
+            frame_graph.creating(f"a new value of a cache ({key!r:.60})")
+            return self.put(key, make())
+        return value
 
     def pop(self, key: Hashable) -> V | None:
         """Removes ``key``; its value, or None if it was not kept."""
@@ -69,6 +74,7 @@ class PerRest(Generic[V]):
         the kept one, else ``make()``'s, kept."""
         if (self.value is None or self._rest is None or self._rest() is not rest
                 or self._layout != layout):
+            frame_graph.creating("the arrays of a new rest scene")
             self.value = make()
             self._rest, self._layout = weakref.ref(rest), layout
         return self.value
