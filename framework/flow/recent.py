@@ -10,7 +10,7 @@ from collections import OrderedDict
 from collections.abc import Callable, Hashable
 from typing import Any, Generic, TypeVar
 
-from framework.flow import frame_graph
+from framework.flow import frame_trace
 
 V = TypeVar("V")
 
@@ -47,7 +47,7 @@ class Recent(Generic[V]):
         """The value of ``key``, made by ``make()`` and kept if there is none."""
         value = self.get(key)
         if value is None:
-            frame_graph.creating(f"a new value of a cache ({key!r:.60})")
+            frame_trace.creating(f"a new value of a cache ({key!r:.60})")
             return self.put(key, make())
         return value
 
@@ -74,7 +74,7 @@ class PerRest(Generic[V]):
         the kept one, else ``make()``'s, kept."""
         if (self.value is None or self._rest is None or self._rest() is not rest
                 or self._layout != layout):
-            frame_graph.creating("the arrays of a new rest scene")
+            frame_trace.creating("the arrays of a new rest scene")
             self.value = make()
             self._rest, self._layout = weakref.ref(rest), layout
         return self.value
