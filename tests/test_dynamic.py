@@ -203,34 +203,32 @@ def test_animate_writes_a_gif_and_the_per_frame_table(tmp_path):
     assert again.exit_code != 0 and "never overwritten" in str(again.exception)
 
 
-def test_animate_records_where_it_posed_and_checks_the_choice(tmp_path):
-    scenario = _write(tmp_path, GOOD)
-    args = ["animate", scenario, "--frames", "2", "--warmup", "0", "--size", "8x8"]
-    wrong = runner.invoke(app, [*args, "--out", str(tmp_path / "w.gif"), "--posing", "gpu"])
-    assert wrong.exit_code != 0
-    assert "--posing" in str(wrong.exception) and "'gpu'" in str(wrong.exception)
-    refused = runner.invoke(app, [*args, "--out", str(tmp_path / "r.gif"), "--posing", "device"])
-    assert refused.exit_code != 0
-    assert "reference declares no device posing" in str(refused.exception)
+def _small_animation(tmp_path) -> list[str]:
+    return ["animate", _write(tmp_path, GOOD), "--frames", "2", "--warmup", "0", "--size", "8x8"]
+
+
+@pytest.mark.parametrize("option, wrong, refused, reason", [
+    ("--posing", "gpu", ["--posing", "device"], "reference declares no device posing"),
+    ("--frame-graph", "yes", ["--mode", "fast", "--frame-graph", "on"],
+     "needs frames posed on the device")])
+def test_animate_checks_the_posing_and_frame_graph_choices(tmp_path, option, wrong, refused,
+                                                           reason):
+    args = _small_animation(tmp_path)
+    bad = runner.invoke(app, [*args, "--out", str(tmp_path / "w.gif"), option, wrong])
+    assert bad.exit_code != 0
+    assert option in str(bad.exception) and f"'{wrong}'" in str(bad.exception)
+    no = runner.invoke(app, [*args, "--out", str(tmp_path / "r.gif"), *refused])
+    assert no.exit_code != 0 and reason in str(no.exception)
+
+
+def test_animate_records_where_it_posed(tmp_path):
     results = tmp_path / "host"
-    done = runner.invoke(app, [*args, "--out", str(tmp_path / "h.gif"), "--results",
-                               str(results)])
+    done = runner.invoke(app, [*_small_animation(tmp_path), "--out", str(tmp_path / "h.gif"),
+                               "--results", str(results)])
     assert done.exit_code == 0, done.output
     assert "posed on the host" in done.output
     manifest = json.loads((results / "frames.json").read_text())["manifest"]
     assert manifest["posing"] == "host" and manifest["frame_graph"] is False
-
-
-def test_animate_checks_the_frame_graph_choice(tmp_path):
-    scenario = _write(tmp_path, GOOD)
-    args = ["animate", scenario, "--frames", "2", "--warmup", "0", "--size", "8x8"]
-    wrong = runner.invoke(app, [*args, "--out", str(tmp_path / "w.gif"), "--frame-graph", "yes"])
-    assert wrong.exit_code != 0
-    assert "--frame-graph" in str(wrong.exception) and "'yes'" in str(wrong.exception)
-    refused = runner.invoke(app, [*args, "--out", str(tmp_path / "r.gif"), "--mode", "fast",
-                                  "--frame-graph", "on"])
-    assert refused.exit_code != 0
-    assert "needs frames posed on the device" in str(refused.exception)
 
 
 def test_animate_refuses_mp4_without_an_encoder(tmp_path, monkeypatch):

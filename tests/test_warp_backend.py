@@ -161,7 +161,7 @@ def test_iv_reduction_overflow_reruns_exactly(device):
     _compare(backend, cornell_box(), config)            # discovery: the plan is sized
     fused = backend.fused(StageGroup.LINK_CREATION)
     key, plan = next(iter(fused.cache.plans.items()))
-    assert plan.reduced.capacity < plan.recoded.capacity
+    assert plan.recoded is None and plan.reduced.capacity < plan.links.capacity
     scene = backend.upload(SceneGeometry.build(cornell_box(), config))
     tiny = LinkCreationPlan(scene, dataclasses.replace(plan.capacities, kept=SLACK))
     assert tiny.replay(scene).overflow

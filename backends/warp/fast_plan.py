@@ -27,7 +27,7 @@ from framework.flow.capture import collector_paused
 
 #: How a planned round runs: one fused pass (``kernels.rounds``) or oracle, scan and refine;
 #: in one-pass form the IV reduction also marks and compacts in one block pass
-#: (``kernels.reduce.keep_shortest_kernel``).
+#: (``kernels.reduce.recode_shortest_kernel``).
 #: Three passes on the CPU, where a block is one lane and the tile operations cost more than
 #: they save (AR refinement at 256 bins, A_min 1/256: 41 ms against 45 ms on 2 cores); one pass
 #: on CUDA, gated on an H100 and faster there (AR link creation at 256 bins, A_min 1/1024:
@@ -240,7 +240,8 @@ class RefinementPlan:
 
 
 class LinkCreationPlan(RefinementPlan):
-    """Refinement followed by mark, topology, push-down, bin search, recode and IV reduction.
+    """Refinement followed by mark, topology, push-down, then bin search and recode (AR) or bin
+    search, the reduction and the recode of the links it keeps (IV).
 
     Args:
         capacities: as for ``RefinementPlan``, and ``pushed``, the link slots after each
@@ -261,7 +262,8 @@ class LinkCreationPlan(RefinementPlan):
         self.pushed = [empty_links(c, device) for c in capacities.pushed]
         final = max((capacities.links, *capacities.pushed))
         self.final_slots = final
-        self.recoded = _recoded_buffers(final, device)
+        # IV recodes only the links its reduction keeps (``record_reduce``)
+        self.recoded = None if self.iv else _recoded_buffers(final, device)
         self.reduced = _recoded_buffers(capacities.kept, device) if self.iv else None
         bins = self.patch_capacity * self.half
         self.segmented = not self.iv and gather_form(device) == "segmented"
@@ -294,11 +296,11 @@ class LinkCreationPlan(RefinementPlan):
             self.record_push_down(links, out)
             links = out
         self.final_links = links
-        self.record_recode(links)
-        result = self.recoded
         if self.iv:
-            self.record_reduce()
-            result = self.reduced
+            self.record_reduce(links)
+        else:
+            self.record_recode(links)
+        result = self.reduced if self.iv else self.recoded
         self.record_status(self.tree.count, result.count, links.count)
 
     def occupancy(self) -> tuple[int, wp.array]:
@@ -342,7 +344,6 @@ class LinkCreationPlan(RefinementPlan):
                           self.tree.compact, out.kind, out.src, out.dst, out.weight, out.dist,
                           out.sender])
         wp.copy(out.count, links.count)
-        self.recode_dim = dim
 
     def record_recode_by_bin(self, links: WarpLinks) -> None:
         """Recodes the links sorted by receiver bin (the segmented gather's order): each link's
@@ -360,38 +361,37 @@ class LinkCreationPlan(RefinementPlan):
                       sender_bin, self.bin_ends, out.kind, out.src, out.dst, out.weight,
                       out.dist, out.sender])
 
-    def record_reduce(self) -> None:
-        dim, links, out = self.recode_dim, self.recoded, self.reduced
+    def record_reduce(self, links: WarpLinks) -> None:
+        """IV: write minimum from the bin search of the final links, then mark longer links,
+        compact and recode the kept ones (``kernels.reduce``: the dropped links are never
+        recoded). One-pass form marks, compacts and recodes in one block pass and checks the
+        kept count; three-pass form flags, scans and recodes at the offsets."""
+        dim, out, compact = links.capacity, self.reduced, self.tree.compact
         self._launch(kv.clear_minimum_kernel, self.minimum.shape[0],
                      [self.minimum, self.tree.count, self.half])
-        self._launch(kv.write_minimum_kernel, dim,
-                     [links.dst, links.dist, links.sender, links.count, self.minimum])
+        self._launch(kv.link_minimum_kernel, dim,
+                     [self.data, links.sender, links.receiver, links.count, compact,
+                      self.minimum])
+        records = [out.kind, out.src, out.dst, out.weight, out.dist, out.sender]
         if self.one_pass:
-            self.record_keep_shortest()
+            out.count.zero_()
+            blocks = -(-dim // kv.REDUCE_BLOCK)
+            wp.launch(kv.recode_shortest_kernel, dim=blocks * kv.REDUCE_BLOCK,
+                      block_dim=kv.REDUCE_BLOCK, device=self.device,
+                      inputs=[self.data, links.sender, links.receiver, links.count, compact,
+                              self.minimum, *records, out.count])
+            self._launch(kt.check_capacity_kernel, 1, [out.count, out.capacity, self.overflow])
             return
         keep, offsets = self.scratch[:dim], self.scratch_offsets[:dim]
-        self._launch(kv.mark_longer_kernel, dim,
-                     [links.dst, links.dist, links.sender, links.count, self.minimum, keep])
+        self._launch(kv.mark_shortest_kernel, dim,
+                     [self.data, links.sender, links.receiver, links.count, compact,
+                      self.minimum, keep])
         wp.utils.array_scan(keep, offsets, inclusive=False)
         self._launch(kt.scan_total_kernel, 1,
                      [keep, offsets, dim, out.capacity, out.count, self.overflow])
-        self._launch(kv.compact_links_kernel, dim,
-                     [keep, offsets, links.count, links.src, links.dst, links.kind, links.weight,
-                      links.dist, links.sender, out.src, out.dst, out.kind, out.weight, out.dist,
-                      out.sender])
-
-    def record_keep_shortest(self) -> None:
-        """Mark longer links and compact in one pass (``kernels.reduce.keep_shortest_kernel``),
-        then the overflow check of the kept count."""
-        dim, links, out = self.recode_dim, self.recoded, self.reduced
-        out.count.zero_()
-        blocks = -(-dim // kv.REDUCE_BLOCK)
-        wp.launch(kv.keep_shortest_kernel, dim=blocks * kv.REDUCE_BLOCK,
-                  block_dim=kv.REDUCE_BLOCK, device=self.device,
-                  inputs=[links.dst, links.dist, links.sender, links.count, self.minimum,
-                          links.src, links.kind, links.weight, out.src, out.dst, out.kind,
-                          out.weight, out.dist, out.sender, out.count])
-        self._launch(kt.check_capacity_kernel, 1, [out.count, out.capacity, self.overflow])
+        self._launch(kv.recode_kept_kernel, dim,
+                     [self.data, links.sender, links.receiver, links.count, compact, keep,
+                      offsets, *records])
 
     def result(self, status: ReplayStatus) -> tuple[WarpLinks, WarpTree, WarpRecoded, int]:
         """(links, tree, recoded, rounds) of the replay that reported ``status``, in the plan's

@@ -187,12 +187,8 @@ def render_frame(backend: Backend, scenario: AnimatedScenario, t: float, camera:
         posed_at = time.perf_counter()
         started = start_link_creation(backend, geometry, timer, mode)
     pixels = _light_and_render(backend, scenario, started, camera, timer, mode, on_posed)
-    creation = started
-    if isinstance(started, PendingCreation):
-        creation = started.settle()
-        if creation is None:  # the plan overflowed: the frame again, on the regrown plan
-            creation = create_links(backend, geometry, timer, mode, started.scene)
-            pixels = _light_and_render(backend, scenario, creation, camera, timer, mode)
+    creation, pixels, _ = _settled(backend, scenario, started, pixels, geometry, camera, timer,
+                                   mode)
     backend.synchronize()
     end = time.perf_counter()
     stages = timer.times() if timed else {}
@@ -225,12 +221,10 @@ def _graphed_frame(backend: Backend, graphs: FrameGraphs, scenario: AnimatedScen
     begin = clock.mark()
     started, read = graphs.run(key, issue, poses)
     end = clock.mark()
-    pixels = read()
-    creation = started.settle() if isinstance(started, PendingCreation) else started
-    if creation is None:  # the plan overflowed: the frame again, on the regrown plan
+    creation, pixels, again = _settled(backend, scenario, started, read(), rest, camera, timer,
+                                       mode)
+    if again:
         graphs.forget(key)
-        creation = create_links(backend, rest, timer, mode, started.scene)
-        pixels = _light_and_render(backend, scenario, creation, camera, timer, mode)
         end = clock.mark()
     backend.synchronize()
     finish = time.perf_counter()
@@ -238,6 +232,21 @@ def _graphed_frame(backend: Backend, graphs: FrameGraphs, scenario: AnimatedScen
               "device": clock.elapsed_ms(begin, end), "frame": (finish - start) * 1e3}
     return FrameResult(index=-1, t=float(t), stages={}, calls={}, phases=phases,
                        timing=clock.method, counts=creation.counts, pixels=pixels)
+
+
+def _settled(backend: Backend, scenario: AnimatedScenario, started: Any, pixels: np.ndarray,
+             geometry: SceneGeometry, camera: Camera, timer: StageTimer,
+             mode: str) -> tuple[Any, np.ndarray, bool]:
+    """(creation, pixels, again) of a frame whose link creation ``started`` (a LinkCreation or a
+    PendingCreation) gave ``pixels``: a pending creation settled; one whose plan overflowed runs
+    the frame again on the regrown plan (``again`` True, its creation and pixels)."""
+    if not isinstance(started, PendingCreation):
+        return started, pixels, False
+    creation = started.settle()
+    if creation is not None:
+        return creation, pixels, False
+    creation = create_links(backend, geometry, timer, mode, started.scene)
+    return creation, _light_and_render(backend, scenario, creation, camera, timer, mode), True
 
 
 def _light_and_issue(backend: Backend, scenario: AnimatedScenario, creation: Any,

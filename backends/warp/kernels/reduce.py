@@ -6,16 +6,28 @@ takes its atomic minimum per receiver bin: for non-negative floats the bits orde
 values, so the minimum is the nearest sender with ties to the smallest compact index, in one
 pass.
 
-``keep_shortest_kernel`` marks and compacts in one pass for a planned link creation in one-pass
-form: each block of ``REDUCE_BLOCK`` links scans its kept flags in shared memory and claims its
+A planned IV link creation reduces before it recodes (``link_minimum_kernel``, then
+``recode_shortest_kernel`` or ``mark_shortest_kernel`` and ``recode_kept_kernel``): the bin
+search of each final link writes its key's minimum at once, and only the links that hold their
+bin's minimum are recoded, so the records of the links the reduction drops are never written
+(no array of them, no form factor for them). In one-pass form (``recode_shortest_kernel``)
+each block of ``REDUCE_BLOCK`` links scans its kept flags in shared memory and claims its
 output range with one atomic add, instead of a flag per link, a scan over all of them and a
 second read. Across blocks the output order is the order of the claims (within a block the
 input's); IV keeps one link per receiver bin, so nothing computed from the links depends on it.
+
+A final link holds its bin's minimum where the sender index of the minimum's key is its own: a
+receiver bin belongs to one receiver patch, and a sender links to a receiver once, so within a
+bin the sender identifies the link (and the comparison does not depend on the distance being
+computed to the same bit twice).
 """
 
 from __future__ import annotations
 
 import warp as wp
+
+from backends.warp.kernels.recode import pair_bins, write_recoded
+from backends.warp.patch import SceneData, centre64, decode
 
 # Forward only: no adjoint kernels to generate and compile.
 wp.set_module_options({"enable_backward": False})
@@ -95,32 +107,6 @@ def holds_minimum(dst: wp.array(dtype=wp.int32), dist: wp.array(dtype=wp.float32
 
 
 @wp.kernel
-def keep_shortest_kernel(dst: wp.array(dtype=wp.int32), dist: wp.array(dtype=wp.float32),
-                         sender_index: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
-                         minimum: wp.array(dtype=wp.uint64), src: wp.array(dtype=wp.int32),
-                         kind: wp.array(dtype=wp.int32), weight: wp.array(dtype=wp.float32),
-                         out_src: wp.array(dtype=wp.int32), out_dst: wp.array(dtype=wp.int32),
-                         out_kind: wp.array(dtype=wp.int32),
-                         out_weight: wp.array(dtype=wp.float32),
-                         out_dist: wp.array(dtype=wp.float32),
-                         out_sender_index: wp.array(dtype=wp.int32),
-                         kept: wp.array(dtype=wp.int32)):
-    """Mark longer links and compact in one pass, one thread per recoded link, launched over a
-    multiple of ``REDUCE_BLOCK`` (slots past ``count[0]`` keep nothing). ``kept`` (1,), zero
-    before, ends as the number of kept links; those past the output's capacity are not
-    written (the caller raises the overflow flag)."""
-    tid = wp.tid()
-    keep = holds_minimum(dst, dist, sender_index, count, minimum, tid)
-    flags = wp.tile(keep)
-    before = wp.untile(wp.tile_scan_exclusive(flags))
-    claimed = wp.tile_atomic_add(kept, wp.tile_sum(flags))
-    at = claimed[0] + before
-    if keep == 1:
-        copy_link(tid, at, src, dst, kind, weight, dist, sender_index, out_src, out_dst,
-                  out_kind, out_weight, out_dist, out_sender_index)
-
-
-@wp.kernel
 def compact_links_kernel(keep: wp.array(dtype=wp.int32), offsets: wp.array(dtype=wp.int32),
                          count: wp.array(dtype=wp.int32), src: wp.array(dtype=wp.int32),
                          dst: wp.array(dtype=wp.int32), kind: wp.array(dtype=wp.int32),
@@ -136,3 +122,120 @@ def compact_links_kernel(keep: wp.array(dtype=wp.int32), offsets: wp.array(dtype
     if tid < count[0] and keep[tid] != 0:
         copy_link(tid, offsets[tid], src, dst, kind, weight, dist, sender_index, out_src,
                   out_dst, out_kind, out_weight, out_dist, out_sender_index)
+
+
+@wp.func
+def receiver_bin(scene: SceneData, bins: wp.vec3i, receiver: wp.int32,
+                 compact: wp.array(dtype=wp.int32)) -> wp.int32:
+    """The dst bin of a final link to TREE patch ``receiver`` with ``pair_bins`` ``bins``."""
+    return compact[receiver] * scene.half + bins[1]
+
+
+@wp.kernel
+def link_minimum_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
+                        receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
+                        compact: wp.array(dtype=wp.int32), minimum: wp.array(dtype=wp.uint64)):
+    """Per final link: the bin search's dst bin and the atomic minimum of the link's (dist,
+    sender) key there (dist the recode's: the float64 centre distance rounded to float32);
+    bins past the array, possible only after a patch-capacity overflow, are skipped."""
+    tid = wp.tid()
+    if tid >= count[0]:
+        return
+    s = decode(scene, sender[tid])
+    r = decode(scene, receiver[tid])
+    at = receiver_bin(scene, pair_bins(scene, s, r), receiver[tid], compact)
+    if at < minimum.shape[0]:
+        d = centre64(scene.faces[s.face], s) - centre64(scene.faces[r.face], r)
+        key = distance_key(wp.float32(wp.length(d)), compact[sender[tid]])
+        wp.atomic_min(minimum, at, key)
+
+
+@wp.func
+def sender_holds(minimum: wp.array(dtype=wp.uint64), at: wp.int32,
+                 sender_index: wp.int32) -> wp.int32:
+    """1 if bin ``at``'s minimum key names sender ``sender_index``, else 0 (0 past the
+    array)."""
+    if at < minimum.shape[0]:
+        if wp.int32(minimum[at] & wp.uint64(0xFFFFFFFF)) == sender_index:
+            return 1
+    return 0
+
+
+@wp.func
+def write_kept(scene: SceneData, sender: wp.int32, receiver: wp.int32,
+               compact: wp.array(dtype=wp.int32), slot: wp.int32,
+               kind: wp.array(dtype=wp.int32), src: wp.array(dtype=wp.int32),
+               dst: wp.array(dtype=wp.int32), weight: wp.array(dtype=wp.float32),
+               dist: wp.array(dtype=wp.float32), sender_index: wp.array(dtype=wp.int32)):
+    """The recoded record of the final link sender -> receiver at ``slot`` (nothing past the
+    output's capacity)."""
+    if slot >= src.shape[0]:
+        return
+    s = decode(scene, sender)
+    r = decode(scene, receiver)
+    bins = pair_bins(scene, s, r)
+    kind[slot] = bins[2]
+    write_recoded(scene, s, r, compact[sender], bins[0],
+                  receiver_bin(scene, bins, receiver, compact), slot, src, dst, weight, dist,
+                  sender_index)
+
+
+@wp.func
+def holds_own_minimum(scene: SceneData, sender: wp.array(dtype=wp.int32),
+                      receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
+                      compact: wp.array(dtype=wp.int32), minimum: wp.array(dtype=wp.uint64),
+                      tid: wp.int32) -> wp.int32:
+    """1 if final link ``tid`` (below ``count[0]``) holds its dst bin's minimum, else 0."""
+    if tid >= count[0]:
+        return 0
+    bins = pair_bins(scene, decode(scene, sender[tid]), decode(scene, receiver[tid]))
+    return sender_holds(minimum, receiver_bin(scene, bins, receiver[tid], compact),
+                        compact[sender[tid]])
+
+
+@wp.kernel
+def recode_shortest_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
+                           receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
+                           compact: wp.array(dtype=wp.int32),
+                           minimum: wp.array(dtype=wp.uint64), kind: wp.array(dtype=wp.int32),
+                           src: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.int32),
+                           weight: wp.array(dtype=wp.float32), dist: wp.array(dtype=wp.float32),
+                           sender_index: wp.array(dtype=wp.int32),
+                           kept: wp.array(dtype=wp.int32)):
+    """Mark longer links, compact and recode in one pass, one thread per final link, launched
+    over a multiple of ``REDUCE_BLOCK`` (slots past ``count[0]`` keep nothing): each kept
+    link's record in the block's claimed range. ``kept`` (1,), zero before, ends as the number of kept
+    links (the caller checks it against the output's capacity)."""
+    tid = wp.tid()
+    keep = holds_own_minimum(scene, sender, receiver, count, compact, minimum, tid)
+    flags = wp.tile(keep)
+    before = wp.untile(wp.tile_scan_exclusive(flags))
+    claimed = wp.tile_atomic_add(kept, wp.tile_sum(flags))
+    if keep == 1:
+        write_kept(scene, sender[tid], receiver[tid], compact, claimed[0] + before, kind, src,
+                   dst, weight, dist, sender_index)
+
+
+@wp.kernel
+def mark_shortest_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
+                         receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
+                         compact: wp.array(dtype=wp.int32), minimum: wp.array(dtype=wp.uint64),
+                         keep: wp.array(dtype=wp.int32)):
+    """Per final link: 1 if it holds its dst bin's minimum, else 0 (0 past count)."""
+    tid = wp.tid()
+    keep[tid] = holds_own_minimum(scene, sender, receiver, count, compact, minimum, tid)
+
+
+@wp.kernel
+def recode_kept_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
+                       receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
+                       compact: wp.array(dtype=wp.int32), keep: wp.array(dtype=wp.int32),
+                       offsets: wp.array(dtype=wp.int32), kind: wp.array(dtype=wp.int32),
+                       src: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.int32),
+                       weight: wp.array(dtype=wp.float32), dist: wp.array(dtype=wp.float32),
+                       sender_index: wp.array(dtype=wp.int32)):
+    """Per final link: a kept link's record at its scanned offset."""
+    tid = wp.tid()
+    if tid < count[0] and keep[tid] != 0:
+        write_kept(scene, sender[tid], receiver[tid], compact, offsets[tid], kind, src, dst,
+                   weight, dist, sender_index)
