@@ -34,7 +34,7 @@ from framework.flow.capacity import PlannedLinkCreation, PlannedRefinement
 
 def plan_key(scene: WarpScene) -> tuple:
     """What a plan's graph depends on: device, TREE layout, configuration, round and gather
-    form, and the form factor's form.
+    form.
 
     The face records (geometry, bounding boxes and so the oracle's tolerances) are not part of
     it: a plan copies them from the scene before every replay, so a moved scene with the same
@@ -42,7 +42,7 @@ def plan_key(scene: WarpScene) -> tuple:
     """
     geometry = scene.geometry
     return (scene.device, geometry.tree.offset.tobytes(), geometry.config,
-            round_form(scene.device), gather_form(scene.device), scene.data.form_factor)
+            round_form(scene.device), gather_form(scene.device))
 
 
 def fused_paths(backend: Backend) -> dict[StageGroup, Callable[..., Any]]:

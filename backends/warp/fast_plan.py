@@ -64,7 +64,7 @@ def gather_form(device: str) -> str:
 
 def _own_copy(data: SceneData) -> SceneData:
     copy = SceneData()
-    for name in ("num_faces", "omega_bin", "k", "half", "method", "form_factor"):
+    for name in ("num_faces", "omega_bin", "k", "half", "method"):
         setattr(copy, name, getattr(data, name))
     copy.faces = wp.clone(data.faces)
     copy.offset = wp.clone(data.offset)

@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import warp as wp
 
-from framework.core.switches import Switch
-
 # Forward only: no adjoint kernels to generate and compile.
 wp.set_module_options({"enable_backward": False})
 
@@ -25,17 +23,6 @@ METHOD_IV = wp.constant(1)
 
 RADIANCE = wp.constant(0)
 ANTIRADIANCE = wp.constant(1)
-
-#: How the recode takes a link's form factor: all in float64, or mixed: the clipping in float64
-#: and the Lambert edge terms (atan2, square root, division) in float32, with float64 where
-#: they cancel (``link_form_factor``).
-FORM_FACTOR = Switch("LINKBENCH_WARP_FORM_FACTOR", ("float64", "mixed"),
-                     {"cpu": "float64", "cuda": "float64"})
-FORM_FACTOR_FLOAT64 = wp.constant(0)
-FORM_FACTOR_MIXED = wp.constant(1)
-#: The mixed form factor is taken again in float64 where the Lambert terms' magnitudes sum to
-#: more than CANCEL times the result.
-CANCEL = wp.constant(128.0)
 
 PI = wp.constant(3.14159265358979)
 PI64 = wp.constant(wp.float64(3.141592653589793))
@@ -78,7 +65,6 @@ class SceneData:
         half: n / 2 front bins.
         method: METHOD_AR or METHOD_IV.
         cosine_weight: (n/2,) float32 C_fb.
-        form_factor: FORM_FACTOR_FLOAT64 or FORM_FACTOR_MIXED (``link_form_factor``).
     """
 
     faces: wp.array(dtype=Face)
@@ -89,7 +75,6 @@ class SceneData:
     half: wp.int32
     method: wp.int32
     cosine_weight: wp.array(dtype=wp.float32)
-    form_factor: wp.int32
 
 
 @wp.struct
@@ -266,33 +251,13 @@ def lambert_term(a: wp.vec3d, b: wp.vec3d, normal: wp.vec3d) -> wp.float64:
 
 
 @wp.func
-def lambert_term32(a: wp.vec3d, b: wp.vec3d, normal: wp.vec3d) -> wp.float64:
-    """``lambert_term`` with its products in float64 and its square root, atan2 and division
-    in float32 (the products keep the digits of a short edge seen from afar)."""
-    c = wp.cross(a, b)
-    length = wp.sqrt(wp.float32(wp.dot(c, c)))
-    if length > 0.0:
-        angle = wp.atan2(length, wp.float32(wp.dot(a, b)))
-        return wp.float64(angle * wp.float32(wp.dot(c, normal)) / length)
-    return wp.float64(0.0)
+def form_factor(scene: SceneData, s: Patch, r: Patch) -> wp.float32:
+    """Point-to-polygon form factor from the centre of r (normal n_r) to sender patch s clipped
+    to r's front half-space (Sutherland-Hodgman, streamed: each clipped vertex adds its Lambert
+    edge term as soon as it is emitted). 0 for fewer than 3 vertices.
 
-
-@wp.func
-def edge_term(a: wp.vec3d, b: wp.vec3d, face_r: Face, single: wp.bool) -> wp.float64:
-    """``lambert_term`` of the edge a -> b, or with ``single`` ``lambert_term32``."""
-    if single:
-        return lambert_term32(a, b, face_r.normal64)
-    return lambert_term(a, b, face_r.normal64)
-
-
-@wp.func
-def lambert_sum(scene: SceneData, s: Patch, r: Patch, single: wp.bool) -> wp.vec2d:
-    """(sum, sum of magnitudes) of the Lambert edge terms from the centre of r (normal n_r) to
-    sender patch s clipped to r's front half-space (Sutherland-Hodgman, streamed: each clipped
-    vertex adds its edge term as soon as it is emitted); (0, 0) for fewer than 3 vertices.
-
-    The corners, the clipping and its vertices are float64; the terms are float64, or with
-    ``single`` partly float32 (``lambert_term32``), their sums float64.
+    Evaluated in float64: a sender clipped to a thin sliver sums O(1) edge terms to a small F,
+    which float32 resolves only to about 2 %.
     """
     face_s = scene.faces[s.face]
     face_r = scene.faces[r.face]
@@ -300,7 +265,6 @@ def lambert_sum(scene: SceneData, s: Patch, r: Patch, single: wp.bool) -> wp.vec
     normal = face_r.normal64
     zero = wp.float64(0.0)
     total = zero
-    magnitude = zero
     count = int(0)
     first = wp.vec3d()
     previous = wp.vec3d()
@@ -321,32 +285,10 @@ def lambert_sum(scene: SceneData, s: Patch, r: Patch, single: wp.bool) -> wp.vec
                 if count == 0:
                     first = vertex
                 else:
-                    term = edge_term(previous, vertex, face_r, single)
-                    total += term
-                    magnitude += wp.abs(term)
+                    total += lambert_term(previous, vertex, normal)
                 previous = vertex
                 count += 1
     if count < 3:
-        return wp.vec2d(zero, zero)
-    term = edge_term(previous, first, face_r, single)
-    return wp.vec2d(total + term, magnitude + wp.abs(term))
-
-
-@wp.func
-def form_factor(scene: SceneData, s: Patch, r: Patch) -> wp.float32:
-    """Point-to-polygon form factor from the centre of r to sender patch s clipped to r's
-    front half-space (``lambert_sum``), evaluated in float64: a sender clipped to a thin
-    sliver sums O(1) edge terms to a small F, which float32 resolves only to about 2 %."""
-    return wp.float32(wp.abs(lambert_sum(scene, s, r, False)[0]) / (wp.float64(2.0) * PI64))
-
-
-@wp.func
-def link_form_factor(scene: SceneData, s: Patch, r: Patch) -> wp.float32:
-    """The form factor of the recode (``scene.form_factor``): ``form_factor`` (float64), or
-    mixed: the edge terms in float32, and ``form_factor`` where they cancel by more than
-    CANCEL (their magnitudes' sum over the result)."""
-    if scene.form_factor == FORM_FACTOR_MIXED:
-        sums = lambert_sum(scene, s, r, True)
-        if sums[1] <= wp.float64(CANCEL) * wp.abs(sums[0]):
-            return wp.float32(wp.abs(sums[0]) / (wp.float64(2.0) * PI64))
-    return form_factor(scene, s, r)
+        return 0.0
+    total += lambert_term(previous, first, normal)
+    return wp.float32(wp.abs(total) / (wp.float64(2.0) * PI64))

@@ -22,8 +22,7 @@ import numpy as np
 import warp as wp
 
 from backends.warp.kernels.light import AreaLight
-from backends.warp.patch import (FORM_FACTOR, FORM_FACTOR_FLOAT64, FORM_FACTOR_MIXED, METHOD_AR,
-                                 METHOD_IV, Face, SceneData)
+from backends.warp.patch import METHOD_AR, METHOD_IV, Face, SceneData
 from backends.warp.scene import INT32_LIMIT, WarpScene
 from framework.core.geometry import SceneGeometry
 from framework.flow import frame_graph
@@ -148,8 +147,6 @@ class UploadSlot:
         data.k = geometry.bins.k
         data.half = geometry.config.front_bins
         data.method = METHOD_AR if geometry.config.method == "ar" else METHOD_IV
-        form = FORM_FACTOR.value("cuda" if wp.get_device(self.device).is_cuda else "cpu")
-        data.form_factor = FORM_FACTOR_MIXED if form == "mixed" else FORM_FACTOR_FLOAT64
 
 
 class UploadPool:

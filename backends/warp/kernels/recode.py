@@ -19,8 +19,8 @@ from backends.warp.patch import (
     SceneData,
     centre64,
     decode,
+    form_factor,
     front_bin,
-    link_form_factor,
 )
 
 
@@ -41,9 +41,8 @@ def link_bins(scene: SceneData, face_s: Face, face_r: Face, d: wp.vec3d) -> wp.v
 
 @wp.func
 def link_weight(scene: SceneData, s: Patch, r: Patch, fb_r: wp.int32) -> wp.float32:
-    """pi F / C_fb_r (IV: at least 1), F the clipped point-to-polygon form factor
-    (``link_form_factor``)."""
-    ratio = PI * link_form_factor(scene, s, r) / scene.cosine_weight[fb_r]
+    """pi F / C_fb_r (IV: at least 1), F the clipped point-to-polygon form factor."""
+    ratio = PI * form_factor(scene, s, r) / scene.cosine_weight[fb_r]
     if scene.method == METHOD_IV:
         ratio = wp.max(1.0, ratio)
     return ratio
