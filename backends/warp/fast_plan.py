@@ -273,18 +273,20 @@ class LinkCreationPlan(RefinementPlan):
 
     def after_refinement(self) -> list[list[Part]]:
         """Over the refinement's memory: the topology's marks and their scan (T each); the
-        scratch pair of the push-down rounds and a segmented recode; the IV minimum per bin
-        with the reduction's flags and offsets. One-pass IV keeps its reduction's flags in no
-        array, so its minimum is a phase apart from the scratch (at 256 bins, A_min 1/1024
-        without push-down and with the atomic gather: no scratch at all)."""
-        bins = self.patch_capacity * self.half if self.iv else 1
-        flags_in_scratch = self.iv and not self.one_pass
-        uses = bool(self.pushed) or self.segmented or flags_in_scratch
+        scratch pair of the push-down rounds, a segmented recode and the IV reduction (each
+        link's dst bin and sender bin); for IV, in the same phase, the minimum per bin and in
+        three-pass form the kept flags and their offsets (at 256 bins, A_min 1/1024 without
+        push-down and with the atomic gather, AR has no scratch at all)."""
+        uses = bool(self.pushed) or self.segmented or self.iv
         slots = self.final_slots if uses else 0
         tree = [("marks", self.tree_size, wp.int32), ("scanned", self.tree_size, wp.int32)]
         scratch = [("scratch", slots, wp.int32), ("scratch_offsets", slots, wp.int32)]
-        minimum = [("minimum", bins, wp.uint64)]
-        return [tree, *([scratch + minimum] if flags_in_scratch else [scratch, minimum])]
+        if not self.iv:
+            return [tree, scratch]
+        flags = [] if self.one_pass else [("keep", slots, wp.int32),
+                                          ("keep_offsets", slots, wp.int32)]
+        minimum = ("minimum", self.patch_capacity * self.half, wp.uint64)
+        return [tree, [*scratch, minimum, *flags]]
 
     def record(self) -> None:
         self.record_start()
@@ -362,36 +364,36 @@ class LinkCreationPlan(RefinementPlan):
                       out.dist, out.sender])
 
     def record_reduce(self, links: WarpLinks) -> None:
-        """IV: write minimum from the bin search of the final links, then mark longer links,
-        compact and recode the kept ones (``kernels.reduce``: the dropped links are never
-        recoded). One-pass form marks, compacts and recodes in one block pass and checks the
-        kept count; three-pass form flags, scans and recodes at the offsets."""
+        """IV: the bin search of the final links writes the minimum per bin and keeps each
+        link's bins, then mark longer links, compact and the recode of the kept ones
+        (``kernels.reduce``: the dropped links are never recoded). One-pass form does the last
+        three in one block pass and checks the kept count; three-pass form flags, scans and
+        recodes at the offsets."""
         dim, out, compact = links.capacity, self.reduced, self.tree.compact
+        link_dst, sender_bin = self.scratch[:dim], self.scratch_offsets[:dim]
         self._launch(kv.clear_minimum_kernel, self.minimum.shape[0],
                      [self.minimum, self.tree.count, self.half])
-        self._launch(kv.link_minimum_kernel, dim,
-                     [self.data, links.sender, links.receiver, links.count, compact,
-                      self.minimum])
+        self._launch(kv.bin_search_minimum_kernel, dim,
+                     [self.data, links.sender, links.receiver, links.count, compact, link_dst,
+                      sender_bin, self.minimum])
+        bins = [links.sender, links.receiver, links.count, compact, link_dst, sender_bin]
         records = [out.kind, out.src, out.dst, out.weight, out.dist, out.sender]
         if self.one_pass:
             out.count.zero_()
             blocks = -(-dim // kv.REDUCE_BLOCK)
             wp.launch(kv.recode_shortest_kernel, dim=blocks * kv.REDUCE_BLOCK,
                       block_dim=kv.REDUCE_BLOCK, device=self.device,
-                      inputs=[self.data, links.sender, links.receiver, links.count, compact,
-                              self.minimum, *records, out.count])
+                      inputs=[self.data, *bins, self.minimum, *records, out.count])
             self._launch(kt.check_capacity_kernel, 1, [out.count, out.capacity, self.overflow])
             return
-        keep, offsets = self.scratch[:dim], self.scratch_offsets[:dim]
+        keep, offsets = self.keep[:dim], self.keep_offsets[:dim]
         self._launch(kv.mark_shortest_kernel, dim,
-                     [self.data, links.sender, links.receiver, links.count, compact,
-                      self.minimum, keep])
+                     [link_dst, links.sender, links.count, compact, self.minimum, keep])
         wp.utils.array_scan(keep, offsets, inclusive=False)
         self._launch(kt.scan_total_kernel, 1,
                      [keep, offsets, dim, out.capacity, out.count, self.overflow])
         self._launch(kv.recode_kept_kernel, dim,
-                     [self.data, links.sender, links.receiver, links.count, compact, keep,
-                      offsets, *records])
+                     [self.data, *bins, keep, offsets, *records])
 
     def result(self, status: ReplayStatus) -> tuple[WarpLinks, WarpTree, WarpRecoded, int]:
         """(links, tree, recoded, rounds) of the replay that reported ``status``, in the plan's

@@ -6,11 +6,11 @@ takes its atomic minimum per receiver bin: for non-negative floats the bits orde
 values, so the minimum is the nearest sender with ties to the smallest compact index, in one
 pass.
 
-A planned IV link creation reduces before it recodes (``link_minimum_kernel``, then
+A planned IV link creation reduces before it recodes (``bin_search_minimum_kernel``, then
 ``recode_shortest_kernel`` or ``mark_shortest_kernel`` and ``recode_kept_kernel``): the bin
-search of each final link writes its key's minimum at once, and only the links that hold their
-bin's minimum are recoded, so the records of the links the reduction drops are never written
-(no array of them, no form factor for them). In one-pass form (``recode_shortest_kernel``)
+search of each final link writes its key's minimum at once and keeps its bins (8 bytes a
+link), and only the links that hold their bin's minimum are recoded, so the records of the
+links the reduction drops are never written (no array of them, no form factor for them). In one-pass form (``recode_shortest_kernel``)
 each block of ``REDUCE_BLOCK`` links scans its kept flags in shared memory and claims its
 output range with one atomic add, instead of a flag per link, a scan over all of them and a
 second read. Across blocks the output order is the order of the claims (within a block the
@@ -124,26 +124,26 @@ def compact_links_kernel(keep: wp.array(dtype=wp.int32), offsets: wp.array(dtype
                   out_dst, out_kind, out_weight, out_dist, out_sender_index)
 
 
-@wp.func
-def receiver_bin(scene: SceneData, bins: wp.vec3i, receiver: wp.int32,
-                 compact: wp.array(dtype=wp.int32)) -> wp.int32:
-    """The dst bin of a final link to TREE patch ``receiver`` with ``pair_bins`` ``bins``."""
-    return compact[receiver] * scene.half + bins[1]
-
-
 @wp.kernel
-def link_minimum_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
-                        receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
-                        compact: wp.array(dtype=wp.int32), minimum: wp.array(dtype=wp.uint64)):
-    """Per final link: the bin search's dst bin and the atomic minimum of the link's (dist,
-    sender) key there (dist the recode's: the float64 centre distance rounded to float32);
-    bins past the array, possible only after a patch-capacity overflow, are skipped."""
+def bin_search_minimum_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
+                              receiver: wp.array(dtype=wp.int32),
+                              count: wp.array(dtype=wp.int32), compact: wp.array(dtype=wp.int32),
+                              link_dst: wp.array(dtype=wp.int32),
+                              sender_bin: wp.array(dtype=wp.int32),
+                              minimum: wp.array(dtype=wp.uint64)):
+    """Per final link: the bin search, its dst bin and ``fb_s << 1 | kind`` kept (for the
+    recode of the kept links), and the atomic minimum of its (dist, sender) key in its dst bin
+    (dist the recode's: the float64 centre distance rounded to float32). Bins past the array,
+    possible only after a patch-capacity overflow, are skipped."""
     tid = wp.tid()
     if tid >= count[0]:
         return
     s = decode(scene, sender[tid])
     r = decode(scene, receiver[tid])
-    at = receiver_bin(scene, pair_bins(scene, s, r), receiver[tid], compact)
+    bins = pair_bins(scene, s, r)
+    at = compact[receiver[tid]] * scene.half + bins[1]
+    link_dst[tid] = at
+    sender_bin[tid] = (bins[0] << 1) | bins[2]
     if at < minimum.shape[0]:
         d = centre64(scene.faces[s.face], s) - centre64(scene.faces[r.face], r)
         key = distance_key(wp.float32(wp.length(d)), compact[sender[tid]])
@@ -151,52 +151,43 @@ def link_minimum_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
 
 
 @wp.func
-def sender_holds(minimum: wp.array(dtype=wp.uint64), at: wp.int32,
-                 sender_index: wp.int32) -> wp.int32:
-    """1 if bin ``at``'s minimum key names sender ``sender_index``, else 0 (0 past the
-    array)."""
-    if at < minimum.shape[0]:
-        if wp.int32(minimum[at] & wp.uint64(0xFFFFFFFF)) == sender_index:
-            return 1
+def holds_own_minimum(link_dst: wp.array(dtype=wp.int32), sender: wp.array(dtype=wp.int32),
+                      count: wp.array(dtype=wp.int32), compact: wp.array(dtype=wp.int32),
+                      minimum: wp.array(dtype=wp.uint64), tid: wp.int32) -> wp.int32:
+    """1 if final link ``tid`` (below ``count[0]``) holds its dst bin's minimum: the minimum's
+    sender index is its own; else 0."""
+    if tid < count[0]:
+        at = link_dst[tid]
+        if at < minimum.shape[0]:
+            if wp.int32(minimum[at] & wp.uint64(0xFFFFFFFF)) == compact[sender[tid]]:
+                return 1
     return 0
 
 
 @wp.func
-def write_kept(scene: SceneData, sender: wp.int32, receiver: wp.int32,
-               compact: wp.array(dtype=wp.int32), slot: wp.int32,
-               kind: wp.array(dtype=wp.int32), src: wp.array(dtype=wp.int32),
-               dst: wp.array(dtype=wp.int32), weight: wp.array(dtype=wp.float32),
-               dist: wp.array(dtype=wp.float32), sender_index: wp.array(dtype=wp.int32)):
-    """The recoded record of the final link sender -> receiver at ``slot`` (nothing past the
-    output's capacity)."""
+def write_kept(scene: SceneData, sender: wp.array(dtype=wp.int32),
+               receiver: wp.array(dtype=wp.int32), compact: wp.array(dtype=wp.int32),
+               link_dst: wp.array(dtype=wp.int32), sender_bin: wp.array(dtype=wp.int32),
+               tid: wp.int32, slot: wp.int32, kind: wp.array(dtype=wp.int32),
+               src: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.int32),
+               weight: wp.array(dtype=wp.float32), dist: wp.array(dtype=wp.float32),
+               sender_index: wp.array(dtype=wp.int32)):
+    """The recoded record of kept final link ``tid`` at ``slot``, from the bins its bin search
+    kept (nothing past the output's capacity)."""
     if slot >= src.shape[0]:
         return
-    s = decode(scene, sender)
-    r = decode(scene, receiver)
-    bins = pair_bins(scene, s, r)
-    kind[slot] = bins[2]
-    write_recoded(scene, s, r, compact[sender], bins[0],
-                  receiver_bin(scene, bins, receiver, compact), slot, src, dst, weight, dist,
+    packed = sender_bin[tid]
+    kind[slot] = packed & 1
+    write_recoded(scene, decode(scene, sender[tid]), decode(scene, receiver[tid]),
+                  compact[sender[tid]], packed >> 1, link_dst[tid], slot, src, dst, weight, dist,
                   sender_index)
-
-
-@wp.func
-def holds_own_minimum(scene: SceneData, sender: wp.array(dtype=wp.int32),
-                      receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
-                      compact: wp.array(dtype=wp.int32), minimum: wp.array(dtype=wp.uint64),
-                      tid: wp.int32) -> wp.int32:
-    """1 if final link ``tid`` (below ``count[0]``) holds its dst bin's minimum, else 0."""
-    if tid >= count[0]:
-        return 0
-    bins = pair_bins(scene, decode(scene, sender[tid]), decode(scene, receiver[tid]))
-    return sender_holds(minimum, receiver_bin(scene, bins, receiver[tid], compact),
-                        compact[sender[tid]])
 
 
 @wp.kernel
 def recode_shortest_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
                            receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
-                           compact: wp.array(dtype=wp.int32),
+                           compact: wp.array(dtype=wp.int32), link_dst: wp.array(dtype=wp.int32),
+                           sender_bin: wp.array(dtype=wp.int32),
                            minimum: wp.array(dtype=wp.uint64), kind: wp.array(dtype=wp.int32),
                            src: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.int32),
                            weight: wp.array(dtype=wp.float32), dist: wp.array(dtype=wp.float32),
@@ -204,32 +195,32 @@ def recode_shortest_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
                            kept: wp.array(dtype=wp.int32)):
     """Mark longer links, compact and recode in one pass, one thread per final link, launched
     over a multiple of ``REDUCE_BLOCK`` (slots past ``count[0]`` keep nothing): each kept
-    link's record in the block's claimed range. ``kept`` (1,), zero before, ends as the number of kept
-    links (the caller checks it against the output's capacity)."""
+    link's record in the block's claimed range. ``kept`` (1,), zero before, ends as the number
+    of kept links (the caller checks it against the output's capacity)."""
     tid = wp.tid()
-    keep = holds_own_minimum(scene, sender, receiver, count, compact, minimum, tid)
+    keep = holds_own_minimum(link_dst, sender, count, compact, minimum, tid)
     flags = wp.tile(keep)
     before = wp.untile(wp.tile_scan_exclusive(flags))
     claimed = wp.tile_atomic_add(kept, wp.tile_sum(flags))
     if keep == 1:
-        write_kept(scene, sender[tid], receiver[tid], compact, claimed[0] + before, kind, src,
-                   dst, weight, dist, sender_index)
+        write_kept(scene, sender, receiver, compact, link_dst, sender_bin, tid,
+                   claimed[0] + before, kind, src, dst, weight, dist, sender_index)
 
 
 @wp.kernel
-def mark_shortest_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
-                         receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
-                         compact: wp.array(dtype=wp.int32), minimum: wp.array(dtype=wp.uint64),
-                         keep: wp.array(dtype=wp.int32)):
+def mark_shortest_kernel(link_dst: wp.array(dtype=wp.int32), sender: wp.array(dtype=wp.int32),
+                         count: wp.array(dtype=wp.int32), compact: wp.array(dtype=wp.int32),
+                         minimum: wp.array(dtype=wp.uint64), keep: wp.array(dtype=wp.int32)):
     """Per final link: 1 if it holds its dst bin's minimum, else 0 (0 past count)."""
     tid = wp.tid()
-    keep[tid] = holds_own_minimum(scene, sender, receiver, count, compact, minimum, tid)
+    keep[tid] = holds_own_minimum(link_dst, sender, count, compact, minimum, tid)
 
 
 @wp.kernel
 def recode_kept_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
                        receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
-                       compact: wp.array(dtype=wp.int32), keep: wp.array(dtype=wp.int32),
+                       compact: wp.array(dtype=wp.int32), link_dst: wp.array(dtype=wp.int32),
+                       sender_bin: wp.array(dtype=wp.int32), keep: wp.array(dtype=wp.int32),
                        offsets: wp.array(dtype=wp.int32), kind: wp.array(dtype=wp.int32),
                        src: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.int32),
                        weight: wp.array(dtype=wp.float32), dist: wp.array(dtype=wp.float32),
@@ -237,5 +228,5 @@ def recode_kept_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
     """Per final link: a kept link's record at its scanned offset."""
     tid = wp.tid()
     if tid < count[0] and keep[tid] != 0:
-        write_kept(scene, sender[tid], receiver[tid], compact, offsets[tid], kind, src, dst,
-                   weight, dist, sender_index)
+        write_kept(scene, sender, receiver, compact, link_dst, sender_bin, tid, offsets[tid],
+                   kind, src, dst, weight, dist, sender_index)
