@@ -275,7 +275,8 @@ class LinkCreationPlan(RefinementPlan):
         """Over the refinement's memory: the topology's marks and their scan (T each); the
         scratch pair of the push-down rounds, a segmented recode and the IV reduction (each
         link's dst bin and sender bin); for IV, in the same phase, the minimum per bin and in
-        three-pass form the kept flags and their offsets (at 256 bins, A_min 1/1024 without
+        three-pass form the kept flags and their offsets, and the kept links' indices (at 256
+        bins, A_min 1/1024 without
         push-down and with the atomic gather, AR has no scratch at all)."""
         uses = bool(self.pushed) or self.segmented or self.iv
         slots = self.final_slots if uses else 0
@@ -286,7 +287,8 @@ class LinkCreationPlan(RefinementPlan):
         flags = [] if self.one_pass else [("keep", slots, wp.int32),
                                           ("keep_offsets", slots, wp.int32)]
         minimum = ("minimum", self.patch_capacity * self.half, wp.uint64)
-        return [tree, [*scratch, minimum, *flags]]
+        kept = ("kept_links", self.reduced.capacity, wp.int32)
+        return [tree, [*scratch, minimum, kept, *flags]]
 
     def record(self) -> None:
         self.record_start()
@@ -365,10 +367,10 @@ class LinkCreationPlan(RefinementPlan):
 
     def record_reduce(self, links: WarpLinks) -> None:
         """IV: the bin search of the final links writes the minimum per bin and keeps each
-        link's bins, then mark longer links, compact and the recode of the kept ones
-        (``kernels.reduce``: the dropped links are never recoded). One-pass form does the last
-        three in one block pass and checks the kept count; three-pass form flags, scans and
-        recodes at the offsets."""
+        link's bins; mark longer links and compact list the kept links (one block pass and a
+        check of the kept count in one-pass form; flags, their scan and a compaction in
+        three-pass form); then one thread per kept link recodes it (``kernels.reduce``: the
+        dropped links are never recoded)."""
         dim, out, compact = links.capacity, self.reduced, self.tree.compact
         link_dst, sender_bin = self.scratch[:dim], self.scratch_offsets[:dim]
         self._launch(kv.clear_minimum_kernel, self.minimum.shape[0],
@@ -376,24 +378,27 @@ class LinkCreationPlan(RefinementPlan):
         self._launch(kv.bin_search_minimum_kernel, dim,
                      [self.data, links.sender, links.receiver, links.count, compact, link_dst,
                       sender_bin, self.minimum])
-        bins = [links.sender, links.receiver, links.count, compact, link_dst, sender_bin]
-        records = [out.kind, out.src, out.dst, out.weight, out.dist, out.sender]
+        kept_links = self.kept_links
         if self.one_pass:
             out.count.zero_()
             blocks = -(-dim // kv.REDUCE_BLOCK)
-            wp.launch(kv.recode_shortest_kernel, dim=blocks * kv.REDUCE_BLOCK,
+            wp.launch(kv.keep_shortest_kernel, dim=blocks * kv.REDUCE_BLOCK,
                       block_dim=kv.REDUCE_BLOCK, device=self.device,
-                      inputs=[self.data, *bins, self.minimum, *records, out.count])
+                      inputs=[link_dst, links.sender, links.count, compact, self.minimum,
+                              kept_links, out.count])
             self._launch(kt.check_capacity_kernel, 1, [out.count, out.capacity, self.overflow])
-            return
-        keep, offsets = self.keep[:dim], self.keep_offsets[:dim]
-        self._launch(kv.mark_shortest_kernel, dim,
-                     [link_dst, links.sender, links.count, compact, self.minimum, keep])
-        wp.utils.array_scan(keep, offsets, inclusive=False)
-        self._launch(kt.scan_total_kernel, 1,
-                     [keep, offsets, dim, out.capacity, out.count, self.overflow])
-        self._launch(kv.recode_kept_kernel, dim,
-                     [self.data, *bins, keep, offsets, *records])
+        else:
+            keep, offsets = self.keep[:dim], self.keep_offsets[:dim]
+            self._launch(kv.mark_shortest_kernel, dim,
+                         [link_dst, links.sender, links.count, compact, self.minimum, keep])
+            wp.utils.array_scan(keep, offsets, inclusive=False)
+            self._launch(kt.scan_total_kernel, 1,
+                         [keep, offsets, dim, out.capacity, out.count, self.overflow])
+            self._launch(kv.compact_kept_kernel, dim, [keep, offsets, links.count, kept_links])
+        self._launch(kv.recode_kept_kernel, out.capacity,
+                     [self.data, links.sender, links.receiver, compact, link_dst, sender_bin,
+                      kept_links, out.count, out.kind, out.src, out.dst, out.weight, out.dist,
+                      out.sender])
 
     def result(self, status: ReplayStatus) -> tuple[WarpLinks, WarpTree, WarpRecoded, int]:
         """(links, tree, recoded, rounds) of the replay that reported ``status``, in the plan's

@@ -6,14 +6,15 @@ takes its atomic minimum per receiver bin: for non-negative floats the bits orde
 values, so the minimum is the nearest sender with ties to the smallest compact index, in one
 pass.
 
-A planned IV link creation reduces before it recodes (``bin_search_minimum_kernel``, then
-``recode_shortest_kernel`` or ``mark_shortest_kernel`` and ``recode_kept_kernel``): the bin
-search of each final link writes its key's minimum at once and keeps its bins (8 bytes a
-link), and only the links that hold their bin's minimum are recoded, so the records of the
-links the reduction drops are never written (no array of them, no form factor for them). In one-pass form (``recode_shortest_kernel``)
-each block of ``REDUCE_BLOCK`` links scans its kept flags in shared memory and claims its
-output range with one atomic add, instead of a flag per link, a scan over all of them and a
-second read. Across blocks the output order is the order of the claims (within a block the
+A planned IV link creation reduces before it recodes: the bin search of each final link
+writes its key's minimum at once and keeps its bins (``bin_search_minimum_kernel``, 8 bytes a
+link), the links that hold their bin's minimum are compacted to a list of their indices
+(``keep_shortest_kernel``, or ``mark_shortest_kernel``, a scan and ``compact_kept_kernel``),
+and only those are recoded (``recode_kept_kernel``), so the records of the links the reduction
+drops are never written (no array of them, no form factor for them). In one-pass form each
+block of ``REDUCE_BLOCK`` links scans its kept flags in shared memory and claims its output
+range with one atomic add, instead of a flag per link, a scan over all of them and a second
+read. Across blocks the output order is the order of the claims (within a block the
 input's); IV keeps one link per receiver bin, so nothing computed from the links depends on it.
 
 A final link holds its bin's minimum where the sender index of the minimum's key is its own: a
@@ -164,47 +165,23 @@ def holds_own_minimum(link_dst: wp.array(dtype=wp.int32), sender: wp.array(dtype
     return 0
 
 
-@wp.func
-def write_kept(scene: SceneData, sender: wp.array(dtype=wp.int32),
-               receiver: wp.array(dtype=wp.int32), compact: wp.array(dtype=wp.int32),
-               link_dst: wp.array(dtype=wp.int32), sender_bin: wp.array(dtype=wp.int32),
-               tid: wp.int32, slot: wp.int32, kind: wp.array(dtype=wp.int32),
-               src: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.int32),
-               weight: wp.array(dtype=wp.float32), dist: wp.array(dtype=wp.float32),
-               sender_index: wp.array(dtype=wp.int32)):
-    """The recoded record of kept final link ``tid`` at ``slot``, from the bins its bin search
-    kept (nothing past the output's capacity)."""
-    if slot >= src.shape[0]:
-        return
-    packed = sender_bin[tid]
-    kind[slot] = packed & 1
-    write_recoded(scene, decode(scene, sender[tid]), decode(scene, receiver[tid]),
-                  compact[sender[tid]], packed >> 1, link_dst[tid], slot, src, dst, weight, dist,
-                  sender_index)
-
-
 @wp.kernel
-def recode_shortest_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
-                           receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
-                           compact: wp.array(dtype=wp.int32), link_dst: wp.array(dtype=wp.int32),
-                           sender_bin: wp.array(dtype=wp.int32),
-                           minimum: wp.array(dtype=wp.uint64), kind: wp.array(dtype=wp.int32),
-                           src: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.int32),
-                           weight: wp.array(dtype=wp.float32), dist: wp.array(dtype=wp.float32),
-                           sender_index: wp.array(dtype=wp.int32),
-                           kept: wp.array(dtype=wp.int32)):
-    """Mark longer links, compact and recode in one pass, one thread per final link, launched
-    over a multiple of ``REDUCE_BLOCK`` (slots past ``count[0]`` keep nothing): each kept
-    link's record in the block's claimed range. ``kept`` (1,), zero before, ends as the number
-    of kept links (the caller checks it against the output's capacity)."""
+def keep_shortest_kernel(link_dst: wp.array(dtype=wp.int32), sender: wp.array(dtype=wp.int32),
+                         count: wp.array(dtype=wp.int32), compact: wp.array(dtype=wp.int32),
+                         minimum: wp.array(dtype=wp.uint64), kept_links: wp.array(dtype=wp.int32),
+                         kept: wp.array(dtype=wp.int32)):
+    """Mark longer links and compact in one pass, one thread per final link, launched over a
+    multiple of ``REDUCE_BLOCK`` (slots past ``count[0]`` keep nothing): the index of each
+    kept link in the block's claimed range of ``kept_links``. ``kept`` (1,), zero before, ends
+    as the number of kept links (the caller checks it against the capacity)."""
     tid = wp.tid()
     keep = holds_own_minimum(link_dst, sender, count, compact, minimum, tid)
     flags = wp.tile(keep)
     before = wp.untile(wp.tile_scan_exclusive(flags))
     claimed = wp.tile_atomic_add(kept, wp.tile_sum(flags))
-    if keep == 1:
-        write_kept(scene, sender, receiver, compact, link_dst, sender_bin, tid,
-                   claimed[0] + before, kind, src, dst, weight, dist, sender_index)
+    at = claimed[0] + before
+    if keep == 1 and at < kept_links.shape[0]:
+        kept_links[at] = tid
 
 
 @wp.kernel
@@ -217,16 +194,32 @@ def mark_shortest_kernel(link_dst: wp.array(dtype=wp.int32), sender: wp.array(dt
 
 
 @wp.kernel
-def recode_kept_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
-                       receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
-                       compact: wp.array(dtype=wp.int32), link_dst: wp.array(dtype=wp.int32),
-                       sender_bin: wp.array(dtype=wp.int32), keep: wp.array(dtype=wp.int32),
-                       offsets: wp.array(dtype=wp.int32), kind: wp.array(dtype=wp.int32),
-                       src: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.int32),
-                       weight: wp.array(dtype=wp.float32), dist: wp.array(dtype=wp.float32),
-                       sender_index: wp.array(dtype=wp.int32)):
-    """Per final link: a kept link's record at its scanned offset."""
+def compact_kept_kernel(keep: wp.array(dtype=wp.int32), offsets: wp.array(dtype=wp.int32),
+                        count: wp.array(dtype=wp.int32), kept_links: wp.array(dtype=wp.int32)):
+    """Per final link: a kept link's index at its scanned offset (nothing past the
+    capacity)."""
     tid = wp.tid()
-    if tid < count[0] and keep[tid] != 0:
-        write_kept(scene, sender, receiver, compact, link_dst, sender_bin, tid, offsets[tid],
-                   kind, src, dst, weight, dist, sender_index)
+    if tid < count[0] and keep[tid] != 0 and offsets[tid] < kept_links.shape[0]:
+        kept_links[offsets[tid]] = tid
+
+
+@wp.kernel
+def recode_kept_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
+                       receiver: wp.array(dtype=wp.int32), compact: wp.array(dtype=wp.int32),
+                       link_dst: wp.array(dtype=wp.int32), sender_bin: wp.array(dtype=wp.int32),
+                       kept_links: wp.array(dtype=wp.int32), kept: wp.array(dtype=wp.int32),
+                       kind: wp.array(dtype=wp.int32), src: wp.array(dtype=wp.int32),
+                       dst: wp.array(dtype=wp.int32), weight: wp.array(dtype=wp.float32),
+                       dist: wp.array(dtype=wp.float32), sender_index: wp.array(dtype=wp.int32)):
+    """Per kept link (slot below ``kept[0]`` and the capacity): its recoded record from the
+    bins its bin search kept. One thread per kept link: the form factor runs in full warps,
+    not in the lanes a block pass over all links leaves to the kept ones."""
+    slot = wp.tid()
+    if slot >= kept[0] or slot >= src.shape[0]:
+        return
+    tid = kept_links[slot]
+    packed = sender_bin[tid]
+    kind[slot] = packed & 1
+    write_recoded(scene, decode(scene, sender[tid]), decode(scene, receiver[tid]),
+                  compact[sender[tid]], packed >> 1, link_dst[tid], slot, src, dst, weight, dist,
+                  sender_index)
