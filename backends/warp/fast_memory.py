@@ -2,10 +2,11 @@
 
 A replay runs in phases: the refinement rounds (their queues and, in three-pass form, the
 per-link decisions, counts and offsets), then everything after (the push-down scratch, the
-bins' slots of a segmented recode, the IV minimum per bin). No array of one phase is read in
-the other, and a replay's results (links, tree, recoded links) live in arrays of their own, so
-the phases' arrays are views at the start of one buffer of the larger phase's size. For IV at
-256 bins, A_min 1/1024 that is the minimum per bin (about 28 MB) laid over the queues.
+bins' slots of a segmented recode, the IV minimum per bin with each link's bins and the kept
+links' indices). No array of one phase is read in the other, and a replay's results (links,
+tree, recoded links) live in arrays of their own, so the phases' arrays are views at the start
+of one buffer of the larger phase's size. For IV at 256 bins, A_min 1/1024 the later phase is
+the larger (about 42 MB, 28 MB of it the minimum per bin), and the queues (11 MB) lie under it.
 """
 
 from __future__ import annotations
