@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import warp as wp
 
+from backends.warp.kernels import BIN_SEARCH_REGISTERS, FORM_FACTOR_REGISTERS, capped_kernel
+
 # Forward only: no adjoint kernels to generate and compile.
 wp.set_module_options({"enable_backward": False})
 
@@ -71,7 +73,7 @@ def write_recoded(scene: SceneData, s: Patch, r: Patch, s_idx: wp.int32, fb_s: w
     dist[slot] = wp.float32(wp.length(d))
 
 
-@wp.kernel
+@capped_kernel(BIN_SEARCH_REGISTERS)
 def bin_search_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
                       receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
                       fb_s: wp.array(dtype=wp.int32), fb_r: wp.array(dtype=wp.int32),
@@ -86,7 +88,7 @@ def bin_search_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
     kind[tid] = bins[2]
 
 
-@wp.kernel
+@capped_kernel(FORM_FACTOR_REGISTERS)
 def recode_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
                   receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
                   compact: wp.array(dtype=wp.int32), fb_s: wp.array(dtype=wp.int32),
@@ -103,7 +105,7 @@ def recode_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
                   sender_index)
 
 
-@wp.kernel
+@capped_kernel(FORM_FACTOR_REGISTERS)
 def bin_search_recode_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
                              receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
                              compact: wp.array(dtype=wp.int32), kind: wp.array(dtype=wp.int32),
@@ -125,7 +127,7 @@ def bin_search_recode_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
                   sender_index)
 
 
-@wp.kernel
+@capped_kernel(BIN_SEARCH_REGISTERS)
 def bin_count_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
                      receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
                      compact: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.int32),
@@ -148,7 +150,7 @@ def bin_count_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
         overflow[0] = 1
 
 
-@wp.kernel
+@capped_kernel(FORM_FACTOR_REGISTERS)
 def recode_at_slot_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
                           receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
                           compact: wp.array(dtype=wp.int32), link_dst: wp.array(dtype=wp.int32),

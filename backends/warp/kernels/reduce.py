@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import warp as wp
 
+from backends.warp.kernels import BIN_SEARCH_REGISTERS, FORM_FACTOR_REGISTERS, capped_kernel
 from backends.warp.kernels.recode import pair_bins, write_recoded
 from backends.warp.patch import SceneData, centre64, decode
 
@@ -125,7 +126,7 @@ def compact_links_kernel(keep: wp.array(dtype=wp.int32), offsets: wp.array(dtype
                   out_dst, out_kind, out_weight, out_dist, out_sender_index)
 
 
-@wp.kernel
+@capped_kernel(BIN_SEARCH_REGISTERS)
 def bin_search_minimum_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
                               receiver: wp.array(dtype=wp.int32),
                               count: wp.array(dtype=wp.int32), compact: wp.array(dtype=wp.int32),
@@ -203,7 +204,7 @@ def compact_kept_kernel(keep: wp.array(dtype=wp.int32), offsets: wp.array(dtype=
         kept_links[offsets[tid]] = tid
 
 
-@wp.kernel
+@capped_kernel(FORM_FACTOR_REGISTERS)
 def recode_kept_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
                        receiver: wp.array(dtype=wp.int32), compact: wp.array(dtype=wp.int32),
                        link_dst: wp.array(dtype=wp.int32), sender_bin: wp.array(dtype=wp.int32),
