@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import inspect
 
 import numpy as np
 import pytest
@@ -168,6 +169,39 @@ def test_iv_reduction_overflow_reruns_exactly(device):
     fused.cache.put(key, tiny)
     _compare(backend, cornell_box(), config)            # overflow: staged re-run, exact
     assert fused.rebuilds == 2
+
+
+@pytest.mark.parametrize("form", ["one-pass", "three-pass"])
+def test_planned_iv_recodes_only_the_kept_links(form, monkeypatch):
+    """A planned IV link creation keeps no record of the links its reduction drops: after the
+    refinement its plan holds the links' dst and sender bins, the minimum per bin and the list
+    of the kept links (three-pass: and their flags), and its result equals the staged one."""
+    monkeypatch.setenv("LINKBENCH_WARP_ROUNDS", form)
+    backend = WarpBackend("cpu")
+    _compare(backend, cornell_box(), LinkConfig(64, 1 / 16, "iv"))
+    plan = next(iter(backend.fused(StageGroup.LINK_CREATION).cache.plans.values()))
+    names = {name for phase in plan.after_refinement() for name, _, _ in phase}
+    flags = {"keep", "keep_offsets"}
+    assert plan.recoded is None
+    assert {"scratch", "scratch_offsets", "minimum", "kept_links"} <= names
+    assert (flags <= names) == (form == "three-pass")
+    assert plan.kept_links.shape[0] == plan.reduced.capacity
+
+
+def test_the_heavy_kernels_carry_their_register_caps():
+    from backends.warp import kernels
+    from backends.warp.kernels import recode as kr
+    from backends.warp.kernels import reduce as kv
+
+    if "cuda_max_registers" not in inspect.signature(wp.kernel).parameters:
+        pytest.skip(f"Warp {wp.__version__} takes no cuda_max_registers")
+    form_factor = [kr.recode_kernel, kr.bin_search_recode_kernel, kr.recode_at_slot_kernel,
+                   kv.recode_kept_kernel]
+    bin_search = [kr.bin_search_kernel, kr.bin_count_kernel, kv.bin_search_minimum_kernel]
+    for group, cap in ((form_factor, kernels.FORM_FACTOR_REGISTERS),
+                       (bin_search, kernels.BIN_SEARCH_REGISTERS)):
+        for kernel in group:
+            assert kernel.options.get("cuda_max_registers") == cap, kernel.key
 
 
 def test_round_capacities_floor_the_small_last_rounds():
