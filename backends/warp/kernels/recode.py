@@ -127,6 +127,26 @@ def bin_search_recode_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
                   sender_index)
 
 
+@wp.func
+def sender_bin_of(bins: wp.vec3i) -> wp.int32:
+    """``fb_s << 1 | kind`` of ``link_bins``' (fb_s, fb_r, kind): what a link's bin search keeps
+    for a later recode (``write_from_bins``)."""
+    return (bins[0] << 1) | bins[2]
+
+
+@wp.func
+def write_from_bins(scene: SceneData, sender: wp.int32, receiver: wp.int32,
+                    compact: wp.array(dtype=wp.int32), at: wp.int32, sender_bin: wp.int32,
+                    slot: wp.int32, kind: wp.array(dtype=wp.int32), src: wp.array(dtype=wp.int32),
+                    dst: wp.array(dtype=wp.int32), weight: wp.array(dtype=wp.float32),
+                    dist: wp.array(dtype=wp.float32), sender_index: wp.array(dtype=wp.int32)):
+    """The recoded record at ``slot`` of the final link between TREE patches sender -> receiver
+    whose bin search gave dst bin ``at`` and ``sender_bin_of`` ``sender_bin``."""
+    kind[slot] = sender_bin & 1
+    write_recoded(scene, decode(scene, sender), decode(scene, receiver), compact[sender],
+                  sender_bin >> 1, at, slot, src, dst, weight, dist, sender_index)
+
+
 @capped_kernel(BIN_SEARCH_REGISTERS)
 def bin_count_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
                      receiver: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
@@ -143,7 +163,7 @@ def bin_count_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
     bins = pair_bins(scene, decode(scene, sender[tid]), decode(scene, receiver[tid]))
     at = compact[receiver[tid]] * scene.half + bins[1]
     dst[tid] = at
-    sender_bin[tid] = (bins[0] << 1) | bins[2]
+    sender_bin[tid] = sender_bin_of(bins)
     if at < bin_counts.shape[0]:
         wp.atomic_add(bin_counts, at, 1)
     else:
@@ -170,8 +190,5 @@ def recode_at_slot_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
     if at >= ends.shape[0]:
         return
     slot = wp.atomic_add(ends, at, 1)
-    packed = sender_bin[tid]
-    kind[slot] = packed & 1
-    write_recoded(scene, decode(scene, sender[tid]), decode(scene, receiver[tid]),
-                  compact[sender[tid]], packed >> 1, at, slot, src, dst, weight, dist,
-                  sender_index)
+    write_from_bins(scene, sender[tid], receiver[tid], compact, at, sender_bin[tid], slot, kind,
+                    src, dst, weight, dist, sender_index)

@@ -28,7 +28,7 @@ from __future__ import annotations
 import warp as wp
 
 from backends.warp.kernels import BIN_SEARCH_REGISTERS, FORM_FACTOR_REGISTERS, capped_kernel
-from backends.warp.kernels.recode import pair_bins, write_recoded
+from backends.warp.kernels.recode import pair_bins, sender_bin_of, write_from_bins
 from backends.warp.patch import SceneData, centre64, decode
 
 # Forward only: no adjoint kernels to generate and compile.
@@ -145,7 +145,7 @@ def bin_search_minimum_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32)
     bins = pair_bins(scene, s, r)
     at = compact[receiver[tid]] * scene.half + bins[1]
     link_dst[tid] = at
-    sender_bin[tid] = (bins[0] << 1) | bins[2]
+    sender_bin[tid] = sender_bin_of(bins)
     if at < minimum.shape[0]:
         d = centre64(scene.faces[s.face], s) - centre64(scene.faces[r.face], r)
         key = distance_key(wp.float32(wp.length(d)), compact[sender[tid]])
@@ -219,8 +219,5 @@ def recode_kept_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
     if slot >= kept[0] or slot >= src.shape[0]:
         return
     tid = kept_links[slot]
-    packed = sender_bin[tid]
-    kind[slot] = packed & 1
-    write_recoded(scene, decode(scene, sender[tid]), decode(scene, receiver[tid]),
-                  compact[sender[tid]], packed >> 1, link_dst[tid], slot, src, dst, weight, dist,
-                  sender_index)
+    write_from_bins(scene, sender[tid], receiver[tid], compact, link_dst[tid], sender_bin[tid],
+                    slot, kind, src, dst, weight, dist, sender_index)
