@@ -27,7 +27,7 @@ from framework.flow.capture import collector_paused
 
 #: How a planned round runs: one fused pass (``kernels.rounds``) or oracle, scan and refine;
 #: in one-pass form the IV reduction also marks and compacts in one block pass
-#: (``kernels.reduce.recode_shortest_kernel``).
+#: (``kernels.reduce.keep_shortest_kernel``).
 #: Three passes on the CPU, where a block is one lane and the tile operations cost more than
 #: they save (AR refinement at 256 bins, A_min 1/256: 41 ms against 45 ms on 2 cores); one pass
 #: on CUDA, gated on an H100 and faster there (AR link creation at 256 bins, A_min 1/1024:
@@ -274,10 +274,9 @@ class LinkCreationPlan(RefinementPlan):
     def after_refinement(self) -> list[list[Part]]:
         """Over the refinement's memory: the topology's marks and their scan (T each); the
         scratch pair of the push-down rounds, a segmented recode and the IV reduction (each
-        link's dst bin and sender bin); for IV, in the same phase, the minimum per bin and in
-        three-pass form the kept flags and their offsets, and the kept links' indices (at 256
-        bins, A_min 1/1024 without
-        push-down and with the atomic gather, AR has no scratch at all)."""
+        link's dst bin and sender bin); for IV, in the same phase, the minimum per bin, the
+        kept links' indices and in three-pass form the kept flags and their offsets. At 256
+        bins, A_min 1/1024, without push-down and with the atomic gather, AR has no scratch."""
         uses = bool(self.pushed) or self.segmented or self.iv
         slots = self.final_slots if uses else 0
         tree = [("marks", self.tree_size, wp.int32), ("scanned", self.tree_size, wp.int32)]
@@ -367,10 +366,8 @@ class LinkCreationPlan(RefinementPlan):
 
     def record_reduce(self, links: WarpLinks) -> None:
         """IV: the bin search of the final links writes the minimum per bin and keeps each
-        link's bins; mark longer links and compact list the kept links (one block pass and a
-        check of the kept count in one-pass form; flags, their scan and a compaction in
-        three-pass form); then one thread per kept link recodes it (``kernels.reduce``: the
-        dropped links are never recoded)."""
+        link's bins; the kept links are listed (``record_kept_list``); then one thread per
+        kept link recodes it (``kernels.reduce``: the dropped links are never recoded)."""
         dim, out, compact = links.capacity, self.reduced, self.tree.compact
         link_dst, sender_bin = self.scratch[:dim], self.scratch_offsets[:dim]
         self._launch(kv.clear_minimum_kernel, self.minimum.shape[0],
@@ -378,6 +375,18 @@ class LinkCreationPlan(RefinementPlan):
         self._launch(kv.bin_search_minimum_kernel, dim,
                      [self.data, links.sender, links.receiver, links.count, compact, link_dst,
                       sender_bin, self.minimum])
+        self.record_kept_list(links, link_dst)
+        self._launch(kv.recode_kept_kernel, out.capacity,
+                     [self.data, links.sender, links.receiver, compact, link_dst, sender_bin,
+                      self.kept_links, out.count, out.kind, out.src, out.dst, out.weight,
+                      out.dist, out.sender])
+
+    def record_kept_list(self, links: WarpLinks, link_dst: wp.array) -> None:
+        """Mark longer links and compact: the indices of the links that hold their bin's
+        minimum in ``kept_links`` and their number in the reduced links' count. One block pass
+        and a check against the capacity in one-pass form; flags, their scan and total, and a
+        compaction in three-pass form."""
+        dim, out, compact = links.capacity, self.reduced, self.tree.compact
         kept_links = self.kept_links
         if self.one_pass:
             out.count.zero_()
@@ -387,18 +396,14 @@ class LinkCreationPlan(RefinementPlan):
                       inputs=[link_dst, links.sender, links.count, compact, self.minimum,
                               kept_links, out.count])
             self._launch(kt.check_capacity_kernel, 1, [out.count, out.capacity, self.overflow])
-        else:
-            keep, offsets = self.keep[:dim], self.keep_offsets[:dim]
-            self._launch(kv.mark_shortest_kernel, dim,
-                         [link_dst, links.sender, links.count, compact, self.minimum, keep])
-            wp.utils.array_scan(keep, offsets, inclusive=False)
-            self._launch(kt.scan_total_kernel, 1,
-                         [keep, offsets, dim, out.capacity, out.count, self.overflow])
-            self._launch(kv.compact_kept_kernel, dim, [keep, offsets, links.count, kept_links])
-        self._launch(kv.recode_kept_kernel, out.capacity,
-                     [self.data, links.sender, links.receiver, compact, link_dst, sender_bin,
-                      kept_links, out.count, out.kind, out.src, out.dst, out.weight, out.dist,
-                      out.sender])
+            return
+        keep, offsets = self.keep[:dim], self.keep_offsets[:dim]
+        self._launch(kv.mark_shortest_kernel, dim,
+                     [link_dst, links.sender, links.count, compact, self.minimum, keep])
+        wp.utils.array_scan(keep, offsets, inclusive=False)
+        self._launch(kt.scan_total_kernel, 1,
+                     [keep, offsets, dim, out.capacity, out.count, self.overflow])
+        self._launch(kv.compact_kept_kernel, dim, [keep, offsets, links.count, kept_links])
 
     def result(self, status: ReplayStatus) -> tuple[WarpLinks, WarpTree, WarpRecoded, int]:
         """(links, tree, recoded, rounds) of the replay that reported ``status``, in the plan's
