@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import inspect
 
 import numpy as np
 import pytest
@@ -193,7 +192,7 @@ def test_the_heavy_kernels_carry_their_register_caps():
     from backends.warp.kernels import recode as kr
     from backends.warp.kernels import reduce as kv
 
-    if "cuda_max_registers" not in inspect.signature(wp.kernel).parameters:
+    if not kernels.TAKES_REGISTER_CAPS:
         pytest.skip(f"Warp {wp.__version__} takes no cuda_max_registers")
     form_factor = [kr.recode_kernel, kr.bin_search_recode_kernel, kr.recode_at_slot_kernel,
                    kv.recode_kept_kernel]

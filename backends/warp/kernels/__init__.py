@@ -18,11 +18,12 @@ import warp as wp
 FORM_FACTOR_REGISTERS = 128
 BIN_SEARCH_REGISTERS = 80
 
-_CAPS = "cuda_max_registers" in inspect.signature(wp.kernel).parameters
+#: Whether this Warp takes a kernel's register cap (``wp.kernel(cuda_max_registers=...)``).
+TAKES_REGISTER_CAPS = "cuda_max_registers" in inspect.signature(wp.kernel).parameters
 
 
 def capped_kernel(registers: int):
     """``wp.kernel`` with at most ``registers`` registers a thread in its CUDA code, where this
     Warp takes the cap (``cuda_max_registers``); plain ``wp.kernel`` otherwise (older Warp,
     where the kernel then runs uncapped). The CPU code is the same either way."""
-    return wp.kernel(cuda_max_registers=registers) if _CAPS else wp.kernel
+    return wp.kernel(cuda_max_registers=registers) if TAKES_REGISTER_CAPS else wp.kernel
