@@ -26,8 +26,9 @@ from framework.flow.capacity import CapacityPlan
 from framework.flow.pipeline import LinkCreation, untimed
 from framework.harness.animation_file import load_animated_scenario
 from tests.conftest import ROOT
+from tests.devices import usable
 
-DEVICES = [d.name for d in WarpBackend.devices()]
+DEVICES = usable(WarpBackend)
 CONFIG = LinkConfig(16, 1 / 64, "ar")
 
 

@@ -23,9 +23,13 @@ def _script():
 def test_the_profile_of_the_dynamic_frame_lists_each_phase_and_its_kernels(monkeypatch):
     pytest.importorskip("pyopencl")
     from framework.core.registry import available_backends
+    from tests.devices import usable, why_none
 
     if "opencl" not in available_backends():
         pytest.skip("OpenCL backend unavailable")
+    opencl = available_backends()["opencl"]
+    if not usable(opencl, "cpu"):
+        pytest.skip(why_none(opencl, "cpu"))
     script = _script()
     monkeypatch.setattr(script, "REPS", 2)
     result = script.profile("opencl", "cpu", "dynamic")

@@ -24,15 +24,16 @@ from framework.core.scene import Camera, Face, Scene
 from framework.core.stages import RenderOptions
 from framework.harness.runs import light_run, link_creation
 from tests.conftest import cornell_box
+from tests.devices import needs_usable, usable, why_none
 
-DEVICES = [d.name for d in OpenCLBackend.devices()]
-needs_device = pytest.mark.skipif(not DEVICES, reason="no OpenCL device present")
+DEVICES = usable(OpenCLBackend)
+needs_device = needs_usable(OpenCLBackend)
 
 
 @pytest.fixture(scope="module")
 def backend():
     if not DEVICES:
-        pytest.skip("no OpenCL device present")
+        pytest.skip(why_none(OpenCLBackend))
     return OpenCLBackend(DEVICES[0])
 
 
@@ -263,7 +264,7 @@ def test_bin_search_double_is_a_build_option(backend):
 def test_float32_bin_search_still_matches_the_reference_on_the_box():
     """The float32 bin search (devices without fp64) with its boundary tolerance."""
     if not DEVICES:
-        pytest.skip("no OpenCL device present")
+        pytest.skip(why_none(OpenCLBackend))
     from framework.core.geometry import BinTables
     from framework.harness.conformance import compare_link_creation
     from framework.harness.runs import host_link_creation

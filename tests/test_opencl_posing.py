@@ -22,10 +22,11 @@ from backends.opencl.kernels.programs import EXACT_PROGRAMS, exact_options
 from framework.core.geometry import SceneGeometry
 from framework.dynamic.animation import Animation
 from framework.dynamic.frames import device_posing, frame_camera, run_frames
+from tests.devices import needs_usable, usable
 from tests.test_device_posing import CONFIG, _dynamic, _every_track
 
-DEVICES = [d.name for d in OpenCLBackend.devices()]
-needs_device = pytest.mark.skipif(not DEVICES, reason="no OpenCL device present")
+DEVICES = usable(OpenCLBackend)
+needs_device = needs_usable(OpenCLBackend)
 TABLES = ("faces", "faces64", "materials", "lights")
 
 

@@ -17,14 +17,15 @@ from framework.core.geometry import SceneGeometry
 from framework.flow.pipeline import create_links, untimed
 from framework.harness.runs import link_creation
 from tests.conftest import cornell_box
+from tests.devices import usable, why_none
 
-DEVICES = [d.name for d in OpenCLBackend.devices()]
+DEVICES = usable(OpenCLBackend)
 
 
 @pytest.fixture(scope="module")
 def runtime():
     if not DEVICES:
-        pytest.skip("no OpenCL device present")
+        pytest.skip(why_none(OpenCLBackend))
     return OpenCLBackend(DEVICES[0]).runtime
 
 
@@ -92,7 +93,7 @@ def test_fast_link_creation_replays_without_setting_arguments(monkeypatch, metho
     """The second fast call replays the recording: no kernel is looked up, no argument set,
     and the links, tree and recoded links equal the staged run's."""
     if not DEVICES:
-        pytest.skip("no OpenCL device present")
+        pytest.skip(why_none(OpenCLBackend))
     backend = OpenCLBackend(DEVICES[0])
     config = LinkConfig(64, 1 / 256, method, push_down=1)
     _, staged = link_creation(backend, cornell_box(), config, "staged")
@@ -155,7 +156,7 @@ def test_the_fused_bounce_replays_its_recording_once_its_keys_repeat(monkeypatch
     from framework.flow.transport import transport
 
     if not DEVICES:
-        pytest.skip("no OpenCL device present")
+        pytest.skip(why_none(OpenCLBackend))
     backend = OpenCLBackend(DEVICES[0])
     geometry = SceneGeometry.build(cornell_box(), LinkConfig(16, 1 / 64, method))
     timer = untimed(backend)

@@ -16,8 +16,9 @@ from framework.core.config import LinkConfig
 from framework.core.errors import ConfigError
 from framework.harness.runs import link_creation
 from tests.conftest import cornell_box
+from tests.devices import usable, why_none
 
-DEVICES = [d.name for d in OpenCLBackend.devices()]
+DEVICES = usable(OpenCLBackend)
 FLAVOURS = ("chunks", "tiled")
 #: Lengths by name: around one tile of the flavour's device (resolved per runtime and variant).
 LENGTHS = ("0", "1", "2", "tile-1", "tile", "tile+1", "1000003")
@@ -28,7 +29,7 @@ DECISION_CHILDREN = np.array([0, 0, 4, 4, 16], np.int64)
 @pytest.fixture(scope="module")
 def runtime():
     if not DEVICES:
-        pytest.skip("no OpenCL device present")
+        pytest.skip(why_none(OpenCLBackend))
     return OpenCLBackend(DEVICES[0]).runtime
 
 

@@ -24,8 +24,9 @@ from framework.flow.capacity import SLACK, CapacityPlan, round_capacities
 from framework.harness.conformance import compare_link_creation
 from framework.harness.runs import link_creation
 from tests.conftest import cornell_box
+from tests.devices import usable
 
-DEVICES = [d.name for d in WarpBackend.devices()]
+DEVICES = usable(WarpBackend)
 CONFIGS = [LinkConfig(64, 1 / 16, "ar"), LinkConfig(64, 1 / 64, "iv", push_down=1)]
 
 

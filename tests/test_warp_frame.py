@@ -22,8 +22,9 @@ from framework.core.stages import StageGroup
 from framework.dynamic.frames import frame_camera, run_frames
 from framework.harness.animation_file import load_animated_scenario
 from tests.conftest import ROOT
+from tests.devices import usable
 
-DEVICES = [d.name for d in WarpBackend.devices()]
+DEVICES = usable(WarpBackend)
 CONFIG = LinkConfig(16, 1 / 64, "ar")
 
 

@@ -24,8 +24,9 @@ from framework.core.stages import StageGroup
 from framework.harness.conformance import Comparison, compare_light, compare_link_creation
 from framework.harness.runs import light_run, link_creation
 from tests.conftest import cornell_box
+from tests.devices import usable
 
-DEVICES = [d.name for d in WarpBackend.devices()]
+DEVICES = usable(WarpBackend)
 CASES = [("box", LinkConfig(64, 1 / 64, "ar")), ("box", LinkConfig(16, 1 / 16, "ar", push_down=1)),
          (7, LinkConfig(64, 1 / 64, "ar"))]
 BOUNCES = 3

@@ -30,9 +30,10 @@ from framework.core.stages import StageGroup
 from framework.harness.conformance import compare_link_creation
 from framework.harness.runs import link_creation
 from tests.conftest import cornell_box
+from tests.devices import usable
 
 ROOT = Path(__file__).resolve().parents[1]
-DEVICES = [d.name for d in WarpBackend.devices()]
+DEVICES = usable(WarpBackend)
 CASES = [("box", LinkConfig(64, 1 / 64, "ar")), ("box", LinkConfig(64, 1 / 64, "iv", push_down=1)),
          (7, LinkConfig(64, 1 / 64, "ar")), (12, LinkConfig(16, 1 / 16, "iv"))]
 

@@ -91,6 +91,10 @@ class OpenCLBackend(Backend):
     def absent_devices(cls) -> list[str]:
         return device.absent_devices()
 
+    @classmethod
+    def probe(cls, device_name: str) -> None:
+        device.probe(device_name)
+
     def release_caches(self) -> None:
         """Drops the fast paths' capacity plans (``fast.fused_paths``), the uploaded layouts
         (``scene.Layouts``) and device posing's rest scene (``flow.recent.PerRest``)."""

@@ -22,7 +22,7 @@ from collections.abc import Callable
 import numpy as np
 import pyopencl as cl
 
-from backends.opencl import device_probe
+from backends.opencl import device_check, device_probe
 from backends.opencl.device_runtime import MarkerClock, NamedDevice, Runtime
 from framework.core.errors import BackendUnavailableError
 from framework.core.stages import DeviceInfo
@@ -133,6 +133,16 @@ def find_device(name: str) -> NamedDevice:
 def devices() -> list[DeviceInfo]:
     """Every OpenCL device present (``named_devices``), as the framework lists devices."""
     return [entry.info() for entry in named_devices()]
+
+
+def probe(name: str) -> None:
+    """Builds and runs one tiny kernel on device ``name`` (``device_check.probe``).
+
+    Raises:
+        BackendUnavailableError: no such device.
+        DeviceUnusableError: it cannot build or run the kernel (the cause in one line).
+    """
+    device_check.probe(find_device(name))
 
 
 def absent_devices() -> list[str]:

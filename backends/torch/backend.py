@@ -58,6 +58,10 @@ class TorchBackend(Backend):
     def absent_devices(cls) -> list[str]:
         return devices.absent_devices()
 
+    @classmethod
+    def probe(cls, device: str) -> None:
+        devices.probe(device)
+
     def __init__(self, device: str = "cpu"):
         super().__init__(device)
         self.torch_device = devices.resolve(device)

@@ -12,7 +12,8 @@ from collections.abc import Callable
 import torch
 
 from backends.torch import kernels
-from framework.core.errors import BackendUnavailableError, ConfigError
+from framework.core.errors import BackendUnavailableError, ConfigError, DeviceUnusableError
+from framework.core.probe import first_line
 from framework.core.stages import DeviceInfo
 from framework.core.timing import Clock, HostClock
 
@@ -41,6 +42,24 @@ def absent_devices() -> list[str]:
     if torch.version.cuda is None:
         return [f"no CUDA device: torch {torch.__version__} is a CPU build"]
     return ["no CUDA device visible (no NVIDIA driver or GPU)"]
+
+
+def probe(name: str) -> None:
+    """Adds one to four integers on device ``name`` and reads them back (a driver that lists
+    a GPU it cannot run fails here; Triton's kernels are not compiled, to keep it cheap).
+
+    Raises:
+        BackendUnavailableError: no such device.
+        DeviceUnusableError: the operation failed or read back other values (one line).
+    """
+    device = resolve(name)
+    try:
+        got = (torch.arange(4, device=device) + 1).cpu().tolist()
+    except RuntimeError as error:  # CUDA errors (no kernel image, busy, ECC) are RuntimeErrors
+        raise DeviceUnusableError(f"torch on {name}: {first_line(error)}") from error
+    if got != [1, 2, 3, 4]:
+        raise DeviceUnusableError(f"torch on {name}: arange(4) + 1 read back {got}, expected "
+                                  "[1, 2, 3, 4]")
 
 
 def resolve(name: str) -> torch.device:

@@ -58,6 +58,10 @@ class WarpBackend(Backend):
     def absent_devices(cls) -> list[str]:
         return warp_device.absent_devices()
 
+    @classmethod
+    def probe(cls, device: str) -> None:
+        warp_device.probe(device)
+
     def __init__(self, device: str = "cpu"):
         warp_device.init_warp()
         super().__init__(device)

@@ -13,6 +13,8 @@ from collections.abc import Callable
 
 import warp as wp
 
+from framework.core.errors import DeviceUnusableError
+from framework.core.probe import first_line
 from framework.core.stages import DeviceInfo
 
 # Before any module is built: no banner, no per-module load lines (warnings still shown).
@@ -91,6 +93,27 @@ def absent_devices() -> list[str]:
     if not wp.is_cuda_available():
         return ["no CUDA device: no NVIDIA driver found"]
     return ["no CUDA device visible"]
+
+
+def probe(name: str) -> None:
+    """Fills four integers on device ``name``, copies them into a second array and reads them
+    back: the device's allocator, memset and copies, without compiling a kernel (a module
+    build costs seconds; ``warmup`` compiles them, timed as ``build``).
+
+    Raises:
+        DeviceUnusableError: Warp cannot use the device, or read back other values (one line).
+    """
+    init_warp()
+    try:
+        values = wp.zeros(4, dtype=wp.int32, device=name)
+        values.fill_(3)
+        copied = wp.empty_like(values)
+        wp.copy(copied, values)
+        got = copied.numpy().tolist()
+    except (RuntimeError, ValueError) as error:  # Warp's errors for a device it cannot use
+        raise DeviceUnusableError(f"Warp on {name}: {first_line(error)}") from error
+    if got != [3, 3, 3, 3]:
+        raise DeviceUnusableError(f"Warp on {name}: a fill of 3 read back {got}")
 
 
 def warmup(device: wp.Device) -> float:

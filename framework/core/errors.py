@@ -31,6 +31,12 @@ class BackendUnavailableError(LinkbenchError, RuntimeError):
     """A backend is registered but cannot be used (failed import, missing device)."""
 
 
+class DeviceUnusableError(BackendUnavailableError):
+    """A device is present but cannot run the backend: its compiler or driver fails (the
+    backend's ``probe``, or a build during a run). The message is one line with the cause, in
+    the compiler's or driver's own words where it gave any."""
+
+
 class UnknownBackendError(LinkbenchError, ValueError):
     """No backend of that name is registered; the message lists the registered ones."""
 

@@ -10,6 +10,7 @@ import functools
 from dataclasses import dataclass
 from importlib.metadata import entry_points
 
+from framework.core import probe
 from framework.core.errors import BackendUnavailableError, UnknownBackendError
 from framework.core.stages import Backend, DeviceInfo
 
@@ -32,6 +33,10 @@ class BackendEntry:
     def devices(self) -> list[DeviceInfo]:
         """Devices present for this backend; empty if unavailable or none found."""
         return self.cls.devices() if self.cls is not None else []
+
+    def rejected_devices(self) -> dict[str, str]:
+        """Present devices whose probe failed (``framework.core.probe``): name -> cause."""
+        return probe.rejected(self.cls, self.devices()) if self.cls is not None else {}
 
 
 def _load(entry_point) -> BackendEntry:
@@ -75,25 +80,45 @@ def get_backend(name: str) -> type[Backend]:
 
 
 def resolve_devices(cls: type[Backend], wanted: str = "all") -> list[DeviceInfo]:
-    """Devices of ``cls`` matching ``wanted``: ``all``, a kind (``cpu``/``gpu``) or a name.
+    """Usable devices of ``cls`` matching ``wanted``: ``all``, a kind (``cpu``/``gpu``), a
+    platform (``opencl``) or a name. A device is usable once its probe succeeded
+    (``framework.core.probe``); the caller chose this backend, so devices that all fail it are
+    an error, not an empty list.
 
     Raises:
         BackendUnavailableError: a named device is absent; the message lists those present.
+        DeviceUnusableError: every device that matches failed its probe (one line, the cause).
     """
     present = cls.devices()
     if wanted == "all":
-        return present
+        return probe.require(cls, present)
     chosen = [d for d in present if wanted in (d.name, d.kind)]
     if not chosen and ":" not in wanted and wanted not in ("cpu", "gpu"):
         chosen = [d for d in present if d.name.split(":")[0] == wanted]
     if not chosen:
         raise BackendUnavailableError(f"backend {cls.name!r} has no device {wanted!r}; "
                                       f"present: {[d.name for d in present]}")
-    return chosen
+    return probe.require(cls, chosen)
+
+
+def pick_device(cls: type[Backend], wanted: str = "all") -> DeviceInfo:
+    """The first usable device of ``cls`` that matches ``wanted`` (``resolve_devices``), for a
+    command that runs on one device.
+
+    Raises:
+        BackendUnavailableError: no device matches (the message lists those present), or none
+            is present at all.
+        DeviceUnusableError: every device that matches failed its probe.
+    """
+    chosen = resolve_devices(cls, wanted)
+    if not chosen:
+        raise BackendUnavailableError(f"backend {cls.name!r} has no device on this machine")
+    return chosen[0]
 
 
 def create_backend(name: str, device: str) -> Backend:
     """An instance of backend ``name`` bound to ``device``: a device name, or a kind (``cpu``,
-    ``gpu``) or platform (``opencl``), which picks the first device that matches it."""
+    ``gpu``) or platform (``opencl``), which picks the first usable device that matches it
+    (``pick_device``)."""
     cls = get_backend(name)
-    return cls(resolve_devices(cls, device)[0].name)
+    return cls(pick_device(cls, device).name)

@@ -145,6 +145,19 @@ class Backend(abc.ABC):
         (``no CUDA device: no NVIDIA driver``), for ``linkbench backends``. Default: none."""
         return []
 
+    @classmethod
+    def probe(cls, device: str) -> None:
+        """Proves that ``device`` (a name ``devices()`` lists) can work: compiles and runs the
+        smallest kernel the backend has on a few elements, and checks what it wrote. A device
+        can be present and still unusable (a compiler that does not know the CPU, a broken or
+        busy driver). The framework calls it once per process and device
+        (``framework.core.probe``), before it lists the device ``ok``, puts it in a sweep or in
+        the test matrix; keep it to well under a second. Default: nothing to prove.
+
+        Raises:
+            DeviceUnusableError: one line that says why, in the compiler's or driver's words.
+        """
+
     def synchronize(self) -> None:
         """Waits until all work queued on the device is done (no-op for synchronous backends)."""
 

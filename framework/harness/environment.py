@@ -10,6 +10,7 @@ import subprocess
 from pathlib import Path
 from typing import Any
 
+from framework.core import probe
 from framework.core.registry import registry
 from framework.core.switches import switches_set
 from framework.harness.device_state import cpu_state
@@ -55,15 +56,17 @@ def _git_commit() -> str | None:
 
 
 def backend_inventory() -> dict[str, Any]:
-    """Per registered backend: available or why not, and its devices with descriptions."""
+    """Per registered backend: available or why not, and its devices with descriptions and
+    the verdict of their probe (``unusable``: the cause in one line, None for a device that
+    works; ``framework.core.probe``)."""
     inventory: dict[str, Any] = {}
     for name, entry in registry().items():
         if not entry.available:
             inventory[name] = {"available": False, "error": entry.error}
             continue
         try:
-            devices = [{"name": d.name, "kind": d.kind, "description": d.description}
-                       for d in entry.devices()]
+            devices = [{"name": d.name, "kind": d.kind, "description": d.description,
+                        "unusable": probe.failure(entry.cls, d.name)} for d in entry.devices()]
             inventory[name] = {"available": True, "devices": devices,
                                "absent": list(entry.cls.absent_devices())}
         except Exception as error:  # a broken driver is reported, not hidden

@@ -14,7 +14,8 @@ from framework.core.config import format_amin
 from framework.core.errors import BackendUnavailableError, ConfigError, ResultsError
 from framework.core.geometry import SceneGeometry
 from framework.core.registry import get_backend, registry, resolve_devices
-from framework.core.stages import Backend, DeviceInfo
+from framework.core import probe
+from framework.core.stages import Backend, DeviceInfo, target_label
 from framework.harness import device_state
 from framework.harness.conformance import HostLinkCreation
 from framework.harness.environment import environment
@@ -77,17 +78,46 @@ def _backend_names(selector: str) -> list[str]:
     return [selector]
 
 
+def _matching(cls: type[Backend], point: Point) -> list[DeviceInfo]:
+    """The present devices of ``cls`` that a point of ``backend: all`` selects by its device
+    (``all``, a kind or a name), before any probe."""
+    return [d for d in cls.devices() if point.device in ("all", d.name, d.kind)]
+
+
 def expand_targets(point: Point) -> list[Target]:
-    """Backends and devices a point runs on; named ones must exist (else a clear error)."""
+    """Backends and devices a point runs on. A backend or device the point names must exist and
+    pass its probe (else a clear error); ``backend: all`` with ``device: all`` or a kind leaves
+    out the devices whose probe failed (``left_out`` says which, and why).
+
+    Raises:
+        BackendUnavailableError: a named backend or device is absent.
+        DeviceUnusableError: every device a named backend or device selects failed its probe.
+    """
     targets = []
     for name in _backend_names(point.backend):
         cls = get_backend(name)
-        if point.device == "all" or point.backend != "all":
+        if point.backend != "all":
             devices = resolve_devices(cls, point.device)
+        elif point.device in ("all", "cpu", "gpu"):
+            devices = probe.usable(cls, _matching(cls, point))
         else:
-            devices = [d for d in cls.devices() if point.device in (d.name, d.kind)]
+            devices = probe.require(cls, _matching(cls, point))
         targets += [Target(name, device) for device in devices]
     return targets
+
+
+def left_out(points: list[Point]) -> dict[str, str]:
+    """The devices that ``all`` or a kind would have put in these points but whose probe failed:
+    ``backend:device`` label -> the cause in one line, each device once."""
+    causes: dict[str, str] = {}
+    for point in points:
+        if point.backend != "all" or point.device not in ("all", "cpu", "gpu"):
+            continue  # a named backend or device that fails is an error (expand_targets)
+        for name in _backend_names("all"):
+            cls = get_backend(name)
+            for device, cause in probe.rejected(cls, _matching(cls, point)).items():
+                causes.setdefault(target_label(name, device), cause)
+    return causes
 
 
 def planned_points(scenario: Scenario, backends: list[str] | None = None,
@@ -131,11 +161,13 @@ def plan(scenario: Scenario, backends: list[str] | None = None,
     check_point_names(scenario, points)
     jobs = [Job(p, t) for p in points for t in expand_targets(p)]
     if not jobs:
-        present = {name: [d.name for d in entry.devices()] for name, entry in registry().items()
-                   if entry.available}
+        present = {name: [d.name for d in probe.usable(entry.cls, entry.devices())]
+                   for name, entry in registry().items() if entry.available}
         wanted = sorted({(p.backend, p.device) for p in points})
+        unusable = "".join(f"; {label} cannot be used: {cause}"
+                           for label, cause in left_out(points).items())
         raise BackendUnavailableError(f"{scenario.source}: no backend and device match "
-                                      f"(backend, device) {wanted}; present: {present}")
+                                      f"(backend, device) {wanted}; present: {present}{unusable}")
     unique = {job.ident: job for job in reversed(jobs)}  # the first selector's job is kept
     return sorted(unique.values(), key=lambda j: (j.target.backend, j.target.device.name))
 

@@ -26,6 +26,9 @@ from importlib import resources
 import numpy as np
 import pyopencl as cl
 
+from backends.opencl.kernels.build_log import compiler_cause
+from framework.core.errors import DeviceUnusableError
+
 #: Program name -> kernel source files, concatenated in order.
 PROGRAM_SOURCES: dict[str, tuple[str, ...]] = {
     "links": ("common.cl", "patch.cl", "refine.cl", "tree.cl", "recode.cl", "reduce.cl",
@@ -183,12 +186,24 @@ def _build(context: cl.Context, name: str, options: tuple[str, ...]) -> BuiltPro
     with warnings.catch_warnings():
         # A non-empty build log is kept in BuiltProgram.log, not printed.
         warnings.simplefilter("ignore", cl.CompilerWarning)
-        program = cl.Program(context, source).build(options=full_options)
+        try:
+            program = cl.Program(context, source).build(options=full_options)
+        except cl.RuntimeError as error:
+            raise _build_failure(context, name, error) from error
     seconds = time.perf_counter() - start
     log = "\n".join(program.get_build_info(device, cl.program_build_info.LOG)
                     for device in context.devices)
     kernels = {kernel.function_name: declare_scalars(kernel) for kernel in program.all_kernels()}
     return BuiltProgram(program, kernels, log, seconds)
+
+
+def _build_failure(context: cl.Context, name: str, error: cl.RuntimeError) -> Exception:
+    """A failed build as one line that names the program, the device and the compiler's first
+    line (``build_log.compiler_cause``); PyOpenCL's full message stays chained."""
+    device = context.devices[0]
+    cause = compiler_cause(str(error), device.platform.name.strip())
+    return DeviceUnusableError(f"OpenCL program {name!r} does not build for "
+                               f"{device.name.strip()}: {cause}")
 
 
 def built_program(context: cl.Context, name: str, options: tuple[str, ...]) -> BuiltProgram:
@@ -197,7 +212,8 @@ def built_program(context: cl.Context, name: str, options: tuple[str, ...]) -> B
 
     Raises:
         KeyError: unknown program name.
-        pyopencl.RuntimeError: the build failed (the message carries the build log).
+        DeviceUnusableError: the build failed: one line with the compiler's cause (PyOpenCL's
+            error, with the whole build log, is its ``__cause__``).
     """
     key = (context, name, options)
     if key not in _BUILT:

@@ -32,7 +32,7 @@ from framework.cli.console import make_console
 from framework.core.atomic import check_distinct, check_output_directory, check_outputs
 from framework.core.config import check_bins, check_bounces, parse_amin
 from framework.core.errors import ConfigError
-from framework.core.registry import create_backend, get_backend, resolve_devices
+from framework.core.registry import create_backend, get_backend, pick_device
 from framework.core.scene import check_image_size
 from framework.core.stages import target_label
 from framework.dynamic.animated import AnimatedScenario
@@ -168,7 +168,7 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
     loaded = load_animated_scenario(resolve(scenario_file, scenes=True), frames=frames,
                                     size=parse_size(size))
     scenario = with_overrides(loaded, bounces, push_down, size)
-    device = resolve_devices(get_backend(backend), device or "all")[0].name
+    device = pick_device(get_backend(backend), device or "all").name
     results = results or default_results(scenario, backend, device)
     check_animation_outputs(out, results, force, scenario.playback_fps, scenario.source)
     chosen = create_backend(backend, device)
@@ -242,7 +242,7 @@ def figure7(out: Annotated[Path, typer.Option("--out", help="PNG to write.")] = 
     for _, config in configs:
         check_memory(scene, config, memory_limit_gb, "command line", "--memory-limit-gb",
                      image=(size, size), frames=len(configs) + repeats)
-    device = resolve_devices(get_backend(backend), device or "all")[0].name
+    device = pick_device(get_backend(backend), device or "all").name
     chosen = create_backend(backend, device)
     console = make_console()
     panels = []

@@ -10,7 +10,8 @@ from framework.harness.environment import backend_inventory
 
 
 def backends() -> None:
-    """List registered backends, their devices, and the reason any is unavailable."""
+    """List registered backends, their devices, and the reason any is unavailable (a device is
+    ``ok`` only after a tiny kernel compiled and ran on it; otherwise ``unusable``, with why)."""
     table = Table(title="linkbench backends")
     for column in ("backend", "status", "device", "kind", "description"):
         table.add_column(column)
@@ -21,6 +22,10 @@ def backends() -> None:
         if not info["devices"]:
             table.add_row(name, "[yellow]no device[/yellow]", "", "", "")
         for device in info["devices"]:
+            if device.get("unusable"):
+                table.add_row(name, "[red]unusable[/red]", device["name"], device["kind"],
+                              device["unusable"])
+                continue
             table.add_row(name, "[green]ok[/green]", device["name"], device["kind"],
                           device["description"])
         for reason in info.get("absent", []):

@@ -31,7 +31,7 @@ from framework.core.image import (
     write_png,
     write_raw,
 )
-from framework.core.registry import create_backend, get_backend, resolve_devices
+from framework.core.registry import create_backend, get_backend, pick_device
 from framework.core.scene import Camera, Scene, check_camera, check_image_size, is_number, load_scene, vector3
 from framework.core.stages import Backend, RenderOptions, target_label
 from framework.core.treeindex import decode
@@ -91,7 +91,7 @@ def _check_exposure(exposure: float) -> float:
 
 def _run(scene: Scene, config: LinkConfig, bounces: int, backend_name: str,
          device: str | None) -> tuple[Backend, LightRun]:
-    device = resolve_devices(get_backend(backend_name), device or "all")[0].name
+    device = pick_device(get_backend(backend_name), device or "all").name
     backend = create_backend(backend_name, device)
     started = time.perf_counter()
     run = light_run(backend, scene, config, bounces)

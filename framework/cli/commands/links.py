@@ -12,7 +12,7 @@ from framework.core.atomic import check_outputs
 from framework.core.config import LinkConfig, check_bins, parse_amin
 from framework.core.errors import ConfigError
 from framework.core.geometry import SceneGeometry
-from framework.core.registry import get_backend, resolve_devices
+from framework.core.registry import get_backend, pick_device
 from framework.core.stages import target_label
 from framework.harness.export import link_arrays, write_npz
 from framework.harness.memory import check_memory
@@ -52,7 +52,7 @@ def links(scene: Path = typer.Argument(..., help="Scene or scenario YAML file.")
     config = config_from_options(bins, amin, method, push_down)
     check_outputs({"--out": out}, force)
     check_memory(loaded, config, memory_limit_gb, "command line", "--memory-limit-gb")
-    device = resolve_devices(get_backend(backend), device or "all")[0].name
+    device = pick_device(get_backend(backend), device or "all").name
     result, host = host_link_creation(backend, device, loaded, config)
     write_npz(out, link_arrays(SceneGeometry.build(loaded, config), host, result.counts), force)
     c = result.counts

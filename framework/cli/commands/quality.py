@@ -21,7 +21,7 @@ from framework.cli.commands.links import config_from_options
 from framework.core.atomic import check_outputs
 from framework.core.config import LinkConfig, check_bounces, format_amin
 from framework.core.errors import ConfigError
-from framework.core.registry import create_backend, get_backend, resolve_devices
+from framework.core.registry import create_backend, get_backend, pick_device
 from framework.harness.environment import environment
 from framework.harness.memory import check_memory
 from framework.harness.pathtraced import MitsubaMissingError, load_mitsuba
@@ -125,7 +125,7 @@ def quality(scene_file: Annotated[Path, typer.Argument(help="Scene or scenario Y
     except MitsubaMissingError as error:
         typer.secho(f"error: {error}", fg=typer.colors.RED, err=True)
         raise typer.Exit(2) from error
-    device = resolve_devices(get_backend(backend), device or "all")[0].name
+    device = pick_device(get_backend(backend), device or "all").name
     settings = QualitySettings(samples=samples, block=block, smooth=smooth, repeats=repeats)
     points = evaluate(create_backend(backend, device), scene, camera, configs, ks, settings,
                       progress=_echo)

@@ -35,6 +35,7 @@ from framework.harness.runner import (
     Job,
     Sweep,
     check_point_names,
+    left_out,
     new_run_id,
     plan,
     planned_points,
@@ -177,6 +178,8 @@ def _run_locally(console, loaded: Scenario, out: Path, resume: bool, add_points:
     jobs = plan(loaded, backends, devices)
     for name, reason in unavailable_backends().items():
         console.print(f"[yellow]skipped backend {name}: {reason}[/yellow]")
+    for label, cause in left_out(planned_points(loaded, backends, devices)).items():
+        console.print(f"[yellow]left out {label}: {cause}[/yellow]")
     sweep, todo = _start(console, loaded, out, resume, add_points,
                          planned_points(loaded, backends, devices), jobs, new_id)
     try:
