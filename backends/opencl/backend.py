@@ -22,7 +22,7 @@ from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.scene import DeviceScene, Tree
 from framework.core.delegate import delegate_stages
 from framework.core.geometry import SceneGeometry
-from framework.core.stages import Backend, Capabilities, DeviceInfo, StageGroup
+from framework.core.stages import Backend, Capabilities, StageGroup
 from framework.flow.recent import PerRest
 
 
@@ -83,17 +83,11 @@ class OpenCLBackend(Backend):
         self.capabilities = scene_pose.narrowed(type(self).capabilities, self.runtime)  # fp64
         self.release_caches()
 
-    @classmethod
-    def devices(cls) -> list[DeviceInfo]:
-        return device.devices()
-
-    @classmethod
-    def absent_devices(cls) -> list[str]:
-        return device.absent_devices()
-
-    @classmethod
-    def probe(cls, device_name: str) -> None:
-        device.probe(device_name)
+    # Backend's device hooks, from the device module: what is present, what is not, and whether
+    # a present device can work (one tiny kernel; framework.core.probe calls it once per device).
+    devices = staticmethod(device.devices)
+    absent_devices = staticmethod(device.absent_devices)
+    probe = staticmethod(device.probe)
 
     def release_caches(self) -> None:
         """Drops the fast paths' capacity plans (``fast.fused_paths``), the uploaded layouts

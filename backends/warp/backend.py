@@ -16,7 +16,7 @@ from backends.warp import (device_graphs, fast, light, recode, reduce, refine, r
 from backends.warp.scene import WarpScene
 from framework.core.delegate import delegate_stages
 from framework.core.geometry import SceneGeometry
-from framework.core.stages import Backend, Capabilities, DeviceInfo, StageGroup
+from framework.core.stages import Backend, Capabilities, StageGroup
 from framework.core.timing import Clock, HostClock
 from framework.flow.frame_graph import FrameGraphs
 from framework.flow.recent import PerRest
@@ -50,17 +50,11 @@ class WarpBackend(Backend):
                                 device_posing=True)
     light_bin_bytes = 12  # wp.vec3
 
-    @classmethod
-    def devices(cls) -> list[DeviceInfo]:
-        return warp_device.devices()
-
-    @classmethod
-    def absent_devices(cls) -> list[str]:
-        return warp_device.absent_devices()
-
-    @classmethod
-    def probe(cls, device: str) -> None:
-        warp_device.probe(device)
+    # Backend's device hooks, from the device module: what is present, what is not, and whether
+    # a present device can work (one tiny kernel; framework.core.probe calls it once per device).
+    devices = staticmethod(warp_device.devices)
+    absent_devices = staticmethod(warp_device.absent_devices)
+    probe = staticmethod(warp_device.probe)
 
     def __init__(self, device: str = "cpu"):
         warp_device.init_warp()
