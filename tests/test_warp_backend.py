@@ -13,7 +13,8 @@ wp = pytest.importorskip("warp")
 
 from backends.warp import WarpBackend
 from backends.warp.fast import plan_key
-from backends.warp.fast_plan import LinkCreationPlan, RefinementPlan
+from backends.warp.fast_creation import WarpLinkCreation
+from backends.warp.fast_plan import WarpRefinement
 from backends.warp.reduce import mark_longer_links, write_minimum
 from backends.warp.scene import WarpRecoded
 from framework.core.config import LinkConfig
@@ -21,6 +22,7 @@ from framework.core.geometry import SceneGeometry
 from framework.core.scene import Scene
 from framework.core.stages import StageGroup
 from framework.flow.capacity import SLACK, CapacityPlan, round_capacities
+from framework.flow.schedule import link_creation_build, refinement_build
 from framework.harness.conformance import compare_link_creation
 from framework.harness.runs import link_creation
 from tests.conftest import cornell_box
@@ -79,7 +81,8 @@ def test_capacity_overflow_reruns_and_grows(device):
     scene = backend.upload(geometry)
     fused = backend.fused(StageGroup.LINK_REFINEMENT)
     count = scene.num_faces * (scene.num_faces - 1)
-    small = RefinementPlan(scene, CapacityPlan(rounds=(count, SLACK, SLACK), links=SLACK))
+    small = refinement_build(WarpRefinement)(
+        scene, CapacityPlan(rounds=(count, SLACK, SLACK), links=SLACK))
     status = small.replay(scene)
     assert status.overflow
     fused.cache.put(plan_key(scene), small)
@@ -161,9 +164,11 @@ def test_iv_reduction_overflow_reruns_exactly(device):
     _compare(backend, cornell_box(), config)            # discovery: the plan is sized
     fused = backend.fused(StageGroup.LINK_CREATION)
     key, plan = next(iter(fused.cache.plans.items()))
-    assert plan.recoded is None and plan.reduced.capacity < plan.links.capacity
+    lowering = plan.lowering
+    assert lowering.recoded is None and lowering.reduced.capacity < lowering.links.capacity
     scene = backend.upload(SceneGeometry.build(cornell_box(), config))
-    tiny = LinkCreationPlan(scene, dataclasses.replace(plan.capacities, kept=SLACK))
+    tiny = link_creation_build(WarpLinkCreation)(
+        scene, dataclasses.replace(plan.capacities, kept=SLACK))
     assert tiny.replay(scene).overflow
     fused.cache.put(key, tiny)
     _compare(backend, cornell_box(), config)            # overflow: staged re-run, exact
@@ -178,7 +183,7 @@ def test_planned_iv_recodes_only_the_kept_links(form, monkeypatch):
     monkeypatch.setenv("LINKBENCH_WARP_ROUNDS", form)
     backend = WarpBackend("cpu")
     _compare(backend, cornell_box(), LinkConfig(64, 1 / 16, "iv"))
-    plan = next(iter(backend.fused(StageGroup.LINK_CREATION).cache.plans.values()))
+    plan = next(iter(backend.fused(StageGroup.LINK_CREATION).cache.plans.values())).lowering
     names = {name for phase in plan.after_refinement() for name, _, _ in phase}
     flags = {"keep", "keep_offsets"}
     assert plan.recoded is None
@@ -224,7 +229,7 @@ def test_refinement_plan_is_sized_from_the_staged_rounds():
     links, rounds = refine_links(backend, scene, untimed(backend), lengths)
     fused = backend.fused(StageGroup.LINK_REFINEMENT)
     assert fused(scene)[1] == rounds
-    plan = fused.cache.get(plan_key(scene))
+    plan = fused.cache.get(plan_key(scene)).lowering
     assert plan.capacities.rounds == round_capacities(lengths)
     assert lengths[0] == plan.initial.size == scene.num_faces * (scene.num_faces - 1)
     assert [q.capacity for q in plan.queues] == [max(plan.capacities.rounds[1:])] * 2

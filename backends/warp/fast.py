@@ -4,7 +4,8 @@ bounce as one CUDA graph.
 Link refinement and link creation are ``framework.flow.capacity``'s planned paths: the first
 call for a ``plan_key`` runs the framework's staged flow on this backend's own stages (exact,
 with host reads), which gives the result and the size of every round; ``plan_capacities`` grows
-those sizes, and ``fast_plan`` records every launch sized to them, counts kept on the device. On
+those sizes, and ``fast_plan`` lowers the framework's schedule of steps (``flow.schedule``) to
+Warp's kernels, every launch sized to them, counts kept on the device. On
 CUDA the recording is captured once in a CUDA graph and replayed; on the CPU the same launches
 run directly. A replay reads one small status (overflow flag and lengths); if a capacity
 overflowed (or the queue was not empty after the planned rounds), the staged run is repeated and
@@ -24,12 +25,14 @@ from typing import Any
 
 import warp as wp
 
-from backends.warp.fast_plan import LinkCreationPlan, RefinementPlan, gather_form, round_form
+from backends.warp.fast_creation import WarpLinkCreation
+from backends.warp.fast_plan import WarpRefinement, gather_form, round_form
 from backends.warp.device_graphs import Graphs
 from backends.warp.light import WarpLight, gather, local, pull, push
 from backends.warp.scene import WarpRecoded, WarpScene, WarpTree
 from framework.core.stages import Backend, StageGroup
 from framework.flow.capacity import PlannedLinkCreation, PlannedRefinement
+from framework.flow.schedule import link_creation_build, refinement_build
 
 
 def plan_key(scene: WarpScene) -> tuple:
@@ -48,10 +51,10 @@ def plan_key(scene: WarpScene) -> tuple:
 def fused_paths(backend: Backend) -> dict[StageGroup, Callable[..., Any]]:
     """New fused paths for ``backend`` (a WarpBackend), by group, with empty plan and graph
     caches: the planned LINK_REFINEMENT and LINK_CREATION, and the BOUNCE graph."""
-    return {StageGroup.LINK_REFINEMENT: PlannedRefinement(backend, key=plan_key,
-                                                          build=RefinementPlan),
-            StageGroup.LINK_CREATION: PlannedLinkCreation(backend, key=plan_key,
-                                                          build=LinkCreationPlan),
+    return {StageGroup.LINK_REFINEMENT: PlannedRefinement(
+                backend, key=plan_key, build=refinement_build(WarpRefinement)),
+            StageGroup.LINK_CREATION: PlannedLinkCreation(
+                backend, key=plan_key, build=link_creation_build(WarpLinkCreation)),
             StageGroup.BOUNCE: FusedBounce()}
 
 

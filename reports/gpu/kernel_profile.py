@@ -138,14 +138,10 @@ def latest_plan(backend):
     return next(reversed(path.cache.plans.values()))
 
 
-def record_plan(backend_name: str, plan, scene) -> None:
-    """Issues the plan's launches directly (not as its graph)."""
-    if backend_name == "opencl":
-        plan.record(scene)
-    elif backend_name == "torch":
-        plan.outputs = plan.record()
-    else:
-        plan.record()
+def record_plan(plan) -> None:
+    """Issues the plan's steps directly through its lowering (not as its graph): the same
+    call on every backend, since the schedule is the framework's."""
+    plan.record()
 
 
 def profile(backend_name: str, device: str, case: str) -> dict:
@@ -165,7 +161,7 @@ def profile(backend_name: str, device: str, case: str) -> dict:
 
     walls = {"lc": wall_ms(backend, lc)}
     with kernels.phase("lc"):
-        record_plan(backend_name, latest_plan(backend), scene)
+        record_plan(latest_plan(backend))
     creation = create_links(backend, geometry, timer, "fast", scene)
     tree, recoded = creation.tree, creation.recoded
 

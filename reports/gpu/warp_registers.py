@@ -44,11 +44,12 @@ def _box():
 
 
 def planned(device: str, method: str, calls: int = 3):
-    """(backend, plan) after ``calls`` fast link creations of the box."""
+    """(backend, Warp lowering of the plan) after ``calls`` fast link creations of the box."""
     backend = WarpBackend(device)
     for _ in range(calls):
         link_creation(backend, _box(), LinkConfig(256, 1 / 1024, method), "fast")
-    return backend, next(iter(backend.fused(StageGroup.LINK_CREATION).cache.plans.values()))
+    plan = next(iter(backend.fused(StageGroup.LINK_CREATION).cache.plans.values()))
+    return backend, plan.lowering
 
 
 def _variant(kernel, cap):
