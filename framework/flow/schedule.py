@@ -12,8 +12,8 @@ A backend supplies a ``Lowering``: one method per step name (its kernels for tha
 buffers of one plan) and the way its framework records and replays work (a CUDA graph, Warp's
 graph capture, OpenCL's recorded command sequence, or nothing on a CPU, where the steps run
 again). ``ScheduledPlan`` walks the steps in order, which is the only place the order lives, and
-keeps the trace of the steps it recorded; the trace is equal across backends for equal
-capacities (``tests/test_schedule.py``). A new fused variant is a change to
+keeps the trace of the steps it recorded; the trace's steps are equal across backends
+(``tests/test_schedule.py``). A new fused variant is a change to
 ``link_creation_schedule`` and one step method per backend.
 
 The memory of a plan comes in phases (``MEMORY_PHASES``): the arrays of one phase are used in
@@ -198,14 +198,14 @@ class ScheduledPlan:
         schedule: the steps it runs.
         lowering: the backend's kernels and recording.
         capacities: the schedule's CapacityPlan.
-        trace: the labels of the steps of the last recording (or direct run), in order.
+        trace: the steps of the last recording (or direct run), in the order they ran.
     """
 
     def __init__(self, schedule: Schedule, lowering: Lowering):
         self.schedule = schedule
         self.lowering = lowering
         self.capacities = schedule.capacities
-        self.trace: tuple[str, ...] = ()
+        self.trace: tuple[Step, ...] = ()
         lowering.capture(self.record)
 
     def record(self) -> None:
@@ -213,7 +213,7 @@ class ScheduledPlan:
         trace = []
         for step in self.schedule.steps:
             self.lowering.run(step)
-            trace.append(step.label())
+            trace.append(step)
         self.trace = tuple(trace)
 
     def replay(self, scene: Any) -> ReplayStatus:
