@@ -24,14 +24,22 @@ OPTIONAL = ("fast",)  # where the backend declares a fused group
 BACKEND_DECLARATION_MAX_LINES = 120
 
 
+# Modules directly under framework/ and the layer each sits on: the backend toolkit gathers
+# the contract and the flow's fast-path helpers.
+TOP_LEVEL = {"toolkit": "flow", "__main__": "cli"}
+# What a backend may import from the framework: the facade and the toolkit.
+BACKEND_API = ("framework", "framework.toolkit")
+
+
 def layer_of(module: str) -> str | None:
-    """``framework.harness.measure`` -> ``harness``; the facade ``framework`` sits on ``core``."""
+    """``framework.harness.measure`` -> ``harness``; the facade ``framework`` sits on ``core``,
+    ``framework.toolkit`` on ``flow``."""
     parts = module.split(".")
     if parts[0] != "framework":
         return None
-    if len(parts) == 1 or parts[1] in ("__main__",):
-        return "core" if len(parts) == 1 else "cli"
-    return parts[1]
+    if len(parts) == 1:
+        return "core"
+    return TOP_LEVEL.get(parts[1], parts[1])
 
 
 def test_every_framework_module_is_in_a_layer():
@@ -61,6 +69,15 @@ def test_backends_use_only_the_contract_layers():
              if imp.source.startswith("backends.")
              and (target := first_party(imp.target, known)) is not None
              and layer_of(target) not in (None, "core", "flow")]
+    assert wrong == [], "\n".join(wrong)
+
+
+def test_backends_import_only_the_facade_and_the_toolkit():
+    """The backend toolkit is declared (docs/writing-a-backend.md): a backend imports
+    ``framework`` or ``framework.toolkit``, no other framework module."""
+    wrong = [f"{imp.source}:{imp.line} imports {imp.target}" for imp in import_graph()
+             if imp.source.startswith("backends.") and imp.target.split(".")[0] == "framework"
+             and imp.target not in BACKEND_API]
     assert wrong == [], "\n".join(wrong)
 
 
