@@ -20,7 +20,8 @@ The groups:
 - **Fast paths**: the capacity plans (``PlannedRefinement``, ``PlannedLinkCreation``,
   ``CapacityPlan``, ``ReplayStatus``, ``STATUS_WORDS``, ``GROWTH``), the fused schedules and
   their lowering (``Lowering``, ``Schedule``, ``Step``, ``refinement_build``,
-  ``link_creation_build``), device-graph capture (``collector_paused``, ``SecondUse``), a
+  ``link_creation_build``; the fused bounce's ``BOUNCE_STEPS``, ``BounceLowering`` and
+  ``run_bounce``), device-graph capture (``collector_paused``, ``SecondUse``), a
   moving scene's frame graph (``frame_graph``, ``FrameGraphs``), the caches of pooled device
   objects (``Recent``, ``PerRest``, ``Room``) and the environment switches between two forms
   of a kernel (``Switch``).
@@ -48,8 +49,8 @@ from framework.flow.capture import SecondUse, collector_paused
 from framework.flow.frame_graph import FrameGraphs
 from framework.flow.recent import PerRest, Recent
 from framework.flow.room import Room
-from framework.flow.schedule import (Lowering, Schedule, Step, link_creation_build,
-                                     refinement_build)
+from framework.flow.schedule import (BOUNCE_STEPS, BounceLowering, Lowering, Schedule, Step,
+                                     link_creation_build, refinement_build, run_bounce)
 
 __all__ = [
     # the contract
@@ -65,6 +66,7 @@ __all__ = [
     # fast paths
     "PlannedRefinement", "PlannedLinkCreation", "CapacityPlan", "ReplayStatus", "STATUS_WORDS",
     "GROWTH", "Lowering", "Schedule", "Step", "refinement_build", "link_creation_build",
+    "BOUNCE_STEPS", "BounceLowering", "run_bounce",
     "collector_paused", "SecondUse", "frame_graph", "FrameGraphs", "Recent", "PerRest", "Room",
     "Switch",
 ]

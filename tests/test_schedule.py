@@ -154,3 +154,13 @@ def test_every_backend_runs_the_same_steps_in_the_same_order(scene_key, config):
         n for n in _names(expected.steps) if n not in ("round", "push_down")]
     assert names.count("push_down") == config.push_down
     assert len(set(traces.values())) == 1, traces
+
+
+def test_the_fused_bounce_runs_its_steps_in_order_on_the_state_each_returns():
+    from framework.flow.schedule import BOUNCE_STEPS, run_bounce
+
+    class Steps:
+        def __getattr__(self, name):
+            return lambda state: [*state, name]
+
+    assert run_bounce(Steps(), []) == list(BOUNCE_STEPS) == ["gather", "push", "local", "pull"]

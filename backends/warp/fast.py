@@ -32,7 +32,7 @@ from backends.warp.light import WarpLight, gather, local, pull, push
 from backends.warp.scene import WarpRecoded, WarpScene, WarpTree
 from framework.core.stages import Backend, StageGroup
 from framework.flow.capacity import PlannedLinkCreation, PlannedRefinement
-from framework.flow.schedule import link_creation_build, refinement_build
+from framework.flow.schedule import link_creation_build, refinement_build, run_bounce
 
 
 def plan_key(scene: WarpScene) -> tuple:
@@ -91,10 +91,28 @@ class FusedBounce:
 
     @staticmethod
     def _bounce(scene, tree, recoded, state):
-        state = gather(scene, recoded, state)
-        state = push(scene, tree, state)
-        state = local(scene, tree, state, state.direct)
-        return pull(scene, tree, state)
+        return run_bounce(WarpBounce(scene, tree, recoded), state)
+
+
+@dataclasses.dataclass(frozen=True)
+class WarpBounce:
+    """The framework's bounce steps (``BOUNCE_STEPS``) on one scene, tree and recoded links."""
+
+    scene: WarpScene
+    tree: WarpTree
+    recoded: WarpRecoded
+
+    def gather(self, state: WarpLight) -> WarpLight:
+        return gather(self.scene, self.recoded, state)
+
+    def push(self, state: WarpLight) -> WarpLight:
+        return push(self.scene, self.tree, state)
+
+    def local(self, state: WarpLight) -> WarpLight:
+        return local(self.scene, self.tree, state, state.direct)
+
+    def pull(self, state: WarpLight) -> WarpLight:
+        return pull(self.scene, self.tree, state)
 
 
 def graph_key(scene: WarpScene, tree: WarpTree, recoded: WarpRecoded, state: WarpLight) -> tuple:

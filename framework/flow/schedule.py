@@ -16,6 +16,9 @@ keeps the trace of the steps it recorded; the trace's steps are equal across bac
 (``tests/test_schedule.py``). A new fused variant is a change to
 ``link_creation_schedule`` and one step method per backend.
 
+The fused bounce is described here too (``BOUNCE_STEPS``): a backend's ``BounceLowering`` binds
+its four steps to one scene, tree and set of links, and ``run_bounce`` calls them in order.
+
 The memory of a plan comes in phases (``MEMORY_PHASES``): the arrays of one phase are used in
 no other, so a backend may lay every phase over the same allocation.
 """
@@ -25,7 +28,7 @@ from __future__ import annotations
 import abc
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 from framework.flow.capacity import CapacityPlan, ReplayStatus
 
@@ -265,3 +268,28 @@ def link_creation_build(lower: Lower) -> Callable[[Any, CapacityPlan], Scheduled
         schedule = link_creation_schedule(capacities, scene.geometry.config.method)
         return scheduled_plan(schedule, lower(scene, schedule))
     return build
+
+
+#: The fused bounce (ALGORITHM.md section 6), in order; each step takes the light state the one
+#: before returned and returns the state the next reads.
+BOUNCE_STEPS = ("gather", "push", "local", "pull")
+
+
+class BounceLowering(Protocol):
+    """A backend's four bounce steps over one scene, tree and recoded links (bound when it is
+    made), each ``state -> state``; the direct light rides in the state since ``init_light``."""
+
+    def gather(self, state: Any) -> Any: ...
+
+    def push(self, state: Any) -> Any: ...
+
+    def local(self, state: Any) -> Any: ...
+
+    def pull(self, state: Any) -> Any: ...
+
+
+def run_bounce(lowering: BounceLowering, state: Any) -> Any:
+    """One fused bounce: ``BOUNCE_STEPS`` through ``lowering``, in order."""
+    for name in BOUNCE_STEPS:
+        state = getattr(lowering, name)(state)
+    return state
