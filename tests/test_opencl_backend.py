@@ -311,14 +311,23 @@ def _observed_plan(backend, config):
     return scene, sizes, plan_capacities(sizes, geometry.tree.size)
 
 
+def _plan(backend, scene, capacities):
+    """The link-creation schedule of ``capacities`` lowered by ``OpenCLLowering``, recorded."""
+    import functools
+
+    from backends.opencl.fast_plan import OpenCLLowering
+    from framework.flow.schedule import link_creation_build
+
+    build = link_creation_build(functools.partial(OpenCLLowering, backend.runtime))
+    return build(scene, capacities)
+
+
 @pytest.mark.parametrize("method", ["ar", "iv"])
 def test_fast_replay_reads_only_its_status(backend, monkeypatch, method):
     """A replay of a link creation plan enqueues everything and reads 5 ints, once."""
-    from backends.opencl.fast_plan import LinkCreationPlan
-
     scene, sizes, capacities = _observed_plan(backend, LinkConfig(64, 1 / 64, method,
                                                                   push_down=1))
-    plan = LinkCreationPlan(backend.runtime, scene, capacities)
+    plan = _plan(backend, scene, capacities)
     reads = []
     runtime = backend.runtime
     monkeypatch.setattr(runtime, "read_item", lambda *a: pytest.fail("read_item in a replay"))
@@ -335,14 +344,12 @@ def test_fast_replay_reads_only_its_status(backend, monkeypatch, method):
 def test_fast_replay_flags_an_overflow(backend):
     import dataclasses
 
-    from backends.opencl.fast_plan import LinkCreationPlan
-
     scene, sizes, capacities = _observed_plan(backend, LinkConfig(64, 1 / 64, "iv"))
     for field, value in (("links", sizes.links // 2), ("kept", sizes.kept // 2),
                          ("patches", sizes.patches // 2),
                          ("rounds", capacities.rounds[:-2])):
         tight = dataclasses.replace(capacities, **{field: value})
-        assert LinkCreationPlan(backend.runtime, scene, tight).replay(scene).overflow, field
+        assert _plan(backend, scene, tight).replay(scene).overflow, field
 
 
 # ----- the light's level lists -----------------------------------------------------------------

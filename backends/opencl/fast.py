@@ -4,10 +4,12 @@ bounce as one call.
 Link refinement and link creation are ``framework.flow.capacity``'s planned paths: the first
 call for a ``plan_key`` runs the framework's staged flow on this backend's own stages (exact,
 with a host read per round), which gives the result and the size of every round;
-``plan_capacities`` grows those sizes, and ``fast_plan`` enqueues every launch sized to them on
-the one in-order queue, counts kept on the device, and reads one small status at the end. If a
-capacity overflowed (or the queue was not empty after the planned rounds), the staged run is
-repeated and the plan rebuilt from what it saw.
+``plan_capacities`` grows those sizes, and the framework's schedule of the path
+(``framework.flow.schedule``) is lowered step by step by ``fast_plan.OpenCLLowering``, which
+records every launch sized to them for the one in-order queue, counts kept on the device, and
+reads one small status at the end. If a capacity overflowed (or the queue was not empty after
+the planned rounds), a regrown plan is recorded, or the staged run is repeated and the plan
+rebuilt from what it saw.
 
 The bounce (``FusedBounce``) has no host read to remove: its launch sizes (NP, the recoded
 links, the inner patches per level) are known on the host since link creation and init light.
@@ -25,11 +27,12 @@ from typing import Any
 from backends.opencl import light
 from backends.opencl.device_recording import Recording
 from backends.opencl.device_runtime import DeviceArray, Runtime
-from backends.opencl.fast_plan import LinkCreationPlan, RefinementPlan
+from backends.opencl.fast_plan import OpenCLLowering
 from backends.opencl.scene import DeviceScene, Recoded, Tree
 from framework.core.stages import Backend, StageGroup
 from framework.flow.capacity import PlannedLinkCreation, PlannedRefinement
 from framework.flow.capture import SecondUse
+from framework.flow.schedule import link_creation_build, refinement_build
 
 #: The groups the backend fuses.
 FUSED_GROUPS = frozenset({StageGroup.LINK_REFINEMENT, StageGroup.LINK_CREATION,
@@ -48,10 +51,11 @@ def fused_paths(backend: Backend, runtime: Runtime) -> dict[StageGroup, Callable
     """New fused paths for ``backend`` (an OpenCLBackend on ``runtime``), by group, with empty
     plan caches."""
     key = functools.partial(plan_key, runtime)
+    lower = functools.partial(OpenCLLowering, runtime)
     return {StageGroup.LINK_REFINEMENT: PlannedRefinement(
-                backend, key=key, build=functools.partial(RefinementPlan, runtime)),
+                backend, key=key, build=refinement_build(lower)),
             StageGroup.LINK_CREATION: PlannedLinkCreation(
-                backend, key=key, build=functools.partial(LinkCreationPlan, runtime)),
+                backend, key=key, build=link_creation_build(lower)),
             StageGroup.BOUNCE: FusedBounce(runtime)}
 
 

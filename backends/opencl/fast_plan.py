@@ -1,117 +1,270 @@
-"""Launch sequences of the fast paths, sized to a ``CapacityPlan``, counts kept on the device.
+"""The fused schedules lowered to OpenCL: one kernel sequence per step, counts kept on the device.
 
-A plan is the ``Plan`` of ``framework.flow.capacity``. It records every launch of link
-refinement (and, for link creation, mark, topology, push-down, bin search, recode and the IV
-reduction) once, at its planned size, with the lengths kept in int32 (1) device buffers that
-the kernels read (``COUNT_ARGS`` of kernels/common.cl): a ``device_recording.Recording``,
-OpenCL's stand-in for a captured graph. ``replay(scene)`` copies the scene's face records into the
-plan's own (so a moved scene with the same TREE layout replays the same recording), enqueues
-the recording on the runtime's one in-order queue and reads the 5-int ``ReplayStatus``, the
-only host read. A capacity that overflows raises the flag and empties the following launches;
-``PlannedPath`` then reruns the staged flow. ``record(scene)`` issues the same launches
-directly (the kernel profiler times them one by one).
+``OpenCLLowering`` is this backend's ``framework.flow.schedule.Lowering``. The schedule says
+which steps run, in which order and at which sizes; the lowering issues each step's launches
+over buffers allocated once from ``schedule.capacities``, with every length in an int32 (1)
+device counter that the kernels read (``COUNT_ARGS`` of kernels/common.cl), so that nothing is
+read to the host between steps. ``capture`` records the steps once under
+``Runtime.recording`` (a ``device_recording.Recording``, OpenCL's stand-in for a captured
+graph); ``launch`` enqueues that recording again on the runtime's one in-order queue, after
+``refresh`` has copied the scene's face records into the lowering's own (a moved scene with the
+same TREE layout replays the same recording); ``read_status`` is the one host read, the
+5-int ``ReplayStatus``. A capacity that overflows raises the flag and empties the launches
+after it; ``capacity.PlannedPath`` then regrows the plan or reruns the staged flow.
+
+Every array that outlives a step (queues, final links, the compact tree, pushed links, bins,
+the IV minimum and kept list, recoded links) is allocated here, not while recording, so a
+direct run of the steps (``ScheduledPlan.record`` outside a capture; the kernel profiler times
+its launches one by one) writes where a replay does.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from backends.opencl import recode, reduce, refine, tree
+from backends.opencl.device_recording import Recording
 from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.kernels.scan import exclusive_scan
-from backends.opencl.scene import DeviceScene, Links, Recoded, Tree, empty_links
-from framework.flow.capacity import STATUS_WORDS, CapacityPlan, ReplayStatus
+from backends.opencl.scene import (DeviceScene, Links, Recoded, Tree, check_int32,
+                                   empty_links)
+from framework.flow.capacity import STATUS_WORDS, ReplayStatus
+from framework.flow.schedule import Lowering, Schedule, Step
 
 
-class RefinementPlan:
-    """Oracle -> scan -> refine for ``len(capacities.rounds)`` rounds.
+class OpenCLLowering(Lowering):
+    """The steps of one ``Schedule`` (refinement or link creation, AR or IV) as OpenCL launches.
 
     Args:
         runtime: the backend's runtime.
-        scene: the scene whose layout this plan serves.
-        capacities: ``rounds``, the launch size of each round's queue (round 0: the root links;
-            children beyond the last round raise the overflow flag), and ``links``, the slots
-            of the final link list.
+        scene: the scene whose TREE layout the schedule serves.
+        schedule: the steps and their ``capacities``: ``rounds`` (each round's queue slots),
+            ``links`` (final link slots), ``pushed`` (slots after each push-down round),
+            ``patches`` (the NP bound of the IV minimum) and ``kept`` (IV: the kept links'
+            slots).
+
+    Raises:
+        IndexRangeError: IV's minimum of NP bound * n/2 bins exceeds int32 indices.
     """
 
     #: The int32 (1) device counters of the launches.
     COUNTERS = ("root_count", "queue_count_0", "queue_count_1", "link_count", "first_final",
-                "overflow", "rounds")
+                "overflow", "rounds", "patches", "total", "pushed_0", "pushed_1", "recoded")
 
-    def __init__(self, runtime: Runtime, scene: DeviceScene, capacities: CapacityPlan):
+    def __init__(self, runtime: Runtime, scene: DeviceScene, schedule: Schedule):
         self.runtime = runtime
-        self.capacities = capacities
-        rounds = capacities.rounds
-        self.queues = [empty_links(runtime, max((*rounds[1:], 1))) for _ in range(2)]
-        self.links = empty_links(runtime, capacities.links)
-        self.decision_total = runtime.empty(1, np.int64)
-        self.status = runtime.empty(STATUS_WORDS, np.int32)
+        self.capacities = capacities = schedule.capacities
+        self.creation = schedule.kind == "link_creation"
+        self.iv = schedule.method == "iv"
+        self.recorded: Recording | None = None
         self.counters = {name: runtime.empty(1, np.int32) for name in self.COUNTERS}
+        self.status_words = runtime.empty(STATUS_WORDS, np.int32)
+        self.decision_total = runtime.empty(1, np.int64)
+        self.queues = [empty_links(runtime, max((*capacities.rounds[1:], 1))) for _ in range(2)]
+        self.final = Links(empty_links(runtime, capacities.links), capacities.links,
+                           self.counter("link_count"))
         self.scene = dataclasses.replace(scene, faces=_own_copy(runtime, scene.faces),
                                          faces64=_own_copy(runtime, scene.faces64))
-        with runtime.recording() as recorded:
-            self.outputs = self.record(self.scene)
-        self.recorded = recorded
+        self.queue = self.links = self.final
+        if self.creation:
+            self._allocate_creation()
+
+    def _allocate_creation(self) -> None:
+        """The compact tree (T slots each), the pushed links, the bins of the final links, and
+        AR's recoded links or IV's keys, minimum, kept list and recoded kept links."""
+        runtime, capacities, size = self.runtime, self.capacities, self.scene.tree_size
+        self.tree = Tree(*(runtime.empty(size, np.int32) for _ in range(5)),
+                         max(capacities.patches, 1))
+        self.pushed = [Links(empty_links(runtime, slots), slots,
+                             self.counter(f"pushed_{index % 2}"))
+                       for index, slots in enumerate(capacities.pushed)]
+        final = self.pushed[-1].count if self.pushed else capacities.links
+        self.bins = recode.empty_bins(runtime, final)
+        if not self.iv:
+            self.recoded = recode.empty_recoded(runtime, final, self.bins.kind)
+            return
+        front_bins = self.scene.geometry.config.front_bins
+        check_int32("the number of bins NP * n/2", self.tree.num_patches * front_bins)
+        self.nearest = reduce.Nearest(runtime.empty(final, np.int32),
+                                      runtime.empty(final, np.float32),
+                                      runtime.empty(final, np.int32), final)
+        self.minimum = reduce.empty_minimum(runtime, self.tree.num_patches * front_bins)
+        self.kept = runtime.empty(capacities.kept, np.int32)
+        self.recoded = recode.empty_recoded(runtime, capacities.kept,
+                                            count_at=self.counter("recoded"))
 
     def counter(self, name: str) -> DeviceArray:
         return self.counters[name]
 
-    def replay(self, scene: DeviceScene) -> ReplayStatus:
-        """Copies ``scene``'s face records into the plan's, enqueues the recording and reads
-        the status (one small read)."""
+    # ----- recording and replay ---------------------------------------------------------------
+    def capture(self, record: Callable[[], None]) -> None:
+        with self.runtime.recording() as recorded:
+            record()
+        self.recorded = recorded
+
+    def launch(self, record: Callable[[], None]) -> None:
+        if self.recorded is None:
+            record()
+        else:
+            self.recorded.replay()
+
+    def refresh(self, scene: DeviceScene) -> None:
+        """Copies ``scene``'s face records (float32 and float64) into the lowering's own."""
         for name in ("faces", "faces64"):
             own, given = getattr(self.scene, name), getattr(scene, name)
             if given is not own:
                 self.runtime.copy(own, given, given.length)
-        self.recorded.replay()
-        values = self.runtime.to_host(self.status)
-        return ReplayStatus.from_words(values)
 
-    def record(self, scene: DeviceScene) -> Links:
-        """Issues every launch of the plan for ``scene``; returns the final links."""
-        links = self.record_refinement(scene)
-        self.record_status(links.count_at, links.count_at)    # no NP, no recoded links here
-        return links
+    def read_status(self) -> Sequence[int]:
+        """The 5 status words of the last launch: the one host read (blocking)."""
+        return self.runtime.to_host(self.status_words)
 
+    def result(self, status: ReplayStatus) -> tuple:
+        """Refinement: (links, rounds); link creation: (links, tree, recoded, rounds), the
+        host counts from ``status``. The arrays are the lowering's own (the next launch
+        overwrites them)."""
+        links = Links(self.links.data, status.links)
+        if not self.creation:
+            return links, status.rounds
+        t, r = self.tree, self.recoded
+        return (links,
+                Tree(t.compact, t.key, t.level, t.parent, t.first_child, status.patches),
+                Recoded(r.src, r.dst, r.kind, r.sender, r.weight, r.dist, status.recoded),
+                status.rounds)
+
+    # ----- the steps --------------------------------------------------------------------------
     def _set(self, name: str, value: int) -> None:
         self.runtime.fill(self.counter(name), value)
 
-    def record_refinement(self, scene: DeviceScene) -> Links:
-        """Every round at its planned size; returns the final links (count on the device)."""
-        runtime, rounds = self.runtime, self.capacities.rounds
+    def _guard(self, total: str, capacity: int, count: DeviceArray,
+               out_count: DeviceArray | None) -> DeviceArray:
+        """``guard_count``: the input length to launch with (0 where ``total`` overflows
+        ``capacity``, which raises the flag); ``out_count`` gets ``total`` (0 on overflow)."""
+        guarded = self.runtime.empty(1, np.int32)
+        self.runtime.launch_group("links", "guard_count", 1, self.counter(total), capacity,
+                                  count, guarded, out_count, self.counter("overflow"))
+        return guarded
+
+    def start(self, step: Step) -> None:
+        """Zero overflow, rounds and final links; the root links are round 0's queue."""
         for name in ("overflow", "rounds", "link_count"):
             self._set(name, 0)
-        self._set("root_count", scene.roots.count)
-        queue = Links(scene.roots.data, rounds[0], self.counter("root_count"))
-        for index, dim in enumerate(rounds):
-            following = rounds[index + 1] if index + 1 < len(rounds) else 0
-            nxt = Links(self.queues[index % 2], following, self.counter(f"queue_count_{index % 2}"))
-            decisions = refine.oracle(runtime, scene, Links(queue.data, dim, queue.count_at))
-            offsets = exclusive_scan(runtime, "decision", decisions.decision, dim,
-                                     queue.count_at, self.decision_total)
-            runtime.launch_group("links", "refine_round", 1, self.decision_total,
-                                 queue.count_at, nxt.count_at, following,
-                                 self.counter("link_count"), self.capacities.links,
-                                 self.counter("first_final"), self.counter("overflow"),
-                                 self.counter("rounds"))
-            runtime.launch("links", "refine", dim, queue.data, dim, queue.count_at,
-                           decisions.decision, offsets, scene.tree_offset, scene.num_faces,
-                           nxt.data, self.links, 0, self.counter("first_final"))
-            queue = nxt
-        return Links(self.links, self.capacities.links, self.counter("link_count"))
+        roots = self.scene.roots
+        self._set("root_count", roots.count)
+        self.queue = Links(roots.data, roots.count, self.counter("root_count"))
+        self.links = self.final
 
-    def record_status(self, patches: DeviceArray, recoded_count: DeviceArray,
-                      links: DeviceArray | None = None) -> None:
-        self.runtime.launch_group("links", "write_status", 1, self.counter("overflow"),
-                                  links or self.counter("link_count"), self.counter("rounds"),
-                                  patches, recoded_count, self.status)
+    def round(self, step: Step) -> None:
+        """Oracle, scan and refine of ``step.size`` queue slots into the next queue of
+        ``step.following`` slots (``refine_round`` raises the flag past it or past the final
+        links' slots) and the final links."""
+        runtime, scene, size = self.runtime, self.scene, step.size
+        slot = step.index % 2
+        queue = Links(self.queue.data, size, self.queue.count_at)
+        following = Links(self.queues[slot], step.following, self.counter(f"queue_count_{slot}"))
+        decisions = refine.oracle(runtime, scene, queue)
+        offsets = exclusive_scan(runtime, "decision", decisions.decision, size,
+                                 queue.count_at, self.decision_total)
+        runtime.launch_group("links", "refine_round", 1, self.decision_total, queue.count_at,
+                             following.count_at, step.following, self.counter("link_count"),
+                             self.capacities.links, self.counter("first_final"),
+                             self.counter("overflow"), self.counter("rounds"))
+        runtime.launch("links", "refine", size, queue.data, size, queue.count_at,
+                       decisions.decision, offsets, scene.tree_offset, scene.num_faces,
+                       following.data, self.final.data, 0, self.counter("first_final"))
+        self.queue = following
 
-    def result(self, status: ReplayStatus) -> tuple[Links, int]:
-        """(links, rounds) of the replay that reported ``status``; the links live in the plan's
-        buffer (the next replay overwrites them)."""
-        return Links(self.links, status.links), status.rounds
+    def close_rounds(self, step: Step) -> None:
+        """Nothing to launch: every round's ``refine_round`` already added its final links to
+        their counter and counted the round if its queue had links."""
+
+    def mark(self, step: Step) -> None:
+        """Marks of the final links' patches, closed upwards and sideways (T chars)."""
+        self.marks = tree.mark_used_patches(self.runtime, self.scene, self.final)
+
+    def topology(self, step: Step) -> None:
+        """Compact indices (T), NP in its counter (past the planned bound: overflow), key,
+        level, parent and first child in T slots each."""
+        runtime, scene, size = self.runtime, self.scene, self.scene.tree_size
+        offsets = exclusive_scan(runtime, "flag", self.marks, size, None,
+                                 self.counter("patches"))
+        self._guard("patches", self.tree.num_patches, self.counter("patches"), None)
+        t = self.tree
+        runtime.launch("links", "topology", size, self.marks, offsets, size, scene.tree_offset,
+                       scene.face_levels, scene.num_faces, t.compact, t.key, t.level, t.parent,
+                       t.first_child)
+
+    def push_down(self, step: Step) -> None:
+        """The current links into ``step.size`` slots: 4 links for a receiver with children
+        in the compact tree (more than the slots: overflow, nothing written)."""
+        runtime, links, t = self.runtime, self.links, self.tree
+        out, n = self.pushed[step.index], links.count
+        counts = runtime.empty(n, np.int32)
+        runtime.launch("links", "push_count", n, links.data, n, links.count_at, t.compact,
+                       t.first_child, counts)
+        offsets = exclusive_scan(runtime, "count", counts, n, links.count_at,
+                                 self.counter("total"))
+        guarded = self._guard("total", step.size, links.count_at, out.count_at)
+        runtime.launch("links", "push_write", n, links.data, n, guarded, t.compact,
+                       t.first_child, t.key, offsets, out.data)
+        self.links = out
+
+    def recode(self, step: Step) -> None:
+        """AR: bin search and recode of every final link (the recoded links' length is the
+        links')."""
+        bins = recode.bin_search(self.runtime, self.scene, self.links, self.bins)
+        self.recoded = recode.recode_links(self.runtime, self.scene, self.tree, self.links,
+                                           bins, self.recoded)
+
+    def write_minimum(self, step: Step) -> None:
+        """IV: bin search of every final link, its receiver bin, compact sender and distance
+        (``link_bins``), and the minimum (dist, sender) per receiver bin over the NP bound;
+        the links are launched with length 0 where NP exceeds the bound (overflow)."""
+        runtime, scene, links = self.runtime, self.scene, self.links
+        n = links.count
+        guarded = self._guard("patches", self.tree.num_patches, links.count_at, None)
+        within = Links(links.data, n, guarded)
+        recode.bin_search(runtime, scene, within, self.bins)
+        nearest = self.nearest = dataclasses.replace(self.nearest, count=n, count_at=guarded)
+        runtime.launch("links", "link_bins", n, links.data, n, guarded, *scene.args,
+                       scene.faces64, self.tree.compact, scene.geometry.config.front_bins,
+                       self.bins.fb_r, nearest.dst, nearest.sender, nearest.dist)
+        reduce.write_minimum_into(runtime, self.minimum, nearest)
+
+    def keep_shortest(self, step: Step) -> None:
+        """IV: mark the links that hold their bin's minimum, scan the marks and list the kept
+        links' indices in ``step.size`` slots (more: overflow, nothing listed)."""
+        runtime, nearest = self.runtime, self.nearest
+        n = nearest.count
+        keep = runtime.empty(n, np.int8)
+        reduce.mark_longer_into(runtime, nearest, self.minimum, keep)
+        offsets = exclusive_scan(runtime, "flag", keep, n, nearest.count_at,
+                                 self.counter("total"))
+        guarded = self._guard("total", step.size, nearest.count_at, self.counter("recoded"))
+        runtime.launch("links", "compact_kept", n, keep, offsets, n, guarded, self.kept)
+
+    def recode_kept(self, step: Step) -> None:
+        """IV: the form-factor weight of the kept links only, and their bins, kind, sender and
+        distance from what ``write_minimum`` kept (``recode_kept``)."""
+        scene, bins, nearest, out = self.scene, self.bins, self.nearest, self.recoded
+        self.runtime.launch("links", "recode_kept", step.size, self.kept, step.size,
+                            out.count_at, self.links.data, *scene.args, self.tree.compact,
+                            scene.geometry.config.front_bins, scene.cosine_weight, bins.fb_s,
+                            bins.fb_r, bins.kind, nearest.dst, nearest.sender, nearest.dist,
+                            out.src, out.dst, out.kind, out.sender, out.weight, out.dist)
+
+    def status(self, step: Step) -> None:
+        """Overflow, links, rounds, NP and recoded links into the status words (a refinement
+        has no NP or recoded links: it writes its link count there)."""
+        links = self.links.count_at
+        patches = self.counter("patches") if self.creation else links
+        recoded_at = self.recoded.count_at if self.creation else links
+        self.runtime.launch_group("links", "write_status", 1, self.counter("overflow"), links,
+                                  self.counter("rounds"), patches, recoded_at,
+                                  self.status_words)
 
 
 def _own_copy(runtime: Runtime, array: DeviceArray) -> DeviceArray:
@@ -119,96 +272,3 @@ def _own_copy(runtime: Runtime, array: DeviceArray) -> DeviceArray:
     copy = runtime.empty(array.length, array.dtype)
     runtime.copy(copy, array, array.length)
     return copy
-
-
-class LinkCreationPlan(RefinementPlan):
-    """Refinement followed by mark, topology, push-down, bin search, recode and IV reduction.
-
-    Args:
-        capacities: as for ``RefinementPlan``, and ``pushed``, the link slots after each
-            push-down round; ``patches``, the NP bound of the IV minimum (at most T); ``kept``,
-            IV: the slots of the reduced links (more raise the overflow flag).
-    """
-
-    COUNTERS = RefinementPlan.COUNTERS + ("patches", "total", "guarded", "pushed_0",
-                                          "pushed_1", "recoded")
-
-    def __init__(self, runtime: Runtime, scene: DeviceScene, capacities: CapacityPlan):
-        self.iv = scene.method_iv
-        super().__init__(runtime, scene, capacities)
-
-    def record(self, scene: DeviceScene) -> tuple[Links, Tree, Recoded]:
-        """Issues every launch of the plan for ``scene``; returns (links, tree, recoded)."""
-        links = self.record_refinement(scene)
-        marks = tree.mark_used_patches(self.runtime, scene, links)
-        compact_tree = self.record_topology(scene, marks)
-        for index, capacity in enumerate(self.capacities.pushed):
-            links = self.record_push_down(scene, compact_tree, links, capacity, index % 2)
-        bins = recode.bin_search(self.runtime, scene, links)
-        recoded = recode.recode_links(self.runtime, scene, compact_tree, links, bins)
-        if self.iv:
-            recoded = self.record_reduce(scene, compact_tree, recoded)
-        self.record_status(self.counter("patches"), recoded.count_at, links.count_at)
-        return links, compact_tree, recoded
-
-    def record_topology(self, scene: DeviceScene, marks: DeviceArray) -> Tree:
-        """Compact indices and per-patch arrays of T slots (NP stays on the device); the
-        returned tree's ``num_patches`` is the planned bound."""
-        runtime, size = self.runtime, scene.tree_size
-        offsets = exclusive_scan(runtime, "flag", marks, size, None, self.counter("patches"))
-        compact, key, level, parent, first_child = (runtime.empty(size, np.int32)
-                                                    for _ in range(5))
-        runtime.launch("links", "topology", size, marks, offsets, size, scene.tree_offset,
-                       scene.face_levels, scene.num_faces, compact, key, level, parent,
-                       first_child)
-        return Tree(compact, key, level, parent, first_child, max(self.capacities.patches, 1))
-
-    def _guard(self, total: str, capacity: int, count: DeviceArray,
-               out_count: DeviceArray | None) -> DeviceArray:
-        """``guard_count``: the input length to launch with (0 where ``total`` overflows)."""
-        guarded = self.runtime.empty(1, np.int32)
-        self.runtime.launch_group("links", "guard_count", 1, self.counter(total), capacity,
-                                  count, guarded, out_count, self.counter("overflow"))
-        return guarded
-
-    def record_push_down(self, scene: DeviceScene, compact_tree: Tree, links: Links,
-                         capacity: int, slot: int) -> Links:
-        runtime, n = self.runtime, links.count
-        counts = runtime.empty(n, np.int32)
-        runtime.launch("links", "push_count", n, links.data, n, links.count_at,
-                       compact_tree.compact, compact_tree.first_child, counts)
-        offsets = exclusive_scan(runtime, "count", counts, n, links.count_at,
-                                 self.counter("total"))
-        out_count = self.counter(f"pushed_{slot}")
-        guarded = self._guard("total", capacity, links.count_at, out_count)
-        out = empty_links(runtime, capacity)
-        runtime.launch("links", "push_write", n, links.data, n, guarded, compact_tree.compact,
-                       compact_tree.first_child, compact_tree.key, offsets, out)
-        return Links(out, capacity, out_count)
-
-    def record_reduce(self, scene: DeviceScene, compact_tree: Tree, recoded: Recoded) -> Recoded:
-        """IV: write minimum over the planned NP bound (overflow if NP exceeds it), mark the
-        longer links, compact into the planned slots."""
-        runtime = self.runtime
-        guarded = self._guard("patches", compact_tree.num_patches, recoded.count_at, None)
-        within = Recoded(recoded.src, recoded.dst, recoded.kind, recoded.sender, recoded.weight,
-                         recoded.dist, recoded.count, guarded)
-        minimum = reduce.write_minimum(runtime, scene, compact_tree, within)
-        keep = reduce.mark_longer_links(runtime, within, minimum)
-        offsets = exclusive_scan(runtime, "flag", keep, within.count, guarded,
-                                 self.counter("total"))
-        kept_at = self.counter("recoded")
-        compact_guard = self._guard("total", self.capacities.kept, guarded, kept_at)
-        return reduce.compact_into(runtime, within, keep, offsets, self.capacities.kept,
-                                   compact_guard, kept_at)
-
-    def result(self, status: ReplayStatus) -> tuple[Links, Tree, Recoded, int]:
-        """(links, tree, recoded, rounds) of the replay that reported ``status``, host counts
-        from the status; the arrays are the recording's (the next replay overwrites them)."""
-        links, compact_tree, recoded = self.outputs
-        fields = (recoded.src, recoded.dst, recoded.kind, recoded.sender, recoded.weight,
-                  recoded.dist)
-        return (Links(links.data, status.links),
-                Tree(compact_tree.compact, compact_tree.key, compact_tree.level,
-                     compact_tree.parent, compact_tree.first_child, status.patches),
-                Recoded(*fields, status.recoded), status.rounds)

@@ -22,20 +22,39 @@ class Bins:
     count: int
 
 
-def bin_search(runtime: Runtime, scene: DeviceScene, links: Links) -> Bins:
-    """fb_s, fb_r and kind per final link (in double where ``runtime.bin_search_double``)."""
-    fb_s = runtime.empty(links.count, np.int32)
-    fb_r = runtime.empty(links.count, np.int32)
-    kind = runtime.empty(links.count, np.int8)
+def empty_bins(runtime: Runtime, count: int) -> Bins:
+    """Uninitialised bins for ``count`` links."""
+    return Bins(runtime.empty(count, np.int32), runtime.empty(count, np.int32),
+                runtime.empty(count, np.int8), count)
+
+
+def bin_search(runtime: Runtime, scene: DeviceScene, links: Links,
+               out: Bins | None = None) -> Bins:
+    """fb_s, fb_r and kind per final link (in double where ``runtime.bin_search_double``),
+    into ``out`` where given (the fast path's own arrays, at least ``links.count`` each)."""
+    bins = empty_bins(runtime, links.count) if out is None else out
     runtime.launch("links", "bin_search", links.count, links.data, links.count, links.count_at,
                    *scene.args,
-                   scene.faces64, scene.geometry.bins.k, scene.method_iv, fb_s, fb_r, kind)
-    return Bins(fb_s, fb_r, kind, links.count)
+                   scene.faces64, scene.geometry.bins.k, scene.method_iv, bins.fb_s, bins.fb_r,
+                   bins.kind)
+    return Bins(bins.fb_s, bins.fb_r, bins.kind, links.count)
+
+
+def empty_recoded(runtime: Runtime, count: int, kind: DeviceArray | None = None,
+                  count_at: DeviceArray | None = None) -> Recoded:
+    """Uninitialised recoded links of ``count`` slots; ``kind`` the bin search's where given
+    (AR's recode keeps it), else a new char array."""
+    src, dst, sender = (runtime.empty(count, np.int32) for _ in range(3))
+    kind = runtime.empty(count, np.int8) if kind is None else kind
+    weight, dist = runtime.empty(count, np.float32), runtime.empty(count, np.float32)
+    return Recoded(src, dst, kind, sender, weight, dist, count, count_at)
 
 
 def recode_links(runtime: Runtime, scene: DeviceScene, tree: Tree, links: Links,
-                 bins: Bins) -> Recoded:
-    """src, dst, weight (clipped-polygon form factor) and dist per final link.
+                 bins: Bins, out: Recoded | None = None) -> Recoded:
+    """src, dst, weight (clipped-polygon form factor) and dist per final link, into ``out``
+    where given (at least ``links.count`` slots each; its kind is not written: the recoded
+    links' kind is the bin search's).
 
     Raises:
         IndexRangeError: NP * n/2 bins exceed int32 indices.
@@ -43,12 +62,12 @@ def recode_links(runtime: Runtime, scene: DeviceScene, tree: Tree, links: Links,
     front_bins = scene.geometry.config.front_bins
     check_int32("the number of bins NP * n/2", tree.num_patches * front_bins)
     n = links.count
-    src, dst, sender = (runtime.empty(n, np.int32) for _ in range(3))
-    weight, dist = runtime.empty(n, np.float32), runtime.empty(n, np.float32)
+    out = empty_recoded(runtime, n, bins.kind) if out is None else out
     runtime.launch("links", "recode_links", n, links.data, n, links.count_at, *scene.args,
                    scene.faces64, tree.compact, front_bins, scene.cosine_weight, scene.method_iv,
-                   bins.fb_s, bins.fb_r, src, dst, sender, weight, dist)
-    return Recoded(src, dst, bins.kind, sender, weight, dist, n, links.count_at)
+                   bins.fb_s, bins.fb_r, out.src, out.dst, out.sender, out.weight, out.dist)
+    return Recoded(out.src, out.dst, bins.kind, out.sender, out.weight, out.dist, n,
+                   links.count_at)
 
 
 def recoded_to_host(runtime: Runtime, recoded: Recoded) -> RecodedLinks:

@@ -31,62 +31,87 @@ class Minimum:
     sender: DeviceArray | None
 
 
-def write_minimum(runtime: Runtime, scene: DeviceScene, tree: Tree, recoded: Recoded) -> Minimum:
-    """Per receiver bin (NP * n/2) the smallest dist, ties to the smallest sender compact index:
-    one pass of 64-bit atom_min where the runtime uses int64 atomics, else two passes of 32-bit
-    atomic_min (dist bits, then sender among the links at that dist)."""
-    num_bins = tree.num_patches * scene.geometry.config.front_bins
-    n = recoded.count
+@dataclass(frozen=True)
+class Nearest:
+    """What the minimum per receiver bin orders links by, on the device: ``dst`` int32 (count),
+    the receiver bin; ``dist`` float32 (count); ``sender`` int32 (count), the sender's compact
+    index (ties); ``count`` the launch size and ``count_at`` as for ``Links``."""
+
+    dst: DeviceArray
+    dist: DeviceArray
+    sender: DeviceArray
+    count: int
+    count_at: DeviceArray | None = None
+
+
+def nearest_of(recoded: Recoded) -> Nearest:
+    """The keys of recoded links."""
+    return Nearest(recoded.dst, recoded.dist, recoded.sender, recoded.count, recoded.count_at)
+
+
+def empty_minimum(runtime: Runtime, num_bins: int) -> Minimum:
+    """An unfilled minimum of ``num_bins`` receiver bins in the runtime's form (one pass with
+    int64 atomics, else two)."""
     if runtime.int64_atomics:
-        key = runtime.full(num_bins, np.uint64, UINT64_MAX)
-        runtime.launch("links", "write_minimum_key", n, recoded.dst, recoded.dist,
-                       recoded.sender, n, recoded.count_at, key)
-        return Minimum(key, None, None)
-    dist_bits = runtime.full(num_bins, np.uint32, UINT32_MAX)
-    sender = runtime.full(num_bins, np.int32, INT32_MAX)
-    runtime.launch("links", "write_minimum_dist", n, recoded.dst, recoded.dist, n,
-                   recoded.count_at, dist_bits)
-    runtime.launch("links", "write_minimum_sender", n, recoded.dst, recoded.dist,
-                   recoded.sender, n, recoded.count_at, dist_bits, sender)
-    return Minimum(None, dist_bits, sender)
+        return Minimum(runtime.empty(num_bins, np.uint64), None, None)
+    return Minimum(None, runtime.empty(num_bins, np.uint32), runtime.empty(num_bins, np.int32))
+
+
+def write_minimum_into(runtime: Runtime, minimum: Minimum, nearest: Nearest) -> None:
+    """Clears ``minimum`` (every bin unlinked), then writes per receiver bin the smallest dist
+    of ``nearest``, ties to the smallest sender: one pass of 64-bit atom_min of the key (dist
+    bits << 32 | sender), or two passes of 32-bit atomic_min (dist bits, then sender among the
+    links at that dist)."""
+    n, count_at = nearest.count, nearest.count_at
+    if minimum.key is not None:
+        runtime.fill(minimum.key, UINT64_MAX)
+        runtime.launch("links", "write_minimum_key", n, nearest.dst, nearest.dist,
+                       nearest.sender, n, count_at, minimum.key)
+        return
+    runtime.fill(minimum.dist_bits, UINT32_MAX)
+    runtime.fill(minimum.sender, INT32_MAX)
+    runtime.launch("links", "write_minimum_dist", n, nearest.dst, nearest.dist, n, count_at,
+                   minimum.dist_bits)
+    runtime.launch("links", "write_minimum_sender", n, nearest.dst, nearest.dist,
+                   nearest.sender, n, count_at, minimum.dist_bits, minimum.sender)
+
+
+def write_minimum(runtime: Runtime, scene: DeviceScene, tree: Tree, recoded: Recoded) -> Minimum:
+    """Per receiver bin (NP * n/2) the smallest dist, ties to the smallest sender compact index
+    (``write_minimum_into``)."""
+    minimum = empty_minimum(runtime, tree.num_patches * scene.geometry.config.front_bins)
+    write_minimum_into(runtime, minimum, nearest_of(recoded))
+    return minimum
+
+
+def mark_longer_into(runtime: Runtime, nearest: Nearest, minimum: Minimum,
+                     keep: DeviceArray) -> None:
+    """``keep`` char (count): 1 for the one link that holds its receiver bin's minimum."""
+    n, count_at = nearest.count, nearest.count_at
+    if minimum.key is not None:
+        runtime.launch("links", "mark_longer_key", n, nearest.dst, nearest.dist,
+                       nearest.sender, n, count_at, minimum.key, keep)
+    else:
+        runtime.launch("links", "mark_longer_pair", n, nearest.dst, nearest.dist,
+                       nearest.sender, n, count_at, minimum.dist_bits, minimum.sender, keep)
 
 
 def mark_longer_links(runtime: Runtime, recoded: Recoded, minimum: Minimum) -> DeviceArray:
     """char (count): 1 for the one link kept per receiver bin."""
-    n = recoded.count
-    keep = runtime.empty(n, np.int8)
-    if minimum.key is not None:
-        runtime.launch("links", "mark_longer_key", n, recoded.dst, recoded.dist,
-                       recoded.sender, n, recoded.count_at, minimum.key, keep)
-    else:
-        runtime.launch("links", "mark_longer_pair", n, recoded.dst, recoded.dist,
-                       recoded.sender, n, recoded.count_at, minimum.dist_bits,
-                       minimum.sender, keep)
+    keep = runtime.empty(recoded.count, np.int8)
+    mark_longer_into(runtime, nearest_of(recoded), minimum, keep)
     return keep
 
 
 def compact_links(runtime: Runtime, recoded: Recoded, keep: DeviceArray) -> Recoded:
-    """The kept recoded links, in their order (scan of ``keep``, then a scatter)."""
+    """The kept recoded links, in their order (scan of ``keep``, then a scatter into new
+    arrays of the kept length)."""
     offsets = exclusive_scan(runtime, "flag", keep, recoded.count)
     kept = scan_total(runtime, offsets)
-    return compact_into(runtime, recoded, keep, offsets, kept)
-
-
-def compact_into(runtime: Runtime, recoded: Recoded, keep: DeviceArray, offsets: DeviceArray,
-                 capacity: int, guarded_at: DeviceArray | None = None,
-                 kept_at: DeviceArray | None = None) -> Recoded:
-    """Scatters the kept links to new arrays of ``capacity`` slots.
-
-    Args:
-        offsets: int32 (count + 1), the exclusive scan of ``keep``.
-        capacity: the kept links (staged), or the planned slots (fast path).
-        guarded_at, kept_at: fast path, int32 (1) each on the device: the input length, 0 where
-            the kept links overflowed ``capacity``; and the kept length.
-    """
-    src, dst, sender = (runtime.empty(capacity, np.int32) for _ in range(3))
-    kind = runtime.empty(capacity, np.int8)
-    weight, dist = runtime.empty(capacity, np.float32), runtime.empty(capacity, np.float32)
+    src, dst, sender = (runtime.empty(kept, np.int32) for _ in range(3))
+    kind = runtime.empty(kept, np.int8)
+    weight, dist = runtime.empty(kept, np.float32), runtime.empty(kept, np.float32)
     runtime.launch("links", "compact_links", recoded.count, keep, offsets, recoded.count,
-                   guarded_at, recoded.src, recoded.dst, recoded.kind, recoded.sender,
+                   None, recoded.src, recoded.dst, recoded.kind, recoded.sender,
                    recoded.weight, recoded.dist, src, dst, kind, sender, weight, dist)
-    return Recoded(src, dst, kind, sender, weight, dist, capacity, kept_at)
+    return Recoded(src, dst, kind, sender, weight, dist, kept)

@@ -211,10 +211,31 @@ inline float form_factor(const float3 *corner, float3 centre, float3 normal)
     return fabs(total) / (2.0f * M_PI_F);
 }
 
+/* The recoded weight of a link s -> r whose receiver front bin has cosine weight `cosine`:
+ * pi F / C_fb (AR), max(1, pi F / C_fb) (IV). */
+inline float link_weight(const Patch *s, const Patch *r, float cosine, int method_iv)
+{
+    float ratio = M_PI_F * form_factor(s->corner, r->centre, r->normal) / cosine;
+    return method_iv ? fmax(1.0f, ratio) : ratio;
+}
+
+/* |c_s - c_r| of a link: from the float64 centres where BIN_SEARCH_DOUBLE is defined (the
+ * bin search's own direction), else from the float32 ones. */
+inline float link_distance(FACES64_ARG, __global const int4 *node_ids, int2 link,
+                           const Patch *s, const Patch *r)
+{
+#ifdef BIN_SEARCH_DOUBLE
+    double3 d = link_direction(faces64, node_ids, link);
+    return (float)sqrt(dot3_d(d, d));
+#else
+    return norm3(s->centre - r->centre);
+#endif
+}
+
 /* Recode: bins of the compact tree, weight and distance of every final link.
  * compact: int (T); cosine_weight: float (n/2); fb_s, fb_r: int (count);
  * src, dst, sender: int (count) (sender is the sender's compact index, for the IV tie rule);
- * weight, dist: float (count); dist from the float64 centres where BIN_SEARCH_DOUBLE is defined. */
+ * weight, dist: float (count) (link_distance). */
 __kernel void recode_links(__global const int2 *links, COUNT_ARGS, SCENE_ARGS,
                            FACES64_ARG, __global const int *compact, const int front_bins,
                            __global const float *cosine_weight, const int method_iv,
@@ -234,12 +255,58 @@ __kernel void recode_links(__global const int2 *links, COUNT_ARGS, SCENE_ARGS,
     src[gid] = s_idx * front_bins + fb_s[gid];
     dst[gid] = compact[link.y] * front_bins + bin_r;
     sender[gid] = s_idx;
-    float ratio = M_PI_F * form_factor(s.corner, r.centre, r.normal) / cosine_weight[bin_r];
-    weight[gid] = method_iv ? fmax(1.0f, ratio) : ratio;
-#ifdef BIN_SEARCH_DOUBLE
-    double3 d = link_direction(faces64, node_ids, link);
-    dist[gid] = (float)sqrt(dot3_d(d, d));
-#else
-    dist[gid] = norm3(s.centre - r.centre);
-#endif
+    weight[gid] = link_weight(&s, &r, cosine_weight[bin_r], method_iv);
+    dist[gid] = link_distance(faces64, node_ids, link, &s, &r);
+}
+
+/* IV, before the reduction: what the minimum per receiver bin orders a final link by, without
+ * its form factor: dst (compact receiver * n/2 + fb_r), the sender's compact index and
+ * link_distance, the values recode_links computes for them, bit for bit.
+ * fb_r: int (count); dst, sender: int (count); dist: float (count). */
+__kernel void link_bins(__global const int2 *links, COUNT_ARGS, SCENE_ARGS, FACES64_ARG,
+                        __global const int *compact, const int front_bins,
+                        __global const int *fb_r, __global int *dst, __global int *sender,
+                        __global float *dist)
+{
+    const int count = COUNT_OF();
+    int gid = get_global_id(0);
+    if (gid >= count)
+        return;
+    int2 link = links[gid];
+    Patch s = patch_at(SCENE, link.x);
+    Patch r = patch_at(SCENE, link.y);
+    dst[gid] = compact[link.y] * front_bins + fb_r[gid];
+    sender[gid] = compact[link.x];
+    dist[gid] = link_distance(faces64, node_ids, link, &s, &r);
+}
+
+/* IV, after the reduction: recodes the kept links only, one work-item per kept link, from the
+ * bins and keys its final link kept (bin_search, link_bins); the form factor of a dropped link
+ * is never computed. kept: int (count), indices into the final links; fb_s, fb_r, kind, dst,
+ * sender, dist: per final link; the outputs src, dst_out, kind_out, sender_out, weight,
+ * dist_out: (count), the kept links in the order of `kept`. */
+__kernel void recode_kept(__global const int *kept, COUNT_ARGS, __global const int2 *links,
+                          SCENE_ARGS, __global const int *compact, const int front_bins,
+                          __global const float *cosine_weight, __global const int *fb_s,
+                          __global const int *fb_r, __global const char *kind,
+                          __global const int *dst, __global const int *sender,
+                          __global const float *dist, __global int *src,
+                          __global int *dst_out, __global char *kind_out,
+                          __global int *sender_out, __global float *weight,
+                          __global float *dist_out)
+{
+    const int count = COUNT_OF();
+    int gid = get_global_id(0);
+    if (gid >= count)
+        return;
+    int at = kept[gid];
+    int2 link = links[at];
+    Patch s = patch_at(SCENE, link.x);
+    Patch r = patch_at(SCENE, link.y);
+    src[gid] = sender[at] * front_bins + fb_s[at];
+    dst_out[gid] = dst[at];
+    kind_out[gid] = kind[at];
+    sender_out[gid] = sender[at];
+    weight[gid] = link_weight(&s, &r, cosine_weight[fb_r[at]], 1);
+    dist_out[gid] = dist[at];
 }

@@ -1,5 +1,7 @@
 /* The Implicit Visibility reduction (ALGORITHM.md section 4): write minimum, mark longer
- * links, compact. One work-item per recoded link. Requires common.cl. */
+ * links, compact. One work-item per link: recoded links (the staged stages), or final links
+ * keyed by link_bins (the fused path, which then lists the kept ones: compact_kept).
+ * Requires common.cl. */
 
 #ifdef HAVE_INT64_ATOMICS
 #pragma OPENCL EXTENSION cl_khr_int64_base_atomics : enable
@@ -98,4 +100,16 @@ __kernel void compact_links(__global const char *keep, __global const int *offse
     sender_out[at] = sender[gid];
     weight_out[at] = weight[gid];
     dist_out[at] = dist[gid];
+}
+
+/* Compact kept: the index of every kept link at its offset (exclusive scan of keep, int
+ * (count + 1)), the list that recode_kept recodes. kept: int (kept links). */
+__kernel void compact_kept(__global const char *keep, __global const int *offsets,
+                           COUNT_ARGS, __global int *kept)
+{
+    const int count = COUNT_OF();
+    int gid = get_global_id(0);
+    if (gid >= count || !keep[gid])
+        return;
+    kept[offsets[gid]] = gid;
 }
