@@ -352,6 +352,46 @@ def test_fast_replay_flags_an_overflow(backend):
         assert _plan(backend, scene, tight).replay(scene).overflow, field
 
 
+@pytest.mark.parametrize("one_pass", [True, False], ids=["one-pass", "two-pass"])
+def test_fast_iv_recodes_only_the_kept_links_as_the_staged_flow_does(backend, one_pass):
+    """IV's lowering reduces before it recodes: the form factor runs over the kept links only
+    (``recode_kept``, never ``recode_links``), in the schedule's order, and the recoded links
+    equal the staged run's bit for bit, in both forms of the write minimum; a direct run of
+    the steps writes where a replay does."""
+    from framework.flow.schedule import link_creation_schedule
+
+    if one_pass and not backend.runtime.int64_atomics:
+        pytest.skip("device without 64-bit atomics: only the two-pass form exists")
+    owner = backend if one_pass else OpenCLBackend(DEVICES[0], use_int64_atomics=False)
+    config = LinkConfig(64, 1 / 64, "iv", push_down=1)
+    _, staged = link_creation(owner, cornell_box(), config, "staged")
+    scene, sizes, capacities = _observed_plan(owner, config)
+    plan = _plan(owner, scene, capacities)
+    assert plan.trace == link_creation_schedule(capacities, "iv").trace()
+
+    def recoded_after(issue):
+        issue()
+        status = plan.settle()
+        assert not status.overflow and status.recoded == sizes.kept
+        recoded = owner.recoded_to_host(plan.result(status)[2])
+        return recoded.take(recoded.order())
+
+    want = staged.recoded.take(staged.recoded.order())
+    runtime = owner.runtime
+    runtime.launched = []
+    try:
+        direct = recoded_after(plan.record)
+        names = [name for name, _ in runtime.launched]
+    finally:
+        runtime.launched = None
+    assert "recode_kept" in names and "recode_links" not in names
+    assert names.index("write_minimum_dist" if not one_pass else "write_minimum_key") \
+        < names.index("compact_kept") < names.index("recode_kept")
+    for got in (direct, recoded_after(lambda: plan.issue(scene))):
+        for name in ("src", "dst", "kind", "weight", "dist"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(want, name), name)
+
+
 # ----- the light's level lists -----------------------------------------------------------------
 @pytest.mark.parametrize("scene_name", ["box", "random"])
 def test_level_lists_hold_each_levels_inner_patches(backend, scene_name):
