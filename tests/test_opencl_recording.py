@@ -1,7 +1,8 @@
 """OpenCL's recorded command sequences (``device_recording``): a replay computes what the live
 run did on the buffers' current contents, a recording's temporaries are reused within it and
 never handed outside it, reading the device while recording raises, and a fast link creation
-replays without converting or setting a single kernel argument."""
+replays without converting or setting a single kernel argument, reads only its status, flags
+an overflow, and for IV recodes only the links its reduction keeps."""
 
 from __future__ import annotations
 
@@ -26,6 +27,13 @@ def runtime():
     if not DEVICES:
         pytest.skip("no OpenCL device present")
     return OpenCLBackend(DEVICES[0]).runtime
+
+
+@pytest.fixture(scope="module")
+def backend():
+    if not DEVICES:
+        pytest.skip("no OpenCL device present")
+    return OpenCLBackend(DEVICES[0])
 
 
 def _scan_of(values: np.ndarray) -> np.ndarray:
@@ -108,6 +116,97 @@ def test_fast_link_creation_replays_without_setting_arguments(monkeypatch, metho
     assert backend.links_to_host(fast.links).as_set() == staged.links.as_set()
     np.testing.assert_array_equal(backend.tree_to_host(fast.tree).key, staged.tree.key)
     assert backend.recoded_to_host(fast.recoded).src.size == staged.recoded.src.size
+
+
+def _observed_plan(backend, config):
+    from framework.core.geometry import SceneGeometry
+    from framework.flow.capacity import observe_link_creation, plan_capacities
+
+    geometry = SceneGeometry.build(cornell_box(), config)
+    scene = backend.upload(geometry)
+    _, sizes = observe_link_creation(backend, geometry, scene)
+    return scene, sizes, plan_capacities(sizes, geometry.tree.size)
+
+
+def _plan(backend, scene, capacities):
+    """The link-creation schedule of ``capacities`` lowered by ``OpenCLLowering``, recorded."""
+    import functools
+
+    from backends.opencl.fast_plan import OpenCLLowering
+    from framework.flow.schedule import link_creation_build
+
+    build = link_creation_build(functools.partial(OpenCLLowering, backend.runtime))
+    return build(scene, capacities)
+
+
+@pytest.mark.parametrize("method", ["ar", "iv"])
+def test_fast_replay_reads_only_its_status(backend, monkeypatch, method):
+    """A replay of a link creation plan enqueues everything and reads 5 ints, once."""
+    scene, sizes, capacities = _observed_plan(backend, LinkConfig(64, 1 / 64, method,
+                                                                  push_down=1))
+    plan = _plan(backend, scene, capacities)
+    reads = []
+    runtime = backend.runtime
+    monkeypatch.setattr(runtime, "read_item", lambda *a: pytest.fail("read_item in a replay"))
+    original = type(runtime).to_host
+    monkeypatch.setattr(runtime, "to_host",
+                        lambda array, length=None: reads.append(array.length)
+                        or original(runtime, array, length))
+    status = plan.replay(scene)
+    assert reads == [5]
+    assert not status.overflow
+    assert (status.links, status.patches) == (sizes.pushed[-1], sizes.patches)
+
+
+def test_fast_replay_flags_an_overflow(backend):
+    import dataclasses
+
+    scene, sizes, capacities = _observed_plan(backend, LinkConfig(64, 1 / 64, "iv"))
+    for field, value in (("links", sizes.links // 2), ("kept", sizes.kept // 2),
+                         ("patches", sizes.patches // 2),
+                         ("rounds", capacities.rounds[:-2])):
+        tight = dataclasses.replace(capacities, **{field: value})
+        assert _plan(backend, scene, tight).replay(scene).overflow, field
+
+
+@pytest.mark.parametrize("one_pass", [True, False], ids=["one-pass", "two-pass"])
+def test_fast_iv_recodes_only_the_kept_links_as_the_staged_flow_does(backend, one_pass):
+    """IV's lowering reduces before it recodes: the form factor runs over the kept links only
+    (``recode_kept``, never ``recode_links``), in the schedule's order, and the recoded links
+    equal the staged run's bit for bit, in both forms of the write minimum; a direct run of
+    the steps writes where a replay does."""
+    from framework.flow.schedule import link_creation_schedule
+
+    if one_pass and not backend.runtime.int64_atomics:
+        pytest.skip("device without 64-bit atomics: only the two-pass form exists")
+    owner = backend if one_pass else OpenCLBackend(DEVICES[0], use_int64_atomics=False)
+    config = LinkConfig(64, 1 / 64, "iv", push_down=1)
+    _, staged = link_creation(owner, cornell_box(), config, "staged")
+    scene, sizes, capacities = _observed_plan(owner, config)
+    plan = _plan(owner, scene, capacities)
+    assert plan.trace == link_creation_schedule(capacities, "iv").trace()
+
+    def recoded_after(issue):
+        issue()
+        status = plan.settle()
+        assert not status.overflow and status.recoded == sizes.kept
+        recoded = owner.recoded_to_host(plan.result(status)[2])
+        return recoded.take(recoded.order())
+
+    want = staged.recoded.take(staged.recoded.order())
+    runtime = owner.runtime
+    runtime.launched = []
+    try:
+        direct = recoded_after(plan.record)
+        names = [name for name, _ in runtime.launched]
+    finally:
+        runtime.launched = None
+    assert "recode_kept" in names and "recode_links" not in names
+    assert names.index("write_minimum_dist" if not one_pass else "write_minimum_key") \
+        < names.index("compact_kept") < names.index("recode_kept")
+    for got in (direct, recoded_after(lambda: plan.issue(scene))):
+        for name in ("src", "dst", "kind", "weight", "dist"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(want, name), name)
 
 
 def test_scalars_are_packed_as_the_kernel_declares_them(runtime):
