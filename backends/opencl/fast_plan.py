@@ -12,10 +12,10 @@ same TREE layout replays the same recording); ``read_status`` is the one host re
 5-int ``ReplayStatus``. A capacity that overflows raises the flag and empties the launches
 after it; ``capacity.PlannedPath`` then regrows the plan or reruns the staged flow.
 
-Every array that outlives a step (queues, final links, the compact tree, pushed links, bins,
-the IV minimum and kept list, recoded links) is allocated here, not while recording, so a
-direct run of the steps (``ScheduledPlan.record`` outside a capture; the kernel profiler times
-its launches one by one) writes where a replay does.
+Every array that outlives a step (queues, final links, marks, the compact tree, pushed links,
+bins, the IV keys, minimum and kept list, recoded links) is allocated here, not while
+recording, so a direct run of the steps (``ScheduledPlan.record`` outside a capture; the
+kernel profiler times its launches one by one) writes where a replay does.
 """
 
 from __future__ import annotations
@@ -73,9 +73,10 @@ class OpenCLLowering(Lowering):
             self._allocate_creation()
 
     def _allocate_creation(self) -> None:
-        """The compact tree (T slots each), the pushed links, the bins of the final links, and
+        """The marks and the compact tree (T slots each), the pushed links, the bins of the final links, and
         AR's recoded links or IV's keys, minimum, kept list and recoded kept links."""
         runtime, capacities, size = self.runtime, self.capacities, self.scene.tree_size
+        self.marks = runtime.empty(size, np.int8)
         self.tree = Tree(*(runtime.empty(size, np.int32) for _ in range(5)),
                          max(capacities.patches, 1))
         self.pushed = [Links(empty_links(runtime, slots), slots,
@@ -183,7 +184,7 @@ class OpenCLLowering(Lowering):
 
     def mark(self, step: Step) -> None:
         """Marks of the final links' patches, closed upwards and sideways (T chars)."""
-        self.marks = tree.mark_used_patches(self.runtime, self.scene, self.final)
+        tree.mark_used_patches(self.runtime, self.scene, self.final, self.marks)
 
     def topology(self, step: Step) -> None:
         """Compact indices (T), NP in its counter (past the planned bound: overflow), key,

@@ -11,10 +11,15 @@ from backends.opencl.scene import DeviceScene, Links, Tree, check_int32, empty_l
 from framework.core.outputs import CompactTree
 
 
-def mark_used_patches(runtime: Runtime, scene: DeviceScene, links: Links) -> DeviceArray:
-    """TREE marks, char (T): linked patches, closed level by level from the deepest up."""
+def mark_used_patches(runtime: Runtime, scene: DeviceScene, links: Links,
+                      marks: DeviceArray | None = None) -> DeviceArray:
+    """TREE marks, char (T): linked patches, closed level by level from the deepest up; into
+    ``marks`` (char (T), cleared first) where given."""
     size = scene.tree_size
-    marks = runtime.full(size, np.int8, 0)
+    if marks is None:
+        marks = runtime.full(size, np.int8, 0)
+    else:
+        runtime.fill(marks, 0)
     runtime.launch("links", "mark_linked", links.count, links.data, links.count, links.count_at,
                    marks)
     for level in range(scene.geometry.tree.depth, 0, -1):
