@@ -184,7 +184,7 @@ def test_fast_iv_recodes_only_the_kept_links_as_the_staged_flow_does(backend, on
     _, staged = link_creation(owner, cornell_box(), config, "staged")
     scene, sizes, capacities = _observed_plan(owner, config)
     plan = _plan(owner, scene, capacities)
-    assert plan.trace == link_creation_schedule(capacities, "iv").trace()
+    assert plan.trace == link_creation_schedule(capacities, "iv").steps
 
     def recoded_after(issue):
         issue()

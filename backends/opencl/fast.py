@@ -29,10 +29,8 @@ from backends.opencl.device_recording import Recording
 from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.fast_plan import OpenCLLowering
 from backends.opencl.scene import DeviceScene, Recoded, Tree
-from framework.core.stages import Backend, StageGroup
-from framework.flow.capacity import PlannedLinkCreation, PlannedRefinement
-from framework.flow.capture import SecondUse
-from framework.flow.schedule import link_creation_build, refinement_build
+from framework.toolkit import (Backend, PlannedLinkCreation, PlannedRefinement, SecondUse,
+                               StageGroup, link_creation_build, refinement_build)
 
 #: The groups the backend fuses.
 FUSED_GROUPS = frozenset({StageGroup.LINK_REFINEMENT, StageGroup.LINK_CREATION,

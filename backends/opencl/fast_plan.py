@@ -31,8 +31,7 @@ from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.kernels.scan import exclusive_scan
 from backends.opencl.scene import (DeviceScene, Links, Recoded, Tree, check_int32,
                                    empty_links)
-from framework.flow.capacity import STATUS_WORDS, ReplayStatus
-from framework.flow.schedule import Lowering, Schedule, Step
+from framework.toolkit import STATUS_WORDS, Lowering, ReplayStatus, Schedule, Step
 
 
 class OpenCLLowering(Lowering):

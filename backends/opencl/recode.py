@@ -9,7 +9,7 @@ import numpy as np
 
 from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.scene import DeviceScene, Links, Recoded, Tree, check_int32
-from framework.core.outputs import RecodedLinks
+from framework.toolkit import RecodedLinks
 
 
 @dataclass(frozen=True)

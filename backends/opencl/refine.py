@@ -10,9 +10,7 @@ import numpy as np
 from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.kernels.scan import exclusive_scan, scan_total
 from backends.opencl.scene import INT32_LIMIT, DeviceScene, Links, check_int32, empty_links
-from framework.core.geometry import EPS_RELATIVE_TO_DIAGONAL
-from framework.core.outputs import LinkSet
-from framework.core.stages import ScanResult
+from framework.toolkit import EPS_RELATIVE_TO_DIAGONAL, LinkSet, ScanResult
 
 #: Initial capacity (links) of the growing list of final links.
 MIN_LINK_CAPACITY = 1 << 12

@@ -8,7 +8,7 @@ import numpy as np
 from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.kernels.scan import exclusive_scan, scan_total
 from backends.opencl.scene import DeviceScene, Links, Tree, check_int32, empty_links
-from framework.core.outputs import CompactTree
+from framework.toolkit import CompactTree
 
 
 def mark_used_patches(runtime: Runtime, scene: DeviceScene, links: Links,
