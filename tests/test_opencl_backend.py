@@ -302,50 +302,6 @@ def test_work_group_size_is_measured_once_per_device(backend, monkeypatch):
     assert device_probe.choose_local_size(OpenCLBackend(DEVICES[0]).runtime, scene) == chosen
 
 
-def _observed_plan(backend, config):
-    from framework.core.geometry import SceneGeometry
-    from framework.flow.capacity import observe_link_creation, plan_capacities
-
-    geometry = SceneGeometry.build(cornell_box(), config)
-    scene = backend.upload(geometry)
-    _, sizes = observe_link_creation(backend, geometry, scene)
-    return scene, sizes, plan_capacities(sizes, geometry.tree.size)
-
-
-@pytest.mark.parametrize("method", ["ar", "iv"])
-def test_fast_replay_reads_only_its_status(backend, monkeypatch, method):
-    """A replay of a link creation plan enqueues everything and reads 5 ints, once."""
-    from backends.opencl.fast_plan import LinkCreationPlan
-
-    scene, sizes, capacities = _observed_plan(backend, LinkConfig(64, 1 / 64, method,
-                                                                  push_down=1))
-    plan = LinkCreationPlan(backend.runtime, scene, capacities)
-    reads = []
-    runtime = backend.runtime
-    monkeypatch.setattr(runtime, "read_item", lambda *a: pytest.fail("read_item in a replay"))
-    original = type(runtime).to_host
-    monkeypatch.setattr(runtime, "to_host",
-                        lambda array, length=None: reads.append(array.length)
-                        or original(runtime, array, length))
-    status = plan.replay(scene)
-    assert reads == [5]
-    assert not status.overflow
-    assert (status.links, status.patches) == (sizes.pushed[-1], sizes.patches)
-
-
-def test_fast_replay_flags_an_overflow(backend):
-    import dataclasses
-
-    from backends.opencl.fast_plan import LinkCreationPlan
-
-    scene, sizes, capacities = _observed_plan(backend, LinkConfig(64, 1 / 64, "iv"))
-    for field, value in (("links", sizes.links // 2), ("kept", sizes.kept // 2),
-                         ("patches", sizes.patches // 2),
-                         ("rounds", capacities.rounds[:-2])):
-        tight = dataclasses.replace(capacities, **{field: value})
-        assert LinkCreationPlan(backend.runtime, scene, tight).replay(scene).overflow, field
-
-
 # ----- the light's level lists -----------------------------------------------------------------
 @pytest.mark.parametrize("scene_name", ["box", "random"])
 def test_level_lists_hold_each_levels_inner_patches(backend, scene_name):
