@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 from backends.opencl import light
@@ -30,7 +31,7 @@ from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.fast_plan import OpenCLLowering
 from backends.opencl.scene import DeviceScene, Recoded, Tree
 from framework.toolkit import (Backend, PlannedLinkCreation, PlannedRefinement, SecondUse,
-                               StageGroup, link_creation_build, refinement_build)
+                               StageGroup, link_creation_build, refinement_build, run_bounce)
 
 #: The groups the backend fuses.
 FUSED_GROUPS = frozenset({StageGroup.LINK_REFINEMENT, StageGroup.LINK_CREATION,
@@ -59,12 +60,35 @@ def fused_paths(backend: Backend, runtime: Runtime) -> dict[StageGroup, Callable
 
 def bounce_into(runtime: Runtime, scene: DeviceScene, tree: Tree, recoded: Recoded,
                 state: light.LightState, incident: DeviceArray) -> light.LightState:
-    """gather (into ``incident``; IV's dmin in the state's own) -> push -> local -> pull,
-    enqueued back to back (the direct light rides in the state since ``init_light``)."""
-    state = light.gather_into(runtime, scene, recoded, state, incident, state.dmin)
-    state = light.push(runtime, scene, tree, state)
-    state = light.local(runtime, scene, tree, state, state.direct)
-    return light.pull(runtime, scene, tree, state)
+    """The framework's bounce steps (``run_bounce``) with the gather into ``incident`` (IV's
+    dmin in the state's own), enqueued back to back (the direct light rides in the state since
+    ``init_light``)."""
+    return run_bounce(OpenCLBounce(runtime, scene, tree, recoded, incident), state)
+
+
+@dataclass(frozen=True)
+class OpenCLBounce:
+    """The bounce steps (``BOUNCE_STEPS``) on one scene, tree and recoded links, gathering into
+    ``incident``."""
+
+    runtime: Runtime
+    scene: DeviceScene
+    tree: Tree
+    recoded: Recoded
+    incident: DeviceArray
+
+    def gather(self, state: light.LightState) -> light.LightState:
+        return light.gather_into(self.runtime, self.scene, self.recoded, state, self.incident,
+                                 state.dmin)
+
+    def push(self, state: light.LightState) -> light.LightState:
+        return light.push(self.runtime, self.scene, self.tree, state)
+
+    def local(self, state: light.LightState) -> light.LightState:
+        return light.local(self.runtime, self.scene, self.tree, state, state.direct)
+
+    def pull(self, state: light.LightState) -> light.LightState:
+        return light.pull(self.runtime, self.scene, self.tree, state)
 
 
 class FusedBounce:
