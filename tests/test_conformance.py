@@ -1,7 +1,8 @@
 """Every backend against the reference, stage outputs compared as host arrays.
 
-Tolerances are those of framework.harness.conformance (link sets as sets with a near-tie budget, trees
-exactly, weights within 2e-4 relative or 1e-6 in form-factor units, sliver outliers counted).
+Tolerances are those of framework.harness.conformance (link sets as sets, each difference traced
+to a near-tie oracle decision, trees exactly, weights within 2e-4 relative or 1e-6 in form-factor
+units, sliver outliers counted).
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import functools
 import pytest
 
 from framework.core.config import LinkConfig
-from framework.core.geometry import BinTables
+from framework.core.geometry import SceneGeometry
 from framework.core.randomscene import random_scene
 from framework.harness.conformance import compare_link_creation
 from framework.harness.runs import host_link_creation
@@ -34,8 +35,8 @@ def _check(other_backend_device, scene_key, config):
     name, device = other_backend_device
     scene = cornell_box() if scene_key == "box" else random_scene(int(scene_key))
     _, got = host_link_creation(name, device, scene, config)
-    cosine = BinTables.build(config).cosine_weight
-    result = compare_link_creation(got, reference(scene_key, config), cosine)
+    geometry = SceneGeometry.build(scene, config)
+    result = compare_link_creation(got, reference(scene_key, config), geometry=geometry)
     assert result.ok, str(result)
 
 

@@ -29,28 +29,64 @@ def _solid_angle(area: np.ndarray, normal: np.ndarray, direction: np.ndarray,
         return np.where(dist2 > 0, area * np.abs(dot(normal, direction)) / dist2, np.inf)
 
 
-def oracle(scene: ReferenceScene, queue: Links) -> Decisions:
-    """Decision and child count per queued link (ALGORITHM.md 4, Oracle)."""
+@dataclass(frozen=True)
+class OracleTerms:
+    """What the oracle compares, per queued link (N links, float64 unless noted).
+
+    Attributes:
+        height_s: max over the sender's corners of ``n_r . (corner - o_r)`` (m).
+        height_r: the receiver's side: AR ``max |n_s . (corner - o_s)|``, IV the max without
+            the absolute value (m).
+        eps: the pair's plane tolerance (m); CULL where a height is <= eps.
+        solid_s, solid_r: ``A |n . d^| / |d|^2`` of the sender and the receiver (sr; +inf for
+            coincident centres); a side splits where it is > ``omega`` and it is splittable.
+        omega: the bin's solid angle 4 pi / n (float).
+        splittable_s, splittable_r: (N,) bool, level < L_f.
+    """
+
+    height_s: np.ndarray
+    height_r: np.ndarray
+    eps: np.ndarray
+    solid_s: np.ndarray
+    solid_r: np.ndarray
+    omega: float
+    splittable_s: np.ndarray
+    splittable_r: np.ndarray
+
+
+def oracle_terms(scene: ReferenceScene, queue: Links) -> OracleTerms:
+    """The quantities the oracle compares with its thresholds (ALGORITHM.md 4, Oracle)."""
     faces, tree = scene.geometry.faces, scene.geometry.tree
     s = patches(faces, tree, queue.sender)
     r = patches(faces, tree, queue.receiver)
-    eps = faces.pair_eps(s.face, r.face)
     h_s = dot(s.corners - faces.origin[r.face][:, None, :], r.normal[:, None, :])
     h_r = dot(r.corners - faces.origin[s.face][:, None, :], s.normal[:, None, :])
-    cull = h_s.max(axis=1) <= eps
     if scene.geometry.config.method == "ar":
-        cull |= np.abs(h_r).max(axis=1) <= eps
-    else:
-        cull |= h_r.max(axis=1) <= eps
+        h_r = np.abs(h_r)
     d = s.centre - r.centre
     dist2 = dot(d, d)
     with np.errstate(divide="ignore", invalid="ignore"):
         d_hat = d / np.sqrt(dist2)[:, None]
-    omega = scene.geometry.bins.omega_bin
-    split_s = (_solid_angle(s.area, s.normal, d_hat, dist2) > omega) & s.splittable
-    split_r = (_solid_angle(r.area, r.normal, d_hat, dist2) > omega) & r.splittable
-    decision = np.select([cull, split_s & split_r, split_s, split_r],
-                         [CULL, SPLIT_BOTH, SPLIT_SENDER, SPLIT_RECEIVER], FINAL).astype(np.int8)
+    return OracleTerms(height_s=h_s.max(axis=1), height_r=h_r.max(axis=1),
+                       eps=faces.pair_eps(s.face, r.face),
+                       solid_s=_solid_angle(s.area, s.normal, d_hat, dist2),
+                       solid_r=_solid_angle(r.area, r.normal, d_hat, dist2),
+                       omega=scene.geometry.bins.omega_bin, splittable_s=s.splittable,
+                       splittable_r=r.splittable)
+
+
+def decide(cull: np.ndarray, split_s: np.ndarray, split_r: np.ndarray) -> np.ndarray:
+    """The decision code ((N,) int8) of the oracle's three outcomes ((N,) bool each)."""
+    return np.select([cull, split_s & split_r, split_s, split_r],
+                     [CULL, SPLIT_BOTH, SPLIT_SENDER, SPLIT_RECEIVER], FINAL).astype(np.int8)
+
+
+def oracle(scene: ReferenceScene, queue: Links) -> Decisions:
+    """Decision and child count per queued link (ALGORITHM.md 4, Oracle)."""
+    t = oracle_terms(scene, queue)
+    decision = decide((t.height_s <= t.eps) | (t.height_r <= t.eps),
+                      (t.solid_s > t.omega) & t.splittable_s,
+                      (t.solid_r > t.omega) & t.splittable_r)
     return Decisions(decision=decision, count=CHILD_COUNT[decision])
 
 

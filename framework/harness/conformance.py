@@ -1,8 +1,14 @@
 """Checks a backend's results against the reference backend's (tests and the sweep's gate).
 
-Link sets are compared as sets. Float32 backends may decide a link differently where the
-oracle's comparison is within rounding of its threshold; those differences are counted and
-must stay under ``LINK_MISMATCH_FRACTION`` of the links.
+Link sets are compared as sets. Float32 backends may decide a link differently where one of
+the oracle's comparisons lies within float32 rounding of its threshold. Given the scene's
+geometry, the gate traces every differing final link to the oracle decision it comes from
+(``harness.decision_trace``), re-evaluates that decision in float64 and accepts the difference
+only where its margin is within the float32 bound (``harness.near_ties``); a difference with
+a real margin fails, whatever the count. The tree, recoded links and light are then compared
+with the reference's results on the backend's links (``harness.retrace``). Without the
+geometry (a backend against itself), differences are counted against
+``LINK_MISMATCH_FRACTION`` of the links.
 
 Weights must agree within ``WEIGHT_RTOL`` relative or ``FORM_FACTOR_ATOL`` in form-factor units
 (``|dw| C_fb / pi``, the irradiance a unit of radiance brings). The only float32 weights beyond
@@ -13,11 +19,17 @@ clipped polygon has no accurate float32 area; they are counted and must stay und
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
+from framework.core.geometry import SceneGeometry
 from framework.core.outputs import CompactTree, LightField, LinkSet, RecodedLinks
+from framework.harness.conformance_types import Comparison, HostLinkCreation
+from framework.harness.decision_trace import TraceTooLarge, trace_links
+from framework.harness.link_report import describe_link
+from framework.harness.retrace import retrace
+
+__all__ = ["Comparison", "HostLinkCreation", "compare_link_creation", "compare_light",
+           "compare_link_sets", "compare_recoded", "compare_trees", "weight_outliers"]
 
 LINK_MISMATCH_FRACTION = 1e-3
 WEIGHT_RTOL = 2e-4
@@ -28,33 +40,8 @@ DIST_RTOL = 1e-5
 RADIANCE_RTOL = 2e-3
 
 
-@dataclass(frozen=True)
-class HostLinkCreation:
-    """Host copies of one configuration's link creation."""
-
-    links: LinkSet
-    tree: CompactTree
-    recoded: RecodedLinks
-
-
-@dataclass
-class Comparison:
-    """Outcome of a comparison: ``ok`` and the observations, one line each."""
-
-    ok: bool = True
-    notes: list[str] = field(default_factory=list)
-    mismatched_links: int = 0
-
-    def fail(self, note: str) -> None:
-        self.ok = False
-        self.notes.append(note)
-
-    def __str__(self) -> str:
-        return ("ok" if self.ok else "FAILED") + "".join(f"\n  {n}" for n in self.notes)
-
-
 def compare_link_sets(got: LinkSet, want: LinkSet, result: Comparison) -> None:
-    """Set comparison; differences beyond the near-tie budget fail."""
+    """Set comparison without geometry; differences beyond the near-tie budget fail."""
     got_set, want_set = got.as_set(), want.as_set()
     if len(got_set) != len(got):
         result.fail(f"links: {len(got) - len(got_set)} duplicates")
@@ -65,6 +52,51 @@ def compare_link_sets(got: LinkSet, want: LinkSet, result: Comparison) -> None:
         result.notes.append(f"links: {diff} differ of {len(want_set)} (budget {budget})")
     if diff > budget:
         result.fail(f"links: {diff} differ, more than the near-tie budget {budget}")
+
+
+def _example(got_set: set, want_set: set) -> tuple[int, int]:
+    """One differing link: the smallest the backend alone has, else the reference alone."""
+    return min(got_set - want_set) if got_set - want_set else min(want_set - got_set)
+
+
+def trace_link_sets(got: HostLinkCreation, want: HostLinkCreation, geometry: SceneGeometry,
+                    result: Comparison) -> HostLinkCreation | None:
+    """Traces the differing links to their oracle decisions (module docstring).
+
+    Returns:
+        what to compare the rest of ``got`` with: ``want`` where the links agree, the
+        reference's results on the backend's links where every difference is an accepted
+        near-tie, None where the links fail (``result`` says why, with one differing link).
+    """
+    got_set, want_set = got.links.as_set(), want.links.as_set()
+    if len(got_set) != len(got.links):
+        result.fail(f"links: {len(got.links) - len(got_set)} duplicates")
+        return None
+    diff = got_set ^ want_set
+    if not diff:
+        return want
+    half = geometry.config.front_bins
+    example = describe_link(geometry, got, want, _example(got_set, want_set), half)
+    try:
+        traced = trace_links(geometry, got_set, want_set,
+                             got.tree if geometry.config.push_down else None)
+    except TraceTooLarge as why:
+        result.mismatched_links = len(diff)
+        result.fail(f"links: {len(diff)} differ of {len(want_set)}, not traced ({why}); {example}")
+        return None
+    if traced.failure is not None:
+        result.mismatched_links = len(diff)
+        failed = describe_link(geometry, got, want, traced.failure.example, half)
+        result.fail(f"links: {len(diff)} differ of {len(want_set)}, not a near-tie: "
+                    f"{traced.failure.describe()}; {failed}")
+        return None
+    result.near_tie_links = len(diff)
+    result.retraced = retrace(geometry, *traced.links)
+    result.notes.append(f"links: {len(diff)} differ of {len(want_set)}, all from "
+                        f"{len(traced.ties)} near-tie decisions within float32 rounding "
+                        f"(accepted; tree, recoded links and light compared with the "
+                        f"reference's on these links): {traced.ties[0].describe()}; {example}")
+    return result.retraced.host
 
 
 def compare_trees(got: CompactTree, want: CompactTree, result: Comparison) -> bool:
@@ -89,6 +121,14 @@ def weight_outliers(got: np.ndarray, want: np.ndarray, cosine: np.ndarray | None
     return error > WEIGHT_RTOL * np.abs(want) + atol
 
 
+def _recoded_pair(got: RecodedLinks, want: RecodedLinks, index: int) -> str:
+    """Both sides' values of recoded link ``index`` (canonical order)."""
+    def side(r: RecodedLinks) -> str:
+        return (f"src {r.src[index]}, dst {r.dst[index]}, kind {r.kind[index]}, "
+                f"weight {r.weight[index]:.6g}, dist {r.dist[index]:.6g}")
+    return f"backend {side(got)}; reference {side(want)}"
+
+
 def compare_recoded(got: RecodedLinks, want: RecodedLinks, result: Comparison,
                     cosine_weight: np.ndarray | None = None) -> None:
     """Recoded links in canonical order: bins and kinds exactly, weight and dist within
@@ -102,19 +142,21 @@ def compare_recoded(got: RecodedLinks, want: RecodedLinks, result: Comparison,
         return
     a, b = got.take(got.order()), want.take(want.order())
     for name in ("src", "dst", "kind"):
-        bad = int(np.count_nonzero(getattr(a, name) != getattr(b, name)))
-        if bad:
-            result.fail(f"recoded.{name}: {bad} of {len(b)} differ")
+        wrong = np.flatnonzero(getattr(a, name) != getattr(b, name))
+        if wrong.size:
+            result.fail(f"recoded.{name}: {wrong.size} of {len(b)} differ; first: "
+                        f"{_recoded_pair(a, b, int(wrong[0]))}")
     cosine = None
     if cosine_weight is not None:
         cosine = cosine_weight[b.dst % cosine_weight.shape[0]]
     outliers = weight_outliers(a.weight, b.weight, cosine)
     count = int(np.count_nonzero(outliers))
     if count:
-        worst = float(np.max(np.abs(a.weight - b.weight)[outliers] / np.abs(b.weight)[outliers]))
+        relative = np.abs(a.weight - b.weight) / np.abs(b.weight)
+        worst = int(np.flatnonzero(outliers)[np.argmax(relative[outliers])])
         budget = int(WEIGHT_OUTLIER_FRACTION * len(b))
         note = (f"recoded.weight: {count} of {len(b)} beyond tolerance (budget {budget}), "
-                f"worst relative error {worst:.3g}")
+                f"worst relative error {relative[worst]:.3g}: {_recoded_pair(a, b, worst)}")
         if count > budget:
             result.fail(note)
         else:
@@ -124,17 +166,32 @@ def compare_recoded(got: RecodedLinks, want: RecodedLinks, result: Comparison,
 
 
 def compare_link_creation(got: HostLinkCreation, want: HostLinkCreation,
-                          cosine_weight: np.ndarray | None = None) -> Comparison:
+                          cosine_weight: np.ndarray | None = None,
+                          geometry: SceneGeometry | None = None) -> Comparison:
     """Full comparison: link set, then tree, then recoded links when the first two agree.
 
     Args:
         cosine_weight: (n/2,) C_fb per front bin (``BinTables.cosine_weight``), for the
             weights' absolute tolerance in form-factor units.
+        geometry: the scene's geometry; given, differing links are traced to their oracle
+            decisions (``trace_link_sets``) instead of counted against a budget.
     """
     result = Comparison()
-    compare_link_sets(got.links, want.links, result)
-    if compare_trees(got.tree, want.tree, result) and result.mismatched_links == 0:
-        compare_recoded(got.recoded, want.recoded, result, cosine_weight)
+    if geometry is None:
+        compare_link_sets(got.links, want.links, result)
+        expected = want if result.mismatched_links == 0 else None
+    else:
+        cosine_weight = geometry.bins.cosine_weight if cosine_weight is None else cosine_weight
+        expected = trace_link_sets(got, want, geometry, result)
+    if expected is None:
+        compare_trees(got.tree, want.tree, result)
+        return result
+    if expected is not want and expected.links.as_set() != got.links.as_set():
+        result.fail("links: the reference on the traced decisions does not give the "
+                    "backend's pushed-down links")
+        return result
+    if compare_trees(got.tree, expected.tree, result):
+        compare_recoded(got.recoded, expected.recoded, result, cosine_weight)
     return result
 
 

@@ -192,7 +192,8 @@ def _gates(geometry: SceneGeometry, results: dict[str, HostLinkCreation],
            lights: dict[str, LightField], creations: dict[str, LinkCreation], bounces: int,
            reference: ReferenceLookup) -> dict[str, Comparison]:
     """Each host result against the reference, and each mode's light where its links agree."""
-    gates = {name: compare_link_creation(host, reference(geometry), geometry.bins.cosine_weight)
+    gates = {name: compare_link_creation(host, reference(geometry), geometry.bins.cosine_weight,
+                                         geometry)
              for name, host in results.items()}
     if bounces > 0:
         for mode, creation in creations.items():
