@@ -20,7 +20,7 @@ from backends.reference.refine import CULL, FINAL, SPLIT_SENDER
 from framework.core.config import LinkConfig
 from framework.core.geometry import EPS_RELATIVE_TO_DIAGONAL, SceneGeometry
 from framework.core.outputs import LinkSet
-from framework.core.scene import Face, Scene
+from framework.core.scene import Face, Light, Scene
 from framework.harness.conformance import HostLinkCreation, compare_link_creation
 from framework.harness.decision_trace import Tracer
 from framework.harness.near_ties import NEAR_TIE_ULPS, ROUNDING_UNIT, evaluate
@@ -36,14 +36,15 @@ CONFIGS = [LinkConfig(16, 1 / 16, "iv"), LinkConfig(64, 1 / 64, "ar"),
 
 def tip_scene(margin: float) -> Scene:
     """Floor z = 0 (unit square, facing +z), the tip (x in [0.2, 0.8] at y = 0.5, z from -0.5
-    to eps + margin, facing -y) and a wall at x = 1.2 facing -x."""
+    to eps + margin, facing -y), a wall at x = 1.2 facing -x and a light above the floor."""
     top = 2e-5
     for _ in range(60):  # eps depends on the pair's box, which the tip's top edge extends
         top = EPS_RELATIVE_TO_DIAGONAL * math.sqrt(2.0 + (0.5 + top) ** 2) + margin
     faces = (Face("floor", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), GREY),
              Face("tip", (0.2, 0.5, -0.5), (0.6, 0.0, 0.0), (0.0, 0.0, 0.5 + top), GREY),
              Face("wall", (1.2, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, 1.0, 0.0), GREY))
-    return Scene(faces=faces, source=f"<tip {margin:g} above eps>")
+    light = Light("light", (0.4, 0.4, 0.9), (0.0, 0.2, 0.0), (0.2, 0.0, 0.0), (10.0, 10.0, 10.0))
+    return Scene(faces=faces, lights=(light,), source=f"<tip {margin:g} above eps>")
 
 
 def _root(geometry: SceneGeometry, sender: str, receiver: str) -> tuple[int, int]:

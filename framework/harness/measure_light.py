@@ -5,7 +5,9 @@ After link creation, each mode's result is lit: direct light, initial light and 
 and repetitions like link creation. Rows: one per light stage (summed over the K bounces) and
 ``IT1`` .. ``ITK``, the cumulative time after 1 .. K bounces (Table 1's IT columns). The light
 gate compares each mode's last light with the reference backend's after the same bounces, on
-points small enough for the reference to be quick (``LIGHT_GATE_MAX_LINKS``).
+every point: the reference's light is quick beside its link creation, which every gate needs
+anyway (256 bins, A_min 1/1024, AR, 992k links on 2 CPU cores: 11 s for link creation, 1.4 s
+for direct light and one bounce, 1.7 s for three).
 """
 
 from __future__ import annotations
@@ -28,7 +30,6 @@ from framework.harness.repetition import CacheControl, Row, repeat, rows_of
 from framework.harness.scenario import Measure
 from framework.harness.traffic import bounce_bytes_of
 
-LIGHT_GATE_MAX_LINKS = 250_000
 PROBE_BYTES = 256 * 2 ** 20  # above most CPUs' last-level cache share
 PROBE_RUNS = 3
 COPY_STAGE = "copy"
@@ -78,14 +79,20 @@ def reference_light(scene: Scene, config: LinkConfig, bounces: int) -> LightFiel
 
 def light_gate(geometry: SceneGeometry, creation: LinkCreation, got: LightField | None,
                bounces: int, comparison: Comparison) -> None:
-    """Adds the light comparison of ``got`` (host light after ``bounces``; None where it was
-    not read back) to ``comparison``; a note only, where the reference would be slow."""
-    num_links = creation.counts.num_links
-    if got is None or num_links > LIGHT_GATE_MAX_LINKS:
-        comparison.notes.append(f"light: not checked (NL {num_links} > {LIGHT_GATE_MAX_LINKS}, "
-                                "the reference's light would be slow)")
+    """Adds the light comparison of ``got`` (host light after ``bounces``) to ``comparison``.
+
+    Where the link gate accepted near-tie decisions, the reference's light is computed on the
+    backend's links (``comparison.retraced``), so the tie's light is expected, not excused.
+    ``got`` is None only where no light was measured (a backend without light transport).
+    """
+    if got is None:
+        comparison.notes.append("light: none measured, so none checked")
         return
-    compare_light(got, reference_light(geometry.scene, geometry.config, bounces), comparison)
+    if comparison.retraced is not None:
+        want = comparison.retraced.light(bounces)
+    else:
+        want = reference_light(geometry.scene, geometry.config, bounces)
+    compare_light(got, want, comparison)
 
 
 def _measure_mode(backend: Backend, geometry: SceneGeometry, creation: LinkCreation,
@@ -118,8 +125,8 @@ def measure_light(backend: Backend, geometry: SceneGeometry, creations: dict[str
     Args:
         creations: mode -> that mode's link-creation result (backend-native), lit in that mode.
         read_back: whether to return each mode's last light on the host, for the light gate
-            (only where NL <= ``LIGHT_GATE_MAX_LINKS``; the caller compares it after the point,
-            so that the reference's work never falls between repetitions).
+            (the caller compares it after the point, so that the reference's work never falls
+            between repetitions).
         cache: how repetitions treat the device's cache (``repetition.cache_control``).
     Returns:
         (rows, mode -> host light after ``measure.bounces``).
@@ -133,7 +140,7 @@ def measure_light(backend: Backend, geometry: SceneGeometry, creations: dict[str
     for mode, creation in creations.items():
         mode_rows, light = _measure_mode(backend, geometry, creation, measure, mode, cache)
         rows += mode_rows
-        if read_back and creation.counts.num_links <= LIGHT_GATE_MAX_LINKS:
+        if read_back:
             lights[mode] = backend.light_to_host(light.light, light.direct)
     return rows, lights
 
