@@ -110,6 +110,23 @@ def _staged_link_creation(backend: Backend, scene: Any, config: LinkConfig, time
         links, rounds = refine_links(backend, scene, timer, queue_lengths)
     if link_lengths is not None:
         link_lengths.append(backend.num_links(links))
+    links, tree, recoded, before = finish_link_creation(backend, scene, config, links, timer,
+                                                        link_lengths)
+    return links, tree, recoded, rounds, before
+
+
+def finish_link_creation(backend: Backend, scene: Any, config: LinkConfig, links: Any,
+                         timer: StageTimer, link_lengths: list[int] | None = None
+                         ) -> tuple[Any, Any, Any, int]:
+    """Link creation after refinement, on the refinement's final ``links``: mark -> topology,
+    ``config.push_down`` push-down rounds, bin search -> recode, and for IV the reduction.
+
+    Args:
+        link_lengths: if given, receives the number of final links after each push-down round.
+    Returns:
+        (final links after push-down, compact tree, recoded links, IV's recoded links before
+        the reduction or -1 for AR).
+    """
     with timer.measure(Stage.MARK):
         marks = backend.mark_used_patches(scene, links)
     with timer.measure(Stage.TOPOLOGY):
@@ -127,7 +144,7 @@ def _staged_link_creation(backend: Backend, scene: Any, config: LinkConfig, time
     if config.method == "iv":
         before = backend.num_links(recoded)
         recoded = reduce_links(backend, scene, tree, recoded, timer)
-    return links, tree, recoded, rounds, before
+    return links, tree, recoded, before
 
 
 def create_links(backend: Backend, geometry: SceneGeometry, timer: StageTimer, mode: Mode = "staged",

@@ -5,7 +5,8 @@ When a backend's final links differ from the reference's only by near-tie decisi
 makes of those same refinement links: the compact tree (exactly), push-down, bin search,
 recode and the IV reduction (within the usual tolerances), and the light. So a near-tie's
 downstream effects (patches it adds to the tree, compact indices it shifts, the link an IV
-bin keeps) are expected rather than excused. The stages run in ``flow.pipeline``'s order.
+bin keeps) are expected rather than excused. The stages are ``flow.pipeline``'s own
+(``finish_link_creation``).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from framework.core.geometry import SceneGeometry
 from framework.core.outputs import LightField, LinkCounts, bins_megabytes
 from framework.core.registry import create_backend
 from framework.core.stages import Backend
-from framework.flow.pipeline import LinkCreation, reduce_links, untimed
+from framework.flow.pipeline import LinkCreation, finish_link_creation, untimed
 from framework.flow.transport import transport
 from framework.harness.conformance_types import HostLinkCreation
 
@@ -44,18 +45,12 @@ def retrace(geometry: SceneGeometry, sender: np.ndarray, receiver: np.ndarray) -
     backend = create_backend("reference", "cpu")
     scene = backend.upload(geometry)
     links = type(backend.initial_links(scene))(sender, receiver)
-    timer = untimed(backend)
-    tree = backend.compute_topology(scene, backend.mark_used_patches(scene, links))
-    for _ in range(geometry.config.push_down):
-        links = backend.push_down(scene, tree, links)
-    recoded = backend.recode_links(scene, tree, links, backend.bin_search(scene, links))
-    before = backend.num_links(recoded)
-    if geometry.config.method == "iv":
-        recoded = reduce_links(backend, scene, tree, recoded, timer)
+    links, tree, recoded, before = finish_link_creation(backend, scene, geometry.config, links,
+                                                        untimed(backend))
     num_patches, num_links = backend.num_patches(tree), backend.num_links(recoded)
     counts = LinkCounts(num_patches=num_patches, num_links=num_links,
                         megabytes=bins_megabytes(num_patches, geometry.config.bins), rounds=0,
-                        num_links_before_reduction=before)
+                        num_links_before_reduction=before if before >= 0 else num_links)
     creation = LinkCreation(scene=scene, links=links, tree=tree, recoded=recoded, counts=counts)
     host = HostLinkCreation(links=backend.links_to_host(links), tree=backend.tree_to_host(tree),
                             recoded=backend.recoded_to_host(recoded))
