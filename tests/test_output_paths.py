@@ -117,20 +117,23 @@ def test_run_name_stays_inside_results(tmp_path, scene, monkeypatch, kind):
     assert manifest["run_id"] == runs[0].name
 
 
-def test_animated_name_stays_inside_results_animate(tmp_path, scene, monkeypatch):
+def test_animated_name_stays_one_component_of_the_run_id(tmp_path, scene, monkeypatch):
     work = tmp_path / "a" / "b" / "c"
     work.mkdir(parents=True)
     monkeypatch.chdir(work)
     path = _animated(tmp_path, scene, "../../../x")
+    results = work / "frames"
     result = runner.invoke(app, ["animate", str(path), "--out", str(work / "a.gif"),
-                                 "--warmup", "0"])
+                                 "--warmup", "0", "--results", str(results)])
     assert result.exit_code == 0, result.output
-    (directory,) = (work / "results" / "animate").iterdir()
-    assert directory.name.startswith("_.._.._x-reference-cpu-")  # one component, no '/'
-    assert len(directory.parts) == len(work.parts) + 3
-    assert sorted(p.name for p in directory.iterdir()) == ["frames.csv", "frames.json",
-                                                           "stages.csv"]
+    assert sorted(p.name for p in work.iterdir()) == ["a.gif", "frames"]
+    assert sorted(p.name for p in results.iterdir()) == ["frames.csv", "frames.json",
+                                                         "stages.csv"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "animated.yaml", "pair.yaml"]
+    from framework.cli.commands.animate import run_id
+    from framework.harness.animation_file import load_animated_scenario
+    name = run_id(load_animated_scenario(path), "reference", "cpu")
+    assert name.startswith("_.._.._x-reference-cpu-") and "/" not in name
 
 
 # ----- 2. --force replaces regular files only; outputs are distinct -------------------------

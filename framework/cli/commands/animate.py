@@ -63,7 +63,8 @@ PushOpt = Annotated[Optional[int], typer.Option("--push-down", help="Push-down r
                                                 "2), overrides the file.")]
 SizeOpt = Annotated[Optional[str], typer.Option("--size", help="WIDTHxHEIGHT.")]
 ResultsOpt = Annotated[Optional[Path], typer.Option("--results", help="Directory of the "
-                                                    "per-frame tables (new files only).")]
+                                                    "per-frame tables (new files only; "
+                                                    "none written without it).")]
 ModeOpt = Annotated[str, typer.Option("--mode", help="staged or fast.")]
 WarmupOpt = Annotated[int, typer.Option("--warmup", min=0, help="Untimed frames first.")]
 MAX_FRAMES = 100_000  # frames are kept for the movie; the memory estimate counts them too
@@ -92,18 +93,32 @@ def with_overrides(scenario: AnimatedScenario, bounces: int | None, push_down: i
                                bounces=scenario.bounces if bounces is None else bounces)
 
 
-def default_results(scenario: AnimatedScenario, backend: str, device: str) -> Path:
-    """``results/animate/<scenario>-<backend>-<device>-<UTC time>``, one directory inside
-    ``results/animate`` whatever the names hold (``results.safe_name``)."""
-    stamp = dt.datetime.now(dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+def _stamp() -> str:
+    return dt.datetime.now(dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+
+
+def run_id(scenario: AnimatedScenario, backend: str, device: str) -> str:
+    """``<scenario>-<backend>-<device>-<UTC time>``, one safe path component whatever the names
+    hold (``results.safe_name``): the run's id in its rows."""
     name = f"{safe_name(scenario.name)}-{backend}-{device.replace(':', '-')}"
-    return Path("results") / "animate" / f"{safe_name(name)}-{stamp}"
+    return f"{safe_name(name)}-{_stamp()}"
 
 
-def check_animation_outputs(out: Path, results: Path, force: bool, fps: float,
+def fresh_results(command: str) -> Path:
+    """A directory ``results/<command>-<UTC time>`` that does not exist yet (``-2``, ``-3``
+    ... after the time where one does): where a command writes what no option placed."""
+    base = Path("results") / f"{command}-{_stamp()}"
+    path, n = base, 1
+    while path.exists():
+        n += 1
+        path = base.with_name(f"{base.name}-{n}")
+    return path
+
+
+def check_animation_outputs(out: Path, results: Path | None, force: bool, fps: float,
                             source: str) -> None:
-    """The animation file, its format and playback rate, and the results directory, all
-    checked before the frames run, and distinct.
+    """The animation file, its format and playback rate, and the results directory where one
+    is asked for, all checked before the frames run, and distinct.
 
     Raises:
         ConfigError, OutputExistsError, EncoderUnavailableError: see ``check_encoder``,
@@ -111,8 +126,9 @@ def check_animation_outputs(out: Path, results: Path, force: bool, fps: float,
     """
     check_distinct({"--out": out, "--results": results})
     check_encoder(out, force, fps, source)
-    check_output_directory(results, "--results")
-    refuse_existing(results)
+    if results is not None:
+        check_output_directory(results, "--results")
+        refuse_existing(results)
 
 
 def _summary_table(summary: dict, title: str) -> Table:
@@ -154,8 +170,8 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
                 "not timed apart: off times them.")] = "auto",
             ) -> None:
     """Animate a fully dynamic scene: every frame rebuilds links, tree, direct light and K
-    bounces, then renders. Writes the animation and per-frame times (CSV + JSON); reports the
-    median and the worst frame rate."""
+    bounces, then renders. Writes the animation, and with --results the per-frame times (CSV +
+    JSON); reports the median and the worst frame rate."""
     if mode not in MODES:
         raise ConfigError("command line", "--mode", mode, f"one of {list(MODES)}")
     if posing not in POSING:
@@ -169,7 +185,6 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
                                     size=parse_size(size))
     scenario = with_overrides(loaded, bounces, push_down, size)
     device = pick_device(get_backend(backend), device or "all").name
-    results = results or default_results(scenario, backend, device)
     check_animation_outputs(out, results, force, scenario.playback_fps, scenario.source)
     chosen = create_backend(backend, device)
     on_device = device_posing(chosen, posing)
@@ -187,7 +202,8 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
         done = run_frames(chosen, scenario, count, frame_camera(scenario), mode, warmup,
                           on_frame=lambda r: progress.update(task, advance=1, last=_last(r)),
                           pose_ahead=pose_ahead, posing=posing, frame_graph=frame_graph)
-    context = context_of(results.name, scenario, backend, device)
+    context = context_of(results.name if results else run_id(scenario, backend, device),
+                         scenario, backend, device)
     table = frame_rows(context, done)
     summary = summarize(table, build, warmup)
     manifest = {"command": shlex.join(["linkbench", *sys.argv[1:]]), "scenario": str(scenario_file),
@@ -197,18 +213,37 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
                 "playback_fps": scenario.playback_fps, "environment": environment()}
     # The movie first: should it fail, no results are left behind to refuse a re-run.
     movie = write_movie(out, [r.pixels for r in done], scenario.playback_fps, force)
-    paths = write_results(results, manifest, summary, table, stage_rows(context, done))
+    paths = (write_results(results, manifest, summary, table, stage_rows(context, done))
+             if results else [])
     console.print(_summary_table(summary, f"median per frame ({target_label(backend, device)})"))
     console.print(f"fps: median {summary['fps_median']:.2f}, worst frame "
                   f"{summary['fps_worst']:.2f} ({summary['frame_ms_worst']:.0f} ms); "
                   f"NP {summary['NP']}, NL {summary['NL']}")
-    console.print(f"wrote {movie}; results: {', '.join(str(p) for p in paths)}")
+    console.print(f"wrote {movie}; " + (f"results: {', '.join(str(p) for p in paths)}" if paths
+                  else "per-frame tables not written (--results DIR writes them)"))
 
 
-def figure7(out: Annotated[Path, typer.Option("--out", help="PNG to write.")] = Path(
-                "reports/figures/figure7.png"),
-            report: Annotated[Path, typer.Option("--report", help="Markdown to write.")] = Path(
-                "reports/figure7.md"),
+def figure7_outputs(out: Path | None, report: Path | None) -> tuple[Path, Path | None]:
+    """The PNG and the markdown report of ``figure7``: where asked (the report only with
+    ``--report``), else both in a fresh ``results/figure7-<UTC time>/``.
+
+    Raises:
+        ConfigError: ``--report`` without ``--out`` (the report shows the PNG).
+    """
+    if out is None and report is not None:
+        raise ConfigError("command line", "--report", str(report),
+                          "given with --out (the PNG that the report shows)")
+    if out is not None:
+        return out, report
+    directory = fresh_results("figure7")
+    return directory / "figure7.png", directory / "figure7.md"
+
+
+def figure7(out: Annotated[Optional[Path], typer.Option(
+                "--out", help="PNG to write (default: a fresh results/figure7-<time>/ with the "
+                "PNG and the report).")] = None,
+            report: Annotated[Optional[Path], typer.Option(
+                "--report", help="Markdown to write (with --out).")] = None,
             scene_file: Annotated[Path, typer.Option("--scene", help="Scene or scenario.")] = Path(
                 "cornell_box"),
             bins: Annotated[int, typer.Option("--bins")] = 256,
@@ -225,12 +260,14 @@ def figure7(out: Annotated[Path, typer.Option("--out", help="PNG to write.")] = 
             memory_limit_gb: MemoryOpt = DEFAULT_MEMORY_LIMIT_GB,
             ) -> None:
     """The paper's Figure 7: more patches without push-down against fewer patches with it,
-    side by side with NP, NL and frame times; writes a PNG and a short markdown report."""
+    side by side with NP, NL and frame times; writes a PNG and, where asked or with neither
+    path given, a short markdown report."""
     from framework.cli.commands.light import load_scene_or_scenario
     from framework.dynamic import figure7 as fig
 
     if push_down not in (1, 2):
         raise ConfigError("command line", "--push-down", push_down, "1 or 2")
+    out, report = figure7_outputs(out, report)
     check_outputs({"--out": out, "--report": report}, force)
     check_bounces(bounces, key="--bounces")
     check_image_size(size, size, "command line", "--size")
@@ -250,11 +287,15 @@ def figure7(out: Annotated[Path, typer.Option("--out", help="PNG to write.")] = 
         console.print(f"{label}: {config.label()} ...")
         panels.append(fig.measure_panel(chosen, scene, label, config, bounces, size, repeats))
     fig.write_figure(out, fig.compose(panels), force)
+    size_kb = f"{out.stat().st_size / 1024:.0f} KB"
+    if report is None:
+        console.print(f"wrote {out} ({size_kb}); no report (--report MD writes one)")
+        return
     command = shlex.join(["linkbench", *sys.argv[1:]])
     figure = os.path.relpath(out, report.parent)
     fig.write_markdown(report, fig.markdown(panels, figure, backend, device, bounces, command),
                        force)
-    console.print(f"wrote {out} ({out.stat().st_size / 1024:.0f} KB) and {report}")
+    console.print(f"wrote {out} ({size_kb}) and {report}")
 
 
 def register(app: typer.Typer) -> None:
