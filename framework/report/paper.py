@@ -22,6 +22,8 @@ TABLE2_MS = {  # stage -> (AR, IV) ms; 256 bins, A_min 1/1024
     "link_creation": (24.2, 29.8),
 }
 TABLE2_LINKS = {"ar": 1088e3, "iv": 411e3}
+TABLE2_BINS, TABLE2_A_MIN = 256, 1 / 1024  # Table 2's configuration (no push-down)
+TABLE2_CONFIG = "256 bins, A_min 1/1024, no push-down"
 PAPER_CARD = "NVIDIA GTX 260 (CUDA 2.1), about 112 GB/s"
 
 
@@ -37,6 +39,13 @@ def paper_row(bins: int, a_min: float, method: str) -> dict[str, float] | None:
     nl, lc, it1, it2, it3 = ar if method == "ar" else iv
     return {"NP": num_patches, "MB": megabytes, "NL": nl, "LC_ms": lc, "IT1_ms": it1,
             "IT2_ms": it2, "IT3_ms": it3, "links_per_s": nl / (lc * 1e-3)}
+
+
+def is_table2_config(bins: int, a_min: float, push_down: int = 0) -> bool:
+    """Whether a configuration is the one of the paper's Table 2 (``TABLE2_CONFIG``), the only
+    one its per-stage times may be set against."""
+    return (int(bins) == TABLE2_BINS and int(push_down) == 0
+            and abs(float(a_min) / TABLE2_A_MIN - 1.0) < 1e-9)
 
 
 def table2_ms(stage: str, method: str) -> float | None:

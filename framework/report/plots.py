@@ -16,7 +16,7 @@ from matplotlib.ticker import NullFormatter  # noqa: E402
 from framework.core.stages import target_label
 from framework.harness.results import write_atomic  # noqa: E402
 from framework.report.load import Measurements  # noqa: E402
-from framework.report.paper import paper_row, table2_ms  # noqa: E402
+from framework.report.paper import is_table2_config, paper_row, table2_ms  # noqa: E402
 from framework.report.render import significant  # noqa: E402
 from framework.report.stats import stage_stats  # noqa: E402
 from framework.report.tables import LINK_STAGES, _per_method, table2_point, targets  # noqa: E402
@@ -101,6 +101,14 @@ def _paper_shares(method: str) -> dict[str, float]:
             if table2_ms(stage, method)}
 
 
+def _bar_label(point: pd.Series, backend: str, device: str, method: str) -> str:
+    """``backend:device METHOD``, with the configuration where it is not the paper's."""
+    label = f"{target_label(backend, device)} {method.upper()}"
+    if is_table2_config(point["bins"], point["a_min"], point.get("push_down", 0)):
+        return label
+    return f"{label} ({int(point['bins'])} bins, {point['a_min_label']})"
+
+
 def stage_bars(m: Measurements) -> list[tuple[str, dict[str, float]]]:
     """(label, median ms per stage) of link creation, staged mode at Table 2's point: per method
     the paper's GTX 260, then every backend x device that measured it."""
@@ -114,7 +122,7 @@ def stage_bars(m: Measurements) -> list[tuple[str, dict[str, float]]]:
             if point is not None:
                 shares = _stage_shares(stats, point["point"], backend, device)
                 if shares:
-                    bars.append((f"{target_label(backend, device)} {method.upper()}", shares))
+                    bars.append((_bar_label(point, backend, device, method), shares))
     return bars
 
 
