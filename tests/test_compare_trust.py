@@ -172,3 +172,18 @@ def test_kernel_switches_are_recorded_shown_and_compared(run_dir, tmp_path, monk
     assert load_results(run_dir).meta["switches"] == "-"
     result = _compare(run_dir, other)
     assert "switches: none in A, {'LINKBENCH_TEST_FORM': 'b'} in B" in result.output, result.output
+
+
+def test_too_few_repetitions_are_said_in_one_line_under_the_counts(run_dir, tmp_path):
+    def keep_three(document):
+        document["rows"] = [r for r in document["rows"]
+                            if r["phase"] != "measure" or r["repetition"] < 3]
+    few = _copy(run_dir, tmp_path / "few", keep_three)
+    slower = _copy(few, tmp_path / "few-slower", _times(lambda row: 1.5))
+    lines = _compare(few, slower).output.splitlines()
+    counts = next(i for i, line in enumerate(lines) if line.startswith("0 slower"))
+    line = lines[counts + 1]
+    assert "keys undecided: too few repetitions to decide (as few as 3 in A and 3 in B" in line
+    assert line.endswith("measure both runs with measure.repeats 4 or more"), line
+    enough = _compare(run_dir, _copy(run_dir, tmp_path / "slower", _times(lambda row: 1.5)))
+    assert "too few repetitions" not in enough.output

@@ -80,6 +80,13 @@ def target_label(backend: str, device: str) -> str:
     return device if device.startswith(f"{backend}:") else f"{backend}:{device}"
 
 
+def key_label(key: str) -> str:
+    """The ``target_label`` of a key written ``backend:device`` (``@host`` after it where a
+    cluster run names hosts): ``opencl:opencl:pocl`` -> ``opencl:pocl``."""
+    backend, _, device = key.partition(":")
+    return target_label(backend, device) if device else key
+
+
 @dataclass(frozen=True)
 class Capabilities:
     """What a backend declares; tests and sweeps filter on these, never on names."""

@@ -25,6 +25,7 @@ import numpy as np
 import pandas as pd
 
 from framework.core.errors import ConfigError, ResultsError
+from framework.core.stages import target_label
 from framework.report.compare_context import busy_warnings, context_differences
 from framework.report.load import Measurements
 from framework.report.significance import (
@@ -88,7 +89,7 @@ def _status_changes(a: Measurements, b: Measurements) -> tuple[list[str], list[s
                                         suffixes=("_a", "_b"))
     broken, changed = [], []
     for row in joined.itertuples(index=False):
-        name = f"{row.backend}:{row.device} {row.point}"
+        name = f"{target_label(row.backend, row.device)} {row.point}"
         if row.status_a in GOOD and row.status_b in BAD:
             broken.append(f"{name}: {row.status_a} -> {row.status_b}")
         for count in ("NP", "NL"):
@@ -112,7 +113,7 @@ def metric_samples(m: Measurements, metric: str) -> pd.DataFrame:
     bad = rows[~np.isfinite(rows["ms"]) | (rows["ms"] <= 0)]
     if len(bad):
         first = bad.iloc[0]
-        raise ResultsError(f"{m.source}: rows: ms of {first['backend']}:{first['device']} "
+        raise ResultsError(f"{m.source}: rows: ms of {target_label(first['backend'], first['device'])} "
                            f"{first['point']} {first['mode']} {first['stage']} is "
                            f"{first['ms']!r}, expected a finite time > 0")
     if metric == "ms":
@@ -198,6 +199,19 @@ def judge(frame: pd.DataFrame, threshold: float, metric: str = "ms",
     frame["verdict"] = [v for v, _ in judged]
     frame["note"] = [n for _, n in judged]
     return frame
+
+
+def too_few_line(frame: pd.DataFrame, alpha: float = ALPHA) -> str | None:
+    """One line where keys are undecided for too few repetitions (a ``judge``d frame): how
+    many, the fewest repetitions found in each run, and how many the test needs; else None."""
+    few = frame[frame["note"].str.startswith("too few")]
+    if few.empty:
+        return None
+    needed = repetitions_needed(alpha)
+    return (f"{len(few)} of {len(frame)} keys undecided: too few repetitions to decide "
+            f"(as few as {few['n_a'].min():.0f} in A and {few['n_b'].min():.0f} in B; the rank "
+            f"test needs {needed} a side at p {alpha:g}): measure both runs with "
+            f"measure.repeats {needed} or more")
 
 
 def compare_runs(a: Measurements, b: Measurements, threshold: float = 0.05,

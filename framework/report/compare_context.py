@@ -12,6 +12,8 @@ from typing import Any
 
 import pandas as pd
 
+from framework.core.stages import key_label
+
 
 def _inventory(environment: dict[str, Any]) -> dict[str, dict[str, Any]]:
     """backend:device -> its inventory entry; with several ``hosts`` (a cluster run),
@@ -68,7 +70,7 @@ def context_differences(a, b) -> tuple[list[str], tuple[str, str]]:
         left, right = ca.get(what) or {}, cb.get(what) or {}
         for key in sorted(set(left) & set(right)):
             if left[key] != right[key]:
-                lines.append(f"{what[:-1] if what != 'timing' else 'timing method'} of {key}: "
+                lines.append(f"{what[:-1] if what != 'timing' else 'timing method'} of {key_label(key)}: "
                              f"{left[key]!r} in A, {right[key]!r} in B")
     if ca.get("switches", {}) != cb.get("switches", {}):
         lines.append(f"switches: {ca.get('switches') or 'none'} in A, {cb.get('switches') or 'none'} in B")

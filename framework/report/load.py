@@ -19,7 +19,7 @@ import pandas as pd
 
 from framework.core.config import LinkConfig
 from framework.core.errors import ConfigError, ResultsError
-from framework.core.stages import target_label
+from framework.core.stages import key_label, target_label
 from framework.harness.device_state import describe
 from framework.harness.results import ROW_COLUMNS, SUMMARY_COLUMNS, RunDirectory
 from framework.harness.scenario import Point, expand_axes
@@ -157,7 +157,7 @@ def _busiest_load(points: list) -> float | None:
 
 
 def _clock_state(states: dict[str, dict[str, Any]]) -> str:
-    return "; ".join(f"{key}: {describe(state.get('before'))}"
+    return "; ".join(f"{key_label(key)}: {describe(state.get('before'))}"
                      for key, state in states.items()) or "not recorded (a run older than schema 4)"
 
 

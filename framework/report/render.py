@@ -8,6 +8,7 @@ import math
 import pandas as pd
 
 from framework.core.errors import ConfigError
+from framework.core.stages import target_label
 from framework.report.load import Measurements
 from framework.report.tables import RATIO, Block, Table
 
@@ -95,10 +96,10 @@ def header_lines(m: Measurements) -> list[str]:
                      + ", ".join(m.missing))
     for row in m.failed.itertuples():
         first = str(row.notes).splitlines()[0] if isinstance(row.notes, str) and row.notes else ""
-        lines.append(f"Failed: {row.backend}:{row.device} {row.point}: {row.status} "
+        lines.append(f"Failed: {target_label(row.backend, row.device)} {row.point}: {row.status} "
                      f"{first}".rstrip())
     for row in m.throttled.itertuples():
-        lines.append(f"Throttled: {row.backend}:{row.device} {row.point}: the GPU slowed its "
+        lines.append(f"Throttled: {target_label(row.backend, row.device)} {row.point}: the GPU slowed its "
                      "clocks during this point (see the point file's state)")
     return lines
 

@@ -13,7 +13,7 @@ from typing import Optional
 import typer
 
 from framework.report import compare_runs, load
-from framework.report.compare import METRICS, VERDICTS
+from framework.report.compare import METRICS, VERDICTS, too_few_line
 from framework.report.render import markdown_table
 
 SHOWN = ["point", "backend", "device", "mode", "stage", "n_a", "n_b", "median_a", "median_b",
@@ -64,12 +64,12 @@ def compare(baseline: Path = typer.Argument(..., help="Run A (baseline): run dir
     _print_lines("warning", result.warnings)
     counts = result.frame["verdict"].value_counts().to_dict()
     typer.echo("\n" + ", ".join(f"{counts.get(v, 0)} {v}" for v in VERDICTS))
+    too_few = too_few_line(result.frame)
+    if too_few:
+        typer.echo(too_few)
     frame = result.frame if show_all else result.frame[result.frame["verdict"] != "same"]
     if len(frame):
         typer.echo("\n" + _table(frame, metric))
-    too_few = result.frame["note"].str.startswith("too few").sum()
-    if too_few:
-        typer.echo(f"\n{too_few} undecided for too few repetitions: raise measure.repeats")
     _print_lines("broken", result.broken)
     _print_lines("counts changed", result.counts_changed)
     _print_lines("only in A", result.only_a)
