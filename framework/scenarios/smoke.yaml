@@ -10,5 +10,5 @@ axes:
 measure:
   modes: [staged]
   warmup: 1
-  repeats: 2
+  repeats: 5  # compare's rank test decides from 4 a side (p 0.029 at best), 5 (p 0.008) leave room for its false-discovery control over many keys
   bounces: 1
