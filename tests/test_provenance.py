@@ -99,6 +99,16 @@ def test_the_project_name_is_read_from_the_project_table(tmp_path):
     assert env._project_name(tmp_path / "absent.toml") is None
 
 
+def test_without_tomllib_the_project_table_is_read_all_the_same(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "tomllib", None)  # Python 3.10: import tomllib fails
+    pyproject = tmp_path / "pyproject.toml"
+    pyproject.write_text('[tool.x]\nname = "linkbench"\n\n[project]\nversion = "1"\n'
+                         'name = "other"\n\n[tool.y]\nname = "linkbench"\n')
+    assert env._project_name(pyproject) == "other"
+    shutil.copy(ROOT / "pyproject.toml", pyproject)
+    assert env._project_name(pyproject) == "linkbench"
+
+
 def _fake_plugin(site: Path) -> None:
     """A distribution ``linkbench-fake-plugin`` 4.5.6 declaring backend ``fakebe``."""
     info = site / "linkbench_fake_plugin-4.5.6.dist-info"
