@@ -27,6 +27,7 @@ from framework.harness.conformance_types import Comparison, HostLinkCreation
 from framework.harness.decision_trace import TraceTooLarge, trace_links
 from framework.harness.link_report import describe_link
 from framework.harness.retrace import retrace
+from framework.harness.weight_conditioning import float32_spread
 
 __all__ = ["Comparison", "HostLinkCreation", "compare_link_creation", "compare_light",
            "compare_link_sets", "compare_recoded", "compare_trees", "weight_outliers"]
@@ -130,12 +131,16 @@ def _recoded_pair(got: RecodedLinks, want: RecodedLinks, index: int) -> str:
 
 
 def compare_recoded(got: RecodedLinks, want: RecodedLinks, result: Comparison,
-                    cosine_weight: np.ndarray | None = None) -> None:
+                    cosine_weight: np.ndarray | None = None, geometry: SceneGeometry | None = None,
+                    tree: CompactTree | None = None) -> None:
     """Recoded links in canonical order: bins and kinds exactly, weight and dist within
     tolerance (only meaningful when the link sets and trees agree).
 
     Args:
         cosine_weight: (n/2,) C_fb per front bin, for the weights' absolute tolerance.
+        geometry, tree: the scene's geometry and the compact tree both sides share; given, a
+            weight beyond tolerance but within its form factor's float32 spread
+            (``weight_conditioning``) is accepted, and only the rest count against the budget.
     """
     if len(got) != len(want):
         result.fail(f"recoded: {len(got)} links vs {len(want)}")
@@ -150,9 +155,20 @@ def compare_recoded(got: RecodedLinks, want: RecodedLinks, result: Comparison,
     if cosine_weight is not None:
         cosine = cosine_weight[b.dst % cosine_weight.shape[0]]
     outliers = weight_outliers(a.weight, b.weight, cosine)
+    conditioned = 0
+    if geometry is not None and tree is not None and outliers.any():
+        index = np.flatnonzero(outliers)
+        spread = float32_spread(geometry, tree, b.src[index], b.dst[index])
+        explained = np.abs(a.weight[index] - b.weight[index]) <= spread
+        outliers[index[explained]] = False
+        conditioned = int(np.count_nonzero(explained))
+    if conditioned:
+        result.notes.append(f"recoded.weight: {conditioned} of {len(b)} beyond tolerance but "
+                            f"within their form factor's float32 spread (accepted)")
     count = int(np.count_nonzero(outliers))
     if count:
-        relative = np.abs(a.weight - b.weight) / np.abs(b.weight)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            relative = np.abs(a.weight - b.weight) / np.abs(b.weight)
         worst = int(np.flatnonzero(outliers)[np.argmax(relative[outliers])])
         budget = int(WEIGHT_OUTLIER_FRACTION * len(b))
         note = (f"recoded.weight: {count} of {len(b)} beyond tolerance (budget {budget}), "
@@ -191,7 +207,8 @@ def compare_link_creation(got: HostLinkCreation, want: HostLinkCreation,
                     "backend's pushed-down links")
         return result
     if compare_trees(got.tree, expected.tree, result):
-        compare_recoded(got.recoded, expected.recoded, result, cosine_weight)
+        compare_recoded(got.recoded, expected.recoded, result, cosine_weight, geometry,
+                        expected.tree)
     return result
 
 
