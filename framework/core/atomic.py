@@ -9,10 +9,11 @@ one command must be distinct paths (compared resolved), so that no output replac
 
 from __future__ import annotations
 
+import errno
 import os
+import secrets
 import stat
-import tempfile
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import BinaryIO, Callable
 
@@ -25,12 +26,6 @@ _KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISCHR, "a character device"),
 
 class OutputExistsError(LinkbenchError, FileExistsError):
     """An output file exists and overwriting was not asked for, or it is not a regular file."""
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def _kind(mode: int) -> str:
@@ -47,46 +42,185 @@ def _existing(path: Path) -> tuple[Path, os.stat_result]:
     return Path(path.anchor or "."), os.stat(path.anchor or ".")
 
 
-def write_file(path: str | Path, write: Callable[[BinaryIO], None]) -> Path:
-    """Writes ``path`` through ``write(binary stream)`` so that readers never see a partial
-    file; the file gets the permissions an ordinary ``open`` would give it (mkstemp's are 0600).
+class OutputWriteError(LinkbenchError, OSError):
+    """An output could not be written (a full disk, a planted symlink, a lost directory)."""
+
+
+MIN_FREE_BYTES = 16 * 2 ** 20  # below this a run or a report would fail part-way
+_TEMPORARY_STEM = 24  # characters of the final name kept in its temporary's name
+
+
+def temporary_name(name: str) -> str:
+    """The name of the temporary file beside ``name``: hidden, at most _TEMPORARY_STEM
+    characters of the name and a random part (so it is never longer than a short name)."""
+    return f".{name[:_TEMPORARY_STEM]}.{secrets.token_hex(4)}.tmp"
+
+
+def _open_directory(root: Path, parts: tuple[str, ...]) -> int:
+    """A descriptor of ``root / parts``: ``root`` opened without following a final symlink,
+    each part below created where absent and never followed as a symlink.
 
     Raises:
-        OutputExistsError: ``path`` exists and is not a regular file (a rename would replace
-            a device node or a FIFO with the new file).
+        OSError: a part is a symlink (ELOOP, ENOTDIR) or cannot be created.
+    """
+    handle = os.open(root, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW | os.O_CLOEXEC)
+    try:
+        for part in parts:
+            try:
+                os.mkdir(part, 0o777, dir_fd=handle)
+            except FileExistsError:
+                pass
+            inner = os.open(part, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW | os.O_CLOEXEC,
+                            dir_fd=handle)
+            os.close(handle)
+            handle = inner
+    except BaseException:
+        os.close(handle)
+        raise
+    return handle
+
+
+def make_directory(root: str | Path, relative: str) -> None:
+    """Creates ``root / relative`` (each part below ``root`` never followed as a symlink).
+
+    Raises:
+        OutputWriteError: a part is a symlink or cannot be created.
+    """
+    try:
+        os.close(_open_directory(Path(root), Path(relative).parts))
+    except OSError as error:
+        raise OutputWriteError(f"{Path(root) / relative}: not created ({error.strerror}; a "
+                               "symlink in the way is refused)") from None
+
+
+def _below(path: Path, root: Path | None) -> tuple[Path, tuple[str, ...]]:
+    """(the directory opened first, the parts from it to ``path``'s directory)."""
+    if root is None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return path.parent, ()
+    relative = path.parent.relative_to(root)
+    if ".." in relative.parts:
+        raise ValueError(f"{path} is not inside {root}")
+    return root, relative.parts
+
+
+def write_file(path: str | Path, write: Callable[[BinaryIO], None], overwrite: bool = True,
+               root: str | Path | None = None) -> Path:
+    """Writes ``path`` through ``write(binary stream)`` so that readers never see a partial
+    file: a temporary file created beside it (never through a symlink), fsync, then a rename
+    (``overwrite``) or a hard link that fails where the name exists (no overwrite, even
+    against a writer at the same moment). The file gets the permissions an ordinary ``open``
+    would give it.
+
+    Args:
+        root: the directory the output belongs to (a run directory): it and every directory
+            between it and ``path`` are opened without following symlinks, so a link planted
+            at or inside it is refused, never written through.
+    Raises:
+        OutputExistsError: ``path`` exists and is not a regular file, or ``overwrite`` is
+            False and it exists.
+        OutputWriteError: it could not be written (a full disk, a symlink planted in
+            ``root``), naming the file and why.
     """
     path = Path(path)
-    if path.exists() and not path.is_file():
-        raise OutputExistsError(f"{path}: {_kind(os.stat(path).st_mode)}, not a regular file; "
-                                "refusing to replace it")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    _refuse_special(path, overwrite)
     try:
+        top, parts = _below(path, None if root is None else Path(root))
+        directory = _open_directory(top, parts)
+    except (OSError, ValueError) as error:
+        reason = "a symlink in the way" if getattr(error, "errno", None) in (
+            errno.ELOOP, errno.ENOTDIR) else getattr(error, "strerror", None) or str(error)
+        raise OutputWriteError(f"{path}: not written ({reason}); expected a directory that "
+                               "linkbench created or was given") from None
+    try:
+        _write_in(directory, path, write, overwrite)
+    finally:
+        os.close(directory)
+    return path
+
+
+def _refuse_special(path: Path, overwrite: bool) -> None:
+    try:
+        status = os.lstat(path)
+    except (FileNotFoundError, NotADirectoryError):
+        return
+    if not overwrite:
+        raise OutputExistsError(f"{path}: exists; refusing to overwrite it")
+    if stat.S_ISLNK(status.st_mode):
+        return  # the rename replaces the link itself, never what it points to
+    if not stat.S_ISREG(status.st_mode):
+        raise OutputExistsError(f"{path}: {_kind(status.st_mode)}, not a regular file; "
+                                "refusing to replace it")
+
+
+def _write_in(directory: int, path: Path, write: Callable[[BinaryIO], None],
+              overwrite: bool) -> None:
+    temporary = temporary_name(path.name)
+    try:
+        handle = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW
+                         | os.O_CLOEXEC, 0o666, dir_fd=directory)
         with os.fdopen(handle, "wb") as stream:
             write(stream)
             stream.flush()
             os.fsync(stream.fileno())
-        os.chmod(temporary, 0o666 & ~_umask())
-        os.replace(temporary, path)
+        if overwrite:
+            os.replace(temporary, path.name, src_dir_fd=directory, dst_dir_fd=directory)
+        else:
+            os.link(temporary, path.name, src_dir_fd=directory, dst_dir_fd=directory,
+                    follow_symlinks=False)
+            os.unlink(temporary, dir_fd=directory)
+    except FileExistsError:
+        _discard(temporary, directory)
+        raise OutputExistsError(f"{path}: exists (written by another process meanwhile); "
+                                "refusing to overwrite it") from None
+    except OSError as error:
+        _discard(temporary, directory)
+        raise OutputWriteError(f"{path}: not written ({error.strerror or error}); nothing "
+                               "was replaced") from None
     except BaseException:
-        Path(temporary).unlink(missing_ok=True)
+        _discard(temporary, directory)
         raise
-    return path
+
+
+def _discard(temporary: str, directory: int) -> None:
+    try:
+        os.unlink(temporary, dir_fd=directory)
+    except OSError:
+        pass
 
 
 def _check_writable(path: Path, ancestor: Path, key: str, source: str) -> None:
     """Creates and removes a probe file in ``ancestor`` (the nearest existing directory of
-    ``path``): permissions, read-only mounts and /proc all answer only to a real creation."""
+    ``path``) under the very name form of the final temporary file; checks that the final
+    name fits the file system and that there is room: permissions, read-only mounts, /proc,
+    long names and full disks all answer before any work."""
     if not ancestor.is_dir():
         raise ConfigError(source, key, str(path), f"a path under a directory ({ancestor} is a "
                                                   "file)")
+    for part in (path.relative_to(ancestor).parts if path != ancestor else ()):
+        limit = _name_max(ancestor)
+        if len(os.fsencode(part)) > limit:
+            raise ConfigError(source, key, f"{part[:40]}... ({len(os.fsencode(part))} bytes)",
+                              f"a name of at most {limit} bytes")
+    probe = ancestor / temporary_name(path.name or "probe")
     try:
-        handle, probe = tempfile.mkstemp(dir=ancestor, prefix=".linkbench-probe-")
+        os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600))
+        os.unlink(probe)
+        free = os.statvfs(ancestor)
     except OSError as error:
         raise ConfigError(source, key, str(path),
                           f"a path linkbench can create ({ancestor}: {error.strerror})") from None
-    os.close(handle)
-    os.unlink(probe)
+    if free.f_bavail * free.f_frsize < MIN_FREE_BYTES:
+        raise ConfigError(source, key, str(path), f"room to write ({ancestor}: "
+                          f"{free.f_bavail * free.f_frsize} bytes free, at least "
+                          f"{MIN_FREE_BYTES} needed)")
+
+
+def _name_max(directory: Path) -> int:
+    try:
+        return os.pathconf(directory, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        return 255
 
 
 def check_output_file(path: str | Path, key: str, force: bool = False,
@@ -147,6 +281,38 @@ def check_distinct(paths: Mapping[str, str | Path | None], source: str = "comman
             raise ConfigError(source, f"{seen[resolved]} and {key}", str(path),
                               "a different path for each output")
         seen[resolved] = key
+
+
+def _same(output: Path, source: Path) -> bool:
+    """Whether ``output`` is ``source`` or lies inside it (resolved; a hard link counts)."""
+    resolved, within = output.resolve(), source.resolve()
+    if resolved == within or within in resolved.parents:
+        return True
+    try:
+        return os.path.samefile(output, source)
+    except OSError:
+        return False
+
+
+def check_not_inputs(outputs: Mapping[str, str | Path | None], inputs: Iterable[str | Path],
+                     source: str = "command line") -> None:
+    """Refuses an output that is one of the command's inputs or lies inside an input
+    directory (``report RUN --out RUN/manifest.json`` would replace the run with a table).
+
+    Args:
+        outputs: option -> output file (None where not given).
+        inputs: the files and directories the command reads.
+    Raises:
+        ConfigError: naming the option, the output and the input.
+    """
+    inputs = [Path(p) for p in inputs]
+    for key, path in outputs.items():
+        if path is None:
+            continue
+        for read in inputs:
+            if _same(Path(path), read):
+                raise ConfigError(source, key, str(path), f"a path that is not an input of "
+                                  f"this command ({read} is read)")
 
 
 def check_outputs(files: Mapping[str, str | Path | None], force: bool = False,

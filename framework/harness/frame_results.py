@@ -21,10 +21,20 @@ import pandas as pd
 
 from framework.core.config import format_amin
 from framework.core.errors import ResultsError
+from framework.core.safe_read import load_json
+from framework.core.yamlfile import short
 from framework.dynamic.frames import HOST_TIMING, PHASES, FrameResult, phase_of
 from framework.harness.results import write_atomic
+from framework.harness.schema import INT, NUMBER, TEXT, ListOf, MappingOf, check
 
 SCHEMA_VERSION = 1
+FRAMES_DOCUMENT = MappingOf(required=("summary", "frames"), known={
+    "summary": MappingOf(required=("frames", "fps_median", "fps_worst", "median_ms", "NP", "NL"),
+                         known={"frames": INT, "fps_median": NUMBER, "fps_worst": NUMBER,
+                                "median_ms": MappingOf(NUMBER), "NP": ListOf(INT),
+                                "NL": ListOf(INT)}),
+    "frames": ListOf(MappingOf(known={"ms": NUMBER, "NP": INT, "NL": INT, "phase": TEXT})),
+    "manifest": MappingOf()})
 FILES = ("frames.csv", "stages.csv", "frames.json")
 KEY_COLUMNS = ("run_id", "scenario", "backend", "device", "bins", "a_min", "a_min_label",
                "method", "push_down", "bounces", "width", "height", "frame", "t")
@@ -131,19 +141,19 @@ def read_results(directory: Path) -> tuple[dict[str, Any], pd.DataFrame]:
     """
     path = Path(directory) / "frames.json"
     try:
-        document = json.loads(path.read_text())
+        document = load_json(path, "frames.json of linkbench animate", root=directory)
     except FileNotFoundError:
         raise ResultsError(f"{path}: missing; expected the --results directory of "
                            "linkbench animate") from None
-    except (OSError, ValueError) as error:
-        raise ResultsError(f"{path}: not readable JSON: {error}") from None
     if not isinstance(document, dict) or document.get("schema_version") != SCHEMA_VERSION:
         found = document.get("schema_version") if isinstance(document, dict) else document
-        raise ResultsError(f"{path}: schema_version: got {found!r}, expected {SCHEMA_VERSION}")
-    frames = pd.DataFrame(document.get("frames") or [])
+        raise ResultsError(f"{path}: schema_version: got {short(found)!r}, expected "
+                           f"{SCHEMA_VERSION}")
+    check(path, "", document, FRAMES_DOCUMENT)
+    frames = pd.DataFrame(document["frames"])
     missing = [c for c in FRAME_COLUMNS if c not in frames.columns]
-    if missing or not isinstance(document.get("summary"), dict):
-        raise ResultsError(f"{path}: frames: missing columns {missing or ['summary']}")
+    if missing:
+        raise ResultsError(f"{path}: frames: missing columns {missing}")
     return document["summary"], frames
 
 

@@ -7,13 +7,14 @@ key, never a traceback further on.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 from framework.core.errors import ResultsError
+from framework.core.safe_read import load_json
+from framework.harness.schema import MANIFEST, MEASURE, STATE, check, check_point_values
 
 SCHEMA_VERSION = 6  # 2: bytes, light, IT, probe; 3: LC peak, queue lengths; 4: gates, cache,
 # state; 5: the host (or pool) that measured each point (a run over several hosts), the host
@@ -69,19 +70,16 @@ def row_columns(version: int) -> tuple[str, ...]:
     return tuple(c for c in ROW_COLUMNS if c not in added)
 
 
-def read_json(path: Path, what: str) -> Any:
-    """The JSON document in ``path``.
+def read_json(path: Path, what: str, root: Path | None = None) -> Any:
+    """The JSON document in ``path`` (``framework.core.safe_read.load_json``: a regular file
+    of bounded size, depth and values; no symlink out of ``root``).
 
     Raises:
-        ResultsError: unreadable, not UTF-8 or not JSON, naming the file.
+        FileNotFoundError: there is no such file.
+        ResultsError: unreadable, not a regular file, too large, not UTF-8 or not JSON,
+            naming the file.
     """
-    try:
-        return json.loads(Path(path).read_bytes().decode("utf-8"))
-    except FileNotFoundError:
-        raise
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise ResultsError(f"{path}: unreadable {what} ({type(error).__name__}: "
-                           f"{str(error).splitlines()[0]})") from None
+    return load_json(path, what, root)
 
 
 def _schema(path: Path, document: Any) -> int:
@@ -147,14 +145,17 @@ class PointFile:
     state: dict[str, Any] | None = None
 
 
-def read_point(path: Path) -> PointFile:
-    """Reads and checks one point file.
+def read_point(path: Path, root: Path | None = None) -> PointFile:
+    """Reads and checks one point file: types, then the validity rules of
+    ``schema.check_point_values`` (finite positive times, counts in range).
 
+    Args:
+        root: the run directory; a symlink out of it is refused.
     Raises:
-        ResultsError: unreadable, of an unknown schema, or a key missing or of the wrong type,
-            naming the file and the key.
+        ResultsError: unreadable, of an unknown schema, or a key missing, of the wrong type or
+            out of range, naming the file and the key.
     """
-    document = read_json(path, "point file")
+    document = read_json(path, "point file", root)
     version = _schema(path, document)
     missing = [k for k in ("summary", "rows") if k not in document]
     if missing:
@@ -165,23 +166,23 @@ def read_point(path: Path) -> PointFile:
         raise ResultsError(f"{path}: summary.status: got {status!r}, expected one of "
                            f"{list(STATUSES)}")
     check_records(path, "rows", document["rows"], row_columns(version), ROW_TYPES)
-    for key in ("measure", "state"):
-        if document.get(key) is not None and not isinstance(document[key], dict):
-            raise ResultsError(f"{path}: {key}: got {type(document[key]).__name__}, "
-                               "expected a mapping")
+    check(path, "measure", document.get("measure"), MEASURE)
+    check(path, "state", document.get("state"), STATE)
+    check_point_values(path, document["summary"], document["rows"])
     return PointFile(version, document["summary"], document["rows"], document.get("measure"),
                      document.get("state"))
 
 
-def read_manifest(path: Path) -> dict[str, Any]:
-    """Reads and checks ``manifest.json``.
+def read_manifest(path: Path, root: Path | None = None) -> dict[str, Any]:
+    """Reads and checks ``manifest.json`` (``schema.MANIFEST``).
 
     Raises:
         FileNotFoundError: there is no such file.
-        ResultsError: unreadable, of an unknown schema, or a key of the wrong type.
+        ResultsError: unreadable, of an unknown schema, or a key missing or of the wrong type.
     """
-    manifest = read_json(path, "manifest")
+    manifest = read_json(path, "manifest", root)
     version = _schema(path, manifest)
+    check(path, "", manifest, MANIFEST)
     for key, kind in (("run_id", str), ("command", str), ("scenario", dict),
                       ("environment", dict), ("resolved", dict), ("amendments", list),
                       ("hosts", dict), ("pools", dict)):

@@ -25,14 +25,16 @@ as it was written.
 from __future__ import annotations
 
 import json
+import os
 import re
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
-from framework.core.atomic import check_output_directory, write_file
+from framework.core.atomic import check_output_directory, make_directory, write_file
 from framework.core.errors import ResultsError
+from framework.harness import run_lock
 from framework.harness.records import (
     READABLE_SCHEMAS,
     ROW_COLUMNS,
@@ -43,6 +45,7 @@ from framework.harness.records import (
     read_point,
     summary_columns,
 )
+from framework.harness.schema import check_unique
 
 __all__ = ["ROW_COLUMNS", "SCHEMA_VERSION", "READABLE_SCHEMAS", "STATUSES", "SUMMARY_COLUMNS",
            "RunDirectory", "point_id", "safe_name", "summary_columns", "write_atomic"]
@@ -62,17 +65,17 @@ def safe_name(name: str, fallback: str = "run") -> str:
     return slug or fallback
 
 
-def write_atomic(path: Path, data: str | bytes, overwrite: bool = True) -> None:
-    """Writes ``data`` to ``path`` atomically (``framework.core.atomic.write_file``).
+def write_atomic(path: Path, data: str | bytes, overwrite: bool = True,
+                 root: Path | None = None) -> None:
+    """Writes ``data`` to ``path`` atomically (``framework.core.atomic.write_file``; with
+    ``root``, never through a symlink at or below it).
 
     Raises:
-        FileExistsError: ``overwrite`` is False and ``path`` exists.
+        OutputExistsError: ``overwrite`` is False and ``path`` exists (a FileExistsError).
+        OutputWriteError: it could not be written.
     """
-    path = Path(path)
-    if not overwrite and path.exists():
-        raise FileExistsError(f"{path} exists; refusing to overwrite it")
     payload = data.encode() if isinstance(data, str) else data
-    write_file(path, lambda stream: stream.write(payload))
+    write_file(Path(path), lambda stream: stream.write(payload), overwrite, root)
 
 
 def point_id(point_key: str, backend: str, device: str, host: str | None = None) -> str:
@@ -100,12 +103,47 @@ class RunDirectory:
             ConfigError: the path is a file, lies below one, or cannot be written.
         """
         check_output_directory(self.path, "--out")
-        if self.path.exists() and any(self.path.iterdir()):
-            raise ResultsError(f"{self.path} exists and is not empty; pass --resume to continue "
-                               "that run, or choose another --out")
-        (self.path / "points").mkdir(parents=True, exist_ok=True)
-        write_atomic(self.manifest_path, json.dumps({"schema_version": SCHEMA_VERSION, **manifest},
-                                                    indent=2, default=str), overwrite=False)
+        self.path.parent.mkdir(parents=True, exist_ok=True)  # the output root: the user's
+        try:
+            self.path.mkdir()
+        except FileExistsError:
+            self.check_layout()
+            if any(p.name != run_lock.LOCK_NAME for p in self.path.iterdir()):
+                raise ResultsError(f"{self.path} exists and is not empty; pass --resume to "
+                                   "continue that run, or choose another --out") from None
+        run_lock.lock(self.path)
+        make_directory(self.path, "points")
+        self._write("manifest.json", json.dumps({"schema_version": SCHEMA_VERSION, **manifest},
+                                                indent=2, default=str), overwrite=False)
+
+    def _write(self, name: str, data: str | bytes, overwrite: bool = True) -> None:
+        """Writes ``name`` (relative) inside the run directory, never through a symlink."""
+        write_atomic(self.path / name, data, overwrite, root=self.path)
+
+    def check_layout(self) -> None:
+        """Refuses a run directory, or its ``points/``, that is a symlink (planted: linkbench
+        never makes one), before anything is read, moved or written through it.
+
+        Raises:
+            ResultsError: naming the link and where it leads.
+        """
+        for path in (self.path, self.path / "points"):
+            if path.is_symlink():
+                raise ResultsError(f"{path}: a symlink (to {os.path.realpath(path)}); expected "
+                                   "the run's own directory, which linkbench never links")
+
+    def lock(self) -> None:
+        """Takes the run directory's lock for this process (``harness.run_lock``).
+
+        Raises:
+            ResultsError: another process writes this run, naming it; or a planted symlink.
+        """
+        self.check_layout()
+        run_lock.lock(self.path)
+
+    def release(self) -> None:
+        """Gives the run directory's lock back."""
+        run_lock.release(self.path)
 
     def manifest(self) -> dict[str, Any]:
         """The run's manifest, validated (``framework.harness.records.read_manifest``).
@@ -114,13 +152,13 @@ class RunDirectory:
             ResultsError: missing, unreadable, of another schema version or malformed.
         """
         try:
-            return read_manifest(self.manifest_path)
+            return read_manifest(self.manifest_path, self.path)
         except FileNotFoundError:
             raise ResultsError(f"{self.path}: no manifest.json; not a linkbench run directory") from None
 
     def update_manifest(self, manifest: dict[str, Any]) -> None:
         """Replaces the manifest (atomically): a resume that adds points records it."""
-        write_atomic(self.manifest_path, json.dumps(manifest, indent=2, default=str))
+        self._write("manifest.json", json.dumps(manifest, indent=2, default=str))
 
     def check_resumable(self) -> None:
         """Raises ResultsError unless the run was written with the current schema (a resumed
@@ -145,7 +183,7 @@ class RunDirectory:
         moved = []
         for path in sorted((self.path / "points").glob("*.json")):
             try:
-                read_point(path)
+                read_point(path, self.path)
             except ResultsError as error:
                 target = path.with_name(path.name + CORRUPT_SUFFIX)
                 counter = 2
@@ -164,16 +202,20 @@ class RunDirectory:
         settings it was measured with and the device state before and after it."""
         document = {"schema_version": SCHEMA_VERSION, "summary": summary, "rows": rows,
                     "measure": measure, "state": state}
-        write_atomic(self.path / "points" / f"{ident}.json",
-                     json.dumps(document, default=_json_default), overwrite=False)
+        self._write(f"points/{ident}.json", json.dumps(document, default=_json_default),
+                    overwrite=False)
 
     def point_files(self) -> list:
         """Every point file, read back and checked (``records.PointFile``).
 
         Raises:
-            ResultsError: a point file is malformed, naming it and the key.
+            ResultsError: a point file is malformed, or two hold the same point, naming it
+                and the key.
         """
-        return [read_point(path) for path in sorted((self.path / "points").glob("*.json"))]
+        paths = sorted((self.path / "points").glob("*.json"))
+        points = [read_point(path, self.path) for path in paths]
+        check_unique((path, point.summary) for path, point in zip(paths, points))
+        return points
 
     def read_points(self) -> tuple[pd.DataFrame, pd.DataFrame]:
         """(timing rows, summaries) of every finished point.
@@ -192,12 +234,12 @@ class RunDirectory:
     def write_tables(self) -> tuple[pd.DataFrame, pd.DataFrame]:
         """Rebuilds results.csv, summary.csv and results.json from the point files."""
         rows, summaries = self.read_points()
-        write_atomic(self.path / "results.csv", rows.to_csv(index=False))
-        write_atomic(self.path / "summary.csv", summaries.to_csv(index=False))
+        self._write("results.csv", rows.to_csv(index=False))
+        self._write("summary.csv", summaries.to_csv(index=False))
         document = {"schema_version": SCHEMA_VERSION, "manifest": self.manifest(),
                     "summary": summaries.to_dict(orient="records"),
                     "rows": rows.to_dict(orient="records")}
-        write_atomic(self.path / "results.json", json.dumps(document, default=_json_default))
+        self._write("results.json", json.dumps(document, default=_json_default))
         return rows, summaries
 
 

@@ -294,11 +294,13 @@ def start_or_resume(scenario: Scenario, out: Path, resume: bool, command: str,
     Returns:
         (run directory, run id, one message per thing the resume did).
     Raises:
-        ResultsError: not resumable (another schema, another or changed scenario).
+        ResultsError: not resumable (another schema, another or changed scenario), or another
+            process writes the run directory (naming it).
     """
     run_dir = RunDirectory(out)
     resolved = resolved_scenario(scenario, scenario.points if points is None else points)
     if resume and run_dir.manifest_path.exists():
+        run_dir.lock()  # before anything is read: a second writer is refused, naming the first
         manifest = run_dir.manifest()
         run_dir.check_resumable()
         messages = _check_resume(run_dir, manifest, resolved, command, add_points)

@@ -19,13 +19,37 @@ import pandas as pd
 
 from framework.core.config import LinkConfig
 from framework.core.errors import ConfigError, ResultsError
+from framework.core.safe_read import load_json
 from framework.core.stages import target_label
 from framework.harness.device_state import describe
 from framework.harness.results import ROW_COLUMNS, SUMMARY_COLUMNS, RunDirectory
 from framework.harness.scenario import Point, expand_axes
+from framework.harness.schema import (
+    INT,
+    NUMBER,
+    TEXT,
+    ListOf,
+    MappingOf,
+    Nullable,
+    check,
+    check_point_values,
+)
 from framework.report.compare_context import run_context
 
 HOST_MARK = "@"  # cuda:0@gpu-a: the device cuda:0 of host gpu-a
+BENCHMARK_EXTRA = MappingOf(known={
+    "point": TEXT, "bins": INT, "a_min": NUMBER, "a_min_label": TEXT, "method": TEXT,
+    "push_down": INT, "backend": TEXT, "device": TEXT, "device_kind": Nullable(TEXT),
+    "mode": TEXT, "timing": TEXT, "stage_ms": MappingOf(ListOf(NUMBER)), "NP": Nullable(INT),
+    "NL": Nullable(INT), "NL_before_reduction": Nullable(INT), "MB": Nullable(NUMBER),
+    "rounds": Nullable(INT), "peak_bytes": Nullable(INT), "status": TEXT,
+    "mismatched_links": Nullable(INT)})
+BENCHMARK_DOCUMENT = MappingOf(known={
+    "machine_info": Nullable(MappingOf(known={"node": Nullable(TEXT),
+                                              "python_version": Nullable(TEXT),
+                                              "cpu": Nullable(MappingOf())})),
+    "commit_info": Nullable(MappingOf(known={"id": Nullable(TEXT)})),
+    "datetime": Nullable(TEXT), "version": Nullable(TEXT)})
 BENCHMARK_KEYS = ("point", "bins", "a_min", "a_min_label", "method", "push_down", "backend",
                   "device", "device_kind", "mode", "timing", "stage_ms", "NP", "NL",
                   "NL_before_reduction", "MB", "rounds", "peak_bytes", "status")
@@ -77,6 +101,16 @@ def load(source: str | Path) -> Measurements:
     if path.is_file():
         return load_benchmark_json(path)
     raise ResultsError(f"{path}: no such run directory or pytest-benchmark JSON file")
+
+
+def input_files(source: str | Path) -> list[Path]:
+    """What ``load(source)`` reads, and what belongs to it: a run directory's manifest,
+    points and tables, or the JSON file itself (outputs must be none of them)."""
+    path = Path(source)
+    if path.is_dir():
+        return [path / name for name in ("manifest.json", "points", "results.csv",
+                                         "summary.csv", "results.json")]
+    return [path]
 
 
 def several_hosts(summaries: pd.DataFrame) -> bool:
@@ -214,6 +248,7 @@ def load_run(path: Path) -> Measurements:
             finished point at all.
     """
     run = RunDirectory(path)
+    run.check_layout()
     manifest = run.manifest()
     if not (path / "points").is_dir():
         raise ResultsError(f"{path}: no points/ directory; not a linkbench run directory")
@@ -266,34 +301,35 @@ def _of_pairs(frame: pd.DataFrame, pairs: set[tuple[str, str]]) -> pd.DataFrame:
 
 def _read_json(path: Path) -> dict[str, Any]:
     try:
-        document = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise ResultsError(f"{path}: unreadable JSON ({error})") from None
+        document = load_json(path, "pytest-benchmark JSON")
+    except FileNotFoundError:
+        raise ResultsError(f"{path}: no such run directory or pytest-benchmark JSON file") from None
     if not isinstance(document, dict) or not isinstance(document.get("benchmarks"), list):
         raise ResultsError(f"{path}: no 'benchmarks' list; expected a run directory or the "
                            "JSON of pytest --benchmark-json")
+    check(path, "", document, BENCHMARK_DOCUMENT)
     return document
 
 
 def _benchmark_rows(path: Path, index: int, bench: Any) -> tuple[dict[str, Any], list[dict]]:
-    where = f"{path}: benchmarks[{index}]"
+    where = f"benchmarks[{index}]"
     extra = bench.get("extra_info") if isinstance(bench, dict) else None
     if not isinstance(extra, dict):
-        raise ResultsError(f"{where}: no extra_info mapping; not a linkbench benchmark "
+        raise ResultsError(f"{path}: {where}: no extra_info mapping; not a linkbench benchmark "
                            "(tests/benchmarks writes it)")
     absent = [key for key in BENCHMARK_KEYS if key not in extra]
     if absent:
-        raise ResultsError(f"{where} ({bench.get('name', '?')}): extra_info lacks {absent}")
-    if not isinstance(extra["stage_ms"], dict):
-        raise ResultsError(f"{where}: extra_info.stage_ms is {type(extra['stage_ms']).__name__}, "
-                           "expected a mapping of stage to a list of ms")
+        raise ResultsError(f"{path}: {where} ({str(bench.get('name', '?'))[:60]}): extra_info "
+                           f"lacks {absent}")
+    check(path, f"{where}.extra_info", extra, BENCHMARK_EXTRA)
     base = {k: extra[k] for k in ROW_COLUMNS if k in extra}
     base.update(run_id=path.stem, scenario="pytest-benchmark", phase="measure", bytes=None)
-    rows = [{**base, "stage": stage, "ms": float(ms), "repetition": rep}
+    rows = [{**base, "stage": stage, "ms": ms, "repetition": rep}
             for stage, samples in extra["stage_ms"].items() for rep, ms in enumerate(samples)]
     summary = {k: extra.get(k) for k in SUMMARY_COLUMNS}
     summary.update(run_id=path.stem, scenario="pytest-benchmark", notes="",
                    mismatched_links=extra.get("mismatched_links", 0))
+    check_point_values(path, summary, rows)
     return summary, rows
 
 
@@ -309,9 +345,16 @@ def load_benchmark_json(path: Path) -> Measurements:
     document = _read_json(path)
     summaries: dict[tuple, dict[str, Any]] = {}
     rows: list[dict[str, Any]] = []
+    measured: set[tuple] = set()
     for index, bench in enumerate(document["benchmarks"]):
         summary, bench_rows = _benchmark_rows(path, index, bench)
-        summaries.setdefault((summary["point"], summary["backend"], summary["device"]), summary)
+        key = (summary["point"], summary["backend"], summary["device"])
+        mode = bench["extra_info"]["mode"]
+        if (*key, mode) in measured:
+            raise ResultsError(f"{path}: benchmarks[{index}]: the point {key[1]}:{key[2]} "
+                               f"{key[0]} {mode} again; expected each benchmark once")
+        measured.add((*key, mode))
+        summaries.setdefault(key, summary)
         rows += bench_rows
     if not rows:
         raise ResultsError(f"{path}: no benchmark rows (was the suite skipped? run it with "

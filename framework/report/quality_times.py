@@ -9,12 +9,14 @@ give the trade-off of that card: error against milliseconds there.
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from framework.core.errors import ResultsError
+from framework.core.safe_read import read_text
 from framework.core.stages import target_label
 from framework.report.load import Measurements
 from framework.report.tables import _per_method
@@ -30,16 +32,30 @@ def read_quality(path: Path) -> pd.DataFrame:
         ResultsError: missing, unreadable or without QUALITY_COLUMNS, naming the file.
     """
     try:
-        table = pd.read_csv(path)
+        text = read_text(path, "quality.csv of linkbench quality")
+        table = pd.read_csv(io.StringIO(text))
     except FileNotFoundError:
         raise ResultsError(f"{path}: missing; expected quality.csv of linkbench quality "
                            "--out") from None
     except (OSError, ValueError) as error:
-        raise ResultsError(f"{path}: not a readable CSV: {error}") from None
+        if isinstance(error, ResultsError):
+            raise
+        raise ResultsError(f"{path}: not a readable CSV: {str(error).splitlines()[0][:200]}") \
+            from None
     missing = [c for c in QUALITY_COLUMNS if c not in table.columns]
     if missing:
         raise ResultsError(f"{path}: columns: missing {missing}; expected quality.csv of "
                            "linkbench quality --out")
+    for column in ("bounces", "bins", "push_down", "a_min", "error", "bias"):
+        values = pd.to_numeric(table[column], errors="coerce")
+        bad = ~np.isfinite(values.astype(float)) | (
+            (values != values.round()) if column in ("bounces", "bins", "push_down") else False)
+        if bad.any():
+            row = int(np.flatnonzero(bad.to_numpy())[0])
+            raise ResultsError(f"{path}: row {row + 2}: {column}: got "
+                               f"{str(table[column].iloc[row])[:60]!r}, expected a finite "
+                               f"{'integer' if column in ('bounces', 'bins', 'push_down') else 'number'}")
+        table[column] = values
     return table
 
 

@@ -151,10 +151,21 @@ def html_fragment(table: Table, m: Measurements, level: int = 1, header: bool = 
     return "\n".join(parts)
 
 
+_LATEX = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#",
+          "_": r"\_", "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}",
+          "^": r"\textasciicircum{}"}
+
+
+def latex_escape(text: str) -> str:
+    """``text`` with every LaTeX special character escaped and line breaks as spaces (a
+    backend named ``input{/etc/passwd}`` after a backslash is printed, never run)."""
+    return "".join(_LATEX.get(c, " " if c in "\r\n" else c) for c in str(text))
+
+
 def _latex(table: Table) -> str:
     parts = []
     for block in table.blocks:
-        caption = f"{table.title}: {block.title}. " + " ".join(block.notes)
+        caption = latex_escape(f"{table.title}: {block.title}. " + " ".join(block.notes))
         parts.append(formatted(block.frame).to_latex(index=False, escape=True, caption=caption))
     return "\n".join(parts)
 

@@ -24,6 +24,14 @@ TABLES: dict[str, Callable[[Measurements], Table]] = {
 PLOTS = {"links_per_second.png": plots.links_per_second, "stages.png": plots.stage_breakdown}
 
 
+def site_files() -> list[str]:
+    """Every name ``write_site`` may write into its directory (to check against the inputs
+    before any work)."""
+    tables = [f"{'table' + n if n in ('1', '2') else n}.csv" for n in TABLES]
+    return sorted({*PLOTS, *tables, "table1.md", "table2.md", "frames.csv", "quality_times.md",
+                   "quality_times.csv", "index.html"})
+
+
 def build_table(m: Measurements, name: str) -> Table:
     """The table ``name`` (1, 2, derived, floor or stats) of ``m``.
 

@@ -14,11 +14,14 @@ from typing import Optional
 
 import typer
 
-from framework.core.atomic import check_outputs
+from framework.core.atomic import check_not_inputs, check_outputs
+from framework.harness.frame_results import FILES as FRAME_FILES
 from framework.harness.frame_results import read_results
 from framework.core.errors import ConfigError
 from framework.harness.results import write_atomic
 from framework.report import FORMATS, TABLES, build_table, load, render, write_site
+from framework.report.load import input_files
+from framework.report.site import site_files
 from framework.report.interactive import FrameRun
 from framework.report.plotly_js import write_shared
 from framework.report.quality_times import quality_times, read_quality
@@ -58,6 +61,10 @@ def report(source: Path = typer.Argument(..., help="Run directory (linkbench run
     # Report files are derived, so an existing one is replaced (a regular file only).
     check_outputs({"--out": out, "--plotly-js": plotly_js}, force=True,
                   directories={"--site": site})
+    inputs = [*input_files(source), *(d / name for d in frames or [] for name in FRAME_FILES),
+              *([quality] if quality else [])]
+    site_outputs = {f"--site ({name})": site / name for name in site_files()} if site else {}
+    check_not_inputs({"--out": out, "--plotly-js": plotly_js, **site_outputs}, inputs)
     measurements = load(source)
     if site is not None:
         _write_site(measurements, site, frames or [], plotly_js, quality)

@@ -249,14 +249,17 @@ def run(scenario: str = typer.Argument(DEFAULT_SCENARIO, help="A shipped scenari
     new_id = new_run_id(loaded)
     out = check_output_directory(out or Path("results") / new_id, "--out")
     backends, devices = _split(backend), _split(device)
-    if cluster is None:
-        run_dir, lost = _run_locally(console, loaded, out, resume, add_points, backends,
-                                     devices, new_id)
-    else:
-        run_dir, lost = _run_on_ray(console, loaded, out, resume, add_points, backends,
-                                    devices, new_id, address,
-                                    ray_cluster.RETRIES if retries is None else retries, pool)
-    _finish(console, run_dir, lost, retries)
+    try:
+        if cluster is None:
+            run_dir, lost = _run_locally(console, loaded, out, resume, add_points, backends,
+                                         devices, new_id)
+        else:
+            run_dir, lost = _run_on_ray(console, loaded, out, resume, add_points, backends,
+                                        devices, new_id, address,
+                                        ray_cluster.RETRIES if retries is None else retries, pool)
+        _finish(console, run_dir, lost, retries)
+    finally:
+        RunDirectory(out).release()  # the run directory's lock, taken when it was opened
 
 
 def _finish(console, run_dir: RunDirectory, lost: list[str], retries: int | None) -> None:
