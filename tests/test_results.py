@@ -51,7 +51,7 @@ def test_a_run_of_the_previous_schema_is_read_but_not_resumed(tmp_path):
     (run.path / "manifest.json").write_text(json.dumps({"schema_version": 2, "run_id": "r"}))
     old_summary = {column: "x" if SUMMARY_TYPES[column][0] == (str,) else 1
                    for column in summary_columns(2)}
-    old_summary["status"] = "ok"
+    old_summary.update(status="ok", bins=16, method="ar")  # a configuration linkbench runs
     assert "lc_peak_bytes" in SUMMARY_COLUMNS and "lc_peak_bytes" not in old_summary
     (run.path / "points" / "p.json").write_text(json.dumps(
         {"schema_version": 2, "summary": old_summary, "rows": []}))

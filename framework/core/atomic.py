@@ -39,6 +39,10 @@ def _existing(path: Path) -> tuple[Path, os.stat_result]:
             return candidate, os.stat(candidate)
         except (FileNotFoundError, NotADirectoryError):
             continue  # absent, or below a file: an ancestor says which
+        except OSError as error:
+            if error.errno != errno.ENAMETOOLONG:
+                raise
+            continue  # a name too long to exist: the probe of its directory says so
     return Path(path.anchor or "."), os.stat(path.anchor or ".")
 
 

@@ -20,7 +20,7 @@ import json
 import os
 import stat
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 from framework.core.errors import ResultsError
 
@@ -53,17 +53,18 @@ def check_inside(path: Path, root: Path, what: str) -> None:
 
 
 def read_bytes(path: str | Path, what: str, root: str | Path | None = None,
-               limit: int = MAX_BYTES) -> bytes:
+               limit: int | None = None) -> bytes:
     """The bytes of a regular file of at most ``limit`` bytes.
 
     Args:
         what: what the file should be, for errors (``point file``).
         root: the directory the file belongs to; a symlink out of it is refused.
+        limit: the largest size read (default MAX_BYTES).
     Raises:
         FileNotFoundError: there is no such file (callers say what was expected).
         ResultsError: not a regular file, a symlink out of ``root``, too large or unreadable.
     """
-    path = Path(path)
+    path, limit = Path(path), MAX_BYTES if limit is None else limit
     if root is not None:
         check_inside(path, Path(root), what)
     try:
@@ -91,6 +92,31 @@ def read_bytes(path: str | Path, what: str, root: str | Path | None = None,
     return data
 
 
+def open_regular(path: str | Path, what: str, limit: int | None = None) -> BinaryIO:
+    """A binary stream of a regular file of at most ``limit`` bytes (default MAX_BYTES), for
+    readers that take a stream (``np.load``); the caller closes it.
+
+    Raises:
+        FileNotFoundError: there is no such file.
+        ResultsError: not a regular file, too large or unreadable.
+    """
+    path, limit = Path(path), MAX_BYTES if limit is None else limit
+    try:
+        handle = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOCTTY | os.O_CLOEXEC)
+    except FileNotFoundError:
+        raise
+    except (OSError, ValueError) as error:
+        raise ResultsError(f"{path}: unreadable {what} ({error})") from None
+    status = os.fstat(handle)
+    if not stat.S_ISREG(status.st_mode) or status.st_size > limit:
+        os.close(handle)
+        found = kind_of(status.st_mode) if not stat.S_ISREG(status.st_mode) \
+            else f"{status.st_size} bytes"
+        raise ResultsError(f"{path}: {found}, expected a {what}: a regular file of at most "
+                           f"{limit} bytes")
+    return os.fdopen(handle, "rb")
+
+
 def _read_at_most(handle: int, count: int) -> bytes:
     chunks, left = [], count
     while left > 0:
@@ -103,7 +129,7 @@ def _read_at_most(handle: int, count: int) -> bytes:
 
 
 def read_text(path: str | Path, what: str, root: str | Path | None = None,
-              limit: int = MAX_BYTES) -> str:
+              limit: int | None = None) -> str:
     """``read_bytes`` decoded as UTF-8.
 
     Raises:
@@ -113,8 +139,8 @@ def read_text(path: str | Path, what: str, root: str | Path | None = None,
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as error:
-        raise ResultsError(f"{path}: byte {error.start}: got {data[error.start:error.start + 4]!r}, "
-                           f"expected a {what} in UTF-8") from None
+        raise ResultsError(f"{path}: unreadable {what} (UnicodeDecodeError: byte {error.start} "
+                           f"is {data[error.start:error.start + 4]!r}, expected UTF-8)") from None
 
 
 def _parse_int(text: str) -> int:
@@ -166,7 +192,7 @@ def check_bounds(document: Any, source: str | Path, what: str) -> None:
 
 
 def load_json(path: str | Path, what: str, root: str | Path | None = None,
-              limit: int = MAX_BYTES) -> Any:
+              limit: int | None = None) -> Any:
     """The JSON document of a regular file (``read_text`` then ``parse_json``).
 
     Raises:

@@ -5,7 +5,9 @@ a ConfigError naming the file and where in it:
 
 - anchors and aliases are refused: a few KB of nested aliases expand to gigabytes, and nothing
   in these formats needs them;
-- a key repeated in one mapping is refused (YAML would silently keep the last);
+- a key repeated in one mapping is refused (YAML would silently keep the last), and so are
+  merge keys ``<<`` (a mapping's keys are the ones written in it);
+- ``1e-05`` is a number, as in YAML 1.2 (YAML 1.1 reads a float without a dot as text);
 - the bytes must be UTF-8 (the error gives the byte offset of the first bad one);
 - the file size, the nesting depth and the node count are bounded (the composer recurses once
   per level, so thousands of levels would end in a RecursionError);
@@ -18,6 +20,7 @@ on large scenes); the composer and constructor, where the checks live, are alway
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +34,10 @@ from framework.core.errors import ConfigError, LinkbenchError
 MAX_FILE_BYTES = 8 * 2 ** 20
 MAX_DEPTH = 64
 MAX_NODES = 1_000_000
+_MERGE = "tag:yaml.org,2002:merge"
+# YAML 1.2's floats without a dot (1e-05, 2E3): YAML 1.1, PyYAML's, reads them as text, so a
+# tolerance written 1e-05 would be refused as "not a number" with no word on why.
+_FLOAT_WITHOUT_DOT = re.compile(r"^[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+$")
 
 
 def _clip(text: str, limit: int = 60) -> str:
@@ -93,6 +100,10 @@ class _Strict:
 
     def construct_mapping(self, node: Any, deep: bool = False) -> Any:
         if isinstance(node, yaml.MappingNode):
+            for key_node, _ in node.value:
+                if key_node.tag == _MERGE:  # it would hide which keys a mapping holds
+                    raise ConfigError(self.source, _where(key_node.start_mark), "merge key <<",
+                                      "no YAML merge keys (write the keys out)")
             self.flatten_mapping(node)
             first: dict[Any, Any] = {}
             for key_node, _ in node.value:
@@ -128,6 +139,9 @@ class StrictLoader(_Strict, yaml.SafeLoader):
         self.source = source
 
 
+StrictLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_WITHOUT_DOT,
+                                   list("-+0123456789"))
+
 if yaml.__with_libyaml__:
     from yaml._yaml import CParser
 
@@ -142,6 +156,8 @@ if yaml.__with_libyaml__:
             Resolver.__init__(self)
             self.source = source
 
+    StrictCLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_WITHOUT_DOT,
+                                        list("-+0123456789"))
     LOADERS: tuple[type, ...] = (StrictCLoader, StrictLoader)
 else:
     LOADERS = (StrictLoader,)

@@ -182,13 +182,13 @@ def read_manifest(path: Path, root: Path | None = None) -> dict[str, Any]:
     """
     manifest = read_json(path, "manifest", root)
     version = _schema(path, manifest)
-    check(path, "", manifest, MANIFEST)
     for key, kind in (("run_id", str), ("command", str), ("scenario", dict),
                       ("environment", dict), ("resolved", dict), ("amendments", list),
                       ("hosts", dict), ("pools", dict)):
         if key in manifest and not isinstance(manifest[key], kind):
             raise ResultsError(f"{path}: {key}: got {type(manifest[key]).__name__}, expected "
                                f"{kind.__name__}")
+    check(path, "", manifest, MANIFEST)
     if version >= 4 and "resolved" in manifest \
             and not isinstance(manifest.get("resolved_digest"), str):
         raise ResultsError(f"{path}: resolved_digest: got {manifest.get('resolved_digest')!r}, "

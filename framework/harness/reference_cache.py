@@ -5,8 +5,11 @@ every backend and in every run, so the reference's link creation and light are k
 for the process, and on disk (``$LINKBENCH_CACHE``, else ``$XDG_CACHE_HOME/linkbench`` or
 ``~/.cache/linkbench``; ``LINKBENCH_CACHE=off`` keeps memory only). The key is a digest of the
 scene's content, the configuration, the bounces, the linkbench version and the reference
-backend's and the flow's sources, so an edit of either never serves a stale result. A file
-that cannot be read is computed again and replaced.
+backend's and the flow's sources, so an edit of either never serves a stale result. Each file
+holds a digest of its key and arrays: a file that cannot be read, is not a regular file, or
+was edited or renamed since (a tampered reference would make the backend under test look
+wrong) is computed again and replaced. The digest guards against damage and mistakes, not
+against someone who can write the cache and recompute it.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from framework.core.config import LinkConfig
 from framework.core.geometry import SceneGeometry
 from framework.core.outputs import CompactTree, LightField, LinkSet, RecodedLinks
 from framework.core.registry import create_backend, get_backend
+from framework.core.safe_read import open_regular
 from framework.core.scene import Scene
 from framework.harness.conformance import HostLinkCreation
 from framework.harness.resolved import digest_of, scene_digest
@@ -72,34 +76,65 @@ def key_of(scene: Scene, config: LinkConfig, bounces: int | None) -> str:
                       "bounces": bounces, "code": code_identity()})
 
 
-def _to_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+CHECK = "_check"  # the array holding a file's digest
+MAX_CACHE_BYTES = 2 * 2 ** 30
+
+
+def content_digest(key: str, arrays: Any) -> str:
+    """A digest of ``key`` (the file's name) and every array's name, dtype, shape and bytes."""
+    digest = hashlib.sha256(key.encode())
+    for name in sorted(n for n in arrays if n != CHECK):
+        array = np.ascontiguousarray(arrays[name])
+        digest.update(f"{name}|{array.dtype.str}|{array.shape}|".encode())
+        digest.update(array.tobytes())
+    return digest.hexdigest()
+
+
+def _to_bytes(key: str, arrays: dict[str, np.ndarray]) -> bytes:
     buffer = io.BytesIO()
-    np.savez(buffer, **arrays)
+    np.savez(buffer, **arrays, **{CHECK: np.array(content_digest(key, arrays))})
     return buffer.getvalue()
+
+
+def _read(path: Path, decode: Callable[[Any], T]) -> T | None:
+    """The value of a cache file whose digest matches its name and contents (None: absent,
+    damaged, not a regular file, or edited or renamed since it was written)."""
+    try:
+        with open_regular(path, "reference cache file", MAX_CACHE_BYTES) as stream, \
+                np.load(stream, allow_pickle=False) as arrays:
+            loaded = {name: arrays[name] for name in arrays.files}
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+        return None  # ResultsError is a ValueError: a special or oversized file
+    check = loaded.get(CHECK)
+    if check is None or check.shape != () or str(check) != content_digest(path.stem, loaded):
+        return None
+    try:
+        return decode(loaded)
+    except (KeyError, TypeError, ValueError):
+        return None
 
 
 def cached_arrays(path: Path | None, compute: Callable[[], T],
                   encode: Callable[[T], dict[str, np.ndarray]],
                   decode: Callable[[Any], T]) -> tuple[T, bool]:
-    """A value kept on disk as the arrays of one ``.npz`` file.
+    """A value kept on disk as the arrays of one ``.npz`` file, with a digest of its name and
+    arrays: a file edited, damaged or copied under another key's name is not trusted.
 
     Args:
         path: the cache file; None keeps nothing on disk.
-        compute: makes the value where the file is absent or cannot be read.
-        encode, decode: the value to named arrays, and back from ``np.load``'s mapping.
+        compute: makes the value where the file is absent or cannot be trusted.
+        encode, decode: the value to named arrays, and back from a mapping of them.
     Returns:
-        (the value, True when it was read from ``path``). A file that cannot be read is
-        computed again and replaced (written atomically).
+        (the value, True when it was read from ``path``). A file that cannot be read or
+        trusted is computed again and replaced (written atomically).
     """
-    if path is not None and path.is_file():
-        try:
-            with np.load(path) as arrays:
-                return decode(arrays), True
-        except (OSError, ValueError, KeyError, zipfile.BadZipFile):
-            pass  # a damaged file: computed again below and replaced
+    if path is not None:
+        value = _read(path, decode)
+        if value is not None:
+            return value, True
     value = compute()
     if path is not None:
-        payload = _to_bytes(encode(value))
+        payload = _to_bytes(path.stem, encode(value))
         write_file(path, lambda stream: stream.write(payload))
     return value, False
 

@@ -40,6 +40,7 @@ from framework.flow.pipeline import MODES
 from framework.harness.memory import check_limit, check_memory
 
 CONFIG_AXES = ("bins", "a_min", "method", "push_down")
+MAX_NAME = 200  # characters of a scenario's name
 TARGET_AXES = ("backend", "device")
 AXES = CONFIG_AXES + TARGET_AXES
 DEFAULT_MEMORY_LIMIT_GB = 8.0
@@ -132,7 +133,7 @@ def _check_axis(name: str, values: list, source: str) -> list:
         return values
     if name == "push_down":
         for i, v in enumerate(values):
-            if isinstance(v, bool) or v not in (0, 1, 2):
+            if type(v) is not int or v not in (0, 1, 2):  # 1.0 and True are not push-downs
                 raise ConfigError(source, f"{key}[{i}]", v, "0, 1 or 2")
         return values
     for i, v in enumerate(values):
@@ -292,7 +293,8 @@ def _scene_of(raw: Mapping[str, Any], path: Path) -> Scene:
     ref = raw.get("scene")
     if isinstance(ref, str):
         relative = path.parent / ref
-        shipped = shipped_scenes().get(Path(ref).stem) if len(Path(ref).parts) == 1 else None
+        bare = len(Path(ref).parts) == 1 and Path(ref).suffix in ("", ".yaml")
+        shipped = shipped_scenes().get(Path(ref).stem) if bare else None
         # a file beside the scenario wins; a bare name may name a shipped scene (cornell_box)
         return load_scene(relative if relative.is_file() or shipped is None else shipped)
     if isinstance(ref, Mapping):
@@ -335,6 +337,15 @@ def expand_axes(raw: Mapping[str, Any], source: str) -> list[dict[str, Any]]:
     return [c for c in _expand(axes, groups) if not _excluded(c, rules)]
 
 
+def _name(raw: Mapping[str, Any], path: Path) -> str:
+    """The scenario's name as text of at most MAX_NAME characters (it is printed with every
+    point and stored in every row: 100,000 characters made a one-point run take 55 s)."""
+    name = str(raw.get("name", path.stem))
+    if len(name) > MAX_NAME:
+        raise ConfigError(path, "name", short(name), f"a name of at most {MAX_NAME} characters")
+    return name
+
+
 def load_scenario(path: str | Path, memory_limit_gb: float | None = None) -> Scenario:
     """Reads, validates and expands a scenario file.
 
@@ -369,7 +380,7 @@ def load_scenario(path: str | Path, memory_limit_gb: float | None = None) -> Sce
             check_memory(scene, config, limit, source)
             checked.add(config)
         points.append(Point(config, combo["backend"], combo["device"]))
-    return Scenario(name=str(raw.get("name", path.stem)), source=source, scene=scene,
+    return Scenario(name=_name(raw, path), source=source, scene=scene,
                     points=tuple(points), measure=_measure(raw.get("measure"), source),
                     memory_limit_gb=limit, description=str(raw.get("description", "")), raw=raw)
 

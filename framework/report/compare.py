@@ -195,8 +195,9 @@ def judge(frame: pd.DataFrame, threshold: float, metric: str = "ms",
     needed = repetitions_needed(alpha)
     judged = [_verdict(row, threshold, larger, needed, int(tested.sum()))
               for _, row in frame.iterrows()]
-    frame["verdict"] = [v for v, _ in judged]
-    frame["note"] = [n for _, n in judged]
+    # as text even when no key is in both (a run against a benchmark of other points)
+    frame["verdict"] = pd.Series([v for v, _ in judged], index=frame.index, dtype=object)
+    frame["note"] = pd.Series([n for _, n in judged], index=frame.index, dtype=object)
     return frame
 
 

@@ -19,6 +19,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after choosing the Agg backend)
 from PIL import Image  # noqa: E402
 
+from framework.core.atomic import check_output_file  # noqa: E402
 from framework.core.config import format_amin  # noqa: E402
 from framework.harness.quality import QualityPoint  # noqa: E402
 from framework.harness.quality_metrics import error_pixels  # noqa: E402
@@ -152,8 +153,15 @@ def error_name(point: QualityPoint) -> str:
 
 def write_report(points: Sequence[QualityPoint], folder: Path, header: str) -> list[Path]:
     """Writes ``quality.md`` (``header`` then the table), ``quality.csv``, ``pareto.png`` and the
-    error images of the Table 2 configuration into ``folder``; returns the paths written."""
+    error images of the Table 2 configuration into ``folder``; returns the paths written.
+
+    Raises:
+        ConfigError: one of the files is a FIFO, a device or a directory (before any is
+            written).
+    """
     folder = Path(folder)
+    for name in ("quality.md", "quality.csv", "pareto.png"):  # before anything is drawn
+        check_output_file(folder / name, "--out", force=True)
     written = {folder / "quality.md": (header + "\n" + markdown_table(points)).encode(),
                folder / "quality.csv": csv_text(points).encode(),
                folder / "pareto.png": pareto_png(points, "error against time")}
