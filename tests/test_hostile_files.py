@@ -435,3 +435,106 @@ def test_quality_report_refuses_a_fifo_before_writing_anything(tmp_path):
     error = _raises(lambda: write_report([], tmp_path, "header"))
     assert isinstance(error, LinkbenchError) and "FIFO" in _one_line(error)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["quality.csv"]
+
+
+# ----- 7: validation gaps ---------------------------------------------------------------------
+def test_push_down_as_a_float_is_refused_by_the_scenario_check(tmp_path):
+    from framework.harness.scenario import load_scenario
+    path = tmp_path / "s.yaml"
+    path.write_text(scenario_text().replace("method: [ar]", "method: [ar], push_down: [1.0]"))
+    with pytest.raises(ConfigError) as info:
+        load_scenario(path)
+    assert info.value.key == "axes.push_down[0]" and "\n" not in str(info.value)
+
+
+def test_a_missing_scene_file_is_named_not_replaced_by_the_shipped_box(tmp_path):
+    from framework.harness.scenario import load_scenario
+    path = tmp_path / "s.yaml"
+    path.write_text(scenario_text().replace(f"scene: {CORNELL_BOX}", "scene: cornell_box.json"))
+    with pytest.raises(ConfigError) as info:
+        load_scenario(path)
+    assert "cornell_box.json" in _one_line(info.value) and "missing" in str(info.value)
+
+
+def test_a_shipped_scene_by_bare_name_still_works(tmp_path):
+    from framework.harness.scenario import load_scenario
+    path = tmp_path / "s.yaml"
+    path.write_text(scenario_text().replace(f"scene: {CORNELL_BOX}", "scene: cornell_box"))
+    assert len(load_scenario(path).scene.faces) > 0
+
+
+def test_a_float_without_a_dot_is_a_number(tmp_path):
+    from framework.core.yamlfile import LOADERS, parse_yaml
+    for loader in LOADERS:
+        assert parse_yaml("a: 1e-05\nb: -2E3\nc: 1_0\nd: e5", loader=loader) == \
+            {"a": 1e-05, "b": -2000.0, "c": 10, "d": "e5"}
+
+
+def test_merge_keys_are_refused_by_the_strict_loader():
+    from framework.core.yamlfile import LOADERS, parse_yaml
+    for loader in LOADERS:
+        with pytest.raises(ConfigError, match="merge key") as info:
+            parse_yaml("a: {<<: {b: 1}, c: 2}", "x.yaml", loader=loader)
+        assert info.value.key == "line 1, column 5"
+
+
+# ----- 9: time ------------------------------------------------------------------------------------
+def test_a_huge_scenario_name_is_refused_before_any_work(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text(scenario_text(name="n" * 100_000))
+    started = time.monotonic()
+    result = invoke("run", path, "--out", tmp_path / "run")
+    assert time.monotonic() - started < FAST
+    assert isinstance(result.exception, ConfigError), result.output
+    assert "at most 200 characters" in _one_line(result.exception)
+    assert not (tmp_path / "run").exists()
+
+
+# ----- 10: trust in the reference cache -------------------------------------------------------
+def _cache_roundtrip(tmp_path, tamper):
+    import numpy as np
+
+    from framework.harness.reference_cache import cached_arrays
+    path = tmp_path / "key.npz"
+    computed = []
+
+    def compute():
+        computed.append(1)
+        return np.arange(5.0)
+    encode, decode = (lambda v: {"x": v}), (lambda a: a["x"])
+    cached_arrays(path, compute, encode, decode)
+    tamper(path)
+    value, read = cached_arrays(path, compute, encode, decode)
+    return value, read, len(computed)
+
+
+def test_an_untouched_cache_file_is_read_back(tmp_path):
+    value, read, computed = _cache_roundtrip(tmp_path, lambda path: None)
+    assert read and computed == 1 and list(value) == [0, 1, 2, 3, 4]
+
+
+@pytest.mark.parametrize("how", ["edited", "renamed", "fifo", "no digest"])
+def test_a_tampered_reference_cache_is_computed_again(tmp_path, how):
+    import numpy as np
+
+    def tamper(path):
+        if how == "edited":
+            with np.load(path) as arrays:
+                kept = dict(arrays)
+            kept["x"] = kept["x"] + 1
+            np.savez(path, **kept)
+        elif how == "renamed":
+            from framework.harness.reference_cache import _to_bytes
+            # a valid file of another key, copied under this key's name
+            path.write_bytes(_to_bytes("other", {"x": np.arange(5.0) + 1}))
+        elif how == "fifo":
+            path.unlink()
+            os.mkfifo(path)
+        else:
+            np.savez(path, x=np.arange(5.0) + 1)
+    if how == "fifo":
+        error = _raises(lambda: _cache_roundtrip(tmp_path, tamper))
+        assert isinstance(error, LinkbenchError)  # computed, then refused to replace a FIFO
+        return
+    value, read, computed = _cache_roundtrip(tmp_path, tamper)
+    assert not read and computed == 2 and list(value) == [0, 1, 2, 3, 4]
