@@ -13,6 +13,7 @@ summary gives its median and the worst (slowest) frame.
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -154,7 +155,20 @@ def read_results(directory: Path) -> tuple[dict[str, Any], pd.DataFrame]:
     missing = [c for c in FRAME_COLUMNS if c not in frames.columns]
     if missing:
         raise ResultsError(f"{path}: frames: missing columns {missing}")
+    _check_rates(path, document["summary"], document["frames"])
     return document["summary"], frames
+
+
+def _check_rates(path: Path, summary: dict[str, Any], frames: list[dict[str, Any]]) -> None:
+    """Frame rates finite and > 0, every frame's ms finite and > 0 (fps is 1000 / ms)."""
+    for key in ("fps_median", "fps_worst"):
+        if not math.isfinite(summary[key]) or summary[key] <= 0:
+            raise ResultsError(f"{path}: summary.{key}: got {summary[key]!r}, expected a "
+                               "finite rate > 0")
+    for index, row in enumerate(frames):
+        if not math.isfinite(row["ms"]) or row["ms"] <= 0:
+            raise ResultsError(f"{path}: frames[{index}].ms: got {row['ms']!r}, expected a "
+                               "finite time > 0")
 
 
 def _json_default(value: Any) -> Any:
