@@ -538,3 +538,29 @@ def test_a_tampered_reference_cache_is_computed_again(tmp_path, how):
         return
     value, read, computed = _cache_roundtrip(tmp_path, tamper)
     assert not read and computed == 2 and list(value) == [0, 1, 2, 3, 4]
+
+
+def test_a_full_disk_during_a_run_is_one_line_and_leaves_no_temporary(tmp_path, monkeypatch):
+    import errno
+
+    from framework.core import atomic
+    monkeypatch.setenv(reference_cache.CACHE_VARIABLE, "off")
+    (tmp_path / "s.yaml").write_text(scenario_text())
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    monkeypatch.setattr(atomic.os, "fsync", full)
+    result = invoke("run", tmp_path / "s.yaml", "--out", tmp_path / "run")
+    assert isinstance(result.exception, atomic.OutputWriteError), result.output
+    assert "No space left" in _one_line(result.exception)
+    assert not [p for p in (tmp_path / "run").rglob("*.tmp")]
+
+
+def test_a_fifo_in_the_site_directory_is_refused_before_the_work(run_dir):
+    site = run_dir.parent / "site"
+    site.mkdir()
+    os.mkfifo(site / "index.html")
+    result = invoke("report", run_dir, "--site", site)
+    assert isinstance(result.exception, ConfigError), result.output
+    assert "FIFO" in _one_line(result.exception)
+    assert sorted(p.name for p in site.iterdir()) == ["index.html"]

@@ -50,6 +50,8 @@ from framework.harness.schema import check_unique
 __all__ = ["ROW_COLUMNS", "SCHEMA_VERSION", "READABLE_SCHEMAS", "STATUSES", "SUMMARY_COLUMNS",
            "RunDirectory", "point_id", "safe_name", "summary_columns", "write_atomic"]
 CORRUPT_SUFFIX = ".corrupt"
+MAX_POINT_FILES = 1_000_000  # far above any sweep; with MAX_POINTS_BYTES, a report stays in
+MAX_POINTS_BYTES = 2 ** 30  # a few GB of memory however many files were planted
 MAX_NAME = 64
 _UNSAFE = re.compile(r"[^A-Za-z0-9._-]")
 
@@ -213,6 +215,11 @@ class RunDirectory:
                 and the key.
         """
         paths = sorted((self.path / "points").glob("*.json"))
+        total = sum(p.lstat().st_size for p in paths)
+        if len(paths) > MAX_POINT_FILES or total > MAX_POINTS_BYTES:
+            raise ResultsError(f"{self.path / 'points'}: {len(paths)} point files of {total} "
+                               f"bytes, expected at most {MAX_POINT_FILES} files and "
+                               f"{MAX_POINTS_BYTES} bytes")
         points = [read_point(path, self.path) for path in paths]
         check_unique((path, point.summary) for path, point in zip(paths, points))
         return points

@@ -114,7 +114,8 @@ def quality(scene_file: Annotated[Path, typer.Argument(help="Scene or scenario Y
     ks = [check_bounces(k, key="--bounces") for k in _integers(bounces, "--bounces")]
     _check_settings(samples, block, repeats)
     if out is not None:
-        check_outputs({"--out": out / "quality.md"}, force, {"--out": None})
+        check_outputs({f"--out ({name})": out / name  # every file, before the path tracer
+                       for name in ("quality.md", "quality.csv", "pareto.png")}, force)
     scene = load_scene_or_scenario(scene_file)
     camera = camera_for(scene, None, None, None, size)
     for config in configs:

@@ -65,6 +65,7 @@ def report(source: Path = typer.Argument(..., help="Run directory (linkbench run
               *([quality] if quality else [])]
     site_outputs = {f"--site ({name})": site / name for name in site_files()} if site else {}
     check_not_inputs({"--out": out, "--plotly-js": plotly_js, **site_outputs}, inputs)
+    check_outputs(site_outputs, force=True)  # a FIFO or directory among them, before the work
     measurements = load(source)
     if site is not None:
         _write_site(measurements, site, frames or [], plotly_js, quality)
