@@ -1,10 +1,11 @@
 """The lock of a run directory: one writer at a time (a sweep, or a ``--resume`` of it).
 
 The lock is an advisory ``flock`` on ``<run>/.lock``, which names its holder (process id,
-host, start time, command) while it is held and is empty at rest. The kernel releases it when the holder ends, however it ends
-(Ctrl-C, SIGKILL, a lost node), so a stale lock never blocks a ``--resume``; a second writer
-while the first lives gets one line naming the holder. A process that holds the lock of a
-directory may take it again (a run, then a resume in the same process).
+host, start time, command) while it is held and is empty at rest. The kernel releases it when
+the holder ends, however it ends (Ctrl-C, SIGKILL, a lost node), so a stale lock never blocks
+a ``--resume``; a second writer while the first lives gets one line naming the holder. A
+process that holds the lock of a directory may take it again (a run, then a resume in the same
+process).
 """
 
 from __future__ import annotations
