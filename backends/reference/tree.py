@@ -11,11 +11,13 @@ from framework.core.treeindex import level_of
 
 
 def mark_used_patches(scene: ReferenceScene, links: Links) -> np.ndarray:
-    """TREE marks (bool, (T,)): linked patches, closed over ancestors and siblings."""
+    """TREE marks (bool, (T,)): linked patches and every face's root, closed over ancestors and
+    siblings."""
     offset = scene.geometry.tree.offset
     marks = np.zeros(scene.geometry.tree.size, dtype=bool)
     marks[links.sender] = True
     marks[links.receiver] = True
+    marks[offset[:-1]] = True
     while True:
         node = np.flatnonzero(marks)
         face = np.searchsorted(offset, node, side="right") - 1

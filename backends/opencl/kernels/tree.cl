@@ -14,6 +14,16 @@ __kernel void mark_linked(__global const int2 *links, COUNT_ARGS, __global char 
     marks[link.y] = 1;
 }
 
+/* Marks every face's root (a face no link names is still lit and drawn). tree_offset: int
+ * (F + 1); marks: char (T). */
+__kernel void mark_roots(__global const int *tree_offset, const int num_faces,
+                         __global char *marks)
+{
+    int face = get_global_id(0);
+    if (face < num_faces)
+        marks[tree_offset[face]] = 1;
+}
+
 /* Closes the marks of one level upward and sideways: a marked node at `level` marks its parent
  * and its 3 siblings. Run from the deepest level up to 1; all writes store 1, so the races
  * between work-items are benign. marks: char (T), T = tree_size. */

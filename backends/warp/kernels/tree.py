@@ -48,12 +48,12 @@ def occupy_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
 @wp.kernel
 def close_marks_kernel(scene: SceneData, occupied: wp.array(dtype=wp.int32),
                        marks: wp.array(dtype=wp.int32)):
-    """Per TREE node: marked iff its own or a sibling's subtree (a root: its own) holds a
+    """Per TREE node: marked iff it is a face's root or its own or a sibling's subtree holds a
     linked patch."""
     x = wp.tid()
     p = decode(scene, x)
     if p.t == 0:
-        marks[x] = occupied[x]
+        marks[x] = 1
     else:
         first = x - (p.t - 1) % 4
         marks[x] = wp.max(wp.max(occupied[first], occupied[first + 1]),
