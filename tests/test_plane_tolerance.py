@@ -141,6 +141,8 @@ def test_faces_of_very_different_sizes_warn():
     [warning] = _scale_warnings(scene)
     assert "faces[1](speck)" in str(warning.message)
     assert "faces[0](wall) is 1.41 m" in str(warning.message)
+    # the tolerance of their pair (1e-5 of its box) concerns every backend, float64 too
+    assert "plane tolerance of their pair is 1.5e-05 m on every backend" in str(warning.message)
 
 
 def test_the_box_does_not_warn():

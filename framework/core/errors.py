@@ -47,5 +47,6 @@ class ResultsError(LinkbenchError, ValueError):
 
 class ScaleWarning(UserWarning):
     """A scene's sizes differ by orders of magnitude (a face of 1 cm in a scene of 100 km): the
-    float32 kernels resolve its small faces poorly. The message names the scene file and the
-    two faces."""
+    plane tolerance of a pair with a large face (1e-5 of the pair's box) dwarfs a small face on
+    every backend, and the float32 kernels resolve small faces poorly. The message names the
+    scene file, the two faces and their pair's tolerance."""

@@ -152,14 +152,20 @@ def scale_warning(scene: Scene, faces: FaceArrays) -> str | None:
         return f"faces[{index}]({scene.faces[index].name})"
     if size[large] > SCALE_RATIO_LIMIT * size[small]:
         other, ratio = f"{name(large)} is {size[large]:.3g} m", size[large] / size[small]
+        partner = large
     elif extent > SCALE_RATIO_LIMIT * size[small]:
         centre = 0.5 * (faces.box_min + faces.box_max)
-        far = int(np.argmax(np.linalg.norm(centre - centre[small], axis=-1)))
-        other, ratio = f"the scene spans {extent:.3g} m to {name(far)}", extent / size[small]
+        partner = int(np.argmax(np.linalg.norm(centre - centre[small], axis=-1)))
+        other, ratio = f"the scene spans {extent:.3g} m to {name(partner)}", extent / size[small]
     else:
         return None
+    low = np.minimum(faces.box_min[small], faces.box_min[partner])
+    high = np.maximum(faces.box_max[small], faces.box_max[partner])
+    eps = EPS_RELATIVE_TO_DIAGONAL * float(np.linalg.norm(high - low))
     return (f"{name(small)} is {size[small]:.3g} m across but {other} (ratio {ratio:.2g} > "
-            f"{SCALE_RATIO_LIMIT:g}): float32 coordinates resolve the small face poorly")
+            f"{SCALE_RATIO_LIMIT:g}): the oracle's plane tolerance of their pair is {eps:.3g} m "
+            f"on every backend (1e-5 of the pair's box), and float32 backends resolve the small "
+            f"face poorly")
 
 
 def warn_of_scale(scene: Scene, faces: FaceArrays) -> None:
