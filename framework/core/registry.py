@@ -7,7 +7,6 @@ backend whose module fails to import is kept as *unavailable* with its reason; n
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
 from importlib.metadata import entry_points
 
 from framework.core import probe
@@ -17,14 +16,31 @@ from framework.core.stages import Backend, DeviceInfo
 ENTRY_POINT_GROUP = "linkbench.backends"
 
 
-@dataclass(frozen=True)
 class BackendEntry:
-    """One registered backend: its class, or the reason it cannot be loaded."""
+    """One registered backend: its class, or the reason it cannot be loaded. The module is
+    imported the first time ``cls``, ``error`` or ``available`` is asked for, so a command
+    that names one backend never imports (nor lets initialise) another backend's library.
+    """
 
-    name: str
-    target: str
-    cls: type[Backend] | None = None
-    error: str | None = None
+    def __init__(self, name: str, target: str, load=None, cls: type[Backend] | None = None,
+                 error: str | None = None):
+        self.name = name
+        self.target = target
+        self._load = load
+        self._loaded = (cls, error) if load is None else None
+
+    def _result(self) -> tuple[type[Backend] | None, str | None]:
+        if self._loaded is None:
+            self._loaded = _import(self.name, self.target, self._load)
+        return self._loaded
+
+    @property
+    def cls(self) -> type[Backend] | None:
+        return self._result()[0]
+
+    @property
+    def error(self) -> str | None:
+        return self._result()[1]
 
     @property
     def available(self) -> bool:
@@ -39,23 +55,23 @@ class BackendEntry:
         return probe.rejected(self.cls, self.devices()) if self.cls is not None else {}
 
 
-def _load(entry_point) -> BackendEntry:
+def _import(name: str, target: str, load) -> tuple[type[Backend] | None, str | None]:
+    """(class, None) or (None, why) for an entry point's ``load``."""
     try:
-        cls = entry_point.load()
+        cls = load()
     except Exception as error:  # a plugin's import failure must not hide the others
-        return BackendEntry(entry_point.name, entry_point.value,
-                            error=f"{type(error).__name__}: {error}")
+        return None, f"{type(error).__name__}: {error}"
     if not (isinstance(cls, type) and issubclass(cls, Backend)):
-        return BackendEntry(entry_point.name, entry_point.value,
-                            error=f"{entry_point.value} is not a framework.core.stages.Backend subclass")
-    return BackendEntry(entry_point.name, entry_point.value, cls=cls)
+        return None, f"{target} is not a framework.core.stages.Backend subclass"
+    return cls, None
 
 
 @functools.cache
 def registry() -> dict[str, BackendEntry]:
-    """All registered backends by name, loaded once (cached)."""
+    """All registered backends by name (cached); each is imported when first used."""
     found = entry_points(group=ENTRY_POINT_GROUP)
-    return {ep.name: _load(ep) for ep in sorted(found, key=lambda ep: ep.name)}
+    return {ep.name: BackendEntry(ep.name, ep.value, ep.load)
+            for ep in sorted(found, key=lambda ep: ep.name)}
 
 
 def available_backends() -> dict[str, type[Backend]]:

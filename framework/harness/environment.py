@@ -9,6 +9,7 @@ import platform
 import re
 import subprocess
 from pathlib import Path
+from collections.abc import Collection
 from typing import Any
 
 from framework.core import probe
@@ -117,12 +118,14 @@ def _packages(plugins: dict[str, dict[str, str | None]]) -> dict[str, str | None
     return packages
 
 
-def backend_inventory() -> dict[str, Any]:
-    """Per registered backend: available or why not, and its devices with descriptions and
-    the verdict of their probe (``unusable``: the cause in one line, None for a device that
-    works; ``framework.core.probe``)."""
+def backend_inventory(names: Collection[str] | None = None) -> dict[str, Any]:
+    """Per registered backend (of ``names``; None: all, each imported): available or why not,
+    and its devices with descriptions and the verdict of their probe (``unusable``: the cause
+    in one line, None for a device that works; ``framework.core.probe``)."""
     inventory: dict[str, Any] = {}
     for name, entry in registry().items():
+        if names is not None and name not in names:
+            continue
         if not entry.available:
             inventory[name] = {"available": False, "error": entry.error}
             continue
@@ -136,13 +139,14 @@ def backend_inventory() -> dict[str, Any]:
     return inventory
 
 
-def environment() -> dict[str, Any]:
-    """Everything that identifies where and with what a run was made."""
+def environment(backends: Collection[str] | None = None) -> dict[str, Any]:
+    """Everything that identifies where and with what a run was made; the inventory of the
+    ``backends`` it uses (None: every registered one), whose libraries alone it imports."""
     plugins = backend_plugins()
     return {
         "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
         "host": platform.node(), "platform": platform.platform(), "cpu": _cpu_model(),
         "cpu_count": os.cpu_count(), "python": platform.python_version(),
         "packages": _packages(plugins), "backend_plugins": plugins, "commit": git_commit(),
-        "backends": backend_inventory(), "cpu_state": cpu_state(), "switches": switches_set(),
+        "backends": backend_inventory(backends), "cpu_state": cpu_state(), "switches": switches_set(),
     }

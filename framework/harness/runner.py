@@ -172,9 +172,17 @@ def plan(scenario: Scenario, backends: list[str] | None = None,
     return sorted(unique.values(), key=lambda j: (j.target.backend, j.target.device.name))
 
 
-def unavailable_backends() -> dict[str, str]:
-    """Registered backends that failed to load, with the reason."""
-    return {name: entry.error for name, entry in registry().items() if not entry.available}
+def selected_backends(points: list[Point]) -> list[str] | None:
+    """The registered backends ``points`` select by name, or None where one selects ``all``:
+    what a run imports, probes and records (another backend's library is never touched)."""
+    names = {p.backend for p in points}
+    return None if "all" in names else sorted(names & set(registry()))
+
+
+def unavailable_backends(names: list[str] | None = None) -> dict[str, str]:
+    """Registered backends (of ``names``; None: all) that failed to load, with the reason."""
+    return {name: entry.error for name, entry in registry().items()
+            if (names is None or name in names) and not entry.available}
 
 
 def _summary(job: Job, run_id: str, scenario: Scenario, status: str, counts: Any = None,
@@ -338,7 +346,7 @@ def start_or_resume(scenario: Scenario, out: Path, resume: bool, command: str,
         messages = _check_resume(run_dir, manifest, resolved, command, add_points)
         return run_dir, manifest["run_id"], messages + run_dir.set_aside_corrupt()
     run_id = run_id or new_run_id(scenario)
-    where = _where(hosts)
+    where = _where(hosts, selected_backends(scenario.points if points is None else points))
     run_dir.create({"run_id": run_id, "command": command,
                     "scenario": {"name": scenario.name, "source": scenario.source,
                                  "description": scenario.description, "raw": scenario.raw},
@@ -346,14 +354,15 @@ def start_or_resume(scenario: Scenario, out: Path, resume: bool, command: str,
     return run_dir, run_id, []
 
 
-def _where(hosts: dict[str, Any] | None) -> dict[str, Any]:
-    """The manifest's ``environment`` and ``unavailable_backends`` (and a cluster run's
-    ``hosts``, one environment per host; its ``environment`` is the one host's, or the
-    driver's where there are several)."""
+def _where(hosts: dict[str, Any] | None, names: list[str] | None) -> dict[str, Any]:
+    """The manifest's ``environment`` and ``unavailable_backends`` of the backends ``names``
+    (None: all; and a cluster run's ``hosts``, one environment per host; its ``environment`` is
+    the one host's, or the driver's where there are several)."""
     if hosts is None:
-        return {"environment": environment(), "unavailable_backends": unavailable_backends()}
+        return {"environment": environment(names),
+                "unavailable_backends": unavailable_backends(names)}
     per_host = hosts["environment"]
-    only = next(iter(per_host.values())) if len(per_host) == 1 else environment()
+    only = next(iter(per_host.values())) if len(per_host) == 1 else environment(names)
     pools = {"pools": hosts["pools"]} if hosts.get("pools") else {}
     return {"environment": only, "unavailable_backends": hosts["unavailable"],
             "hosts": per_host, **pools}

@@ -4,20 +4,27 @@ from __future__ import annotations
 
 import io
 from pathlib import Path
+from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402  (after choosing the Agg backend)
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-from matplotlib.ticker import NullFormatter  # noqa: E402
+import numpy as np
+import pandas as pd
 
 from framework.core.stages import target_label
-from framework.harness.results import write_atomic  # noqa: E402
-from framework.report.load import Measurements  # noqa: E402
-from framework.report.paper import is_table2_config, paper_row, table2_ms  # noqa: E402
-from framework.report.render import significant  # noqa: E402
+from framework.harness.results import write_atomic
+from framework.report.load import Measurements
+from framework.report.paper import is_table2_config, paper_row, table2_ms
+from framework.report.render import significant
+
+
+def pyplot() -> Any:
+    """matplotlib's pyplot on the Agg backend, imported on first use: a command that draws no
+    chart never imports matplotlib (nor writes its caches)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
 from framework.report.stats import stage_stats  # noqa: E402
 from framework.report.tables import LINK_STAGES, _per_method, table2_point, targets  # noqa: E402
 
@@ -25,11 +32,11 @@ DPI = 100
 _PAPER_COLOUR = "black"
 
 
-def _save(figure: plt.Figure, path: Path) -> None:
+def _save(figure: Any, path: Path) -> None:
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=DPI, bbox_inches="tight",
                    pil_kwargs={"optimize": True})
-    plt.close(figure)
+    pyplot().close(figure)
     write_atomic(path, buffer.getvalue())
 
 
@@ -63,6 +70,8 @@ def _method_panel(ax, m: Measurements, per: pd.DataFrame, method: str) -> None:
     ax.set_xticks(x, [_config_label(r) for _, r in configs.iterrows()], fontsize=7)
     if any(np.isfinite(values).any() for values in drawn):
         ax.set_yscale("log")
+        from matplotlib.ticker import NullFormatter
+
         ax.yaxis.set_minor_formatter(NullFormatter())
     ax.set_title(f"{method.upper()}: links per second (bins, A_min)", fontsize=9)
     ax.set_ylabel("M links/s", fontsize=8)
@@ -76,6 +85,7 @@ def links_per_second(m: Measurements, path: Path) -> Path:
     gets one empty panel that says so."""
     per = _per_method(m)
     methods = [mt for mt in ("ar", "iv") if (per["method"] == mt).any()]
+    plt = pyplot()
     figure, axes = plt.subplots(1, max(len(methods), 1), figsize=(4.2 * max(len(methods), 1), 2.8),
                                 squeeze=False)
     for ax, method in zip(axes[0], methods):
@@ -132,6 +142,7 @@ def stage_breakdown(m: Measurements, path: Path) -> Path:
     bars = stage_bars(m)
     stages = [(label, stage) for label, stage in LINK_STAGES[:-1]
               if any(stage in b for _, b in bars)]
+    plt = pyplot()
     figure, ax = plt.subplots(figsize=(8, 0.3 * len(bars) + 1.2))
     colours = plt.get_cmap("tab20")(np.linspace(0, 1, max(len(stages), 1)))
     labelled: set[str] = set()

@@ -39,6 +39,7 @@ from framework.harness.runner import (
     new_run_id,
     plan,
     planned_points,
+    selected_backends,
     start_or_resume,
     unavailable_backends,
 )
@@ -176,7 +177,8 @@ def _run_locally(console, loaded: Scenario, out: Path, resume: bool, add_points:
                  backends: list[str] | None, devices: list[str] | None,
                  new_id: str) -> tuple[RunDirectory, list[str]]:
     jobs = plan(loaded, backends, devices)
-    for name, reason in unavailable_backends().items():
+    selected = selected_backends(planned_points(loaded, backends, devices))
+    for name, reason in unavailable_backends(selected).items():
         console.print(f"[yellow]skipped backend {name}: {reason}[/yellow]")
     for label, cause in left_out(planned_points(loaded, backends, devices)).items():
         console.print(f"[yellow]left out {label}: {cause}[/yellow]")
