@@ -52,7 +52,7 @@ def _targets(node: ast.AST, source: str, is_package: bool, known: set[str]) -> l
         return [alias.name for alias in node.names]
     if isinstance(node, ast.ImportFrom):
         base = _resolve(node, source, is_package)
-        # "from framework.harness import measure_light" imports a module, not a name
+        # "from framework.harness.measure import light as measure_light" imports a module, not a name
         return [f"{base}.{a.name}" if f"{base}.{a.name}" in known else base for a in node.names]
     return []
 

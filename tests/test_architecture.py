@@ -32,7 +32,7 @@ BACKEND_API = ("framework", "framework.toolkit")
 
 
 def layer_of(module: str) -> str | None:
-    """``framework.harness.measure`` -> ``harness``; the facade ``framework`` sits on ``core``,
+    """``framework.harness.measure.point`` -> ``harness``; the facade ``framework`` sits on ``core``,
     ``framework.toolkit`` on ``flow``."""
     parts = module.split(".")
     if parts[0] != "framework":

@@ -54,7 +54,7 @@ def test_warp_captures_after_torchs_graphs_became_garbage():
     from backends.torch import TorchBackend
     from backends.warp import WarpBackend
     from framework.core.config import LinkConfig
-    from framework.harness.runs import light_run
+    from framework.harness.measure.runs import light_run
     from tests.conftest import cornell_box
 
     config = LinkConfig(64, 1 / 64, "iv")

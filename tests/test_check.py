@@ -14,7 +14,7 @@ from framework.cli.app import app
 from framework.core.config import LinkConfig
 from framework.core.errors import LinkbenchError
 from framework.core.stages import Backend
-from framework.harness import check
+from framework.harness.gate import check
 
 CONFIG = LinkConfig(16, 1 / 16, "ar")
 

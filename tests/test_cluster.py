@@ -12,8 +12,8 @@ from typer.testing import CliRunner
 
 from framework.cli.app import app
 from framework.cli.commands.run import FAILED, INTERRUPTED
-from framework.harness.cluster_task import FAULT_VARIABLE
-from framework.harness.results import RunDirectory
+from framework.harness.cluster.task import FAULT_VARIABLE
+from framework.harness.results.directory import RunDirectory
 from tests.test_sweep_exit import _scenario as sweep_scenario
 
 runner = CliRunner()
@@ -108,9 +108,9 @@ def test_tasks_hold_their_device_alone_on_their_node(fault_file):
 
     from framework.core.config import LinkConfig
     from framework.core.stages import DeviceInfo
-    from framework.harness.cluster import Node, task_options
-    from framework.harness.runner import Job, Target
-    from framework.harness.scenario import Point
+    from framework.harness.cluster.driver import Node, task_options
+    from framework.harness.sweep.runner import Job, Target
+    from framework.harness.sweep.scenario import Point
 
     node = Node("ab" * 28, "gpu-a", 16.0, 2.0)
     point = Point(LinkConfig(16, 1 / 4, "ar", 0), "warp", "all")

@@ -10,8 +10,8 @@ import pytest
 from typer.testing import CliRunner
 
 from framework.cli.app import app
-from framework.harness.cluster_schedule import Slots
-from framework.harness.results import RunDirectory
+from framework.harness.cluster.placement import Slots
+from framework.harness.results.directory import RunDirectory
 from tests.test_cluster import _scenario
 
 runner = CliRunner()

@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from framework.harness.results import RunDirectory, point_id
+from framework.harness.results.directory import RunDirectory, point_id
 from framework.report.compare import compare_runs
 from framework.report.load import by_card, load_run
 from framework.report.site import write_site

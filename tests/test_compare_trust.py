@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 
 from framework.cli.app import app
 from framework.core.errors import ConfigError, ResultsError
-from framework.harness import reference_cache
+from framework.harness.gate import reference_cache
 from framework.report import compare_runs, load
 from tests.conftest import CORNELL_BOX
 
@@ -158,7 +158,7 @@ def test_different_cards_clocks_or_settings_are_named_and_strict_refuses(run_dir
 
 def test_kernel_switches_are_recorded_shown_and_compared(run_dir, tmp_path, monkeypatch):
     from framework.core.switches import Switch, switches_set
-    from framework.harness.environment import environment
+    from framework.harness.measure.environment import environment
     from framework.report.load import load as load_results
     switch = Switch("LINKBENCH_TEST_FORM", ("a", "b"), {"*": "a"})
     monkeypatch.setenv(switch.variable, "b")

@@ -1,6 +1,6 @@
 """Every backend against the reference, stage outputs compared as host arrays.
 
-Tolerances are those of framework.harness.conformance (link sets as sets, each difference traced
+Tolerances are those of framework.harness.gate.conformance (link sets as sets, each difference traced
 to a near-tie oracle decision, trees exactly, weights within 2e-4 relative or 1e-6 in form-factor
 units, sliver outliers counted).
 """
@@ -14,8 +14,8 @@ import pytest
 from framework.core.config import LinkConfig
 from framework.core.geometry import SceneGeometry
 from framework.core.randomscene import random_scene
-from framework.harness.conformance import compare_link_creation
-from framework.harness.runs import host_link_creation
+from framework.harness.gate.conformance import compare_link_creation
+from framework.harness.measure.runs import host_link_creation
 from tests.conftest import cornell_box
 
 BOX_CONFIGS = [LinkConfig(64, 1 / 16, "ar"), LinkConfig(64, 1 / 64, "iv"),

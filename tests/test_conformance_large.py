@@ -3,7 +3,7 @@
 With 20-24 random faces at A_min 1/256 there are 65k-240k final links; a float32 bin search puts
 one or two of them in the neighbouring bin (a near-tie of the sector or band boundary), which the
 smaller scenes of tests/test_conformance.py do not reach. Link sets are compared as sets and the
-recoded bins and kinds exactly, with the tolerances of framework.harness.conformance.
+recoded bins and kinds exactly, with the tolerances of framework.harness.gate.conformance.
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ import pytest
 from framework.core.config import LinkConfig
 from framework.core.geometry import BinTables
 from framework.core.randomscene import random_scene
-from framework.harness.conformance import compare_link_creation
-from framework.harness.runs import host_link_creation
+from framework.harness.gate.conformance import compare_link_creation
+from framework.harness.measure.runs import host_link_creation
 
 #: (seed, faces, method): scenes whose float32 bin search had near-ties (AR) and one IV scene.
 SCENES = [(1, 24, "ar"), (2, 20, "ar"), (2, 24, "ar"), (1, 20, "iv")]

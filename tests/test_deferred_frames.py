@@ -24,7 +24,7 @@ from framework.dynamic.frames import frame_camera, render_frame, run_frames
 from framework.flow import deferred
 from framework.flow.capacity import CapacityPlan
 from framework.flow.pipeline import LinkCreation, untimed
-from framework.harness.animation_file import load_animated_scenario
+from framework.harness.sweep.animation_file import load_animated_scenario
 from tests.conftest import ROOT
 from tests.devices import usable
 

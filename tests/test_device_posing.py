@@ -21,7 +21,7 @@ from framework.core.registry import create_backend
 from framework.dynamic.animation import Animation, Group, KeyframeTrack, LinearPath, OrbitPath, SpinPath
 from framework.dynamic.frames import device_posing, frame_camera, pose, run_frames
 from framework.dynamic.rigid import rotation_vector
-from framework.harness.animation_file import load_animated_scenario
+from framework.harness.sweep.animation_file import load_animated_scenario
 from tests.conftest import ROOT, cornell_box
 
 CONFIG = LinkConfig(16, 1 / 64, "ar")

@@ -8,7 +8,7 @@ import types
 import pytest
 
 from framework.core.stages import DeviceInfo
-from framework.harness import device_state
+from framework.harness.measure import device_state
 
 GPU = DeviceInfo("cuda:1", "gpu", "a card")
 

@@ -19,7 +19,7 @@ from framework.cli.app import app
 from framework.core.errors import ConfigError
 from framework.dynamic.animation import KeyframeTrack, LinearPath, OrbitPath, SpinPath
 from framework.dynamic.rigid import corners, rotation_matrix, rotation_vector
-from framework.harness.animation_file import load_animated_scenario
+from framework.harness.sweep.animation_file import load_animated_scenario
 from tests.conftest import CORNELL_BOX, ROOT
 
 runner = CliRunner()

@@ -20,7 +20,7 @@ import pytest
 from framework.core.config import LinkConfig
 from framework.core.registry import create_backend
 from framework.dynamic.frames import frame_camera, run_frames
-from framework.harness.animation_file import load_animated_scenario
+from framework.harness.sweep.animation_file import load_animated_scenario
 from tests.conftest import ROOT
 
 FRAMES = 4

@@ -14,9 +14,9 @@ from framework.cli.app import app
 from framework.core.config import LinkConfig
 from framework.core.outputs import CompactTree
 from framework.core.registry import get_backend
-from framework.harness.runs import host_link_creation
+from framework.harness.measure.runs import host_link_creation
 from framework.core.scene import load_scene
-from framework.harness.traffic import bounce_bytes, num_roots
+from framework.harness.models.traffic import bounce_bytes, num_roots
 from tests.test_output_paths import LIGHT_ARGS, PAIR
 
 runner = CliRunner()
@@ -99,7 +99,7 @@ def test_report_site_on_runs_without_links_or_without_a_good_point(tmp_path, mon
     assert result.exit_code == 0, result.output
     site = runner.invoke(app, ["report", str(out), "--site", str(tmp_path / "site-a")])
     assert site.exit_code == 0, site.output
-    monkeypatch.setattr("framework.harness.runner.measure_point", _raise)
+    monkeypatch.setattr("framework.harness.sweep.runner.measure_point", _raise)
     result, out = _sweep(tmp_path / "b", PAIR, "reference", "cpu")
     assert result.exit_code == 1, result.output  # every point errored
     site = runner.invoke(app, ["report", str(out), "--site", str(tmp_path / "site-b")])

@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 
 from framework.cli.app import app, package_version
 from framework.cli.console import target_label
-from framework.harness.scenario import load_scenario, resolve, shipped_scenarios
+from framework.harness.sweep.scenario import load_scenario, resolve, shipped_scenarios
 from tests.conftest import CORNELL_BOX, ROOT
 
 runner = CliRunner()
@@ -151,7 +151,7 @@ def test_the_site_renders_in_a_headless_browser(site, tmp_path):
 
 def test_a_scenario_names_a_shipped_scene_and_a_missing_file_is_said_once(tmp_path):
     from framework.core.errors import ConfigError
-    from framework.harness.scenario import load_scenario
+    from framework.harness.sweep.scenario import load_scenario
     scenario = tmp_path / "s.yaml"
     scenario.write_text("scene: cornell_box\naxes: {bins: [16], a_min: [1/4], method: [ar]}\n")
     assert load_scenario(scenario).scene.faces  # the shipped canonical box
@@ -165,7 +165,7 @@ def test_backends_says_in_one_short_line_why_a_gpu_is_absent():
     from typer.testing import CliRunner
 
     from framework.cli.app import app
-    from framework.harness.environment import backend_inventory
+    from framework.harness.measure.environment import backend_inventory
     inventory = backend_inventory()
     reasons = [r for info in inventory.values() if info["available"] for r in info["absent"]]
     for name, info in inventory.items():

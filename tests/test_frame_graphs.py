@@ -19,7 +19,7 @@ from framework.dynamic.frames import frame_camera, frame_graphs
 from framework.flow import frame_graph
 from framework.flow.frame_graph import FrameGraphs
 from framework.flow.recent import Recent
-from framework.harness.animation_file import load_animated_scenario
+from framework.harness.sweep.animation_file import load_animated_scenario
 from tests.conftest import ROOT
 
 CONFIG = LinkConfig(16, 1 / 64, "ar")

@@ -19,11 +19,11 @@ from framework.core.stages import StageGroup
 from framework.core.timing import StageTimer
 from framework.flow import capacity
 from framework.flow.pipeline import create_links, untimed
-from framework.harness.conformance import compare_light, compare_link_creation
-from framework.harness.measure import measure_point
-from framework.harness.repetition import LINK_CREATION
-from framework.harness.runs import light_run, link_creation
-from framework.harness.scenario import Measure
+from framework.harness.gate.conformance import compare_light, compare_link_creation
+from framework.harness.measure.point import measure_point
+from framework.harness.measure.repetition import LINK_CREATION
+from framework.harness.measure.runs import light_run, link_creation
+from framework.harness.sweep.scenario import Measure
 from tests.conftest import backend_device_params, cornell_box
 from tests.fakes import FusedReference
 

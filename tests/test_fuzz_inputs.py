@@ -31,8 +31,8 @@ from typer.testing import CliRunner  # noqa: E402
 from framework.cli.app import app  # noqa: E402
 from framework.core.errors import LinkbenchError  # noqa: E402
 from framework.core.scene import load_scene  # noqa: E402
-from framework.harness.animation_file import load_animated_scenario  # noqa: E402
-from framework.harness.scenario import load_scenario  # noqa: E402
+from framework.harness.sweep.animation_file import load_animated_scenario  # noqa: E402
+from framework.harness.sweep.scenario import load_scenario  # noqa: E402
 from tests.conftest import CORNELL_BOX, ROOT  # noqa: E402
 from tests.test_output_paths import PAIR  # noqa: E402
 

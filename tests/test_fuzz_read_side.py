@@ -22,7 +22,7 @@ hypothesis = pytest.importorskip("hypothesis", reason="hypothesis (the test extr
 from hypothesis import given  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from framework.harness.frame_results import read_results  # noqa: E402
+from framework.harness.results.frames import read_results  # noqa: E402
 from framework.report import compare_runs  # noqa: E402
 from framework.report.load import load  # noqa: E402
 from framework.report.quality_times import read_quality  # noqa: E402

@@ -13,12 +13,12 @@ from framework.core.config import LinkConfig
 from framework.core.errors import ConfigError
 from framework.core.geometry import SceneGeometry
 from framework.core.stages import StageGroup
-from framework.harness import reference_cache
-from framework.harness.measure import measure_point
-from framework.harness.reference_cache import ReferenceResults
-from framework.harness.results import RunDirectory
-from framework.harness.runner import Job, Sweep, Target, plan
-from framework.harness.scenario import Measure, load_scenario
+from framework.harness.gate import reference_cache
+from framework.harness.measure.point import measure_point
+from framework.harness.gate.reference_cache import ReferenceResults
+from framework.harness.results.directory import RunDirectory
+from framework.harness.sweep.runner import Job, Sweep, Target, plan
+from framework.harness.sweep.scenario import Measure, load_scenario
 from tests.conftest import CORNELL_BOX, cornell_box
 from tests.fakes import FusedReference
 

@@ -19,7 +19,7 @@ from typer.testing import CliRunner
 
 from framework.cli.app import app
 from framework.core.errors import ConfigError, LinkbenchError, ResultsError
-from framework.harness import reference_cache
+from framework.harness.gate import reference_cache
 from framework.report.load import load
 from tests.conftest import CORNELL_BOX
 
@@ -199,7 +199,7 @@ def test_a_fifo_in_place_of_a_file_never_hangs(run_dir, victim):
 
 
 def test_a_fifo_frames_json_and_quality_csv_never_hang(run_dir):
-    from framework.harness.frame_results import read_results
+    from framework.harness.results.frames import read_results
     from framework.report.quality_times import read_quality
     frames = run_dir.parent / "frames"
     frames.mkdir()

@@ -19,9 +19,9 @@ from framework.core.errors import ConfigError
 from framework.core.image import camera_rays
 from framework.core.scene import Camera, Face, Scene, load_scene
 from framework.core.yamlfile import LOADERS, MAX_DEPTH, parse_yaml
-from framework.harness.animation_file import load_animated_scenario
-from framework.harness.memory import check_memory, estimate_bytes
-from framework.harness.scenario import load_scenario
+from framework.harness.sweep.animation_file import load_animated_scenario
+from framework.harness.models.memory import check_memory, estimate_bytes
+from framework.harness.sweep.scenario import load_scenario
 from tests.conftest import CORNELL_BOX, ROOT
 
 runner = CliRunner()
@@ -204,7 +204,7 @@ def test_camera_rays_refuse_a_camera_built_in_code(up):
 def test_every_backend_refuses_a_degenerate_camera(backend_device):
     from framework.core.registry import create_backend
     from framework.core.stages import RenderOptions
-    from framework.harness.runs import light_run
+    from framework.harness.measure.runs import light_run
 
     name, device = backend_device
     backend = create_backend(name, device)

@@ -14,7 +14,7 @@ import time
 import pytest
 
 from framework.core.errors import ConfigError, LinkbenchError, ResultsError
-from framework.harness import reference_cache
+from framework.harness.gate import reference_cache
 from tests.conftest import CORNELL_BOX, ROOT
 from tests.test_hostile_files import (  # noqa: F401  (fixtures)
     FAST,
@@ -70,7 +70,7 @@ def test_too_little_free_space_is_refused_before_the_work(tmp_path, monkeypatch)
 
 
 def test_a_file_written_meanwhile_is_never_replaced(tmp_path):
-    from framework.harness.results import write_atomic
+    from framework.harness.results.directory import write_atomic
     target = tmp_path / "same.npz"
     target.write_bytes(b"first")
     with pytest.raises(FileExistsError) as info:
@@ -81,8 +81,8 @@ def test_a_file_written_meanwhile_is_never_replaced(tmp_path):
 
 def test_a_second_writer_of_a_run_gets_one_line_naming_the_holder(run_dir):  # noqa: F811
     holder = subprocess.Popen(
-        [sys.executable, "-c", "import sys; from framework.harness import run_lock; "
-         "run_lock.lock(sys.argv[1]); print('held', flush=True); sys.stdin.read()",
+        [sys.executable, "-c", "import sys; from framework.harness.results import lock; "
+         "lock.lock(sys.argv[1]); print('held', flush=True); sys.stdin.read()",
          str(run_dir)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
         env={**os.environ, "PYTHONPATH": str(ROOT)})
     try:
@@ -107,7 +107,7 @@ def test_quality_report_refuses_a_fifo_before_writing_anything(tmp_path):
 
 # ----- 7: validation gaps ---------------------------------------------------------------------
 def test_push_down_as_a_float_is_refused_by_the_scenario_check(tmp_path):
-    from framework.harness.scenario import load_scenario
+    from framework.harness.sweep.scenario import load_scenario
     path = tmp_path / "s.yaml"
     path.write_text(scenario_text().replace("method: [ar]", "method: [ar], push_down: [1.0]"))
     with pytest.raises(ConfigError) as info:
@@ -116,7 +116,7 @@ def test_push_down_as_a_float_is_refused_by_the_scenario_check(tmp_path):
 
 
 def test_a_missing_scene_file_is_named_not_replaced_by_the_shipped_box(tmp_path):
-    from framework.harness.scenario import load_scenario
+    from framework.harness.sweep.scenario import load_scenario
     path = tmp_path / "s.yaml"
     path.write_text(scenario_text().replace(f"scene: {CORNELL_BOX}", "scene: cornell_box.json"))
     with pytest.raises(ConfigError) as info:
@@ -125,7 +125,7 @@ def test_a_missing_scene_file_is_named_not_replaced_by_the_shipped_box(tmp_path)
 
 
 def test_a_shipped_scene_by_bare_name_still_works(tmp_path):
-    from framework.harness.scenario import load_scenario
+    from framework.harness.sweep.scenario import load_scenario
     path = tmp_path / "s.yaml"
     path.write_text(scenario_text().replace(f"scene: {CORNELL_BOX}", "scene: cornell_box"))
     assert len(load_scenario(path).scene.faces) > 0
@@ -162,7 +162,7 @@ def test_a_huge_scenario_name_is_refused_before_any_work(tmp_path):
 def _cache_roundtrip(tmp_path, tamper):
     import numpy as np
 
-    from framework.harness.reference_cache import cached_arrays
+    from framework.harness.gate.reference_cache import cached_arrays
     path = tmp_path / "key.npz"
     computed = []
 
@@ -192,7 +192,7 @@ def test_a_tampered_reference_cache_is_computed_again(tmp_path, how):
             kept["x"] = kept["x"] + 1
             np.savez(path, **kept)
         elif how == "renamed":
-            from framework.harness.reference_cache import _to_bytes
+            from framework.harness.gate.reference_cache import _to_bytes
             # a valid file of another key, copied under this key's name
             path.write_bytes(_to_bytes("other", {"x": np.arange(5.0) + 1}))
         elif how == "fifo":

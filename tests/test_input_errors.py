@@ -9,7 +9,7 @@ import pytest
 from framework.core.config import LinkConfig, check_bins, parse_amin
 from framework.core.errors import ConfigError
 from framework.core.scene import load_scene
-from framework.harness.scenario import load_scenario
+from framework.harness.sweep.scenario import load_scenario
 from tests.conftest import CORNELL_BOX
 
 GOOD_FACE = "{name: a, origin: [0, 0, 0], u: [1, 0, 0], v: [0, 1, 0], albedo: [0.5, 0.5, 0.5]}"

@@ -1,6 +1,6 @@
 """Every backend's light half against the reference: light fields after 3 bounces and images.
 
-Light fields are compared with framework.harness.conformance.compare_light (exitant and direct light
+Light fields are compared with framework.harness.gate.conformance.compare_light (exitant and direct light
 within 2e-3 of the reference's largest value). Images may differ where a float32 ray lands on
 the other side of a patch edge, so only a small fraction of pixels may differ.
 """
@@ -17,8 +17,8 @@ from framework.core.config import LinkConfig
 from framework.core.randomscene import random_scene
 from framework.core.registry import create_backend
 from framework.core.stages import RenderOptions
-from framework.harness.conformance import Comparison, compare_light, compare_trees
-from framework.harness.runs import LightRun, light_run
+from framework.harness.gate.conformance import Comparison, compare_light, compare_trees
+from framework.harness.measure.runs import LightRun, light_run
 from tests.conftest import cornell_box
 
 BOUNCES = 3

@@ -10,9 +10,9 @@ from backends.reference.refine import CULL
 from framework.core.config import LinkConfig
 from framework.core.geometry import SceneGeometry
 from framework.core.outputs import LightField
-from framework.harness.conformance import Comparison, compare_link_creation
-from framework.harness.measure_light import light_gate, reference_light
-from framework.harness.runs import host_link_creation
+from framework.harness.gate.conformance import Comparison, compare_link_creation
+from framework.harness.measure.light import light_gate, reference_light
+from framework.harness.measure.runs import host_link_creation
 from tests.test_near_ties import TIE, _root, planted, tip_scene
 
 CONFIG = LinkConfig(16, 1 / 16, "ar")

@@ -27,7 +27,7 @@ from framework.core.stages import Capabilities, RenderOptions, StageGroup
 from framework.core.timing import StageTimer
 from framework.core.treeindex import decode
 from framework.flow.transport import bounce, transport
-from framework.harness.runs import link_creation
+from framework.harness.measure.runs import link_creation
 from tests.conftest import CORNELL_BOX, cornell_box
 
 GREY = (0.5, 0.5, 0.5)
@@ -378,7 +378,7 @@ def test_render_of_a_scene_without_links_is_black_but_for_the_light():
     from framework.core.registry import create_backend
     from framework.core.scene import Camera, Face, Light, Scene
     from framework.core.stages import RenderOptions
-    from framework.harness.runs import light_run
+    from framework.harness.measure.runs import light_run
     faces = (Face("a", (0, 0, 0), (1, 0, 0), (0, 1, 0), (0.5, 0.5, 0.5)),
              Face("b", (0, 0, 0), (0, 1, 0), (1, 0, 0), (0.5, 0.5, 0.5)))
     scene = Scene(faces=faces, lights=(Light("l", (0, 0, 2), (0.1, 0, 0), (0, 0.1, 0),

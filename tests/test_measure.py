@@ -15,13 +15,13 @@ from framework.core.errors import ConfigError
 from framework.core.geometry import SceneGeometry
 from framework.core.outputs import LightField
 from framework.core.stages import StageGroup
-from framework.harness.measure import measure_point
-from framework.harness.measure_light import PROBE_RUNS
-from framework.harness.repetition import LINK_CREATION, enough_repeats, relative_iqr, repeat
-from framework.harness.results import RunDirectory
-from framework.harness.runner import Sweep, plan
-from framework.harness.runs import link_creation
-from framework.harness.scenario import Measure, load_scenario
+from framework.harness.measure.point import measure_point
+from framework.harness.measure.light import PROBE_RUNS
+from framework.harness.measure.repetition import LINK_CREATION, enough_repeats, relative_iqr, repeat
+from framework.harness.results.directory import RunDirectory
+from framework.harness.sweep.runner import Sweep, plan
+from framework.harness.measure.runs import link_creation
+from framework.harness.sweep.scenario import Measure, load_scenario
 from tests.conftest import CORNELL_BOX, cornell_box
 
 TINY = LinkConfig(16, 1 / 4, "ar", 0)
@@ -215,8 +215,8 @@ def test_a_failing_light_half_keeps_the_link_creation_rows(tmp_path, monkeypatch
 
 def test_the_sweep_releases_backend_caches_before_every_point(tmp_path, monkeypatch):
     from framework.core.registry import get_backend
-    from framework.harness.runner import Sweep, plan, start_or_resume
-    from framework.harness.scenario import load_scenario
+    from framework.harness.sweep.runner import Sweep, plan, start_or_resume
+    from framework.harness.sweep.scenario import load_scenario
 
     reference = get_backend("reference")
     calls = []

@@ -1,10 +1,10 @@
-"""The gate counts decisions, not links (framework.harness.conformance with geometry).
+"""The gate counts decisions, not links (framework.harness.gate.conformance with geometry).
 
 The scene holds a near-tie by construction: a sender face ("tip") stands below a floor, its
 highest edge ``margin`` above the floor's plane tolerance eps, so the root link tip -> floor is
 kept by the float64 reference while a float32 backend may cull it, with its whole subtree.
 A "backend" result is planted by forcing one oracle decision of the reference and running the
-reference's later stages on the links that follow (``harness.retrace``), as a float32 backend
+reference's later stages on the links that follow (``harness.gate.retrace``), as a float32 backend
 that went the other way would produce them.
 """
 
@@ -21,11 +21,11 @@ from framework.core.config import LinkConfig
 from framework.core.geometry import EPS_RELATIVE_TO_DIAGONAL, SceneGeometry
 from framework.core.outputs import LinkSet
 from framework.core.scene import Face, Light, Scene
-from framework.harness.conformance import HostLinkCreation, compare_link_creation
-from framework.harness.decision_trace import Tracer
-from framework.harness.near_ties import NEAR_TIE_ULPS, ROUNDING_UNIT, evaluate
-from framework.harness.retrace import retrace
-from framework.harness.runs import host_link_creation
+from framework.harness.gate.conformance import HostLinkCreation, compare_link_creation
+from framework.harness.gate.decision_trace import Tracer
+from framework.harness.gate.near_ties import NEAR_TIE_ULPS, ROUNDING_UNIT, evaluate
+from framework.harness.gate.retrace import retrace
+from framework.harness.measure.runs import host_link_creation
 
 GREY = (0.5, 0.5, 0.5)
 TIE = 1e-8        # m above eps: float64 keeps the link, float32 cannot tell

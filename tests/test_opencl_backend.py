@@ -22,7 +22,7 @@ from framework.core.config import LinkConfig
 from framework.core.errors import BackendUnavailableError
 from framework.core.scene import Camera, Face, Scene
 from framework.core.stages import RenderOptions
-from framework.harness.runs import light_run, link_creation
+from framework.harness.measure.runs import light_run, link_creation
 from tests.conftest import cornell_box
 from tests.devices import needs_usable, usable, why_none
 
@@ -266,8 +266,8 @@ def test_float32_bin_search_still_matches_the_reference_on_the_box():
     if not DEVICES:
         pytest.skip(why_none(OpenCLBackend))
     from framework.core.geometry import BinTables
-    from framework.harness.conformance import compare_link_creation
-    from framework.harness.runs import host_link_creation
+    from framework.harness.gate.conformance import compare_link_creation
+    from framework.harness.measure.runs import host_link_creation
 
     config = LinkConfig(64, 1 / 64, "ar")
     _, want = host_link_creation("reference", "cpu", cornell_box(), config)
@@ -330,7 +330,7 @@ def test_scenes_of_one_layout_share_its_arrays_only(backend):
     """A moved scene with the same TREE layout reuses the layout arrays (node ids, roots, ...)
     and gets face records of its own; another configuration uploads its own layout."""
     from framework.core.geometry import SceneGeometry
-    from framework.harness.animation_file import load_animated_scenario
+    from framework.harness.sweep.animation_file import load_animated_scenario
     from tests.conftest import ROOT
 
     animation = load_animated_scenario(ROOT / "scenarios" / "dynamic.yaml").animation

@@ -16,7 +16,7 @@ from backends.opencl.kernels.scan import exclusive_scan
 from framework.core.config import LinkConfig
 from framework.core.geometry import SceneGeometry
 from framework.flow.pipeline import create_links, untimed
-from framework.harness.runs import link_creation
+from framework.harness.measure.runs import link_creation
 from tests.conftest import cornell_box
 from tests.devices import usable, why_none
 

@@ -14,7 +14,7 @@ from backends.opencl import OpenCLBackend
 from backends.opencl.kernels import scan
 from framework.core.config import LinkConfig
 from framework.core.errors import ConfigError
-from framework.harness.runs import link_creation
+from framework.harness.measure.runs import link_creation
 from tests.conftest import cornell_box
 from tests.devices import usable, why_none
 

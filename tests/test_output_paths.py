@@ -22,7 +22,7 @@ from framework.core.atomic import (OutputExistsError, check_output_directory, ch
                                    write_file)
 from framework.core.errors import ConfigError
 from framework.dynamic.movie import MIN_GIF_FPS
-from framework.harness.results import MAX_NAME, safe_name
+from framework.harness.results.directory import MAX_NAME, safe_name
 
 runner = CliRunner()
 # Two faces that see each other and one behind both (no links): links in milliseconds.
@@ -131,7 +131,7 @@ def test_animated_name_stays_one_component_of_the_run_id(tmp_path, scene, monkey
                                                          "stages.csv"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "animated.yaml", "pair.yaml"]
     from framework.cli.commands.animate import run_id
-    from framework.harness.animation_file import load_animated_scenario
+    from framework.harness.sweep.animation_file import load_animated_scenario
     name = run_id(load_animated_scenario(path), "reference", "cpu")
     assert name.startswith("_.._.._x-reference-cpu-") and "/" not in name
 
@@ -216,7 +216,7 @@ def test_output_directories_must_be_directories(tmp_path):
 
 
 def test_run_out_file_is_refused_before_the_work(tmp_path, scene, monkeypatch):
-    monkeypatch.setattr("framework.harness.runner.measure_point", _reached)
+    monkeypatch.setattr("framework.harness.sweep.runner.measure_point", _reached)
     (tmp_path / "file").write_text("x")
     result = runner.invoke(app, ["run", str(_scenario(tmp_path, scene, "x")), "--out",
                                  str(tmp_path / "file")])

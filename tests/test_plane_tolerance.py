@@ -21,8 +21,8 @@ from framework.core.config import LinkConfig
 from framework.core.errors import ScaleWarning
 from framework.core.geometry import EPS_RELATIVE_TO_DIAGONAL, SceneGeometry, face_arrays
 from framework.core.scene import Face, Scene
-from framework.harness.conformance import compare_link_creation
-from framework.harness.runs import host_link_creation
+from framework.harness.gate.conformance import compare_link_creation
+from framework.harness.measure.runs import host_link_creation
 from tests.conftest import cornell_box
 
 FAR = 1e5           # m

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from framework.harness import environment as env
+from framework.harness.measure import environment as env
 
 ROOT = Path(__file__).resolve().parents[1]
 GIT = shutil.which("git")
@@ -52,7 +52,7 @@ def test_a_copy_inside_another_repository_records_unknown(tmp_path, monkeypatch)
     copy = _copy_of_the_tree(repo)
     assert env.git_commit(copy) == "unknown"
     # the same through the copy's own module, as a run from that copy records it
-    code = "from framework.harness.environment import git_commit; print(git_commit())"
+    code = "from framework.harness.measure.environment import git_commit; print(git_commit())"
     child = {k: v for k, v in os.environ.items() if k != "LINKBENCH_COMMIT"}
     child["PYTHONPATH"] = str(copy)
     out = subprocess.run([sys.executable, "-c", code], cwd=copy, env=child,
@@ -128,7 +128,7 @@ def test_the_manifest_records_every_backend_plugin(tmp_path, monkeypatch):
     packages = env._packages(plugins)
     assert packages["linkbench-fake-plugin"] == "4.5.6"
     assert set(env.PACKAGES) <= set(packages)
-    monkeypatch.setattr(env, "backend_inventory", dict)  # the registry's cache stays untouched
+    monkeypatch.setattr(env, "backend_inventory", lambda names=None: {})  # registry cache untouched
     manifest = env.environment()
     assert manifest["backend_plugins"]["fakebe"]["version"] == "4.5.6"
     assert manifest["packages"]["linkbench-fake-plugin"] == "4.5.6"

@@ -17,8 +17,8 @@ from framework.core.config import LinkConfig
 from framework.core.geometry import SceneGeometry
 from framework.core.image import first_hits
 from framework.core.scene import Camera, Scene, load_scene
-from framework.harness.quality import QualitySettings, run_configuration
-from framework.harness.quality_metrics import block_means, compare_images
+from framework.harness.quality.points import QualitySettings, run_configuration
+from framework.harness.quality.metrics import block_means, compare_images
 
 BOX = Path(__file__).resolve().parent.parent / "scenarios" / "scenes" / "cornell_box.yaml"
 HAS_MITSUBA = importlib.util.find_spec("mitsuba") is not None
@@ -81,7 +81,7 @@ def test_closed_box_furnace_against_its_analytic_answer(method, config, limit):
 
 @needs_mitsuba
 def test_path_traced_furnace_follows_the_series_of_its_depth():
-    from framework.harness.pathtraced import render_mitsuba
+    from framework.harness.quality.pathtraced import render_mitsuba
 
     scene = _furnace()
     camera = dataclasses.replace(INSIDE, width=8, height=8)
@@ -94,7 +94,7 @@ def test_path_traced_furnace_follows_the_series_of_its_depth():
 def test_path_tracer_sees_what_linkbench_sees():
     """Camera convention: the pixels where the path tracer shows the light are those whose
     centre linkbench's rays send to the light (the front wall, seen from behind, is clipped)."""
-    from framework.harness.pathtraced import render_mitsuba
+    from framework.harness.quality.pathtraced import render_mitsuba
 
     scene = load_scene(BOX)
     camera = dataclasses.replace(scene.camera, width=32, height=32)
@@ -126,7 +126,7 @@ def test_quality_command_on_a_tiny_scene(tmp_path, monkeypatch):
 
 
 def test_quality_command_says_how_to_install_mitsuba(monkeypatch):
-    import framework.harness.pathtraced as pathtraced
+    import framework.harness.quality.pathtraced as pathtraced
 
     def missing(name: str):
         raise ModuleNotFoundError(f"No module named {name!r}", name=name)

@@ -8,7 +8,7 @@ from framework.core.config import LinkConfig
 from framework.core.geometry import SceneGeometry
 from framework.core.randomscene import random_scene
 from framework.core.treeindex import decode
-from framework.harness.runs import host_link_creation
+from framework.harness.measure.runs import host_link_creation
 from tests.conftest import cornell_box
 from tests.recursive import recursive_links
 

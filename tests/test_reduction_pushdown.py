@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from framework.core.config import LinkConfig
-from framework.harness.runs import host_link_creation
+from framework.harness.measure.runs import host_link_creation
 from tests.conftest import cornell_box
 
 

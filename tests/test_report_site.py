@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 
 from framework.cli.app import app
 from framework.core.errors import ConfigError, ResultsError
-from framework.harness.scenario import shipped_scenarios
+from framework.harness.sweep.scenario import shipped_scenarios
 from tests.conftest import CORNELL_BOX
 
 runner = CliRunner()

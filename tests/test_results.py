@@ -7,7 +7,7 @@ import json
 import pytest
 
 from framework.core.errors import ResultsError
-from framework.harness.results import SCHEMA_VERSION, RunDirectory, write_atomic
+from framework.harness.results.directory import SCHEMA_VERSION, RunDirectory, write_atomic
 
 
 def test_write_atomic_refuses_to_overwrite(tmp_path):
@@ -43,8 +43,8 @@ def test_malformed_results_give_clear_errors(tmp_path):
 
 
 def test_a_run_of_the_previous_schema_is_read_but_not_resumed(tmp_path):
-    from framework.harness.records import SUMMARY_TYPES
-    from framework.harness.results import SUMMARY_COLUMNS, summary_columns
+    from framework.harness.results.records import SUMMARY_TYPES
+    from framework.harness.results.directory import SUMMARY_COLUMNS, summary_columns
 
     run = RunDirectory(tmp_path / "run")
     run.create({"run_id": "r"})

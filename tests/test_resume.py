@@ -12,8 +12,8 @@ from typer.testing import CliRunner
 from framework.cli.app import app
 from framework.cli.commands.run import INTERRUPTED, resume_command
 from framework.core.errors import ResultsError
-from framework.harness import reference_cache
-from framework.harness.results import RunDirectory
+from framework.harness.gate import reference_cache
+from framework.harness.results.directory import RunDirectory
 from tests.conftest import CORNELL_BOX
 
 runner = CliRunner()
@@ -91,7 +91,7 @@ def test_added_points_are_accepted_with_add_points_and_recorded(tmp_path):
 
 
 def test_ctrl_c_writes_what_finished_and_prints_the_resume_command(tmp_path, monkeypatch):
-    from framework.harness.runner import Sweep
+    from framework.harness.sweep.runner import Sweep
     original = Sweep.run_job
     calls = []
 

@@ -14,7 +14,7 @@ from framework.core.stages import StageGroup
 from framework.flow.capacity import CapacityPlan, ReplayStatus
 from framework.flow.schedule import (STEPS, DeferredScheduledPlan, Lowering, ScheduledPlan, Step,
                                      link_creation_schedule, refinement_schedule, scheduled_plan)
-from framework.harness.runs import link_creation
+from framework.harness.measure.runs import link_creation
 from tests.conftest import backend_device_params, cornell_box
 
 CAPACITIES = CapacityPlan(rounds=(240, 900, 300), links=2000, pushed=(3000, 5000), patches=700,

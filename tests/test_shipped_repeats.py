@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from framework.harness.scenario import load_scenario, resolve
+from framework.harness.sweep.scenario import load_scenario, resolve
 from framework.report.compare import ALPHA
 from framework.report.significance import repetitions_needed, smallest_p
 

@@ -48,7 +48,7 @@ def test_a_sweep_of_good_points_exits_0(tmp_path, monkeypatch):
 
 
 def test_failed_points_exit_1_with_a_summary_and_the_tables(tmp_path, monkeypatch, capsys):
-    import framework.harness.runner as runner_module
+    import framework.harness.sweep.runner as runner_module
 
     measure = runner_module.measure_point
 

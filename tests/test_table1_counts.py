@@ -8,7 +8,7 @@ from __future__ import annotations
 import pytest
 
 from framework.core.config import LinkConfig
-from framework.harness.runs import host_link_creation
+from framework.harness.measure.runs import host_link_creation
 from framework.report.paper import paper_row
 from tests.conftest import cornell_box
 

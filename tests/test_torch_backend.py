@@ -29,8 +29,8 @@ from framework.core.outputs import RecodedLinks
 from framework.core.randomscene import random_scene
 from framework.core.stages import StageGroup
 from framework.flow.pipeline import select_fused
-from framework.harness.conformance import HostLinkCreation
-from framework.harness.runs import light_run, link_creation
+from framework.harness.gate.conformance import HostLinkCreation
+from framework.harness.measure.runs import light_run, link_creation
 from tests.conftest import cornell_box
 
 CORNER_U = np.array([-1.0, 1.0, 1.0, -1.0])
@@ -338,7 +338,7 @@ def test_a_replay_copies_only_what_moves_with_the_faces():
     does not copy (``upload.refresh``, the posed buffer) is the layout's own tensor in both,
     and the posed ones differ."""
     from backends.torch.scene_upload import Uploads
-    from framework.harness.animation_file import load_animated_scenario
+    from framework.harness.sweep.animation_file import load_animated_scenario
     from tests.conftest import ROOT
 
     scenario = load_animated_scenario(ROOT / "scenarios/dynamic.yaml")
@@ -361,7 +361,7 @@ def test_a_moving_scene_replays_one_plan_with_the_staged_links():
     the plan (refreshed with the new pose) and gives each pose's staged link set and tree."""
     from framework.core.timing import StageTimer
     from framework.flow.pipeline import create_links
-    from framework.harness.animation_file import load_animated_scenario
+    from framework.harness.sweep.animation_file import load_animated_scenario
     from tests.conftest import ROOT
 
     backend = TorchBackend("cpu")
@@ -382,7 +382,7 @@ def test_a_moving_scene_replays_one_plan_with_the_staged_links():
 
 def _dynamic_frames(backend, frames: int, config: LinkConfig, bounces: int = 2):
     from framework.dynamic.frames import frame_camera, run_frames
-    from framework.harness.animation_file import load_animated_scenario
+    from framework.harness.sweep.animation_file import load_animated_scenario
     from tests.conftest import ROOT
 
     loaded = load_animated_scenario(ROOT / "scenarios" / "dynamic.yaml", frames=frames)

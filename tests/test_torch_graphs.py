@@ -19,8 +19,8 @@ from backends.torch import device_graphs as graphs
 from framework.core.config import LinkConfig
 from framework.core.stages import RenderOptions, StageGroup
 from framework.dynamic.frames import frame_camera, run_frames
-from framework.harness.animation_file import load_animated_scenario
-from framework.harness.runs import light_run
+from framework.harness.sweep.animation_file import load_animated_scenario
+from framework.harness.measure.runs import light_run
 from tests.conftest import ROOT, cornell_box
 
 

@@ -74,7 +74,7 @@ def _check_planned(case) -> str:
     from backends.torch import kernels
     from framework.core.config import LinkConfig
     from framework.core.randomscene import random_scene
-    from framework.harness.runs import link_creation
+    from framework.harness.measure.runs import link_creation
     from tests.conftest import cornell_box
 
     scene, bins, a_min, method, push_down = case

@@ -23,7 +23,7 @@ from framework.core.registry import create_backend
 from framework.core.timing import StageTimer
 from framework.core.treeindex import decode
 from framework.flow.pipeline import create_links
-from framework.harness.animation_file import load_animated_scenario
+from framework.harness.sweep.animation_file import load_animated_scenario
 from tests.conftest import ROOT
 
 CPU = torch.device("cpu")

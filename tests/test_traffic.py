@@ -1,6 +1,6 @@
-"""The bounce traffic model (``framework.harness.traffic``), by hand on tiny trees."""
+"""The bounce traffic model (``framework.harness.models.traffic``), by hand on tiny trees."""
 
-from framework.harness.traffic import bounce_bytes
+from framework.harness.models.traffic import bounce_bytes
 
 
 def test_one_leaf_patch_ar():
@@ -21,7 +21,7 @@ def test_one_split_face_iv_float4():
 
 
 def test_link_creation_bytes_by_hand():
-    from framework.harness.traffic import link_creation_bytes
+    from framework.harness.models.traffic import link_creation_bytes
 
     # rounds of 10 and 4 queued links; 6 final links; TREE of 20 nodes, NP 5; AR.
     moved = link_creation_bytes([10, 4], refined_links=6, tree_size=20, num_patches=5,

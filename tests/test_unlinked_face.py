@@ -9,7 +9,7 @@ import pytest
 from framework.core.config import LinkConfig
 from framework.core.registry import create_backend
 from framework.core.scene import scene_from_dict
-from framework.harness.runs import light_run
+from framework.harness.measure.runs import light_run
 
 # Face a looks at the light only; face b lies behind a's plane, facing away from a, so the pair
 # is culled both ways and neither face has a link.

@@ -23,8 +23,8 @@ from framework.core.scene import Scene
 from framework.core.stages import StageGroup
 from framework.flow.capacity import SLACK, CapacityPlan, round_capacities
 from framework.flow.schedule import link_creation_build, refinement_build
-from framework.harness.conformance import compare_link_creation
-from framework.harness.runs import link_creation
+from framework.harness.gate.conformance import compare_link_creation
+from framework.harness.measure.runs import link_creation
 from tests.conftest import cornell_box
 from tests.devices import usable
 
@@ -240,7 +240,7 @@ def test_refinement_plan_is_sized_from_the_staged_rounds():
 def test_a_moving_scene_replays_the_plan_of_its_first_frame():
     """The dynamic box gains a ninth, larger tail of rounds at t = 1 s (the block nears a
     wall); the planned capacities absorb it without a rebuild."""
-    from framework.harness.animation_file import load_animated_scenario
+    from framework.harness.sweep.animation_file import load_animated_scenario
 
     scenario = load_animated_scenario("scenarios/dynamic.yaml")
     backend = WarpBackend("cpu")
@@ -260,7 +260,7 @@ def test_the_frames_of_a_moving_scene_share_one_bounce_graph(monkeypatch):
     on CUDA, one captured graph for the whole animation."""
     from backends.warp import fast
     from framework.dynamic.frames import frame_camera, run_frames
-    from framework.harness.animation_file import load_animated_scenario
+    from framework.harness.sweep.animation_file import load_animated_scenario
     from tests.conftest import ROOT
 
     keys = []

@@ -20,7 +20,7 @@ from framework.core.config import LinkConfig
 from framework.core.geometry import SceneGeometry
 from framework.core.stages import StageGroup
 from framework.dynamic.frames import frame_camera, run_frames
-from framework.harness.animation_file import load_animated_scenario
+from framework.harness.sweep.animation_file import load_animated_scenario
 from tests.conftest import ROOT
 from tests.devices import usable
 

@@ -21,8 +21,8 @@ from framework.core.config import LinkConfig
 from framework.core.errors import ConfigError
 from framework.core.randomscene import random_scene
 from framework.core.stages import StageGroup
-from framework.harness.conformance import Comparison, compare_light, compare_link_creation
-from framework.harness.runs import light_run, link_creation
+from framework.harness.gate.conformance import Comparison, compare_light, compare_link_creation
+from framework.harness.measure.runs import light_run, link_creation
 from tests.conftest import cornell_box
 from tests.devices import usable
 

@@ -27,8 +27,8 @@ from framework.core.config import LinkConfig
 from framework.core.errors import ConfigError
 from framework.core.randomscene import random_scene
 from framework.core.stages import StageGroup
-from framework.harness.conformance import compare_link_creation
-from framework.harness.runs import link_creation
+from framework.harness.gate.conformance import compare_link_creation
+from framework.harness.measure.runs import link_creation
 from tests.conftest import cornell_box
 from tests.devices import usable
 

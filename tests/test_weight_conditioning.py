@@ -11,9 +11,9 @@ import numpy as np
 from framework.core.config import LinkConfig
 from framework.core.geometry import SceneGeometry
 from framework.core.randomscene import random_scene
-from framework.harness.conformance import FORM_FACTOR_ATOL, WEIGHT_RTOL, compare_link_creation
-from framework.harness.runs import host_link_creation
-from framework.harness.weight_conditioning import float32_spread
+from framework.harness.gate.conformance import FORM_FACTOR_ATOL, WEIGHT_RTOL, compare_link_creation
+from framework.harness.measure.runs import host_link_creation
+from framework.harness.gate.weight_conditioning import float32_spread
 from tests.conftest import cornell_box
 
 CONFIG = LinkConfig(16, 1 / 64, "ar")

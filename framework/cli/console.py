@@ -8,7 +8,7 @@ from rich import box
 from rich.table import Table
 
 from framework.core.stages import target_label
-from framework.harness.repetition import LINK_CREATION
+from framework.harness.measure.repetition import LINK_CREATION
 from framework.report.paper import paper_row
 from framework.report.stats import MODE_PREFERENCE
 

@@ -133,7 +133,7 @@ class Backend(abc.ABC):
     name: ClassVar[str]
     capabilities: ClassVar[Capabilities] = Capabilities()
     # Bytes of one bin's light in the backend's layout (12: three float32, 16: a float4). With
-    # it the harness models a bounce's traffic (``framework.harness.traffic``) where ``bytes_moved``
+    # it the harness models a bounce's traffic (``framework.harness.models.traffic``) where ``bytes_moved``
     # gives none; None: no model.
     light_bin_bytes: ClassVar[int | None] = None
 

@@ -2,7 +2,7 @@
 
 A switch is a ``LINKBENCH_*`` variable with a fixed set of values; unset or empty, each device
 kind has its own default (the form that has been gated and measured there). Every run records
-the switches that were set (``framework.harness.environment``) and reports name them, so a
+the switches that were set (``framework.harness.measure.environment``) and reports name them, so a
 figure can be traced to the code that made it.
 """
 

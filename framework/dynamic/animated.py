@@ -1,5 +1,5 @@
 """An animated scenario as the dynamic-scene flow uses it: the motion, one configuration, the
-number of bounces and how frames are rendered. ``framework.harness.animation_file`` reads it from
+number of bounces and how frames are rendered. ``framework.harness.sweep.animation_file`` reads it from
 YAML; ``framework.dynamic.figure7`` builds one in code."""
 
 from __future__ import annotations

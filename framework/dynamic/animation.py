@@ -4,7 +4,7 @@ A group's motion is a *track*: keyframes (time -> translation and rotation about
 pivot, interpolated linearly) or a simple path (``orbit``, ``linear``, ``spin``). ``frame(t)``
 gives an immutable Scene per time; every frame is then processed from scratch (links, tree, direct
 light, bounces, render), which is what makes the scene fully dynamic. The file format is parsed
-by ``framework.harness.animation_file``.
+by ``framework.harness.sweep.animation_file``.
 """
 
 from __future__ import annotations

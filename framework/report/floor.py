@@ -1,13 +1,13 @@
 """How far each link-creation stage is from the bandwidth floor: the bytes the stage must move
-(``framework.harness.traffic.link_creation_bytes``, from the run's queue lengths and counts) over the
+(``framework.harness.models.traffic.link_creation_bytes``, from the run's queue lengths and counts) over the
 device's measured copy bandwidth, beside the measured time, at Table 2's point."""
 
 from __future__ import annotations
 
 import pandas as pd
 
-from framework.harness.repetition import LINK_CREATION
-from framework.harness.traffic import link_creation_bytes
+from framework.harness.measure.repetition import LINK_CREATION
+from framework.harness.models.traffic import link_creation_bytes
 from framework.report.load import Measurements
 from framework.report.stats import stage_stats
 from framework.report.table2 import METHODS, stage_stats_of
@@ -81,7 +81,8 @@ def floor_table(m: Measurements) -> Table:
         if not frame.empty:
             blocks.append(Block(backend, device, frame))
     notes = ["MB: what the stage must read plus write, one pass per kernel "
-             "(framework/harness/traffic.py, from the run's queue lengths and counts); floor ms: MB over "
+             "(framework/harness/models/traffic.py, from the run's queue lengths and counts); "
+             "floor ms: MB over "
              "the device's measured copy bandwidth (read + write); x floor: measured over floor. "
              "Staged-mode medians, at Table 2's point; the fast-mode row is the whole link "
              "creation. Only runs that recorded queue lengths (staged mode, results schema 3) "

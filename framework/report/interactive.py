@@ -34,7 +34,7 @@ window.linkbenchPlotly.then(Plotly => {
 @dataclass(frozen=True)
 class FrameRun:
     """One ``linkbench animate`` results directory: its summary and frames table
-    (``framework.harness.frame_results.read_results``)."""
+    (``framework.harness.results.frames.read_results``)."""
 
     summary: dict
     frames: pd.DataFrame

@@ -1,7 +1,7 @@
 """Reading measurements for reports: a run directory or a pytest-benchmark JSON file.
 
 Both become one ``Measurements``: the tidy timing rows and per-point summaries of
-``framework.harness.results``, metadata for report headers, and what is missing or failed.
+``framework.harness.results.directory``, metadata for report headers, and what is missing or failed.
 
 A run measured on several hosts (``linkbench run --cluster``) names each device with its host
 (``cuda:0@gpu-a``, ``host_labelled``), so that every table, chart and comparison keeps the hosts
@@ -21,10 +21,10 @@ from framework.core.config import LinkConfig
 from framework.core.errors import ConfigError, ResultsError
 from framework.core.safe_read import load_json
 from framework.core.stages import key_label, target_label
-from framework.harness.device_state import describe
-from framework.harness.results import ROW_COLUMNS, SUMMARY_COLUMNS, RunDirectory
-from framework.harness.scenario import Point, expand_axes
-from framework.harness.schema import (
+from framework.harness.measure.device_state import describe
+from framework.harness.results.directory import ROW_COLUMNS, SUMMARY_COLUMNS, RunDirectory
+from framework.harness.sweep.scenario import Point, expand_axes
+from framework.harness.results.schema import (
     INT,
     NUMBER,
     TEXT,
@@ -62,7 +62,7 @@ class Measurements:
     Attributes:
         source: the run directory or JSON file read.
         meta: run id, date, command, machine, versions, commit, measure settings (strings).
-        rows: tidy timing rows (``framework.harness.results.ROW_COLUMNS``).
+        rows: tidy timing rows (``framework.harness.results.directory.ROW_COLUMNS``).
         summaries: one row per point x backend x device (``SUMMARY_COLUMNS``).
         missing: planned point x backend x device that have no point file (interrupted run).
         context: what a fair comparison needs to match (``compare_context.run_context``).

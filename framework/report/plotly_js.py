@@ -14,7 +14,7 @@ import base64
 import gzip
 from pathlib import Path
 
-from framework.harness.results import write_atomic
+from framework.harness.results.directory import write_atomic
 
 SHARED_NAME = "plotly.gz.js"
 _VARIABLE = "LINKBENCH_PLOTLY_GZ"

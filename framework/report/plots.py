@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 
 from framework.core.stages import target_label
-from framework.harness.results import write_atomic
+from framework.harness.results.directory import write_atomic
 from framework.report.load import Measurements
 from framework.report.paper import is_table2_config, paper_row, table2_ms
 from framework.report.render import significant

@@ -1,6 +1,6 @@
 """The quality report: error against link-creation and frame time, a table and a Pareto plot.
 
-Input is the list of ``harness.quality.QualityPoint``; output a markdown table (one row per
+Input is the list of ``harness.quality.points.QualityPoint``; output a markdown table (one row per
 configuration and bounce count, Pareto-optimal rows marked), a CSV, a two-panel PNG (error
 against link-creation time and against frame time, log time axis; the paper's configurations,
 Table 1's bins x A_min without push-down, ringed) and signed error images of the paper's
@@ -21,9 +21,9 @@ from PIL import Image  # noqa: E402
 
 from framework.core.atomic import check_output_file  # noqa: E402
 from framework.core.config import format_amin  # noqa: E402
-from framework.harness.quality import QualityPoint  # noqa: E402
-from framework.harness.quality_metrics import error_pixels  # noqa: E402
-from framework.harness.results import write_atomic  # noqa: E402
+from framework.harness.quality.points import QualityPoint  # noqa: E402
+from framework.harness.quality.metrics import error_pixels  # noqa: E402
+from framework.harness.results.directory import write_atomic  # noqa: E402
 
 PAPER_BINS = (64, 256)
 PAPER_AMIN = (1 / 16, 1 / 64, 1 / 256, 1 / 1024)

@@ -9,7 +9,7 @@ from typing import Callable
 import pandas as pd
 
 from framework.core.errors import ConfigError
-from framework.harness.results import write_atomic
+from framework.harness.results.directory import write_atomic
 from framework.report import interactive, plots
 from framework.report.floor import floor_table
 from framework.report.load import Measurements, by_card

@@ -2,7 +2,7 @@
 
 Per point x backend x device x mode x stage: n, median, min, quartiles, IQR and relative IQR of
 the measured repetitions (phase ``measure``; quartiles by linear interpolation, the same as
-``framework.harness.repetition.relative_iqr``). Derived per point: links per second, bytes per link,
+``framework.harness.measure.repetition.relative_iqr``). Derived per point: links per second, bytes per link,
 achieved bandwidth and the roofline ratio against the device's measured copy bandwidth.
 """
 
@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from framework.harness.repetition import LINK_CREATION
+from framework.harness.measure.repetition import LINK_CREATION
 
 POINT_KEYS = ["point", "bins", "a_min", "a_min_label", "method", "push_down", "backend", "device"]
 STAT_KEYS = POINT_KEYS + ["mode", "stage"]

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from framework.core.stages import target_label
-from framework.harness.repetition import LINK_CREATION
+from framework.harness.measure.repetition import LINK_CREATION
 from framework.report.load import Measurements, several_hosts
 from framework.report.paper import PAPER_CARD, paper_row
 from framework.report.stats import derived, preferred_mode, stage_stats

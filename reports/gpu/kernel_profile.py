@@ -36,7 +36,7 @@ from framework.core.scene import load_scene  # noqa: E402
 from framework.core.stages import RenderOptions, StageGroup  # noqa: E402
 from framework.dynamic.frames import frame_camera  # noqa: E402
 from framework.flow.pipeline import create_links, untimed  # noqa: E402
-from framework.harness.animation_file import load_animated_scenario  # noqa: E402
+from framework.harness.sweep.animation_file import load_animated_scenario  # noqa: E402
 
 REPS = 10
 TOP = 12

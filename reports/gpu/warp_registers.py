@@ -32,7 +32,7 @@ from backends.warp.kernels import reduce as kv  # noqa: E402
 from framework.core.config import LinkConfig  # noqa: E402
 from framework.core.scene import load_scene  # noqa: E402
 from framework.core.stages import StageGroup  # noqa: E402
-from framework.harness.runs import link_creation  # noqa: E402
+from framework.harness.measure.runs import link_creation  # noqa: E402
 
 CAPS = [None, 128, 96, 80, 64]
 BLOCKS = [256, 128, 64, 32]

@@ -20,7 +20,7 @@ import pytest
 from framework.core.registry import create_backend
 from framework.dynamic.frames import PHASES, FrameResult, frame_camera, prepare_ms, render_frame
 from framework.flow.pipeline import MODES
-from framework.harness.animation_file import load_animated_scenario
+from framework.harness.sweep.animation_file import load_animated_scenario
 from tests.conftest import ROOT
 
 DYNAMIC = ROOT / "scenarios" / "dynamic.yaml"

@@ -26,8 +26,8 @@ from framework.core.config import LinkConfig
 from framework.core.errors import ScaleWarning
 from framework.core.geometry import SceneGeometry
 from framework.core.randomscene import random_scene
-from framework.harness.conformance import compare_link_creation
-from framework.harness.runs import host_link_creation
+from framework.harness.gate.conformance import compare_link_creation
+from framework.harness.measure.runs import host_link_creation
 from tests.conftest import backend_device_params
 
 FLOAT32_ON_CPU = {("warp", "cpu"), ("opencl", "opencl:pocl"), ("torch", "cpu")}

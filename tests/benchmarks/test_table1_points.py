@@ -5,8 +5,8 @@ Skipped by the default ``pytest`` run (``--benchmark-skip`` in pyproject). Run i
     pytest tests/benchmarks --benchmark-only --benchmark-json benchmarks.json
     linkbench report benchmarks.json --table 1
 
-Each benchmark times the harness's own unit of work (``framework.harness.measure.run_link_creation``,
-``framework.harness.measure_light.run_transport``: the backend's clock, synchronised), and stores the
+Each benchmark times the harness's own unit of work (``framework.harness.measure.point.run_link_creation``,
+``framework.harness.measure.light.run_transport``: the backend's clock, synchronised), and stores the
 harness-clock time of every stage per round in ``extra_info["stage_ms"]`` together with the
 point and its counts, which is what ``linkbench report`` reads.
 """
@@ -19,11 +19,11 @@ from framework.core.config import LinkConfig, format_amin, parse_amin
 from framework.core.geometry import BinTables, SceneGeometry
 from framework.core.registry import create_backend, get_backend
 from framework.flow.pipeline import MODES, LinkCreation
-from framework.harness.conformance import compare_link_creation
-from framework.harness.measure import host_copies, run_link_creation
-from framework.harness.measure_light import iteration_stage, run_transport
-from framework.harness.runs import link_creation
-from framework.harness.scenario import Point
+from framework.harness.gate.conformance import compare_link_creation
+from framework.harness.measure.point import host_copies, run_link_creation
+from framework.harness.measure.light import iteration_stage, run_transport
+from framework.harness.measure.runs import link_creation
+from framework.harness.sweep.scenario import Point
 from tests.conftest import cornell_box
 
 ROUNDS = 5

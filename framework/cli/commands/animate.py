@@ -40,9 +40,9 @@ from framework.dynamic.frames import (FRAME_GRAPH, POSING, FrameResult, device_p
                                      frame_camera, frame_graphs, prepare_ms, run_frames)
 from framework.dynamic.movie import check_encoder, write_movie
 from framework.flow.pipeline import MODES
-from framework.harness.animation_file import load_animated_scenario
-from framework.harness.environment import environment
-from framework.harness.frame_results import (
+from framework.harness.sweep.animation_file import load_animated_scenario
+from framework.harness.measure.environment import environment
+from framework.harness.results.frames import (
     context_of,
     frame_rows,
     refuse_existing,
@@ -50,9 +50,9 @@ from framework.harness.frame_results import (
     summarize,
     write_results,
 )
-from framework.harness.memory import check_memory
-from framework.harness.results import safe_name
-from framework.harness.scenario import resolve
+from framework.harness.models.memory import check_memory
+from framework.harness.results.directory import safe_name
+from framework.harness.sweep.scenario import resolve
 
 FramesOpt = Annotated[Optional[int], typer.Option("--frames", min=1, help="Frames over one "
                                                   "loop (default: the file's).")]

@@ -6,7 +6,7 @@ import typer
 from rich.table import Table
 
 from framework.cli.console import make_console
-from framework.harness.environment import backend_inventory
+from framework.harness.measure.environment import backend_inventory
 
 
 def backends() -> None:

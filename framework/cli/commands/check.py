@@ -1,6 +1,6 @@
 """``linkbench check BACKEND``: the conformance gate of an installed backend, without a clone.
 
-Runs ``framework.harness.check`` (every device of the backend, the canonical box and random
+Runs ``framework.harness.gate.check`` (every device of the backend, the canonical box and random
 scenes, AR and IV with push-down, staged and fused, link creation and light against the
 reference), prints one row per case and exits 1 if any case fails: what a plugin's author runs
 before publishing it.
@@ -12,7 +12,7 @@ import typer
 from rich.table import Table
 
 from framework.cli.console import make_console
-from framework.harness.check import check_backend
+from framework.harness.gate.check import check_backend
 
 
 def check(backend: str = typer.Argument(..., help="A registered backend's name."),

@@ -35,8 +35,8 @@ from framework.core.registry import create_backend, get_backend, pick_device
 from framework.core.scene import Camera, Scene, check_camera, check_image_size, is_number, load_scene, vector3
 from framework.core.stages import Backend, RenderOptions, target_label
 from framework.core.treeindex import decode
-from framework.harness.memory import check_memory
-from framework.harness.runs import LightRun, light_run
+from framework.harness.models.memory import check_memory
+from framework.harness.measure.runs import LightRun, light_run
 
 SOLVE_ARRAYS = {
     "key": "(NLf,) int64 global TREE index of each compact leaf",
@@ -67,12 +67,12 @@ DEFAULT_MEMORY_LIMIT_GB = 8.0
 
 
 def load_scene_or_scenario(path: Path) -> Scene:
-    """The scene of a scene file or of a scenario file (``framework.harness.scenario``); plain scene
+    """The scene of a scene file or of a scenario file (``framework.harness.sweep.scenario``); plain scene
     files only while that module is not installed."""
     try:
-        scenario = importlib.import_module("framework.harness.scenario")
+        scenario = importlib.import_module("framework.harness.sweep.scenario")
     except ModuleNotFoundError as error:
-        if error.name != "framework.harness.scenario":
+        if error.name != "framework.harness.sweep.scenario":
             raise
         return load_scene(path)
     return scenario.load_scene_or_scenario(path)

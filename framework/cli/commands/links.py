@@ -14,10 +14,10 @@ from framework.core.errors import ConfigError
 from framework.core.geometry import SceneGeometry
 from framework.core.registry import get_backend, pick_device
 from framework.core.stages import target_label
-from framework.harness.export import link_arrays, write_npz
-from framework.harness.memory import check_memory
-from framework.harness.runs import host_link_creation
-from framework.harness.scenario import load_scene_or_scenario
+from framework.harness.results.export import link_arrays, write_npz
+from framework.harness.models.memory import check_memory
+from framework.harness.measure.runs import host_link_creation
+from framework.harness.sweep.scenario import load_scene_or_scenario
 
 
 def config_from_options(bins: int, amin: str, method: str, push_down: int) -> LinkConfig:

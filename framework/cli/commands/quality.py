@@ -1,8 +1,8 @@
 """``linkbench quality``: each configuration's image against a path-traced reference, with times.
 
 The reference is Mitsuba 3 (``scalar_rgb``, the optional extra ``linkbench[quality]``), rendered
-once per scene, camera, size, samples and depth and cached (``harness.pathtraced``). The
-metrics are ``harness.quality_metrics``'s; ``--out DIR`` writes the report of
+once per scene, camera, size, samples and depth and cached (``harness.quality.pathtraced``). The
+metrics are ``harness.quality.metrics``'s; ``--out DIR`` writes the report of
 ``report.quality_report`` (table, CSV, Pareto plot, error images) with the command, date and
 versions in its header.
 """
@@ -22,10 +22,10 @@ from framework.core.atomic import check_outputs
 from framework.core.config import LinkConfig, check_bounces, format_amin
 from framework.core.errors import ConfigError
 from framework.core.registry import create_backend, get_backend, pick_device
-from framework.harness.environment import environment
-from framework.harness.memory import check_memory
-from framework.harness.pathtraced import MitsubaMissingError, load_mitsuba
-from framework.harness.quality import QualityPoint, QualitySettings, evaluate
+from framework.harness.measure.environment import environment
+from framework.harness.models.memory import check_memory
+from framework.harness.quality.pathtraced import MitsubaMissingError, load_mitsuba
+from framework.harness.quality.points import QualityPoint, QualitySettings, evaluate
 
 ListOpt = Annotated[str, typer.Option(help="Comma-separated values.")]
 

@@ -15,10 +15,10 @@ from typing import Optional
 import typer
 
 from framework.core.atomic import check_not_inputs, check_outputs
-from framework.harness.frame_results import FILES as FRAME_FILES
-from framework.harness.frame_results import read_results
+from framework.harness.results.frames import FILES as FRAME_FILES
+from framework.harness.results.frames import read_results
 from framework.core.errors import ConfigError
-from framework.harness.results import write_atomic
+from framework.harness.results.directory import write_atomic
 from framework.report import FORMATS, TABLES, build_table, load, render, write_site
 from framework.report.load import input_files
 from framework.report.site import site_files

@@ -4,7 +4,7 @@ Ctrl-C stops the sweep after the point files already written (each is written wh
 all), rebuilds the tables from them and prints the ``--resume`` command that continues it.
 
 With ``--cluster ray`` each point is a task on a Ray cluster's worker that holds its device
-alone (``framework.harness.cluster``, ``docs/cluster.md``); the driver writes the same run
+alone (``framework.harness.cluster.driver``, ``docs/cluster.md``); the driver writes the same run
 directory as a local run.
 
 Exit status: 0 when every point is ``ok`` or ``unchecked``, 1 when any ended in ``error`` or
@@ -29,9 +29,9 @@ from framework.cli.console import make_console, summary_tables
 from framework.core.atomic import check_output_directory
 from framework.core.errors import ConfigError
 from framework.core.stages import target_label
-from framework.harness import cluster as ray_cluster
-from framework.harness.results import RunDirectory
-from framework.harness.runner import (
+from framework.harness.cluster import driver as ray_cluster
+from framework.harness.results.directory import RunDirectory
+from framework.harness.sweep.runner import (
     Job,
     Sweep,
     check_point_names,
@@ -43,7 +43,7 @@ from framework.harness.runner import (
     start_or_resume,
     unavailable_backends,
 )
-from framework.harness.scenario import Scenario, load_scenario
+from framework.harness.sweep.scenario import Scenario, load_scenario
 from framework.report.load import host_labelled
 
 DEFAULT_SCENARIO = "default"  # a shipped scenario (framework/scenarios/default.yaml)

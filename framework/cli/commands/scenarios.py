@@ -14,9 +14,9 @@ from rich.table import Table
 
 from framework.cli.console import make_console
 from framework.core.errors import LinkbenchError
-from framework.harness.memory import tree_nodes
-from framework.harness.runner import plan
-from framework.harness.scenario import Scenario, load_scenario, shipped_scenarios
+from framework.harness.models.memory import tree_nodes
+from framework.harness.sweep.runner import plan
+from framework.harness.sweep.scenario import Scenario, load_scenario, shipped_scenarios
 
 START_S = 3.0  # imports, backend discovery, the first kernels' load
 JOB_S = 0.25  # per point x backend x device: set-up, the point file, the tables rewritten

@@ -1,0 +1,1 @@
+"""Sweeps on a Ray cluster: the driver, which node runs which point next, a worker's task."""

@@ -1,0 +1,43 @@
+"""The records of the gates (``harness.gate.conformance``): host results and a comparison's outcome."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from framework.core.outputs import CompactTree, LinkSet, RecodedLinks
+
+
+@dataclass(frozen=True)
+class HostLinkCreation:
+    """Host copies of one configuration's link creation."""
+
+    links: LinkSet
+    tree: CompactTree
+    recoded: RecodedLinks
+
+
+@dataclass
+class Comparison:
+    """Outcome of a comparison: ``ok`` and the observations, one line each.
+
+    Attributes:
+        mismatched_links: final links that differ from the reference's and that no accepted
+            near-tie explains.
+        near_tie_links: final links that differ because of accepted near-tie decisions.
+        retraced: where near-ties were accepted, the reference's results on the backend's
+            link set (``harness.gate.retrace.Retraced``), which the light gate compares with.
+    """
+
+    ok: bool = True
+    notes: list[str] = field(default_factory=list)
+    mismatched_links: int = 0
+    near_tie_links: int = 0
+    retraced: Any = None
+
+    def fail(self, note: str) -> None:
+        self.ok = False
+        self.notes.append(note)
+
+    def __str__(self) -> str:
+        return ("ok" if self.ok else "FAILED") + "".join(f"\n  {n}" for n in self.notes)

@@ -1,0 +1,1 @@
+"""The sweep: scenario files, the resolved scenario, the runner, animated scenario files."""
