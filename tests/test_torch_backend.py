@@ -17,7 +17,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from backends.reference.patch import form_factor as reference_form_factor
-from backends.torch import TorchBackend, fast, fast_plan
+from backends.torch import TorchBackend, fast
 from backends.torch import device as devices
 from backends.torch.patch import form_factor
 from backends.torch.reduce import order_key
@@ -163,8 +163,8 @@ def test_a_plan_too_small_reports_an_overflow_and_is_rebuilt():
                   replace(capacities, links=len(staged.links) // 2),
                   replace(capacities, patches=len(staged.tree.key) - 1),
                   replace(capacities, kept=len(staged.recoded.src) - 1)):
-        assert fast_plan.LinkCreationPlan(scene, tight).replay(scene).overflow, tight
-    path.cache.put(key, fast_plan.LinkCreationPlan(scene, replace(capacities, links=16)))
+        assert path.build(scene, tight).replay(scene).overflow, tight
+    path.cache.put(key, path.build(scene, replace(capacities, links=16)))
     links, tree, recoded, _ = path(scene)
     assert (path.rebuilds, path.replays) == (2, 0)
     _assert_same_link_creation(_host(backend, links, tree, recoded), staged)

@@ -4,10 +4,12 @@ bounce on reused buffers, on the CPU and on CUDA.
 Link refinement and link creation are ``framework.flow.capacity``'s planned paths: the first
 call for a ``plan_key`` runs the framework's staged flow on this backend's own stages (exact,
 with host reads), which gives the result and the size of every round; ``plan_capacities`` grows
-those sizes, and ``fast_plan`` records every operation sized to them, counts kept on the device.
-On CUDA the recording is captured once in a ``torch.cuda.CUDAGraph`` and replayed; on the CPU
-the same operations run directly, so the CPU tests cover the logic the graph replays. A replay
-reads one small status; on an overflow the staged run is repeated and the plan rebuilt.
+those sizes, and ``framework.flow.schedule`` writes the steps of the fused path for them once;
+``fast_plan.TorchLowering`` lowers each step sized to them, counts kept on the device. On CUDA
+the schedule is captured once in a ``torch.cuda.CUDAGraph`` and replayed; on the CPU the same
+steps run directly, so the CPU tests cover the logic the graph replays. A replay reads one
+small status; on an overflow the plan is regrown, or the staged run repeated and the plan
+rebuilt.
 
 No kernel is compiled (an earlier ``torch.compile`` of three stages cost 104 s of ``prepare``).
 The returned links, tree and recoded links live in the plan's buffers: the next call on the same
@@ -25,12 +27,13 @@ import torch
 
 from backends.torch import device_graphs, light
 from backends.torch.device_graphs import Graphs, addresses
-from backends.torch.fast_plan import LinkCreationPlan, RefinementPlan
+from backends.torch.fast_plan import TorchLowering
 from backends.torch.light import LightState
 from backends.torch.scene import PlannedSlots, Recoded, TorchScene, Tree
 from backends.torch.scene_upload import layout_key
 from framework.core.stages import Backend, StageGroup
 from framework.flow.capacity import GROWTH, PlannedLinkCreation, PlannedRefinement
+from framework.flow.schedule import link_creation_build, refinement_build
 
 FUSED = frozenset({StageGroup.LINK_REFINEMENT, StageGroup.LINK_CREATION, StageGroup.BOUNCE})
 
@@ -52,10 +55,12 @@ def fused_paths(backend: Backend) -> dict[StageGroup, Callable[..., Any]]:
     slots would cost what real ones do), and no graph is captured there."""
     cpu = backend.torch_device.type == "cpu"
     sizing = {"growth": CPU_GROWTH, "regrowth": None} if cpu else {"growth": GROWTH}
+    refinement = refinement_build(TorchLowering)
+    creation = link_creation_build(TorchLowering)
     return {StageGroup.LINK_REFINEMENT: PlannedRefinement(backend, key=plan_key,
-                                                          build=RefinementPlan, **sizing),
+                                                          build=refinement, **sizing),
             StageGroup.LINK_CREATION: PlannedLinkCreation(backend, key=plan_key,
-                                                          build=LinkCreationPlan, **sizing),
+                                                          build=creation, **sizing),
             StageGroup.BOUNCE: FusedBounce(slots=not cpu)}
 
 

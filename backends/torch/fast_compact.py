@@ -1,19 +1,19 @@
-"""The compact tree and the Implicit Visibility reduction of a planned link creation
-and its push-down (``fast_plan.LinkCreationPlan``), every length fixed by the plan and the counts
-kept on the device: in tensor ops, or in Triton kernels where ``kernels.enabled``
-(``kernels.tree``, ``kernels.reduce``; the same results, slot for slot, spare slots included).
-The tensor-op push-down is the plan's own (it shares the refinement's slot expansion).
+"""The compact tree of a planned link creation and its push-down (the ``mark``, ``topology``
+and ``push_down`` steps of ``fast_plan.TorchLowering``), every length fixed by the plan and the
+counts kept on the device: in tensor ops, or in Triton kernels where ``kernels.enabled``
+(``kernels.tree``; the same results, slot for slot, spare slots included). The tensor-op
+push-down shares the refinement rounds' slot expansion (``fast_rounds.expand``).
 """
 
 from __future__ import annotations
 
 import torch
 
-from backends.torch import kernels, light, reduce, tree
-from backends.torch.kernels.reduce import compact_kernel, keep_kernel, minimum_kernel
+from backends.torch import kernels, light, tree
+from backends.torch.fast_rounds import expand, placeholder
 from backends.torch.kernels.tree import (close_kernel, occupy_kernel, push_count_kernel,
                                          push_kernel, topology_kernel)
-from backends.torch.scene import INDEX, Links, Recoded, TorchScene, Tree, gather, slots_below
+from backends.torch.scene import INDEX, Links, TorchScene, Tree, slots_below
 
 
 def planned_marks(scene: TorchScene, links: Links, count: torch.Tensor) -> torch.Tensor:
@@ -86,7 +86,7 @@ def _kernel_tree(scene: TorchScene, marks: torch.Tensor,
     return compact_tree, ends[-1], walk
 
 
-def kernel_push_down(compact_tree: Tree, links: Links, count: torch.Tensor,
+def _kernel_push_down(compact_tree: Tree, links: Links, count: torch.Tensor,
                      capacity: int) -> tuple[Links, torch.Tensor]:
     """One planned push-down round of the first ``count`` links (0-dim int64) into
     ``capacity`` slots in Triton kernels: the repeats (``push_count_kernel``), their scan and
@@ -105,45 +105,20 @@ def kernel_push_down(compact_tree: Tree, links: Links, count: torch.Tensor,
     return pushed, ends[-1]
 
 
-def planned_reduce(recoded: Recoded, count: torch.Tensor, bins: int,
-                   capacity: int) -> tuple[Recoded, torch.Tensor]:
-    """IV: the shortest link per receiver bin among the first ``count`` recoded links (0-dim
-    int64), in ``capacity`` slots in link order; a bin at or past ``bins`` (the plan's NP
-    times n/2) counts as one spare bin.
-
-    Returns:
-        (kept links, (capacity,) per column, slots past the kept ones holding slot 0's link;
-        the kept total, 0-dim int64, which may pass ``capacity``).
-    """
-    if kernels.enabled(recoded.dst.device):
-        return _kernel_reduce(recoded, count, bins, capacity)
-    device = recoded.dst.device
-    valid = slots_below(recoded.dst.shape[0], count, device)
-    dst = torch.where(valid & (recoded.dst < bins), recoded.dst, bins)
-    key = reduce.order_key(recoded)
-    minimum = torch.full((bins + 1,), reduce.NO_LINK, dtype=INDEX, device=device)
-    minimum.scatter_reduce_(0, dst, key, reduce="amin")
-    keep = valid & (key == gather(minimum, dst))
-    ends = torch.cumsum(keep, 0)
-    slot = torch.where(keep & (ends <= capacity), ends - 1, capacity)
-    index = torch.zeros(capacity + 1, dtype=INDEX, device=device)
-    index.index_copy_(0, slot, torch.arange(slot.shape[0], device=device))
-    return recoded.take(index[:capacity]), ends[-1]
-
-
-def _kernel_reduce(recoded: Recoded, count: torch.Tensor, bins: int,
-                   capacity: int) -> tuple[Recoded, torch.Tensor]:
-    """``planned_reduce`` as ``minimum_kernel``, ``keep_kernel``, a scan and
-    ``compact_kernel``."""
-    n, device = recoded.dst.shape[0], recoded.dst.device
-    keyed = (recoded.dist2, recoded.sender, recoded.dst, count, n, bins)
-    minimum = torch.full((bins + 1,), reduce.NO_LINK, dtype=INDEX, device=device)
-    kernels.launch(minimum_kernel, n, *keyed, minimum)
-    keep = torch.empty(n, dtype=INDEX, device=device)
-    kernels.launch(keep_kernel, n, *keyed, minimum, keep)
-    ends = torch.cumsum(keep, 0)
-    columns = [getattr(recoded, name) for name in Recoded.COLUMNS]
-    kept = Recoded(*(torch.empty(capacity, dtype=c.dtype, device=device) for c in columns))
-    kernels.launch(compact_kernel, max(n, capacity), keep, ends, n, capacity, *columns,
-                   *(getattr(kept, name) for name in Recoded.COLUMNS))
-    return kept, ends[-1]
+def planned_push_down(compact_tree: Tree, links: Links, count: torch.Tensor,
+                      capacity: int) -> tuple[Links, torch.Tensor]:
+    """One push-down round of the first ``count`` links (0-dim int64) into ``capacity`` slots,
+    in Triton kernels where ``kernels.enabled`` (``_kernel_push_down``). Returns the
+    (capacity,) int64 links, slots past the pushed ones holding slot 0's, and their total
+    (0-dim int64; it may pass ``capacity``)."""
+    device = links.sender.device
+    if kernels.enabled(device):
+        return _kernel_push_down(compact_tree, links, count, capacity)
+    valid = slots_below(links.sender.shape[0], count, device)
+    first, repeats = tree.push_repeats(compact_tree, links.receiver)
+    repeats = torch.where(valid, repeats, 0)
+    ends = torch.cumsum(repeats, 0)
+    parent, rank = expand(repeats, ends, capacity)
+    pushed = tree.pushed_links(compact_tree, links, first, parent, rank.clamp(0, 3))
+    total = ends[-1]
+    return placeholder(pushed, slots_below(capacity, total, device)), total

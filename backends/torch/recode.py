@@ -71,6 +71,27 @@ def _offset(scene: TorchScene, links: Links) -> tuple[torch.Tensor, torch.Tensor
     return gather(nodes.face, s), gather(nodes.face, r), d
 
 
+def _towards_receiver(scene: TorchScene, fr: torch.Tensor, d: torch.Tensor
+                      ) -> tuple[torch.Tensor, torch.Tensor, tuple, torch.Tensor]:
+    """``|d|^2`` ((NL,) GEOMETRY), ``w^`` ((NL, 3) float32, rounded once), the receiver's
+    frame ((NL, 3) float32 each) and its front bin of ``w^`` ((NL,) int64), for receiver
+    faces ``fr`` ((NL,) int64) and offsets ``d`` ((NL, 3) GEOMETRY)."""
+    faces = scene.faces
+    dist2 = dot(d, d)
+    w_hat = (d / dist2.sqrt().unsqueeze(1)).to(FLOAT)
+    frame_r = (gather(faces.tangent, fr), gather(faces.bitangent, fr), gather(faces.normal, fr))
+    return dist2, w_hat, frame_r, front_bin(w_hat, *frame_r, scene.geometry.bins.k)
+
+
+def receiver_bins(scene: TorchScene, links: Links) -> tuple[torch.Tensor, torch.Tensor]:
+    """The part of ``bin_search`` an IV reduction needs, in tensor ops: each link's receiver
+    front bin ((NL,) int64) and ``|d|^2`` rounded to float32 ((NL,) float32), the values
+    ``bin_search`` and ``recode_links`` give it."""
+    _, fr, d = _offset(scene, links)
+    dist2, _, _, fb_r = _towards_receiver(scene, fr, d)
+    return fb_r, dist2.to(FLOAT)
+
+
 def bin_search(scene: TorchScene, links: Links,
                count: torch.Tensor | None = None) -> Bins | DeferredBins:
     """Per final link the receiver's front bin of ``w^``, the sender's front bin of ``-w^``
@@ -88,10 +109,7 @@ def bin_search(scene: TorchScene, links: Links,
         return DeferredBins(count)
     faces, k = scene.faces, scene.geometry.bins.k
     fs, fr, d = _offset(scene, links)
-    dist2 = dot(d, d)
-    w_hat = (d / dist2.sqrt().unsqueeze(1)).to(FLOAT)
-    frame_r = (gather(faces.tangent, fr), gather(faces.bitangent, fr), gather(faces.normal, fr))
-    fb_r = front_bin(w_hat, *frame_r, k)
+    dist2, w_hat, frame_r, fb_r = _towards_receiver(scene, fr, d)
     n_s = gather(faces.normal, fs)
     if scene.method == "iv":
         radiance = torch.ones(fs.shape, dtype=torch.bool, device=scene.device)
@@ -147,22 +165,36 @@ def recode_links(scene: TorchScene, tree: Tree, links: Links,
                    dist=bins.dist2.sqrt().to(FLOAT), dist2=bins.dist2.to(FLOAT), sender=s_idx)
 
 
-def _recoded_by_kernel(scene: TorchScene, tree: Tree, links: Links,
-                       count: torch.Tensor | None) -> Recoded:
+def recode_indexed(scene: TorchScene, tree: Tree, links: Links, index: torch.Tensor,
+                   count: torch.Tensor) -> Recoded:
+    """Bin search and recode of the links ``index`` ((M,) int64 into ``links``) of which the
+    first ``count`` (0-dim int64) are real: (M,) per column. Where ``kernels.enabled`` one
+    Triton kernel that reads each link through the index (slots past ``count`` get the record
+    of no link, as ``DeferredBins``), else the eager stages on the gathered links."""
+    if kernels.enabled(scene.device):
+        return _recoded_by_kernel(scene, tree, links, count, index)
+    chosen = Links.of(gather(links.sender, index), gather(links.receiver, index))
+    return recode_links(scene, tree, chosen, bin_search(scene, chosen, count))
+
+
+def _recoded_by_kernel(scene: TorchScene, tree: Tree, links: Links, count: torch.Tensor | None,
+                       index: torch.Tensor | None = None) -> Recoded:
     """``recode_links`` of ``bin_search`` by ``kernels.recode.bin_search_recode_kernel``, one
-    launch over the NL links (CUDA; the interpreter on the CPU); ``count`` as DeferredBins'."""
+    launch over the NL links (CUDA; the interpreter on the CPU), or over the links ``index``
+    ((M,) int64) where given; ``count`` as DeferredBins'."""
     nodes, faces, device = scene.nodes, scene.faces, scene.device
     sender, receiver = links.sender, links.receiver
-    n = sender.shape[0]
+    n = sender.shape[0] if index is None else index.shape[0]
     out = Recoded(**{name: torch.empty(n, dtype=dtype, device=device)
                      for name, dtype in zip(Recoded.COLUMNS, RECODED_DTYPES)})
     kernels.launch(bin_search_recode_kernel, n, sender, receiver,
-                   sender if count is None else count, n, nodes.face, nodes.centre64,
-                   nodes.half, tree.compact, faces.normal64, faces.tangent, faces.bitangent,
-                   faces.normal, faces.pair_sides, scene.cosine_weight, scene.num_faces,
-                   scene.geometry.bins.k, scene.front_bins, out.src, out.dst, out.kind,
-                   out.weight, out.dist, out.dist2, out.sender, IV=scene.method == "iv",
-                   HAS_COUNT=count is not None)
+                   sender if count is None else count, sender if index is None else index, n,
+                   nodes.face, nodes.centre64, nodes.half, tree.compact, faces.normal64,
+                   faces.tangent, faces.bitangent, faces.normal, faces.pair_sides,
+                   scene.cosine_weight, scene.num_faces, scene.geometry.bins.k,
+                   scene.front_bins, out.src, out.dst, out.kind, out.weight, out.dist, out.dist2,
+                   out.sender, IV=scene.method == "iv", HAS_COUNT=count is not None,
+                   INDEXED=index is not None)
     return out
 
 

@@ -13,8 +13,14 @@ NO_LINK = torch.iinfo(torch.int64).max
 def order_key(recoded: Recoded) -> torch.Tensor:
     """(NL,) int64 ``dist2 bits << 32 | sender``: ordered like (dist, sender), since the bits of a
     non-negative float32 order like its value."""
-    bits = recoded.dist2.contiguous().view(torch.int32).to(INDEX)
-    return (bits << 32) | recoded.sender
+    return key_of(recoded.dist2, recoded.sender)
+
+
+def key_of(dist2: torch.Tensor, sender: torch.Tensor) -> torch.Tensor:
+    """``order_key`` of (NL,) float32 squared distances and (NL,) int64 sender compact
+    indices."""
+    bits = dist2.contiguous().view(torch.int32).to(INDEX)
+    return (bits << 32) | sender
 
 
 def write_minimum(scene: TorchScene, tree: Tree, recoded: Recoded) -> torch.Tensor:

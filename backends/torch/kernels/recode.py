@@ -199,11 +199,12 @@ if triton is not None:
                 tl.load(pair_sides + pair + 5, mask=live, other=0.0) * h)
 
 
-def bin_search_recode_kernel(sender_ptr, receiver_ptr, count_ptr, n, node_face, centre64, half,
-                             compact, normal64, tangent, bitangent, normal, pair_sides,
-                             cosine_weight, num_faces, k, front_bins, src_ptr, dst_ptr, kind_ptr,
-                             weight_ptr, dist_ptr, dist2_ptr, sender_index_ptr,
-                             IV: tl.constexpr, HAS_COUNT: tl.constexpr, BLOCK: tl.constexpr):
+def bin_search_recode_kernel(sender_ptr, receiver_ptr, count_ptr, index_ptr, n, node_face,
+                             centre64, half, compact, normal64, tangent, bitangent, normal,
+                             pair_sides, cosine_weight, num_faces, k, front_bins, src_ptr,
+                             dst_ptr, kind_ptr, weight_ptr, dist_ptr, dist2_ptr,
+                             sender_index_ptr, IV: tl.constexpr, HAS_COUNT: tl.constexpr,
+                             INDEXED: tl.constexpr, BLOCK: tl.constexpr):
     """Recoded link i < n, from its sender and receiver TREE nodes (int64): src, dst and the
     sender's compact index (int64), kind (int8), weight, dist and dist2 (float32), each (n,).
 
@@ -211,7 +212,9 @@ def bin_search_recode_kernel(sender_ptr, receiver_ptr, count_ptr, n, node_face, 
     compact indices (T,) int64, ``normal64`` (F, 3) float64, the frame (F, 3) float32 each,
     ``pair_sides`` (F F, 6) float32, the cosine weights (n/2,) float32; k bands, n/2
     ``front_bins``. With HAS_COUNT, links at or past ``count_ptr[0]`` (a planned launch's
-    padding) are not read and get the record of no link: bins 0, weight 0, dist +inf.
+    padding) are not read and get the record of no link: bins 0, weight 0, dist +inf. With
+    INDEXED, record i is of link ``index_ptr[i]`` (int64) of the sender and receiver lists
+    (IV's kept links, recoded after the reduction).
     """
     i = tl.program_id(0) * BLOCK + tl.arange(0, BLOCK)
     store = i < n
@@ -219,8 +222,12 @@ def bin_search_recode_kernel(sender_ptr, receiver_ptr, count_ptr, n, node_face, 
         live = store & (i < tl.load(count_ptr))
     else:
         live = store
-    s = tl.load(sender_ptr + i, mask=live, other=0)
-    r = tl.load(receiver_ptr + i, mask=live, other=0)
+    if INDEXED:
+        link = tl.load(index_ptr + i, mask=live, other=0)
+    else:
+        link = i
+    s = tl.load(sender_ptr + link, mask=live, other=0)
+    r = tl.load(receiver_ptr + link, mask=live, other=0)
     fs = tl.load(node_face + s, mask=live, other=0)
     fr = tl.load(node_face + r, mask=live, other=0)
     dx, dy, dz, dist2, length, wx, wy, wz = _offset(centre64, s, r, live)
