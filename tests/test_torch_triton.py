@@ -2,9 +2,9 @@
 by Triton's interpreter on CPU tensors in a child process (the interpreter is chosen when
 ``TRITON_INTERPRET=1`` is set before Triton is imported): the oracle's decisions and child
 counts equal, bit for bit, with and without a device-side count; the planned link creation
-with every kernel on (oracle, refine, marks, topology, bin search, recode and the IV reduction)
-equal to the staged eager one; marks, compact tree and reduction equal to the planned tensor
-ops slot for slot.
+with every kernel on (oracle, refine, marks, topology, bin search, recode, and the IV
+reduction before the recode of its kept links) equal to the staged eager one; marks, compact
+tree, push-down and reduction equal to the planned tensor ops slot for slot.
 The bin search and recode kernel alone: ``test_torch_triton_recode``.
 
 On CUDA the conformance tests run the kernels themselves. Skipped where Triton is absent.
@@ -115,15 +115,16 @@ def _both(fn, *args):
 
 
 def _check_compact(scene, creation) -> str:
-    """Marks, compact tree and IV reduction of the planned link creation, kernels against
-    tensor ops, every slot (spare slots and overflowing capacities included): a padded link
-    list (the last 3 slots past the count), the tree in NP - 2 and NP + 5 slots, a push-down
-    round into 4 and 1 slots a link, the AR recoded links reduced into half and twice their
-    number of slots."""
+    """Marks, compact tree, push-down and IV reduction of the planned link creation, kernels
+    against tensor ops, every slot (spare slots and overflowing capacities included): a padded
+    link list (the last 3 slots past the count), the tree in NP - 2 and NP + 5 slots, a
+    push-down round into 4 and 1 slots a link, the reduction's bins, keys and minima (the
+    last 7 links past the count, and the bins past NP x n/2 - 5 spare), its kept indices in
+    half and twice the links' number of slots."""
     import torch
 
-    from backends.torch.fast_compact import planned_marks, planned_reduce, planned_tree
-    from backends.torch.fast_plan import planned_push_down
+    from backends.torch.fast_compact import planned_marks, planned_push_down, planned_tree
+    from backends.torch.fast_reduce import planned_keep, planned_minimum
     from backends.torch.scene import Links
 
     links = creation.links
@@ -146,15 +147,15 @@ def _check_compact(scene, creation) -> str:
         assert int(total_e) == int(total_k), "pushed totals differ"
         assert torch.equal(pushed_e.sender, pushed_k.sender), "pushed senders differ"
         assert torch.equal(pushed_e.receiver, pushed_k.receiver), "pushed receivers differ"
-    recoded = creation.recoded
-    bins = patches * scene.front_bins
-    short = torch.tensor(recoded.dst.shape[0] - 7)
-    for capacity in (recoded.dst.shape[0] // 2, 2 * recoded.dst.shape[0]):
-        (kept_e, total_e), (kept_k, total_k) = _both(planned_reduce, recoded, short, bins,
-                                                     capacity)
+    short = torch.tensor(links.sender.shape[0] - 7)
+    bins = patches * scene.front_bins - 5
+    eager, kernel = _both(planned_minimum, scene, creation.tree, links, short, bins)
+    for name, got, want in zip(("dst", "key", "minimum"), kernel, eager):
+        assert torch.equal(got, want), f"reduction {name} differs"
+    for capacity in (links.sender.shape[0] // 2, 2 * links.sender.shape[0]):
+        (kept_e, total_e), (kept_k, total_k) = _both(planned_keep, *eager, short, capacity)
         assert int(total_e) == int(total_k), "kept totals differ"
-        for name in kept_e.COLUMNS:
-            assert torch.equal(getattr(kept_e, name), getattr(kept_k, name)), f"kept {name}"
+        assert torch.equal(kept_e, kept_k), "kept indices differ"
     return f"compact tree of {patches} patches, push-down and {int(total_e)} kept links equal"
 
 

@@ -8,7 +8,9 @@ imported), on the box and random scenes, AR and IV, k = 2, 4 and 8:
   WEIGHT_ATOL_F (the separate form-factor kernel's bound before it joined this one) times the
   weight's pi / C_fb_r, and the roundings of the product and the quotient;
 - with a device-side count, the links below it the same values bit for bit, and the slots past
-  it (which hold other real links) not read: they hold the record of no link.
+  it (which hold other real links) not read: they hold the record of no link;
+- reading its links through an index list (IV's kept links), the records of the gathered
+  links bit for bit.
 
 On CUDA the conformance tests run the compiled kernel. Skipped where Triton is absent.
 """
@@ -64,6 +66,25 @@ def _check_padded(scene, tree, links, unpadded) -> None:
         assert bool((column[half:] == value).all()), f"padded {name} is not {value}"
 
 
+def _check_indexed(scene, tree, links) -> None:
+    """The kernel reading its links through an index list (IV's kept links), every other link
+    in reverse order with a device-side count of a third of them: the same records, bit for
+    bit, as the kernel on the gathered links; the slots past the count the record of no
+    link."""
+    import torch
+
+    from backends.torch import recode
+    from backends.torch.scene import Links
+
+    index = torch.arange(links.sender.shape[0] - 1, -1, -2)
+    count = torch.tensor(index.shape[0] // 3)
+    got = recode._recoded_by_kernel(scene, tree, links, count, index)
+    chosen = Links.of(links.sender[index], links.receiver[index])
+    want = recode.recode_links(scene, tree, chosen, recode.DeferredBins(count))
+    for name in want.COLUMNS:
+        assert torch.equal(getattr(got, name), getattr(want, name)), f"indexed {name} differs"
+
+
 def _check_case(case) -> str:
     from backends.torch import recode
     from tests.test_torch_triton import _case
@@ -75,6 +96,7 @@ def _check_case(case) -> str:
     got = recode.recode_links(scene, tree, links, recode.DeferredBins())
     error = _compare(got, want, bins, scene)
     _check_padded(scene, tree, links, got)
+    _check_indexed(scene, tree, links)
     return f"{len(links)} links equal, weights within {error:.2f} of their tolerance"
 
 

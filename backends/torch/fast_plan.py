@@ -31,6 +31,8 @@ from framework.flow.schedule import Lowering, Schedule, Step
 #: The word of a status (``ReplayStatus`` field order) holding the recoded links' count.
 STATUS_RECODED = [f.name for f in dataclasses.fields(ReplayStatus)].index("recoded")
 TREE_COLUMNS = ("compact", "key", "level", "parent", "first_child")
+#: What one step hands the next and the outputs do not hold.
+TRANSIENT = ("queue", "state", "final", "marks", "dst", "key", "minimum", "kept")
 
 
 class TorchLowering(Lowering):
@@ -212,3 +214,5 @@ class TorchLowering(Lowering):
             made.update({f"recoded.{name}": getattr(self.recoded, name)
                          for name in Recoded.COLUMNS})
         self.made = made
+        for name in TRANSIENT:   # what no later launch reads: freed as a recording's locals were
+            self.__dict__.pop(name, None)
