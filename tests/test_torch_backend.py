@@ -146,10 +146,10 @@ def test_planned_link_creation_replays_the_staged_result(config):
     assert rounds == counts.rounds and tree.num_patches == counts.num_patches
     plan = next(iter(path.cache.plans.values()))
     assert len(plan.capacities.rounds) > rounds  # the planned tail rounds ran empty
-    assert plan.trace == plan.schedule.trace()   # the framework's steps, in its order
+    assert plan.trace == plan.schedule.steps   # the framework's steps, in its order
     if config.method == "iv":   # only the kept links are recoded, into the kept slots
-        assert plan.trace.index("write_minimum") < plan.trace.index(
-            f"recode_kept({plan.capacities.kept})")
+        names = [step.name for step in plan.trace]
+        assert names.index("write_minimum") < names.index("recode_kept")
         assert plan.lowering.outputs["recoded.weight"].shape == (plan.capacities.kept,)
 
 

@@ -11,9 +11,7 @@ from backends.torch import device as devices
 from backends.torch import (device_graphs, fast, light, light_direct, recode, reduce, refine,
                             render, scene, scene_upload, tree)
 from backends.torch.scene import TorchScene
-from framework.core.delegate import delegate_stages
-from framework.core.geometry import SceneGeometry
-from framework.core.stages import Backend, Capabilities, DeviceInfo
+from framework.toolkit import Backend, Capabilities, DeviceInfo, SceneGeometry, delegate_stages
 
 
 def _torch_device(backend: TorchBackend) -> tuple:

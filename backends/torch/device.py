@@ -12,9 +12,7 @@ from collections.abc import Callable
 import torch
 
 from backends.torch import kernels
-from framework.core.errors import BackendUnavailableError, ConfigError
-from framework.core.stages import DeviceInfo
-from framework.core.timing import Clock, HostClock
+from framework.toolkit import BackendUnavailableError, Clock, ConfigError, DeviceInfo, HostClock
 
 
 CPU_THREADS = 1

@@ -15,7 +15,7 @@ from typing import Any
 
 import torch
 
-from framework.flow.capture import SecondUse, collector_paused
+from framework.toolkit import SecondUse, collector_paused
 
 
 def capture(device: torch.device, run: Callable[[], Any],

@@ -31,9 +31,8 @@ from backends.torch.fast_plan import TorchLowering
 from backends.torch.light import LightState
 from backends.torch.scene import PlannedSlots, Recoded, TorchScene, Tree
 from backends.torch.scene_upload import layout_key
-from framework.core.stages import Backend, StageGroup
-from framework.flow.capacity import GROWTH, PlannedLinkCreation, PlannedRefinement
-from framework.flow.schedule import link_creation_build, refinement_build
+from framework.toolkit import (GROWTH, Backend, PlannedLinkCreation, PlannedRefinement, StageGroup,
+                               link_creation_build, refinement_build)
 
 FUSED = frozenset({StageGroup.LINK_REFINEMENT, StageGroup.LINK_CREATION, StageGroup.BOUNCE})
 

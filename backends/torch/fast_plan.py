@@ -24,9 +24,7 @@ from backends.torch.fast_rounds import (FINALS, OVERFLOW, ROUNDS, eager_round, k
                                         placeholder, root_pair, start_state)
 from backends.torch.scene import INDEX, Links, PlannedSlots, Recoded, TorchScene, Tree, slots_below
 from backends.torch.scene_upload import owned, refresh
-from framework.flow.capacity import STATUS_WORDS, ReplayStatus
-from framework.flow.capture import collector_paused
-from framework.flow.schedule import Lowering, Schedule, Step
+from framework.toolkit import STATUS_WORDS, Lowering, ReplayStatus, Schedule, Step, collector_paused
 
 #: The word of a status (``ReplayStatus`` field order) holding the recoded links' count.
 STATUS_RECODED = [f.name for f in dataclasses.fields(ReplayStatus)].index("recoded")

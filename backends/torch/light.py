@@ -24,9 +24,7 @@ from backends.torch.device_graphs import Graphs, addresses
 from backends.torch.scene import (FLOAT, INDEX, PlannedSlots, Recoded, TorchScene, Tree,
                                   host_array, slots_below)
 from backends.torch.scene import gather as rows
-from framework.core.outputs import RADIANCE, LightField
-from framework.flow.recent import Recent
-from framework.flow.room import Room
+from framework.toolkit import RADIANCE, LightField, Recent, Room
 
 @dataclass(frozen=True)
 class Hierarchy:

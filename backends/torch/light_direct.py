@@ -18,7 +18,7 @@ from backends.torch.device_graphs import addresses
 from backends.torch.light import StatePool
 from backends.torch.patch import dot
 from backends.torch.scene import TorchScene, Tree, whole
-from framework.core.geometry import SceneGeometry
+from framework.toolkit import SceneGeometry
 
 SHADOW_OFFSET = 1e-5       # m, along the receiver normal, so a segment never hits its own face
 BLOCK_ELEMENTS = 1 << 22   # leaves x samples x faces per block: bounds the memory of the test

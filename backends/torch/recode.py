@@ -20,7 +20,7 @@ from backends.torch.kernels.recode import bin_search_recode_kernel
 from backends.torch.patch import Vec, dot, form_factor, front_bin, split_form_factor
 from backends.torch.scene import (FLOAT, INDEX, Links, Recoded, TorchScene, Tree, gather,
                                   host_array)
-from framework.core.outputs import ANTIRADIANCE, RADIANCE, RecodedLinks
+from framework.toolkit import ANTIRADIANCE, RADIANCE, RecodedLinks
 
 CPU_BLOCK = 1 << 13      # links per form-factor block on the CPU: its temporaries stay in L2
 RECODED_DTYPES = (INDEX, INDEX, torch.int8, FLOAT, FLOAT, FLOAT, INDEX)   # of Recoded.COLUMNS

@@ -17,8 +17,7 @@ from backends.torch.kernels.refine import oracle_kernel
 from backends.torch.patch import dot
 from backends.torch.scene import (INDEX, Links, Recoded, TorchScene, constant, gather,
                                   host_array, slots_below)
-from framework.core.outputs import LinkSet
-from framework.core.stages import ScanResult
+from framework.toolkit import LinkSet, ScanResult
 
 CULL, FINAL, SPLIT_SENDER, SPLIT_RECEIVER, SPLIT_BOTH = 0, 1, 2, 3, 4
 # Per decision code: child count, and how a child's rank within its parent picks the sender

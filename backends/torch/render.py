@@ -14,10 +14,7 @@ from backends.torch import device_graphs
 from backends.torch.device_graphs import Graphs, addresses
 from backends.torch.patch import dot, front_bin
 from backends.torch.scene import FLOAT, INDEX, TorchScene, Tree, constant, gather
-from framework.core.geometry import SceneGeometry
-from framework.core.image import GAMMA, RAY_CHUNK, camera_rays
-from framework.core.scene import Camera
-from framework.core.stages import RenderOptions
+from framework.toolkit import GAMMA, RAY_CHUNK, Camera, RenderOptions, SceneGeometry, camera_rays
 
 CUDA_RAY_ELEMENTS = 1 << 24  # rays x parallelograms of one render chunk on a GPU
 

@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 import numpy as np
 import torch
 
-from framework.core.geometry import SceneGeometry
+from framework.toolkit import SceneGeometry
 
 FLOAT = torch.float32
 INDEX = torch.int64

@@ -26,10 +26,8 @@ from backends.torch.light_direct import plane_arrays
 from backends.torch.render import target_arrays
 from backends.torch.scene import (FLOAT, GEOMETRY, INDEX, FaceTable, LightTable, NodeTable,
                                   TorchScene, gather)
-from framework.core.geometry import (EPS_RELATIVE_TO_DIAGONAL, SceneGeometry, level_start,
-                                     light_samples)
-from framework.core.treeindex import decode
-from framework.flow.recent import Recent
+from framework.toolkit import (EPS_RELATIVE_TO_DIAGONAL, Recent, SceneGeometry, decode, level_start,
+                               light_samples)
 
 _NUMPY = {FLOAT: np.float32, INDEX: np.int64, GEOMETRY: np.float64}
 _ALIGN = 8   # bytes: every part of a buffer starts at a multiple of the widest element

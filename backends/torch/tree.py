@@ -11,7 +11,7 @@ import numpy as np
 import torch
 
 from backends.torch.scene import INDEX, Links, TorchScene, Tree, gather, host_array
-from framework.core.outputs import CompactTree
+from framework.toolkit import CompactTree
 
 
 def close_marks(scene: TorchScene, marks: torch.Tensor) -> torch.Tensor:

@@ -24,7 +24,7 @@ import functools
 
 import torch
 
-from framework.core.switches import Switch
+from framework.toolkit import Switch
 
 VARIABLE = "LINKBENCH_TORCH_TRITON"
 # On: compiled and gated on an H100 (2026-12-15, Triton 3.6.0, torch 2.11: the CUDA tests pass

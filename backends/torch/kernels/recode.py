@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 
 from backends.torch.kernels import triton
-from framework.core.outputs import ANTIRADIANCE, RADIANCE
+from framework.toolkit import ANTIRADIANCE, RADIANCE
 
 if triton is not None:
     import triton.language as tl
