@@ -17,7 +17,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from backends.reference.patch import form_factor as reference_form_factor
-from backends.torch import TorchBackend, fast, fast_plan
+from backends.torch import TorchBackend, fast
 from backends.torch import device as devices
 from backends.torch.patch import form_factor
 from backends.torch.reduce import order_key
@@ -146,6 +146,11 @@ def test_planned_link_creation_replays_the_staged_result(config):
     assert rounds == counts.rounds and tree.num_patches == counts.num_patches
     plan = next(iter(path.cache.plans.values()))
     assert len(plan.capacities.rounds) > rounds  # the planned tail rounds ran empty
+    assert plan.trace == plan.schedule.steps   # the framework's steps, in its order
+    if config.method == "iv":   # only the kept links are recoded, into the kept slots
+        names = [step.name for step in plan.trace]
+        assert names.index("write_minimum") < names.index("recode_kept")
+        assert plan.lowering.outputs["recoded.weight"].shape == (plan.capacities.kept,)
 
 
 def test_a_plan_too_small_reports_an_overflow_and_is_rebuilt():
@@ -163,8 +168,8 @@ def test_a_plan_too_small_reports_an_overflow_and_is_rebuilt():
                   replace(capacities, links=len(staged.links) // 2),
                   replace(capacities, patches=len(staged.tree.key) - 1),
                   replace(capacities, kept=len(staged.recoded.src) - 1)):
-        assert fast_plan.LinkCreationPlan(scene, tight).replay(scene).overflow, tight
-    path.cache.put(key, fast_plan.LinkCreationPlan(scene, replace(capacities, links=16)))
+        assert path.build(scene, tight).replay(scene).overflow, tight
+    path.cache.put(key, path.build(scene, replace(capacities, links=16)))
     links, tree, recoded, _ = path(scene)
     assert (path.rebuilds, path.replays) == (2, 0)
     _assert_same_link_creation(_host(backend, links, tree, recoded), staged)
