@@ -1,5 +1,5 @@
 """OpenCL devices: discovery and names, and the device stages of ``Backend`` (build, work-group
-probe, clocks, synchronisation, peak memory, copy probe), each taking the runtime
+probe, clocks, synchronisation, peak memory, copy probe, kernel times), each taking the runtime
 (``device_runtime.Runtime``) first.
 
 Names are ``opencl:<platform>`` or ``opencl:<platform>:<index>``. The platform part is the
@@ -15,9 +15,10 @@ across instances.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import numpy as np
 import pyopencl as cl
@@ -210,3 +211,23 @@ def memory_in_use_bytes(runtime: Runtime) -> int:
 def reset_peak_memory(runtime: Runtime) -> None:
     """Starts the peak from the bytes in use now."""
     runtime.peak_bytes = runtime.live_bytes()
+
+
+@contextlib.contextmanager
+def kernel_times(runtime: Runtime) -> Iterator[list[tuple[str, float]]]:
+    """``Backend.kernel_times``: the profiling events of the kernels the block launches live
+    (``Runtime.launched``; a recording's replays are not seen), (kernel name, device ms) each,
+    read once each event is complete. A block inside another also gives its launches to the
+    outer one."""
+    times: list[tuple[str, float]] = []
+    outer, launched = runtime.launched, []
+    runtime.launched = launched
+    try:
+        yield times
+    finally:
+        runtime.launched = outer
+        if outer is not None:
+            outer.extend(launched)
+    for name, event in launched:
+        event.wait()
+        times.append((name, (event.profile.end - event.profile.start) * 1e-6))

@@ -25,7 +25,8 @@ def _itself(backend: TorchBackend) -> tuple:
 
 
 @delegate_stages(devices, "synchronize", "clock", "peak_memory_bytes", "reset_peak_memory",
-                 "memory_in_use_bytes", "copy_probe", "cache_flusher", context=_torch_device)
+                 "memory_in_use_bytes", "copy_probe", "cache_flusher", "kernel_times",
+                 context=_torch_device)
 @delegate_stages(fast, "fused", context=_itself)
 @delegate_stages(scene, "initial_links")
 @delegate_stages(refine, "oracle", "scan", "refine", "num_links", "links_to_host")

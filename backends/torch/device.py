@@ -6,8 +6,9 @@ Every function but ``devices`` and ``resolve`` takes the backend's torch device 
 
 from __future__ import annotations
 
+import contextlib
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import torch
 
@@ -169,3 +170,21 @@ def cache_flusher(device: torch.device, nbytes: int) -> Callable[[], None]:
     caching allocator counts it, so a cold point's peak memory includes it."""
     buffer = torch.empty(nbytes, dtype=torch.uint8, device=device)
     return buffer.zero_
+
+
+@contextlib.contextmanager
+def kernel_times(device: torch.device) -> Iterator[list[tuple[str, float]]]:
+    """``Backend.kernel_times``: torch.profiler's CUDA activity (kernels, copies, fills) of what
+    the block launches on a CUDA device, (name, device ms) each, read after a synchronisation;
+    nothing on the CPU (its operators are host work, which the harness's clock times)."""
+    times: list[tuple[str, float]] = []
+    if device.type != "cuda":
+        yield times
+        return
+    from torch.profiler import ProfilerActivity, profile
+
+    with profile(activities=[ProfilerActivity.CUDA]) as profiler:
+        yield times
+        torch.cuda.synchronize(device)
+    times.extend((event.name, event.time_range.elapsed_us() / 1e3)
+                 for event in profiler.events() if str(event.device_type).endswith("CUDA"))

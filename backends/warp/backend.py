@@ -34,6 +34,7 @@ from framework.flow.recent import PerRest
 @delegate_stages(light, "gather", "push", "local", "pull", "light_to_host")
 @delegate_stages(render, "render", "render_display", "issue_display",
                  context=lambda self: (self._canvases,))
+@delegate_stages(warp_device, "kernel_times", context=lambda self: (self._device,))
 class WarpBackend(Backend):
     """NVIDIA Warp kernels, one thread per link or per tree node, float32.
 

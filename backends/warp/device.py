@@ -9,7 +9,7 @@ import functools
 import os
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import warp as wp
 
@@ -145,6 +145,24 @@ def cache_flusher(device: wp.Device, nbytes: int) -> Callable[[], None]:
     else:
         buffer = wp.empty(nbytes, dtype=wp.uint8, device=device)
     return buffer.zero_
+
+
+@contextlib.contextmanager
+def kernel_times(device: wp.Device) -> Iterator[list[tuple[str, float]]]:
+    """``Backend.kernel_times``: Warp's activity timing (``wp.timing_begin``: kernels, copies
+    and fills) of what the block launches on a CUDA device, (name, device ms) each, read after
+    ``wp.timing_end``'s synchronisation; nothing on the CPU, which Warp does not time."""
+    times: list[tuple[str, float]] = []
+    if not device.is_cuda:
+        yield times
+        return
+    wp.timing_begin(cuda_filter=wp.TIMING_KERNEL | wp.TIMING_MEMCPY | wp.TIMING_MEMSET)
+    try:
+        yield times
+    finally:
+        results = wp.timing_end()
+    times.extend((result.name, float(result.elapsed)) for result in results
+                 if result.device in (None, device))
 
 
 class CudaEventClock:

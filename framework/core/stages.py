@@ -11,6 +11,7 @@ Naming follows the paper: sender s, receiver r, patch, link, bin, oracle, push/p
 from __future__ import annotations
 
 import abc
+import contextlib
 import enum
 from dataclasses import dataclass, field
 from typing import Any, Callable, ClassVar
@@ -184,6 +185,12 @@ class Backend(abc.ABC):
         """Device memory in use now, counted as ``peak_memory_bytes`` counts it, or None if
         unknown (the harness then reports no link-creation memory of its own)."""
         return None
+
+    def kernel_times(self) -> contextlib.AbstractContextManager[list[tuple[str, float]]]:
+        """``with backend.kernel_times() as times:`` fills ``times`` after the block, synchronised:
+        one (kernel name, device ms) per kernel launched in it, in order, from the device's own
+        profiler (``linkbench profile``). Optional. Default: empty: it cannot time its kernels."""
+        return contextlib.nullcontext([])
 
     def prepare(self, scene: Any) -> None:
         """Compiles or loads the kernels or programs that ``scene`` needs (JIT, program build,
