@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Kernel times per phase of a fast-mode frame on every GPU backend (reports/gpu/kernel_profile.py),
+# Kernel times per phase of a fast-mode frame on every GPU backend (linkbench profile),
 # for the canonical box at 256 bins, A_min 1/1024 and for the dynamic scene at t = 0.4 s. Torch
 # runs twice: with its Triton kernels (torch, LINKBENCH_TORCH_TRITON=1) and without (torch-eager);
 # OpenCL with its GPU scan (opencl) and with the CPU's serial chunks (opencl-chunks); Warp with
@@ -13,8 +13,9 @@ nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader > 
 profile() {  # label backend device case [env assignments]
   local label=$1 backend=$2 device=$3 case=$4
   shift 4
-  env "$@" timeout "${LINKBENCH_PROFILE_TIMEOUT:-150}" python reports/gpu/kernel_profile.py \
-    "$backend" "$device" --case "$case" --out "$out/$label-$case.json" > "$out/$label-$case.txt" 2>&1 \
+  env "$@" timeout "${LINKBENCH_PROFILE_TIMEOUT:-150}" python -m framework profile \
+    "$backend" --device "$device" --case "$case" --out "$out/$label-$case.json" --force \
+    > "$out/$label-$case.txt" 2>&1 \
     || echo "$label $case: exit $?" >> "$out/$label-$case.txt"
 }
 for case in ${LINKBENCH_PROFILE_CASES:-fast dynamic}; do
