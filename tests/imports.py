@@ -82,6 +82,19 @@ def import_graph() -> list[Import]:
     return [imp for name, path in found.items() for imp in imports_of(name, path, known)]
 
 
+def backend_imports(directory: Path, base: Path = ROOT) -> list[str]:
+    """``file:line imports target`` for every import of a ``backends`` module (lazy ones
+    included) in the Python files under ``directory``, named relative to ``base``."""
+    known = set(modules())
+    found = []
+    for path in sorted(directory.rglob("*.py")):
+        name = ".".join(path.relative_to(base).with_suffix("").parts)
+        for imp in imports_of(name, path, known):
+            if imp.target.split(".")[0] == "backends":
+                found.append(f"{path.relative_to(base)}:{imp.line} imports {imp.target}")
+    return found
+
+
 def first_party(target: str, known: set[str]) -> str | None:
     """The first-party module an import target names (itself, or the package it is in)."""
     while target:

@@ -8,7 +8,7 @@ import ast
 
 import pytest
 
-from tests.imports import ROOT, cycles, first_party, import_graph, modules
+from tests.imports import ROOT, backend_imports, cycles, first_party, import_graph, modules
 
 # From the top down; a module may import its own layer or a lower one.
 LAYERS = ("cli", "report", "harness", "dynamic", "flow", "core")
@@ -79,6 +79,28 @@ def test_backends_import_only_the_facade_and_the_toolkit():
              if imp.source.startswith("backends.") and imp.target.split(".")[0] == "framework"
              and imp.target not in BACKEND_API]
     assert wrong == [], "\n".join(wrong)
+
+
+REPORTS_RULE = ("reports/ holds what the framework's public modules and libraries make, never a "
+                "backend's internals: read a backend through Backend and its hooks (a linkbench "
+                "command such as `linkbench profile`), or make backend-specific measurements a "
+                "benchmark under tests/benchmarks/")
+
+
+def test_reports_import_no_backend():
+    found = backend_imports(ROOT / "reports")
+    assert found == [], REPORTS_RULE + ":\n" + "\n".join(found)
+
+
+def test_the_reports_rule_finds_a_backend_import_anywhere_in_a_file(tmp_path):
+    script = tmp_path / "reports" / "gpu" / "probe.py"
+    script.parent.mkdir(parents=True)
+    script.write_text("import numpy\nfrom framework.core.stages import Backend\n"
+                      "from backends.warp import device\n\n"
+                      "def main():\n    import backends.opencl.device_runtime\n")
+    assert backend_imports(tmp_path / "reports", tmp_path) == [
+        "reports/gpu/probe.py:3 imports backends.warp.device",
+        "reports/gpu/probe.py:6 imports backends.opencl.device_runtime"]
 
 
 def test_no_import_cycles():
