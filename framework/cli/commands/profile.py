@@ -64,7 +64,7 @@ def profile_command(
         typer.echo(line)
     if out is not None:
         payload = _json(result)
-        write_file(out, lambda stream: stream.write(payload))
+        write_file(out, lambda stream: stream.write(payload), overwrite=force)
         typer.echo(f"-> {out}")
 
 
