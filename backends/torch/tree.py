@@ -17,16 +17,18 @@ from framework.toolkit import CompactTree
 def close_marks(scene: TorchScene, marks: torch.Tensor) -> torch.Tensor:
     """Closes TREE marks ((T,) bool, in place) over ancestors and siblings: from the deepest
     level up, a row of 4 siblings is marked wholly if any of them is, and then marks its parent,
-    which the next level's pass closes over its own siblings. Returns ``marks``."""
+    which the next level's pass closes over its own siblings; every face's root is marked too
+    (a face no link names is still lit and drawn). Returns ``marks``."""
     for nodes, parents in zip(reversed(scene.level_nodes), reversed(scene.level_parents)):
         row = gather(marks, nodes).view(-1, 4).any(dim=1)
         marks.index_copy_(0, nodes, row.unsqueeze(1).expand(-1, 4).reshape(-1))
         marks.index_copy_(0, parents, gather(marks, parents) | row)
-    return marks
+    return marks.logical_or_(scene.nodes.parent < 0)
 
 
 def mark_used_patches(scene: TorchScene, links: Links) -> torch.Tensor:
-    """TREE marks: linked patches, closed over ancestors and siblings (``close_marks``).
+    """TREE marks: linked patches and every face's root, closed over ancestors and siblings
+    (``close_marks``).
 
     Returns:
         (T,) bool marks on the scene's device.

@@ -75,8 +75,8 @@ def occupy_kernel(sender_ptr, receiver_ptr, count_ptr, n, parent_ptr, occupied_p
 
 
 def close_kernel(occupied_ptr, parent_ptr, child0_ptr, n, marks_ptr, BLOCK: tl.constexpr):
-    """TREE node x < n: ``marks`` (int8, 0 or 1) = occupied[x] at a root, else whether any of
-    the 4 children of x's parent is occupied."""
+    """TREE node x < n: ``marks`` (int8, 0 or 1) = 1 at a face's root (a face no link names
+    is still lit and drawn), else whether any of the 4 children of x's parent is occupied."""
     x = tl.program_id(0) * BLOCK + tl.arange(0, BLOCK)
     live = x < n
     parent = tl.load(parent_ptr + x, mask=live, other=-1)
@@ -85,7 +85,7 @@ def close_kernel(occupied_ptr, parent_ptr, child0_ptr, n, marks_ptr, BLOCK: tl.c
     mark = tl.load(occupied_ptr + x, mask=live & root, other=0)
     for k in tl.static_range(4):
         mark = mark | tl.load(occupied_ptr + first + k, mask=live & ~root, other=0)
-    tl.store(marks_ptr + x, mark, mask=live)
+    tl.store(marks_ptr + x, tl.where(root, 1, mark).to(tl.int8), mask=live)
 
 
 
