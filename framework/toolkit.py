@@ -9,7 +9,9 @@ The groups:
 - **The contract**: ``Backend`` and its records (``Capabilities``, ``DeviceInfo``,
   ``RenderOptions``, ``ScanResult``, ``StageGroup``), ``delegate_stages``, the clocks, the
   errors a backend raises (``BackendUnavailableError`` where its library or device cannot
-  work, ``ConfigError`` for a bad value), the host records the ``*_to_host`` stages return.
+  work, ``DeviceUnusableError`` where a present device fails its probe, with ``first_line``
+  of the cause, ``ConfigError`` for a bad value), the host records the ``*_to_host`` stages
+  return.
 - **The data model**: ``SceneGeometry`` and what it holds (``FaceArrays``, ``PerfectTree``,
   ``level_start``, ``EPS_RELATIVE_TO_DIAGONAL``), ``Camera``, the TREE index (``decode``,
   ``level_of``), the kinds of a recoded link (``RADIANCE``, ``ANTIRADIANCE``).
@@ -28,7 +30,9 @@ The groups:
 """
 
 from framework.core.delegate import delegate_stages
-from framework.core.errors import BackendUnavailableError, ConfigError, LinkbenchError
+from framework.core.errors import (BackendUnavailableError, ConfigError, DeviceUnusableError,
+                                   LinkbenchError)
+from framework.core.probe import first_line
 from framework.core.geometry import (EPS_RELATIVE_TO_DIAGONAL, FaceArrays, PerfectTree,
                                      SceneGeometry, level_start, light_samples)
 from framework.core.image import (GAMMA, RAY_CHUNK, camera_rays, deepest_patches, first_hits,
@@ -56,7 +60,8 @@ __all__ = [
     # the contract
     "Backend", "Capabilities", "DeviceInfo", "RenderOptions", "ScanResult", "Stage", "StageGroup",
     "delegate_stages", "Clock", "HostClock", "BackendUnavailableError", "ConfigError",
-    "LinkbenchError", "CompactTree", "LightField", "LinkCounts", "LinkSet", "RecodedLinks",
+    "DeviceUnusableError", "first_line", "LinkbenchError", "CompactTree", "LightField",
+    "LinkCounts", "LinkSet", "RecodedLinks",
     # the data model
     "SceneGeometry", "FaceArrays", "PerfectTree", "level_start", "EPS_RELATIVE_TO_DIAGONAL",
     "Camera", "decode", "level_of", "RADIANCE", "ANTIRADIANCE",

@@ -17,7 +17,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from backends.reference.patch import form_factor as reference_form_factor
-from backends.torch import TorchBackend, fast
+from backends.torch import TorchBackend, fast, light
 from backends.torch import device as devices
 from backends.torch.patch import form_factor
 from backends.torch.reduce import order_key
@@ -267,7 +267,7 @@ def test_a_cuda_bounce_captures_a_set_of_buffers_met_twice_and_replays_it(monkey
 
     from backends.torch import device_graphs as graphs
 
-    monkeypatch.setattr(fast.light, "bounce_into", bounce_into)
+    monkeypatch.setattr(fast.light_bounce, "bounce_into", bounce_into)
     monkeypatch.setattr(graphs, "capture", capture)
     bounce = fast.FusedBounce()
     backend = TorchBackend("cpu")
@@ -406,7 +406,7 @@ def test_a_bounce_over_the_plan_slots_gives_the_bounce_over_the_links(method):
     for slots in (True, False):
         backend = TorchBackend("cpu")
         backend.fused_paths[StageGroup.BOUNCE] = fast.FusedBounce(slots=slots)
-        backend.light_states = fast.light.StatePool(padded=slots)
+        backend.light_states = light.StatePool(padded=slots)
         runs.append(_dynamic_frames(backend, 4, config))
     assert len({f.counts.num_patches for f in runs[0]}) > 1, "NP should vary over the frames"
     for slotted, exact in zip(*runs):
@@ -422,17 +422,17 @@ def test_the_frames_of_a_moving_scene_share_one_bounce_graph(monkeypatch):
     records its operations anew at each replay, so there its link slots keep their shapes but
     not their addresses; a CUDA graph's outputs keep both.)"""
     keys = []
-    bounce_into = fast.light.bounce_into
+    bounce_into = fast.light_bounce.bounce_into
 
     def recording(scene, tree, recoded, state, out, slots):
         device, links, arrays, method = fast.graph_key(scene, recoded, state, out, slots)
         shapes = tuple(None if t is None else t[1] for t in links)
         keys.append((device, shapes, links[:3], arrays, method))
         return bounce_into(scene, tree, recoded, state, out, slots)
-    monkeypatch.setattr(fast.light, "bounce_into", recording)
+    monkeypatch.setattr(fast.light_bounce, "bounce_into", recording)
     backend = TorchBackend("cpu")
     backend.fused_paths[StageGroup.BOUNCE] = fast.FusedBounce(slots=True)
-    backend.light_states = fast.light.StatePool(padded=True)  # CUDA's pool
+    backend.light_states = light.StatePool(padded=True)  # CUDA's pool
     bounces, frames = 2, 6
     _dynamic_frames(backend, frames, LinkConfig(16, 1 / 64, "ar"), bounces)
     per_frame = [tuple(keys[i:i + bounces]) for i in range(0, len(keys), bounces)]

@@ -20,10 +20,8 @@ from backends.opencl import (device, fast, light, light_states, recode, reduce, 
 from backends.opencl.device import find_device
 from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.scene import DeviceScene, Tree
-from framework.core.delegate import delegate_stages
-from framework.core.geometry import SceneGeometry
-from framework.core.stages import Backend, Capabilities, StageGroup
-from framework.flow.recent import PerRest
+from framework.toolkit import (Backend, Capabilities, PerRest, SceneGeometry, StageGroup,
+                               delegate_stages)
 
 
 def _runtime(backend: OpenCLBackend) -> tuple:

@@ -25,8 +25,7 @@ import pyopencl as cl
 
 from backends.opencl import device_check, device_probe
 from backends.opencl.device_runtime import MarkerClock, NamedDevice, Runtime
-from framework.core.errors import BackendUnavailableError
-from framework.core.stages import DeviceInfo
+from framework.toolkit import BackendUnavailableError, DeviceInfo
 
 PREFIX = "opencl"
 PLATFORM_ALIASES = {"portable computing language": "pocl"}

@@ -16,7 +16,7 @@ import pyopencl as cl
 
 from backends.opencl.device_runtime import NamedDevice, shared_context
 from backends.opencl.kernels.build_log import compiler_cause
-from framework.core.errors import DeviceUnusableError
+from framework.toolkit import DeviceUnusableError
 
 PROBE_SOURCE = "kernel void probe(global int *values) { values[get_global_id(0)] += 1; }"
 PROBE_ITEMS = 4

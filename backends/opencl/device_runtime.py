@@ -20,7 +20,7 @@ import pyopencl.tools as cl_tools
 
 from backends.opencl.kernels.programs import DeviceFeatures, Programs, build_options
 from backends.opencl.device_recording import Recording
-from framework.core.stages import DeviceInfo
+from framework.toolkit import DeviceInfo
 
 #: Work-group size of element-wise kernels by device kind, until a probe has measured one.
 LOCAL_SIZE = {"cpu": 64, "gpu": 256}

@@ -14,7 +14,7 @@ import pyopencl as cl
 
 from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.scene import DeviceScene, Recoded, Tree
-from framework.core.outputs import LightField
+from framework.toolkit import LightField
 
 VEC4 = np.dtype((np.float32, 4))
 BIN_BYTES = 16      # one float4 of light

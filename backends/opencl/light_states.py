@@ -13,7 +13,7 @@ from __future__ import annotations
 from backends.opencl.device_runtime import Runtime
 from backends.opencl.light import LightArrays, new_arrays
 from backends.opencl.scene import DeviceScene, Tree
-from framework.flow.recent import Recent
+from framework.toolkit import Recent
 
 
 class StatePool:

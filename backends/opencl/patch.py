@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from backends.opencl.device_runtime import DeviceArray, Runtime
-from framework.core.geometry import SceneGeometry
+from framework.toolkit import SceneGeometry
 
 #: float4 rows per face: (origin, area), u, v, normal, tangent, bitangent, box_min, box_max
 #: (``FACE_STRIDE`` of kernels/common.cl).

@@ -11,9 +11,7 @@ from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.light import VEC4, LightState
 from backends.opencl.patch import vec4
 from backends.opencl.scene import DeviceScene, Tree
-from framework.core.image import GAMMA, camera_rays
-from framework.core.scene import Camera
-from framework.core.stages import RenderOptions
+from framework.toolkit import GAMMA, Camera, RenderOptions, camera_rays
 
 
 @functools.lru_cache(maxsize=4)

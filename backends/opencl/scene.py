@@ -10,9 +10,7 @@ import numpy as np
 
 from backends.opencl import patch
 from backends.opencl.device_runtime import DeviceArray, Runtime
-from framework.core.errors import LinkbenchError
-from framework.core.geometry import SceneGeometry
-from framework.flow.recent import Recent
+from framework.toolkit import LinkbenchError, Recent, SceneGeometry
 
 INT32_LIMIT = 2 ** 31 - 1
 LINK_DTYPE = np.dtype((np.int32, 2))

@@ -21,10 +21,7 @@ import pyopencl as cl
 from backends.opencl import patch
 from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.scene import DeviceScene, Layouts, check_int32, layout_key, upload_layout
-from framework.core.geometry import SceneGeometry
-from framework.core.poses import POSE_STRIDE, PoseTable
-from framework.flow.recent import PerRest
-from framework.core.stages import Capabilities
+from framework.toolkit import POSE_STRIDE, Capabilities, PerRest, PoseTable, SceneGeometry
 
 #: float4 rows per face of the material table and per light record (patch.material_table,
 #: patch.light_table).

@@ -8,8 +8,7 @@ which only declares what the backend is and forwards each stage to its module.
 from __future__ import annotations
 
 from backends.reference import device, light, recode, reduce, refine, render, scene, tree
-from framework.core.delegate import delegate_stages
-from framework.core.stages import Backend, Capabilities, DeviceInfo
+from framework.toolkit import Backend, Capabilities, DeviceInfo, delegate_stages
 
 
 @delegate_stages(scene, "upload", "initial_links")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from framework.core.stages import DeviceInfo
+from framework.toolkit import DeviceInfo
 
 
 def devices() -> list[DeviceInfo]:

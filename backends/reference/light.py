@@ -15,9 +15,7 @@ import numpy as np
 
 from backends.reference.patch import dot, patches
 from backends.reference.scene import Recoded, ReferenceScene, Tree
-from framework.core.geometry import light_samples
-from framework.core.image import ray_parallelogram
-from framework.core.outputs import RADIANCE, LightField
+from framework.toolkit import RADIANCE, LightField, light_samples, ray_parallelogram
 
 SHADOW_OFFSET = 1e-5      # m, along the receiver normal, so a segment never hits its own face
 LEAF_CHUNK = 2048         # leaves per block: bounds memory at 16 samples x F faces per leaf

@@ -10,8 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from framework.core.geometry import FaceArrays, PerfectTree
-from framework.core.treeindex import decode
+from framework.toolkit import FaceArrays, PerfectTree, decode
 
 # Corner order (i, j), (i+1, j), (i+1, j+1), (i, j+1), as offsets in units of the patch size.
 CORNER_OFFSETS = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=np.float64)

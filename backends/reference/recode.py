@@ -6,7 +6,7 @@ import numpy as np
 
 from backends.reference.patch import Patches, dot, form_factor, front_bin, patches
 from backends.reference.scene import Links, Recoded, ReferenceScene, Tree
-from framework.core.outputs import ANTIRADIANCE, RADIANCE, RecodedLinks
+from framework.toolkit import ANTIRADIANCE, RADIANCE, RecodedLinks
 
 
 def _link_patches(scene: ReferenceScene, links: Links) -> tuple[Patches, Patches, np.ndarray]:

@@ -8,8 +8,7 @@ import numpy as np
 
 from backends.reference.patch import dot, patches
 from backends.reference.scene import Links, Recoded, ReferenceScene
-from framework.core.outputs import LinkSet
-from framework.core.stages import ScanResult
+from framework.toolkit import LinkSet, ScanResult
 
 CULL, FINAL, SPLIT_SENDER, SPLIT_RECEIVER, SPLIT_BOTH = 0, 1, 2, 3, 4
 CHILD_COUNT = np.array([0, 0, 4, 4, 16], dtype=np.int64)

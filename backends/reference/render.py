@@ -12,9 +12,7 @@ import numpy as np
 from backends.reference.light import LightState
 from backends.reference.patch import front_bin
 from backends.reference.scene import ReferenceScene, Tree
-from framework.core.image import camera_rays, deepest_patches, first_hits
-from framework.core.scene import Camera
-from framework.core.stages import RenderOptions
+from framework.toolkit import Camera, RenderOptions, camera_rays, deepest_patches, first_hits
 
 
 def _lookup(exitant: np.ndarray, patch: np.ndarray, front: np.ndarray) -> np.ndarray:

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from framework.core.geometry import SceneGeometry
+from framework.toolkit import SceneGeometry
 
 
 @dataclass(frozen=True)

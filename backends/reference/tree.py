@@ -6,8 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from backends.reference.scene import Links, ReferenceScene, Tree
-from framework.core.outputs import CompactTree
-from framework.core.treeindex import level_of
+from framework.toolkit import CompactTree, level_of
 
 
 def mark_used_patches(scene: ReferenceScene, links: Links) -> np.ndarray:

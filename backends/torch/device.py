@@ -13,10 +13,9 @@ from collections.abc import Callable, Iterator
 import torch
 
 from backends.torch import kernels
-from framework.core.errors import BackendUnavailableError, ConfigError, DeviceUnusableError
-from framework.core.probe import first_line
-from framework.core.stages import DeviceInfo
-from framework.core.timing import Clock, HostClock
+from framework.toolkit import (BackendUnavailableError, Clock, ConfigError, DeviceInfo,
+                               DeviceUnusableError, HostClock,
+                               first_line)
 
 
 CPU_THREADS = 1

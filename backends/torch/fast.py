@@ -25,7 +25,7 @@ from typing import Any
 
 import torch
 
-from backends.torch import device_graphs, light
+from backends.torch import device_graphs, light_bounce
 from backends.torch.device_graphs import Graphs, addresses
 from backends.torch.fast_plan import TorchLowering
 from backends.torch.light import LightState
@@ -75,7 +75,7 @@ class FusedBounce:
     graphs are kept.
 
     With ``slots`` (the default on CUDA), links from a planned link creation are gathered over
-    every slot of the plan with the plan's scene (``light.bounce_into``): with the pooled light
+    every slot of the plan with the plan's scene (``light_bounce.bounce_into``): with the pooled light
     arrays and walk, the frames of a moving scene then meet the same buffers and replay one
     graph. Without it, only the links themselves are read (the CPU, where a padded slot costs
     what a real one does).
@@ -93,7 +93,7 @@ class FusedBounce:
                  state: LightState) -> LightState:
         out = self._target(state)
         slots = recoded.planned if self.slots else None
-        bounce = functools.partial(light.bounce_into, scene, tree, recoded, state, out, slots)
+        bounce = functools.partial(light_bounce.bounce_into, scene, tree, recoded, state, out, slots)
         if not device_graphs.captures_on(scene.device):
             return bounce()
         return self.graphs.run(graph_key(scene, recoded, state, out, slots), scene.device,
@@ -121,7 +121,7 @@ def _warm(scene, tree, recoded, state: LightState, out: torch.Tensor, slots) -> 
     result object)."""
     copies = {name: getattr(state, name).clone() for name in
               ("incident", "exitant", "incident_prev", "dmin") if getattr(state, name) is not None}
-    light.bounce_into(scene, tree, recoded, replace(state, **copies), out.clone(), slots)
+    light_bounce.bounce_into(scene, tree, recoded, replace(state, **copies), out.clone(), slots)
 
 
 def graph_key(scene: TorchScene, recoded: Recoded, state: LightState, out: torch.Tensor,

@@ -21,7 +21,7 @@ from backends.torch import device_graphs, kernels
 from backends.torch.kernels.light import (gather_ar_kernel, local_kernel, pull_kernel,
                                           push_ar_kernel)
 from backends.torch.device_graphs import Graphs, addresses
-from backends.torch.scene import (FLOAT, INDEX, PlannedSlots, Recoded, TorchScene, Tree,
+from backends.torch.scene import (FLOAT, INDEX, Recoded, TorchScene, Tree,
                                   host_array, slots_below)
 from backends.torch.scene import gather as rows
 from framework.toolkit import RADIANCE, LightField, Recent, Room
@@ -389,37 +389,6 @@ def pull(scene: TorchScene, tree: Tree, state: LightState) -> LightState:
         return state
     _pull_mean(state.hierarchy, state.exitant, state.incident)
     return replace(state, incident_prev=state.incident)
-
-
-def valid_slots(slots: PlannedSlots) -> Recoded:
-    """IV: every slot of a plan's recoded links, those past its count made harmless: the
-    gather writes, so they repeat slot 0 (a real link when there is one; with none, weight 0
-    and distance +inf, what an unlinked bin holds). Device ops only. (AR's gather takes the
-    count itself, ``gather_into``.)"""
-    links = slots.recoded
-    valid = slots_below(links.weight.shape[0], slots.count, links.weight.device)
-    pick = torch.where(valid, torch.arange(valid.shape[0], device=valid.device), 0)
-    some = slots.count > 0
-    picked = links.take(pick)
-    return replace(picked, weight=torch.where(some, picked.weight, 0.0),
-                   dist=torch.where(some, picked.dist, math.inf))
-
-
-def bounce_into(scene: TorchScene, tree: Tree, recoded: Recoded, state: LightState,
-                incident: torch.Tensor, slots: PlannedSlots | None = None) -> LightState:
-    """One bounce that allocates no light arrays: gather into ``incident`` (not the state's
-    Lin_prev; IV's dmin in place), then push, local and pull in place (the fused bounce).
-    Given the ``slots`` ``recoded`` was cut from, it gathers over every slot (``valid_slots``)
-    with the plan's scene, so that the tensors it reads are the same from frame to frame."""
-    count = None
-    if slots is not None and scene.method == "ar":
-        scene, recoded, count = slots.scene, slots.recoded, slots.count
-    elif slots is not None:
-        scene, recoded = slots.scene, valid_slots(slots)
-    state = gather_into(scene, recoded, state, incident, state.dmin, count)
-    state = push(scene, tree, state)
-    state = local(scene, tree, state, state.direct)
-    return pull(scene, tree, state)
 
 
 def light_to_host(state: LightState, direct: torch.Tensor) -> LightField:

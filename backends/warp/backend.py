@@ -14,12 +14,9 @@ from backends.warp import device as warp_device
 from backends.warp import (device_graphs, fast, light, recode, reduce, refine, render, scene,
                            scene_pose, scene_upload, tree)
 from backends.warp.scene import WarpScene
-from framework.core.delegate import delegate_stages
-from framework.core.geometry import SceneGeometry
-from framework.core.stages import Backend, Capabilities, StageGroup
-from framework.core.timing import Clock, HostClock
-from framework.flow.frame_graph import FrameGraphs
-from framework.flow.recent import PerRest
+from framework.toolkit import (Backend, Capabilities, Clock, FrameGraphs, HostClock, PerRest,
+                               SceneGeometry, StageGroup,
+                               delegate_stages)
 
 
 @delegate_stages(scene, "initial_links")

@@ -13,9 +13,7 @@ from collections.abc import Callable, Iterator
 
 import warp as wp
 
-from framework.core.errors import DeviceUnusableError
-from framework.core.probe import first_line
-from framework.core.stages import DeviceInfo
+from framework.toolkit import DeviceInfo, DeviceUnusableError, first_line
 
 # Before any module is built: no banner, no per-module load lines (warnings still shown).
 wp.config.quiet = True

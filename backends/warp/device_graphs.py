@@ -20,8 +20,7 @@ from collections.abc import Callable, Hashable
 
 import warp as wp
 
-from framework.flow import frame_graph
-from framework.flow.capture import SecondUse, collector_paused
+from framework.toolkit import SecondUse, collector_paused, frame_graph
 
 
 def arrays_key(*arrays: wp.array | None) -> tuple:

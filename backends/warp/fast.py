@@ -30,9 +30,9 @@ from backends.warp.fast_plan import WarpRefinement, gather_form, round_form
 from backends.warp.device_graphs import Graphs
 from backends.warp.light import WarpLight, gather, local, pull, push
 from backends.warp.scene import WarpRecoded, WarpScene, WarpTree
-from framework.core.stages import Backend, StageGroup
-from framework.flow.capacity import PlannedLinkCreation, PlannedRefinement
-from framework.flow.schedule import link_creation_build, refinement_build, run_bounce
+from framework.toolkit import (Backend, PlannedLinkCreation, PlannedRefinement, StageGroup,
+                               link_creation_build, refinement_build,
+                               run_bounce)
 
 
 def plan_key(scene: WarpScene) -> tuple:

@@ -12,8 +12,7 @@ from backends.warp.kernels import recode as kr
 from backends.warp.kernels import reduce as kv
 from backends.warp.kernels import tree as kt
 from backends.warp.scene import WarpLinks, WarpRecoded, WarpScene, WarpTree, empty_links
-from framework.flow.capacity import ReplayStatus
-from framework.flow.schedule import Schedule, Step
+from framework.toolkit import ReplayStatus, Schedule, Step
 
 
 class WarpLinkCreation(WarpRefinement):

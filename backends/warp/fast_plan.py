@@ -18,11 +18,8 @@ from backends.warp.patch import SceneData
 from backends.warp.fast_memory import Part, PhaseMemory
 from backends.warp.scene import (WarpLinks, WarpScene, device_int,
                                  empty_links, root_links)
-from framework.core.switches import Switch
-from framework.flow.capacity import STATUS_WORDS, ReplayStatus
-from framework.flow import frame_graph
-from framework.flow.capture import collector_paused
-from framework.flow.schedule import Lowering, Schedule, Step
+from framework.toolkit import (STATUS_WORDS, Lowering, ReplayStatus, Schedule, Step, Switch,
+                               collector_paused, frame_graph)
 
 #: How a planned round runs: one fused pass (``kernels.rounds``) or oracle, scan and refine;
 #: in one-pass form the IV reduction also marks and compacts in one block pass

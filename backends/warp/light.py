@@ -22,9 +22,7 @@ from backends.warp.kernels import levels as kv
 from backends.warp.kernels import light as kl
 from backends.warp.kernels import per_patch
 from backends.warp.scene import WarpRecoded, WarpScene, WarpTree, read_int
-from framework.core.outputs import LightField
-from framework.flow.recent import Recent
-from framework.flow.room import Room
+from framework.toolkit import LightField, Recent, Room
 
 
 @dataclass

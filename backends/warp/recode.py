@@ -12,7 +12,7 @@ import warp as wp
 
 from backends.warp.kernels import recode as kr
 from backends.warp.scene import WarpBins, WarpLinks, WarpRecoded, WarpScene, WarpTree
-from framework.core.outputs import RecodedLinks
+from framework.toolkit import RecodedLinks
 
 
 def bin_search(scene: WarpScene, links: WarpLinks) -> WarpBins:

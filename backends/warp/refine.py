@@ -20,8 +20,7 @@ from backends.warp.scene import (
     WarpScene,
     empty_links,
 )
-from framework.core.outputs import LinkSet
-from framework.core.stages import ScanResult
+from framework.toolkit import LinkSet, ScanResult
 
 
 def oracle(scene: WarpScene, queue: WarpLinks) -> WarpDecisions:

@@ -20,11 +20,7 @@ from backends.warp.device_graphs import Graphs, arrays_key
 from backends.warp.kernels.render import render_kernel, tone_map_kernel
 from backends.warp.light import WarpLight
 from backends.warp.scene import WarpScene, WarpTree
-from framework.core.image import GAMMA, camera_rays
-from framework.core.scene import Camera
-from framework.core.stages import RenderOptions
-from framework.flow import frame_graph
-from framework.flow.recent import Recent
+from framework.toolkit import GAMMA, Camera, Recent, RenderOptions, camera_rays, frame_graph
 
 
 @functools.lru_cache(maxsize=4)

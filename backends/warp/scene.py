@@ -10,7 +10,7 @@ import warp as wp
 from backends.warp.device_graphs import arrays_key
 from backends.warp.kernels import refine as kf
 from backends.warp.patch import SceneData
-from framework.core.geometry import SceneGeometry
+from framework.toolkit import SceneGeometry
 
 INT32_LIMIT = 2 ** 31 - 1
 

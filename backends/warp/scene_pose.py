@@ -21,10 +21,7 @@ from backends.warp.device_graphs import arrays_key
 from backends.warp.kernels import pose as kp
 from backends.warp.scene import WarpScene
 from backends.warp.scene_upload import UploadPool, UploadSlot, check_indices
-from framework.core.geometry import SceneGeometry
-from framework.core.poses import POSE_STRIDE, PoseTable
-from framework.flow import frame_graph
-from framework.flow.recent import PerRest
+from framework.toolkit import POSE_STRIDE, PerRest, PoseTable, SceneGeometry, frame_graph
 
 
 class RestScene:

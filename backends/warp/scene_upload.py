@@ -24,8 +24,7 @@ import warp as wp
 from backends.warp.kernels.light import AreaLight
 from backends.warp.patch import METHOD_AR, METHOD_IV, Face, SceneData
 from backends.warp.scene import INT32_LIMIT, WarpScene
-from framework.core.geometry import SceneGeometry
-from framework.flow import frame_graph
+from framework.toolkit import SceneGeometry, frame_graph
 
 #: Bytes between the starts of the views: the alignment of any dtype they hold.
 ALIGN = 256

@@ -12,7 +12,7 @@ import warp as wp
 
 from backends.warp.kernels import tree as kt
 from backends.warp.scene import INT32_LIMIT, WarpLinks, WarpScene, WarpTree, read_int
-from framework.core.outputs import CompactTree
+from framework.toolkit import CompactTree
 
 
 def mark_used_patches(scene: WarpScene, links: WarpLinks) -> wp.array:

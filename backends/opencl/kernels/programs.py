@@ -27,7 +27,7 @@ import numpy as np
 import pyopencl as cl
 
 from backends.opencl.kernels.build_log import compiler_cause
-from framework.core.errors import DeviceUnusableError
+from framework.toolkit import DeviceUnusableError
 
 #: Program name -> kernel source files, concatenated in order.
 PROGRAM_SOURCES: dict[str, tuple[str, ...]] = {

@@ -20,7 +20,7 @@ import numpy as np
 import pyopencl as cl
 
 from backends.opencl.device_runtime import DeviceArray, Runtime
-from framework.core.switches import Switch
+from framework.toolkit import Switch
 
 #: Scan variant -> (program, output dtype). See scan.cl.
 VARIANTS = {

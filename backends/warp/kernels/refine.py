@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from framework.core.geometry import EPS_RELATIVE_TO_DIAGONAL
+from framework.toolkit import EPS_RELATIVE_TO_DIAGONAL
 
 # Forward only: no adjoint kernels to generate and compile.
 wp.set_module_options({"enable_backward": False})
