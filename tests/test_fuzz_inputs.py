@@ -227,7 +227,7 @@ def _reached(*args, **kwargs):
 @fuzz(100)
 @given(values=_cli_values())
 def test_render_options(workdir, monkeypatch, values):
-    monkeypatch.setattr("framework.cli.commands.light._run", _reached)
+    monkeypatch.setattr("framework.cli.options.run_light", _reached)
     _invoke(["render", str(CORNELL_BOX), "--out", str(workdir / "x.png")], values)
     assert not (workdir / "x.png").exists()
 

@@ -288,7 +288,7 @@ def _render(tmp_path, *options):
 def test_render_checks_options_before_any_work(tmp_path, monkeypatch, options, key):
     def no_links(*args, **kwargs):
         raise AssertionError("links were built before the options were checked")
-    monkeypatch.setattr("framework.cli.commands.light._run", no_links)
+    monkeypatch.setattr("framework.cli.options.run_light", no_links)
     result = _render(tmp_path, *options)
     assert isinstance(result.exception, ConfigError), result.output
     assert result.exception.key == key

@@ -151,7 +151,7 @@ def test_special_files_are_never_replaced(tmp_path):
 
 
 def test_render_force_refuses_a_fifo_before_any_work(tmp_path, scene, monkeypatch):
-    monkeypatch.setattr("framework.cli.commands.light._run", _reached)
+    monkeypatch.setattr("framework.cli.options.run_light", _reached)
     fifo = tmp_path / "out.png"
     os.mkfifo(fifo)
     result = runner.invoke(app, ["render", str(scene), *LIGHT_ARGS, "--out", str(fifo), "--force"])
@@ -162,7 +162,7 @@ def test_render_force_refuses_a_fifo_before_any_work(tmp_path, scene, monkeypatc
 @pytest.mark.parametrize("command", ["render", "figure7"])
 @pytest.mark.parametrize("force", [False, True])
 def test_two_outputs_at_one_path_are_refused(tmp_path, scene, monkeypatch, command, force):
-    monkeypatch.setattr("framework.cli.commands.light._run", _reached)
+    monkeypatch.setattr("framework.cli.options.run_light", _reached)
     monkeypatch.setattr("framework.dynamic.figure7.measure_panel", _reached)
     monkeypatch.chdir(tmp_path)
     second = "--raw" if command == "render" else "--report"
@@ -198,7 +198,7 @@ def test_render_out_is_checked_before_the_work(tmp_path, scene, monkeypatch, cas
     paths = _bad_file_paths(tmp_path)
     if case not in paths:
         pytest.skip("no /proc on this system")
-    monkeypatch.setattr("framework.cli.commands.light._run", _reached)
+    monkeypatch.setattr("framework.cli.options.run_light", _reached)
     for force in ([], ["--force"]):
         result = runner.invoke(app, ["render", str(scene), *LIGHT_ARGS, "--out",
                                      str(paths[case]), *force])

@@ -10,7 +10,8 @@ import pytest
 from typer.testing import CliRunner
 
 from framework.cli.app import app
-from framework.cli.commands.animate import figure7_outputs, fresh_results
+from framework.cli.commands.figure7 import figure7_outputs
+from framework.cli.options import fresh_results
 from framework.core.errors import ConfigError
 
 runner = CliRunner()

@@ -28,14 +28,8 @@ def _options(version: bool = typer.Option(False, "--version", callback=_version,
     """Data-parallel hierarchical link creation for radiosity: run, compare, render and report."""
 
 
-for _module in (*COMMAND_MODULES, "quality"):
-    try:
-        _commands = importlib.import_module(f"framework.cli.commands.{_module}")
-    except ModuleNotFoundError as error:
-        if error.name != f"framework.cli.commands.{_module}":
-            raise
-        continue
-    _commands.register(app)
+for _module in COMMAND_MODULES:
+    importlib.import_module(f"framework.cli.commands.{_module}").register(app)
 
 
 def package_version() -> str:

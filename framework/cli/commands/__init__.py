@@ -1,4 +1,5 @@
-"""CLI commands, one module each; every module has ``register(app: typer.Typer)``."""
+"""CLI commands, one command per module; every module has ``register(app: typer.Typer)``, and
+the options they share are ``framework.cli.options``'s."""
 
-COMMAND_MODULES = ("backends", "run", "links", "light", "report", "animate", "compare",
-                   "scenarios", "check", "profile")
+COMMAND_MODULES = ("backends", "run", "links", "render", "solve", "report", "animate", "figure7",
+                   "compare", "scenarios", "check", "profile", "quality")

@@ -2,15 +2,12 @@
 
 Each frame poses the scene at its time, then creates links and the compact tree, computes direct
 light and K bounces, and renders, all from scratch; the per-frame times (LC, direct light, IT,
-render, whole frame) go to a tidy table and the frames to a GIF or mp4. ``linkbench figure7``
-(``framework.dynamic.figure7``) draws the paper's push-down comparison.
+render, whole frame) go to a tidy table and the frames to a GIF or mp4.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import datetime as dt
-import os
 import shlex
 import sys
 from pathlib import Path
@@ -27,13 +24,13 @@ from rich.progress import (
 )
 from rich.table import Table
 
-from framework.cli.commands.light import DEFAULT_MEMORY_LIMIT_GB, MemoryOpt, camera_for, parse_size
+from framework.cli.options import (BackendOpt, DeviceOpt, PushOverrideOpt, SizeOpt, camera_for, parse_size,
+                                   utc_stamp)
 from framework.cli.console import make_console
-from framework.core.atomic import check_distinct, check_output_directory, check_outputs
-from framework.core.config import check_bins, check_bounces, parse_amin
+from framework.core.atomic import check_distinct, check_output_directory
+from framework.core.config import check_bounces
 from framework.core.errors import ConfigError
 from framework.core.registry import create_backend, get_backend, pick_device
-from framework.core.scene import check_image_size
 from framework.core.stages import target_label
 from framework.dynamic.animated import AnimatedScenario
 from framework.dynamic.frames import (FRAME_GRAPH, POSING, FrameResult, device_posing,
@@ -50,18 +47,11 @@ from framework.harness.results.frames import (
     summarize,
     write_results,
 )
-from framework.harness.models.memory import check_memory
 from framework.harness.results.directory import safe_name
 from framework.harness.sweep.scenario import resolve
 
 FramesOpt = Annotated[Optional[int], typer.Option("--frames", min=1, help="Frames over one "
                                                   "loop (default: the file's).")]
-BackendOpt = Annotated[str, typer.Option("--backend", help="Registered backend name.")]
-DeviceOpt = Annotated[Optional[str], typer.Option("--device", help="Device name or kind "
-                                                  "(default: the backend's first device).")]
-PushOpt = Annotated[Optional[int], typer.Option("--push-down", help="Push-down rounds m (0, 1, "
-                                                "2), overrides the file.")]
-SizeOpt = Annotated[Optional[str], typer.Option("--size", help="WIDTHxHEIGHT.")]
 ResultsOpt = Annotated[Optional[Path], typer.Option("--results", help="Directory of the "
                                                     "per-frame tables (new files only; "
                                                     "none written without it).")]
@@ -93,26 +83,11 @@ def with_overrides(scenario: AnimatedScenario, bounces: int | None, push_down: i
                                bounces=scenario.bounces if bounces is None else bounces)
 
 
-def _stamp() -> str:
-    return dt.datetime.now(dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-
-
 def run_id(scenario: AnimatedScenario, backend: str, device: str) -> str:
     """``<scenario>-<backend>-<device>-<UTC time>``, one safe path component whatever the names
     hold (``results.safe_name``): the run's id in its rows."""
     name = f"{safe_name(scenario.name)}-{backend}-{device.replace(':', '-')}"
-    return f"{safe_name(name)}-{_stamp()}"
-
-
-def fresh_results(command: str) -> Path:
-    """A directory ``results/<command>-<UTC time>`` that does not exist yet (``-2``, ``-3``
-    ... after the time where one does): where a command writes what no option placed."""
-    base = Path("results") / f"{command}-{_stamp()}"
-    path, n = base, 1
-    while path.exists():
-        n += 1
-        path = base.with_name(f"{base.name}-{n}")
-    return path
+    return f"{safe_name(name)}-{utc_stamp()}"
 
 
 def check_animation_outputs(out: Path, results: Path | None, force: bool, fps: float,
@@ -155,7 +130,7 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
             out: Annotated[Path, typer.Option("--out", help="Animation to write: .gif or .mp4.")],
             frames: FramesOpt = None, backend: BackendOpt = "reference", device: DeviceOpt = None,
             bounces: Annotated[Optional[int], typer.Option("--bounces", min=0)] = None,
-            push_down: PushOpt = None, size: SizeOpt = None, results: ResultsOpt = None,
+            push_down: PushOverrideOpt = None, size: SizeOpt = None, results: ResultsOpt = None,
             mode: ModeOpt = "staged", warmup: WarmupOpt = 1,
             force: Annotated[bool, typer.Option("--force", metavar="", help="Overwrite --out.")] = False,
             pose_ahead: Annotated[bool, typer.Option(
@@ -223,82 +198,6 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
                   else "per-frame tables not written (--results DIR writes them)"))
 
 
-def figure7_outputs(out: Path | None, report: Path | None) -> tuple[Path, Path | None]:
-    """The PNG and the markdown report of ``figure7``: where asked (the report only with
-    ``--report``), else both in a fresh ``results/figure7-<UTC time>/``.
-
-    Raises:
-        ConfigError: ``--report`` without ``--out`` (the report shows the PNG).
-    """
-    if out is None and report is not None:
-        raise ConfigError("command line", "--report", str(report),
-                          "given with --out (the PNG that the report shows)")
-    if out is not None:
-        return out, report
-    directory = fresh_results("figure7")
-    return directory / "figure7.png", directory / "figure7.md"
-
-
-def figure7(out: Annotated[Optional[Path], typer.Option(
-                "--out", help="PNG to write (default: a fresh results/figure7-<time>/ with the "
-                "PNG and the report).")] = None,
-            report: Annotated[Optional[Path], typer.Option(
-                "--report", help="Markdown to write (with --out).")] = None,
-            scene_file: Annotated[Path, typer.Option("--scene", help="Scene or scenario.")] = Path(
-                "cornell_box"),
-            bins: Annotated[int, typer.Option("--bins")] = 256,
-            many: Annotated[str, typer.Option("--many", help="A_min of panel (a).")] = "1/1024",
-            few: Annotated[str, typer.Option("--few", help="A_min of (b) and (c).")] = "1/256",
-            push_down: Annotated[int, typer.Option("--push-down", help="1 or 2, panel (c).")] = 1,
-            bounces: Annotated[int, typer.Option("--bounces", min=0)] = 3,
-            size: Annotated[int, typer.Option("--size", min=16, help="Panel side, px.")] = 320,
-            repeats: Annotated[int, typer.Option("--repeats", min=1, help="Timed frames per "
-                                                 "panel (the median is shown).")] = 1,
-            backend: Annotated[str, typer.Option("--backend")] = "reference",
-            device: Annotated[Optional[str], typer.Option("--device")] = None,
-            force: Annotated[bool, typer.Option("--force", metavar="", help="Overwrite outputs.")] = False,
-            memory_limit_gb: MemoryOpt = DEFAULT_MEMORY_LIMIT_GB,
-            ) -> None:
-    """The paper's Figure 7: more patches without push-down against fewer patches with it,
-    side by side with NP, NL and frame times; writes a PNG and, where asked or with neither
-    path given, a short markdown report."""
-    from framework.cli.commands.light import load_scene_or_scenario
-    from framework.dynamic import figure7 as fig
-
-    if push_down not in (1, 2):
-        raise ConfigError("command line", "--push-down", push_down, "1 or 2")
-    out, report = figure7_outputs(out, report)
-    check_outputs({"--out": out, "--report": report}, force)
-    check_bounces(bounces, key="--bounces")
-    check_image_size(size, size, "command line", "--size")
-    configs = fig.panel_configs(check_bins(bins, key="--bins"), parse_amin(many, key="--many"),
-                                parse_amin(few, key="--few"), push_down)
-    scene = load_scene_or_scenario(scene_file)
-    if scene.camera is None:
-        raise ConfigError(scene.source, "camera", None, "a scene with a camera (the panels' view)")
-    for _, config in configs:
-        check_memory(scene, config, memory_limit_gb, "command line", "--memory-limit-gb",
-                     image=(size, size), frames=len(configs) + repeats)
-    device = pick_device(get_backend(backend), device or "all").name
-    chosen = create_backend(backend, device)
-    console = make_console()
-    panels = []
-    for label, config in configs:
-        console.print(f"{label}: {config.label()} ...")
-        panels.append(fig.measure_panel(chosen, scene, label, config, bounces, size, repeats))
-    fig.write_figure(out, fig.compose(panels), force)
-    size_kb = f"{out.stat().st_size / 1024:.0f} KB"
-    if report is None:
-        console.print(f"wrote {out} ({size_kb}); no report (--report MD writes one)")
-        return
-    command = shlex.join(["linkbench", *sys.argv[1:]])
-    figure = os.path.relpath(out, report.parent)
-    fig.write_markdown(report, fig.markdown(panels, figure, backend, device, bounces, command),
-                       force)
-    console.print(f"wrote {out} ({size_kb}) and {report}")
-
-
 def register(app: typer.Typer) -> None:
     """Adds ``animate`` and ``figure7`` to the ``linkbench`` app."""
     app.command("animate")(animate)
-    app.command("figure7")(figure7)

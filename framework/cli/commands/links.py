@@ -8,9 +8,8 @@ from typing import Optional
 import typer
 
 from framework.cli.console import make_console
+from framework.cli.options import config_from_options
 from framework.core.atomic import check_outputs
-from framework.core.config import LinkConfig, check_bins, parse_amin
-from framework.core.errors import ConfigError
 from framework.core.geometry import SceneGeometry
 from framework.core.registry import get_backend, pick_device
 from framework.core.stages import target_label
@@ -18,16 +17,6 @@ from framework.harness.results.export import link_arrays, write_npz
 from framework.harness.models.memory import check_memory
 from framework.harness.measure.runs import host_link_creation
 from framework.harness.sweep.scenario import load_scene_or_scenario
-
-
-def config_from_options(bins: int, amin: str, method: str, push_down: int) -> LinkConfig:
-    """A LinkConfig from command-line values, with errors naming the option."""
-    check_bins(bins, "command line", "--bins")
-    if method not in ("ar", "iv"):
-        raise ConfigError("command line", "--method", method, "ar or iv")
-    if push_down not in (0, 1, 2):
-        raise ConfigError("command line", "--push-down", push_down, "0, 1 or 2")
-    return LinkConfig(bins, parse_amin(amin, "command line", "--amin"), method, push_down)
 
 
 def links(scene: Path = typer.Argument(..., help="Scene or scenario YAML file."),

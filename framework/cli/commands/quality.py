@@ -16,8 +16,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from framework.cli.commands.light import camera_for, load_scene_or_scenario
-from framework.cli.commands.links import config_from_options
+from framework.cli.options import camera_for, config_from_options
 from framework.core.atomic import check_outputs
 from framework.core.config import LinkConfig, check_bounces, format_amin
 from framework.core.errors import ConfigError
@@ -26,6 +25,7 @@ from framework.harness.measure.environment import environment
 from framework.harness.models.memory import check_memory
 from framework.harness.quality.pathtraced import MitsubaMissingError, load_mitsuba
 from framework.harness.quality.points import QualityPoint, QualitySettings, evaluate
+from framework.harness.sweep.scenario import load_scene_or_scenario
 
 ListOpt = Annotated[str, typer.Option(help="Comma-separated values.")]
 
