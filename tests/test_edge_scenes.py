@@ -44,7 +44,7 @@ def test_a_scene_without_links_renders_like_the_reference(tmp_path, backend_devi
     scene = _write(tmp_path, "nolinks.yaml", NO_LINKS)
     got = _render(tmp_path, scene, "got", backend_device)
     want = _render(tmp_path, scene, "want", ("reference", "cpu"))
-    assert want.max() > 0  # the lamp is drawn; the unlinked floor is black
+    assert want.max() > 0  # the lamp and the directly lit floor are drawn
     assert np.abs(got - want).max() <= 1
 
 
@@ -52,11 +52,11 @@ def test_the_traffic_model_counts_the_roots_that_are_there(tmp_path):
     scene = load_scene(_write(tmp_path, "pair.yaml", PAIR))
     _, host = host_link_creation("reference", "cpu", scene, LinkConfig(16, 1 / 4))
     roots = num_roots(host.tree)
-    assert roots == 2 < len(scene.faces)  # the face that sees nothing has no patch
+    assert roots == len(scene.faces)  # the face that sees nothing keeps its root
     patches = host.tree.num_patches
     assert bounce_bytes(10, patches, roots, 8, method_iv=False) > 0
     with pytest.raises(ValueError, match="not a compact tree"):
-        bounce_bytes(10, patches, len(scene.faces), 8, method_iv=False)
+        bounce_bytes(10, patches, roots + 1, 8, method_iv=False)
     empty = CompactTree(*(np.zeros(0, dtype=np.int64) for _ in range(4)))
     assert num_roots(empty) == 0 and bounce_bytes(0, 0, 0, 8, method_iv=True) == 0
 
@@ -80,17 +80,14 @@ def test_bounce_bytes_are_what_the_tree_holds(tmp_path, backend_device, text):
     rows = pd.read_csv(out / "results.csv")
     light = rows[rows["stage"] == "IT1"]
     assert len(light) and not (light["bytes"] < 0).any(), light[["method", "bytes"]]
-    if text == NO_LINKS:
-        assert set(light["bytes"].dropna()) <= {0}
-        return
     bin_bytes = get_backend(backend_device[0]).light_bin_bytes
     if bin_bytes is None:
         return  # the backend counts its own bytes, or none
     summary = pd.read_csv(out / "summary.csv").set_index("method")
-    # Two roots: the face behind the others has no patch.
+    roots = len(load_scene(tmp_path / "scene.yaml").faces)  # every face keeps its root
     for row in light[light["phase"] == "measure"].itertuples():
         counts = summary.loc[row.method]
-        assert row.bytes == bounce_bytes(int(counts["NL"]), int(counts["NP"]), 2, 8,
+        assert row.bytes == bounce_bytes(int(counts["NL"]), int(counts["NP"]), roots, 8,
                                          row.method == "iv", bin_bytes)
 
 

@@ -372,8 +372,10 @@ def test_fast_mode_uses_a_fused_bounce_with_the_same_light():
     np.testing.assert_array_equal(fast.light.exitant, staged.light.exitant)
 
 
-def test_render_of_a_scene_without_links_is_black_but_for_the_light():
-    """Two faces back to back: every link is culled, the compact tree is empty."""
+def test_a_scene_without_links_keeps_its_roots_and_renders_black_where_unlit():
+    """Two faces back to back: every link is culled; the compact tree holds the two roots
+    (docs/spec-choices.md). The light faces away from both, so nothing is lit and the image is
+    black."""
     from framework.core.config import LinkConfig
     from framework.core.registry import create_backend
     from framework.core.scene import Camera, Face, Light, Scene
@@ -385,7 +387,8 @@ def test_render_of_a_scene_without_links_is_black_but_for_the_light():
                                              (1.0, 1.0, 1.0)),))
     backend = create_backend("reference", "cpu")
     run = light_run(backend, scene, LinkConfig(16, 1 / 4, "ar"), bounces=1)
-    assert run.creation.counts.num_patches == 0
+    assert (run.creation.counts.num_patches, run.creation.counts.num_links) == (2, 0)
+    assert not run.field.direct.any()
     camera = Camera(position=(0.5, 0.5, 3.0), look_at=(0.5, 0.5, 0.0), width=8, height=8)
     image = backend.render(run.creation.scene, run.creation.tree, run.light.light, camera,
                            RenderOptions())

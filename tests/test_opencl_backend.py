@@ -221,13 +221,14 @@ def test_device_names_number_several_devices():
 
 @pytest.mark.parametrize("method", ["ar", "iv"])
 def test_scene_without_links_runs_through(backend, method):
-    """Two faces back to back: every link is culled, the compact tree is empty."""
+    """Two faces back to back: every link is culled, the compact tree holds their two roots;
+    with no light the image is black."""
     grey = (0.5, 0.5, 0.5)
     scene = Scene(faces=(Face("a", (0, 0, 0), (1, 0, 0), (0, 1, 0), grey),
                          Face("b", (0, 0, -0.1), (0, 1, 0), (1, 0, 0), grey)))
     run = light_run(backend, scene, LinkConfig(64, 1 / 16, method), 2)
-    assert run.creation.counts.num_links == 0 and run.creation.counts.num_patches == 0
-    assert run.field.exitant.shape == (0, 32, 3)
+    assert run.creation.counts.num_links == 0 and run.creation.counts.num_patches == 2
+    assert run.field.exitant.shape == (2, 32, 3) and not run.field.exitant.any()
     image = backend.render(run.creation.scene, run.creation.tree, run.light.light,
                            Camera((0.5, 0.5, 3.0), (0.5, 0.5, 0.0), width=8, height=8),
                            RenderOptions(smooth=True))

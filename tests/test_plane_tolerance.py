@@ -3,8 +3,10 @@ changes no link among the others, on every backend; scenes of very different sca
 
 The far face is a 1 cm tile 100 km from the canonical box. Edge-on (its plane through the box's
 mid-height), every link to or from it is culled by its own pair's tolerance (1e-5 of 100 km is
-1 m), so the box's counts must be exactly those without it. Facing the box, it gets links of its
-own, and the links among the box's faces must still be exactly the box's.
+1 m), so the box's links must be exactly those without it, and the tree only one patch larger:
+the tile's root, which the compact tree keeps for every face (docs/spec-choices.md). Facing the
+box, it gets links of its own, and the links among the box's faces must still be exactly the
+box's.
 """
 
 from __future__ import annotations
@@ -63,11 +65,16 @@ def _counts(created) -> tuple[int, int]:
     return created.counts.num_patches, created.counts.num_links
 
 
+def _with_the_tile_root(created) -> tuple[int, int]:
+    """The box's counts with the edge-on tile's root added (a patch, no link)."""
+    return created.counts.num_patches + 1, created.counts.num_links
+
+
 @pytest.mark.parametrize("config", CONFIGS, ids=lambda c: c.label().replace(" ", "_"))
 def test_reference_counts_ignore_an_edge_on_far_face(config):
     box, box_host = reference("box", config)
     far, far_host = reference("edge_on", config)
-    assert _counts(far) == _counts(box)
+    assert _counts(far) == _with_the_tile_root(box)
     assert far_host.links.as_set() == box_host.links.as_set()
 
 
@@ -89,7 +96,7 @@ def test_backend_counts_ignore_an_edge_on_far_face(other_backend_device, config)
     result = compare_link_creation(got_host, want_host,
                                    SceneGeometry.build(cornell_box(), config).bins.cosine_weight)
     assert result.ok, str(result)
-    assert _counts(got) == _counts(reference("box", config)[0])
+    assert _counts(got) == _with_the_tile_root(reference("box", config)[0])
 
 
 def _two_faces(far_origin: tuple) -> Scene:

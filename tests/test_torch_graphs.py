@@ -14,7 +14,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from backends.torch import TorchBackend, fast, render
+from backends.torch import TorchBackend, fast, light, render
 from backends.torch import device_graphs as graphs
 from framework.core.config import LinkConfig
 from framework.core.stages import RenderOptions, StageGroup
@@ -28,7 +28,7 @@ def _cuda_like_backend() -> TorchBackend:
     """A CPU backend with CUDA's slotted bounce and padded light pool."""
     backend = TorchBackend("cpu")
     backend.fused_paths[StageGroup.BOUNCE] = fast.FusedBounce(slots=True)
-    backend.light_states = fast.light.StatePool(padded=True)
+    backend.light_states = light.StatePool(padded=True)
     return backend
 
 

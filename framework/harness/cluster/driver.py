@@ -277,14 +277,18 @@ def dispatch(ray: Any, cluster: ClusterPlan, sweep: Sweep, todo: list[Job], retr
 
 
 def _named(record: PointRecord, job: Job, node: Node, cluster: ClusterPlan) -> PointRecord:
-    """A pool's record names its pool as ``host`` (the run's label for the card) and the host
-    that measured it as ``ran_on``; a host's record is as its worker wrote it."""
-    if "pools" not in cluster.hosts:
+    """A record names the run's label of where it ran as ``host`` (a pool's name; with several
+    hosts, the host's, ``-2`` ... for further nodes of one machine) and the machine that
+    measured it as ``ran_on``; a single host's record is as its worker wrote it."""
+    if "pools" in cluster.hosts:
+        label = job.host or next(iter(cluster.hosts["environment"]))
+    elif job.host is not None:
+        label = job.host
+    else:
         return record
-    pool = job.host or next(iter(cluster.hosts["environment"]))
     ran_on = record.summary.get("host")
-    return replace(record, summary={**record.summary, "host": pool, "ran_on": ran_on},
-                   rows=[{**row, "host": pool} for row in record.rows])
+    return replace(record, summary={**record.summary, "host": label, "ran_on": ran_on},
+                   rows=[{**row, "host": label} for row in record.rows])
 
 
 def _collect(ray: Any, ref: Any, job: Job, sweep: Sweep, node: Node) -> PointRecord | str:
