@@ -51,8 +51,8 @@ from framework.flow.capacity import (GROWTH, STATUS_WORDS, CapacityPlan, Planned
                                      PlannedRefinement, ReplayStatus)
 from framework.flow.capture import SecondUse, collector_paused
 from framework.flow.frame_graph import FrameGraphs
-from framework.flow.recent import PerRest, Recent
-from framework.flow.room import Room
+from framework.flow.lru_cache import PerRest, Recent
+from framework.flow.pool_capacity import Room
 from framework.flow.schedule import (BOUNCE_STEPS, BounceLowering, Lowering, Schedule, Step,
                                      link_creation_build, refinement_build, run_bounce)
 

@@ -18,7 +18,7 @@ from framework.core.registry import create_backend
 from framework.dynamic.frames import frame_camera, frame_graphs
 from framework.flow import frame_graph
 from framework.flow.frame_graph import FrameGraphs
-from framework.flow.recent import Recent
+from framework.flow.lru_cache import Recent
 from framework.harness.sweep.animation_file import load_animated_scenario
 from tests.conftest import ROOT
 

@@ -228,7 +228,7 @@ def test_the_plan_cache_keeps_the_most_recent_plans():
 
 
 def test_room_is_exact_at_first_then_grown_once_outgrown():
-    from framework.flow.room import Room, fits
+    from framework.flow.pool_capacity import Room, fits
 
     room = Room(keys=2)
     assert room.capacities("tree", (100, 10)) == (100, 10)       # exact the first time

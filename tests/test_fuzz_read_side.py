@@ -26,7 +26,7 @@ from framework.harness.results.frames import read_results  # noqa: E402
 from framework.report import compare_runs  # noqa: E402
 from framework.report.load import load  # noqa: E402
 from framework.report.quality_times import read_quality  # noqa: E402
-from framework.report.render import render  # noqa: E402
+from framework.report.formats import format_table  # noqa: E402
 from framework.report.site import build_table  # noqa: E402
 from tests.test_fuzz_inputs import HOSTILE, fuzz, mutated, outcome  # noqa: E402
 from tests.test_hostile_files import benchmark_document, template  # noqa: E402,F401
@@ -52,7 +52,7 @@ def reported(run: Path):
     m = load(run)
     for table in ("1", "2"):
         for fmt in ("md", "latex"):
-            render(build_table(m, table), m, fmt)
+            format_table(build_table(m, table), m, fmt)
     compare_runs(m, m)
     measured = m.rows[m.rows["phase"] == "measure"]["ms"]
     assert all(math.isfinite(v) and v > 0 for v in measured)

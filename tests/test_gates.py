@@ -17,7 +17,7 @@ from framework.harness.gate import reference_cache
 from framework.harness.measure.point import measure_point
 from framework.harness.gate.reference_cache import ReferenceResults
 from framework.harness.results.directory import RunDirectory
-from framework.harness.sweep.runner import Job, Sweep, Target, plan
+from framework.harness.sweep.runner import Job, Sweep, Target, sweep_jobs
 from framework.harness.sweep.scenario import Measure, load_scenario
 from tests.conftest import CORNELL_BOX, cornell_box
 from tests.fakes import FusedReference
@@ -83,7 +83,7 @@ def test_the_sweep_marks_a_wrong_fast_path_mismatch_whatever_staged_says(tmp_pat
     run_dir.create({"run_id": "r"})
     sweep = Sweep(scenario, run_dir, "r")
     monkeypatch.setattr(sweep, "backend", lambda target: WrongFusedCreation())
-    job = plan(scenario)[0]  # on the reference, which the sweep does not gate: rename it
+    job = sweep_jobs(scenario)[0]  # on the reference, which the sweep does not gate: rename it
     job = Job(job.point, Target("fused-reference", job.target.device))
     summary = sweep.run_job(job)
     assert summary["status"] == "mismatch"
@@ -166,5 +166,5 @@ def test_bad_modes_and_cache_are_refused(tmp_path, measure, key):
 
 
 def test_a_device_matched_by_kind_and_by_name_is_one_job(tmp_path):
-    jobs = plan(load_scenario(_scenario(tmp_path, devices="[cpu, all]")))
+    jobs = sweep_jobs(load_scenario(_scenario(tmp_path, devices="[cpu, all]")))
     assert len(jobs) == len({job.ident for job in jobs}) == 1

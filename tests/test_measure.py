@@ -19,7 +19,7 @@ from framework.harness.measure.point import measure_point
 from framework.harness.measure.light import PROBE_RUNS
 from framework.harness.measure.repetition import LINK_CREATION, enough_repeats, relative_iqr, repeat
 from framework.harness.results.directory import RunDirectory
-from framework.harness.sweep.runner import Sweep, plan
+from framework.harness.sweep.runner import Sweep, sweep_jobs
 from framework.harness.measure.runs import link_creation
 from framework.harness.sweep.scenario import Measure, load_scenario
 from tests.conftest import CORNELL_BOX, cornell_box
@@ -143,7 +143,7 @@ def test_a_failing_light_stage_records_the_point_as_error(tmp_path, monkeypatch)
     run_dir.create({"run_id": "r"})
     sweep = Sweep(scenario, run_dir, "r")
     monkeypatch.setattr(sweep, "backend", lambda target: _BrokenLight("cpu"))
-    summary = sweep.run_job(plan(scenario)[0])
+    summary = sweep.run_job(sweep_jobs(scenario)[0])
     assert summary["status"] == "error" and "gather kernel failed" in summary["notes"]
     assert run_dir.read_points()[1]["status"].tolist() == ["error"]
 
@@ -215,7 +215,7 @@ def test_a_failing_light_half_keeps_the_link_creation_rows(tmp_path, monkeypatch
 
 def test_the_sweep_releases_backend_caches_before_every_point(tmp_path, monkeypatch):
     from framework.core.registry import get_backend
-    from framework.harness.sweep.runner import Sweep, plan, start_or_resume
+    from framework.harness.sweep.runner import Sweep, sweep_jobs, start_or_resume
     from framework.harness.sweep.scenario import load_scenario
 
     reference = get_backend("reference")
@@ -223,7 +223,7 @@ def test_the_sweep_releases_backend_caches_before_every_point(tmp_path, monkeypa
     monkeypatch.setattr(reference, "release_caches", lambda self: calls.append(self.device),
                         raising=False)
     scenario = load_scenario("scenarios/smoke.yaml")
-    jobs = [j for j in plan(scenario) if j.target.backend == "reference"]
+    jobs = [j for j in sweep_jobs(scenario) if j.target.backend == "reference"]
     run_dir, run_id, _ = start_or_resume(scenario, tmp_path / "run", False, "test")
     sweep = Sweep(scenario, run_dir, run_id)
     for job in jobs:

@@ -13,7 +13,7 @@ import pytest
 from framework.core.stages import key_label, target_label
 from framework.report.compare_context import context_differences
 from framework.report.load import Measurements, _clock_state
-from framework.report.render import header_lines
+from framework.report.formats import header_lines
 
 OPENCL = ("opencl", "opencl:pocl")
 

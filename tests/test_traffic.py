@@ -40,7 +40,7 @@ def test_link_creation_bytes_by_hand():
 def test_floor_table_needs_queue_lengths():
     import pandas as pd
 
-    from framework.report.floor import stage_bytes
+    from framework.report.bandwidth_floor import stage_bytes
 
     point = pd.Series({"queue_lengths": "10;4", "push_down": 0, "NL_before_reduction": 6,
                        "tree_size": 20, "NP": 5, "method": "ar"})

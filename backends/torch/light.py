@@ -75,7 +75,7 @@ class LightState:
 
 class StatePool:
     """Light arrays, E_direct and tree walks kept per compact tree (its key tensor's address),
-    the most recent MAX_STATES, with room for the tree's sizes (``framework.flow.room``: NP
+    the most recent MAX_STATES, with room for the tree's sizes (``framework.flow.pool_capacity``: NP
     rows, and the leaves and inner patches of every level, exactly at first, grown once a
     frame outgrew them). A frame's ``init_light`` on the same tree tensors (a planned link
     creation returns the same ones every frame) hands out the same arrays again (zeroed) and

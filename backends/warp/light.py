@@ -89,7 +89,7 @@ def _is_iv(scene: WarpScene) -> bool:
 
 class StatePool:
     """Light state arrays kept per compact tree array (its key array, n/2, method), the most
-    recent MAX_STATES, with room for the tree's NP (``framework.flow.room``, grown from the
+    recent MAX_STATES, with room for the tree's NP (``framework.flow.pool_capacity``, grown from the
     first: launches past NP cost next to nothing): a frame's ``init_light`` on the same tree arrays
     reuses them while NP fits (a moving scene's plan returns the same tree arrays every frame,
     with another NP), so a graph of the fused bounce captured on them is replayed instead of

@@ -26,7 +26,7 @@ from typing import Any, Protocol
 from framework.core.geometry import SceneGeometry
 from framework.core.stages import Backend
 from framework.flow.pipeline import create_links, refine_links, untimed
-from framework.flow.recent import Recent
+from framework.flow.lru_cache import Recent
 
 GROWTH = 1.5
 REGROWTH = 2.0

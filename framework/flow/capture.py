@@ -17,7 +17,7 @@ from collections.abc import Callable, Hashable
 from contextlib import contextmanager
 from typing import Generic, Iterator, TypeVar
 
-from framework.flow.recent import Recent
+from framework.flow.lru_cache import Recent
 
 G = TypeVar("G")
 R = TypeVar("R")

@@ -33,7 +33,7 @@ from typing import Any, Generic, TypeVar
 
 from framework.flow.frame_trace import (CaptureRefused, Trace, creating, current, host_input,
                                         inlined, note, refuse, tracing)
-from framework.flow.recent import Recent
+from framework.flow.lru_cache import Recent
 
 G = TypeVar("G")
 R = TypeVar("R")

@@ -1,6 +1,6 @@
 """The trace of a frame being run or captured (``framework.flow.frame_graph``): what its capture
 points note, and the calls they make. Apart from ``frame_graph`` so that the caches it guards
-(``framework.flow.recent``) can call ``creating`` without an import cycle."""
+(``framework.flow.lru_cache``) can call ``creating`` without an import cycle."""
 
 from __future__ import annotations
 

@@ -13,7 +13,7 @@ from framework.core.stages import target_label
 from framework.harness.results.directory import write_atomic
 from framework.report.load import Measurements
 from framework.report.paper import is_table2_config, paper_row, table2_ms
-from framework.report.render import significant
+from framework.report.formats import significant
 
 
 def pyplot() -> Any:

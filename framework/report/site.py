@@ -11,10 +11,10 @@ import pandas as pd
 from framework.core.errors import ConfigError
 from framework.harness.results.directory import write_atomic
 from framework.report import interactive, plots
-from framework.report.floor import floor_table
+from framework.report.bandwidth_floor import floor_table
 from framework.report.load import Measurements, by_card
 from framework.report.quality_times import quality_markdown
-from framework.report.render import csv_text, html_fragment, markdown_body, page, render
+from framework.report.formats import csv_text, html_fragment, markdown_body, page, format_table
 from framework.report.table2 import table2
 from framework.report.tables import Table, derived_table, stats_table, table1
 
@@ -124,9 +124,9 @@ def write_site(m: Measurements, directory: Path, frame_runs: list[interactive.Fr
     tables = {name: build(m) for name, build in TABLES.items()}
     images = {name: draw(m, directory / name) for name, draw in PLOTS.items()}
     documents = {
-        "table1.md": _with_plots(render(tables["1"], m, "md") + markdown_body(tables["derived"]),
+        "table1.md": _with_plots(format_table(tables["1"], m, "md") + markdown_body(tables["derived"]),
                                  ["links_per_second.png"]),
-        "table2.md": _with_plots(render(tables["2"], m, "md") + _section(tables["floor"]),
+        "table2.md": _with_plots(format_table(tables["2"], m, "md") + _section(tables["floor"]),
                                  ["stages.png"]),
         **{f"{'table' + n if n in ('1', '2') else n}.csv": csv_text(t) for n, t in tables.items()},
     }

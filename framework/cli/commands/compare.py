@@ -14,7 +14,7 @@ import typer
 
 from framework.report import compare_runs, load
 from framework.report.compare import METRICS, VERDICTS, too_few_line
-from framework.report.render import markdown_table
+from framework.report.formats import markdown_table
 
 SHOWN = ["point", "backend", "device", "mode", "stage", "n_a", "n_b", "median_a", "median_b",
          "ratio", "ratio_low", "ratio_high", "rel_iqr_a", "rel_iqr_b", "p", "verdict", "note"]

@@ -19,7 +19,7 @@ from framework.harness.results.frames import FILES as FRAME_FILES
 from framework.harness.results.frames import read_results
 from framework.core.errors import ConfigError
 from framework.harness.results.directory import write_atomic
-from framework.report import FORMATS, TABLES, build_table, load, render, write_site
+from framework.report import FORMATS, TABLES, build_table, load, format_table, write_site
 from framework.report.load import input_files
 from framework.report.site import site_files
 from framework.report.interactive import FrameRun
@@ -74,7 +74,7 @@ def report(source: Path = typer.Argument(..., help="Run directory (linkbench run
         if value:
             shown = value[0] if isinstance(value, list) else value
             raise ConfigError("command line", key, str(shown), "--site DIR as well")
-    text = render(build_table(measurements, table), measurements, fmt)
+    text = format_table(build_table(measurements, table), measurements, fmt)
     if out is None:
         typer.echo(text, nl=False)
         return

@@ -37,7 +37,7 @@ from framework.harness.sweep.runner import (
     check_point_names,
     left_out,
     new_run_id,
-    plan,
+    sweep_jobs,
     planned_points,
     selected_backends,
     start_or_resume,
@@ -176,7 +176,7 @@ def _start(console, loaded: Scenario, out: Path, resume: bool, add_points: bool,
 def _run_locally(console, loaded: Scenario, out: Path, resume: bool, add_points: bool,
                  backends: list[str] | None, devices: list[str] | None,
                  new_id: str) -> tuple[RunDirectory, list[str]]:
-    jobs = plan(loaded, backends, devices)
+    jobs = sweep_jobs(loaded, backends, devices)
     selected = selected_backends(planned_points(loaded, backends, devices))
     for name, reason in unavailable_backends(selected).items():
         console.print(f"[yellow]skipped backend {name}: {reason}[/yellow]")

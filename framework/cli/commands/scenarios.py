@@ -15,7 +15,7 @@ from rich.table import Table
 from framework.cli.console import make_console
 from framework.core.errors import LinkbenchError
 from framework.harness.models.memory import tree_nodes
-from framework.harness.sweep.runner import plan
+from framework.harness.sweep.runner import sweep_jobs
 from framework.harness.sweep.scenario import Scenario, load_scenario, shipped_scenarios
 
 START_S = 3.0  # imports, backend discovery, the first kernels' load
@@ -46,7 +46,7 @@ def estimate_seconds(scenario: Scenario) -> float:
     links = {c: tree_nodes(scenario.scene, c.a_min) * c.front_bins
              for c in {p.config for p in scenario.points}}
     total = START_S + sum(_run_s("reference", False, n, measure.bounces) for n in links.values())
-    for job in plan(scenario):
+    for job in sweep_jobs(scenario):
         gpu = job.target.device.kind == "gpu"
         total += JOB_S + runs * _run_s(job.target.backend, gpu, links[job.point.config],
                                        measure.bounces)
@@ -74,7 +74,7 @@ def scenarios() -> None:
             table.add_row(name, "-", "-", "animated: linkbench animate " + name)
             continue
         description = " ".join(loaded.description.split())
-        table.add_row(name, str(len(plan(loaded))), _duration(estimate_seconds(loaded)),
+        table.add_row(name, str(len(sweep_jobs(loaded))), _duration(estimate_seconds(loaded)),
                       description)
     make_console().print(table)
 

@@ -18,7 +18,7 @@ from typing import Any
 from framework.core.errors import BackendUnavailableError
 from framework.harness.measure.environment import environment
 from framework.harness.results.directory import write_atomic
-from framework.harness.sweep.runner import Job, PointRecord, Sweep, plan, unavailable_backends
+from framework.harness.sweep.runner import Job, PointRecord, Sweep, sweep_jobs, unavailable_backends
 from framework.harness.sweep.scenario import Scenario
 
 # Test hook: names a JSON file {"point": ident, "crashes": n}; a worker about to measure that
@@ -54,7 +54,7 @@ def survey(scenario: Scenario, backends: list[str] | None, devices: list[str] | 
     """Surveys this host: its environment and the scenario's jobs on its devices."""
     host = platform.node()
     try:
-        jobs = plan(scenario, backends, devices)
+        jobs = sweep_jobs(scenario, backends, devices)
     except BackendUnavailableError as error:  # this host has no matching device; others may
         return HostSurvey(host, node_id, environment(), [], unavailable_backends(), str(error))
     return HostSurvey(host, node_id, environment(), jobs, unavailable_backends())

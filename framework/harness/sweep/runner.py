@@ -148,7 +148,7 @@ def check_point_names(scenario: Scenario, points: list[Point]) -> None:
                               "are kept, and 1/N within 1e-9)")
 
 
-def plan(scenario: Scenario, backends: list[str] | None = None,
+def sweep_jobs(scenario: Scenario, backends: list[str] | None = None,
          devices: list[str] | None = None) -> list[Job]:
     """Jobs of a scenario, with CLI overrides of the backend and device axes. A device that
     two selectors match (``device: [cpu, opencl:pocl]``) is one job, not two.

@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Hashable
 
 from framework.flow.capacity import grow
-from framework.flow.recent import Recent
+from framework.flow.lru_cache import Recent
 
 
 def fits(capacity: int, size: int) -> bool:

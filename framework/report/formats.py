@@ -171,7 +171,7 @@ def _latex(table: Table) -> str:
     return "\n".join(parts)
 
 
-def render(table: Table, m: Measurements, fmt: str) -> str:
+def format_table(table: Table, m: Measurements, fmt: str) -> str:
     """The table in ``fmt`` (md, csv, html or latex).
 
     Raises:
