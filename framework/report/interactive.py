@@ -14,6 +14,8 @@ import pandas as pd
 
 from framework.core.stages import target_label
 from framework.report import plotly_js
+from framework.report.colours import (ERROR_MARKER, PAPER_COLOUR, backend_colour, decades,
+                                      device_pattern, device_rank)
 from framework.report.load import Measurements
 from framework.report.paper import paper_row
 from framework.report.plots import stage_bars
@@ -54,28 +56,61 @@ def available() -> bool:
     return True
 
 
+def log_axis(values) -> dict:
+    """A plotly log axis of whole decades with a labelled tick at each (``decades``); a plain
+    log axis where nothing is positive."""
+    span = decades(values)
+    if span is None:
+        return {"type": "log"}
+    return {"type": "log", "range": list(span), "dtick": 1, "exponentformat": "power"}
+
+
 def _links_figure(m: Measurements):
+    """Links per second per configuration: one bar per backend x device (the backend's colour,
+    a pattern per further device), the paper's black; an errored point is a cross at the foot
+    of the axis, named in its hover text."""
     import plotly.graph_objects as go
 
     per = _per_method(m).sort_values(["method", "bins", "a_min"], ascending=[True, True, False])
     figure = go.Figure()
     labels = [f"{r.method.upper()} {int(r.bins)} {r.a_min_label}"
               for r in per.drop_duplicates(["method", "bins", "a_min"]).itertuples()]
-    for backend, device in targets(m.summaries):
-        rows = per[(per["backend"] == backend) & (per["device"] == device)]
-        figure.add_bar(name=target_label(backend, device), y=rows["Mlinks/s"],
-                       x=[f"{r.method.upper()} {int(r.bins)} {r.a_min_label}"
-                          for r in rows.itertuples()],
-                       hovertemplate="%{x}: %{y:.3g} M links/s<extra>%{fullData.name}</extra>")
     paper = [paper_row(int(label.split()[1]), _amin(label.split()[2]), label.split()[0].lower())
              for label in labels]
-    figure.add_bar(name="GTX 260 (paper)", x=labels,
-                   y=[p["links_per_s"] / 1e6 if p else None for p in paper],
-                   marker_color="black",
+    paper_values = [p["links_per_s"] / 1e6 if p else None for p in paper]
+    axis = log_axis([*per["Mlinks/s"].dropna(), *(v for v in paper_values if v)])
+    pairs = targets(m.summaries)
+    for backend, device in pairs:
+        rows = per[(per["backend"] == backend) & (per["device"] == device)]
+        x = [f"{r.method.upper()} {int(r.bins)} {r.a_min_label}" for r in rows.itertuples()]
+        rank = device_rank(device, [d for b, d in pairs if b == backend])
+        name = target_label(backend, device)
+        figure.add_bar(name=name, y=rows["Mlinks/s"], x=x, legendgroup=name,
+                       marker={"color": backend_colour(backend),
+                               "pattern": {"shape": device_pattern(rank)}},
+                       hovertemplate="%{x}: %{y:.3g} M links/s<extra>%{fullData.name}</extra>")
+        _add_errors(figure, rows, x, name, backend, axis)
+    figure.add_bar(name="GTX 260 (paper)", x=labels, y=paper_values,
+                   marker_color=PAPER_COLOUR,
                    hovertemplate="%{x}: %{y:.3g} M links/s<extra>GTX 260 (paper)</extra>")
     figure.update_layout(title="Links per second (method, bins, A_min)", barmode="group",
-                         yaxis={"type": "log", "title": "M links/s"}, height=420)
+                         yaxis={**axis, "title": "M links/s"}, height=420)
     return figure
+
+
+def _add_errors(figure, rows: pd.DataFrame, x: list[str], name: str, backend: str,
+                axis: dict) -> None:
+    """Crosses at the foot of the axis for the errored points of one backend x device."""
+    errored = rows["status"].isin(("error", "mismatch")).to_numpy()
+    if not errored.any():
+        return
+    foot = 10.0 ** axis["range"][0] if "range" in axis else 1.0
+    labels = [label for label, bad in zip(x, errored) if bad]
+    statuses = list(rows["status"][errored])
+    figure.add_scatter(name=f"{name}: errored", x=labels, y=[foot] * len(labels),
+                       mode="markers", legendgroup=name, customdata=statuses,
+                       marker={"symbol": ERROR_MARKER, "size": 11, "color": backend_colour(backend)},
+                       hovertemplate="%{x}: %{customdata}, no time<extra>" + name + "</extra>")
 
 
 def _amin(label: str) -> float:
@@ -116,12 +151,15 @@ def _frames_figure(runs: list[FrameRun]):
         figure.add_scatter(name=f"{run.label} (median {run.summary['fps_median']:.3g})",
                            x=totals["frame"], y=1e3 / totals["ms"].astype(float),
                            mode="lines+markers",
+                           line={"color": backend_colour(str(run.frames.iloc[0]["backend"]))},
                            customdata=totals[["NL"]].to_numpy(),
                            hovertemplate="frame %{x}: %{y:.3g} fps, NL %{customdata[0]}"
                                          "<extra>%{fullData.name}</extra>")
+    fps = [v for run in runs for v in 1e3 / run.frames[run.frames["phase"] == "frame"]["ms"]
+           .astype(float)]
     figure.update_layout(title="Frame rate of the dynamic scene (every frame rebuilt)",
                          xaxis={"title": "frame", "tickformat": "d"},
-                         yaxis={"type": "log", "title": "fps"},
+                         yaxis={**log_axis([*fps, low, high]), "title": "fps"},
                          height=420, showlegend=True)
     return figure
 
@@ -133,8 +171,7 @@ def _quality_figure(table: pd.DataFrame):
 
     figure = make_subplots(rows=1, cols=2, shared_yaxes=True, horizontal_spacing=0.04,
                            subplot_titles=("link creation", "frame: links + K bounces"))
-    palette = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
-    for index, (target, rows) in enumerate(table.groupby("target", sort=True)):
+    for target, rows in table.groupby("target", sort=True):
         names = [f"{r.method.upper()} {r.bins} {r.a_min_label} m={r.push_down}"
                  for r in rows.itertuples()]
         symbols = ["diamond" if m == "iv" else "circle" for m in rows["method"]]
@@ -142,11 +179,11 @@ def _quality_figure(table: pd.DataFrame):
             figure.add_scatter(x=rows[time], y=100 * rows["error"], mode="markers",
                                name=target, legendgroup=target, showlegend=column == 1,
                                text=names, marker={"symbol": symbols, "size": 9,
-                                                   "color": palette[index % len(palette)]},
+                                                   "color": backend_colour(str(target).split(":")[0])},
                                hovertemplate="%{text}: %{y:.1f} % at %{x:.3g} ms"
                                              "<extra>%{fullData.name}</extra>",
                                row=1, col=column)
-    figure.update_xaxes(type="log", title="ms")
+    figure.update_xaxes(**log_axis([*table["LC ms"], *table["frame ms"]]), title="ms")
     figure.update_yaxes(title="error against the path tracer (%)", col=1)
     figure.update_layout(title=f"Quality against time (K = {int(table['K'].max())}; "
                                "circles AR, diamonds IV)", height=440)

@@ -13,6 +13,8 @@ from framework.core.stages import target_label
 from framework.harness.results.directory import write_atomic
 from framework.report.load import Measurements
 from framework.report.paper import is_table2_config, paper_row, table2_ms
+from framework.report.colours import (ERROR_COLOUR, ERROR_MARKER, PAPER_COLOUR, backend_colour,
+                                      decades, device_dash, device_rank)
 from framework.report.render import significant
 
 
@@ -29,12 +31,14 @@ from framework.report.stats import stage_stats  # noqa: E402
 from framework.report.tables import LINK_STAGES, _per_method, table2_point, targets  # noqa: E402
 
 DPI = 100
-_PAPER_COLOUR = "black"
+# Fixed metadata: a chart drawn twice from the same archive is the same bytes.
+PNG_METADATA = {"Software": None}
+ERRORED = ("error", "mismatch")
 
 
 def _save(figure: Any, path: Path) -> None:
     buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=DPI, bbox_inches="tight",
+    figure.savefig(buffer, format="png", dpi=DPI, bbox_inches="tight", metadata=PNG_METADATA,
                    pil_kwargs={"optimize": True})
     pyplot().close(figure)
     write_atomic(path, buffer.getvalue())
@@ -51,28 +55,66 @@ def _positive(values) -> np.ndarray:
     return np.where(array > 0, array, np.nan)
 
 
+def log_decades(ax, drawn: list[np.ndarray], axis: str = "y") -> bool:
+    """Puts ``ax``'s ``axis`` on a log scale spanning whole decades, with a labelled tick at
+    every decade (``decades``); False, and the axis left linear, where nothing is positive."""
+    span = decades(np.concatenate([np.ravel(v) for v in drawn]) if drawn else [])
+    if span is None:
+        return False
+    from matplotlib.ticker import LogFormatterSciNotation, LogLocator, NullFormatter
+
+    scale, limits = (ax.set_yscale, ax.set_ylim) if axis == "y" else (ax.set_xscale, ax.set_xlim)
+    scale("log")
+    limits(10.0 ** span[0], 10.0 ** span[1])
+    target = ax.yaxis if axis == "y" else ax.xaxis
+    target.set_major_locator(LogLocator(base=10, numticks=span[1] - span[0] + 2))
+    target.set_major_formatter(LogFormatterSciNotation(base=10))
+    target.set_minor_locator(LogLocator(base=10, subs=np.arange(2, 10) * 0.1, numticks=100))
+    target.set_minor_formatter(NullFormatter())
+    return True
+
+
+def mark_errors(ax, x: np.ndarray, errored: np.ndarray, colour: str, drawn: bool) -> None:
+    """A cross at the foot of the axis for every errored point (``errored`` true), in the
+    backend's colour: the point failed, it is not left out."""
+    if not errored.any():
+        return
+    bottom = ax.get_ylim()[0] if drawn else 0.0
+    ax.plot(x[errored], np.full(int(errored.sum()), bottom), linestyle="none",
+            marker=ERROR_MARKER, markersize=7, markeredgewidth=1.5, color=colour,
+            clip_on=False, zorder=5)
+
+
 def _method_panel(ax, m: Measurements, per: pd.DataFrame, method: str) -> None:
-    """One method's links-per-second lines; a log axis only where some value is positive."""
+    """One method's links-per-second lines, one colour per backend and one line style per
+    device; errored points as crosses at the foot; a log axis of whole decades where some
+    value is positive."""
     mine = per[per["method"] == method].sort_values(["bins", "a_min"], ascending=[True, False])
     configs = mine.drop_duplicates(["bins", "a_min"])[["bins", "a_min", "a_min_label"]]
     x = np.arange(len(configs))
-    drawn = []
-    for backend, device in targets(m.summaries):
+    drawn, errors = [], []
+    pairs = targets(m.summaries)
+    for backend, device in pairs:
         rows = mine[(mine["backend"] == backend) & (mine["device"] == device)]
-        values = configs.merge(rows[["bins", "a_min", "Mlinks/s"]], how="left",
+        values = configs.merge(rows[["bins", "a_min", "Mlinks/s", "status"]], how="left",
                                on=["bins", "a_min"])
         drawn.append(_positive(values["Mlinks/s"]))
-        ax.plot(x, drawn[-1], "o-", markersize=3, linewidth=1, label=target_label(backend, device))
+        rank = device_rank(device, [d for b, d in pairs if b == backend])
+        colour = backend_colour(backend)
+        ax.plot(x, drawn[-1], "o", linestyle=device_dash(rank), markersize=3, linewidth=1,
+                color=colour, label=target_label(backend, device))
+        errors.append((values["status"].isin(ERRORED).to_numpy(), colour))
     paper = [paper_row(int(r.bins), float(r.a_min), method) for r in configs.itertuples()]
     drawn.append(_positive([p["links_per_s"] / 1e6 if p else np.nan for p in paper]))
-    ax.plot(x, drawn[-1], "D--", color=_PAPER_COLOUR, markersize=3, linewidth=0.8,
+    ax.plot(x, drawn[-1], "D--", color=PAPER_COLOUR, markersize=3, linewidth=0.8,
             label="GTX 260 (paper)")
     ax.set_xticks(x, [_config_label(r) for _, r in configs.iterrows()], fontsize=7)
-    if any(np.isfinite(values).any() for values in drawn):
-        ax.set_yscale("log")
-        from matplotlib.ticker import NullFormatter
-
-        ax.yaxis.set_minor_formatter(NullFormatter())
+    logarithmic = log_decades(ax, drawn)
+    for errored, colour in errors:
+        mark_errors(ax, x, errored, colour, logarithmic)
+    if any(errored.any() for errored, _ in errors):
+        ax.plot([], [], linestyle="none", marker=ERROR_MARKER, color=ERROR_COLOUR,
+                label="errored point")
     ax.set_title(f"{method.upper()}: links per second (bins, A_min)", fontsize=9)
     ax.set_ylabel("M links/s", fontsize=8)
     ax.tick_params(axis="y", which="both", labelsize=7)

@@ -15,6 +15,10 @@ from framework.report.tables import RATIO, Block, Table
 FORMATS = ("md", "csv", "html", "latex")
 _COUNT_COLUMNS = ("NL", "n", "rounds")
 _KEY_COLUMNS = ("bins", "push_down", "repetition")
+# Columns that name a row; a table split for width repeats them in every part.
+_ROW_NAMES = ("backend", "device", "point", "bins", "A_min", "a_min_label", "method", "mode",
+              "status", "row", "stage", "run")
+MAX_COLUMNS = 12  # the widest table a page shows; wider ones are split into parts
 
 
 def _count(value: float) -> str:
@@ -79,6 +83,50 @@ def markdown_table(frame: pd.DataFrame) -> str:
     return "\n".join([header, rule, *body])
 
 
+def column_parts(frame: pd.DataFrame, limit: int = MAX_COLUMNS) -> list[pd.DataFrame]:
+    """``frame`` cut into parts of at most ``limit`` columns, each repeating the leading
+    columns that name a row (``_ROW_NAMES``) and keeping a group of columns with the same
+    first word (``AR LC``, ``AR NL``) together where it fits."""
+    keys = []
+    for column in frame.columns:
+        if column not in _ROW_NAMES:
+            break
+        keys.append(column)
+    values = [c for c in frame.columns if c not in keys]
+    room = max(limit - len(keys), 1)
+    if len(values) <= room:
+        return [frame]
+    groups: list[list[str]] = []
+    for column in values:
+        word = str(column).split(" ")[0]
+        if groups and " " in str(column) and str(groups[-1][-1]).split(" ")[0] == word:
+            groups[-1].append(column)
+        else:
+            groups.append([column])
+    parts: list[list[str]] = [[]]
+    for group in groups:
+        for column in group if len(group) > room else [group]:
+            chunk = column if isinstance(column, list) else [column]
+            if parts[-1] and len(parts[-1]) + len(chunk) > room:
+                parts.append([])
+            parts[-1].extend(chunk)
+    return [frame[[*keys, *part]] for part in parts]
+
+
+def page_tables(frame: pd.DataFrame) -> str:
+    """``frame`` as Markdown tables no wider than ``MAX_COLUMNS``, parted by blank lines."""
+    return "\n\n".join(markdown_table(part) for part in column_parts(frame))
+
+
+def inline_html(text: str) -> str:
+    """``text`` escaped for HTML, with Markdown's backquoted code spans as ``<code>``."""
+    pieces = text.split("`")
+    if len(pieces) % 2 == 0:  # an unpaired backquote: the text as it is
+        return html.escape(text)
+    return "".join(f"<code>{html.escape(piece)}</code>" if index % 2 else html.escape(piece)
+                   for index, piece in enumerate(pieces))
+
+
 def header_lines(m: Measurements) -> list[str]:
     """Where the numbers come from: run, machine, versions, command, completeness."""
     meta = m.meta
@@ -110,7 +158,7 @@ def markdown_body(table: Table) -> str:
     for block in table.blocks:
         parts += ["", f"## {block.title}", ""]
         parts += [*[f"- {note}" for note in block.notes], ""] if block.notes else []
-        parts.append(markdown_table(block.frame) if len(block.frame) else "(no rows)")
+        parts.append(page_tables(block.frame) if len(block.frame) else "(no rows)")
     return "\n".join(parts) + "\n"
 
 
@@ -143,12 +191,13 @@ def html_fragment(table: Table, m: Measurements, level: int = 1, header: bool = 
     """The table's report header (unless ``header`` is False), notes and blocks as HTML (no
     page around them)."""
     lines = (header_lines(m) if header else []) + table.notes
-    items = "".join(f"<li>{html.escape(line)}</li>" for line in lines)
+    items = "".join(f"<li>{inline_html(line)}</li>" for line in lines)
     parts = [f"<h{level}>{html.escape(table.title)}</h{level}>", f"<ul>{items}</ul>"]
     for block in table.blocks:
         parts.append(f"<h{level + 1}>{html.escape(block.title)}</h{level + 1}>")
-        parts += [f"<p>{html.escape(note)}</p>" for note in block.notes]
-        parts.append(formatted(block.frame).to_html(index=False, border=0, classes="linkbench"))
+        parts += [f"<p>{inline_html(note)}</p>" for note in block.notes]
+        parts += [formatted(part).to_html(index=False, border=0, classes="linkbench")
+                  for part in column_parts(block.frame)]
     return "\n".join(parts)
 
 
@@ -191,7 +240,8 @@ def render(table: Table, m: Measurements, fmt: str) -> str:
 def page(title: str, body: str) -> str:
     """A standalone HTML page."""
     style = ("body{font-family:sans-serif;max-width:80em;margin:2em auto}"
-             "table.linkbench{border-collapse:collapse;font-size:90%}"
+             "table.linkbench{border-collapse:collapse;font-size:90%;display:block;"
+             "overflow-x:auto;max-width:100%;margin-bottom:1em}code{font-size:90%}"
              "table.linkbench td,table.linkbench th{padding:2px 6px;text-align:right;"
              "border-bottom:1px solid #ddd}img{max-width:100%}")
     return (f"<!DOCTYPE html>\n<html><head><meta charset='utf-8'><title>{html.escape(title)}"
