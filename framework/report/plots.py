@@ -204,3 +204,30 @@ def stage_breakdown(m: Measurements, path: Path) -> Path:
     ax.legend(fontsize=6, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.25), frameon=False)
     _save(figure, path)
     return path
+
+
+def frame_rates(runs: list, path: Path, paper_fps: tuple[float, float]) -> Path:
+    """Frames per second of every frame of ``linkbench animate`` runs (``FrameRun``), one line
+    per run in its backend's colour, over the paper's band (``paper_fps``); a log axis of whole
+    decades."""
+    plt = pyplot()
+    figure, ax = plt.subplots(figsize=(6, 3))
+    drawn = [np.asarray(paper_fps, dtype=float)]
+    for run in runs:
+        totals = run.frames[run.frames["phase"] == "frame"]
+        fps = 1e3 / totals["ms"].astype(float).to_numpy()
+        drawn.append(fps)
+        ax.plot(totals["frame"].to_numpy(), fps, "o-", markersize=3, linewidth=1,
+                color=backend_colour(str(run.frames.iloc[0]["backend"])),
+                label=f"{run.label} (median {significant(run.summary['fps_median'])})")
+    ax.axhspan(*paper_fps, color=PAPER_COLOUR, alpha=0.12,
+               label=f"GTX 260 (paper): {paper_fps[0]:.0f}-{paper_fps[1]:.0f} fps")
+    log_decades(ax, drawn)
+    ax.set_xlabel("frame", fontsize=8)
+    ax.set_ylabel("fps", fontsize=8)
+    ax.set_title("Frame rate of the dynamic scene (every frame rebuilt)", fontsize=9)
+    ax.tick_params(labelsize=7, which="both")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=6, loc="best")
+    _save(figure, path)
+    return path

@@ -20,6 +20,8 @@ from framework.harness.results.frames import read_results
 from framework.core.errors import ConfigError
 from framework.harness.results.directory import write_atomic
 from framework.report import FORMATS, TABLES, build_table, load, render, write_site
+from framework.report.archive import is_archive
+from framework.report.archive_site import report_archive
 from framework.report.load import input_files
 from framework.report.site import site_files
 from framework.report.interactive import FrameRun
@@ -27,8 +29,9 @@ from framework.report.plotly_js import write_shared
 from framework.report.quality_times import quality_times, read_quality
 
 
-def report(source: Path = typer.Argument(..., help="Run directory (linkbench run --out) or "
-                                         "pytest-benchmark JSON (--benchmark-json)."),
+def report(source: Path = typer.Argument(..., help="Run directory (linkbench run --out), "
+                                         "pytest-benchmark JSON (--benchmark-json), or a "
+                                         "card's archive (.tar.gz or directory, with --site)."),
            table: str = typer.Option("1", "--table", "-t",
                                      help=f"Which table: {', '.join(TABLES)} (1 and 2 as in the "
                                           "paper; derived figures; per-stage statistics)."),
@@ -58,6 +61,9 @@ def report(source: Path = typer.Argument(..., help="Run directory (linkbench run
     """
     if fmt not in FORMATS:
         raise ConfigError("command line", "--format", fmt, f"one of {list(FORMATS)}")
+    if is_archive(source):  # a card's archive: its whole page, from the archive alone
+        report_archive(source, site, plotly_js, typer.echo)
+        return
     # Report files are derived, so an existing one is replaced (a regular file only).
     check_outputs({"--out": out, "--plotly-js": plotly_js}, force=True,
                   directories={"--site": site})
