@@ -25,7 +25,8 @@ from framework.report.archive import Archive
 from framework.report.figures import archive_figures, figures_json
 from framework.report.interactive import PAPER_FPS, FrameRun
 from framework.report.load import load_run
-from framework.report.render import markdown_table, significant
+from framework.report.render import (markdown_table, page_tables, significant,
+                                     split_wide_markdown)
 from framework.report.site import frames_table, write_site
 
 
@@ -53,7 +54,7 @@ def _dynamic_page(archive: Archive, site: Path) -> list[Path]:
                       "renders (`linkbench animate dynamic --mode fast`); medians over the "
                       "frames after the warm-up, fps worst from the slowest frame, phases in "
                       "ms.", "", *_commands(archive, "frames"), "",
-                      markdown_table(table), "", "![frame rates](frames.png)", ""])
+                      page_tables(table), "", "![frame rates](frames.png)", ""])
     write_atomic(site / "dynamic.md", text)
     write_atomic(site / "frames.csv", table.to_csv(index=False))
     return [site / "dynamic.md", site / "frames.csv",
@@ -103,7 +104,10 @@ def _figure7(archive: Archive, site: Path) -> list[Path]:
         for name in ("figure7.png", "figure7.md"):
             source = archive.path(part) / name
             if source.exists():
-                write_atomic(site / name, read_bytes(source, "Figure 7 file", archive.root))
+                data = read_bytes(source, "Figure 7 file", archive.root)
+                if name.endswith(".md"):  # the card's own text, its tables parted for width
+                    data = split_wide_markdown(data.decode("utf-8")).encode()
+                write_atomic(site / name, data)
                 written.append(site / name)
     return written
 

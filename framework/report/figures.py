@@ -70,7 +70,8 @@ def archive_figures(archive: Archive, name: str) -> dict[str, Any]:
             "tree": manifest["tree"], "date": manifest["started"][:10],
             "started": manifest["started"], "runs": run_figures(archive),
             "frames": frame_figures(archive),
-            "failed parts": [p["name"] for p in manifest["parts"] if p["status"] != "ok"]}
+            "parts not ok": [f"{p['name']} ({p['status']})" for p in manifest["parts"]
+                             if p["status"] != "ok"]}
 
 
 def archives_under(reports: Path) -> list[Path]:
@@ -107,8 +108,8 @@ def _card_lines(figures: dict[str, Any]) -> list[str]:
              f"Archive [`reports/{figures['archive']}`](reports/{figures['archive']}), page "
              f"[`reports/{page}/`](reports/{page}/README.md), commit `{figures['commit'][:12]}` "
              f"({figures['tree']} tree)."
-             + (f" Failed parts: {', '.join(figures['failed parts'])}."
-                if figures["failed parts"] else ""), "",
+             + (f" Parts not ok: {', '.join(figures['parts not ok'])}."
+                if figures["parts not ok"] else ""), "",
              "| backend:device | method | bins | A_min | NL | mode | LC ms | M links/s |",
              "|:---|:---|---:|:---|---:|:---|---:|---:|"]
     lines += [f"| {r['target']} | {r['method'].upper()} | {r['bins']} | {r['a_min']} | "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import html
 import math
+import re
 
 import pandas as pd
 
@@ -116,6 +117,42 @@ def column_parts(frame: pd.DataFrame, limit: int = MAX_COLUMNS) -> list[pd.DataF
 def page_tables(frame: pd.DataFrame) -> str:
     """``frame`` as Markdown tables no wider than ``MAX_COLUMNS``, parted by blank lines."""
     return "\n\n".join(markdown_table(part) for part in column_parts(frame))
+
+
+def _cells(line: str) -> list[str]:
+    return [cell.strip() for cell in re.split(r"(?<!\\)\|", line.strip().strip("|"))]
+
+
+def _split_block(block: list[str]) -> list[str]:
+    """One Markdown pipe table (header, rule, rows) parted as ``column_parts`` would, the
+    first column naming the rows where no known row name leads."""
+    rows = [_cells(line) for line in block]
+    if len(rows[0]) <= MAX_COLUMNS or any(len(r) != len(rows[0]) for r in rows):
+        return block
+    keys = max(1, next((i for i, c in enumerate(rows[0]) if c not in _ROW_NAMES), 1))
+    room, lines = max(MAX_COLUMNS - keys, 1), []
+    for start in range(keys, len(rows[0]), room):
+        chosen = [*range(keys), *range(start, min(start + room, len(rows[0])))]
+        lines += [*("| " + " | ".join(r[i] for i in chosen) + " |" for r in rows), ""]
+    return lines[:-1]
+
+
+def split_wide_markdown(text: str) -> str:
+    """``text`` (Markdown) with every pipe table wider than ``MAX_COLUMNS`` parted, the
+    leading row-naming columns repeated; other lines as they are."""
+    out: list[str] = []
+    block: list[str] = []
+    for line in [*text.split("\n"), None]:
+        if line is not None and line.startswith("|"):
+            block.append(line)
+            continue
+        if block:
+            parted = _split_block(block)
+            out += parted
+            block = []
+        if line is not None:
+            out.append(line)
+    return "\n".join(out)
 
 
 def inline_html(text: str) -> str:

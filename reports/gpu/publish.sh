@@ -45,7 +45,9 @@ if [[ -z $backends ]]; then
     else backends="warp torch opencl"; fi
 fi
 python=${LINKBENCH_PYTHON:-python}
+export PYTHONPATH="$(realpath "$(dirname "$0")/../.."):${PYTHONPATH:-}"  # this checkout's framework
 unset LINKBENCH_COMMIT  # the runs record git's commit, the one begin checks
+mkdir -p "$out" && out=$(realpath "$out")
 staging="$out/staging-$$"
 mkdir -p "$staging/logs" "$staging/runs" "$staging/frames" "$staging/figure7" "$staging/profile"
 command="reports/gpu/publish.sh OUT --device $device --backends '$backends' --scenarios"
@@ -60,12 +62,12 @@ part() {  # NAME KIND COMMAND...: runs COMMAND under the limit, appends its line
     shift 2
     started=$(stamp)
     echo "== $name ($kind), at most $limit s"
-    timeout --kill-after=30 "$limit" "$@" > "$staging/logs/$name.txt" 2>&1
+    # in the staging directory, so that every recorded command names its outputs relatively
+    (cd "$staging" && timeout --kill-after=30 "$limit" "$@" > "logs/$name.txt" 2>&1)
     code=$?
     local shown="$*"
-    shown=${shown//"$python -m framework"/linkbench}
     printf '%s\t%s\t%s\t%s\t%s\t%s\n' "$name" "$kind" "$code" "$started" "$(stamp)" \
-        "${shown//"$staging"/STAGING}" >> "$staging/parts.tsv"
+        "${shown//"$python -m framework"/linkbench}" >> "$staging/parts.tsv"
     echo "   exit $code"
 }
 wants() { [[ " $kinds " == *" $1 "* ]]; }
@@ -75,9 +77,11 @@ size=() figure=(--repeats 5)
 
 if wants run; then
     for scenario in $scenarios; do
+        label=$(basename "$scenario" .yaml)  # a shipped name, or a scenario file's name
+        [[ -f $scenario ]] && scenario=$(realpath "$scenario")
         for backend in $backends; do
-            part "$scenario-$backend" run "${run[@]}" run "$scenario" --backend "$backend" \
-                --device "$device" --out "$staging/runs/$scenario-$backend"
+            part "$label-$backend" run "${run[@]}" run "$scenario" --backend "$backend" \
+                --device "$device" --out "runs/$label-$backend"
         done
     done
 fi
@@ -85,19 +89,19 @@ if wants frames; then
     for backend in $backends; do
         part "dynamic-$backend" frames "${run[@]}" animate dynamic --backend "$backend" \
             --device "$device" --mode fast --frames "$frames" --warmup 3 "${size[@]}" \
-            --out "$staging/logs/dynamic-$backend.gif" --results "$staging/frames/dynamic-$backend"
+            --out "logs/dynamic-$backend.gif" --results "frames/dynamic-$backend"
         rm -f "$staging/logs/dynamic-$backend.gif"  # the movie is not a figure; keep it small
     done
 fi
 if wants figure7; then
     first=${backends%% *}
     part figure7 figure7 "${run[@]}" figure7 --backend "$first" --device "$device" \
-        "${figure[@]}" --out "$staging/figure7/figure7.png" --report "$staging/figure7/figure7.md"
+        "${figure[@]}" --out figure7/figure7.png --report figure7/figure7.md
 fi
 if wants profile; then
     for backend in $backends; do
         part "profile-$backend" profile "${run[@]}" profile "$backend" --device "$device" \
-            --case fast --out "$staging/profile/profile-$backend.json"
+            --case fast --out "profile/profile-$backend.json"
     done
 fi
 "$python" -m framework archive pack "$staging" --out "$out"
