@@ -2,4 +2,5 @@
 the options they share are ``framework.cli.options``'s."""
 
 COMMAND_MODULES = ("backends", "run", "links", "render", "solve", "report", "animate", "figure7",
-                   "compare", "scenarios", "check", "profile", "quality")
+                   "compare", "scenarios", "check", "profile", "archive",
+                   "quality")
