@@ -22,6 +22,10 @@ from framework.report import archive as reading
 from framework.report.figures import (PERFORMANCE_BEGIN, PERFORMANCE_END, archives_under,
                                       latest, main as figures_main)
 
+# The publication runs on reference and Warp's CPU device (and a backend that does not exist).
+pytest.importorskip("warp", reason="Warp is not installed (pip install 'linkbench[warp]'): the "
+                                   "CPU publication runs on it")
+
 ROOT = Path(__file__).resolve().parents[1]
 REPORTS = ROOT / "reports"
 TINY = """name: tiny

@@ -51,6 +51,7 @@ def test_decades_cover_every_positive_value(values, span):
 
 
 def test_plotly_and_matplotlib_share_the_backend_colours(measured):
+    pytest.importorskip("plotly", reason="plotly is not installed (pip install 'linkbench[report]')")
     m = measured[0]
     backend = m.summaries["backend"].iloc[0]
     figure = interactive._links_figure(m)
@@ -68,6 +69,7 @@ def test_plotly_and_matplotlib_share_the_backend_colours(measured):
 
 
 def test_errored_point_is_marked_not_absent(measured):
+    pytest.importorskip("plotly", reason="plotly is not installed (pip install 'linkbench[report]')")
     m = _errored(measured[0])
     figure = interactive._links_figure(m)
     crosses = [t for t in figure.data if t.name.endswith(": errored")]
