@@ -232,3 +232,19 @@ def test_a_fifo_in_the_site_directory_is_refused_before_the_work(run_dir):  # no
     assert isinstance(result.exception, ConfigError), result.output
     assert "FIFO" in _one_line(result.exception)
     assert sorted(p.name for p in site.iterdir()) == ["index.html"]
+
+
+def test_an_animated_scenario_name_is_bounded_like_a_scenario_name(tmp_path):
+    from framework.harness.sweep.animation_file import load_animated_scenario
+    from framework.harness.sweep.scenario import MAX_NAME
+
+    shipped = ROOT / "scenarios" / "dynamic.yaml"
+    text = shipped.read_text()
+    scene = ROOT / "scenarios" / "scenes" / "cornell_box.yaml"
+    text = text.replace("scene: scenes/cornell_box.yaml", f"scene: {scene}")
+    text = "\n".join(f"name: {'x' * (MAX_NAME + 1)}" if line.startswith("name:") else line
+                     for line in text.splitlines())
+    path = tmp_path / "long.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=f"name: .*a name of at most {MAX_NAME} characters"):
+        load_animated_scenario(path)

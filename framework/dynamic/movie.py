@@ -119,7 +119,8 @@ def write_mp4(path: Path, frames: Sequence[np.ndarray], fps: float, force: bool 
     path.parent.mkdir(parents=True, exist_ok=True)
     height, width = frames[0].shape[:2]
     data = b"".join(np.ascontiguousarray(f).tobytes() for f in frames)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".mp4")
+    # a short name of its own: the output's name may be as long as the file system allows
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=".linkbench-", suffix=".mp4")
     os.close(handle)
     try:
         done = subprocess.run(_ffmpeg_command(ffmpeg, width, height, fps, temporary),

@@ -47,7 +47,8 @@ from framework.dynamic.animation import (
 )
 from framework.dynamic.rigid import bounding_box_centre, rotation_vector
 from framework.harness.models.memory import check_memory
-from framework.harness.sweep.scenario import DEFAULT_MEMORY_LIMIT_GB, load_scene_or_scenario
+from framework.harness.sweep.scenario import (DEFAULT_MEMORY_LIMIT_GB, load_scene_or_scenario,
+                                             scenario_name)
 
 _TOP_KEYS = {"name", "description", "note", "scene", "config", "bounces", "render", "animation",
              "memory_limit_gb"}
@@ -306,6 +307,7 @@ def load_animated_scenario(path: str | Path, frames: int | None = None,
     for name in ("scene", "config", "animation"):
         if name not in raw:
             raise ConfigError(source, name, "missing", "a value (see docs/dynamic.md)")
+    name = scenario_name(raw, path)
     config = _config(raw["config"], source)
     render = _render(raw.get("render"), source)
     scene = load_scene_or_scenario(path)
@@ -316,7 +318,7 @@ def load_animated_scenario(path: str | Path, frames: int | None = None,
     animation, default_frames, fps = parse_animation(raw["animation"], scene, source)
     check_memory(scene, config, limit, source, image=size or (render.width, render.height),
                  frames=frames or default_frames)
-    return AnimatedScenario(name=str(raw.get("name", path.stem)), source=source,
+    return AnimatedScenario(name=name, source=source,
                             animation=animation, config=config,
                             bounces=_integer(raw, "bounces", 3, 0, source, "", MAX_BOUNCES),
                             frames=default_frames, playback_fps=fps, render=render,

@@ -337,7 +337,7 @@ def expand_axes(raw: Mapping[str, Any], source: str) -> list[dict[str, Any]]:
     return [c for c in _expand(axes, groups) if not _excluded(c, rules)]
 
 
-def _name(raw: Mapping[str, Any], path: Path) -> str:
+def scenario_name(raw: Mapping[str, Any], path: Path) -> str:
     """The scenario's name as text of at most MAX_NAME characters (it is printed with every
     point and stored in every row: 100,000 characters made a one-point run take 55 s)."""
     name = str(raw.get("name", path.stem))
@@ -380,7 +380,7 @@ def load_scenario(path: str | Path, memory_limit_gb: float | None = None) -> Sce
             check_memory(scene, config, limit, source)
             checked.add(config)
         points.append(Point(config, combo["backend"], combo["device"]))
-    return Scenario(name=_name(raw, path), source=source, scene=scene,
+    return Scenario(name=scenario_name(raw, path), source=source, scene=scene,
                     points=tuple(points), measure=_measure(raw.get("measure"), source),
                     memory_limit_gb=limit, description=str(raw.get("description", "")), raw=raw)
 
