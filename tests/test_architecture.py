@@ -168,3 +168,15 @@ def test_backend_declaration_is_short(backend):
     lines = (ROOT / "backends" / backend / "backend.py").read_text().count("\n")
     assert lines <= BACKEND_DECLARATION_MAX_LINES, (
         f"backends/{backend}/backend.py has {lines} lines; the stages belong in its modules")
+
+
+MAX_FILE_LINES = 400
+
+
+def test_no_python_file_is_over_400_lines():
+    """Small files (STYLE.md 12): every Python file of the project, tests and reports included."""
+    long = [f"{path.relative_to(ROOT)}: {lines} lines" for path in sorted(ROOT.rglob("*.py"))
+            if not any(part.startswith(".") for part in path.relative_to(ROOT).parts)
+            and "build" not in path.relative_to(ROOT).parts
+            and (lines := path.read_text().count("\n")) > MAX_FILE_LINES]
+    assert long == [], "\n".join(long)
