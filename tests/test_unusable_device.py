@@ -198,3 +198,14 @@ def test_the_opencl_tests_skip_with_the_cause_where_the_compiler_fails(tmp_path)
                           check=False)
     assert done.returncode == 0, done.stdout[-3000:]
     assert "failed" not in done.stdout.splitlines()[-1] and CAUSE in done.stdout, done.stdout[-3000:]
+
+
+def test_a_cluster_host_survey_names_the_devices_it_leaves_out(broken, tmp_path):
+    """On a cluster each host probes its own devices: its survey (what its worker reports to
+    the driver, which prints one line per host and device) names the rejected one."""
+    from framework.harness.cluster.task import survey
+    from framework.harness.sweep.scenario import load_scenario
+
+    found = survey(load_scenario(_scenario(tmp_path)), None, None, "node-1")
+    assert found.left_out == {LABEL: CAUSE}
+    assert found.jobs and all(job.target.backend != "opencl" for job in found.jobs)

@@ -184,6 +184,8 @@ def survey_cluster(ray: Any, scenario: Scenario, backends: list[str] | None,
         shared = f" shared by {', '.join(members)}" if pool else ""
         messages.append(f"{'pool' if pool else 'host'} {group}: {len(mine)} points{shared}"
                         if mine else f"host {group}: no points ({found.error})")
+        messages += [f"host {m}: left out {label}: {cause}" for m in members
+                     for label, cause in surveys[m].left_out.items()]
     if not jobs:
         raise BackendUnavailableError(f"{scenario.source}: no host of the cluster has a "
                                       f"matching backend and device: {'; '.join(messages)}")

@@ -18,7 +18,8 @@ from typing import Any
 from framework.core.errors import BackendUnavailableError
 from framework.harness.measure.environment import environment
 from framework.harness.results.directory import write_atomic
-from framework.harness.sweep.runner import Job, PointRecord, Sweep, sweep_jobs, unavailable_backends
+from framework.harness.sweep.runner import (Job, PointRecord, Sweep, left_out, planned_points,
+                                             sweep_jobs, unavailable_backends)
 from framework.harness.sweep.scenario import Scenario
 
 # Test hook: names a JSON file {"point": ident, "crashes": n}; a worker about to measure that
@@ -39,6 +40,8 @@ class HostSurvey:
             devices; a GPU is ``cuda:0``, the one a point's worker is given).
         unavailable: backends that failed to load there, with the reason.
         error: why no job matches there (None where some do).
+        left_out: devices present there that failed their probe (``runner.left_out``):
+            ``backend:device`` -> the cause in one line.
     """
 
     host: str
@@ -47,17 +50,21 @@ class HostSurvey:
     jobs: list[Job] = field(default_factory=list)
     unavailable: dict[str, str] = field(default_factory=dict)
     error: str | None = None
+    left_out: dict[str, str] = field(default_factory=dict)
 
 
 def survey(scenario: Scenario, backends: list[str] | None, devices: list[str] | None,
            node_id: str) -> HostSurvey:
     """Surveys this host: its environment and the scenario's jobs on its devices."""
     host = platform.node()
+    rejected = left_out(planned_points(scenario, backends, devices))
     try:
         jobs = sweep_jobs(scenario, backends, devices)
     except BackendUnavailableError as error:  # this host has no matching device; others may
-        return HostSurvey(host, node_id, environment(), [], unavailable_backends(), str(error))
-    return HostSurvey(host, node_id, environment(), jobs, unavailable_backends())
+        return HostSurvey(host, node_id, environment(), [], unavailable_backends(), str(error),
+                          rejected)
+    return HostSurvey(host, node_id, environment(), jobs, unavailable_backends(),
+                      left_out=rejected)
 
 
 def measure(scenario: Scenario, run_id: str, job: Job) -> PointRecord:
