@@ -43,20 +43,35 @@ def _linkbench(*args: str, check: bool = True) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def cpu_archive(tmp_path_factory) -> Path:
-    """A small CPU archive: a one-point scenario on reference and warp, the dynamic scene's
-    frames on each, and a backend that does not exist (its parts fail, and are recorded)."""
+    """A small CPU archive, published in two sittings: a one-point scenario on reference and
+    warp, and a backend that does not exist (its parts fail, and are recorded), left unsealed;
+    then resumed with the dynamic scene's frames on each."""
     out = tmp_path_factory.mktemp("publish")
     scenario = out / "tiny.yaml"
     scenario.write_text(TINY.format(scene=ROOT / "scenarios/scenes/cornell_box.yaml"))
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "LINKBENCH_PYTHON": sys.executable}
-    done = subprocess.run(["bash", str(REPORTS / "gpu/publish.sh"), str(out / "archives"),
-                           "--device", "cpu", "--backends", "reference warp nosuch",
-                           "--scenarios", str(scenario), "--parts", "run frames",
-                           "--timeout", "120", "--frames", "2", "--small", "--allow-dirty"],
-                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    first = _publish(out, "--scenarios", str(scenario), "--parts", "run", "--no-pack")
+    assert "continue with --resume" in first and not list((out / "archives").glob("*.tar.gz"))
+    again = _publish(out, "--scenarios", str(scenario), "--parts", "run", "--no-pack")
+    assert again is None  # an unfinished publication is never started over
+    resumed = _publish(out, "--scenarios", str(scenario), "--parts", "run frames", "--resume")
+    assert "== tiny-warp: ended ok before, kept" in resumed
+    assert "== tiny-nosuch (run)" in resumed  # a failed part runs again
     (archive,) = (out / "archives").glob("*.tar.gz")
     return archive
+
+
+def _publish(out: Path, *args: str) -> str | None:
+    """publish.sh's output on the CPU backends reference, warp and nosuch; None if it refused
+    to start (exit 2)."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "LINKBENCH_PYTHON": sys.executable}
+    done = subprocess.run(["bash", str(REPORTS / "gpu/publish.sh"), str(out / "archives"),
+                           "--device", "cpu", "--backends", "reference warp nosuch", *args,
+                           "--timeout", "120", "--frames", "2", "--small", "--allow-dirty"],
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    if done.returncode == 2 and "pass --resume" in done.stderr:
+        return None
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    return done.stdout
 
 
 def _files(directory: Path) -> dict[str, bytes]:

@@ -3,7 +3,7 @@
 #
 #   reports/gpu/publish.sh OUT [--device gpu|cpu] [--backends "warp torch opencl"]
 #       [--scenarios "table1 table2 fast_paths"] [--parts "run frames figure7 profile"]
-#       [--timeout SECONDS] [--frames N] [--small] [--allow-dirty]
+#       [--timeout SECONDS] [--frames N] [--small] [--allow-dirty] [--resume] [--no-pack]
 #
 # Runs, each part under its own time limit (--timeout, default 900 s) so that a slow or hung
 # backend cannot take the others' time: every scenario on every backend (`linkbench run
@@ -19,14 +19,19 @@
 # marked dirty). --device cpu runs the same on the CPU backends (reference warp torch opencl);
 # --small shrinks the dynamic scene's render and Figure 7 for a quick check. LINKBENCH_PYTHON
 # names the Python to use (default python).
+#
+# A publication may take longer than one sitting: the parts run in OUT/staging, and --no-pack
+# leaves them there unsealed. --resume continues OUT/staging (its begin record kept): parts that
+# ended ok are skipped, a failed or timed-out part runs again in place of its old line. So
+# `publish.sh OUT --parts run --no-pack` then `publish.sh OUT --resume` publishes one archive.
 set -uo pipefail
 
 usage="usage: $0 OUT [--device gpu|cpu] [--backends LIST] [--scenarios LIST] [--parts LIST]"
-usage+=" [--timeout S] [--frames N] [--small] [--allow-dirty]"
+usage+=" [--timeout S] [--frames N] [--small] [--allow-dirty] [--resume] [--no-pack]"
 out=${1:?$usage}
 shift
 device=gpu backends="" scenarios="table1 table2 fast_paths" kinds="run frames figure7 profile"
-limit=900 frames=36 small=0 dirty=()
+limit=900 frames=36 small=0 dirty=() resume=0 seal=1
 while (( $# )); do
     case $1 in
         --device) device=${2:?$usage}; shift 2 ;;
@@ -37,6 +42,8 @@ while (( $# )); do
         --frames) frames=${2:?$usage}; shift 2 ;;
         --small) small=1; shift ;;
         --allow-dirty) dirty=(--allow-dirty); shift ;;
+        --resume) resume=1; shift ;;
+        --no-pack) seal=0; shift ;;
         *) echo "$0: unknown option $1; $usage" >&2; exit 2 ;;
     esac
 done
@@ -48,18 +55,37 @@ python=${LINKBENCH_PYTHON:-python}
 export PYTHONPATH="$(realpath "$(dirname "$0")/../.."):${PYTHONPATH:-}"  # this checkout's framework
 unset LINKBENCH_COMMIT  # the runs record git's commit, the one begin checks
 mkdir -p "$out" && out=$(realpath "$out")
-staging="$out/staging-$$"
+staging="$out/staging"
+if (( resume )); then
+    [[ -f $staging/begin.json ]] || { echo "$0: --resume: no $staging/begin.json" >&2; exit 2; }
+elif [[ -e $staging ]]; then
+    echo "$0: $staging exists (an unfinished publication): pass --resume, or remove it" >&2
+    exit 2
+fi
 mkdir -p "$staging/logs" "$staging/runs" "$staging/frames" "$staging/figure7" "$staging/profile"
 command="reports/gpu/publish.sh OUT --device $device --backends '$backends' --scenarios"
 command+=" '$scenarios' --parts '$kinds' --timeout $limit --frames $frames"
 (( small )) && command+=" --small"
-"$python" -m framework archive begin "$staging" --device "$device" --command "$command" \
-    "${dirty[@]}" || { rm -rf "$staging"; exit 2; }
+if (( resume )); then
+    echo "$command --resume" >> "$staging/resumed.txt"
+else
+    "$python" -m framework archive begin "$staging" --device "$device" --command "$command" \
+        "${dirty[@]}" || { rm -rf "$staging"; exit 2; }
+fi
 
 stamp() { date -u +%Y-%m-%dT%H:%M:%S+00:00; }
+finished() {  # NAME: whether parts.tsv has NAME ended ok; drops a line of NAME that did not
+    local tsv="$staging/parts.tsv"
+    [[ -f $tsv ]] || return 1
+    awk -F '\t' -v n="$1" '$1 == n && $3 == 0 { found = 1 } END { exit !found }' "$tsv" \
+        && return 0
+    awk -F '\t' -v n="$1" '$1 != n' "$tsv" > "$tsv.new" && mv "$tsv.new" "$tsv"
+    return 1
+}
 part() {  # NAME KIND COMMAND...: runs COMMAND under the limit, appends its line to parts.tsv
     local name=$1 kind=$2 started code
     shift 2
+    if finished "$name"; then echo "== $name: ended ok before, kept"; return; fi
     started=$(stamp)
     echo "== $name ($kind), at most $limit s"
     # in the staging directory, so that every recorded command names its outputs relatively
@@ -103,5 +129,9 @@ if wants profile; then
         part "profile-$backend" profile "${run[@]}" profile "$backend" --device "$device" \
             --case fast --out "profile/profile-$backend.json"
     done
+fi
+if (( ! seal )); then
+    echo "unsealed: $staging (continue with --resume)"
+    exit 0
 fi
 "$python" -m framework archive pack "$staging" --out "$out"
