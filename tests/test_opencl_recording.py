@@ -287,3 +287,35 @@ def test_the_fused_bounce_replays_its_recording_once_its_keys_repeat(monkeypatch
     for name in ("incident", "exitant"):
         np.testing.assert_allclose(getattr(fast, name), getattr(staged, name), rtol=1e-5,
                                    atol=1e-6, err_msg=name)
+
+
+@pytest.mark.parametrize("method", ["ar", "iv"])
+def test_one_pass_rounds_equal_three_pass_rounds(backend, monkeypatch, method):
+    """A round in one launch (``round_one_pass``) gives the same link set, tree and recoded
+    links as the oracle, scan and refine, in fewer launches; both raise the flag when a round's
+    capacity is too small."""
+    import dataclasses
+
+    from backends.opencl.fast_plan import ROUNDS
+
+    config = LinkConfig(64, 1 / 64, method, push_down=1)
+    results, launches = {}, {}
+    for form in ROUNDS.choices:
+        monkeypatch.setenv(ROUNDS.variable, form)
+        scene, sizes, capacities = _observed_plan(backend, config)
+        plan = _plan(backend, scene, capacities)
+        status = plan.replay(scene)
+        assert not status.overflow and status.links == sizes.pushed[-1]
+        links, compact, recoded, rounds = plan.result(status)
+        results[form] = (backend.links_to_host(links).as_set(),
+                         backend.tree_to_host(compact).key.tolist(), rounds,
+                         sorted(zip(*(backend.recoded_to_host(recoded).__dict__[k].tolist()
+                                      for k in ("src", "dst", "weight")))))
+        launches[form] = plan.lowering.recorded.launches
+        tight = dataclasses.replace(capacities, rounds=(*capacities.rounds[:2],
+                                                        capacities.rounds[2] // 2,
+                                                        *capacities.rounds[3:]))
+        assert _plan(backend, scene, tight).replay(scene).overflow, form
+    assert results["one-pass"] == results["three-pass"]
+    rounds = len(capacities.rounds)
+    assert launches["one-pass"] <= launches["three-pass"] - 4 * rounds

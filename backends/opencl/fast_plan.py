@@ -24,6 +24,7 @@ import dataclasses
 from collections.abc import Callable, Sequence
 
 import numpy as np
+import pyopencl as cl
 
 from backends.opencl import recode, reduce, refine, tree
 from backends.opencl.device_recording import Recording
@@ -31,7 +32,18 @@ from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.kernels.scan import exclusive_scan
 from backends.opencl.scene import (DeviceScene, Links, Recoded, Tree, check_int32,
                                    empty_links)
-from framework.toolkit import STATUS_WORDS, Lowering, ReplayStatus, Schedule, Step
+from framework.toolkit import (EPS_RELATIVE_TO_DIAGONAL, STATUS_WORDS, Lowering, ReplayStatus,
+                               Schedule, Step, Switch)
+
+#: How a planned round runs: one fused launch (``round_one_pass`` in kernels/fast.cl: each
+#: work-group decides, scans in local memory and claims its output with one atomic add, as
+#: Warp's one-pass round does) or the oracle, a three-launch scan, the bookkeeping and refine
+#: (six launches a round).
+ROUNDS = Switch("LINKBENCH_OPENCL_ROUNDS", ("one-pass", "three-pass"),
+                {"cpu": "one-pass", "gpu": "one-pass"})
+#: Work-items of a one-pass round's work-group: at most 256, so that a group's children (16 a
+#: link at most) fit the 16 bits of its packed count.
+ROUND_LOCAL = 256
 
 
 class OpenCLLowering(Lowering):
@@ -62,6 +74,8 @@ class OpenCLLowering(Lowering):
         self.counters = {name: runtime.empty(1, np.int32) for name in self.COUNTERS}
         self.status_words = runtime.empty(STATUS_WORDS, np.int32)
         self.decision_total = runtime.empty(1, np.int64)
+        self.one_pass = ROUNDS.value(runtime.named.kind) == "one-pass"
+        self.cursors = runtime.empty(2 * max(len(capacities.rounds), 1), np.int32)
         self.queues = [empty_links(runtime, max((*capacities.rounds[1:], 1))) for _ in range(2)]
         self.final = Links(empty_links(runtime, capacities.links), capacities.links,
                            self.counter("link_count"))
@@ -152,6 +166,8 @@ class OpenCLLowering(Lowering):
         """Zero overflow, rounds and final links; the root links are round 0's queue."""
         for name in ("overflow", "rounds", "link_count"):
             self._set(name, 0)
+        if self.one_pass:
+            self.runtime.fill(self.cursors, 0)
         roots = self.scene.roots
         self._set("root_count", roots.count)
         self.queue = Links(roots.data, roots.count, self.counter("root_count"))
@@ -161,6 +177,9 @@ class OpenCLLowering(Lowering):
         """Oracle, scan and refine of ``step.size`` queue slots into the next queue of
         ``step.following`` slots (``refine_round`` raises the flag past it or past the final
         links' slots) and the final links."""
+        if self.one_pass:
+            self._one_pass_round(step)
+            return
         runtime, scene, size = self.runtime, self.scene, step.size
         slot = step.index % 2
         queue = Links(self.queue.data, size, self.queue.count_at)
@@ -177,9 +196,29 @@ class OpenCLLowering(Lowering):
                        following.data, self.final.data, 0, self.counter("first_final"))
         self.queue = following
 
+    def _one_pass_round(self, step: Step) -> None:
+        """``round_one_pass`` over whole work-groups covering the round's ``step.size`` slots;
+        its length and its final links' offset come from the earlier rounds' cursors."""
+        runtime, scene = self.runtime, self.scene
+        local = _round_local(runtime)
+        queue = scene.roots.data if step.index == 0 else self.queues[(step.index - 1) % 2]
+        runtime.launch_groups("links", "round_one_pass", -(-step.size // local), local,
+                              queue, self.counter("root_count"), self.cursors, step.index,
+                              *scene.args, EPS_RELATIVE_TO_DIAGONAL,
+                              float(scene.geometry.bins.omega_bin), scene.method_iv,
+                              self.queues[step.index % 2], step.following, self.final.data,
+                              self.capacities.links, self.counter("overflow"),
+                              cl.LocalMemory(4 * local))
+
     def close_rounds(self, step: Step) -> None:
-        """Nothing to launch: every round's ``refine_round`` already added its final links to
-        their counter and counted the round if its queue had links."""
+        """One-pass rounds: the final links' length (0 after an overflow) and the rounds that
+        had links, from the cursors. Three-pass: nothing to launch (every ``refine_round``
+        added its final links to their counter and counted its round)."""
+        if self.one_pass:
+            self.runtime.launch_group("links", "close_rounds", 1, self.cursors,
+                                      len(self.capacities.rounds), self.counter("root_count"),
+                                      self.counter("overflow"), self.counter("link_count"),
+                                      self.counter("rounds"))
 
     def mark(self, step: Step) -> None:
         """Marks of the final links' patches, closed upwards and sideways (T chars)."""
@@ -265,6 +304,16 @@ class OpenCLLowering(Lowering):
         self.runtime.launch_group("links", "write_status", 1, self.counter("overflow"), links,
                                   self.counter("rounds"), patches, recoded_at,
                                   self.status_words)
+
+
+def _round_local(runtime: Runtime) -> int:
+    """A one-pass round's work-group size: ``ROUND_LOCAL``, at most the device's and the
+    kernel's limit, a power of two."""
+    kernel = runtime.programs.kernel("links", "round_one_pass")
+    limit = kernel.get_work_group_info(cl.kernel_work_group_info.WORK_GROUP_SIZE,
+                                       runtime.device)
+    size = min(ROUND_LOCAL, runtime.device.max_work_group_size, limit)
+    return 1 << (size.bit_length() - 1)
 
 
 def _own_copy(runtime: Runtime, array: DeviceArray) -> DeviceArray:

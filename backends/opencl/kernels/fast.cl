@@ -55,3 +55,109 @@ __kernel void write_status(__global const int *overflow, __global const int *lin
     status[3] = patches[0];
     status[4] = recoded[0];
 }
+
+/* ----- A planned refinement round in one pass (ROUNDS one-pass, fast_plan.py) -------------
+ * Oracle, scan and refine fused: each work-group decides its links, scans its packed counts
+ * (final << 16 | children; at most 16 children and 1 final a link, 256 links a group) in local
+ * memory and claims its output ranges with one atomic add per word on its round's cursor, then
+ * writes. The queue is read once and no per-link count reaches global memory. cursors: int
+ * (2 x rounds), zero before the first round: [2q] the children round q claimed (round q + 1's
+ * queue length), [2q + 1] its final links. Output order across groups is the order in which
+ * groups claim; the link set is the same. */
+
+#define ROUND_FINAL_SHIFT 16
+#define ROUND_CHILD_MASK 0xffff
+
+inline int packed_count(char code)
+{
+    if (code == SPLIT_BOTH)
+        return 16;
+    if (code == SPLIT_SENDER || code == SPLIT_RECEIVER)
+        return 4;
+    return code == FINAL ? 1 << ROUND_FINAL_SHIFT : 0;
+}
+
+/* The final links written by the rounds before `index`. */
+inline int links_before(__global const int *cursors, int index)
+{
+    int links = 0;
+    for (int q = 0; q < index; ++q)
+        links += cursors[2 * q + 1];
+    return links;
+}
+
+/* Inclusive scan of `value` over the work-group (Hillis-Steele in `scratch`, local size ints). */
+inline int group_inclusive_scan(int value, __local int *scratch)
+{
+    int lid = get_local_id(0);
+    scratch[lid] = value;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    for (int offset = 1; offset < (int)get_local_size(0); offset <<= 1) {
+        int earlier = lid >= offset ? scratch[lid - offset] : 0;
+        barrier(CLK_LOCAL_MEM_FENCE);
+        scratch[lid] += earlier;
+        barrier(CLK_LOCAL_MEM_FENCE);
+    }
+    return scratch[lid];
+}
+
+/* Round `index` over queue (int2), launched over whole work-groups covering the round's
+ * capacity: its length is the root links' (root_count) in round 0, else what round index - 1
+ * claimed, 0 once the overflow flag is up. Children go to next_queue (queue_capacity slots),
+ * final links to links (link_capacity slots) after the earlier rounds' ones; past either
+ * capacity the flag is raised and nothing is written there. scratch: local, local size ints. */
+__kernel void round_one_pass(__global const int2 *queue, __global const int *root_count,
+                             __global int *cursors, const int index, SCENE_ARGS,
+                             const float eps_relative, const float omega_bin,
+                             const int method_iv, __global int2 *next_queue,
+                             const int queue_capacity, __global int2 *links,
+                             const int link_capacity, __global int *overflow,
+                             __local int *scratch)
+{
+    __local int base[2];
+    int count = index == 0 ? root_count[0] : (overflow[0] ? 0 : cursors[2 * index - 2]);
+    int gid = get_global_id(0), lid = get_local_id(0), last = get_local_size(0) - 1;
+    char code = CULL;
+    int2 link = (int2)(0, 0);
+    if (gid < count) {
+        link = queue[gid];
+        code = decide(SCENE, link, eps_relative, omega_bin, method_iv);
+    }
+    int mine = packed_count(code);
+    int inclusive = group_inclusive_scan(mine, scratch);
+    if (lid == last) {
+        base[0] = inclusive ? atomic_add(&cursors[2 * index], inclusive & ROUND_CHILD_MASK) : 0;
+        base[1] = inclusive ? atomic_add(&cursors[2 * index + 1],
+                                         inclusive >> ROUND_FINAL_SHIFT) : 0;
+    }
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (!mine)
+        return;
+    int before = inclusive - mine;
+    int child_at = base[0] + (before & ROUND_CHILD_MASK);
+    if (code == FINAL) {
+        int slot = links_before(cursors, index) + base[1] + (before >> ROUND_FINAL_SHIFT);
+        if (slot >= link_capacity)
+            overflow[0] = 1;
+        else
+            links[slot] = link;
+    } else if (child_at + mine > queue_capacity) {
+        overflow[0] = 1;
+    } else {
+        write_children(code, link, tree_offset, num_faces, next_queue + child_at);
+    }
+}
+
+/* One work-item after the last of `num_rounds` one-pass rounds: the final links' length (0
+ * after an overflow, so that later launches do nothing) and the rounds whose queue had links
+ * (round 0's: the root links). */
+__kernel void close_rounds(__global const int *cursors, const int num_rounds,
+                           __global const int *root_count, __global const int *overflow,
+                           __global int *link_count, __global int *rounds)
+{
+    int ran = root_count[0] > 0;
+    for (int q = 0; q + 1 < num_rounds; ++q)
+        ran += cursors[2 * q] > 0;
+    link_count[0] = overflow[0] ? 0 : links_before(cursors, num_rounds);
+    rounds[0] = ran;
+}

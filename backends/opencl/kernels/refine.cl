@@ -30,18 +30,11 @@ inline float pair_eps(__global const float4 *faces, int fs, int fr, float eps_re
     return eps_relative * norm3(high - low);
 }
 
-/* Oracle: decision per queued link.
- * queue: int2 (count); decision: char (count), one of CULL, FINAL, SPLIT_*;
+/* The oracle's decision for link (sender, receiver): CULL, FINAL or SPLIT_*.
  * eps_relative: the plane tolerance over the diagonal of the link's two faces (1e-5). */
-__kernel void oracle(__global const int2 *queue, COUNT_ARGS, SCENE_ARGS,
-                     const float eps_relative, const float omega_bin, const int method_iv,
-                     __global char *decision)
+inline char decide(SCENE_ARGS, int2 link, const float eps_relative, const float omega_bin,
+                   const int method_iv)
 {
-    const int count = COUNT_OF();
-    int gid = get_global_id(0);
-    if (gid >= count)
-        return;
-    int2 link = queue[gid];
     Patch s = patch_at(SCENE, link.x);
     Patch r = patch_at(SCENE, link.y);
     float eps = pair_eps(faces, node_ids[link.x].x, node_ids[link.y].x, eps_relative);
@@ -52,16 +45,45 @@ __kernel void oracle(__global const int2 *queue, COUNT_ARGS, SCENE_ARGS,
     float3 d_hat = d / sqrt(dist2);
     int split_s = solid_angle(s.area, s.normal, d_hat, dist2) > omega_bin && s.splittable;
     int split_r = solid_angle(r.area, r.normal, d_hat, dist2) > omega_bin && r.splittable;
-    char code = FINAL;
     if (cull)
-        code = CULL;
-    else if (split_s && split_r)
-        code = SPLIT_BOTH;
-    else if (split_s)
-        code = SPLIT_SENDER;
-    else if (split_r)
-        code = SPLIT_RECEIVER;
-    decision[gid] = code;
+        return CULL;
+    if (split_s && split_r)
+        return SPLIT_BOTH;
+    if (split_s)
+        return SPLIT_SENDER;
+    return split_r ? SPLIT_RECEIVER : FINAL;
+}
+
+/* Oracle: decision per queued link.
+ * queue: int2 (count); decision: char (count), one of CULL, FINAL, SPLIT_*. */
+__kernel void oracle(__global const int2 *queue, COUNT_ARGS, SCENE_ARGS,
+                     const float eps_relative, const float omega_bin, const int method_iv,
+                     __global char *decision)
+{
+    const int count = COUNT_OF();
+    int gid = get_global_id(0);
+    if (gid >= count)
+        return;
+    decision[gid] = decide(SCENE, queue[gid], eps_relative, omega_bin, method_iv);
+}
+
+/* The children of a link decided `code` (none for CULL and FINAL) written to out[0 ..). */
+inline void write_children(char code, int2 link, __global const int *tree_offset,
+                           const int num_faces, __global int2 *out)
+{
+    if (code == SPLIT_BOTH) {
+        for (int qs = 0; qs < 4; ++qs) {
+            int sender = child_index(tree_offset, num_faces, link.x, qs);
+            for (int qr = 0; qr < 4; ++qr)
+                out[4 * qs + qr] = (int2)(sender, child_index(tree_offset, num_faces, link.y, qr));
+        }
+    } else if (code == SPLIT_SENDER) {
+        for (int q = 0; q < 4; ++q)
+            out[q] = (int2)(child_index(tree_offset, num_faces, link.x, q), link.y);
+    } else if (code == SPLIT_RECEIVER) {
+        for (int q = 0; q < 4; ++q)
+            out[q] = (int2)(link.x, child_index(tree_offset, num_faces, link.y, q));
+    }
 }
 
 /* Refine: children of split links at their offsets, FINAL links appended to the output.
@@ -86,18 +108,5 @@ __kernel void refine(__global const int2 *queue, COUNT_ARGS,
         links[first_final + (int)(offset & 0xffffffffL)] = link;
         return;
     }
-    __global int2 *out = next_queue + (int)(offset >> 32);
-    if (code == SPLIT_BOTH) {
-        for (int qs = 0; qs < 4; ++qs) {
-            int sender = child_index(tree_offset, num_faces, link.x, qs);
-            for (int qr = 0; qr < 4; ++qr)
-                out[4 * qs + qr] = (int2)(sender, child_index(tree_offset, num_faces, link.y, qr));
-        }
-    } else if (code == SPLIT_SENDER) {
-        for (int q = 0; q < 4; ++q)
-            out[q] = (int2)(child_index(tree_offset, num_faces, link.x, q), link.y);
-    } else if (code == SPLIT_RECEIVER) {
-        for (int q = 0; q < 4; ++q)
-            out[q] = (int2)(link.x, child_index(tree_offset, num_faces, link.y, q));
-    }
+    write_children(code, link, tree_offset, num_faces, next_queue + (int)(offset >> 32));
 }
