@@ -32,7 +32,12 @@ VARIABLE = "LINKBENCH_TORCH_TRITON"
 # from 8.77 to 2.24 ms (reports/gpu/h100-2026-12-15).
 DEFAULT = "1"
 TRITON = Switch(VARIABLE, ("0", "1"), {"*": DEFAULT})
+#: Items per program of a kernel without an entry in SHAPES, and its warps (Triton's default).
 BLOCK = 256
+WARPS = 4
+#: (items per program, warps) of the kernels that another shape serves better, by name; the
+#: sweep ``tests/benchmarks/test_torch_triton_shapes.py`` measures them on a card.
+SHAPES: dict[str, tuple[int, int]] = {}
 
 try:
     import triton
@@ -81,15 +86,23 @@ def interpreted(fn):
     return InterpretedFunction(fn)
 
 
+def shape(fn) -> tuple[int, int]:
+    """(items per program, warps) of kernel ``fn``: its ``SHAPES`` entry, else (BLOCK, WARPS)."""
+    return SHAPES.get(fn.__name__, (BLOCK, WARPS))
+
+
 def launch(fn, count: int, *args, **constants) -> None:
-    """Runs kernel ``fn`` over ``count`` items in programs of BLOCK, on the device of its first
-    tensor argument: compiled on CUDA (without contraction), interpreted on the CPU."""
+    """Runs kernel ``fn`` over ``count`` items in programs of its ``shape``, on the device of
+    its first tensor argument: compiled on CUDA (without contraction), interpreted on the CPU.
+    A kernel's results do not depend on its shape (each item is computed alone)."""
     if count <= 0:
         return
     device = next(a.device for a in args if isinstance(a, torch.Tensor))
-    grid = (triton.cdiv(count, BLOCK),)
+    block, warps = shape(fn)
+    grid = (triton.cdiv(count, block),)
     if device.type == "cuda":
         sizes = tuple(k for k, a in enumerate(args) if isinstance(a, int) and not isinstance(a, bool))
-        compiled(fn, sizes)[grid](*args, BLOCK=BLOCK, enable_fp_fusion=False, **constants)
+        compiled(fn, sizes)[grid](*args, BLOCK=block, num_warps=warps, enable_fp_fusion=False,
+                                  **constants)
     else:
-        interpreted(fn)[grid](*args, BLOCK=BLOCK, **constants)
+        interpreted(fn)[grid](*args, BLOCK=block, **constants)
