@@ -17,10 +17,11 @@ import os
 from pathlib import Path
 from typing import Any
 
-from framework.core.safe_read import load_json, read_bytes
+from framework.core.safe_read import load_json, read_bytes, read_text
 from framework.harness.results.directory import write_atomic
 from framework.harness.results.frames import read_results
 from framework.report import plots
+from framework.harness.results.archive import RESUMED_NAME
 from framework.report.archive import Archive
 from framework.report.figures import archive_figures, figures_json
 from framework.report.interactive import PAPER_FPS, FrameRun
@@ -128,6 +129,15 @@ def _parts_table(archive: Archive) -> list[str]:
     return lines
 
 
+def _resumed(archive: Archive) -> list[str]:
+    """The commands that resumed the publication (``resumed.txt``, one a line), if any."""
+    path = archive.root / RESUMED_NAME
+    if not path.is_file():
+        return []
+    commands = read_text(path, "resumed commands", archive.root).splitlines()
+    return [f"- Resumed with: `{command}`" for command in commands if command.strip()]
+
+
 def _index(archive: Archive, site: Path, name: str) -> Path:
     manifest = archive.manifest
     card = manifest["card"]
@@ -142,7 +152,7 @@ def _index(archive: Archive, site: Path, name: str) -> Path:
              f"memory {card.get('memory') or '-'}",
              f"- Clocks: {clocks}",
              f"- Commit: `{manifest['commit']}` ({manifest['tree']} tree)",
-             f"- Command: `{manifest.get('command') or '-'}`",
+             f"- Command: `{manifest.get('command') or '-'}`", *_resumed(archive),
              f"- Started {manifest['started']}, ended {manifest['ended']}, host "
              f"{manifest.get('host') or '-'}",
              f"- Versions: {versions}", f"- Switches: {switches or '-'}", "",

@@ -39,6 +39,8 @@ from framework.harness.results.schema import INT, TEXT, ListOf, MappingOf, Nulla
 
 ARCHIVE_VERSION = 1
 MANIFEST_NAME = "archive.json"
+#: The commands that resumed a publication (publish.sh --resume), one a line.
+RESUMED_NAME = "resumed.txt"
 KINDS = {"run": "runs", "frames": "frames", "figure7": "figure7", "profile": "profile"}
 STATUSES = ("ok", "failed", "timeout")
 TIMEOUT_EXITS = (124, 137)  # timeout(1)'s own exit, and a kill after its grace time
