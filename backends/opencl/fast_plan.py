@@ -38,7 +38,9 @@ from framework.toolkit import (EPS_RELATIVE_TO_DIAGONAL, STATUS_WORDS, Lowering,
 #: How a planned round runs: one fused launch (``round_one_pass`` in kernels/fast.cl: each
 #: work-group decides, scans in local memory and claims its output with one atomic add, as
 #: Warp's one-pass round does) or the oracle, a three-launch scan, the bookkeeping and refine
-#: (six launches a round).
+#: (six launches a round). One pass everywhere: on an H100 AR link creation at 256 bins, A_min
+#: 1/1024 took 0.70 ms against 1.42 (reports/h100/2026-12-24-nvidia-h100-80gb-hbm3); on PoCL
+#: (2 cores) a replay of the box at 64 bins, A_min 1/64 takes the same time in both forms.
 ROUNDS = Switch("LINKBENCH_OPENCL_ROUNDS", ("one-pass", "three-pass"),
                 {"cpu": "one-pass", "gpu": "one-pass"})
 #: Work-items of a one-pass round's work-group: at most 256, so that a group's children (16 a
