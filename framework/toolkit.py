@@ -26,7 +26,8 @@ The groups:
   ``run_bounce``), device-graph capture (``collector_paused``, ``SecondUse``), a
   moving scene's frame graph (``frame_graph``, ``FrameGraphs``), the caches of pooled device
   objects (``Recent``, ``PerRest``, ``Room``) and the environment switches between two forms
-  of a kernel (``Switch``).
+  of a kernel (``Switch``), the root round's pair index (``root_pairs``, ``root_faces``:
+  pair p is sender face p // (F - 1), receiver face p % (F - 1), plus one from the sender on).
 """
 
 from framework.core.delegate import delegate_stages
@@ -53,6 +54,7 @@ from framework.flow.capture import SecondUse, collector_paused
 from framework.flow.frame_graph import FrameGraphs
 from framework.flow.lru_cache import PerRest, Recent
 from framework.flow.pool_capacity import Room
+from framework.flow.roots import root_faces, root_pairs
 from framework.flow.schedule import (BOUNCE_STEPS, BounceLowering, Lowering, Schedule, Step,
                                      link_creation_build, refinement_build, run_bounce)
 
@@ -73,5 +75,5 @@ __all__ = [
     "GROWTH", "Lowering", "Schedule", "Step", "refinement_build", "link_creation_build",
     "BOUNCE_STEPS", "BounceLowering", "run_bounce",
     "collector_paused", "SecondUse", "frame_graph", "FrameGraphs", "Recent", "PerRest", "Room",
-    "Switch",
+    "Switch", "root_faces", "root_pairs",
 ]

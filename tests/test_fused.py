@@ -90,7 +90,7 @@ def _shrunk(plan: capacity.CapacityPlan, scale: float) -> capacity.CapacityPlan:
         return int(n * scale)
     return capacity.CapacityPlan(rounds=(plan.rounds[0], *(s(n) for n in plan.rounds[1:])),
                                  links=s(plan.links), pushed=tuple(s(n) for n in plan.pushed),
-                                 patches=plan.patches, kept=s(plan.kept))
+                                 patches=plan.patches, kept=s(plan.kept), chunks=plan.chunks)
 
 
 @pytest.mark.parametrize("target", TARGETS)

@@ -328,7 +328,7 @@ def test_level_lists_hold_each_levels_inner_patches(backend, scene_name):
 
 
 def test_scenes_of_one_layout_share_its_arrays_only(backend):
-    """A moved scene with the same TREE layout reuses the layout arrays (node ids, roots, ...)
+    """A moved scene with the same TREE layout reuses the layout arrays (node ids, offsets, ...)
     and gets face records of its own; another configuration uploads its own layout."""
     from framework.core.geometry import SceneGeometry
     from framework.harness.sweep.animation_file import load_animated_scenario
@@ -338,7 +338,7 @@ def test_scenes_of_one_layout_share_its_arrays_only(backend):
     config = LinkConfig(16, 1 / 64, "ar")
     first = backend.upload(SceneGeometry.build(animation.frame(0.0), config))
     moved = backend.upload(SceneGeometry.build(animation.frame(0.3), config))
-    for name in ("tree_offset", "face_levels", "node_ids", "cosine_weight", "roots"):
+    for name in ("tree_offset", "face_levels", "node_ids", "cosine_weight"):
         assert getattr(moved, name) is getattr(first, name), name
     assert moved.faces.buffer.int_ptr != first.faces.buffer.int_ptr
     runtime = backend.runtime

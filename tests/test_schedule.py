@@ -12,6 +12,7 @@ from framework.core.randomscene import random_scene
 from framework.core.registry import create_backend
 from framework.core.stages import StageGroup
 from framework.flow.capacity import CapacityPlan, ReplayStatus
+from framework.flow.roots import root_chunks
 from framework.flow.schedule import (STEPS, DeferredScheduledPlan, Lowering, ScheduledPlan, Step,
                                      link_creation_schedule, refinement_schedule, scheduled_plan)
 from framework.harness.measure.runs import link_creation
@@ -51,6 +52,21 @@ def test_every_step_is_described_and_an_unknown_method_is_refused():
     with pytest.raises(ValueError, match="'ar' or 'iv', got 'xx'"):
         link_creation_schedule(CAPACITIES, "xx")
     assert Step("round", 2, 4096, 1024).label() == "round[2](4096->1024)"
+    assert Step("root", 1, 16, start=16).label() == "root[1](16+16)"
+
+
+def test_each_root_chunk_is_refined_through_the_planned_rounds_before_the_next():
+    chunked = CapacityPlan(rounds=(16, 900, 300), links=2000, pushed=(3000,), patches=700,
+                           kept=1500, chunks=((0, 16), (16, 16), (32, 8)))
+    trace = link_creation_schedule(chunked, "iv").trace()
+    per_chunk = ("round[0]({n}->900)", "round[1](900->300)", "round[2](300->0)")
+    want = ["start"]
+    for chunk, (start, count) in enumerate(chunked.chunks):
+        want += [f"root[{chunk}]({start}+{count})", *(s.format(n=count) for s in per_chunk)]
+    assert list(trace[:len(want)]) == want
+    assert trace[len(want):len(want) + 3] == ("close_rounds", "mark", "topology")
+    # without chunks (a backend whose root round is one queue of initial_links): no root step
+    assert "root" not in _names(link_creation_schedule(CAPACITIES, "ar").steps)
 
 
 class _Recording(Lowering):
@@ -139,8 +155,16 @@ CONFIGS = [LinkConfig(36, 1 / 16, "ar"), LinkConfig(36, 1 / 16, "iv"),
 
 @pytest.mark.parametrize("scene_key", list(SCENES))
 @pytest.mark.parametrize("config", CONFIGS, ids=lambda c: c.label().replace(" ", "_"))
-def test_every_backend_runs_the_same_steps_in_the_same_order(scene_key, config):
+@pytest.mark.parametrize("chunk", ["default", "64"])
+def test_every_backend_runs_the_same_steps_in_the_same_order(scene_key, config, chunk,
+                                                            monkeypatch):
+    """With the default root chunk (one chunk here) and with 64 pairs a chunk (the box's 272
+    pairs in 5 chunks, each refined through every planned round)."""
+    if chunk != "default":
+        monkeypatch.setenv("LINKBENCH_ROOT_CHUNK", chunk)
     scene = SCENES[scene_key]()
+    faces = len(scene.faces)
+    chunks = len(root_chunks(faces))
     traces = {}
     for target in _fusing_targets():
         steps = _planned_steps(target, scene, config)
@@ -150,9 +174,11 @@ def test_every_backend_runs_the_same_steps_in_the_same_order(scene_key, config):
         pytest.skip("no backend present fuses link creation")
     expected = link_creation_schedule(CAPACITIES, config.method)
     names = [name for name, _ in next(iter(traces.values()))]
-    assert [n for n in names if n not in ("round", "push_down")] == [
-        n for n in _names(expected.steps) if n not in ("round", "push_down")]
+    varying = ("root", "round", "push_down")
+    assert [n for n in names if n not in varying] == [
+        n for n in _names(expected.steps) if n not in varying]
     assert names.count("push_down") == config.push_down
+    assert names.count("root") == chunks and names[1] == "root"
     assert len(set(traces.values())) == 1, traces
 
 

@@ -258,7 +258,7 @@ def test_a_replay_copies_only_what_moves_with_the_faces():
     assert a.layout is b.layout
     fixed = ["face", "level", "parent", "child0", "half"]
     assert all(getattr(a.nodes, name) is getattr(b.nodes, name) for name in fixed)
-    assert a.level_nodes is b.level_nodes and a.initial_sender is b.initial_sender
+    assert a.level_nodes is b.level_nodes and a.tree_offset is b.tree_offset
     assert a.posed.data_ptr() != b.posed.data_ptr()   # both alive: two buffers
     assert not torch.equal(a.nodes.centre, b.nodes.centre)
     assert not torch.equal(a.faces.origin, b.faces.origin)

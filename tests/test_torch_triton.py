@@ -49,11 +49,11 @@ def _check_oracle(scene, creation) -> str:
     import torch
 
     from backends.torch import refine
-    from backends.torch.scene import Links
+    from backends.torch.scene import Links, initial_links
 
-    links = creation.links
-    queue = Links.of(torch.cat([scene.initial_sender, links.sender]),
-                     torch.cat([scene.initial_receiver, links.receiver]))
+    links, roots = creation.links, initial_links(scene)
+    queue = Links.of(torch.cat([roots.sender, links.sender]),
+                     torch.cat([roots.receiver, links.receiver]))
     want = refine.oracle(scene, queue)
     count = torch.tensor(queue.sender.shape[0] // 2)
     padded = refine.oracle(scene, queue, count)

@@ -46,8 +46,7 @@ def _tables(scene) -> dict[str, torch.Tensor]:
         table = getattr(scene, group)
         out.update({f"{group}.{f.name}": getattr(table, f.name)
                     for f in dataclasses.fields(table)})
-    for name in ("cosine_weight", "omega_bin", "initial_sender", "initial_receiver",
-                 "tree_offset"):
+    for name in ("cosine_weight", "omega_bin", "tree_offset"):
         out[name] = getattr(scene, name)
     out.update({f"level_nodes.{i}": t for i, t in enumerate(scene.level_nodes)})
     out.update({f"level_parents.{i}": t for i, t in enumerate(scene.level_parents)})

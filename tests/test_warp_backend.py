@@ -232,7 +232,8 @@ def test_refinement_plan_is_sized_from_the_staged_rounds():
     assert fused(scene)[1] == rounds
     plan = fused.cache.get(plan_key(scene)).lowering
     assert plan.capacities.rounds == round_capacities(lengths)
-    assert lengths[0] == plan.initial.size == scene.num_faces * (scene.num_faces - 1)
+    pairs = scene.num_faces * (scene.num_faces - 1)
+    assert lengths[0] == plan.initial.capacity == pairs and plan.capacities.chunks == ((0, pairs),)
     assert [q.capacity for q in plan.queues] == [max(plan.capacities.rounds[1:])] * 2
     assert plan.links.capacity == grow(backend.num_links(links))
 

@@ -32,7 +32,7 @@ def _runtime(backend: OpenCLBackend) -> tuple:
 @delegate_stages(device, "prepare", "copy_probe", "cache_flusher", "synchronize", "clock",
                  "peak_memory_bytes", "reset_peak_memory", "memory_in_use_bytes",
                  "kernel_times", context=_runtime)
-@delegate_stages(scene, "initial_links", context=_runtime)
+@delegate_stages(scene, "initial_links", "root_links", context=_runtime)
 @delegate_stages(scene_pose, "upload_posed", context=lambda b: (b.runtime, b._layouts, b._rests))
 @delegate_stages(refine, "oracle", "scan", "refine", "num_links", "links_to_host",
                  context=_runtime)

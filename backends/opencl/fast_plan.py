@@ -31,7 +31,7 @@ from backends.opencl.device_recording import Recording
 from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.kernels.scan import exclusive_scan
 from backends.opencl.scene import (DeviceScene, Links, Recoded, Tree, check_int32,
-                                   empty_links)
+                                   empty_links, initial_links, root_links)
 from framework.toolkit import (EPS_RELATIVE_TO_DIAGONAL, STATUS_WORDS, Lowering, ReplayStatus,
                                Schedule, Step, Switch)
 
@@ -84,6 +84,9 @@ class OpenCLLowering(Lowering):
         self.scene = dataclasses.replace(scene, faces=_own_copy(runtime, scene.faces),
                                          faces64=_own_copy(runtime, scene.faces64))
         self.queue = self.links = self.final
+        # chunked: one chunk's root links at a time (``root``); else every root link, made once
+        self.roots = (empty_links(runtime, max(capacities.rounds[0], 1)) if capacities.chunks
+                      else initial_links(runtime, self.scene).data)
         if self.creation:
             self._allocate_creation()
 
@@ -165,15 +168,29 @@ class OpenCLLowering(Lowering):
         return guarded
 
     def start(self, step: Step) -> None:
-        """Zero overflow, rounds and final links; the root links are round 0's queue."""
+        """Zero overflow, rounds, final links and the one-pass cursors; without root chunks,
+        every root link is round 0's queue."""
         for name in ("overflow", "rounds", "link_count"):
             self._set(name, 0)
         if self.one_pass:
             self.runtime.fill(self.cursors, 0)
-        roots = self.scene.roots
-        self._set("root_count", roots.count)
-        self.queue = Links(roots.data, roots.count, self.counter("root_count"))
+        if not self.capacities.chunks:
+            self._root_queue(self.scene.num_faces * (self.scene.num_faces - 1))
         self.links = self.final
+
+    def root(self, step: Step) -> None:
+        """Root chunk ``step.index``: one-pass, the chunk before closed (``close_rounds``: its
+        final links added to their counter, its rounds kept where the most, the cursors
+        zeroed); then the chunk's root links as round 0's queue (the final links and rounds of
+        the chunks before stay in their counters)."""
+        if self.one_pass and step.index > 0:
+            self._close_chunk()
+        root_links(self.runtime, self.scene, step.start, step.size, self.roots)
+        self._root_queue(step.size)
+
+    def _root_queue(self, count: int) -> None:
+        self._set("root_count", count)
+        self.queue = Links(self.roots, count, self.counter("root_count"))
 
     def round(self, step: Step) -> None:
         """Oracle, scan and refine of ``step.size`` queue slots into the next queue of
@@ -192,7 +209,7 @@ class OpenCLLowering(Lowering):
         runtime.launch_group("links", "refine_round", 1, self.decision_total, queue.count_at,
                              following.count_at, step.following, self.counter("link_count"),
                              self.capacities.links, self.counter("first_final"),
-                             self.counter("overflow"), self.counter("rounds"))
+                             self.counter("overflow"), self.counter("rounds"), step.index)
         runtime.launch("links", "refine", size, queue.data, size, queue.count_at,
                        decisions.decision, offsets, scene.tree_offset, scene.num_faces,
                        following.data, self.final.data, 0, self.counter("first_final"))
@@ -203,24 +220,31 @@ class OpenCLLowering(Lowering):
         its length and its final links' offset come from the earlier rounds' cursors."""
         runtime, scene = self.runtime, self.scene
         local = _round_local(runtime)
-        queue = scene.roots.data if step.index == 0 else self.queues[(step.index - 1) % 2]
+        queue = self.roots if step.index == 0 else self.queues[(step.index - 1) % 2]
         runtime.launch_groups("links", "round_one_pass", -(-step.size // local), local,
                               queue, self.counter("root_count"), self.cursors, step.index,
                               *scene.args, EPS_RELATIVE_TO_DIAGONAL,
                               float(scene.geometry.bins.omega_bin), scene.method_iv,
                               self.queues[step.index % 2], step.following, self.final.data,
-                              self.capacities.links, self.counter("overflow"),
-                              cl.LocalMemory(4 * local))
+                              self.capacities.links, self.counter("link_count"),
+                              self.counter("overflow"), cl.LocalMemory(4 * local))
 
     def close_rounds(self, step: Step) -> None:
-        """One-pass rounds: the final links' length (0 after an overflow) and the rounds that
-        had links, from the cursors. Three-pass: nothing to launch (every ``refine_round``
-        added its final links to their counter and counted its round)."""
+        """One-pass rounds: the last chunk closed (``_close_chunk``). Three-pass: nothing to
+        launch (every ``refine_round`` added its final links to their counter and kept the
+        most rounds)."""
         if self.one_pass:
-            self.runtime.launch_group("links", "close_rounds", 1, self.cursors,
-                                      len(self.capacities.rounds), self.counter("root_count"),
-                                      self.counter("overflow"), self.counter("link_count"),
-                                      self.counter("rounds"))
+            self._close_chunk()
+
+    def _close_chunk(self) -> None:
+        """One-pass, after a chunk's rounds: its final links added to the final links' length
+        (0 after an overflow) and its rounds that had links kept where the most, from the
+        cursors, which are then zeroed for the next chunk."""
+        self.runtime.launch_group("links", "close_rounds", 1, self.cursors,
+                                  len(self.capacities.rounds), self.counter("root_count"),
+                                  self.counter("overflow"), self.counter("link_count"),
+                                  self.counter("rounds"))
+        self.runtime.fill(self.cursors, 0)
 
     def mark(self, step: Step) -> None:
         """Marks of the final links' patches, closed upwards and sideways (T chars)."""

@@ -36,7 +36,6 @@ class DeviceScene:
         tree_offset: int32 (F + 1); face_levels: int32 (F).
         node_ids: int4 (T), (face, level, i, j) of every TREE node.
         cosine_weight: float32 (n/2), C_fb.
-        roots: int2 (F (F - 1)), the initial links.
         materials: float4 (F * 2): (albedo, 0), (emission, 0) per face.
         lights: float4 (NLt * 4): (origin, area), (u, 0), (v, 0), (radiance, 0) per light.
         faces64: double4 (F * 6): origin, u, v, normal, tangent, bitangent per face in float64
@@ -50,7 +49,6 @@ class DeviceScene:
     face_levels: DeviceArray
     node_ids: DeviceArray
     cosine_weight: DeviceArray
-    roots: Links
     materials: DeviceArray
     lights: DeviceArray
     faces64: DeviceArray
@@ -123,14 +121,13 @@ class Recoded:
 class Layout:
     """The device arrays of a scene that depend only on its TREE layout and bin table, not on
     where its faces are: tree_offset int32 (F + 1), face_levels int32 (F), node_ids int4 (T),
-    cosine_weight float32 (n/2), roots int2 (F (F - 1)). No kernel writes them, so every scene
+    cosine_weight float32 (n/2). No kernel writes them, so every scene
     of the layout shares one copy (``Layouts``)."""
 
     tree_offset: DeviceArray
     face_levels: DeviceArray
     node_ids: DeviceArray
     cosine_weight: DeviceArray
-    roots: Links
 
 
 class Layouts(Recent[Layout]):
@@ -151,14 +148,11 @@ def layout_key(geometry: SceneGeometry) -> tuple:
 
 def upload_layout(runtime: Runtime, geometry: SceneGeometry) -> Layout:
     """The layout arrays of ``geometry`` on the device (``node_ids`` computed there)."""
-    sender, receiver = geometry.initial_links
-    roots = np.stack([sender, receiver], axis=1).astype(np.int32)
     tree_offset = runtime.upload(geometry.tree.offset.astype(np.int32))
     return Layout(tree_offset=tree_offset,
                   face_levels=runtime.upload(geometry.tree.levels.astype(np.int32)),
                   node_ids=patch.node_ids(runtime, geometry, tree_offset),
-                  cosine_weight=runtime.upload(geometry.bins.cosine_weight.astype(np.float32)),
-                  roots=Links(_upload_links(runtime, roots), roots.shape[0]))
+                  cosine_weight=runtime.upload(geometry.bins.cosine_weight.astype(np.float32)))
 
 
 def upload(runtime: Runtime, geometry: SceneGeometry,
@@ -182,7 +176,6 @@ def upload(runtime: Runtime, geometry: SceneGeometry,
         node_ids=layout.node_ids,
         face_levels=layout.face_levels,
         cosine_weight=layout.cosine_weight,
-        roots=layout.roots,
         materials=runtime.upload(patch.material_table(geometry)),
         lights=runtime.upload(patch.light_table(geometry)),
         faces64=(runtime.upload(patch.face_table64(geometry)) if runtime.bin_search_double
@@ -190,13 +183,24 @@ def upload(runtime: Runtime, geometry: SceneGeometry,
 
 
 def initial_links(runtime: Runtime, scene: DeviceScene) -> Links:
-    """The root links, uploaded with the scene: int2 (F (F - 1)) on the device."""
-    return scene.roots
+    """All ordered pairs of distinct faces as root links: int2 (F (F - 1)) on the device."""
+    return root_links(runtime, scene, 0, scene.num_faces * (scene.num_faces - 1))
 
 
-def _upload_links(runtime: Runtime, pairs: np.ndarray) -> DeviceArray:
-    array = runtime.upload(pairs.reshape(-1))
-    return DeviceArray(array.buffer, LINK_DTYPE, pairs.shape[0])
+def root_links(runtime: Runtime, scene: DeviceScene, start: int, count: int,
+               out: DeviceArray | None = None) -> Links:
+    """The root links of pairs ``start .. start + count - 1`` (``framework.flow.roots``),
+    made on the device: int2 (count), written into ``out`` (at least ``count`` slots) where
+    given.
+
+    Raises:
+        IndexRangeError: ``count`` exceeds int32 indices.
+    """
+    check_int32("a root chunk's links", count)
+    data = empty_links(runtime, max(count, 1)) if out is None else out
+    runtime.launch("links", "root_links", count, scene.tree_offset, scene.num_faces, start,
+                   count, data)
+    return Links(data, count)
 
 
 def empty_links(runtime: Runtime, capacity: int) -> DeviceArray:

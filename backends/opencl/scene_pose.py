@@ -138,7 +138,7 @@ def upload_posed(runtime: Runtime, layouts: Layouts, rests: PerRest[RestScene], 
     return DeviceScene(
         geometry=rest, faces=records.faces, tree_offset=layout.tree_offset,
         face_levels=layout.face_levels, node_ids=layout.node_ids,
-        cosine_weight=layout.cosine_weight, roots=layout.roots, materials=records.materials,
+        cosine_weight=layout.cosine_weight, materials=records.materials,
         lights=records.lights,
         faces64=(records.faces64 if records.faces64 is not None
                  else runtime.full(1, np.float32, 0.0)))

@@ -11,7 +11,7 @@ from backends.reference import device, light, recode, reduce, refine, render, sc
 from framework.toolkit import Backend, Capabilities, DeviceInfo, delegate_stages
 
 
-@delegate_stages(scene, "upload", "initial_links")
+@delegate_stages(scene, "upload", "initial_links", "root_links")
 @delegate_stages(refine, "oracle", "scan", "refine", "num_links", "links_to_host")
 @delegate_stages(tree, "mark_used_patches", "compute_topology", "push_down", "num_patches",
                  "tree_to_host")

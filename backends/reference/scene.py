@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from framework.toolkit import SceneGeometry
+from framework.toolkit import SceneGeometry, root_pairs
 
 
 @dataclass(frozen=True)
@@ -70,3 +70,9 @@ def upload(geometry: SceneGeometry) -> ReferenceScene:
 def initial_links(scene: ReferenceScene) -> Links:
     """The root links: all ordered pairs of distinct faces, (F (F - 1),) int64 each."""
     return Links(*scene.geometry.initial_links)
+
+
+def root_links(scene: ReferenceScene, start: int, count: int) -> Links:
+    """The root links of pairs ``start .. start + count - 1`` (``root_pairs``), (count,) int64
+    each."""
+    return Links(*root_pairs(scene.geometry.tree.offset, start, count))

@@ -26,7 +26,7 @@ def _itself(backend: TorchBackend) -> tuple:
                  "memory_in_use_bytes", "copy_probe", "cache_flusher", "kernel_times",
                  context=_torch_device)
 @delegate_stages(fast, "fused", context=_itself)
-@delegate_stages(scene, "initial_links")
+@delegate_stages(scene, "initial_links", "root_links")
 @delegate_stages(refine, "oracle", "scan", "refine", "num_links", "links_to_host")
 @delegate_stages(tree, "mark_used_patches", "compute_topology", "push_down", "num_patches",
                  "tree_to_host")

@@ -20,9 +20,10 @@ import torch
 from backends.torch import kernels, light, recode
 from backends.torch.fast_compact import planned_marks, planned_push_down, planned_tree
 from backends.torch.fast_reduce import planned_keep, planned_minimum
-from backends.torch.fast_rounds import (FINALS, OVERFLOW, ROUNDS, eager_round, kernel_round,
-                                        placeholder, root_pair, start_state)
-from backends.torch.scene import INDEX, Links, PlannedSlots, Recoded, TorchScene, Tree, slots_below
+from backends.torch.fast_rounds import (FINALS, OVERFLOW, ROUNDS, chunk_state, eager_round,
+                                        kernel_round, placeholder, root_pair, start_state)
+from backends.torch.scene import (INDEX, Links, PlannedSlots, Recoded, TorchScene, Tree,
+                                  initial_links, root_links, slots_below)
 from backends.torch.scene_upload import owned, refresh
 from framework.toolkit import STATUS_WORDS, Lowering, ReplayStatus, Schedule, Step, collector_paused
 
@@ -30,7 +31,7 @@ from framework.toolkit import STATUS_WORDS, Lowering, ReplayStatus, Schedule, St
 STATUS_RECODED = [f.name for f in dataclasses.fields(ReplayStatus)].index("recoded")
 TREE_COLUMNS = ("compact", "key", "level", "parent", "first_child")
 #: What one step hands the next and the outputs do not hold.
-TRANSIENT = ("queue", "state", "final", "marks", "dst", "key", "minimum", "kept")
+TRANSIENT = ("queue", "state", "most", "final", "marks", "dst", "key", "minimum", "kept")
 
 
 class TorchLowering(Lowering):
@@ -125,13 +126,22 @@ class TorchLowering(Lowering):
     # The steps (``framework.flow.schedule.STEPS``).
 
     def start(self, step: Step) -> None:
-        """The root links as round 0's queue, the round state, and the final list: ``links``
-        + 1 slots (the last a spare) holding a root link (distinct faces, so every later
-        gather and direction is finite) until a final link is written there."""
+        """The round state, the final list: ``links`` + 1 slots (the last a spare) holding a
+        root link (distinct faces, so every later gather and direction is finite) until a
+        final link is written there; without root chunks, every root link as round 0's queue."""
         scene = self.scene
-        self.queue = Links.of(scene.initial_sender, scene.initial_receiver)
+        self.queue = (Links.of(*(torch.empty(0, dtype=INDEX, device=self.device),) * 2)
+                      if self.capacities.chunks else initial_links(scene))
         self.state = start_state(self.queue)
+        self.most = torch.zeros((), dtype=INDEX, device=self.device)
         self.final = root_pair(scene).unsqueeze(1).repeat(1, self.capacities.links + 1)
+
+    def root(self, step: Step) -> None:
+        """Root chunk ``step.index``: its root links as round 0's queue, the state after the
+        chunks before (their final links kept; their most rounds in ``most``)."""
+        self.most = torch.maximum(self.most, self.state[ROUNDS])
+        self.queue = root_links(self.scene, step.start, step.size)
+        self.state = chunk_state(self.state, step.size)
 
     def round(self, step: Step) -> None:
         """Oracle, scan and refine of the queue (``step.size`` slots) into the next queue
@@ -153,7 +163,7 @@ class TorchLowering(Lowering):
         num_final = state[FINALS]
         self.overflow = (state[OVERFLOW] != 0) | (num_final > capacity)
         self.count = torch.minimum(num_final, torch.full_like(num_final, capacity))
-        self.rounds = state[ROUNDS].clamp(min=1)
+        self.rounds = torch.maximum(self.most, state[ROUNDS]).clamp(min=1)
         self.links = placeholder(Links.of(self.final[0, :capacity], self.final[1, :capacity]),
                                  slots_below(capacity, self.count, self.device))
 

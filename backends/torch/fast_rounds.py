@@ -33,10 +33,21 @@ def expand(counts: torch.Tensor, ends: torch.Tensor,
 
 
 def root_pair(scene: TorchScene) -> torch.Tensor:
-    """(2,) int64: the first root link's sender and receiver (a scene file has 2 faces at
-    least); node 0 twice for a scene built with one face, which has no link to place."""
-    pair = torch.stack([scene.initial_sender[:1], scene.initial_receiver[:1]]).view(-1)
-    return pair if pair.shape[0] == 2 else torch.zeros(2, dtype=INDEX, device=scene.device)
+    """(2,) int64: the first root link's sender and receiver, the roots of faces 0 and 1 (a
+    scene file has 2 faces at least); node 0 twice for a scene built with one face, which has
+    no link to place."""
+    if scene.num_faces < 2:
+        return torch.zeros(2, dtype=INDEX, device=scene.device)
+    return scene.tree_offset[:2].clone()
+
+
+def chunk_state(state: torch.Tensor, count: int) -> torch.Tensor:
+    """The (4,) int64 state before round 0 of a root chunk of ``count`` links, after the
+    chunks of ``state``: their final links and overflow flag kept, no round run yet."""
+    state = state.clone()
+    state[COUNT].fill_(count)
+    state[ROUNDS].zero_()
+    return state
 
 
 def placeholder(links: Links, valid: torch.Tensor) -> Links:

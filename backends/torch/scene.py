@@ -132,7 +132,7 @@ class TorchScene:
     """Everything the stages read, on one device.
 
     The tables of the TREE layout (node face, level, parent, child 0, half size, level rows,
-    bins, root links, ``tree_offset``) are shared, read only, by every scene of the layout;
+    bins, ``tree_offset``) are shared, read only, by every scene of the layout;
     the posed ones (faces, lights, node centres and split areas) are views of ``posed``.
 
     Attributes:
@@ -148,7 +148,6 @@ class TorchScene:
         cosine_weight: (n/2,) float32 C_fb.
         omega_bin: () float32 Omega_bin, a tensor rather than a Python float so that a
             compiled oracle takes it as an input.
-        initial_sender, initial_receiver: (F (F - 1),) int64 root links.
         tree_offset: (F + 1,) int64 the first TREE index of every face, then T.
         posed: (B,) uint8 the buffer every posed table is a view of (one copy refreshes a
             scene of the same layout from another, ``scene_upload.refresh``).
@@ -164,8 +163,6 @@ class TorchScene:
     level_parents: tuple[torch.Tensor, ...]
     cosine_weight: torch.Tensor
     omega_bin: torch.Tensor
-    initial_sender: torch.Tensor
-    initial_receiver: torch.Tensor
     tree_offset: torch.Tensor
     posed: torch.Tensor = field(compare=False, repr=False)
     layout: Any = field(compare=False, repr=False)
@@ -329,7 +326,18 @@ def constant(values: tuple, dtype: torch.dtype, device: torch.device) -> torch.T
 
 def initial_links(scene: TorchScene) -> Links:
     """All ordered pairs of distinct faces as root links, (F (F - 1),) int64 each."""
-    return Links.of(scene.initial_sender, scene.initial_receiver)
+    return root_links(scene, 0, scene.num_faces * (scene.num_faces - 1))
+
+
+def root_links(scene: TorchScene, start: int, count: int) -> Links:
+    """The root links of pairs ``start .. start + count - 1`` (``framework.flow.roots``:
+    sender face p // (F - 1), receiver face p % (F - 1), plus one from the sender on), made on
+    the device from ``tree_offset``, (count,) int64 each (capturable: no host read)."""
+    pair = torch.arange(start, start + count, dtype=INDEX, device=scene.device)
+    others = max(scene.num_faces - 1, 1)
+    sender, receiver = pair // others, pair % others
+    receiver = receiver + (receiver >= sender).to(INDEX)
+    return Links.of(gather(scene.tree_offset, sender), gather(scene.tree_offset, receiver))
 
 
 def host_array(tensor: torch.Tensor, dtype: type) -> np.ndarray:

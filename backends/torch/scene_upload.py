@@ -200,8 +200,7 @@ class Layout:
     Attributes:
         nodes: ``node_arrays``' columns by name: face, level, parent, child0 (T,) int64,
             half (T,) float32, a, b (T, 1) and split_size (T,) GEOMETRY.
-        level_nodes, level_parents, cosine_weight, omega_bin, initial_sender,
-            initial_receiver, tree_offset: TorchScene's.
+        level_nodes, level_parents, cosine_weight, omega_bin, tree_offset: TorchScene's.
         posed: where every posed table lies in a scene's posed buffer: the host's part
             (``posed_arrays``) in its first ``sent`` bytes, then ``_derived_entries``.
     """
@@ -211,8 +210,6 @@ class Layout:
     level_parents: tuple[torch.Tensor, ...]
     cosine_weight: torch.Tensor
     omega_bin: torch.Tensor
-    initial_sender: torch.Tensor
-    initial_receiver: torch.Tensor
     tree_offset: torch.Tensor
     posed: Packing
     sent: int
@@ -227,14 +224,12 @@ def layout_key(geometry: SceneGeometry, device: torch.device) -> tuple:
 def build_layout(geometry: SceneGeometry, device: torch.device) -> Layout:
     """The Layout of ``geometry`` on ``device``, its tables sent in one copy (``Batch``)."""
     nodes, parents = level_rows(geometry)
-    sender, receiver = geometry.initial_links
     batch = Batch()
     node = {name: batch.add(a, dtype) for name, (a, dtype) in node_arrays(geometry).items()}
     rows = [batch.add(n, INDEX) for n in nodes]
     row_parents = [batch.add(p, INDEX) for p in parents]
     rest = [batch.add(geometry.bins.cosine_weight, FLOAT),
             batch.add(np.float64(geometry.bins.omega_bin), FLOAT),
-            batch.add(sender, INDEX), batch.add(receiver, INDEX),
             batch.add(geometry.tree.offset, INDEX)]
     sent = batch.send(device)
     host = [(name, np.shape(a), dtype) for name, (a, dtype) in posed_arrays(geometry).items()]
@@ -289,8 +284,7 @@ def assemble(geometry: SceneGeometry, layout: Layout, buffer: torch.Tensor,
                       nodes=node_table, lights=_table(LightTable, "lights", posed),
                       level_nodes=layout.level_nodes, level_parents=layout.level_parents,
                       cosine_weight=layout.cosine_weight, omega_bin=layout.omega_bin,
-                      initial_sender=layout.initial_sender,
-                      initial_receiver=layout.initial_receiver, tree_offset=layout.tree_offset,
+                      tree_offset=layout.tree_offset,
                       posed=buffer, layout=layout)
 
 

@@ -19,7 +19,7 @@ from framework.toolkit import (Backend, Capabilities, Clock, FrameGraphs, HostCl
                                delegate_stages)
 
 
-@delegate_stages(scene, "initial_links")
+@delegate_stages(scene, "initial_links", "root_links")
 @delegate_stages(scene_pose, "upload_posed",
                  context=lambda self: (self.device, self._uploads, self._rests))
 @delegate_stages(refine, "oracle", "scan", "refine", "num_links", "links_to_host")

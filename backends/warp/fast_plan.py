@@ -17,7 +17,7 @@ from backends.warp.kernels import rounds as kround
 from backends.warp.patch import SceneData
 from backends.warp.fast_memory import Part, PhaseMemory
 from backends.warp.scene import (WarpLinks, WarpScene, device_int,
-                                 empty_links, root_links)
+                                 empty_links, fill_root_links, root_queue)
 from framework.toolkit import (STATUS_WORDS, Lowering, ReplayStatus, Schedule, Step, Switch,
                                collector_paused, frame_graph)
 
@@ -84,7 +84,10 @@ class WarpRefinement(Lowering):
         device = self.device = scene.device
         capacities = self.capacities = schedule.capacities
         self.data = _own_copy(scene.data)
-        self.initial = root_links(self.data.offset, scene.num_faces, device)
+        self.num_faces = scene.num_faces
+        # chunked: round 0's queue holds the largest chunk, filled by each ``root`` step
+        self.initial = (empty_links(max(capacities.rounds[0], 1), device) if capacities.chunks
+                        else root_queue(self.data.offset, scene.num_faces, device))
         rounds = capacities.rounds
         self.one_pass = round_form(device) == "one-pass"
         self._share_memory(max((*rounds[1:], 1)), 0 if self.one_pass else max(rounds))
@@ -154,15 +157,22 @@ class WarpRefinement(Lowering):
     # -- the steps --------------------------------------------------------------------------
 
     def start(self, step: Step) -> None:
-        """The flags and counters a replay starts from; the one-pass rounds set the final
-        list's length and the rounds run themselves."""
+        """The flags and counters a replay starts from."""
         self.overflow.zero_()
         self.final_links = self.links   # the push-down rounds replace it
+        self.rounds.zero_()
+        self.links.count.zero_()
         if self.one_pass:
             self.cursors.zero_()
-        else:
-            self.rounds.zero_()
-            self.links.count.zero_()
+
+    def root(self, step: Step) -> None:
+        """Root chunk ``step.index``: one-pass, the chunk before closed into the final list's
+        length and the rounds (its cursors zeroed); then the chunk's root links into round 0's
+        queue."""
+        if self.one_pass and step.index > 0:
+            self._close_chunk()
+        fill_root_links(self.initial, self.data.offset, self.num_faces, step.start, step.size,
+                        self.device)
 
     def round(self, step: Step) -> None:
         """Round ``step.index``: one fused kernel (``kernels.rounds``) on a cursor of its own,
@@ -185,7 +195,7 @@ class WarpRefinement(Lowering):
                           cursors, step.index, self.cursors[step.index:step.index + 1],
                           step.following, self.links.capacity, nxt.sender, nxt.receiver,
                           self.links.sender, self.links.receiver, self.overflow,
-                          *self.occupancy(), counts])
+                          *self.occupancy(), counts, self.links.count])
 
     def _three_pass_round(self, step: Step, queue: WarpLinks, nxt: WarpLinks) -> None:
         dim = step.size
@@ -202,16 +212,22 @@ class WarpRefinement(Lowering):
                           self.links.sender, self.links.receiver])
         wp.launch(kf.advance_kernel, dim=1, device=self.device,
                   inputs=[queue.count, self.totals, self.overflow, nxt.count,
-                          self.links.count, self.rounds])
+                          self.links.count, self.rounds, step.index])
 
     def close_rounds(self, step: Step) -> None:
-        """One-pass: one thread for the final list's length and the rounds run (three-pass
-        rounds keep both as they go)."""
+        """One-pass: the last chunk closed (three-pass rounds keep the final list's length and
+        the rounds as they go)."""
         if self.one_pass:
-            planned = len(self.capacities.rounds)
-            self._launch(kround.close_rounds_kernel, 1,
-                         [self.cursors[:planned], self.cursors[planned:], planned,
-                          self.links.count, self.rounds])
+            self._close_chunk()
+
+    def _close_chunk(self) -> None:
+        """One-pass, after a chunk's rounds: one thread adds its final links to the list's
+        length and keeps the most rounds; the cursors are zeroed for the next chunk."""
+        planned = len(self.capacities.rounds)
+        self._launch(kround.close_rounds_kernel, 1,
+                     [self.cursors[:planned], self.cursors[planned:], planned,
+                      self.links.count, self.rounds])
+        self.cursors.zero_()
 
     def occupancy(self) -> tuple[int, wp.array]:
         """(mark, occupied) for the one-pass round: a refinement alone flags nothing."""

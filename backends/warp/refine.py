@@ -78,7 +78,7 @@ def refine(scene: WarpScene, queue: WarpLinks, decisions: WarpDecisions, scan: S
                       links.receiver])
     wp.launch(kf.advance_kernel, dim=1, device=device,
               inputs=[queue.count, totals, wp.zeros(1, dtype=wp.int32, device=device),
-                      nxt.count, links.count, wp.zeros(1, dtype=wp.int32, device=device)])
+                      nxt.count, links.count, wp.zeros(1, dtype=wp.int32, device=device), 0])
     nxt.size = scan.num_children
     links.size += scan.num_final
     return nxt, links

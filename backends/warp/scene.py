@@ -189,18 +189,34 @@ def empty_links(capacity: int, device: str) -> WarpLinks:
                      device_int(0, device), 0)
 
 
-def root_links(offset: wp.array, num_faces: int, device: str) -> WarpLinks:
-    """All ordered pairs of distinct faces as root patches, sender-major, from the faces' first
-    TREE indices ``offset`` (F + 1,) int32 on ``device``."""
-    count = num_faces * (num_faces - 1)
-    queue = empty_links(max(count, 1), device)
-    wp.launch(kf.initial_links_kernel, dim=count, device=device,
-              inputs=[offset, num_faces, queue.sender, queue.receiver])
-    queue.count.fill_(count)
+def root_queue(offset: wp.array, num_faces: int, device: str, start: int = 0,
+               count: int | None = None, out: WarpLinks | None = None) -> WarpLinks:
+    """The root links of pairs ``start .. start + count - 1`` of the ordered pairs of distinct
+    faces (all where ``count`` is None; ``framework.flow.roots``), from the faces' first TREE
+    indices ``offset`` (F + 1,) int32 on ``device``; written into ``out`` (at least ``count``
+    slots) where given, its length set on the device."""
+    count = num_faces * (num_faces - 1) - start if count is None else count
+    queue = empty_links(max(count, 1), device) if out is None else out
+    fill_root_links(queue, offset, num_faces, start, count, device)
     queue.size = count
     return queue
 
 
+def fill_root_links(queue: WarpLinks, offset: wp.array, num_faces: int, start: int,
+                    count: int, device: str) -> None:
+    """Writes the root links of pairs ``start .. start + count - 1`` into ``queue``'s first
+    slots and ``count`` into its device length (both enqueued; capturable)."""
+    if count > 0:
+        wp.launch(kf.root_links_kernel, dim=count, device=device,
+                  inputs=[offset, num_faces, wp.int64(start), queue.sender, queue.receiver])
+    queue.count.fill_(count)
+
+
 def initial_links(scene: WarpScene) -> WarpLinks:
     """All ordered pairs of distinct faces as root patches, sender-major."""
-    return root_links(scene.data.offset, scene.num_faces, scene.device)
+    return root_queue(scene.data.offset, scene.num_faces, scene.device)
+
+
+def root_links(scene: WarpScene, start: int, count: int) -> WarpLinks:
+    """The root links of pairs ``start .. start + count - 1`` (``Backend.root_links``)."""
+    return root_queue(scene.data.offset, scene.num_faces, scene.device, start, count)

@@ -168,7 +168,6 @@ class Backend(abc.ABC):
 
     def synchronize(self) -> None:
         """Waits until all work queued on the device is done (no-op for synchronous backends)."""
-
     def clock(self) -> Clock:
         """How the harness times stages on this device; the default is a host clock that
         synchronises first. GPU backends return device-event clocks."""
@@ -180,7 +179,6 @@ class Backend(abc.ABC):
 
     def reset_peak_memory(self) -> None:
         """Starts a new peak-memory window (no-op where unknown)."""
-
     def memory_in_use_bytes(self) -> int | None:
         """Device memory in use now, counted as ``peak_memory_bytes`` counts it, or None if
         unknown (the harness then reports no link-creation memory of its own)."""
@@ -198,10 +196,8 @@ class Backend(abc.ABC):
 
     def release_caches(self) -> None:
         """Drops what the backend keeps for reuse across calls (fast-path plans, captured
-        graphs, pooled light states), so that the next work starts from its own memory. The
-        sweep calls it between points: a point's peak memory is then its own, and a long sweep
-        does not hold every configuration's buffers. Kernels and programs stay built. Default:
-        nothing kept."""
+        graphs, pooled light states): the sweep calls it between points, so a point's peak
+        memory is its own. Kernels and programs stay built. Default: nothing kept."""
 
     def bytes_moved(self, group: StageGroup, scene: Any, counts: LinkCounts) -> int | None:
         """Bytes of device memory this backend's kernels read plus write in one run of ``group``.
@@ -274,6 +270,12 @@ class Backend(abc.ABC):
     @abc.abstractmethod
     def initial_links(self, scene: Any) -> Any:
         """The queue of root links: all ordered pairs of distinct faces."""
+
+    def root_links(self, scene: Any, start: int, count: int) -> Any:
+        """The queue of the root links of pairs ``start .. start + count - 1`` of the F (F - 1)
+        (``framework.flow.roots.root_pairs``), one chunk of the root round. Optional: a backend
+        without it runs the root round as one chunk of ``initial_links`` (F^2 memory)."""
+        raise NotImplementedError(f"{self.name}: no root_links; use initial_links")
 
     @abc.abstractmethod
     def oracle(self, scene: Any, queue: Any) -> Any:
@@ -382,9 +384,8 @@ class Backend(abc.ABC):
     def render_display(self, scene: Any, tree: Any, light: Any, camera: Camera,
                        options: RenderOptions, exposure: float = 1.0) -> np.ndarray:
         """The displayed image, (height, width, 3) uint8 sRGB on the host: by default
-        ``framework.core.image.tone_map`` of ``render`` on the host. Optional: a backend may tone-map
-        on its device and read back the 8-bit pixels (a quarter of the bytes); its result must
-        stay within one level of ``tone_map`` of its own ``render``."""
+        ``framework.core.image.tone_map`` of ``render``. Optional: a backend may tone-map on its
+        device (a quarter of the bytes read back), within one level of ``tone_map``."""
         from framework.core.image import tone_map
 
         return tone_map(self.render(scene, tree, light, camera, options), exposure)

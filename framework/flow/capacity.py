@@ -17,6 +17,7 @@ module; it only supplies how a plan is built and replayed (``PlannedRefinement.b
 from __future__ import annotations
 
 import abc
+import itertools
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
 import dataclasses
@@ -25,7 +26,8 @@ from typing import Any, Protocol
 
 from framework.core.geometry import SceneGeometry
 from framework.core.stages import Backend
-from framework.flow.pipeline import create_links, refine_links, untimed
+from framework.flow.pipeline import chunked_roots, create_links, refine_links, untimed
+from framework.flow.roots import root_chunks
 from framework.flow.lru_cache import Recent
 
 GROWTH = 1.5
@@ -64,6 +66,9 @@ class Sizes:
         patches: NP of the compact tree (0: not observed).
         pushed: final links after each push-down round.
         kept: IV: links kept by the reduction (0 for AR).
+        chunks: (start, count) of each chunk of the root round (``roots.root_chunks``); empty
+            where the backend's root round is one queue of ``initial_links``. ``rounds`` is
+            then the most any chunk queued in each round, the largest chunk first.
     """
 
     rounds: tuple[int, ...]
@@ -71,6 +76,7 @@ class Sizes:
     patches: int = 0
     pushed: tuple[int, ...] = ()
     kept: int = 0
+    chunks: tuple[tuple[int, int], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -85,6 +91,9 @@ class CapacityPlan:
         patches: NP bound (at most the TREE size): slots of per-patch arrays such as IV's
             minimum per receiver bin.
         kept: IV: slots of the reduced links.
+        chunks: (start, count) of each chunk of root pairs, each refined through ``rounds``
+            before the next (round 0's slots: the largest chunk); empty: one queue of
+            ``initial_links``.
     """
 
     rounds: tuple[int, ...]
@@ -92,6 +101,7 @@ class CapacityPlan:
     pushed: tuple[int, ...] = ()
     patches: int = 0
     kept: int = 0
+    chunks: tuple[tuple[int, int], ...] = ()
 
 
 def plan_capacities(sizes: Sizes, tree_size: int, growth: float = GROWTH) -> CapacityPlan:
@@ -101,7 +111,7 @@ def plan_capacities(sizes: Sizes, tree_size: int, growth: float = GROWTH) -> Cap
                         links=grow(sizes.links, growth),
                         pushed=tuple(grow(n, growth) for n in sizes.pushed),
                         patches=min(grow(sizes.patches, growth), tree_size),
-                        kept=grow(sizes.kept, growth))
+                        kept=grow(sizes.kept, growth), chunks=sizes.chunks)
 
 
 def regrown(plan: CapacityPlan, tree_size: int, factor: float = REGROWTH) -> CapacityPlan:
@@ -113,7 +123,7 @@ def regrown(plan: CapacityPlan, tree_size: int, factor: float = REGROWTH) -> Cap
     return CapacityPlan(rounds=rounds, links=grow(plan.links, factor),
                         pushed=tuple(grow(n, factor) for n in plan.pushed),
                         patches=min(grow(plan.patches, factor), tree_size),
-                        kept=grow(plan.kept, factor))
+                        kept=grow(plan.kept, factor), chunks=plan.chunks)
 
 
 @dataclass(frozen=True)
@@ -157,9 +167,22 @@ class Plan(Protocol):
 
 def observe_refinement(backend: Backend, scene: Any) -> tuple[tuple[Any, int], Sizes]:
     """The framework's staged refinement on ``backend``, untimed: ((links, rounds), Sizes)."""
-    lengths: list[int] = []
-    links, rounds = refine_links(backend, scene, untimed(backend), lengths)
-    return (links, rounds), Sizes(rounds=tuple(lengths), links=backend.num_links(links))
+    chunk_lengths: list[list[int]] = []
+    links, rounds = refine_links(backend, scene, untimed(backend), None, chunk_lengths)
+    return (links, rounds), Sizes(rounds=most_queued(chunk_lengths),
+                                  links=backend.num_links(links),
+                                  chunks=observed_chunks(backend, scene))
+
+
+def most_queued(chunk_lengths: list[list[int]]) -> tuple[int, ...]:
+    """The most links any chunk queued in each round (round 0: the largest chunk)."""
+    return tuple(max(n) for n in itertools.zip_longest(*chunk_lengths, fillvalue=0))
+
+
+def observed_chunks(backend: Backend, scene: Any) -> tuple[tuple[int, int], ...]:
+    """The root chunks the staged flow ran on ``backend`` (none where it has no
+    ``root_links``)."""
+    return root_chunks(scene.geometry.faces.count) if chunked_roots(backend) else ()
 
 
 def observe_link_creation(backend: Backend, geometry: SceneGeometry, scene: Any
@@ -171,11 +194,14 @@ def observe_link_creation(backend: Backend, geometry: SceneGeometry, scene: Any
         it, and every size a plan needs.
     """
     link_lengths: list[int] = []
-    run = create_links(backend, geometry, untimed(backend), "staged", scene, link_lengths)
+    chunk_lengths: list[list[int]] = []
+    run = create_links(backend, geometry, untimed(backend), "staged", scene, link_lengths,
+                       chunk_lengths)
     counts = run.counts
     kept = counts.num_links if geometry.config.method == "iv" else 0
-    sizes = Sizes(rounds=counts.queue_lengths, links=link_lengths[0],
-                  patches=counts.num_patches, pushed=tuple(link_lengths[1:]), kept=kept)
+    sizes = Sizes(rounds=most_queued(chunk_lengths), links=link_lengths[0],
+                  patches=counts.num_patches, pushed=tuple(link_lengths[1:]), kept=kept,
+                  chunks=observed_chunks(backend, scene))
     backend.synchronize()
     return (run.links, run.tree, run.recoded, counts.rounds), sizes
 

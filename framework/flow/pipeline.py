@@ -11,7 +11,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import itertools
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -20,6 +21,7 @@ from framework.core.geometry import SceneGeometry
 from framework.core.outputs import LinkCounts, bins_megabytes
 from framework.core.stages import Backend, Stage, StageGroup
 from framework.core.timing import StageTimer
+from framework.flow.roots import root_chunks
 
 Mode = Literal["staged", "refinement", "fast"]
 MODES: tuple[str, ...] = ("staged", "refinement", "fast")
@@ -62,20 +64,51 @@ def untimed(backend: Backend) -> StageTimer:
     return StageTimer(backend.clock(), enabled=False)
 
 
+def chunked_roots(backend: Backend) -> bool:
+    """Whether ``backend`` makes the root links a chunk at a time (``Backend.root_links``);
+    else its root round is one chunk of ``initial_links``."""
+    return type(backend).root_links is not Backend.root_links
+
+
+def root_queues(backend: Backend, scene: Any) -> Iterator[Any]:
+    """The root round's queues, one per chunk of ``roots.root_chunks`` (the uploaded
+    ``scene.geometry`` gives F), or the one queue of ``initial_links``."""
+    if not chunked_roots(backend):
+        yield backend.initial_links(scene)
+        return
+    for start, count in root_chunks(scene.geometry.faces.count):
+        yield backend.root_links(scene, start, count)
+
+
 def refine_links(backend: Backend, scene: Any, timer: StageTimer,
-                 queue_lengths: list[int] | None = None) -> tuple[Any, int]:
-    """Breadth-first refinement: oracle -> scan -> refine until the queue is empty.
+                 queue_lengths: list[int] | None = None,
+                 chunk_lengths: list[list[int]] | None = None) -> tuple[Any, int]:
+    """Breadth-first refinement: for each chunk of root links (``root_queues``), oracle ->
+    scan -> refine until its queue is empty, the FINAL links of every chunk appended to one
+    list. Only a chunk's links are queued at a time.
 
     Args:
-        queue_lengths: if given, receives the number of links queued in each round (the
-            first from the backend's count, the others from the scans' totals).
+        queue_lengths: if given, receives the number of links queued in each round, summed
+            over the chunks (the first from the backends' counts, the others from the scans'
+            totals).
+        chunk_lengths: if given, receives each chunk's queue lengths, one list per chunk.
     Returns:
-        (final links, number of rounds).
+        (final links, number of rounds: the most any chunk took).
     """
-    queue = backend.initial_links(scene)
-    links = None
+    links, most = None, 0
     lengths = queue_lengths if queue_lengths is not None else []
-    lengths.append(backend.num_links(queue))
+    for queue in root_queues(backend, scene):
+        seen = [backend.num_links(queue)]
+        links, rounds = _refine_chunk(backend, scene, timer, queue, links, seen)
+        most = max(most, rounds)
+        lengths[:] = [a + b for a, b in itertools.zip_longest(lengths, seen, fillvalue=0)]
+        if chunk_lengths is not None:
+            chunk_lengths.append(seen)
+    return links, most
+
+
+def _refine_chunk(backend: Backend, scene: Any, timer: StageTimer, queue: Any, links: Any,
+                  lengths: list[int]) -> tuple[Any, int]:
     for rounds in range(1, MAX_ROUNDS + 1):
         with timer.measure(Stage.ORACLE):
             decisions = backend.oracle(scene, queue)
@@ -100,14 +133,15 @@ def reduce_links(backend: Backend, scene: Any, tree: Any, recoded: Any, timer: S
 
 
 def _staged_link_creation(backend: Backend, scene: Any, config: LinkConfig, timer: StageTimer,
-                          mode: Mode, queue_lengths: list[int], link_lengths: list[int] | None
+                          mode: Mode, queue_lengths: list[int], link_lengths: list[int] | None,
+                          chunk_lengths: list[list[int]] | None = None
                           ) -> tuple[Any, Any, Any, int, int]:
     fused_refinement = select_fused(backend, mode, StageGroup.LINK_REFINEMENT)
     if fused_refinement is not None:
         with timer.measure(StageGroup.LINK_REFINEMENT):
             links, rounds = fused_refinement(scene)
     else:
-        links, rounds = refine_links(backend, scene, timer, queue_lengths)
+        links, rounds = refine_links(backend, scene, timer, queue_lengths, chunk_lengths)
     if link_lengths is not None:
         link_lengths.append(backend.num_links(links))
     links, tree, recoded, before = finish_link_creation(backend, scene, config, links, timer,
@@ -148,7 +182,8 @@ def finish_link_creation(backend: Backend, scene: Any, config: LinkConfig, links
 
 
 def create_links(backend: Backend, geometry: SceneGeometry, timer: StageTimer, mode: Mode = "staged",
-                 scene: Any = None, link_lengths: list[int] | None = None) -> LinkCreation:
+                 scene: Any = None, link_lengths: list[int] | None = None,
+                 chunk_lengths: list[list[int]] | None = None) -> LinkCreation:
     """Runs link creation for ``geometry`` (a SceneGeometry) on ``backend``.
 
     Args:
@@ -156,6 +191,8 @@ def create_links(backend: Backend, geometry: SceneGeometry, timer: StageTimer, m
             out of the timed work; uploaded (and timed as ``upload``) when None.
         link_lengths: if given (staged flow only), receives the number of final links after
             refinement and after each push-down round (host reads; for capacity planning).
+        chunk_lengths: if given (staged flow only), receives each root chunk's queue lengths
+            (``refine_links``).
     """
     if scene is None:
         with timer.measure(Stage.UPLOAD):
@@ -166,7 +203,7 @@ def create_links(backend: Backend, geometry: SceneGeometry, timer: StageTimer, m
         with timer.measure(StageGroup.LINK_CREATION):
             return fused_creation(backend, geometry, scene, fused(scene))
     links, tree, recoded, rounds, before = _staged_link_creation(
-        backend, scene, geometry.config, timer, mode, queue_lengths, link_lengths)
+        backend, scene, geometry.config, timer, mode, queue_lengths, link_lengths, chunk_lengths)
     return _creation(backend, geometry, scene, links, tree, recoded, rounds, before,
                      tuple(queue_lengths))
 

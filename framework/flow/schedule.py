@@ -44,15 +44,19 @@ class Step:
             round's output slots, the kept links' slots (0 where the plan's arrays say it).
         following: a refinement round: the slots of the next round's queue (0 after the
             last: any child then raises the overflow flag).
+        start: a root chunk (``root``, ``index`` the chunk): its first pair.
     """
 
     name: str
     index: int = 0
     size: int = 0
     following: int = 0
+    start: int = 0
 
     def label(self) -> str:
-        """The step as the trace writes it, e.g. ``round[2](4096->1024)``."""
+        """The step as the trace writes it, e.g. ``round[2](4096->1024)``, ``root[1](272+16)``."""
+        if self.name == "root":
+            return f"root[{self.index}]({self.start}+{self.size})"
         if self.name == "round":
             return f"round[{self.index}]({self.size}->{self.following})"
         if self.name == "push_down":
@@ -63,9 +67,13 @@ class Step:
 #: Every step a schedule may hold, in the order a link creation runs them, with what it does.
 STEPS: dict[str, str] = {
     "start": "reset the plan's counters and overflow flag",
+    "root": "chunk `index` of the root round: the root links of pairs `start` .. `start` + "
+            "`size` - 1 (`framework.flow.roots`) become round 0's queue; the final links and "
+            "rounds of the chunks before it stay (the rounds that follow refine this chunk)",
     "round": "one refinement round: oracle, scan and refine of the queue into the next queue "
              "and the final links; children past `following` raise the overflow flag",
-    "close_rounds": "the final links' length and the number of rounds that had links",
+    "close_rounds": "the final links' length and the number of rounds that had links (the "
+                    "most of any chunk)",
     "mark": "mark used patches: every patch of a final link and its ancestors",
     "topology": "scan of the marks, NP (past capacities.patches: overflow), the compact tree",
     "push_down": "one push-down round of the final links into `size` slots (more: overflow)",
@@ -112,9 +120,18 @@ class Schedule:
 
 
 def _rounds(capacities: CapacityPlan) -> list[Step]:
+    """Every planned round; with root chunks, a ``root`` step per chunk and its rounds (round
+    0 launched over the chunk's pairs, every later round at the plan's capacity)."""
     rounds = capacities.rounds
-    return [Step("round", index, size, rounds[index + 1] if index + 1 < len(rounds) else 0)
-            for index, size in enumerate(rounds)]
+    steps = [Step("round", index, size, rounds[index + 1] if index + 1 < len(rounds) else 0)
+             for index, size in enumerate(rounds)]
+    if not capacities.chunks:
+        return steps
+    chunked = []
+    for chunk, (start, count) in enumerate(capacities.chunks):
+        first = Step("round", 0, count, steps[0].following)
+        chunked += [Step("root", chunk, count, start=start), first, *steps[1:]]
+    return chunked
 
 
 def refinement_schedule(capacities: CapacityPlan) -> Schedule:

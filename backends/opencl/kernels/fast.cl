@@ -5,19 +5,21 @@
 /* After the scan of a refinement round: `total` (long, children << 32 | final) gives the next
  * queue's length and the final links appended. If either would overflow its capacity the flag
  * is raised and the round writes nothing (queue_count = 0), so later launches do nothing; the
- * replay is then discarded. first_final receives the final list's length before the round. */
+ * replay is then discarded. first_final receives the final list's length before the round;
+ * rounds, the rounds with a non-empty queue, the most of any root chunk (this is round `index`
+ * of its chunk). */
 __kernel void refine_round(__global const long *total, __global int *queue_count,
                            __global int *next_count, const int next_capacity,
                            __global int *link_count, const int link_capacity,
                            __global int *first_final, __global int *overflow,
-                           __global int *rounds)
+                           __global int *rounds, const int index)
 {
     long t = total[0];
     long children = t >> 32, finals = t & 0xffffffffL;
     int before = link_count[0];
     first_final[0] = before;
-    if (queue_count[0] > 0)
-        rounds[0] += 1;
+    if (queue_count[0] > 0 && rounds[0] < index + 1)
+        rounds[0] = index + 1;
     if (children > next_capacity || before + finals > link_capacity) {
         overflow[0] = 1;
         queue_count[0] = 0;
@@ -104,15 +106,16 @@ inline int group_inclusive_scan(int value, __local int *scratch)
 /* Round `index` over queue (int2), launched over whole work-groups covering the round's
  * capacity: its length is the root links' (root_count) in round 0, else what round index - 1
  * claimed, 0 once the overflow flag is up. Children go to next_queue (queue_capacity slots),
- * final links to links (link_capacity slots) after the earlier rounds' ones; past either
+ * final links to links (link_capacity slots) after the earlier root chunks' (link_base) and
+ * the earlier rounds' ones; past either
  * capacity the flag is raised and nothing is written there. scratch: local, local size ints. */
 __kernel void round_one_pass(__global const int2 *queue, __global const int *root_count,
                              __global int *cursors, const int index, SCENE_ARGS,
                              const float eps_relative, const float omega_bin,
                              const int method_iv, __global int2 *next_queue,
                              const int queue_capacity, __global int2 *links,
-                             const int link_capacity, __global int *overflow,
-                             __local int *scratch)
+                             const int link_capacity, __global const int *link_base,
+                             __global int *overflow, __local int *scratch)
 {
     __local int base[2];
     int count = index == 0 ? root_count[0] : (overflow[0] ? 0 : cursors[2 * index - 2]);
@@ -136,7 +139,8 @@ __kernel void round_one_pass(__global const int2 *queue, __global const int *roo
     int before = inclusive - mine;
     int child_at = base[0] + (before & ROUND_CHILD_MASK);
     if (code == FINAL) {
-        int slot = links_before(cursors, index) + base[1] + (before >> ROUND_FINAL_SHIFT);
+        int slot = link_base[0] + links_before(cursors, index) + base[1]
+                   + (before >> ROUND_FINAL_SHIFT);
         if (slot >= link_capacity)
             overflow[0] = 1;
         else
@@ -148,9 +152,10 @@ __kernel void round_one_pass(__global const int2 *queue, __global const int *roo
     }
 }
 
-/* One work-item after the last of `num_rounds` one-pass rounds: the final links' length (0
- * after an overflow, so that later launches do nothing) and the rounds whose queue had links
- * (round 0's: the root links). */
+/* One work-item after the last of a root chunk's `num_rounds` one-pass rounds: its final links
+ * added to the final links' length (0 after an overflow, so that later launches do nothing)
+ * and the rounds whose queue had links (round 0's: the chunk's root links), the most of any
+ * chunk. */
 __kernel void close_rounds(__global const int *cursors, const int num_rounds,
                            __global const int *root_count, __global const int *overflow,
                            __global int *link_count, __global int *rounds)
@@ -158,6 +163,6 @@ __kernel void close_rounds(__global const int *cursors, const int num_rounds,
     int ran = root_count[0] > 0;
     for (int q = 0; q + 1 < num_rounds; ++q)
         ran += cursors[2 * q] > 0;
-    link_count[0] = overflow[0] ? 0 : links_before(cursors, num_rounds);
-    rounds[0] = ran;
+    link_count[0] = overflow[0] ? 0 : link_count[0] + links_before(cursors, num_rounds);
+    rounds[0] = max(rounds[0], ran);
 }

@@ -86,6 +86,23 @@ inline void write_children(char code, int2 link, __global const int *tree_offset
     }
 }
 
+/* Root links of pairs start .. start + count - 1 of the F (F - 1) ordered pairs of distinct
+ * faces (framework/flow/roots.py): pair p is sender face p / (F - 1), receiver face
+ * p % (F - 1), plus one from the sender on; long pair index (F (F - 1) passes 2^31 at 46,341
+ * faces). One work-item per pair; out: int2 (count). */
+__kernel void root_links(__global const int *tree_offset, const int num_faces, const long start,
+                         const int count, __global int2 *out)
+{
+    int gid = get_global_id(0);
+    if (gid >= count)
+        return;
+    long pair = start + gid, others = num_faces - 1;
+    int s = (int)(pair / others), r = (int)(pair % others);
+    if (r >= s)
+        r += 1;
+    out[gid] = (int2)(tree_offset[s], tree_offset[r]);
+}
+
 /* Refine: children of split links at their offsets, FINAL links appended to the output.
  * offsets: long (count + 1), exclusive scan of (children << 32 | final) per link;
  * next_queue: int2 (children total); links: int2, FINAL links go to links[first_final + ...]

@@ -188,14 +188,15 @@ def refine_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
 @wp.kernel
 def advance_kernel(count: wp.array(dtype=wp.int32), totals: wp.array(dtype=wp.vec2i),
                    overflow: wp.array(dtype=wp.int32), next_count: wp.array(dtype=wp.int32),
-                   link_count: wp.array(dtype=wp.int32), rounds: wp.array(dtype=wp.int32)):
-    """One thread, after refine: the next queue's length, the link list's new length and the
-    number of rounds with a non-empty queue (the queue is emptied once a capacity overflowed,
-    so later rounds do nothing)."""
+                   link_count: wp.array(dtype=wp.int32), rounds: wp.array(dtype=wp.int32),
+                   index: wp.int32):
+    """One thread, after refine of round ``index``: the next queue's length, the link list's
+    new length and the rounds with a non-empty queue, the most of any root chunk (the queue is
+    emptied once a capacity overflowed, so later rounds do nothing)."""
     total = totals[0]
     link_count[0] = link_count[0] + total[1]
     if count[0] > 0:
-        rounds[0] = rounds[0] + 1
+        rounds[0] = wp.max(rounds[0], index + 1)
     if overflow[0] != 0:
         next_count[0] = 0
     else:
@@ -216,12 +217,17 @@ def status_kernel(overflow: wp.array(dtype=wp.int32), links: wp.array(dtype=wp.i
 
 
 @wp.kernel
-def initial_links_kernel(offset: wp.array(dtype=wp.int32), num_faces: wp.int32,
-                         sender: wp.array(dtype=wp.int32), receiver: wp.array(dtype=wp.int32)):
-    """One thread per ordered pair of distinct faces (sender-major): root patch indices."""
+def root_links_kernel(offset: wp.array(dtype=wp.int32), num_faces: wp.int32,
+                      start: wp.int64, sender: wp.array(dtype=wp.int32), receiver: wp.array(dtype=wp.int32)):
+    """One thread per root pair ``p = start + tid`` of the ordered pairs of distinct faces
+    (``framework.flow.roots``: sender face p / (F - 1), receiver face p % (F - 1), plus one
+    from the sender on): its root patch indices. int64 pair index (F (F - 1) passes 2^31 at
+    46,341 faces)."""
     tid = wp.tid()
-    s = tid / (num_faces - 1)
-    r = tid % (num_faces - 1)
+    pair = start + wp.int64(tid)
+    others = wp.int64(num_faces - 1)
+    s = int(pair / others)
+    r = int(pair % others)
     if r >= s:
         r += 1
     sender[tid] = offset[s]

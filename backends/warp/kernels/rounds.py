@@ -6,8 +6,9 @@ again to write its children. Here each block of ``ROUND_BLOCK`` links decides, s
 counts in shared memory (``wp.tile_scan_exclusive``) and claims its output ranges with one
 64-bit atomic add on its round's cursor, ``finals << 32 | children``, then writes: the queue is
 read once and no per-link counts reach global memory. A round takes its queue length and its
-final links' offset from the earlier rounds' cursors, so nothing runs between rounds
-(``close_rounds_kernel`` sums them once after the last). In a planned link creation the round also flags
+final links' offset from the earlier rounds' cursors (after the final links of the root
+chunks before, ``link_base``), so nothing runs between rounds (``close_rounds_kernel`` adds
+them to the final list once after a chunk's last round). In a planned link creation the round also flags
 the subtrees of each final link (mark used patches' first pass), so the final links are not
 read again for it.
 
@@ -83,7 +84,7 @@ def round_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
                  next_receiver: wp.array(dtype=wp.int32), link_sender: wp.array(dtype=wp.int32),
                  link_receiver: wp.array(dtype=wp.int32), overflow: wp.array(dtype=wp.int32),
                  mark: wp.int32, occupied: wp.array(dtype=wp.int32),
-                 counts: wp.array(dtype=wp.int64)):
+                 counts: wp.array(dtype=wp.int64), link_base: wp.array(dtype=wp.int32)):
     """Round ``index``, one thread per queue slot, launched over a multiple of ``ROUND_BLOCK``
     slots (slots past the queue's length take part in the block's scan with nothing to write).
 
@@ -92,7 +93,8 @@ def round_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
     packed totals, ``finals << 32 | children``. The round's queue length and the final list's
     length before it come from the earlier rounds' cursors (``round_count``,
     ``links_before``), so no bookkeeping launch runs between rounds; thread 0 records the
-    length in ``counts[index]``. ``overflow`` is raised where the next queue would exceed
+    length in ``counts[index]``. The final links follow the ``link_base[0]`` of the root chunks
+    refined before. ``overflow`` is raised where the next queue would exceed
     ``queue_capacity`` or the final list ``link_capacity``. With ``mark`` 1, a final link also
     flags the subtrees of its sender and receiver in ``occupied`` (T,), as
     ``tree.occupy_kernel`` would after the last round (the first step of mark used patches).
@@ -114,7 +116,7 @@ def round_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
     claimed = wp.tile_atomic_add(cursor, wp.tile_map(cursor_step, wp.tile_sum(tile)))
     base = claimed[0]
     child_at = int(base & wp.int64(0xFFFFFFFF)) + (before & CHILD_MASK)
-    final_slot = (links_before(cursors, index) + int(base >> wp.int64(32))
+    final_slot = (link_base[0] + links_before(cursors, index) + int(base >> wp.int64(32))
                   + (before >> FINAL_SHIFT))
     if child_at + (mine & CHILD_MASK) > queue_capacity or (code == FINAL and final_slot >= link_capacity):
         overflow[0] = 1
@@ -129,11 +131,12 @@ def round_kernel(scene: SceneData, sender: wp.array(dtype=wp.int32),
 def close_rounds_kernel(cursors: wp.array(dtype=wp.int64), counts: wp.array(dtype=wp.int64),
                         num_rounds: wp.int32, link_count: wp.array(dtype=wp.int32),
                         rounds: wp.array(dtype=wp.int32)):
-    """One thread, after the last of ``num_rounds`` rounds: the final list's length and the
-    rounds with a non-empty queue."""
-    link_count[0] = links_before(cursors, num_rounds)
+    """One thread, after the last of a root chunk's ``num_rounds`` rounds: its final links
+    added to the final list's length, and the rounds with a non-empty queue, the most of any
+    chunk (the cursors are zeroed after it for the next chunk)."""
+    link_count[0] = link_count[0] + links_before(cursors, num_rounds)
     ran = int(0)
     for q in range(num_rounds):
         if counts[q] > wp.int64(0):
             ran += 1
-    rounds[0] = ran
+    rounds[0] = wp.max(rounds[0], ran)

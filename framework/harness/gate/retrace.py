@@ -44,7 +44,7 @@ def retrace(geometry: SceneGeometry, sender: np.ndarray, receiver: np.ndarray) -
     ((NL,) int64 global TREE indices each, before push-down)."""
     backend = create_backend("reference", "cpu")
     scene = backend.upload(geometry)
-    links = type(backend.initial_links(scene))(sender, receiver)
+    links = type(backend.root_links(scene, 0, 0))(sender, receiver)
     links, tree, recoded, before = finish_link_creation(backend, scene, geometry.config, links,
                                                         untimed(backend))
     num_patches, num_links = backend.num_patches(tree), backend.num_links(recoded)

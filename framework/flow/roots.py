@@ -1,0 +1,80 @@
+"""The root round in chunks: the F (F - 1) ordered face pairs, streamed (ALGORITHM.md section 4).
+
+Link creation starts from every ordered pair of distinct faces. Materialised at once, the root
+round holds F (F - 1) links (9 million at 3,000 faces: 72 MB of int32 pairs and as much again in
+per-link decisions, counts and offsets), most of which the root oracle culls. The framework
+therefore runs the root round in chunks of ``ROOT_CHUNK`` pairs: each chunk's root links are
+made by the backend (``Backend.root_links(scene, start, count)``), refined breadth-first to an
+empty queue, and only its FINAL links are kept, so memory follows the links that survive and
+the largest chunk, not F^2.
+
+The pair index is defined here once: pair ``p`` of ``0 .. F (F - 1) - 1`` is sender face
+``s = p // (F - 1)`` and receiver face ``r = p % (F - 1)``, plus one where ``r >= s``: the
+sender-major order of ``SceneGeometry.initial_links``. A backend's root kernel computes the same
+two lines for ``p = start + thread``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from framework.core.switches import Switch
+
+#: Root pairs per chunk: a power of two from 1 to 2^30. 2^22 (4,194,304 pairs, 32 MB of int32
+#: pairs) keeps one chunk's buffers small beside the final links of a scene that large, and
+#: leaves scenes up to 2,048 faces in one chunk, as before.
+ROOT_CHUNK = Switch("LINKBENCH_ROOT_CHUNK", tuple(str(1 << k) for k in range(31)),
+                    {"*": str(1 << 22)})
+
+
+def root_chunk() -> int:
+    """Root pairs per chunk (``ROOT_CHUNK``).
+
+    Raises:
+        ConfigError: the variable holds a value that is not a power of two up to 2^30.
+    """
+    return int(ROOT_CHUNK.value())
+
+
+def num_root_pairs(num_faces: int) -> int:
+    """F (F - 1): the ordered pairs of distinct faces."""
+    return num_faces * (num_faces - 1)
+
+
+def root_chunks(num_faces: int, chunk: int | None = None) -> tuple[tuple[int, int], ...]:
+    """The (start, count) of every chunk of the F (F - 1) pairs, ``chunk`` pairs each (the
+    last shorter; ``root_chunk()`` where None). A scene of one face has no pair and one empty
+    chunk, (0, 0), so that every flow has a root round.
+
+    Raises:
+        ValueError: ``chunk`` is below 1.
+    """
+    chunk = root_chunk() if chunk is None else int(chunk)
+    if chunk < 1:
+        raise ValueError(f"a root chunk holds at least 1 pair, got {chunk}")
+    total = num_root_pairs(num_faces)
+    return tuple((start, min(chunk, total - start)) for start in range(0, total, chunk)) or ((0, 0),)
+
+
+def root_faces(num_faces: int, start: int, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Sender and receiver faces of pairs ``start .. start + count - 1``, (count,) int64 each.
+
+    Raises:
+        ValueError: the range is not within the F (F - 1) pairs.
+    """
+    total = num_root_pairs(num_faces)
+    if start < 0 or count < 0 or start + count > total:
+        raise ValueError(f"root pairs {start} .. {start + count - 1} are not within the "
+                         f"{total} pairs of {num_faces} faces")
+    pair = np.arange(start, start + count, dtype=np.int64)
+    sender = pair // max(num_faces - 1, 1)
+    receiver = pair % max(num_faces - 1, 1)
+    return sender, receiver + (receiver >= sender)
+
+
+def root_pairs(offset: np.ndarray, start: int, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """The root links of pairs ``start .. start + count - 1``: (sender, receiver) global TREE
+    indices, (count,) int64 each, from the faces' first TREE indices ``offset`` (F + 1,)."""
+    sender, receiver = root_faces(len(offset) - 1, start, count)
+    roots = np.asarray(offset[:-1], dtype=np.int64)
+    return roots[sender], roots[receiver]
