@@ -20,7 +20,9 @@ from framework.core.image import camera_rays
 from framework.core.scene import Camera, Face, Scene, load_scene
 from framework.core.yamlfile import LOADERS, MAX_DEPTH, parse_yaml
 from framework.harness.sweep.animation_file import load_animated_scenario
-from framework.harness.models.memory import check_memory, estimate_bytes
+from framework.flow.roots import root_chunk
+from framework.harness.models.memory import (BYTES_PER_ROOT_LINK, check_memory, estimate_bytes,
+                                             estimate_parts)
 from framework.harness.sweep.scenario import load_scenario
 from tests.conftest import CORNELL_BOX, ROOT
 
@@ -232,22 +234,34 @@ def _tiny_faces(count: int) -> Scene:
                                   (0.5, 0.5, 0.5)) for i, o in enumerate(origins.tolist())))
 
 
-@pytest.mark.parametrize("count", [3000, 10000])
-def test_many_tiny_faces_are_refused_by_their_root_links(count):
-    """10,000 faces were estimated at 0.005 GiB and reached 7.8 GB in 60 s."""
-    with pytest.raises(ConfigError, match=r"root links: \d+\.\d\d GiB") as info:
-        check_memory(_tiny_faces(count), LinkConfig(64, 1 / 64), 8.0, "tiny.yaml")
+def test_many_tiny_faces_are_refused_by_the_final_links_their_root_pairs_may_make():
+    """10,000 faces were estimated at 0.005 GiB and reached 7.8 GB in 60 s; the root round is
+    chunked, but each of the F (F - 1) pairs may still end as a final link."""
+    with pytest.raises(ConfigError, match=r"final root links: \d+\.\d\d GiB") as info:
+        check_memory(_tiny_faces(10000), LinkConfig(64, 1 / 64), 8.0, "tiny.yaml")
     _one_line(info.value)
 
 
+def test_thousands_of_faces_pass_the_guard_its_root_round_bounded_by_one_chunk():
+    """3,000 faces (9 million root pairs, 8.6 GiB when every pair was queued at once) are
+    within the default 8 GiB: the root round holds one chunk of pairs at a time."""
+    scene = _tiny_faces(3000)
+    estimate = check_memory(scene, LinkConfig(64, 1 / 64), 8.0, "tiny.yaml")
+    parts = estimate_parts(scene, LinkConfig(64, 1 / 64))
+    assert parts["root chunk"] == root_chunk() * BYTES_PER_ROOT_LINK < 2 ** 30 + 1
+    assert estimate < 3 * 2 ** 30
+
+
 def test_many_tiny_faces_in_a_file_are_refused_before_links(tmp_path):
+    """3,000 faces under a limit of 1 GiB: their root round's estimate (a chunk of pairs and
+    the final links the pairs may make) is over it."""
     faces = "".join(f"- {{name: f{i}, origin: [{i % 50 / 50}, {i // 50 / 60}, 0.5], u: [0.001, 0, 0],"
                     " v: [0, 0.001, 0], albedo: [0.5, 0.5, 0.5]}\n" for i in range(3000))
     scene = _write(tmp_path, "tiny.yaml", "faces:\n" + faces)
     result = runner.invoke(app, ["links", str(scene), "--bins", "64", "--amin", "1/64",
-                                 "--out", str(tmp_path / "l.npz")])
+                                 "--memory-limit-gb", "1", "--out", str(tmp_path / "l.npz")])
     assert isinstance(result.exception, ConfigError), result.output
-    assert "root links" in _one_line(result.exception)
+    assert "root chunk" in _one_line(result.exception)
 
 
 def test_a_tiny_amin_is_refused_by_the_estimate_not_a_negative_number(box):

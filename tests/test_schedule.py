@@ -158,8 +158,8 @@ CONFIGS = [LinkConfig(36, 1 / 16, "ar"), LinkConfig(36, 1 / 16, "iv"),
 @pytest.mark.parametrize("chunk", ["default", "64"])
 def test_every_backend_runs_the_same_steps_in_the_same_order(scene_key, config, chunk,
                                                             monkeypatch):
-    """With the default root chunk (one chunk here) and with 64 pairs a chunk (the box's 272
-    pairs in 5 chunks, each refined through every planned round)."""
+    """With the default root chunk (one chunk here) and with 64 pairs a chunk (the box's 240
+    pairs in 4 chunks, each refined through every planned round)."""
     if chunk != "default":
         monkeypatch.setenv("LINKBENCH_ROOT_CHUNK", chunk)
     scene = SCENES[scene_key]()

@@ -1,6 +1,14 @@
-"""Recoding of final links on NumPy (ALGORITHM.md section 4): bin search, form factors."""
+"""Recoding of final links on NumPy (ALGORITHM.md section 4): bin search, form factors.
+
+Both stages work on ``SLICE`` links at a time: each link's result depends on that link alone,
+and the float64 working set of a link (its two patches' corners, frames and the form factor's
+terms) is about 1.7 kB, 7 GB for the 4 million final links of 3,000 faces at once.
+"""
 
 from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -16,8 +24,24 @@ def _link_patches(scene: ReferenceScene, links: Links) -> tuple[Patches, Patches
     return s, r, d
 
 
+#: Links recoded at a time (about 450 MB of float64 working set).
+SLICE = 1 << 18
+
+
+def _slices(links: Links) -> Iterator[tuple[slice, Links]]:
+    """``links`` in consecutive slices of at most SLICE (one empty slice for no link)."""
+    for start in range(0, max(len(links), 1), SLICE):
+        part = slice(start, start + SLICE)
+        yield part, Links(links.sender[part], links.receiver[part])
+
+
 def bin_search(scene: ReferenceScene, links: Links) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per final link (fb_s, fb_r int64, kind int8) (ALGORITHM.md 4, Recode links)."""
+    parts = [_bin_search(scene, piece) for _, piece in _slices(links)]
+    return tuple(np.concatenate(column) for column in zip(*parts))
+
+
+def _bin_search(scene: ReferenceScene, links: Links) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     s, r, d = _link_patches(scene, links)
     w_hat = d / np.linalg.norm(d, axis=1, keepdims=True)
     k = scene.geometry.bins.k
@@ -34,6 +58,14 @@ def bin_search(scene: ReferenceScene, links: Links) -> tuple[np.ndarray, np.ndar
 def recode_links(scene: ReferenceScene, tree: Tree, links: Links,
                  bins: tuple[np.ndarray, np.ndarray, np.ndarray]) -> Recoded:
     """Bins of the compact tree, form factor weight and distance of every final link."""
+    parts = [_recode(scene, tree, piece, tuple(column[part] for column in bins))
+             for part, piece in _slices(links)]
+    return Recoded(**{field.name: np.concatenate([getattr(p, field.name) for p in parts])
+                      for field in dataclasses.fields(Recoded)})
+
+
+def _recode(scene: ReferenceScene, tree: Tree, links: Links,
+            bins: tuple[np.ndarray, np.ndarray, np.ndarray]) -> Recoded:
     fb_s, fb_r, kind = bins
     s, r, d = _link_patches(scene, links)
     half = scene.geometry.config.front_bins

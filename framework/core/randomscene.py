@@ -16,16 +16,18 @@ def _frame(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     return first, np.cross(axis, first)
 
 
-def random_scene(seed: int, num_faces: int = 8, with_light: bool = True) -> Scene:
-    """``num_faces`` random parallelograms (sides 0.15-0.7 m, random orientation and shear)
-    inside the unit cube, optionally with one small area light above them."""
+def random_scene(seed: int, num_faces: int = 8, with_light: bool = True,
+                 sides: tuple[float, float] = (0.15, 0.7), extent: float = 1.0) -> Scene:
+    """``num_faces`` random parallelograms (sides ``sides`` m, random orientation and shear)
+    centred inside a cube of ``extent`` m from the origin, optionally with one small area
+    light above the unit cube."""
     rng = np.random.default_rng(seed)
     faces = []
     for index in range(num_faces):
         first, second = _frame(rng)
-        u = first * rng.uniform(0.15, 0.7)
-        v = (second + rng.uniform(-0.3, 0.3) * first) * rng.uniform(0.15, 0.7)
-        origin = rng.uniform(0.0, 1.0, size=3) - 0.5 * (u + v)
+        u = first * rng.uniform(*sides)
+        v = (second + rng.uniform(-0.3, 0.3) * first) * rng.uniform(*sides)
+        origin = rng.uniform(0.0, extent, size=3) - 0.5 * (u + v)
         faces.append(Face(name=f"face{index}", origin=tuple(origin.tolist()), u=tuple(u.tolist()),
                           v=tuple(v.tolist()), albedo=tuple(rng.uniform(0.2, 0.9, 3).tolist())))
     lights = ()

@@ -2,7 +2,7 @@
 
 Link creation starts from every ordered pair of distinct faces. Materialised at once, the root
 round holds F (F - 1) links (9 million at 3,000 faces: 72 MB of int32 pairs and as much again in
-per-link decisions, counts and offsets), most of which the root oracle culls. The framework
+per-link decisions, counts and offsets; 9 GB of the reference's float64 working set), most of which the root oracle culls. The framework
 therefore runs the root round in chunks of ``ROOT_CHUNK`` pairs: each chunk's root links are
 made by the backend (``Backend.root_links(scene, start, count)``), refined breadth-first to an
 empty queue, and only its FINAL links are kept, so memory follows the links that survive and
@@ -20,11 +20,12 @@ import numpy as np
 
 from framework.core.switches import Switch
 
-#: Root pairs per chunk: a power of two from 1 to 2^30. 2^22 (4,194,304 pairs, 32 MB of int32
-#: pairs) keeps one chunk's buffers small beside the final links of a scene that large, and
-#: leaves scenes up to 2,048 faces in one chunk, as before.
+#: Root pairs per chunk: a power of two from 1 to 2^30. 2^20 (1,048,576 pairs) keeps a chunk's
+#: working set at about 1 GiB on the reference (the hungriest backend, about 930 B a queued
+#: link) and 40 MB on Warp, fills a GPU many times over (an H100 holds about 270,000 resident
+#: threads), and leaves scenes up to 1,024 faces in one chunk, as before.
 ROOT_CHUNK = Switch("LINKBENCH_ROOT_CHUNK", tuple(str(1 << k) for k in range(31)),
-                    {"*": str(1 << 22)})
+                    {"*": str(1 << 20)})
 
 
 def root_chunk() -> int:

@@ -1,10 +1,12 @@
 """``linkbench scenarios``: the scenarios that ship with linkbench, each with its description and
 an estimate of its time on this machine.
 
-The estimate is a cost model, not a measurement: a run of one configuration costs a fixed part
-plus a part proportional to the link estimate (perfect-tree nodes x front bins, the memory
-estimate's count), at a rate per backend fitted on a 2-core CPU; every job adds its start-up,
-and every configuration one reference run for the correctness gate (none once cached).
+The estimate is a cost model, not a measurement: a run of one configuration costs a fixed part,
+a part proportional to the link estimate (perfect-tree nodes x front bins, the memory
+estimate's count) and the root round, one oracle evaluation for each of the F (F - 1) ordered
+face pairs (streamed in chunks, ``framework.flow.roots``), at rates per backend fitted on a
+2-core CPU; every job adds its start-up, and every configuration one reference run for the
+correctness gate (none once cached).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from rich.table import Table
 
 from framework.cli.console import make_console
 from framework.core.errors import LinkbenchError
+from framework.flow.roots import num_root_pairs
 from framework.harness.models.memory import tree_nodes
 from framework.harness.sweep.runner import sweep_jobs
 from framework.harness.sweep.scenario import Scenario, load_scenario, shipped_scenarios
@@ -24,14 +27,22 @@ JOB_S = 0.25  # per point x backend x device: set-up, the point file, the tables
 # times quicker in the per-link part.
 RUN_COST = {"reference": (0.03, 2.4e-6)}
 ACCELERATED_RUN_COST = (0.01, 3e-7)
+# Seconds per root pair (its root link made, its oracle, scan and refine), on a CPU device:
+# a chunk of 2^20 pairs of 1,500 random faces took 2.7 us a pair on the reference, 0.13-0.30
+# on OpenCL (PoCL), Warp and Torch, 2 cores.
+ROOT_PAIR_COST = {"reference": 2.7e-6}
+ACCELERATED_ROOT_PAIR_COST = 2.5e-7
 GPU_SPEEDUP = 20.0
 BOUNCE_SHARE = 0.1  # each light bounce, as a share of link creation's time
 
 
-def _run_s(backend: str, gpu: bool, links: int, bounces: int) -> float:
+def _run_s(backend: str, gpu: bool, links: int, pairs: int, bounces: int) -> float:
+    """One run's seconds for ``links`` estimated links and ``pairs`` root pairs."""
     fixed, per_link = RUN_COST.get(backend, ACCELERATED_RUN_COST)
-    per_link = per_link / GPU_SPEEDUP if gpu else per_link
-    return (fixed + per_link * links) * (1.0 + BOUNCE_SHARE * bounces)
+    per_pair = ROOT_PAIR_COST.get(backend, ACCELERATED_ROOT_PAIR_COST)
+    speed = GPU_SPEEDUP if gpu else 1.0
+    return ((fixed + per_link / speed * links) * (1.0 + BOUNCE_SHARE * bounces)
+            + per_pair / speed * pairs)
 
 
 def estimate_seconds(scenario: Scenario) -> float:
@@ -45,10 +56,12 @@ def estimate_seconds(scenario: Scenario) -> float:
     runs = (measure.warmup + measure.repeats) * len(measure.modes)
     links = {c: tree_nodes(scenario.scene, c.a_min) * c.front_bins
              for c in {p.config for p in scenario.points}}
-    total = START_S + sum(_run_s("reference", False, n, measure.bounces) for n in links.values())
+    pairs = num_root_pairs(len(scenario.scene.faces))
+    total = START_S + sum(_run_s("reference", False, n, pairs, measure.bounces)
+                          for n in links.values())
     for job in sweep_jobs(scenario):
         gpu = job.target.device.kind == "gpu"
-        total += JOB_S + runs * _run_s(job.target.backend, gpu, links[job.point.config],
+        total += JOB_S + runs * _run_s(job.target.backend, gpu, links[job.point.config], pairs,
                                        measure.bounces)
     return total
 

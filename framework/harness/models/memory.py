@@ -4,7 +4,8 @@ The estimate adds up every allocation that grows with the input, in exact Python
 tiny A_min gives a perfect tree of 4^500 nodes: the estimate must refuse it, not overflow):
 
     bytes = T n 16 + T (n / 2) 32          the bins and the links of the tree
-          + F (F - 1) 1024                 the first refinement round
+          + min(F (F - 1), C) 1024         one chunk of the root round (C pairs a chunk)
+          + F (F - 1) 96                   the root pairs that may end as final links
           + W H 1024                       rendering an image (when one is rendered)
           + frames W H 8                   the frames an animation keeps for its movie
 
@@ -12,10 +13,16 @@ tiny A_min gives a perfect tree of 4^500 nodes: the estimate must refuse it, not
   per node, incident and exitant, as the paper counts.
 - Links: one per front bin of every node (exact for IV after reduction, generous for AR on the
   scenes we know), 32 B each (final link, recoded link and queue share).
-- The first round queues all F (F - 1) ordered pairs of root patches: their host pairs, the
-  queue and the oracle's working set on it (patch corners, centres, normals of both ends) take
-  about 930 B a link on the reference backend, the hungriest (torch about 200, OpenCL 80, Warp
-  40, on the CPU).
+- The root round streams the F (F - 1) ordered pairs of root patches in chunks of C pairs
+  (``framework.flow.roots.ROOT_CHUNK``, 2^20 by default): only one chunk is queued at a time,
+  and its FINAL links join the final links counted above. A chunk's pairs, the queue and the
+  oracle's working set on it (patch corners, centres, normals of both ends) take about 930 B a
+  link on the reference backend, the hungriest (torch about 200, OpenCL 80, Warp 40, on the
+  CPU): at most about 1 GiB, whatever F.
+- A root pair that the root oracle does not cull or split is a final link of the root patches,
+  which the tree term does not count: at most F (F - 1) of them (about half of them on random
+  scenes of small faces), each about 96 B on the reference (its pair, bins, recoded link and IV
+  reduction). 3,000 faces: 0.8 GiB; 10,000: 9 GiB (refused at the default 8 GiB).
 - Rendering holds the rays, the hits and the radiance of every pixel: about 320 B a pixel on
   the reference backend and 800 on torch, whose ray casting is not chunked.
 - An animation keeps every frame's uint8 sRGB pixels and the movie writer a palette image of
@@ -33,10 +40,12 @@ from framework.core.errors import ConfigError
 from framework.core.geometry import face_arrays, max_levels
 from framework.core.scene import Scene
 from framework.core.yamlfile import short
+from framework.flow.roots import num_root_pairs, root_chunk
 
 BYTES_PER_BIN = 16
 BYTES_PER_LINK = 32
 BYTES_PER_ROOT_LINK = 1024
+BYTES_PER_FINAL_ROOT_LINK = 96
 BYTES_PER_PIXEL = 1024
 BYTES_PER_KEPT_PIXEL = 8
 MAX_LIMIT_GB = 1e9
@@ -57,14 +66,16 @@ def estimate_parts(scene: Scene, config: LinkConfig, image: tuple[int, int] | No
         image: (width, height) of a rendered image, or None when nothing is rendered.
         frames: frames kept in memory (an animation's), each of ``image``'s size.
     Returns:
-        ``tree`` (bins and links), ``root links``, ``image`` and ``frames``, in bytes.
+        ``tree`` (bins and links), ``root chunk``, ``final root links``, ``image`` and
+        ``frames``, in bytes.
     """
     nodes = tree_nodes(scene, config.a_min)
     faces = len(scene.faces)
     pixels = 0 if image is None else int(image[0]) * int(image[1])
     return {"tree": nodes * config.bins * BYTES_PER_BIN
             + nodes * config.front_bins * BYTES_PER_LINK,
-            "root links": faces * (faces - 1) * BYTES_PER_ROOT_LINK,
+            "root chunk": min(num_root_pairs(faces), root_chunk()) * BYTES_PER_ROOT_LINK,
+            "final root links": num_root_pairs(faces) * BYTES_PER_FINAL_ROOT_LINK,
             "image": pixels * BYTES_PER_PIXEL,
             "frames": int(frames) * pixels * BYTES_PER_KEPT_PIXEL}
 
@@ -102,7 +113,7 @@ def check_memory(scene: Scene, config: LinkConfig, limit_gb: float, source: str,
                  frames: int = 0) -> int:
     """Returns the estimate, or raises ConfigError when it is above ``limit_gb`` GiB.
 
-    Call it before anything of the configuration is allocated (the root links included).
+    Call it before anything of the configuration is allocated (the root chunks included).
 
     Args:
         image, frames: see ``estimate_parts``.
