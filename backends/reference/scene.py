@@ -69,7 +69,8 @@ def upload(geometry: SceneGeometry) -> ReferenceScene:
 
 def initial_links(scene: ReferenceScene) -> Links:
     """The root links: all ordered pairs of distinct faces, (F (F - 1),) int64 each."""
-    return Links(*scene.geometry.initial_links)
+    count = scene.geometry.faces.count
+    return root_links(scene, 0, count * (count - 1))
 
 
 def root_links(scene: ReferenceScene, start: int, count: int) -> Links:

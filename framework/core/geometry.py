@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 
@@ -294,10 +293,11 @@ class SceneGeometry:
         return cls(scene=scene, config=config, faces=faces, lights=light_arrays(scene),
                    tree=PerfectTree.build(faces.area, config.a_min), bins=BinTables.build(config))
 
-    @cached_property
+    @property
     def initial_links(self) -> tuple[np.ndarray, np.ndarray]:
         """All ordered pairs of distinct faces as root patches: (sender, receiver) global TREE
-        indices, int64 (F (F - 1),) each, sender-major."""
+        indices, int64 (F (F - 1),) each, sender-major. Made at each call and kept nowhere: the
+        flow streams the pairs in chunks (``framework.flow.roots``); this is for checks."""
         count = self.faces.count
         sender, receiver = np.meshgrid(np.arange(count), np.arange(count), indexing="ij")
         keep = sender != receiver

@@ -29,6 +29,7 @@ from backends.reference.scene import Links, ReferenceScene
 from framework.core.geometry import SceneGeometry
 from framework.core.outputs import CompactTree
 from framework.core.treeindex import decode, encode
+from framework.flow.roots import root_chunks, root_pairs
 from framework.harness.gate.near_ties import DECISION_NAMES, Comparison, Evaluation, evaluate
 
 Link = tuple[int, int]
@@ -93,9 +94,20 @@ class Tracer:
     # ----- refinement and push-down, as the reference does them ----------------------------
     def refine_from(self, queue: list[Link]) -> set[Link]:
         """The reference's final links (pre push-down) refined from ``queue``."""
+        return self._refined(Links(np.array([s for s, _ in queue], dtype=np.int64),
+                                   np.array([r for _, r in queue], dtype=np.int64)))
+
+    def refine_roots(self) -> set[Link]:
+        """The reference's final links (pre push-down) refined from every root pair, one chunk
+        of pairs at a time (``framework.flow.roots``), as the flow does."""
         found: set[Link] = set()
-        links = Links(np.array([s for s, _ in queue], dtype=np.int64),
-                      np.array([r for _, r in queue], dtype=np.int64))
+        geometry = self.scene.geometry
+        for start, count in root_chunks(geometry.faces.count):
+            found |= self._refined(Links(*root_pairs(geometry.tree.offset, start, count)))
+        return found
+
+    def _refined(self, links: Links) -> set[Link]:
+        found: set[Link] = set()
         while len(links):
             decisions = reference_refine.oracle(self.scene, links)
             scanned = reference_refine.scan(decisions)
@@ -249,7 +261,7 @@ def trace_links(geometry: SceneGeometry, got: set[Link], want: set[Link],
     if geometry.config.push_down == 0:
         reference = want
     else:  # the reference's refinement links, before push-down
-        reference = tracer.refine_from(list(zip(*(k.tolist() for k in geometry.initial_links))))
+        reference = tracer.refine_roots()
     diff = got ^ tracer.pushed(reference)
     if len(diff) > MAX_TRACED_LINKS:
         raise TraceTooLarge(f"{len(diff)} links differ, more than {MAX_TRACED_LINKS} to trace")
