@@ -168,6 +168,7 @@ class Backend(abc.ABC):
 
     def synchronize(self) -> None:
         """Waits until all work queued on the device is done (no-op for synchronous backends)."""
+
     def clock(self) -> Clock:
         """How the harness times stages on this device; the default is a host clock that
         synchronises first. GPU backends return device-event clocks."""
@@ -179,6 +180,7 @@ class Backend(abc.ABC):
 
     def reset_peak_memory(self) -> None:
         """Starts a new peak-memory window (no-op where unknown)."""
+
     def memory_in_use_bytes(self) -> int | None:
         """Device memory in use now, counted as ``peak_memory_bytes`` counts it, or None if
         unknown (the harness then reports no link-creation memory of its own)."""
@@ -214,11 +216,8 @@ class Backend(abc.ABC):
     def copy_probe(self, nbytes: int) -> Callable[[], None] | None:
         """A function that copies one ``nbytes`` device buffer into another, for the harness to
         measure this device's copy bandwidth with ``clock()`` (2 * nbytes moved per call).
-
-        Optional. Allocate both buffers here, not in the returned function. Default: None, and
-        the harness copies host NumPy arrays on ``cpu`` devices and reports no bandwidth on
-        other devices.
-        """
+        Optional; allocate both buffers here. Default: None (the harness copies host NumPy
+        arrays on ``cpu`` devices and reports no bandwidth on other devices)."""
         return None
 
     def cache_flusher(self, nbytes: int) -> Callable[[], None] | None:
