@@ -249,7 +249,7 @@ def test_thousands_of_faces_pass_the_guard_its_root_round_bounded_by_one_chunk()
     estimate = check_memory(scene, LinkConfig(64, 1 / 64), 8.0, "tiny.yaml")
     parts = estimate_parts(scene, LinkConfig(64, 1 / 64))
     assert parts["root chunk"] == root_chunk() * BYTES_PER_ROOT_LINK < 2 ** 30 + 1
-    assert estimate < 3 * 2 ** 30
+    assert estimate < 4 * 2 ** 30
 
 
 def test_many_tiny_faces_in_a_file_are_refused_before_links(tmp_path):
@@ -261,7 +261,7 @@ def test_many_tiny_faces_in_a_file_are_refused_before_links(tmp_path):
     result = runner.invoke(app, ["links", str(scene), "--bins", "64", "--amin", "1/64",
                                  "--memory-limit-gb", "1", "--out", str(tmp_path / "l.npz")])
     assert isinstance(result.exception, ConfigError), result.output
-    assert "root chunk" in _one_line(result.exception)
+    assert "final root links" in _one_line(result.exception)
 
 
 def test_a_tiny_amin_is_refused_by_the_estimate_not_a_negative_number(box):

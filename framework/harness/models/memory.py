@@ -5,7 +5,7 @@ tiny A_min gives a perfect tree of 4^500 nodes: the estimate must refuse it, not
 
     bytes = T n 16 + T (n / 2) 32          the bins and the links of the tree
           + min(F (F - 1), C) 1024         one chunk of the root round (C pairs a chunk)
-          + F (F - 1) 96                   the root pairs that may end as final links
+          + F (F - 1) 256                  the root pairs that may end as final links
           + W H 1024                       rendering an image (when one is rendered)
           + frames W H 8                   the frames an animation keeps for its movie
 
@@ -20,9 +20,12 @@ tiny A_min gives a perfect tree of 4^500 nodes: the estimate must refuse it, not
   link on the reference backend, the hungriest (torch about 200, OpenCL 80, Warp 40, on the
   CPU): at most about 1 GiB, whatever F.
 - A root pair that the root oracle does not cull or split is a final link of the root patches,
-  which the tree term does not count: at most F (F - 1) of them (about half of them on random
-  scenes of small faces), each about 96 B on the reference (its pair, bins, recoded link and IV
-  reduction). 3,000 faces: 0.8 GiB; 10,000: 9 GiB (refused at the default 8 GiB).
+  which the tree term does not count: at most about half the F (F - 1) pairs (a pair and its
+  reverse both end final only where the faces face each other; 44 % of them on 3,000 random
+  quads), each final link about 500 B on Torch on the CPU, the hungriest here (its pair, bins,
+  recoded link and IV reduction at once; the reference slices its recode and takes about 100
+  B, Warp and OpenCL less): 256 B a pair. 3,000 faces: 2.1 GiB; 5,000: 6 GiB; 10,000: 24 GiB
+  (refused at the default 8 GiB).
 - Rendering holds the rays, the hits and the radiance of every pixel: about 320 B a pixel on
   the reference backend and 800 on torch, whose ray casting is not chunked.
 - An animation keeps every frame's uint8 sRGB pixels and the movie writer a palette image of
@@ -45,7 +48,7 @@ from framework.flow.roots import num_root_pairs, root_chunk
 BYTES_PER_BIN = 16
 BYTES_PER_LINK = 32
 BYTES_PER_ROOT_LINK = 1024
-BYTES_PER_FINAL_ROOT_LINK = 96
+BYTES_PER_FINAL_ROOT_LINK = 256
 BYTES_PER_PIXEL = 1024
 BYTES_PER_KEPT_PIXEL = 8
 MAX_LIMIT_GB = 1e9
