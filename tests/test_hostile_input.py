@@ -234,10 +234,11 @@ def _tiny_faces(count: int) -> Scene:
                                   (0.5, 0.5, 0.5)) for i, o in enumerate(origins.tolist())))
 
 
-def test_many_tiny_faces_are_refused_by_the_final_links_their_root_pairs_may_make():
+def test_many_tiny_faces_are_refused_by_what_grows_with_their_pairs():
     """10,000 faces were estimated at 0.005 GiB and reached 7.8 GB in 60 s; the root round is
-    chunked, but each of the F (F - 1) pairs may still end as a final link."""
-    with pytest.raises(ConfigError, match=r"final root links: \d+\.\d\d GiB") as info:
+    chunked, but the final links of root pairs (and Torch's tables per face pair) still grow
+    with the F (F - 1) pairs."""
+    with pytest.raises(ConfigError, match=r"face pairs: \d+\.\d\d GiB") as info:
         check_memory(_tiny_faces(10000), LinkConfig(64, 1 / 64), 8.0, "tiny.yaml")
     _one_line(info.value)
 
@@ -261,7 +262,7 @@ def test_many_tiny_faces_in_a_file_are_refused_before_links(tmp_path):
     result = runner.invoke(app, ["links", str(scene), "--bins", "64", "--amin", "1/64",
                                  "--memory-limit-gb", "1", "--out", str(tmp_path / "l.npz")])
     assert isinstance(result.exception, ConfigError), result.output
-    assert "final root links" in _one_line(result.exception)
+    assert "face pairs" in _one_line(result.exception)
 
 
 def test_a_tiny_amin_is_refused_by_the_estimate_not_a_negative_number(box):

@@ -5,7 +5,7 @@ tiny A_min gives a perfect tree of 4^500 nodes: the estimate must refuse it, not
 
     bytes = T n 16 + T (n / 2) 32          the bins and the links of the tree
           + min(F (F - 1), C) 1024         one chunk of the root round (C pairs a chunk)
-          + F (F - 1) 256                  the root pairs that may end as final links
+          + F (F - 1) 256                  what else grows with the face pairs
           + W H 1024                       rendering an image (when one is rendered)
           + frames W H 8                   the frames an animation keeps for its movie
 
@@ -19,12 +19,14 @@ tiny A_min gives a perfect tree of 4^500 nodes: the estimate must refuse it, not
   oracle's working set on it (patch corners, centres, normals of both ends) take about 930 B a
   link on the reference backend, the hungriest (torch about 200, OpenCL 80, Warp 40, on the
   CPU): at most about 1 GiB, whatever F.
-- A root pair that the root oracle does not cull or split is a final link of the root patches,
-  which the tree term does not count: at most about half the F (F - 1) pairs (a pair and its
-  reverse both end final only where the faces face each other; 44 % of them on 3,000 random
-  quads), each final link about 500 B on Torch on the CPU, the hungriest here (its pair, bins,
-  recoded link and IV reduction at once; the reference slices its recode and takes about 100
-  B, Warp and OpenCL less): 256 B a pair. 3,000 faces: 2.1 GiB; 5,000: 6 GiB; 10,000: 24 GiB
+- Two things grow with the F (F - 1) face pairs after the root round is chunked. A root pair
+  that the root oracle neither culls nor splits is a final link of two root patches, which the
+  tree term does not count: at most about half the pairs (a pair and its reverse both end final
+  only where the faces face each other; 44 % of them on 3,000 random quads), about 100 B each
+  on the reference (its pair, bins, recoded link and IV reduction). And Torch keeps tables per
+  face pair (corner spreads, sides in the receiver's frame, tolerances: 56 B a pair on its
+  device, about 175 B a pair while its upload computes them in float64 on the host: 1.6 GB at
+  3,000 faces). 256 B a pair covers both: 3,000 faces 2.1 GiB; 5,000: 6 GiB; 10,000: 24 GiB
   (refused at the default 8 GiB).
 - Rendering holds the rays, the hits and the radiance of every pixel: about 320 B a pixel on
   the reference backend and 800 on torch, whose ray casting is not chunked.
@@ -48,7 +50,7 @@ from framework.flow.roots import num_root_pairs, root_chunk
 BYTES_PER_BIN = 16
 BYTES_PER_LINK = 32
 BYTES_PER_ROOT_LINK = 1024
-BYTES_PER_FINAL_ROOT_LINK = 256
+BYTES_PER_FACE_PAIR = 256
 BYTES_PER_PIXEL = 1024
 BYTES_PER_KEPT_PIXEL = 8
 MAX_LIMIT_GB = 1e9
@@ -69,8 +71,8 @@ def estimate_parts(scene: Scene, config: LinkConfig, image: tuple[int, int] | No
         image: (width, height) of a rendered image, or None when nothing is rendered.
         frames: frames kept in memory (an animation's), each of ``image``'s size.
     Returns:
-        ``tree`` (bins and links), ``root chunk``, ``final root links``, ``image`` and
-        ``frames``, in bytes.
+        ``tree`` (bins and links), ``root chunk``, ``face pairs``, ``image`` and ``frames``,
+        in bytes.
     """
     nodes = tree_nodes(scene, config.a_min)
     faces = len(scene.faces)
@@ -78,7 +80,7 @@ def estimate_parts(scene: Scene, config: LinkConfig, image: tuple[int, int] | No
     return {"tree": nodes * config.bins * BYTES_PER_BIN
             + nodes * config.front_bins * BYTES_PER_LINK,
             "root chunk": min(num_root_pairs(faces), root_chunk()) * BYTES_PER_ROOT_LINK,
-            "final root links": num_root_pairs(faces) * BYTES_PER_FINAL_ROOT_LINK,
+            "face pairs": num_root_pairs(faces) * BYTES_PER_FACE_PAIR,
             "image": pixels * BYTES_PER_PIXEL,
             "frames": int(frames) * pixels * BYTES_PER_KEPT_PIXEL}
 
