@@ -16,7 +16,7 @@ from framework.core.errors import ConfigError
 from framework.core.geometry import SceneGeometry
 from framework.core.randomscene import random_scene
 from framework.core.registry import create_backend
-from framework.core.stages import Backend
+from framework.core.stages import Backend, StageGroup
 from framework.flow.pipeline import chunked_roots, create_links, refine_links, untimed
 from framework.flow.roots import num_root_pairs, root_chunk, root_chunks, root_faces, root_pairs
 from framework.harness.measure.runs import link_creation
@@ -64,7 +64,7 @@ def _backend(target) -> Backend:
     return FusedReference(device) if name == "fused-reference" else create_backend(name, device)
 
 
-@pytest.mark.parametrize("mode", ["staged", "fast"])
+@pytest.mark.parametrize("mode", ["staged", "refinement", "fast"])
 @pytest.mark.parametrize("scene_key", list(SCENES))
 @pytest.mark.parametrize("config", CONFIGS, ids=lambda c: c.label().replace(" ", "_"))
 @pytest.mark.parametrize("target", TARGETS)
@@ -80,6 +80,33 @@ def test_a_tiny_root_chunk_gives_the_link_set_of_one_chunk(target, config, scene
         assert chunked.links.as_set() == whole.links.as_set(), f"call {call}"
         assert len(chunked.recoded.src) == len(whole.recoded.src), f"call {call}"
         np.testing.assert_array_equal(chunked.tree.key, whole.tree.key)
+
+
+#: The other form of each backend's planned rounds on the CPU (its default is tested above).
+OTHER_FORMS = [("warp", "cpu", "LINKBENCH_WARP_ROUNDS", "one-pass"),
+               ("opencl", "opencl:pocl", "LINKBENCH_OPENCL_ROUNDS", "three-pass")]
+
+
+@pytest.mark.parametrize("config", CONFIGS[1:3], ids=lambda c: c.label().replace(" ", "_"))
+@pytest.mark.parametrize("form", OTHER_FORMS, ids=lambda f: f"{f[0]}-{f[3]}")
+def test_the_other_round_form_chains_the_chunks_too(form, config, monkeypatch):
+    """Warp's one-pass rounds (CUDA's default) and OpenCL's three-pass ones carry the final
+    links' length and the rounds from chunk to chunk on the device."""
+    name, device, variable, value = form
+    params = [p.values[0] for p in backend_device_params(include_reference=False)
+              if not p.marks]
+    if (name, device) not in params:
+        pytest.skip(f"{name} on {device} is not available")
+    monkeypatch.setenv(variable, value)
+    _, whole = link_creation(create_backend(name, device), cornell_box(), config, "fast")
+    monkeypatch.setenv("LINKBENCH_ROOT_CHUNK", TINY)
+    backend = create_backend(name, device)
+    for call in range(2):
+        result, chunked = link_creation(backend, cornell_box(), config, "fast")
+        assert chunked.links.as_set() == whole.links.as_set(), f"call {call}"
+    plan = next(iter(backend.fused(StageGroup.LINK_CREATION).cache.plans.values()))
+    assert len(plan.capacities.chunks) == 15
+    assert plan.lowering.one_pass == (value == "one-pass")
 
 
 def test_the_rounds_are_the_most_of_any_chunk_and_the_queues_are_summed(monkeypatch):
