@@ -2,11 +2,12 @@
 
 Link creation starts from every ordered pair of distinct faces. Materialised at once, the root
 round holds F (F - 1) links (9 million at 3,000 faces: 72 MB of int32 pairs and as much again in
-per-link decisions, counts and offsets; 9 GB of the reference's float64 working set), most of which the root oracle culls. The framework
-therefore runs the root round in chunks of ``ROOT_CHUNK`` pairs: each chunk's root links are
-made by the backend (``Backend.root_links(scene, start, count)``), refined breadth-first to an
-empty queue, and only its FINAL links are kept, so memory follows the links that survive and
-the largest chunk, not F^2.
+per-link decisions, counts and offsets; 9 GB of the reference's float64 working set), most of
+which the root oracle culls. The framework therefore runs the root round in chunks of
+``ROOT_CHUNK`` pairs: each chunk's root links are made by the backend
+(``Backend.root_links(scene, start, count)``), refined breadth-first to an empty queue, and only
+its FINAL links are kept, so memory follows the links that survive and the largest chunk, not
+F^2.
 
 The pair index is defined here once: pair ``p`` of ``0 .. F (F - 1) - 1`` is sender face
 ``s = p // (F - 1)`` and receiver face ``r = p % (F - 1)``, plus one where ``r >= s``: the
