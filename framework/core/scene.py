@@ -1,7 +1,9 @@
 """Scene files: faces, area lights and a camera, loaded into immutable objects.
 
 The format is the one of ``scenarios/scenes/cornell_box.yaml``: every face and light is a
-parallelogram ``origin + a u + b v`` (a, b in [0, 1]) whose front side is ``u x v``.
+parallelogram ``origin + a u + b v`` (a, b in [0, 1]) whose front side is ``u x v``. A scene
+file may also name a Wavefront OBJ mesh beside it (``mesh: room.obj``, ``framework.core.mesh``),
+whose quads are added to its faces and lights.
 """
 
 from __future__ import annotations
@@ -77,7 +79,8 @@ class Scene:
 _FACE_KEYS = {"name", "origin", "u", "v", "albedo", "emission", "note"}
 _LIGHT_KEYS = {"name", "origin", "u", "v", "radiance", "note"}
 _CAMERA_KEYS = {"position", "look_at", "up", "vertical_fov_deg", "width", "height", "note"}
-_SCENE_KEYS = {"description", "faces", "lights", "camera", "note"}
+_SCENE_KEYS = {"description", "faces", "lights", "camera", "note", "mesh",
+               "parallelogram_tolerance"}
 
 
 def _check_keys(data: Any, allowed: set[str], source: str, key: str) -> Mapping[str, Any]:
@@ -246,22 +249,49 @@ def _unique_names(items: tuple, source: str, key: str) -> None:
         seen.add(item.name)
 
 
-def scene_from_dict(data: Any, source: str = "<memory>") -> Scene:
+def _mesh_items(data: Mapping[str, Any], folder: Path | None, source: str) -> tuple[tuple, tuple]:
+    """The faces and lights of the scene's ``mesh`` (none without one)."""
+    if data.get("mesh") is None:
+        return (), ()
+    from framework.core import mesh
+
+    if folder is None:
+        raise ConfigError(source, "mesh", data["mesh"], "a mesh named in a scene file (an "
+                          "inline scene has no folder to find it in)")
+    tolerance = data.get("parallelogram_tolerance", mesh.DEFAULT_TOLERANCE)
+    if not is_number(tolerance) or not 0 < tolerance < 1:
+        raise ConfigError(source, "parallelogram_tolerance", short(tolerance),
+                          "a number in (0, 1): the largest distance of a quad's corner from "
+                          "its parallelogram, relative to its diagonal")
+    return mesh.mesh_items(mesh.read_mesh(mesh.mesh_path(data["mesh"], folder, source),
+                                          folder, float(tolerance)))
+
+
+def _listed(data: Mapping[str, Any], name: str, source: str) -> list:
+    raw = data.get(name) or []
+    if not isinstance(raw, list):
+        raise ConfigError(source, name, type(raw).__name__, f"a list of {name}")
+    return raw
+
+
+def scene_from_dict(data: Any, source: str = "<memory>", folder: Path | None = None) -> Scene:
     """Builds a validated Scene from the parsed YAML mapping of a scene file.
 
+    Args:
+        folder: the scene file's folder, where its ``mesh`` is (None: an inline scene).
     Raises:
-        ConfigError: naming ``source`` and the key of the first bad value.
+        ConfigError: naming ``source`` (or the mesh file) and the key of the first bad value.
     """
     data = _check_keys(data, _SCENE_KEYS, source, "")
-    raw_faces = data.get("faces")
-    if not isinstance(raw_faces, list) or len(raw_faces) < 2:
-        raise ConfigError(source, "faces", len(raw_faces) if isinstance(raw_faces, list)
-                          else short(raw_faces), "a list of at least 2 faces")
+    mesh_faces, mesh_lights = _mesh_items(data, folder, source)
+    raw_faces = _listed(data, "faces", source)
+    if len(raw_faces) + len(mesh_faces) < 2:
+        raise ConfigError(source, "faces", len(raw_faces) + len(mesh_faces),
+                          "a list of at least 2 faces (with the mesh's)")
     faces = tuple(_parse_face(f, source, f"faces[{i}]") for i, f in enumerate(raw_faces))
-    raw_lights = data.get("lights") or []
-    if not isinstance(raw_lights, list):
-        raise ConfigError(source, "lights", type(raw_lights).__name__, "a list of lights")
+    raw_lights = _listed(data, "lights", source)
     lights = tuple(_parse_light(l, source, f"lights[{i}]") for i, l in enumerate(raw_lights))
+    faces, lights = faces + mesh_faces, lights + mesh_lights
     _unique_names(faces, source, "faces")
     _unique_names(lights, source, "lights")
     camera = parse_camera(data["camera"], source) if data.get("camera") is not None else None
@@ -278,4 +308,4 @@ def load_scene(path: str | Path) -> Scene:
     Raises:
         ConfigError: the file is missing, is not YAML, or holds a bad value.
     """
-    return scene_from_dict(load_yaml(path, "scene file"), str(path))
+    return scene_from_dict(load_yaml(path, "scene file"), str(path), Path(path).parent)

@@ -298,7 +298,7 @@ def _scene_of(raw: Mapping[str, Any], path: Path) -> Scene:
         # a file beside the scenario wins; a bare name may name a shipped scene (cornell_box)
         return load_scene(relative if relative.is_file() or shipped is None else shipped)
     if isinstance(ref, Mapping):
-        return scene_from_dict(ref, f"{path}:scene")
+        return scene_from_dict(ref, f"{path}:scene", path.parent)
     raise ConfigError(path, "scene", ref, "a path to a scene file or an inline scene mapping")
 
 
@@ -392,4 +392,4 @@ def load_scene_or_scenario(path: str | Path) -> Scene:
     raw = _read_yaml(path)
     if isinstance(raw, Mapping) and "scene" in raw and "faces" not in raw:
         return _scene_of(raw, path)
-    return scene_from_dict(raw, str(path))
+    return scene_from_dict(raw, str(path), path.parent)
