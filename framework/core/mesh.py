@@ -128,9 +128,11 @@ def _parse(text: str, mtl: str, source: str):
     reader, config = tinyobjloader.ObjReader(), tinyobjloader.ObjReaderConfig()
     config.triangulate = False  # quads stay quads
     ok = reader.ParseFromString(text, mtl, config)
-    problem = (reader.Error() or "").strip() or (reader.Warning() or "").strip()
-    if not ok or problem:
-        raise ConfigError(source, "<obj>", (problem or "unparsable").splitlines()[0][:120],
+    # an index out of range is checked per face afterwards: its warning's line is the shape's end
+    problems = [line for line in f"{reader.Error()}\n{reader.Warning()}".splitlines()
+                if line.strip() and not line.startswith("Vertex indices out of bounds")]
+    if not ok or problems:
+        raise ConfigError(source, "<obj>", (problems or ["unparsable"])[0].strip()[:120],
                           "a Wavefront OBJ file tinyobjloader reads without warnings")
     return reader
 
@@ -191,10 +193,13 @@ def _parallelograms(points: np.ndarray, corners: np.ndarray, tolerance: float,
     return p0, u, v
 
 
-def _vertices(reader, source: str) -> np.ndarray:
+def _vertices(reader, lines: list[int], source: str) -> np.ndarray:
+    """(V, 3) float64 vertices; ``lines``: the line of each ``v`` statement."""
     points = np.asarray(reader.GetAttrib().vertices, dtype=np.float64).reshape(-1, 3)
-    if points.size and not np.abs(points).max() <= MAX_MAGNITUDE:
-        raise ConfigError(source, "v", float(np.abs(points).max()),
+    bad = np.flatnonzero(~(np.abs(points) <= MAX_MAGNITUDE).all(axis=1))
+    if bad.size:
+        k = int(bad[0])
+        raise ConfigError(source, f"vertex {k} (line {lines[k]})", points[k].tolist(),
                           f"vertex coordinates within +-{MAX_MAGNITUDE:g}")
     return points
 
@@ -241,7 +246,8 @@ def read_mesh(path: Path, folder: Path, tolerance: float = DEFAULT_TOLERANCE) ->
         k = int(missing[0])
         raise ConfigError(source, f"face {k} (line {lines[k]})", "no material",
                           "a material (usemtl naming one of the mtllib file) with Kd")
-    origin, u, v = _parallelograms(_vertices(reader, source), corners, tolerance, lines, source)
+    points = _vertices(reader, [n for n, _ in _statement_lines(text, "v")], source)
+    origin, u, v = _parallelograms(points, corners, tolerance, lines, source)
     return MeshFaces(origin=origin, u=u, v=v, material=material, names=names, albedo=albedo,
                      emission=emission, shape=shapes, lines=np.asarray(lines[:len(corners)]))
 

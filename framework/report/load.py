@@ -24,6 +24,7 @@ from framework.core.stages import key_label, target_label
 from framework.harness.measure.device_state import describe
 from framework.harness.results.directory import ROW_COLUMNS, SUMMARY_COLUMNS, RunDirectory
 from framework.harness.sweep.scenario import Point, expand_axes
+from framework.harness.sweep.scenes import scene_names
 from framework.harness.results.schema import (
     INT,
     NUMBER,
@@ -229,7 +230,8 @@ def planned_keys(manifest: dict[str, Any], source: str) -> list[str]:
     except ConfigError as error:
         raise ResultsError(f"{source}: scenario.raw: {error}") from None
     configs = {LinkConfig(c["bins"], c["a_min"], c["method"], c["push_down"]) for c in combos}
-    return sorted({Point(config, "all", "all").key for config in configs})
+    return sorted({Point(config, "all", "all", scene).key for config in configs
+                   for scene in scene_names(raw)})
 
 
 def _missing(manifest: dict[str, Any], summaries: pd.DataFrame, source: str) -> list[str]:

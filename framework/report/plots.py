@@ -96,8 +96,10 @@ def _method_panel(ax, m: Measurements, per: pd.DataFrame, method: str) -> None:
     pairs = targets(m.summaries)
     for backend, device in pairs:
         rows = mine[(mine["backend"] == backend) & (mine["device"] == device)]
-        values = configs.merge(rows[["bins", "a_min", "Mlinks/s", "status"]], how="left",
-                               on=["bins", "a_min"])
+        # a run over several scenes has one point per scene of a configuration: the
+        # first scene's is drawn here (growth.png draws them all against the face count)
+        values = configs.merge(rows[["bins", "a_min", "Mlinks/s", "status"]]
+                               .drop_duplicates(["bins", "a_min"]), how="left", on=["bins", "a_min"])
         drawn.append(_positive(values["Mlinks/s"]))
         rank = device_rank(device, [d for b, d in pairs if b == backend])
         colour = backend_colour(backend)

@@ -12,6 +12,7 @@ from framework.core.errors import ConfigError
 from framework.harness.results.directory import write_atomic
 from framework.report import interactive, plots
 from framework.report.bandwidth_floor import floor_table
+from framework.report.growth import growth_chart, growth_table
 from framework.report.load import Measurements, by_card
 from framework.report.quality_times import quality_markdown
 from framework.report.formats import csv_text, html_fragment, markdown_body, page, format_table
@@ -20,15 +21,16 @@ from framework.report.tables import Table, derived_table, stats_table, table1
 
 TABLES: dict[str, Callable[[Measurements], Table]] = {
     "1": table1, "2": table2, "derived": derived_table, "floor": floor_table,
-    "stats": stats_table}
-PLOTS = {"links_per_second.png": plots.links_per_second, "stages.png": plots.stage_breakdown}
+    "stats": stats_table, "growth": growth_table}
+PLOTS = {"links_per_second.png": plots.links_per_second, "stages.png": plots.stage_breakdown,
+         "growth.png": growth_chart}
 
 
 def site_files() -> list[str]:
     """Every name ``write_site`` may write into its directory (to check against the inputs
     before any work)."""
     tables = [f"{'table' + n if n in ('1', '2') else n}.csv" for n in TABLES]
-    return sorted({*PLOTS, *tables, "table1.md", "table2.md", "frames.csv", "quality_times.md",
+    return sorted({*PLOTS, *tables, "table1.md", "table2.md", "growth.md", "frames.csv", "quality_times.md",
                    "quality_times.csv", "index.html"})
 
 
@@ -107,7 +109,8 @@ def write_site(m: Measurements, directory: Path, frame_runs: list[interactive.Fr
                shared_plotly: str | None = None, quality: pd.DataFrame | None = None
                ) -> list[Path]:
     """Writes table1.md (Table 1 with the derived figures and the links-per-second plot),
-    table2.md (Table 2, the bandwidth floor and the stage breakdown), a CSV of each table,
+    table2.md (Table 2, the bandwidth floor and the stage breakdown), growth.md (growth with
+    the number of faces, for a run over several scenes, and its chart), a CSV of each table,
     stats.csv, the PNG plots and index.html (the interactive charts, with plotly, then the
     tables and the PNG plots). With ``frame_runs`` (``linkbench animate`` results) also
     frames.csv and a frame-rate chart and table; with ``quality`` (a ``quality_times`` table)
@@ -130,7 +133,10 @@ def write_site(m: Measurements, directory: Path, frame_runs: list[interactive.Fr
                                  ["stages.png"]),
         **{f"{'table' + n if n in ('1', '2') else n}.csv": csv_text(t) for n, t in tables.items()},
     }
+    documents["growth.md"] = _with_plots(format_table(tables["growth"], m, "md"), ["growth.png"])
     body = _html_tables(m, tables)
+    if tables["growth"].blocks:
+        body += html_fragment(tables["growth"], m, 2, header=False)
     if frame_runs:
         documents["frames.csv"] = frames_table(list(frame_runs)).to_csv(index=False)
         body += _frames_html(list(frame_runs))

@@ -44,7 +44,9 @@ def resolved_scenario(scenario: Scenario, points: Iterable[Point]) -> dict[str, 
     """What a run of ``scenario`` over ``points`` measures, as plain JSON values."""
     measure = dataclasses.asdict(scenario.measure)
     measure["modes"] = list(measure["modes"])
-    return {"name": scenario.name, "scene": scene_digest(scenario.scene),
+    scene = (digest_of({name: scene_digest(s) for name, s in scenario.scenes.items()})
+             if scenario.scenes else scene_digest(scenario.scene))
+    return {"name": scenario.name, "scene": scene,
             "memory_limit_gb": scenario.memory_limit_gb, "measure": measure,
             "points": sorted({point_label(p) for p in points})}
 

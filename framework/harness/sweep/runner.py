@@ -125,8 +125,8 @@ def planned_points(scenario: Scenario, backends: list[str] | None = None,
     """The scenario's points, with the command line's overrides of the backend and device axes."""
     points = list(scenario.points)
     if backends or devices:
-        configs = list(dict.fromkeys(p.config for p in points))
-        points = [Point(c, b, d) for c in configs for b in (backends or ["all"])
+        configs = list(dict.fromkeys((p.scene, p.config) for p in points))
+        points = [Point(c, b, d, scene) for scene, c in configs for b in (backends or ["all"])
                   for d in (devices or ["all"])]
     return points
 
@@ -194,8 +194,10 @@ def _summary(job: Job, run_id: str, scenario: Scenario, status: str, counts: Any
     """One point's summary row (``framework.harness.results.directory.SUMMARY_COLUMNS``); ``queue_lengths`` is
     written as ``;``-separated integers (empty where the run did not see them), ``gates`` as
     ``<gate>=ok|mismatch`` per gate, ``;``-separated (empty where unchecked)."""
-    c = job.point.config
-    return {"run_id": run_id, "point": job.point.key, "scenario": scenario.name, "bins": c.bins,
+    c, scene = job.point.config, scenario.scene_of(job.point)
+    return {"run_id": run_id, "point": job.point.key, "scenario": scenario.name,
+            "scene": job.point.scene or Path(scene.source).stem, "faces": len(scene.faces),
+            "bins": c.bins,
             "a_min": c.a_min, "a_min_label": format_amin(c.a_min), "method": c.method,
             "push_down": c.push_down, "backend": job.target.backend,
             "device": job.target.device.name, "device_kind": job.target.device.kind,
@@ -260,7 +262,7 @@ class Sweep:
     def measure_job(self, job: Job) -> PointRecord:
         """Measures one job (on this process's device), with the device state before and
         after it; an exception of the measurement is an ``error`` record."""
-        geometry = SceneGeometry.build(self.scenario.scene, job.point.config)
+        geometry = SceneGeometry.build(self.scenario.scene_of(job.point), job.point.config)
         check = self.scenario.measure.check and job.target.backend != "reference"
         before = device_state.sample(job.target.device)
         try:

@@ -34,10 +34,11 @@ from framework.core.config import (
     parse_amin,
 )
 from framework.core.errors import ConfigError
-from framework.core.scene import Scene, load_scene, scene_from_dict
+from framework.core.scene import Scene, scene_from_dict
 from framework.core.yamlfile import key_text, load_yaml, short
 from framework.flow.pipeline import MODES
 from framework.harness.models.memory import check_limit, check_memory
+from framework.harness.sweep.scenes import SHIPPED, load_named_scene, scenario_scenes, shipped_scenes
 
 CONFIG_AXES = ("bins", "a_min", "method", "push_down")
 MAX_NAME = 200  # characters of a scenario's name
@@ -45,13 +46,12 @@ TARGET_AXES = ("backend", "device")
 AXES = CONFIG_AXES + TARGET_AXES
 DEFAULT_MEMORY_LIMIT_GB = 8.0
 MAX_POINTS = 100_000  # the axes' product is expanded in memory: bound it before expanding
-_TOP_KEYS = {"name", "description", "scene", "axes", "zip", "exclude", "measure",
+_TOP_KEYS = {"name", "description", "scene", "scenes", "axes", "zip", "exclude", "measure",
              "memory_limit_gb", "note"}
 _MEASURE_KEYS = {"modes", "warmup", "repeats", "bounces", "check", "min_time_s", "noise",
                  "max_repeats", "cache"}
 CACHE_STATES = ("warm", "cold")
 DEFAULT_MAX_REPEATS = 100
-SHIPPED = Path(__file__).resolve().parents[2] / "scenarios"  # package data, not a module
 
 
 @dataclass(frozen=True)
@@ -91,12 +91,15 @@ class Point:
     config: LinkConfig
     backend: str
     device: str
+    scene: str = ""  # the scene's name in a scenario of several (``scenes:``), else empty
 
     @property
     def key(self) -> str:
-        """Stable identifier of the configuration, e.g. ``ar-n256-a1_1024-p0``."""
+        """Stable identifier of the configuration, e.g. ``ar-n256-a1_1024-p0`` (prefixed by
+        the scene's name in a scenario of several: ``random64-s1-ar-n16-a1_4-p0``)."""
         c = self.config
-        return f"{c.method}-n{c.bins}-a{format_amin(c.a_min).replace('/', '_')}-p{c.push_down}"
+        key = f"{c.method}-n{c.bins}-a{format_amin(c.a_min).replace('/', '_')}-p{c.push_down}"
+        return f"{self.scene}-{key}" if self.scene else key
 
 
 @dataclass(frozen=True)
@@ -111,6 +114,11 @@ class Scenario:
     memory_limit_gb: float = DEFAULT_MEMORY_LIMIT_GB
     description: str = ""
     raw: Mapping[str, Any] = field(default_factory=dict)
+    scenes: Mapping[str, Scene] = field(default_factory=dict)  # ``scenes:``, by name
+
+    def scene_of(self, point: Point) -> Scene:
+        """The scene ``point`` runs on."""
+        return self.scenes[point.scene] if point.scene else self.scene
 
 
 def _as_list(value: Any, source: str, key: str) -> list:
@@ -254,11 +262,6 @@ def shipped_scenarios() -> dict[str, Path]:
     return {path.stem: path for path in sorted(SHIPPED.glob("*.yaml"))}
 
 
-def shipped_scenes() -> dict[str, Path]:
-    """The scenes that ship with linkbench (``framework/scenarios/scenes/*.yaml``), by name."""
-    return {path.stem: path for path in sorted((SHIPPED / "scenes").glob("*.yaml"))}
-
-
 def resolve(path: str | Path, scenes: bool = False) -> Path:
     """A scenario (or, with ``scenes``, also a scene) given as a path or as a shipped name.
 
@@ -283,7 +286,8 @@ def _unknown_name(path: Path) -> ConfigError:
 
 def _not_a_scene(raw: Any, source: str) -> None:
     """Names the mix-up of a scene file passed where a scenario belongs."""
-    if isinstance(raw, Mapping) and "faces" in raw and "scene" not in raw:
+    if isinstance(raw, Mapping) and ("faces" in raw or "mesh" in raw) and "scene" not in raw \
+            and "scenes" not in raw:
         raise ConfigError(source, "<document>", "a scene (it has faces)",
                           "a scenario (name, scene, axes, measure): this file is a scene; name "
                           "it in a scenario's scene: key, or pass it to render, links or solve")
@@ -292,11 +296,7 @@ def _not_a_scene(raw: Any, source: str) -> None:
 def _scene_of(raw: Mapping[str, Any], path: Path) -> Scene:
     ref = raw.get("scene")
     if isinstance(ref, str):
-        relative = path.parent / ref
-        bare = len(Path(ref).parts) == 1 and Path(ref).suffix in ("", ".yaml")
-        shipped = shipped_scenes().get(Path(ref).stem) if bare else None
-        # a file beside the scenario wins; a bare name may name a shipped scene (cornell_box)
-        return load_scene(relative if relative.is_file() or shipped is None else shipped)
+        return load_named_scene(ref, path)  # a file beside the scenario, else a shipped name
     if isinstance(ref, Mapping):
         return scene_from_dict(ref, f"{path}:scene", path.parent)
     raise ConfigError(path, "scene", ref, "a path to a scene file or an inline scene mapping")
@@ -370,19 +370,22 @@ def load_scenario(path: str | Path, memory_limit_gb: float | None = None) -> Sce
     if not combos:
         raise ConfigError(source, "exclude", len(raw.get("exclude") or []),
                           "exclusions that leave at least one point")
-    scene = _scene_of(raw, path)
+    scenes = scenario_scenes(raw, path) if "scenes" in raw else {"": _scene_of(raw, path)}
     limit = (_memory_limit(raw, source) if memory_limit_gb is None
              else check_limit(memory_limit_gb, "command line", "--memory-limit-gb"))
     points, checked = [], set()
-    for combo in combos:
-        config = LinkConfig(**{k: combo[k] for k in CONFIG_AXES})
-        if config not in checked:  # the backend and device axes repeat a configuration
-            check_memory(scene, config, limit, source)
-            checked.add(config)
-        points.append(Point(config, combo["backend"], combo["device"]))
-    return Scenario(name=scenario_name(raw, path), source=source, scene=scene,
-                    points=tuple(points), measure=_measure(raw.get("measure"), source),
-                    memory_limit_gb=limit, description=str(raw.get("description", "")), raw=raw)
+    for name, scene in scenes.items():
+        for combo in combos:
+            config = LinkConfig(**{k: combo[k] for k in CONFIG_AXES})
+            if (name, config) not in checked:  # the backend and device axes repeat it
+                check_memory(scene, config, limit, f"{source} (scene {name})" if name else source)
+                checked.add((name, config))
+            points.append(Point(config, combo["backend"], combo["device"], name))
+    return Scenario(name=scenario_name(raw, path), source=source,
+                    scene=next(iter(scenes.values())), points=tuple(points),
+                    measure=_measure(raw.get("measure"), source), memory_limit_gb=limit,
+                    description=str(raw.get("description", "")), raw=raw,
+                    scenes={} if "" in scenes else scenes)
 
 
 def load_scene_or_scenario(path: str | Path) -> Scene:
@@ -390,6 +393,8 @@ def load_scene_or_scenario(path: str | Path) -> Scene:
     be given as a shipped name (``cornell_box``, ``smoke``)."""
     path = resolve(path, scenes=True)
     raw = _read_yaml(path)
+    if isinstance(raw, Mapping) and "scenes" in raw and "faces" not in raw:
+        return next(iter(scenario_scenes(raw, path).values()))  # the first of a sweep's scenes
     if isinstance(raw, Mapping) and "scene" in raw and "faces" not in raw:
         return _scene_of(raw, path)
     return scene_from_dict(raw, str(path), path.parent)
