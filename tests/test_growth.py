@@ -87,8 +87,9 @@ def test_the_growth_table_and_chart_render(growth_run, tmp_path):
     m = load(growth_run)
     table = build_table(m, "growth")
     (block,) = table.blocks
-    assert list(block.frame["scene"])[-2:] == ["exponent vs F", "exponent vs NL"]
-    assert list(block.frame["F"])[:3] == [16, 24, 48]
+    assert list(block.frame["scene"])[-3:] == ["exponent vs F", "exponent vs F, larger half",
+                                               "exponent vs NL"]
+    assert list(block.frame["F"])[:3] == ["16", "24", "48"]
     text = format_table(table, m, "md")
     assert "exponent vs F" in text and "reference" in text
     result = runner.invoke(app, ["report", str(growth_run), "--site", str(tmp_path / "site")])
@@ -101,6 +102,6 @@ def test_the_growth_table_and_chart_render(growth_run, tmp_path):
 def test_a_run_of_one_scene_has_no_growth_blocks(growth_run):
     m = load(growth_run)
     m.summaries = m.summaries[m.summaries["scene"] == "cornell_box"]
-    assert len(build_table(m, "growth").blocks[0].frame) == 3  # one scene, two exponent rows
+    assert len(build_table(m, "growth").blocks[0].frame) == 4  # one scene, three exponent rows
     m.summaries = m.summaries.drop(columns=["faces"])
     assert build_table(m, "growth").blocks == []

@@ -168,3 +168,18 @@ def test_shipped_mesh_scenes_load(name, faces, lights):
     assert (len(scene.faces), len(scene.lights)) == (faces, lights)
     assert scene.camera is not None
     assert shipped_scenes()[name].with_suffix(".obj").stat().st_size < 400 * 1024
+
+
+def test_the_generator_writes_the_shipped_meshes(tmp_path):
+    import importlib.util
+
+    from tests.conftest import ROOT
+
+    spec = importlib.util.spec_from_file_location("make_meshes", ROOT / "tools" / "make_meshes.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    for stem, make in module.SCENES.items():
+        make().write(stem, tmp_path)
+        for suffix in (".obj", ".mtl"):
+            shipped = shipped_scenes()[stem].with_suffix(suffix)
+            assert (tmp_path / f"{stem}{suffix}").read_text() == shipped.read_text()

@@ -46,8 +46,9 @@ def _noise_and_light(rows: pd.DataFrame) -> tuple[pd.Series, pd.Series, str | No
     return noise, light, its[-1]
 
 
-def _label(bins: int, a_min_label: str) -> str:
-    return f"{bins} {a_min_label}"
+def _label(bins: int, a_min_label: str, scene: str | None = None) -> str:
+    """``bins A_min``, after the scene's name in a run over several scenes."""
+    return f"{scene} {bins} {a_min_label}" if scene else f"{bins} {a_min_label}"
 
 
 def _rate(links: float, ms: float | None) -> str:
@@ -71,17 +72,20 @@ def _method_table(method: str, rows: pd.DataFrame, medians: pd.Series) -> Table:
                    "status"):
         table.add_column(column, justify="left" if column == "backend:device" else "right",
                          overflow="fold")
-    ordered = rows.sort_values(["bins", "a_min", "backend", "device"],
-                               ascending=[True, False, True, True])
+    several = "faces" in rows and rows["scene"].nunique() > 1
+    order = (["faces"] if several else []) + ["bins", "a_min", "backend", "device"]
+    ordered = rows.sort_values(order, ascending=[True] * several + [True, False, True, True])
     previous = None
     for s in ordered.itertuples():
         paper = paper_row(int(s.bins), float(s.a_min), s.method) or {}
-        if previous is not None and (s.bins, s.a_min) != previous:
+        scene = s.scene if several else None
+        if previous is not None and (scene, s.bins, s.a_min) != previous:
             table.add_section()
-        previous = (s.bins, s.a_min)
+        previous = (scene, s.bins, s.a_min)
         lc = _lc_ms(medians, (s.point, s.backend, s.device))
         status = s.status if s.status == "ok" else f"[red]{s.status}[/red]"
-        table.add_row(target_label(s.backend, s.device), _label(int(s.bins), s.a_min_label), _count(s.NL),
+        table.add_row(target_label(s.backend, s.device), _label(int(s.bins), s.a_min_label, scene),
+                      _count(s.NL),
                       _ratio(s.NL, paper.get("NL")), "-" if lc is None else f"{lc:.2f}",
                       _rate(s.NL, lc), _rate(paper.get("NL"), paper.get("LC_ms")), status)
     return table

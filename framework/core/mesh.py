@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from framework.core.errors import ConfigError
-from framework.core.scene import MAX_MAGNITUDE, Face, Light
+from framework.core.yamlfile import read_text
 
 MAX_MESH_FACES = 200_000
 DEFAULT_TOLERANCE = 1e-4
@@ -88,8 +88,6 @@ def _check_vertices(text: str, source: str) -> None:
 
 def _read_materials(text: str, path: Path, folder: Path) -> str:
     """The text of every ``mtllib`` the OBJ names, each inside ``folder``."""
-    from framework.core.yamlfile import read_text
-
     parts = []
     for number, line in _statement_lines(text, "mtllib"):
         for name in line.split()[1:]:
@@ -193,14 +191,14 @@ def _parallelograms(points: np.ndarray, corners: np.ndarray, tolerance: float,
     return p0, u, v
 
 
-def _vertices(reader, lines: list[int], source: str) -> np.ndarray:
+def _vertices(reader, lines: list[int], limit: float, source: str) -> np.ndarray:
     """(V, 3) float64 vertices; ``lines``: the line of each ``v`` statement."""
     points = np.asarray(reader.GetAttrib().vertices, dtype=np.float64).reshape(-1, 3)
-    bad = np.flatnonzero(~(np.abs(points) <= MAX_MAGNITUDE).all(axis=1))
+    bad = np.flatnonzero(~(np.abs(points) <= limit).all(axis=1))
     if bad.size:
         k = int(bad[0])
         raise ConfigError(source, f"vertex {k} (line {lines[k]})", points[k].tolist(),
-                          f"vertex coordinates within +-{MAX_MAGNITUDE:g}")
+                          f"vertex coordinates within +-{limit:g}")
     return points
 
 
@@ -215,7 +213,8 @@ def _material_table(reader, mtl: str, source: str):
     return names, albedo, _emissions(mtl, names, source)
 
 
-def read_mesh(path: Path, folder: Path, tolerance: float = DEFAULT_TOLERANCE) -> MeshFaces:
+def read_mesh(path: Path, folder: Path, tolerance: float = DEFAULT_TOLERANCE,
+              limit: float = 1e9) -> MeshFaces:
     """Reads the OBJ file ``path`` (and its ``mtllib`` files), all inside ``folder``.
 
     Args:
@@ -223,6 +222,7 @@ def read_mesh(path: Path, folder: Path, tolerance: float = DEFAULT_TOLERANCE) ->
         folder: the scene file's folder; no file read may lead out of it.
         tolerance: the largest distance of a quad's third corner from the parallelogram of the
             other three, relative to its longest diagonal.
+        limit: the largest magnitude of a coordinate (metres).
     Returns:
         The quads as parallelograms with their materials (``MeshFaces``).
     Raises:
@@ -231,8 +231,6 @@ def read_mesh(path: Path, folder: Path, tolerance: float = DEFAULT_TOLERANCE) ->
             triangle or other polygon, a quad that is not a parallelogram, a face without a
             material, a missing material file or one outside ``folder``.
     """
-    from framework.core.yamlfile import read_text
-
     source = str(path)
     text = read_text(path, "Wavefront OBJ file")
     _check_vertices(text, source)
@@ -246,7 +244,7 @@ def read_mesh(path: Path, folder: Path, tolerance: float = DEFAULT_TOLERANCE) ->
         k = int(missing[0])
         raise ConfigError(source, f"face {k} (line {lines[k]})", "no material",
                           "a material (usemtl naming one of the mtllib file) with Kd")
-    points = _vertices(reader, [n for n, _ in _statement_lines(text, "v")], source)
+    points = _vertices(reader, [n for n, _ in _statement_lines(text, "v")], limit, source)
     origin, u, v = _parallelograms(points, corners, tolerance, lines, source)
     return MeshFaces(origin=origin, u=u, v=v, material=material, names=names, albedo=albedo,
                      emission=emission, shape=shapes, lines=np.asarray(lines[:len(corners)]))
@@ -263,18 +261,3 @@ def mesh_path(name: object, folder: Path, source: str) -> Path:
                           "beside the scene file")
     return _inside(folder / name, folder, source, "mesh", name)
 
-
-def mesh_items(mesh: MeshFaces) -> tuple[tuple[Face, ...], tuple[Light, ...]]:
-    """The scene faces and area lights of a mesh: a quad of an emissive material (any Ke
-    above 0) is a light of radiance Ke, every other quad a face of albedo Kd; each is named
-    ``<object>#<index of the quad in the file>``."""
-    faces, lights = [], []
-    for k in range(len(mesh.material)):
-        m = int(mesh.material[k])
-        corner = tuple(mesh.origin[k].tolist()), tuple(mesh.u[k].tolist()), tuple(mesh.v[k].tolist())
-        name = f"{mesh.shape[k]}#{k}"
-        if mesh.emission[m].max() > 0.0:
-            lights.append(Light(name, *corner, radiance=tuple(mesh.emission[m].tolist())))
-        else:
-            faces.append(Face(name, *corner, albedo=tuple(mesh.albedo[m].tolist())))
-    return tuple(faces), tuple(lights)

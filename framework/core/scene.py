@@ -263,8 +263,25 @@ def _mesh_items(data: Mapping[str, Any], folder: Path | None, source: str) -> tu
         raise ConfigError(source, "parallelogram_tolerance", short(tolerance),
                           "a number in (0, 1): the largest distance of a quad's corner from "
                           "its parallelogram, relative to its diagonal")
-    return mesh.mesh_items(mesh.read_mesh(mesh.mesh_path(data["mesh"], folder, source),
-                                          folder, float(tolerance)))
+    return _items(mesh.read_mesh(mesh.mesh_path(data["mesh"], folder, source), folder,
+                                 float(tolerance), MAX_MAGNITUDE))
+
+
+def _items(mesh: Any) -> tuple[tuple[Face, ...], tuple[Light, ...]]:
+    """The faces and area lights of a ``framework.core.mesh.MeshFaces``: a quad of an emissive
+    material (any Ke above 0) is a light of radiance Ke, every other quad a face of albedo Kd;
+    each is named ``<object>#<index of the quad in the file>``."""
+    faces, lights = [], []
+    for k in range(len(mesh.material)):
+        m = int(mesh.material[k])
+        corner = (tuple(mesh.origin[k].tolist()), tuple(mesh.u[k].tolist()),
+                  tuple(mesh.v[k].tolist()))
+        name = f"{mesh.shape[k]}#{k}"
+        if mesh.emission[m].max() > 0.0:
+            lights.append(Light(name, *corner, radiance=tuple(mesh.emission[m].tolist())))
+        else:
+            faces.append(Face(name, *corner, albedo=tuple(mesh.albedo[m].tolist())))
+    return tuple(faces), tuple(lights)
 
 
 def _listed(data: Mapping[str, Any], name: str, source: str) -> list:

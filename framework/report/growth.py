@@ -52,13 +52,16 @@ def growth_points(m: Measurements) -> pd.DataFrame:
 
 
 def _exponent_rows(frame: pd.DataFrame) -> pd.DataFrame:
-    fit = {c: exponent(frame["F"], frame[c]) for c in ("NP", "NL", "LC ms", "peak MiB")}
-    by_links = exponent(frame["NL"], frame["LC ms"])
+    """The fitted exponents against F over every scene and over the larger half (F at least
+    the median F, where fixed costs weigh least), and of LC against NL."""
     text = lambda v: "-" if np.isnan(v) else f"{v:.2f}"
-    return pd.DataFrame([{"scene": "exponent vs F", "F": "1",
-                          **{c: text(v) for c, v in fit.items()}},
-                         {"scene": "exponent vs NL", "F": "-", "NP": "-", "NL": "1",
-                          "LC ms": text(by_links), "peak MiB": "-"}])
+    upper = frame[frame["F"].astype(float) >= frame["F"].astype(float).median()]
+    rows = [{"scene": label, "F": "1", **{c: text(exponent(part["F"], part[c]))
+                                          for c in ("NP", "NL", "LC ms", "peak MiB")}}
+            for label, part in (("exponent vs F", frame), ("exponent vs F, larger half", upper))]
+    rows.append({"scene": "exponent vs NL", "F": "-", "NP": "-", "NL": "1",
+                 "LC ms": text(exponent(frame["NL"], frame["LC ms"])), "peak MiB": "-"})
+    return pd.DataFrame(rows)
 
 
 def _shown(frame: pd.DataFrame) -> pd.DataFrame:
@@ -66,6 +69,7 @@ def _shown(frame: pd.DataFrame) -> pd.DataFrame:
     shown["LC ms"] = shown["LC ms"].map(lambda v: "-" if pd.isna(v) else f"{v:.4g}")
     shown["peak MiB"] = shown["peak MiB"].map(lambda v: "-" if pd.isna(v) else f"{v:.4g}")
     shown = shown.astype(object).where(shown.notna(), "-")
+    shown["F"] = [str(int(v)) if v != "-" else v for v in shown["F"]]
     return pd.concat([shown, _exponent_rows(frame)], ignore_index=True)
 
 
@@ -83,9 +87,9 @@ def growth_table(m: Measurements) -> Table:
                 f"A_min {a_min}, push-down {push}")))
     notes = ["F: faces of the scene (lights are not faces); LC: median link-creation ms; peak "
              "MiB: link creation's peak device memory.",
-             "exponent vs F: slope of the least-squares line of log(column) on log(F); exponent "
-             "vs NL: the same of log(LC) on log(NL). Time ~ F^2 is the root round's F (F - 1) "
-             "pairs."]
+             "exponent vs F: slope of the least-squares line of log(column) on log(F), over every "
+             "scene and over the larger half (F at least the median); exponent vs NL: the same "
+             "of log(LC) on log(NL). The root round alone would grow as F^2 (F (F - 1) pairs)."]
     return Table("growth", "Growth with the number of faces", blocks, notes)
 
 

@@ -43,13 +43,15 @@ def estimate_seconds(scenario: Scenario) -> float:
     """
     measure = scenario.measure
     runs = (measure.warmup + measure.repeats) * len(measure.modes)
-    links = {c: tree_nodes(scenario.scene, c.a_min) * c.front_bins
-             for c in {p.config for p in scenario.points}}
+    # per scene and configuration: the tree's links, and the root round's F (F - 1) pairs
+    links = {(p.scene, p.config): tree_nodes(scenario.scene_of(p), p.config.a_min)
+             * p.config.front_bins + len(scenario.scene_of(p).faces) ** 2
+             for p in scenario.points}
     total = START_S + sum(_run_s("reference", False, n, measure.bounces) for n in links.values())
     for job in sweep_jobs(scenario):
         gpu = job.target.device.kind == "gpu"
-        total += JOB_S + runs * _run_s(job.target.backend, gpu, links[job.point.config],
-                                       measure.bounces)
+        total += JOB_S + runs * _run_s(job.target.backend, gpu,
+                                       links[(job.point.scene, job.point.config)], measure.bounces)
     return total
 
 

@@ -1,7 +1,8 @@
 """Writes the shipped mesh scenes (deterministic): ``furnished_room.obj`` (about 1,000 quads)
-and ``building_floor.obj`` (about 5,000), each with its ``.mtl``, beside this file.
+and ``building_floor.obj`` (about 5,000), each with its ``.mtl``, into
+``framework/scenarios/scenes/``.
 
-    python framework/scenarios/scenes/make_meshes.py
+    python tools/make_meshes.py
 
 Every face is an axis-aligned rectangle (exact parallelograms in 4-decimal coordinates): boxes
 face outwards, room shells inwards, ceiling lamps are emissive quads facing down. Units are
@@ -12,7 +13,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
+HERE = Path(__file__).resolve().parents[1] / "framework" / "scenarios" / "scenes"
 HEIGHT = 3.0
 MATERIALS = {
     "wall": ("0.78 0.76 0.72", None), "floor": ("0.45 0.38 0.30", None),
@@ -81,16 +82,17 @@ class Obj:
         h = size / 2
         self.rect(obj, "lamp", (x - h, y, z - h), (0.0, 0.0, size), (size, 0.0, 0.0))
 
-    def write(self, stem: str) -> Path:
+    def write(self, stem: str, folder: Path = HERE) -> Path:
+        """Writes ``<stem>.obj`` and ``<stem>.mtl`` into ``folder``; returns the OBJ's path."""
         number = lambda x: f"{x:.4f}".rstrip("0").rstrip(".")
         text = [f"# {stem}: written by make_meshes.py; {self.faces} quads", f"mtllib {stem}.mtl"]
         text += [f"v {number(x)} {number(y)} {number(z)}" for x, y, z in self.vertices]
-        path = HERE / f"{stem}.obj"
+        path = folder / f"{stem}.obj"
         path.write_text("\n".join(text + self.lines) + "\n")
         mtl = []
         for name, (kd, ke) in MATERIALS.items():
             mtl += [f"newmtl {name}", f"Kd {kd}"] + ([f"Ke {ke}"] if ke else [])
-        (HERE / f"{stem}.mtl").write_text("\n".join(mtl) + "\n")
+        (folder / f"{stem}.mtl").write_text("\n".join(mtl) + "\n")
         return path
 
 
@@ -199,8 +201,10 @@ def building_floor() -> Obj:
     return obj
 
 
+SCENES = {"furnished_room": furnished_room, "building_floor": building_floor}
+
 if __name__ == "__main__":
-    for make, stem in ((furnished_room, "furnished_room"), (building_floor, "building_floor")):
+    for stem, make in SCENES.items():
         mesh = make()
         path = mesh.write(stem)
         print(f"{path.name}: {mesh.faces} quads, {len(mesh.vertices)} vertices, "
