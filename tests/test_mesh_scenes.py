@@ -162,7 +162,7 @@ def test_an_inline_scene_cannot_name_a_mesh(tmp_path):
 
 
 @pytest.mark.parametrize("name, faces, lights", [("furnished_room", 975, 6),
-                                                 ("building_floor", 4666, 38)])
+                                                 ("building_floor", 4686, 38)])
 def test_shipped_mesh_scenes_load(name, faces, lights):
     scene = load_scene_or_scenario(name)
     assert (len(scene.faces), len(scene.lights)) == (faces, lights)

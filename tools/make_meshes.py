@@ -99,6 +99,18 @@ class Obj:
 FLOOR, TOP = ((1, 0),), ((1, 1),)
 
 
+def shell(obj: Obj, name: str, size: tuple[float, float], rooms) -> None:
+    """The walls of a storey of ``size`` (x, z) facing inwards, and a floor and a ceiling for
+    each room ``(x0, z0, x1, z1)`` (one face per room, not one for the storey: direct light
+    is taken at the centres of the compact tree's leaves, and a leaf of a storey-wide floor may
+    have its centre under a wall)."""
+    obj.box(name, "wall", (0.0, 0.0, 0.0), (size[0], HEIGHT, size[1]), FLOOR + TOP, inward=True)
+    for x0, z0, x1, z1 in rooms:
+        obj.rect(f"{name}_floor", "floor", (x0, 0.0, z0), (0.0, 0.0, z1 - z0), (x1 - x0, 0.0, 0.0))
+        obj.rect(f"{name}_ceiling", "ceiling", (x0, HEIGHT, z0), (x1 - x0, 0.0, 0.0),
+                 (0.0, 0.0, z1 - z0))
+
+
 def desk(obj: Obj, name: str, x: float, z: float, w: float = 1.4, d: float = 0.7) -> None:
     """A desk with a 4 cm top at 0.75 m, four legs, a monitor on a stand."""
     obj.box(name, "desk", (x, 0.71, z), (x + w, 0.75, z + d))
@@ -154,7 +166,7 @@ def furnished_room() -> Obj:
     """An office of 8 m x 6.4 m x 3 m: 3 rows of 4 desks with chairs and monitors, 3 shelves
     of books, 6 ceiling lamps."""
     obj = Obj()
-    obj.box("room", "wall", (0.0, 0.0, 0.0), (8.0, HEIGHT, 6.4), inward=True)
+    shell(obj, "room", (8.0, 6.4), [(0.0, 0.0, 8.0, 6.4)])
     furnish_office(obj, "", 0.5, 0.0, cols=4, rows=3, shelves=3)
     for k in range(6):
         obj.lamp(f"lamp{k}", 1.6 + 2.4 * (k % 3), 1.8 + 2.8 * (k // 3), 0.6)
@@ -184,7 +196,8 @@ def building_floor() -> Obj:
     three lamps in every office and 8 in the corridor."""
     obj = Obj()
     length, depth, corridor = 40.0, 15.0, 3.0
-    obj.box("shell", "wall", (0.0, 0.0, 0.0), (length, HEIGHT, depth), inward=True)
+    offices = [(8.0 * k, z0, 8.0 * k + 8.0, z0 + 6.0) for k in range(5) for z0 in (0.0, 9.0)]
+    shell(obj, "shell", (length, depth), [*offices, (0.0, 6.0, length, 9.0)])
     for side, (z0, wall_z) in enumerate(((0.0, 6.0), (9.0, 9.0))):
         wall_with_doors(obj, f"corridor_wall{side}", 0, wall_z, 0.0, length,
                         tuple(8.0 * k + 3.5 for k in range(5)))

@@ -64,10 +64,17 @@ def _exponent_rows(frame: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _number(value: float) -> str:
+    """4 significant digits, never in e-notation (11329.8 is 11330)."""
+    if pd.isna(value):
+        return "-"
+    return f"{value:.0f}" if abs(value) >= 1000 else f"{value:.4g}"
+
+
 def _shown(frame: pd.DataFrame) -> pd.DataFrame:
     shown = frame.sort_values("F")[list(COLUMNS)].copy()
-    shown["LC ms"] = shown["LC ms"].map(lambda v: "-" if pd.isna(v) else f"{v:.4g}")
-    shown["peak MiB"] = shown["peak MiB"].map(lambda v: "-" if pd.isna(v) else f"{v:.4g}")
+    shown["LC ms"] = shown["LC ms"].map(_number)
+    shown["peak MiB"] = shown["peak MiB"].map(_number)
     shown = shown.astype(object).where(shown.notna(), "-")
     shown["F"] = [str(int(v)) if v != "-" else v for v in shown["F"]]
     return pd.concat([shown, _exponent_rows(frame)], ignore_index=True)

@@ -1,6 +1,6 @@
 name: growth
 description: Growth with the number of faces from the canonical box (16 faces) through random scenes and the two shipped meshes (the
-  furnished room, 975 faces; the building floor, 4,666) up to 10,000 faces - link creation only, AR and IV at 16 bins and A_min 1/4 m^2, on
+  furnished room, 975 faces; the building floor, 4,686) up to 10,000 faces - link creation only, AR and IV at 16 bins and A_min 1/4 m^2, on
   the GPUs. The points above about 2,000 faces need a GPU (or the chunked root round); growth_cpu.yaml is the CPU-sized variant.
 scenes:
 - cornell_box
