@@ -183,3 +183,11 @@ def test_the_generator_writes_the_shipped_meshes(tmp_path):
         for suffix in (".obj", ".mtl"):
             shipped = shipped_scenes()[stem].with_suffix(suffix)
             assert (tmp_path / f"{stem}{suffix}").read_text() == shipped.read_text()
+
+
+def test_more_faces_than_the_bound_are_refused(tmp_path):
+    from framework.core.mesh import MAX_MESH_FACES
+
+    many = OBJ + "usemtl white\n" + "f 1 2 3 4\n" * (MAX_MESH_FACES + 1)
+    error = _error(tmp_path, obj=many)
+    assert error.key == "faces" and f"at most {MAX_MESH_FACES} faces" in str(error)

@@ -78,6 +78,11 @@ def _statement_lines(text: str, keyword: str) -> list[tuple[int, str]]:
     return found
 
 
+def _where(what: str, k: int, lines: list[int]) -> str:
+    """``face 3 (line 17)``: the k-th face or vertex and the line of its statement."""
+    return f"{what} {k} (line {lines[k]})" if k < len(lines) else f"{what} {k}"
+
+
 def _check_vertices(text: str, source: str) -> None:
     """Every ``v`` statement holds 3 (or 4) finite decimal numbers, up to 3 colour values."""
     for number, line in _statement_lines(text, "v"):
@@ -147,7 +152,7 @@ def _quads(reader, stem: str, lines: list[int], source: str):
         if bad.size:
             k = index + int(bad[0])
             what = "a triangle" if counts[bad[0]] == 3 else f"a polygon of {counts[bad[0]]} corners"
-            raise ConfigError(source, f"face {k} (line {lines[k]})", what,
+            raise ConfigError(source, _where("face", k, lines), what,
                               "a quad: every face of a scene is a parallelogram (no triangles)")
         corners.append(np.asarray(shape.mesh.vertex_indices(), dtype=np.int64).reshape(-1, 4))
         materials.append(np.asarray(shape.mesh.material_ids, dtype=np.int64))
@@ -168,7 +173,7 @@ def _parallelograms(points: np.ndarray, corners: np.ndarray, tolerance: float,
     """
     if corners.size and (corners.min() < 0 or corners.max() >= len(points)):
         k = int(np.flatnonzero((corners < 0).any(1) | (corners >= len(points)).any(1))[0])
-        raise ConfigError(source, f"face {k} (line {lines[k]})", corners[k].tolist(),
+        raise ConfigError(source, _where("face", k, lines), corners[k].tolist(),
                           f"vertex indices of the {len(points)} vertices")
     p0, p1, p2, p3 = (points[corners[:, i]] for i in range(4))
     diagonal = np.maximum(np.linalg.norm(p2 - p0, axis=1), np.linalg.norm(p3 - p1, axis=1))
@@ -176,7 +181,7 @@ def _parallelograms(points: np.ndarray, corners: np.ndarray, tolerance: float,
     bad = np.flatnonzero(deviation > tolerance * diagonal)
     if bad.size:
         k = int(bad[0])
-        raise ConfigError(source, f"face {k} (line {lines[k]})",
+        raise ConfigError(source, _where("face", k, lines),
                           f"a quad whose third corner is {deviation[k]:.3g} m off p1 + p3 - p0",
                           f"a parallelogram within {tolerance:g} x its diagonal "
                           f"({tolerance * diagonal[k]:.3g} m)")
@@ -186,7 +191,7 @@ def _parallelograms(points: np.ndarray, corners: np.ndarray, tolerance: float,
                                                                           initial=0.0)) ** 2)
     if flat.size:
         k = int(flat[0])
-        raise ConfigError(source, f"face {k} (line {lines[k]})", float(area[k]),
+        raise ConfigError(source, _where("face", k, lines), float(area[k]),
                           "a non-zero area (u = p1 - p0 and v = p3 - p0 not parallel)")
     return p0, u, v
 
@@ -197,7 +202,7 @@ def _vertices(reader, lines: list[int], limit: float, source: str) -> np.ndarray
     bad = np.flatnonzero(~(np.abs(points) <= limit).all(axis=1))
     if bad.size:
         k = int(bad[0])
-        raise ConfigError(source, f"vertex {k} (line {lines[k]})", points[k].tolist(),
+        raise ConfigError(source, _where("vertex", k, lines), points[k].tolist(),
                           f"vertex coordinates within +-{limit:g}")
     return points
 
@@ -242,7 +247,7 @@ def read_mesh(path: Path, folder: Path, tolerance: float = DEFAULT_TOLERANCE,
     missing = np.flatnonzero((material < 0) | (material >= len(names)))
     if missing.size:
         k = int(missing[0])
-        raise ConfigError(source, f"face {k} (line {lines[k]})", "no material",
+        raise ConfigError(source, _where("face", k, lines), "no material",
                           "a material (usemtl naming one of the mtllib file) with Kd")
     points = _vertices(reader, [n for n, _ in _statement_lines(text, "v")], limit, source)
     origin, u, v = _parallelograms(points, corners, tolerance, lines, source)

@@ -22,15 +22,15 @@ from framework.report.tables import Table, derived_table, stats_table, table1
 TABLES: dict[str, Callable[[Measurements], Table]] = {
     "1": table1, "2": table2, "derived": derived_table, "floor": floor_table,
     "stats": stats_table, "growth": growth_table}
-PLOTS = {"links_per_second.png": plots.links_per_second, "stages.png": plots.stage_breakdown,
-         "growth.png": growth_chart}
+PLOTS = {"links_per_second.png": plots.links_per_second, "stages.png": plots.stage_breakdown}
+GROWTH_FILES = ("growth.md", "growth.csv", "growth.png")  # only for a run over several scenes
 
 
 def site_files() -> list[str]:
     """Every name ``write_site`` may write into its directory (to check against the inputs
     before any work)."""
     tables = [f"{'table' + n if n in ('1', '2') else n}.csv" for n in TABLES]
-    return sorted({*PLOTS, *tables, "table1.md", "table2.md", "growth.md", "frames.csv", "quality_times.md",
+    return sorted({*PLOTS, *tables, *GROWTH_FILES, "table1.md", "table2.md", "frames.csv", "quality_times.md",
                    "quality_times.csv", "index.html"})
 
 
@@ -131,12 +131,17 @@ def write_site(m: Measurements, directory: Path, frame_runs: list[interactive.Fr
                                  ["links_per_second.png"]),
         "table2.md": _with_plots(format_table(tables["2"], m, "md") + _section(tables["floor"]),
                                  ["stages.png"]),
-        **{f"{'table' + n if n in ('1', '2') else n}.csv": csv_text(t) for n, t in tables.items()},
+        **{f"{'table' + n if n in ('1', '2') else n}.csv": csv_text(t) for n, t in tables.items()
+           if n != "growth"},
     }
-    documents["growth.md"] = _with_plots(format_table(tables["growth"], m, "md"), ["growth.png"])
     body = _html_tables(m, tables)
-    if tables["growth"].blocks:
-        body += html_fragment(tables["growth"], m, 2, header=False)
+    if tables["growth"].blocks:  # a run over several scenes
+        images["growth.png"] = growth_chart(m, directory / "growth.png")
+        documents["growth.md"] = _with_plots(format_table(tables["growth"], m, "md"),
+                                             ["growth.png"])
+        documents["growth.csv"] = csv_text(tables["growth"])
+        body += (html_fragment(tables["growth"], m, 2, header=False)
+                 + "<img src='growth.png' alt='growth.png'>")
     if frame_runs:
         documents["frames.csv"] = frames_table(list(frame_runs)).to_csv(index=False)
         body += _frames_html(list(frame_runs))
