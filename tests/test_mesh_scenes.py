@@ -191,3 +191,17 @@ def test_more_faces_than_the_bound_are_refused(tmp_path):
     many = OBJ + "usemtl white\n" + "f 1 2 3 4\n" * (MAX_MESH_FACES + 1)
     error = _error(tmp_path, obj=many)
     assert error.key == "faces" and f"at most {MAX_MESH_FACES} faces" in str(error)
+
+
+def test_the_shipped_room_faces_into_itself():
+    """The shell's walls, floor and ceiling face the room's inside; every lamp faces down."""
+    import numpy as np
+
+    scene = load_scene_or_scenario("furnished_room")
+    centre = np.array([4.0, 1.5, 3.2])
+    shell = [f for f in scene.faces if f.name.startswith("room")]
+    assert len(shell) == 6
+    for face in shell:
+        o, u, v = (np.array(x) for x in (face.origin, face.u, face.v))
+        assert np.cross(u, v) @ (centre - (o + (u + v) / 2)) > 0, face.name
+    assert all(np.cross(light.u, light.v)[1] < 0 for light in scene.lights)

@@ -80,7 +80,7 @@ class Obj:
     def lamp(self, obj: str, x: float, z: float, size: float, y: float = HEIGHT - 0.01) -> None:
         """A square ceiling lamp centred at (x, z), emitting downwards."""
         h = size / 2
-        self.rect(obj, "lamp", (x - h, y, z - h), (0.0, 0.0, size), (size, 0.0, 0.0))
+        self.rect(obj, "lamp", (x - h, y, z - h), (size, 0.0, 0.0), (0.0, 0.0, size))
 
     def write(self, stem: str, folder: Path = HERE) -> Path:
         """Writes ``<stem>.obj`` and ``<stem>.mtl`` into ``folder``; returns the OBJ's path."""
@@ -195,7 +195,7 @@ def building_floor() -> Obj:
     with door openings to the corridor and to the next office, 6 desks and a shelf in each,
     three lamps in every office and 8 in the corridor."""
     obj = Obj()
-    length, depth, corridor = 40.0, 15.0, 3.0
+    length, depth = 40.0, 15.0
     offices = [(8.0 * k, z0, 8.0 * k + 8.0, z0 + 6.0) for k in range(5) for z0 in (0.0, 9.0)]
     shell(obj, "shell", (length, depth), [*offices, (0.0, 6.0, length, 9.0)])
     for side, (z0, wall_z) in enumerate(((0.0, 6.0), (9.0, 9.0))):
