@@ -1,7 +1,8 @@
 name: growth
 description: Growth with the number of faces from the canonical box (16 faces) through random scenes and the two shipped meshes (the
   furnished room, 975 faces; the building floor, 4,686) up to 10,000 faces - link creation only, AR and IV at 16 bins and A_min 1/4 m^2, on
-  the GPUs. The points above about 2,000 faces need a GPU (or the chunked root round); growth_cpu.yaml is the CPU-sized variant.
+  a card. The memory estimate of the 10,000-face root round is 100 GB (memory_limit_gb 110 lets it through; the CPU backends measured about 50 B
+  per root pair, 5 GB); growth_cpu.yaml is the CPU-sized variant.
 scenes:
 - cornell_box
 - {random: 64, seed: 1}
