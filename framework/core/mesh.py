@@ -123,6 +123,11 @@ def _emissions(mtl: str, names: tuple[str, ...], source: str) -> np.ndarray:
 
 
 def _parse(text: str, mtl: str, source: str):
+    """tinyobjloader's reader of the OBJ ``text`` with the materials ``mtl``, polygons kept.
+
+    Raises:
+        ConfigError: tinyobjloader is not installed, fails, or warns (its first line).
+    """
     try:
         import tinyobjloader
     except ImportError as error:
@@ -141,7 +146,12 @@ def _parse(text: str, mtl: str, source: str):
 
 
 def _quads(reader, stem: str, lines: list[int], source: str):
-    """(Q, 4) vertex indices, (Q,) material ids and shape names of the OBJ's polygons."""
+    """(Q, 4) int64 vertex indices, (Q,) int64 material ids (-1: none) and the shape name of
+    each of the OBJ's polygons.
+
+    Raises:
+        ConfigError: more than MAX_MESH_FACES faces, or a polygon that is not a quad.
+    """
     corners, materials, shapes, index = [], [], [], 0
     for shape in reader.GetShapes():
         counts = np.asarray(shape.mesh.num_face_vertices, dtype=np.int64)

@@ -14,6 +14,7 @@ from rich.table import Table
 
 from framework.cli.console import make_console
 from framework.core.errors import LinkbenchError
+from framework.core.yamlfile import load_yaml
 from framework.harness.models.memory import tree_nodes
 from framework.harness.sweep.runner import sweep_jobs
 from framework.harness.sweep.scenario import Scenario, load_scenario, shipped_scenarios
@@ -72,8 +73,11 @@ def scenarios() -> None:
     for name, path in shipped_scenarios().items():
         try:
             loaded = load_scenario(path)
-        except LinkbenchError:  # an animated scenario (its own format): linkbench animate
-            table.add_row(name, "-", "-", "animated: linkbench animate " + name)
+        except LinkbenchError as error:
+            if "animation" in (load_yaml(path) or {}):  # its own format: linkbench animate
+                table.add_row(name, "-", "-", "animated: linkbench animate " + name)
+            else:  # a scenario that cannot load here (a missing dependency) says why
+                table.add_row(name, "-", "-", f"[red]cannot load here: {error}[/red]")
             continue
         description = " ".join(loaded.description.split())
         table.add_row(name, str(len(sweep_jobs(loaded))), _duration(estimate_seconds(loaded)),
