@@ -205,3 +205,20 @@ def test_the_shipped_room_faces_into_itself():
         o, u, v = (np.array(x) for x in (face.origin, face.u, face.v))
         assert np.cross(u, v) @ (centre - (o + (u + v) / 2)) > 0, face.name
     assert all(np.cross(light.u, light.v)[1] < 0 for light in scene.lights)
+
+
+def test_a_mesh_scene_works_where_scene_files_do(tmp_path):
+    from typer.testing import CliRunner
+
+    from framework.cli.app import app
+    from framework.harness.sweep.scenario import load_scenario
+
+    path = _files(tmp_path)
+    out = tmp_path / "box.png"
+    result = CliRunner().invoke(app, ["render", str(path), "--out", str(out), "--bins", "16",
+                                      "--amin", "1/4", "--bounces", "1", "--size", "24x16"])
+    assert result.exit_code == 0, result.output
+    assert out.stat().st_size > 0
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text("scene: scene.yaml\naxes: {bins: [16], a_min: [1/4], method: [ar]}\n")
+    assert [f.name for f in load_scenario(scenario).scene.faces] == ["floor#0", "wall#1"]
