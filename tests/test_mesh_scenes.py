@@ -222,3 +222,17 @@ def test_a_mesh_scene_works_where_scene_files_do(tmp_path):
     scenario = tmp_path / "s.yaml"
     scenario.write_text("scene: scene.yaml\naxes: {bins: [16], a_min: [1/4], method: [ar]}\n")
     assert [f.name for f in load_scenario(scenario).scene.faces] == ["floor#0", "wall#1"]
+
+
+def test_a_fifo_or_an_oversized_mesh_is_refused_without_reading(tmp_path):
+    from framework.core.yamlfile import MAX_FILE_BYTES
+
+    path = _files(tmp_path)
+    (tmp_path / "box.obj").unlink()
+    os.mkfifo(tmp_path / "box.obj")  # reading it would block
+    with pytest.raises(ConfigError, match="not a file"):
+        load_scene(path)
+    (tmp_path / "box.obj").unlink()
+    (tmp_path / "box.obj").write_text(OBJ + "# " + "x" * MAX_FILE_BYTES + "\n")
+    with pytest.raises(ConfigError, match="at most 8 MiB"):
+        load_scene(path)
