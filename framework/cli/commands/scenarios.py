@@ -16,6 +16,7 @@ from rich.table import Table
 
 from framework.cli.console import make_console
 from framework.core.errors import LinkbenchError
+from framework.core.yamlfile import load_yaml
 from framework.flow.roots import num_root_pairs
 from framework.harness.models.memory import tree_nodes
 from framework.harness.sweep.runner import sweep_jobs
@@ -54,14 +55,17 @@ def estimate_seconds(scenario: Scenario) -> float:
     """
     measure = scenario.measure
     runs = (measure.warmup + measure.repeats) * len(measure.modes)
-    links = {c: tree_nodes(scenario.scene, c.a_min) * c.front_bins
-             for c in {p.config for p in scenario.points}}
-    pairs = num_root_pairs(len(scenario.scene.faces))
-    total = START_S + sum(_run_s("reference", False, n, pairs, measure.bounces)
-                          for n in links.values())
+    # per scene and configuration: the tree's links, and the root round's F (F - 1) pairs
+    keys = {(p.scene, p.config): scenario.scene_of(p) for p in scenario.points}
+    links = {key: tree_nodes(scene, key[1].a_min) * key[1].front_bins
+             for key, scene in keys.items()}
+    pairs = {key: num_root_pairs(len(scene.faces)) for key, scene in keys.items()}
+    total = START_S + sum(_run_s("reference", False, links[key], pairs[key], measure.bounces)
+                          for key in keys)
     for job in sweep_jobs(scenario):
         gpu = job.target.device.kind == "gpu"
-        total += JOB_S + runs * _run_s(job.target.backend, gpu, links[job.point.config], pairs,
+        key = (job.point.scene, job.point.config)
+        total += JOB_S + runs * _run_s(job.target.backend, gpu, links[key], pairs[key],
                                        measure.bounces)
     return total
 
@@ -83,8 +87,11 @@ def scenarios() -> None:
     for name, path in shipped_scenarios().items():
         try:
             loaded = load_scenario(path)
-        except LinkbenchError:  # an animated scenario (its own format): linkbench animate
-            table.add_row(name, "-", "-", "animated: linkbench animate " + name)
+        except LinkbenchError as error:
+            if "animation" in (load_yaml(path) or {}):  # its own format: linkbench animate
+                table.add_row(name, "-", "-", "animated: linkbench animate " + name)
+            else:  # a scenario that cannot load here (a missing dependency) says why
+                table.add_row(name, "-", "-", f"[red]cannot load here: {error}[/red]")
             continue
         description = " ".join(loaded.description.split())
         table.add_row(name, str(len(sweep_jobs(loaded))), _duration(estimate_seconds(loaded)),
