@@ -2,5 +2,5 @@
 the options they share are ``framework.cli.options``'s."""
 
 COMMAND_MODULES = ("backends", "run", "links", "render", "solve", "report", "animate", "figure7",
-                   "compare", "scenarios", "check", "profile", "archive",
+                   "compare", "scenarios", "check", "profile", "archive", "memory",
                    "quality")
