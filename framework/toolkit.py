@@ -53,6 +53,7 @@ from framework.flow.capture import SecondUse, collector_paused
 from framework.flow.frame_graph import FrameGraphs
 from framework.flow.lru_cache import PerRest, Recent
 from framework.flow.pool_capacity import Room
+from framework.flow.sparse_layout import LOSER, SparseLayout, find_keys, sparse_layout
 from framework.flow.schedule import (BOUNCE_STEPS, BounceLowering, Lowering, Schedule, Step,
                                      link_creation_build, refinement_build, run_bounce)
 
@@ -72,6 +73,8 @@ __all__ = [
     "PlannedRefinement", "PlannedLinkCreation", "CapacityPlan", "ReplayStatus", "STATUS_WORDS",
     "GROWTH", "Lowering", "Schedule", "Step", "refinement_build", "link_creation_build",
     "BOUNCE_STEPS", "BounceLowering", "run_bounce",
+    # the sparse light storage
+    "SparseLayout", "sparse_layout", "find_keys", "LOSER",
     "collector_paused", "SecondUse", "frame_graph", "FrameGraphs", "Recent", "PerRest", "Room",
     "Switch",
 ]

@@ -7,7 +7,8 @@ which only declares what the backend is and forwards each stage to its module.
 
 from __future__ import annotations
 
-from backends.reference import device, light, recode, reduce, refine, render, scene, tree
+from backends.reference import (device, light, light_storage, recode, reduce, refine, render,
+                                scene, tree)
 from framework.toolkit import Backend, Capabilities, DeviceInfo, delegate_stages
 
 
@@ -17,14 +18,15 @@ from framework.toolkit import Backend, Capabilities, DeviceInfo, delegate_stages
                  "tree_to_host")
 @delegate_stages(recode, "bin_search", "recode_links", "recoded_to_host")
 @delegate_stages(reduce, "write_minimum", "mark_longer_links", "compact_links")
-@delegate_stages(light, "direct_light", "init_light", "gather", "push", "local", "pull",
-                 "light_to_host")
+@delegate_stages(light, "direct_light")
+@delegate_stages(light_storage, "init_light", "gather", "push", "local", "pull", "light_to_host")
 @delegate_stages(render, "render")
 class ReferenceBackend(Backend):
     """NumPy on the host CPU, float64; synchronous, so the default host clock times it."""
 
     name = "reference"
-    capabilities = Capabilities(float64=True, atomics=False)
+    capabilities = Capabilities(float64=True, atomics=False,
+                                storages=frozenset({"dense", "sparse"}))
 
     @classmethod
     def devices(cls) -> list[DeviceInfo]:

@@ -95,28 +95,28 @@ def patch_faces(scene: ReferenceScene, tree: Tree) -> np.ndarray:
     return np.searchsorted(scene.geometry.tree.offset, tree.key, side="right").astype(np.int64) - 1
 
 
-def _inner_by_level(tree: Tree) -> list[np.ndarray]:
+def inner_by_level(tree: Tree) -> list[np.ndarray]:
     """Compact indices of the patches with children, one (M_l,) int64 array per level l."""
     inner = np.flatnonzero(tree.first_child >= 0)
     depth = int(tree.level.max(initial=0))
     return [inner[tree.level[inner] == level] for level in range(depth)]
 
 
-def _children(tree: Tree, parents: np.ndarray) -> np.ndarray:
+def child_patches(tree: Tree, parents: np.ndarray) -> np.ndarray:
     """(M, 4) int64 compact indices of the 4 children of each parent (siblings contiguous)."""
     return tree.first_child[parents][:, None] + np.arange(4)[None, :]
 
 
-def _pull_mean(tree: Tree, values: np.ndarray) -> np.ndarray:
+def pull_mean(tree: Tree, values: np.ndarray) -> np.ndarray:
     """Copy of ``values`` ((NP, ...) float64) where every inner patch holds the mean of its 4
     children, computed from the deepest level up so a parent averages already pulled values."""
     out = values.copy()
-    for parents in reversed(_inner_by_level(tree)):
-        out[parents] = out[_children(tree, parents)].mean(axis=1)
+    for parents in reversed(inner_by_level(tree)):
+        out[parents] = out[child_patches(tree, parents)].mean(axis=1)
     return out
 
 
-def _diffuse(scene: ReferenceScene, face: np.ndarray, irradiance: np.ndarray) -> np.ndarray:
+def diffuse(scene: ReferenceScene, face: np.ndarray, irradiance: np.ndarray) -> np.ndarray:
     """Diffuse exitant radiance ``Le + rho E / pi``, (M, 3) float64, of M patches on faces
     ``face`` ((M,) int64) with irradiance E ((M, 3) float64)."""
     return scene.geometry.faces.emission[face] + scene.geometry.faces.albedo[face] * irradiance / np.pi
@@ -133,9 +133,9 @@ def init_light(scene: ReferenceScene, tree: Tree, direct: np.ndarray) -> LightSt
     half = scene.geometry.config.front_bins
     num = tree.key.shape[0]
     # Inner patches get their Lout from the pull; E_direct is zero there anyway.
-    leaf_value = _diffuse(scene, patch_faces(scene, tree), direct)
+    leaf_value = diffuse(scene, patch_faces(scene, tree), direct)
     exitant = np.repeat(leaf_value[:, None, :], half, axis=1)
-    exitant = _pull_mean(tree, exitant)
+    exitant = pull_mean(tree, exitant)
     zeros = np.zeros((num, half, 3))
     if scene.geometry.config.method == "ar":
         return LightState(incident=zeros, exitant=exitant, incident_prev=zeros.copy(), dmin=None)
@@ -168,23 +168,38 @@ def gather(scene: ReferenceScene, recoded: Recoded, state: LightState) -> LightS
     return replace(state, incident=incident.reshape(shape))
 
 
+def push_added(tree: Tree, incident: np.ndarray) -> np.ndarray:
+    """AR's push: a copy of ``incident`` ((NP, ...) float64) where every patch holds the sum of
+    its own and its ancestors' values, level by level from the roots down."""
+    incident = incident.copy()
+    for parents in inner_by_level(tree):
+        incident[child_patches(tree, parents)] += incident[parents][:, None]
+    return incident
+
+
+def push_nearest(tree: Tree, incident: np.ndarray, dmin: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """IV's push with the consistency rule: copies of ``incident`` ((NP, n/2, 3)) and ``dmin``
+    ((NP, n/2)) where a child bin takes the parent's Lin and dmin where the parent's link is
+    shorter, from the roots down."""
+    incident, dmin = incident.copy(), dmin.copy()
+    for parents in inner_by_level(tree):
+        kids = child_patches(tree, parents)
+        shorter = dmin[parents][:, None] < dmin[kids]
+        incident[kids] = np.where(shorter[..., None], incident[parents][:, None], incident[kids])
+        dmin[kids] = np.where(shorter, dmin[parents][:, None], dmin[kids])
+    return incident, dmin
+
+
 def push(scene: ReferenceScene, tree: Tree, state: LightState) -> LightState:
     """Incident light from parents to children, level by level from the roots down.
 
     AR adds the parent's Lin to each child's. IV applies the minimum-distance consistency rule:
     a child bin takes the parent's Lin and dmin where the parent's link is shorter.
     """
-    incident = state.incident.copy()
     if scene.geometry.config.method == "ar":
-        for parents in _inner_by_level(tree):
-            incident[_children(tree, parents)] += incident[parents][:, None]
-        return replace(state, incident=incident)
-    dmin = state.dmin.copy()
-    for parents in _inner_by_level(tree):
-        kids = _children(tree, parents)
-        shorter = dmin[parents][:, None] < dmin[kids]
-        incident[kids] = np.where(shorter[..., None], incident[parents][:, None], incident[kids])
-        dmin[kids] = np.where(shorter, dmin[parents][:, None], dmin[kids])
+        return replace(state, incident=push_added(tree, state.incident))
+    incident, dmin = push_nearest(tree, state.incident, state.dmin)
     return replace(state, incident=incident, dmin=dmin)
 
 
@@ -199,17 +214,17 @@ def local(scene: ReferenceScene, tree: Tree, state: LightState, direct: np.ndarr
     cosine = scene.geometry.bins.cosine_weight
     irradiance = np.einsum("pbc,b->pc", state.incident[leaves], cosine) + direct[leaves]
     exitant = state.exitant.copy()
-    exitant[leaves] = _diffuse(scene, patch_faces(scene, tree)[leaves], irradiance)[:, None]
+    exitant[leaves] = diffuse(scene, patch_faces(scene, tree)[leaves], irradiance)[:, None]
     return replace(state, exitant=exitant)
 
 
 def pull(scene: ReferenceScene, tree: Tree, state: LightState) -> LightState:
     """Leaves up: Lout of a parent is the mean of its children's; AR also pulls Lin (so a coarse
     sender's antiradiance sees all the light its area received) and keeps it as Lin_prev."""
-    exitant = _pull_mean(tree, state.exitant)
+    exitant = pull_mean(tree, state.exitant)
     if scene.geometry.config.method == "iv":
         return replace(state, exitant=exitant)
-    incident = _pull_mean(tree, state.incident)
+    incident = pull_mean(tree, state.incident)
     return replace(state, exitant=exitant, incident=incident, incident_prev=incident)
 
 

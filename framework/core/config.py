@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from fractions import Fraction
@@ -12,6 +13,11 @@ from framework.core.yamlfile import short
 
 Method = Literal["ar", "iv"]
 METHODS: tuple[str, ...] = ("ar", "iv")
+Storage = Literal["dense", "sparse"]
+#: How the light state is stored: ``dense`` every front bin of every patch (ALGORITHM.md
+#: section 5, the paper's), ``sparse`` directional values only where links need them
+#: (docs/spec-choices.md, "Sparse light storage").
+STORAGES: tuple[str, ...] = ("dense", "sparse")
 SPLIT_RELATIVE_TOLERANCE = 1e-6
 MAX_BINS = 4 * 256 ** 2  # k <= 256: the paper's largest count is 256 (k = 8)
 MAX_BOUNCES = 1000  # far above any figure's few bounces; a huge count would never end
@@ -76,12 +82,14 @@ def format_amin(a_min: float) -> str:
 
 @dataclass(frozen=True)
 class LinkConfig:
-    """One configuration: n bins, A_min (m^2), method and push-down rounds m (0-2)."""
+    """One configuration: n bins, A_min (m^2), method, push-down rounds m (0-2) and the light's
+    storage (``STORAGES``; it changes how the light is kept, not the links or the light)."""
 
     bins: int
     a_min: float
     method: Method = "ar"
     push_down: int = 0
+    storage: Storage = "dense"
 
     def __post_init__(self) -> None:
         check_bins(self.bins, "LinkConfig", "bins")
@@ -90,6 +98,9 @@ class LinkConfig:
             raise ConfigError("LinkConfig", "method", self.method, f"one of {list(METHODS)}")
         if isinstance(self.push_down, bool) or self.push_down not in (0, 1, 2):
             raise ConfigError("LinkConfig", "push_down", self.push_down, "0, 1 or 2")
+        if self.storage not in STORAGES:
+            raise ConfigError("LinkConfig", "storage", short(self.storage),
+                              f"one of {list(STORAGES)}")
 
     @property
     def k(self) -> int:
@@ -109,4 +120,10 @@ class LinkConfig:
     def label(self) -> str:
         """Short text such as ``ar n=256 A_min=1/1024``."""
         text = f"{self.method} n={self.bins} A_min={format_amin(self.a_min)}"
-        return text + (f" push-down={self.push_down}" if self.push_down else "")
+        text += f" push-down={self.push_down}" if self.push_down else ""
+        return text + (f" storage={self.storage}" if self.storage != "dense" else "")
+
+    def dense(self) -> "LinkConfig":
+        """This configuration with the paper's dense light storage (what a sparse light is
+        gated against)."""
+        return dataclasses.replace(self, storage="dense")

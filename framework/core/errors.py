@@ -37,6 +37,10 @@ class DeviceUnusableError(BackendUnavailableError):
     the compiler's or driver's own words where it gave any."""
 
 
+class StorageUnsupportedError(LinkbenchError, ValueError):
+    """A configuration asks for a light storage its backend does not keep."""
+
+
 class UnknownBackendError(LinkbenchError, ValueError):
     """No backend of that name is registered; the message lists the registered ones."""
 

@@ -98,6 +98,7 @@ class Capabilities:
     transport: bool = True
     #: ``upload_posed``: the frames of a moving scene posed on the device.
     device_posing: bool = False
+    storages: frozenset[str] = frozenset({"dense"})  # LinkConfig.storage kept; others refused
 
 
 @dataclass(frozen=True)

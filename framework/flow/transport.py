@@ -12,6 +12,8 @@ import functools
 from dataclasses import dataclass
 from typing import Any
 
+from framework.core.config import LinkConfig
+from framework.core.errors import StorageUnsupportedError
 from framework.core.stages import Backend, Stage, StageGroup
 from framework.core.timing import StageTimer
 from framework.flow.pipeline import Mode, select_fused
@@ -50,6 +52,19 @@ class LightTransport:
         return {f"IT{k + 1}": ms for k, ms in enumerate(self.cumulative_ms)}
 
 
+def check_storage(backend: Backend, config: LinkConfig) -> None:
+    """Refuses a light storage the backend does not declare (``Capabilities.storages``).
+
+    Raises:
+        StorageUnsupportedError: naming the backend, the storage and the ones it keeps.
+    """
+    kept = backend.capabilities.storages
+    if config.storage not in kept:
+        raise StorageUnsupportedError(
+            f"backend {backend.name!r} keeps no {config.storage!r} light storage (it keeps "
+            f"{sorted(kept)}); run {config.label()} on a backend that declares it")
+
+
 def bounce(backend: Backend, scene: Any, tree: Any, recoded: Any, light: Any, direct: Any,
            timer: StageTimer) -> Any:
     """One bounce as four timed stages: gather -> push -> local -> pull."""
@@ -72,9 +87,11 @@ def transport(backend: Backend, scene: Any, tree: Any, recoded: Any, bounces: in
         bounces: K >= 0.
     Raises:
         ValueError: ``bounces`` is negative (observed value in the message).
+        StorageUnsupportedError: the configuration's light storage is not the backend's.
     """
     if isinstance(bounces, bool) or not isinstance(bounces, int) or bounces < 0:
         raise ValueError(f"bounces: got {bounces!r}, expected an integer >= 0")
+    check_storage(backend, scene.geometry.config)
     with timer.measure(Stage.DIRECT_LIGHT):
         direct = backend.direct_light(scene, tree)
     with timer.measure(Stage.INIT_LIGHT):

@@ -1,0 +1,141 @@
+"""The sparse light storage's layout of one link set (docs/spec-choices.md, "Sparse light
+storage"), resolved on the host once per tree and recoded links.
+
+A bin is named by its key ``patch x n/2 + front bin`` (the recoded links' ``dst`` and ``src``).
+
+- AR: the sorted keys of the received bins (``G``'s slots) and of the bins antiradiance links
+  read (Lin_prev's slots), each link's slot in them, and the relay: the (received slot, sender
+  slot, factor) triples of the pull, ``Lin_prev[s] = sum factor G[r]``, factor 1 where the
+  received patch is a strict ancestor of the sender's, ``4^-(l_r - l_s)`` where it is the
+  sender's patch or below it.
+- IV: per link the link it replaces in its bin on the way down the tree (``replaced``: its index,
+  ``NONE`` where no link above it holds the bin, ``LOSER`` where a shorter link above it keeps
+  the bin: such a link never carries light).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from framework.core.outputs import ANTIRADIANCE, CompactTree, RecodedLinks
+
+NONE = -1
+LOSER = -2
+
+
+@dataclass(frozen=True)
+class SparseLayout:
+    """Host int64 / float64 arrays of one link set's sparse light storage (module docstring).
+
+    Attributes:
+        half: front bins per patch, n/2.
+        received: (R,) sorted keys of the received bins (AR; IV: empty).
+        link_received: (NL,) each link's slot in ``received`` (AR; IV: empty).
+        senders: (S,) sorted keys of the bins ANTIRADIANCE links read (AR; IV: empty).
+        link_sender: (NL,) each link's slot in ``senders``, -1 for RADIANCE links (AR).
+        relay_received, relay_sender: (P,) slots of the relay's triples (AR).
+        relay_factor: (P,) float64 factors of the relay (AR).
+        replaced: (NL,) IV: index of the link each link replaces, NONE or LOSER (AR: empty).
+    """
+
+    half: int
+    received: np.ndarray
+    link_received: np.ndarray
+    senders: np.ndarray
+    link_sender: np.ndarray
+    relay_received: np.ndarray
+    relay_sender: np.ndarray
+    relay_factor: np.ndarray
+    replaced: np.ndarray
+
+
+def find_keys(keys: np.ndarray, query: np.ndarray) -> np.ndarray:
+    """Slot of every ``query`` key ((M,) int64) in the sorted ``keys`` ((K,) int64), -1 where
+    it is absent; (M,) int64."""
+    if keys.size == 0:
+        return np.full(query.shape, -1, dtype=np.int64)
+    slot = np.minimum(np.searchsorted(keys, query), keys.size - 1)
+    return np.where(keys[slot] == query, slot, -1).astype(np.int64)
+
+
+def _chain(tree: CompactTree, patches: np.ndarray) -> list[np.ndarray]:
+    """The ancestors-or-self of ``patches`` ((M,) int64): entry k holds each one's ancestor k
+    levels up (-1 past its root), for k = 0 .. the deepest level."""
+    parent = tree.parent.astype(np.int64)
+    steps, current = [], patches.astype(np.int64)
+    for _ in range(int(tree.level.max(initial=0)) + 1):
+        steps.append(current)
+        current = np.where(current >= 0, parent[np.maximum(current, 0)], -1)
+    return steps
+
+
+def _relay(tree: CompactTree, half: int, received: np.ndarray, senders: np.ndarray
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The pull's (received slot, sender slot, factor) triples (module docstring)."""
+    parts = []
+    for k, ancestor in enumerate(_chain(tree, senders // half)[1:], start=1):
+        hit = find_keys(received, np.where(ancestor >= 0, ancestor * half + senders % half, -1))
+        ok = (ancestor >= 0) & (hit >= 0)
+        parts.append((hit[ok], np.flatnonzero(ok), np.ones(int(ok.sum()))))
+    for k, ancestor in enumerate(_chain(tree, received // half)):
+        hit = find_keys(senders, np.where(ancestor >= 0, ancestor * half + received % half, -1))
+        ok = (ancestor >= 0) & (hit >= 0)
+        parts.append((np.flatnonzero(ok), hit[ok], np.full(int(ok.sum()), 0.25 ** k)))
+    if not parts:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+    return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
+
+
+def _ar_layout(tree: CompactTree, recoded: RecodedLinks, half: int) -> SparseLayout:
+    dst, src = recoded.dst.astype(np.int64), recoded.src.astype(np.int64)
+    anti = recoded.kind == ANTIRADIANCE
+    received, senders = np.unique(dst), np.unique(src[anti])
+    link_sender = np.where(anti, find_keys(senders, src), -1)
+    empty = np.zeros(0, np.int64)
+    return SparseLayout(half, received, find_keys(received, dst), senders, link_sender,
+                        *_relay(tree, half, received, senders), replaced=empty)
+
+
+def _nearest_above(tree: CompactTree, dst: np.ndarray, half: int) -> np.ndarray:
+    """(NL,) int64: per link the link received in the same bin at the nearest strict ancestor
+    of its receiver, -1 where none (IV: one link a receiver bin)."""
+    order = np.argsort(dst, kind="stable")
+    keys = dst[order]
+    above = np.full(dst.shape, -1, dtype=np.int64)
+    for ancestor in _chain(tree, dst // half)[1:]:
+        hit = find_keys(keys, np.where(ancestor >= 0, ancestor * half + dst % half, -1))
+        take = (above < 0) & (ancestor >= 0) & (hit >= 0)
+        above[take] = order[hit[take]]
+    return above
+
+
+def _iv_layout(tree: CompactTree, recoded: RecodedLinks, half: int) -> SparseLayout:
+    dst = recoded.dst.astype(np.int64)
+    if np.unique(dst).size != dst.size:
+        raise ValueError(f"IV sparse light: {dst.size - np.unique(dst).size} receiver bins hold "
+                         "more than one link; expected the reduced links (one a bin)")
+    above = _nearest_above(tree, dst, half)
+    holder = np.full(dst.shape, NONE, dtype=np.int64)   # the link that holds the bin at dst
+    replaced = np.full(dst.shape, NONE, dtype=np.int64)
+    level = tree.level[dst // half]
+    for at in (np.flatnonzero(level == lv) for lv in range(int(level.max(initial=-1)) + 1)):
+        before = np.where(above[at] >= 0, holder[np.maximum(above[at], 0)], NONE)
+        wins = (before < 0) | (recoded.dist[at] <= recoded.dist[np.maximum(before, 0)])
+        holder[at] = np.where(wins, at, before)
+        replaced[at] = np.where(wins, before, LOSER)
+    empty = np.zeros(0, np.int64)
+    return SparseLayout(half, empty, empty, empty, empty, empty, empty, np.zeros(0), replaced)
+
+
+def sparse_layout(tree: CompactTree, recoded: RecodedLinks, half: int, method: str
+                  ) -> SparseLayout:
+    """The sparse layout of ``recoded`` (host copies) on ``tree`` for ``method`` (``ar``/``iv``).
+
+    Raises:
+        ValueError: IV links with two links in one receiver bin (not reduced).
+    """
+    if method == "iv":
+        return _iv_layout(tree, recoded, half)
+    return _ar_layout(tree, recoded, half)

@@ -1,0 +1,100 @@
+"""The sparse light storage against the dense bins (docs/spec-choices.md, "Sparse light
+storage"): the same exitant light (and the host's rebuilt incident light) within float64
+rounding on the reference backend, its layout's consistency rule, and the refusal of a backend
+that does not keep it."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from backends.reference.backend import ReferenceBackend
+from framework.core.config import LinkConfig
+from framework.core.errors import ConfigError, StorageUnsupportedError
+from framework.core.outputs import CompactTree, RecodedLinks
+from framework.core.randomscene import random_scene
+from framework.core.registry import create_backend
+from framework.flow.sparse_layout import LOSER, NONE, sparse_layout
+from framework.harness.gate.conformance import Comparison, compare_light
+from framework.harness.measure.runs import light_run
+from framework.toolkit import Capabilities
+from tests.conftest import cornell_box
+
+BOUNCES = 3
+CASES = [("box", LinkConfig(64, 1 / 16, "ar")), ("box", LinkConfig(64, 1 / 16, "iv")),
+         ("box", LinkConfig(64, 1 / 64, "ar", push_down=1)),
+         ("2", LinkConfig(16, 1 / 64, "iv", push_down=2)), ("2", LinkConfig(64, 1 / 64, "ar")),
+         ("5", LinkConfig(36, 1 / 32, "iv"))]
+ROUNDING = 1e-12  # of the largest value: float64 sums in another order
+
+
+def _scene(key: str):
+    return cornell_box() if key == "box" else random_scene(int(key))
+
+
+@pytest.mark.parametrize("scene_key, config", CASES)
+def test_sparse_light_is_the_dense_light(scene_key, config):
+    backend = create_backend("reference", "cpu")
+    dense = light_run(backend, _scene(scene_key), config, BOUNCES).field
+    sparse = light_run(backend, _scene(scene_key), dataclasses.replace(config, storage="sparse"),
+                       BOUNCES).field
+    assert compare_light(sparse, dense, Comparison(), rtol=ROUNDING).ok
+    scale = np.abs(dense.incident).max()
+    assert scale > 0 and np.abs(sparse.incident - dense.incident).max() <= ROUNDING * scale
+
+
+def _chain_tree() -> CompactTree:
+    """One face: root 0, children 1-4, grandchildren 5-8 under patch 1."""
+    parent = np.array([-1, 0, 0, 0, 0, 1, 1, 1, 1])
+    level = np.array([0, 1, 1, 1, 1, 2, 2, 2, 2])
+    first_child = np.array([1, 5, -1, -1, -1, -1, -1, -1, -1])
+    return CompactTree(np.arange(9), level, parent, first_child)
+
+
+def test_iv_layout_keeps_the_shortest_link_on_the_way_down_ties_to_the_deepest():
+    half = 2
+    # bin 0: root (dist 2) > patch 1 (dist 1, wins) > patch 5 (dist 1: a tie, wins) and patch 6
+    # (dist 3, loses); bin 1: patch 7 alone.
+    dst = np.array([0 * half, 1 * half, 5 * half, 6 * half, 7 * half + 1])
+    dist = np.array([2.0, 1.0, 1.0, 3.0, 5.0])
+    links = RecodedLinks(np.zeros(5, np.int64), dst, np.zeros(5, np.int8), np.ones(5), dist)
+    layout = sparse_layout(_chain_tree(), links, half, "iv")
+    assert layout.replaced.tolist() == [NONE, 0, 1, LOSER, NONE]
+
+
+def test_iv_layout_refuses_links_that_are_not_reduced():
+    links = RecodedLinks(np.zeros(2, np.int64), np.array([3, 3]), np.zeros(2, np.int8),
+                         np.ones(2), np.ones(2))
+    with pytest.raises(ValueError, match="more than one link"):
+        sparse_layout(_chain_tree(), links, 2, "iv")
+
+
+def test_ar_relay_weights_ancestors_by_one_and_descendants_by_area():
+    half = 1
+    # antiradiance sender: patch 1; received: root 0, patch 1 itself, grandchild 5.
+    dst = np.array([0, 1, 5])
+    links = RecodedLinks(np.array([1, 2, 3]), dst, np.array([1, 0, 0], np.int8), np.ones(3),
+                         np.ones(3))
+    layout = sparse_layout(_chain_tree(), links, half, "ar")
+    assert layout.senders.tolist() == [1]
+    pairs = sorted(zip(layout.received[layout.relay_received].tolist(),
+                       layout.relay_factor.tolist()))
+    assert pairs == [(0, 1.0), (1, 1.0), (5, 0.25)]
+
+
+class DenseOnly(ReferenceBackend):
+    name = "dense-only"
+    capabilities = Capabilities(float64=True, atomics=False)
+
+
+def test_a_backend_without_the_sparse_storage_refuses_it():
+    config = LinkConfig(16, 1 / 4, "ar", storage="sparse")
+    with pytest.raises(StorageUnsupportedError, match="'dense-only'.*'sparse'"):
+        light_run(DenseOnly(), cornell_box(), config, 1)
+
+
+def test_an_unknown_storage_is_a_config_error():
+    with pytest.raises(ConfigError, match="storage"):
+        LinkConfig(16, 1 / 4, "ar", storage="packed")
