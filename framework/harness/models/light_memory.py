@@ -15,7 +15,9 @@ that keeps only the needed bins could drop:
 The sparse storage keeps, with the same ``value_bytes`` per RGB value:
 
 - AR: Lout and the irradiance E as one value a patch, Lin at the received bins (``G``) and
-  Lin_prev at the antiradiance senders, each with its int32 key (patch x n/2 + bin);
+  Lin_prev at the antiradiance senders, each with its int32 key (patch x n/2 + bin), per link
+  its two int32 slots in them, and the pull's relay (two int32 slots and a float32 factor a
+  triple, ``framework.flow.sparse_layout``);
 - IV: Lout and E as one value a patch, and per recoded link the int32 index of the link it
   replaces in its bin (the push's consistency rule resolved once per link set); no bins.
 """
@@ -28,6 +30,7 @@ import numpy as np
 
 from framework.core.config import LinkConfig
 from framework.core.outputs import ANTIRADIANCE, CompactTree, RecodedLinks
+from framework.flow.sparse_layout import sparse_layout
 
 VALUE_BYTES = 16   # one RGB value as a float4, as the paper counts its bins
 SCALAR_BYTES = 4   # a float32 distance or an int32 key or index
@@ -80,13 +83,14 @@ def _dense_bytes(patches: int, bins: int, method: str, value_bytes: int) -> dict
     return {"incident": bins * value_bytes, "exitant": bins * value_bytes, third[0]: third[1]}
 
 
-def _sparse_bytes(patches: int, received: int, senders: int, links: int, method: str,
-                  value_bytes: int) -> dict[str, int]:
+def _sparse_bytes(patches: int, received: int, senders: int, links: int, relay: int,
+                  method: str, value_bytes: int) -> dict[str, int]:
     scalars = {"exitant": patches * value_bytes, "irradiance": patches * value_bytes}
     if method == "iv":
         return {**scalars, "replaced link": links * SCALAR_BYTES}
     return {**scalars, "incident": received * (value_bytes + SCALAR_BYTES),
-            "antiradiance": senders * (value_bytes + SCALAR_BYTES)}
+            "antiradiance": senders * (value_bytes + SCALAR_BYTES),
+            "link slots": links * 2 * SCALAR_BYTES, "relay": relay * 3 * SCALAR_BYTES}
 
 
 def level_memory(tree: CompactTree, recoded: RecodedLinks, config: LinkConfig,
@@ -108,6 +112,8 @@ def level_memory(tree: CompactTree, recoded: RecodedLinks, config: LinkConfig,
     pushed = pushed_bins(tree, received)
     inner = tree.first_child >= 0
     link_level = tree.level[recoded.dst // half]
+    layout = sparse_layout(tree, recoded, half, config.method)
+    relay_level = tree.level[layout.senders[layout.relay_sender] // half]
     rows = []
     for level in range(int(tree.level.max(initial=0)) + 1):
         at = tree.level == level
@@ -118,7 +124,7 @@ def level_memory(tree: CompactTree, recoded: RecodedLinks, config: LinkConfig,
             pushed=int(pushed[at].sum()), pulled=int((at & inner).sum()) * half,
             dense=_dense_bytes(patches, bins, config.method, value_bytes),
             sparse=_sparse_bytes(patches, got, sent, int((link_level == level).sum()),
-                                 config.method, value_bytes)))
+                                 int((relay_level == level).sum()), config.method, value_bytes)))
     return rows
 
 
