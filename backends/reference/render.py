@@ -16,10 +16,12 @@ from framework.toolkit import Camera, RenderOptions, camera_rays, deepest_patche
 
 
 def _lookup(exitant: np.ndarray, patch: np.ndarray, front: np.ndarray) -> np.ndarray:
-    """Lout[patch, front] ((N, 3) float64), zero where patch is -1 (also for an empty tree)."""
+    """Lout[patch, front] ((N, 3) float64) of an (NP, n/2, 3) Lout, or Lout[patch] of the
+    sparse storage's (NP, 3); zero where patch is -1 (also for an empty tree)."""
     if exitant.shape[0] == 0:
         return np.zeros((patch.shape[0], 3))
-    value = exitant[np.maximum(patch, 0), front]
+    at = np.maximum(patch, 0)
+    value = exitant[at] if exitant.ndim == 2 else exitant[at, front]
     return np.where((patch >= 0)[:, None], value, 0.0)
 
 

@@ -1,7 +1,7 @@
 """The options the ``linkbench`` commands share, and their parsing into framework values.
 
 One place for each option's name, help and check (``--backend``, ``--device``, ``--method``,
-``--bins``, ``--amin``, ``--push-down``, ``--bounces``, ``--force``, ``--memory-limit-gb``,
+``--bins``, ``--amin``, ``--push-down``, ``--storage``, ``--bounces``, ``--force``, ``--memory-limit-gb``,
 ``--size`` and the camera overrides), so every command spells and checks them alike; a command
 module imports from here, never from another command module.
 """
@@ -16,7 +16,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from framework.core.config import LinkConfig, check_bins, check_bounces, parse_amin
+from framework.core.config import STORAGES, LinkConfig, check_bins, check_bounces, parse_amin
 from framework.core.errors import ConfigError
 from framework.core.registry import create_backend, get_backend, pick_device
 from framework.core.scene import Camera, Scene, check_camera, check_image_size, is_number, vector3
@@ -35,6 +35,8 @@ DeviceOpt = Annotated[Optional[str], typer.Option("--device", help="Device name 
 PushOpt = Annotated[int, typer.Option("--push-down", help="Push-down rounds m (0, 1, 2).")]
 PushOverrideOpt = Annotated[Optional[int], typer.Option(
     "--push-down", help="Push-down rounds m (0, 1, 2), overrides the file.")]
+StorageOpt = Annotated[str, typer.Option("--storage", help="Light storage: dense (the paper's "
+                                          "bins) or sparse (docs/spec-choices.md).")]
 SizeOpt = Annotated[Optional[str], typer.Option("--size", help="WIDTHxHEIGHT.")]
 ForceOpt = Annotated[bool, typer.Option("--force", metavar="", help="Overwrite existing output files.")]
 MemoryOpt = Annotated[float, typer.Option("--memory-limit-gb", help="Refuse configurations "
@@ -42,20 +44,25 @@ MemoryOpt = Annotated[float, typer.Option("--memory-limit-gb", help="Refuse conf
 DEFAULT_MEMORY_LIMIT_GB = 8.0
 
 
-def config_from_options(bins: int, amin: str, method: str, push_down: int) -> LinkConfig:
+def config_from_options(bins: int, amin: str, method: str, push_down: int,
+                        storage: str = "dense") -> LinkConfig:
     """A LinkConfig from command-line values, with errors naming the option."""
     check_bins(bins, "command line", "--bins")
     if method not in ("ar", "iv"):
         raise ConfigError("command line", "--method", method, "ar or iv")
     if push_down not in (0, 1, 2):
         raise ConfigError("command line", "--push-down", push_down, "0, 1 or 2")
-    return LinkConfig(bins, parse_amin(amin, "command line", "--amin"), method, push_down)
+    if storage not in STORAGES:
+        raise ConfigError("command line", "--storage", storage, " or ".join(STORAGES))
+    return LinkConfig(bins, parse_amin(amin, "command line", "--amin"), method, push_down,
+                      storage)
 
 
-def light_config(method: str, bins: int, amin: str, push_down: int, bounces: int) -> LinkConfig:
+def light_config(method: str, bins: int, amin: str, push_down: int, bounces: int,
+                 storage: str = "dense") -> LinkConfig:
     """``config_from_options`` with ``--bounces`` checked too."""
     check_bounces(bounces, key="--bounces")
-    return config_from_options(bins, amin, method, push_down)
+    return config_from_options(bins, amin, method, push_down, storage)
 
 
 def backend_from_options(backend: str, device: str | None) -> Backend:

@@ -8,7 +8,7 @@ from typing import Optional
 import typer
 
 from framework.cli.console import make_console
-from framework.cli.options import config_from_options
+from framework.cli.options import StorageOpt, config_from_options
 from framework.core.atomic import check_outputs
 from framework.core.geometry import SceneGeometry
 from framework.core.registry import get_backend, pick_device
@@ -24,6 +24,7 @@ def links(scene: Path = typer.Argument(..., help="Scene or scenario YAML file.")
           amin: str = typer.Option(..., help="A_min in m^2, e.g. 1/1024."),
           method: str = typer.Option("ar", help="ar (Antiradiance) or iv (Implicit Visibility)."),
           push_down: int = typer.Option(0, help="Push-down rounds m (0, 1 or 2)."),
+          storage: StorageOpt = "dense",
           backend: str = typer.Option("reference", help="Backend name."),
           device: Optional[str] = typer.Option(None, help="Device name or kind (default: the "
                                                "backend's first device)."),
@@ -38,7 +39,7 @@ def links(scene: Path = typer.Argument(..., help="Scene or scenario YAML file.")
     bins, a_min, method, push_down, rounds, MB (see the README).
     """
     loaded = load_scene_or_scenario(scene)
-    config = config_from_options(bins, amin, method, push_down)
+    config = config_from_options(bins, amin, method, push_down, storage)
     check_outputs({"--out": out}, force)
     check_memory(loaded, config, memory_limit_gb, "command line", "--memory-limit-gb")
     device = pick_device(get_backend(backend), device or "all").name

@@ -16,7 +16,7 @@ import typer
 from framework.cli import options
 from framework.cli.options import (DEFAULT_MEMORY_LIMIT_GB, AminOpt, BackendOpt, BinsOpt,
                                    BouncesOpt, DeviceOpt, ForceOpt, MemoryOpt, MethodOpt, PushOpt,
-                                   Scenario, camera_for, light_config)
+                                   Scenario, StorageOpt, camera_for, light_config)
 from framework.core.atomic import check_outputs
 from framework.core.errors import ConfigError
 from framework.core.geometry import SceneGeometry
@@ -36,7 +36,7 @@ def _check_exposure(exposure: float) -> float:
 def render(scene_file: Scenario, out: Annotated[Path, typer.Option("--out", help="PNG to write.")],
            method: MethodOpt = "ar", bins: BinsOpt = 64, amin: AminOpt = "1/64",
            bounces: BouncesOpt = 3, backend: BackendOpt = "reference", device: DeviceOpt = None,
-           push_down: PushOpt = 0,
+           push_down: PushOpt = 0, storage: StorageOpt = "dense",
            raw: Annotated[Optional[Path], typer.Option("--raw", help="Also write linear radiance, "
                                                        "(H, W, 3) float32 .npy.")] = None,
            patches: Annotated[bool, typer.Option("--patches", metavar="",
@@ -53,7 +53,7 @@ def render(scene_file: Scenario, out: Annotated[Path, typer.Option("--out", help
 
     Display: clamp(exposure L, 0, 1)^(1/2.2) as 8-bit sRGB. The camera is the scene's unless
     overridden; --patches draws the compact tree's patch outlines (the paper's Figure 6)."""
-    config = light_config(method, bins, amin, push_down, bounces)
+    config = light_config(method, bins, amin, push_down, bounces, storage)
     _check_exposure(exposure)
     check_outputs({"--out": out, "--raw": raw}, force)
     scene = load_scene_or_scenario(scene_file)

@@ -16,7 +16,7 @@ import typer
 from framework.cli import options
 from framework.cli.options import (DEFAULT_MEMORY_LIMIT_GB, AminOpt, BackendOpt, BinsOpt,
                                    BouncesOpt, DeviceOpt, ForceOpt, MemoryOpt, MethodOpt, PushOpt,
-                                   Scenario, light_config)
+                                   Scenario, StorageOpt, light_config)
 from framework.core.atomic import check_outputs
 from framework.core.config import format_amin
 from framework.core.geometry import SceneGeometry
@@ -61,10 +61,10 @@ def solve(scene_file: Scenario,
           out: Annotated[Path, typer.Option("--out", help="The .npz file to write.")],
           method: MethodOpt = "ar", bins: BinsOpt = 64, amin: AminOpt = "1/64",
           bounces: BouncesOpt = 3, backend: BackendOpt = "reference", device: DeviceOpt = None,
-          push_down: PushOpt = 0, force: ForceOpt = False,
+          push_down: PushOpt = 0, storage: StorageOpt = "dense", force: ForceOpt = False,
           memory_limit_gb: MemoryOpt = DEFAULT_MEMORY_LIMIT_GB) -> None:
     """Create links and K bounces, and write the per-leaf results as a compressed .npz."""
-    config = light_config(method, bins, amin, push_down, bounces)
+    config = light_config(method, bins, amin, push_down, bounces, storage)
     check_outputs({"--out": out}, force)
     scene = load_scene_or_scenario(scene_file)
     check_memory(scene, config, memory_limit_gb, "command line", "--memory-limit-gb")

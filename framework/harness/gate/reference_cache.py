@@ -71,8 +71,9 @@ def code_identity() -> str:
 
 
 def key_of(scene: Scene, config: LinkConfig, bounces: int | None) -> str:
-    """The cache key of one reference result (``bounces`` None: link creation)."""
-    return digest_of({"scene": scene_digest(scene), "config": dataclasses.asdict(config),
+    """The cache key of one reference result (``bounces`` None: link creation); the light
+    storage is no part of it (the reference's results are the dense storage's)."""
+    return digest_of({"scene": scene_digest(scene), "config": dataclasses.asdict(config.dense()),
                       "bounces": bounces, "code": code_identity()})
 
 
@@ -183,11 +184,12 @@ class ReferenceResults:
                          _links_arrays, _links_from)
 
     def light(self, scene: Scene, config: LinkConfig, bounces: int) -> LightField:
-        """The reference's light after ``bounces`` bounces."""
+        """The reference's light after ``bounces`` bounces, in the dense storage."""
         from framework.harness.measure.runs import light_run
 
         def compute() -> LightField:
-            return light_run(create_backend("reference", "cpu"), scene, config, bounces).field
+            return light_run(create_backend("reference", "cpu"), scene, config.dense(),
+                             bounces).field
         return self._get(key_of(scene, config, bounces), compute,
                          lambda f: {name: getattr(f, name) for name in _LIGHT_FIELDS},
                          lambda a: LightField(*(a[name] for name in _LIGHT_FIELDS)))

@@ -11,6 +11,7 @@ bin keeps) are expected rather than excused. The stages are ``flow.pipeline``'s 
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,7 +42,9 @@ class Retraced:
 
 def retrace(geometry: SceneGeometry, sender: np.ndarray, receiver: np.ndarray) -> Retraced:
     """The reference's stages after refinement, on refinement links ``sender -> receiver``
-    ((NL,) int64 global TREE indices each, before push-down)."""
+    ((NL,) int64 global TREE indices each, before push-down), with the dense light storage:
+    a backend's light of either storage is gated against the paper's dense bins."""
+    geometry = dataclasses.replace(geometry, config=geometry.config.dense())
     backend = create_backend("reference", "cpu")
     scene = backend.upload(geometry)
     links = type(backend.initial_links(scene))(sender, receiver)

@@ -73,8 +73,9 @@ def _bounce_bytes(backend: Backend, geometry: SceneGeometry, creation: LinkCreat
 
 def reference_light(scene: Scene, config: LinkConfig, bounces: int) -> LightField:
     """The reference backend's light after ``bounces`` bounces (``harness.gate.reference_cache``:
-    computed once per scene x configuration x bounces)."""
-    return REFERENCE.light(scene, config, bounces)
+    computed once per scene x configuration x bounces), in the dense storage whatever
+    ``config.storage`` is: the light of either storage is gated against the paper's bins."""
+    return REFERENCE.light(scene, config.dense(), bounces)
 
 
 def light_gate(geometry: SceneGeometry, creation: LinkCreation, got: LightField | None,

@@ -8,6 +8,7 @@ to measure. See README "Scenario files" for the format.
       a_min: [1/16, 1/64, 1/256, 1/1024]
       method: [ar, iv]
       push_down: [0]
+      storage: [dense]                      # light storage: dense (default) or sparse
       backend: [all]                        # or names
       device: [all]                         # all, cpu, gpu or device names
     zip: [[bins, a_min]]                    # optional: axes paired element-wise
@@ -28,6 +29,7 @@ from typing import Any, Mapping
 from framework.core.config import (
     MAX_BOUNCES,
     METHODS,
+    STORAGES,
     LinkConfig,
     check_bins,
     format_amin,
@@ -39,7 +41,7 @@ from framework.core.yamlfile import key_text, load_yaml, short
 from framework.flow.pipeline import MODES
 from framework.harness.models.memory import check_limit, check_memory
 
-CONFIG_AXES = ("bins", "a_min", "method", "push_down")
+CONFIG_AXES = ("bins", "a_min", "method", "push_down", "storage")
 MAX_NAME = 200  # characters of a scenario's name
 TARGET_AXES = ("backend", "device")
 AXES = CONFIG_AXES + TARGET_AXES
@@ -94,9 +96,11 @@ class Point:
 
     @property
     def key(self) -> str:
-        """Stable identifier of the configuration, e.g. ``ar-n256-a1_1024-p0``."""
+        """Stable identifier of the configuration, e.g. ``ar-n256-a1_1024-p0`` (``-sparse``
+        after it for the sparse light storage)."""
         c = self.config
-        return f"{c.method}-n{c.bins}-a{format_amin(c.a_min).replace('/', '_')}-p{c.push_down}"
+        key = f"{c.method}-n{c.bins}-a{format_amin(c.a_min).replace('/', '_')}-p{c.push_down}"
+        return key + ("-sparse" if c.storage == "sparse" else "")
 
 
 @dataclass(frozen=True)
@@ -126,10 +130,11 @@ def _check_axis(name: str, values: list, source: str) -> list:
         return [check_bins(v, source, f"{key}[{i}]") for i, v in enumerate(values)]
     if name == "a_min":
         return [parse_amin(v, source, f"{key}[{i}]") for i, v in enumerate(values)]
-    if name == "method":
+    if name in ("method", "storage"):
+        allowed = METHODS if name == "method" else STORAGES
         for i, v in enumerate(values):
-            if v not in METHODS:
-                raise ConfigError(source, f"{key}[{i}]", v, f"one of {list(METHODS)}")
+            if not isinstance(v, str) or v not in allowed:
+                raise ConfigError(source, f"{key}[{i}]", short(v), f"one of {list(allowed)}")
         return values
     if name == "push_down":
         for i, v in enumerate(values):
@@ -311,7 +316,7 @@ def _axes(raw: Any, source: str) -> dict[str, list]:
     for name in ("bins", "a_min", "method"):
         if name not in raw:
             raise ConfigError(source, f"axes.{name}", "missing", "a list of values")
-    defaults = {"push_down": [0], "backend": ["all"], "device": ["all"]}
+    defaults = {"push_down": [0], "storage": ["dense"], "backend": ["all"], "device": ["all"]}
     return {name: _check_axis(name, _as_list(raw.get(name, defaults.get(name)), source,
                                              f"axes.{name}"), source) for name in AXES}
 
