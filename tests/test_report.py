@@ -61,7 +61,7 @@ def test_table1_markdown_puts_the_paper_beside_ours(run_dir):
     assert result.exit_code == 0, result.output
     text = result.output
     assert "## reference on cpu" in text and "- Command: `" in text
-    assert "| 64 | 1/16 | GTX 260 | 528 | 0.52 | 13.0k |" in text
+    assert "| 64 | 1/16 | GTX 260 | 528 | 0.52 | - | 13.0k |" in text
     assert "ours / GTX 260" in text and "Across backends" in text
     assert "AR Mlinks/s" in text and "Missing" not in text
 
@@ -74,6 +74,7 @@ def test_table1_csv_has_our_counts_and_ratios(run_dir, tmp_path):
     ar64 = summary[(summary["bins"] == 64) & (summary["method"] == "ar")].iloc[0]
     rows = table[table["bins"] == 64].set_index("row")
     assert rows.loc["ours", "AR NL"] == ar64["NL"] and rows.loc["GTX 260", "NP"] == 528
+    assert 0 < rows.loc["ours", "AR sparse MB"] == pytest.approx(ar64["light_MB_sparse"], rel=1e-5)
     assert rows.loc["ours / GTX 260", "NP"] == pytest.approx(ar64["NP"] / 528, rel=1e-5)  # 6 digits
     lc = rows.loc["ours", "AR LC"]
     rate = ar64["NL"] / (lc * 1e-3) / 1e6
@@ -221,7 +222,7 @@ def test_pytest_benchmark_json_is_reported(tmp_path):
              "status": "ok"}
     result = _report(_benchmark_json(tmp_path / "bench.json", extra), "--table", "1")
     assert result.exit_code == 0, result.output
-    assert "| 64 | 1/16 | ours | 560 | 0.55 | 13.8k | 50.0 |" in result.output
+    assert "| 64 | 1/16 | ours | 560 | 0.55 | - | 13.8k | 50.0 |" in result.output
     del extra["stage_ms"]
     bad = _report(_benchmark_json(tmp_path / "bad.json", extra))
     assert isinstance(bad.exception, ResultsError) and "lacks ['stage_ms']" in str(bad.exception)

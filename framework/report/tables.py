@@ -97,8 +97,22 @@ def _table1_row(label: str, values: dict[str, dict | None]) -> dict[str, object]
     for method, source in (("AR", ar), ("IV", iv)):
         if method == "IV":
             row["IV NP"] = source.get("NP")
+        row[f"{method} sparse MB"] = source.get("light_MB_sparse")
         row.update({f"{method} {name}": source.get(name) for name in TABLE1_FIELDS})
     return row
+
+
+def _storage_rows(group: pd.DataFrame) -> list[tuple[str, dict[str, dict]]]:
+    """(label, method -> record) of ``group``'s points: ``ours`` for the dense light storage,
+    ``ours, sparse light`` for the sparse one (a run of either or both)."""
+    storage = group["storage"].fillna("dense") if "storage" in group \
+        else pd.Series("dense", index=group.index)
+    rows = []
+    for name, label in (("dense", "ours"), ("sparse", "ours, sparse light")):
+        records = group[storage == name].to_dict(orient="records")
+        if records:
+            rows.append((label, {r["method"]: r for r in records}))
+    return rows
 
 
 def _ratio_row(ours: dict[str, object], paper: dict[str, object]) -> dict[str, object]:
@@ -117,10 +131,9 @@ def _table1_block(per: pd.DataFrame) -> pd.DataFrame:
     for (bins, a_min), group in sorted(per.groupby(["bins", "a_min"]),
                                        key=lambda item: (item[0][0], -item[0][1])):
         label = group["a_min_label"].iloc[0]
-        ours_values = {r["method"]: r for r in group.to_dict(orient="records")}
-        ours = _table1_row("ours", ours_values)
+        rows = [_table1_row(name, values) for name, values in _storage_rows(group)]
+        ours = rows[0]
         papers = {method: _paper_values(int(bins), float(a_min), method) for method in METHODS}
-        rows = [ours]
         if any(papers.values()):
             paper = _table1_row(PAPER, papers)
             rows += [paper, _ratio_row(ours, paper)]
@@ -153,6 +166,8 @@ def table1(m: Measurements) -> Table:
     blocks += across_backends(m).blocks
     notes = ["NP and MB of AR (IV NP apart), NL links, LC link creation ms, IT1-IT3 ms for 1-3 "
              "bounces, all medians of the repetitions; Mlinks/s = NL / LC",
+             "MB: the paper's bins, NP x n x 16 B; AR / IV sparse MB: the light state of the "
+             "sparse storage on the same links (float4 values, int32 keys; `linkbench memory`)",
              f"{PAPER}: the paper's Table 1 ({PAPER_CARD})"]
     return Table("table1", "Table 1: patches, links and timings", blocks, notes)
 

@@ -18,12 +18,13 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
 from framework.core.geometry import SceneGeometry
-from framework.core.outputs import LightField
+from framework.core.outputs import CompactTree, LightField, RecodedLinks
 from framework.core.stages import Backend, Stage, StageGroup
 from framework.core.timing import StageTimer
 from framework.flow.pipeline import LinkCreation, create_links
 from framework.harness.measure import light as measure_light
 from framework.harness.gate.conformance import Comparison, HostLinkCreation, compare_link_creation
+from framework.harness.models.light_memory import light_megabytes
 from framework.harness.measure.repetition import (
     HOST_TIMING,
     LINK_CREATION,
@@ -52,6 +53,8 @@ class PointMeasurement:
             the gate's name); None when unchecked.
         error: why the light half failed (its link-creation rows are kept).
         notes: observations that are not failures (a cold cache that could not be had).
+        light_megabytes: the light state's MiB of the last mode's links, ``dense`` and
+            ``sparse`` (``harness.models.light_memory``), whichever storage ran.
     """
 
     rows: list[Row]
@@ -63,6 +66,7 @@ class PointMeasurement:
     lc_own_bytes: int | None = None
     gates: dict[str, Comparison] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    light_megabytes: dict[str, float] = field(default_factory=dict)
 
 
 def combined(gates: dict[str, Comparison]) -> Comparison | None:
@@ -256,11 +260,22 @@ def measure_point(backend: Backend, geometry: SceneGeometry, measure: Measure,
     peak = _larger(point_peak, backend.peak_memory_bytes())
     gates = _gates(geometry, hosts, lights, per_mode, measure.bounces if not error else 0,
                    reference) if check else {}
-    return PointMeasurement(rows=rows + light_rows,
-                            result=_with_staged_counts(per_mode, measure.modes[-1]),
+    last = measure.modes[-1]
+    light_mb = light_megabytes(*_tree_and_recoded(backend, per_mode[last], hosts.get(last)),
+                               geometry.config)
+    return PointMeasurement(rows=rows + light_rows, light_megabytes=light_mb,
+                            result=_with_staged_counts(per_mode, last),
                             comparison=combined(gates), peak_bytes=peak, error=error,
                             lc_peak_bytes=memory.peak, lc_own_bytes=memory.own, gates=gates,
                             notes=[cache.note] if cache.note else [])
+
+
+def _tree_and_recoded(backend: Backend, result: LinkCreation,
+                      host: HostLinkCreation | None) -> tuple[CompactTree, RecodedLinks]:
+    """The host tree and recoded links of ``result`` (``host``'s where it was read back)."""
+    if host is not None:
+        return host.tree, host.recoded
+    return backend.tree_to_host(result.tree), backend.recoded_to_host(result.recoded)
 
 
 def _with_staged_counts(per_mode: dict[str, LinkCreation], last: str) -> LinkCreation:

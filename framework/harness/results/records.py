@@ -16,10 +16,11 @@ from framework.core.errors import ResultsError
 from framework.core.safe_read import load_json
 from framework.harness.results.schema import MANIFEST, MEASURE, STATE, check, check_point_values
 
-SCHEMA_VERSION = 6  # 2: bytes, light, IT, probe; 3: LC peak, queue lengths; 4: gates, cache,
+SCHEMA_VERSION = 7  # 2: bytes, light, IT, probe; 3: LC peak, queue lengths; 4: gates, cache,
 # state; 5: the host (or pool) that measured each point (a run over several hosts), the host
-# of a pool that ran it; 6: link creation's own memory, the LC peak over the timed runs only
-READABLE_SCHEMAS = (2, 3, 4, 5, 6)  # older runs are read (reports, compare); only the current is resumed
+# of a pool that ran it; 6: link creation's own memory, the LC peak over the timed runs only;
+# 7: the light storage and the light state's MiB in the dense and the sparse storage
+READABLE_SCHEMAS = (2, 3, 4, 5, 6, 7)  # older runs are read (reports, compare); only the current is resumed
 STATUSES = ("ok", "unchecked", "mismatch", "error")
 
 _TEXT, _INT, _NUMBER, _FLAG = (str,), (int,), (int, float), (bool,)
@@ -43,14 +44,16 @@ SUMMARY_TYPES: dict[str, tuple[tuple[type, ...], bool]] = {
     "lc_peak_bytes": (_INT, True), "tree_size": (_INT, True), "queue_lengths": (_TEXT, True),
     "mismatched_links": (_INT, True), "notes": (_TEXT, True), "gates": (_TEXT, True),
     "cache": (_TEXT, True), "throttled": (_FLAG, True), "host": (_TEXT, True),
-    "ran_on": (_TEXT, True), "lc_own_bytes": (_INT, True),
+    "ran_on": (_TEXT, True), "lc_own_bytes": (_INT, True), "storage": (_TEXT, True),
+    "light_MB_dense": (_NUMBER, True), "light_MB_sparse": (_NUMBER, True),
 }
 ROW_COLUMNS = tuple(ROW_TYPES)
 SUMMARY_COLUMNS = tuple(SUMMARY_TYPES)
 # Columns a file of an older schema may lack (read as missing values).
 ADDED_SUMMARY_COLUMNS = {3: ("lc_peak_bytes", "tree_size", "queue_lengths"),
                          4: ("gates", "cache", "throttled"), 5: ("host", "ran_on"),
-                         6: ("lc_own_bytes",)}
+                         6: ("lc_own_bytes",),
+                         7: ("storage", "light_MB_dense", "light_MB_sparse")}
 ADDED_ROW_COLUMNS = {4: ("cache",), 5: ("host",)}
 
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-from framework.core.config import MAX_BINS
+from framework.core.config import MAX_BINS, STORAGES
 from framework.core.errors import ResultsError
 
 TEXT, INT, NUMBER, FLAG = (str,), (int,), (int, float), (bool,)
@@ -187,10 +187,13 @@ def check_point_values(path: str | Path, summary: Mapping[str, Any],
     """
     check_config(path, "summary", summary)
     check_counts(path, "summary", summary, SUMMARY_COUNTS)
-    mb = summary.get("MB")
-    if mb is not None and not (isinstance(mb, float) and math.isnan(mb)) \
-            and (not _finite(mb) or mb < 0):
-        raise _bad(path, "summary.MB", mb, "a finite size >= 0 (MB)")
+    for column in ("MB", "light_MB_dense", "light_MB_sparse"):
+        mb = summary.get(column)
+        if mb is not None and not (isinstance(mb, float) and math.isnan(mb)) \
+                and (not _finite(mb) or mb < 0):
+            raise _bad(path, f"summary.{column}", mb, "a finite size >= 0 (MB)")
+    if summary.get("storage") not in (None, *STORAGES):
+        raise _bad(path, "summary.storage", summary.get("storage"), f"one of {list(STORAGES)}")
     check_times(path, "rows", rows)
 
 

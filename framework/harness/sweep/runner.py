@@ -190,16 +190,18 @@ def _summary(job: Job, run_id: str, scenario: Scenario, status: str, counts: Any
              lc_peak: int | None = None, lc_own: int | None = None,
              tree_size: int | None = None,
              queue_lengths: tuple[int, ...] = (), gates: str = "",
-             throttled: bool | None = None) -> dict[str, Any]:
+             throttled: bool | None = None, light_mb: dict | None = None) -> dict[str, Any]:
     """One point's summary row (``framework.harness.results.directory.SUMMARY_COLUMNS``); ``queue_lengths`` is
     written as ``;``-separated integers (empty where the run did not see them), ``gates`` as
-    ``<gate>=ok|mismatch`` per gate, ``;``-separated (empty where unchecked)."""
+    ``<gate>=ok|mismatch`` per gate, ``;``-separated (empty where unchecked); ``light_mb`` the
+    light state's MiB in each storage (``PointMeasurement.light_megabytes``)."""
     c = job.point.config
     return {"run_id": run_id, "point": job.point.key, "scenario": scenario.name, "bins": c.bins,
             "a_min": c.a_min, "a_min_label": format_amin(c.a_min), "method": c.method,
-            "push_down": c.push_down, "backend": job.target.backend,
+            "push_down": c.push_down, "storage": c.storage, "backend": job.target.backend,
             "device": job.target.device.name, "device_kind": job.target.device.kind,
-            "status": status, "NP": getattr(counts, "num_patches", None),
+            "light_MB_dense": (light_mb or {}).get("dense"),
+            "light_MB_sparse": (light_mb or {}).get("sparse"), "status": status, "NP": getattr(counts, "num_patches", None),
             "NL": getattr(counts, "num_links", None),
             "NL_before_reduction": getattr(counts, "num_links_before_reduction", None),
             "MB": getattr(counts, "megabytes", None), "rounds": getattr(counts, "rounds", None),
@@ -261,7 +263,9 @@ class Sweep:
         """Measures one job (on this process's device), with the device state before and
         after it; an exception of the measurement is an ``error`` record."""
         geometry = SceneGeometry.build(self.scenario.scene, job.point.config)
-        check = self.scenario.measure.check and job.target.backend != "reference"
+        # The reference is the definition, except its sparse light: gated against its dense.
+        check = self.scenario.measure.check and (job.target.backend != "reference"
+                                                 or job.point.config.storage != "dense")
         before = device_state.sample(job.target.device)
         try:
             backend = self.backend(job.target)
@@ -279,7 +283,8 @@ class Sweep:
                            queue_lengths=m.result.counts.queue_lengths,
                            gates=";".join(f"{name}={'ok' if gate.ok else 'mismatch'}"
                                           for name, gate in m.gates.items()),
-                           throttled=device_state.throttled(state["before"], state["after"]))
+                           throttled=device_state.throttled(state["before"], state["after"]),
+                           light_mb=m.light_megabytes)
         base = {k: summary[k] for k in ("run_id", "point", "scenario", "bins", "a_min",
                                          "a_min_label", "method", "push_down", "backend",
                                          "device", "device_kind", "host")}
