@@ -228,7 +228,8 @@ def planned_keys(manifest: dict[str, Any], source: str) -> list[str]:
         combos = expand_axes(raw, source)
     except ConfigError as error:
         raise ResultsError(f"{source}: scenario.raw: {error}") from None
-    configs = {LinkConfig(c["bins"], c["a_min"], c["method"], c["push_down"]) for c in combos}
+    configs = {LinkConfig(c["bins"], c["a_min"], c["method"], c["push_down"], c["storage"])
+               for c in combos}
     return sorted({Point(config, "all", "all").key for config in configs})
 
 
