@@ -15,17 +15,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from backends.reference.light import (
-    diffuse,
-    patch_faces,
-    pull_mean,
-    push_added,
-    push_nearest,
-)
+from backends.reference.light import diffuse, patch_faces, pull_mean, push_added
 from backends.reference.recode import recoded_to_host
 from backends.reference.scene import Recoded, ReferenceScene, Tree
 from backends.reference.tree import tree_to_host
-from framework.toolkit import RADIANCE, LightField, SparseLayout, sparse_layout
+from framework.toolkit import RADIANCE, LightField, SparseLayout, dense_incident, sparse_layout
 
 
 @dataclass(frozen=True)
@@ -141,25 +135,14 @@ def pull(scene: ReferenceScene, tree: Tree, state: SparseLightState) -> SparseLi
     return replace(state, exitant=exitant, antiradiance=previous)
 
 
-def _dense_incident(state: SparseLightState) -> np.ndarray:
-    """(NP, n/2, 3) the dense form's Lin after the last bounce, rebuilt on the host (AR: G
-    pushed and pulled; IV: the links' values pushed with the consistency rule); zero before
-    the first gather."""
-    num, half, links = state.exitant.shape[0], state.half, state.links
-    if state.layout is None:
-        return np.zeros((num, half, 3))
-    incident = np.zeros((num * half, 3))
-    if state.gathered is not None:
-        incident[state.layout.received] = state.gathered
-        return pull_mean(state.tree, push_added(state.tree, incident.reshape(num, half, 3)))
-    dmin = np.full(num * half, np.inf)
-    incident[links.dst] = links.weight[:, None] * state.gathered_from[links.src // half]
-    dmin[links.dst] = links.dist
-    return push_nearest(state.tree, incident.reshape(num, half, 3), dmin.reshape(num, half))[0]
-
-
 def light_to_host(state: SparseLightState, direct: np.ndarray) -> LightField:
     """Lout and Lin in the dense shape (NP, n/2, 3) and E_direct (NP, 3), float64."""
-    return LightField(incident=_dense_incident(state),
+    if state.layout is None:
+        incident = np.zeros((state.exitant.shape[0], state.half, 3))
+    else:
+        incident = dense_incident(tree_to_host(state.tree), state.layout,
+                                  recoded_to_host(state.links), state.gathered,
+                                  state.gathered_from)
+    return LightField(incident=incident,
                       exitant=np.repeat(state.exitant[:, None, :], state.half, axis=1),
                       direct=np.array(direct, dtype=np.float64, copy=True))

@@ -139,3 +139,44 @@ def sparse_layout(tree: CompactTree, recoded: RecodedLinks, half: int, method: s
     if method == "iv":
         return _iv_layout(tree, recoded, half)
     return _ar_layout(tree, recoded, half)
+
+
+def _levels_down(tree: CompactTree) -> list[np.ndarray]:
+    """Compact indices of the inner patches, one (M_l,) int64 array per level, roots first."""
+    inner = np.flatnonzero(tree.first_child >= 0)
+    return [inner[tree.level[inner] == level] for level in range(int(tree.level.max(initial=0)))]
+
+
+def dense_incident(tree: CompactTree, layout: SparseLayout, recoded: RecodedLinks,
+                   gathered: np.ndarray | None, gathered_from: np.ndarray | None) -> np.ndarray:
+    """The dense form's Lin after a bounce, rebuilt on the host from a sparse light (for
+    inspection: ``light_to_host``), (NP, n/2, 3) float64.
+
+    Args:
+        gathered: AR: (R, 3) G at ``layout.received`` (pushed and pulled here, as the dense
+            push and pull would); None for IV.
+        gathered_from: IV: (NP, 3) the Lout the gather read (the links' values are pushed
+            with the consistency rule); None for AR.
+    """
+    num, half = tree.num_patches, layout.half
+    incident = np.zeros((num * half, 3))
+    dmin = np.full(num * half, np.inf)
+    if gathered is not None:
+        incident[layout.received] = gathered
+    else:
+        incident[recoded.dst] = recoded.weight[:, None] * gathered_from[recoded.src // half]
+        dmin[recoded.dst] = recoded.dist
+    incident, dmin = incident.reshape(num, half, 3), dmin.reshape(num, half)
+    levels = _levels_down(tree)
+    for parents in levels:
+        kids = tree.first_child[parents][:, None] + np.arange(4)[None, :]
+        take = dmin[parents][:, None] < dmin[kids]
+        if gathered is not None:
+            incident[kids] += incident[parents][:, None]
+            continue
+        incident[kids] = np.where(take[..., None], incident[parents][:, None], incident[kids])
+        dmin[kids] = np.where(take, dmin[parents][:, None], dmin[kids])
+    for parents in reversed(levels if gathered is not None else []):
+        kids = tree.first_child[parents][:, None] + np.arange(4)[None, :]
+        incident[parents] = incident[kids].mean(axis=1)
+    return incident
