@@ -11,8 +11,8 @@ from typing import Any
 import warp as wp
 
 from backends.warp import device as warp_device
-from backends.warp import (device_graphs, fast, light, recode, reduce, refine, render, scene,
-                           scene_pose, scene_upload, tree)
+from backends.warp import (device_graphs, fast, light, light_storage, recode, reduce, refine,
+                           render, scene, scene_pose, scene_upload, tree)
 from backends.warp.scene import WarpScene
 from framework.toolkit import (Backend, Capabilities, Clock, FrameGraphs, HostClock, PerRest,
                                SceneGeometry, StageGroup,
@@ -27,8 +27,9 @@ from framework.toolkit import (Backend, Capabilities, Clock, FrameGraphs, HostCl
                  "tree_to_host")
 @delegate_stages(recode, "bin_search", "recode_links", "recoded_to_host")
 @delegate_stages(reduce, "write_minimum", "mark_longer_links", "compact_links")
-@delegate_stages(light, "direct_light", "init_light", context=lambda self: (self._light_states,))
-@delegate_stages(light, "gather", "push", "local", "pull", "light_to_host")
+@delegate_stages(light, "direct_light", context=lambda self: (self._light_states,))
+@delegate_stages(light_storage, "init_light", context=lambda self: (self._light_states,))
+@delegate_stages(light_storage, "gather", "push", "local", "pull", "light_to_host")
 @delegate_stages(render, "render", "render_display", "issue_display",
                  context=lambda self: (self._canvases,))
 @delegate_stages(warp_device, "kernel_times", context=lambda self: (self._device,))
@@ -45,7 +46,7 @@ class WarpBackend(Backend):
     capabilities = Capabilities(float64=False, atomics=True,
                                 fused=frozenset({StageGroup.LINK_REFINEMENT,
                                                  StageGroup.LINK_CREATION, StageGroup.BOUNCE}),
-                                device_posing=True)
+                                device_posing=True, storages=frozenset({"dense", "sparse"}))
     light_bin_bytes = 12  # wp.vec3
 
     # Backend's device hooks, from the device module: what is present, what is not, and whether

@@ -28,7 +28,8 @@ import warp as wp
 from backends.warp.fast_creation import WarpLinkCreation
 from backends.warp.fast_plan import WarpRefinement, gather_form, round_form
 from backends.warp.device_graphs import Graphs
-from backends.warp.light import WarpLight, gather, local, pull, push
+from backends.warp.light import WarpLight
+from backends.warp.light_storage import gather, is_sparse, local, pull, push
 from backends.warp.scene import WarpRecoded, WarpScene, WarpTree
 from framework.toolkit import (Backend, PlannedLinkCreation, PlannedRefinement, StageGroup,
                                link_creation_build, refinement_build,
@@ -77,6 +78,8 @@ class FusedBounce:
 
     def __call__(self, scene: WarpScene, tree: WarpTree, recoded: WarpRecoded,
                  state: WarpLight) -> WarpLight:
+        if is_sparse(state):  # sized by the host's counts: run, never captured
+            return self._bounce(scene, tree, recoded, state)
         if wp.get_device(scene.device).is_cuda:
             recoded = self.sized_by_capacity(recoded)
         self.graphs.run(scene.device, graph_key(scene, tree, recoded, state),

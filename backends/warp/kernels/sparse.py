@@ -1,0 +1,104 @@
+"""Kernels of the sparse light storage (docs/spec-choices.md, "Sparse light storage"), one
+thread per link, received bin, relay triple or patch. Lout and the irradiance are one vec3 a
+patch; AR's G and Lin_prev one vec3 a received or sender bin. Slots and indices are int32;
+``LOSER`` marks an IV link that never carries light (``framework.flow.sparse_layout``).
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+from backends.warp.patch import RADIANCE
+
+LOSER = wp.constant(-2)
+
+
+@wp.kernel
+def gather_ar_sparse_kernel(src: wp.array(dtype=wp.int32), kind: wp.array(dtype=wp.int32),
+                            weight: wp.array(dtype=wp.float32),
+                            link_received: wp.array(dtype=wp.int32),
+                            link_sender: wp.array(dtype=wp.int32), half: wp.int32,
+                            exitant: wp.array(dtype=wp.vec3),
+                            antiradiance: wp.array(dtype=wp.vec3),
+                            gathered: wp.array(dtype=wp.vec3)):
+    """Per link: ``G[slot] += w Lout[src patch]`` (RADIANCE) or ``-= w Lin_prev[sender slot]``."""
+    tid = wp.tid()
+    value = wp.vec3()
+    if kind[tid] == RADIANCE:
+        value = exitant[src[tid] / half]
+    else:
+        value = -antiradiance[link_sender[tid]]
+    wp.atomic_add(gathered, link_received[tid], weight[tid] * value)
+
+
+@wp.kernel
+def received_irradiance_kernel(received: wp.array(dtype=wp.int32),
+                               gathered: wp.array(dtype=wp.vec3),
+                               cosine_weight: wp.array(dtype=wp.float32), half: wp.int32,
+                               irradiance: wp.array(dtype=wp.vec3)):
+    """Per received bin: ``e[patch] += C_b G[slot]``."""
+    tid = wp.tid()
+    key = received[tid]
+    wp.atomic_add(irradiance, key / half, cosine_weight[key % half] * gathered[tid])
+
+
+@wp.kernel
+def gather_iv_sparse_kernel(src: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.int32),
+                            weight: wp.array(dtype=wp.float32),
+                            replaced: wp.array(dtype=wp.int32),
+                            cosine_weight: wp.array(dtype=wp.float32), half: wp.int32,
+                            exitant: wp.array(dtype=wp.vec3),
+                            irradiance: wp.array(dtype=wp.vec3)):
+    """Per winning link k: ``d[receiver patch] += C_b (w_k Lout[src_k] - w_r Lout[src_r])``,
+    r the link it replaces (none: 0)."""
+    tid = wp.tid()
+    before = replaced[tid]
+    if before == LOSER:
+        return
+    value = weight[tid] * exitant[src[tid] / half]
+    if before >= 0:
+        value = value - weight[before] * exitant[src[before] / half]
+    wp.atomic_add(irradiance, dst[tid] / half, cosine_weight[dst[tid] % half] * value)
+
+
+@wp.kernel
+def push_sparse_kernel(parents: wp.array(dtype=wp.int32), first_child: wp.array(dtype=wp.int32),
+                       irradiance: wp.array(dtype=wp.vec3)):
+    """Per inner patch of one level: its irradiance added to its 4 children's."""
+    p = parents[wp.tid()]
+    for q in range(4):
+        irradiance[first_child[p] + q] = irradiance[first_child[p] + q] + irradiance[p]
+
+
+@wp.kernel
+def pull_sparse_kernel(parents: wp.array(dtype=wp.int32), first_child: wp.array(dtype=wp.int32),
+                       exitant: wp.array(dtype=wp.vec3)):
+    """Per inner patch of one level: Lout = the mean of its 4 children's."""
+    p = parents[wp.tid()]
+    c = first_child[p]
+    exitant[p] = 0.25 * (exitant[c] + exitant[c + 1] + exitant[c + 2] + exitant[c + 3])
+
+
+@wp.kernel
+def relay_kernel(relay_received: wp.array(dtype=wp.int32),
+                 relay_sender: wp.array(dtype=wp.int32), relay_factor: wp.array(dtype=wp.float32),
+                 gathered: wp.array(dtype=wp.vec3), antiradiance: wp.array(dtype=wp.vec3)):
+    """Per relay triple: ``Lin_prev[sender slot] += factor G[received slot]``."""
+    tid = wp.tid()
+    value = relay_factor[tid] * gathered[relay_received[tid]]
+    wp.atomic_add(antiradiance, relay_sender[tid], value)
+
+
+@wp.kernel
+def leaf_sparse_kernel(face: wp.array(dtype=wp.int32), first_child: wp.array(dtype=wp.int32),
+                       albedo: wp.array(dtype=wp.vec3), emission: wp.array(dtype=wp.vec3),
+                       direct: wp.array(dtype=wp.vec3), irradiance: wp.array(dtype=wp.vec3),
+                       exitant: wp.array(dtype=wp.vec3)):
+    """Per compact leaf: ``Lout = Le + rho (E_direct + E) / pi``."""
+    p = wp.tid()
+    if first_child[p] >= 0:
+        return
+    f = face[p]
+    exitant[p] = emission[f] + wp.cw_mul(albedo[f], direct[p] + irradiance[p]) / 3.14159265358979

@@ -1,0 +1,187 @@
+"""Light transport on Warp in the sparse light storage (docs/spec-choices.md, "Sparse light
+storage"): the stages of ``backends.warp.light`` with Lout and the irradiance one vec3 a patch,
+and AR's G and Lin_prev only at the received and sender bins.
+
+The layout of a link set (``framework.toolkit.sparse_layout``) and the tree's inner patches by
+level are resolved on the host, from host copies of the tree and links, once per link set (the
+first gather on it) and uploaded; the launches are sized by the host's counts, so this path
+reads the device at ``init_light`` and at a link set's first gather, and the fused bounce runs
+its four steps without a graph capture.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from backends.warp.kernels import sparse as ks
+from backends.warp.recode import recoded_to_host
+from backends.warp.scene import WarpRecoded, WarpScene, WarpTree
+from backends.warp.tree import tree_to_host
+from framework.toolkit import CompactTree, LightField, dense_incident, sparse_layout
+
+
+@dataclass
+class WarpSparseLayout:
+    """A link set's layout on the device (int32 slots and indices, float32 factors) and its
+    host form (``SparseLayout``), for ``light_to_host``."""
+
+    host: object
+    arrays: dict[str, wp.array]
+
+
+@dataclass
+class WarpSparseLight:
+    """The sparse light of NP compact patches, on the device.
+
+    Attributes:
+        half: n/2; tree: the host compact tree; face, first_child: (NP,) int32 the face and
+            the first child (-1: a leaf) of every patch.
+        levels: per level, roots first, (M_l,) int32 the inner patches.
+        exitant, irradiance: (NP,) vec3 Lout and e / d / E (``backends.reference.light_sparse``).
+        direct: (C,) vec3 E_direct, the first NP entries valid.
+        gathered, antiradiance: AR (R,) and (S,) vec3 G and Lin_prev; None for IV or before
+            the first gather.
+        layout: the last gather's link set's layout; links: those links.
+        gathered_from: (NP,) vec3 the Lout the last IV gather read, for ``light_to_host``.
+    """
+
+    half: int
+    tree: CompactTree
+    face: wp.array
+    first_child: wp.array
+    levels: list[wp.array]
+    exitant: wp.array
+    irradiance: wp.array
+    direct: wp.array
+    gathered: wp.array | None = None
+    antiradiance: wp.array | None = None
+    layout: WarpSparseLayout | None = None
+    links: WarpRecoded | None = None
+    gathered_from: wp.array | None = None
+
+    def graph_key(self) -> tuple:
+        """The state's identity: its arrays are its own (the fused bounce runs it directly)."""
+        return ("sparse", id(self), id(self.layout))
+
+
+def _int32(values: np.ndarray, device: str) -> wp.array:
+    return wp.array(np.ascontiguousarray(values, dtype=np.int32), dtype=wp.int32, device=device)
+
+
+def _pull(scene: WarpScene, state: WarpSparseLight) -> None:
+    for parents in reversed(state.levels):
+        wp.launch(ks.pull_sparse_kernel, dim=parents.shape[0], device=scene.device,
+                  inputs=[parents, state.first_child, state.exitant])
+
+
+def _leaves(scene: WarpScene, state: WarpSparseLight, irradiance: wp.array) -> None:
+    wp.launch(ks.leaf_sparse_kernel, dim=state.tree.num_patches, device=scene.device,
+              inputs=[state.face, state.first_child, scene.albedo, scene.emission,
+                      state.direct, irradiance, state.exitant])
+
+
+def init_light(scene: WarpScene, tree: WarpTree, direct: wp.array) -> WarpSparseLight:
+    """Lout at leaves from emission and E_direct, pulled to the parents; no irradiance yet."""
+    host = tree_to_host(tree)
+    device, num = scene.device, host.num_patches
+    offset = scene.geometry.tree.offset
+    face = np.searchsorted(offset, host.key, side="right") - 1
+    inner = np.flatnonzero(host.first_child >= 0)
+    levels = [_int32(inner[host.level[inner] == level], device)
+              for level in range(int(host.level.max(initial=0)))]
+    state = WarpSparseLight(half=scene.data.half, tree=host, face=_int32(face, device),
+                            first_child=_int32(host.first_child, device),
+                            levels=[lv for lv in levels if lv.shape[0]],
+                            exitant=wp.zeros(num, dtype=wp.vec3, device=device),
+                            irradiance=wp.zeros(num, dtype=wp.vec3, device=device),
+                            direct=direct)
+    _leaves(scene, state, wp.zeros(num, dtype=wp.vec3, device=device))
+    _pull(scene, state)
+    return state
+
+
+def _upload_layout(scene: WarpScene, recoded: WarpRecoded, state: WarpSparseLight) -> None:
+    config = scene.geometry.config
+    host = sparse_layout(state.tree, recoded_to_host(recoded), state.half, config.method)
+    names = ("received", "link_received", "link_sender", "relay_received", "relay_sender",
+             "replaced")
+    arrays = {name: _int32(getattr(host, name), scene.device) for name in names}
+    arrays["relay_factor"] = wp.array(host.relay_factor.astype(np.float32), dtype=wp.float32,
+                                      device=scene.device)
+    state.layout, state.links = WarpSparseLayout(host, arrays), recoded
+    if config.method == "iv":
+        state.gathered_from = wp.zeros_like(state.exitant)
+    else:
+        state.antiradiance = wp.zeros(host.senders.size, dtype=wp.vec3, device=scene.device)
+        state.gathered = wp.zeros(host.received.size, dtype=wp.vec3, device=scene.device)
+
+
+def gather(scene: WarpScene, recoded: WarpRecoded, state: WarpSparseLight) -> WarpSparseLight:
+    """Each patch's own share of the transported irradiance; AR also G at the received bins."""
+    if state.layout is None or state.links is not recoded:
+        _upload_layout(scene, recoded, state)
+    a, device, half = state.layout.arrays, scene.device, state.half
+    links = state.layout.host.link_received.size if scene.geometry.config.method == "ar" \
+        else state.layout.host.replaced.size
+    state.irradiance.zero_()
+    if scene.geometry.config.method == "iv":
+        wp.copy(state.gathered_from, state.exitant)
+        wp.launch(ks.gather_iv_sparse_kernel, dim=links, device=device,
+                  inputs=[recoded.src, recoded.dst, recoded.weight, a["replaced"],
+                          scene.data.cosine_weight, half, state.exitant, state.irradiance])
+        return state
+    state.gathered.zero_()
+    wp.launch(ks.gather_ar_sparse_kernel, dim=links, device=device,
+              inputs=[recoded.src, recoded.kind, recoded.weight, a["link_received"],
+                      a["link_sender"], half, state.exitant, state.antiradiance, state.gathered])
+    wp.launch(ks.received_irradiance_kernel, dim=state.gathered.shape[0], device=device,
+              inputs=[a["received"], state.gathered, scene.data.cosine_weight, half,
+                      state.irradiance])
+    return state
+
+
+def push(scene: WarpScene, tree: WarpTree, state: WarpSparseLight) -> WarpSparseLight:
+    """The irradiance summed from the roots down, one launch per level."""
+    for parents in state.levels:
+        wp.launch(ks.push_sparse_kernel, dim=parents.shape[0], device=scene.device,
+                  inputs=[parents, state.first_child, state.irradiance])
+    return state
+
+
+def local(scene: WarpScene, tree: WarpTree, state: WarpSparseLight,
+          direct: wp.array) -> WarpSparseLight:
+    """At the leaves ``Lout = Le + rho (E_direct + E) / pi``."""
+    _leaves(scene, state, state.irradiance)
+    return state
+
+
+def pull(scene: WarpScene, tree: WarpTree, state: WarpSparseLight) -> WarpSparseLight:
+    """Lout of a parent is the mean of its children's; AR relays G into Lin_prev."""
+    _pull(scene, state)
+    if state.gathered is not None:
+        a = state.layout.arrays
+        state.antiradiance.zero_()
+        wp.launch(ks.relay_kernel, dim=a["relay_factor"].shape[0], device=scene.device,
+                  inputs=[a["relay_received"], a["relay_sender"], a["relay_factor"],
+                          state.gathered, state.antiradiance])
+    return state
+
+
+def light_to_host(state: WarpSparseLight, direct: wp.array) -> LightField:
+    """Lout and Lin in the dense shape (NP, n/2, 3) and E_direct (NP, 3), widened to float64
+    (Lin rebuilt on the host: ``framework.toolkit.dense_incident``)."""
+    num = state.tree.num_patches
+    exitant = state.exitant.numpy().astype(np.float64)
+    if state.layout is None:
+        incident = np.zeros((num, state.half, 3))
+    else:
+        gathered = None if state.gathered is None else state.gathered.numpy().astype(np.float64)
+        source = None if state.gathered_from is None \
+            else state.gathered_from.numpy().astype(np.float64)
+        incident = dense_incident(state.tree, state.layout.host, recoded_to_host(state.links),
+                                  gathered, source)
+    return LightField(incident=incident, exitant=np.repeat(exitant[:, None], state.half, axis=1),
+                      direct=direct.numpy()[:num].astype(np.float64).reshape(-1, 3))
