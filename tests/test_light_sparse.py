@@ -6,10 +6,12 @@ that does not keep it."""
 from __future__ import annotations
 
 import dataclasses
+import textwrap
 
 import numpy as np
 import pytest
 
+from backends.reference import light_sparse
 from backends.reference.backend import ReferenceBackend
 from framework.core.config import LinkConfig
 from framework.core.errors import ConfigError, StorageUnsupportedError
@@ -17,10 +19,14 @@ from framework.core.outputs import CompactTree, RecodedLinks
 from framework.core.randomscene import random_scene
 from framework.core.registry import create_backend
 from framework.flow.sparse_layout import LOSER, NONE, sparse_layout
+from framework.harness.gate import reference_cache
 from framework.harness.gate.conformance import Comparison, compare_light
 from framework.harness.measure.runs import light_run
+from framework.harness.results.directory import RunDirectory
+from framework.harness.sweep.runner import Sweep, sweep_jobs
+from framework.harness.sweep.scenario import load_scenario
 from framework.toolkit import Capabilities
-from tests.conftest import cornell_box
+from tests.conftest import CORNELL_BOX, cornell_box
 
 BOUNCES = 3
 CASES = [("box", LinkConfig(64, 1 / 16, "ar")), ("box", LinkConfig(64, 1 / 16, "iv")),
@@ -98,3 +104,56 @@ def test_a_backend_without_the_sparse_storage_refuses_it():
 def test_an_unknown_storage_is_a_config_error():
     with pytest.raises(ConfigError, match="storage"):
         LinkConfig(16, 1 / 4, "ar", storage="packed")
+
+
+BACKEND_CASES = [("box", LinkConfig(64, 1 / 16, "ar")), ("box", LinkConfig(64, 1 / 16, "iv")),
+                 ("2", LinkConfig(16, 1 / 64, "iv", push_down=2))]
+
+
+@pytest.mark.parametrize("scene_key, config", BACKEND_CASES)
+def test_a_backend_keeps_the_sparse_light_or_refuses_it(other_backend_device, scene_key,
+                                                        config):
+    """Where a backend declares the sparse storage its light (staged and, where it has one, the
+    fused bounce) is the reference's dense light within the light gate's tolerance; where it
+    does not, asking for it is an error naming the backend."""
+    backend = create_backend(*other_backend_device)
+    sparse = dataclasses.replace(config, storage="sparse")
+    if "sparse" not in backend.capabilities.storages:
+        with pytest.raises(StorageUnsupportedError, match=repr(backend.name)):
+            light_run(backend, _scene(scene_key), sparse, 1)
+        return
+    want = light_run(create_backend("reference", "cpu"), _scene(scene_key), config,
+                     BOUNCES).field
+    for mode in ("staged", "fast") if backend.capabilities.fused else ("staged",):
+        got = light_run(backend, _scene(scene_key), sparse, BOUNCES, mode).field
+        result = compare_light(got, want, Comparison())
+        assert result.ok, (mode, str(result))
+
+
+def test_the_sweep_gates_the_reference_sparse_light_against_the_dense(tmp_path, monkeypatch):
+    """The reference's sparse points are gated (its dense ones are the definition), and a
+    sparse light 1 % too bright is a mismatch."""
+    monkeypatch.setenv(reference_cache.CACHE_VARIABLE, str(tmp_path / "cache"))
+    path = tmp_path / "s.yaml"
+    path.write_text(textwrap.dedent(f"""\
+        name: s
+        scene: {CORNELL_BOX}
+        axes: {{bins: [16], a_min: [1/4], method: [ar], storage: [dense, sparse],
+                backend: [reference], device: [cpu]}}
+        measure: {{modes: [staged], warmup: 0, repeats: 1, bounces: 2}}
+        """))
+    scenario = load_scenario(path)
+    run_dir = RunDirectory(tmp_path / "run")
+    run_dir.create({"run_id": "r"})
+    sweep = Sweep(scenario, run_dir, "r")
+    jobs = {job.point.config.storage: job for job in sweep_jobs(scenario)}
+    dense, sparse = sweep.run_job(jobs["dense"]), sweep.run_job(jobs["sparse"])
+    assert (dense["storage"], dense["gates"], dense["status"]) == ("dense", "", "ok")
+    assert (sparse["storage"], sparse["gates"]) == ("sparse", "first=ok;staged=ok")
+    assert sparse["point"] == dense["point"] + "-sparse"
+    assert 0 < sparse["light_MB_sparse"] < sparse["light_MB_dense"] == dense["light_MB_dense"]
+    local = light_sparse.local
+    monkeypatch.setattr(light_sparse, "local", lambda *args: dataclasses.replace(
+        local(*args), exitant=local(*args).exitant * 1.01))
+    wrong = sweep.measure_job(jobs["sparse"]).summary
+    assert wrong["status"] == "mismatch" and "light.exitant" in wrong["notes"]
