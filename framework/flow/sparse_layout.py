@@ -88,10 +88,17 @@ def _relay(tree: CompactTree, half: int, received: np.ndarray, senders: np.ndarr
     return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
 
 
+def _bins_used(keys: np.ndarray, num_bins: int) -> np.ndarray:
+    """The sorted distinct bin keys of ``keys`` ((M,) int64 in [0, num_bins)), (K,) int64 (a
+    count per bin: faster than a sort for the links of a tree)."""
+    return np.flatnonzero(np.bincount(keys, minlength=num_bins)).astype(np.int64)
+
+
 def _ar_layout(tree: CompactTree, recoded: RecodedLinks, half: int) -> SparseLayout:
     dst, src = recoded.dst.astype(np.int64), recoded.src.astype(np.int64)
     anti = recoded.kind == ANTIRADIANCE
-    received, senders = np.unique(dst), np.unique(src[anti])
+    bins = tree.num_patches * half
+    received, senders = _bins_used(dst, bins), _bins_used(src[anti], bins)
     link_sender = np.where(anti, find_keys(senders, src), -1)
     empty = np.zeros(0, np.int64)
     return SparseLayout(half, received, find_keys(received, dst), senders, link_sender,
@@ -113,9 +120,10 @@ def _nearest_above(tree: CompactTree, dst: np.ndarray, half: int) -> np.ndarray:
 
 def _iv_layout(tree: CompactTree, recoded: RecodedLinks, half: int) -> SparseLayout:
     dst = recoded.dst.astype(np.int64)
-    if np.unique(dst).size != dst.size:
-        raise ValueError(f"IV sparse light: {dst.size - np.unique(dst).size} receiver bins hold "
-                         "more than one link; expected the reduced links (one a bin)")
+    shared = int(np.count_nonzero(np.bincount(dst, minlength=tree.num_patches * half) > 1))
+    if shared:
+        raise ValueError(f"IV sparse light: {shared} receiver bins hold more than one link; "
+                         "expected the reduced links (one a bin)")
     above = _nearest_above(tree, dst, half)
     holder = np.full(dst.shape, NONE, dtype=np.int64)   # the link that holds the bin at dst
     replaced = np.full(dst.shape, NONE, dtype=np.int64)
