@@ -53,6 +53,7 @@ from framework.flow.capture import SecondUse, collector_paused
 from framework.flow.frame_graph import FrameGraphs
 from framework.flow.lru_cache import PerRest, Recent
 from framework.flow.pool_capacity import Room
+from framework.flow.light_storage import StorageStages
 from framework.flow.sparse_layout import (LOSER, SparseLayout, dense_incident, find_keys,
                                           sparse_layout)
 from framework.flow.schedule import (BOUNCE_STEPS, BounceLowering, Lowering, Schedule, Step,
@@ -75,7 +76,7 @@ __all__ = [
     "GROWTH", "Lowering", "Schedule", "Step", "refinement_build", "link_creation_build",
     "BOUNCE_STEPS", "BounceLowering", "run_bounce",
     # the sparse light storage
-    "SparseLayout", "sparse_layout", "find_keys", "LOSER", "dense_incident",
+    "StorageStages", "SparseLayout", "sparse_layout", "find_keys", "LOSER", "dense_incident",
     "collector_paused", "SecondUse", "frame_graph", "FrameGraphs", "Recent", "PerRest", "Room",
     "Switch",
 ]

@@ -19,7 +19,8 @@ from framework.toolkit import Backend, Capabilities, DeviceInfo, delegate_stages
 @delegate_stages(recode, "bin_search", "recode_links", "recoded_to_host")
 @delegate_stages(reduce, "write_minimum", "mark_longer_links", "compact_links")
 @delegate_stages(light, "direct_light")
-@delegate_stages(light_storage, "init_light", "gather", "push", "local", "pull", "light_to_host")
+@delegate_stages(light_storage, "init_light")
+@delegate_stages(light_storage.stages, "gather", "push", "local", "pull", "light_to_host")
 @delegate_stages(render, "render")
 class ReferenceBackend(Backend):
     """NumPy on the host CPU, float64; synchronous, so the default host clock times it."""

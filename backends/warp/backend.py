@@ -29,7 +29,7 @@ from framework.toolkit import (Backend, Capabilities, Clock, FrameGraphs, HostCl
 @delegate_stages(reduce, "write_minimum", "mark_longer_links", "compact_links")
 @delegate_stages(light, "direct_light", context=lambda self: (self._light_states,))
 @delegate_stages(light_storage, "init_light", context=lambda self: (self._light_states,))
-@delegate_stages(light_storage, "gather", "push", "local", "pull", "light_to_host")
+@delegate_stages(light_storage.stages, "gather", "push", "local", "pull", "light_to_host")
 @delegate_stages(render, "render", "render_display", "issue_display",
                  context=lambda self: (self._canvases,))
 @delegate_stages(warp_device, "kernel_times", context=lambda self: (self._device,))

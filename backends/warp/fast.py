@@ -29,7 +29,7 @@ from backends.warp.fast_creation import WarpLinkCreation
 from backends.warp.fast_plan import WarpRefinement, gather_form, round_form
 from backends.warp.device_graphs import Graphs
 from backends.warp.light import WarpLight
-from backends.warp.light_storage import gather, is_sparse, local, pull, push
+from backends.warp.light_storage import stages
 from backends.warp.scene import WarpRecoded, WarpScene, WarpTree
 from framework.toolkit import (Backend, PlannedLinkCreation, PlannedRefinement, StageGroup,
                                link_creation_build, refinement_build,
@@ -78,7 +78,7 @@ class FusedBounce:
 
     def __call__(self, scene: WarpScene, tree: WarpTree, recoded: WarpRecoded,
                  state: WarpLight) -> WarpLight:
-        if is_sparse(state):  # sized by the host's counts: run, never captured
+        if stages.is_sparse(state):  # sized by the host's counts: run, never captured
             return self._bounce(scene, tree, recoded, state)
         if wp.get_device(scene.device).is_cuda:
             recoded = self.sized_by_capacity(recoded)
@@ -106,16 +106,16 @@ class WarpBounce:
     recoded: WarpRecoded
 
     def gather(self, state: WarpLight) -> WarpLight:
-        return gather(self.scene, self.recoded, state)
+        return stages.gather(self.scene, self.recoded, state)
 
     def push(self, state: WarpLight) -> WarpLight:
-        return push(self.scene, self.tree, state)
+        return stages.push(self.scene, self.tree, state)
 
     def local(self, state: WarpLight) -> WarpLight:
-        return local(self.scene, self.tree, state, state.direct)
+        return stages.local(self.scene, self.tree, state, state.direct)
 
     def pull(self, state: WarpLight) -> WarpLight:
-        return pull(self.scene, self.tree, state)
+        return stages.pull(self.scene, self.tree, state)
 
 
 def graph_key(scene: WarpScene, tree: WarpTree, recoded: WarpRecoded, state: WarpLight) -> tuple:
