@@ -241,10 +241,12 @@ def stats_table(m: Measurements) -> Table:
 
 def table2_point(per: pd.DataFrame, method: str) -> pd.Series | None:
     """The point Table 2 is reported at: 256 bins, A_min 1/1024, no push-down, when measured;
-    otherwise the one with the most links."""
+    otherwise the one with the most links; of the paper's dense light storage where measured."""
     mine = per[(per["method"] == method) & per["NL"].notna()]
     if mine.empty:
         return None
+    if "storage" in mine and (mine["storage"].fillna("dense") == "dense").any():
+        mine = mine[mine["storage"].fillna("dense") == "dense"]
     exact = mine[(mine["bins"] == 256) & np.isclose(mine["a_min"], 1 / 1024)
                  & (mine["push_down"] == 0)]
     chosen = exact if not exact.empty else mine
