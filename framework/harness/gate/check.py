@@ -3,7 +3,9 @@
 For every device of the backend, on the canonical box and on random scenes of fixed seeds, for
 AR and IV with and without push-down, in every mode the backend's instance supports, link
 creation is compared with the reference (link sets as sets, the compact tree exactly, recoded
-links within float32 tolerances) and so is the light after ``BOUNCES`` bounces. A third-party
+links within float32 tolerances) and so is the light after ``BOUNCES`` bounces, in every light
+storage the backend declares (``capabilities.storages``; a sparse light against the reference's
+dense one). A third-party
 backend's author runs the same gate as the project's own test suite
 (``tests/test_conformance.py``, ``tests/test_light_conformance.py``, ``tests/test_fused.py``),
 on a smaller set of cases.
@@ -11,6 +13,7 @@ on a smaller set of cases.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -66,8 +69,8 @@ def modes(backend: Backend) -> list[str]:
 
 @functools.cache
 def _reference(scene_name: str, config: LinkConfig, quick: bool) -> LightRun:
-    return light_run(create_backend("reference", "cpu"), scenes(quick)[scene_name](), config,
-                     BOUNCES)
+    return light_run(create_backend("reference", "cpu"), scenes(quick)[scene_name](),
+                     config.dense(), BOUNCES)
 
 
 def _first_line(text: str) -> str:
@@ -108,8 +111,10 @@ def check_backend(name: str, devices: list[str] | None = None,
     configs = QUICK_CONFIGS if quick else CONFIGS
     for info in infos:
         backend = create_backend(name, info.name)
+        stored = [dataclasses.replace(config, storage=storage) for config in configs
+                  for storage in sorted(backend.capabilities.storages)]
         for scene_name in scenes(quick):
-            for config in configs:
+            for config in stored:
                 for mode in modes(backend):
                     yield check_case(backend, scene_name, config, mode, quick)
         backend.release_caches()
