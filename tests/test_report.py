@@ -222,7 +222,7 @@ def test_pytest_benchmark_json_is_reported(tmp_path):
              "status": "ok"}
     result = _report(_benchmark_json(tmp_path / "bench.json", extra), "--table", "1")
     assert result.exit_code == 0, result.output
-    assert "| 64 | 1/16 | ours | 560 | 0.55 | - | 13.8k | 50.0 |" in result.output
+    assert "| 64 | 1/16 | ours | 560 | 0.55 | 13.8k | 50.0 |" in result.output
     del extra["stage_ms"]
     bad = _report(_benchmark_json(tmp_path / "bad.json", extra))
     assert isinstance(bad.exception, ResultsError) and "lacks ['stage_ms']" in str(bad.exception)

@@ -90,14 +90,16 @@ def _paper_values(bins: int, a_min: float, method: str) -> dict[str, float] | No
             "Mlinks/s": row["links_per_s"] / 1e6}
 
 
-def _table1_row(label: str, values: dict[str, dict | None]) -> dict[str, object]:
+def _table1_row(label: str, values: dict[str, dict | None],
+                sparse: bool = False) -> dict[str, object]:
     ar, iv = values.get("ar") or {}, values.get("iv") or {}
     first = ar or iv
     row: dict[str, object] = {"row": label, "NP": first.get("NP"), "MB": first.get("MB")}
     for method, source in (("AR", ar), ("IV", iv)):
         if method == "IV":
             row["IV NP"] = source.get("NP")
-        row[f"{method} sparse MB"] = source.get("light_MB_sparse")
+        if sparse:
+            row[f"{method} sparse MB"] = source.get("light_MB_sparse")
         row.update({f"{method} {name}": source.get(name) for name in TABLE1_FIELDS})
     return row
 
@@ -127,15 +129,17 @@ def _ratio_row(ours: dict[str, object], paper: dict[str, object]) -> dict[str, o
 
 
 def _table1_block(per: pd.DataFrame) -> pd.DataFrame:
+    """Table 1's rows of one target; the sparse light's MB where the run has them (schema 7)."""
+    sparse = "light_MB_sparse" in per and bool(per["light_MB_sparse"].notna().any())
     records = []
     for (bins, a_min), group in sorted(per.groupby(["bins", "a_min"]),
                                        key=lambda item: (item[0][0], -item[0][1])):
         label = group["a_min_label"].iloc[0]
-        rows = [_table1_row(name, values) for name, values in _storage_rows(group)]
+        rows = [_table1_row(name, values, sparse) for name, values in _storage_rows(group)]
         ours = rows[0]
         papers = {method: _paper_values(int(bins), float(a_min), method) for method in METHODS}
         if any(papers.values()):
-            paper = _table1_row(PAPER, papers)
+            paper = _table1_row(PAPER, papers, sparse)
             rows += [paper, _ratio_row(ours, paper)]
         records += [{"bins": int(bins), "A_min": label, **row} for row in rows]
     return pd.DataFrame(records)
@@ -166,9 +170,11 @@ def table1(m: Measurements) -> Table:
     blocks += across_backends(m).blocks
     notes = ["NP and MB of AR (IV NP apart), NL links, LC link creation ms, IT1-IT3 ms for 1-3 "
              "bounces, all medians of the repetitions; Mlinks/s = NL / LC",
-             "MB: the paper's bins, NP x n x 16 B; AR / IV sparse MB: the light state of the "
-             "sparse storage on the same links (float4 values, int32 keys; `linkbench memory`)",
              f"{PAPER}: the paper's Table 1 ({PAPER_CARD})"]
+    if "light_MB_sparse" in per and per["light_MB_sparse"].notna().any():
+        notes.insert(1, "MB: the paper's bins, NP x n x 16 B; AR / IV sparse MB: the light "
+                     "state of the sparse storage on the same links (float4 values, int32 keys "
+                     "and slots; `linkbench memory`)")
     return Table("table1", "Table 1: patches, links and timings", blocks, notes)
 
 
