@@ -15,6 +15,7 @@ A bin is named by its key ``patch x n/2 + front bin`` (the recoded links' ``dst`
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,29 +61,33 @@ def find_keys(keys: np.ndarray, query: np.ndarray) -> np.ndarray:
     return np.where(keys[slot] == query, slot, -1).astype(np.int64)
 
 
-def _chain(tree: CompactTree, patches: np.ndarray) -> list[np.ndarray]:
-    """The ancestors-or-self of ``patches`` ((M,) int64): entry k holds each one's ancestor k
-    levels up (-1 past its root), for k = 0 .. the deepest level."""
+def _ancestor_hits(tree: CompactTree, keys: np.ndarray, into: np.ndarray, half: int,
+                   first: int) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """For k = ``first``, ``first`` + 1, ...: ``(k, index, slot)``, the entries of ``keys``
+    ((M,) int64 bin keys) whose patch's ancestor k levels up (k = 0: the patch) has the same
+    bin in the sorted ``into``, and that bin's slot there ((H,) int64 each). Entries leave the
+    walk at their root."""
     parent = tree.parent.astype(np.int64)
-    steps, current = [], patches.astype(np.int64)
-    for _ in range(int(tree.level.max(initial=0)) + 1):
-        steps.append(current)
-        current = np.where(current >= 0, parent[np.maximum(current, 0)], -1)
-    return steps
+    index, patch, bins = np.arange(keys.size), keys // half, keys % half
+    for k in range(int(tree.level.max(initial=0)) + 1):
+        if k >= first:
+            slot = find_keys(into, patch * half + bins)
+            hit = slot >= 0
+            yield k, index[hit], slot[hit]
+        patch = parent[patch]
+        up = patch >= 0
+        index, patch, bins = index[up], patch[up], bins[up]
+        if not index.size:
+            return
 
 
 def _relay(tree: CompactTree, half: int, received: np.ndarray, senders: np.ndarray
            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The pull's (received slot, sender slot, factor) triples (module docstring)."""
-    parts = []
-    for k, ancestor in enumerate(_chain(tree, senders // half)[1:], start=1):
-        hit = find_keys(received, np.where(ancestor >= 0, ancestor * half + senders % half, -1))
-        ok = (ancestor >= 0) & (hit >= 0)
-        parts.append((hit[ok], np.flatnonzero(ok), np.ones(int(ok.sum()))))
-    for k, ancestor in enumerate(_chain(tree, received // half)):
-        hit = find_keys(senders, np.where(ancestor >= 0, ancestor * half + received % half, -1))
-        ok = (ancestor >= 0) & (hit >= 0)
-        parts.append((np.flatnonzero(ok), hit[ok], np.full(int(ok.sum()), 0.25 ** k)))
+    parts = [(slot, index, np.ones(index.size))
+             for _, index, slot in _ancestor_hits(tree, senders, received, half, 1)]
+    parts += [(index, slot, np.full(index.size, 0.25 ** k))
+              for k, index, slot in _ancestor_hits(tree, received, senders, half, 0)]
     if not parts:
         return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
     return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
@@ -109,12 +114,10 @@ def _nearest_above(tree: CompactTree, dst: np.ndarray, half: int) -> np.ndarray:
     """(NL,) int64: per link the link received in the same bin at the nearest strict ancestor
     of its receiver, -1 where none (IV: one link a receiver bin)."""
     order = np.argsort(dst, kind="stable")
-    keys = dst[order]
     above = np.full(dst.shape, -1, dtype=np.int64)
-    for ancestor in _chain(tree, dst // half)[1:]:
-        hit = find_keys(keys, np.where(ancestor >= 0, ancestor * half + dst % half, -1))
-        take = (above < 0) & (ancestor >= 0) & (hit >= 0)
-        above[take] = order[hit[take]]
+    for _, index, slot in _ancestor_hits(tree, dst, dst[order], half, 1):
+        first = above[index] < 0
+        above[index[first]] = order[slot[first]]
     return above
 
 
