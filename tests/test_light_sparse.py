@@ -32,11 +32,15 @@ BOUNCES = 3
 CASES = [("box", LinkConfig(64, 1 / 16, "ar")), ("box", LinkConfig(64, 1 / 16, "iv")),
          ("box", LinkConfig(64, 1 / 64, "ar", push_down=1)),
          ("2", LinkConfig(16, 1 / 64, "iv", push_down=2)), ("2", LinkConfig(64, 1 / 64, "ar")),
-         ("5", LinkConfig(36, 1 / 32, "iv"))]
+         ("5", LinkConfig(36, 1 / 32, "iv")), ("open_box", LinkConfig(4, 1 / 16, "ar")),
+         ("open_box", LinkConfig(36, 1 / 16, "iv"))]
 ROUNDING = 1e-12  # of the largest value: float64 sums in another order
 
 
 def _scene(key: str):
+    if key == "open_box":  # 15 faces: an odd NP, and with an odd k light of 2 (mod 4) bins
+        box = cornell_box()
+        return dataclasses.replace(box, faces=tuple(f for f in box.faces if f.name != "front"))
     return cornell_box() if key == "box" else random_scene(int(key))
 
 
@@ -107,7 +111,8 @@ def test_an_unknown_storage_is_a_config_error():
 
 
 BACKEND_CASES = [("box", LinkConfig(64, 1 / 16, "ar")), ("box", LinkConfig(64, 1 / 16, "iv")),
-                 ("2", LinkConfig(16, 1 / 64, "iv", push_down=2))]
+                 ("2", LinkConfig(16, 1 / 64, "iv", push_down=2)),
+                 ("open_box", LinkConfig(36, 1 / 16, "ar"))]
 
 
 @pytest.mark.parametrize("scene_key, config", BACKEND_CASES)
