@@ -2,11 +2,13 @@
 storage"): the stages of ``backends.warp.light`` with Lout and the irradiance one vec3 a patch,
 and AR's G and Lin_prev only at the received and sender bins.
 
-The layout of a link set (``framework.toolkit.sparse_layout``) and the tree's inner patches by
-level are resolved on the host, from host copies of the tree and links, once per link set (the
-first gather on it) and uploaded; the launches are sized by the host's counts, so this path
-reads the device at ``init_light`` and at a link set's first gather, and the fused bounce runs
-its four steps without a graph capture.
+A link set's layout is resolved once, at its first gather: IV's (the link each link replaces)
+on the device (the links' bins sorted, one thread per link walking its receiver's ancestors
+with a binary search, then one launch per level); AR's (the received and sender bins, the
+links' slots in them and the pull's relay) on the host (``framework.toolkit.sparse_layout``)
+and uploaded. ``init_light`` reads the tree to the host (its inner patches by level, for push
+and pull), the launches are sized by host counts, and the fused bounce runs its four steps
+without a graph capture.
 """
 
 from __future__ import annotations
@@ -20,16 +22,18 @@ from backends.warp.kernels import sparse as ks
 from backends.warp.recode import recoded_to_host
 from backends.warp.scene import WarpRecoded, WarpScene, WarpTree
 from backends.warp.tree import tree_to_host
-from framework.toolkit import CompactTree, LightField, dense_incident, sparse_layout
+from framework.toolkit import (CompactTree, LightField, SparseLayout, dense_incident,
+                               sparse_layout)
 
 
 @dataclass
 class WarpSparseLayout:
-    """A link set's layout on the device (int32 slots and indices, float32 factors) and its
-    host form (``SparseLayout``), for ``light_to_host``."""
+    """A link set's layout on the device (int32 slots and indices, float32 factors), its host
+    form (``SparseLayout``; IV: sizes only, its rule lives on the device) and its NL."""
 
-    host: object
+    host: SparseLayout
     arrays: dict[str, wp.array]
+    links: int
 
 
 @dataclass
@@ -37,7 +41,8 @@ class WarpSparseLight:
     """The sparse light of NP compact patches, on the device.
 
     Attributes:
-        half: n/2; tree: the host compact tree; face, first_child: (NP,) int32 the face and
+        half: n/2; tree, device_tree: the compact tree on the host and the backend's (whose
+            parent and level IV's layout walks); face, first_child: (NP,) int32 the face and
             the first child (-1: a leaf) of every patch.
         levels: per level, roots first, (M_l,) int32 the inner patches.
         exitant, irradiance: (NP,) vec3 Lout and e / d / E (``backends.reference.light_sparse``).
@@ -50,6 +55,7 @@ class WarpSparseLight:
 
     half: int
     tree: CompactTree
+    device_tree: WarpTree
     face: wp.array
     first_child: wp.array
     levels: list[wp.array]
@@ -92,7 +98,8 @@ def init_light(scene: WarpScene, tree: WarpTree, direct: wp.array) -> WarpSparse
     inner = np.flatnonzero(host.first_child >= 0)
     levels = [_int32(inner[host.level[inner] == level], device)
               for level in range(int(host.level.max(initial=0)))]
-    state = WarpSparseLight(half=scene.data.half, tree=host, face=_int32(face, device),
+    state = WarpSparseLight(half=scene.data.half, tree=host, device_tree=tree,
+                            face=_int32(face, device),
                             first_child=_int32(host.first_child, device),
                             levels=[lv for lv in levels if lv.shape[0]],
                             exitant=wp.zeros(num, dtype=wp.vec3, device=device),
@@ -103,29 +110,59 @@ def init_light(scene: WarpScene, tree: WarpTree, direct: wp.array) -> WarpSparse
     return state
 
 
-def _upload_layout(scene: WarpScene, recoded: WarpRecoded, state: WarpSparseLight) -> None:
-    config = scene.geometry.config
+def _iv_replaced(scene: WarpScene, tree: WarpTree, recoded: WarpRecoded, links: int,
+                 half: int, levels: int) -> wp.array:
+    """(NL,) int32 on the device: the link each link replaces in its bin, NONE or LOSER, for
+    a tree of ``levels`` levels
+    (``framework.flow.sparse_layout``'s rule: the links' bins sorted, one thread per link
+    walking its receiver's ancestors, then the receivers' levels from the roots down)."""
+    device = scene.device
+    keys = wp.empty(2 * max(links, 1), dtype=wp.int32, device=device)
+    order = wp.empty(2 * max(links, 1), dtype=wp.int32, device=device)
+    above, holder, replaced = (wp.empty(links, dtype=wp.int32, device=device) for _ in range(3))
+    if links == 0:
+        return replaced
+    wp.copy(keys, recoded.dst, count=links)
+    wp.launch(ks.iota_kernel, dim=links, device=device, inputs=[order])
+    wp.utils.radix_sort_pairs(keys, order, links)
+    wp.launch(ks.nearest_above_kernel, dim=links, device=device,
+              inputs=[recoded.dst, tree.parent, keys, order, links, half, above])
+    for level in range(levels):
+        wp.launch(ks.replaced_kernel, dim=links, device=device,
+                  inputs=[recoded.dst, recoded.dist, tree.level, above, level, half, holder,
+                          replaced])
+    return replaced
+
+
+def _upload_layout(scene: WarpScene, tree: WarpTree, recoded: WarpRecoded,
+                   state: WarpSparseLight) -> None:
+    """AR: the layout resolved on the host and uploaded; IV: resolved on the device."""
+    config, links = scene.geometry.config, recoded.length()
+    if config.method == "iv":
+        empty = np.zeros(0, np.int64)
+        host = SparseLayout(state.half, empty, empty, empty, empty, empty, empty, np.zeros(0),
+                            empty)
+        levels = int(state.tree.level.max(initial=0)) + 1
+        arrays = {"replaced": _iv_replaced(scene, tree, recoded, links, state.half, levels)}
+        state.layout, state.links = WarpSparseLayout(host, arrays, links), recoded
+        state.gathered_from = wp.zeros_like(state.exitant)
+        return
     host = sparse_layout(state.tree, recoded_to_host(recoded), state.half, config.method)
-    names = ("received", "link_received", "link_sender", "relay_received", "relay_sender",
-             "replaced")
+    names = ("received", "link_received", "link_sender", "relay_received", "relay_sender")
     arrays = {name: _int32(getattr(host, name), scene.device) for name in names}
     arrays["relay_factor"] = wp.array(host.relay_factor.astype(np.float32), dtype=wp.float32,
                                       device=scene.device)
-    state.layout, state.links = WarpSparseLayout(host, arrays), recoded
-    if config.method == "iv":
-        state.gathered_from = wp.zeros_like(state.exitant)
-    else:
-        state.antiradiance = wp.zeros(host.senders.size, dtype=wp.vec3, device=scene.device)
-        state.gathered = wp.zeros(host.received.size, dtype=wp.vec3, device=scene.device)
+    state.layout, state.links = WarpSparseLayout(host, arrays, links), recoded
+    state.antiradiance = wp.zeros(host.senders.size, dtype=wp.vec3, device=scene.device)
+    state.gathered = wp.zeros(host.received.size, dtype=wp.vec3, device=scene.device)
 
 
 def gather(scene: WarpScene, recoded: WarpRecoded, state: WarpSparseLight) -> WarpSparseLight:
     """Each patch's own share of the transported irradiance; AR also G at the received bins."""
     if state.layout is None or state.links is not recoded:
-        _upload_layout(scene, recoded, state)
+        _upload_layout(scene, state.device_tree, recoded, state)
     a, device, half = state.layout.arrays, scene.device, state.half
-    links = state.layout.host.link_received.size if scene.geometry.config.method == "ar" \
-        else state.layout.host.replaced.size
+    links = state.layout.links
     state.irradiance.zero_()
     if scene.geometry.config.method == "iv":
         wp.copy(state.gathered_from, state.exitant)

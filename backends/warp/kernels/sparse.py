@@ -102,3 +102,66 @@ def leaf_sparse_kernel(face: wp.array(dtype=wp.int32), first_child: wp.array(dty
         return
     f = face[p]
     exitant[p] = emission[f] + wp.cw_mul(albedo[f], direct[p] + irradiance[p]) / 3.14159265358979
+
+
+# ----- IV's layout on the device: the link each link replaces in its bin ----------------------
+@wp.func
+def find_key(keys: wp.array(dtype=wp.int32), count: wp.int32, key: wp.int32) -> wp.int32:
+    """Slot of ``key`` in the sorted ``keys[:count]``, -1 where absent (binary search)."""
+    lo = int(0)
+    hi = count
+    while lo < hi:
+        mid = (lo + hi) / 2
+        if keys[mid] < key:
+            lo = mid + 1
+        else:
+            hi = mid
+    if lo < count and keys[lo] == key:
+        return lo
+    return -1
+
+
+@wp.kernel
+def iota_kernel(values: wp.array(dtype=wp.int32)):
+    """``values[i] = i``."""
+    values[wp.tid()] = wp.tid()
+
+
+@wp.kernel
+def nearest_above_kernel(dst: wp.array(dtype=wp.int32), parent: wp.array(dtype=wp.int32),
+                         keys: wp.array(dtype=wp.int32), order: wp.array(dtype=wp.int32),
+                         count: wp.int32, half: wp.int32, above: wp.array(dtype=wp.int32)):
+    """Per link: the link received in its bin at the nearest strict ancestor of its receiver
+    (``keys``: the links' ``dst`` sorted, ``order``: their link indices), -1 where none."""
+    i = wp.tid()
+    b = dst[i] % half
+    p = parent[dst[i] / half]
+    found = int(-1)
+    while p >= 0 and found < 0:
+        slot = find_key(keys, count, p * half + b)
+        if slot >= 0:
+            found = order[slot]
+        p = parent[p]
+    above[i] = found
+
+
+@wp.kernel
+def replaced_kernel(dst: wp.array(dtype=wp.int32), dist: wp.array(dtype=wp.float32),
+                    level: wp.array(dtype=wp.int32), above: wp.array(dtype=wp.int32),
+                    at_level: wp.int32, half: wp.int32, holder: wp.array(dtype=wp.int32),
+                    replaced: wp.array(dtype=wp.int32)):
+    """Per link received at level ``at_level`` (launched level by level, roots first): it wins
+    its bin where no link above holds it or its distance is at most the holder's; ``holder``
+    is the link holding the bin at its receiver, ``replaced`` the one it replaces or LOSER."""
+    i = wp.tid()
+    if level[dst[i] / half] != at_level:
+        return
+    before = int(-1)
+    if above[i] >= 0:
+        before = holder[above[i]]
+    if before < 0 or dist[i] <= dist[before]:
+        holder[i] = i
+        replaced[i] = before
+    else:
+        holder[i] = before
+        replaced[i] = LOSER
