@@ -2,13 +2,13 @@
 storage"): the stages of ``backends.warp.light`` with Lout and the irradiance one vec3 a patch,
 and AR's G and Lin_prev only at the received and sender bins.
 
-A link set's layout is resolved once, at its first gather: IV's (the link each link replaces)
-on the device (the links' bins sorted, one thread per link walking its receiver's ancestors
-with a binary search, then one launch per level); AR's (the received and sender bins, the
-links' slots in them and the pull's relay) on the host (``framework.toolkit.sparse_layout``)
-and uploaded. ``init_light`` reads the tree to the host (its inner patches by level, for push
-and pull), the launches are sized by host counts, and the fused bounce runs its four steps
-without a graph capture.
+A link set's layout (``framework.flow.sparse_layout``'s arrays) is resolved on the device once,
+at its first gather: the links' bins radix-sorted, one thread per link or bin walking its
+patch's ancestors with a binary search; IV's rule then one launch per level, AR's distinct bins
+by a scan of the sorted keys' heads and its relay by a count pass, a scan and a write pass.
+``init_light`` reads the tree to the host (its inner patches by level, for push and pull), the
+layout reads its sizes (the distinct bins, the relay's length), the launches are sized by host
+counts, and the fused bounce runs its four steps without a graph capture.
 """
 
 from __future__ import annotations
@@ -22,18 +22,23 @@ from backends.warp.kernels import sparse as ks
 from backends.warp.recode import recoded_to_host
 from backends.warp.scene import WarpRecoded, WarpScene, WarpTree
 from backends.warp.tree import tree_to_host
-from framework.toolkit import (CompactTree, LightField, SparseLayout, dense_incident,
-                               sparse_layout)
+from framework.toolkit import CompactTree, LightField, SparseLayout, dense_incident
 
 
 @dataclass
 class WarpSparseLayout:
-    """A link set's layout on the device (int32 slots and indices, float32 factors), its host
-    form (``SparseLayout``; IV: sizes only, its rule lives on the device) and its NL."""
+    """A link set's layout on the device (int32 keys, slots and indices, float32 factors:
+    ``framework.flow.sparse_layout``'s arrays, the relay in another order) and its NL."""
 
-    host: SparseLayout
     arrays: dict[str, wp.array]
     links: int
+
+    def host(self, half: int) -> SparseLayout:
+        """The host form ``dense_incident`` reads (the received bins; the rest empty)."""
+        empty = np.zeros(0, np.int64)
+        received = self.arrays.get("received")
+        keys = empty if received is None else received.numpy().astype(np.int64)
+        return SparseLayout(half, keys, empty, empty, empty, empty, empty, np.zeros(0), empty)
 
 
 @dataclass
@@ -134,27 +139,92 @@ def _iv_replaced(scene: WarpScene, tree: WarpTree, recoded: WarpRecoded, links: 
     return replaced
 
 
+def _sorted_pairs(device: str, source: wp.array, links: int) -> tuple[wp.array, wp.array]:
+    """``source[:links]`` sorted, and the link index of each sorted entry ((2 NL,) int32 each,
+    the radix sort's room)."""
+    keys = wp.empty(2 * max(links, 1), dtype=wp.int32, device=device)
+    order = wp.empty(2 * max(links, 1), dtype=wp.int32, device=device)
+    if links:
+        wp.copy(keys, source, count=links)
+        wp.launch(ks.iota_kernel, dim=links, device=device, inputs=[order])
+        wp.utils.radix_sort_pairs(keys, order, links)
+    return keys, order
+
+
+def _distinct(device: str, keys: wp.array, order: wp.array, links: int
+              ) -> tuple[wp.array, wp.array]:
+    """The distinct bins of the sorted ``keys[:links]`` ((K,) int32) and each link's slot in
+    them ((NL,) int32, -1 for SENTINEL); K is read to the host."""
+    flags, starts, slot = (wp.zeros(max(links, 1), dtype=wp.int32, device=device)
+                           for _ in range(3))
+    if links == 0:
+        return wp.zeros(0, dtype=wp.int32, device=device), slot
+    wp.launch(ks.heads_kernel, dim=links, device=device, inputs=[keys, flags])
+    wp.utils.array_scan(flags, starts, inclusive=False)
+    count = int(starts.numpy()[links - 1] + flags.numpy()[links - 1])
+    bins = wp.empty(count, dtype=wp.int32, device=device)
+    wp.launch(ks.slots_kernel, dim=links, device=device,
+              inputs=[keys, order, flags, starts, bins, slot])
+    return bins, slot
+
+
+def _relay_device(device: str, tree: WarpTree, half: int, received: wp.array,
+                  senders: wp.array) -> dict[str, wp.array]:
+    """The pull's relay triples on the device: a count pass and a write pass of each walk
+    (sender bins up from their parents, received bins up from their patches)."""
+    walks = ((senders, received, 0), (received, senders, 1))
+    counts = [wp.zeros(max(w.shape[0], 1), dtype=wp.int32, device=device) for w, _, _ in walks]
+    offsets = [wp.zeros_like(c) for c in counts]
+    totals, none = [], wp.zeros(1, dtype=wp.int32, device=device)
+    for (walk, into, up), count, offset in zip(walks, counts, offsets):
+        if walk.shape[0]:
+            wp.launch(ks.relay_kernel_pass, dim=walk.shape[0], device=device,
+                      inputs=[walk, into, into.shape[0], tree.parent, half, up, offset, 0, 0,
+                              count, none, none, wp.zeros(1, dtype=wp.float32, device=device)])
+            wp.utils.array_scan(count, offset, inclusive=False)
+        totals.append(int(count.numpy()[:walk.shape[0]].sum()))
+    out = {"relay_received": wp.empty(sum(totals), dtype=wp.int32, device=device),
+           "relay_sender": wp.empty(sum(totals), dtype=wp.int32, device=device),
+           "relay_factor": wp.empty(sum(totals), dtype=wp.float32, device=device)}
+    for (walk, into, up), count, offset, base in zip(walks, counts, offsets, (0, totals[0])):
+        if walk.shape[0]:
+            wp.launch(ks.relay_kernel_pass, dim=walk.shape[0], device=device,
+                      inputs=[walk, into, into.shape[0], tree.parent, half, up, offset, base, 1,
+                              count, out["relay_received"], out["relay_sender"],
+                              out["relay_factor"]])
+    return out
+
+
+def _ar_layout_device(scene: WarpScene, tree: WarpTree, recoded: WarpRecoded, links: int,
+                      half: int) -> dict[str, wp.array]:
+    """AR's layout on the device: received and sender bins, the links' slots, the relay."""
+    device = scene.device
+    keys, order = _sorted_pairs(device, recoded.dst, links)
+    received, link_received = _distinct(device, keys, order, links)
+    anti = wp.empty(max(links, 1), dtype=wp.int32, device=device)
+    if links:
+        wp.launch(ks.sender_keys_kernel, dim=links, device=device,
+                  inputs=[recoded.src, recoded.kind, anti])
+    keys, order = _sorted_pairs(device, anti, links)
+    senders, link_sender = _distinct(device, keys, order, links)
+    return {"received": received, "link_received": link_received, "senders": senders,
+            "link_sender": link_sender, **_relay_device(device, tree, half, received, senders)}
+
+
 def _upload_layout(scene: WarpScene, tree: WarpTree, recoded: WarpRecoded,
                    state: WarpSparseLight) -> None:
-    """AR: the layout resolved on the host and uploaded; IV: resolved on the device."""
+    """The link set's layout, resolved on the device."""
     config, links = scene.geometry.config, recoded.length()
     if config.method == "iv":
-        empty = np.zeros(0, np.int64)
-        host = SparseLayout(state.half, empty, empty, empty, empty, empty, empty, np.zeros(0),
-                            empty)
         levels = int(state.tree.level.max(initial=0)) + 1
         arrays = {"replaced": _iv_replaced(scene, tree, recoded, links, state.half, levels)}
-        state.layout, state.links = WarpSparseLayout(host, arrays, links), recoded
+        state.layout, state.links = WarpSparseLayout(arrays, links), recoded
         state.gathered_from = wp.zeros_like(state.exitant)
         return
-    host = sparse_layout(state.tree, recoded_to_host(recoded), state.half, config.method)
-    names = ("received", "link_received", "link_sender", "relay_received", "relay_sender")
-    arrays = {name: _int32(getattr(host, name), scene.device) for name in names}
-    arrays["relay_factor"] = wp.array(host.relay_factor.astype(np.float32), dtype=wp.float32,
-                                      device=scene.device)
-    state.layout, state.links = WarpSparseLayout(host, arrays, links), recoded
-    state.antiradiance = wp.zeros(host.senders.size, dtype=wp.vec3, device=scene.device)
-    state.gathered = wp.zeros(host.received.size, dtype=wp.vec3, device=scene.device)
+    arrays = _ar_layout_device(scene, tree, recoded, links, state.half)
+    state.layout, state.links = WarpSparseLayout(arrays, links), recoded
+    state.antiradiance = wp.zeros(arrays["senders"].shape[0], dtype=wp.vec3, device=scene.device)
+    state.gathered = wp.zeros(arrays["received"].shape[0], dtype=wp.vec3, device=scene.device)
 
 
 def gather(scene: WarpScene, recoded: WarpRecoded, state: WarpSparseLight) -> WarpSparseLight:
@@ -218,7 +288,8 @@ def light_to_host(state: WarpSparseLight, direct: wp.array) -> LightField:
         gathered = None if state.gathered is None else state.gathered.numpy().astype(np.float64)
         source = None if state.gathered_from is None \
             else state.gathered_from.numpy().astype(np.float64)
-        incident = dense_incident(state.tree, state.layout.host, recoded_to_host(state.links),
+        incident = dense_incident(state.tree, state.layout.host(state.half),
+                                  recoded_to_host(state.links),
                                   gathered, source)
     return LightField(incident=incident, exitant=np.repeat(exitant[:, None], state.half, axis=1),
                       direct=direct.numpy()[:num].astype(np.float64).reshape(-1, 3))

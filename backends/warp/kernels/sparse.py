@@ -165,3 +165,80 @@ def replaced_kernel(dst: wp.array(dtype=wp.int32), dist: wp.array(dtype=wp.float
     else:
         holder[i] = before
         replaced[i] = LOSER
+
+
+# ----- AR's layout on the device: the distinct bins, the links' slots, the pull's relay -------
+SENTINEL = wp.constant(2147483647)  # sorts after every bin key: a link that reads no bin
+
+
+@wp.kernel
+def sender_keys_kernel(src: wp.array(dtype=wp.int32), kind: wp.array(dtype=wp.int32),
+                       keys: wp.array(dtype=wp.int32)):
+    """Per link: its sender bin where it reads Lin_prev (ANTIRADIANCE), else SENTINEL."""
+    i = wp.tid()
+    keys[i] = SENTINEL
+    if kind[i] != RADIANCE:
+        keys[i] = src[i]
+
+
+@wp.kernel
+def heads_kernel(keys: wp.array(dtype=wp.int32), flags: wp.array(dtype=wp.int32)):
+    """Per position of the sorted ``keys``: 1 where a distinct bin key starts, else 0."""
+    i = wp.tid()
+    flags[i] = 0
+    if keys[i] != SENTINEL and (i == 0 or keys[i] != keys[i - 1]):
+        flags[i] = 1
+
+
+@wp.kernel
+def slots_kernel(keys: wp.array(dtype=wp.int32), order: wp.array(dtype=wp.int32),
+                 flags: wp.array(dtype=wp.int32), starts: wp.array(dtype=wp.int32),
+                 bins: wp.array(dtype=wp.int32), link_slot: wp.array(dtype=wp.int32)):
+    """Per sorted position (``starts``: the exclusive scan of ``flags``): the distinct bins in
+    order, and each link's slot among them (-1 for SENTINEL)."""
+    i = wp.tid()
+    slot = starts[i] + flags[i] - 1
+    if flags[i] == 1:
+        bins[slot] = keys[i]
+    if keys[i] == SENTINEL:
+        slot = -1
+    link_slot[order[i]] = slot
+
+
+@wp.kernel
+def relay_kernel_pass(walk: wp.array(dtype=wp.int32), into: wp.array(dtype=wp.int32),
+                      count: wp.int32, parent: wp.array(dtype=wp.int32), half: wp.int32,
+                      up: wp.int32, offsets: wp.array(dtype=wp.int32), base: wp.int32,
+                      write: wp.int32, counts: wp.array(dtype=wp.int32),
+                      relay_received: wp.array(dtype=wp.int32),
+                      relay_sender: wp.array(dtype=wp.int32),
+                      relay_factor: wp.array(dtype=wp.float32)):
+    """Per bin slot i of ``walk``: its patch's ancestors (``up``: received bins, from the patch
+    itself, factor 4^-k; else sender bins, from the parent, factor 1) whose same bin is in
+    ``into``. Counts them into ``counts`` or (``write``) writes the triples from
+    ``base + offsets[i]``."""
+    i = wp.tid()
+    b = walk[i] % half
+    p = walk[i] / half
+    factor = float(1.0)
+    if up == 0:
+        p = parent[p]
+    found = int(0)
+    while p >= 0:
+        slot = find_key(into, count, p * half + b)
+        if slot >= 0:
+            if write != 0:
+                at = base + offsets[i] + found
+                relay_factor[at] = factor
+                if up != 0:
+                    relay_received[at] = i
+                    relay_sender[at] = slot
+                else:
+                    relay_received[at] = slot
+                    relay_sender[at] = i
+            found += 1
+        if up != 0:
+            factor = factor * 0.25
+        p = parent[p]
+    if write == 0:
+        counts[i] = found
