@@ -55,6 +55,9 @@ from framework.flow.frame_graph import FrameGraphs
 from framework.flow.lru_cache import PerRest, Recent
 from framework.flow.pool_capacity import Room
 from framework.flow.roots import root_faces, root_pairs
+from framework.flow.light_storage import StorageStages
+from framework.flow.sparse_layout import (LOSER, SparseLayout, dense_incident, find_keys,
+                                          sparse_layout)
 from framework.flow.schedule import (BOUNCE_STEPS, BounceLowering, Lowering, Schedule, Step,
                                      link_creation_build, refinement_build, run_bounce)
 
@@ -74,6 +77,8 @@ __all__ = [
     "PlannedRefinement", "PlannedLinkCreation", "CapacityPlan", "ReplayStatus", "STATUS_WORDS",
     "GROWTH", "Lowering", "Schedule", "Step", "refinement_build", "link_creation_build",
     "BOUNCE_STEPS", "BounceLowering", "run_bounce",
+    # the sparse light storage
+    "StorageStages", "SparseLayout", "sparse_layout", "find_keys", "LOSER", "dense_incident",
     "collector_paused", "SecondUse", "frame_graph", "FrameGraphs", "Recent", "PerRest", "Room",
     "Switch", "root_faces", "root_pairs",
 ]

@@ -90,15 +90,31 @@ def _paper_values(bins: int, a_min: float, method: str) -> dict[str, float] | No
             "Mlinks/s": row["links_per_s"] / 1e6}
 
 
-def _table1_row(label: str, values: dict[str, dict | None]) -> dict[str, object]:
+def _table1_row(label: str, values: dict[str, dict | None],
+                sparse: bool = False) -> dict[str, object]:
     ar, iv = values.get("ar") or {}, values.get("iv") or {}
     first = ar or iv
     row: dict[str, object] = {"row": label, "NP": first.get("NP"), "MB": first.get("MB")}
     for method, source in (("AR", ar), ("IV", iv)):
         if method == "IV":
             row["IV NP"] = source.get("NP")
+        if sparse:
+            row[f"{method} sparse MB"] = source.get("light_MB_sparse")
         row.update({f"{method} {name}": source.get(name) for name in TABLE1_FIELDS})
     return row
+
+
+def _storage_rows(group: pd.DataFrame) -> list[tuple[str, dict[str, dict]]]:
+    """(label, method -> record) of ``group``'s points: ``ours`` for the dense light storage,
+    ``ours, sparse light`` for the sparse one (a run of either or both)."""
+    storage = group["storage"].fillna("dense") if "storage" in group \
+        else pd.Series("dense", index=group.index)
+    rows = []
+    for name, label in (("dense", "ours"), ("sparse", "ours, sparse light")):
+        records = group[storage == name].to_dict(orient="records")
+        if records:
+            rows.append((label, {r["method"]: r for r in records}))
+    return rows
 
 
 def _ratio_row(ours: dict[str, object], paper: dict[str, object]) -> dict[str, object]:
@@ -113,16 +129,17 @@ def _ratio_row(ours: dict[str, object], paper: dict[str, object]) -> dict[str, o
 
 
 def _table1_block(per: pd.DataFrame) -> pd.DataFrame:
+    """Table 1's rows of one target; the sparse light's MB where the run has them (schema 7)."""
+    sparse = "light_MB_sparse" in per and bool(per["light_MB_sparse"].notna().any())
     records = []
     for (bins, a_min), group in sorted(per.groupby(["bins", "a_min"]),
                                        key=lambda item: (item[0][0], -item[0][1])):
         label = group["a_min_label"].iloc[0]
-        ours_values = {r["method"]: r for r in group.to_dict(orient="records")}
-        ours = _table1_row("ours", ours_values)
+        rows = [_table1_row(name, values, sparse) for name, values in _storage_rows(group)]
+        ours = rows[0]
         papers = {method: _paper_values(int(bins), float(a_min), method) for method in METHODS}
-        rows = [ours]
         if any(papers.values()):
-            paper = _table1_row(PAPER, papers)
+            paper = _table1_row(PAPER, papers, sparse)
             rows += [paper, _ratio_row(ours, paper)]
         records += [{"bins": int(bins), "A_min": label, **row} for row in rows]
     return pd.DataFrame(records)
@@ -154,6 +171,10 @@ def table1(m: Measurements) -> Table:
     notes = ["NP and MB of AR (IV NP apart), NL links, LC link creation ms, IT1-IT3 ms for 1-3 "
              "bounces, all medians of the repetitions; Mlinks/s = NL / LC",
              f"{PAPER}: the paper's Table 1 ({PAPER_CARD})"]
+    if "light_MB_sparse" in per and per["light_MB_sparse"].notna().any():
+        notes.insert(1, "MB: the paper's bins, NP x n x 16 B; AR / IV sparse MB: the light "
+                     "state of the sparse storage on the same links (float4 values, int32 keys "
+                     "and slots; `linkbench memory`)")
     return Table("table1", "Table 1: patches, links and timings", blocks, notes)
 
 
@@ -226,10 +247,12 @@ def stats_table(m: Measurements) -> Table:
 
 def table2_point(per: pd.DataFrame, method: str) -> pd.Series | None:
     """The point Table 2 is reported at: 256 bins, A_min 1/1024, no push-down, when measured;
-    otherwise the one with the most links."""
+    otherwise the one with the most links; of the paper's dense light storage where measured."""
     mine = per[(per["method"] == method) & per["NL"].notna()]
     if mine.empty:
         return None
+    if "storage" in mine and (mine["storage"].fillna("dense") == "dense").any():
+        mine = mine[mine["storage"].fillna("dense") == "dense"]
     exact = mine[(mine["bins"] == 256) & np.isclose(mine["a_min"], 1 / 1024)
                  & (mine["push_down"] == 0)]
     chosen = exact if not exact.empty else mine
