@@ -32,8 +32,11 @@ VARIABLE = "LINKBENCH_TORCH_TRITON"
 # from 8.77 to 2.24 ms (reports/gpu/h100-2026-12-15).
 DEFAULT = "1"
 TRITON = Switch(VARIABLE, ("0", "1"), {"*": DEFAULT})
-#: Items per program of a kernel without an entry in SHAPES, and its warps (Triton's default).
-BLOCK = 256
+#: Items per program of a kernel without an entry in SHAPES, and its warps: one item a thread.
+#: On an H200 two items a thread (256 on 4 warps) cost the recode 0.395 ms against 0.239 and a
+#: link creation at 256 bins, A_min 1/1024 0.88 ms against 0.70
+#: (reports/gpu/h200-2026-12-24-torch-shapes).
+BLOCK = 128
 WARPS = 4
 #: (items per program, warps) of the kernels that another shape serves better, by name; the
 #: sweep ``tests/benchmarks/test_torch_triton_shapes.py`` measures them on a card.
