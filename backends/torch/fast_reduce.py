@@ -8,7 +8,7 @@ or in Triton kernels where ``kernels.enabled`` (``kernels.reduce``; the same dst
 and kept indices, slot for slot).
 
 Kept, among the first ``count`` final links: the link whose order key (``reduce.order_key``:
-``dist2 bits << 32 | sender``) is its receiver bin's smallest, the staged reduction's choice.
+``dist bits << 32 | sender``) is its receiver bin's smallest, the staged reduction's choice.
 """
 
 from __future__ import annotations
@@ -42,10 +42,10 @@ def planned_minimum(scene: TorchScene, tree: Tree, links: Links, count: torch.Te
                        bins, dst, key, minimum)
         return dst, key, minimum
     valid = slots_below(n, count, device)
-    fb_r, dist2 = recode.receiver_bins(scene, links)
+    fb_r, dist = recode.receiver_bins(scene, links)
     dst = gather(tree.compact, links.receiver) * scene.front_bins + fb_r
     dst = torch.where(valid & (dst < bins), dst, bins)
-    key = reduce.key_of(dist2, gather(tree.compact, links.sender))
+    key = reduce.key_of(dist, gather(tree.compact, links.sender))
     key = torch.where(valid, key, reduce.NO_LINK)
     return dst, key, minimum.scatter_reduce_(0, dst, key, reduce="amin")
 

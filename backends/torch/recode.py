@@ -85,11 +85,11 @@ def _towards_receiver(scene: TorchScene, fr: torch.Tensor, d: torch.Tensor
 
 def receiver_bins(scene: TorchScene, links: Links) -> tuple[torch.Tensor, torch.Tensor]:
     """The part of ``bin_search`` an IV reduction needs, in tensor ops: each link's receiver
-    front bin ((NL,) int64) and ``|d|^2`` rounded to float32 ((NL,) float32), the values
+    front bin ((NL,) int64) and ``|d|`` rounded to float32 ((NL,) float32), the values
     ``bin_search`` and ``recode_links`` give it."""
     _, fr, d = _offset(scene, links)
     dist2, _, _, fb_r = _towards_receiver(scene, fr, d)
-    return fb_r, dist2.to(FLOAT)
+    return fb_r, dist2.sqrt().to(FLOAT)
 
 
 def bin_search(scene: TorchScene, links: Links,

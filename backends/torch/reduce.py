@@ -11,15 +11,15 @@ NO_LINK = torch.iinfo(torch.int64).max
 
 
 def order_key(recoded: Recoded) -> torch.Tensor:
-    """(NL,) int64 ``dist2 bits << 32 | sender``: ordered like (dist, sender), since the bits of a
-    non-negative float32 order like its value."""
-    return key_of(recoded.dist2, recoded.sender)
+    """(NL,) int64 ``dist bits << 32 | sender``: ordered like (dist, sender), since the bits of a
+    non-negative float32 order like its value (dist as stored, float32, as every backend
+    compares it)."""
+    return key_of(recoded.dist, recoded.sender)
 
 
-def key_of(dist2: torch.Tensor, sender: torch.Tensor) -> torch.Tensor:
-    """``order_key`` of (NL,) float32 squared distances and (NL,) int64 sender compact
-    indices."""
-    bits = dist2.contiguous().view(torch.int32).to(INDEX)
+def key_of(dist: torch.Tensor, sender: torch.Tensor) -> torch.Tensor:
+    """``order_key`` of (NL,) float32 distances and (NL,) int64 sender compact indices."""
+    bits = dist.contiguous().view(torch.int32).to(INDEX)
     return (bits << 32) | sender
 
 

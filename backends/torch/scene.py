@@ -259,7 +259,7 @@ class Recoded:
         src, dst: (NL,) int64 sender and receiver bins.
         kind: (NL,) int8 RADIANCE or ANTIRADIANCE.
         weight, dist: (NL,) float32.
-        dist2: (NL,) float32 squared distance, the exact ordering key of the IV reduction.
+        dist2: (NL,) float32 squared distance.
         sender: (NL,) int64 compact index of the sender (the IV tie rule).
         planned: where a planned link creation's links were cut from (None otherwise).
     """

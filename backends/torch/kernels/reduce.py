@@ -5,7 +5,7 @@ code makes about 25, and the recode of the kept links only (``kernels.recode``, 
 ``bin_search_minimum_kernel`` is the bin search of every final link reduced to what the
 reduction needs: the receiver bin ``dst`` (``patch.front_bin`` of ``w^`` in the receiver's
 frame, the same float32 operations as ``kernels.recode``) and the order key
-(``reduce.order_key``: ``dist2 bits << 32 | sender``, dist2 the float64 ``|d|^2`` rounded to
+(``reduce.order_key``: ``dist bits << 32 | sender``, dist the float64 ``|d|`` rounded to
 float32, the sender's compact index), kept per link, and each bin's smallest key by an atomic
 minimum; no sender bin, no form factor. ``keep_shortest_kernel`` flags the link that holds its
 bin's minimum; after ``torch.cumsum`` of the flags, ``list_kept_kernel`` writes every kept
@@ -45,7 +45,7 @@ def bin_search_minimum_kernel(sender_ptr, receiver_ptr, count_ptr, n, node_face,
     s_idx = tl.load(compact + s, mask=live, other=0)
     dst = tl.load(compact + r, mask=live, other=0) * front_bins + fb_r
     dst = tl.where(live & (dst < bins), dst, bins)
-    bits = dist2.to(tl.float32).to(tl.int32, bitcast=True)
+    bits = length.to(tl.float32).to(tl.int32, bitcast=True)
     key = tl.where(live, (bits.to(tl.int64) << 32) | s_idx, _NO_LINK)
     tl.store(dst_ptr + i, dst, mask=store)
     tl.store(key_ptr + i, key, mask=store)

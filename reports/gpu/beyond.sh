@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# Beyond the paper on one card: the CUDA tests of the chunked root round and the sparse light,
+# the building floor gated in fast mode, ten thousand faces, both light storages, and Torch's
+# fast paths again.
+#
+#   reports/gpu/beyond.sh OUT_DIR [PARTS]     # PARTS: any of "tests floor faces storage torch"
+#
+# Writes OUT_DIR/card.txt, tests.txt and, per part, PART.txt (the command's output, its tables
+# last) and PART.tar.gz (the run directory: manifest, points, summaries). Each part runs under
+# its own time limit (LINKBENCH_PART_TIMEOUT, default 240 s), so a slow one leaves the others
+# their time; the run directories are written as the points finish, so a part cut short keeps
+# the points it measured.
+set -uo pipefail
+out=${1:?usage: $0 OUT_DIR [PARTS]}
+parts=${2:-tests floor faces storage torch}
+limit=${LINKBENCH_PART_TIMEOUT:-240}
+mkdir -p "$out"
+nvidia-smi --query-gpu=name,driver_version,memory.total,clocks.max.sm --format=csv \
+    > "$out/card.txt" 2>&1
+echo "commit: ${LINKBENCH_COMMIT:-unknown}" >> "$out/card.txt"
+runs=$(mktemp -d)
+wants() { [[ " $parts " == *" $1 "* ]]; }
+run() {  # NAME ARGS...: linkbench run ARGS --out RUNS/NAME, under the limit
+    local name=$1
+    shift
+    timeout --kill-after=20 "$limit" python -m framework run "$@" --device gpu \
+        --out "$runs/$name" > "$out/$name.txt" 2>&1
+    echo "$name: exit $?"
+    tar -czf "$out/$name.tar.gz" -C "$runs" "$name" 2>/dev/null
+    grep -E "ok|mismatch|error|unchecked" "$out/$name.txt" | grep -E "cuda|nvidia" | tail -n 12
+}
+if wants tests; then
+    timeout 200 python -m pytest -q -p no:cacheprovider -rs -k "cuda or nvidia or gpu" \
+        tests/test_root_chunks.py tests/test_warp_sparse.py tests/test_light_sparse.py \
+        tests/test_schedule.py > "$out/tests.txt" 2>&1
+    echo "tests: exit $?"; tail -n 3 "$out/tests.txt"
+fi
+wants floor && run floor floor
+wants faces && run faces_10k faces_10k
+wants storage && run storage storage
+wants torch && run torch fast_paths --backend torch
+exit 0
