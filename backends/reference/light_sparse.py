@@ -55,7 +55,8 @@ def init_light(scene: ReferenceScene, tree: Tree, direct: np.ndarray) -> SparseL
     """Lout at leaves from emission and direct light ((NP, 3) ``direct``), pulled to the
     parents; no irradiance yet."""
     leaf_value = diffuse(scene, patch_faces(scene, tree), direct)
-    return SparseLightState(half=scene.geometry.config.front_bins, tree=tree, exitant=pull_mean(tree, leaf_value),
+    return SparseLightState(half=scene.geometry.config.front_bins, tree=tree,
+                            exitant=pull_mean(tree, leaf_value),
                             irradiance=np.zeros_like(leaf_value))
 
 
