@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Beyond the paper on one card: the CUDA tests of the chunked root round and the sparse light,
-# the building floor gated in fast mode, ten thousand faces, both light storages, and Torch's
+# the building floor and ten thousand faces in fast mode (floor: the floor gated, when the lease
+# has the minutes its reference takes), both light storages, and Torch's
 # fast paths again.
 #
-#   reports/gpu/beyond.sh OUT_DIR [PARTS]     # PARTS: any of "tests floor faces storage torch"
+#   reports/gpu/beyond.sh OUT_DIR [PARTS]   # PARTS: any of "tests thousands floor storage torch"
 #
 # Writes OUT_DIR/card.txt, tests.txt and, per part, PART.txt (the command's output, its tables
 # last) and PART.tar.gz (the run directory: manifest, points, summaries). Each part runs under
@@ -12,7 +13,7 @@
 # the points it measured.
 set -uo pipefail
 out=${1:?usage: $0 OUT_DIR [PARTS]}
-parts=${2:-tests floor faces storage torch}
+parts=${2:-tests thousands storage torch}
 limit=${LINKBENCH_PART_TIMEOUT:-240}
 mkdir -p "$out"
 nvidia-smi --query-gpu=name,driver_version,memory.total,clocks.max.sm --format=csv \
@@ -36,7 +37,7 @@ if wants tests; then
     echo "tests: exit $?"; tail -n 3 "$out/tests.txt"
 fi
 wants floor && run floor floor
-wants faces && run faces_10k faces_10k
+wants thousands && run thousands thousands
 wants storage && run storage storage
 wants torch && run torch fast_paths --backend torch
 exit 0
