@@ -26,15 +26,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from framework.core.config import (
-    MAX_BOUNCES,
-    METHODS,
-    STORAGES,
-    LinkConfig,
-    check_bins,
-    format_amin,
-    parse_amin,
-)
+from framework.core.config import (MAX_BOUNCES, METHODS, STORAGES, LinkConfig, check_bins,
+                                  format_amin, parse_amin)
 from framework.core.errors import ConfigError
 from framework.core.scene import Scene, scene_from_dict
 from framework.core.yamlfile import key_text, load_yaml, short
