@@ -9,7 +9,7 @@
 # Writes OUT_DIR/card.txt, tests.txt and, per part, PART.txt (the command's output, its tables
 # last) and PART.tar.gz (the run directory: manifest, points, summaries). Each part runs under
 # its own time limit (LINKBENCH_PART_TIMEOUT, default 240 s), so a slow one leaves the others
-# their time; the run directories are written as the points finish, so a part cut short keeps
+# their time (the tests: LINKBENCH_TEST_TIMEOUT, default 200 s); the run directories are written as the points finish, so a part cut short keeps
 # the points it measured.
 set -uo pipefail
 out=${1:?usage: $0 OUT_DIR [PARTS]}
@@ -31,7 +31,7 @@ run() {  # NAME ARGS...: linkbench run ARGS --out RUNS/NAME, under the limit
     grep -E "ok|mismatch|error|unchecked" "$out/$name.txt" | grep -E "cuda|nvidia" | tail -n 12
 }
 if wants tests; then
-    timeout 200 python -m pytest -q -p no:cacheprovider -rs -k "cuda or nvidia or gpu" \
+    timeout "${LINKBENCH_TEST_TIMEOUT:-200}" python -m pytest -q -p no:cacheprovider -rs -k "cuda or nvidia or gpu" \
         tests/test_root_chunks.py tests/test_warp_sparse.py tests/test_light_sparse.py \
         tests/test_schedule.py > "$out/tests.txt" 2>&1
     echo "tests: exit $?"; tail -n 3 "$out/tests.txt"
