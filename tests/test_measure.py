@@ -266,3 +266,15 @@ def test_link_creation_memory_is_its_own_and_its_steady_state():
     assert m.lc_peak_bytes == 50 + 30 + 70 + 100
     assert m.lc_own_bytes == 70 + 100
     assert m.peak_bytes == 50 + 30 + 70 + 10_000
+
+
+def test_a_command_line_override_replaces_its_own_axis_only():
+    """``--device`` keeps the scenario's backends and ``--backend`` its devices."""
+    from framework.harness.sweep.runner import planned_points
+
+    scenario = load_scenario("scenarios/storage.yaml")   # backend: [warp], device: [all]
+    assert {p.backend for p in planned_points(scenario, devices=["cpu"])} == {"warp"}
+    assert {p.device for p in planned_points(scenario, devices=["cpu"])} == {"cpu"}
+    assert {p.device for p in planned_points(scenario, backends=["reference"])} == {"all"}
+    both = planned_points(scenario, ["reference", "warp"], ["cpu"])
+    assert len(both) == 2 * len(scenario.points) and len(set(both)) == len(both)

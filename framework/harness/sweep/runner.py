@@ -122,12 +122,13 @@ def left_out(points: list[Point]) -> dict[str, str]:
 
 def planned_points(scenario: Scenario, backends: list[str] | None = None,
                    devices: list[str] | None = None) -> list[Point]:
-    """The scenario's points, with the command line's overrides of the backend and device axes."""
+    """The scenario's points, with the command line's overrides of the backend and device axes:
+    an override replaces its own axis only (``--device gpu`` keeps the scenario's backends)."""
     points = list(scenario.points)
     if backends or devices:
-        configs = list(dict.fromkeys((p.scene, p.config) for p in points))
-        points = [Point(c, b, d, scene) for scene, c in configs for b in (backends or ["all"])
-                  for d in (devices or ["all"])]
+        points = list(dict.fromkeys(Point(p.config, b, d, p.scene) for p in points
+                                    for b in (backends or [p.backend])
+                                    for d in (devices or [p.device])))
     return points
 
 
