@@ -121,7 +121,9 @@ def test_an_unknown_flavour_is_a_config_error(runtime, monkeypatch):
 def test_link_creation_is_the_same_with_either_flavour(runtime, monkeypatch, mode, method):
     """Every scan of link creation (refinement, topology, push-down, IV compaction) is exact,
     so both flavours give identical link sets, trees and recoded links (fast: the second call,
-    a replay of the plan that the first one observed)."""
+    a replay of the plan that the first one observed). The links are a set: one-pass rounds
+    write them in the order their work-groups claim, so links and recoded links are compared
+    in a sorted order."""
     config = LinkConfig(64, 1 / 64, method, push_down=1)
     results = {}
     for name in FLAVOURS:
@@ -131,7 +133,9 @@ def test_link_creation_is_the_same_with_either_flavour(runtime, monkeypatch, mod
             _, results[name] = link_creation(backend, cornell_box(), config, mode)
     chunks, tiled = results["chunks"], results["tiled"]
     assert len(chunks.links.sender) > 1000
-    for part in ("links", "tree", "recoded"):
-        for key, array in vars(getattr(chunks, part)).items():
-            np.testing.assert_array_equal(getattr(getattr(tiled, part), key), array,
-                                          err_msg=f"{part}.{key}")
+    assert chunks.links.as_set() == tiled.links.as_set()
+    for name, (want, got) in {"tree": (chunks.tree, tiled.tree),
+                              "recoded": (chunks.recoded.take(chunks.recoded.order()),
+                                          tiled.recoded.take(tiled.recoded.order()))}.items():
+        for key, array in vars(want).items():
+            np.testing.assert_array_equal(getattr(got, key), array, err_msg=f"{name}.{key}")
