@@ -94,8 +94,12 @@ def scenarios() -> None:
                 table.add_row(name, "-", "-", f"[red]cannot load here: {error}[/red]")
             continue
         description = " ".join(loaded.description.split())
-        table.add_row(name, str(len(sweep_jobs(loaded))), _duration(estimate_seconds(loaded)),
-                      description)
+        try:
+            points, duration = str(len(sweep_jobs(loaded))), _duration(estimate_seconds(loaded))
+        except LinkbenchError as error:  # it names backends or devices absent here
+            points, duration = "-", "-"
+            description = f"{description} [red](cannot run here: {error})[/red]"
+        table.add_row(name, points, duration, description)
     make_console().print(table)
 
 
