@@ -271,6 +271,15 @@ class Runtime:
         self.launch_groups(program, kernel, groups, local, *args, lanes,
                            cl.LocalMemory(16 * local))
 
+    def group_size(self, program: str, kernels: tuple[str, ...], most: int) -> int:
+        """The largest power of two work-items a group, at most ``most``, the device's limit
+        and each of ``kernels``' (of ``program``) work-group limit."""
+        limits = [most, self.device.max_work_group_size]
+        for name in kernels:
+            limits.append(self.programs.kernel(program, name).get_work_group_info(
+                cl.kernel_work_group_info.WORK_GROUP_SIZE, self.device))
+        return 1 << (max(1, min(limits)).bit_length() - 1)
+
     def launch_group(self, program: str, kernel: str, local_size: int, *args) -> None:
         """Runs ``kernel`` as a single work-group of ``local_size`` work-items."""
         self.launch_groups(program, kernel, 1, local_size, *args)

@@ -219,7 +219,7 @@ class OpenCLLowering(Lowering):
         """``round_one_pass`` over whole work-groups covering the round's ``step.size`` slots;
         its length and its final links' offset come from the earlier rounds' cursors."""
         runtime, scene = self.runtime, self.scene
-        local = _round_local(runtime)
+        local = runtime.group_size("links", ("round_one_pass",), ROUND_LOCAL)
         queue = self.roots if step.index == 0 else self.queues[(step.index - 1) % 2]
         runtime.launch_groups("links", "round_one_pass", -(-step.size // local), local,
                               queue, self.counter("root_count"), self.cursors, step.index,
@@ -330,16 +330,6 @@ class OpenCLLowering(Lowering):
         self.runtime.launch_group("links", "write_status", 1, self.counter("overflow"), links,
                                   self.counter("rounds"), patches, recoded_at,
                                   self.status_words)
-
-
-def _round_local(runtime: Runtime) -> int:
-    """A one-pass round's work-group size: ``ROUND_LOCAL``, at most the device's and the
-    kernel's limit, a power of two."""
-    kernel = runtime.programs.kernel("links", "round_one_pass")
-    limit = kernel.get_work_group_info(cl.kernel_work_group_info.WORK_GROUP_SIZE,
-                                       runtime.device)
-    size = min(ROUND_LOCAL, runtime.device.max_work_group_size, limit)
-    return 1 << (size.bit_length() - 1)
 
 
 def _own_copy(runtime: Runtime, array: DeviceArray) -> DeviceArray:

@@ -63,13 +63,9 @@ def tile_local_size(runtime: Runtime, variant: str) -> int:
     program, dtype = VARIANTS[variant]
     key = (runtime.context, program, runtime.programs.options)
     if key not in _TILE_LOCAL_CHOSEN:
-        device = runtime.device
-        limits = [TILE_LOCAL[runtime.named.kind], device.max_work_group_size]
-        for name in ("scan_tile_sums", "scan_tile_write"):
-            limits.append(runtime.programs.kernel(program, name).get_work_group_info(
-                cl.kernel_work_group_info.WORK_GROUP_SIZE, device))
-        size = 1 << (max(1, min(limits)).bit_length() - 1)
-        while size > 1 and 2 * size * np.dtype(dtype).itemsize > device.local_mem_size:
+        size = runtime.group_size(program, ("scan_tile_sums", "scan_tile_write"),
+                                  TILE_LOCAL[runtime.named.kind])
+        while size > 1 and 2 * size * np.dtype(dtype).itemsize > runtime.device.local_mem_size:
             size //= 2
         _TILE_LOCAL_CHOSEN[key] = size
     return _TILE_LOCAL_CHOSEN[key]
