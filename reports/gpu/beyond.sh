@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # Beyond the paper on one card: the CUDA tests of the chunked root round and the sparse light,
 # the building floor and ten thousand faces in fast mode (floor: the floor gated, when the lease
-# has the minutes its reference takes), both light storages, and Torch's
-# fast paths again.
+# has the minutes its reference takes), both light storages, Torch's fast paths again, the growth
+# sweep (growth: Warp first, then the others), the fully dynamic furnished room (room) and the
+# three backends' fast paths in one run (parity).
 #
-#   reports/gpu/beyond.sh OUT_DIR [PARTS]   # PARTS: any of "tests thousands floor storage torch"
+#   reports/gpu/beyond.sh OUT_DIR [PARTS]
+#   # PARTS: any of "tests thousands floor storage torch growth room parity"
 #
 # Writes OUT_DIR/card.txt, tests.txt and, per part, PART.txt (the command's output, its tables
 # last) and PART.tar.gz (the run directory: manifest, points, summaries). Each part runs under
@@ -40,4 +42,18 @@ wants floor && run floor floor
 wants thousands && run thousands thousands
 wants storage && run storage storage
 wants torch && run torch fast_paths --backend torch
+wants parity && run parity fast_paths
+if wants growth; then
+    run growth_warp growth --backend warp
+    run growth_others growth --backend torch,opencl
+fi
+if wants room; then
+    for b in ${LINKBENCH_ROOM_BACKENDS:-warp torch opencl}; do
+        timeout --kill-after=20 "$limit" python -m framework animate scenarios/dynamic_room.yaml \
+            --backend "$b" --device gpu --mode fast --out "$out/room_$b.gif" \
+            --results "$runs/room_$b" > "$out/room_$b.txt" 2>&1
+        echo "room $b: exit $?"; tail -n 2 "$out/room_$b.txt"
+        tar -czf "$out/room_$b.tar.gz" -C "$runs" "room_$b" 2>/dev/null
+    done
+fi
 exit 0
