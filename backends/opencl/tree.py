@@ -13,21 +13,18 @@ from framework.toolkit import CompactTree
 
 def mark_used_patches(runtime: Runtime, scene: DeviceScene, links: Links,
                       marks: DeviceArray | None = None) -> DeviceArray:
-    """TREE marks, char (T): linked patches and every face's root, closed level by level from
-    the deepest up; into
-    ``marks`` (char (T), cleared first) where given."""
+    """TREE marks, char (T): linked patches, each closed upward and sideways in the same launch
+    (``kernels/tree.cl`` ``mark_closed``), and every face's root; into ``marks`` (char (T),
+    cleared first) where given."""
     size = scene.tree_size
     if marks is None:
         marks = runtime.full(size, np.int8, 0)
     else:
         runtime.fill(marks, 0)
     runtime.launch("links", "mark_linked", links.count, links.data, links.count, links.count_at,
-                   marks)
+                   scene.tree_offset, scene.num_faces, marks)
     runtime.launch("links", "mark_roots", scene.num_faces, scene.tree_offset, scene.num_faces,
                    marks)
-    for level in range(scene.geometry.tree.depth, 0, -1):
-        runtime.launch("links", "close_marks", size, marks, size, scene.tree_offset,
-                       scene.num_faces, level)
     return marks
 
 

@@ -2,16 +2,41 @@
  * final link or per TREE node. Links are int2 (sender, receiver) global TREE indices.
  * Requires common.cl. */
 
-/* Marks the sender and receiver of every final link. links: int2 (count); marks: char (T). */
-__kernel void mark_linked(__global const int2 *links, COUNT_ARGS, __global char *marks)
+/* Marks TREE node `node` and closes its marks upward and sideways: its 3 siblings and its
+ * parent, then theirs, up to its face's root. A walk stops at a parent that is already marked:
+ * whoever marked it (a link's walk through it or through one of its children, or a walk that
+ * marked it as a sibling from its parent's level) closes every level above it, so the marks
+ * end closed whichever walks stop. All writes store 1: the races are benign. marks: char (T). */
+inline void mark_closed(__global char *marks, __global const int *tree_offset, int num_faces,
+                        int node)
+{
+    int base = tree_offset[face_of(tree_offset, num_faces, node)];
+    marks[node] = 1;
+    for (int t = node - base; t > 0;) {
+        int parent = (t - 1) >> 2;
+        for (int q = 0; q < 4; ++q)
+            marks[base + 4 * parent + 1 + q] = 1;
+        if (marks[base + parent])
+            return;
+        marks[base + parent] = 1;
+        t = parent;
+    }
+}
+
+/* Marks the sender and receiver of every final link, each closed upward and sideways
+ * (mark_closed): one launch for what was one launch and one per level. links: int2 (count);
+ * tree_offset: int (F + 1); marks: char (T). */
+__kernel void mark_linked(__global const int2 *links, COUNT_ARGS,
+                          __global const int *tree_offset, const int num_faces,
+                          __global char *marks)
 {
     const int count = COUNT_OF();
     int gid = get_global_id(0);
     if (gid >= count)
         return;
     int2 link = links[gid];
-    marks[link.x] = 1;
-    marks[link.y] = 1;
+    mark_closed(marks, tree_offset, num_faces, link.x);
+    mark_closed(marks, tree_offset, num_faces, link.y);
 }
 
 /* Marks every face's root (a face no link names is still lit and drawn). tree_offset: int
@@ -22,25 +47,6 @@ __kernel void mark_roots(__global const int *tree_offset, const int num_faces,
     int face = get_global_id(0);
     if (face < num_faces)
         marks[tree_offset[face]] = 1;
-}
-
-/* Closes the marks of one level upward and sideways: a marked node at `level` marks its parent
- * and its 3 siblings. Run from the deepest level up to 1; all writes store 1, so the races
- * between work-items are benign. marks: char (T), T = tree_size. */
-__kernel void close_marks(__global char *marks, const int tree_size,
-                          __global const int *tree_offset, const int num_faces, const int level)
-{
-    int node = get_global_id(0);
-    if (node >= tree_size || !marks[node])
-        return;
-    int base = tree_offset[face_of(tree_offset, num_faces, node)];
-    int t = node - base;
-    if (t == 0 || level_of(t) != level)
-        return;
-    int parent = (t - 1) >> 2;
-    marks[base + parent] = 1;
-    for (int q = 0; q < 4; ++q)
-        marks[base + 4 * parent + 1 + q] = 1;
 }
 
 /* Compact topology per TREE node. marks: char (T); offsets: int (T + 1), exclusive scan of the
