@@ -176,6 +176,7 @@ def test_fast_iv_recodes_only_the_kept_links_as_the_staged_flow_does(backend, on
     (``recode_kept``, never ``recode_links``), in the schedule's order, and the recoded links
     equal the staged run's bit for bit, in both forms of the write minimum; a direct run of
     the steps writes where a replay does."""
+    from backends.opencl.fast_plan import ROUNDS
     from framework.flow.schedule import link_creation_schedule
 
     if one_pass and not backend.runtime.int64_atomics:
@@ -203,8 +204,10 @@ def test_fast_iv_recodes_only_the_kept_links_as_the_staged_flow_does(backend, on
     finally:
         runtime.launched = None
     assert "recode_kept" in names and "recode_links" not in names
+    keeper = ("keep_one_pass" if ROUNDS.value(runtime.named.kind) == "one-pass"
+              else "compact_kept")
     assert names.index("write_minimum_dist" if not one_pass else "write_minimum_key") \
-        < names.index("compact_kept") < names.index("recode_kept")
+        < names.index(keeper) < names.index("recode_kept")
     for got in (direct, recoded_after(lambda: plan.issue(scene))):
         for name in ("src", "dst", "kind", "weight", "dist"):
             np.testing.assert_array_equal(getattr(got, name), getattr(want, name), name)

@@ -300,8 +300,12 @@ class OpenCLLowering(Lowering):
         reduce.write_minimum_into(runtime, self.minimum, nearest)
 
     def keep_shortest(self, step: Step) -> None:
-        """IV: mark the links that hold their bin's minimum, scan the marks and list the kept
-        links' indices in ``step.size`` slots (more: overflow, nothing listed)."""
+        """IV: list the indices of the links that hold their bin's minimum in ``step.size``
+        slots (more: overflow, nothing listed): one-pass (``keep_one_pass``, the order the
+        work-groups claim), or mark, scan and compact (the rounds' ``ROUNDS`` switch)."""
+        if self.one_pass:
+            self._keep_one_pass(step)
+            return
         runtime, nearest = self.runtime, self.nearest
         n = nearest.count
         keep = runtime.empty(n, np.int8)
@@ -310,6 +314,19 @@ class OpenCLLowering(Lowering):
                                  self.counter("total"))
         guarded = self._guard("total", step.size, nearest.count_at, self.counter("recoded"))
         runtime.launch("links", "compact_kept", n, keep, offsets, n, guarded, self.kept)
+
+    def _keep_one_pass(self, step: Step) -> None:
+        """``keep_one_pass`` over whole work-groups covering the links' slots, then the kept
+        count guarded against ``step.size``."""
+        runtime, nearest, minimum = self.runtime, self.nearest, self.minimum
+        local = runtime.group_size("links", ("keep_one_pass",), ROUND_LOCAL)
+        self._set("total", 0)
+        runtime.launch_groups("links", "keep_one_pass", -(-nearest.count // local), local,
+                              nearest.dst, nearest.dist, nearest.sender, nearest.count,
+                              nearest.count_at, minimum.key, minimum.dist_bits, minimum.sender,
+                              self.counter("total"), step.size, self.kept,
+                              self.counter("overflow"), cl.LocalMemory(4 * local))
+        self._guard("total", step.size, nearest.count_at, self.counter("recoded"))
 
     def recode_kept(self, step: Step) -> None:
         """IV: the form-factor weight of the kept links only, and their bins, kind, sender and

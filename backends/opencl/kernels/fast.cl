@@ -166,3 +166,45 @@ __kernel void close_rounds(__global const int *cursors, const int num_rounds,
     link_count[0] = overflow[0] ? 0 : link_count[0] + links_before(cursors, num_rounds);
     rounds[0] = max(rounds[0], ran);
 }
+
+/* Whether the link (receiver bin `bin`, float32 distance d, compact sender s) holds its bin's
+ * minimum: the 64-bit key of write_minimum_key where `alpha` is given, else the (dist bits,
+ * sender) pair of write_minimum_dist / write_minimum_sender. */
+inline int holds_minimum(int bin, float d, int s, __global const ulong *alpha,
+                         __global const uint *alpha_dist, __global const int *alpha_sender)
+{
+    if (alpha)
+        return alpha[bin] == (((ulong)as_uint(d) << 32) | (uint)s);
+    return as_uint(d) == alpha_dist[bin] && s == alpha_sender[bin];
+}
+
+/* IV's kept links in one pass, over whole work-groups covering the links' slots: each link that
+ * holds its receiver bin's minimum (holds_minimum) gets a slot of `kept` (capacity int link
+ * indices) from a work-group scan of the kept flags and one atomic add a group on `total`
+ * (zeroed first), so the kept list is in the order the groups claim; past the capacity the flag
+ * is raised and nothing is written there (guard_count then gives the kept links 0).
+ * scratch: local, local size ints. */
+__kernel void keep_one_pass(__global const int *dst, __global const float *dist,
+                            __global const int *sender, COUNT_ARGS,
+                            __global const ulong *alpha, __global const uint *alpha_dist,
+                            __global const int *alpha_sender, __global int *total,
+                            const int capacity, __global int *kept, __global int *overflow,
+                            __local int *scratch)
+{
+    __local int base;
+    const int count = COUNT_OF();
+    int gid = get_global_id(0), lid = get_local_id(0);
+    int mine = gid < count
+               && holds_minimum(dst[gid], dist[gid], sender[gid], alpha, alpha_dist, alpha_sender);
+    int inclusive = group_inclusive_scan(mine, scratch);
+    if (lid == (int)get_local_size(0) - 1)
+        base = inclusive ? atomic_add(total, inclusive) : 0;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (!mine)
+        return;
+    int slot = base + inclusive - 1;
+    if (slot >= capacity)
+        overflow[0] = 1;
+    else
+        kept[slot] = gid;
+}
