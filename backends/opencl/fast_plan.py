@@ -65,7 +65,8 @@ class OpenCLLowering(Lowering):
 
     #: The int32 (1) device counters of the launches.
     COUNTERS = ("root_count", "queue_count_0", "queue_count_1", "link_count", "first_final",
-                "overflow", "rounds", "patches", "total", "pushed_0", "pushed_1", "recoded")
+                "overflow", "rounds", "patches", "total", "kept", "pushed_0", "pushed_1",
+                "recoded")
 
     def __init__(self, runtime: Runtime, scene: DeviceScene, schedule: Schedule):
         self.runtime = runtime
@@ -155,9 +156,6 @@ class OpenCLLowering(Lowering):
                 status.rounds)
 
     # ----- the steps --------------------------------------------------------------------------
-    def _set(self, name: str, value: int) -> None:
-        self.runtime.fill(self.counter(name), value)
-
     def _guard(self, total: str, capacity: int, count: DeviceArray,
                out_count: DeviceArray | None) -> DeviceArray:
         """``guard_count``: the input length to launch with (0 where ``total`` overflows
@@ -168,29 +166,28 @@ class OpenCLLowering(Lowering):
         return guarded
 
     def start(self, step: Step) -> None:
-        """Zero overflow, rounds, final links and the one-pass cursors; without root chunks,
-        every root link is round 0's queue."""
-        for name in ("overflow", "rounds", "link_count"):
-            self._set(name, 0)
-        if self.one_pass:
-            self.runtime.fill(self.cursors, 0)
-        if not self.capacities.chunks:
-            self._root_queue(self.scene.num_faces * (self.scene.num_faces - 1))
+        """Zero overflow, rounds, final links, IV's kept links and the one-pass cursors in one
+        launch (``start_counters``); without root chunks, every root link is round 0's queue
+        (its length set in the same launch)."""
+        chunked = bool(self.capacities.chunks)
+        roots = -1 if chunked else self.scene.num_faces * (self.scene.num_faces - 1)
+        self.runtime.launch_group("links", "start_counters", 1, self.counter("overflow"),
+                                  self.counter("rounds"), self.counter("link_count"),
+                                  self.counter("kept"), self.cursors, self.cursors.length,
+                                  self.counter("root_count"), roots)
+        if not chunked:
+            self.queue = Links(self.roots, roots, self.counter("root_count"))
         self.links = self.final
 
     def root(self, step: Step) -> None:
         """Root chunk ``step.index``: one-pass, the chunk before closed (``close_rounds``: its
         final links added to their counter, its rounds kept where the most, the cursors
-        zeroed); then the chunk's root links as round 0's queue (the final links and rounds of
-        the chunks before stay in their counters)."""
+        zeroed); then the chunk's root links as round 0's queue, its length set in the same
+        launch (the final links and rounds of the chunks before stay in their counters)."""
         if self.one_pass and step.index > 0:
             self._close_chunk()
-        root_links(self.runtime, self.scene, step.start, step.size, self.roots)
-        self._root_queue(step.size)
-
-    def _root_queue(self, count: int) -> None:
-        self._set("root_count", count)
-        self.queue = Links(self.roots, count, self.counter("root_count"))
+        self.queue = root_links(self.runtime, self.scene, step.start, step.size, self.roots,
+                                self.counter("root_count"))
 
     def round(self, step: Step) -> None:
         """Oracle, scan and refine of ``step.size`` queue slots into the next queue of
@@ -239,12 +236,11 @@ class OpenCLLowering(Lowering):
     def _close_chunk(self) -> None:
         """One-pass, after a chunk's rounds: its final links added to the final links' length
         (0 after an overflow) and its rounds that had links kept where the most, from the
-        cursors, which are then zeroed for the next chunk."""
+        cursors, which it then zeroes for the next chunk."""
         self.runtime.launch_group("links", "close_rounds", 1, self.cursors,
                                   len(self.capacities.rounds), self.counter("root_count"),
                                   self.counter("overflow"), self.counter("link_count"),
                                   self.counter("rounds"))
-        self.runtime.fill(self.cursors, 0)
 
     def mark(self, step: Step) -> None:
         """Marks of the final links' patches, closed upwards and sideways (T chars)."""
@@ -320,13 +316,12 @@ class OpenCLLowering(Lowering):
         count guarded against ``step.size``."""
         runtime, nearest, minimum = self.runtime, self.nearest, self.minimum
         local = runtime.group_size("links", ("keep_one_pass",), ROUND_LOCAL)
-        self._set("total", 0)
         runtime.launch_groups("links", "keep_one_pass", -(-nearest.count // local), local,
                               nearest.dst, nearest.dist, nearest.sender, nearest.count,
                               nearest.count_at, minimum.key, minimum.dist_bits, minimum.sender,
-                              self.counter("total"), step.size, self.kept,
+                              self.counter("kept"), step.size, self.kept,
                               self.counter("overflow"), cl.LocalMemory(4 * local))
-        self._guard("total", step.size, nearest.count_at, self.counter("recoded"))
+        self._guard("kept", step.size, nearest.count_at, self.counter("recoded"))
 
     def recode_kept(self, step: Step) -> None:
         """IV: the form-factor weight of the kept links only, and their bins, kind, sender and

@@ -188,19 +188,19 @@ def initial_links(runtime: Runtime, scene: DeviceScene) -> Links:
 
 
 def root_links(runtime: Runtime, scene: DeviceScene, start: int, count: int,
-               out: DeviceArray | None = None) -> Links:
+               out: DeviceArray | None = None, count_at: DeviceArray | None = None) -> Links:
     """The root links of pairs ``start .. start + count - 1`` (``framework.flow.roots``),
     made on the device: int2 (count), written into ``out`` (at least ``count`` slots) where
-    given.
+    given; ``count`` also into ``count_at`` (int32 (1)) where given, in the same launch.
 
     Raises:
         IndexRangeError: ``count`` exceeds int32 indices.
     """
     check_int32("a root chunk's links", count)
     data = empty_links(runtime, max(count, 1)) if out is None else out
-    runtime.launch("links", "root_links", count, scene.tree_offset, scene.num_faces, start,
-                   count, data)
-    return Links(data, count)
+    runtime.launch("links", "root_links", max(count, 1), scene.tree_offset, scene.num_faces,
+                   start, count, data, count_at)
+    return Links(data, count, count_at)
 
 
 def empty_links(runtime: Runtime, capacity: int) -> DeviceArray:

@@ -13,18 +13,16 @@ from framework.toolkit import CompactTree
 
 def mark_used_patches(runtime: Runtime, scene: DeviceScene, links: Links,
                       marks: DeviceArray | None = None) -> DeviceArray:
-    """TREE marks, char (T): linked patches, each closed upward and sideways in the same launch
-    (``kernels/tree.cl`` ``mark_closed``), and every face's root; into ``marks`` (char (T),
-    cleared first) where given."""
+    """TREE marks, char (T): every face's root (``clear_marks``, which clears the rest), then
+    the linked patches, each closed upward and sideways in the same launch (``kernels/tree.cl``
+    ``mark_closed``); into ``marks`` (char (T)) where given."""
     size = scene.tree_size
     if marks is None:
-        marks = runtime.full(size, np.int8, 0)
-    else:
-        runtime.fill(marks, 0)
+        marks = runtime.empty(size, np.int8)
+    runtime.launch("links", "clear_marks", size, marks, size, scene.tree_offset,
+                   scene.num_faces)
     runtime.launch("links", "mark_linked", links.count, links.data, links.count, links.count_at,
                    scene.tree_offset, scene.num_faces, marks)
-    runtime.launch("links", "mark_roots", scene.num_faces, scene.tree_offset, scene.num_faces,
-                   marks)
     return marks
 
 

@@ -155,8 +155,8 @@ __kernel void round_one_pass(__global const int2 *queue, __global const int *roo
 /* One work-item after the last of a root chunk's `num_rounds` one-pass rounds: its final links
  * added to the final links' length (0 after an overflow, so that later launches do nothing)
  * and the rounds whose queue had links (round 0's: the chunk's root links), the most of any
- * chunk. */
-__kernel void close_rounds(__global const int *cursors, const int num_rounds,
+ * chunk; then the 2 * num_rounds cursors zeroed for the next chunk. */
+__kernel void close_rounds(__global int *cursors, const int num_rounds,
                            __global const int *root_count, __global const int *overflow,
                            __global int *link_count, __global int *rounds)
 {
@@ -165,6 +165,26 @@ __kernel void close_rounds(__global const int *cursors, const int num_rounds,
         ran += cursors[2 * q] > 0;
     link_count[0] = overflow[0] ? 0 : link_count[0] + links_before(cursors, num_rounds);
     rounds[0] = max(rounds[0], ran);
+    for (int q = 0; q < 2 * num_rounds; ++q)
+        cursors[q] = 0;
+}
+
+/* One work-item at the start of a replay: overflow, rounds, final links and IV's kept links
+ * zeroed, the `num_cursors` one-pass cursors zeroed and, where `roots` >= 0, root_count set to
+ * it (one launch in place of a fill each). */
+__kernel void start_counters(__global int *overflow, __global int *rounds,
+                             __global int *link_count, __global int *kept,
+                             __global int *cursors, const int num_cursors,
+                             __global int *root_count, const int roots)
+{
+    overflow[0] = 0;
+    rounds[0] = 0;
+    link_count[0] = 0;
+    kept[0] = 0;
+    for (int q = 0; q < num_cursors; ++q)
+        cursors[q] = 0;
+    if (roots >= 0)
+        root_count[0] = roots;
 }
 
 /* Whether the link (receiver bin `bin`, float32 distance d, compact sender s) holds its bin's
@@ -181,7 +201,7 @@ inline int holds_minimum(int bin, float d, int s, __global const ulong *alpha,
 /* IV's kept links in one pass, over whole work-groups covering the links' slots: each link that
  * holds its receiver bin's minimum (holds_minimum) gets a slot of `kept` (capacity int link
  * indices) from a work-group scan of the kept flags and one atomic add a group on `total`
- * (zeroed first), so the kept list is in the order the groups claim; past the capacity the flag
+ * (zeroed by start_counters), so the kept list is in the order the groups claim; past the capacity the flag
  * is raised and nothing is written there (guard_count then gives the kept links 0).
  * scratch: local, local size ints. */
 __kernel void keep_one_pass(__global const int *dst, __global const float *dist,

@@ -89,11 +89,14 @@ inline void write_children(char code, int2 link, __global const int *tree_offset
 /* Root links of pairs start .. start + count - 1 of the F (F - 1) ordered pairs of distinct
  * faces (framework/flow/roots.py): pair p is sender face p / (F - 1), receiver face
  * p % (F - 1), plus one from the sender on; long pair index (F (F - 1) passes 2^31 at 46,341
- * faces). One work-item per pair; out: int2 (count). */
+ * faces). One work-item per pair (at least one); out: int2 (count); count_at, where not NULL,
+ * gets count (the length of the queue the pairs make). */
 __kernel void root_links(__global const int *tree_offset, const int num_faces, const long start,
-                         const int count, __global int2 *out)
+                         const int count, __global int2 *out, __global int *count_at)
 {
     int gid = get_global_id(0);
+    if (gid == 0 && count_at)
+        count_at[0] = count;
     if (gid >= count)
         return;
     long pair = start + gid, others = num_faces - 1;

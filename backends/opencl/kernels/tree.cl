@@ -39,14 +39,15 @@ __kernel void mark_linked(__global const int2 *links, COUNT_ARGS,
     mark_closed(marks, tree_offset, num_faces, link.y);
 }
 
-/* Marks every face's root (a face no link names is still lit and drawn). tree_offset: int
- * (F + 1); marks: char (T). */
-__kernel void mark_roots(__global const int *tree_offset, const int num_faces,
-                         __global char *marks)
+/* Clears the marks of every TREE node but the faces' roots, which it marks (a face no link
+ * names is still lit and drawn): one launch before mark_linked. tree_offset: int (F + 1);
+ * marks: char (T). */
+__kernel void clear_marks(__global char *marks, const int tree_size,
+                          __global const int *tree_offset, const int num_faces)
 {
-    int face = get_global_id(0);
-    if (face < num_faces)
-        marks[tree_offset[face]] = 1;
+    int node = get_global_id(0);
+    if (node < tree_size)
+        marks[node] = tree_offset[face_of(tree_offset, num_faces, node)] == node;
 }
 
 /* Compact topology per TREE node. marks: char (T); offsets: int (T + 1), exclusive scan of the
