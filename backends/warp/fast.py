@@ -13,7 +13,8 @@ the plan rebuilt from what it saw.
 
 The returned links, tree and recoded links live in the plan's buffers: the next call on the
 same layout overwrites them. The bounce (``FusedBounce``) needs no plan: its launch sizes are
-known (NP, the recoded links), and on CUDA its four stages are captured once per set of arrays.
+known (NP, the recoded links), and on CUDA its four stages are captured once per set of arrays
+(in the sparse storage once the state's layout of the links is resolved).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from backends.warp.fast_creation import WarpLinkCreation
 from backends.warp.fast_plan import WarpRefinement, gather_form, round_form
 from backends.warp.device_graphs import Graphs
 from backends.warp.light import WarpLight
+from backends.warp import light_sparse
 from backends.warp.light_storage import stages
 from backends.warp.scene import WarpRecoded, WarpScene, WarpTree
 from framework.toolkit import (Backend, PlannedLinkCreation, PlannedRefinement, StageGroup,
@@ -68,7 +70,9 @@ class FusedBounce:
     into the same arrays, its plan returns the same tree and link arrays, and every launch is
     sized by a capacity with the length read on the device); on the CPU they run directly. A
     graph is keyed by every device address and launch size it captured, so a replay reads
-    exactly the arrays it was given. The most recent ``MAX_GRAPHS`` graphs are kept.
+    exactly the arrays it was given. The most recent ``MAX_GRAPHS`` graphs are kept. A sparse
+    state's layout of the links (``light_sparse.prepare``: allocations, AR's read of its
+    lengths) is resolved before, outside the graph; its bounce then allocates and reads nothing.
     """
 
     MAX_GRAPHS = 4
@@ -78,9 +82,9 @@ class FusedBounce:
 
     def __call__(self, scene: WarpScene, tree: WarpTree, recoded: WarpRecoded,
                  state: WarpLight) -> WarpLight:
-        if stages.is_sparse(state):  # sized by the host's counts: run, never captured
-            return self._bounce(scene, tree, recoded, state)
-        if wp.get_device(scene.device).is_cuda:
+        if stages.is_sparse(state):  # its layout resolved first, outside the graph
+            light_sparse.prepare(scene, recoded, state)
+        elif wp.get_device(scene.device).is_cuda:
             recoded = self.sized_by_capacity(recoded)
         self.graphs.run(scene.device, graph_key(scene, tree, recoded, state),
                         lambda: self._bounce(scene, tree, recoded, state))

@@ -141,10 +141,10 @@ def _new_state(scene: WarpScene, capacity: int, iv: bool) -> WarpLight:
     return WarpLight(incident=vec3(), exitant=vec3(), previous=None if iv else vec3(),
                      dmin=wp.empty(size, dtype=wp.float32, device=device) if iv else None,
                      num_patches=0, half=half, capacity=capacity,
-                     levels=_new_levels(scene, capacity))
+                     levels=new_levels(scene, capacity))
 
 
-def _new_levels(scene: WarpScene, capacity: int) -> LevelList:
+def new_levels(scene: WarpScene, capacity: int) -> LevelList:
     """An empty LevelList for states of ``capacity`` patch slots of ``scene``'s TREE layout."""
     layout, device = scene.geometry.tree, scene.device
     room = capacity // 4 + 1
@@ -159,17 +159,18 @@ def _new_levels(scene: WarpScene, capacity: int) -> LevelList:
                      counts=per_level(), cursor=per_level(), bounds=bounds)
 
 
-def _sort_levels(scene: WarpScene, tree: WarpTree, state: WarpLight) -> None:
-    """Fills ``state.levels`` with ``tree``'s inner patches (three launches over C, no host
-    read)."""
-    levels, device = state.levels, scene.device
-    inputs = [tree.level, tree.first_child, state.count]
+def sort_levels(scene: WarpScene, tree: WarpTree, levels: LevelList, count: wp.array,
+                capacity: int) -> None:
+    """Fills ``levels`` with ``tree``'s inner patches, NP read from ``count`` ((1,) int32) on
+    the device (three launches over ``capacity`` >= NP patch slots, no host read)."""
+    device = scene.device
+    inputs = [tree.level, tree.first_child, count]
     levels.counts.zero_()
-    wp.launch(kv.level_count_kernel, dim=state.capacity, device=device,
+    wp.launch(kv.level_count_kernel, dim=capacity, device=device,
               inputs=[*inputs, levels.counts])
     wp.launch(kv.level_start_kernel, dim=1, device=device,
               inputs=[levels.counts, levels.starts, levels.cursor])
-    wp.launch(kv.level_scatter_kernel, dim=state.capacity, device=device,
+    wp.launch(kv.level_scatter_kernel, dim=capacity, device=device,
               inputs=[*inputs, levels.cursor, levels.inner])
 
 
@@ -228,7 +229,7 @@ def init_light(pool: StatePool, scene: WarpScene, tree: WarpTree,
     state = pool.take(scene, tree, direct)
 
     def issue() -> None:
-        _sort_levels(scene, tree, state)
+        sort_levels(scene, tree, state.levels, state.count, state.capacity)
         state.incident.zero_()
         if state.dmin is not None:
             state.dmin.fill_(np.inf)

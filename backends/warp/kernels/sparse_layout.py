@@ -1,0 +1,170 @@
+"""Kernels of the sparse light storage's layout on the device (``framework.flow.sparse_layout``),
+resolved once per link set through a table over the bins (``patch x n/2 + bin``, int32, the
+tree's C x n/2 bins): a bin is found by its key in one read, where a search of the links'
+sorted keys took a binary search per ancestor.
+
+IV: ``link_at[key]`` the link received in the bin (one a bin: the reduced links), -1 where none;
+each link then walks its receiver's ancestors once (``resolve_iv_kernel``). AR: ``received`` and
+``sender`` the inclusive scans of the bins' marks (a bin's slot is its scan value - 1, and it is
+in the set where the scan steps), one count pass of the relay per bin, its scan, and one write
+pass. Threads past a list's device length (``count[0]``) return.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+from backends.warp.patch import RADIANCE
+
+NONE = wp.constant(-1)
+LOSER = wp.constant(-2)
+
+
+@wp.kernel
+def link_at_kernel(dst: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
+                   link_at: wp.array(dtype=wp.int32)):
+    """Per link i < count[0]: ``link_at[dst[i]] = i`` (``link_at`` filled with -1 before)."""
+    i = wp.tid()
+    if i < count[0]:
+        link_at[dst[i]] = i
+
+
+@wp.kernel
+def resolve_iv_kernel(dst: wp.array(dtype=wp.int32), dist: wp.array(dtype=wp.float32),
+                      count: wp.array(dtype=wp.int32), parent: wp.array(dtype=wp.int32),
+                      link_at: wp.array(dtype=wp.int32), half: wp.int32,
+                      replaced: wp.array(dtype=wp.int32)):
+    """Per link i < count[0]: the link holding its bin just above its receiver is the shortest
+    link of that bin on the receiver's strict ancestors, ties to the deepest (the push's rule
+    applied from the roots down); i replaces it where its distance is at most that link's
+    (NONE where no link is above), else it is a LOSER."""
+    i = wp.tid()
+    if i >= count[0]:
+        return
+    b = dst[i] % half
+    p = parent[dst[i] / half]
+    holder = int(NONE)
+    while p >= 0:
+        j = link_at[p * half + b]
+        if j >= 0:
+            if holder < 0 or dist[j] < dist[holder]:
+                holder = j
+        p = parent[p]
+    if holder < 0 or dist[i] <= dist[holder]:
+        replaced[i] = holder
+    else:
+        replaced[i] = LOSER
+
+
+@wp.kernel
+def mark_bins_kernel(src: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.int32),
+                     kind: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
+                     received: wp.array(dtype=wp.int32), sender: wp.array(dtype=wp.int32)):
+    """Per link i < count[0]: marks its receiver bin, and its sender bin where it reads
+    Lin_prev (ANTIRADIANCE); both tables zeroed before (every writer writes 1)."""
+    i = wp.tid()
+    if i >= count[0]:
+        return
+    received[dst[i]] = 1
+    if kind[i] != RADIANCE:
+        sender[src[i]] = 1
+
+
+@wp.func
+def slot_in(scan: wp.array(dtype=wp.int32), key: wp.int32) -> wp.int32:
+    """The slot of bin ``key`` in a set given by the inclusive scan of its marks, -1 where the
+    bin is not in it."""
+    before = int(0)
+    if key > 0:
+        before = scan[key - 1]
+    if scan[key] == before:
+        return -1
+    return before
+
+
+@wp.kernel
+def relay_bins_kernel(received: wp.array(dtype=wp.int32), sender: wp.array(dtype=wp.int32),
+                      parent: wp.array(dtype=wp.int32), half: wp.int32, write: wp.int32,
+                      offsets: wp.array(dtype=wp.int32), counts: wp.array(dtype=wp.int32),
+                      relay_received: wp.array(dtype=wp.int32),
+                      relay_sender: wp.array(dtype=wp.int32),
+                      relay_factor: wp.array(dtype=wp.float32)):
+    """Per bin key k (``received``, ``sender``: the sets' inclusive scans): the relay triples
+    of k, a sender bin's received bins at its patch's strict ancestors (factor 1) and a
+    received bin's sender bins at its patch and above (factor 4^-levels up). Counts them into
+    ``counts[k]``, or (``write``) writes them from ``offsets[k]``."""
+    k = wp.tid()
+    b = k % half
+    found = int(0)
+    s = slot_in(sender, k)
+    if s >= 0:
+        p = parent[k / half]
+        while p >= 0:
+            r = slot_in(received, p * half + b)
+            if r >= 0:
+                if write != 0:
+                    relay_received[offsets[k] + found] = r
+                    relay_sender[offsets[k] + found] = s
+                    relay_factor[offsets[k] + found] = 1.0
+                found += 1
+            p = parent[p]
+    r = slot_in(received, k)
+    if r >= 0:
+        p = k / half
+        factor = float(1.0)
+        while p >= 0:
+            s = slot_in(sender, p * half + b)
+            if s >= 0:
+                if write != 0:
+                    relay_received[offsets[k] + found] = r
+                    relay_sender[offsets[k] + found] = s
+                    relay_factor[offsets[k] + found] = factor
+                found += 1
+            factor = factor * 0.25
+            p = parent[p]
+    if write == 0:
+        counts[k] = found
+
+
+@wp.kernel
+def totals_kernel(received: wp.array(dtype=wp.int32), sender: wp.array(dtype=wp.int32),
+                  counts: wp.array(dtype=wp.int32), offsets: wp.array(dtype=wp.int32),
+                  totals: wp.array(dtype=wp.int32)):
+    """One thread: (3,) the received bins, the sender bins and the relay's triples (the last
+    entries of the scans over the table's bins)."""
+    last = received.shape[0] - 1
+    totals[0] = received[last]
+    totals[1] = sender[last]
+    totals[2] = offsets[last] + counts[last]
+
+
+@wp.kernel
+def bin_keys_kernel(received: wp.array(dtype=wp.int32), sender: wp.array(dtype=wp.int32),
+                    received_keys: wp.array(dtype=wp.int32),
+                    sender_keys: wp.array(dtype=wp.int32)):
+    """Per bin key k: k written at its slot of each set it is in (the sets' keys, sorted)."""
+    k = wp.tid()
+    r = slot_in(received, k)
+    if r >= 0:
+        received_keys[r] = k
+    s = slot_in(sender, k)
+    if s >= 0:
+        sender_keys[s] = k
+
+
+@wp.kernel
+def link_slots_kernel(src: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.int32),
+                      kind: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
+                      received: wp.array(dtype=wp.int32), sender: wp.array(dtype=wp.int32),
+                      link_received: wp.array(dtype=wp.int32),
+                      link_sender: wp.array(dtype=wp.int32)):
+    """Per link i < count[0]: its receiver bin's slot, and its sender bin's (-1 for RADIANCE)."""
+    i = wp.tid()
+    if i >= count[0]:
+        return
+    link_received[i] = slot_in(received, dst[i])
+    link_sender[i] = -1
+    if kind[i] != RADIANCE:
+        link_sender[i] = slot_in(sender, src[i])
