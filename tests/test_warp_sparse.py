@@ -9,7 +9,7 @@ import pytest
 
 wp = pytest.importorskip("warp")
 
-from backends.warp import sparse_layout as warp_layout
+from backends.warp import light_sparse_layout as warp_layout
 from backends.warp import WarpBackend
 from framework.core.config import LinkConfig
 from framework.core.randomscene import random_scene

@@ -5,7 +5,7 @@ and AR's G and Lin_prev only at the received and sender bins.
 ``init_light`` reads nothing to the host: its launches are sized by the tree's patch slots
 (``WarpTree.slots``), NP read on the device, and push and pull walk the inner patches by level
 from the dense storage's ``LevelList`` (one launch a level, sized by the TREE layout's bound).
-A link set's layout (``backends.warp.sparse_layout``) is resolved at the state's first gather
+A link set's layout (``backends.warp.light_sparse_layout``) is resolved at the state's first gather
 with those links (``prepare``): IV reads nothing to the host, AR one (3,) read of its lengths.
 After that a bounce allocates nothing and reads nothing, its launches are sized by the link
 set's capacity (``WarpRecoded.launch_dim``, the length read on the device) and the layout's
@@ -20,12 +20,12 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from backends.warp import light, sparse_layout
+from backends.warp import light, light_sparse_layout as sparse_layout
 from backends.warp.device_graphs import arrays_key
 from backends.warp.kernels import sparse as ks
 from backends.warp.recode import recoded_to_host
 from backends.warp.scene import WarpRecoded, WarpScene, WarpTree
-from backends.warp.sparse_layout import WarpSparseLayout
+from backends.warp.light_sparse_layout import WarpSparseLayout
 from backends.warp.tree import tree_to_host
 from framework.toolkit import LightField, dense_incident, frame_graph
 
@@ -113,7 +113,7 @@ def prepare(scene: WarpScene, recoded: WarpRecoded, state: WarpSparseLight) -> N
         return
     frame_graph.creating("a sparse light layout")
     frame_graph.refuse("the sparse light layout reads its lengths to the host")
-    tree, bins = state.device_tree, max(state.capacity * state.half, 1)
+    tree, bins = state.device_tree, max(state.capacity, 1) * state.half
     if scene.geometry.config.method == "iv":
         arrays = {"replaced": sparse_layout.iv_replaced(scene, tree, recoded, bins)}
         state.gathered_from = wp.zeros_like(state.exitant)
@@ -132,8 +132,8 @@ def gather(scene: WarpScene, recoded: WarpRecoded, state: WarpSparseLight) -> Wa
     prepare(scene, recoded, state)
     a, device, half = state.layout.arrays, scene.device, state.half
     links = state.layout.links
-    state.irradiance.zero_()
     if scene.geometry.config.method == "iv":
+        state.irradiance.zero_()
         wp.copy(state.gathered_from, state.exitant)
         wp.launch(ks.gather_iv_sparse_kernel, dim=links, device=device,
                   inputs=[recoded.src, recoded.dst, recoded.weight, recoded.count,
@@ -145,9 +145,9 @@ def gather(scene: WarpScene, recoded: WarpRecoded, state: WarpSparseLight) -> Wa
               inputs=[recoded.src, recoded.kind, recoded.weight, recoded.count,
                       a["link_received"], a["link_sender"], half, state.exitant,
                       state.antiradiance, state.gathered])
-    wp.launch(ks.received_irradiance_kernel, dim=state.gathered.shape[0], device=device,
-              inputs=[a["received"], state.gathered, scene.data.cosine_weight, half,
-                      state.irradiance])
+    wp.launch(ks.received_irradiance_kernel, dim=state.capacity, device=device,
+              inputs=[a["received"], a["patch_received"], state.gathered,
+                      scene.data.cosine_weight, half, state.irradiance])
     return state
 
 

@@ -1,9 +1,10 @@
 """Kernels of the sparse light storage's bounce (docs/spec-choices.md, "Sparse light storage"),
-one thread per link, received bin, relay triple, inner patch of a level or patch. Lout and the
-irradiance are one vec3 a patch; AR's G and Lin_prev one vec3 a received or sender bin. Slots
-and indices are int32; ``LOSER`` marks an IV link that never carries light
-(``framework.flow.sparse_layout``). Lists launched over a capacity read their length on the
-device (``count[0]``); a level's inner patches come from ``kernels.levels``' lists.
+one thread per link, relay triple, inner patch of a level or patch (AR's received bins summed
+per patch over their sorted keys). Lout and the irradiance are one vec3 a patch; AR's G and
+Lin_prev one vec3 a received or sender bin. Slots and indices are int32; ``LOSER`` marks an IV
+link that never carries light (``framework.flow.sparse_layout``). Lists launched over a
+capacity read their length on the device (``count[0]``); a level's inner patches come from
+``kernels.levels``' lists.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 from backends.warp.kernels.levels import level_patch
-from backends.warp.patch import RADIANCE, SceneData, decode
+from backends.warp.patch import RADIANCE, SceneData, face_of
 
 LOSER = wp.constant(-2)
 
@@ -41,13 +42,18 @@ def gather_ar_sparse_kernel(src: wp.array(dtype=wp.int32), kind: wp.array(dtype=
 
 @wp.kernel
 def received_irradiance_kernel(received: wp.array(dtype=wp.int32),
+                               patch_received: wp.array(dtype=wp.int32),
                                gathered: wp.array(dtype=wp.vec3),
                                cosine_weight: wp.array(dtype=wp.float32), half: wp.int32,
                                irradiance: wp.array(dtype=wp.vec3)):
-    """Per received bin: ``e[patch] += C_b G[slot]``."""
-    tid = wp.tid()
-    key = received[tid]
-    wp.atomic_add(irradiance, key / half, cosine_weight[key % half] * gathered[tid])
+    """Per patch slot p: ``e[p] = sum of C_b G[slot]`` over its received bins, the slots
+    ``patch_received[p] .. patch_received[p + 1] - 1`` (the keys are sorted: a segmented sum,
+    no atomics)."""
+    p = wp.tid()
+    total = wp.vec3()
+    for r in range(patch_received[p], patch_received[p + 1]):
+        total += cosine_weight[received[r] % half] * gathered[r]
+    irradiance[p] = total
 
 
 @wp.kernel
@@ -114,9 +120,9 @@ def leaf_sparse_kernel(scene: SceneData, key: wp.array(dtype=wp.int32),
                        emission: wp.array(dtype=wp.vec3), direct: wp.array(dtype=wp.vec3),
                        irradiance: wp.array(dtype=wp.vec3), exitant: wp.array(dtype=wp.vec3)):
     """Per compact leaf below num_patches[0]: ``Lout = Le + rho (E_direct + E) / pi`` (its face
-    decoded from its TREE key)."""
+    found from its TREE key)."""
     p = wp.tid()
     if p >= num_patches[0] or first_child[p] >= 0:
         return
-    f = decode(scene, key[p]).face
+    f = face_of(scene.offset, scene.num_faces, key[p])
     exitant[p] = emission[f] + wp.cw_mul(albedo[f], direct[p] + irradiance[p]) / 3.14159265358979

@@ -90,16 +90,21 @@ def relay_bins_kernel(received: wp.array(dtype=wp.int32), sender: wp.array(dtype
                       offsets: wp.array(dtype=wp.int32), counts: wp.array(dtype=wp.int32),
                       relay_received: wp.array(dtype=wp.int32),
                       relay_sender: wp.array(dtype=wp.int32),
-                      relay_factor: wp.array(dtype=wp.float32)):
+                      relay_factor: wp.array(dtype=wp.float32),
+                      received_keys: wp.array(dtype=wp.int32),
+                      sender_keys: wp.array(dtype=wp.int32)):
     """Per bin key k (``received``, ``sender``: the sets' inclusive scans): the relay triples
     of k, a sender bin's received bins at its patch's strict ancestors (factor 1) and a
     received bin's sender bins at its patch and above (factor 4^-levels up). Counts them into
-    ``counts[k]``, or (``write``) writes them from ``offsets[k]``."""
+    ``counts[k]``, or (``write``) writes them from ``offsets[k]`` and k at its slot of each
+    set it is in (the sets' sorted keys)."""
     k = wp.tid()
     b = k % half
     found = int(0)
     s = slot_in(sender, k)
     if s >= 0:
+        if write != 0:
+            sender_keys[s] = k
         p = parent[k / half]
         while p >= 0:
             r = slot_in(received, p * half + b)
@@ -112,6 +117,8 @@ def relay_bins_kernel(received: wp.array(dtype=wp.int32), sender: wp.array(dtype
             p = parent[p]
     r = slot_in(received, k)
     if r >= 0:
+        if write != 0:
+            received_keys[r] = k
         p = k / half
         factor = float(1.0)
         while p >= 0:
@@ -141,20 +148,6 @@ def totals_kernel(received: wp.array(dtype=wp.int32), sender: wp.array(dtype=wp.
 
 
 @wp.kernel
-def bin_keys_kernel(received: wp.array(dtype=wp.int32), sender: wp.array(dtype=wp.int32),
-                    received_keys: wp.array(dtype=wp.int32),
-                    sender_keys: wp.array(dtype=wp.int32)):
-    """Per bin key k: k written at its slot of each set it is in (the sets' keys, sorted)."""
-    k = wp.tid()
-    r = slot_in(received, k)
-    if r >= 0:
-        received_keys[r] = k
-    s = slot_in(sender, k)
-    if s >= 0:
-        sender_keys[s] = k
-
-
-@wp.kernel
 def link_slots_kernel(src: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.int32),
                       kind: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
                       received: wp.array(dtype=wp.int32), sender: wp.array(dtype=wp.int32),
@@ -168,3 +161,14 @@ def link_slots_kernel(src: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.int3
     link_sender[i] = -1
     if kind[i] != RADIANCE:
         link_sender[i] = slot_in(sender, src[i])
+
+
+@wp.kernel
+def patch_received_kernel(received: wp.array(dtype=wp.int32), half: wp.int32,
+                          patch_received: wp.array(dtype=wp.int32)):
+    """Per patch slot p of C + 1: the slot of its first received bin (``received``: the set's
+    inclusive scan over the C x n/2 bins; p = C: the set's length)."""
+    p = wp.tid()
+    patch_received[p] = 0
+    if p > 0:
+        patch_received[p] = received[p * half - 1]

@@ -28,7 +28,8 @@ class WarpSparseLayout:
     Attributes:
         arrays: IV ``replaced`` (NL,); AR ``received`` (R,), ``link_received`` (NL,),
             ``senders`` (S,), ``link_sender`` (NL,), ``relay_received``, ``relay_sender``,
-            ``relay_factor`` (P,).
+            ``relay_factor`` (P,), ``patch_received`` (C + 1,) each patch slot's first slot
+            in ``received``.
         links: the threads launched over the links (``WarpRecoded.launch_dim``).
     """
 
@@ -77,14 +78,14 @@ def _marked(scene: WarpScene, recoded: WarpRecoded, bins: int) -> tuple[wp.array
 def ar_layout(scene: WarpScene, tree: WarpTree, recoded: WarpRecoded, bins: int
               ) -> dict[str, wp.array]:
     """AR's layout on the device (``WarpSparseLayout.arrays``) on a tree of ``bins`` =
-    C x n/2 bins (bins >= 1); reads its three lengths to the host once."""
+    C x n/2 bins (C >= 1); reads its three lengths to the host once."""
     device, half = scene.device, scene.data.half
     received, sender = _marked(scene, recoded, bins)
     counts, offsets = (wp.empty(bins, dtype=wp.int32, device=device) for _ in range(2))
     none = wp.zeros(1, dtype=wp.int32, device=device)
     wp.launch(kl.relay_bins_kernel, dim=bins, device=device,
               inputs=[received, sender, tree.parent, half, 0, offsets, counts, none, none,
-                      wp.zeros(1, dtype=wp.float32, device=device)])
+                      wp.zeros(1, dtype=wp.float32, device=device), none, none])
     wp.utils.array_scan(counts, offsets, inclusive=False)
     totals = wp.empty(3, dtype=wp.int32, device=device)
     wp.launch(kl.totals_kernel, dim=1, device=device,
@@ -95,11 +96,13 @@ def ar_layout(scene: WarpScene, tree: WarpTree, recoded: WarpRecoded, bins: int
            "relay_received": wp.empty(num_relay, dtype=wp.int32, device=device),
            "relay_sender": wp.empty(num_relay, dtype=wp.int32, device=device),
            "relay_factor": wp.empty(num_relay, dtype=wp.float32, device=device)}
-    wp.launch(kl.bin_keys_kernel, dim=bins, device=device,
-              inputs=[received, sender, out["received"], out["senders"]])
     wp.launch(kl.relay_bins_kernel, dim=bins, device=device,
               inputs=[received, sender, tree.parent, half, 1, offsets, counts,
-                      out["relay_received"], out["relay_sender"], out["relay_factor"]])
+                      out["relay_received"], out["relay_sender"], out["relay_factor"],
+                      out["received"], out["senders"]])
+    out["patch_received"] = wp.empty(bins // half + 1, dtype=wp.int32, device=device)
+    wp.launch(kl.patch_received_kernel, dim=bins // half + 1, device=device,
+              inputs=[received, half, out["patch_received"]])
     links = recoded.launch_dim()
     out["link_received"], out["link_sender"] = (
         wp.empty(links, dtype=wp.int32, device=device) for _ in range(2))
