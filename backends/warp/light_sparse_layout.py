@@ -1,11 +1,12 @@
 """The sparse light storage's layout of one link set, resolved on the device
 (``framework.flow.sparse_layout``'s arrays; kernels in ``kernels.sparse_layout``).
 
-Both methods go through a table over the tree's bins, (C x n/2,) int32, which lives only while
-the layout is resolved. IV: three launches (the table filled, each link written at its bin,
-one walk per link), nothing read to the host. AR: the received and sender bins' marks and
-their scans, the relay's count pass, its scan and its write pass; one (3,) read of the sets'
-and the relay's lengths sizes the layout's arrays.
+Both methods go through tables over the tree's bins, (C x n/2,) int32, which live only while
+the layout is resolved (IV one, AR four). IV: three launches (the table filled, each link
+written at its bin, one walk per link), nothing read to the host. AR: the received and sender
+bins' marks and their scans, the relay's count pass, its scan and its write pass, the patches'
+first received slots and the links' slots; one (3,) read of the sets' and the relay's lengths
+sizes the layout's arrays.
 """
 
 from __future__ import annotations
@@ -62,8 +63,9 @@ def iv_replaced(scene: WarpScene, tree: WarpTree, recoded: WarpRecoded, bins: in
     return replaced
 
 
-def _marked(scene: WarpScene, recoded: WarpRecoded, bins: int) -> tuple[wp.array, wp.array]:
-    """The inclusive scans of the received and sender bins' marks, (bins,) int32 each."""
+def _marked(scene: WarpScene, recoded: WarpRecoded, bins: int) -> tuple[wp.array, ...]:
+    """The inclusive scans of the received and sender bins' marks, and the two marks' tables
+    (free once scanned), (bins,) int32 each."""
     device, links = scene.device, recoded.launch_dim()
     marks = [wp.zeros(bins, dtype=wp.int32, device=device) for _ in range(2)]
     if links:
@@ -72,7 +74,7 @@ def _marked(scene: WarpScene, recoded: WarpRecoded, bins: int) -> tuple[wp.array
     scans = [wp.empty(bins, dtype=wp.int32, device=device) for _ in range(2)]
     for mark, scan in zip(marks, scans):
         wp.utils.array_scan(mark, scan, inclusive=True)
-    return scans[0], scans[1]
+    return (*scans, *marks)
 
 
 def ar_layout(scene: WarpScene, tree: WarpTree, recoded: WarpRecoded, bins: int
@@ -80,8 +82,7 @@ def ar_layout(scene: WarpScene, tree: WarpTree, recoded: WarpRecoded, bins: int
     """AR's layout on the device (``WarpSparseLayout.arrays``) on a tree of ``bins`` =
     C x n/2 bins (C >= 1); reads its three lengths to the host once."""
     device, half = scene.device, scene.data.half
-    received, sender = _marked(scene, recoded, bins)
-    counts, offsets = (wp.empty(bins, dtype=wp.int32, device=device) for _ in range(2))
+    received, sender, counts, offsets = _marked(scene, recoded, bins)
     none = wp.zeros(1, dtype=wp.int32, device=device)
     wp.launch(kl.relay_bins_kernel, dim=bins, device=device,
               inputs=[received, sender, tree.parent, half, 0, offsets, counts, none, none,
