@@ -84,6 +84,37 @@ def slot_in(scan: wp.array(dtype=wp.int32), key: wp.int32) -> wp.int32:
     return before
 
 
+@wp.func
+def relay_walk(into: wp.array(dtype=wp.int32), parent: wp.array(dtype=wp.int32),
+               start: wp.int32, b: wp.int32, half: wp.int32, slot: wp.int32, up: wp.int32,
+               write: wp.int32, at: wp.int32, relay_received: wp.array(dtype=wp.int32),
+               relay_sender: wp.array(dtype=wp.int32),
+               relay_factor: wp.array(dtype=wp.float32)) -> wp.int32:
+    """From patch ``start`` up to its root, the patches whose bin b is in the set ``into``
+    (its inclusive scan): each a triple of ``slot`` (a received slot where ``up``, its factor
+    4^-levels up, else a sender slot, factor 1), written from ``at`` where ``write``; returns
+    how many."""
+    found = int(0)
+    factor = float(1.0)
+    p = int(start)
+    while p >= 0:
+        other = slot_in(into, p * half + b)
+        if other >= 0:
+            if write != 0:
+                relay_factor[at + found] = factor
+                if up != 0:
+                    relay_received[at + found] = slot
+                    relay_sender[at + found] = other
+                else:
+                    relay_received[at + found] = other
+                    relay_sender[at + found] = slot
+            found += 1
+        if up != 0:
+            factor = factor * 0.25
+        p = parent[p]
+    return found
+
+
 @wp.kernel
 def relay_bins_kernel(received: wp.array(dtype=wp.int32), sender: wp.array(dtype=wp.int32),
                       parent: wp.array(dtype=wp.int32), half: wp.int32, write: wp.int32,
@@ -100,37 +131,22 @@ def relay_bins_kernel(received: wp.array(dtype=wp.int32), sender: wp.array(dtype
     set it is in (the sets' sorted keys)."""
     k = wp.tid()
     b = k % half
+    at = int(0)
+    if write != 0:
+        at = offsets[k]
     found = int(0)
     s = slot_in(sender, k)
     if s >= 0:
         if write != 0:
             sender_keys[s] = k
-        p = parent[k / half]
-        while p >= 0:
-            r = slot_in(received, p * half + b)
-            if r >= 0:
-                if write != 0:
-                    relay_received[offsets[k] + found] = r
-                    relay_sender[offsets[k] + found] = s
-                    relay_factor[offsets[k] + found] = 1.0
-                found += 1
-            p = parent[p]
+        found += relay_walk(received, parent, parent[k / half], b, half, s, 0, write, at,
+                            relay_received, relay_sender, relay_factor)
     r = slot_in(received, k)
     if r >= 0:
         if write != 0:
             received_keys[r] = k
-        p = k / half
-        factor = float(1.0)
-        while p >= 0:
-            s = slot_in(sender, p * half + b)
-            if s >= 0:
-                if write != 0:
-                    relay_received[offsets[k] + found] = r
-                    relay_sender[offsets[k] + found] = s
-                    relay_factor[offsets[k] + found] = factor
-                found += 1
-            factor = factor * 0.25
-            p = parent[p]
+        found += relay_walk(sender, parent, k / half, b, half, r, 1, write, at + found,
+                            relay_received, relay_sender, relay_factor)
     if write == 0:
         counts[k] = found
 
