@@ -13,10 +13,15 @@ import torch
 from backends.torch import device_graphs
 from backends.torch.device_graphs import Graphs, addresses
 from backends.torch.patch import dot, front_bin
+from backends.torch.render_hits import tile_pixels, tiled_nearest_hits
 from backends.torch.scene import FLOAT, INDEX, TorchScene, Tree, constant, gather
 from framework.toolkit import GAMMA, RAY_CHUNK, Camera, RenderOptions, SceneGeometry, camera_rays
 
 CUDA_RAY_ELEMENTS = 1 << 24  # rays x parallelograms of one render chunk on a GPU
+# Parallelograms (faces and lights) above which the rays are tested by screen tiles
+# (``render_hits``): every ray against every target costs rays x targets (a 975-face room at
+# 512 x 384: 61 s a frame on the CPU, 28 ms on an H100).
+TILED_TARGETS = 64
 
 
 def _nearest_chunk(start: torch.Tensor, direction: torch.Tensor, origin: torch.Tensor,
@@ -217,8 +222,8 @@ def _on_device(graphs: Graphs, scene: TorchScene, tree: Tree, state, camera: Cam
     in fast mode bring the same posed buffer, compact indices and light arrays, so one graph
     replays); the result is then the graph's output tensor, overwritten by its next replay."""
     run = functools.partial(_image, scene, tree, state, camera, options, exposure)
-    if not device_graphs.captures_on(scene.device):
-        return run()
+    if not device_graphs.captures_on(scene.device) or tiled(scene):
+        return run()  # a tiled render's sizes follow the frame's candidates: not capturable
     return graphs.run(render_key(scene, tree, state, camera, options, exposure), scene.device,
                       run)
 
@@ -246,6 +251,12 @@ def target_arrays(geometry: SceneGeometry) -> tuple[np.ndarray, np.ndarray, np.n
                  for name in ("origin", "u", "v"))
 
 
+def tiled(scene: TorchScene) -> bool:
+    """Whether ``scene``'s render tests its rays by screen tiles (more than TILED_TARGETS
+    faces and lights)."""
+    return scene.lights.target_origin.shape[0] > TILED_TARGETS
+
+
 def _ray_chunk(scene: TorchScene, targets: int) -> int:
     """Rays rendered at a time: RAY_CHUNK on the CPU (its temporaries stay in cache); on a GPU
     as many as keep the (rays, targets, 3) temporaries within CUDA_RAY_ELEMENTS, so a frame is
@@ -261,18 +272,25 @@ def _radiance(scene: TorchScene, tree: Tree, state, camera: Camera,
     start, direction = device_rays(camera, scene.device)
     lights = scene.lights
     targets = (lights.target_origin, lights.target_u, lights.target_v)
+    if tiled(scene):
+        hits = tiled_nearest_hits(start, direction, tile_pixels(camera.height, camera.width,
+                                                                scene.device), *targets)
+        return _radiance_of(scene, tree, state, start, direction, hits, options)
     chunk = _ray_chunk(scene, targets[0].shape[0])
-    parts = [_radiance_of(scene, tree, state, start, direction[lo:lo + chunk], targets, options)
+    parts = [_radiance_of(scene, tree, state, start, direction[lo:lo + chunk],
+                          nearest_hits(start, direction[lo:lo + chunk], *targets,
+                                       chunk=chunk), options)
              for lo in range(0, direction.shape[0], chunk)]
     return parts[0] if len(parts) == 1 else torch.cat(parts)
 
 
 def _radiance_of(scene: TorchScene, tree: Tree, state, start: torch.Tensor,
-                 direction: torch.Tensor, targets: tuple[torch.Tensor, ...],
+                 direction: torch.Tensor, hits: tuple[torch.Tensor, ...],
                  options: RenderOptions) -> torch.Tensor:
-    """Radiance of N rays ``start + t direction`` ((N, 3) float32), (N, 3) float32."""
+    """Radiance of N rays ``start + t direction`` ((N, 3) float32) whose ``nearest_hits``
+    are ``hits``, (N, 3) float32."""
     faces = scene.faces
-    index, _, a, b = nearest_hits(start, direction, *targets, chunk=direction.shape[0])
+    index, _, a, b = hits
     is_light = index >= scene.num_faces
     face = torch.where(is_light, -1, index)
     frame = face.clamp(min=0)
