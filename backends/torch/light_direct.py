@@ -17,11 +17,18 @@ from backends.torch import device_graphs
 from backends.torch.device_graphs import addresses
 from backends.torch.light import StatePool
 from backends.torch.patch import dot
-from backends.torch.scene import TorchScene, Tree, whole
+from backends.torch.scene import TorchScene, Tree, gather, whole
 from framework.toolkit import SceneGeometry
 
 SHADOW_OFFSET = 1e-5       # m, along the receiver normal, so a segment never hits its own face
 BLOCK_ELEMENTS = 1 << 22   # leaves x samples x faces per block: bounds the memory of the test
+# Faces above which each leaf's segments to a light are tested against the faces whose boxes
+# meet the box of the leaf's point and the light's samples only (``culled_blocked``): every
+# segment against every face costs leaves x samples x faces (the 975-face room: 13 s a frame
+# on the CPU, 19 ms on an H100).
+CULLED_FACES = 64
+BOX_MARGIN = 1e-5          # of (1 + the largest coordinate), m: float32 boxes stay conservative
+PLANE_MARGIN = 1e-3        # of BOX_MARGIN: float64 plane sides far above their rounding
 
 
 def plane_arrays(geometry: SceneGeometry) -> tuple[np.ndarray, np.ndarray]:
@@ -70,6 +77,67 @@ def segments_blocked(planes: tuple[torch.Tensor, torch.Tensor], start: torch.Ten
     return (crossing & (b >= 0.0) & (b <= 1.0)).any(dim=-1)
 
 
+def culled_blocked(planes: tuple[torch.Tensor, torch.Tensor], start: torch.Tensor,
+                   end: torch.Tensor, lights: int,
+                   boxes: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:
+    """``segments_blocked`` testing each segment only against the faces whose bounding boxes
+    (widened by BOX_MARGIN) meet the box of its start and its light's samples: a face outside
+    it cannot be crossed. The crossings of the pairs tested are ``segments_blocked``'s
+    operations element by element (the same values).
+
+    Args:
+        planes: ``plane_arrays`` on the device, (3, 3F) columns and (3F,) offsets, GEOMETRY.
+        start: (C, 3) GEOMETRY; end: (S, 3) GEOMETRY light-major samples of ``lights`` lights
+            (S / lights each, lights >= 1); boxes: the faces' (F, 3) float32 box_min, box_max.
+    Returns:
+        (C, S) bool.
+    """
+    columns, offsets = planes
+    faces, count, samples = offsets.shape[0] // 3, start.shape[0], end.shape[0]
+    per_light = samples // lights
+    low, high = (b.to(start.dtype) for b in boxes)
+    margin = BOX_MARGIN * (1.0 + torch.maximum(low.abs().amax(), high.abs().amax()))
+    grouped = end.view(lights, per_light, 3)
+    seg_low = torch.minimum(start.unsqueeze(1), grouped.amin(dim=1))   # (C, NLt, 3)
+    seg_high = torch.maximum(start.unsqueeze(1), grouped.amax(dim=1))
+    meets = ((seg_low.unsqueeze(2) <= high + margin) & (seg_high.unsqueeze(2) >= low - margin))
+    from_start = (start @ columns).view(count, 3, faces)
+    from_end = (end @ columns).view(samples, 3, faces)
+    leaf, light, face = torch.nonzero(meets.all(dim=-1) & _straddles(
+        from_start, from_end, offsets, lights, margin * PLANE_MARGIN)).unbind(1)  # K candidates
+    sample = light.unsqueeze(1) * per_light + torch.arange(per_light, device=start.device)
+    rows = from_start.transpose(1, 2).reshape(-1, 3)                   # (C F, 3): n, A, B
+    begin = gather(rows, leaf * faces + face).unsqueeze(1)              # (K, 1, 3)
+    at_start = begin - gather(offsets.view(3, faces).T.contiguous(), face).unsqueeze(1)
+    ends = gather(from_end.transpose(1, 2).reshape(-1, 3), (sample * faces
+                                                             + face.unsqueeze(1)).reshape(-1))
+    along = ends.view(-1, per_light, 3) - begin                         # (K, per_light, 3)
+    denom = along[..., 0]
+    t = -at_start[..., 0] / denom
+    a = at_start[..., 1] + t * along[..., 1]
+    b = at_start[..., 2] + t * along[..., 2]
+    crossing = (denom != 0.0) & (t > 0.0) & (t < 1.0) & (a >= 0.0) & (a <= 1.0)
+    crossing = crossing & (b >= 0.0) & (b <= 1.0)
+    hits = torch.zeros(count * samples, dtype=torch.int32, device=start.device)
+    hits.index_add_(0, (leaf.unsqueeze(1) * samples + sample).reshape(-1),
+                    crossing.reshape(-1).to(torch.int32))
+    return hits.view(count, samples) > 0
+
+
+def _straddles(from_start: torch.Tensor, from_end: torch.Tensor, offsets: torch.Tensor,
+               lights: int, margin: torch.Tensor) -> torch.Tensor:
+    """(C, NLt, F) bool: whether a leaf's start and some sample of a light are not both on
+    one side of a face's plane by more than ``margin`` (a segment with both ends strictly on
+    one side gets ``t`` outside (0, 1) however it rounds). ``from_start`` (C, 3, F) and
+    ``from_end`` (S, 3, F) are the ends' projections, ``offsets`` (3F,), GEOMETRY."""
+    faces = from_start.shape[2]
+    side = from_start[:, 0] - offsets[:faces]                           # (C, F)
+    ends = (from_end[:, 0] - offsets[:faces]).view(lights, -1, faces)   # (NLt, S / NLt, F)
+    above = (side > margin).unsqueeze(1) & (ends.amin(dim=1) > margin)
+    below = (side < -margin).unsqueeze(1) & (ends.amax(dim=1) < -margin)
+    return ~(above | below)
+
+
 def _irradiance(scene: TorchScene, key: torch.Tensor, samples: tuple[torch.Tensor, ...],
                 planes: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:
     """E_direct at the centres of C leaves (TREE keys ``key``, (C,) int64) from S samples;
@@ -84,7 +152,17 @@ def _irradiance(scene: TorchScene, key: torch.Tensor, samples: tuple[torch.Tenso
     cos_l = (-dot(w, light_normal.unsqueeze(0))).clamp(min=0.0)
     geometric = cos_r * cos_l / dist2 * area
     start = scene.nodes.centre64[key] + SHADOW_OFFSET * scene.faces.normal64[face]
-    return (geometric * ~segments_blocked(planes, start, point64)) @ radiance
+    if culled(scene):
+        blocked = culled_blocked(planes, start, point64, scene.geometry.lights.count,
+                                 (scene.faces.box_min, scene.faces.box_max))
+    else:
+        blocked = segments_blocked(planes, start, point64)
+    return (geometric * ~blocked) @ radiance
+
+
+def culled(scene: TorchScene) -> bool:
+    """Whether ``scene``'s shadow test is ``culled_blocked`` (more than CULLED_FACES faces)."""
+    return scene.num_faces > CULLED_FACES
 
 
 def direct_light(pool: StatePool, scene: TorchScene, tree: Tree) -> torch.Tensor:
@@ -97,8 +175,8 @@ def direct_light(pool: StatePool, scene: TorchScene, tree: Tree) -> torch.Tensor
         for the tree); zero at inner patches and when the scene has no lights.
     """
     direct, leaves = pool.direct(scene, tree), pool.walk(scene, tree).leaves
-    if not device_graphs.captures_on(scene.device):
-        return _fill(scene, tree.key, leaves, direct)
+    if not device_graphs.captures_on(scene.device) or culled(scene):
+        return _fill(scene, tree.key, leaves, direct)  # culled: sizes follow the candidates
     key = whole(tree.key)  # a planned tree's keys are a cut of one buffer for every frame
     return pool.graphs.run(direct_key(scene, key, leaves, direct), scene.device,
                            functools.partial(_fill, scene, key, leaves, direct))
@@ -125,7 +203,8 @@ def _fill(scene: TorchScene, key: torch.Tensor, leaves: torch.Tensor,
                lights.sample_area, lights.sample_point64)
     planes = (lights.face_planes.T, lights.face_offsets)
     leaf_key = key[leaves]
-    block = max(1, BLOCK_ELEMENTS // (samples[0].shape[0] * scene.num_faces))
+    across = scene.geometry.lights.count * 3 if culled(scene) else samples[0].shape[0]
+    block = max(1, BLOCK_ELEMENTS // (across * scene.num_faces))
     for lo in range(0, int(leaves.shape[0]), block):
         part = slice(lo, lo + block)
         direct[leaves[part]] = _irradiance(scene, leaf_key[part], samples, planes)
