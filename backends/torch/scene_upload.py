@@ -105,19 +105,37 @@ class Batch:
 
 
 def face_arrays(geometry: SceneGeometry) -> dict[str, np.ndarray]:
-    """The float32 columns of FaceTable but ``eps`` as float64 host arrays, by field name."""
+    """The per-face float32 columns of FaceTable as float64 host arrays, by field name (the
+    per-pair ones follow on the device, ``pair_arrays``)."""
     f = geometry.faces
-    along_u = np.abs(f.normal @ f.u.T).T   # [s, r] = |n_r . u_s|
-    along_v = np.abs(f.normal @ f.v.T).T
     plane = np.einsum("fi,fi->f", f.normal, f.origin)
-    frame = np.stack([f.tangent, f.bitangent, f.normal], axis=1)      # (F, 3 axes, 3)
-    u_in = np.einsum("rai,si->sra", frame, f.u).reshape(-1, 3)
-    v_in = np.einsum("rai,si->sra", frame, f.v).reshape(-1, 3)
     return {"origin": f.origin, "u": f.u, "v": f.v, "normal": f.normal, "tangent": f.tangent,
             "bitangent": f.bitangent, "plane": plane, "albedo": f.albedo,
-            "emission": f.emission, "box_min": f.box_min, "box_max": f.box_max,
-            "extent": (along_u + along_v).reshape(-1), "u_in_receiver": u_in,
-            "v_in_receiver": v_in, "pair_sides": np.concatenate([u_in, v_in], axis=1)}
+            "emission": f.emission, "box_min": f.box_min, "box_max": f.box_max}
+
+
+PAIR_BLOCK = 64   # senders per block of the pair tables: float64 temporaries stay in cache
+
+
+def write_pairs(frame: dict[str, torch.Tensor], posed: dict[str, torch.Tensor]) -> None:
+    """FaceTable's per-pair columns into ``posed``'s ``faces.*`` views, from the faces' (F, 3)
+    GEOMETRY ``frame.*`` (u, v, tangent, bitangent, normal) on their device, in float64 blocks
+    of PAIR_BLOCK senders rounded once: for the pair ``p = s F + r`` extent
+    ``|n_r . u_s| + |n_r . v_s|``, u_s and v_s in the frame of r, and both side by side. O(F)
+    host work and transfer per scene, O(F^2) on the device."""
+    u, v, normal = frame["u"], frame["v"], frame["normal"]
+    faces = u.shape[0]
+    axes = torch.stack([frame["tangent"], frame["bitangent"], normal], dim=1)   # (F, 3, 3)
+    extent = posed["faces.extent"].view(faces, faces)
+    sides = posed["faces.pair_sides"].view(faces, faces, 6)
+    u_in = posed["faces.u_in_receiver"].view(faces, faces, 3)
+    v_in = posed["faces.v_in_receiver"].view(faces, faces, 3)
+    for lo in range(0, faces, PAIR_BLOCK):
+        part = slice(lo, lo + PAIR_BLOCK)
+        extent[part] = (u[part] @ normal.T).abs() + (v[part] @ normal.T).abs()   # [s, r]
+        u_in[part] = torch.einsum("rai,si->sra", axes, u[part])
+        v_in[part] = torch.einsum("rai,si->sra", axes, v[part])
+    sides[..., :3], sides[..., 3:] = u_in, v_in
 
 
 def pair_eps(box_min: torch.Tensor, box_max: torch.Tensor) -> torch.Tensor:
@@ -135,7 +153,7 @@ def posed_arrays(geometry: SceneGeometry) -> dict[str, tuple[np.ndarray, torch.d
     arrays = {f"faces.{name}": (a, FLOAT) for name, a in face_arrays(geometry).items()}
     arrays["faces.normal64"] = (faces.normal, GEOMETRY)
     arrays.update({f"frame.{name}": (getattr(faces, name), GEOMETRY)
-                   for name in ("origin", "u", "v", "area")})
+                   for name in ("origin", "u", "v", "area", "tangent", "bitangent", "normal")})
     point, normal, radiance, area = light_samples(geometry.lights)
     columns, offsets = plane_arrays(geometry)
     origin, u, v = target_arrays(geometry)
@@ -189,7 +207,10 @@ def level_rows(geometry: SceneGeometry) -> tuple[list[np.ndarray], list[np.ndarr
 
 def _derived_entries(faces: int, nodes: int) -> list[tuple[str, tuple[int, ...], torch.dtype]]:
     """The posed tables computed on the device (``_derive``), after the host's part."""
-    return [("faces.eps", (faces * faces,), FLOAT), ("nodes.centre64", (nodes, 3), GEOMETRY),
+    pairs = faces * faces
+    return [("faces.eps", (pairs,), FLOAT), ("faces.extent", (pairs,), FLOAT),
+            ("faces.u_in_receiver", (pairs, 3), FLOAT), ("faces.v_in_receiver", (pairs, 3), FLOAT),
+            ("faces.pair_sides", (pairs, 6), FLOAT), ("nodes.centre64", (nodes, 3), GEOMETRY),
             ("nodes.centre", (nodes, 3), FLOAT), ("nodes.split_area", (nodes,), FLOAT)]
 
 
@@ -253,10 +274,12 @@ def _send(layout: Layout, geometry: SceneGeometry, buffer: torch.Tensor) -> None
 
 
 def _derive(layout: Layout, posed: dict[str, torch.Tensor]) -> None:
-    """The device's part of the posed tables, in place: the pair tolerances, and the node
+    """The device's part of the posed tables, in place: the per-pair tables, and the node
     centres ``origin + a u + b v`` and split areas ``area split_size split_size`` in float64
     (the host's operations in its order: the same values), rounded once."""
     posed["faces.eps"].copy_(pair_eps(posed["faces.box_min"], posed["faces.box_max"]))
+    write_pairs({name: posed[f"frame.{name}"] for name in ("u", "v", "tangent", "bitangent",
+                                                          "normal")}, posed)
     face, nodes = layout.nodes["face"], layout.nodes
     origin, u, v, area = (gather(posed[f"frame.{name}"], face)
                           for name in ("origin", "u", "v", "area"))
