@@ -18,7 +18,7 @@ from backends.torch.scene import FLOAT, INDEX, TorchScene, Tree, constant, gathe
 from framework.toolkit import GAMMA, RAY_CHUNK, Camera, RenderOptions, SceneGeometry, camera_rays
 
 CUDA_RAY_ELEMENTS = 1 << 24  # rays x parallelograms of one render chunk on a GPU
-# Parallelograms (faces and lights) above which the rays are tested by screen tiles
+# Parallelograms (faces and lights) above which a GPU's rays are tested by screen tiles
 # (``render_hits``): every ray against every target costs rays x targets (a 975-face room at
 # 512 x 384: 61 s a frame on the CPU, 28 ms on an H100).
 TILED_TARGETS = 64
@@ -252,9 +252,10 @@ def target_arrays(geometry: SceneGeometry) -> tuple[np.ndarray, np.ndarray, np.n
 
 
 def tiled(scene: TorchScene) -> bool:
-    """Whether ``scene``'s render tests its rays by screen tiles (more than TILED_TARGETS
-    faces and lights)."""
-    return scene.lights.target_origin.shape[0] > TILED_TARGETS
+    """Whether ``scene``'s render tests its rays by screen tiles: always on the CPU (the box's
+    18 targets: 0.7 s a frame tiled, 1.2 s every ray against every target), on a GPU above
+    TILED_TARGETS faces and lights (below, one captured graph of dense tests replays)."""
+    return scene.device.type == "cpu" or scene.lights.target_origin.shape[0] > TILED_TARGETS
 
 
 def _ray_chunk(scene: TorchScene, targets: int) -> int:
@@ -272,7 +273,7 @@ def _radiance(scene: TorchScene, tree: Tree, state, camera: Camera,
     start, direction = device_rays(camera, scene.device)
     lights = scene.lights
     targets = (lights.target_origin, lights.target_u, lights.target_v)
-    if tiled(scene):
+    if tiled(scene) and targets[0].shape[0]:
         hits = tiled_nearest_hits(start, direction, tile_pixels(camera.height, camera.width,
                                                                 scene.device), *targets)
         return _radiance_of(scene, tree, state, start, direction, hits, options)
