@@ -37,8 +37,8 @@ def planned_minimum(scene: TorchScene, tree: Tree, links: Links, count: torch.Te
         nodes, faces = scene.nodes, scene.faces
         dst, key = (torch.empty(n, dtype=INDEX, device=device) for _ in range(2))
         kernels.launch(bin_search_minimum_kernel, n, links.sender, links.receiver, count, n,
-                       nodes.face, nodes.centre64, tree.compact, faces.tangent,
-                       faces.bitangent, faces.normal, scene.geometry.bins.k, scene.front_bins,
+                       nodes.face, nodes.centre64, tree.compact, faces.tangent64,
+                       faces.bitangent64, faces.normal64, scene.geometry.bins.k, scene.front_bins,
                        bins, dst, key, minimum)
         return dst, key, minimum
     valid = slots_below(n, count, device)

@@ -18,7 +18,7 @@ import torch
 from backends.torch import kernels
 from backends.torch.kernels.recode import bin_search_recode_kernel
 from backends.torch.patch import Vec, dot, form_factor, front_bin, split_form_factor
-from backends.torch.scene import (FLOAT, INDEX, Links, Recoded, TorchScene, Tree, gather,
+from backends.torch.scene import (FLOAT, GEOMETRY, INDEX, Links, Recoded, TorchScene, Tree, gather,
                                   host_array)
 from framework.toolkit import ANTIRADIANCE, RADIANCE, RecodedLinks
 
@@ -73,14 +73,18 @@ def _offset(scene: TorchScene, links: Links) -> tuple[torch.Tensor, torch.Tensor
 
 def _towards_receiver(scene: TorchScene, fr: torch.Tensor, d: torch.Tensor
                       ) -> tuple[torch.Tensor, torch.Tensor, tuple, torch.Tensor]:
-    """``|d|^2`` ((NL,) GEOMETRY), ``w^`` ((NL, 3) float32, rounded once), the receiver's
-    frame ((NL, 3) float32 each) and its front bin of ``w^`` ((NL,) int64), for receiver
-    faces ``fr`` ((NL,) int64) and offsets ``d`` ((NL, 3) GEOMETRY)."""
+    """``|d|^2`` ((NL,) GEOMETRY), ``w^ = d / |d|`` ((NL, 3) GEOMETRY), the receiver's frame
+    ((NL, 3) float32 each, the form factor's) and the receiver's front bin of ``w^`` ((NL,)
+    int64), for receiver faces ``fr`` ((NL,) int64) and offsets ``d`` ((NL, 3) GEOMETRY). The
+    bin is searched in GEOMETRY from the float64 frame, as the reference does: a float32 search
+    put 119 of the building floor's 5.4 M IV links in a neighbouring bin."""
     faces = scene.faces
     dist2 = dot(d, d)
-    w_hat = (d / dist2.sqrt().unsqueeze(1)).to(FLOAT)
+    w_hat = d / dist2.sqrt().unsqueeze(1)
     frame_r = (gather(faces.tangent, fr), gather(faces.bitangent, fr), gather(faces.normal, fr))
-    return dist2, w_hat, frame_r, front_bin(w_hat, *frame_r, scene.geometry.bins.k)
+    frame64 = (gather(faces.tangent64, fr), gather(faces.bitangent64, fr),
+               gather(faces.normal64, fr))
+    return dist2, w_hat, frame_r, front_bin(w_hat, *frame64, scene.geometry.bins.k)
 
 
 def receiver_bins(scene: TorchScene, links: Links) -> tuple[torch.Tensor, torch.Tensor]:
@@ -96,7 +100,7 @@ def bin_search(scene: TorchScene, links: Links,
                count: torch.Tensor | None = None) -> Bins | DeferredBins:
     """Per final link the receiver's front bin of ``w^``, the sender's front bin of ``-w^``
     (RADIANCE) or ``+w^`` (ANTIRADIANCE), and the kind: ``d``, ``|d|`` and the kind in
-    GEOMETRY, ``w^`` rounded to float32 once, the bins in float32.
+    GEOMETRY, the bins searched in GEOMETRY from the float64 frames (``_towards_receiver``).
 
     Args:
         links: NL final links.
@@ -110,14 +114,14 @@ def bin_search(scene: TorchScene, links: Links,
     faces, k = scene.faces, scene.geometry.bins.k
     fs, fr, d = _offset(scene, links)
     dist2, w_hat, frame_r, fb_r = _towards_receiver(scene, fr, d)
-    n_s = gather(faces.normal, fs)
     if scene.method == "iv":
         radiance = torch.ones(fs.shape, dtype=torch.bool, device=scene.device)
     else:
         radiance = dot(gather(faces.normal64, fs), d) < 0.0   # n_s . (-d) > 0
     kind = torch.where(radiance, RADIANCE, ANTIRADIANCE).to(torch.int8)
-    towards = torch.where(radiance, -1.0, 1.0).to(FLOAT)   # -w^ or +w^
-    fb_s = front_bin(w_hat, gather(faces.tangent, fs), gather(faces.bitangent, fs), n_s, k, towards)
+    towards = torch.where(radiance, -1.0, 1.0).to(GEOMETRY)   # -w^ or +w^
+    fb_s = front_bin(w_hat, gather(faces.tangent64, fs), gather(faces.bitangent64, fs),
+                     gather(faces.normal64, fs), k, towards)
     offset = d.to(FLOAT)
     return Bins(sender_bin=fb_s, receiver_bin=fb_r, kind=kind, sender_face=fs, receiver_face=fr,
                 dist2=dist2, local_offset=tuple(dot(offset, axis) for axis in frame_r))
@@ -190,7 +194,8 @@ def _recoded_by_kernel(scene: TorchScene, tree: Tree, links: Links, count: torch
     kernels.launch(bin_search_recode_kernel, n, sender, receiver,
                    sender if count is None else count, sender if index is None else index, n,
                    nodes.face, nodes.centre64, nodes.half, tree.compact, faces.normal64,
-                   faces.tangent, faces.bitangent, faces.normal, faces.pair_sides,
+                   faces.tangent64, faces.bitangent64, faces.tangent, faces.bitangent,
+                   faces.normal, faces.pair_sides,
                    scene.cosine_weight, scene.num_faces, scene.geometry.bins.k,
                    scene.front_bins, out.src, out.dst, out.kind, out.weight, out.dist, out.dist2,
                    out.sender, IV=scene.method == "iv", HAS_COUNT=count is not None,

@@ -44,7 +44,8 @@ class FaceTable:
             frame (t_r, b_r, n_r).
         eps: (F * F,) for the pair p: the oracle's plane tolerance, 1e-5 times the diagonal of
             the bounding box of both faces (ALGORITHM.md 4), from box_min and box_max.
-        normal64: (F, 3) the normal in GEOMETRY (the bin search's kind).
+        normal64, tangent64, bitangent64: (F, 3) the frame in GEOMETRY (the bin search's
+            kind and bins, in float64 as the reference's).
         pair_sides: (F * F, 6) u_in_receiver, v_in_receiver side by side, so that recode
             takes both in one gather (on the CPU, one (N, 6) gather costs what one (N, 3)
             gather does).
@@ -67,6 +68,8 @@ class FaceTable:
     eps: torch.Tensor
     pair_sides: torch.Tensor
     normal64: torch.Tensor
+    tangent64: torch.Tensor
+    bitangent64: torch.Tensor
 
 
 @dataclass(frozen=True)

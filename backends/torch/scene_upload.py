@@ -151,7 +151,8 @@ def posed_arrays(geometry: SceneGeometry) -> dict[str, tuple[np.ndarray, torch.d
     (``frame.*``, for the node centres) and LightTable, by name: (host array, dtype)."""
     faces = geometry.faces
     arrays = {f"faces.{name}": (a, FLOAT) for name, a in face_arrays(geometry).items()}
-    arrays["faces.normal64"] = (faces.normal, GEOMETRY)
+    arrays.update({f"faces.{name}64": (getattr(faces, name), GEOMETRY)
+                   for name in ("normal", "tangent", "bitangent")})
     arrays.update({f"frame.{name}": (getattr(faces, name), GEOMETRY)
                    for name in ("origin", "u", "v", "area", "tangent", "bitangent", "normal")})
     point, normal, radiance, area = light_samples(geometry.lights)

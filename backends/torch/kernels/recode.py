@@ -53,12 +53,16 @@ if triton is not None:
         big = x > _TAN_3PI_8
         mid = (x > 0.66) & (x <= _TAN_3PI_8)
         r = tl.where(big, -1.0 / x, tl.where(mid, (x - 1.0) / (x + 1.0), x))
-        base = tl.where(big, _HALF_PI, tl.where(mid, _QUARTER_PI, 0.0))
+        # The constants join a float64 tensor before tl.where: a where of two Python floats
+        # is float32 (pi/2 would enter as 1.5707963705, and exact axis directions would fall
+        # into the sector below).
+        zero = tl.zeros_like(x)
+        base = tl.where(big, zero + _HALF_PI, tl.where(mid, zero + _QUARTER_PI, zero))
         z = r * r
         p = (((_P0 * z + _P1) * z + _P2) * z + _P3) * z + _P4
         q = ((((z + _Q0) * z + _Q1) * z + _Q2) * z + _Q3) * z + _Q4
         z = r * (z * p / q) + r
-        z = z + tl.where(big, _MOREBITS, tl.where(mid, 0.5 * _MOREBITS, 0.0))
+        z = z + tl.where(big, zero + _MOREBITS, tl.where(mid, zero + 0.5 * _MOREBITS, zero))
         return base + z
 
     @triton.jit
@@ -138,7 +142,7 @@ if triton is not None:
 
     @triton.jit
     def _frame(tangent, bitangent, normal, face, live):
-        """The frame (t, b, n) of ``face``, 9 float32 components, from (F, 3) tables."""
+        """The frame (t, b, n) of ``face``, 9 components of the (F, 3) tables' dtype."""
         tx, ty, tz = load3(tangent, face, live)
         bx, by, bz = load3(bitangent, face, live)
         nx, ny, nz = load3(normal, face, live)
@@ -152,30 +156,30 @@ if triton is not None:
 
     @triton.jit
     def _front_bin(x, y, z, sign, k):
-        """Front bin fb (int64) of ``sign w`` (sign +1 or -1) for a float32 unit direction w
-        of frame components x, y, z; k bands of z per hemisphere (``patch.front_bin``)."""
+        """Front bin fb (int64) of ``sign w`` (sign +1 or -1) for a float64 unit direction w
+        of float64 frame components x, y, z; k bands of z per hemisphere (``patch.front_bin``
+        in GEOMETRY, the reference's operations in its order)."""
         x, y, z = x * sign, y * sign, z * sign
         # + 0.0 turns an exact -0 into +0, as in the eager code.
         x, y, z = x + 0.0, y + 0.0, tl.maximum(z, 0.0)
         bands = k * 1.0
         top = 2.0 * bands - 1.0
-        pi = tl.zeros_like(x) + _PI   # pi rounded to float32, as torch takes math.pi
-        angle = _atan2(y.to(tl.float64), x.to(tl.float64)).to(tl.float32)
+        pi = tl.zeros_like(x) + _PI   # float64 pi, as the reference's np.pi
+        angle = _atan2(y, x)
         iz = tl.minimum(tl.maximum(tl.floor((z + 1.0) * bands), 0.0), top)
-        ip = tl.minimum(tl.maximum(tl.floor(tl.div_rn((angle + pi) * bands, pi)), 0.0), top)
+        ip = tl.minimum(tl.maximum(tl.floor((angle + pi) * bands / pi), 0.0), top)
         return ((iz - bands) * (2.0 * bands) + ip).to(tl.int64)
 
     @triton.jit
     def _offset(centre64, s, r, live):
         """``d = c_s - c_r`` (float64 x3), ``|d|^2``, ``|d|`` (1 where not ``live``) and
-        ``w^ = d / |d|`` rounded to float32 (x3), from the (T, 3) float64 centres."""
+        ``w^ = d / |d|`` (float64 x3), from the (T, 3) float64 centres."""
         csx, csy, csz = load3(centre64, s, live)
         crx, cry, crz = load3(centre64, r, live)
         dx, dy, dz = csx - crx, csy - cry, csz - crz
         dist2 = dx * dx + dy * dy + dz * dz
         length = tl.sqrt(tl.where(live, dist2, 1.0))
-        return (dx, dy, dz, dist2, length, (dx / length).to(tl.float32),
-                (dy / length).to(tl.float32), (dz / length).to(tl.float32))
+        return dx, dy, dz, dist2, length, dx / length, dy / length, dz / length
 
     @triton.jit
     def _radiance(normal64, fs, dx, dy, dz, live, IV: tl.constexpr):
@@ -200,16 +204,18 @@ if triton is not None:
 
 
 def bin_search_recode_kernel(sender_ptr, receiver_ptr, count_ptr, index_ptr, n, node_face,
-                             centre64, half, compact, normal64, tangent, bitangent, normal,
-                             pair_sides, cosine_weight, num_faces, k, front_bins, src_ptr,
-                             dst_ptr, kind_ptr, weight_ptr, dist_ptr, dist2_ptr,
+                             centre64, half, compact, normal64, tangent64, bitangent64,
+                             tangent, bitangent, normal, pair_sides, cosine_weight, num_faces,
+                             k, front_bins, src_ptr, dst_ptr, kind_ptr, weight_ptr, dist_ptr,
+                             dist2_ptr,
                              sender_index_ptr, IV: tl.constexpr, HAS_COUNT: tl.constexpr,
                              INDEXED: tl.constexpr, BLOCK: tl.constexpr):
     """Recoded link i < n, from its sender and receiver TREE nodes (int64): src, dst and the
     sender's compact index (int64), kind (int8), weight, dist and dist2 (float32), each (n,).
 
     Tables: node face (T,) int64, ``centre64`` (T, 3) float64, half size (T,) float32, the
-    compact indices (T,) int64, ``normal64`` (F, 3) float64, the frame (F, 3) float32 each,
+    compact indices (T,) int64, the frame in float64 (``normal64``, ``tangent64``,
+    ``bitangent64``: the bin search's, (F, 3) each) and in float32 (the form factor's),
     ``pair_sides`` (F F, 6) float32, the cosine weights (n/2,) float32; k bands, n/2
     ``front_bins``. With HAS_COUNT, links at or past ``count_ptr[0]`` (a planned launch's
     padding) are not read and get the record of no link: bins 0, weight 0, dist +inf. With
@@ -232,12 +238,13 @@ def bin_search_recode_kernel(sender_ptr, receiver_ptr, count_ptr, index_ptr, n, 
     fr = tl.load(node_face + r, mask=live, other=0)
     dx, dy, dz, dist2, length, wx, wy, wz = _offset(centre64, s, r, live)
     radiance = _radiance(normal64, fs, dx, dy, dz, live, IV)
-    trx, try_, trz, brx, bry, brz, nrx, nry, nrz = _frame(tangent, bitangent, normal, fr, live)
-    tsx, tsy, tsz, bsx, bsy, bsz, nsx, nsy, nsz = _frame(tangent, bitangent, normal, fs, live)
-    x, y, z = _in_frame(wx, wy, wz, trx, try_, trz, brx, bry, brz, nrx, nry, nrz)
+    tx, ty, tz, bx, by, bz, nx, ny, nz = _frame(tangent64, bitangent64, normal64, fr, live)
+    x, y, z = _in_frame(wx, wy, wz, tx, ty, tz, bx, by, bz, nx, ny, nz)
     fb_r = _front_bin(x, y, z, 1.0, k)
-    x, y, z = _in_frame(wx, wy, wz, tsx, tsy, tsz, bsx, bsy, bsz, nsx, nsy, nsz)
+    tx, ty, tz, bx, by, bz, nx, ny, nz = _frame(tangent64, bitangent64, normal64, fs, live)
+    x, y, z = _in_frame(wx, wy, wz, tx, ty, tz, bx, by, bz, nx, ny, nz)
     fb_s = _front_bin(x, y, z, tl.where(radiance, -1.0, 1.0), k)   # -w^ or +w^
+    trx, try_, trz, brx, bry, brz, nrx, nry, nrz = _frame(tangent, bitangent, normal, fr, live)
     lx, ly, lz = _in_frame(dx.to(tl.float32), dy.to(tl.float32), dz.to(tl.float32),
                            trx, try_, trz, brx, bry, brz, nrx, nry, nrz)
     ux, uy, uz, vx, vy, vz = _sender_sides(pair_sides, fs, fr, num_faces, half, s, live)

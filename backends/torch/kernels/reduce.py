@@ -25,13 +25,13 @@ if triton is not None:
 
 
 def bin_search_minimum_kernel(sender_ptr, receiver_ptr, count_ptr, n, node_face, centre64,
-                              compact, tangent, bitangent, normal, k, front_bins, bins,
+                              compact, tangent64, bitangent64, normal64, k, front_bins, bins,
                               dst_ptr, key_ptr, minimum_ptr, BLOCK: tl.constexpr):
     """Final link slot i < n, from its sender and receiver TREE nodes (int64): ``dst[i]``, its
     receiver bin (``bins``, the spare bin, at or past ``bins`` = the plan's NP x n/2 and past
     the count ``count_ptr[0]``), ``key[i]``, its order key (NO_LINK past the count), both
     int64, and ``minimum[dst]`` (int64, bins + 1, NO_LINK at first) lowered to the key.
-    Tables as ``kernels.recode.bin_search_recode_kernel``'s."""
+    Tables as ``kernels.recode.bin_search_recode_kernel``'s (the frame in float64)."""
     i = tl.program_id(0) * BLOCK + tl.arange(0, BLOCK)
     store = i < n
     live = store & (i < tl.load(count_ptr))
@@ -39,8 +39,8 @@ def bin_search_minimum_kernel(sender_ptr, receiver_ptr, count_ptr, n, node_face,
     r = tl.load(receiver_ptr + i, mask=live, other=0)
     fr = tl.load(node_face + r, mask=live, other=0)
     dx, dy, dz, dist2, length, wx, wy, wz = _offset(centre64, s, r, live)
-    trx, try_, trz, brx, bry, brz, nrx, nry, nrz = _frame(tangent, bitangent, normal, fr, live)
-    x, y, z = _in_frame(wx, wy, wz, trx, try_, trz, brx, bry, brz, nrx, nry, nrz)
+    tx, ty, tz, bx, by, bz, nx, ny, nz = _frame(tangent64, bitangent64, normal64, fr, live)
+    x, y, z = _in_frame(wx, wy, wz, tx, ty, tz, bx, by, bz, nx, ny, nz)
     fb_r = _front_bin(x, y, z, 1.0, k)
     s_idx = tl.load(compact + s, mask=live, other=0)
     dst = tl.load(compact + r, mask=live, other=0) * front_bins + fb_r
