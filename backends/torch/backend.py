@@ -1,17 +1,19 @@
 """The PyTorch backend: float32 tensors on the CPU or a CUDA device, every stage vectorised.
 
 A declaration only: each stage is a function of the module named for it (``refine``, ``tree``,
-``recode``, ``reduce``, ``light`` and ``light_direct``, ``render``), the device methods are
-``device``'s with the instance's torch device, and the fast paths are ``fast``'s.
+``recode``, ``reduce``, ``light_storage`` (the dense ``light`` or the sparse ``light_sparse``)
+and ``light_direct``, ``render``), the device methods are ``device``'s with the instance's torch
+device, and the fast paths are ``fast``'s (the bounce in either storage: ``light_storage``).
 """
 
 from __future__ import annotations
 
 from backends.torch import device as devices
-from backends.torch import (device_graphs, fast, light, light_direct, recode, reduce, refine,
-                            render, scene, scene_upload, tree)
+from backends.torch import (device_graphs, fast, light, light_direct, light_storage, recode,
+                            reduce, refine, render, scene, scene_upload, tree)
 from backends.torch.scene import TorchScene
-from framework.toolkit import Backend, Capabilities, DeviceInfo, SceneGeometry, delegate_stages
+from framework.toolkit import (Backend, Capabilities, DeviceInfo, SceneGeometry, StageGroup,
+                               delegate_stages)
 
 
 def _torch_device(backend: TorchBackend) -> tuple:
@@ -33,8 +35,8 @@ def _itself(backend: TorchBackend) -> tuple:
 @delegate_stages(recode, "bin_search", "recode_links", "recoded_to_host")
 @delegate_stages(reduce, "write_minimum", "mark_longer_links", "compact_links")
 @delegate_stages(light_direct, "direct_light", context=lambda self: (self.light_states,))
-@delegate_stages(light, "init_light", context=lambda self: (self.light_states,))
-@delegate_stages(light, "gather", "push", "local", "pull", "light_to_host")
+@delegate_stages(light_storage, "init_light", context=lambda self: (self.light_states,))
+@delegate_stages(light_storage.stages, "gather", "push", "local", "pull", "light_to_host")
 @delegate_stages(render, "render", "render_display", context=lambda self: (self.render_graphs,))
 class TorchBackend(Backend):
     """PyTorch on ``cpu`` or ``cuda:N``.
@@ -46,7 +48,8 @@ class TorchBackend(Backend):
     name = "torch"
     # The fast paths (``fast``: planned refinement and link creation, the bounce) on every
     # device: the CPU runs what CUDA captures in graphs.
-    capabilities = Capabilities(float64=False, atomics=True, fused=fast.FUSED)
+    capabilities = Capabilities(float64=False, atomics=True, fused=fast.FUSED,
+                                storages=frozenset({"dense", "sparse"}))
     light_bin_bytes = 12  # (N, 3) float32
 
     @classmethod
@@ -69,10 +72,13 @@ class TorchBackend(Backend):
         self.release_caches()
 
     def release_caches(self) -> None:
-        """Drops the fast paths' plans, graphs and spare light buffers, the pooled light
+        """Drops the fast paths' plans, graphs and spare light buffers (the bounce in either
+        storage: ``light_storage.StorageBounce``), the pooled light
         states (``light.StatePool``), the layouts and spare posed buffers of uploads
         (``scene_upload.Uploads``) and the render's graphs."""
-        self.fused_paths = fast.fused_paths(self)
+        paths = fast.fused_paths(self)
+        paths[StageGroup.BOUNCE] = light_storage.StorageBounce(paths[StageGroup.BOUNCE])
+        self.fused_paths = paths
         self.light_states = light.StatePool(padded=self.is_cuda)
         self.uploads = scene_upload.Uploads()
         self.render_graphs = device_graphs.Graphs()

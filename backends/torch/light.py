@@ -217,7 +217,7 @@ def hierarchy(scene: TorchScene, tree: Tree) -> Hierarchy:
                      children=children, parents=parents)
 
 
-def _diffuse(scene: TorchScene, face: torch.Tensor, irradiance: torch.Tensor) -> torch.Tensor:
+def diffuse(scene: TorchScene, face: torch.Tensor, irradiance: torch.Tensor) -> torch.Tensor:
     """``Le + rho E / pi``, (M, 3) float32, for patches of ``face`` ((M,) int64) with
     irradiance ``E`` ((M, 3) float32)."""
     return scene.faces.emission[face] + scene.faces.albedo[face] * irradiance / math.pi
@@ -235,7 +235,7 @@ def _put(values: torch.Tensor, index: torch.Tensor, new: torch.Tensor) -> None:
     values.index_copy_(0, index.reshape(-1), new.reshape(-1, *values.shape[1:]))
 
 
-def _pull_mean(walk: Hierarchy, values: torch.Tensor,
+def pull_mean(walk: Hierarchy, values: torch.Tensor,
                second: torch.Tensor | None = None) -> torch.Tensor:
     """Every inner patch of ``values`` ((C, ...) float32, in place), and of ``second`` (of the
     same shape) where given, becomes the mean of its 4 children, from the deepest level up:
@@ -273,9 +273,9 @@ def init_light(pool: StatePool, scene: TorchScene, tree: Tree,
 
 
 def _init_exitant(scene: TorchScene, state: LightState) -> None:
-    leaf_value = _diffuse(scene, state.hierarchy.face, state.direct)
+    leaf_value = diffuse(scene, state.hierarchy.face, state.direct)
     state.exitant.copy_(leaf_value.unsqueeze(1).expand(state.exitant.shape))
-    _pull_mean(state.hierarchy, state.exitant)
+    pull_mean(state.hierarchy, state.exitant)
 
 
 def init_key(scene: TorchScene, state: LightState) -> tuple:
@@ -375,7 +375,7 @@ def local(scene: TorchScene, tree: Tree, state: LightState, direct: torch.Tensor
                        scene.front_bins)
         return state
     irradiance = torch.einsum("pbc,b->pc", _take(state.incident, leaves), scene.cosine_weight)
-    value = _diffuse(scene, _take(state.hierarchy.face, leaves),
+    value = diffuse(scene, _take(state.hierarchy.face, leaves),
                      irradiance + _take(direct, leaves))
     _put(state.exitant, leaves, value.unsqueeze(1).expand(-1, scene.front_bins, -1))
     return state
@@ -385,9 +385,9 @@ def pull(scene: TorchScene, tree: Tree, state: LightState) -> LightState:
     """Leaves up: Lout of a parent is the mean of its children's; AR also pulls Lin (so a coarse
     sender's antiradiance sees all the light its area received) and keeps it as Lin_prev."""
     if scene.method == "iv":
-        _pull_mean(state.hierarchy, state.exitant)
+        pull_mean(state.hierarchy, state.exitant)
         return state
-    _pull_mean(state.hierarchy, state.exitant, state.incident)
+    pull_mean(state.hierarchy, state.exitant, state.incident)
     return replace(state, incident_prev=state.incident)
 
 

@@ -50,7 +50,7 @@ def push_ar_kernel(incident_ptr, parents_ptr, children_ptr, m, row, BLOCK: tl.co
 def pull_kernel(values_ptr, second_ptr, parents_ptr, children_ptr, m, row,
                 PAIR: tl.constexpr, BLOCK: tl.constexpr):
     """Pull of one level: item (entry, element) < m * row sets the parent's value to the mean
-    of its 4 children's (``light._pull_mean``), in ``values`` and, with PAIR, in ``second``
+    of its 4 children's (``light.pull_mean``), in ``values`` and, with PAIR, in ``second``
     (AR's Lin beside Lout)."""
     i, entry, element, live = _entries(parents_ptr, m, row, BLOCK)
     parent = tl.load(parents_ptr + entry, mask=live, other=0)
