@@ -111,6 +111,8 @@ def test_an_unknown_storage_is_a_config_error():
 
 
 BACKEND_CASES = [("box", LinkConfig(64, 1 / 16, "ar")), ("box", LinkConfig(64, 1 / 16, "iv")),
+                 ("box", LinkConfig(64, 1 / 64, "iv", push_down=1)),
+                 ("3", LinkConfig(16, 1 / 64, "ar", push_down=1)),
                  ("2", LinkConfig(16, 1 / 64, "iv", push_down=2)),
                  ("open_box", LinkConfig(36, 1 / 16, "ar"))]
 

@@ -1,0 +1,75 @@
+"""Torch's sparse light storage (``backends.torch.light_sparse``) against Torch's dense light:
+the same light within float32 rounding, staged and in the fused bounce (which runs the sparse
+stages, never the dense bounce), and the same rendered image."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torch")
+
+from backends.torch import light_bounce, light_sparse
+from backends.torch.backend import TorchBackend
+from framework.core.config import LinkConfig
+from framework.core.randomscene import random_scene
+from framework.harness.measure.runs import light_run
+from framework.toolkit import RenderOptions
+from tests.conftest import cornell_box
+
+BOUNCES = 3
+CASES = [("box", LinkConfig(64, 1 / 64, "ar")), ("box", LinkConfig(64, 1 / 64, "iv", push_down=1)),
+         ("3", LinkConfig(16, 1 / 64, "ar", push_down=1)), ("3", LinkConfig(16, 1 / 64, "iv"))]
+FLOAT32_SUMS = 1e-6  # of the largest value: float32 sums in another order (observed < 1e-7)
+
+
+def _scene(key: str):
+    return cornell_box() if key == "box" else random_scene(int(key))
+
+
+def _sparse(config: LinkConfig) -> LinkConfig:
+    return dataclasses.replace(config, storage="sparse")
+
+
+@pytest.mark.parametrize("mode", ["staged", "fast"])
+@pytest.mark.parametrize("scene_key, config", CASES)
+def test_the_sparse_light_is_the_dense_light_within_float32_rounding(scene_key, config, mode):
+    backend = TorchBackend("cpu")
+    dense = light_run(backend, _scene(scene_key), config, BOUNCES, mode).field
+    run = light_run(backend, _scene(scene_key), _sparse(config), BOUNCES, mode)
+    assert isinstance(run.light.light, light_sparse.TorchSparseLight)
+    for name in ("incident", "exitant", "direct"):
+        want, got = getattr(dense, name), getattr(run.field, name)
+        scale = np.abs(want).max()
+        assert got.shape == want.shape and scale > 0, name
+        assert np.abs(got - want).max() <= FLOAT32_SUMS * scale, name
+
+
+def test_the_fused_bounce_of_a_sparse_light_runs_the_sparse_stages(monkeypatch):
+    """A sparse state never reaches the dense fused bounce (which would read bins it lacks)."""
+    def dense_bounce(*args):
+        raise AssertionError("the dense fused bounce ran on a sparse light")
+
+    monkeypatch.setattr(light_bounce, "bounce_into", dense_bounce)
+    calls = []
+    gather = light_sparse.gather
+    monkeypatch.setattr(light_sparse, "gather", lambda *a: calls.append(1) or gather(*a))
+    light_run(TorchBackend("cpu"), cornell_box(), _sparse(LinkConfig(16, 1 / 16, "ar")), 2,
+              "fast")
+    assert len(calls) == 2
+
+
+@pytest.mark.parametrize("smooth", [False, True])
+@pytest.mark.parametrize("method", ["ar", "iv"])
+def test_the_render_of_a_sparse_light_is_the_dense_render(method, smooth):
+    backend = TorchBackend("cpu")
+    camera = dataclasses.replace(cornell_box().camera, width=48, height=32)
+    images = []
+    for config in (LinkConfig(16, 1 / 16, method), _sparse(LinkConfig(16, 1 / 16, method))):
+        run = light_run(backend, cornell_box(), config, 2)
+        images.append(backend.render(run.creation.scene, run.creation.tree, run.light.light,
+                                     camera, RenderOptions(smooth=smooth)))
+    assert np.isfinite(images[1]).all() and np.abs(images[0]).max() > 0
+    np.testing.assert_allclose(images[1], images[0], rtol=1e-5, atol=1e-6)
