@@ -1,6 +1,7 @@
 """Torch's sparse light storage (``backends.torch.light_sparse``) against Torch's dense light:
 the same light within float32 rounding, staged and in the fused bounce (which runs the sparse
-stages, never the dense bounce), and the same rendered image."""
+stages, never the dense bounce), on every usable device and on the CPU with CUDA's padded light
+pool and slotted bounce, and the same rendered image."""
 
 from __future__ import annotations
 
@@ -11,13 +12,14 @@ import pytest
 
 pytest.importorskip("torch")
 
-from backends.torch import light_bounce, light_sparse
+from backends.torch import fast, light, light_bounce, light_sparse, light_storage
 from backends.torch.backend import TorchBackend
 from framework.core.config import LinkConfig
 from framework.core.randomscene import random_scene
 from framework.harness.measure.runs import light_run
-from framework.toolkit import RenderOptions
+from framework.toolkit import RenderOptions, StageGroup
 from tests.conftest import cornell_box
+from tests.devices import usable
 
 BOUNCES = 3
 CASES = [("box", LinkConfig(64, 1 / 64, "ar")), ("box", LinkConfig(64, 1 / 64, "iv", push_down=1)),
@@ -33,10 +35,24 @@ def _sparse(config: LinkConfig) -> LinkConfig:
     return dataclasses.replace(config, storage="sparse")
 
 
+def _cuda_like_backend() -> TorchBackend:
+    """A CPU backend with CUDA's slotted dense bounce and padded light pool."""
+    backend = TorchBackend("cpu")
+    backend.fused_paths[StageGroup.BOUNCE] = light_storage.StorageBounce(
+        fast.FusedBounce(slots=True))
+    backend.light_states = light.StatePool(padded=True)
+    return backend
+
+
+BACKENDS = [*usable(TorchBackend), "cpu-like-cuda"]
+
+
 @pytest.mark.parametrize("mode", ["staged", "fast"])
 @pytest.mark.parametrize("scene_key, config", CASES)
-def test_the_sparse_light_is_the_dense_light_within_float32_rounding(scene_key, config, mode):
-    backend = TorchBackend("cpu")
+@pytest.mark.parametrize("device", BACKENDS)
+def test_the_sparse_light_is_the_dense_light_within_float32_rounding(device, scene_key, config,
+                                                                    mode):
+    backend = _cuda_like_backend() if device == "cpu-like-cuda" else TorchBackend(device)
     dense = light_run(backend, _scene(scene_key), config, BOUNCES, mode).field
     run = light_run(backend, _scene(scene_key), _sparse(config), BOUNCES, mode)
     assert isinstance(run.light.light, light_sparse.TorchSparseLight)
