@@ -1,7 +1,8 @@
 """Torch's sparse light storage (``backends.torch.light_sparse``) against Torch's dense light:
 the same light within float32 rounding, staged and in the fused bounce (which runs the sparse
 stages, never the dense bounce), on every usable device and on the CPU with CUDA's padded light
-pool and slotted bounce, and the same rendered image."""
+pool and slotted bounce, and the same rendered images, of one light and of a moving scene's
+frames."""
 
 from __future__ import annotations
 
@@ -16,9 +17,11 @@ from backends.torch import fast, light, light_bounce, light_sparse, light_storag
 from backends.torch.backend import TorchBackend
 from framework.core.config import LinkConfig
 from framework.core.randomscene import random_scene
+from framework.dynamic.frames import frame_camera, run_frames
 from framework.harness.measure.runs import light_run
+from framework.harness.sweep.animation_file import load_animated_scenario
 from framework.toolkit import RenderOptions, StageGroup
-from tests.conftest import cornell_box
+from tests.conftest import ROOT, cornell_box
 from tests.devices import usable
 
 BOUNCES = 3
@@ -89,3 +92,19 @@ def test_the_render_of_a_sparse_light_is_the_dense_render(method, smooth):
                                      camera, RenderOptions(smooth=smooth)))
     assert np.isfinite(images[1]).all() and np.abs(images[0]).max() > 0
     np.testing.assert_allclose(images[1], images[0], rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("mode", ["staged", "fast"])
+def test_the_frames_of_a_moving_scene_in_the_sparse_storage_are_the_dense_frames(mode):
+    """Every frame makes a new link set on a new tree, so a new sparse state and layout; its
+    pixels are the dense storage's within one level."""
+    loaded = load_animated_scenario(ROOT / "scenarios" / "dynamic.yaml", frames=3)
+    pixels = []
+    for storage in ("dense", "sparse"):
+        scenario = dataclasses.replace(
+            loaded, bounces=2, config=LinkConfig(16, 1 / 64, "ar", storage=storage),
+            render=dataclasses.replace(loaded.render, width=32, height=24))
+        frames = run_frames(TorchBackend("cpu"), scenario, 3, frame_camera(scenario), mode)
+        pixels.append(np.stack([np.asarray(f.pixels, dtype=np.int32) for f in frames]))
+    assert pixels[0].shape == pixels[1].shape and pixels[0].max() > 0
+    assert np.abs(pixels[1] - pixels[0]).max() <= 1
