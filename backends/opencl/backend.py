@@ -15,11 +15,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from backends.opencl import (device, fast, light, light_states, recode, reduce, refine, render,
-                             scene, scene_pose, tree)
+from backends.opencl import (device, fast, light, light_states, light_storage, recode, reduce,
+                             refine, render, scene, scene_pose, tree)
 from backends.opencl.device import find_device
-from backends.opencl.device_runtime import DeviceArray, Runtime
-from backends.opencl.scene import DeviceScene, Tree
+from backends.opencl.device_runtime import Runtime
+from backends.opencl.scene import DeviceScene
 from framework.toolkit import (Backend, Capabilities, PerRest, SceneGeometry, StageGroup,
                                delegate_stages)
 
@@ -40,8 +40,10 @@ def _runtime(backend: OpenCLBackend) -> tuple:
                  "tree_to_host", context=_runtime)
 @delegate_stages(recode, "bin_search", "recode_links", "recoded_to_host", context=_runtime)
 @delegate_stages(reduce, "write_minimum", "mark_longer_links", "compact_links", context=_runtime)
-@delegate_stages(light, "gather", "push", "local", "pull",
-                 "light_to_host", context=_runtime)
+@delegate_stages(light_storage, "gather", "push", "local", "pull", "light_to_host",
+                 context=_runtime)
+@delegate_stages(light_storage, "direct_light", "init_light",
+                 context=lambda b: (b.runtime, b._light_states))
 @delegate_stages(render, "render", "render_display", context=_runtime)
 class OpenCLBackend(Backend):
     """PyOpenCL on any OpenCL 1.2 device (PoCL on CPUs, NVIDIA's platform on GPUs).
@@ -68,7 +70,7 @@ class OpenCLBackend(Backend):
 
     name = "opencl"
     capabilities = Capabilities(float64=False, atomics=True, fused=fast.FUSED_GROUPS,
-                                device_posing=True)
+                                device_posing=True, storages=frozenset({"dense", "sparse"}))
     light_bin_bytes = light.BIN_BYTES  # float4
 
     def __init__(self, device: str = "opencl", use_int64_atomics: bool | None = None,
@@ -88,23 +90,17 @@ class OpenCLBackend(Backend):
     probe = staticmethod(device.probe)
 
     def release_caches(self) -> None:
-        """Drops the fast paths' capacity plans (``fast.fused_paths``), the uploaded layouts
+        """Drops the fast paths' capacity plans (``fast.fused_paths``; the bounce takes either
+        light storage, ``light_storage.with_sparse_bounce``), the uploaded layouts
         (``scene.Layouts``) and device posing's rest scene (``flow.recent.PerRest``)."""
-        self._fused = fast.fused_paths(self, self.runtime)
+        self._fused = light_storage.with_sparse_bounce(fast.fused_paths(self, self.runtime),
+                                                       self.runtime)
         self._layouts = scene.Layouts()
         self._rests = PerRest()
         self._light_states = light_states.StatePool()
 
     def upload(self, geometry: SceneGeometry) -> DeviceScene:
         return scene.upload(self.runtime, geometry, self._layouts)
-
-    def direct_light(self, scene: DeviceScene, tree: Tree) -> DeviceArray:
-        arrays = self._light_states.take(self.runtime, scene, tree)
-        return light.direct_light(self.runtime, scene, tree, arrays.direct)
-
-    def init_light(self, scene: DeviceScene, tree: Tree, direct: DeviceArray) -> light.LightState:
-        arrays = self._light_states.take(self.runtime, scene, tree)
-        return light.init_light(self.runtime, scene, tree, direct, arrays)
 
     def fused(self, group: StageGroup) -> Callable[..., Any] | None:
         return self._fused.get(group)

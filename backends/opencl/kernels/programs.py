@@ -33,7 +33,8 @@ from framework.toolkit import DeviceUnusableError
 PROGRAM_SOURCES: dict[str, tuple[str, ...]] = {
     "links": ("common.cl", "patch.cl", "refine.cl", "tree.cl", "recode.cl", "reduce.cl",
               "fast.cl"),
-    "light": ("common.cl", "patch.cl", "atomics.cl", "ray.cl", "light.cl", "render.cl"),
+    "light": ("common.cl", "patch.cl", "atomics.cl", "ray.cl", "light.cl", "sparse.cl",
+              "render.cl"),
     "scan_decision": ("scan.cl",),
     "scan_flag": ("scan.cl",),
     "scan_count": ("scan.cl",),

@@ -1,0 +1,121 @@
+"""OpenCL's light stages in the configuration's storage (``LinkConfig.storage``): the dense bins
+of ``backends.opencl.light`` or the sparse storage of ``backends.opencl.light_sparse``, chosen
+by the state's type (``framework.toolkit.StorageStages``), each with the runtime first.
+
+The fused bounce (``StageGroup.BOUNCE``) of a sparse state is its four stages run back to back
+as one call (the layout resolved at the first, as the staged gather does), not recorded: a
+sparse state's layout buffers are new with every link set, and a frame's bounces would meet a
+recording's key at most three times (``fast.FusedBounce.DIRECT_USES`` runs two directly
+first). A dense state goes to the backend's recorded ``fast.FusedBounce``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from types import ModuleType
+from typing import Any
+
+from backends.opencl import light, light_sparse
+from backends.opencl.device_runtime import DeviceArray, Runtime
+from backends.opencl.light_states import StatePool
+from backends.opencl.scene import DeviceScene, Recoded, Tree
+from framework.toolkit import LightField, StageGroup, StorageStages, run_bounce
+
+#: gather, push, local, pull and light_to_host, by the state's storage.
+stages = StorageStages(light, light_sparse, light_sparse.SparseLightState)
+
+
+def _of(state: Any) -> ModuleType:
+    return stages.sparse if stages.is_sparse(state) else stages.dense
+
+
+def is_sparse(scene: DeviceScene) -> bool:
+    """Whether ``scene``'s configuration asks for the sparse light storage."""
+    return scene.geometry.config.storage == "sparse"
+
+
+def direct_light(runtime: Runtime, pool: StatePool, scene: DeviceScene,
+                 tree: Tree) -> DeviceArray:
+    """E_direct float4 (NP): into the dense state's pooled array (``pool``), or a new one for
+    the sparse storage (which takes no dense arrays)."""
+    if is_sparse(scene):
+        return light.direct_light(runtime, scene, tree)
+    return light.direct_light(runtime, scene, tree, pool.take(runtime, scene, tree).direct)
+
+
+def init_light(runtime: Runtime, pool: StatePool, scene: DeviceScene, tree: Tree,
+               direct: DeviceArray) -> Any:
+    """The storage's initial light (the dense state on ``pool``'s arrays)."""
+    if is_sparse(scene):
+        return light_sparse.init_light(runtime, scene, tree, direct)
+    return light.init_light(runtime, scene, tree, direct, pool.take(runtime, scene, tree))
+
+
+def gather(runtime: Runtime, scene: DeviceScene, recoded: Recoded, state: Any) -> Any:
+    """Section 5, step 1, in the state's storage."""
+    return _of(state).gather(runtime, scene, recoded, state)
+
+
+def push(runtime: Runtime, scene: DeviceScene, tree: Tree, state: Any) -> Any:
+    """Section 5, step 2, in the state's storage."""
+    return _of(state).push(runtime, scene, tree, state)
+
+
+def local(runtime: Runtime, scene: DeviceScene, tree: Tree, state: Any,
+          direct: DeviceArray) -> Any:
+    """Section 5, step 3, in the state's storage."""
+    return _of(state).local(runtime, scene, tree, state, direct)
+
+
+def pull(runtime: Runtime, scene: DeviceScene, tree: Tree, state: Any) -> Any:
+    """Section 5, step 4, in the state's storage."""
+    return _of(state).pull(runtime, scene, tree, state)
+
+
+def light_to_host(runtime: Runtime, state: Any, direct: DeviceArray) -> LightField:
+    """Host copies in the dense shape, whatever the storage."""
+    return _of(state).light_to_host(runtime, state, direct)
+
+
+@dataclass(frozen=True)
+class SparseBounce:
+    """The bounce steps (``BOUNCE_STEPS``) of a sparse state on one scene, tree and recoded
+    links."""
+
+    runtime: Runtime
+    scene: DeviceScene
+    tree: Tree
+    recoded: Recoded
+
+    def gather(self, state: light_sparse.SparseLightState) -> light_sparse.SparseLightState:
+        return light_sparse.gather(self.runtime, self.scene, self.recoded, state)
+
+    def push(self, state: light_sparse.SparseLightState) -> light_sparse.SparseLightState:
+        return light_sparse.push(self.runtime, self.scene, self.tree, state)
+
+    def local(self, state: light_sparse.SparseLightState) -> light_sparse.SparseLightState:
+        return light_sparse.local(self.runtime, self.scene, self.tree, state, state.direct)
+
+    def pull(self, state: light_sparse.SparseLightState) -> light_sparse.SparseLightState:
+        return light_sparse.pull(self.runtime, self.scene, self.tree, state)
+
+
+class EitherBounce:
+    """``f(scene, tree, recoded, light) -> light``: a sparse state's bounce steps run back to
+    back (``SparseBounce``, module docstring), a dense state's ``dense`` fused bounce."""
+
+    def __init__(self, runtime: Runtime, dense: Callable[..., Any]):
+        self.runtime, self.dense = runtime, dense
+
+    def __call__(self, scene: DeviceScene, tree: Tree, recoded: Recoded, state: Any) -> Any:
+        if not stages.is_sparse(state):
+            return self.dense(scene, tree, recoded, state)
+        return run_bounce(SparseBounce(self.runtime, scene, tree, recoded), state)
+
+
+def with_sparse_bounce(paths: dict[StageGroup, Callable[..., Any]], runtime: Runtime
+                       ) -> dict[StageGroup, Callable[..., Any]]:
+    """``paths`` (``fast.fused_paths``) with the bounce taking either storage
+    (``EitherBounce``)."""
+    return {**paths, StageGroup.BOUNCE: EitherBounce(runtime, paths[StageGroup.BOUNCE])}
