@@ -108,6 +108,12 @@ class EitherBounce:
     def __init__(self, runtime: Runtime, dense: Callable[..., Any]):
         self.runtime, self.dense = runtime, dense
 
+    @property
+    def uses(self) -> Any:
+        """The dense bounce's counts of direct runs, recordings and replays
+        (``fast.FusedBounce.uses``)."""
+        return self.dense.uses
+
     def __call__(self, scene: DeviceScene, tree: Tree, recoded: Recoded, state: Any) -> Any:
         if not stages.is_sparse(state):
             return self.dense(scene, tree, recoded, state)
