@@ -16,7 +16,7 @@ from collections.abc import Callable
 from typing import Any
 
 from backends.opencl import (device, fast, light, light_states, light_storage, recode, reduce,
-                             refine, render, scene, scene_pose, tree)
+                             refine, scene, scene_pose, tree)
 from backends.opencl.device import find_device
 from backends.opencl.device_runtime import Runtime
 from backends.opencl.scene import DeviceScene
@@ -44,7 +44,7 @@ def _runtime(backend: OpenCLBackend) -> tuple:
                  context=_runtime)
 @delegate_stages(light_storage, "direct_light", "init_light",
                  context=lambda b: (b.runtime, b._light_states))
-@delegate_stages(render, "render", "render_display", context=_runtime)
+@delegate_stages(light_storage, "render", "render_display", context=_runtime)
 class OpenCLBackend(Backend):
     """PyOpenCL on any OpenCL 1.2 device (PoCL on CPUs, NVIDIA's platform on GPUs).
 

@@ -1,6 +1,8 @@
 """OpenCL's light stages in the configuration's storage (``LinkConfig.storage``): the dense bins
 of ``backends.opencl.light`` or the sparse storage of ``backends.opencl.light_sparse``, chosen
-by the state's type (``framework.toolkit.StorageStages``), each with the runtime first.
+by the state's type (``framework.toolkit.StorageStages``), each with the runtime first. Render
+reads Lout by bin, so a sparse state's is widened to its bins for it (a temporary of the dense
+Lout's size, for the image only).
 
 The fused bounce (``StageGroup.BOUNCE``) of a sparse state is its four stages run back to back
 as one call (the layout resolved at the first, as the staged gather does), not recorded: a
@@ -16,11 +18,15 @@ from dataclasses import dataclass
 from types import ModuleType
 from typing import Any
 
+import numpy as np
+
 from backends.opencl import light, light_sparse
+from backends.opencl import render as opencl_render
 from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.light_states import StatePool
 from backends.opencl.scene import DeviceScene, Recoded, Tree
-from framework.toolkit import LightField, StageGroup, StorageStages, run_bounce
+from framework.toolkit import (Camera, LightField, RenderOptions, StageGroup, StorageStages,
+                               run_bounce)
 
 #: gather, push, local, pull and light_to_host, by the state's storage.
 stages = StorageStages(light, light_sparse, light_sparse.SparseLightState)
@@ -76,6 +82,24 @@ def pull(runtime: Runtime, scene: DeviceScene, tree: Tree, state: Any) -> Any:
 def light_to_host(runtime: Runtime, state: Any, direct: DeviceArray) -> LightField:
     """Host copies in the dense shape, whatever the storage."""
     return _of(state).light_to_host(runtime, state, direct)
+
+
+def render(runtime: Runtime, scene: DeviceScene, tree: Tree, state: Any, camera: Camera,
+           options: RenderOptions) -> np.ndarray:
+    """``render.render`` of either storage (a sparse state's Lout widened to its bins first,
+    ``light_sparse.binned_exitant``)."""
+    return opencl_render.render(runtime, scene, tree, _binned(runtime, state), camera, options)
+
+
+def render_display(runtime: Runtime, scene: DeviceScene, tree: Tree, state: Any,
+                   camera: Camera, options: RenderOptions, exposure: float = 1.0) -> np.ndarray:
+    """``render.render_display`` of either storage (as ``render``)."""
+    return opencl_render.render_display(runtime, scene, tree, _binned(runtime, state), camera,
+                                        options, exposure)
+
+
+def _binned(runtime: Runtime, state: Any) -> Any:
+    return light_sparse.binned_exitant(runtime, state) if stages.is_sparse(state) else state
 
 
 @dataclass(frozen=True)
