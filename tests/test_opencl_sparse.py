@@ -126,3 +126,23 @@ def test_a_sparse_light_renders_as_the_dense_light(backend, method):
                                     camera, RenderOptions(), exposure=1.5)
              for run in (runs["dense"], runs["sparse"])]
     assert np.abs(shown[0].astype(np.int16) - shown[1]).max() <= 1 and shown[0].max() > 0
+
+
+@pytest.mark.parametrize("method", ["ar", "iv"])
+def test_the_sparse_light_with_a_gpus_lanes_is_the_reference_dense_light(method, monkeypatch):
+    """The per-patch kernels with a GPU's 32 lanes a patch (of which one does a sparse patch's
+    single bin), forced on the CPU device."""
+    from backends.opencl import device_runtime
+
+    if not DEVICES:
+        pytest.skip(why_none(OpenCLBackend))
+    lanes = device_runtime.PATCH_LANES["gpu"]
+    monkeypatch.setitem(device_runtime.PATCH_LANES, "cpu", lanes)
+    backend = OpenCLBackend(DEVICES[0])
+    assert backend.runtime.patch_lanes == lanes
+    config = LinkConfig(64, 1 / 16, method)
+    want = light_run(create_backend("reference", "cpu"), cornell_box(), config, BOUNCES).field
+    got = light_run(backend, cornell_box(), dataclasses.replace(config, storage="sparse"),
+                    BOUNCES, "fast").field
+    result = compare_light(got, want, Comparison())
+    assert result.ok, str(result)

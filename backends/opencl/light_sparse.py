@@ -123,7 +123,11 @@ def init_light(runtime: Runtime, scene: DeviceScene, tree: Tree, direct: DeviceA
 def prepare(runtime: Runtime, scene: DeviceScene, recoded: Recoded,
             state: SparseLightState) -> None:
     """Resolves the layout of ``recoded`` on the state's tree unless the state has it: reads
-    the tree and links to the host, resolves it there and uploads it (allocates)."""
+    the tree and links to the host, resolves it there and uploads it (allocates).
+
+    Raises:
+        ValueError: IV links with two links in one receiver bin (not reduced).
+    """
     if state.layout is not None and state.links is recoded:
         return
     method = scene.geometry.config.method
@@ -140,7 +144,11 @@ def prepare(runtime: Runtime, scene: DeviceScene, recoded: Recoded,
 def gather(runtime: Runtime, scene: DeviceScene, recoded: Recoded,
            state: SparseLightState) -> SparseLightState:
     """AR: G at the received bins and each patch's ``e = sum_b C_b G``; IV: each patch's
-    ``d = sum C_b (L_k - L_replaced(k))`` over its winning links."""
+    ``d = sum C_b (L_k - L_replaced(k))`` over its winning links.
+
+    Raises:
+        ValueError: as ``prepare``.
+    """
     prepare(runtime, scene, recoded, state)
     a, n, nb = state.layout.arrays, recoded.count, state.half
     if scene.geometry.config.method == "iv":
