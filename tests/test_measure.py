@@ -268,11 +268,18 @@ def test_link_creation_memory_is_its_own_and_its_steady_state():
     assert m.peak_bytes == 50 + 30 + 70 + 10_000
 
 
-def test_a_command_line_override_replaces_its_own_axis_only():
+def test_a_command_line_override_replaces_its_own_axis_only(tmp_path):
     """``--device`` keeps the scenario's backends and ``--backend`` its devices."""
+    from pathlib import Path
+
     from framework.harness.sweep.runner import planned_points
 
-    scenario = load_scenario("scenarios/storage.yaml")   # backend: [warp], device: [all]
+    shipped = Path("scenarios/storage.yaml")
+    text = shipped.read_text().replace("backend: [all]", "backend: [warp]")
+    assert "backend: [warp]" in text
+    (tmp_path / "scenes").symlink_to(shipped.resolve().parent / "scenes")
+    (tmp_path / "storage.yaml").write_text(text)
+    scenario = load_scenario(str(tmp_path / "storage.yaml"))   # backend: [warp], device: [all]
     assert {p.backend for p in planned_points(scenario, devices=["cpu"])} == {"warp"}
     assert {p.device for p in planned_points(scenario, devices=["cpu"])} == {"cpu"}
     assert {p.device for p in planned_points(scenario, backends=["reference"])} == {"all"}
