@@ -25,7 +25,7 @@ from framework.harness.measure.runs import light_run
 from framework.harness.results.directory import RunDirectory
 from framework.harness.sweep.runner import Sweep, sweep_jobs
 from framework.harness.sweep.scenario import load_scenario
-from framework.toolkit import Capabilities
+from framework.toolkit import Capabilities, RenderOptions
 from tests.conftest import CORNELL_BOX, cornell_box
 
 BOUNCES = 3
@@ -135,6 +135,31 @@ def test_a_backend_keeps_the_sparse_light_or_refuses_it(other_backend_device, sc
         got = light_run(backend, _scene(scene_key), sparse, BOUNCES, mode).field
         result = compare_light(got, want, Comparison())
         assert result.ok, (mode, str(result))
+
+
+@pytest.mark.parametrize("method", ["ar", "iv"])
+def test_a_sparse_light_renders_as_the_dense_light(backend_device, method):
+    """Render (flat and smooth) and the displayed image read a sparse state's Lout (one value
+    a patch) as the dense state's (n/2 bins a patch): the same image within float32 rounding
+    of the light, with no NaN, on every backend that keeps the sparse storage."""
+    backend = create_backend(*backend_device)
+    if "sparse" not in backend.capabilities.storages:
+        pytest.skip(f"{backend.name} keeps only the dense storage")
+    config = LinkConfig(64, 1 / 16, method)
+    camera = dataclasses.replace(cornell_box().camera, width=40, height=30)
+    runs = {storage: light_run(backend, cornell_box(), dataclasses.replace(
+        config, storage=storage), BOUNCES) for storage in ("dense", "sparse")}
+    for smooth in (False, True):
+        dense, sparse = (backend.render(run.creation.scene, run.creation.tree, run.light.light,
+                                        camera, RenderOptions(smooth=smooth))
+                         for run in (runs["dense"], runs["sparse"]))
+        assert sparse.shape == dense.shape == (30, 40, 3) and dense.max() > 0
+        assert np.isfinite(sparse).all()
+        np.testing.assert_allclose(sparse, dense, rtol=1e-4, atol=1e-5 * dense.max())
+    shown = [backend.render_display(run.creation.scene, run.creation.tree, run.light.light,
+                                    camera, RenderOptions(), exposure=1.5)
+             for run in (runs["dense"], runs["sparse"])]
+    assert np.abs(shown[0].astype(np.int16) - shown[1]).max() <= 1 and shown[0].max() > 0
 
 
 def test_the_sweep_gates_the_reference_sparse_light_against_the_dense(tmp_path, monkeypatch):

@@ -17,7 +17,6 @@ from framework.core.config import LinkConfig
 from framework.core.randomscene import random_scene
 from framework.core.registry import create_backend
 from framework.core.stages import StageGroup
-from framework.toolkit import RenderOptions
 from framework.harness.gate.conformance import Comparison, compare_light
 from framework.harness.measure.runs import light_run, link_creation
 from tests.conftest import cornell_box
@@ -106,26 +105,6 @@ def test_the_initial_sparse_light_has_the_dense_shape(backend):
     field = backend.light_to_host(backend.init_light(scene, tree, direct), direct)
     assert field.incident.shape == field.exitant.shape == (tree.num_patches, 8, 3)
     assert not field.incident.any() and field.exitant.any()
-
-
-@pytest.mark.parametrize("method", ["ar", "iv"])
-def test_a_sparse_light_renders_as_the_dense_light(backend, method):
-    """Render (flat and smooth) and the displayed image read a sparse state's Lout as the
-    dense state's: the same image within float32 rounding of the light."""
-    config = LinkConfig(64, 1 / 16, method)
-    camera = dataclasses.replace(cornell_box().camera, width=40, height=30)
-    runs = {storage: light_run(backend, cornell_box(), dataclasses.replace(
-        config, storage=storage), BOUNCES) for storage in ("dense", "sparse")}
-    for smooth in (False, True):
-        dense, sparse = (backend.render(run.creation.scene, run.creation.tree, run.light.light,
-                                        camera, RenderOptions(smooth=smooth))
-                         for run in (runs["dense"], runs["sparse"]))
-        assert sparse.shape == dense.shape == (30, 40, 3) and dense.max() > 0
-        np.testing.assert_allclose(sparse, dense, rtol=1e-4, atol=1e-5 * dense.max())
-    shown = [backend.render_display(run.creation.scene, run.creation.tree, run.light.light,
-                                    camera, RenderOptions(), exposure=1.5)
-             for run in (runs["dense"], runs["sparse"])]
-    assert np.abs(shown[0].astype(np.int16) - shown[1]).max() <= 1 and shown[0].max() > 0
 
 
 @pytest.mark.parametrize("method", ["ar", "iv"])

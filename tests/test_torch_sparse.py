@@ -20,7 +20,7 @@ from framework.core.randomscene import random_scene
 from framework.dynamic.frames import frame_camera, run_frames
 from framework.harness.measure.runs import light_run
 from framework.harness.sweep.animation_file import load_animated_scenario
-from framework.toolkit import RenderOptions, StageGroup
+from framework.toolkit import StageGroup
 from tests.conftest import ROOT, cornell_box
 from tests.devices import usable
 
@@ -78,20 +78,6 @@ def test_the_fused_bounce_of_a_sparse_light_runs_the_sparse_stages(monkeypatch):
     light_run(TorchBackend("cpu"), cornell_box(), _sparse(LinkConfig(16, 1 / 16, "ar")), 2,
               "fast")
     assert len(calls) == 2
-
-
-@pytest.mark.parametrize("smooth", [False, True])
-@pytest.mark.parametrize("method", ["ar", "iv"])
-def test_the_render_of_a_sparse_light_is_the_dense_render(method, smooth):
-    backend = TorchBackend("cpu")
-    camera = dataclasses.replace(cornell_box().camera, width=48, height=32)
-    images = []
-    for config in (LinkConfig(16, 1 / 16, method), _sparse(LinkConfig(16, 1 / 16, method))):
-        run = light_run(backend, cornell_box(), config, 2)
-        images.append(backend.render(run.creation.scene, run.creation.tree, run.light.light,
-                                     camera, RenderOptions(smooth=smooth)))
-    assert np.isfinite(images[1]).all() and np.abs(images[0]).max() > 0
-    np.testing.assert_allclose(images[1], images[0], rtol=1e-5, atol=1e-6)
 
 
 @pytest.mark.parametrize("mode", ["staged", "fast"])

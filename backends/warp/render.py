@@ -19,6 +19,7 @@ import warp as wp
 from backends.warp.device_graphs import Graphs, arrays_key
 from backends.warp.kernels.render import render_kernel, tone_map_kernel
 from backends.warp.light import WarpLight
+from backends.warp.light_sparse import WarpSparseLight
 from backends.warp.scene import WarpScene, WarpTree
 from framework.toolkit import GAMMA, Camera, Recent, RenderOptions, camera_rays, frame_graph
 
@@ -77,16 +78,20 @@ def _render_image(canvases: Canvases, scene: WarpScene, tree: WarpTree, state: W
     canvas = canvases.canvas(camera, scene.device)
     image, device = canvas.image, scene.device
 
+    # Lout's bins a patch: the dense storage's n/2, the sparse storage's one value a patch
+    bins = 1 if isinstance(state, WarpSparseLight) else scene.geometry.config.front_bins
+
     def issue() -> None:
         wp.launch(render_kernel, dim=rays.shape[0], device=device,
                   inputs=[scene.data, scene.lights, wp.vec3d(*position), rays, tree.compact,
-                          tree.first_child, state.exitant, int(options.smooth), image])
+                          tree.first_child, state.exitant, bins, int(options.smooth), image])
         if exposure is not None:
             wp.launch(tone_map_kernel, dim=image.shape[0], device=device,
                       inputs=[image, float(exposure), 1.0 / GAMMA, canvas.pixels])
 
     arrays = arrays_key(rays, tree.compact, tree.first_child, state.exitant, image, canvas.pixels)
-    key = ("render", scene.graph_key(), *arrays, tuple(position), bool(options.smooth), exposure)
+    key = ("render", scene.graph_key(), *arrays, tuple(position), bins, bool(options.smooth),
+           exposure)
     canvases.graphs.run(device, key, issue)
     return canvas
 

@@ -86,18 +86,19 @@ def deepest_patch(scene: SceneData, compact: wp.array(dtype=wp.int32),
 
 
 @wp.func
-def lookup(exitant: wp.array(dtype=wp.vec3), half: wp.int32, patch: wp.int32,
+def lookup(exitant: wp.array(dtype=wp.vec3), bins: wp.int32, patch: wp.int32,
            fb: wp.int32) -> wp.vec3:
-    """Lout[patch, fb], zero where patch is -1."""
+    """Lout[patch, fb] of ``bins`` stored bins a patch (n/2 dense, 1 sparse: one value a
+    patch), zero where patch is -1."""
     if patch < 0:
         return wp.vec3()
-    return exitant[patch * half + fb]
+    return exitant[patch * bins + wp.min(fb, bins - 1)]
 
 
 @wp.func
 def smoothed(scene: SceneData, compact: wp.array(dtype=wp.int32),
              first_child: wp.array(dtype=wp.int32), exitant: wp.array(dtype=wp.vec3),
-             face: wp.int32, a: wp.float64, b: wp.float64, level: wp.int32,
+             bins: wp.int32, face: wp.int32, a: wp.float64, b: wp.float64, level: wp.int32,
              fb: wp.int32) -> wp.vec3:
     """Bilinear interpolation between the centres of the 4 nearest cells of the leaf's level,
     cells clamped to the face; each cell centre shows the deepest patch containing it."""
@@ -119,7 +120,7 @@ def smoothed(scene: SceneData, compact: wp.array(dtype=wp.int32),
         sa = (wp.clamp(ia + da, wp.float64(0.0), cells - one) + half_cell) / cells
         sb = (wp.clamp(ib + db, wp.float64(0.0), cells - one) + half_cell) / cells
         cell = deepest_patch(scene, compact, first_child, face, sa, sb)
-        total += wp.float32(wa * wb) * lookup(exitant, scene.half, cell[0], fb)
+        total += wp.float32(wa * wb) * lookup(exitant, bins, cell[0], fb)
     return total
 
 
@@ -127,9 +128,10 @@ def smoothed(scene: SceneData, compact: wp.array(dtype=wp.int32),
 def render_kernel(scene: SceneData, lights: wp.array(dtype=AreaLight), position: wp.vec3d,
                   directions: wp.array(dtype=wp.vec3d), compact: wp.array(dtype=wp.int32),
                   first_child: wp.array(dtype=wp.int32), exitant: wp.array(dtype=wp.vec3),
-                  smooth: wp.int32, image: wp.array(dtype=wp.vec3)):
+                  bins: wp.int32, smooth: wp.int32, image: wp.array(dtype=wp.vec3)):
     """Per pixel: a light's radiance where a light is strictly nearer than the nearest face,
-    else Lout of the deepest patch at the hit in the front bin towards the camera."""
+    else Lout of the deepest patch at the hit in the front bin towards the camera (``bins``
+    stored bins a patch: n/2 dense, 1 sparse)."""
     pixel = wp.tid()
     d = directions[pixel]
     hit = nearest_face(scene.faces, position, d)
@@ -143,9 +145,10 @@ def render_kernel(scene: SceneData, lights: wp.array(dtype=AreaLight), position:
     face = int(hit[3])
     fb = front_bin(scene, scene.faces[face], -d)
     cell = deepest_patch(scene, compact, first_child, face, hit[1], hit[2])
-    value = lookup(exitant, scene.half, cell[0], fb)
+    value = lookup(exitant, bins, cell[0], fb)
     if smooth != 0 and cell[0] >= 0:
-        value = smoothed(scene, compact, first_child, exitant, face, hit[1], hit[2], cell[1], fb)
+        value = smoothed(scene, compact, first_child, exitant, bins, face, hit[1], hit[2],
+                         cell[1], fb)
     image[pixel] = value
 
 
