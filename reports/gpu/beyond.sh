@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Beyond the paper on one card: the CUDA tests of the chunked root round and the sparse light,
+# Beyond the paper on one card: the CUDA tests of the chunked root round, the sparse light on
+# every backend, Torch's culled render and shadows, the recordings and the fused paths,
 # the building floor and ten thousand faces in fast mode (floor: the floor gated, when the lease
 # has the minutes its reference takes), both light storages, Torch's fast paths again, the growth
 # sweep (growth: Warp first, then the others), the fully dynamic furnished room (room) and the
@@ -35,7 +36,9 @@ run() {  # NAME ARGS...: linkbench run ARGS --out RUNS/NAME, under the limit
 if wants tests; then
     timeout "${LINKBENCH_TEST_TIMEOUT:-200}" python -m pytest -q -p no:cacheprovider -rs -k "cuda or nvidia or gpu" \
         tests/test_root_chunks.py tests/test_warp_sparse.py tests/test_light_sparse.py \
-        tests/test_schedule.py > "$out/tests.txt" 2>&1
+        tests/test_schedule.py tests/test_torch_sparse.py tests/test_opencl_sparse.py \
+        tests/test_torch_culling.py tests/test_torch_graphs.py tests/test_opencl_recording.py \
+        tests/test_fused.py > "$out/tests.txt" 2>&1
     echo "tests: exit $?"; tail -n 3 "$out/tests.txt"
 fi
 wants floor && run floor floor
