@@ -161,8 +161,11 @@ def _irradiance(scene: TorchScene, key: torch.Tensor, samples: tuple[torch.Tenso
 
 
 def culled(scene: TorchScene) -> bool:
-    """Whether ``scene``'s shadow test is ``culled_blocked`` (more than CULLED_FACES faces)."""
-    return scene.num_faces > CULLED_FACES
+    """Whether ``scene``'s shadow test is ``culled_blocked``: more than CULLED_FACES faces, on
+    the CPU. On an H100 the culled test took 24.4 ms a frame of the 975-face room against the
+    captured test of every segment's 18.8 ms (reports/gpu/h100-2026-12-25-sparse-parity), so a
+    card keeps the latter."""
+    return scene.num_faces > CULLED_FACES and scene.device.type == "cpu"
 
 
 def direct_light(pool: StatePool, scene: TorchScene, tree: Tree) -> torch.Tensor:
