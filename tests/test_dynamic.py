@@ -257,6 +257,24 @@ def test_figure7_writes_the_png_and_the_report(tmp_path):
     assert links[2] > links[1]
 
 
+def test_figure7_runs_in_the_sparse_storage_with_the_dense_counts(tmp_path):
+    """``--storage sparse`` keeps the panels' configurations (the same NP and NL as dense, the
+    storage in the report's labels); an unknown storage names the option."""
+    rows = {}
+    for storage in ("dense", "sparse"):
+        png, report = tmp_path / f"{storage}.png", tmp_path / f"{storage}.md"
+        result = runner.invoke(app, ["figure7", "--bins", "4", "--many", "1/16", "--few",
+                                     "1/4", "--size", "24", "--out", str(png), "--report",
+                                     str(report), "--storage", storage])
+        assert result.exit_code == 0, result.output
+        rows[storage] = [line.split("|")[5:7] for line in report.read_text().splitlines()
+                         if line.startswith("| (")]
+    assert len(rows["dense"]) == 3 and rows["sparse"] == rows["dense"]
+    assert "storage=sparse" in (tmp_path / "sparse.md").read_text()
+    bad = runner.invoke(app, ["figure7", "--out", str(tmp_path / "b.png"), "--storage", "x"])
+    assert bad.exit_code != 0 and "--storage" in str(bad.exception)
+
+
 def test_mp4_frames_go_to_ffmpeg_as_raw_rgb(tmp_path, monkeypatch):
     from framework.dynamic.movie import write_movie
 
@@ -286,3 +304,29 @@ def test_posing_ahead_gives_the_same_frames():
         assert ahead.counts == serial.counts
         np.testing.assert_array_equal(ahead.pixels, serial.pixels)
     assert len({r.pixels.tobytes() for r in runs[0]}) == 3  # the frames differ: each was posed
+
+
+def test_animate_runs_either_light_storage_with_the_same_frames(tmp_path):
+    """``--storage sparse`` overrides the file's storage: the frames equal the dense ones
+    within one level of 8 bits (the sparse light is the dense one up to float rounding), and
+    the per-frame results' manifest records the storage; a storage that does not exist names the option."""
+    frames = {}
+    for storage in ("dense", "sparse"):
+        out, results = tmp_path / f"{storage}.gif", tmp_path / storage
+        done = runner.invoke(app, [*_small_animation(tmp_path), "--out", str(out),
+                                   "--results", str(results), "--storage", storage])
+        assert done.exit_code == 0, done.output
+        frames[storage] = []
+        with Image.open(out) as gif:
+            for index in range(gif.n_frames):
+                gif.seek(index)
+                frames[storage].append(np.asarray(gif.convert("RGB"), dtype=np.int16))
+        manifest = json.loads((results / "frames.json").read_text())["manifest"]
+        assert manifest["storage"] == storage
+    assert len(frames["dense"]) == len(frames["sparse"]) and frames["dense"][0].max() > 0
+    for dense, sparse in zip(frames["dense"], frames["sparse"]):
+        assert np.abs(dense - sparse).max() <= 1
+    bad = runner.invoke(app, [*_small_animation(tmp_path), "--out", str(tmp_path / "b.gif"),
+                              "--storage", "packed"])
+    assert bad.exit_code != 0 and "--storage" in str(bad.exception)
+    assert "'packed'" in str(bad.exception)

@@ -37,6 +37,9 @@ PushOverrideOpt = Annotated[Optional[int], typer.Option(
     "--push-down", help="Push-down rounds m (0, 1, 2), overrides the file.")]
 StorageOpt = Annotated[str, typer.Option("--storage", help="Light storage: dense (the paper's "
                                           "bins) or sparse (docs/spec-choices.md).")]
+StorageOverrideOpt = Annotated[Optional[str], typer.Option(
+    "--storage", help="Light storage: dense (the paper's bins) or sparse "
+    "(docs/spec-choices.md), overrides the file.")]
 SizeOpt = Annotated[Optional[str], typer.Option("--size", help="WIDTHxHEIGHT.")]
 ForceOpt = Annotated[bool, typer.Option("--force", metavar="", help="Overwrite existing output files.")]
 MemoryOpt = Annotated[float, typer.Option("--memory-limit-gb", help="Refuse configurations "

@@ -184,6 +184,9 @@ def markdown(panels: list[Panel], figure: str, backend: str, device: str, bounce
               f"is one frame built from scratch on `{backend}` ({device}); times are the median "
               "frame, host wall clock, per phase (LC: upload and link creation; direct: direct "
               "and initial light; IT: the bounces).")
+    if panels[0].config.storage != "dense":
+        method += (f" The light is kept in the {panels[0].config.storage} storage "
+                   f"(storage={panels[0].config.storage}; docs/spec-choices.md).")
     lines = ["# Figure 7: push-down against more patches", "", f"![Figure 7]({figure})", "",
              intro, "", method, "", *_table(panels), "", PAPER, "", f"Made with `{command}`.", ""]
     return "\n".join(lines)

@@ -24,11 +24,11 @@ from rich.progress import (
 )
 from rich.table import Table
 
-from framework.cli.options import (BackendOpt, DeviceOpt, PushOverrideOpt, SizeOpt, camera_for, parse_size,
-                                   utc_stamp)
+from framework.cli.options import (BackendOpt, DeviceOpt, PushOverrideOpt, SizeOpt,
+                                   StorageOverrideOpt, camera_for, parse_size, utc_stamp)
 from framework.cli.console import make_console
 from framework.core.atomic import check_distinct, check_output_directory
-from framework.core.config import check_bounces
+from framework.core.config import STORAGES, check_bounces
 from framework.core.errors import ConfigError
 from framework.core.registry import create_backend, get_backend, pick_device
 from framework.core.stages import target_label
@@ -63,8 +63,9 @@ PHASE_LABELS = {"scene": "scene (host)", "lc": "LC", "direct": "direct light", "
 
 
 def with_overrides(scenario: AnimatedScenario, bounces: int | None, push_down: int | None,
-                   size: str | None) -> AnimatedScenario:
-    """The scenario with the command line's bounces, push-down rounds and image size.
+                   size: str | None, storage: str | None = None) -> AnimatedScenario:
+    """The scenario with the command line's bounces, push-down rounds, image size and light
+    storage.
 
     Raises:
         ConfigError: a bad override, naming the option.
@@ -74,6 +75,10 @@ def with_overrides(scenario: AnimatedScenario, bounces: int | None, push_down: i
         if push_down not in (0, 1, 2):
             raise ConfigError("command line", "--push-down", push_down, "0, 1 or 2")
         config = dataclasses.replace(config, push_down=push_down)
+    if storage is not None:
+        if storage not in STORAGES:
+            raise ConfigError("command line", "--storage", storage, " or ".join(STORAGES))
+        config = dataclasses.replace(config, storage=storage)
     if size is not None:
         camera = camera_for(scenario.scene, None, None, None, size)
         render = dataclasses.replace(render, width=camera.width, height=camera.height)
@@ -130,7 +135,8 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
             out: Annotated[Path, typer.Option("--out", help="Animation to write: .gif or .mp4.")],
             frames: FramesOpt = None, backend: BackendOpt = "reference", device: DeviceOpt = None,
             bounces: Annotated[Optional[int], typer.Option("--bounces", min=0)] = None,
-            push_down: PushOverrideOpt = None, size: SizeOpt = None, results: ResultsOpt = None,
+            push_down: PushOverrideOpt = None, storage: StorageOverrideOpt = None,
+            size: SizeOpt = None, results: ResultsOpt = None,
             mode: ModeOpt = "staged", warmup: WarmupOpt = 1,
             force: Annotated[bool, typer.Option("--force", metavar="", help="Overwrite --out.")] = False,
             pose_ahead: Annotated[bool, typer.Option(
@@ -158,7 +164,7 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
         raise ConfigError("command line", "--frames", frames, f"an integer in [1, {MAX_FRAMES}]")
     loaded = load_animated_scenario(resolve(scenario_file, scenes=True), frames=frames,
                                     size=parse_size(size))
-    scenario = with_overrides(loaded, bounces, push_down, size)
+    scenario = with_overrides(loaded, bounces, push_down, size, storage)
     device = pick_device(get_backend(backend), device or "all").name
     check_animation_outputs(out, results, force, scenario.playback_fps, scenario.source)
     chosen = create_backend(backend, device)
@@ -184,7 +190,7 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
     manifest = {"command": shlex.join(["linkbench", *sys.argv[1:]]), "scenario": str(scenario_file),
                 "mode": mode, "pose_ahead": pose_ahead and not on_device,
                 "posing": "device" if on_device else "host", "frame_graph": graphed,
-                "output": str(out),
+                "storage": scenario.config.storage, "output": str(out),
                 "playback_fps": scenario.playback_fps, "environment": environment()}
     # The movie first: should it fail, no results are left behind to refuse a re-run.
     movie = write_movie(out, [r.pixels for r in done], scenario.playback_fps, force)

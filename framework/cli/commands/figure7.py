@@ -8,6 +8,7 @@ the PNG to ``--out`` and a markdown report to ``--report``, or with neither both
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import shlex
 import sys
@@ -17,10 +18,10 @@ from typing import Annotated, Optional
 import typer
 
 from framework.cli.console import make_console
-from framework.cli.options import (DEFAULT_MEMORY_LIMIT_GB, MemoryOpt, backend_from_options,
-                                   fresh_results)
+from framework.cli.options import (DEFAULT_MEMORY_LIMIT_GB, MemoryOpt, StorageOpt,
+                                   backend_from_options, fresh_results)
 from framework.core.atomic import check_outputs
-from framework.core.config import check_bins, check_bounces, parse_amin
+from framework.core.config import STORAGES, check_bins, check_bounces, parse_amin
 from framework.core.errors import ConfigError
 from framework.core.scene import check_image_size
 from framework.harness.models.memory import check_memory
@@ -55,6 +56,7 @@ def figure7(out: Annotated[Optional[Path], typer.Option(
             few: Annotated[str, typer.Option("--few", help="A_min of (b) and (c).")] = "1/256",
             push_down: Annotated[int, typer.Option("--push-down", help="1 or 2, panel (c).")] = 1,
             bounces: Annotated[int, typer.Option("--bounces", min=0)] = 3,
+            storage: StorageOpt = "dense",
             size: Annotated[int, typer.Option("--size", min=16, help="Panel side, px.")] = 320,
             repeats: Annotated[int, typer.Option("--repeats", min=1, help="Timed frames per "
                                                  "panel (the median is shown).")] = 1,
@@ -70,12 +72,15 @@ def figure7(out: Annotated[Optional[Path], typer.Option(
 
     if push_down not in (1, 2):
         raise ConfigError("command line", "--push-down", push_down, "1 or 2")
+    if storage not in STORAGES:
+        raise ConfigError("command line", "--storage", storage, " or ".join(STORAGES))
     out, report = figure7_outputs(out, report)
     check_outputs({"--out": out, "--report": report}, force)
     check_bounces(bounces, key="--bounces")
     check_image_size(size, size, "command line", "--size")
-    configs = fig.panel_configs(check_bins(bins, key="--bins"), parse_amin(many, key="--many"),
-                                parse_amin(few, key="--few"), push_down)
+    configs = [(label, dataclasses.replace(config, storage=storage)) for label, config in
+               fig.panel_configs(check_bins(bins, key="--bins"), parse_amin(many, key="--many"),
+                                 parse_amin(few, key="--few"), push_down)]
     scene = load_scene_or_scenario(scene_file)
     if scene.camera is None:
         raise ConfigError(scene.source, "camera", None, "a scene with a camera (the panels' view)")
