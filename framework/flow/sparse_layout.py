@@ -61,81 +61,148 @@ def find_keys(keys: np.ndarray, query: np.ndarray) -> np.ndarray:
     return np.where(keys[slot] == query, slot, -1).astype(np.int64)
 
 
-def _ancestor_hits(tree: CompactTree, keys: np.ndarray, into: np.ndarray, half: int,
-                   first: int) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
-    """For k = ``first``, ``first`` + 1, ...: ``(k, index, slot)``, the entries of ``keys``
-    ((M,) int64 bin keys) whose patch's ancestor k levels up (k = 0: the patch) has the same
-    bin in the sorted ``into``, and that bin's slot there ((H,) int64 each). Entries leave the
-    walk at their root."""
-    parent = tree.parent.astype(np.int64)
-    index, patch, bins = np.arange(keys.size), keys // half, keys % half
-    for k in range(int(tree.level.max(initial=0)) + 1):
-        if k >= first:
-            slot = find_keys(into, patch * half + bins)
-            hit = slot >= 0
-            yield k, index[hit], slot[hit]
-        patch = parent[patch]
-        up = patch >= 0
-        index, patch, bins = index[up], patch[up], bins[up]
-        if not index.size:
-            return
-
-
-def _relay(tree: CompactTree, half: int, received: np.ndarray, senders: np.ndarray
-           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The pull's (received slot, sender slot, factor) triples (module docstring)."""
-    parts = [(slot, index, np.ones(index.size))
-             for _, index, slot in _ancestor_hits(tree, senders, received, half, 1)]
-    parts += [(index, slot, np.full(index.size, 0.25 ** k))
-              for k, index, slot in _ancestor_hits(tree, received, senders, half, 0)]
-    if not parts:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
-    return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
+def _marks(keys: np.ndarray, num_bins: int) -> np.ndarray:
+    """(num_bins,) bool: the bins in ``keys`` ((M,) int64 in [0, num_bins))."""
+    used = np.zeros(num_bins, dtype=bool)
+    used[keys] = True
+    return used
 
 
 def _bins_used(keys: np.ndarray, num_bins: int) -> np.ndarray:
     """The sorted distinct bin keys of ``keys`` ((M,) int64 in [0, num_bins)), (K,) int64 (a
-    count per bin: faster than a sort for the links of a tree)."""
-    return np.flatnonzero(np.bincount(keys, minlength=num_bins)).astype(np.int64)
+    mark per bin: faster than a sort for the links of a tree)."""
+    return np.flatnonzero(_marks(keys, num_bins)).astype(np.int64, copy=False)
+
+
+@dataclass(frozen=True)
+class _BinSet:
+    """Distinct bin keys of a tree's NP patches, with dense lookups over the bins of the NP
+    patches and of a sentinel patch NP that holds none (``_ancestors``' "no ancestor").
+
+    Attributes:
+        keys: (K,) int64 sorted bin keys; a key's slot is its index here.
+        slot: ((NP + 1) x n/2,) int32 each bin's slot, -1 where the bin is not in the set
+            (a dense lookup over the bins instead of ``find_keys``; int32 halves its memory).
+        start: (NP + 2,) int64 each patch's first slot: patch p's keys are
+            ``keys[start[p]:start[p + 1]]``.
+    """
+
+    keys: np.ndarray
+    slot: np.ndarray
+    start: np.ndarray
+
+    @staticmethod
+    def of(keys: np.ndarray, num_patches: int, half: int) -> _BinSet:
+        """The set of ``keys`` ((K,) int64, sorted and distinct)."""
+        slot = np.full((num_patches + 1) * half, -1, dtype=np.int32)
+        slot[keys] = np.arange(keys.size, dtype=np.int32)
+        return _BinSet(keys, slot, np.searchsorted(keys, np.arange(num_patches + 2) * half))
+
+    def lookup(self, query: np.ndarray) -> np.ndarray:
+        """(M,) int64 slot of each ``query`` bin key ((M,) int64 in [0, NP x n/2)), -1 where
+        absent (``find_keys``'s result)."""
+        return self.slot[query].astype(np.int64)
+
+    def slots_of(self, patches: np.ndarray) -> np.ndarray:
+        """(M,) int64 ascending: the slots of the keys of ``patches`` ((P,) int64 ascending)."""
+        count = self.start[patches + 1] - self.start[patches]
+        first = np.repeat(self.start[patches] - (np.cumsum(count) - count), count)
+        return first + np.arange(first.size)
+
+
+def _ancestors(tree: CompactTree) -> np.ndarray:
+    """(D + 1, NP + 1) int64, D the tree's depth: row k the compact index of each patch's
+    ancestor k levels up (row 0: the patch itself), NP where it has none; column NP is that
+    sentinel patch, NP in every row."""
+    num = tree.num_patches
+    up = np.full((int(tree.level.max(initial=0)) + 1, num + 1), num, dtype=np.int64)
+    up[0, :num] = np.arange(num)
+    parent = np.append(np.where(tree.parent >= 0, tree.parent, num), num).astype(np.int64)
+    for k in range(1, up.shape[0]):
+        up[k] = parent[up[k - 1]]
+    return up
+
+
+def _ancestor_hits(up: np.ndarray, keys: _BinSet, into: _BinSet, half: int, first: int
+                   ) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """For k = ``first`` .. D: ``(k, index, slot)``, the slots of ``keys`` whose patch's
+    ancestor k levels up (k = 0: the patch; ``up``: ``_ancestors``) has the same bin in
+    ``into``, and that bin's slot there ((H,) int64 each, ``index`` ascending). Only the keys
+    of the patches whose ancestor holds a key of ``into`` are looked up."""
+    holds, into_holds = np.diff(keys.start) > 0, np.diff(into.start) > 0   # (NP + 1,) bool
+    for k in range(first, up.shape[0]):
+        index = keys.slots_of(np.flatnonzero(holds & into_holds[up[k]]))
+        key = keys.keys[index]
+        slot = into.lookup(up[k][key // half] * half + key % half)
+        hit = np.flatnonzero(slot >= 0)
+        yield k, index[hit], slot[hit]
+
+
+def _relay(up: np.ndarray, half: int, received: _BinSet, senders: _BinSet
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The pull's (received slot, sender slot, factor) triples (module docstring), (P,) int64,
+    int64, float64: the senders' strict ancestors by k, then the received bins' ancestors or
+    self by k."""
+    parts = [(slot, index, np.ones(index.size))
+             for _, index, slot in _ancestor_hits(up, senders, received, half, 1)]
+    parts += [(index, slot, np.full(index.size, 0.25 ** k))
+              for k, index, slot in _ancestor_hits(up, received, senders, half, 0)]
+    return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
 
 
 def _ar_layout(tree: CompactTree, recoded: RecodedLinks, half: int) -> SparseLayout:
-    dst, src = recoded.dst.astype(np.int64), recoded.src.astype(np.int64)
+    dst, src = (keys.astype(np.int64, copy=False) for keys in (recoded.dst, recoded.src))
     anti = recoded.kind == ANTIRADIANCE
-    bins = tree.num_patches * half
-    received, senders = _bins_used(dst, bins), _bins_used(src[anti], bins)
-    link_sender = np.where(anti, find_keys(senders, src), -1)
+    num = tree.num_patches
+    received, senders = (_BinSet.of(_bins_used(keys, num * half), num, half)
+                         for keys in (dst, src[anti]))
+    link_sender = senders.lookup(src)
+    link_sender[~anti] = -1
     empty = np.zeros(0, np.int64)
-    return SparseLayout(half, received, find_keys(received, dst), senders, link_sender,
-                        *_relay(tree, half, received, senders), replaced=empty)
+    return SparseLayout(half, received.keys, received.lookup(dst), senders.keys, link_sender,
+                        *_relay(_ancestors(tree), half, received, senders), replaced=empty)
 
 
-def _nearest_above(tree: CompactTree, dst: np.ndarray, half: int) -> np.ndarray:
-    """(NL,) int64: per link the link received in the same bin at the nearest strict ancestor
-    of its receiver, -1 where none (IV: one link a receiver bin)."""
-    order = np.argsort(dst, kind="stable")
-    above = np.full(dst.shape, -1, dtype=np.int64)
-    for _, index, slot in _ancestor_hits(tree, dst, dst[order], half, 1):
-        first = above[index] < 0
-        above[index[first]] = order[slot[first]]
-    return above
+def _holder_rows(tree: CompactTree) -> tuple[np.ndarray, np.ndarray]:
+    """IV's holder table keeps a row of n/2 bins for each inner patch (the bins its children
+    read) and a last row, none, for the rest. Returns ``(row, parent_row)``: (NP,) int64 each,
+    each patch's row and its parent's (the roots': the last)."""
+    num, inner = tree.num_patches, np.flatnonzero(tree.first_child >= 0)
+    row = np.full(num + 1, inner.size, dtype=np.int64)   # entry NP: the roots' parent
+    row[inner] = np.arange(inner.size)
+    return row[:num], row[np.where(tree.parent >= 0, tree.parent, num)]
+
+
+def _replaced(tree: CompactTree, dst: np.ndarray, dist: np.ndarray, half: int) -> np.ndarray:
+    """(NL,) int64 IV ``replaced`` of the links at ``dst`` ((NL,) int64, one a bin; ``dist``
+    (NL,) float64): the consistency rule walked from the roots down, one level at a time. A
+    link keeps its bin where it is no longer than the holder of its parent's bin (ties to the
+    deepest) and replaces that holder, else it is a LOSER; an inner patch's bins start from
+    its parent's holders."""
+    row, parent_row = _holder_rows(tree)
+    holder = np.full((int(row.max(initial=0)) + 1, half), NONE, dtype=np.int64)
+    patch, bins = dst // half, dst % half
+    link_level, inner = tree.level[patch], row < holder.shape[0] - 1
+    replaced = np.full(dst.shape, NONE, dtype=np.int64)
+    for level in range(int(tree.level.max(initial=-1)) + 1):
+        at_level = np.flatnonzero(inner & (tree.level == level))
+        holder[row[at_level]] = holder[parent_row[at_level]]
+        at = np.flatnonzero(link_level == level)
+        above = holder[parent_row[patch[at]], bins[at]]
+        wins = (above < 0) | (dist[at] <= dist[np.maximum(above, 0)])
+        replaced[at] = np.where(wins, above, LOSER)
+        kept = inner[patch[at]]
+        holder[row[patch[at[kept]]], bins[at[kept]]] = np.where(wins, at, above)[kept]
+    return replaced
 
 
 def _iv_layout(tree: CompactTree, recoded: RecodedLinks, half: int) -> SparseLayout:
     dst = recoded.dst.astype(np.int64)
-    shared = int(np.count_nonzero(np.bincount(dst, minlength=tree.num_patches * half) > 1))
-    if shared:
+    if _bins_used(dst, tree.num_patches * half).size < dst.size:
+        shared = int(np.count_nonzero(np.bincount(dst, minlength=tree.num_patches * half) > 1))
         raise ValueError(f"IV sparse light: {shared} receiver bins hold more than one link; "
                          "expected the reduced links (one a bin)")
-    above = _nearest_above(tree, dst, half)
-    holder = np.full(dst.shape, NONE, dtype=np.int64)   # the link that holds the bin at dst
-    replaced = np.full(dst.shape, NONE, dtype=np.int64)
-    level = tree.level[dst // half]
-    for at in (np.flatnonzero(level == lv) for lv in range(int(level.max(initial=-1)) + 1)):
-        before = np.where(above[at] >= 0, holder[np.maximum(above[at], 0)], NONE)
-        wins = (before < 0) | (recoded.dist[at] <= recoded.dist[np.maximum(before, 0)])
-        holder[at] = np.where(wins, at, before)
-        replaced[at] = np.where(wins, before, LOSER)
+    replaced = _replaced(tree, dst, recoded.dist, half)
     empty = np.zeros(0, np.int64)
     return SparseLayout(half, empty, empty, empty, empty, empty, empty, np.zeros(0), replaced)
 
