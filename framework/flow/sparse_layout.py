@@ -163,43 +163,44 @@ def _ar_layout(tree: CompactTree, recoded: RecodedLinks, half: int) -> SparseLay
                         *_relay(_ancestors(tree), half, received, senders), replaced=empty)
 
 
-def _holder_rows(tree: CompactTree) -> tuple[np.ndarray, np.ndarray]:
-    """IV's holder table keeps a row of n/2 bins for each inner patch (the bins its children
-    read) and a last row, none, for the rest. Returns ``(row, parent_row)``: (NP,) int64 each,
-    each patch's row and its parent's (the roots': the last)."""
+def _holder_rows(tree: CompactTree) -> tuple[np.ndarray, np.ndarray, int]:
+    """IV's holder table: a row of n/2 bins for each inner patch (the bins its children read),
+    then a row NONE for the roots' parent, then one the leaves write to and nothing reads.
+    Returns ``(row, parent_row, rows)``: (NP,) int64 each patch's row and its parent's, and
+    the number of rows."""
     num, inner = tree.num_patches, np.flatnonzero(tree.first_child >= 0)
-    row = np.full(num + 1, inner.size, dtype=np.int64)   # entry NP: the roots' parent
-    row[inner] = np.arange(inner.size)
-    return row[:num], row[np.where(tree.parent >= 0, tree.parent, num)]
+    row = np.full(num + 1, inner.size + 1, dtype=np.int64)
+    row[inner], row[num] = np.arange(inner.size), inner.size
+    return row[:num], row[np.where(tree.parent >= 0, tree.parent, num)], inner.size + 2
 
 
 def _replaced(tree: CompactTree, dst: np.ndarray, dist: np.ndarray, half: int) -> np.ndarray:
     """(NL,) int64 IV ``replaced`` of the links at ``dst`` ((NL,) int64, one a bin; ``dist``
-    (NL,) float64): the consistency rule walked from the roots down, one level at a time. A
-    link keeps its bin where it is no longer than the holder of its parent's bin (ties to the
-    deepest) and replaces that holder, else it is a LOSER; an inner patch's bins start from
-    its parent's holders."""
-    row, parent_row = _holder_rows(tree)
-    holder = np.full((int(row.max(initial=0)) + 1, half), NONE, dtype=np.int64)
-    patch, bins = dst // half, dst % half
-    link_level, inner = tree.level[patch], row < holder.shape[0] - 1
+    (NL,) float64): the consistency rule walked from the roots down, one level at a time. An
+    inner patch's bins start from its parent's holders; a link keeps its bin where it is no
+    longer than the holder there (ties to the deepest) and replaces it, else it is a LOSER."""
+    row, parent_row, rows = _holder_rows(tree)
+    holder = np.full((rows, half), NONE, dtype=np.int32)   # link indices
+    patch, bins = np.divmod(dst, half)
+    own, above_at = row[patch] * half + bins, parent_row[patch] * half + bins
+    link_level, inner = tree.level[patch], tree.first_child >= 0
     replaced = np.full(dst.shape, NONE, dtype=np.int64)
     for level in range(int(tree.level.max(initial=-1)) + 1):
-        at_level = np.flatnonzero(inner & (tree.level == level))
-        holder[row[at_level]] = holder[parent_row[at_level]]
+        starting = np.flatnonzero(inner & (tree.level == level))
+        holder[row[starting]] = holder[parent_row[starting]]
         at = np.flatnonzero(link_level == level)
-        above = holder[parent_row[patch[at]], bins[at]]
+        above = holder.ravel()[above_at[at]]
         wins = (above < 0) | (dist[at] <= dist[np.maximum(above, 0)])
         replaced[at] = np.where(wins, above, LOSER)
-        kept = inner[patch[at]]
-        holder[row[patch[at[kept]]], bins[at[kept]]] = np.where(wins, at, above)[kept]
+        holder.ravel()[own[at]] = np.where(wins, at, above)
     return replaced
 
 
 def _iv_layout(tree: CompactTree, recoded: RecodedLinks, half: int) -> SparseLayout:
-    dst = recoded.dst.astype(np.int64)
-    if _bins_used(dst, tree.num_patches * half).size < dst.size:
-        shared = int(np.count_nonzero(np.bincount(dst, minlength=tree.num_patches * half) > 1))
+    dst = recoded.dst.astype(np.int64, copy=False)
+    bins = tree.num_patches * half
+    if np.count_nonzero(_marks(dst, bins)) < dst.size:
+        shared = int(np.count_nonzero(np.bincount(dst, minlength=bins) > 1))
         raise ValueError(f"IV sparse light: {shared} receiver bins hold more than one link; "
                          "expected the reduced links (one a bin)")
     replaced = _replaced(tree, dst, recoded.dist, half)
