@@ -99,8 +99,8 @@ class _BinSet:
         return _BinSet(keys, slot, np.searchsorted(keys, np.arange(num_patches + 2) * half))
 
     def lookup(self, query: np.ndarray) -> np.ndarray:
-        """(M,) int64 slot of each ``query`` bin key ((M,) int64 in [0, NP x n/2)), -1 where
-        absent (``find_keys``'s result)."""
+        """(M,) int64 slot of each ``query`` bin key ((M,) int64 in [0, (NP + 1) x n/2)), -1
+        where absent (``find_keys``'s result)."""
         return self.slot[query].astype(np.int64)
 
     def slots_of(self, patches: np.ndarray) -> np.ndarray:
@@ -181,7 +181,8 @@ def _replaced(tree: CompactTree, dst: np.ndarray, dist: np.ndarray, half: int) -
     longer than the holder there (ties to the deepest) and replaces it, else it is a LOSER."""
     row, parent_row, rows = _holder_rows(tree)
     holder = np.full((rows, half), NONE, dtype=np.int32)   # link indices
-    patch, bins = np.divmod(dst, half)
+    flat = holder.reshape(-1)   # a view: the bin at row r, bin b is flat[r x n/2 + b]
+    patch, bins = dst // half, dst % half
     own, above_at = row[patch] * half + bins, parent_row[patch] * half + bins
     link_level, inner = tree.level[patch], tree.first_child >= 0
     replaced = np.full(dst.shape, NONE, dtype=np.int64)
@@ -189,10 +190,10 @@ def _replaced(tree: CompactTree, dst: np.ndarray, dist: np.ndarray, half: int) -
         starting = np.flatnonzero(inner & (tree.level == level))
         holder[row[starting]] = holder[parent_row[starting]]
         at = np.flatnonzero(link_level == level)
-        above = holder.ravel()[above_at[at]]
+        above = flat[above_at[at]]
         wins = (above < 0) | (dist[at] <= dist[np.maximum(above, 0)])
         replaced[at] = np.where(wins, above, LOSER)
-        holder.ravel()[own[at]] = np.where(wins, at, above)
+        flat[own[at]] = np.where(wins, at, above)
     return replaced
 
 
