@@ -153,11 +153,11 @@ def _relay(up: np.ndarray, half: int, received: _BinSet, senders: _BinSet
 def _ar_layout(tree: CompactTree, recoded: RecodedLinks, half: int) -> SparseLayout:
     dst, src = (keys.astype(np.int64, copy=False) for keys in (recoded.dst, recoded.src))
     anti = recoded.kind == ANTIRADIANCE
-    num = tree.num_patches
+    num, read = tree.num_patches, src[anti]
     received, senders = (_BinSet.of(_bins_used(keys, num * half), num, half)
-                         for keys in (dst, src[anti]))
-    link_sender = senders.lookup(src)
-    link_sender[~anti] = -1
+                         for keys in (dst, read))
+    link_sender = np.full(src.shape, -1, dtype=np.int64)
+    link_sender[anti] = senders.lookup(read)
     empty = np.zeros(0, np.int64)
     return SparseLayout(half, received.keys, received.lookup(dst), senders.keys, link_sender,
                         *_relay(_ancestors(tree), half, received, senders), replaced=empty)
