@@ -183,17 +183,17 @@ def _replaced(tree: CompactTree, dst: np.ndarray, dist: np.ndarray, half: int) -
     holder = np.full((rows, half), NONE, dtype=np.int32)   # link indices
     flat = holder.reshape(-1)   # a view: the bin at row r, bin b is flat[r x n/2 + b]
     patch, bins = dst // half, dst % half
-    own, above_at = row[patch] * half + bins, parent_row[patch] * half + bins
     link_level, inner = tree.level[patch], tree.first_child >= 0
     replaced = np.full(dst.shape, NONE, dtype=np.int64)
     for level in range(int(tree.level.max(initial=-1)) + 1):
         starting = np.flatnonzero(inner & (tree.level == level))
         holder[row[starting]] = holder[parent_row[starting]]
         at = np.flatnonzero(link_level == level)
-        above = flat[above_at[at]]
+        at_patch, at_bins = patch[at], bins[at]
+        above = flat[parent_row[at_patch] * half + at_bins]
         wins = (above < 0) | (dist[at] <= dist[np.maximum(above, 0)])
         replaced[at] = np.where(wins, above, LOSER)
-        flat[own[at]] = np.where(wins, at, above)
+        flat[row[at_patch] * half + at_bins] = np.where(wins, at, above)
     return replaced
 
 
