@@ -199,23 +199,6 @@ def pull(runtime: Runtime, scene: DeviceScene, tree: Tree,
     return state
 
 
-@dataclass(frozen=True)
-class BinnedExitant:
-    """Lout per bin of a sparse state, for the dense render: ``exitant`` float4 (NP * nb)."""
-
-    exitant: DeviceArray
-
-
-def binned_exitant(runtime: Runtime, state: SparseLightState) -> BinnedExitant:
-    """Each patch's Lout copied into its n/2 bins (a new float4 (NP * nb) array; the render
-    reads Lout by bin)."""
-    count = state.tree.num_patches * state.half
-    bins = runtime.empty(count, VEC4)
-    runtime.launch("light", "sparse_exitant_bins", count, state.exitant,
-                   state.tree.num_patches, state.half, bins)
-    return BinnedExitant(bins)
-
-
 def light_to_host(runtime: Runtime, state: SparseLightState, direct: DeviceArray) -> LightField:
     """Lout and Lin in the dense shape (NP, n/2, 3) and E_direct (NP, 3), widened to float64
     (the tree and links read to the host, Lin rebuilt there: ``dense_incident``)."""

@@ -1,8 +1,7 @@
 """OpenCL's light stages in the configuration's storage (``LinkConfig.storage``): the dense bins
 of ``backends.opencl.light`` or the sparse storage of ``backends.opencl.light_sparse``, chosen
 by the state's type (``framework.toolkit.StorageStages``), each with the runtime first. Render
-reads Lout by bin, so a sparse state's is widened to its bins for it (a temporary of the dense
-Lout's size, for the image only).
+reads a sparse state's Lout with one stored bin a patch, a dense state's with n/2.
 
 The fused bounce (``StageGroup.BOUNCE``) of a sparse state is its four stages run back to back
 as one call (the layout resolved at the first, as the staged gather does), not recorded: a
@@ -86,20 +85,20 @@ def light_to_host(runtime: Runtime, state: Any, direct: DeviceArray) -> LightFie
 
 def render(runtime: Runtime, scene: DeviceScene, tree: Tree, state: Any, camera: Camera,
            options: RenderOptions) -> np.ndarray:
-    """``render.render`` of either storage (a sparse state's Lout widened to its bins first,
-    ``light_sparse.binned_exitant``)."""
-    return opencl_render.render(runtime, scene, tree, _binned(runtime, state), camera, options)
+    """``render.render`` of either storage (a sparse state's Lout read as one bin a patch)."""
+    return opencl_render.render(runtime, scene, tree, state, camera, options, _bins(state))
 
 
 def render_display(runtime: Runtime, scene: DeviceScene, tree: Tree, state: Any,
                    camera: Camera, options: RenderOptions, exposure: float = 1.0) -> np.ndarray:
     """``render.render_display`` of either storage (as ``render``)."""
-    return opencl_render.render_display(runtime, scene, tree, _binned(runtime, state), camera,
-                                        options, exposure)
+    return opencl_render.render_display(runtime, scene, tree, state, camera, options, exposure,
+                                        _bins(state))
 
 
-def _binned(runtime: Runtime, state: Any) -> Any:
-    return light_sparse.binned_exitant(runtime, state) if stages.is_sparse(state) else state
+def _bins(state: Any) -> int | None:
+    """The stored bins a patch of ``state``'s Lout: 1 for a sparse state, else None (n/2)."""
+    return 1 if stages.is_sparse(state) else None
 
 
 @dataclass(frozen=True)

@@ -23,32 +23,34 @@ def device_rays(runtime: Runtime, camera: Camera) -> DeviceArray:
 
 
 def _render_image(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState,
-                  camera: Camera, options: RenderOptions) -> DeviceArray:
-    """Linear RGB radiance per pixel on the device, (height * width,) float4, row-major."""
+                  camera: Camera, options: RenderOptions, bins: int | None) -> DeviceArray:
+    """Linear RGB radiance per pixel on the device, (height * width,) float4, row-major; Lout
+    read with ``bins`` stored bins a patch (None: n/2, the dense storage's)."""
     position, _ = camera_rays(camera)
     rays = device_rays(runtime, camera)
     pixels = camera.width * camera.height
     image = runtime.empty(pixels, VEC4)
     runtime.launch("light", "render", pixels, rays, pixels, *(float(x) for x in position),
                    *scene.args, tree.compact, tree.first_child, state.exitant,
-                   scene.geometry.config.front_bins, scene.geometry.bins.k, scene.lights,
+                   bins or scene.geometry.config.front_bins, scene.geometry.bins.k, scene.lights,
                    scene.geometry.lights.count, bool(options.smooth), image)
     return image
 
 
 def render(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState, camera: Camera,
-           options: RenderOptions) -> np.ndarray:
-    """Linear RGB radiance per pixel (section 7), (height, width, 3) float32 on the host.
-    Outlines are drawn by the framework."""
-    image = _render_image(runtime, scene, tree, state, camera, options)
+           options: RenderOptions, bins: int | None = None) -> np.ndarray:
+    """Linear RGB radiance per pixel (section 7), (height, width, 3) float32 on the host;
+    ``bins`` as ``_render_image``'s. Outlines are drawn by the framework."""
+    image = _render_image(runtime, scene, tree, state, camera, options, bins)
     return runtime.to_host(image)[:, :3].reshape(camera.height, camera.width, 3).copy()
 
 
 def render_display(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState,
-                   camera: Camera, options: RenderOptions, exposure: float = 1.0) -> np.ndarray:
+                   camera: Camera, options: RenderOptions, exposure: float = 1.0,
+                   bins: int | None = None) -> np.ndarray:
     """``render`` tone-mapped on the device (kernel ``tone_map``): (height, width, 3) uint8 on
     the host, a sixteenth of the bytes of the float4 radiance."""
-    image = _render_image(runtime, scene, tree, state, camera, options)
+    image = _render_image(runtime, scene, tree, state, camera, options, bins)
     count = camera.width * camera.height
     pixels = runtime.empty(3 * count, np.uint8)
     runtime.launch("light", "tone_map", count, image, count, float(exposure), 1.0 / GAMMA,

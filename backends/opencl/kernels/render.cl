@@ -25,9 +25,10 @@ inline int deepest_patch(__global const int *tree_offset, __global const int *co
     return p;
 }
 
+/* Lout[patch, front] of `nb` stored bins a patch (n/2 dense, 1 sparse: one value a patch). */
 inline float3 lookup(__global const float4 *exitant, int nb, int patch, int front)
 {
-    return patch >= 0 ? exitant[patch * nb + front].xyz : (float3)(0.0f);
+    return patch >= 0 ? exitant[patch * nb + min(front, nb - 1)].xyz : (float3)(0.0f);
 }
 
 /* Bilinear interpolation between the centres of the 4 nearest cells of the hit leaf's level,
@@ -76,7 +77,8 @@ inline int nearest_hit(float3 start, float3 d, __global const float4 *table, int
 }
 
 /* Render: per pixel, the nearest front-facing face (or light), tree descent and Lout in the
- * bin towards the camera. rays: float4 (pixels) unit directions; image: float4 (pixels). */
+ * bin towards the camera. rays: float4 (pixels) unit directions; exitant: float4 (NP * nb),
+ * nb the stored bins a patch (n/2 dense, 1 sparse); image: float4 (pixels). */
 __kernel void render(__global const float4 *rays, const int num_pixels, const float px,
                      const float py, const float pz, SCENE_ARGS, __global const int *compact,
                      __global const int *first_child, __global const float4 *exitant,

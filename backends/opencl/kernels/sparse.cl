@@ -96,14 +96,3 @@ __kernel void sparse_relay(__global const int *relay_received, __global const in
     atomic_add_rgb(antiradiance, relay_sender[gid],
                    relay_factor[gid] * gathered[relay_received[gid]]);
 }
-
-/* Lout of every bin from the patch's one value (for render, which reads Lout per bin):
- * bins[p * nb + b] = exitant[p]. exitant: float4 (NP); bins: float4 (NP * nb). */
-__kernel void sparse_exitant_bins(__global const float4 *exitant, const int num_patches,
-                                  const int nb, __global float4 *bins)
-{
-    int gid = get_global_id(0);
-    if (gid >= num_patches * nb)
-        return;
-    bins[gid] = exitant[gid / nb];
-}
