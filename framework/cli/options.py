@@ -16,7 +16,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from framework.core.config import STORAGES, LinkConfig, check_bins, check_bounces, parse_amin
+from framework.core.config import (LinkConfig, check_bins, check_bounces, check_storage,
+                                  parse_amin)
 from framework.core.errors import ConfigError
 from framework.core.registry import create_backend, get_backend, pick_device
 from framework.core.scene import Camera, Scene, check_camera, check_image_size, is_number, vector3
@@ -55,10 +56,8 @@ def config_from_options(bins: int, amin: str, method: str, push_down: int,
         raise ConfigError("command line", "--method", method, "ar or iv")
     if push_down not in (0, 1, 2):
         raise ConfigError("command line", "--push-down", push_down, "0, 1 or 2")
-    if storage not in STORAGES:
-        raise ConfigError("command line", "--storage", storage, " or ".join(STORAGES))
     return LinkConfig(bins, parse_amin(amin, "command line", "--amin"), method, push_down,
-                      storage)
+                      check_storage(storage))
 
 
 def light_config(method: str, bins: int, amin: str, push_down: int, bounces: int,

@@ -45,6 +45,17 @@ def parse_amin(value: object, source: str = "command line", key: str = "a_min") 
     return number
 
 
+def check_storage(value: object, source: str = "command line", key: str = "--storage") -> str:
+    """Checks that ``value`` is a light storage (``STORAGES``) and returns it.
+
+    Raises:
+        ConfigError: naming the observed value and the storages.
+    """
+    if value not in STORAGES:
+        raise ConfigError(source, key, short(value), f"one of {list(STORAGES)}")
+    return value
+
+
 def check_bins(value: object, source: str = "command line", key: str = "bins") -> int:
     """Checks that ``value`` is a bin count n = 4 k^2 (k >= 1) and returns it.
 
@@ -98,9 +109,7 @@ class LinkConfig:
             raise ConfigError("LinkConfig", "method", self.method, f"one of {list(METHODS)}")
         if isinstance(self.push_down, bool) or self.push_down not in (0, 1, 2):
             raise ConfigError("LinkConfig", "push_down", self.push_down, "0, 1 or 2")
-        if self.storage not in STORAGES:
-            raise ConfigError("LinkConfig", "storage", short(self.storage),
-                              f"one of {list(STORAGES)}")
+        check_storage(self.storage, "LinkConfig", "storage")
 
     @property
     def k(self) -> int:

@@ -28,7 +28,7 @@ from framework.cli.options import (BackendOpt, DeviceOpt, PushOverrideOpt, SizeO
                                    StorageOverrideOpt, camera_for, parse_size, utc_stamp)
 from framework.cli.console import make_console
 from framework.core.atomic import check_distinct, check_output_directory
-from framework.core.config import STORAGES, check_bounces
+from framework.core.config import check_bounces, check_storage
 from framework.core.errors import ConfigError
 from framework.core.registry import create_backend, get_backend, pick_device
 from framework.core.stages import target_label
@@ -76,9 +76,7 @@ def with_overrides(scenario: AnimatedScenario, bounces: int | None, push_down: i
             raise ConfigError("command line", "--push-down", push_down, "0, 1 or 2")
         config = dataclasses.replace(config, push_down=push_down)
     if storage is not None:
-        if storage not in STORAGES:
-            raise ConfigError("command line", "--storage", storage, " or ".join(STORAGES))
-        config = dataclasses.replace(config, storage=storage)
+        config = dataclasses.replace(config, storage=check_storage(storage))
     if size is not None:
         camera = camera_for(scenario.scene, None, None, None, size)
         render = dataclasses.replace(render, width=camera.width, height=camera.height)

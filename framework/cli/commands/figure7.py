@@ -21,7 +21,7 @@ from framework.cli.console import make_console
 from framework.cli.options import (DEFAULT_MEMORY_LIMIT_GB, MemoryOpt, StorageOpt,
                                    backend_from_options, fresh_results)
 from framework.core.atomic import check_outputs
-from framework.core.config import STORAGES, check_bins, check_bounces, parse_amin
+from framework.core.config import check_bins, check_bounces, check_storage, parse_amin
 from framework.core.errors import ConfigError
 from framework.core.scene import check_image_size
 from framework.harness.models.memory import check_memory
@@ -72,8 +72,7 @@ def figure7(out: Annotated[Optional[Path], typer.Option(
 
     if push_down not in (1, 2):
         raise ConfigError("command line", "--push-down", push_down, "1 or 2")
-    if storage not in STORAGES:
-        raise ConfigError("command line", "--storage", storage, " or ".join(STORAGES))
+    check_storage(storage)
     out, report = figure7_outputs(out, report)
     check_outputs({"--out": out, "--report": report}, force)
     check_bounces(bounces, key="--bounces")
