@@ -187,8 +187,25 @@ def test_committed_pages_equal_their_archives(tmp_path):
         _linkbench("report", str(archive), "--site", str(again), "--plotly-js",
                    str(tmp_path / "reports/plotly.gz.js"))
         committed, made = _files(page), _files(again)
-        differ = sorted(n for n in set(committed) | set(made) if committed.get(n) != made.get(n))
+        differ = sorted(n for n in set(committed) | set(made)
+                        if not _same(n, committed.get(n), made.get(n)))
         assert not differ, f"{page}: differs from its archive in {differ[:10]}"
+
+
+def _same(name: str, committed: bytes | None, made: bytes | None) -> bool:
+    """Whether a committed page file equals the one made again: byte for byte, but for a PNG,
+    whose bytes a new matplotlib release may change, the same size with at most 1 % of its
+    pixels off by more than a tenth (the numbers it draws are compared in the tables)."""
+    if committed == made or committed is None or made is None or not name.endswith(".png"):
+        return committed == made
+    import numpy as np
+    from matplotlib.image import imread
+
+    before, after = imread(io.BytesIO(committed)), imread(io.BytesIO(made))
+    if before.shape != after.shape:
+        return False
+    off = np.abs(before.astype(float) - after.astype(float)).max(axis=-1) > 0.1
+    return off.mean() <= 0.01
 
 
 def test_committed_archives_name_commits_of_this_repository():
@@ -217,3 +234,25 @@ def test_readme_quotes_only_archived_figures():
         known = {str(v) for r in [*figures["runs"], *figures["frames"]] for v in r.values()}
         for number in re.findall(r"(?<![\w/.:])\d+(?:\.\d+)?(?![\w/])", line):
             assert number in known, f"README: {number} in {line!r} is no figure of {card}"
+
+
+def _png(heights, software: str) -> bytes:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    figure, axes = plt.subplots(figsize=(4, 3), dpi=80)
+    axes.bar(range(len(heights)), heights)
+    out = io.BytesIO()
+    figure.savefig(out, format="png", metadata={"Software": software})
+    plt.close(figure)
+    return out.getvalue()
+
+
+def test_a_png_is_the_same_figure_by_its_pixels_not_its_bytes():
+    drawn = _png([1, 2, 3], "one release")
+    assert _same("a.png", drawn, _png([1, 2, 3], "another release"))
+    assert drawn != _png([1, 2, 3], "another release")
+    assert not _same("a.png", drawn, _png([1, 3, 2], "one release"))
+    assert not _same("a.md", b"1", b"2") and not _same("a.png", drawn, None)

@@ -101,3 +101,24 @@ def test_committed_pages_have_no_table_wider_than_the_page():
                 if line.startswith("|"):
                     cells = line.count("|") - 1 - line.count("\\|")
                     assert cells <= MAX_COLUMNS, f"{markdown}: {cells} columns: {line[:80]}"
+
+
+def test_chart_json_does_not_depend_on_plotly_templates_or_encoding(measured, monkeypatch):
+    """The pages regenerate byte for byte from an archive under any plotly release: the JSON
+    is the project's (its own template, plain lists, NaN as null), not plotly's default."""
+    pytest.importorskip("plotly", reason="plotly is not installed (pip install 'linkbench[report]')")
+    import json
+
+    import plotly.io as pio
+
+    m = measured[0]
+    written = interactive.figure_json(interactive._links_figure(m))
+    monkeypatch.setattr(pio.templates, "default", "ggplot2")
+    assert interactive.figure_json(interactive._links_figure(m)) == written
+    figure = json.loads(written)
+    assert figure["layout"]["template"] == interactive.TEMPLATE
+    assert "bdata" not in written and all(isinstance(trace.get("y", []), list)
+                                          for trace in figure["data"])
+    nan = interactive._links_figure(m)
+    nan.add_bar(name="gap", x=["a", "b"], y=np.array([1.0, np.nan]))
+    assert json.loads(interactive.figure_json(nan))["data"][-1]["y"] == [1.0, None]

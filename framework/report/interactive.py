@@ -8,8 +8,12 @@ inline by default, so the page needs no network, or one shared compressed copy).
 
 from __future__ import annotations
 
+import base64
+import json
+import math
 from dataclasses import dataclass
 
+import numpy as np
 import pandas as pd
 
 from framework.core.stages import target_label
@@ -31,6 +35,18 @@ window.linkbenchPlotly.then(Plotly => {
   }
 });
 </script>"""
+# The charts' look, the project's own rather than the installed plotly's default template
+# (which changes between plotly releases): the pages regenerate byte for byte from an archive
+# whatever plotly draws them. plotly.js applies it as layout.template.
+TEMPLATE = {"layout": {
+    "colorway": ["#636efa", "#EF553B", "#00cc96", "#ab63fa", "#FFA15A", "#19d3f3", "#FF6692",
+                 "#B6E880", "#FF97FF", "#FECB52"],
+    "font": {"color": "#2a3f5f"}, "hovermode": "closest", "hoverlabel": {"align": "left"},
+    "paper_bgcolor": "white", "plot_bgcolor": "#E5ECF6", "title": {"x": 0.05},
+    **{axis: {"automargin": True, "gridcolor": "white", "linecolor": "white", "ticks": "",
+              "title": {"standoff": 15}, "zerolinecolor": "white", "zerolinewidth": 2}
+       for axis in ("xaxis", "yaxis")},
+}}
 
 
 @dataclass(frozen=True)
@@ -190,10 +206,43 @@ def _quality_figure(table: pd.DataFrame):
     return figure
 
 
+def _typed_array(spec: dict) -> np.ndarray:
+    """A typed-array spec of plotly 6 and later (``{"dtype": "f8", "bdata": base64, "shape":
+    "2, 3"}``, native byte order) as the numpy array it encodes."""
+    values = np.frombuffer(base64.b64decode(spec["bdata"]), dtype=np.dtype(spec["dtype"]))
+    shape = spec.get("shape")
+    return values.reshape([int(n) for n in shape.split(",")]) if shape else values
+
+
+def _plain(value):
+    """``value`` (a figure's dict, with numpy arrays, scalars and plotly's typed-array specs
+    in it) as plain JSON values: arrays as lists, NaN and infinities as null (JSON has
+    neither)."""
+    if isinstance(value, dict):
+        if set(value) in ({"dtype", "bdata"}, {"dtype", "bdata", "shape"}):
+            return _plain(_typed_array(value))
+        return {key: _plain(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_plain(item) for item in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def figure_json(figure) -> str:
+    """The figure's data and layout as JSON, written by the project (sorted keys, plain lists,
+    ``TEMPLATE`` in place of plotly's default): the same bytes under every plotly release."""
+    spec = figure.to_plotly_json()
+    spec = {"data": spec["data"], "layout": {**spec["layout"], "template": TEMPLATE}}
+    return json.dumps(_plain(spec), sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
 def _embedded(figure, index: int) -> str:
     """The figure's div and its JSON (``</`` escaped, so no string closes the script)."""
     target = f"linkbench-chart-{index}"
-    data = figure.to_json().replace("</", "<\\/")
+    data = figure_json(figure).replace("</", "<\\/")
     return (f"<div id='{target}' class='chart'></div>\n<script type='application/json' "
             f"class='linkbench-chart' data-target='{target}'>{data}</script>")
 
