@@ -40,15 +40,13 @@ class FaceTable:
         extent: (F * F,) for the pair ``p = f_s * F + f_r``: ``|n_r . u_s| + |n_r . v_s|``, so
             that the highest corner of a sender patch of half-size h above the receiver's plane
             is ``n_r . c_s - plane_r + h extent[p]``.
-        u_in_receiver, v_in_receiver: (F * F, 3) for the pair p: u_s and v_s in the receiver's
-            frame (t_r, b_r, n_r).
         eps: (F * F,) for the pair p: the oracle's plane tolerance, 1e-5 times the diagonal of
             the bounding box of both faces (ALGORITHM.md 4), from box_min and box_max.
         normal64, tangent64, bitangent64: (F, 3) the frame in GEOMETRY (the bin search's
             kind and bins, in float64 as the reference's).
-        pair_sides: (F * F, 6) u_in_receiver, v_in_receiver side by side, so that recode
-            takes both in one gather (on the CPU, one (N, 6) gather costs what one (N, 3)
-            gather does).
+        pair_sides: (F * F, 6) for the pair p: u_s and v_s in the receiver's frame (t_r, b_r,
+            n_r), side by side, so that recode takes both in one gather (on the CPU, one (N, 6)
+            gather costs what one (N, 3) gather does).
     """
 
     origin: torch.Tensor
@@ -63,8 +61,6 @@ class FaceTable:
     box_min: torch.Tensor
     box_max: torch.Tensor
     extent: torch.Tensor
-    u_in_receiver: torch.Tensor
-    v_in_receiver: torch.Tensor
     eps: torch.Tensor
     pair_sides: torch.Tensor
     normal64: torch.Tensor

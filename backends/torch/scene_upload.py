@@ -119,31 +119,35 @@ PAIR_BLOCK = 64   # senders per block of the pair tables: float64 temporaries st
 
 def write_pairs(frame: dict[str, torch.Tensor], posed: dict[str, torch.Tensor]) -> None:
     """FaceTable's per-pair columns into ``posed``'s ``faces.*`` views, from the faces' (F, 3)
-    GEOMETRY ``frame.*`` (u, v, tangent, bitangent, normal) on their device, in float64 blocks
-    of PAIR_BLOCK senders rounded once: for the pair ``p = s F + r`` extent
-    ``|n_r . u_s| + |n_r . v_s|``, u_s and v_s in the frame of r, and both side by side. O(F)
-    host work and transfer per scene, O(F^2) on the device."""
+    GEOMETRY ``frame.*`` (u, v, tangent, bitangent, normal) and float32 ``faces.box_min``,
+    ``faces.box_max`` on their device, in blocks of PAIR_BLOCK senders (float64 where the
+    values are, rounded once): for the pair ``p = s F + r`` extent ``|n_r . u_s| + |n_r .
+    v_s|``, u_s and v_s in the frame of r side by side, and the plane tolerance (``pair_eps``).
+    O(F) host work and transfer per scene, O(F^2) on the device, of which the temporaries hold
+    PAIR_BLOCK F pairs at a time."""
     u, v, normal = frame["u"], frame["v"], frame["normal"]
     faces = u.shape[0]
     axes = torch.stack([frame["tangent"], frame["bitangent"], normal], dim=1)   # (F, 3, 3)
     extent = posed["faces.extent"].view(faces, faces)
     sides = posed["faces.pair_sides"].view(faces, faces, 6)
-    u_in = posed["faces.u_in_receiver"].view(faces, faces, 3)
-    v_in = posed["faces.v_in_receiver"].view(faces, faces, 3)
+    eps = posed["faces.eps"].view(faces, faces)
+    box_min, box_max = posed["faces.box_min"], posed["faces.box_max"]
     for lo in range(0, faces, PAIR_BLOCK):
         part = slice(lo, lo + PAIR_BLOCK)
         extent[part] = (u[part] @ normal.T).abs() + (v[part] @ normal.T).abs()   # [s, r]
-        u_in[part] = torch.einsum("rai,si->sra", axes, u[part])
-        v_in[part] = torch.einsum("rai,si->sra", axes, v[part])
-    sides[..., :3], sides[..., 3:] = u_in, v_in
+        sides[part, :, :3] = torch.einsum("rai,si->sra", axes, u[part])
+        sides[part, :, 3:] = torch.einsum("rai,si->sra", axes, v[part])
+        eps[part] = pair_eps(box_min[part], box_max[part], box_min, box_max)
 
 
-def pair_eps(box_min: torch.Tensor, box_max: torch.Tensor) -> torch.Tensor:
-    """The plane tolerance of every face pair, (F * F,) float32 (``FaceTable.eps``), from the
-    faces' (F, 3) float32 bounding boxes; the same float32 operations as per link, once."""
-    low = torch.minimum(box_min.unsqueeze(1), box_min.unsqueeze(0)).reshape(-1, 3)
-    high = torch.maximum(box_max.unsqueeze(1), box_max.unsqueeze(0)).reshape(-1, 3)
-    return EPS_RELATIVE_TO_DIAGONAL * torch.linalg.vector_norm(high - low, dim=1)
+def pair_eps(sender_min: torch.Tensor, sender_max: torch.Tensor, receiver_min: torch.Tensor,
+             receiver_max: torch.Tensor) -> torch.Tensor:
+    """The plane tolerance of every pair of a block of senders and every receiver, (S, R)
+    float32 (``FaceTable.eps``), from their (S, 3) and (R, 3) float32 bounding boxes; the same
+    float32 operations as per link, once."""
+    low = torch.minimum(sender_min.unsqueeze(1), receiver_min.unsqueeze(0))
+    high = torch.maximum(sender_max.unsqueeze(1), receiver_max.unsqueeze(0))
+    return EPS_RELATIVE_TO_DIAGONAL * torch.linalg.vector_norm(high - low, dim=2)
 
 
 def posed_arrays(geometry: SceneGeometry) -> dict[str, tuple[np.ndarray, torch.dtype]]:
@@ -210,7 +214,6 @@ def _derived_entries(faces: int, nodes: int) -> list[tuple[str, tuple[int, ...],
     """The posed tables computed on the device (``_derive``), after the host's part."""
     pairs = faces * faces
     return [("faces.eps", (pairs,), FLOAT), ("faces.extent", (pairs,), FLOAT),
-            ("faces.u_in_receiver", (pairs, 3), FLOAT), ("faces.v_in_receiver", (pairs, 3), FLOAT),
             ("faces.pair_sides", (pairs, 6), FLOAT), ("nodes.centre64", (nodes, 3), GEOMETRY),
             ("nodes.centre", (nodes, 3), FLOAT), ("nodes.split_area", (nodes,), FLOAT)]
 
@@ -278,7 +281,6 @@ def _derive(layout: Layout, posed: dict[str, torch.Tensor]) -> None:
     """The device's part of the posed tables, in place: the per-pair tables, and the node
     centres ``origin + a u + b v`` and split areas ``area split_size split_size`` in float64
     (the host's operations in its order: the same values), rounded once."""
-    posed["faces.eps"].copy_(pair_eps(posed["faces.box_min"], posed["faces.box_max"]))
     write_pairs({name: posed[f"frame.{name}"] for name in ("u", "v", "tangent", "bitangent",
                                                           "normal")}, posed)
     face, nodes = layout.nodes["face"], layout.nodes

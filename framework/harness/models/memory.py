@@ -24,9 +24,9 @@ tiny A_min gives a perfect tree of 4^500 nodes: the estimate must refuse it, not
   tree term does not count: at most about half the pairs (a pair and its reverse both end final
   only where the faces face each other; 44 % of them on 3,000 random quads), about 100 B each
   on the reference (its pair, bins, recoded link and IV reduction). And Torch keeps tables per
-  face pair (corner spreads, sides in the receiver's frame, tolerances: 56 B a pair on its
-  device, about 175 B a pair while its upload computes them in float64 on the host: 1.6 GB at
-  3,000 faces). 256 B a pair covers both: 3,000 faces 2.1 GiB; 5,000: 6 GiB; 10,000: 24 GiB
+  face pair (corner spreads, sides in the receiver's frame, tolerances: 32 B a pair on its
+  device, made there in blocks of 64 senders: 0.29 GB at 3,000 faces, 3.2 GB at 10,000).
+  256 B a pair covers both with room: 3,000 faces 2.1 GiB; 5,000: 6 GiB; 10,000: 24 GiB
   (refused at the default 8 GiB).
 - Rendering holds the rays, the hits and the radiance of every pixel: about 320 B a pixel on
   the reference backend and 800 on torch, whose ray casting is not chunked.
