@@ -88,6 +88,8 @@ def test_a_frame_that_overflows_its_plan_runs_again_on_a_regrown_one(monkeypatch
     frame = render_frame(backend, scenario, 0.5, camera, "fast")
     assert settled == [None], "the small plan should overflow"
     assert path.regrowths + path.rebuilds >= 1
+    assert frame.steps == ("pose", "upload", "link_creation", "light(2)", "render", "settle",
+                           "link_creation", "light(2)", "render")
     staged = render_frame(WarpBackend(device), scenario, 0.5, camera, "staged")
     assert frame.counts.num_patches == staged.counts.num_patches
     assert frame.counts.num_links == staged.counts.num_links

@@ -224,6 +224,7 @@ def test_warp_frame_graph_whose_replay_overflows_runs_the_frame_again(device):
     from framework.core.geometry import SceneGeometry
     from framework.core.stages import StageGroup
     from framework.dynamic.frames import render_frame
+    from framework.flow.schedule import frame_schedule
 
     scenario = _scenario("ar", frames=12)
     camera = frame_camera(scenario)
@@ -247,8 +248,11 @@ def test_warp_frame_graph_whose_replay_overflows_runs_the_frame_again(device):
     for _ in range(3):  # direct, captured, replayed: on the exact plan
         frame = render_frame(backend, scenario, first, camera, "fast", rest=rest, graphs=graphs)
     assert graphs.replayed == 2
+    steps = tuple(step.label() for step in frame_schedule(scenario.bounces))
+    assert frame.steps == steps, "a replayed frame lists the steps its graph was captured from"
     _same_frames([frame], [staged[first]])
     outgrown = render_frame(backend, scenario, larger[0], camera, "fast", rest=rest,
                             graphs=graphs)
     assert len(graphs) == 0, "the overflowing replay should forget its graph"
+    assert outgrown.steps == steps + steps[2:-1], "settle runs the work again on a regrown plan"
     _same_frames([outgrown], [staged[larger[0]]])

@@ -1,4 +1,6 @@
-"""One frame of a fully dynamic scene, timed: pose -> link creation -> light -> render.
+"""One frame of a fully dynamic scene, timed: pose -> upload -> link creation -> light -> render
+-> settle, the steps of ``framework.flow.schedule.frame_schedule`` (run by
+``framework.dynamic.frame_steps``; each frame's result lists the steps it ran).
 
 Every frame starts from the scene at time t and rebuilds everything (ALGORITHM.md section 8):
 the host geometry (posed a frame ahead on a host thread by ``run_frames``), upload, links and
@@ -30,13 +32,12 @@ from framework.core.errors import ConfigError
 from framework.core.geometry import SceneGeometry
 from framework.core.outputs import LinkCounts
 from framework.core.scene import Camera
-from framework.core.stages import Backend, RenderOptions, Stage, StageGroup
+from framework.core.stages import Backend, Stage, StageGroup
 from framework.core.timing import StageTimer
 from framework.dynamic.animated import AnimatedScenario
-from framework.flow.deferred import PendingCreation, start_link_creation
+from framework.dynamic.frame_steps import FrameState, pose, run_steps
 from framework.flow.frame_graph import FrameGraphs, Same
-from framework.flow.pipeline import create_links
-from framework.flow.transport import transport
+from framework.flow.schedule import frame_schedule
 
 HOST_TIMING = "host_perf_counter"
 PHASES = ("scene", "lc", "direct", "it", "render", "device", "frame")
@@ -79,6 +80,8 @@ class FrameResult:
             whole frame, tone mapping included).
         counts: NP, NL of the frame.
         pixels: (height, width, 3) uint8 sRGB image.
+        steps: the labels of the frame's steps (``framework.flow.schedule.frame_schedule``)
+            in the order they ran; in a graph replay, those the graph was captured from.
     """
 
     index: int
@@ -89,6 +92,7 @@ class FrameResult:
     timing: str
     counts: LinkCounts
     pixels: np.ndarray
+    steps: tuple[str, ...] = ()
 
 
 def frame_camera(scenario: AnimatedScenario) -> Camera:
@@ -102,11 +106,6 @@ def _phases(stages: dict[str, float]) -> dict[str, float]:
     for stage, ms in stages.items():
         totals[phase_of(stage)] += ms
     return {**totals, "device": sum(totals.values())}
-
-
-def pose(scenario: AnimatedScenario, t: float) -> SceneGeometry:
-    """The host geometry of the scene at time ``t`` (s): the pose and every table."""
-    return SceneGeometry.build(scenario.animation.frame(t), scenario.config)
 
 
 def device_posing(backend: Backend, posing: str = "auto") -> bool:
@@ -156,7 +155,8 @@ def render_frame(backend: Backend, scenario: AnimatedScenario, t: float, camera:
                  on_posed: Callable[[], Any] | None = None,
                  rest: SceneGeometry | None = None,
                  graphs: FrameGraphs | None = None) -> FrameResult:
-    """Builds, lights and renders the scene at time ``t`` (s) from scratch on ``backend``.
+    """Builds, lights and renders the scene at time ``t`` (s) from scratch on ``backend``: the
+    steps of ``frame_schedule`` (``framework.dynamic.frame_steps``), in order.
 
     Args:
         camera: the camera (``frame_camera`` unless overridden).
@@ -176,100 +176,55 @@ def render_frame(backend: Backend, scenario: AnimatedScenario, t: float, camera:
         return _graphed_frame(backend, graphs, scenario, t, camera, mode, rest)
     start = time.perf_counter()
     timer = StageTimer(backend.clock(), enabled=timed)
-    if rest is not None:
-        geometry, poses = rest, scenario.animation.poses(t)
-        posed_at = time.perf_counter()
-        with timer.measure(Stage.UPLOAD):
-            scene = backend.upload_posed(rest, poses)
-        started = start_link_creation(backend, geometry, timer, mode, scene)
-    else:
-        geometry = posed.result() if posed is not None else pose(scenario, t)
-        posed_at = time.perf_counter()
-        started = start_link_creation(backend, geometry, timer, mode)
-    pixels = _light_and_render(backend, scenario, started, camera, timer, mode, on_posed)
-    creation, pixels, _ = _settled(backend, scenario, started, pixels, geometry, camera, timer,
-                                   mode)
+    state = FrameState(backend, scenario, float(t), camera, mode, timer, posed, on_posed, rest)
+    run_steps(state, frame_schedule(scenario.bounces))
     backend.synchronize()
     end = time.perf_counter()
     stages = timer.times() if timed else {}
-    phases = {"scene": (posed_at - start) * 1e3, **_phases(stages), "frame": (end - start) * 1e3}
+    phases = {"scene": (state.posed_at - start) * 1e3, **_phases(stages),
+              "frame": (end - start) * 1e3}
     return FrameResult(index=-1, t=float(t), stages=stages, calls=dict(timer.calls),
-                       phases=phases, timing=timer.clock.method, counts=creation.counts,
-                       pixels=pixels)
+                       phases=phases, timing=timer.clock.method, counts=state.creation.counts,
+                       pixels=state.pixels, steps=tuple(state.trace))
 
 
 def _graphed_frame(backend: Backend, graphs: FrameGraphs, scenario: AnimatedScenario, t: float,
                    camera: Camera, mode: str, rest: SceneGeometry) -> FrameResult:
     """``render_frame`` as one graph replay of ``graphs`` (from the key's third use on: the
-    first runs directly, the second is captured): posing from the poses of ``t``, link creation,
-    light, render and the copies of the pixels and the status to the host, then one wait. The
-    stages are not timed apart; ``device`` is the device's time from the frame's start to its
-    pixels. A replay that overflowed its plan forgets the graph and runs the frame again."""
+    first runs directly, the second is captured): the pose step on the host, then the steps
+    from upload (posing from the poses of ``t``) to render and the copies of the pixels and the
+    status to the host in the graph, then settle, the one wait. The stages are not timed apart;
+    ``device`` is the device's time from the frame's start to its pixels. A replay that
+    overflowed its plan forgets the graph and runs the frame again."""
     start = time.perf_counter()
-    poses = scenario.animation.poses(t)
-    posed_at = time.perf_counter()
-    timer, clock = StageTimer(backend.clock(), enabled=False), backend.clock()
-    settings = scenario.render
-    key = ("frame", Same(rest), poses.layout(), camera, settings.smooth, settings.exposure,
-           scenario.bounces, mode)
+    steps = frame_schedule(scenario.bounces)
+    state = FrameState(backend, scenario, float(t), camera, mode,
+                       StageTimer(backend.clock(), enabled=False), rest=rest)
+    run_steps(state, steps[:1])
+    clock, settings = backend.clock(), scenario.render
+    key = ("frame", Same(rest), state.poses.layout(), camera, settings.smooth,
+           settings.exposure, scenario.bounces, mode)
 
     def issue() -> tuple[Any, Callable[[], np.ndarray]]:
-        scene = backend.upload_posed(rest, poses)
-        started = start_link_creation(backend, rest, timer, mode, scene)
-        return started, _light_and_issue(backend, scenario, started, camera, timer, mode)
+        run_steps(state, steps[1:-1])
+        return state.started, state.read
 
     begin = clock.mark()
-    started, read = graphs.run(key, issue, poses)
+    state.started, state.read = graphs.run(key, issue, state.poses)
+    if len(state.trace) == 1:   # replayed: the graph holds the steps it was captured from
+        state.trace += [step.label() for step in steps[1:-1]]
     end = clock.mark()
-    creation, pixels, again = _settled(backend, scenario, started, read(), rest, camera, timer,
-                                       mode)
-    if again:
+    run_steps(state, steps[-1:])
+    if state.again:
         graphs.forget(key)
         end = clock.mark()
     backend.synchronize()
     finish = time.perf_counter()
-    phases = {"scene": (posed_at - start) * 1e3, **{name: math.nan for name in _IN_GRAPH},
+    phases = {"scene": (state.posed_at - start) * 1e3, **{name: math.nan for name in _IN_GRAPH},
               "device": clock.elapsed_ms(begin, end), "frame": (finish - start) * 1e3}
     return FrameResult(index=-1, t=float(t), stages={}, calls={}, phases=phases,
-                       timing=clock.method, counts=creation.counts, pixels=pixels)
-
-
-def _settled(backend: Backend, scenario: AnimatedScenario, started: Any, pixels: np.ndarray,
-             geometry: SceneGeometry, camera: Camera, timer: StageTimer,
-             mode: str) -> tuple[Any, np.ndarray, bool]:
-    """(creation, pixels, again) of a frame whose link creation ``started`` (a LinkCreation or a
-    PendingCreation) gave ``pixels``: a pending creation settled; one whose plan overflowed runs
-    the frame again on the regrown plan (``again`` True, its creation and pixels)."""
-    if not isinstance(started, PendingCreation):
-        return started, pixels, False
-    creation = started.settle()
-    if creation is not None:
-        return creation, pixels, False
-    creation = create_links(backend, geometry, timer, mode, started.scene)
-    return creation, _light_and_render(backend, scenario, creation, camera, timer, mode), True
-
-
-def _light_and_issue(backend: Backend, scenario: AnimatedScenario, creation: Any,
-                     camera: Camera, timer: StageTimer, mode: str,
-                     on_posed: Callable[[], Any] | None = None) -> Callable[[], np.ndarray]:
-    """Direct light, the bounces and the render of ``creation`` (a LinkCreation or a
-    PendingCreation) issued; ``on_posed`` is called once the light transport is issued. Returns
-    the function that waits for the (height, width, 3) uint8 pixels (``Backend.issue_display``)."""
-    light = transport(backend, creation.scene, creation.tree, creation.recoded,
-                      scenario.bounces, timer, mode)
-    if on_posed is not None:
-        on_posed()
-    options = RenderOptions(smooth=scenario.render.smooth)
-    with timer.measure(Stage.RENDER):
-        return backend.issue_display(creation.scene, creation.tree, light.light, camera,
-                                     options, scenario.render.exposure)
-
-
-def _light_and_render(backend: Backend, scenario: AnimatedScenario, creation: Any,
-                      camera: Camera, timer: StageTimer, mode: str,
-                      on_posed: Callable[[], Any] | None = None) -> np.ndarray:
-    """``_light_and_issue``'s pixels, waited for."""
-    return _light_and_issue(backend, scenario, creation, camera, timer, mode, on_posed)()
+                       timing=clock.method, counts=state.creation.counts, pixels=state.pixels,
+                       steps=tuple(state.trace))
 
 
 def prepare_ms(backend: Backend, scenario: AnimatedScenario) -> float:

@@ -19,6 +19,11 @@ keeps the trace of the steps it recorded; the trace's steps are equal across bac
 The fused bounce is described here too (``BOUNCE_STEPS``): a backend's ``BounceLowering`` binds
 its four steps to one scene, tree and set of links, and ``run_bounce`` calls them in order.
 
+A frame of a moving scene is a schedule too (``FRAME_STEPS``, ``frame_schedule``): pose,
+upload, link creation, light, render, settle; ``framework.dynamic.frames`` walks its steps and
+records them in each frame's result, so that every backend's frames are seen to run the same
+steps in the same order, posed on the host or on the device, staged, fast or as one graph.
+
 The memory of a plan comes in phases (``MEMORY_PHASES``): the arrays of one phase are used in
 no other, so a backend may lay every phase over the same allocation.
 """
@@ -310,3 +315,31 @@ def run_bounce(lowering: BounceLowering, state: Any) -> Any:
     for name in BOUNCE_STEPS:
         state = getattr(lowering, name)(state)
     return state
+
+
+#: One frame of a moving scene (ALGORITHM.md section 8), in the order ``frame_schedule`` gives
+#: and ``framework.dynamic.frames`` runs them, with what each does.
+FRAME_STEPS: dict[str, str] = {
+    "pose": "the scene at time t: its host geometry (posed a frame ahead where it can be) or, "
+            "posed on the device, the poses of its groups",
+    "upload": "the posed scene on the device: Backend.upload, or Backend.upload_posed of the "
+              "rest scene and the poses",
+    "link_creation": "links, compact tree and recoded links (flow.pipeline; in fast mode "
+                     "through a plan whose counts are read at settle where it can be)",
+    "light": "direct light, initial light and the `size` bounces (flow.transport)",
+    "render": "render and tone mapping issued (Backend.issue_display)",
+    "settle": "the pixels and the link creation's counts waited for; a plan that overflowed is "
+              "regrown, and link creation, light and render run again on it",
+}
+
+
+def frame_schedule(bounces: int) -> tuple[Step, ...]:
+    """The steps of one frame with ``bounces`` bounces (``FRAME_STEPS``, in order).
+
+    Raises:
+        ValueError: ``bounces`` is not an integer >= 0.
+    """
+    if isinstance(bounces, bool) or not isinstance(bounces, int) or bounces < 0:
+        raise ValueError(f"bounces: got {bounces!r}, expected an integer >= 0")
+    return (Step("pose"), Step("upload"), Step("link_creation"), Step("light", size=bounces),
+            Step("render"), Step("settle"))
