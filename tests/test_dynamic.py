@@ -195,8 +195,11 @@ def test_animate_writes_a_gif_and_the_per_frame_table(tmp_path):
     assert {"oracle", "recode_links", "gather", "render"} <= set(stages["stage"])
     lc = stages[stages["phase"] == "lc"].groupby("frame")["ms"].sum()
     np.testing.assert_allclose(lc.to_numpy(), frames[frames["phase"] == "lc"]["ms"].to_numpy())
-    summary = json.loads((results / "frames.json").read_text())["summary"]
+    document = json.loads((results / "frames.json").read_text())
+    summary = document["summary"]
     assert summary["frames"] == 3
+    assert document["manifest"]["frame_steps"][:3] == ["pose", "upload", "link_creation"]
+    assert document["manifest"]["frames_run_again"] == 0
     assert 0 < summary["fps_worst"] <= summary["fps_median"]
     assert "fps: median" in result.output
     again = runner.invoke(app, args[:-4] + ["--results", str(results), "--force"])

@@ -11,7 +11,7 @@ import dataclasses
 import shlex
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, Any, Optional
 
 import typer
 from rich.progress import (
@@ -37,6 +37,7 @@ from framework.dynamic.frames import (FRAME_GRAPH, POSING, FrameResult, device_p
                                      frame_camera, frame_graphs, prepare_ms, run_frames)
 from framework.dynamic.movie import check_encoder, write_movie
 from framework.flow.pipeline import MODES
+from framework.flow.schedule import frame_schedule
 from framework.harness.sweep.animation_file import load_animated_scenario
 from framework.harness.measure.environment import environment
 from framework.harness.results.frames import (
@@ -124,6 +125,14 @@ def _progress(console) -> Progress:
                     console=console, transient=False)
 
 
+def _steps(done: list[FrameResult], bounces: int) -> dict[str, Any]:
+    """The manifest's record of the frames' steps: the frame schedule's labels, and how many
+    frames ran link creation, light and render again on a regrown plan."""
+    schedule = [step.label() for step in frame_schedule(bounces)]
+    return {"frame_steps": schedule,
+            "frames_run_again": sum(len(result.steps) > len(schedule) for result in done)}
+
+
 def _last(result: FrameResult) -> str:
     c = result.counts
     return f"NP {c.num_patches} NL {c.num_links} {result.phases['frame']:.0f} ms"
@@ -189,7 +198,8 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
                 "mode": mode, "pose_ahead": pose_ahead and not on_device,
                 "posing": "device" if on_device else "host", "frame_graph": graphed,
                 "storage": scenario.config.storage, "output": str(out),
-                "playback_fps": scenario.playback_fps, "environment": environment()}
+                "playback_fps": scenario.playback_fps, "environment": environment(),
+                **_steps(done, scenario.bounces)}
     # The movie first: should it fail, no results are left behind to refuse a re-run.
     movie = write_movie(out, [r.pixels for r in done], scenario.playback_fps, force)
     paths = (write_results(results, manifest, summary, table, stage_rows(context, done))
