@@ -10,7 +10,7 @@ import functools
 import numpy as np
 import torch
 
-from backends.torch import device_graphs
+from backends.torch import device_graphs, kernels
 from backends.torch.device_graphs import Graphs, addresses
 from backends.torch.patch import dot, front_bin
 from backends.torch.render_hits import tile_pixels, tiled_nearest_hits
@@ -277,6 +277,8 @@ def _radiance(scene: TorchScene, tree: Tree, state, camera: Camera,
         hits = tiled_nearest_hits(start, direction, tile_pixels(camera.height, camera.width,
                                                                 scene.device), *targets)
         return _radiance_of(scene, tree, state, start, direction, hits, options)
+    if kernels.enabled(scene.device):
+        return radiance_by_kernel(scene, tree, state, start, direction, options)
     chunk = _ray_chunk(scene, targets[0].shape[0])
     parts = [_radiance_of(scene, tree, state, start, direction[lo:lo + chunk],
                           nearest_hits(start, direction[lo:lo + chunk], *targets,
@@ -308,3 +310,24 @@ def _radiance_of(scene: TorchScene, tree: Tree, state, start: torch.Tensor,
         light = (index - scene.num_faces).clamp(0, count - 1)
         value = torch.where(is_light.unsqueeze(1), scene.lights.light_radiance[light], value)
     return value
+
+
+def radiance_by_kernel(scene: TorchScene, tree: Tree, state, start: torch.Tensor,
+                       direction: torch.Tensor, options: RenderOptions) -> torch.Tensor:
+    """``_radiance_of`` of ``nearest_hits`` for the N rays ``start + t direction`` ((N, 3)
+    float32), every ray against every target, in one launch of ``kernels.render``'s
+    ``radiance_kernel`` (compiled on CUDA, interpreted on CPU tensors): (N, 3) float32."""
+    from backends.torch.kernels.render import radiance_kernel
+
+    geometry, lights, faces = scene.geometry, scene.lights, scene.faces
+    exitant, count = state.exitant, direction.shape[0]
+    out = torch.empty((count, 3), dtype=FLOAT, device=scene.device)
+    tables = [t.contiguous() for t in (lights.target_origin, lights.target_u, lights.target_v,
+                                       faces.tangent, faces.bitangent, faces.normal)]
+    kernels.launch(radiance_kernel, count, start.contiguous(), direction.contiguous(), count,
+                   *tables[:3], tables[0].shape[0], scene.num_faces, *tables[3:],
+                   geometry.bins.k, scene.tree_offset, scene.nodes.child0, scene.nodes.level,
+                   tree.compact, geometry.tree.depth, exitant, *exitant.stride(),
+                   lights.light_radiance.contiguous(), geometry.lights.count, out,
+                   SMOOTH=bool(options.smooth))
+    return out

@@ -3,7 +3,8 @@ module they serve: the oracle and a planned round's writes (``refine.py``), bin 
 recode, form factor included (``recode.py``), each one kernel where the eager tensor code is
 60, 30 and about 220 kernels (bin search about 90 of them); a planned link creation's marks,
 topology and push-down (``tree.py``) and IV reduction (``reduce.py``), a few kernels each where
-the eager code is about 25.
+the eager code is about 25; the bounce's steps (``light.py``) and a render of up to
+``render.TILED_TARGETS`` targets (``render.py``: one launch where the eager code is about 265).
 Triton ships with PyTorch's CUDA builds. The kernels are on by default on CUDA
 (``LINKBENCH_TORCH_TRITON=0`` turns them off); where they are off or Triton is missing, the
 backend runs the eager code, and its device description says which (``linkbench backends``).
@@ -70,7 +71,7 @@ def status(device: torch.device) -> str:
         return "eager tensor ops (Triton not installed)"
     if not wanted():
         return f"eager tensor ops (Triton kernels off by {VARIABLE}=0)"
-    return f"Triton {triton.__version__} oracle and recode"
+    return f"Triton {triton.__version__} kernels"
 
 
 @functools.cache
