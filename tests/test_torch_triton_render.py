@@ -101,23 +101,20 @@ INT_POINTERS = ("offset_ptr", "child0_ptr", "level_ptr", "compact_ptr")
 INTS = ("n", "m", "num_faces", "k", "depth", "s_patch", "s_bin", "s_channel", "num_lights")
 
 
-@pytest.mark.parametrize("smooth", [False, True], ids=["flat", "smooth"])
-def test_render_kernel_compiles_for_an_h100_without_one(smooth):
-    """Triton compiles the kernel to an sm_90 binary here (its ptxas ships with it), without
-    fused multiply-adds and with IEEE float32 divisions: what the CUDA device will run."""
+def compile_sm90(fn, types: dict[str, str], constexprs: dict) -> str:
+    """The PTX of kernel function ``fn`` compiled by Triton for an sm_90 card (an H100) on this
+    machine, its parameters typed by ``types`` (name: Triton type, ``*fp32`` where absent) and
+    ``constexprs``; skips where this Triton cannot compile for CUDA (no ptxas)."""
     import inspect
 
     import triton
     from triton.backends.compiler import GPUTarget
     from triton.compiler import ASTSource
 
-    from backends.torch.kernels import render
-
-    names = inspect.signature(render.radiance_kernel).parameters
-    signature = {name: "constexpr" if name in ("SMOOTH", "BLOCK") else "i32" if name in INTS
-                 else "*i64" if name in INT_POINTERS else "*fp32" for name in names}
-    source = ASTSource(triton.jit(render.radiance_kernel), signature,
-                       constexprs={"SMOOTH": smooth, "BLOCK": 128})
+    names = inspect.signature(fn).parameters
+    signature = {name: "constexpr" if name in constexprs else types.get(name, "*fp32")
+                 for name in names}
+    source = ASTSource(triton.jit(fn), signature, constexprs=constexprs)
     try:
         binary = triton.compile(source, target=GPUTarget("cuda", 90, 32),
                                 options={"enable_fp_fusion": False})
@@ -125,5 +122,15 @@ def test_render_kernel_compiles_for_an_h100_without_one(smooth):
         if "ptxas" in str(error):
             pytest.skip(f"Triton cannot compile for CUDA here: {error}")
         raise
-    ptx = binary.asm["ptx"]
+    return binary.asm["ptx"]
+
+
+@pytest.mark.parametrize("smooth", [False, True], ids=["flat", "smooth"])
+def test_render_kernel_compiles_for_an_h100_without_one(smooth):
+    """Triton compiles the kernel to an sm_90 binary here (its ptxas ships with it), without
+    fused multiply-adds and with IEEE float32 divisions: what the CUDA device will run."""
+    from backends.torch.kernels import render
+
+    types = {**{name: "i32" for name in INTS}, **{name: "*i64" for name in INT_POINTERS}}
+    ptx = compile_sm90(render.radiance_kernel, types, {"SMOOTH": smooth, "BLOCK": 128})
     assert "fma.rn.f32" not in ptx and ptx.count("div.rn.f32") >= 3

@@ -13,7 +13,7 @@ import functools
 import numpy as np
 import torch
 
-from backends.torch import device_graphs
+from backends.torch import device_graphs, kernels
 from backends.torch.device_graphs import addresses
 from backends.torch.light import StatePool
 from backends.torch.patch import dot
@@ -202,6 +202,8 @@ def _fill(scene: TorchScene, key: torch.Tensor, leaves: torch.Tensor,
     if scene.geometry.lights.count == 0:
         return direct
     lights = scene.lights
+    if kernels.enabled(scene.device) and not culled(scene):
+        return direct_by_kernel(scene, key, leaves, direct)
     samples = (lights.sample_point, lights.sample_normal, lights.sample_radiance,
                lights.sample_area, lights.sample_point64)
     planes = (lights.face_planes.T, lights.face_offsets)
@@ -211,4 +213,22 @@ def _fill(scene: TorchScene, key: torch.Tensor, leaves: torch.Tensor,
     for lo in range(0, int(leaves.shape[0]), block):
         part = slice(lo, lo + block)
         direct[leaves[part]] = _irradiance(scene, leaf_key[part], samples, planes)
+    return direct
+
+
+def direct_by_kernel(scene: TorchScene, key: torch.Tensor, leaves: torch.Tensor,
+                     direct: torch.Tensor) -> torch.Tensor:
+    """``_fill``'s E_direct at ``leaves`` (every segment against every face) in one launch of
+    ``kernels.direct``'s ``direct_kernel`` (compiled on CUDA, interpreted on CPU tensors), into
+    ``direct`` ((C, 3) float32, zeroed by the caller). Returns ``direct``."""
+    from backends.torch.kernels.direct import direct_kernel
+
+    lights, faces, nodes = scene.lights, scene.faces, scene.nodes
+    tables = [t.contiguous() for t in (
+        nodes.centre, nodes.centre64, faces.normal, faces.normal64, lights.sample_point,
+        lights.sample_normal, lights.sample_radiance, lights.sample_area, lights.sample_point64,
+        lights.face_planes, lights.face_offsets)]
+    kernels.launch(direct_kernel, int(leaves.shape[0]), leaves, int(leaves.shape[0]), key,
+                   nodes.face, *tables[:9], int(tables[4].shape[0]), *tables[9:],
+                   scene.num_faces, direct, SHADOW=SHADOW_OFFSET)
     return direct
