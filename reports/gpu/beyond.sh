@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
 # Beyond the paper on one card: the CUDA tests of the chunked root round, the sparse light on
 # every backend, Torch's culled render and shadows, the recordings and the fused paths,
-# the building floor and ten thousand faces in fast mode (floor: the floor gated, when the lease
+# Torch's render and direct-light kernels against the reference and the dynamic box's frames
+# (kernels), the building floor and ten thousand faces in fast mode (floor: the floor gated, when the lease
 # has the minutes its reference takes), both light storages, Torch's fast paths again, the growth
 # sweep (growth: Warp first, then the others), the fully dynamic furnished room (room) and the
 # three backends' fast paths in one run (parity).
 #
 #   reports/gpu/beyond.sh OUT_DIR [PARTS]
-#   # PARTS: any of "tests thousands floor storage torch growth room parity"
+#   # PARTS: any of "tests kernels thousands floor storage torch growth room parity"
 #
 # Writes OUT_DIR/card.txt, tests.txt and, per part, PART.txt (the command's output, its tables
 # last) and PART.tar.gz (the run directory: manifest, points, summaries). Each part runs under
@@ -40,6 +41,17 @@ if wants tests; then
         tests/test_torch_culling.py tests/test_torch_graphs.py tests/test_opencl_recording.py \
         tests/test_fused.py > "$out/tests.txt" 2>&1
     echo "tests: exit $?"; tail -n 3 "$out/tests.txt"
+fi
+if wants kernels; then   # Torch's render and direct-light kernels, compiled, against the reference
+    timeout "${LINKBENCH_TEST_TIMEOUT:-200}" python -m pytest -q -p no:cacheprovider -rs -k "torch and cuda" \
+        tests/test_light_conformance.py tests/test_frame_schedule.py tests/test_torch_graphs.py \
+        tests/test_dynamic_conformance.py > "$out/kernels.txt" 2>&1
+    echo "kernels: exit $?"; tail -n 3 "$out/kernels.txt"
+    timeout --kill-after=20 "$limit" python -m framework animate dynamic --backend torch \
+        --device gpu --mode fast --frames 36 --warmup 3 --out "$out/dynamic_torch.gif" \
+        --results "$runs/dynamic_torch" > "$out/dynamic_torch.txt" 2>&1
+    echo "dynamic torch: exit $?"; tail -n 2 "$out/dynamic_torch.txt"
+    tar -czf "$out/dynamic_torch.tar.gz" -C "$runs" dynamic_torch 2>/dev/null
 fi
 wants floor && run floor floor
 wants thousands && run thousands thousands
