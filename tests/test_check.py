@@ -13,6 +13,7 @@ from backends.reference import ReferenceBackend
 from framework.cli.app import app
 from framework.core.config import LinkConfig
 from framework.core.errors import LinkbenchError
+from framework.core.registry import BackendEntry, missing_stages
 from framework.core.stages import Backend
 from framework.harness.gate import check
 
@@ -58,11 +59,18 @@ def test_an_error_of_the_backend_is_one_failed_case_with_its_first_line():
 
 
 def test_a_backend_that_lacks_stages_is_refused_before_it_runs(monkeypatch):
-    missing = check.missing_stages(_Incomplete)
+    missing = missing_stages(_Incomplete)
     assert {"oracle", "scan", "refine", "pull", "render"} <= set(missing)
     monkeypatch.setattr(check, "get_backend", lambda name: _Incomplete)
     with pytest.raises(LinkbenchError, match=f"does not implement {len(missing)} stages: "):
         list(check.check_backend("incomplete"))
+
+
+def test_the_registry_lists_a_backend_that_lacks_stages_as_unavailable():
+    entry = BackendEntry("incomplete", "plugin.module:Incomplete", load=lambda: _Incomplete)
+    assert not entry.available and entry.devices() == []
+    assert entry.error.startswith("plugin.module:Incomplete does not implement ")
+    assert "oracle" in entry.error and "render" in entry.error
 
 
 @pytest.mark.parametrize("ok, code", [(True, 0), (False, 1)])

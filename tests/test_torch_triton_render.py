@@ -118,10 +118,12 @@ def compile_sm90(fn, types: dict[str, str], constexprs: dict) -> str:
     try:
         binary = triton.compile(source, target=GPUTarget("cuda", 90, 32),
                                 options={"enable_fp_fusion": False})
-    except RuntimeError as error:   # a Triton without its CUDA tools
-        if "ptxas" in str(error):
-            pytest.skip(f"Triton cannot compile for CUDA here: {error}")
-        raise
+    except OSError as error:   # its ptxas missing or not runnable on this machine
+        pytest.skip(f"Triton cannot compile for CUDA here: {error}")
+    except RuntimeError as error:   # a Triton that says it has no ptxas
+        if "ptxas" not in str(error) or "not found" not in str(error).lower():
+            raise
+        pytest.skip(f"Triton cannot compile for CUDA here: {error}")
     return binary.asm["ptx"]
 
 

@@ -63,7 +63,15 @@ def _import(name: str, target: str, load) -> tuple[type[Backend] | None, str | N
         return None, f"{type(error).__name__}: {error}"
     if not (isinstance(cls, type) and issubclass(cls, Backend)):
         return None, f"{target} is not a framework.core.stages.Backend subclass"
+    missing = missing_stages(cls)
+    if missing:   # it could not be made: listed unavailable with what it lacks, never ok
+        return None, f"{target} does not implement {len(missing)} stages: {', '.join(missing)}"
     return cls, None
+
+
+def missing_stages(cls: type[Backend]) -> list[str]:
+    """The stages (and other abstract methods) ``cls`` does not implement, sorted."""
+    return sorted(getattr(cls, "__abstractmethods__", ()))
 
 
 @functools.cache

@@ -22,7 +22,7 @@ from framework.core.config import LinkConfig
 from framework.core.errors import LinkbenchError
 from framework.core.geometry import BinTables
 from framework.core.randomscene import random_scene
-from framework.core.registry import create_backend, get_backend, resolve_devices
+from framework.core.registry import create_backend, get_backend, missing_stages, resolve_devices
 from framework.core.scene import Scene, load_scene
 from framework.core.stages import Backend
 from framework.harness.gate.conformance import compare_light, compare_link_creation
@@ -47,11 +47,6 @@ class CheckRow:
     mode: str
     ok: bool
     note: str = ""
-
-
-def missing_stages(cls: type[Backend]) -> list[str]:
-    """The stages (and other abstract methods) ``cls`` does not implement, sorted."""
-    return sorted(getattr(cls, "__abstractmethods__", ()))
 
 
 def scenes(quick: bool = False) -> dict[str, Callable[[], Scene]]:
