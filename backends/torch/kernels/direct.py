@@ -17,13 +17,13 @@ from backends.torch.kernels import triton
 if triton is not None:
     import triton.language as tl
 
-    from backends.torch.kernels.refine import load3
+    from backends.torch.kernels.refine import dot3, load3
 
     @triton.jit
     def _project(x, y, z, planes_ptr, row):
         """x, y, z (float64) on row ``row`` of the (3F, 3) float64 plane rows."""
-        return (x * tl.load(planes_ptr + row * 3) + y * tl.load(planes_ptr + row * 3 + 1)
-                + z * tl.load(planes_ptr + row * 3 + 2))
+        return dot3(x, y, z, tl.load(planes_ptr + row * 3), tl.load(planes_ptr + row * 3 + 1),
+                    tl.load(planes_ptr + row * 3 + 2))
 
     @triton.jit
     def _blocked(sx, sy, sz, ex, ey, ez, planes_ptr, offsets_ptr, f):
@@ -71,13 +71,13 @@ def direct_kernel(leaves_ptr, count, key_ptr, node_face_ptr, centre_ptr, centre6
         ox = tl.load(point_ptr + k * 3) - cx
         oy = tl.load(point_ptr + k * 3 + 1) - cy
         oz = tl.load(point_ptr + k * 3 + 2) - cz
-        dist2 = ox * ox + oy * oy + oz * oz
+        dist2 = dot3(ox, oy, oz, ox, oy, oz)
         length = tl.sqrt_rn(dist2)
         wx, wy, wz = tl.div_rn(ox, length), tl.div_rn(oy, length), tl.div_rn(oz, length)
-        cos_r = tl.maximum(wx * nx + wy * ny + wz * nz, 0.0)
-        cos_l = tl.maximum(-(wx * tl.load(light_normal_ptr + k * 3)
-                             + wy * tl.load(light_normal_ptr + k * 3 + 1)
-                             + wz * tl.load(light_normal_ptr + k * 3 + 2)), 0.0)
+        cos_r = tl.maximum(dot3(wx, wy, wz, nx, ny, nz), 0.0)
+        lx, ly, lz = (tl.load(light_normal_ptr + k * 3), tl.load(light_normal_ptr + k * 3 + 1),
+                      tl.load(light_normal_ptr + k * 3 + 2))
+        cos_l = tl.maximum(-dot3(wx, wy, wz, lx, ly, lz), 0.0)
         geometric = tl.div_rn(cos_r * cos_l, dist2) * tl.load(area_ptr + k)
         seen = ~_blocked(sx, sy, sz, tl.load(point64_ptr + k * 3), tl.load(point64_ptr + k * 3 + 1),
                          tl.load(point64_ptr + k * 3 + 2), planes_ptr, offsets_ptr, f)

@@ -27,6 +27,11 @@ if triton is not None:
                 tl.load(table + row * 3 + 2, mask=live, other=0.0))
 
     @triton.jit
+    def dot3(ax, ay, az, bx, by, bz):
+        """``patch.dot``'s order: the three products, then (x + y) + z."""
+        return ax * bx + ay * by + az * bz
+
+    @triton.jit
     def _solid_angle(area, nx, ny, nz, hx, hy, hz, dist2):
         """``A |n . d^| / |d|^2``, +inf where the centres coincide (``refine._solid_angle``)."""
         w = tl.div_rn(area * tl.abs(nx * hx + ny * hy + nz * hz), dist2)

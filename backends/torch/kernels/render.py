@@ -25,14 +25,9 @@ if triton is not None:
     import triton.language as tl
 
     from backends.torch.kernels.recode import _atan2
-    from backends.torch.kernels.refine import load3
+    from backends.torch.kernels.refine import dot3, load3
 
     _PI32: tl.constexpr = tl.constexpr(float(np.float32(math.pi)))
-
-    @triton.jit
-    def _dot(ax, ay, az, bx, by, bz):
-        """``patch.dot``'s order: the three products, then (x + y) + z."""
-        return ax * bx + ay * by + az * bz
 
     @triton.jit
     def _descend(face, a, b, offset_ptr, child0_ptr, compact_ptr, depth, live):
@@ -110,13 +105,13 @@ def radiance_kernel(start_ptr, direction_ptr, n, origin_ptr, u_ptr, v_ptr, m, nu
         ux, uy, uz = tl.load(u_ptr + j * 3), tl.load(u_ptr + j * 3 + 1), tl.load(u_ptr + j * 3 + 2)
         vx, vy, vz = tl.load(v_ptr + j * 3), tl.load(v_ptr + j * 3 + 1), tl.load(v_ptr + j * 3 + 2)
         nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
-        norm2 = _dot(nx, ny, nz, nx, ny, nz)
-        denom = _dot(dx, dy, dz, nx, ny, nz)
-        t = tl.div_rn(_dot(ox - sx, oy - sy, oz - sz, nx, ny, nz), denom)
+        norm2 = dot3(nx, ny, nz, nx, ny, nz)
+        denom = dot3(dx, dy, dz, nx, ny, nz)
+        t = tl.div_rn(dot3(ox - sx, oy - sy, oz - sz, nx, ny, nz), denom)
         px, py, pz = sx + t * dx - ox, sy + t * dy - oy, sz + t * dz - oz
-        a = tl.div_rn(_dot(py * vz - pz * vy, pz * vx - px * vz, px * vy - py * vx, nx, ny, nz),
+        a = tl.div_rn(dot3(py * vz - pz * vy, pz * vx - px * vz, px * vy - py * vx, nx, ny, nz),
                       norm2)
-        b = tl.div_rn(_dot(uy * pz - uz * py, uz * px - ux * pz, ux * py - uy * px, nx, ny, nz),
+        b = tl.div_rn(dot3(uy * pz - uz * py, uz * px - ux * pz, ux * py - uy * px, nx, ny, nz),
                       norm2)
         inside = (denom < 0.0) & (t > 0.0) & (a >= 0.0) & (a <= 1.0) & (b >= 0.0) & (b <= 1.0)
         nearer = inside & (t < best)
@@ -130,9 +125,9 @@ def radiance_kernel(start_ptr, direction_ptr, n, origin_ptr, u_ptr, v_ptr, m, nu
     tx, ty, tz = load3(tangent_ptr, frame, is_face)
     bx, by, bz = load3(bitangent_ptr, frame, is_face)
     fx, fy, fz = load3(normal_ptr, frame, is_face)
-    x = _dot(-dx, -dy, -dz, tx, ty, tz) + 0.0
-    y = _dot(-dx, -dy, -dz, bx, by, bz) + 0.0
-    z = tl.maximum(_dot(-dx, -dy, -dz, fx, fy, fz), 0.0)
+    x = dot3(-dx, -dy, -dz, tx, ty, tz) + 0.0
+    y = dot3(-dx, -dy, -dz, bx, by, bz) + 0.0
+    z = tl.maximum(dot3(-dx, -dy, -dz, fx, fy, fz), 0.0)
     bands = k * 1.0
     top = 2.0 * bands - 1.0
     angle = _atan2(y.to(tl.float64), x.to(tl.float64)).to(tl.float32)
