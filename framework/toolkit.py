@@ -35,7 +35,8 @@ from framework.core.errors import (BackendUnavailableError, ConfigError, DeviceU
                                    LinkbenchError)
 from framework.core.probe import first_line
 from framework.core.geometry import (EPS_RELATIVE_TO_DIAGONAL, FaceArrays, PerfectTree,
-                                     SceneGeometry, level_start, light_samples)
+                                     SAMPLES_PER_SIDE, SceneGeometry, level_start,
+                                     light_samples)
 from framework.core.image import (GAMMA, RAY_CHUNK, camera_rays, deepest_patches, first_hits,
                                   ray_parallelogram)
 from framework.core.outputs import (ANTIRADIANCE, RADIANCE, CompactTree, LightField, LinkCounts,
@@ -71,8 +72,8 @@ __all__ = [
     "SceneGeometry", "FaceArrays", "PerfectTree", "level_start", "EPS_RELATIVE_TO_DIAGONAL",
     "Camera", "decode", "level_of", "RADIANCE", "ANTIRADIANCE",
     # shared definitions
-    "light_samples", "camera_rays", "ray_parallelogram", "first_hits", "deepest_patches",
-    "RAY_CHUNK", "GAMMA", "PoseTable", "POSE_STRIDE",
+    "light_samples", "SAMPLES_PER_SIDE", "camera_rays", "ray_parallelogram", "first_hits",
+    "deepest_patches", "RAY_CHUNK", "GAMMA", "PoseTable", "POSE_STRIDE",
     # fast paths
     "PlannedRefinement", "PlannedLinkCreation", "CapacityPlan", "ReplayStatus", "STATUS_WORDS",
     "GROWTH", "Lowering", "Schedule", "Step", "refinement_build", "link_creation_build",

@@ -10,10 +10,10 @@ from __future__ import annotations
 
 from backends.torch import device as devices
 from backends.torch import (device_graphs, fast, light, light_direct, light_storage, recode,
-                            reduce, refine, render, scene, scene_upload, tree)
+                            reduce, refine, render, scene, scene_pose, scene_upload, tree)
 from backends.torch.scene import TorchScene
-from framework.toolkit import (Backend, Capabilities, DeviceInfo, SceneGeometry, StageGroup,
-                               delegate_stages)
+from framework.toolkit import (Backend, Capabilities, DeviceInfo, PoseTable, SceneGeometry,
+                               StageGroup, delegate_stages)
 
 
 def _torch_device(backend: TorchBackend) -> tuple:
@@ -49,7 +49,7 @@ class TorchBackend(Backend):
     # The fast paths (``fast``: planned refinement and link creation, the bounce) on every
     # device: the CPU runs what CUDA captures in graphs.
     capabilities = Capabilities(float64=False, atomics=True, fused=fast.FUSED,
-                                storages=frozenset({"dense", "sparse"}))
+                                storages=frozenset({"dense", "sparse"}), device_posing=True)
     light_bin_bytes = 12  # (N, 3) float32
 
     @classmethod
@@ -75,13 +75,18 @@ class TorchBackend(Backend):
         """Drops the fast paths' plans, graphs and spare light buffers (the bounce in either
         storage: ``light_storage.StorageBounce``), the pooled light
         states (``light.StatePool``), the layouts and spare posed buffers of uploads
-        (``scene_upload.Uploads``) and the render's graphs."""
+        (``scene_upload.Uploads``), the rest scene and graphs of device posing
+        (``scene_pose.Posing``) and the render's graphs."""
         paths = fast.fused_paths(self)
         paths[StageGroup.BOUNCE] = light_storage.StorageBounce(paths[StageGroup.BOUNCE])
         self.fused_paths = paths
         self.light_states = light.StatePool(padded=self.is_cuda)
         self.uploads = scene_upload.Uploads()
+        self.posing = scene_pose.Posing()
         self.render_graphs = device_graphs.Graphs()
 
     def upload(self, geometry: SceneGeometry) -> TorchScene:
         return self.uploads.upload(geometry, self.torch_device)
+
+    def upload_posed(self, rest: SceneGeometry, poses: PoseTable) -> TorchScene:
+        return self.posing.upload_posed(self.uploads, self.torch_device, rest, poses)

@@ -45,10 +45,10 @@ def plane_arrays(geometry: SceneGeometry) -> tuple[np.ndarray, np.ndarray]:
     """
     faces = geometry.faces
     normal = np.cross(faces.u, faces.v)
-    norm2 = np.einsum("fi,fi->f", normal, normal)[:, None]
+    norm2 = dot(normal, normal)[:, None]
     columns = np.concatenate([normal, np.cross(faces.v, normal) / norm2,
                               np.cross(normal, faces.u) / norm2])
-    offsets = np.einsum("fi,fi->f", np.tile(faces.origin, (3, 1)), columns)
+    offsets = dot(np.tile(faces.origin, (3, 1)), columns)
     return columns, offsets
 
 

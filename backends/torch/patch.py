@@ -32,10 +32,14 @@ LAMBERT_SUM_DTYPE = torch.float64
 
 
 def dot(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Row-wise dot product over the last axis of two (..., 3) float32 tensors (broadcast).
+    """Row-wise dot product over the last axis of two (..., 3) tensors or NumPy arrays of
+    one dtype (broadcast).
 
     One contiguous product, then the sum of its three strided columns in the order
-    ``x + y + z``: on the CPU 2.5 times faster than three strided products, same values."""
+    ``(x + y) + z``: on the CPU 2.5 times faster than three strided products, same values.
+    The host's float64 tables use it too: NumPy's ``einsum`` sums three terms in an order
+    that depends on the machine's vector units (``(x + z) + y`` on an AVX2 CPU), which a
+    device posing the same tables could not follow."""
     product = a * b
     return product[..., 0] + product[..., 1] + product[..., 2]
 

@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 from backends.torch.light_direct import plane_arrays
+from backends.torch.patch import dot
 from backends.torch.render import target_arrays
 from backends.torch.scene import (FLOAT, GEOMETRY, INDEX, FaceTable, LightTable, NodeTable,
                                   TorchScene, gather)
@@ -108,7 +109,7 @@ def face_arrays(geometry: SceneGeometry) -> dict[str, np.ndarray]:
     """The per-face float32 columns of FaceTable as float64 host arrays, by field name (the
     per-pair ones follow on the device, ``pair_arrays``)."""
     f = geometry.faces
-    plane = np.einsum("fi,fi->f", f.normal, f.origin)
+    plane = dot(f.normal, f.origin)
     return {"origin": f.origin, "u": f.u, "v": f.v, "normal": f.normal, "tangent": f.tangent,
             "bitangent": f.bitangent, "plane": plane, "albedo": f.albedo,
             "emission": f.emission, "box_min": f.box_min, "box_max": f.box_max}
@@ -178,7 +179,7 @@ def node_arrays(geometry: SceneGeometry) -> dict[str, tuple[np.ndarray, torch.dt
     ``parent``, ``child0`` and ``half`` are NodeTable's; ``a``, ``b`` ((T, 1) float64) place
     the centre ``origin + a u + b v`` on its face, and ``split_size`` ((T,) float64) is the
     side in face parameters where the node may be split, else 0, so that the split area is
-    ``area split_size split_size`` (``_derive``)."""
+    ``area split_size split_size`` (``derive``)."""
     tree = geometry.tree
     index = np.arange(tree.size, dtype=np.int64)
     face, level, i, j = decode(tree, index)
@@ -211,7 +212,7 @@ def level_rows(geometry: SceneGeometry) -> tuple[list[np.ndarray], list[np.ndarr
 
 
 def _derived_entries(faces: int, nodes: int) -> list[tuple[str, tuple[int, ...], torch.dtype]]:
-    """The posed tables computed on the device (``_derive``), after the host's part."""
+    """The posed tables computed on the device (``derive``), after the host's part."""
     pairs = faces * faces
     return [("faces.eps", (pairs,), FLOAT), ("faces.extent", (pairs,), FLOAT),
             ("faces.pair_sides", (pairs, 6), FLOAT), ("nodes.centre64", (nodes, 3), GEOMETRY),
@@ -277,7 +278,7 @@ def _send(layout: Layout, geometry: SceneGeometry, buffer: torch.Tensor) -> None
     buffer[:layout.sent].copy_(staging, non_blocking=True)
 
 
-def _derive(layout: Layout, posed: dict[str, torch.Tensor]) -> None:
+def derive(layout: Layout, posed: dict[str, torch.Tensor]) -> None:
     """The device's part of the posed tables, in place: the per-pair tables, and the node
     centres ``origin + a u + b v`` and split areas ``area split_size split_size`` in float64
     (the host's operations in its order: the same values), rounded once."""
@@ -333,6 +334,15 @@ class Uploads:
         Raises:
             ValueError: a posed table's shape is not the layout's.
         """
+        scene = self.take(geometry, device)
+        _send(scene.layout, geometry, scene.posed)
+        derive(scene.layout, scene.layout.posed.views(scene.posed))
+        return scene
+
+    def take(self, geometry: SceneGeometry, device: torch.device) -> TorchScene:
+        """A TorchScene of ``geometry``'s layout on ``device`` whose posed tables are yet to be
+        written: a spare buffer of the key, else a new one; it comes back once the scene is
+        freed."""
         key = layout_key(geometry, device)
         layout = self.layouts.take(key, lambda: build_layout(geometry, device))
         spares = self.spare.get(key)
@@ -341,8 +351,6 @@ class Uploads:
         else:
             buffer = torch.empty(layout.posed.nbytes, dtype=torch.uint8, device=device)
             posed = layout.posed.views(buffer)
-        _send(layout, geometry, buffer)
-        _derive(layout, posed)
         scene = assemble(geometry, layout, buffer, posed)
         weakref.finalize(scene, self._give_back, key, buffer, posed).atexit = False
         return scene
