@@ -16,6 +16,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from backends.torch import TorchBackend
+from backends.torch import light_walk
 from backends.torch import scene_upload as upload
 from framework.core.config import LinkConfig
 from framework.core.geometry import SceneGeometry
@@ -134,5 +135,41 @@ def test_a_planned_tree_carries_its_walk_sizes():
     planned = light.hierarchy(fast.scene, fast.tree)
     read = light.hierarchy(fast.scene, dataclasses.replace(fast.tree, walk_sizes=None))
     assert len(planned.parents) == len(read.parents) > 0
-    for a, b in zip(light._tensors(planned), light._tensors(read)):
+    for a, b in zip(light_walk.tensors(planned), light_walk.tensors(read)):
         assert torch.equal(a, b)
+
+
+DEVICES = [d.name for d in TorchBackend.devices()]
+
+
+@pytest.mark.parametrize("method", ["ar", "iv"])
+@pytest.mark.parametrize("device", DEVICES)
+def test_the_walk_of_a_planned_tree_is_made_on_the_device_as_the_host_makes_it(device, method):
+    """``light_walk.fill_planned`` writes, from the plan's buffers and counts on the device, the
+    padded walk that ``hierarchy`` and ``padded`` make from the tree cut to NP: at the walk's
+    own sizes and in a larger room, on frames of the moving box; on CUDA the pool's walks of
+    later frames replay their graph and still equal the host's."""
+    from backends.torch import light
+
+    backend = TorchBackend(device)
+    timer = StageTimer(backend.clock(), enabled=False)
+    config = dataclasses.replace(CONFIG, method=method)
+    create_links(backend, _pose(0.0, config), timer, "fast")   # observed: the plan is made
+    for t in (0.0, 0.3, 0.7, 1.1) * 2:   # the second time round the room fits every frame
+        fast = create_links(backend, _pose(t, config), timer, "fast")
+        tree = fast.tree
+        assert tree.planned is not None and tree.walk_sizes is not None
+        fresh = light.hierarchy(fast.scene, tree)
+        for grow in (0, 7):
+            room = tuple(size + grow for size in light_walk.sizes(fresh))
+            rows = tree.num_patches + 3 * grow
+            made = light_walk.empty(light.Hierarchy, rows, room, fast.scene.device)
+            light_walk.fill_planned(made, tree.planned, fast.scene.nodes.face)
+            want = light_walk.padded(fresh, rows, room)
+            for a, b in zip(light_walk.tensors(made), light_walk.tensors(want)):
+                assert torch.equal(a, b), (t, grow)
+        pooled = backend.light_states.walk(fast.scene, tree)
+        for a, b in zip(light_walk.tensors(pooled), light_walk.tensors(fresh)):
+            assert torch.equal(a[:b.shape[0]], b), t
+    if backend.is_cuda:
+        assert backend.light_states.walk_graphs.uses.replayed > 0

@@ -22,8 +22,8 @@ from backends.torch.fast_compact import planned_marks, planned_push_down, planne
 from backends.torch.fast_reduce import planned_keep, planned_minimum
 from backends.torch.fast_rounds import (FINALS, OVERFLOW, ROUNDS, chunk_state, eager_round,
                                         kernel_round, placeholder, root_pair, start_state)
-from backends.torch.scene import (INDEX, Links, PlannedSlots, Recoded, TorchScene, Tree,
-                                  initial_links, root_links, slots_below)
+from backends.torch.scene import (INDEX, Links, PlannedSlots, PlannedTree, Recoded, TorchScene,
+                                  Tree, initial_links, root_links, slots_below)
 from backends.torch.scene_upload import owned, refresh
 from framework.toolkit import STATUS_WORDS, Lowering, ReplayStatus, Schedule, Step, collector_paused
 
@@ -114,8 +114,10 @@ class TorchLowering(Lowering):
         if self.schedule.kind == "refinement":
             return links, status.rounds
         patches = status.patches
+        whole = PlannedTree(out["tree.key"], out["tree.level"], out["tree.first_child"],
+                            out["status"])
         compact_tree = Tree(compact=out["tree.compact"], num_patches=patches,
-                            walk_sizes=light.walk_sizes(self.extra),
+                            walk_sizes=light.walk_sizes(self.extra), planned=whole,
                             **{name: out[f"tree.{name}"][:patches] for name in TREE_COLUMNS[1:]})
         slots = Recoded(**{name: out[f"recoded.{name}"] for name in Recoded.COLUMNS})
         planned = PlannedSlots(self.scene, slots, out["status"][STATUS_RECODED])

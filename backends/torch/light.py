@@ -17,11 +17,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 import torch
 
-from backends.torch import device_graphs, kernels
+from backends.torch import device_graphs, kernels, light_walk
 from backends.torch.kernels.light import (gather_ar_kernel, local_kernel, pull_kernel,
                                           push_ar_kernel)
 from backends.torch.device_graphs import Graphs, addresses
-from backends.torch.scene import (FLOAT, INDEX, Recoded, TorchScene, Tree,
+from backends.torch.scene import (FLOAT, INDEX, PlannedTree, Recoded, TorchScene, Tree,
                                   host_array, slots_below)
 from backends.torch.scene import gather as rows
 from framework.toolkit import RADIANCE, LightField, Recent, Room
@@ -97,6 +97,7 @@ class StatePool:
         self.walks: Recent[Hierarchy] = Recent(self.MAX_STATES)
         self.last: tuple[Callable[[], Tree | None], tuple | None] = (lambda: None, None)
         self.graphs = Graphs(2 * self.MAX_STATES)  # direct and init light on CUDA, per state
+        self.walk_graphs = Graphs(self.MAX_STATES)  # the walks of planned trees on CUDA
 
     def _fitted(self, scene: TorchScene, tree: Tree) -> tuple[tuple, Hierarchy]:
         """The key of ``tree``'s arrays (their rows C >= NP last) and its walk, padded to the
@@ -106,19 +107,35 @@ class StatePool:
         last_tree, last = self.last
         if last_tree() is tree:
             return last
-        fresh, tree_key = hierarchy(scene, tree), (str(scene.device), tree.key.data_ptr())
-        sizes = (tree.num_patches, *_sizes(fresh))
+        tree_key = (str(scene.device), tree.key.data_ptr())
+        on_device = self.room is not None and tree.planned is not None
+        fresh = None if on_device else hierarchy(scene, tree)
+        sizes = (tree.num_patches, *(tree.walk_sizes if on_device else light_walk.sizes(fresh)))
         rows, *room = sizes if self.room is None else self.room.capacities(tree_key, sizes)
-        key = (*tree_key, rows)
-        padded = _padded(fresh, rows, tuple(room))
+        key, room = (*tree_key, rows), tuple(room)
         kept = self.walks.get((*key, *room))
-        if kept is None:
-            kept = self.walks.put((*key, *room), padded)
+        if on_device:
+            kept = kept or self.walks.put((*key, *room),
+                                          light_walk.empty(Hierarchy, rows, room, scene.device))
+            self._fill(scene, tree.planned, kept)
+        elif kept is None:
+            kept = self.walks.put((*key, *room), light_walk.padded(fresh, rows, room))
         else:
-            for old, new in zip(_tensors(kept), _tensors(padded)):
+            for old, new in zip(light_walk.tensors(kept),
+                                light_walk.tensors(light_walk.padded(fresh, rows, room))):
                 old.copy_(new)
         self.last = (weakref.ref(tree), (key, kept))
         return key, kept
+
+    def _fill(self, scene: TorchScene, planned: PlannedTree, walk: Hierarchy) -> None:
+        """``light_walk.fill_planned`` into ``walk``, replayed from ``walk_graphs`` on CUDA."""
+        run = functools.partial(light_walk.fill_planned, walk, planned, scene.nodes.face)
+        if not device_graphs.captures_on(scene.device):
+            run()
+            return
+        read = [planned.key, planned.level, planned.first_child, planned.status, scene.nodes.face]
+        self.walk_graphs.run(("walk", addresses(light_walk.tensors(walk)), addresses(read)),
+                             scene.device, run)
 
     def direct(self, scene: TorchScene, tree: Tree) -> torch.Tensor:
         """The (C, 3) float32 E_direct tensor for ``tree`` (contents to be written in full)."""
@@ -148,32 +165,6 @@ def _light_arrays(scene: TorchScene, shape: tuple[int, int, int]) -> tuple[torch
     """Lin, Lout and Lin_prev (AR, (C, nb, 3)) or dmin (IV, (C, nb)), uninitialised."""
     second = shape if scene.method == "ar" else shape[:2]
     return tuple(torch.empty(s, dtype=FLOAT, device=scene.device) for s in (shape, shape, second))
-
-
-def _tensors(walk: Hierarchy) -> tuple[torch.Tensor, ...]:
-    return (walk.face, walk.leaves, *walk.children, *walk.parents)
-
-
-def _sizes(walk: Hierarchy) -> tuple[int, ...]:
-    """What a walk's room covers: its leaves and the inner patches of every level."""
-    return (int(walk.leaves.shape[0]), *(int(p.shape[0]) for p in walk.parents))
-
-
-def _pad(index: torch.Tensor, size: int) -> torch.Tensor:
-    """``index`` ((M, ...) int64) to ``size`` rows, the first row repeated (0 if M = 0)."""
-    extra = size - index.shape[0]
-    if extra == 0:
-        return index
-    first = index[:1] if index.shape[0] else index.new_zeros((1, *index.shape[1:]))
-    return torch.cat([index, first.expand(extra, *index.shape[1:])])
-
-
-def _padded(walk: Hierarchy, rows: int, room: tuple[int, ...]) -> Hierarchy:
-    """``walk`` padded to ``rows`` faces, and to ``room``'s leaves and inner patches."""
-    leaves, *levels = room
-    return Hierarchy(face=_pad(walk.face, rows), leaves=_pad(walk.leaves, leaves),
-                     children=tuple(map(_pad, walk.children, levels)),
-                     parents=tuple(map(_pad, walk.parents, levels)))
 
 
 def walk_counts(level: torch.Tensor, first_child: torch.Tensor, valid: torch.Tensor,

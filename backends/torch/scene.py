@@ -239,6 +239,7 @@ class Tree:
         walk_sizes: the leaves, then the inner patches of every level from the roots down to
             the deepest level that has any (host ints, ``light.walk_counts``), where the
             tree's maker read them with its counts (a planned link creation); None otherwise.
+        planned: where a planned link creation's tree was cut from (None otherwise).
     """
 
     compact: torch.Tensor
@@ -248,6 +249,26 @@ class Tree:
     first_child: torch.Tensor
     num_patches: int
     walk_sizes: tuple[int, ...] | None = None
+    planned: PlannedTree | None = None
+
+
+@dataclass(frozen=True)
+class PlannedTree:
+    """The buffers a planned link creation's compact tree lives in, valid until the plan's next
+    replay: what ``light_walk.fill_planned`` makes a tree walk from on the device.
+
+    Attributes:
+        key, level, first_child: (P,) int64, every slot of the plan's tree (P its patch
+            capacity; slots past NP hold node 0's entry).
+        status: the plan's int64 status words on the device: ``ReplayStatus``'s (NP among
+            them), then the walk's counts (``light.walk_counts``: the leaves, then the inner
+            patches of each level 0..depth - 1).
+    """
+
+    key: torch.Tensor
+    level: torch.Tensor
+    first_child: torch.Tensor
+    status: torch.Tensor
 
 
 @dataclass(frozen=True)

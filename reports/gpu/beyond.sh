@@ -5,10 +5,11 @@
 # (kernels), the building floor and ten thousand faces in fast mode (floor: the floor gated, when the lease
 # has the minutes its reference takes), both light storages, Torch's fast paths again, the growth
 # sweep (growth: Warp first, then the others), the fully dynamic furnished room (room) and the
-# three backends' fast paths in one run (parity).
+# three backends' fast paths in one run (parity), the dynamic box on the three backends in one
+# run, each posed on the device (dynamic).
 #
 #   reports/gpu/beyond.sh OUT_DIR [PARTS]
-#   # PARTS: any of "tests kernels thousands floor storage torch growth room parity"
+#   # PARTS: any of "tests kernels thousands floor storage torch growth room parity dynamic"
 #
 # Writes OUT_DIR/card.txt, tests.txt and, per part, PART.txt (the command's output, its tables
 # last) and PART.tar.gz (the run directory: manifest, points, summaries). Each part runs under
@@ -69,6 +70,15 @@ if wants room; then
             --results "$runs/room_$b" > "$out/room_$b.txt" 2>&1
         echo "room $b: exit $?"; tail -n 2 "$out/room_$b.txt"
         tar -czf "$out/room_$b.tar.gz" -C "$runs" "room_$b" 2>/dev/null
+    done
+fi
+if wants dynamic; then
+    for b in ${LINKBENCH_DYNAMIC_BACKENDS:-warp torch opencl}; do
+        timeout --kill-after=20 "$limit" python -m framework animate dynamic --backend "$b" \
+            --device gpu --mode fast --frames 72 --warmup 3 --out "$out/dynamic_$b.gif" \
+            --results "$runs/dynamic_$b" > "$out/dynamic_$b.txt" 2>&1
+        echo "dynamic $b: exit $?"; tail -n 2 "$out/dynamic_$b.txt"
+        tar -czf "$out/dynamic_$b.tar.gz" -C "$runs" "dynamic_$b" 2>/dev/null
     done
 fi
 exit 0
