@@ -23,7 +23,7 @@ import itertools
 import numpy as np
 import torch
 
-from backends.torch import device_graphs
+from backends.torch import device_graphs, kernels
 from backends.torch.device_graphs import Graphs
 from backends.torch.patch import dot
 from backends.torch.scene import GEOMETRY, INDEX, TorchScene
@@ -180,14 +180,43 @@ def light_tables(faces: tuple[torch.Tensor, ...], lights: tuple[torch.Tensor, ..
 
 def pose_into(scene: TorchScene, rest: RestScene) -> None:
     """Poses ``rest`` by its pose array into ``scene``'s posed tables (the host's part of
-    ``Layout.posed``, each copied with one rounding to its dtype), then derives the rest
+    ``Layout.posed``, each rounded once to its dtype): by ``kernels.pose``' two kernels where
+    ``kernels.enabled``, else by the tensor operations here; then derives the rest
     (``scene_upload.derive``)."""
-    faces = posed_items(rest.faces, rest.face_group, rest.poses, rest.groups)
-    lights = posed_items(rest.lights, rest.light_group, rest.poses, rest.groups)
     views = scene.layout.posed.views(scene.posed)
-    for name, value in {**face_tables(*faces, rest), **light_tables(faces, lights, rest)}.items():
-        views[name].copy_(value.view(views[name].shape))
+    if kernels.enabled(scene.device):
+        pose_by_kernel(views, rest)
+    else:
+        faces = posed_items(rest.faces, rest.face_group, rest.poses, rest.groups)
+        lights = posed_items(rest.lights, rest.light_group, rest.poses, rest.groups)
+        tables = {**face_tables(*faces, rest), **light_tables(faces, lights, rest)}
+        for name, value in tables.items():
+            views[name].copy_(value.view(views[name].shape))
     derive(scene.layout, views)
+
+
+def pose_by_kernel(views: dict[str, torch.Tensor], rest: RestScene) -> None:
+    """``pose_into``'s posed tables into ``views`` (``Layout.posed``'s, by name) in one launch
+    of ``kernels.pose``' ``pose_faces_kernel`` and one of ``pose_lights_kernel`` (compiled on
+    CUDA, interpreted on CPU tensors)."""
+    from backends.torch.kernels.pose import pose_faces_kernel, pose_lights_kernel
+
+    faces = [f"faces.{name}" for name in ("origin", "u", "v", "normal", "tangent", "bitangent",
+                                          "plane", "albedo", "emission", "box_min", "box_max",
+                                          "normal64", "tangent64", "bitangent64")]
+    frame = [f"frame.{name}" for name in ("origin", "u", "v", "area", "tangent", "bitangent",
+                                          "normal")]
+    targets = [views[f"lights.target_{name}"] for name in ("origin", "u", "v")]
+    count = rest.faces[0].shape[0]
+    kernels.launch(pose_faces_kernel, count, *rest.faces, rest.albedo, rest.emission,
+                   rest.face_group, rest.poses, count, *(views[n] for n in faces + frame),
+                   views["lights.face_planes"], views["lights.face_offsets"], *targets)
+    samples = [views[f"lights.{name}"] for name in ("sample_point", "sample_point64",
+                                                    "sample_normal", "sample_radiance",
+                                                    "sample_area", "light_radiance")]
+    kernels.launch(pose_lights_kernel, rest.lights[0].shape[0], *rest.lights, rest.radiance,
+                   rest.light_group, rest.poses, rest.lights[0].shape[0], count, *samples,
+                   *targets, SIDE=SAMPLES_PER_SIDE)
 
 
 class Posing:
