@@ -43,10 +43,11 @@ if wants tests; then
         tests/test_fused.py > "$out/tests.txt" 2>&1
     echo "tests: exit $?"; tail -n 3 "$out/tests.txt"
 fi
-if wants kernels; then   # Torch's render and direct-light kernels, compiled, against the reference
+if wants kernels; then   # Torch's kernels (render, direct light, posing), compiled, and its walk and posing
     timeout "${LINKBENCH_TEST_TIMEOUT:-200}" python -m pytest -q -p no:cacheprovider -rs -k "torch and cuda" \
         tests/test_light_conformance.py tests/test_frame_schedule.py tests/test_torch_graphs.py \
-        tests/test_dynamic_conformance.py > "$out/kernels.txt" 2>&1
+        tests/test_dynamic_conformance.py tests/test_torch_posing.py tests/test_torch_upload.py \
+        tests/test_torch_triton_pose.py > "$out/kernels.txt" 2>&1
     echo "kernels: exit $?"; tail -n 3 "$out/kernels.txt"
     timeout --kill-after=20 "$limit" python -m framework animate dynamic --backend torch \
         --device gpu --mode fast --frames 36 --warmup 3 --out "$out/dynamic_torch.gif" \
