@@ -50,10 +50,10 @@ if wants kernels; then   # Torch's kernels (render, direct light, posing), compi
         tests/test_torch_triton_pose.py > "$out/kernels.txt" 2>&1
     echo "kernels: exit $?"; tail -n 3 "$out/kernels.txt"
     timeout --kill-after=20 "$limit" python -m framework animate dynamic --backend torch \
-        --device gpu --mode fast --frames 36 --warmup 3 --out "$out/dynamic_torch.gif" \
-        --results "$runs/dynamic_torch" > "$out/dynamic_torch.txt" 2>&1
-    echo "dynamic torch: exit $?"; tail -n 2 "$out/dynamic_torch.txt"
-    tar -czf "$out/dynamic_torch.tar.gz" -C "$runs" dynamic_torch 2>/dev/null
+        --device gpu --mode fast --frames 36 --warmup 3 --out "$out/kernels_torch.gif" \
+        --results "$runs/kernels_torch" > "$out/kernels_torch.txt" 2>&1
+    echo "kernels torch: exit $?"; tail -n 2 "$out/kernels_torch.txt"
+    tar -czf "$out/kernels_torch.tar.gz" -C "$runs" kernels_torch 2>/dev/null
 fi
 wants floor && run floor floor
 wants thousands && run thousands thousands
