@@ -16,7 +16,8 @@ The groups:
   ``level_start``, ``EPS_RELATIVE_TO_DIAGONAL``), ``Camera``, the TREE index (``decode``,
   ``level_of``), the kinds of a recoded link (``RADIANCE``, ``ANTIRADIANCE``).
 - **Shared definitions a backend must match bit for bit**: the light samples of the direct
-  light (``light_samples``), the camera rays and the ray-parallelogram hit of rendering
+  light (``light_samples``, on a ``SAMPLES_PER_SIDE`` grid), the camera rays and the
+  ray-parallelogram hit of rendering
   (``camera_rays``, ``ray_parallelogram``, ``first_hits``, ``deepest_patches``, ``RAY_CHUNK``,
   ``GAMMA``), the posing table of a moving scene (``PoseTable``, ``POSE_STRIDE``).
 - **Fast paths**: the capacity plans (``PlannedRefinement``, ``PlannedLinkCreation``,

@@ -4,8 +4,9 @@ recode, form factor included (``recode.py``), each one kernel where the eager te
 60, 30 and about 220 kernels (bin search about 90 of them); a planned link creation's marks,
 topology and push-down (``tree.py``) and IV reduction (``reduce.py``), a few kernels each where
 the eager code is about 25; the bounce's steps (``light.py``), direct light (``direct.py``:
-one launch where the eager code is about 70) and a render of up to
-``render.TILED_TARGETS`` targets (``render.py``: one launch where the eager code is about 265).
+one launch where the eager code is about 70), a render of up to
+``render.TILED_TARGETS`` targets (``render.py``: one launch where the eager code is about 265)
+and device posing (``pose.py``: two launches where the tensor code is about 120, in float64).
 Triton ships with PyTorch's CUDA builds. The kernels are on by default on CUDA
 (``LINKBENCH_TORCH_TRITON=0`` turns them off); where they are off or Triton is missing, the
 backend runs the eager code, and its device description says which (``linkbench backends``).
