@@ -104,10 +104,17 @@ def test_warp_poses_every_frame_as_the_host_does(device):
 def test_warp_frames_posed_on_the_device_equal_those_posed_on_the_host(device):
     from backends.warp import WarpBackend
 
+    assert_frames_posed_alike(functools.partial(WarpBackend, device))
+
+
+def assert_frames_posed_alike(make) -> None:
+    """Four fast frames of the dynamic box on a backend of ``make()`` posed on the host and on
+    another posed on the device have the same counts and pixels."""
     scenario = _dynamic()
     camera = frame_camera(scenario)
-    host = run_frames(WarpBackend(device), scenario, 4, camera, "fast", posing="host")
-    posed = run_frames(WarpBackend(device), scenario, 4, camera, "fast", posing="device")
+    host = run_frames(make(), scenario, 4, camera, "fast", posing="host")
+    posed = run_frames(make(), scenario, 4, camera, "fast", posing="device")
+    assert len(host) == len(posed) == 4
     for a, b in zip(host, posed):
         assert a.counts == b.counts
         np.testing.assert_array_equal(a.pixels, b.pixels)

@@ -6,6 +6,8 @@ the host; a pose table that does not fit is refused.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -14,8 +16,8 @@ torch = pytest.importorskip("torch", reason="torch not installed")
 from backends.torch import TorchBackend
 from framework.core.geometry import SceneGeometry
 from framework.dynamic.animation import Animation
-from framework.dynamic.frames import device_posing, frame_camera, run_frames
-from tests.test_device_posing import CONFIG, _dynamic, _every_track
+from framework.dynamic.frames import device_posing
+from tests.test_device_posing import CONFIG, _dynamic, _every_track, assert_frames_posed_alike
 
 DEVICES = [d.name for d in TorchBackend.devices()]
 
@@ -60,14 +62,7 @@ def test_torch_poses_every_frame_as_the_host_does(device):
 
 @pytest.mark.parametrize("device", DEVICES)
 def test_torch_frames_posed_on_the_device_equal_those_posed_on_the_host(device):
-    scenario = _dynamic()
-    camera = frame_camera(scenario)
-    host = run_frames(TorchBackend(device), scenario, 4, camera, "fast", posing="host")
-    posed = run_frames(TorchBackend(device), scenario, 4, camera, "fast", posing="device")
-    assert len(host) == len(posed) == 4
-    for a, b in zip(host, posed):
-        assert a.counts == b.counts
-        np.testing.assert_array_equal(a.pixels, b.pixels)
+    assert_frames_posed_alike(functools.partial(TorchBackend, device))
 
 
 def test_torch_refuses_a_pose_table_of_another_scene():

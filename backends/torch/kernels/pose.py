@@ -15,14 +15,7 @@ from backends.torch.kernels import triton
 if triton is not None:
     import triton.language as tl
 
-    from backends.torch.kernels.refine import dot3
-
-    @triton.jit
-    def _load3(table, row, live):
-        """(x, y, z) of row ``row`` of a (rows, 3) table."""
-        return (tl.load(table + row * 3, mask=live, other=0.0),
-                tl.load(table + row * 3 + 1, mask=live, other=0.0),
-                tl.load(table + row * 3 + 2, mask=live, other=0.0))
+    from backends.torch.kernels.refine import dot3, load3
 
     @triton.jit
     def _store3(table, row, x, y, z, live):
@@ -41,9 +34,9 @@ if triton is not None:
     def _posed(origin, u, v, group_ptr, poses_ptr, row, live):
         """(origin, u, v) of rest item ``row`` in its group's pose, nine float64 blocks:
         ``(pivot + translation) + R (o - pivot)``, ``R u``, ``R v``; group -1 stays at rest."""
-        ox, oy, oz = _load3(origin, row, live)
-        ux, uy, uz = _load3(u, row, live)
-        vx, vy, vz = _load3(v, row, live)
+        ox, oy, oz = load3(origin, row, live)
+        ux, uy, uz = load3(u, row, live)
+        vx, vy, vz = load3(v, row, live)
         group = tl.load(group_ptr + row, mask=live, other=-1)
         moving = live & (group >= 0)
         p = poses_ptr + tl.where(moving, group, 0) * 15
@@ -56,8 +49,8 @@ if triton is not None:
         r20 = tl.load(p + 6, mask=moving, other=0.0)
         r21 = tl.load(p + 7, mask=moving, other=0.0)
         r22 = tl.load(p + 8, mask=moving, other=1.0)
-        px, py, pz = _load3(p + 9, 0, moving)
-        tx, ty, tz = _load3(p + 12, 0, moving)
+        px, py, pz = load3(p + 9, 0, moving)
+        tx, ty, tz = load3(p + 12, 0, moving)
         dx, dy, dz = ox - px, oy - py, oz - pz
         qx = (px + tx) + ((r00 * dx + r01 * dy) + r02 * dz)
         qy = (py + ty) + ((r10 * dx + r11 * dy) + r12 * dz)
@@ -96,8 +89,8 @@ def pose_faces_kernel(origin, u, v, albedo, emission, group, poses, f, out_origi
     """Face i < f posed (``scene_pose.face_tables`` and the faces' part of ``light_tables``):
     from its rest (F, 3) float64 ``origin``, ``u``, ``v``, ``albedo``, ``emission``, its
     ``group`` (int64, -1 at rest) and the float64 pose rows, the float32 FaceTable columns
-    ``out_*``, the float64 ``*64`` and ``frame_*`` tables, the (3F, 3) float64 plane rows n, A, B with their (3F,)
-    offsets, and the float32 targets' rows of the faces."""
+    ``out_*``, the float64 ``*64`` and ``frame_*`` tables, the (3F, 3) float64 plane rows n,
+    A, B with their (3F,) offsets, and the float32 targets' rows of the faces."""
     i = tl.program_id(0) * BLOCK + tl.arange(0, BLOCK)
     live = i < f
     ox, oy, oz, ux, uy, uz, vx, vy, vz = _posed(origin, u, v, group, poses, i, live)
@@ -127,9 +120,9 @@ def pose_faces_kernel(origin, u, v, albedo, emission, group, poses, f, out_origi
     _store3(frame_bitangent, i, bx, by, bz, live)
     tl.store(frame_area + i, area, mask=live)
     tl.store(out_plane + i, dot3(nx, ny, nz, ox, oy, oz).to(tl.float32), mask=live)
-    rx, ry, rz = _load3(albedo, i, live)
+    rx, ry, rz = load3(albedo, i, live)
     _store3(out_albedo, i, rx, ry, rz, live)
-    rx, ry, rz = _load3(emission, i, live)
+    rx, ry, rz = load3(emission, i, live)
     _store3(out_emission, i, rx, ry, rz, live)
     _store3(out_box_min, i, _box(ox, ux, vx, True), _box(oy, uy, vy, True),
             _box(oz, uz, vz, True), live)
@@ -162,7 +155,7 @@ def pose_lights_kernel(origin, u, v, radiance, group, poses, n, f, point, point6
     area = tl.sqrt(dot3(cx, cy, cz, cx, cy, cz))
     divisor = tl.where(area > 0.0, area, 1.0)
     nx, ny, nz = cx / divisor, cy / divisor, cz / divisor
-    rx, ry, rz = _load3(radiance, j, live)
+    rx, ry, rz = load3(radiance, j, live)
     _store3(light_radiance, j, rx, ry, rz, live)
     _store3(target_origin, f + j, ox, oy, oz, live)
     _store3(target_u, f + j, ux, uy, uz, live)

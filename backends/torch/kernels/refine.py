@@ -21,7 +21,8 @@ if triton is not None:
 
     @triton.jit
     def load3(table, row, live):
-        """(x, y, z) of row ``row`` of a (rows, 3) float32 table."""
+        """(x, y, z) of row ``row`` of a (rows, 3) table (float32 or float64), 0 where not
+        ``live``."""
         return (tl.load(table + row * 3, mask=live, other=0.0),
                 tl.load(table + row * 3 + 1, mask=live, other=0.0),
                 tl.load(table + row * 3 + 2, mask=live, other=0.0))
