@@ -134,3 +134,27 @@ def test_a_quality_file_without_its_columns_is_named(tmp_path):
     bad.write_text("method,bins\nar,16\n")
     with pytest.raises(ResultsError, match=r"quality.csv: columns: missing \['bounces'"):
         read_quality(bad)
+
+
+def test_animate_results_report_their_frame_rates_alone(tmp_path):
+    """``linkbench report FRAMES [--frames MORE]``: one row per animate results directory, as
+    markdown and CSV, the same rows a site's frames.csv holds; a site or another format is
+    refused, naming the option."""
+    for name in ("one", "two"):
+        animated = runner.invoke(app, ["animate", str(_tiny_animation(tmp_path / "anim.yaml")),
+                                       "--out", str(tmp_path / f"{name}.gif"), "--size", "32x32",
+                                       "--results", str(tmp_path / name), "--warmup", "0"])
+        assert animated.exit_code == 0, animated.output
+    both = ["report", str(tmp_path / "one"), "--frames", str(tmp_path / "two")]
+    text = runner.invoke(app, both)
+    assert text.exit_code == 0, text.output
+    assert "| reference:cpu dynamic |" in text.output and "fps median" in text.output
+    csv = runner.invoke(app, [*both, "--format", "csv", "--out", str(tmp_path / "f.csv")])
+    assert csv.exit_code == 0, csv.output
+    rows = (tmp_path / "f.csv").read_text().splitlines()
+    assert len(rows) == 3 and "fps median" in rows[0]
+    refused = runner.invoke(app, [*both, "--format", "latex"])
+    assert isinstance(refused.exception, ConfigError) and "--format" in str(refused.exception)
+    refused = runner.invoke(app, [*both, "--site", str(tmp_path / "s")])
+    assert isinstance(refused.exception, ConfigError) and "--site" in str(refused.exception)
+    assert not (tmp_path / "s").exists()

@@ -3,6 +3,7 @@
     linkbench report results/table1-... --table 1 --format md --out table1.md
     linkbench report results/table1-... --site reports/cpu      # tables, plots, index.html
     linkbench report RUN --site OUT --frames ANIMATE_RESULTS     # with the frame rates
+    linkbench report ANIMATE_RESULTS --frames MORE --format csv  # the frame-rate table alone
     linkbench report benchmarks.json --table 2                  # pytest-benchmark JSON
 """
 
@@ -23,15 +24,18 @@ from framework.report import FORMATS, TABLES, build_table, load, format_table, w
 from framework.report.archive import is_archive
 from framework.report.archive_site import report_archive
 from framework.report.load import input_files
-from framework.report.site import site_files
+from framework.report.formats import page_tables
+from framework.report.site import frames_table, site_files
 from framework.report.interactive import FrameRun
 from framework.report.plotly_js import write_shared
 from framework.report.quality_times import quality_times, read_quality
 
 
 def report(source: Path = typer.Argument(..., help="Run directory (linkbench run --out), "
-                                         "pytest-benchmark JSON (--benchmark-json), or a "
-                                         "card's archive (.tar.gz or directory, with --site)."),
+                                         "pytest-benchmark JSON (--benchmark-json), a "
+                                         "card's archive (.tar.gz or directory, with --site), "
+                                         "or a linkbench animate --results directory (its "
+                                         "frame-rate table, with those of --frames)."),
            table: str = typer.Option("1", "--table", "-t",
                                      help=f"Which table: {', '.join(TABLES)} (1 and 2 as in the "
                                           "paper; derived figures; per-stage statistics)."),
@@ -42,8 +46,9 @@ def report(source: Path = typer.Argument(..., help="Run directory (linkbench run
                                                help="Write every table (md, csv), the PNG plots "
                                                     "and index.html into this directory."),
            frames: Optional[list[Path]] = typer.Option(
-               None, "--frames", help="With --site: a linkbench animate --results directory, "
-                                      "for the frame-rate chart and table (repeatable)."),
+               None, "--frames", help="With --site, or after an animate --results SOURCE: a "
+                                      "linkbench animate --results directory, for the "
+                                      "frame-rate chart and table (repeatable)."),
            plotly_js: Optional[Path] = typer.Option(
                None, "--plotly-js", help="With --site: write one shared compressed plotly.js "
                                          "to this file and load it from there, instead of "
@@ -64,6 +69,9 @@ def report(source: Path = typer.Argument(..., help="Run directory (linkbench run
     if is_archive(source):  # a card's archive: its whole page, from the archive alone
         report_archive(source, site, plotly_js, typer.echo)
         return
+    if is_frame_results(source):
+        _report_frames([source, *(frames or [])], fmt, out, site)
+        return
     # Report files are derived, so an existing one is replaced (a regular file only).
     check_outputs({"--out": out, "--plotly-js": plotly_js}, force=True,
                   directories={"--site": site})
@@ -81,6 +89,33 @@ def report(source: Path = typer.Argument(..., help="Run directory (linkbench run
             shown = value[0] if isinstance(value, list) else value
             raise ConfigError("command line", key, str(shown), "--site DIR as well")
     text = format_table(build_table(measurements, table), measurements, fmt)
+    if out is None:
+        typer.echo(text, nl=False)
+        return
+    write_atomic(out, text)
+    typer.echo(f"wrote {out}")
+
+
+def is_frame_results(source: Path) -> bool:
+    """Whether ``source`` is a ``linkbench animate --results`` directory (frames.json, and no
+    run's manifest.json)."""
+    return (source.is_dir() and (source / "frames.json").exists()
+            and not (source / "manifest.json").exists())
+
+
+def _report_frames(directories: list[Path], fmt: str, out: Path | None,
+                   site: Path | None) -> None:
+    """The frame-rate table of animate results ``directories`` (one row each, as a site's
+    frames.csv), as markdown or CSV, to ``out`` or stdout."""
+    if site is not None:
+        raise ConfigError("command line", "--site", str(site),
+                          "a run directory as SOURCE (animate results have no site of their own)")
+    if fmt not in ("md", "csv"):
+        raise ConfigError("command line", "--format", fmt, "md or csv for frame rates")
+    check_outputs({"--out": out}, force=True)
+    check_not_inputs({"--out": out}, [d / name for d in directories for name in FRAME_FILES])
+    table = frames_table([FrameRun(*read_results(directory)) for directory in directories])
+    text = page_tables(table) + "\n" if fmt == "md" else table.to_csv(index=False)
     if out is None:
         typer.echo(text, nl=False)
         return
