@@ -17,13 +17,13 @@ from backends.torch.kernels import triton
 if triton is not None:
     import triton.language as tl
 
-    from backends.torch.kernels.refine import dot3, load3
+    from backends.torch.kernels.refine import dot3, load3, row3
 
     @triton.jit
     def _project(x, y, z, planes_ptr, row):
         """x, y, z (float64) on row ``row`` of the (3F, 3) float64 plane rows."""
-        return dot3(x, y, z, tl.load(planes_ptr + row * 3), tl.load(planes_ptr + row * 3 + 1),
-                    tl.load(planes_ptr + row * 3 + 2))
+        px, py, pz = row3(planes_ptr, row)
+        return dot3(x, y, z, px, py, pz)
 
     @triton.jit
     def _blocked(sx, sy, sz, ex, ey, ez, planes_ptr, offsets_ptr, f):
@@ -68,23 +68,22 @@ def direct_kernel(leaves_ptr, count, key_ptr, node_face_ptr, centre_ptr, centre6
     green = tl.zeros((BLOCK,), dtype=tl.float32)
     blue = tl.zeros((BLOCK,), dtype=tl.float32)
     for k in range(s):
-        ox = tl.load(point_ptr + k * 3) - cx
-        oy = tl.load(point_ptr + k * 3 + 1) - cy
-        oz = tl.load(point_ptr + k * 3 + 2) - cz
+        px, py, pz = row3(point_ptr, k)
+        ox, oy, oz = px - cx, py - cy, pz - cz
         dist2 = dot3(ox, oy, oz, ox, oy, oz)
         length = tl.sqrt_rn(dist2)
         wx, wy, wz = tl.div_rn(ox, length), tl.div_rn(oy, length), tl.div_rn(oz, length)
         cos_r = tl.maximum(dot3(wx, wy, wz, nx, ny, nz), 0.0)
-        lx, ly, lz = (tl.load(light_normal_ptr + k * 3), tl.load(light_normal_ptr + k * 3 + 1),
-                      tl.load(light_normal_ptr + k * 3 + 2))
+        lx, ly, lz = row3(light_normal_ptr, k)
         cos_l = tl.maximum(-dot3(wx, wy, wz, lx, ly, lz), 0.0)
         geometric = tl.div_rn(cos_r * cos_l, dist2) * tl.load(area_ptr + k)
-        seen = ~_blocked(sx, sy, sz, tl.load(point64_ptr + k * 3), tl.load(point64_ptr + k * 3 + 1),
-                         tl.load(point64_ptr + k * 3 + 2), planes_ptr, offsets_ptr, f)
+        ex, ey, ez = row3(point64_ptr, k)
+        seen = ~_blocked(sx, sy, sz, ex, ey, ez, planes_ptr, offsets_ptr, f)
         weight = tl.where(seen & live, geometric, 0.0)
-        red += weight * tl.load(radiance_ptr + k * 3)
-        green += weight * tl.load(radiance_ptr + k * 3 + 1)
-        blue += weight * tl.load(radiance_ptr + k * 3 + 2)
+        rx, ry, rz = row3(radiance_ptr, k)
+        red += weight * rx
+        green += weight * ry
+        blue += weight * rz
     tl.store(direct_ptr + leaf * 3, red, mask=live)
     tl.store(direct_ptr + leaf * 3 + 1, green, mask=live)
     tl.store(direct_ptr + leaf * 3 + 2, blue, mask=live)

@@ -15,7 +15,7 @@ from backends.torch.kernels import triton
 if triton is not None:
     import triton.language as tl
 
-    from backends.torch.kernels.refine import dot3, load3
+    from backends.torch.kernels.refine import cross3, dot3, load3
 
     @triton.jit
     def _store3(table, row, x, y, z, live):
@@ -24,11 +24,6 @@ if triton is not None:
         tl.store(table + row * 3, x.to(kind), mask=live)
         tl.store(table + row * 3 + 1, y.to(kind), mask=live)
         tl.store(table + row * 3 + 2, z.to(kind), mask=live)
-
-    @triton.jit
-    def _cross(ax, ay, az, bx, by, bz):
-        """``np.cross``' order: a1 b2 - a2 b1, a2 b0 - a0 b2, a0 b1 - a1 b0."""
-        return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
 
     @triton.jit
     def _posed(origin, u, v, group_ptr, poses_ptr, row, live):
@@ -94,12 +89,12 @@ def pose_faces_kernel(origin, u, v, albedo, emission, group, poses, f, out_origi
     i = tl.program_id(0) * BLOCK + tl.arange(0, BLOCK)
     live = i < f
     ox, oy, oz, ux, uy, uz, vx, vy, vz = _posed(origin, u, v, group, poses, i, live)
-    cx, cy, cz = _cross(ux, uy, uz, vx, vy, vz)
+    cx, cy, cz = cross3(ux, uy, uz, vx, vy, vz)
     area = tl.sqrt(dot3(cx, cy, cz, cx, cy, cz))
     nx, ny, nz = cx / area, cy / area, cz / area
     length = tl.sqrt(dot3(ux, uy, uz, ux, uy, uz))
     ex, ey, ez = ux / length, uy / length, uz / length
-    bx, by, bz = _cross(nx, ny, nz, ex, ey, ez)
+    bx, by, bz = cross3(nx, ny, nz, ex, ey, ez)
     _store3(out_origin, i, ox, oy, oz, live)
     _store3(frame_origin, i, ox, oy, oz, live)
     _store3(target_origin, i, ox, oy, oz, live)
@@ -129,9 +124,9 @@ def pose_faces_kernel(origin, u, v, albedo, emission, group, poses, f, out_origi
     _store3(out_box_max, i, _box(ox, ux, vx, False), _box(oy, uy, vy, False),
             _box(oz, uz, vz, False), live)
     norm2 = dot3(cx, cy, cz, cx, cy, cz)
-    ax, ay, az = _cross(vx, vy, vz, cx, cy, cz)
+    ax, ay, az = cross3(vx, vy, vz, cx, cy, cz)
     ax, ay, az = ax / norm2, ay / norm2, az / norm2
-    qx, qy, qz = _cross(cx, cy, cz, ux, uy, uz)
+    qx, qy, qz = cross3(cx, cy, cz, ux, uy, uz)
     qx, qy, qz = qx / norm2, qy / norm2, qz / norm2
     _store3(planes, i, cx, cy, cz, live)
     _store3(planes, f + i, ax, ay, az, live)
@@ -151,7 +146,7 @@ def pose_lights_kernel(origin, u, v, radiance, group, poses, n, f, point, point6
     j = tl.program_id(0) * BLOCK + tl.arange(0, BLOCK)
     live = j < n
     ox, oy, oz, ux, uy, uz, vx, vy, vz = _posed(origin, u, v, group, poses, j, live)
-    cx, cy, cz = _cross(ux, uy, uz, vx, vy, vz)
+    cx, cy, cz = cross3(ux, uy, uz, vx, vy, vz)
     area = tl.sqrt(dot3(cx, cy, cz, cx, cy, cz))
     divisor = tl.where(area > 0.0, area, 1.0)
     nx, ny, nz = cx / divisor, cy / divisor, cz / divisor

@@ -28,9 +28,19 @@ if triton is not None:
                 tl.load(table + row * 3 + 2, mask=live, other=0.0))
 
     @triton.jit
+    def row3(table, row):
+        """(x, y, z) of row ``row`` (one scalar, in range) of a (rows, 3) table."""
+        return tl.load(table + row * 3), tl.load(table + row * 3 + 1), tl.load(table + row * 3 + 2)
+
+    @triton.jit
     def dot3(ax, ay, az, bx, by, bz):
         """``patch.dot``'s order: the three products, then (x + y) + z."""
         return ax * bx + ay * by + az * bz
+
+    @triton.jit
+    def cross3(ax, ay, az, bx, by, bz):
+        """``a x b`` in ``np.cross``' order: a1 b2 - a2 b1, a2 b0 - a0 b2, a0 b1 - a1 b0."""
+        return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
 
     @triton.jit
     def _solid_angle(area, nx, ny, nz, hx, hy, hz, dist2):

@@ -25,7 +25,7 @@ if triton is not None:
     import triton.language as tl
 
     from backends.torch.kernels.recode import _atan2
-    from backends.torch.kernels.refine import dot3, load3
+    from backends.torch.kernels.refine import cross3, dot3, load3, row3
 
     _PI32: tl.constexpr = tl.constexpr(float(np.float32(math.pi)))
 
@@ -100,19 +100,18 @@ def radiance_kernel(start_ptr, direction_ptr, n, origin_ptr, u_ptr, v_ptr, m, nu
     ha = tl.zeros((BLOCK,), dtype=tl.float32)
     hb = tl.zeros((BLOCK,), dtype=tl.float32)
     for j in range(m):
-        ox, oy, oz = tl.load(origin_ptr + j * 3), tl.load(origin_ptr + j * 3 + 1), tl.load(
-            origin_ptr + j * 3 + 2)
-        ux, uy, uz = tl.load(u_ptr + j * 3), tl.load(u_ptr + j * 3 + 1), tl.load(u_ptr + j * 3 + 2)
-        vx, vy, vz = tl.load(v_ptr + j * 3), tl.load(v_ptr + j * 3 + 1), tl.load(v_ptr + j * 3 + 2)
-        nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+        ox, oy, oz = row3(origin_ptr, j)
+        ux, uy, uz = row3(u_ptr, j)
+        vx, vy, vz = row3(v_ptr, j)
+        nx, ny, nz = cross3(ux, uy, uz, vx, vy, vz)
         norm2 = dot3(nx, ny, nz, nx, ny, nz)
         denom = dot3(dx, dy, dz, nx, ny, nz)
         t = tl.div_rn(dot3(ox - sx, oy - sy, oz - sz, nx, ny, nz), denom)
         px, py, pz = sx + t * dx - ox, sy + t * dy - oy, sz + t * dz - oz
-        a = tl.div_rn(dot3(py * vz - pz * vy, pz * vx - px * vz, px * vy - py * vx, nx, ny, nz),
-                      norm2)
-        b = tl.div_rn(dot3(uy * pz - uz * py, uz * px - ux * pz, ux * py - uy * px, nx, ny, nz),
-                      norm2)
+        qx, qy, qz = cross3(px, py, pz, vx, vy, vz)
+        a = tl.div_rn(dot3(qx, qy, qz, nx, ny, nz), norm2)
+        qx, qy, qz = cross3(ux, uy, uz, px, py, pz)
+        b = tl.div_rn(dot3(qx, qy, qz, nx, ny, nz), norm2)
         inside = (denom < 0.0) & (t > 0.0) & (a >= 0.0) & (a <= 1.0) & (b >= 0.0) & (b <= 1.0)
         nearer = inside & (t < best)
         best = tl.where(nearer, t, best)
