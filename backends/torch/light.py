@@ -76,10 +76,10 @@ class LightState:
 class StatePool:
     """Light arrays, E_direct and tree walks kept per compact tree (its key tensor's address),
     the most recent MAX_STATES, with room for the tree's sizes (``framework.flow.pool_capacity``: NP
-    rows, and the leaves and inner patches of every level, grown from the first: on an H200
-    the dynamic box's worst frame was 22.5 ms, when its third frame outgrew the exact room and
-    every graph on the arrays was captured again, against 2.8 ms with the first room grown, at
-    the same median of 480 fps). A frame's ``init_light`` on the same tree tensors (a planned link
+    rows, and the leaves and inner patches of every level, grown from the first: with an exact
+    first room, the dynamic box's third frame outgrew it and captured every graph on the arrays
+    again, its worst frame on an H200 22.5 ms against 2.8 ms grown (an unarchived pair of runs;
+    see the backend's README)). A frame's ``init_light`` on the same tree tensors (a planned link
     creation returns the same ones every frame) hands out the same arrays again (zeroed) and
     refreshes the walk in place while its sizes fit, so a CUDA graph of the fused bounce
     captured on them replays instead of being captured anew, as do the graphs of direct and

@@ -7,7 +7,7 @@ tree in a plan's buffers (``scene.PlannedTree``), whose NP and walk counts are o
 too: ``fill_planned`` then writes the padded walk in place from those, in operations whose shapes
 are the room's alone, so ``light.StatePool`` replays it from one CUDA graph per room instead of
 issuing some 40 operations a frame (0.6 ms of the host's time per frame of the dynamic box on
-an H100, the longest part of its direct-light phase).
+an H100 in a cProfile run, not archived: the longest part of its direct-light phase).
 """
 
 from __future__ import annotations
