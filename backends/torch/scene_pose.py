@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import functools
 import itertools
+from types import SimpleNamespace
 
 import numpy as np
 import torch
@@ -27,7 +28,7 @@ from backends.torch import device_graphs, kernels
 from backends.torch.device_graphs import Graphs
 from backends.torch.patch import dot
 from backends.torch.scene import GEOMETRY, INDEX, TorchScene
-from backends.torch.scene_upload import Uploads, derive
+from backends.torch.scene_upload import Uploads, derive, face_entries
 from framework.toolkit import SAMPLES_PER_SIDE, POSE_STRIDE, PerRest, PoseTable, SceneGeometry
 
 
@@ -127,24 +128,18 @@ def fold(corners: list[torch.Tensor], smaller: bool) -> torch.Tensor:
 
 def face_tables(origin: torch.Tensor, u: torch.Tensor, v: torch.Tensor,
                 rest: RestScene) -> dict[str, torch.Tensor]:
-    """The posed faces' float64 tables as ``geometry.face_arrays`` builds them, and the upload's
-    plane ``n . o`` (``scene_upload.face_arrays``), by ``posed_arrays``' names."""
+    """The posed faces' float64 tables as ``geometry.face_arrays`` builds them, named and with
+    the plane as the host upload has them (``scene_upload.face_entries``)."""
     c = cross(u, v)
     area = norm(c)
     normal = c / area.unsqueeze(1)
     tangent = u / norm(u).unsqueeze(1)
     bitangent = cross(normal, tangent)
     corners = [origin, origin + u, origin + v, (origin + u) + v]
-    box_min, box_max = fold(corners, True), fold(corners, False)
-    tables = {"origin": origin, "u": u, "v": v, "normal": normal, "tangent": tangent,
-              "bitangent": bitangent, "plane": dot(normal, origin), "albedo": rest.albedo,
-              "emission": rest.emission, "box_min": box_min, "box_max": box_max}
-    arrays = {f"faces.{name}": value for name, value in tables.items()}
-    arrays.update({f"faces.{name}64": tables[name] for name in ("normal", "tangent", "bitangent")})
-    frame = {"origin": origin, "u": u, "v": v, "area": area, "tangent": tangent,
-             "bitangent": bitangent, "normal": normal}
-    arrays.update({f"frame.{name}": value for name, value in frame.items()})
-    return arrays
+    return face_entries(SimpleNamespace(
+        origin=origin, u=u, v=v, normal=normal, tangent=tangent, bitangent=bitangent, area=area,
+        albedo=rest.albedo, emission=rest.emission, box_min=fold(corners, True),
+        box_max=fold(corners, False)))
 
 
 def light_tables(faces: tuple[torch.Tensor, ...], lights: tuple[torch.Tensor, ...],

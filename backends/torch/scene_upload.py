@@ -105,14 +105,23 @@ class Batch:
         return [views[name] for name in names]
 
 
-def face_arrays(geometry: SceneGeometry) -> dict[str, np.ndarray]:
-    """The per-face float32 columns of FaceTable as float64 host arrays, by field name (the
-    per-pair ones follow on the device, ``pair_arrays``)."""
-    f = geometry.faces
-    plane = dot(f.normal, f.origin)
-    return {"origin": f.origin, "u": f.u, "v": f.v, "normal": f.normal, "tangent": f.tangent,
-            "bitangent": f.bitangent, "plane": plane, "albedo": f.albedo,
-            "emission": f.emission, "box_min": f.box_min, "box_max": f.box_max}
+def face_entries(faces) -> dict[str, np.ndarray | torch.Tensor]:
+    """The faces' posed tables by name, in the posed buffer's order: FaceTable's per-face
+    columns ``faces.*`` (float32 in the buffer; the plane ``n . o`` among them), the float64
+    ``faces.*64`` and the faces' float64 frames ``frame.*`` (for the node centres; the per-pair
+    columns follow on the device, ``write_pairs``). ``faces``: FaceArrays, or anything with its
+    attributes (``scene_pose`` passes device tensors), (F, 3) or (F,) float64 each."""
+    columns = {name: getattr(faces, name) for name in ("origin", "u", "v", "normal", "tangent",
+                                                       "bitangent")}
+    columns["plane"] = dot(faces.normal, faces.origin)
+    columns.update({name: getattr(faces, name) for name in ("albedo", "emission", "box_min",
+                                                            "box_max")})
+    entries = {f"faces.{name}": value for name, value in columns.items()}
+    entries.update({f"faces.{name}64": getattr(faces, name)
+                    for name in ("normal", "tangent", "bitangent")})
+    entries.update({f"frame.{name}": getattr(faces, name)
+                    for name in ("origin", "u", "v", "area", "tangent", "bitangent", "normal")})
+    return entries
 
 
 PAIR_BLOCK = 64   # senders per block of the pair tables: float64 temporaries stay in cache
@@ -154,12 +163,8 @@ def pair_eps(sender_min: torch.Tensor, sender_max: torch.Tensor, receiver_min: t
 def posed_arrays(geometry: SceneGeometry) -> dict[str, tuple[np.ndarray, torch.dtype]]:
     """The host part of a scene's posed tables: FaceTable's columns, the faces' float64 frames
     (``frame.*``, for the node centres) and LightTable, by name: (host array, dtype)."""
-    faces = geometry.faces
-    arrays = {f"faces.{name}": (a, FLOAT) for name, a in face_arrays(geometry).items()}
-    arrays.update({f"faces.{name}64": (getattr(faces, name), GEOMETRY)
-                   for name in ("normal", "tangent", "bitangent")})
-    arrays.update({f"frame.{name}": (getattr(faces, name), GEOMETRY)
-                   for name in ("origin", "u", "v", "area", "tangent", "bitangent", "normal")})
+    arrays = {name: (a, GEOMETRY if name.endswith("64") or name.startswith("frame.") else FLOAT)
+              for name, a in face_entries(geometry.faces).items()}
     point, normal, radiance, area = light_samples(geometry.lights)
     columns, offsets = plane_arrays(geometry)
     origin, u, v = target_arrays(geometry)

@@ -1,6 +1,7 @@
 """Triton kernels of ``backends.torch.scene_pose``'s device posing on CUDA: the posed faces' tables
 in one launch and the posed lights' in another, where the tensor code is about 120 kernels
-(each of which a CUDA graph launches as one node, some 3 us of the host's time each).
+(each of which a CUDA graph launches as one node, some 3 us of the host's time each in an
+unarchived profile on an H200).
 
 Each value is ``scene_pose``'s float64 operation in its order (``rigid.rotate``'s ``R x``, NumPy's
 cross product, norm and three-term dot products, the corners' running minimum and maximum),
