@@ -315,16 +315,38 @@ def test_level_lists_hold_each_levels_inner_patches(backend, scene_name):
     creation, host = link_creation(backend, scene, LinkConfig(64, 1 / 256, "ar"))
     levels = light.inner_levels(backend.runtime, creation.scene, creation.tree)
     depth = creation.scene.geometry.tree.depth
-    assert len(levels.starts) == len(levels.counts) == depth
+    assert len(levels.counts) == len(levels.rooms) == depth and levels.rooms == levels.counts
+    np.testing.assert_array_equal(backend.runtime.to_host(levels.counters, depth), levels.counts)
     inner = host.tree.first_child >= 0
     parents = backend.runtime.to_host(levels.parents)
-    for level, (start, count) in enumerate(levels):
+    starts = np.cumsum((0, *levels.counts))
+    for level, count in enumerate(levels.counts):
         want = np.flatnonzero(inner & (host.tree.level == level))
         assert count == want.size, level
-        got = parents[start:start + count]
+        got = parents[starts[level]:starts[level] + count]
         np.testing.assert_array_equal(np.sort(got), want, err_msg=f"level {level}")
-    assert levels.starts[-1] + levels.counts[-1] == inner.sum()
+    assert starts[-1] == inner.sum()
     assert sum(count > 0 for count in levels.counts) >= 3
+
+
+def test_the_level_lists_are_enqueued_before_the_direct_light(backend):
+    """Init light's level lists (and the read of their counts) are enqueued once, before the
+    direct light's kernel, so that the read does not wait for it; init light then takes them,
+    and they equal the lists made in init light's own place."""
+    from backends.opencl import light
+
+    creation, _ = link_creation(backend, cornell_box(), LinkConfig(16, 1 / 64, "ar"))
+    backend.runtime.launched = []
+    try:
+        direct = backend.direct_light(creation.scene, creation.tree)
+        state = backend.init_light(creation.scene, creation.tree, direct)
+        names = [name for name, _ in backend.runtime.launched]
+    finally:
+        backend.runtime.launched = None
+    assert names.count("inner_level_counts") == 1
+    assert names.index("inner_level_write") < names.index("direct_light")
+    again = light.inner_levels(backend.runtime, creation.scene, creation.tree)
+    assert state.levels.counts == again.counts
 
 
 def test_scenes_of_one_layout_share_its_arrays_only(backend):

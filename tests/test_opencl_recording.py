@@ -322,3 +322,45 @@ def test_one_pass_rounds_equal_three_pass_rounds(backend, monkeypatch, method):
     assert results["one-pass"] == results["three-pass"]
     rounds = len(capacities.rounds)
     assert launches["one-pass"] <= launches["three-pass"] - 4 * rounds
+
+
+@pytest.mark.parametrize("method", ["ar", "iv"])
+def test_a_moving_scenes_frames_replay_their_bounce_recordings(monkeypatch, method):
+    """With the light states' rooms grown from the first (the GPU's pool), the frames of a
+    moving scene, whose NP and level counts change from frame to frame, meet the same bounce
+    keys: each is recorded once and replayed by the later frames, and their counts and pixels
+    equal those of bounces never recorded."""
+    import dataclasses
+
+    from backends.opencl import fast, light_states
+    from framework.core.stages import StageGroup
+    from framework.dynamic.frames import frame_camera, run_frames
+    from tests.test_device_posing import CONFIG, _dynamic
+
+    if not DEVICES:
+        pytest.skip(why_none(OpenCLBackend))
+    frames = 6
+    scenario = dataclasses.replace(_dynamic(frames), bounces=3,
+                                   config=dataclasses.replace(CONFIG, method=method))
+    camera = frame_camera(scenario)
+    recorded = OpenCLBackend(DEVICES[0])
+    recorded._light_states = light_states.StatePool(grow_first=True)
+    posing = "device" if recorded.capabilities.device_posing else "host"
+    uses = recorded.fused(StageGroup.BOUNCE).uses
+    after: list[tuple[int, int]] = []   # (recorded, replayed) after each timed frame
+    replays = run_frames(recorded, scenario, frames, camera, "fast", posing=posing,
+                         on_frame=lambda _: after.append((uses.captured, uses.replayed)))
+    assert len({result.counts.num_patches for result in replays}) > 1, "NP never changed"
+    # each key (at most one a bounce: AR alternates its Lin buffers) is met in the first timed
+    # frame, recorded at its third use and replayed at every later one
+    third = after[2][0]
+    assert 1 <= third <= scenario.bounces
+    assert [made for made, _ in after[2:]] == [third] * (frames - 2), "recorded again"
+    assert [b - a for (_, a), (_, b) in zip(after[2:], after[3:])] == \
+        [scenario.bounces] * (frames - 3)
+    monkeypatch.setattr(fast.FusedBounce, "DIRECT_USES", 10 ** 6)
+    live = run_frames(OpenCLBackend(DEVICES[0]), scenario, frames, camera, "fast",
+                      posing=posing)
+    for a, b in zip(replays, live):
+        assert a.counts == b.counts
+        np.testing.assert_array_equal(a.pixels, b.pixels)

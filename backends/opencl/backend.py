@@ -97,7 +97,7 @@ class OpenCLBackend(Backend):
                                                        self.runtime)
         self._layouts = scene.Layouts()
         self._rests = PerRest()
-        self._light_states = light_states.StatePool()
+        self._light_states = light_states.StatePool(grow_first=self.runtime.named.kind == "gpu")
 
     def upload(self, geometry: SceneGeometry) -> DeviceScene:
         return scene.upload(self.runtime, geometry, self._layouts)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import weakref
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -226,6 +226,21 @@ class Runtime:
         if length:
             cl.enqueue_copy(self.queue, host, array.buffer)
         return host
+
+    def read_later(self, array: DeviceArray, length: int) -> Callable[[], np.ndarray]:
+        """The first ``length`` elements' copy to the host, enqueued now and not waited for:
+        the returned function waits for it (once the queue has run the commands before it)
+        and returns the (length,) host array."""
+        self._not_recording("read_later")
+        host = np.empty(length, dtype=array.dtype)
+        event = cl.enqueue_copy(self.queue, host, array.buffer, is_blocking=False) if length \
+            else None
+
+        def wait() -> np.ndarray:
+            if event is not None:
+                event.wait()
+            return host
+        return wait
 
     def read_item(self, array: DeviceArray, index: int):
         """One element, read to the host (blocking)."""

@@ -11,18 +11,21 @@ reads one small status at the end. If a capacity overflowed (or the queue was no
 the planned rounds), a regrown plan is recorded, or the staged run is repeated and the plan
 rebuilt from what it saw.
 
-The bounce (``FusedBounce``) has no host read to remove: its launch sizes (NP, the recoded
-links, the inner patches per level) are known on the host since link creation and init light.
-It is recorded (``device_recording``) for a set of buffers and sizes met a third time and
-replayed after (``framework.flow.capture.SecondUse``), gathering into the Lin buffer of the
-state's pair that is not Lin_prev, so that it allocates nothing.
+The bounce (``FusedBounce``) has no host read to remove. After a planned link creation its
+launch sizes are rooms, not counts: the recoded links' capacity, the light state's patch room
+and each level's room (``light_states.StatePool``), while the kernels read the counts on the
+device (``Recoded.count_at``, ``Tree.num_at``, ``light.Levels.counters``). It is recorded
+(``device_recording``) for a set of buffers and launch sizes met a third time and replayed
+after (``framework.flow.capture.SecondUse``), gathering into the Lin buffer of the state's
+pair that is not Lin_prev, so that it allocates nothing; a moving scene's frames meet the same
+key while their sizes fit the rooms, and replay one recording.
 """
 
 from __future__ import annotations
 
 import functools
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from backends.opencl import light
@@ -98,8 +101,8 @@ class FusedBounce:
     returned, its buffers overwritten. ``uses`` counts direct runs, recordings and replays."""
 
     #: Uses of a key run directly before it is recorded: a recording makes a kernel object per
-    #: launch, so it costs more than one live bounce, and a moving scene's bounces of one frame
-    #: meet a key twice (bounces 1 and 3) and never again (the next frame has another NP).
+    #: launch, so it costs more than one live bounce, and a key met twice only (bounces 1 and
+    #: 3 of a frame whose sizes no later frame fits) is not worth one.
     DIRECT_USES = 2
 
     def __init__(self, runtime: Runtime, kept: int = 8):
@@ -112,7 +115,8 @@ class FusedBounce:
         incident = state.other_incident()
         run = functools.partial(bounce_into, self.runtime, scene, tree, recoded, state, incident)
         return self.uses.run(bounce_key(scene, tree, recoded, state, incident), run,
-                             functools.partial(self._record, run), _replay)
+                             functools.partial(self._record, run),
+                             functools.partial(_replay, state=state))
 
     def _record(self, run: Callable[[], light.LightState]
                 ) -> tuple[Recording, light.LightState]:
@@ -121,20 +125,27 @@ class FusedBounce:
         return recorded, result
 
 
-def _replay(made: tuple[Recording, light.LightState]) -> light.LightState:
+def _replay(made: tuple[Recording, light.LightState],
+            state: light.LightState) -> light.LightState:
+    """The recording's result state, with the host counts of ``state`` (the same buffers and
+    launch sizes, perhaps another frame's NP and level counts)."""
     recorded, result = made
     recorded.replay()
-    return result
+    return replace(result, levels=state.levels, num_patches=state.num_patches)
 
 
 def bounce_key(scene: DeviceScene, tree: Tree, recoded: Recoded, state: light.LightState,
                incident: DeviceArray) -> tuple:
     """Everything a bounce reads or writes: the handle and length of every buffer (scene,
-    tree, recoded links, light state, the Lin written), the launch sizes and the method."""
+    tree, recoded links, light state, the Lin written, the counts on the device), the launch
+    sizes, the host counts a launch passes where the device holds none, and the method."""
     arrays = (scene.materials, scene.tree_offset, scene.cosine_weight, tree.key,
-              tree.first_child, recoded.src, recoded.dst, recoded.kind, recoded.weight,
-              recoded.dist, state.incident, state.exitant, state.incident_prev, state.dmin,
-              state.direct, state.levels.parents, incident)
+              tree.first_child, tree.num_at, recoded.src, recoded.dst, recoded.kind,
+              recoded.weight, recoded.dist, recoded.count_at, state.incident, state.exitant,
+              state.incident_prev, state.dmin, state.direct, state.levels.parents,
+              state.levels.counters, incident)
     handles = tuple(None if a is None else (a.buffer.int_ptr, a.length) for a in arrays)
-    return (handles, recoded.count, tree.num_patches, state.levels.starts, state.levels.counts,
-            scene.num_faces, state.front_bins, scene.method_iv)
+    counts = (recoded.count if recoded.count_at is None else None,
+              tree.num_patches if tree.num_at is None else None)
+    return (handles, light.gather_launch(recoded), light.patch_launch(tree, state),
+            state.levels.rooms, counts, scene.num_faces, state.front_bins, scene.method_iv)

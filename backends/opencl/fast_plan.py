@@ -144,15 +144,18 @@ class OpenCLLowering(Lowering):
 
     def result(self, status: ReplayStatus) -> tuple:
         """Refinement: (links, rounds); link creation: (links, tree, recoded, rounds), the
-        host counts from ``status``. The arrays are the lowering's own (the next launch
-        overwrites them)."""
+        host counts from ``status``, and the tree's NP and the recoded links' count kept on the
+        device too (``Tree.num_at``, ``Recoded.count_at``). The arrays are the lowering's own
+        (the next launch overwrites them)."""
         links = Links(self.links.data, status.links)
         if not self.creation:
             return links, status.rounds
         t, r = self.tree, self.recoded
         return (links,
-                Tree(t.compact, t.key, t.level, t.parent, t.first_child, status.patches),
-                Recoded(r.src, r.dst, r.kind, r.sender, r.weight, r.dist, status.recoded),
+                Tree(t.compact, t.key, t.level, t.parent, t.first_child, status.patches,
+                     self.counter("patches")),
+                Recoded(r.src, r.dst, r.kind, r.sender, r.weight, r.dist, status.recoded,
+                        r.count_at),
                 status.rounds)
 
     # ----- the steps --------------------------------------------------------------------------

@@ -7,6 +7,7 @@ pull update the state's buffers in place and return the state.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -24,16 +25,20 @@ BIN_BYTES = 16      # one float4 of light
 class Levels:
     """Inner patches (with children) of each level l = 0 .. depth - 1, one list after the
     other in ``parents`` (int32 (NP,) compact indices on the device): level l's are
-    ``parents[starts[l] : starts[l] + counts[l]]``, in no particular order within a level.
-    The kernels read a level at its start, so the lists need no buffers of their own."""
+    ``parents[start : start + counts[l]]``, start the counts above it, in no particular order
+    within a level. The kernels read a level's count and start in ``counters`` (int32
+    (2 depth) on the device, the counts first), so the lists need no buffers of their own, and
+    a launch sized to a level's room (``rooms[l] >= counts[l]`` parents) serves any tree whose
+    level fits it."""
 
     parents: DeviceArray
-    starts: tuple[int, ...]
+    counters: DeviceArray
     counts: tuple[int, ...]
+    rooms: tuple[int, ...]
 
-    def __iter__(self):
-        """(start, count) of every level, from the roots down."""
-        return iter(zip(self.starts, self.counts))
+    def launches(self) -> Iterator[tuple[int, int]]:
+        """(level, parents to launch for) of every level, from the roots down."""
+        return iter(enumerate(self.rooms))
 
 
 @dataclass(frozen=True)
@@ -46,6 +51,7 @@ class LightState:
         dmin: float32 (NP * nb), IV distance of the link that wrote each bin; None for AR.
         levels: the tree's inner patches per level (push and pull go level by level).
         front_bins: nb.
+        num_patches: NP (the arrays may have room for more: ``light_states.StatePool``).
         direct: float4 (NP), the direct light init_light started from (the fused bounce's
             local step reads it).
         pair: AR, the two float4 (NP * nb) Lin buffers init_light made: a fused bounce
@@ -58,6 +64,7 @@ class LightState:
     dmin: DeviceArray | None
     levels: Levels
     front_bins: int
+    num_patches: int
     direct: DeviceArray | None = None
     pair: tuple[DeviceArray, DeviceArray] | None = None
 
@@ -84,9 +91,12 @@ class LightArrays:
     counters: DeviceArray
 
 
-def new_arrays(runtime: Runtime, scene: DeviceScene, tree: Tree) -> LightArrays:
-    """Uninitialised ``LightArrays`` for ``tree``."""
-    num, bins = tree.num_patches, tree.num_patches * scene.geometry.config.front_bins
+def new_arrays(runtime: Runtime, scene: DeviceScene, tree: Tree,
+               room: int | None = None) -> LightArrays:
+    """Uninitialised ``LightArrays`` for ``tree``, with room for ``room`` >= NP patches
+    (default NP)."""
+    num = tree.num_patches if room is None else room
+    bins = num * scene.geometry.config.front_bins
     depth = max(scene.geometry.tree.depth, 1)
     return LightArrays(direct=runtime.empty(num, VEC4), incident=runtime.empty(bins, VEC4),
                        exitant=runtime.empty(bins, VEC4),
@@ -106,17 +116,30 @@ def direct_light(runtime: Runtime, scene: DeviceScene, tree: Tree,
     return direct
 
 
+Rooms = Callable[[tuple[int, ...]], tuple[int, ...]]
+
+
 def inner_levels(runtime: Runtime, scene: DeviceScene, tree: Tree,
-                 parents: DeviceArray | None = None,
-                 counters: DeviceArray | None = None) -> Levels:
-    """The inner patches of every level: two launches and one host read of the depth counts.
+                 parents: DeviceArray | None = None, counters: DeviceArray | None = None,
+                 rooms: Rooms | None = None) -> Levels:
+    """The inner patches of every level: two launches and one host read of the depth counts
+    (``issue_levels``, waited for at once)."""
+    return issue_levels(runtime, scene, tree, parents, counters)(rooms)
+
+
+def issue_levels(runtime: Runtime, scene: DeviceScene, tree: Tree,
+                 parents: DeviceArray | None = None, counters: DeviceArray | None = None
+                 ) -> Callable[[Rooms | None], Levels]:
+    """``inner_levels``' launches and the read of the depth counts, enqueued and not waited
+    for: the returned function waits for the counts and gives the ``Levels``, at its rooms.
 
     ``inner_level_counts`` counts each level's inner patches, ``inner_level_write`` writes each
     at its level's start (the counts above it) plus a slot from the level's atomic cursor, and
     the counts come back in one read. The order within a level is that of the atomics, which
     does not matter: push and pull treat every parent of a level independently (each child has
     one parent), so their results do not depend on it. ``parents`` int32 (NP) and
-    ``counters`` int32 (2 depth) are written if given, else made.
+    ``counters`` int32 (2 depth) are written if given, else made; ``rooms`` maps the counts to
+    the levels' launch sizes (default: the counts).
     """
     depth, num = max(scene.geometry.tree.depth, 1), tree.num_patches
     counters = runtime.empty(2 * depth, np.int32) if counters is None else counters
@@ -127,15 +150,30 @@ def inner_levels(runtime: Runtime, scene: DeviceScene, tree: Tree,
                    cl.LocalMemory(4 * depth))
     runtime.launch("light", "inner_level_write", num, *args, counters, parents,
                    cl.LocalMemory(8 * depth))
-    counts = tuple(int(c) for c in runtime.to_host(counters, depth))
-    starts = tuple(int(start) for start in np.cumsum((0, *counts[:-1])))
-    return Levels(parents, starts, counts)
+    read = runtime.read_later(counters, depth)
+
+    def levels(rooms: Rooms | None = None) -> Levels:
+        counts = tuple(int(c) for c in read())
+        return Levels(parents, counters, counts, counts if rooms is None else rooms(counts))
+    return levels
+
+
+def patch_launch(tree: Tree, state: LightState) -> int:
+    """Patches a per-patch launch of the state covers: its arrays' room where the device holds
+    NP (``Tree.num_at``: the fast path), else NP."""
+    return state.direct.length if tree.num_at is not None else tree.num_patches
+
+
+def gather_launch(recoded: Recoded) -> int:
+    """Links a gather launch covers: the recoded arrays' capacity where the device holds their
+    count (``Recoded.count_at``: the fast path), else the count."""
+    return recoded.src.length if recoded.count_at is not None else recoded.count
 
 
 def _local(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState,
            direct: DeviceArray, use_incident: bool) -> None:
-    runtime.launch_per_patch("light", "local_light", tree.num_patches, tree.key,
-                             tree.first_child, tree.num_patches, scene.tree_offset,
+    runtime.launch_per_patch("light", "local_light", patch_launch(tree, state), tree.key,
+                             tree.first_child, tree.num_patches, tree.num_at, scene.tree_offset,
                              scene.num_faces, scene.materials, scene.geometry.config.front_bins,
                              scene.cosine_weight, state.incident, use_incident, direct,
                              state.exitant)
@@ -144,16 +182,17 @@ def _local(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState,
 def _pull(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState,
           pull_incident: bool) -> None:
     nb, levels = scene.geometry.config.front_bins, state.levels
-    for start, count in reversed(list(levels)):
-        runtime.launch("light", "pull_level", count * nb, levels.parents, start, count,
+    for level, room in reversed(list(levels.launches())):
+        runtime.launch("light", "pull_level", room * nb, levels.parents, levels.counters, level,
                        tree.first_child, nb, state.exitant, state.incident, pull_incident)
 
 
 def init_light(runtime: Runtime, scene: DeviceScene, tree: Tree, direct: DeviceArray,
-               arrays: LightArrays | None = None) -> LightState:
+               arrays: LightArrays | None = None, levels: Levels | None = None) -> LightState:
     """Start of a frame: Lout at leaves from emission and direct light, pulled to the parents;
     Lin = Lin_prev = 0 (AR), dmin = +inf (IV). The state is made of ``arrays`` (default: new
-    ones)."""
+    ones) and ``levels``, the tree's level lists in ``arrays`` (default: ``inner_levels``
+    now)."""
     arrays = new_arrays(runtime, scene, tree) if arrays is None else arrays
     runtime.fill(arrays.incident, 0.0)
     runtime.fill(arrays.second, np.inf if scene.method_iv else 0.0)
@@ -161,8 +200,10 @@ def init_light(runtime: Runtime, scene: DeviceScene, tree: Tree, direct: DeviceA
     state = LightState(
         incident=arrays.incident, exitant=arrays.exitant, incident_prev=previous,
         dmin=arrays.second if scene.method_iv else None,
-        levels=inner_levels(runtime, scene, tree, arrays.parents, arrays.counters),
-        front_bins=scene.geometry.config.front_bins, direct=direct,
+        levels=(inner_levels(runtime, scene, tree, arrays.parents, arrays.counters)
+                if levels is None else levels),
+        front_bins=scene.geometry.config.front_bins, num_patches=tree.num_patches,
+        direct=direct,
         pair=None if previous is None else (arrays.incident, previous))
     _local(runtime, scene, tree, state, direct, use_incident=False)
     _pull(runtime, scene, tree, state, pull_incident=False)
@@ -182,28 +223,28 @@ def gather_into(runtime: Runtime, scene: DeviceScene, recoded: Recoded, state: L
                 incident: DeviceArray, dmin: DeviceArray | None) -> LightState:
     """``gather`` writing Lin into ``incident`` (not the state's Lin_prev, which AR reads)
     and, IV, dmin into ``dmin`` (float4 and float32 (NP * nb)); nothing is allocated."""
-    n = recoded.count
+    n, count = gather_launch(recoded), (recoded.count, recoded.count_at)
     runtime.fill(incident, 0.0)
     if scene.method_iv:
         runtime.fill(dmin, np.inf)
         runtime.launch("light", "gather_iv", n, recoded.src, recoded.dst, recoded.weight,
-                       recoded.dist, n, state.exitant, incident, dmin)
+                       recoded.dist, *count, state.exitant, incident, dmin)
         return replace(state, incident=incident, dmin=dmin)
     runtime.launch("light", "gather_ar", n, recoded.src, recoded.dst, recoded.kind,
-                   recoded.weight, n, state.exitant, state.incident_prev, incident)
+                   recoded.weight, *count, state.exitant, state.incident_prev, incident)
     return replace(state, incident=incident)
 
 
 def push(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState) -> LightState:
     """Incident light from parents to children, level by level from the roots down."""
     nb, levels = scene.geometry.config.front_bins, state.levels
-    for start, count in levels:
+    for level, room in levels.launches():
         if scene.method_iv:
-            runtime.launch("light", "push_level_iv", count * nb, levels.parents, start, count,
-                           tree.first_child, nb, state.incident, state.dmin)
+            runtime.launch("light", "push_level_iv", room * nb, levels.parents, levels.counters,
+                           level, tree.first_child, nb, state.incident, state.dmin)
         else:
-            runtime.launch("light", "push_level_ar", count * nb, levels.parents, start, count,
-                           tree.first_child, nb, state.incident)
+            runtime.launch("light", "push_level_ar", room * nb, levels.parents, levels.counters,
+                           level, tree.first_child, nb, state.incident)
     return state
 
 
@@ -224,9 +265,10 @@ def pull(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState) ->
 
 
 def light_to_host(runtime: Runtime, state: LightState, direct: DeviceArray) -> LightField:
-    """Lin, Lout (NP, nb, 3) and E_direct (NP, 3), float64 on the host."""
-    num = direct.length
+    """Lin, Lout (NP, nb, 3) and E_direct (NP, 3), float64 on the host (the first NP patches
+    of arrays that may have room for more)."""
+    num, nb = state.num_patches, state.front_bins
     def field(array: DeviceArray) -> np.ndarray:
-        return runtime.to_host(array).reshape(num, state.front_bins, 4)[..., :3].astype(np.float64)
+        return runtime.to_host(array, num * nb).reshape(num, nb, 4)[..., :3].astype(np.float64)
     return LightField(incident=field(state.incident), exitant=field(state.exitant),
-                      direct=runtime.to_host(direct)[:, :3].astype(np.float64))
+                      direct=runtime.to_host(direct, num)[:, :3].astype(np.float64))

@@ -92,15 +92,15 @@ def _local(runtime: Runtime, scene: DeviceScene, state: SparseLightState,
            use_irradiance: bool) -> None:
     tree = state.tree
     runtime.launch_per_patch("light", "local_light", tree.num_patches, tree.key,
-                             tree.first_child, tree.num_patches, scene.tree_offset,
+                             tree.first_child, tree.num_patches, None, scene.tree_offset,
                              scene.num_faces, scene.materials, 1, state.unit, state.irradiance,
                              use_irradiance, state.direct, state.exitant)
 
 
 def _pull(runtime: Runtime, state: SparseLightState) -> None:
     levels = state.levels
-    for start, count in reversed(list(levels)):
-        runtime.launch("light", "pull_level", count, levels.parents, start, count,
+    for level, room in reversed(list(levels.launches())):
+        runtime.launch("light", "pull_level", room, levels.parents, levels.counters, level,
                        state.tree.first_child, 1, state.exitant, state.exitant, False)
 
 
@@ -173,8 +173,8 @@ def push(runtime: Runtime, scene: DeviceScene, tree: Tree,
          state: SparseLightState) -> SparseLightState:
     """The irradiance summed from the roots down (one value a patch, either method)."""
     levels = state.levels
-    for start, count in levels:
-        runtime.launch("light", "push_level_ar", count, levels.parents, start, count,
+    for level, room in levels.launches():
+        runtime.launch("light", "push_level_ar", room, levels.parents, levels.counters, level,
                        state.tree.first_child, 1, state.irradiance)
     return state
 

@@ -43,10 +43,13 @@ def is_sparse(scene: DeviceScene) -> bool:
 def direct_light(runtime: Runtime, pool: StatePool, scene: DeviceScene,
                  tree: Tree) -> DeviceArray:
     """E_direct float4 (NP): into the dense state's pooled array (``pool``), or a new one for
-    the sparse storage (which takes no dense arrays)."""
+    the sparse storage (which takes no dense arrays). For the dense state the level lists of
+    ``init_light`` are enqueued first (``StatePool.issue_levels``)."""
     if is_sparse(scene):
         return light.direct_light(runtime, scene, tree)
-    return light.direct_light(runtime, scene, tree, pool.take(runtime, scene, tree).direct)
+    direct = pool.take(runtime, scene, tree).direct
+    pool.issue_levels(runtime, scene, tree)   # init light's level lists, read meanwhile
+    return light.direct_light(runtime, scene, tree, direct)
 
 
 def init_light(runtime: Runtime, pool: StatePool, scene: DeviceScene, tree: Tree,
@@ -54,7 +57,8 @@ def init_light(runtime: Runtime, pool: StatePool, scene: DeviceScene, tree: Tree
     """The storage's initial light (the dense state on ``pool``'s arrays)."""
     if is_sparse(scene):
         return light_sparse.init_light(runtime, scene, tree, direct)
-    return light.init_light(runtime, scene, tree, direct, pool.take(runtime, scene, tree))
+    return light.init_light(runtime, scene, tree, direct, pool.take(runtime, scene, tree),
+                            pool.tree_levels(runtime, scene, tree))
 
 
 def gather(runtime: Runtime, scene: DeviceScene, recoded: Recoded, state: Any) -> Any:

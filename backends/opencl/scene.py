@@ -92,7 +92,8 @@ class Links:
 @dataclass(frozen=True)
 class Tree:
     """Compact tree: ``compact`` int32 (T) compact index per TREE node (-1 if unused); key,
-    level, parent, first_child int32 (NP) per compact patch."""
+    level, parent, first_child int32 (NP) per compact patch. In the fast path ``num_at``
+    (int32 (1) on the device) holds NP too, for launches sized to a room of patches."""
 
     compact: DeviceArray
     key: DeviceArray
@@ -100,6 +101,7 @@ class Tree:
     parent: DeviceArray
     first_child: DeviceArray
     num_patches: int
+    num_at: DeviceArray | None = None
 
 
 @dataclass(frozen=True)

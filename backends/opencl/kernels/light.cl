@@ -92,17 +92,18 @@ __kernel void direct_light(__global const int *key, __global const int *first_ch
 
 /* Local pass at the leaves: Lout = Le + rho (E_direct + sum_b C_b Lin) / pi in every bin
  * (the sum is left out when use_incident is 0, at the start of a frame). lanes work-items per
- * leaf sum every lanes-th bin and write them, side by side (see lanes_sum).
+ * leaf sum every lanes-th bin and write them, side by side (see lanes_sum). NP is the count
+ * (COUNT_ARGS): the fast path launches a room of patches and keeps NP on the device.
  * incident, exitant: float4 (NP * nb); direct: float4 (NP); cosine_weight: float (nb). */
 __kernel void local_light(__global const int *key, __global const int *first_child,
-                          const int num_patches, __global const int *tree_offset,
+                          COUNT_ARGS, __global const int *tree_offset,
                           const int num_faces, __global const float4 *materials, const int nb,
                           __global const float *cosine_weight, __global const float4 *incident,
                           const int use_incident, __global const float4 *direct,
                           __global float4 *exitant, const int lanes, __local float4 *scratch)
 {
     const int p = get_global_id(0) / lanes, lane = get_global_id(0) % lanes;
-    const int leaf = p < num_patches && first_child[p] < 0;
+    const int leaf = p < COUNT_OF() && first_child[p] < 0;
     float3 part = (float3)(0.0f);
     if (leaf && use_incident)
         for (int b = lane; b < nb; b += lanes)
@@ -124,18 +125,30 @@ inline float4 mean4(__global const float4 *x, int first, int nb, int b)
             + x[(first + 3) * nb + b]) * 0.25f;
 }
 
+/* The inner patches of level `level` are parents[list_start .. list_start + count), count =
+ * counters[level] (inner_level_counts wrote it) and list_start the counts of the levels above
+ * it. A launch sized to a room of at least count * nb work-items reads its level's size here,
+ * so that a recorded bounce replays on another frame's tree. */
+inline int list_start(__global const int *counters, int level)
+{
+    int start = 0;
+    for (int l = 0; l < level; ++l)
+        start += counters[l];
+    return start;
+}
+
 /* Pull, one level: every listed parent's Lout (and Lin when pull_incident) becomes the mean of
- * its 4 children. One work-item per (parent, bin). The level's parents are parents[start ..
- * start + count). */
-__kernel void pull_level(__global const int *parents, const int start, const int count,
+ * its 4 children. One work-item per (parent, bin). */
+__kernel void pull_level(__global const int *parents, __global const int *counters,
+                         const int level,
                          __global const int *first_child, const int nb,
                          __global float4 *exitant, __global float4 *incident,
                          const int pull_incident)
 {
     int gid = get_global_id(0);
-    if (gid >= count * nb)
+    if (gid >= counters[level] * nb)
         return;
-    int p = parents[start + gid / nb], b = gid % nb;
+    int p = parents[list_start(counters, level) + gid / nb], b = gid % nb;
     int first = first_child[p];
     exitant[p * nb + b] = mean4(exitant, first, nb, b);
     if (pull_incident)
@@ -143,14 +156,15 @@ __kernel void pull_level(__global const int *parents, const int start, const int
 }
 
 /* Push, one level, Antiradiance: Lin[child] += Lin[parent]. */
-__kernel void push_level_ar(__global const int *parents, const int start, const int count,
+__kernel void push_level_ar(__global const int *parents, __global const int *counters,
+                            const int level,
                             __global const int *first_child, const int nb,
                             __global float4 *incident)
 {
     int gid = get_global_id(0);
-    if (gid >= count * nb)
+    if (gid >= counters[level] * nb)
         return;
-    int p = parents[start + gid / nb], b = gid % nb;
+    int p = parents[list_start(counters, level) + gid / nb], b = gid % nb;
     int first = first_child[p];
     float4 value = incident[p * nb + b];
     for (int q = 0; q < 4; ++q)
@@ -159,14 +173,15 @@ __kernel void push_level_ar(__global const int *parents, const int start, const 
 
 /* Push, one level, Implicit Visibility: a child bin takes the parent's Lin and dmin where the
  * parent's link is shorter. dmin: float (NP * nb). */
-__kernel void push_level_iv(__global const int *parents, const int start, const int count,
+__kernel void push_level_iv(__global const int *parents, __global const int *counters,
+                            const int level,
                             __global const int *first_child, const int nb,
                             __global float4 *incident, __global float *dmin)
 {
     int gid = get_global_id(0);
-    if (gid >= count * nb)
+    if (gid >= counters[level] * nb)
         return;
-    int p = parents[start + gid / nb], b = gid % nb;
+    int p = parents[list_start(counters, level) + gid / nb], b = gid % nb;
     int first = first_child[p];
     float d = dmin[p * nb + b];
     float4 value = incident[p * nb + b];
@@ -184,11 +199,11 @@ __kernel void push_level_iv(__global const int *parents, const int start, const 
  * src, dst: int (count); kind: char (count); weight: float (count). */
 __kernel void gather_ar(__global const int *src, __global const int *dst,
                         __global const char *kind, __global const float *weight,
-                        const int count, __global const float4 *exitant,
+                        COUNT_ARGS, __global const float4 *exitant,
                         __global const float4 *incident_prev, __global float *incident)
 {
     int gid = get_global_id(0);
-    if (gid >= count)
+    if (gid >= COUNT_OF())
         return;
     int from = src[gid];
     float4 value = kind[gid] == RADIANCE ? weight[gid] * exitant[from]
@@ -203,11 +218,11 @@ __kernel void gather_ar(__global const int *src, __global const int *dst,
  * incident must be zero and dmin +inf first. dist: float (count). */
 __kernel void gather_iv(__global const int *src, __global const int *dst,
                         __global const float *weight, __global const float *dist,
-                        const int count, __global const float4 *exitant,
+                        COUNT_ARGS, __global const float4 *exitant,
                         __global float4 *incident, __global float *dmin)
 {
     int gid = get_global_id(0);
-    if (gid >= count)
+    if (gid >= COUNT_OF())
         return;
     int to = dst[gid];
     incident[to] = weight[gid] * exitant[src[gid]];
@@ -241,15 +256,6 @@ __kernel void inner_level_counts(__global const int *level, __global const int *
     for (int l = lid; l < depth; l += size)
         if (local_counts[l])
             atomic_add(&counters[l], local_counts[l]);
-}
-
-/* Where level l's list starts in parents: the counts of the levels above it. */
-inline int list_start(__global const int *counters, int l)
-{
-    int start = 0;
-    for (int k = 0; k < l; ++k)
-        start += counters[k];
-    return start;
 }
 
 /* Every inner patch p of level l is written to parents[list_start(l) + slot], its slot taken
