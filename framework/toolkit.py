@@ -19,7 +19,9 @@ The groups:
   light (``light_samples``, on a ``SAMPLES_PER_SIDE`` grid), the camera rays and the
   ray-parallelogram hit of rendering
   (``camera_rays``, ``ray_parallelogram``, ``first_hits``, ``deepest_patches``, ``RAY_CHUNK``,
-  ``GAMMA``), the posing table of a moving scene (``PoseTable``, ``POSE_STRIDE``).
+  ``GAMMA``; ``pixels_into`` writes displayed pixels into the frames' own array where
+  ``Backend.issue_display`` is given one), the posing table of a moving scene (``PoseTable``,
+  ``POSE_STRIDE``).
 - **Fast paths**: the capacity plans (``PlannedRefinement``, ``PlannedLinkCreation``,
   ``CapacityPlan``, ``ReplayStatus``, ``STATUS_WORDS``, ``GROWTH``), the fused schedules and
   their lowering (``Lowering``, ``Schedule``, ``Step``, ``refinement_build``,
@@ -39,7 +41,7 @@ from framework.core.geometry import (EPS_RELATIVE_TO_DIAGONAL, FaceArrays, Perfe
                                      SAMPLES_PER_SIDE, SceneGeometry, level_start,
                                      light_samples)
 from framework.core.image import (GAMMA, RAY_CHUNK, camera_rays, deepest_patches, first_hits,
-                                  ray_parallelogram)
+                                  pixels_into, ray_parallelogram)
 from framework.core.outputs import (ANTIRADIANCE, RADIANCE, CompactTree, LightField, LinkCounts,
                                     LinkSet, RecodedLinks)
 from framework.core.poses import POSE_STRIDE, PoseTable
@@ -74,7 +76,7 @@ __all__ = [
     "Camera", "decode", "level_of", "RADIANCE", "ANTIRADIANCE",
     # shared definitions
     "light_samples", "SAMPLES_PER_SIDE", "camera_rays", "ray_parallelogram", "first_hits",
-    "deepest_patches", "RAY_CHUNK", "GAMMA", "PoseTable", "POSE_STRIDE",
+    "deepest_patches", "RAY_CHUNK", "GAMMA", "pixels_into", "PoseTable", "POSE_STRIDE",
     # fast paths
     "PlannedRefinement", "PlannedLinkCreation", "CapacityPlan", "ReplayStatus", "STATUS_WORDS",
     "GROWTH", "Lowering", "Schedule", "Step", "refinement_build", "link_creation_build",

@@ -44,7 +44,7 @@ def _runtime(backend: OpenCLBackend) -> tuple:
                  context=_runtime)
 @delegate_stages(light_storage, "direct_light", "init_light",
                  context=lambda b: (b.runtime, b._light_states))
-@delegate_stages(light_storage, "render", "render_display", context=_runtime)
+@delegate_stages(light_storage, "render", "render_display", "issue_display", context=_runtime)
 class OpenCLBackend(Backend):
     """PyOpenCL on any OpenCL 1.2 device (PoCL on CPUs, NVIDIA's platform on GPUs).
 

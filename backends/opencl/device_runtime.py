@@ -227,6 +227,13 @@ class Runtime:
             cl.enqueue_copy(self.queue, host, array.buffer)
         return host
 
+    def to_host_into(self, array: DeviceArray, out: np.ndarray) -> None:
+        """The first ``out.size`` elements copied into the contiguous host array ``out``
+        (blocking)."""
+        self._not_recording("to_host_into")
+        if out.size:
+            cl.enqueue_copy(self.queue, out, array.buffer)
+
     def read_later(self, array: DeviceArray, length: int) -> Callable[[], np.ndarray]:
         """The first ``length`` elements' copy to the host, enqueued now and not waited for:
         the returned function waits for it (once the queue has run the commands before it)

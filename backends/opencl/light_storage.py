@@ -100,6 +100,16 @@ def render_display(runtime: Runtime, scene: DeviceScene, tree: Tree, state: Any,
                                         _bins(state))
 
 
+def issue_display(runtime: Runtime, scene: DeviceScene, tree: Tree, state: Any, camera: Camera,
+                  options: RenderOptions, exposure: float = 1.0,
+                  out: np.ndarray | None = None) -> Callable[[], np.ndarray]:
+    """``Backend.issue_display``: ``render_display`` at once, its pixels read into ``out``
+    where given."""
+    pixels = opencl_render.render_display(runtime, scene, tree, state, camera, options,
+                                          exposure, _bins(state), out)
+    return lambda: pixels
+
+
 def _bins(state: Any) -> int | None:
     """The stored bins a patch of ``state``'s Lout: 1 for a sparse state, else None (n/2)."""
     return 1 if stages.is_sparse(state) else None

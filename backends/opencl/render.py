@@ -47,12 +47,17 @@ def render(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState, 
 
 def render_display(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState,
                    camera: Camera, options: RenderOptions, exposure: float = 1.0,
-                   bins: int | None = None) -> np.ndarray:
+                   bins: int | None = None, out: np.ndarray | None = None) -> np.ndarray:
     """``render`` tone-mapped on the device (kernel ``tone_map``): (height, width, 3) uint8 on
-    the host, a sixteenth of the bytes of the float4 radiance."""
+    the host, a sixteenth of the bytes of the float4 radiance; read into ``out`` (C-contiguous,
+    that shape) where given."""
     image = _render_image(runtime, scene, tree, state, camera, options, bins)
     count = camera.width * camera.height
     pixels = runtime.empty(3 * count, np.uint8)
     runtime.launch("light", "tone_map", count, image, count, float(exposure), 1.0 / GAMMA,
                    pixels)
-    return runtime.to_host(pixels).reshape(camera.height, camera.width, 3)
+    shape = (camera.height, camera.width, 3)
+    if out is None:
+        return runtime.to_host(pixels).reshape(shape)
+    runtime.to_host_into(pixels, out.reshape(-1))
+    return out

@@ -37,7 +37,8 @@ def _itself(backend: TorchBackend) -> tuple:
 @delegate_stages(light_direct, "direct_light", context=lambda self: (self.light_states,))
 @delegate_stages(light_storage, "init_light", context=lambda self: (self.light_states,))
 @delegate_stages(light_storage.stages, "gather", "push", "local", "pull", "light_to_host")
-@delegate_stages(render, "render", "render_display", context=lambda self: (self.render_graphs,))
+@delegate_stages(render, "render", "render_display", "issue_display",
+                 context=lambda self: (self.render_graphs,))
 class TorchBackend(Backend):
     """PyTorch on ``cpu`` or ``cuda:N``.
 

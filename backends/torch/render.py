@@ -6,6 +6,7 @@ frame's render reads nothing from the host but its image)."""
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -15,7 +16,8 @@ from backends.torch.device_graphs import Graphs, addresses
 from backends.torch.patch import dot, front_bin
 from backends.torch.render_hits import tile_pixels, tiled_nearest_hits
 from backends.torch.scene import FLOAT, INDEX, TorchScene, Tree, constant, gather
-from framework.toolkit import GAMMA, RAY_CHUNK, Camera, RenderOptions, SceneGeometry, camera_rays
+from framework.toolkit import (GAMMA, RAY_CHUNK, Camera, RenderOptions, SceneGeometry, camera_rays,
+                               pixels_into)
 
 CUDA_RAY_ELEMENTS = 1 << 24  # rays x parallelograms of one render chunk on a GPU
 # Parallelograms (faces and lights) above which a GPU's rays are tested by screen tiles
@@ -183,26 +185,36 @@ def render_display(graphs: Graphs, scene: TorchScene, tree: Tree, state, camera:
                    options: RenderOptions, exposure: float = 1.0) -> np.ndarray:
     """``render`` tone-mapped on the device as ``framework.core.image.tone_map`` does (float32):
     (height, width, 3) uint8 on the host, a quarter of the bytes of the radiance."""
+    return issue_display(graphs, scene, tree, state, camera, options, exposure)()
+
+
+def issue_display(graphs: Graphs, scene: TorchScene, tree: Tree, state, camera: Camera,
+                  options: RenderOptions, exposure: float = 1.0,
+                  out: np.ndarray | None = None) -> Callable[[], np.ndarray]:
+    """``render_display`` issued (``Backend.issue_display``): on CUDA the render and the copy
+    of its pixels into pinned host memory are enqueued, and the returned function waits for
+    them and copies the pixels into ``out`` ((height, width, 3) uint8, made before the frames)
+    or a new array."""
     display = _on_device(graphs, scene, tree, state, camera, options, float(exposure))
     shape = (camera.height, camera.width, 3)
     if display.device.type != "cuda":
-        return display.view(shape).numpy()  # a new tensor of this render
-    return read_pinned(display).view(shape).numpy().copy()
+        pixels = pixels_into(out, display.view(shape).numpy())  # a new tensor of this render
+        return lambda: pixels
+    host = _pinned(tuple(display.shape), display.dtype)
+    host.copy_(display, non_blocking=True)
+
+    def read() -> np.ndarray:
+        torch.cuda.current_stream(display.device).synchronize()
+        pinned = host.view(shape).numpy()   # overwritten by the next render of this size
+        return pinned.copy() if out is None else pixels_into(out, pinned)
+    return read
 
 
 @functools.lru_cache(maxsize=4)
 def _pinned(shape: tuple[int, ...], dtype: torch.dtype) -> torch.Tensor:
+    """A pinned host tensor kept per shape and dtype (a copy into pinned memory runs at the
+    link's bandwidth; one into pageable memory is staged by the driver)."""
     return torch.empty(shape, dtype=dtype, pin_memory=True)
-
-
-def read_pinned(tensor: torch.Tensor) -> torch.Tensor:
-    """A CUDA ``tensor`` copied into a pinned host tensor kept per shape and dtype (a copy into
-    pinned memory runs at the link's bandwidth; one into pageable memory is staged by the
-    driver), once the copy is done. The result is overwritten by the next read of that shape."""
-    host = _pinned(tuple(tensor.shape), tensor.dtype)
-    host.copy_(tensor, non_blocking=True)
-    torch.cuda.current_stream(tensor.device).synchronize()
-    return host
 
 
 def _image(scene: TorchScene, tree: Tree, state, camera: Camera, options: RenderOptions,

@@ -21,7 +21,8 @@ from backends.warp.kernels.render import render_kernel, tone_map_kernel
 from backends.warp.light import WarpLight
 from backends.warp.light_sparse import WarpSparseLight
 from backends.warp.scene import WarpScene, WarpTree
-from framework.toolkit import GAMMA, Camera, Recent, RenderOptions, camera_rays, frame_graph
+from framework.toolkit import (GAMMA, Camera, Recent, RenderOptions, camera_rays, frame_graph,
+                               pixels_into)
 
 
 @functools.lru_cache(maxsize=4)
@@ -112,11 +113,12 @@ def render_display(canvases: Canvases, scene: WarpScene, tree: WarpTree, state: 
 
 
 def issue_display(canvases: Canvases, scene: WarpScene, tree: WarpTree, state: WarpLight,
-                  camera: Camera, options: RenderOptions,
-                  exposure: float = 1.0) -> Callable[[], np.ndarray]:
+                  camera: Camera, options: RenderOptions, exposure: float = 1.0,
+                  out: np.ndarray | None = None) -> Callable[[], np.ndarray]:
     """``render_display`` enqueued, the copy of its pixels to the canvas's pinned host memory
     included (on CUDA; nothing waits): returns the function that waits for the pixels and
-    returns a (height, width, 3) uint8 host copy of them."""
+    returns a (height, width, 3) uint8 host copy of them, in ``out`` where given
+    (``Backend.issue_display``)."""
     canvas = _render_image(canvases, scene, tree, state, camera, options, float(exposure))
     if canvas.host is not None:
         wp.copy(canvas.host, canvas.pixels)
@@ -126,7 +128,8 @@ def issue_display(canvases: Canvases, scene: WarpScene, tree: WarpTree, state: W
         if canvas.host is not None:
             wp.synchronize_stream(canvas.pixels.device.stream)
         # a copy the canvas does not hold: the next render of this size overwrites the canvas
-        pixels = (canvas.host if canvas.host is not None else canvas.pixels).numpy().copy()
-        return pixels.reshape(camera.height, camera.width, 3)
+        pixels = (canvas.host if canvas.host is not None else canvas.pixels).numpy()
+        pixels = pixels.reshape(camera.height, camera.width, 3)
+        return pixels.copy() if out is None else pixels_into(out, pixels)
 
     return read

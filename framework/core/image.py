@@ -212,6 +212,15 @@ def tone_map(radiance: np.ndarray, exposure: float = 1.0) -> np.ndarray:
     return display.astype(np.uint8)
 
 
+def pixels_into(out: np.ndarray | None, pixels: np.ndarray) -> np.ndarray:
+    """``pixels`` ((height, width, 3) uint8) written into ``out`` (an array of that shape and
+    dtype) and ``out`` returned; ``pixels`` itself where ``out`` is None."""
+    if out is None:
+        return pixels
+    np.copyto(out, pixels)
+    return out
+
+
 def draw_outlines(pixels: np.ndarray, mask: np.ndarray,
                   colour: tuple[int, int, int] = OUTLINE_COLOUR) -> np.ndarray:
     """Copy of ``pixels`` ((H, W, 3) uint8) with ``colour`` where ``mask`` ((H, W) bool) is set."""

@@ -19,6 +19,7 @@ from typing import Any, Callable, ClassVar
 import numpy as np
 
 from framework.core.geometry import SceneGeometry
+from framework.core.image import pixels_into, tone_map
 from framework.core.outputs import CompactTree, LightField, LinkCounts, LinkSet, RecodedLinks
 from framework.core.poses import PoseTable
 from framework.core.scene import Camera
@@ -386,15 +387,14 @@ class Backend(abc.ABC):
         """The displayed image, (height, width, 3) uint8 sRGB on the host: by default
         ``framework.core.image.tone_map`` of ``render``. Optional: a backend may tone-map on its
         device (a quarter of the bytes read back), within one level of ``tone_map``."""
-        from framework.core.image import tone_map
-
         return tone_map(self.render(scene, tree, light, camera, options), exposure)
 
     def issue_display(self, scene: Any, tree: Any, light: Any, camera: Camera,
-                      options: RenderOptions, exposure: float = 1.0) -> Callable[[], np.ndarray]:
-        """``render_display`` issued without waiting for its pixels: returns a function that
-        waits for them and returns them, (height, width, 3) uint8 on the host. A backend with
-        ``frame_graphs`` issues the render and the copy of its pixels into host memory here (no
-        wait: a frame's graph holds them); by default the pixels are made at once."""
+                      options: RenderOptions, exposure: float = 1.0,
+                      out: np.ndarray | None = None) -> Callable[[], np.ndarray]:
+        """``render_display`` issued without waiting: returns a function that waits for the
+        (height, width, 3) uint8 host pixels and returns them, in ``out`` (such an array made
+        before the frames: no new host pages) where given. A backend with ``frame_graphs``
+        issues the render and its copy to host memory here; by default it renders at once."""
         pixels = self.render_display(scene, tree, light, camera, options, exposure)
-        return lambda: pixels
+        return lambda: pixels_into(out, pixels)
