@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import importlib
 
 import numpy as np
 import pytest
@@ -21,6 +22,7 @@ from framework.core.registry import create_backend
 from framework.dynamic.animation import Animation, Group, KeyframeTrack, LinearPath, OrbitPath, SpinPath
 from framework.dynamic.frames import device_posing, frame_camera, pose, run_frames
 from framework.dynamic.rigid import rotation_vector
+from framework.flow.frame_graph import CaptureRefused, FrameGraphs
 from framework.harness.sweep.animation_file import load_animated_scenario
 from tests.conftest import ROOT, cornell_box
 
@@ -37,6 +39,21 @@ def _warp_devices() -> list[str]:
 
 DEVICES = _warp_devices()
 needs_warp = pytest.mark.skipif(not DEVICES, reason="Warp not installed")
+
+
+def _posing_backends() -> list[str]:
+    """The installed backends that pose on the CPU device (Warp, Torch)."""
+    names = []
+    for name in ("warp", "torch"):
+        try:
+            importlib.import_module(f"backends.{name}")
+        except ImportError:
+            continue
+        names.append(name)
+    return names
+
+
+POSING_BACKENDS = _posing_backends()
 
 
 def _dynamic(frames: int = 4):
@@ -158,3 +175,95 @@ def test_a_pose_table_lays_out_its_rows_and_checks_its_members():
     wrong = dataclasses.replace(table, light_group=np.array([4], dtype=np.int32))
     with pytest.raises(ValueError, match="names group 4 of 4"):
         wrong.check_members(16, 1)
+
+
+def _same_table(a, b) -> bool:
+    """Whether two PoseTables hold the same arrays, bit for bit."""
+    names = ("rotation", "pivot", "translation", "face_group", "light_group")
+    return all(getattr(a, n).dtype == getattr(b, n).dtype
+               and getattr(a, n).tobytes() == getattr(b, n).tobytes() for n in names)
+
+
+def _refused_capture(issue):
+    raise CaptureRefused("no graphs on the CPU: every use of a key runs directly")
+
+
+def _recorded_frames(monkeypatch, name: str, pose_ahead: bool, graphed: bool):
+    """Four fast frames of the dynamic box (one warm-up, three timed) posed on the device of a
+    ``name`` CPU backend, and the host's events in order: ("table", t) for each
+    ``Animation.poses``, ("upload", table) for each ``upload_posed``, ("pixels",) for each wait
+    for a frame's pixels. ``graphed`` runs each frame through the frame-graph path, with
+    every capture refused (so each runs directly)."""
+    events, poses = [], Animation.poses
+
+    def table(self, t):
+        events.append(("table", float(t)))
+        return poses(self, t)
+
+    backend = create_backend(name, "cpu")
+    upload_posed, issue_display = backend.upload_posed, backend.issue_display
+
+    def uploading(rest, posed):
+        events.append(("upload", posed))
+        return upload_posed(rest, posed)
+
+    def displaying(*args, **kwargs):
+        read = issue_display(*args, **kwargs)
+        return lambda: events.append(("pixels",)) or read()
+
+    monkeypatch.setattr(Animation, "poses", table)
+    monkeypatch.setattr(backend, "upload_posed", uploading)
+    monkeypatch.setattr(backend, "issue_display", displaying)
+    if graphed:
+        graphs = FrameGraphs(_refused_capture, lambda graph: None, lambda: None)
+        monkeypatch.setattr(backend, "frame_graphs", lambda: graphs)
+    scenario = _dynamic(frames=3)
+    frames = run_frames(backend, scenario, 3, frame_camera(scenario), "fast", warmup=1,
+                        pose_ahead=pose_ahead, posing="device",
+                        frame_graph="on" if graphed else "off")
+    monkeypatch.setattr(Animation, "poses", poses)
+    return scenario, frames, events
+
+
+@pytest.mark.skipif(not POSING_BACKENDS, reason="no backend that poses on the CPU")
+@pytest.mark.parametrize("graphed", [False, True], ids=["stages", "frame-graph"])
+@pytest.mark.parametrize("name", POSING_BACKENDS)
+def test_frames_posed_on_the_device_take_the_pose_table_made_during_the_frame_before(
+        monkeypatch, name, graphed):
+    """Posed ahead, frame n + 1's pose table is made once, before frame n's pixels are waited
+    for, and is the table of frame n + 1's own time; posed in line (``pose_ahead=False``, what
+    ``--no-pose-ahead`` passes), each frame makes its own after the frame before has its
+    pixels. The frames' counts and pixels are the same either way."""
+    runs = {}
+    for ahead in (True, False):
+        scenario, frames, events = _recorded_frames(monkeypatch, name, ahead, graphed)
+        times = [float(t) for t in scenario.animation.times(3)]
+        uploads = [i for i, e in enumerate(events) if e[0] == "upload"][1:]  # after the warm-up
+        assert len(uploads) == 3 and [f.t for f in frames] == times
+        for t, at in zip(times, uploads):
+            assert _same_table(events[at][1], scenario.animation.poses(t)), (ahead, t)
+        tables = [i for i, e in enumerate(events) if e[0] == "table"][1:]
+        assert [events[i][1] for i in tables] == times, "one table a frame, at its own time"
+        for n in (1, 2):
+            waits = [i for i in range(uploads[n - 1], uploads[n]) if events[i] == ("pixels",)]
+            assert waits, f"frame {n - 1} read no pixels"
+            made_during = tables[n] < waits[0]
+            assert made_during == ahead and uploads[n - 1] < tables[n] < uploads[n]
+        runs[ahead] = frames
+    for ahead, inline in zip(runs[True], runs[False], strict=True):
+        assert ahead.counts == inline.counts
+        np.testing.assert_array_equal(ahead.pixels, inline.pixels)
+    assert len({f.pixels.tobytes() for f in runs[True]}) == 3  # the frames differ
+
+
+def test_pose_tables_share_their_members_and_keep_the_poses_of_their_time():
+    """``Animation.poses`` works the groups' members out once (read-only, shared by every
+    table) and an orbit's plane once; each table's poses are still those of its time."""
+    animation = _every_track()
+    first, later = animation.poses(0.1), animation.poses(0.8)
+    assert first.face_group is later.face_group and not first.face_group.flags.writeable
+    assert not np.array_equal(first.translation, later.translation)
+    orbit = animation.groups[3].track
+    assert orbit.basis is orbit.basis
+    fresh = Animation(animation.scene, animation.groups, animation.duration)
+    assert _same_table(fresh.poses(0.8), later)

@@ -234,6 +234,31 @@ def test_animate_records_where_it_posed(tmp_path):
     assert manifest["posing"] == "host" and manifest["frame_graph"] is False
 
 
+@pytest.mark.parametrize("flag, ahead", [("--pose-ahead", True), ("--no-pose-ahead", False)])
+def test_animate_poses_ahead_on_the_device_unless_told_not_to(tmp_path, monkeypatch, flag, ahead):
+    """Posed on the device (Torch on the CPU), ``--no-pose-ahead`` reaches ``run_frames`` as
+    ``pose_ahead=False`` (each frame then makes its own pose table) and the manifest says so."""
+    pytest.importorskip("torch")
+    import importlib
+
+    command = importlib.import_module("framework.cli.commands.animate")
+    passed, run_frames = [], command.run_frames
+
+    def spying(*args, **kwargs):
+        passed.append(kwargs["pose_ahead"])
+        return run_frames(*args, **kwargs)
+
+    monkeypatch.setattr(command, "run_frames", spying)
+    results = tmp_path / "posed"
+    done = runner.invoke(app, [*_small_animation(tmp_path), "--out", str(tmp_path / "d.gif"),
+                               "--backend", "torch", "--device", "cpu", "--posing", "device",
+                               "--mode", "fast", "--results", str(results), flag])
+    assert done.exit_code == 0, done.output
+    manifest = json.loads((results / "frames.json").read_text())["manifest"]
+    assert passed == [ahead] and manifest["pose_ahead"] is ahead
+    assert manifest["posing"] == "device"
+
+
 def test_animate_refuses_mp4_without_an_encoder(tmp_path, monkeypatch):
     monkeypatch.setattr("framework.dynamic.movie.shutil.which", lambda name: None)
     result = runner.invoke(app, ["animate", _write(tmp_path, GOOD), "--out",

@@ -10,6 +10,7 @@ by ``framework.harness.sweep.animation_file``.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from typing import Protocol
@@ -90,9 +91,15 @@ class OrbitPath:
     period: float
     phase_deg: float = 0.0
 
+    @functools.cached_property
+    def basis(self) -> tuple[np.ndarray, np.ndarray]:
+        """``_plane_basis(axis)``: e1, e2 ((3,) float64 each), worked out once (the axis is
+        fixed; the frozen path keeps it in its ``__dict__``)."""
+        return _plane_basis(self.axis)
+
     def pose(self, t: float, pivot: np.ndarray) -> Pose:
         angle = math.radians(self.phase_deg) + 2.0 * math.pi * t / self.period
-        e1, e2 = _plane_basis(self.axis)
+        e1, e2 = self.basis
         position = self.centre + self.radius * (math.cos(angle) * e1 + math.sin(angle) * e2)
         return Pose(np.eye(3), pivot, position - pivot)
 
@@ -179,15 +186,24 @@ class Animation:
                 lights[index] = pose.apply(lights[index])
         return dataclasses.replace(self.scene, faces=tuple(faces), lights=tuple(lights))
 
-    def poses(self, t: float) -> PoseTable:
-        """Every group's pose at time ``t`` (s) and its members: ``frame(t)`` is the rest scene
-        with each face and light of group g mapped by pose g."""
+    @functools.cached_property
+    def members(self) -> tuple[np.ndarray, np.ndarray]:
+        """The group of each face and of each light of the rest scene, (F,) and (L,) int32, -1
+        at rest: the same at every time, so worked out once and shared, read-only, by every
+        ``poses`` table."""
         faces = np.full(len(self.scene.faces), -1, dtype=np.int32)
         lights = np.full(len(self.scene.lights), -1, dtype=np.int32)
         for index, group in enumerate(self.groups):
             faces[list(group.faces)] = index
             lights[list(group.lights)] = index
-        return PoseTable.of([group.pose(t) for group in self.groups], faces, lights)
+        faces.setflags(write=False)
+        lights.setflags(write=False)
+        return faces, lights
+
+    def poses(self, t: float) -> PoseTable:
+        """Every group's pose at time ``t`` (s) and its members (``members``): ``frame(t)`` is
+        the rest scene with each face and light of group g mapped by pose g."""
+        return PoseTable.of([group.pose(t) for group in self.groups], *self.members)
 
     def times(self, frames: int) -> np.ndarray:
         """``frames`` times evenly over one loop, ``duration * i / frames`` ((frames,) float64),

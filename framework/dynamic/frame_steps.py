@@ -40,10 +40,13 @@ class FrameState:
     Attributes:
         backend, scenario, t, camera, mode, timer: what the frame runs on and how.
         posed: ``pose(scenario, t)`` already under way on a host thread, or None.
-        on_posed: called once the light is issued (to pose the next frame meanwhile).
+        on_posed: called once the light is issued (to pose the next frame meanwhile; a frame
+            replayed as one graph calls it itself, once the graph is launched).
         rest: the rest scene's geometry where the frame is posed on the device, else None.
         geometry, poses, scene: the pose step's host geometry (or ``rest``) and poses, the
-            upload step's scene.
+            upload step's scene. ``poses`` (a ``PoseTable``, ``Animation.poses(t)``) may come
+            with the state, computed while the previous frame ran on the device; the pose step
+            then takes it as it is.
         started: the link-creation step's LinkCreation or PendingCreation.
         light: the light step's LightTransport.
         read: the render step's wait for the (height, width, 3) uint8 pixels.
@@ -77,7 +80,9 @@ class FrameState:
 
 def _pose(state: FrameState, step: Step) -> None:
     if state.rest is not None:
-        state.geometry, state.poses = state.rest, state.scenario.animation.poses(state.t)
+        state.geometry = state.rest
+        if state.poses is None:
+            state.poses = state.scenario.animation.poses(state.t)
     elif state.posed is not None:
         state.geometry = state.posed.result()
     else:

@@ -3,7 +3,9 @@
 ``framework.dynamic.frame_steps``; each frame's result lists the steps it ran).
 
 Every frame starts from the scene at time t and rebuilds everything (ALGORITHM.md section 8):
-the host geometry (posed a frame ahead on a host thread by ``run_frames``), upload, links and
+the host geometry (posed a frame ahead by ``run_frames``: on a host thread, or where the frames
+are posed on the device only the groups' pose table, on the main thread while the device runs
+the frame before), upload, links and
 compact tree (``framework.flow.pipeline.create_links``), direct light and K bounces
 (``framework.flow.transport.transport``), then the backend's ``render_display`` (render and
 tone mapping). In fast mode, where a backend's plans allow it, link creation's counts are read
@@ -31,6 +33,7 @@ import numpy as np
 from framework.core.errors import ConfigError
 from framework.core.geometry import SceneGeometry
 from framework.core.outputs import LinkCounts
+from framework.core.poses import PoseTable
 from framework.core.scene import Camera
 from framework.core.stages import Backend, Stage, StageGroup
 from framework.core.timing import StageTimer
@@ -73,7 +76,9 @@ class FrameResult:
         index, t: frame number and animation time (s).
         stages: stage -> ms on the backend's clock (``timing`` names the clock), summed over
             the stage's calls (refinement rounds, bounces); ``calls`` counts them.
-        phases: phase -> ms, for PHASES: ``scene`` (host pose and geometry arrays), ``lc``,
+        phases: phase -> ms, for PHASES: ``scene`` (the pose step: host pose and geometry
+            arrays, or the wait for them where posed ahead on a thread; posed on the device,
+            the groups' pose table, near zero where it came ahead), ``lc``,
             ``direct``, ``it``, ``render`` (sums of their stages; NaN in a frame graph, which
             does not time them apart), ``device`` (the frame's device time: their sum, or the
             frame graph's from its launch to its pixels) and ``frame`` (host wall time of the
@@ -154,7 +159,8 @@ def render_frame(backend: Backend, scenario: AnimatedScenario, t: float, camera:
                  mode: str = "staged", timed: bool = True, posed: Future | None = None,
                  on_posed: Callable[[], Any] | None = None,
                  rest: SceneGeometry | None = None,
-                 graphs: FrameGraphs | None = None) -> FrameResult:
+                 graphs: FrameGraphs | None = None,
+                 poses: PoseTable | None = None) -> FrameResult:
     """Builds, lights and renders the scene at time ``t`` (s) from scratch on ``backend``: the
     steps of ``frame_schedule`` (``framework.dynamic.frame_steps``), in order.
 
@@ -164,19 +170,25 @@ def render_frame(backend: Backend, scenario: AnimatedScenario, t: float, camera:
         timed: False runs without stage marks (warm-up); ``stages`` is then empty.
         posed: ``pose(scenario, t)`` already under way (``run_frames`` poses a frame ahead);
             the ``scene`` phase is then the wait for it.
-        on_posed: called once the light transport is issued, before the render (to start
-            posing the next frame while the device renders and the host waits for the pixels:
-            posed from the start of the frame, one stage of most Warp frames on an H100 took
-            1.6 to 3 ms longer, most likely while the pose's Python held the interpreter).
+        on_posed: called once the light transport is issued, before the render, or in a graph
+            replay once the graph is launched (to pose the next frame while the device renders
+            and the host waits for the pixels: posed from the start of the frame, one stage of
+            most Warp frames on an H100 took 1.6 to 3 ms longer, most likely while the pose's
+            Python held the interpreter).
         rest: the rest scene's geometry, to pose the frame on the device
             (``Backend.upload_posed`` of the groups' poses, ``device_posing``); the ``scene``
             phase is then the host's pose table and ``upload`` the posing.
+        graphs: the backend's frame graphs (``frame_graphs``), to run the frame as one replay.
+        poses: with ``rest``, ``scenario.animation.poses(t)`` already computed (``run_frames``
+            computes it while the device runs the frame before); the pose step takes it, and
+            the ``scene`` phase is then near zero.
     """
     if graphs is not None:
-        return _graphed_frame(backend, graphs, scenario, t, camera, mode, rest)
+        return _graphed_frame(backend, graphs, scenario, t, camera, mode, rest, poses, on_posed)
     start = time.perf_counter()
     timer = StageTimer(backend.clock(), enabled=timed)
-    state = FrameState(backend, scenario, float(t), camera, mode, timer, posed, on_posed, rest)
+    state = FrameState(backend, scenario, float(t), camera, mode, timer, posed, on_posed, rest,
+                       poses=poses)
     run_steps(state, frame_schedule(scenario.bounces))
     backend.synchronize()
     end = time.perf_counter()
@@ -189,17 +201,19 @@ def render_frame(backend: Backend, scenario: AnimatedScenario, t: float, camera:
 
 
 def _graphed_frame(backend: Backend, graphs: FrameGraphs, scenario: AnimatedScenario, t: float,
-                   camera: Camera, mode: str, rest: SceneGeometry) -> FrameResult:
+                   camera: Camera, mode: str, rest: SceneGeometry, poses: PoseTable | None,
+                   on_posed: Callable[[], Any] | None) -> FrameResult:
     """``render_frame`` as one graph replay of ``graphs`` (from the key's third use on: the
-    first runs directly, the second is captured): the pose step on the host, then the steps
-    from upload (posing from the poses of ``t``) to render and the copies of the pixels and the
-    status to the host in the graph, then settle, the one wait. The stages are not timed apart;
-    ``device`` is the device's time from the frame's start to its pixels. A replay that
+    first runs directly, the second is captured): the pose step on the host (taking ``poses``
+    where they came ahead), then the steps from upload (posing from the poses of ``t``) to
+    render and the copies of the pixels and the status to the host in the graph, then
+    ``on_posed`` while the device runs them, then settle, the one wait. The stages are not timed
+    apart; ``device`` is the device's time from the frame's start to its pixels. A replay that
     overflowed its plan forgets the graph and runs the frame again."""
     start = time.perf_counter()
     steps = frame_schedule(scenario.bounces)
     state = FrameState(backend, scenario, float(t), camera, mode,
-                       StageTimer(backend.clock(), enabled=False), rest=rest)
+                       StageTimer(backend.clock(), enabled=False), rest=rest, poses=poses)
     run_steps(state, steps[:1])
     clock, settings = backend.clock(), scenario.render
     key = ("frame", Same(rest), state.poses.layout(), camera, settings.smooth,
@@ -214,6 +228,8 @@ def _graphed_frame(backend: Backend, graphs: FrameGraphs, scenario: AnimatedScen
     if len(state.trace) == 1:   # replayed: the graph holds the steps it was captured from
         state.trace += [step.label() for step in steps[1:-1]]
     end = clock.mark()
+    if on_posed is not None:   # not the state's: the light step of a direct run would call it
+        on_posed()
     run_steps(state, steps[-1:])
     if state.again:
         graphs.forget(key)
@@ -248,12 +264,14 @@ def run_frames(backend: Backend, scenario: AnimatedScenario, frames: int, camera
 
     Args:
         on_frame: called after every timed frame (e.g. to advance a progress bar).
-        pose_ahead: pose frame n + 1 on a host thread while frame n renders on the device
-            (``render_frame``'s ``on_posed``), as a renderer overlaps a frame's host work with
-            the previous frame; False poses each frame at its start. The frames are the same
-            either way.
+        pose_ahead: pose frame n + 1 while frame n runs on the device (from ``render_frame``'s
+            ``on_posed``), as a renderer overlaps a frame's host work with the previous frame:
+            posed on the host, its geometry on a host thread (frame 0's from the start);
+            posed on the device, its pose table (``Animation.poses``) on the main thread,
+            which would otherwise only wait for the pixels (frame 0's in its own pose step).
+            False poses each frame in its own pose step. The frames are the same either way.
         posing: ``auto``, ``host`` or ``device`` (``device_posing``): posed on the device, a
-            frame needs no host geometry, and nothing is posed ahead.
+            frame needs no host geometry, only the groups' pose table.
         frame_graph: ``auto``, ``on`` or ``off`` (``frame_graphs``): each frame one graph
             replay, its stages not timed apart (the warm-up frames capture it).
 
@@ -272,7 +290,7 @@ def run_frames(backend: Backend, scenario: AnimatedScenario, frames: int, camera
     times = [float(t) for t in scenario.animation.times(frames)]
     rest, graphs = None, frame_graphs(backend, mode, posing, frame_graph)
     if device_posing(backend, posing):
-        rest, pose_ahead = SceneGeometry.build(scenario.scene, scenario.config), False
+        rest = SceneGeometry.build(scenario.scene, scenario.config)
     for _ in range(warmup):
         render_frame(backend, scenario, 0.0, camera, mode, timed=False, rest=rest, graphs=graphs)
     gc.collect()
@@ -288,19 +306,28 @@ def _timed_frames(backend: Backend, scenario: AnimatedScenario, times: list[floa
                   camera: Camera, mode: str, on_frame: Callable[[FrameResult], Any] | None,
                   pose_ahead: bool, rest: SceneGeometry | None,
                   graphs: FrameGraphs | None) -> list[FrameResult]:
-    """``run_frames``' timed frames at ``times``."""
+    """``run_frames``' timed frames at ``times``; with ``pose_ahead``, each frame's
+    ``on_posed`` poses the next: its geometry on the pose thread (``posed``), or where ``rest``
+    is given (posed on the device) its pose table, inline (``tables``)."""
     results = []
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="pose") as poser:
-        ahead = {0: poser.submit(pose, scenario, times[0])} if pose_ahead else {}
+        posed: dict[int, Future] = {}
+        tables: dict[int, PoseTable] = {}
 
-        def pose_next(index: int) -> None:
-            if pose_ahead and index + 1 < len(times):
-                ahead[index + 1] = poser.submit(pose, scenario, times[index + 1])
+        def pose_early(index: int) -> None:
+            if not pose_ahead or index >= len(times):
+                return
+            if rest is not None:
+                tables[index] = scenario.animation.poses(times[index])
+            else:
+                posed[index] = poser.submit(pose, scenario, times[index])
 
+        if rest is None:
+            pose_early(0)
         for index, t in enumerate(times):
-            result = render_frame(backend, scenario, t, camera, mode, posed=ahead.pop(index, None),
-                                  on_posed=functools.partial(pose_next, index), rest=rest,
-                                  graphs=graphs)
+            result = render_frame(backend, scenario, t, camera, mode, posed=posed.pop(index, None),
+                                  on_posed=functools.partial(pose_early, index + 1), rest=rest,
+                                  graphs=graphs, poses=tables.pop(index, None))
             result.index = index
             results.append(result)
             if on_frame is not None:

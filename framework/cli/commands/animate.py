@@ -147,8 +147,9 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
             mode: ModeOpt = "staged", warmup: WarmupOpt = 1,
             force: Annotated[bool, typer.Option("--force", metavar="", help="Overwrite --out.")] = False,
             pose_ahead: Annotated[bool, typer.Option(
-                "--pose-ahead/--no-pose-ahead", help="Pose the next frame on a host thread "
-                "while this one renders on the device.")] = True,
+                "--pose-ahead/--no-pose-ahead", help="Pose the next frame while this one "
+                "renders on the device: on a host thread, or where posed on the device its "
+                "pose table.")] = True,
             posing: Annotated[str, typer.Option(
                 "--posing", metavar="auto|host|device", help="Pose each frame on the device "
                 "from the groups' poses (auto: where the backend can) or on the host.")] = "auto",
@@ -195,7 +196,7 @@ def animate(scenario_file: Annotated[Path, typer.Argument(help="Animated scenari
     table = frame_rows(context, done)
     summary = summarize(table, build, warmup)
     manifest = {"command": shlex.join(["linkbench", *sys.argv[1:]]), "scenario": str(scenario_file),
-                "mode": mode, "pose_ahead": pose_ahead and not on_device,
+                "mode": mode, "pose_ahead": pose_ahead,
                 "posing": "device" if on_device else "host", "frame_graph": graphed,
                 "storage": scenario.config.storage, "output": str(out),
                 "playback_fps": scenario.playback_fps, "environment": environment(),
