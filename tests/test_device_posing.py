@@ -209,7 +209,7 @@ def _recorded_frames(monkeypatch, name: str, pose_ahead: bool, graphed: bool):
 
     def displaying(*args, **kwargs):
         read = issue_display(*args, **kwargs)
-        return lambda: events.append(("pixels",)) or read()
+        return lambda out=None: events.append(("pixels",)) or read(out)
 
     monkeypatch.setattr(Animation, "poses", table)
     monkeypatch.setattr(backend, "upload_posed", uploading)

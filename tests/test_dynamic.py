@@ -332,6 +332,11 @@ def test_posing_ahead_gives_the_same_frames():
         assert ahead.counts == serial.counts
         np.testing.assert_array_equal(ahead.pixels, serial.pixels)
     assert len({r.pixels.tobytes() for r in runs[0]}) == 3  # the frames differ: each was posed
+    # every frame's pixels are its own row of one array made before the frames
+    storage = runs[0][0].pixels.base
+    assert storage is not None and storage.shape == (3, 20, 24, 3)
+    assert all(r.pixels.base is storage for r in runs[0])
+    assert not np.shares_memory(runs[0][0].pixels, runs[0][1].pixels)
 
 
 def test_animate_runs_either_light_storage_with_the_same_frames(tmp_path):

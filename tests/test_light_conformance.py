@@ -128,15 +128,15 @@ def test_the_reference_issues_its_displayed_pixels(into):
 
 @pytest.mark.parametrize("into", [False, True], ids=["new", "out"])
 def test_issued_pixels_are_the_displayed_ones(other_backend_device, into):
-    """``issue_display``'s read gives ``render_display``'s pixels, in the ``out`` array given
-    (the frames' own, made before them) and in an array of their own otherwise."""
+    """``issue_display``'s read gives ``render_display``'s pixels, in the ``out`` array it is
+    given (the frames' own, made before them) and in an array of their own otherwise."""
     config = LinkConfig(64, 1 / 16, "iv")
     camera = dataclasses.replace(cornell_box().camera, width=IMAGE_SIZE, height=IMAGE_SIZE // 2)
     backend, run = _run(*other_backend_device, "box", config)
     args = (run.creation.scene, run.creation.tree, run.light.light, camera, RenderOptions())
     shown = backend.render_display(*args, exposure=1.5)
     out = np.full((camera.height, camera.width, 3), 7, np.uint8) if into else None
-    pixels = backend.issue_display(*args, exposure=1.5, out=out)()
+    pixels = backend.issue_display(*args, exposure=1.5)(out)
     np.testing.assert_array_equal(pixels, shown)
     assert (pixels is out) == into
     again = backend.issue_display(*args, exposure=1.0)()

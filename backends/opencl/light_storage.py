@@ -101,13 +101,10 @@ def render_display(runtime: Runtime, scene: DeviceScene, tree: Tree, state: Any,
 
 
 def issue_display(runtime: Runtime, scene: DeviceScene, tree: Tree, state: Any, camera: Camera,
-                  options: RenderOptions, exposure: float = 1.0,
-                  out: np.ndarray | None = None) -> Callable[[], np.ndarray]:
-    """``Backend.issue_display``: ``render_display`` at once, its pixels read into ``out``
-    where given."""
-    pixels = opencl_render.render_display(runtime, scene, tree, state, camera, options,
-                                          exposure, _bins(state), out)
-    return lambda: pixels
+                  options: RenderOptions, exposure: float = 1.0) -> Callable[..., np.ndarray]:
+    """``render.issue_display`` of either storage (as ``render``)."""
+    return opencl_render.issue_display(runtime, scene, tree, state, camera, options, exposure,
+                                       _bins(state))
 
 
 def _bins(state: Any) -> int | None:

@@ -4,6 +4,7 @@ framework's camera rays are cast on the device; ``render_display`` also tone-map
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 
 import numpy as np
 
@@ -47,17 +48,27 @@ def render(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState, 
 
 def render_display(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState,
                    camera: Camera, options: RenderOptions, exposure: float = 1.0,
-                   bins: int | None = None, out: np.ndarray | None = None) -> np.ndarray:
+                   bins: int | None = None) -> np.ndarray:
     """``render`` tone-mapped on the device (kernel ``tone_map``): (height, width, 3) uint8 on
-    the host, a sixteenth of the bytes of the float4 radiance; read into ``out`` (C-contiguous,
-    that shape) where given."""
+    the host, a sixteenth of the bytes of the float4 radiance."""
+    return issue_display(runtime, scene, tree, state, camera, options, exposure, bins)()
+
+
+def issue_display(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState,
+                  camera: Camera, options: RenderOptions, exposure: float = 1.0,
+                  bins: int | None = None) -> Callable[..., np.ndarray]:
+    """``render_display`` enqueued (``Backend.issue_display``): ``read(out=None)`` reads the
+    pixels (blocking) into ``out`` (C-contiguous (height, width, 3) uint8) or a new array."""
     image = _render_image(runtime, scene, tree, state, camera, options, bins)
     count = camera.width * camera.height
     pixels = runtime.empty(3 * count, np.uint8)
     runtime.launch("light", "tone_map", count, image, count, float(exposure), 1.0 / GAMMA,
                    pixels)
     shape = (camera.height, camera.width, 3)
-    if out is None:
-        return runtime.to_host(pixels).reshape(shape)
-    runtime.to_host_into(pixels, out.reshape(-1))
-    return out
+
+    def read(out: np.ndarray | None = None) -> np.ndarray:
+        if out is None:
+            return runtime.to_host(pixels).reshape(shape)
+        runtime.to_host_into(pixels, out.reshape(-1))
+        return out
+    return read

@@ -189,21 +189,20 @@ def render_display(graphs: Graphs, scene: TorchScene, tree: Tree, state, camera:
 
 
 def issue_display(graphs: Graphs, scene: TorchScene, tree: Tree, state, camera: Camera,
-                  options: RenderOptions, exposure: float = 1.0,
-                  out: np.ndarray | None = None) -> Callable[[], np.ndarray]:
+                  options: RenderOptions, exposure: float = 1.0) -> Callable[..., np.ndarray]:
     """``render_display`` issued (``Backend.issue_display``): on CUDA the render and the copy
-    of its pixels into pinned host memory are enqueued, and the returned function waits for
-    them and copies the pixels into ``out`` ((height, width, 3) uint8, made before the frames)
-    or a new array."""
+    of its pixels into pinned host memory are enqueued, and ``read(out=None)`` waits for them
+    and copies the pixels into ``out`` ((height, width, 3) uint8, made before the frames) or a
+    new array."""
     display = _on_device(graphs, scene, tree, state, camera, options, float(exposure))
     shape = (camera.height, camera.width, 3)
     if display.device.type != "cuda":
-        pixels = pixels_into(out, display.view(shape).numpy())  # a new tensor of this render
-        return lambda: pixels
+        pixels = display.view(shape).numpy()  # a new tensor of this render
+        return lambda out=None: pixels_into(out, pixels)
     host = _pinned(tuple(display.shape), display.dtype)
     host.copy_(display, non_blocking=True)
 
-    def read() -> np.ndarray:
+    def read(out: np.ndarray | None = None) -> np.ndarray:
         torch.cuda.current_stream(display.device).synchronize()
         pinned = host.view(shape).numpy()   # overwritten by the next render of this size
         return pinned.copy() if out is None else pixels_into(out, pinned)

@@ -113,18 +113,18 @@ def render_display(canvases: Canvases, scene: WarpScene, tree: WarpTree, state: 
 
 
 def issue_display(canvases: Canvases, scene: WarpScene, tree: WarpTree, state: WarpLight,
-                  camera: Camera, options: RenderOptions, exposure: float = 1.0,
-                  out: np.ndarray | None = None) -> Callable[[], np.ndarray]:
+                  camera: Camera, options: RenderOptions,
+                  exposure: float = 1.0) -> Callable[..., np.ndarray]:
     """``render_display`` enqueued, the copy of its pixels to the canvas's pinned host memory
-    included (on CUDA; nothing waits): returns the function that waits for the pixels and
-    returns a (height, width, 3) uint8 host copy of them, in ``out`` where given
+    included (on CUDA; nothing waits): returns ``read(out=None)``, which waits for the pixels
+    and returns a (height, width, 3) uint8 host copy of them, in ``out`` where given
     (``Backend.issue_display``)."""
     canvas = _render_image(canvases, scene, tree, state, camera, options, float(exposure))
     if canvas.host is not None:
         wp.copy(canvas.host, canvas.pixels)
     frame_graph.note(("pixels", *arrays_key(canvas.pixels, canvas.host)), canvas)
 
-    def read() -> np.ndarray:
+    def read(out: np.ndarray | None = None) -> np.ndarray:
         if canvas.host is not None:
             wp.synchronize_stream(canvas.pixels.device.stream)
         # a copy the canvas does not hold: the next render of this size overwrites the canvas

@@ -390,11 +390,10 @@ class Backend(abc.ABC):
         return tone_map(self.render(scene, tree, light, camera, options), exposure)
 
     def issue_display(self, scene: Any, tree: Any, light: Any, camera: Camera,
-                      options: RenderOptions, exposure: float = 1.0,
-                      out: np.ndarray | None = None) -> Callable[[], np.ndarray]:
-        """``render_display`` issued without waiting: returns a function that waits for the
-        (height, width, 3) uint8 host pixels and returns them, in ``out`` (such an array made
-        before the frames: no new host pages) where given. A backend with ``frame_graphs``
+                      options: RenderOptions, exposure: float = 1.0) -> Callable[..., np.ndarray]:
+        """``render_display`` issued without waiting: returns ``read(out=None)``, which waits
+        for the (height, width, 3) uint8 host pixels and returns them, in ``out`` (such an array
+        made before the frames: no new host pages) where given. A backend with ``frame_graphs``
         issues the render and its copy to host memory here; by default it renders at once."""
         pixels = self.render_display(scene, tree, light, camera, options, exposure)
-        return lambda: pixels_into(out, pixels)
+        return lambda out=None: pixels_into(out, pixels)

@@ -49,7 +49,10 @@ class FrameState:
             then takes it as it is.
         started: the link-creation step's LinkCreation or PendingCreation.
         light: the light step's LightTransport.
-        read: the render step's wait for the (height, width, 3) uint8 pixels.
+        read: the render step's wait for the (height, width, 3) uint8 pixels
+            (``Backend.issue_display``'s ``read(out)``).
+        out: the frame's own (height, width, 3) uint8 array for its pixels, made (and its pages
+            touched) before the frames, or None for a new one.
         creation, pixels: the settled LinkCreation and pixels.
         again: settle found the plan overflowed and ran the work again.
         posed_at: ``perf_counter`` when the pose step ended.
@@ -70,7 +73,8 @@ class FrameState:
     scene: Any = None
     started: Any = None
     light: LightTransport | None = None
-    read: Callable[[], np.ndarray] | None = None
+    read: Callable[..., np.ndarray] | None = None
+    out: np.ndarray | None = None
     creation: Any = None
     pixels: np.ndarray | None = None
     again: bool = False
@@ -122,7 +126,7 @@ def _render(state: FrameState, step: Step) -> None:
 
 
 def _settle(state: FrameState, step: Step) -> None:
-    state.pixels = state.read()
+    state.pixels = state.read(state.out)
     started = state.started
     state.creation = started.settle() if isinstance(started, PendingCreation) else started
     if state.creation is not None:
@@ -130,7 +134,7 @@ def _settle(state: FrameState, step: Step) -> None:
     state.again, state.scene = True, started.scene
     run_steps(state, (Step("link_creation"), Step("light", size=state.scenario.bounces),
                       Step("render")))
-    state.creation, state.pixels = state.started, state.read()
+    state.creation, state.pixels = state.started, state.read(state.out)
 
 
 _RUN: dict[str, Callable[[FrameState, Step], None]] = {
