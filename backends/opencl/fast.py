@@ -131,7 +131,8 @@ def _replay(made: tuple[Recording, light.LightState],
     launch sizes, perhaps another frame's NP and level counts)."""
     recorded, result = made
     recorded.replay()
-    return replace(result, levels=state.levels, num_patches=state.num_patches)
+    return replace(result, levels=state.levels, num_patches=state.num_patches,
+                   counted=state.counted)
 
 
 def bounce_key(scene: DeviceScene, tree: Tree, recoded: Recoded, state: light.LightState,

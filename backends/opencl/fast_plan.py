@@ -72,6 +72,7 @@ class OpenCLLowering(Lowering):
         self.runtime = runtime
         self.capacities = capacities = schedule.capacities
         self.creation = schedule.kind == "link_creation"
+        self.deferred = self.creation   # a frame's link creation is read after its pixels
         self.iv = schedule.method == "iv"
         self.recorded: Recording | None = None
         self.counters = {name: runtime.empty(1, np.int32) for name in self.COUNTERS}
@@ -137,6 +138,18 @@ class OpenCLLowering(Lowering):
             own, given = getattr(self.scene, name), getattr(scene, name)
             if given is not own:
                 self.runtime.copy(own, given, given.length)
+
+    def pending(self) -> tuple:
+        """Link creation: (links, tree, recoded) of the last launch before its status is read,
+        in the lowering's own arrays, sized by the capacities and their lengths on the device
+        only: the tree's NP at most the plan's patch capacity (``topology`` flags more),
+        ``Tree.counted`` False (``flow.deferred``)."""
+        t, r = self.tree, self.recoded
+        return (Links(self.links.data, self.links.count, self.links.count_at),
+                Tree(t.compact, t.key, t.level, t.parent, t.first_child, t.num_patches,
+                     self.counter("patches"), counted=False),
+                Recoded(r.src, r.dst, r.kind, r.sender, r.weight, r.dist, r.src.length,
+                        r.count_at))
 
     def read_status(self) -> Sequence[int]:
         """The 5 status words of the last launch: the one host read (blocking)."""

@@ -29,11 +29,12 @@ class Levels:
     within a level. The kernels read a level's count and start in ``counters`` (int32
     (2 depth) on the device, the counts first), so the lists need no buffers of their own, and
     a launch sized to a level's room (``rooms[l] >= counts[l]`` parents) serves any tree whose
-    level fits it."""
+    level fits it. ``counts`` is None where no one read them (a tree not counted yet: each room
+    is then the tree's bound on NP)."""
 
     parents: DeviceArray
     counters: DeviceArray
-    counts: tuple[int, ...]
+    counts: tuple[int, ...] | None
     rooms: tuple[int, ...]
 
     def launches(self) -> Iterator[tuple[int, int]]:
@@ -51,7 +52,8 @@ class LightState:
         dmin: float32 (NP * nb), IV distance of the link that wrote each bin; None for AR.
         levels: the tree's inner patches per level (push and pull go level by level).
         front_bins: nb.
-        num_patches: NP (the arrays may have room for more: ``light_states.StatePool``).
+        num_patches: NP (the arrays may have room for more: ``light_states.StatePool``); a
+            bound on it where ``counted`` is False (the tree's).
         direct: float4 (NP), the direct light init_light started from (the fused bounce's
             local step reads it).
         pair: AR, the two float4 (NP * nb) Lin buffers init_light made: a fused bounce
@@ -66,6 +68,7 @@ class LightState:
     front_bins: int
     num_patches: int
     direct: DeviceArray | None = None
+    counted: bool = True
     pair: tuple[DeviceArray, DeviceArray] | None = None
 
     def other_incident(self) -> DeviceArray:
@@ -111,7 +114,8 @@ def direct_light(runtime: Runtime, scene: DeviceScene, tree: Tree,
     array); zero at inner patches."""
     direct = runtime.empty(tree.num_patches, VEC4) if direct is None else direct
     runtime.launch_per_patch("light", "direct_light", tree.num_patches, tree.key,
-                             tree.first_child, tree.num_patches, *scene.args, scene.lights,
+                             tree.first_child, tree.num_patches, tree.num_at, *scene.args,
+                             scene.lights,
                              scene.geometry.lights.count, direct)
     return direct
 
@@ -132,6 +136,8 @@ def issue_levels(runtime: Runtime, scene: DeviceScene, tree: Tree,
                  ) -> Callable[[Rooms | None], Levels]:
     """``inner_levels``' launches and the read of the depth counts, enqueued and not waited
     for: the returned function waits for the counts and gives the ``Levels``, at its rooms.
+    A tree whose NP is not read yet (``Tree.counted`` False) has its counts read by no one:
+    each level is launched for the tree's bound on NP, and ``Levels.counts`` is None.
 
     ``inner_level_counts`` counts each level's inner patches, ``inner_level_write`` writes each
     at its level's start (the counts above it) plus a slot from the level's atomic cursor, and
@@ -145,11 +151,13 @@ def issue_levels(runtime: Runtime, scene: DeviceScene, tree: Tree,
     counters = runtime.empty(2 * depth, np.int32) if counters is None else counters
     runtime.fill(counters, 0)
     parents = runtime.empty(num, np.int32) if parents is None else parents
-    args = (tree.level, tree.first_child, num, depth)
+    args = (tree.level, tree.first_child, num, tree.num_at, depth)
     runtime.launch("light", "inner_level_counts", num, *args, counters,
                    cl.LocalMemory(4 * depth))
     runtime.launch("light", "inner_level_write", num, *args, counters, parents,
                    cl.LocalMemory(8 * depth))
+    if not tree.counted:
+        return lambda rooms=None: Levels(parents, counters, None, (num,) * depth)
     read = runtime.read_later(counters, depth)
 
     def levels(rooms: Rooms | None = None) -> Levels:
@@ -203,7 +211,7 @@ def init_light(runtime: Runtime, scene: DeviceScene, tree: Tree, direct: DeviceA
         levels=(inner_levels(runtime, scene, tree, arrays.parents, arrays.counters)
                 if levels is None else levels),
         front_bins=scene.geometry.config.front_bins, num_patches=tree.num_patches,
-        direct=direct,
+        direct=direct, counted=tree.counted,
         pair=None if previous is None else (arrays.incident, previous))
     _local(runtime, scene, tree, state, direct, use_incident=False)
     _pull(runtime, scene, tree, state, pull_incident=False)
@@ -267,6 +275,9 @@ def pull(runtime: Runtime, scene: DeviceScene, tree: Tree, state: LightState) ->
 def light_to_host(runtime: Runtime, state: LightState, direct: DeviceArray) -> LightField:
     """Lin, Lout (NP, nb, 3) and E_direct (NP, 3), float64 on the host (the first NP patches
     of arrays that may have room for more)."""
+    if not state.counted:
+        raise ValueError("the light of a link creation whose counts are not read yet: settle it "
+                         "first (its NP is on the device only)")
     num, nb = state.num_patches, state.front_bins
     def field(array: DeviceArray) -> np.ndarray:
         return runtime.to_host(array, num * nb).reshape(num, nb, 4)[..., :3].astype(np.float64)

@@ -93,7 +93,9 @@ class Links:
 class Tree:
     """Compact tree: ``compact`` int32 (T) compact index per TREE node (-1 if unused); key,
     level, parent, first_child int32 (NP) per compact patch. In the fast path ``num_at``
-    (int32 (1) on the device) holds NP too, for launches sized to a room of patches."""
+    (int32 (1) on the device) holds NP too, for launches sized to a room of patches; where
+    ``counted`` is False (a link creation whose counts are not read yet), ``num_patches`` is
+    only a bound on NP, which the device alone holds."""
 
     compact: DeviceArray
     key: DeviceArray
@@ -102,6 +104,7 @@ class Tree:
     first_child: DeviceArray
     num_patches: int
     num_at: DeviceArray | None = None
+    counted: bool = True
 
 
 @dataclass(frozen=True)

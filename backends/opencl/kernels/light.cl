@@ -68,13 +68,14 @@ inline float3 sample_irradiance(__global const float4 *light, const int s, float
 
 /* E_direct at the centre of every compact leaf from 4 x 4 samples of every light (section 6);
  * zero at inner patches. lanes work-items per patch share its (light, sample) pairs (see
- * lanes_sum). direct: float4 (NP). */
+ * lanes_sum). direct: float4 (NP); NP the count (COUNT_ARGS). */
 __kernel void direct_light(__global const int *key, __global const int *first_child,
-                           const int num_patches, SCENE_ARGS, __global const float4 *lights,
+                           COUNT_ARGS, SCENE_ARGS, __global const float4 *lights,
                            const int num_lights, __global float4 *direct, const int lanes,
                            __local float4 *scratch)
 {
     const int p = get_global_id(0) / lanes, lane = get_global_id(0) % lanes;
+    const int num_patches = COUNT_OF();
     const int leaf = p < num_patches && first_child[p] < 0;
     float3 part = (float3)(0.0f);
     if (leaf) {
@@ -243,10 +244,11 @@ inline int inner_patch(__global const int *level, __global const int *first_chil
 
 /* counts[l] = the inner patches of level l. */
 __kernel void inner_level_counts(__global const int *level, __global const int *first_child,
-                                 const int num_patches, const int depth,
+                                 COUNT_ARGS, const int depth,
                                  __global int *counters, __local int *local_counts)
 {
     const int p = get_global_id(0), lid = get_local_id(0), size = get_local_size(0);
+    const int num_patches = COUNT_OF();
     for (int l = lid; l < depth; l += size)
         local_counts[l] = 0;
     barrier(CLK_LOCAL_MEM_FENCE);
@@ -262,11 +264,12 @@ __kernel void inner_level_counts(__global const int *level, __global const int *
  * from the level's cursor (the order within a level is the atomics'). local_slots: local int
  * (2 depth), the group's counts and then its first slot per level. */
 __kernel void inner_level_write(__global const int *level, __global const int *first_child,
-                                const int num_patches, const int depth,
+                                COUNT_ARGS, const int depth,
                                 __global int *counters, __global int *parents,
                                 __local int *local_slots)
 {
     const int p = get_global_id(0), lid = get_local_id(0), size = get_local_size(0);
+    const int num_patches = COUNT_OF();
     for (int l = lid; l < depth; l += size)
         local_slots[l] = 0;
     barrier(CLK_LOCAL_MEM_FENCE);
