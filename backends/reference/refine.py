@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from backends.reference.cull import cull_terms
 from backends.reference.patch import dot, patches
 from backends.reference.scene import Links, Recoded, ReferenceScene
 from framework.toolkit import LinkSet, ScanResult
@@ -54,20 +55,17 @@ class OracleTerms:
 
 
 def oracle_terms(scene: ReferenceScene, queue: Links) -> OracleTerms:
-    """The quantities the oracle compares with its thresholds (ALGORITHM.md 4, Oracle)."""
+    """The quantities the oracle compares with its thresholds (ALGORITHM.md 4, Oracle); the
+    heights and tolerance from ``cull.cull_terms``, as the root round's face-level cull."""
     faces, tree = scene.geometry.faces, scene.geometry.tree
     s = patches(faces, tree, queue.sender)
     r = patches(faces, tree, queue.receiver)
-    h_s = dot(s.corners - faces.origin[r.face][:, None, :], r.normal[:, None, :])
-    h_r = dot(r.corners - faces.origin[s.face][:, None, :], s.normal[:, None, :])
-    if scene.geometry.config.method == "ar":
-        h_r = np.abs(h_r)
+    cull = cull_terms(faces, s, r, scene.geometry.config.method)
     d = s.centre - r.centre
     dist2 = dot(d, d)
     with np.errstate(divide="ignore", invalid="ignore"):
         d_hat = d / np.sqrt(dist2)[:, None]
-    return OracleTerms(height_s=h_s.max(axis=1), height_r=h_r.max(axis=1),
-                       eps=faces.pair_eps(s.face, r.face),
+    return OracleTerms(height_s=cull.height_s, height_r=cull.height_r, eps=cull.eps,
                        solid_s=_solid_angle(s.area, s.normal, d_hat, dist2),
                        solid_r=_solid_angle(r.area, r.normal, d_hat, dist2),
                        omega=scene.geometry.bins.omega_bin, splittable_s=s.splittable,

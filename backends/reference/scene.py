@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from backends.reference.cull import cull_terms
+from backends.reference.patch import patches
 from framework.toolkit import SceneGeometry, root_pairs
 
 
@@ -68,12 +70,19 @@ def upload(geometry: SceneGeometry) -> ReferenceScene:
 
 
 def initial_links(scene: ReferenceScene) -> Links:
-    """The root links: all ordered pairs of distinct faces, (F (F - 1),) int64 each."""
+    """The root links of all ordered pairs of distinct faces that the root oracle does not
+    cull (``root_links``), (N,) int64 each, N <= F (F - 1)."""
     count = scene.geometry.faces.count
     return root_links(scene, 0, count * (count - 1))
 
 
 def root_links(scene: ReferenceScene, start: int, count: int) -> Links:
-    """The root links of pairs ``start .. start + count - 1`` (``root_pairs``), (count,) int64
-    each."""
-    return Links(*root_pairs(scene.geometry.tree.offset, start, count))
+    """The root links of pairs ``start .. start + count - 1`` (``root_pairs``) that pass the
+    oracle's two CULL tests (``cull.cull_terms``, the oracle's own code), in pair order,
+    (N,) int64 each, N <= count."""
+    geometry = scene.geometry
+    sender, receiver = root_pairs(geometry.tree.offset, start, count)
+    s = patches(geometry.faces, geometry.tree, sender)
+    r = patches(geometry.faces, geometry.tree, receiver)
+    keep = ~cull_terms(geometry.faces, s, r, geometry.config.method).culled()
+    return Links(sender[keep], receiver[keep])

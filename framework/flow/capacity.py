@@ -46,7 +46,8 @@ def round_capacities(lengths: list[int] | tuple[int, ...],
                      growth: float = GROWTH) -> tuple[int, ...]:
     """Launch sizes of the refinement rounds planned from the observed queue lengths.
 
-    Round 0 is the root links (fixed). Every later round gets its length grown, but no less
+    Round 0 is the root pairs (fixed; ``plan_capacities`` narrows it to the root links that
+    survive the face-level cull). Every later round gets its length grown, but no less
     than TAIL_FRACTION of the largest round (plus SLACK), and one more round of that size
     follows. The last rounds of a moving scene are small and vary by several times from frame
     to frame (a block nearing a wall adds a level); the floor absorbs that. It costs threads
@@ -68,7 +69,9 @@ class Sizes:
         kept: IV: links kept by the reduction (0 for AR).
         chunks: (start, count) of each chunk of the root round (``roots.root_chunks``); empty
             where the backend's root round is one queue of ``initial_links``. ``rounds`` is
-            then the most any chunk queued in each round, the largest chunk first.
+            then the most any chunk queued in each round, the largest chunk's pairs first.
+        roots: the most root links any chunk materialised (its pairs that the root oracle
+            does not cull); -1: not observed (round 0 then holds every pair).
     """
 
     rounds: tuple[int, ...]
@@ -77,6 +80,7 @@ class Sizes:
     pushed: tuple[int, ...] = ()
     kept: int = 0
     chunks: tuple[tuple[int, int], ...] = ()
+    roots: int = -1
 
 
 @dataclass(frozen=True)
@@ -84,8 +88,10 @@ class CapacityPlan:
     """Launch sizes and buffer slots a fast path records its kernels with.
 
     Attributes:
-        rounds: launch size of each refinement round's queue (round 0: the root links); children
-            beyond the last round raise the overflow flag.
+        rounds: launch size of each refinement round's queue; children beyond the last round
+            raise the overflow flag. Round 0: the slots of a chunk's root links, the pairs the
+            root oracle does not cull (compacted in pair order by the ``root`` step; more
+            raise the overflow flag), at most the largest chunk's pairs.
         links: slots of the final link list.
         pushed: link slots after each push-down round.
         patches: NP bound (at most the TREE size): slots of per-patch arrays such as IV's
@@ -104,10 +110,19 @@ class CapacityPlan:
     chunks: tuple[tuple[int, int], ...] = ()
 
 
+def root_slots(observed: int, pairs: int, growth: float = GROWTH) -> int:
+    """Round 0's slots for ``observed`` root links (grown by ``growth`` and SLACK), no more
+    than the ``pairs`` a chunk covers (every pair surviving the cull)."""
+    return min(grow(observed, growth), pairs)
+
+
 def plan_capacities(sizes: Sizes, tree_size: int, growth: float = GROWTH) -> CapacityPlan:
     """The plan for the observed ``sizes``: each grown by ``growth`` and SLACK (the patches no
-    more than the TREE size)."""
-    return CapacityPlan(rounds=round_capacities(sizes.rounds, growth),
+    more than the TREE size; round 0 no more than the largest chunk's pairs)."""
+    rounds = round_capacities(sizes.rounds, growth)
+    if sizes.roots >= 0 and rounds:
+        rounds = (root_slots(sizes.roots, rounds[0], growth), *rounds[1:])
+    return CapacityPlan(rounds=rounds,
                         links=grow(sizes.links, growth),
                         pushed=tuple(grow(n, growth) for n in sizes.pushed),
                         patches=min(grow(sizes.patches, growth), tree_size),
@@ -117,8 +132,12 @@ def plan_capacities(sizes: Sizes, tree_size: int, growth: float = GROWTH) -> Cap
 def regrown(plan: CapacityPlan, tree_size: int, factor: float = REGROWTH) -> CapacityPlan:
     """The plan to record after ``plan`` overflowed: every capacity ``factor`` times larger
     (plus SLACK), one more round of the last round's new size, the patches at most T; round 0,
-    the root links, stays."""
-    rounds = (plan.rounds[0], *(grow(n, factor) for n in plan.rounds[1:]),
+    the root links, at most the largest chunk's pairs (it stays where there are no chunks:
+    every root link was made at once)."""
+    first = plan.rounds[0]
+    if plan.chunks:
+        first = root_slots(first, max(count for _, count in plan.chunks), factor)
+    rounds = (first, *(grow(n, factor) for n in plan.rounds[1:]),
               grow(plan.rounds[-1], factor))
     return CapacityPlan(rounds=rounds, links=grow(plan.links, factor),
                         pushed=tuple(grow(n, factor) for n in plan.pushed),
@@ -168,14 +187,17 @@ class Plan(Protocol):
 def observe_refinement(backend: Backend, scene: Any) -> tuple[tuple[Any, int], Sizes]:
     """The framework's staged refinement on ``backend``, untimed: ((links, rounds), Sizes)."""
     chunk_lengths: list[list[int]] = []
-    links, rounds = refine_links(backend, scene, untimed(backend), None, chunk_lengths)
+    root_lengths: list[int] = []
+    links, rounds = refine_links(backend, scene, untimed(backend), None, chunk_lengths,
+                                 root_lengths)
     return (links, rounds), Sizes(rounds=most_queued(chunk_lengths),
                                   links=backend.num_links(links),
-                                  chunks=observed_chunks(backend, scene))
+                                  chunks=observed_chunks(backend, scene),
+                                  roots=max(root_lengths, default=0))
 
 
 def most_queued(chunk_lengths: list[list[int]]) -> tuple[int, ...]:
-    """The most links any chunk queued in each round (round 0: the largest chunk)."""
+    """The most links any chunk queued in each round (round 0: the largest chunk's pairs)."""
     return tuple(max(n) for n in itertools.zip_longest(*chunk_lengths, fillvalue=0))
 
 
@@ -195,13 +217,14 @@ def observe_link_creation(backend: Backend, geometry: SceneGeometry, scene: Any
     """
     link_lengths: list[int] = []
     chunk_lengths: list[list[int]] = []
+    root_lengths: list[int] = []
     run = create_links(backend, geometry, untimed(backend), "staged", scene, link_lengths,
-                       chunk_lengths)
+                       chunk_lengths, root_lengths)
     counts = run.counts
     kept = counts.num_links if geometry.config.method == "iv" else 0
     sizes = Sizes(rounds=most_queued(chunk_lengths), links=link_lengths[0],
                   patches=counts.num_patches, pushed=tuple(link_lengths[1:]), kept=kept,
-                  chunks=observed_chunks(backend, scene))
+                  chunks=observed_chunks(backend, scene), roots=max(root_lengths, default=0))
     backend.synchronize()
     return (run.links, run.tree, run.recoded, counts.rounds), sizes
 

@@ -70,35 +70,43 @@ def chunked_roots(backend: Backend) -> bool:
     return type(backend).root_links is not Backend.root_links
 
 
-def root_queues(backend: Backend, scene: Any) -> Iterator[Any]:
+def root_queues(backend: Backend, scene: Any) -> Iterator[tuple[int, Any]]:
     """The root round's queues, one per chunk of ``roots.root_chunks`` (the uploaded
-    ``scene.geometry`` gives F), or the one queue of ``initial_links``."""
+    ``scene.geometry`` gives F), or the one queue of ``initial_links``: (root pairs the chunk
+    covers, its queue of root links: the pairs the root oracle does not cull)."""
     if not chunked_roots(backend):
-        yield backend.initial_links(scene)
+        queue = backend.initial_links(scene)
+        yield backend.num_links(queue), queue
         return
     for start, count in root_chunks(scene.geometry.faces.count):
-        yield backend.root_links(scene, start, count)
+        yield count, backend.root_links(scene, start, count)
 
 
 def refine_links(backend: Backend, scene: Any, timer: StageTimer,
                  queue_lengths: list[int] | None = None,
-                 chunk_lengths: list[list[int]] | None = None) -> tuple[Any, int]:
+                 chunk_lengths: list[list[int]] | None = None,
+                 root_lengths: list[int] | None = None) -> tuple[Any, int]:
     """Breadth-first refinement: for each chunk of root links (``root_queues``), oracle ->
     scan -> refine until its queue is empty, the FINAL links of every chunk appended to one
     list. Only a chunk's links are queued at a time.
 
     Args:
         queue_lengths: if given, receives the number of links queued in each round, summed
-            over the chunks (the first from the backends' counts, the others from the scans'
-            totals).
-        chunk_lengths: if given, receives each chunk's queue lengths, one list per chunk.
+            over the chunks (the first: the root pairs, every pair the root round decides,
+            culled at the face level or not; the others from the scans' totals).
+        chunk_lengths: if given, receives each chunk's queue lengths, one list per chunk (its
+            root pairs first).
+        root_lengths: if given, receives each chunk's root links: the pairs it materialised,
+            those the root oracle does not cull (what round 0's queue holds).
     Returns:
         (final links, number of rounds: the most any chunk took).
     """
     links, most = None, 0
     lengths = queue_lengths if queue_lengths is not None else []
-    for queue in root_queues(backend, scene):
-        seen = [backend.num_links(queue)]
+    for pairs, queue in root_queues(backend, scene):
+        seen = [pairs]
+        if root_lengths is not None:
+            root_lengths.append(backend.num_links(queue))
         links, rounds = _refine_chunk(backend, scene, timer, queue, links, seen)
         most = max(most, rounds)
         lengths[:] = [a + b for a, b in itertools.zip_longest(lengths, seen, fillvalue=0)]
@@ -134,14 +142,16 @@ def reduce_links(backend: Backend, scene: Any, tree: Any, recoded: Any, timer: S
 
 def _staged_link_creation(backend: Backend, scene: Any, config: LinkConfig, timer: StageTimer,
                           mode: Mode, queue_lengths: list[int], link_lengths: list[int] | None,
-                          chunk_lengths: list[list[int]] | None = None
+                          chunk_lengths: list[list[int]] | None = None,
+                          root_lengths: list[int] | None = None
                           ) -> tuple[Any, Any, Any, int, int]:
     fused_refinement = select_fused(backend, mode, StageGroup.LINK_REFINEMENT)
     if fused_refinement is not None:
         with timer.measure(StageGroup.LINK_REFINEMENT):
             links, rounds = fused_refinement(scene)
     else:
-        links, rounds = refine_links(backend, scene, timer, queue_lengths, chunk_lengths)
+        links, rounds = refine_links(backend, scene, timer, queue_lengths, chunk_lengths,
+                                     root_lengths)
     if link_lengths is not None:
         link_lengths.append(backend.num_links(links))
     links, tree, recoded, before = finish_link_creation(backend, scene, config, links, timer,
@@ -183,7 +193,8 @@ def finish_link_creation(backend: Backend, scene: Any, config: LinkConfig, links
 
 def create_links(backend: Backend, geometry: SceneGeometry, timer: StageTimer, mode: Mode = "staged",
                  scene: Any = None, link_lengths: list[int] | None = None,
-                 chunk_lengths: list[list[int]] | None = None) -> LinkCreation:
+                 chunk_lengths: list[list[int]] | None = None,
+                 root_lengths: list[int] | None = None) -> LinkCreation:
     """Runs link creation for ``geometry`` (a SceneGeometry) on ``backend``.
 
     Args:
@@ -192,6 +203,8 @@ def create_links(backend: Backend, geometry: SceneGeometry, timer: StageTimer, m
         link_lengths: if given (staged flow only), receives the number of final links after
             refinement and after each push-down round (host reads; for capacity planning).
         chunk_lengths: if given (staged flow only), receives each root chunk's queue lengths
+            (``refine_links``).
+        root_lengths: if given (staged flow only), receives each root chunk's root links
             (``refine_links``).
     """
     if scene is None:
@@ -203,7 +216,8 @@ def create_links(backend: Backend, geometry: SceneGeometry, timer: StageTimer, m
         with timer.measure(StageGroup.LINK_CREATION):
             return fused_creation(backend, geometry, scene, fused(scene))
     links, tree, recoded, rounds, before = _staged_link_creation(
-        backend, scene, geometry.config, timer, mode, queue_lengths, link_lengths, chunk_lengths)
+        backend, scene, geometry.config, timer, mode, queue_lengths, link_lengths, chunk_lengths,
+        root_lengths)
     return _creation(backend, geometry, scene, links, tree, recoded, rounds, before,
                      tuple(queue_lengths))
 

@@ -45,7 +45,8 @@ class Step:
     Attributes:
         name: the ``Lowering`` method that runs it (``STEPS``).
         index: the refinement round or push-down round it is (0 for other steps).
-        size: its launch size: a round's queue slots (round 0: the root links), a push-down
+        size: its launch size: a round's queue slots (round 0: the root links; ``root``: the
+            chunk's pairs), a push-down
             round's output slots, the kept links' slots (0 where the plan's arrays say it).
         following: a refinement round: the slots of the next round's queue (0 after the
             last: any child then raises the overflow flag).
@@ -72,9 +73,11 @@ class Step:
 #: Every step a schedule may hold, in the order a link creation runs them, with what it does.
 STEPS: dict[str, str] = {
     "start": "reset the plan's counters and overflow flag",
-    "root": "chunk `index` of the root round: the root links of pairs `start` .. `start` + "
-            "`size` - 1 (`framework.flow.roots`) become round 0's queue; the final links and "
-            "rounds of the chunks before it stay (the rounds that follow refine this chunk)",
+    "root": "chunk `index` of the root round: the pairs `start` .. `start` + `size` - 1 "
+            "(`framework.flow.roots`) that the root oracle does not cull become round 0's "
+            "queue, compacted in pair order by a scan (more than its slots: overflow); the "
+            "final links and rounds of the chunks before it stay (the rounds that follow "
+            "refine this chunk)",
     "round": "one refinement round: oracle, scan and refine of the queue into the next queue "
              "and the final links; children past `following` raise the overflow flag",
     "close_rounds": "the final links' length and the number of rounds that had links (the "
@@ -125,8 +128,9 @@ class Schedule:
 
 
 def _rounds(capacities: CapacityPlan) -> list[Step]:
-    """Every planned round; with root chunks, a ``root`` step per chunk and its rounds (round
-    0 launched over the chunk's pairs, every later round at the plan's capacity)."""
+    """Every planned round; with root chunks, a ``root`` step per chunk (launched over the
+    chunk's pairs) and its rounds (round 0 over the chunk's root links: at most its pairs and
+    the plan's root slots; every later round at the plan's capacity)."""
     rounds = capacities.rounds
     steps = [Step("round", index, size, rounds[index + 1] if index + 1 < len(rounds) else 0)
              for index, size in enumerate(rounds)]
@@ -134,7 +138,7 @@ def _rounds(capacities: CapacityPlan) -> list[Step]:
         return steps
     chunked = []
     for chunk, (start, count) in enumerate(capacities.chunks):
-        first = Step("round", 0, count, steps[0].following)
+        first = Step("round", 0, min(count, rounds[0]), steps[0].following)
         chunked += [Step("root", chunk, count, start=start), first, *steps[1:]]
     return chunked
 
