@@ -20,10 +20,11 @@ import torch
 from backends.torch import kernels, light, recode
 from backends.torch.fast_compact import planned_marks, planned_push_down, planned_tree
 from backends.torch.fast_reduce import planned_keep, planned_minimum
-from backends.torch.fast_rounds import (FINALS, OVERFLOW, ROUNDS, chunk_state, eager_round,
+from backends.torch.fast_rounds import (FINALS, OVERFLOW, ROUNDS, eager_round, root_state,
                                         kernel_round, placeholder, root_pair, start_state)
 from backends.torch.scene import (INDEX, Links, PlannedSlots, PlannedTree, Recoded, TorchScene,
-                                  Tree, initial_links, root_links, slots_below)
+                                  Tree, slots_below)
+from backends.torch.roots import planned_root_links
 from backends.torch.scene_upload import owned, refresh
 from framework.toolkit import STATUS_WORDS, Lowering, ReplayStatus, Schedule, Step, collector_paused
 
@@ -130,20 +131,27 @@ class TorchLowering(Lowering):
     def start(self, step: Step) -> None:
         """The round state, the final list: ``links`` + 1 slots (the last a spare) holding a
         root link (distinct faces, so every later gather and direction is finite) until a
-        final link is written there; without root chunks, every root link as round 0's queue."""
+        final link is written there; without root chunks, every root link (the pairs the root
+        oracle does not cull) as round 0's queue."""
         scene = self.scene
-        self.queue = (Links.of(*(torch.empty(0, dtype=INDEX, device=self.device),) * 2)
-                      if self.capacities.chunks else initial_links(scene))
+        self.queue = Links.of(*(torch.empty(0, dtype=INDEX, device=self.device),) * 2)
         self.state = start_state(self.queue)
+        if not self.capacities.chunks:
+            pairs = scene.num_faces * (scene.num_faces - 1)
+            self.queue, kept = planned_root_links(scene, 0, pairs, pairs)
+            self.state = root_state(self.state, kept, pairs)
         self.most = torch.zeros((), dtype=INDEX, device=self.device)
         self.final = root_pair(scene).unsqueeze(1).repeat(1, self.capacities.links + 1)
 
     def root(self, step: Step) -> None:
-        """Root chunk ``step.index``: its root links as round 0's queue, the state after the
-        chunks before (their final links kept; their most rounds in ``most``)."""
+        """Root chunk ``step.index``: its root links (the pairs the root oracle does not cull,
+        compacted into round 0's slots; more raise the overflow flag) as round 0's queue, the
+        state after the chunks before (their final links kept; their most rounds in
+        ``most``)."""
         self.most = torch.maximum(self.most, self.state[ROUNDS])
-        self.queue = root_links(self.scene, step.start, step.size)
-        self.state = chunk_state(self.state, step.size)
+        slots = min(step.size, self.capacities.rounds[0])
+        self.queue, kept = planned_root_links(self.scene, step.start, step.size, slots)
+        self.state = root_state(self.state, kept, slots)
 
     def round(self, step: Step) -> None:
         """Oracle, scan and refine of the queue (``step.size`` slots) into the next queue

@@ -41,11 +41,14 @@ def root_pair(scene: TorchScene) -> torch.Tensor:
     return scene.tree_offset[:2].clone()
 
 
-def chunk_state(state: torch.Tensor, count: int) -> torch.Tensor:
-    """The (4,) int64 state before round 0 of a root chunk of ``count`` links, after the
-    chunks of ``state``: their final links and overflow flag kept, no round run yet."""
+def root_state(state: torch.Tensor, kept: torch.Tensor, slots: int) -> torch.Tensor:
+    """The (4,) int64 state before round 0 of a root chunk of ``kept`` root links (0-dim
+    int64 on the device) in ``slots`` queue slots, after the chunks of ``state``: their final
+    links kept, no round run yet; more links than slots: count 0 and the overflow flag."""
+    over = kept > slots
     state = state.clone()
-    state[COUNT].fill_(count)
+    state[COUNT] = torch.where(over, torch.zeros_like(kept), kept)
+    state[OVERFLOW] = state[OVERFLOW] | over.to(INDEX)
     state[ROUNDS].zero_()
     return state
 

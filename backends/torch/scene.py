@@ -344,22 +344,6 @@ def constant(values: tuple, dtype: torch.dtype, device: torch.device) -> torch.T
     return torch.tensor(values, dtype=dtype, device=device)
 
 
-def initial_links(scene: TorchScene) -> Links:
-    """All ordered pairs of distinct faces as root links, (F (F - 1),) int64 each."""
-    return root_links(scene, 0, scene.num_faces * (scene.num_faces - 1))
-
-
-def root_links(scene: TorchScene, start: int, count: int) -> Links:
-    """The root links of pairs ``start .. start + count - 1`` (``framework.flow.roots``:
-    sender face p // (F - 1), receiver face p % (F - 1), plus one from the sender on), made on
-    the device from ``tree_offset``, (count,) int64 each (capturable: no host read)."""
-    pair = torch.arange(start, start + count, dtype=INDEX, device=scene.device)
-    others = max(scene.num_faces - 1, 1)
-    sender, receiver = pair // others, pair % others
-    receiver = receiver + (receiver >= sender).to(INDEX)
-    return Links.of(gather(scene.tree_offset, sender), gather(scene.tree_offset, receiver))
-
-
 def host_array(tensor: torch.Tensor, dtype: type) -> np.ndarray:
     """A host copy of ``tensor`` as a NumPy array of ``dtype`` (synchronises on CUDA)."""
     return tensor.detach().cpu().numpy().astype(dtype, copy=True)

@@ -16,8 +16,8 @@ from backends.warp.kernels import refine as kf
 from backends.warp.kernels import rounds as kround
 from backends.warp.patch import SceneData
 from backends.warp.fast_memory import Part, PhaseMemory
-from backends.warp.scene import (WarpLinks, WarpScene, device_int,
-                                 empty_links, fill_root_links, root_queue)
+from backends.warp.scene import (WarpLinks, WarpScene, device_int, empty_links,
+                                 fill_root_links, root_queue, root_scratch)
 from framework.toolkit import (STATUS_WORDS, Lowering, ReplayStatus, Schedule, Step, Switch,
                                collector_paused, frame_graph)
 
@@ -85,14 +85,17 @@ class WarpRefinement(Lowering):
         capacities = self.capacities = schedule.capacities
         self.data = _own_copy(scene.data)
         self.num_faces = scene.num_faces
-        # chunked: round 0's queue holds the largest chunk, filled by each ``root`` step
+        # chunked: round 0's queue holds the root links of a chunk (the pairs the root oracle
+        # does not cull: the plan's root slots), filled by each ``root`` step
         self.initial = (empty_links(max(capacities.rounds[0], 1), device) if capacities.chunks
-                        else root_queue(self.data.offset, scene.num_faces, device))
+                        else root_queue(self.data, device))
         rounds = capacities.rounds
         self.one_pass = round_form(device) == "one-pass"
         self._share_memory(max((*rounds[1:], 1)), 0 if self.one_pass else max(rounds))
         self.totals = wp.zeros(1, dtype=wp.vec2i, device=device)
         self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
+        self.root_scratch = root_scratch(max((n for _, n in capacities.chunks), default=0),
+                                         device, self.overflow)
         self.rounds = wp.zeros(1, dtype=wp.int32, device=device)
         self.links = self.final_links = empty_links(capacities.links, device)
         self.status_words = wp.zeros(STATUS_WORDS, dtype=wp.int32, device=device)
@@ -167,11 +170,11 @@ class WarpRefinement(Lowering):
 
     def root(self, step: Step) -> None:
         """Root chunk ``step.index``: one-pass, the chunk before closed into the final list's
-        length and the rounds (its cursors zeroed); then the chunk's root links into round 0's
-        queue."""
+        length and the rounds (its cursors zeroed); then the chunk's root links, the pairs the
+        root oracle does not cull, into round 0's queue (more than its slots: overflow)."""
         if self.one_pass and step.index > 0:
             self._close_chunk()
-        fill_root_links(self.initial, self.data.offset, self.num_faces, step.start, step.size,
+        fill_root_links(self.initial, self.data, step.start, step.size, self.root_scratch,
                         self.device)
 
     def round(self, step: Step) -> None:

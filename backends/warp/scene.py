@@ -189,34 +189,63 @@ def empty_links(capacity: int, device: str) -> WarpLinks:
                      device_int(0, device), 0)
 
 
-def root_queue(offset: wp.array, num_faces: int, device: str, start: int = 0,
-               count: int | None = None, out: WarpLinks | None = None) -> WarpLinks:
+@dataclass
+class RootScratch:
+    """What the root round's face-level cull needs beside the queue: ``flags`` and ``slots``
+    (pairs,) int32 (a pair kept, its slot: the exclusive scan of the flags) and ``overflow``
+    (1,) int32, raised where the kept pairs exceed the queue's slots."""
+
+    flags: wp.array
+    slots: wp.array
+    overflow: wp.array
+
+
+def root_scratch(pairs: int, device: str, overflow: wp.array | None = None) -> RootScratch:
+    """Scratch for chunks of up to ``pairs`` root pairs on ``device`` (a flag of its own
+    where ``overflow`` is None)."""
+    size = max(pairs, 1)
+    return RootScratch(wp.empty(size, dtype=wp.int32, device=device),
+                       wp.empty(size, dtype=wp.int32, device=device),
+                       device_int(0, device) if overflow is None else overflow)
+
+
+def root_queue(data: SceneData, device: str, start: int = 0, count: int | None = None
+               ) -> WarpLinks:
     """The root links of pairs ``start .. start + count - 1`` of the ordered pairs of distinct
-    faces (all where ``count`` is None; ``framework.flow.roots``), from the faces' first TREE
-    indices ``offset`` (F + 1,) int32 on ``device``; written into ``out`` (at least ``count``
-    slots) where given, its length set on the device."""
-    count = num_faces * (num_faces - 1) - start if count is None else count
-    queue = empty_links(max(count, 1), device) if out is None else out
-    fill_root_links(queue, offset, num_faces, start, count, device)
-    queue.size = count
+    faces (all where ``count`` is None; ``framework.flow.roots``) that the root oracle does
+    not cull (``fill_root_links``), on ``device``; its length read to the host."""
+    count = data.num_faces * (data.num_faces - 1) - start if count is None else count
+    queue = empty_links(max(count, 1), device)
+    fill_root_links(queue, data, start, count, root_scratch(count, device), device)
+    queue.size = read_int(queue.count)
     return queue
 
 
-def fill_root_links(queue: WarpLinks, offset: wp.array, num_faces: int, start: int,
-                    count: int, device: str) -> None:
-    """Writes the root links of pairs ``start .. start + count - 1`` into ``queue``'s first
-    slots and ``count`` into its device length (both enqueued; capturable)."""
-    if count > 0:
-        wp.launch(kf.root_links_kernel, dim=count, device=device,
-                  inputs=[offset, num_faces, wp.int64(start), queue.sender, queue.receiver])
-    queue.count.fill_(count)
+def fill_root_links(queue: WarpLinks, data: SceneData, start: int, count: int,
+                    scratch: RootScratch, device: str) -> None:
+    """Writes the root links of pairs ``start .. start + count - 1`` that pass the oracle's
+    two CULL tests (``kernels.refine.culled``) into ``queue``'s first slots, in pair order
+    (flags, their exclusive scan, the writes), and their number into its device length; more
+    than its slots: length 0 and ``scratch.overflow`` raised. All enqueued (capturable)."""
+    if count <= 0:
+        queue.count.zero_()
+        return
+    wp.launch(kf.root_flags_kernel, dim=count, device=device,
+              inputs=[data, wp.int64(start), scratch.flags])
+    wp.utils.array_scan(scratch.flags[:count], scratch.slots[:count], inclusive=False)
+    wp.launch(kf.root_links_kernel, dim=count, device=device,
+              inputs=[data.offset, data.num_faces, wp.int64(start), count, scratch.flags,
+                      scratch.slots, queue.sender, queue.receiver, queue.count,
+                      scratch.overflow])
 
 
 def initial_links(scene: WarpScene) -> WarpLinks:
-    """All ordered pairs of distinct faces as root patches, sender-major."""
-    return root_queue(scene.data.offset, scene.num_faces, scene.device)
+    """The root links of all ordered pairs of distinct faces that the root oracle does not
+    cull, sender-major."""
+    return root_queue(scene.data, scene.device)
 
 
 def root_links(scene: WarpScene, start: int, count: int) -> WarpLinks:
-    """The root links of pairs ``start .. start + count - 1`` (``Backend.root_links``)."""
-    return root_queue(scene.data.offset, scene.num_faces, scene.device, start, count)
+    """The root links of pairs ``start .. start + count - 1`` that the root oracle does not
+    cull, in pair order (``Backend.root_links``)."""
+    return root_queue(scene.data, scene.device, start, count)

@@ -69,14 +69,22 @@ def pair_eps(fs: Face, fr: Face) -> wp.float32:
 
 
 @wp.func
+def culled(scene: SceneData, s: Patch, r: Patch, fs: Face, fr: Face) -> wp.bool:
+    """The oracle's two CULL tests for link s -> r between faces fs and fr (ALGORITHM.md 4,
+    Oracle 1-2): the sender on or behind the receiver's plane, or the receiver in (AR) or
+    behind (IV) the sender's. Shared by ``decide`` and the root round's ``root_flags_kernel``."""
+    eps = pair_eps(fs, fr)
+    if max_height(scene, s, fr.origin, fr.normal, False) <= eps:
+        return True
+    return max_height(scene, r, fs.origin, fs.normal, scene.method == METHOD_AR) <= eps
+
+
+@wp.func
 def decide(scene: SceneData, s: Patch, r: Patch) -> wp.int32:
     """The oracle's decision for link s -> r: CULL, FINAL or a split."""
     fs = scene.faces[s.face]
     fr = scene.faces[r.face]
-    eps = pair_eps(fs, fr)
-    if max_height(scene, s, fr.origin, fr.normal, False) <= eps:
-        return CULL
-    if max_height(scene, r, fs.origin, fs.normal, scene.method == METHOD_AR) <= eps:
+    if culled(scene, s, r, fs, fr):
         return CULL
     d = centre(scene, s) - centre(scene, r)
     dist2 = wp.dot(d, d)
@@ -216,19 +224,54 @@ def status_kernel(overflow: wp.array(dtype=wp.int32), links: wp.array(dtype=wp.i
     status[4] = recoded[0]
 
 
-@wp.kernel
-def root_links_kernel(offset: wp.array(dtype=wp.int32), num_faces: wp.int32,
-                      start: wp.int64, sender: wp.array(dtype=wp.int32), receiver: wp.array(dtype=wp.int32)):
-    """One thread per root pair ``p = start + tid`` of the ordered pairs of distinct faces
-    (``framework.flow.roots``: sender face p / (F - 1), receiver face p % (F - 1), plus one
-    from the sender on): its root patch indices. int64 pair index (F (F - 1) passes 2^31 at
-    46,341 faces)."""
-    tid = wp.tid()
-    pair = start + wp.int64(tid)
+@wp.func
+def root_faces(num_faces: wp.int32, pair: wp.int64) -> wp.vec2i:
+    """(sender face, receiver face) of root pair ``pair`` of the ordered pairs of distinct
+    faces (``framework.flow.roots``: sender face p / (F - 1), receiver face p % (F - 1), plus
+    one from the sender on). int64 pair index (F (F - 1) passes 2^31 at 46,341 faces)."""
     others = wp.int64(num_faces - 1)
     s = int(pair / others)
     r = int(pair % others)
     if r >= s:
         r += 1
-    sender[tid] = offset[s]
-    receiver[tid] = offset[r]
+    return wp.vec2i(s, r)
+
+
+@wp.kernel
+def root_flags_kernel(scene: SceneData, start: wp.int64, flags: wp.array(dtype=wp.int32)):
+    """One thread per root pair ``p = start + tid``: 1 where the root oracle does not cull it
+    (``culled`` on the two faces' root patches), else 0; (count,) int32."""
+    tid = wp.tid()
+    pair = root_faces(scene.num_faces, start + wp.int64(tid))
+    s = decode(scene, scene.offset[pair[0]])
+    r = decode(scene, scene.offset[pair[1]])
+    keep = int(1)
+    if culled(scene, s, r, scene.faces[pair[0]], scene.faces[pair[1]]):
+        keep = 0
+    flags[tid] = keep
+
+
+@wp.kernel
+def root_links_kernel(offset: wp.array(dtype=wp.int32), num_faces: wp.int32, start: wp.int64,
+                      count: wp.int32, flags: wp.array(dtype=wp.int32),
+                      slots: wp.array(dtype=wp.int32), sender: wp.array(dtype=wp.int32),
+                      receiver: wp.array(dtype=wp.int32), queue_count: wp.array(dtype=wp.int32),
+                      overflow: wp.array(dtype=wp.int32)):
+    """One thread per root pair ``p = start + tid`` (``count`` pairs): a pair flagged by
+    ``root_flags_kernel`` written as root link to its slot of the exclusive scan of the flags
+    (``slots``, (count,) int32: pair order, no atomics). The last thread writes the number of
+    root links to ``queue_count`` (0 and the ``overflow`` flag where they exceed the queue's
+    slots, so that the rounds make nothing)."""
+    tid = wp.tid()
+    slot = slots[tid]
+    capacity = sender.shape[0]
+    if flags[tid] != 0 and slot < capacity:
+        pair = root_faces(num_faces, start + wp.int64(tid))
+        sender[slot] = offset[pair[0]]
+        receiver[slot] = offset[pair[1]]
+    if tid == count - 1:
+        total = slot + flags[tid]
+        if total > capacity:
+            overflow[0] = 1
+            total = 0
+        queue_count[0] = total
