@@ -31,7 +31,7 @@ from backends.opencl.device_recording import Recording
 from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.kernels.scan import exclusive_scan
 from backends.opencl.scene import (DeviceScene, Links, Recoded, Tree, check_int32,
-                                   empty_links, initial_links, root_links)
+                                   empty_links, root_links)
 from framework.toolkit import (EPS_RELATIVE_TO_DIAGONAL, STATUS_WORDS, Lowering, ReplayStatus,
                                Schedule, Step, Switch)
 
@@ -85,9 +85,11 @@ class OpenCLLowering(Lowering):
         self.scene = dataclasses.replace(scene, faces=_own_copy(runtime, scene.faces),
                                          faces64=_own_copy(runtime, scene.faces64))
         self.queue = self.links = self.final
-        # chunked: one chunk's root links at a time (``root``); else every root link, made once
-        self.roots = (empty_links(runtime, max(capacities.rounds[0], 1)) if capacities.chunks
-                      else initial_links(runtime, self.scene).data)
+        # one chunk's root links at a time (``root``: the pairs the root oracle does not cull,
+        # round 0's slots); without chunks every root link, made by ``start``
+        pairs = self.scene.num_faces * (self.scene.num_faces - 1)
+        self.roots = empty_links(runtime, max(capacities.rounds[0] if capacities.chunks
+                                              else pairs, 1))
         if self.creation:
             self._allocate_creation()
 
@@ -170,27 +172,29 @@ class OpenCLLowering(Lowering):
 
     def start(self, step: Step) -> None:
         """Zero overflow, rounds, final links, IV's kept links and the one-pass cursors in one
-        launch (``start_counters``); without root chunks, every root link is round 0's queue
-        (its length set in the same launch)."""
-        chunked = bool(self.capacities.chunks)
-        roots = -1 if chunked else self.scene.num_faces * (self.scene.num_faces - 1)
+        launch (``start_counters``); without root chunks, every root link (the pairs the root
+        oracle does not cull, ``root_links``) is round 0's queue."""
         self.runtime.launch_group("links", "start_counters", 1, self.counter("overflow"),
                                   self.counter("rounds"), self.counter("link_count"),
                                   self.counter("kept"), self.cursors, self.cursors.length,
-                                  self.counter("root_count"), roots)
-        if not chunked:
-            self.queue = Links(self.roots, roots, self.counter("root_count"))
+                                  self.counter("root_count"), -1)
+        if not self.capacities.chunks:
+            pairs = self.scene.num_faces * (self.scene.num_faces - 1)
+            self.queue = root_links(self.runtime, self.scene, 0, pairs, self.roots,
+                                    self.counter("root_count"), self.counter("overflow"))
         self.links = self.final
 
     def root(self, step: Step) -> None:
         """Root chunk ``step.index``: one-pass, the chunk before closed (``close_rounds``: its
         final links added to their counter, its rounds kept where the most, the cursors
-        zeroed); then the chunk's root links as round 0's queue, its length set in the same
-        launch (the final links and rounds of the chunks before stay in their counters)."""
+        zeroed); then the chunk's root links, the pairs the root oracle does not cull, as
+        round 0's queue, its length set on the device (past round 0's slots: none, and the
+        overflow flag; the final links and rounds of the chunks before stay in their
+        counters)."""
         if self.one_pass and step.index > 0:
             self._close_chunk()
         self.queue = root_links(self.runtime, self.scene, step.start, step.size, self.roots,
-                                self.counter("root_count"))
+                                self.counter("root_count"), self.counter("overflow"))
 
     def round(self, step: Step) -> None:
         """Oracle, scan and refine of ``step.size`` queue slots into the next queue of

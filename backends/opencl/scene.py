@@ -10,7 +10,8 @@ import numpy as np
 
 from backends.opencl import patch
 from backends.opencl.device_runtime import DeviceArray, Runtime
-from framework.toolkit import LinkbenchError, Recent, SceneGeometry
+from backends.opencl.kernels.scan import exclusive_scan, scan_total
+from framework.toolkit import EPS_RELATIVE_TO_DIAGONAL, LinkbenchError, Recent, SceneGeometry
 
 INT32_LIMIT = 2 ** 31 - 1
 LINK_DTYPE = np.dtype((np.int32, 2))
@@ -185,24 +186,35 @@ def upload(runtime: Runtime, geometry: SceneGeometry,
 
 
 def initial_links(runtime: Runtime, scene: DeviceScene) -> Links:
-    """All ordered pairs of distinct faces as root links: int2 (F (F - 1)) on the device."""
+    """The root links of all ordered pairs of distinct faces that the root oracle does not
+    cull: int2 (N) on the device, N <= F (F - 1)."""
     return root_links(runtime, scene, 0, scene.num_faces * (scene.num_faces - 1))
 
 
 def root_links(runtime: Runtime, scene: DeviceScene, start: int, count: int,
-               out: DeviceArray | None = None, count_at: DeviceArray | None = None) -> Links:
-    """The root links of pairs ``start .. start + count - 1`` (``framework.flow.roots``),
-    made on the device: int2 (count), written into ``out`` (at least ``count`` slots) where
-    given; ``count`` also into ``count_at`` (int32 (1)) where given, in the same launch.
+               out: DeviceArray | None = None, count_at: DeviceArray | None = None,
+               overflow: DeviceArray | None = None) -> Links:
+    """The root links of pairs ``start .. start + count - 1`` (``framework.flow.roots``) that
+    pass the oracle's two CULL tests (``root_flags``: ``refine.cl``'s ``culled``), made on the
+    device in pair order (flags, their exclusive scan, the writes): int2, written into ``out``
+    where given (its slots; more root links: none, and ``overflow`` raised). Their number
+    goes to ``count_at`` (int32 (1)) where given, with no host read (the Links' count is then
+    the launch size); else it is read to the host.
 
     Raises:
         IndexRangeError: ``count`` exceeds int32 indices.
     """
     check_int32("a root chunk's links", count)
+    flags = runtime.empty(max(count, 1), np.int8)
+    runtime.launch("links", "root_flags", count, *scene.args, start, count,
+                   EPS_RELATIVE_TO_DIAGONAL, scene.method_iv, flags)
+    slots = exclusive_scan(runtime, "flag", flags, count)
     data = empty_links(runtime, max(count, 1)) if out is None else out
     runtime.launch("links", "root_links", max(count, 1), scene.tree_offset, scene.num_faces,
-                   start, count, data, count_at)
-    return Links(data, count, count_at)
+                   start, count, flags, slots, data.length, data, count_at, overflow)
+    if count_at is not None:
+        return Links(data, min(count, data.length), count_at)
+    return Links(data, scan_total(runtime, slots), None)
 
 
 def empty_links(runtime: Runtime, capacity: int) -> DeviceArray:

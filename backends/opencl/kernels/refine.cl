@@ -30,6 +30,16 @@ inline float pair_eps(__global const float4 *faces, int fs, int fr, float eps_re
     return eps_relative * norm3(high - low);
 }
 
+/* The oracle's two CULL tests (ALGORITHM.md 4, Oracle 1-2) for link s -> r with plane
+ * tolerance eps: the sender on or behind the receiver's plane, or the receiver in (AR) or
+ * behind (IV) the sender's. Shared by decide and the root round's root_flags. */
+inline int culled(const Patch *s, const Patch *r, const float eps, const int method_iv)
+{
+    int cull = max_height(s, r->origin, r->normal, 0) <= eps;
+    cull |= max_height(r, s->origin, s->normal, !method_iv) <= eps;
+    return cull;
+}
+
 /* The oracle's decision for link (sender, receiver): CULL, FINAL or SPLIT_*.
  * eps_relative: the plane tolerance over the diagonal of the link's two faces (1e-5). */
 inline char decide(SCENE_ARGS, int2 link, const float eps_relative, const float omega_bin,
@@ -38,8 +48,7 @@ inline char decide(SCENE_ARGS, int2 link, const float eps_relative, const float 
     Patch s = patch_at(SCENE, link.x);
     Patch r = patch_at(SCENE, link.y);
     float eps = pair_eps(faces, node_ids[link.x].x, node_ids[link.y].x, eps_relative);
-    int cull = max_height(&s, r.origin, r.normal, 0) <= eps;
-    cull |= max_height(&r, s.origin, s.normal, !method_iv) <= eps;
+    int cull = culled(&s, &r, eps, method_iv);
     float3 d = s.centre - r.centre;
     float dist2 = dot3(d, d);
     float3 d_hat = d / sqrt(dist2);
@@ -86,24 +95,54 @@ inline void write_children(char code, int2 link, __global const int *tree_offset
     }
 }
 
-/* Root links of pairs start .. start + count - 1 of the F (F - 1) ordered pairs of distinct
- * faces (framework/flow/roots.py): pair p is sender face p / (F - 1), receiver face
- * p % (F - 1), plus one from the sender on; long pair index (F (F - 1) passes 2^31 at 46,341
- * faces). One work-item per pair (at least one); out: int2 (count); count_at, where not NULL,
- * gets count (the length of the queue the pairs make). */
-__kernel void root_links(__global const int *tree_offset, const int num_faces, const long start,
-                         const int count, __global int2 *out, __global int *count_at)
+/* Sender and receiver face of root pair `pair` of the F (F - 1) ordered pairs of distinct
+ * faces (framework/flow/roots.py): sender face p / (F - 1), receiver face p % (F - 1), plus one
+ * from the sender on; long pair index (F (F - 1) passes 2^31 at 46,341 faces). */
+inline int2 root_faces(const int num_faces, const long pair)
 {
-    int gid = get_global_id(0);
-    if (gid == 0 && count_at)
-        count_at[0] = count;
-    if (gid >= count)
-        return;
-    long pair = start + gid, others = num_faces - 1;
+    long others = num_faces - 1;
     int s = (int)(pair / others), r = (int)(pair % others);
     if (r >= s)
         r += 1;
-    out[gid] = (int2)(tree_offset[s], tree_offset[r]);
+    return (int2)(s, r);
+}
+
+/* Root flags of pairs start .. start + count - 1: 1 where the root oracle does not cull the
+ * pair's root link (culled on the two faces' root patches, decide's own arithmetic), else 0.
+ * One work-item per pair; flags: char (count). */
+__kernel void root_flags(SCENE_ARGS, const long start, const int count,
+                         const float eps_relative, const int method_iv, __global char *flags)
+{
+    int gid = get_global_id(0);
+    if (gid >= count)
+        return;
+    int2 f = root_faces(num_faces, start + gid);
+    Patch s = patch_at(SCENE, tree_offset[f.x]);
+    Patch r = patch_at(SCENE, tree_offset[f.y]);
+    float eps = pair_eps(faces, f.x, f.y, eps_relative);
+    flags[gid] = !culled(&s, &r, eps, method_iv);
+}
+
+/* Root links of pairs start .. start + count - 1 that root_flags kept, each at its slot of the
+ * exclusive scan of the flags (slots: int (count + 1), the last the total): pair order, no
+ * atomics. One work-item per pair (at least one); out: int2 (capacity); count_at, where not
+ * NULL, gets the number of root links (0, and overflow raised where not NULL, past capacity). */
+__kernel void root_links(__global const int *tree_offset, const int num_faces, const long start,
+                         const int count, __global const char *flags,
+                         __global const int *slots, const int capacity, __global int2 *out,
+                         __global int *count_at, __global int *overflow)
+{
+    int gid = get_global_id(0);
+    if (gid == 0 && count_at) {
+        int total = slots[count];
+        if (total > capacity && overflow)
+            overflow[0] = 1;
+        count_at[0] = total > capacity ? 0 : total;
+    }
+    if (gid >= count || !flags[gid] || slots[gid] >= capacity)
+        return;
+    int2 f = root_faces(num_faces, start + gid);
+    out[slots[gid]] = (int2)(tree_offset[f.x], tree_offset[f.y]);
 }
 
 /* Refine: children of split links at their offsets, FINAL links appended to the output.
