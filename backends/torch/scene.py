@@ -344,6 +344,21 @@ def constant(values: tuple, dtype: torch.dtype, device: torch.device) -> torch.T
     return torch.tensor(values, dtype=dtype, device=device)
 
 
+def initial_links(scene: TorchScene) -> Links:
+    """``roots.initial_links``: the root links of all ordered pairs of distinct faces that the
+    root oracle does not cull (imported on call: ``roots`` imports the oracle, which imports
+    this module)."""
+    from backends.torch import roots
+    return roots.initial_links(scene)
+
+
+def root_links(scene: TorchScene, start: int, count: int) -> Links:
+    """``roots.root_links``: the root links of pairs ``start .. start + count - 1`` that the
+    root oracle does not cull, in pair order."""
+    from backends.torch import roots
+    return roots.root_links(scene, start, count)
+
+
 def host_array(tensor: torch.Tensor, dtype: type) -> np.ndarray:
     """A host copy of ``tensor`` as a NumPy array of ``dtype`` (synchronises on CUDA)."""
     return tensor.detach().cpu().numpy().astype(dtype, copy=True)
