@@ -9,6 +9,18 @@ which the root oracle culls. The framework therefore runs the root round in chun
 its FINAL links are kept, so memory follows the links that survive and the largest chunk, not
 F^2.
 
+The face-level cull: for a root link the patches are the faces, so the root oracle's two CULL
+tests (ALGORITHM.md 4, Oracle 1-2: the sender on or behind the receiver's plane; the receiver in
+(AR) or behind (IV) the sender's, against the pair's ``eps``) decide the face pair alone. A
+backend's ``root_links`` evaluates them, with its oracle's own code and float arithmetic, on
+every pair of the chunk and materialises only the pairs that pass, in pair order (flags, an
+exclusive scan, the writes: no atomic append), so a pair the oracle would CULL is never a root
+link and every result is the same as refining all of them (on the shipped building floor 23.9 %
+of the pairs survive under IV, 48.6 % under AR; the furnished room 23.3 % / 47.6 %). The
+fast paths do the same in their ``root`` step into round 0's slots, which the plan sizes from
+the root links the staged run made (more raise the overflow flag). The queue lengths a run
+reports still count a chunk's root pairs in round 0: every pair the root round decides.
+
 The pair index is defined here once: pair ``p`` of ``0 .. F (F - 1) - 1`` is sender face
 ``s = p // (F - 1)`` and receiver face ``r = p % (F - 1)``, plus one where ``r >= s``: the
 sender-major order of ``SceneGeometry.initial_links``. A backend's root kernel computes the same

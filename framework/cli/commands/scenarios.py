@@ -3,8 +3,10 @@ an estimate of its time on this machine.
 
 The estimate is a cost model, not a measurement: a run of one configuration costs a fixed part,
 a part proportional to the link estimate (perfect-tree nodes x front bins, the memory
-estimate's count) and the root round, one oracle evaluation for each of the F (F - 1) ordered
-face pairs (streamed in chunks, ``framework.flow.roots``), at rates per backend fitted on a
+estimate's count) and the root round, one evaluation of the root oracle's CULL tests for each
+of the F (F - 1) ordered face pairs and the refinement of those that survive (streamed in
+chunks, ``framework.flow.roots``; counted as if every pair were refined, an upper bound), at
+rates per backend fitted on a
 2-core CPU; every job adds its start-up, and every configuration one reference run for the
 correctness gate (none once cached).
 """
@@ -30,7 +32,9 @@ RUN_COST = {"reference": (0.03, 2.4e-6)}
 ACCELERATED_RUN_COST = (0.01, 3e-7)
 # Seconds per root pair (its root link made, its oracle, scan and refine), on a CPU device:
 # a chunk of 2^20 pairs of 1,500 random faces took 2.7 us a pair on the reference, 0.13-0.30
-# on OpenCL (PoCL), Warp and Torch, 2 cores.
+# on OpenCL (PoCL), Warp and Torch, 2 cores. Fitted before the root round culled pairs at the
+# face level (only the survivors are now queued and refined; every pair is still tested), so
+# an upper bound.
 ROOT_PAIR_COST = {"reference": 2.7e-6}
 ACCELERATED_ROOT_PAIR_COST = 2.5e-7
 GPU_SPEEDUP = 20.0

@@ -18,7 +18,11 @@ tiny A_min gives a perfect tree of 4^500 nodes: the estimate must refuse it, not
   and its FINAL links join the final links counted above. A chunk's pairs, the queue and the
   oracle's working set on it (patch corners, centres, normals of both ends) take about 930 B a
   link on the reference backend, the hungriest (torch about 200, OpenCL 80, Warp 40, on the
-  CPU): at most about 1 GiB, whatever F.
+  CPU): at most about 1 GiB, whatever F. Only the pairs the root oracle does not cull are
+  queued (the face-level cull of ``framework.flow.roots``: 24 to 49 % of the pairs on the
+  shipped scenes), beside a flag and a scan slot per pair (5 to 16 B); the term still counts
+  every pair of the chunk as a queued link, an upper bound, since the survivors are not known
+  before the run.
 - Two things grow with the F (F - 1) face pairs after the root round is chunked. A root pair
   that the root oracle neither culls nor splits is a final link of two root patches, which the
   tree term does not count: at most about half the pairs (a pair and its reverse both end final
