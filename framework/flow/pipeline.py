@@ -21,7 +21,7 @@ from framework.core.geometry import SceneGeometry
 from framework.core.outputs import LinkCounts, bins_megabytes
 from framework.core.stages import Backend, Stage, StageGroup
 from framework.core.timing import StageTimer
-from framework.flow.roots import root_chunks
+from framework.flow.roots import num_root_pairs, root_chunks
 
 Mode = Literal["staged", "refinement", "fast"]
 MODES: tuple[str, ...] = ("staged", "refinement", "fast")
@@ -75,8 +75,7 @@ def root_queues(backend: Backend, scene: Any) -> Iterator[tuple[int, Any]]:
     ``scene.geometry`` gives F), or the one queue of ``initial_links``: (root pairs the chunk
     covers, its queue of root links: the pairs the root oracle does not cull)."""
     if not chunked_roots(backend):
-        queue = backend.initial_links(scene)
-        yield backend.num_links(queue), queue
+        yield num_root_pairs(scene.geometry.faces.count), backend.initial_links(scene)
         return
     for start, count in root_chunks(scene.geometry.faces.count):
         yield count, backend.root_links(scene, start, count)

@@ -101,7 +101,9 @@ def link_creation_bytes(queue_lengths: tuple[int, ...] | list[int], refined_link
     as all of them).
 
     Args:
-        queue_lengths: links queued in each refinement round (the first is the initial links).
+        queue_lengths: links queued in each refinement round (the first is the root pairs:
+            each is read and decided by the root round's face-level cull as by the oracle,
+            though only the survivors are written as links, so round 0 is an upper bound).
         refined_links: final links of the refinement (before push-down).
         tree_size, num_patches: TREE nodes and compact patches (NP).
         recoded_links: recoded links before the IV reduction.
