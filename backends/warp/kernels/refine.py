@@ -237,14 +237,27 @@ def root_faces(num_faces: wp.int32, pair: wp.int64) -> wp.vec2i:
     return wp.vec2i(s, r)
 
 
+@wp.func
+def root_patch(face: wp.int32) -> Patch:
+    """The root patch of ``face`` (level 0, cell (0, 0), local index 0): what ``decode`` gives
+    for the face's first TREE index, without its search of the faces."""
+    p = Patch()
+    p.face = face
+    p.level = 0
+    p.i = 0
+    p.j = 0
+    p.t = 0
+    return p
+
+
 @wp.kernel
 def root_flags_kernel(scene: SceneData, start: wp.int64, flags: wp.array(dtype=wp.int32)):
     """One thread per root pair ``p = start + tid``: 1 where the root oracle does not cull it
     (``culled`` on the two faces' root patches), else 0; (count,) int32."""
     tid = wp.tid()
     pair = root_faces(scene.num_faces, start + wp.int64(tid))
-    s = decode(scene, scene.offset[pair[0]])
-    r = decode(scene, scene.offset[pair[1]])
+    s = root_patch(pair[0])
+    r = root_patch(pair[1])
     keep = int(1)
     if culled(scene, s, r, scene.faces[pair[0]], scene.faces[pair[1]]):
         keep = 0
