@@ -20,7 +20,8 @@ tiny A_min gives a perfect tree of 4^500 nodes: the estimate must refuse it, not
   link on the reference backend, the hungriest (torch about 200, OpenCL 80, Warp 40, on the
   CPU): at most about 1 GiB, whatever F. Only the pairs the root oracle does not cull are
   queued (the face-level cull of ``framework.flow.roots``: 24 to 49 % of the pairs on the
-  shipped scenes), beside a flag and a scan slot per pair (5 to 16 B); the term still counts
+  shipped scenes), beside the cull's pass over every pair (a flag and a scan slot, 5 to 8 B, on
+  OpenCL and Warp; the reference's and torch's transient gathers); the term still counts
   every pair of the chunk as a queued link, an upper bound, since the survivors are not known
   before the run.
 - Two things grow with the F (F - 1) face pairs after the root round is chunked. A root pair
