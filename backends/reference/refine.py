@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from backends.reference.cull import cull_terms
+from backends.reference.refine_cull import cull_terms
 from backends.reference.patch import dot, patches
 from backends.reference.scene import Links, Recoded, ReferenceScene
 from framework.toolkit import LinkSet, ScanResult
@@ -56,7 +56,7 @@ class OracleTerms:
 
 def oracle_terms(scene: ReferenceScene, queue: Links) -> OracleTerms:
     """The quantities the oracle compares with its thresholds (ALGORITHM.md 4, Oracle); the
-    heights and tolerance from ``cull.cull_terms``, as the root round's face-level cull."""
+    heights and tolerance from ``refine_cull.cull_terms``, as the root round's face-level cull."""
     faces, tree = scene.geometry.faces, scene.geometry.tree
     s = patches(faces, tree, queue.sender)
     r = patches(faces, tree, queue.receiver)

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from backends.reference.cull import cull_terms
+from backends.reference.refine_cull import cull_terms
 from backends.reference.patch import patches
 from framework.toolkit import SceneGeometry, root_pairs
 
@@ -78,7 +78,7 @@ def initial_links(scene: ReferenceScene) -> Links:
 
 def root_links(scene: ReferenceScene, start: int, count: int) -> Links:
     """The root links of pairs ``start .. start + count - 1`` (``root_pairs``) that pass the
-    oracle's two CULL tests (``cull.cull_terms``, the oracle's own code), in pair order,
+    oracle's two CULL tests (``refine_cull.cull_terms``, the oracle's own code), in pair order,
     (N,) int64 each, N <= count."""
     geometry = scene.geometry
     sender, receiver = root_pairs(geometry.tree.offset, start, count)

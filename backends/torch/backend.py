@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from backends.torch import device as devices
 from backends.torch import (device_graphs, fast, light, light_direct, light_storage, recode,
-                            reduce, refine, render, roots, scene_pose, scene_upload, tree)
+                            reduce, refine, render, scene_pose, scene_roots, scene_upload, tree)
 from backends.torch.scene import TorchScene
 from framework.toolkit import (Backend, Capabilities, DeviceInfo, PoseTable, SceneGeometry,
                                StageGroup, delegate_stages)
@@ -28,7 +28,7 @@ def _itself(backend: TorchBackend) -> tuple:
                  "memory_in_use_bytes", "copy_probe", "cache_flusher", "kernel_times",
                  context=_torch_device)
 @delegate_stages(fast, "fused", context=_itself)
-@delegate_stages(roots, "initial_links", "root_links")
+@delegate_stages(scene_roots, "initial_links", "root_links")
 @delegate_stages(refine, "oracle", "scan", "refine", "num_links", "links_to_host")
 @delegate_stages(tree, "mark_used_patches", "compute_topology", "push_down", "num_patches",
                  "tree_to_host")

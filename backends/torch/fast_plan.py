@@ -24,7 +24,7 @@ from backends.torch.fast_rounds import (FINALS, OVERFLOW, ROUNDS, eager_round, r
                                         kernel_round, placeholder, root_pair, start_state)
 from backends.torch.scene import (INDEX, Links, PlannedSlots, PlannedTree, Recoded, TorchScene,
                                   Tree, slots_below)
-from backends.torch.roots import planned_root_links
+from backends.torch.scene_roots import planned_root_links
 from backends.torch.scene_upload import owned, refresh
 from framework.toolkit import STATUS_WORDS, Lowering, ReplayStatus, Schedule, Step, collector_paused
 

@@ -76,16 +76,15 @@ def _culled(scene: TorchScene, queue: Links, fs: torch.Tensor, fr: torch.Tensor,
     return cull | (h_r_mid + h_r_spread <= eps)
 
 
-def root_culled(scene: TorchScene, fs: torch.Tensor, fr: torch.Tensor) -> tuple[Links, torch.Tensor]:
-    """The root links of faces fs -> fr ((N,) int64 each) and whether the oracle CULLs them
-    ((N,) bool): its own gathers and ``_culled``, as ``oracle`` evaluates a queued link (the
-    Triton oracle makes the same decisions bit for bit)."""
+def culled(scene: TorchScene, queue: Links) -> torch.Tensor:
+    """Oracle steps 1-2 alone, (N,) bool per queued link: ``oracle``'s own gathers and
+    ``_culled`` (the Triton oracle makes the same decisions bit for bit); the root round's
+    face-level cull (``scene_roots``)."""
     nodes, faces = scene.nodes, scene.faces
-    roots = Links.of(gather(scene.tree_offset, fs), gather(scene.tree_offset, fr))
-    s, r = roots.sender, roots.receiver
-    cull = _culled(scene, roots, fs, fr, gather(faces.normal, fs), gather(faces.normal, fr),
+    s, r = queue.sender, queue.receiver
+    fs, fr = gather(nodes.face, s), gather(nodes.face, r)
+    return _culled(scene, queue, fs, fr, gather(faces.normal, fs), gather(faces.normal, fr),
                    gather(nodes.centre, s), gather(nodes.centre, r))
-    return roots, cull
 
 
 def oracle(scene: TorchScene, queue: Links, count: torch.Tensor | None = None) -> Decisions:

@@ -345,18 +345,21 @@ def constant(values: tuple, dtype: torch.dtype, device: torch.device) -> torch.T
 
 
 def initial_links(scene: TorchScene) -> Links:
-    """``roots.initial_links``: the root links of all ordered pairs of distinct faces that the
-    root oracle does not cull (imported on call: ``roots`` imports the oracle, which imports
-    this module)."""
-    from backends.torch import roots
-    return roots.initial_links(scene)
+    """Every ordered pair of distinct faces as a root link, before the face-level cull: what
+    the root oracle decides, (F (F - 1),) int64 each. The backend's stage of that name is
+    ``scene_roots.initial_links``, the pairs it does not cull."""
+    return root_candidates(scene, 0, scene.num_faces * (scene.num_faces - 1))
 
 
-def root_links(scene: TorchScene, start: int, count: int) -> Links:
-    """``roots.root_links``: the root links of pairs ``start .. start + count - 1`` that the
-    root oracle does not cull, in pair order."""
-    from backends.torch import roots
-    return roots.root_links(scene, start, count)
+def root_candidates(scene: TorchScene, start: int, count: int) -> Links:
+    """Pairs ``start .. start + count - 1`` as root links (``framework.flow.roots``: sender
+    face p // (F - 1), receiver face p % (F - 1), plus one from the sender on), before the
+    face-level cull; made on the device from ``tree_offset``, (count,) int64 each."""
+    pair = torch.arange(start, start + count, dtype=INDEX, device=scene.device)
+    others = max(scene.num_faces - 1, 1)
+    sender, receiver = pair // others, pair % others
+    receiver = receiver + (receiver >= sender).to(INDEX)
+    return Links.of(gather(scene.tree_offset, sender), gather(scene.tree_offset, receiver))
 
 
 def host_array(tensor: torch.Tensor, dtype: type) -> np.ndarray:

@@ -1,5 +1,5 @@
 """The root round on torch (``framework.flow.roots``): a chunk's root links, only the pairs that
-the root oracle does not cull (``refine.root_culled``), in pair order.
+the root oracle does not cull (``refine.culled``, the oracle's own test), in pair order.
 
 ``root_links`` (staged) keeps them by a mask; ``planned_root_links`` (the fast path's ``root``
 step) compacts them into a fixed number of slots by an inclusive scan of the kept flags and a
@@ -11,25 +11,15 @@ from __future__ import annotations
 import torch
 
 from backends.torch.fast_rounds import root_pair
-from backends.torch.refine import root_culled
-from backends.torch.scene import INDEX, Links, TorchScene
+from backends.torch.refine import culled
+from backends.torch.scene import Links, TorchScene, root_candidates
 
 
-def root_faces(scene: TorchScene, start: int, count: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """Sender and receiver faces of pairs ``start .. start + count - 1``: sender face
-    p // (F - 1), receiver face p % (F - 1), plus one from the sender on; (count,) int64 each
-    on the scene's device."""
-    pair = torch.arange(start, start + count, dtype=INDEX, device=scene.device)
-    others = max(scene.num_faces - 1, 1)
-    sender, receiver = pair // others, pair % others
-    return sender, receiver + (receiver >= sender).to(INDEX)
-
-
-def root_candidates(scene: TorchScene, start: int, count: int) -> tuple[Links, torch.Tensor]:
-    """The root links of pairs ``start .. start + count - 1`` ((count,) int64 each) and which
-    the oracle keeps ((count,) bool: not CULL)."""
-    roots, cull = root_culled(scene, *root_faces(scene, start, count))
-    return roots, ~cull
+def kept_candidates(scene: TorchScene, start: int, count: int) -> tuple[Links, torch.Tensor]:
+    """Pairs ``start .. start + count - 1`` as root links ((count,) int64 each) and which the
+    oracle keeps ((count,) bool: not CULL)."""
+    roots = root_candidates(scene, start, count)
+    return roots, ~culled(scene, roots)
 
 
 def initial_links(scene: TorchScene) -> Links:
@@ -41,7 +31,7 @@ def initial_links(scene: TorchScene) -> Links:
 def root_links(scene: TorchScene, start: int, count: int) -> Links:
     """The root links of pairs ``start .. start + count - 1`` that the root oracle does not
     cull, in pair order, (N,) int64 each (``Backend.root_links``; a mask: reads N on CUDA)."""
-    roots, keep = root_candidates(scene, start, count)
+    roots, keep = kept_candidates(scene, start, count)
     return Links.of(roots.sender[keep], roots.receiver[keep])
 
 
@@ -52,7 +42,7 @@ def planned_root_links(scene: TorchScene, start: int, count: int,
     the slots a real root link (``fast_rounds.root_pair``, so that every gather of the padding
     stays in range); kept pairs past the slots are dropped (the caller raises the overflow
     flag). Returns the links ((slots,) int64 each) and the kept count (0-dim int64)."""
-    roots, keep = root_candidates(scene, start, count)
+    roots, keep = kept_candidates(scene, start, count)
     rank = torch.cumsum(keep, 0) - 1
     at = torch.where(keep & (rank < slots), rank, slots)   # slot ``slots``: a spare
     out = root_pair(scene).unsqueeze(1).repeat(1, slots + 1)
