@@ -118,9 +118,10 @@ def root_slots(observed: int, pairs: int, growth: float = GROWTH) -> int:
 
 def plan_capacities(sizes: Sizes, tree_size: int, growth: float = GROWTH) -> CapacityPlan:
     """The plan for the observed ``sizes``: each grown by ``growth`` and SLACK (the patches no
-    more than the TREE size; round 0 no more than the largest chunk's pairs)."""
+    more than the TREE size; with root chunks, round 0 the chunks' root links, no more than the
+    largest chunk's pairs; without, every pair: the one queue is made once)."""
     rounds = round_capacities(sizes.rounds, growth)
-    if sizes.roots >= 0 and rounds:
+    if sizes.chunks and sizes.roots >= 0:
         rounds = (root_slots(sizes.roots, rounds[0], growth), *rounds[1:])
     return CapacityPlan(rounds=rounds,
                         links=grow(sizes.links, growth),
