@@ -76,6 +76,17 @@ def _culled(scene: TorchScene, queue: Links, fs: torch.Tensor, fr: torch.Tensor,
     return cull | (h_r_mid + h_r_spread <= eps)
 
 
+def culled(scene: TorchScene, queue: Links) -> torch.Tensor:
+    """Oracle steps 1-2 alone, (N,) bool per queued link: ``oracle``'s own gathers and
+    ``_culled`` (the Triton oracle makes the same decisions bit for bit); the root round's
+    face-level cull (``scene_roots``)."""
+    nodes, faces = scene.nodes, scene.faces
+    s, r = queue.sender, queue.receiver
+    fs, fr = gather(nodes.face, s), gather(nodes.face, r)
+    return _culled(scene, queue, fs, fr, gather(faces.normal, fs), gather(faces.normal, fr),
+                   gather(nodes.centre, s), gather(nodes.centre, r))
+
+
 def oracle(scene: TorchScene, queue: Links, count: torch.Tensor | None = None) -> Decisions:
     """Decision and child count per queued link (ALGORITHM.md 4, Oracle); on CUDA one Triton
     kernel (``kernels.refine``) where ``kernels.enabled``, the same decisions.

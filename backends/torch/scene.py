@@ -345,14 +345,16 @@ def constant(values: tuple, dtype: torch.dtype, device: torch.device) -> torch.T
 
 
 def initial_links(scene: TorchScene) -> Links:
-    """All ordered pairs of distinct faces as root links, (F (F - 1),) int64 each."""
-    return root_links(scene, 0, scene.num_faces * (scene.num_faces - 1))
+    """Every ordered pair of distinct faces as a root link, before the face-level cull: what
+    the root oracle decides, (F (F - 1),) int64 each. The backend's stage of that name is
+    ``scene_roots.initial_links``, the pairs it does not cull."""
+    return root_candidates(scene, 0, scene.num_faces * (scene.num_faces - 1))
 
 
-def root_links(scene: TorchScene, start: int, count: int) -> Links:
-    """The root links of pairs ``start .. start + count - 1`` (``framework.flow.roots``:
-    sender face p // (F - 1), receiver face p % (F - 1), plus one from the sender on), made on
-    the device from ``tree_offset``, (count,) int64 each (capturable: no host read)."""
+def root_candidates(scene: TorchScene, start: int, count: int) -> Links:
+    """Pairs ``start .. start + count - 1`` as root links (``framework.flow.roots``: sender
+    face p // (F - 1), receiver face p % (F - 1), plus one from the sender on), before the
+    face-level cull; made on the device from ``tree_offset``, (count,) int64 each."""
     pair = torch.arange(start, start + count, dtype=INDEX, device=scene.device)
     others = max(scene.num_faces - 1, 1)
     sender, receiver = pair // others, pair % others
