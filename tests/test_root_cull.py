@@ -148,3 +148,48 @@ def test_a_fast_plan_sizes_round_0_by_the_surviving_root_links(name, monkeypatch
 
 def _reference_of(scene, config: LinkConfig) -> set:
     return host_link_creation("reference", "cpu", scene, config)[1].links.as_set()
+
+
+def _turned(scene, name: str):
+    """``scene`` with its face ``name`` facing the other way (u and v swapped: the same area
+    and TREE layout, other pairs culled)."""
+    faces = tuple(dataclasses.replace(f, u=f.v, v=f.u) if f.name == name else f
+                  for f in scene.faces)
+    assert sum(f.name == name for f in scene.faces) == 1
+    return dataclasses.replace(scene, faces=faces)
+
+
+@pytest.mark.parametrize("chunk", ["one", TINY, "none"])
+@pytest.mark.parametrize("config", CONFIGS, ids=lambda c: c.method)
+def test_a_plan_replayed_on_a_moved_scene_culls_its_pairs_anew(backend_device, config, chunk,
+                                                              monkeypatch):
+    """A fast plan made on one scene and replayed on a scene of the same TREE layout whose
+    faces turned (as a moving scene's frames do) culls the moved scene's pairs: its links are
+    the reference's of that scene, not those of the pairs culled when it was planned. (The box
+    with its floor turned away plans; the box with its ceiling turned away replays: the
+    floor's pairs culled when planned survive now, with about as many links. ``none``: a plan
+    of no root chunks, whose ``start`` makes every root link.)"""
+    from framework.core.stages import StageGroup
+
+    if chunk == TINY:
+        monkeypatch.setenv("LINKBENCH_ROOT_CHUNK", chunk)
+    name, device = backend_device
+    backend = create_backend(name, device)
+    planned, moved = _turned(cornell_box(), "floor"), _turned(cornell_box(), "ceiling")
+    first, then = (SceneGeometry.build(s, config) for s in (planned, moved))
+    assert np.array_equal(first.tree.offset, then.tree.offset)
+    pairs = num_root_pairs(first.faces.count)
+    assert kept_pairs(then, 0, pairs) - kept_pairs(first, 0, pairs), "no pair culled anew"
+    link_creation(backend, planned, config, "fast")   # plans
+    fused = backend.fused(StageGroup.LINK_CREATION)
+    if fused is not None and chunk == "none":   # a plan of no chunks: every root link at start
+        scene = backend.upload(first)
+        key, plan = fused.key(scene), fused.cached(scene)
+        whole = dataclasses.replace(plan.capacities, chunks=(),
+                                    rounds=(pairs, *plan.capacities.rounds[1:]))
+        fused.cache.put(key, fused.build(scene, whole))
+        del scene
+    _, got = link_creation(backend, moved, config, "fast")   # replays the plan
+    if fused is not None:   # the reference plans nothing: its staged flow culls every call
+        assert (fused.regrowths, fused.rebuilds) == (0, 1), "the moved scene was planned anew"
+    assert got.links.as_set() == _reference_of(moved, config)

@@ -17,7 +17,7 @@ from backends.warp.kernels import rounds as kround
 from backends.warp.patch import SceneData
 from backends.warp.fast_memory import Part, PhaseMemory
 from backends.warp.scene import (WarpLinks, WarpScene, device_int, empty_links,
-                                 fill_root_links, root_queue, root_scratch)
+                                 fill_root_links, root_scratch)
 from framework.toolkit import (STATUS_WORDS, Lowering, ReplayStatus, Schedule, Step, Switch,
                                collector_paused, frame_graph)
 
@@ -85,17 +85,19 @@ class WarpRefinement(Lowering):
         capacities = self.capacities = schedule.capacities
         self.data = _own_copy(scene.data)
         self.num_faces = scene.num_faces
-        # chunked: round 0's queue holds the root links of a chunk (the pairs the root oracle
-        # does not cull: the plan's root slots), filled by each ``root`` step
-        self.initial = (empty_links(max(capacities.rounds[0], 1), device) if capacities.chunks
-                        else root_queue(self.data, device))
+        self.pairs = scene.num_faces * (scene.num_faces - 1)
+        # round 0's queue: chunked, a chunk's root links (the pairs the root oracle does not
+        # cull: the plan's root slots), filled by each ``root`` step; else every root link,
+        # made again by each ``start`` (which pairs are culled moves with a moving scene)
+        self.initial = empty_links(
+            max(capacities.rounds[0] if capacities.chunks else self.pairs, 1), device)
         rounds = capacities.rounds
         self.one_pass = round_form(device) == "one-pass"
         self._share_memory(max((*rounds[1:], 1)), 0 if self.one_pass else max(rounds))
         self.totals = wp.zeros(1, dtype=wp.vec2i, device=device)
         self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
-        self.root_scratch = root_scratch(max((n for _, n in capacities.chunks), default=0),
-                                         device, self.overflow)
+        self.root_scratch = root_scratch(
+            max((n for _, n in capacities.chunks), default=self.pairs), device, self.overflow)
         self.rounds = wp.zeros(1, dtype=wp.int32, device=device)
         self.links = self.final_links = empty_links(capacities.links, device)
         self.status_words = wp.zeros(STATUS_WORDS, dtype=wp.int32, device=device)
@@ -160,13 +162,17 @@ class WarpRefinement(Lowering):
     # -- the steps --------------------------------------------------------------------------
 
     def start(self, step: Step) -> None:
-        """The flags and counters a replay starts from."""
+        """The flags and counters a replay starts from; without root chunks, every root link of
+        the plan's faces as they are now (the pairs the root oracle does not cull)."""
         self.overflow.zero_()
         self.final_links = self.links   # the push-down rounds replace it
         self.rounds.zero_()
         self.links.count.zero_()
         if self.one_pass:
             self.cursors.zero_()
+        if not self.capacities.chunks:
+            fill_root_links(self.initial, self.data, 0, self.pairs, self.root_scratch,
+                            self.device)
 
     def root(self, step: Step) -> None:
         """Root chunk ``step.index``: one-pass, the chunk before closed into the final list's
