@@ -77,9 +77,12 @@ def _culled(scene: TorchScene, queue: Links, fs: torch.Tensor, fr: torch.Tensor,
 
 
 def culled(scene: TorchScene, queue: Links) -> torch.Tensor:
-    """Oracle steps 1-2 alone, (N,) bool per queued link: ``oracle``'s own gathers and
-    ``_culled`` (the Triton oracle makes the same decisions bit for bit); the root round's
-    face-level cull (``scene_roots``)."""
+    """Oracle steps 1-2, (N,) bool per queued link: the root round's face-level cull
+    (``scene_roots``). Where the Triton oracle runs (CUDA), its decisions (CULL), one launch
+    that a CUDA graph holds as one node; else ``oracle``'s own gathers and ``_culled``, the
+    same decisions bit for bit, without the solid angles."""
+    if kernels.enabled(scene.device):
+        return _oracle_kernel(scene, queue, None).decision == CULL
     nodes, faces = scene.nodes, scene.faces
     s, r = queue.sender, queue.receiver
     fs, fr = gather(nodes.face, s), gather(nodes.face, r)
