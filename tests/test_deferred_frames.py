@@ -84,6 +84,23 @@ def test_fast_frames_read_their_counts_after_the_pixels_and_match_the_staged_one
 
 
 @pytest.mark.parametrize("cls, device", DEVICES)
+@pytest.mark.parametrize("method", ["ar", "iv"])
+def test_fast_frames_in_the_sparse_storage_match_the_staged_ones(method, cls, device):
+    """The sparse light storage's fast frames are the staged ones too (OpenCL makes a sparse
+    layout on the host from the recoded links' counts, so its link creation is read in line
+    there)."""
+    config = dataclasses.replace(CONFIG, method=method, storage="sparse")
+    scenario = dataclasses.replace(_scenario(), config=config)
+    camera = frame_camera(scenario)
+    fast = run_frames(cls(device), scenario, 4, camera, "fast", warmup=1)
+    staged = run_frames(cls(device), scenario, 4, camera, "staged", warmup=0)
+    for a, b in zip(fast, staged):
+        assert a.counts.num_patches == b.counts.num_patches
+        assert a.counts.num_links == b.counts.num_links
+        np.testing.assert_array_equal(a.pixels, b.pixels)
+
+
+@pytest.mark.parametrize("cls, device", DEVICES)
 def test_a_frame_that_overflows_its_plan_runs_again_on_a_regrown_one(monkeypatch, cls, device):
     """A deferred frame whose replay overflows settles to None; the plan is regrown and the
     frame runs again: its counts and pixels are the staged frame's."""

@@ -72,7 +72,9 @@ class OpenCLLowering(Lowering):
         self.runtime = runtime
         self.capacities = capacities = schedule.capacities
         self.creation = schedule.kind == "link_creation"
-        self.deferred = self.creation   # a frame's link creation is read after its pixels
+        # a frame's link creation is read after its pixels, but for the sparse light storage,
+        # whose layout is made on the host from the recoded links' counts
+        self.deferred = self.creation and scene.geometry.config.storage == "dense"
         self.iv = schedule.method == "iv"
         self.recorded: Recording | None = None
         self.counters = {name: runtime.empty(1, np.int32) for name in self.COUNTERS}
