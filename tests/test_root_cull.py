@@ -193,3 +193,19 @@ def test_a_plan_replayed_on_a_moved_scene_culls_its_pairs_anew(backend_device, c
     if fused is not None:   # the reference plans nothing: its staged flow culls every call
         assert (fused.regrowths, fused.rebuilds) == (0, 1), "the moved scene was planned anew"
     assert got.links.as_set() == _reference_of(moved, config)
+
+
+def test_a_scene_whose_every_pair_is_culled_counts_one_round_in_every_mode(backend_device):
+    """Two faces back to back: every root pair is culled before it is queued, no link is made,
+    and every mode counts the one root round the staged flow counts (a fast replay too)."""
+    floor = cornell_box().faces[0]
+    under = dataclasses.replace(floor, name="under", u=floor.v, v=floor.u,
+                                origin=(floor.origin[0], floor.origin[1] - 1.0, floor.origin[2]))
+    scene = dataclasses.replace(cornell_box(), faces=(floor, under))
+    name, device = backend_device
+    backend = create_backend(name, device)
+    config = LinkConfig(16, 1 / 16, "ar")
+    assert not kept_pairs(SceneGeometry.build(scene, config), 0, 2)
+    for mode in ("staged", "fast", "fast"):   # fast: plans, then replays
+        created, got = link_creation(backend, scene, config, mode)
+        assert not got.links.as_set() and created.counts.rounds == 1, mode

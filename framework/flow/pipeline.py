@@ -148,6 +148,7 @@ def _staged_link_creation(backend: Backend, scene: Any, config: LinkConfig, time
     if fused_refinement is not None:
         with timer.measure(StageGroup.LINK_REFINEMENT):
             links, rounds = fused_refinement(scene)
+        rounds = at_least_one_round(rounds)
     else:
         links, rounds = refine_links(backend, scene, timer, queue_lengths, chunk_lengths,
                                      root_lengths)
@@ -227,7 +228,15 @@ def fused_creation(backend: Backend, geometry: SceneGeometry, scene: Any,
     links, tree, recoded, rounds = result
     # The final links (pushed down) are recoded one to one: IV's count before reduction.
     before = backend.num_links(links) if geometry.config.method == "iv" else -1
-    return _creation(backend, geometry, scene, links, tree, recoded, rounds, before, ())
+    return _creation(backend, geometry, scene, links, tree, recoded, at_least_one_round(rounds),
+                     before, ())
+
+
+def at_least_one_round(rounds: int) -> int:
+    """A fused path's round count as the staged flow counts it: every chunk runs round 0, even
+    where the root oracle culled each of its pairs before they were queued (a fused path whose
+    round 0 had no root link counts none)."""
+    return max(int(rounds), 1)
 
 
 def _creation(backend: Backend, geometry: SceneGeometry, scene: Any, links: Any, tree: Any,
