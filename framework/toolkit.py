@@ -30,7 +30,8 @@ The groups:
   moving scene's frame graph (``frame_graph``, ``FrameGraphs``), the caches of pooled device
   objects (``Recent``, ``PerRest``, ``Room``) and the environment switches between two forms
   of a kernel (``Switch``), the root round's pair index (``root_pairs``, ``root_faces``:
-  pair p is sender face p // (F - 1), receiver face p % (F - 1), plus one from the sender on).
+  pair p is sender face p // (F - 1), receiver face p % (F - 1), plus one from the sender on;
+  ``num_root_pairs``, F (F - 1)).
 """
 
 from framework.core.delegate import delegate_stages
@@ -58,7 +59,7 @@ from framework.flow.capture import SecondUse, collector_paused
 from framework.flow.frame_graph import FrameGraphs
 from framework.flow.lru_cache import PerRest, Recent
 from framework.flow.pool_capacity import Room
-from framework.flow.roots import root_faces, root_pairs
+from framework.flow.roots import num_root_pairs, root_faces, root_pairs
 from framework.flow.light_storage import StorageStages
 from framework.flow.sparse_layout import (LOSER, SparseLayout, dense_incident, find_keys,
                                           sparse_layout)
@@ -84,5 +85,5 @@ __all__ = [
     # the sparse light storage
     "StorageStages", "SparseLayout", "sparse_layout", "find_keys", "LOSER", "dense_incident",
     "collector_paused", "SecondUse", "frame_graph", "FrameGraphs", "Recent", "PerRest", "Room",
-    "Switch", "root_faces", "root_pairs",
+    "Switch", "num_root_pairs", "root_faces", "root_pairs",
 ]

@@ -220,11 +220,8 @@ class Runtime:
 
     def to_host(self, array: DeviceArray, length: int | None = None) -> np.ndarray:
         """The first ``length`` (default all) elements on the host (blocking)."""
-        self._not_recording("to_host")
-        length = array.length if length is None else length
-        host = np.empty(length, dtype=array.dtype)
-        if length:
-            cl.enqueue_copy(self.queue, host, array.buffer)
+        host = np.empty(array.length if length is None else length, dtype=array.dtype)
+        self.to_host_into(array, host)
         return host
 
     def to_host_into(self, array: DeviceArray, out: np.ndarray) -> None:

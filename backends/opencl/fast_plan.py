@@ -33,7 +33,7 @@ from backends.opencl.kernels.scan import exclusive_scan
 from backends.opencl.scene import (DeviceScene, Links, Recoded, Tree, check_int32,
                                    empty_links, root_links)
 from framework.toolkit import (EPS_RELATIVE_TO_DIAGONAL, STATUS_WORDS, Lowering, ReplayStatus,
-                               Schedule, Step, Switch)
+                               Schedule, Step, Switch, num_root_pairs)
 
 #: How a planned round runs: one fused launch (``round_one_pass`` in kernels/fast.cl: each
 #: work-group decides, scans in local memory and claims its output with one atomic add, as
@@ -90,9 +90,9 @@ class OpenCLLowering(Lowering):
         self.queue = self.links = self.final
         # one chunk's root links at a time (``root``: the pairs the root oracle does not cull,
         # round 0's slots); without chunks every root link, made by ``start``
-        pairs = self.scene.num_faces * (self.scene.num_faces - 1)
+        self.pairs = num_root_pairs(self.scene.num_faces)
         self.roots = empty_links(runtime, max(capacities.rounds[0] if capacities.chunks
-                                              else pairs, 1))
+                                              else self.pairs, 1))
         if self.creation:
             self._allocate_creation()
 
@@ -194,8 +194,7 @@ class OpenCLLowering(Lowering):
                                   self.counter("kept"), self.cursors, self.cursors.length,
                                   self.counter("root_count"), -1)
         if not self.capacities.chunks:
-            pairs = self.scene.num_faces * (self.scene.num_faces - 1)
-            self.queue = root_links(self.runtime, self.scene, 0, pairs, self.roots,
+            self.queue = root_links(self.runtime, self.scene, 0, self.pairs, self.roots,
                                     self.counter("root_count"), self.counter("overflow"))
         self.links = self.final
 

@@ -11,7 +11,8 @@ import numpy as np
 from backends.opencl import patch
 from backends.opencl.device_runtime import DeviceArray, Runtime
 from backends.opencl.kernels.scan import exclusive_scan, scan_total
-from framework.toolkit import EPS_RELATIVE_TO_DIAGONAL, LinkbenchError, Recent, SceneGeometry
+from framework.toolkit import (EPS_RELATIVE_TO_DIAGONAL, LinkbenchError, Recent, SceneGeometry,
+                               num_root_pairs)
 
 INT32_LIMIT = 2 ** 31 - 1
 LINK_DTYPE = np.dtype((np.int32, 2))
@@ -191,7 +192,7 @@ def upload(runtime: Runtime, geometry: SceneGeometry,
 def initial_links(runtime: Runtime, scene: DeviceScene) -> Links:
     """The root links of all ordered pairs of distinct faces that the root oracle does not
     cull: int2 (N) on the device, N <= F (F - 1)."""
-    return root_links(runtime, scene, 0, scene.num_faces * (scene.num_faces - 1))
+    return root_links(runtime, scene, 0, num_root_pairs(scene.num_faces))
 
 
 def root_links(runtime: Runtime, scene: DeviceScene, start: int, count: int,

@@ -12,7 +12,7 @@ import numpy as np
 
 from backends.reference.refine_cull import cull_terms
 from backends.reference.patch import patches
-from framework.toolkit import SceneGeometry, root_pairs
+from framework.toolkit import SceneGeometry, num_root_pairs, root_pairs
 
 
 @dataclass(frozen=True)
@@ -73,7 +73,7 @@ def initial_links(scene: ReferenceScene) -> Links:
     """The root links of all ordered pairs of distinct faces that the root oracle does not
     cull (``root_links``), (N,) int64 each, N <= F (F - 1)."""
     count = scene.geometry.faces.count
-    return root_links(scene, 0, count * (count - 1))
+    return root_links(scene, 0, num_root_pairs(count))
 
 
 def root_links(scene: ReferenceScene, start: int, count: int) -> Links:

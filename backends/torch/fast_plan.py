@@ -26,7 +26,8 @@ from backends.torch.scene import (INDEX, Links, PlannedSlots, PlannedTree, Recod
                                   Tree, slots_below)
 from backends.torch.scene_roots import planned_root_links
 from backends.torch.scene_upload import owned, refresh
-from framework.toolkit import STATUS_WORDS, Lowering, ReplayStatus, Schedule, Step, collector_paused
+from framework.toolkit import (STATUS_WORDS, Lowering, ReplayStatus, Schedule, Step,
+                               collector_paused, num_root_pairs)
 
 #: The word of a status (``ReplayStatus`` field order) holding the recoded links' count.
 STATUS_RECODED = [f.name for f in dataclasses.fields(ReplayStatus)].index("recoded")
@@ -137,7 +138,7 @@ class TorchLowering(Lowering):
         self.queue = Links.of(*(torch.empty(0, dtype=INDEX, device=self.device),) * 2)
         self.state = start_state(self.queue)
         if not self.capacities.chunks:
-            pairs = scene.num_faces * (scene.num_faces - 1)
+            pairs = num_root_pairs(scene.num_faces)
             self.queue, kept = planned_root_links(scene, 0, pairs, pairs)
             self.state = root_state(self.state, kept, pairs)
         self.most = torch.zeros((), dtype=INDEX, device=self.device)

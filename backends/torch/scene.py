@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 import numpy as np
 import torch
 
-from framework.toolkit import SceneGeometry
+from framework.toolkit import SceneGeometry, num_root_pairs
 
 FLOAT = torch.float32
 INDEX = torch.int64
@@ -348,7 +348,7 @@ def initial_links(scene: TorchScene) -> Links:
     """Every ordered pair of distinct faces as a root link, before the face-level cull: what
     the root oracle decides, (F (F - 1),) int64 each. The backend's stage of that name is
     ``scene_roots.initial_links``, the pairs it does not cull."""
-    return root_candidates(scene, 0, scene.num_faces * (scene.num_faces - 1))
+    return root_candidates(scene, 0, num_root_pairs(scene.num_faces))
 
 
 def root_candidates(scene: TorchScene, start: int, count: int) -> Links:

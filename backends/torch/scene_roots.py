@@ -13,6 +13,7 @@ import torch
 from backends.torch.fast_rounds import root_pair
 from backends.torch.refine import culled
 from backends.torch.scene import Links, TorchScene, root_candidates
+from framework.toolkit import num_root_pairs
 
 
 def kept_candidates(scene: TorchScene, start: int, count: int) -> tuple[Links, torch.Tensor]:
@@ -25,7 +26,7 @@ def kept_candidates(scene: TorchScene, start: int, count: int) -> tuple[Links, t
 def initial_links(scene: TorchScene) -> Links:
     """The root links of all ordered pairs of distinct faces that the root oracle does not
     cull, (N,) int64 each, N <= F (F - 1)."""
-    return root_links(scene, 0, scene.num_faces * (scene.num_faces - 1))
+    return root_links(scene, 0, num_root_pairs(scene.num_faces))
 
 
 def root_links(scene: TorchScene, start: int, count: int) -> Links:

@@ -19,7 +19,7 @@ from backends.warp.fast_memory import Part, PhaseMemory
 from backends.warp.scene import (WarpLinks, WarpScene, device_int, empty_links,
                                  fill_root_links, root_scratch)
 from framework.toolkit import (STATUS_WORDS, Lowering, ReplayStatus, Schedule, Step, Switch,
-                               collector_paused, frame_graph)
+                               collector_paused, frame_graph, num_root_pairs)
 
 #: How a planned round runs: one fused pass (``kernels.rounds``) or oracle, scan and refine;
 #: in one-pass form the IV reduction also marks and compacts in one block pass
@@ -85,7 +85,7 @@ class WarpRefinement(Lowering):
         capacities = self.capacities = schedule.capacities
         self.data = _own_copy(scene.data)
         self.num_faces = scene.num_faces
-        self.pairs = scene.num_faces * (scene.num_faces - 1)
+        self.pairs = num_root_pairs(scene.num_faces)
         # round 0's queue: chunked, a chunk's root links (the pairs the root oracle does not
         # cull: the plan's root slots), filled by each ``root`` step; else every root link,
         # made again by each ``start`` (which pairs are culled moves with a moving scene)

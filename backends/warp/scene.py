@@ -10,7 +10,7 @@ import warp as wp
 from backends.warp.device_graphs import arrays_key
 from backends.warp.kernels import refine as kf
 from backends.warp.patch import SceneData
-from framework.toolkit import SceneGeometry
+from framework.toolkit import SceneGeometry, num_root_pairs
 
 INT32_LIMIT = 2 ** 31 - 1
 
@@ -214,7 +214,7 @@ def root_queue(data: SceneData, device: str, start: int = 0, count: int | None =
     """The root links of pairs ``start .. start + count - 1`` of the ordered pairs of distinct
     faces (all where ``count`` is None; ``framework.flow.roots``) that the root oracle does
     not cull (``fill_root_links``), on ``device``; its length read to the host."""
-    count = data.num_faces * (data.num_faces - 1) - start if count is None else count
+    count = num_root_pairs(data.num_faces) - start if count is None else count
     queue = empty_links(max(count, 1), device)
     fill_root_links(queue, data, start, count, root_scratch(count, device), device)
     queue.size = read_int(queue.count)
