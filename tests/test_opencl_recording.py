@@ -252,7 +252,7 @@ def test_live_launches_are_listed_with_their_events(runtime):
 @pytest.mark.parametrize("method", ["ar", "iv"])
 def test_the_fused_bounce_replays_its_recording_once_its_keys_repeat(monkeypatch, method):
     """The light states of one tree are the same arrays every transport, so the fused
-    bounces' keys repeat: a key met a third time is recorded, and then replays without
+    bounces' keys repeat: a key met a second time is recorded, and then replays without
     looking up a kernel or setting an argument, and its light equals the staged one's."""
     from framework.core.stages import StageGroup
     from framework.flow.transport import transport
@@ -352,12 +352,12 @@ def test_a_moving_scenes_frames_replay_their_bounce_recordings(monkeypatch, meth
                          on_frame=lambda _: after.append((uses.captured, uses.replayed)))
     assert len({result.counts.num_patches for result in replays}) > 1, "NP never changed"
     # each key (at most one a bounce: AR alternates its Lin buffers) is met in the first timed
-    # frame, recorded at its third use and replayed at every later one
-    third = after[2][0]
-    assert 1 <= third <= scenario.bounces
-    assert [made for made, _ in after[2:]] == [third] * (frames - 2), "recorded again"
-    assert [b - a for (_, a), (_, b) in zip(after[2:], after[3:])] == \
-        [scenario.bounces] * (frames - 3)
+    # frame, recorded at its second use and replayed at every later one
+    second = after[1][0]
+    assert 1 <= second <= scenario.bounces
+    assert [made for made, _ in after[1:]] == [second] * (frames - 1), "recorded again"
+    assert [b - a for (_, a), (_, b) in zip(after[1:], after[2:])] == \
+        [scenario.bounces] * (frames - 2)
     monkeypatch.setattr(fast.FusedBounce, "DIRECT_USES", 10 ** 6)
     live = run_frames(OpenCLBackend(DEVICES[0]), scenario, frames, camera, "fast",
                       posing=posing)

@@ -15,7 +15,7 @@ The bounce (``FusedBounce``) has no host read to remove. After a planned link cr
 launch sizes are rooms, not counts: the recoded links' capacity, the light state's patch room
 and each level's room (``light_states.StatePool``), while the kernels read the counts on the
 device (``Recoded.count_at``, ``Tree.num_at``, ``light.Levels.counters``). It is recorded
-(``device_recording``) for a set of buffers and launch sizes met a third time and replayed
+(``device_recording``) for a set of buffers and launch sizes met a second time and replayed
 after (``framework.flow.capture.SecondUse``), gathering into the Lin buffer of the state's
 pair that is not Lin_prev, so that it allocates nothing; a moving scene's frames meet the same
 key while their sizes fit the rooms, and replay one recording.
@@ -96,14 +96,19 @@ class OpenCLBounce:
 
 class FusedBounce:
     """``f(scene, tree, recoded, light) -> light``: ``bounce_into`` the state's other Lin
-    buffer (``LightState.other_incident``), recorded under ``bounce_key`` on the key's third
+    buffer (``LightState.other_incident``), recorded under ``bounce_key`` on the key's second
     use (``DIRECT_USES``) and replayed after; a replay returns the state the recording
     returned, its buffers overwritten. ``uses`` counts direct runs, recordings and replays."""
 
-    #: Uses of a key run directly before it is recorded: a recording makes a kernel object per
-    #: launch, so it costs more than one live bounce, and a key met twice only (bounces 1 and
-    #: 3 of a frame whose sizes no later frame fits) is not worth one.
-    DIRECT_USES = 2
+    #: Uses of a key run directly before it is recorded: 1, a recording on the second use, as
+    #: a CUDA graph is captured. A recording makes a kernel object per launch, and PyOpenCL
+    #: sets up each new object's argument handling from its on-disk cache (about 0.5 ms an
+    #: object, with its scalars declared, on a 2-core CPU host), so one costs several live
+    #: bounces; but an AR frame's three bounces are three keys (each reads another Lin_prev),
+    #: and at 2 the dynamic box, whose first warm-up frame plans its link creation,
+    #: met its keys in warm-up frames 2 and 3 and recorded them in the first timed frame
+    #: (25.7 ms against a median of 3.7 ms on an H200).
+    DIRECT_USES = 1
 
     def __init__(self, runtime: Runtime, kept: int = 8):
         self.runtime = runtime
