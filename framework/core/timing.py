@@ -55,6 +55,12 @@ class StageTimer:
     def measure(self, stage: object) -> "_Measure":
         return _Measure(self, str(stage))
 
+    def last_end(self) -> Any:
+        """The end mark of the stage measured last (None: none yet). Where nothing was issued
+        since, it marks the same point of the stream as a new mark would, and costs none (an
+        OpenCL marker is an enqueue of about 8 us from Python)."""
+        return self._pending[-1][2] if self._pending else None
+
     def times(self) -> dict[str, float]:
         """Summed ms per stage (resolves the pending marks; may synchronise)."""
         totals: dict[str, float] = {}

@@ -98,15 +98,17 @@ def transport(backend: Backend, scene: Any, tree: Any, recoded: Any, bounces: in
         light = backend.init_light(scene, tree, direct)
     fused = select_fused(backend, mode, StageGroup.BOUNCE)
     clock = timer.clock
-    start = clock.mark() if timer.enabled else None
+    start = timer.last_end() if timer.enabled else None   # the initial light's: nothing since
     ends = []
     for _ in range(bounces):
         if fused is not None:
             with timer.measure(StageGroup.BOUNCE):
                 light = fused(scene, tree, recoded, light)
+            end = timer.last_end() if timer.enabled else None
         else:
             light = bounce(backend, scene, tree, recoded, light, direct, timer)
+            end = clock.mark() if timer.enabled else None
         if timer.enabled:
-            ends.append(clock.mark())
+            ends.append(end)
     marks = (start, *ends) if timer.enabled else ()
     return LightTransport(direct=direct, light=light, bounces=bounces, marks=marks, clock=clock)
