@@ -65,6 +65,23 @@ def test_every_mode_is_gated_and_a_wrong_fused_path_is_a_mismatch(cache):
     assert references.computed == 1  # one reference for both backends and all four gates
 
 
+def test_modes_that_made_the_same_result_are_compared_once(cache, monkeypatch):
+    """The reference backend's four modes make one result: it is compared once, and each mode
+    keeps its own gate (its notes a list of its own)."""
+    from framework.harness.measure import point
+
+    calls = []
+    compare = point.compare_link_creation
+    monkeypatch.setattr(point, "compare_link_creation",
+                        lambda *a, **k: calls.append(1) or compare(*a, **k))
+    good = measure_point(FusedReference(), _geometry(), MODES, ReferenceResults().links)
+    assert len(calls) == 1 and set(good.gates) == {"first", "staged", "refinement", "fast"}
+    bad = measure_point(WrongFusedCreation(), _geometry(), MODES, ReferenceResults().links)
+    assert len(calls) == 3   # fast made another result
+    notes = [id(gate.notes) for gate in bad.gates.values()]
+    assert len(set(notes)) == len(notes)
+
+
 def _scenario(tmp_path, devices: str = "[cpu]", modes: str = "[staged, fast]"):
     path = tmp_path / "s.yaml"
     path.write_text(textwrap.dedent(f"""\

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -15,6 +16,18 @@ class HostLinkCreation:
     links: LinkSet
     tree: CompactTree
     recoded: RecodedLinks
+
+    def digest(self) -> str:
+        """A digest of every array's dtype, shape and bytes: equal results, equal digests (two
+        modes of a point that made the same result are gated once)."""
+        found = hashlib.sha256()
+        for part in (self.links, self.tree, self.recoded):
+            for name in sorted(vars(part)):
+                value = getattr(part, name)
+                if hasattr(value, "dtype"):
+                    found.update(f"{name} {value.dtype} {value.shape}".encode())
+                    found.update(value.tobytes())
+        return found.hexdigest()
 
 
 @dataclass

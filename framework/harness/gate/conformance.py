@@ -6,7 +6,9 @@ geometry, the gate traces every differing final link to the oracle decision it c
 (``harness.gate.decision_trace``), re-evaluates that decision in float64 and accepts the difference
 only where its margin is within the float32 bound (``harness.gate.near_ties``); a difference with
 a real margin fails, whatever the count. The tree, recoded links and light are then compared
-with the reference's results on the backend's links (``harness.gate.retrace``). Without the
+with the reference's results on the backend's links (``harness.gate.retrace``), matched link by
+link: a bin or kind may differ only where the reference's float64 direction is within float32
+rounding of that boundary (``harness.gate.bin_ties``). Without the
 geometry (a backend against itself), differences are counted against
 ``LINK_MISMATCH_FRACTION`` of the links.
 
@@ -23,6 +25,8 @@ import numpy as np
 
 from framework.core.geometry import SceneGeometry
 from framework.core.outputs import CompactTree, LightField, LinkSet, RecodedLinks
+from backends.reference.scene import ReferenceScene
+from framework.harness.gate.bin_ties import bin_ties
 from framework.harness.gate.comparison import Comparison, HostLinkCreation
 from framework.harness.gate.decision_trace import TraceTooLarge, trace_links
 from framework.harness.gate.link_report import describe_link
@@ -130,31 +134,101 @@ def _recoded_pair(got: RecodedLinks, want: RecodedLinks, index: int) -> str:
     return f"backend {side(got)}; reference {side(want)}"
 
 
+def _by_link(recoded: RecodedLinks, half: int) -> tuple[RecodedLinks, np.ndarray]:
+    """``recoded`` sorted by its links' (receiver, sender) compact patches, and those (NL, 2)
+    pairs: a link's identity, whatever its bins."""
+    pairs = np.stack([recoded.dst // half, recoded.src // half], axis=1)
+    order = np.lexsort((recoded.kind, pairs[:, 1], pairs[:, 0]))
+    return recoded.take(order), pairs[order]
+
+
+def _bin_tie_links(got: RecodedLinks, want: RecodedLinks, half: int, geometry: SceneGeometry,
+                   tree: CompactTree) -> np.ndarray:
+    """(NL,) bool: the links (in the same link order) whose bins or kind differ, each only
+    where the reference's float64 direction is within float32 rounding of that boundary
+    (``bin_ties``)."""
+    accepted = np.zeros(len(want), dtype=bool)
+    index = np.flatnonzero((got.src != want.src) | (got.dst != want.dst)
+                           | (got.kind != want.kind))
+    if not index.size:
+        return accepted
+    ties = bin_ties(ReferenceScene(geometry), tree.key[want.src[index] // half],
+                    tree.key[want.dst[index] // half])
+    k = geometry.bins.k
+    same_kind = got.kind[index] == want.kind[index]
+    ok = (((got.dst[index] == want.dst[index])
+           | (ties.receiver & _adjacent(got.dst[index] % half, want.dst[index] % half, k)))
+          & (same_kind | ties.kind)
+          & ((got.src[index] == want.src[index]) | ties.kind
+             | (ties.sender & _adjacent(got.src[index] % half, want.src[index] % half, k))))
+    accepted[index[ok]] = True
+    return accepted
+
+
+def _adjacent(fb_a: np.ndarray, fb_b: np.ndarray, k: int) -> np.ndarray:
+    """(N,) bool: front bins ``fb = band * 2k + sector`` at most one band and one sector
+    apart (sectors around the circle): the bins a direction on their boundary may take."""
+    band = np.abs(fb_a // (2 * k) - fb_b // (2 * k))
+    sector = np.abs(fb_a % (2 * k) - fb_b % (2 * k))
+    return (band <= 1) & (np.minimum(sector, 2 * k - sector) <= 1)
+
+
 def compare_recoded(got: RecodedLinks, want: RecodedLinks, result: Comparison,
                     cosine_weight: np.ndarray | None = None, geometry: SceneGeometry | None = None,
                     tree: CompactTree | None = None) -> None:
-    """Recoded links in canonical order: bins and kinds exactly, weight and dist within
+    """Recoded links matched by their links (compact sender and receiver patches; without
+    ``cosine_weight`` in canonical order): bins and kinds exactly, weight and dist within
     tolerance (only meaningful when the link sets and trees agree).
 
     Args:
         cosine_weight: (n/2,) C_fb per front bin, for the weights' absolute tolerance.
         geometry, tree: the scene's geometry and the compact tree both sides share; given, a
-            weight beyond tolerance but within its form factor's float32 spread
-            (``weight_conditioning``) is accepted, and only the rest count against the budget.
+            bin or kind that differs only where the direction is within float32 rounding of
+            its boundary is accepted (``bin_ties``; the link's weight, which follows its bins,
+            is then not compared), and a weight beyond tolerance but within its form factor's
+            float32 spread (``weight_conditioning``) is accepted; only the rest count against
+            the budget.
     """
     if len(got) != len(want):
         result.fail(f"recoded: {len(got)} links vs {len(want)}")
         return
-    a, b = got.take(got.order()), want.take(want.order())
+    accepted = np.zeros(len(want), dtype=bool)
+    if cosine_weight is None:
+        a, b = got.take(got.order()), want.take(want.order())
+    else:
+        half = cosine_weight.shape[0]
+        (a, pairs_a), (b, pairs_b) = _by_link(got, half), _by_link(want, half)
+        wrong = np.flatnonzero(np.any(pairs_a != pairs_b, axis=1))
+        if wrong.size:
+            result.fail(f"recoded: {wrong.size} of {len(b)} links' patches differ; first: "
+                        f"{_recoded_pair(a, b, int(wrong[0]))}")
+            return
+        if geometry is not None and tree is not None:
+            accepted = _bin_tie_links(a, b, half, geometry, tree)
+    if accepted.any():
+        first = int(np.flatnonzero(accepted)[0])
+        result.notes.append(f"recoded bins: {int(accepted.sum())} of {len(b)} links differ, "
+                            f"each within float32 rounding of a bin boundary or of the "
+                            f"sender's facing (accepted; their weights not compared); first: "
+                            f"{_recoded_pair(a, b, first)}")
     for name in ("src", "dst", "kind"):
-        wrong = np.flatnonzero(getattr(a, name) != getattr(b, name))
+        wrong = np.flatnonzero((getattr(a, name) != getattr(b, name)) & ~accepted)
         if wrong.size:
             result.fail(f"recoded.{name}: {wrong.size} of {len(b)} differ; first: "
                         f"{_recoded_pair(a, b, int(wrong[0]))}")
+    _compare_weights(a, b, result, cosine_weight, geometry, tree, accepted)
+    if not np.allclose(a.dist, b.dist, rtol=DIST_RTOL):
+        result.fail(f"recoded.dist: differs beyond rtol {DIST_RTOL}")
+
+
+def _compare_weights(a: RecodedLinks, b: RecodedLinks, result: Comparison,
+                     cosine_weight: np.ndarray | None, geometry: SceneGeometry | None,
+                     tree: CompactTree | None, accepted: np.ndarray) -> None:
+    """Weights of the links in the same order, but those ``accepted`` (bin ties)."""
     cosine = None
     if cosine_weight is not None:
         cosine = cosine_weight[b.dst % cosine_weight.shape[0]]
-    outliers = weight_outliers(a.weight, b.weight, cosine)
+    outliers = weight_outliers(a.weight, b.weight, cosine) & ~accepted
     conditioned = 0
     if geometry is not None and tree is not None and outliers.any():
         index = np.flatnonzero(outliers)
@@ -177,8 +251,6 @@ def compare_recoded(got: RecodedLinks, want: RecodedLinks, result: Comparison,
             result.fail(note)
         else:
             result.notes.append(note)
-    if not np.allclose(a.dist, b.dist, rtol=DIST_RTOL):
-        result.fail(f"recoded.dist: differs beyond rtol {DIST_RTOL}")
 
 
 def compare_link_creation(got: HostLinkCreation, want: HostLinkCreation,

@@ -196,9 +196,14 @@ def _gates(geometry: SceneGeometry, results: dict[str, HostLinkCreation],
            lights: dict[str, LightField], creations: dict[str, LinkCreation], bounces: int,
            reference: ReferenceLookup) -> dict[str, Comparison]:
     """Each host result against the reference, and each mode's light where its links agree."""
-    gates = {name: compare_link_creation(host, reference(geometry), geometry.bins.cosine_weight,
-                                         geometry)
-             for name, host in results.items()}
+    compared: dict[str, Comparison] = {}   # by result digest: a mode that made the same
+    gates = {}                              # result as another is not compared again
+    for name, host in results.items():
+        digest = host.digest()
+        if digest not in compared:
+            compared[digest] = compare_link_creation(host, reference(geometry),
+                                                     geometry.bins.cosine_weight, geometry)
+        gates[name] = replace(compared[digest], notes=list(compared[digest].notes))
     if bounces > 0:
         for mode, creation in creations.items():
             if gates[mode].ok:
