@@ -185,3 +185,25 @@ def test_bad_modes_and_cache_are_refused(tmp_path, measure, key):
 def test_a_device_matched_by_kind_and_by_name_is_one_job(tmp_path):
     jobs = sweep_jobs(load_scenario(_scenario(tmp_path, devices="[cpu, all]")))
     assert len(jobs) == len({job.ident for job in jobs}) == 1
+
+
+def test_a_retrace_of_the_same_links_is_shared_while_it_lives():
+    """Two modes of a point with the same traced links share one retrace; a released one is
+    made again."""
+    import gc
+
+    from backends.reference import ReferenceBackend
+    from framework.harness.gate.retrace import retrace
+    from framework.harness.measure.runs import link_creation
+
+    geometry = _geometry()
+    host = link_creation(ReferenceBackend(), geometry.scene, geometry.config)[1]
+    sender, receiver = (np.asarray(a, dtype=np.int64)
+                        for a in (host.links.sender, host.links.receiver))
+    first = retrace(geometry, sender, receiver)
+    assert retrace(geometry, sender.copy(), receiver.copy()) is first
+    assert retrace(_geometry(), sender, receiver) is not first   # another geometry object
+    del first
+    gc.collect()
+    again = retrace(geometry, sender, receiver)
+    assert again.host.links.as_set() == host.links.as_set()

@@ -12,6 +12,8 @@ bin keeps) are expected rather than excused. The stages are ``flow.pipeline``'s 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,10 +42,33 @@ class Retraced:
         return self.backend.light_to_host(light.light, light.direct)
 
 
+#: The last retrace, (geometry, digest of its links, weak reference to the result): the modes
+#: of one point that made the same links (``decision_trace`` sorts them) share one retrace
+#: while the first one's comparison holds it (the reference's recode of the building floor's
+#: 10.9 M AR links takes a minute).
+_LAST: list[tuple[SceneGeometry, str, weakref.ref]] = []
+
+
 def retrace(geometry: SceneGeometry, sender: np.ndarray, receiver: np.ndarray) -> Retraced:
     """The reference's stages after refinement, on refinement links ``sender -> receiver``
     ((NL,) int64 global TREE indices each, before push-down), with the dense light storage:
-    a backend's light of either storage is gated against the paper's dense bins."""
+    a backend's light of either storage is gated against the paper's dense bins. The same
+    geometry object and links as the last call give the last call's result while it lives."""
+    found = hashlib.sha256()
+    for array in (sender, receiver):
+        found.update(f"{array.dtype} {array.shape}".encode())
+        found.update(np.ascontiguousarray(array).tobytes())
+    digest = found.hexdigest()
+    if _LAST and _LAST[0][0] is geometry and _LAST[0][1] == digest:
+        last = _LAST[0][2]()
+        if last is not None:
+            return last
+    result = _retrace(geometry, sender, receiver)
+    _LAST[:] = [(geometry, digest, weakref.ref(result))]
+    return result
+
+
+def _retrace(geometry: SceneGeometry, sender: np.ndarray, receiver: np.ndarray) -> Retraced:
     geometry = dataclasses.replace(geometry, config=geometry.config.dense())
     backend = create_backend("reference", "cpu")
     scene = backend.upload(geometry)
