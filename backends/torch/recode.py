@@ -129,11 +129,15 @@ def bin_search(scene: TorchScene, links: Links,
 
 def _half_sides(scene: TorchScene, sender: torch.Tensor, fs: torch.Tensor,
                 fr: torch.Tensor) -> tuple[Vec, Vec]:
-    """The sender's half side vectors ``h u_s``, ``h v_s`` in the receiver's frame, (M,)
-    float32 per component; sender, fs, fr (M,) int64."""
-    half = gather(scene.nodes.half, sender).unsqueeze(1)
-    sides = gather(scene.faces.pair_sides, fs * scene.num_faces + fr) * half
-    return tuple(sides[:, :3].unbind(1)), tuple(sides[:, 3:].unbind(1))
+    """The sender's half side vectors ``h u_s``, ``h v_s`` in the receiver's frame (t_r, b_r,
+    n_r), (M,) float32 per component; sender, fs, fr (M,) int64. Each component is one float32
+    dot product of the faces' rows, times h (a power of two: exact). Its twin in the Triton
+    recode is ``kernels.recode._sender_sides``, the same operations."""
+    faces = scene.faces
+    half = gather(scene.nodes.half, sender)
+    frame = [gather(axis, fr) for axis in (faces.tangent, faces.bitangent, faces.normal)]
+    return tuple(tuple(dot(gather(side, fs), axis) * half for axis in frame)
+                 for side in (faces.u, faces.v))
 
 
 def _form_factors(scene: TorchScene, links: Links, bins: Bins) -> torch.Tensor:
@@ -195,8 +199,7 @@ def _recoded_by_kernel(scene: TorchScene, tree: Tree, links: Links, count: torch
                    sender if count is None else count, sender if index is None else index, n,
                    nodes.face, nodes.centre64, nodes.half, tree.compact, faces.normal64,
                    faces.tangent64, faces.bitangent64, faces.tangent, faces.bitangent,
-                   faces.normal, faces.pair_sides,
-                   scene.cosine_weight, scene.num_faces, scene.geometry.bins.k,
+                   faces.normal, faces.u, faces.v, scene.cosine_weight, scene.geometry.bins.k,
                    scene.front_bins, out.src, out.dst, out.kind, out.weight, out.dist, out.dist2,
                    out.sender, IV=scene.method == "iv", HAS_COUNT=count is not None,
                    INDEXED=index is not None)

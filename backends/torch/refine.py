@@ -17,7 +17,7 @@ from backends.torch.kernels.refine import oracle_kernel
 from backends.torch.patch import dot
 from backends.torch.scene import (INDEX, Links, Recoded, TorchScene, constant, gather,
                                   host_array, slots_below)
-from framework.toolkit import LinkSet, ScanResult
+from framework.toolkit import EPS_RELATIVE_TO_DIAGONAL, LinkSet, ScanResult
 
 CULL, FINAL, SPLIT_SENDER, SPLIT_RECEIVER, SPLIT_BOTH = 0, 1, 2, 3, 4
 # Per decision code: child count, and how a child's rank within its parent picks the sender
@@ -58,18 +58,38 @@ def _solid_angle(area: torch.Tensor, normal: torch.Tensor, d_hat: torch.Tensor,
     return torch.where(dist2 > 0, w, torch.inf)
 
 
+def pair_eps(box_min_s: torch.Tensor, box_max_s: torch.Tensor, box_min_r: torch.Tensor,
+             box_max_r: torch.Tensor) -> torch.Tensor:
+    """The oracle's plane tolerance per link, (N,) float32: EPS_RELATIVE_TO_DIAGONAL times the
+    diagonal of the bounding box of its two faces (ALGORITHM.md 4, ``FaceArrays.pair_eps``),
+    from their (N, 3) float32 boxes, the diagonal ``sqrt((x^2 + y^2) + z^2)``. Its twin in the
+    Triton oracle is ``kernels.refine.pair_eps``, the same float32 operations."""
+    diagonal = torch.maximum(box_max_s, box_max_r) - torch.minimum(box_min_s, box_min_r)
+    return EPS_RELATIVE_TO_DIAGONAL * dot(diagonal, diagonal).sqrt()
+
+
+def corner_spread(normal: torch.Tensor, u: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """``|n . u| + |n . v|`` per link, (N,) float32, of (N, 3) float32 rows: the highest corner
+    of a patch of half size h and centre c on the face (u, v) lies ``h |n . u| + h |n . v|``
+    above ``n . c`` (exact for the parallelogram's corners). Its twin in the Triton oracle is
+    ``kernels.refine.corner_spread``, the same float32 operations."""
+    return dot(normal, u).abs() + dot(normal, v).abs()
+
+
 def _culled(scene: TorchScene, queue: Links, fs: torch.Tensor, fr: torch.Tensor,
             n_s: torch.Tensor, n_r: torch.Tensor, c_s: torch.Tensor,
             c_r: torch.Tensor) -> torch.Tensor:
     """Oracle steps 1-2: (N,) bool, the highest corner heights against each link's tolerance
-    (faces fs, fr: (N,) int64; normals n_s, n_r and centres c_s, c_r: (N, 3) float32)."""
+    (faces fs, fr: (N,) int64; normals n_s, n_r and centres c_s, c_r: (N, 3) float32), the
+    tolerance and corner spreads made per link from the two faces' rows."""
     faces, nodes = scene.faces, scene.nodes
-    pair, pair_t = fs * scene.num_faces + fr, fr * scene.num_faces + fs
-    eps = gather(faces.eps, pair)
-    spread_s = gather(nodes.half, queue.sender) * gather(faces.extent, pair)
+    eps = pair_eps(gather(faces.box_min, fs), gather(faces.box_max, fs),
+                   gather(faces.box_min, fr), gather(faces.box_max, fr))
+    u_s, v_s, u_r, v_r = (gather(side, face) for face in (fs, fr) for side in (faces.u, faces.v))
+    spread_s = gather(nodes.half, queue.sender) * corner_spread(n_r, u_s, v_s)
     h_s_max = dot(n_r, c_s) - gather(faces.plane, fr) + spread_s
     h_r_mid = dot(n_s, c_r) - gather(faces.plane, fs)
-    h_r_spread = gather(nodes.half, queue.receiver) * gather(faces.extent, pair_t)
+    h_r_spread = gather(nodes.half, queue.receiver) * corner_spread(n_s, u_r, v_r)
     cull = h_s_max <= eps
     if scene.method == "ar":
         return cull | (h_r_mid.abs() + h_r_spread <= eps)
@@ -133,8 +153,8 @@ def _oracle_kernel(scene: TorchScene, queue: Links, count: torch.Tensor | None,
     children = torch.empty(n, dtype=INDEX, device=scene.device)
     kernels.launch(oracle_kernel, n, queue.sender, queue.receiver,
                    decision if count is None else count, n, nodes.face, nodes.centre,
-                   nodes.half, nodes.split_area, faces.normal, faces.plane, faces.extent,
-                   faces.eps, scene.omega_bin, scene.num_faces, decision, children,
+                   nodes.half, nodes.split_area, faces.normal, faces.plane, faces.u, faces.v,
+                   faces.box_min, faces.box_max, scene.omega_bin, decision, children,
                    decision if packed is None else packed, IV=scene.method == "iv",
                    HAS_COUNT=count is not None, PACKED=packed is not None)
     return Decisions(decision=decision, count=children)

@@ -1,5 +1,5 @@
-"""The uploaded scene (per-face, per-face-pair, per-TREE-node and light tables as torch tensors),
-the root links, and the containers the stages pass on: links, compact tree, recoded links.
+"""The uploaded scene (per-face, per-TREE-node and light tables as torch tensors), the root
+links, and the containers the stages pass on: links, compact tree, recoded links.
 
 Patch geometry follows from a TREE index alone (ALGORITHM.md section 2); on the device it is
 looked up from node tables instead of being decoded per link in every round. ``upload`` builds
@@ -36,17 +36,14 @@ class FaceTable:
         plane: (F,) ``n . origin``, the offset of the face's plane.
         albedo, emission: (F, 3) linear RGB.
         box_min, box_max: (F, 3) the axis-aligned bounding box of each face, from which the
-            oracle's tolerances (``eps``) are made.
-        extent: (F * F,) for the pair ``p = f_s * F + f_r``: ``|n_r . u_s| + |n_r . v_s|``, so
-            that the highest corner of a sender patch of half-size h above the receiver's plane
-            is ``n_r . c_s - plane_r + h extent[p]``.
-        eps: (F * F,) for the pair p: the oracle's plane tolerance, 1e-5 times the diagonal of
-            the bounding box of both faces (ALGORITHM.md 4), from box_min and box_max.
+            oracle makes each link's plane tolerance (``refine.pair_eps``).
         normal64, tangent64, bitangent64: (F, 3) the frame in GEOMETRY (the bin search's
             kind and bins, in float64 as the reference's).
-        pair_sides: (F * F, 6) for the pair p: u_s and v_s in the receiver's frame (t_r, b_r,
-            n_r), side by side, so that recode takes both in one gather (on the CPU, one (N, 6)
-            gather costs what one (N, 3) gather does).
+
+    Nothing is kept per face pair: what the oracle and recode need of a link's two faces (the
+    tolerance, the corner spread ``|n_r . u_s| + |n_r . v_s|``, the sender's sides in the
+    receiver's frame) is computed per link from these (F, 3) rows, so memory follows the links
+    and not F^2.
     """
 
     origin: torch.Tensor
@@ -60,9 +57,6 @@ class FaceTable:
     emission: torch.Tensor
     box_min: torch.Tensor
     box_max: torch.Tensor
-    extent: torch.Tensor
-    eps: torch.Tensor
-    pair_sides: torch.Tensor
     normal64: torch.Tensor
     tangent64: torch.Tensor
     bitangent64: torch.Tensor

@@ -199,8 +199,7 @@ def pose_by_kernel(views: dict[str, torch.Tensor], rest: RestScene) -> None:
     faces = [f"faces.{name}" for name in ("origin", "u", "v", "normal", "tangent", "bitangent",
                                           "plane", "albedo", "emission", "box_min", "box_max",
                                           "normal64", "tangent64", "bitangent64")]
-    frame = [f"frame.{name}" for name in ("origin", "u", "v", "area", "tangent", "bitangent",
-                                          "normal")]
+    frame = [f"frame.{name}" for name in ("origin", "u", "v", "area")]
     targets = [views[f"lights.target_{name}"] for name in ("origin", "u", "v")]
     count = rest.faces[0].shape[0]
     kernels.launch(pose_faces_kernel, count, *rest.faces, rest.albedo, rest.emission,

@@ -27,8 +27,7 @@ from backends.torch.patch import dot
 from backends.torch.render import target_arrays
 from backends.torch.scene import (FLOAT, GEOMETRY, INDEX, FaceTable, LightTable, NodeTable,
                                   TorchScene, gather)
-from framework.toolkit import (EPS_RELATIVE_TO_DIAGONAL, Recent, SceneGeometry, decode, level_start,
-                               light_samples)
+from framework.toolkit import Recent, SceneGeometry, decode, level_start, light_samples
 
 _NUMPY = {FLOAT: np.float32, INDEX: np.int64, GEOMETRY: np.float64}
 _ALIGN = 8   # bytes: every part of a buffer starts at a multiple of the widest element
@@ -108,9 +107,9 @@ class Batch:
 def face_entries(faces) -> dict[str, np.ndarray | torch.Tensor]:
     """The faces' posed tables by name, in the posed buffer's order: FaceTable's per-face
     columns ``faces.*`` (float32 in the buffer; the plane ``n . o`` among them), the float64
-    ``faces.*64`` and the faces' float64 frames ``frame.*`` (for the node centres; the per-pair
-    columns follow on the device, ``write_pairs``). ``faces``: FaceArrays, or anything with its
-    attributes (``scene_pose`` passes device tensors), (F, 3) or (F,) float64 each."""
+    ``faces.*64`` and the faces' float64 ``frame.*`` (origin, u, v, area: for the node centres
+    and split areas, ``derive``). ``faces``: FaceArrays, or anything with its attributes
+    (``scene_pose`` passes device tensors), (F, 3) or (F,) float64 each."""
     columns = {name: getattr(faces, name) for name in ("origin", "u", "v", "normal", "tangent",
                                                        "bitangent")}
     columns["plane"] = dot(faces.normal, faces.origin)
@@ -120,49 +119,13 @@ def face_entries(faces) -> dict[str, np.ndarray | torch.Tensor]:
     entries.update({f"faces.{name}64": getattr(faces, name)
                     for name in ("normal", "tangent", "bitangent")})
     entries.update({f"frame.{name}": getattr(faces, name)
-                    for name in ("origin", "u", "v", "area", "tangent", "bitangent", "normal")})
+                    for name in ("origin", "u", "v", "area")})
     return entries
 
 
-PAIR_BLOCK = 64   # senders per block of the pair tables: float64 temporaries stay in cache
-
-
-def write_pairs(frame: dict[str, torch.Tensor], posed: dict[str, torch.Tensor]) -> None:
-    """FaceTable's per-pair columns into ``posed``'s ``faces.*`` views, from the faces' (F, 3)
-    GEOMETRY ``frame.*`` (u, v, tangent, bitangent, normal) and float32 ``faces.box_min``,
-    ``faces.box_max`` on their device, in blocks of PAIR_BLOCK senders (float64 where the
-    values are, rounded once): for the pair ``p = s F + r`` extent ``|n_r . u_s| + |n_r .
-    v_s|``, u_s and v_s in the frame of r side by side, and the plane tolerance (``pair_eps``).
-    O(F) host work and transfer per scene, O(F^2) on the device, of which the temporaries hold
-    PAIR_BLOCK F pairs at a time."""
-    u, v, normal = frame["u"], frame["v"], frame["normal"]
-    faces = u.shape[0]
-    axes = torch.stack([frame["tangent"], frame["bitangent"], normal], dim=1)   # (F, 3, 3)
-    extent = posed["faces.extent"].view(faces, faces)
-    sides = posed["faces.pair_sides"].view(faces, faces, 6)
-    eps = posed["faces.eps"].view(faces, faces)
-    box_min, box_max = posed["faces.box_min"], posed["faces.box_max"]
-    for lo in range(0, faces, PAIR_BLOCK):
-        part = slice(lo, lo + PAIR_BLOCK)
-        extent[part] = (u[part] @ normal.T).abs() + (v[part] @ normal.T).abs()   # [s, r]
-        sides[part, :, :3] = torch.einsum("rai,si->sra", axes, u[part])
-        sides[part, :, 3:] = torch.einsum("rai,si->sra", axes, v[part])
-        eps[part] = pair_eps(box_min[part], box_max[part], box_min, box_max)
-
-
-def pair_eps(sender_min: torch.Tensor, sender_max: torch.Tensor, receiver_min: torch.Tensor,
-             receiver_max: torch.Tensor) -> torch.Tensor:
-    """The plane tolerance of every pair of a block of senders and every receiver, (S, R)
-    float32 (``FaceTable.eps``), from their (S, 3) and (R, 3) float32 bounding boxes; the same
-    float32 operations as per link, once."""
-    low = torch.minimum(sender_min.unsqueeze(1), receiver_min.unsqueeze(0))
-    high = torch.maximum(sender_max.unsqueeze(1), receiver_max.unsqueeze(0))
-    return EPS_RELATIVE_TO_DIAGONAL * torch.linalg.vector_norm(high - low, dim=2)
-
-
 def posed_arrays(geometry: SceneGeometry) -> dict[str, tuple[np.ndarray, torch.dtype]]:
-    """The host part of a scene's posed tables: FaceTable's columns, the faces' float64 frames
-    (``frame.*``, for the node centres) and LightTable, by name: (host array, dtype)."""
+    """The host part of a scene's posed tables: FaceTable's columns, the faces' float64
+    ``frame.*`` (for the node centres) and LightTable, by name: (host array, dtype)."""
     arrays = {name: (a, GEOMETRY if name.endswith("64") or name.startswith("frame.") else FLOAT)
               for name, a in face_entries(geometry.faces).items()}
     point, normal, radiance, area = light_samples(geometry.lights)
@@ -216,12 +179,10 @@ def level_rows(geometry: SceneGeometry) -> tuple[list[np.ndarray], list[np.ndarr
     return nodes, parents
 
 
-def _derived_entries(faces: int, nodes: int) -> list[tuple[str, tuple[int, ...], torch.dtype]]:
+def _derived_entries(nodes: int) -> list[tuple[str, tuple[int, ...], torch.dtype]]:
     """The posed tables computed on the device (``derive``), after the host's part."""
-    pairs = faces * faces
-    return [("faces.eps", (pairs,), FLOAT), ("faces.extent", (pairs,), FLOAT),
-            ("faces.pair_sides", (pairs, 6), FLOAT), ("nodes.centre64", (nodes, 3), GEOMETRY),
-            ("nodes.centre", (nodes, 3), FLOAT), ("nodes.split_area", (nodes,), FLOAT)]
+    return [("nodes.centre64", (nodes, 3), GEOMETRY), ("nodes.centre", (nodes, 3), FLOAT),
+            ("nodes.split_area", (nodes,), FLOAT)]
 
 
 @dataclass(frozen=True)
@@ -264,7 +225,7 @@ def build_layout(geometry: SceneGeometry, device: torch.device) -> Layout:
             batch.add(geometry.tree.offset, INDEX)]
     sent = batch.send(device)
     host = [(name, np.shape(a), dtype) for name, (a, dtype) in posed_arrays(geometry).items()]
-    posed = Packing(host + _derived_entries(geometry.faces.count, geometry.tree.size))
+    posed = Packing(host + _derived_entries(geometry.tree.size))
     return Layout({name: sent[k] for name, k in node.items()}, tuple(sent[k] for k in rows),
                   tuple(sent[k] for k in row_parents), *(sent[k] for k in rest),
                   posed=posed, sent=posed.starts[len(host)])
@@ -284,11 +245,9 @@ def _send(layout: Layout, geometry: SceneGeometry, buffer: torch.Tensor) -> None
 
 
 def derive(layout: Layout, posed: dict[str, torch.Tensor]) -> None:
-    """The device's part of the posed tables, in place: the per-pair tables, and the node
-    centres ``origin + a u + b v`` and split areas ``area split_size split_size`` in float64
-    (the host's operations in its order: the same values), rounded once."""
-    write_pairs({name: posed[f"frame.{name}"] for name in ("u", "v", "tangent", "bitangent",
-                                                          "normal")}, posed)
+    """The device's part of the posed tables, in place: the node centres ``origin + a u + b v``
+    and split areas ``area split_size split_size`` in float64 (the host's operations in its
+    order: the same values), rounded once."""
     face, nodes = layout.nodes["face"], layout.nodes
     origin, u, v, area = (gather(posed[f"frame.{name}"], face)
                           for name in ("origin", "u", "v", "area"))

@@ -79,9 +79,8 @@ if triton is not None:
 def pose_faces_kernel(origin, u, v, albedo, emission, group, poses, f, out_origin, out_u,
                       out_v, out_normal, out_tangent, out_bitangent, out_plane, out_albedo,
                       out_emission, out_box_min, out_box_max, normal64, tangent64, bitangent64,
-                      frame_origin, frame_u, frame_v, frame_area, frame_tangent, frame_bitangent,
-                      frame_normal, planes, offsets, target_origin, target_u, target_v,
-                      BLOCK: tl.constexpr):
+                      frame_origin, frame_u, frame_v, frame_area, planes, offsets, target_origin,
+                      target_u, target_v, BLOCK: tl.constexpr):
     """Face i < f posed (``scene_pose.face_tables`` and the faces' part of ``light_tables``):
     from its rest (F, 3) float64 ``origin``, ``u``, ``v``, ``albedo``, ``emission``, its
     ``group`` (int64, -1 at rest) and the float64 pose rows, the float32 FaceTable columns
@@ -107,13 +106,10 @@ def pose_faces_kernel(origin, u, v, albedo, emission, group, poses, f, out_origi
     _store3(target_v, i, vx, vy, vz, live)
     _store3(out_normal, i, nx, ny, nz, live)
     _store3(normal64, i, nx, ny, nz, live)
-    _store3(frame_normal, i, nx, ny, nz, live)
     _store3(out_tangent, i, ex, ey, ez, live)
     _store3(tangent64, i, ex, ey, ez, live)
-    _store3(frame_tangent, i, ex, ey, ez, live)
     _store3(out_bitangent, i, bx, by, bz, live)
     _store3(bitangent64, i, bx, by, bz, live)
-    _store3(frame_bitangent, i, bx, by, bz, live)
     tl.store(frame_area + i, area, mask=live)
     tl.store(out_plane + i, dot3(nx, ny, nz, ox, oy, oz).to(tl.float32), mask=live)
     rx, ry, rz = load3(albedo, i, live)

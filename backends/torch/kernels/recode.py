@@ -190,24 +190,23 @@ if triton is not None:
         return nx * dx + ny * dy + nz * dz < 0.0
 
     @triton.jit
-    def _sender_sides(pair_sides, fs, fr, num_faces, half, s, live):
+    def _sender_sides(u, v, fs, half, s, trx, try_, trz, brx, bry, brz, nrx, nry, nrz, live):
         """The sender's half sides ``h u_s``, ``h v_s`` in the receiver's frame (float32 x6),
-        from the (F F, 6) ``pair_sides`` and the (T,) half sizes (``recode._half_sides``)."""
-        pair = (fs * num_faces + fr) * 6
+        from the (F, 3) float32 sides ``u``, ``v`` of its face, the (T,) half sizes and the
+        receiver's float32 frame: one dot product a component, times h. Its eager twin is
+        ``recode._half_sides``, the same operations."""
         h = tl.load(half + s, mask=live, other=0.0)
-        return (tl.load(pair_sides + pair, mask=live, other=0.0) * h,
-                tl.load(pair_sides + pair + 1, mask=live, other=0.0) * h,
-                tl.load(pair_sides + pair + 2, mask=live, other=0.0) * h,
-                tl.load(pair_sides + pair + 3, mask=live, other=0.0) * h,
-                tl.load(pair_sides + pair + 4, mask=live, other=0.0) * h,
-                tl.load(pair_sides + pair + 5, mask=live, other=0.0) * h)
+        usx, usy, usz = load3(u, fs, live)
+        vsx, vsy, vsz = load3(v, fs, live)
+        ux, uy, uz = _in_frame(usx, usy, usz, trx, try_, trz, brx, bry, brz, nrx, nry, nrz)
+        vx, vy, vz = _in_frame(vsx, vsy, vsz, trx, try_, trz, brx, bry, brz, nrx, nry, nrz)
+        return ux * h, uy * h, uz * h, vx * h, vy * h, vz * h
 
 
 def bin_search_recode_kernel(sender_ptr, receiver_ptr, count_ptr, index_ptr, n, node_face,
                              centre64, half, compact, normal64, tangent64, bitangent64,
-                             tangent, bitangent, normal, pair_sides, cosine_weight, num_faces,
-                             k, front_bins, src_ptr, dst_ptr, kind_ptr, weight_ptr, dist_ptr,
-                             dist2_ptr,
+                             tangent, bitangent, normal, u, v, cosine_weight, k, front_bins,
+                             src_ptr, dst_ptr, kind_ptr, weight_ptr, dist_ptr, dist2_ptr,
                              sender_index_ptr, IV: tl.constexpr, HAS_COUNT: tl.constexpr,
                              INDEXED: tl.constexpr, BLOCK: tl.constexpr):
     """Recoded link i < n, from its sender and receiver TREE nodes (int64): src, dst and the
@@ -215,8 +214,8 @@ def bin_search_recode_kernel(sender_ptr, receiver_ptr, count_ptr, index_ptr, n, 
 
     Tables: node face (T,) int64, ``centre64`` (T, 3) float64, half size (T,) float32, the
     compact indices (T,) int64, the frame in float64 (``normal64``, ``tangent64``,
-    ``bitangent64``: the bin search's, (F, 3) each) and in float32 (the form factor's),
-    ``pair_sides`` (F F, 6) float32, the cosine weights (n/2,) float32; k bands, n/2
+    ``bitangent64``: the bin search's, (F, 3) each) and in float32 (the form factor's), the
+    faces' sides ``u``, ``v`` (F, 3) float32, the cosine weights (n/2,) float32; k bands, n/2
     ``front_bins``. With HAS_COUNT, links at or past ``count_ptr[0]`` (a planned launch's
     padding) are not read and get the record of no link: bins 0, weight 0, dist +inf. With
     INDEXED, record i is of link ``index_ptr[i]`` (int64) of the sender and receiver lists
@@ -247,7 +246,8 @@ def bin_search_recode_kernel(sender_ptr, receiver_ptr, count_ptr, index_ptr, n, 
     trx, try_, trz, brx, bry, brz, nrx, nry, nrz = _frame(tangent, bitangent, normal, fr, live)
     lx, ly, lz = _in_frame(dx.to(tl.float32), dy.to(tl.float32), dz.to(tl.float32),
                            trx, try_, trz, brx, bry, brz, nrx, nry, nrz)
-    ux, uy, uz, vx, vy, vz = _sender_sides(pair_sides, fs, fr, num_faces, half, s, live)
+    ux, uy, uz, vx, vy, vz = _sender_sides(u, v, fs, half, s, trx, try_, trz, brx, bry, brz,
+                                           nrx, nry, nrz, live)
     factor = _form_factor(lx, ly, lz, ux, uy, uz, vx, vy, vz)
     pi = tl.zeros_like(factor) + _PI   # pi rounded to float32, as torch takes math.pi
     weight = tl.div_rn(pi * factor, tl.load(cosine_weight + fb_r, mask=live, other=1.0))

@@ -13,11 +13,13 @@ the final list's scatter.
 from __future__ import annotations
 
 from backends.torch.kernels import triton
+from framework.toolkit import EPS_RELATIVE_TO_DIAGONAL
 
 if triton is not None:
     import triton.language as tl
 
     _INF: tl.constexpr = tl.constexpr(float("inf"))
+    _EPS_RELATIVE: tl.constexpr = tl.constexpr(EPS_RELATIVE_TO_DIAGONAL)
 
     @triton.jit
     def load3(table, row, live):
@@ -43,6 +45,28 @@ if triton is not None:
         return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
 
     @triton.jit
+    def pair_eps(box_min, box_max, fs, fr, live):
+        """The plane tolerance of a link between faces fs and fr (float32): EPS_RELATIVE times
+        the diagonal ``sqrt((x^2 + y^2) + z^2)`` of the bounding box of both faces, from the
+        (F, 3) float32 boxes. Its eager twin is ``refine.pair_eps``, the same operations."""
+        lsx, lsy, lsz = load3(box_min, fs, live)
+        lrx, lry, lrz = load3(box_min, fr, live)
+        hsx, hsy, hsz = load3(box_max, fs, live)
+        hrx, hry, hrz = load3(box_max, fr, live)
+        dx = tl.maximum(hsx, hrx) - tl.minimum(lsx, lrx)
+        dy = tl.maximum(hsy, hry) - tl.minimum(lsy, lry)
+        dz = tl.maximum(hsz, hrz) - tl.minimum(lsz, lrz)
+        return _EPS_RELATIVE * tl.sqrt_rn(dot3(dx, dy, dz, dx, dy, dz))
+
+    @triton.jit
+    def corner_spread(nx, ny, nz, u, v, face, live):
+        """``|n . u| + |n . v|`` (float32) of the sides u, v of ``face`` (rows of the (F, 3)
+        float32 tables) and the normal n. Its eager twin is ``refine.corner_spread``."""
+        ux, uy, uz = load3(u, face, live)
+        vx, vy, vz = load3(v, face, live)
+        return tl.abs(dot3(nx, ny, nz, ux, uy, uz)) + tl.abs(dot3(nx, ny, nz, vx, vy, vz))
+
+    @triton.jit
     def _solid_angle(area, nx, ny, nz, hx, hy, hz, dist2):
         """``A |n . d^| / |d|^2``, +inf where the centres coincide (``refine._solid_angle``)."""
         w = tl.div_rn(area * tl.abs(nx * hx + ny * hy + nz * hz), dist2)
@@ -50,13 +74,15 @@ if triton is not None:
 
 
 def oracle_kernel(sender_ptr, receiver_ptr, count_ptr, n, node_face, centre, half, split_area,
-                  normal, plane, extent, eps, omega_ptr, num_faces, decision_ptr, children_ptr,
+                  normal, plane, u, v, box_min, box_max, omega_ptr, decision_ptr, children_ptr,
                   packed_ptr, IV: tl.constexpr, HAS_COUNT: tl.constexpr,
                   PACKED: tl.constexpr, BLOCK: tl.constexpr):
     """Decision (int64 code of ``refine``) and child count (int64) of queued link i < n; with
     PACKED also ``children << 32 | (decision == FINAL)`` (int64, what the planned refinement
     scans). With HAS_COUNT, links at or past ``count_ptr[0]`` (a planned launch's padding,
-    whose slots may hold anything) are CULL and not read."""
+    whose slots may hold anything) are CULL and not read. Face tables: ``normal``, ``u``,
+    ``v``, ``box_min``, ``box_max`` (F, 3) and ``plane`` (F,), float32; the tolerance and the
+    corner spreads are made per link from them (``pair_eps``, ``corner_spread``)."""
     i = tl.program_id(0) * BLOCK + tl.arange(0, BLOCK)
     store = i < n
     if HAS_COUNT:
@@ -71,16 +97,14 @@ def oracle_kernel(sender_ptr, receiver_ptr, count_ptr, n, node_face, centre, hal
     crx, cry, crz = load3(centre, r, live)
     nsx, nsy, nsz = load3(normal, fs, live)
     nrx, nry, nrz = load3(normal, fr, live)
-    pair = fs * num_faces + fr
-    pair_t = fr * num_faces + fs
-    tolerance = tl.load(eps + pair, mask=live, other=0.0)
-    spread_s = tl.load(half + s, mask=live, other=0.0) * tl.load(extent + pair, mask=live,
-                                                                 other=0.0)
+    tolerance = pair_eps(box_min, box_max, fs, fr, live)
+    spread_s = tl.load(half + s, mask=live, other=0.0) * corner_spread(nrx, nry, nrz, u, v, fs,
+                                                                       live)
     h_s_max = ((nrx * csx + nry * csy + nrz * csz)
                - tl.load(plane + fr, mask=live, other=0.0) + spread_s)
     h_r_mid = (nsx * crx + nsy * cry + nsz * crz) - tl.load(plane + fs, mask=live, other=0.0)
-    h_r_spread = tl.load(half + r, mask=live, other=0.0) * tl.load(extent + pair_t, mask=live,
-                                                                   other=0.0)
+    h_r_spread = tl.load(half + r, mask=live, other=0.0) * corner_spread(nsx, nsy, nsz, u, v,
+                                                                         fr, live)
     if IV:
         cull = (h_s_max <= tolerance) | (h_r_mid + h_r_spread <= tolerance)
     else:
