@@ -1,4 +1,5 @@
-"""Patch geometry several stages share: the row-wise dot product, the front bin of a direction
+"""Patch geometry several stages share: the dot product (of rows, ``dot``, or of components,
+``dot3``), the front bin of a direction
 in a face's frame (ALGORITHM.md 3; bin search and render), and the point-to-polygon form factor
 of recode links (ALGORITHM.md 4): Lambert's formula over the sender quad clipped to the
 receiver's front half-space, vectorised over links.
@@ -42,6 +43,12 @@ def dot(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     device posing the same tables could not follow."""
     product = a * b
     return product[..., 0] + product[..., 1] + product[..., 2]
+
+
+def dot3(a: Vec, b: Vec) -> torch.Tensor:
+    """``dot`` of two vectors given by their components (``Vec``, any one shape): the three
+    products, then ``(x + y) + z``, the same values."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
 def front_bin(direction: torch.Tensor, tangent: torch.Tensor, bitangent: torch.Tensor,

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from backends.torch import kernels
+from backends.torch import kernels, patch_faces
 from backends.torch.kernels.recode import bin_search_recode_kernel
 from backends.torch.patch import Vec, dot, form_factor, front_bin, split_form_factor
 from backends.torch.scene import (FLOAT, GEOMETRY, INDEX, Links, Recoded, TorchScene, Tree, gather,
@@ -127,19 +127,6 @@ def bin_search(scene: TorchScene, links: Links,
                 dist2=dist2, local_offset=tuple(dot(offset, axis) for axis in frame_r))
 
 
-def _half_sides(scene: TorchScene, sender: torch.Tensor, fs: torch.Tensor,
-                fr: torch.Tensor) -> tuple[Vec, Vec]:
-    """The sender's half side vectors ``h u_s``, ``h v_s`` in the receiver's frame (t_r, b_r,
-    n_r), (M,) float32 per component; sender, fs, fr (M,) int64. Each component is one float32
-    dot product of the faces' rows, times h (a power of two: exact). Its twin in the Triton
-    recode is ``kernels.recode._sender_sides``, the same operations."""
-    faces = scene.faces
-    half = gather(scene.nodes.half, sender)
-    frame = [gather(axis, fr) for axis in (faces.tangent, faces.bitangent, faces.normal)]
-    return tuple(tuple(dot(gather(side, fs), axis) * half for axis in frame)
-                 for side in (faces.u, faces.v))
-
-
 def _form_factors(scene: TorchScene, links: Links, bins: Bins) -> torch.Tensor:
     """F of every final link, (NL,) float32. On the CPU in blocks of CPU_BLOCK links, so that
     the form factor's (4, block) temporaries stay in cache (1.7x faster than one pass), each
@@ -149,10 +136,11 @@ def _form_factors(scene: TorchScene, links: Links, bins: Bins) -> torch.Tensor:
     factor = torch.empty(count, dtype=FLOAT, device=scene.device)
     cpu = scene.device.type == "cpu"
     block, factor_of = (CPU_BLOCK, split_form_factor) if cpu else (max(count, 1), form_factor)
+    tables = patch_faces.sides_columns(scene.faces)
     for lo in range(0, count, block):
         part = slice(lo, lo + block)
-        du, dv = _half_sides(scene, links.sender[part], bins.sender_face[part],
-                             bins.receiver_face[part])
+        du, dv = patch_faces.half_sides(scene, tables, links.sender[part],
+                                       bins.sender_face[part], bins.receiver_face[part])
         factor[part] = factor_of(tuple(x[part] for x in bins.local_offset), du, dv)
     return factor
 

@@ -1,23 +1,26 @@
 """Link refinement in torch (ALGORITHM.md section 4): oracle, scan, refine; link counts and host
 copies of link lists.
 
-Every stage is a handful of whole-array tensor operations; the only loop runs over refinement
-rounds (in the framework). Host reads: the scan's two totals once per round.
+Every stage is a handful of whole-array tensor operations; the loops run over refinement rounds
+(in the framework) and, on the CPU, over the oracle's blocks of links (``patch_faces.blocks``).
+Host reads: the scan's two totals once per round.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
-from backends.torch import kernels
+from backends.torch import kernels, patch_faces
 from backends.torch.kernels.refine import oracle_kernel
-from backends.torch.patch import dot
-from backends.torch.scene import (INDEX, Links, Recoded, TorchScene, constant, gather,
-                                  host_array, slots_below)
-from framework.toolkit import EPS_RELATIVE_TO_DIAGONAL, LinkSet, ScanResult
+from backends.torch.patch_faces import LinkEnd
+from backends.torch.patch import Vec, dot3
+from backends.torch.scene import (INDEX, Links, Recoded, TorchScene, constant, gather, host_array,
+                                  slots_below)
+from framework.toolkit import LinkSet, ScanResult
 
 CULL, FINAL, SPLIT_SENDER, SPLIT_RECEIVER, SPLIT_BOTH = 0, 1, 2, 3, 4
 # Per decision code: child count, and how a child's rank within its parent picks the sender
@@ -51,68 +54,60 @@ def child_counts(decision: torch.Tensor) -> torch.Tensor:
     return gather(_table(CHILD_COUNT, decision.device), decision)
 
 
-def _solid_angle(area: torch.Tensor, normal: torch.Tensor, d_hat: torch.Tensor,
+def _solid_angle(area: torch.Tensor, normal: Vec, d_hat: Vec,
                  dist2: torch.Tensor) -> torch.Tensor:
-    """``A |n . d^| / |d|^2`` (N,) float32, +inf where the centres coincide."""
-    w = area * dot(normal, d_hat).abs() / dist2
+    """``A |n . d^| / |d|^2`` (M,) float32, +inf where the centres coincide."""
+    w = area * dot3(normal, d_hat).abs() / dist2
     return torch.where(dist2 > 0, w, torch.inf)
 
 
-def pair_eps(box_min_s: torch.Tensor, box_max_s: torch.Tensor, box_min_r: torch.Tensor,
-             box_max_r: torch.Tensor) -> torch.Tensor:
-    """The oracle's plane tolerance per link, (N,) float32: EPS_RELATIVE_TO_DIAGONAL times the
-    diagonal of the bounding box of its two faces (ALGORITHM.md 4, ``FaceArrays.pair_eps``),
-    from their (N, 3) float32 boxes, the diagonal ``sqrt((x^2 + y^2) + z^2)``. Its twin in the
-    Triton oracle is ``kernels.refine.pair_eps``, the same float32 operations."""
-    diagonal = torch.maximum(box_max_s, box_max_r) - torch.minimum(box_min_s, box_min_r)
-    return EPS_RELATIVE_TO_DIAGONAL * dot(diagonal, diagonal).sqrt()
+def _decide(scene: TorchScene, face_columns: torch.Tensor, sender: torch.Tensor,
+            receiver: torch.Tensor) -> torch.Tensor:
+    """The oracle's decision code of links sender -> receiver ((M,) int64 TREE nodes each),
+    (M,) int64; ``face_columns``: ``patch_faces.oracle_columns``."""
+    s = LinkEnd.of(scene, face_columns, sender)
+    r = LinkEnd.of(scene, face_columns, receiver)
+    d = tuple(a - b for a, b in zip(s.centre, r.centre))
+    dist2 = dot3(d, d)
+    length = dist2.sqrt()
+    d_hat = tuple(x / length for x in d)
+    omega, nodes = scene.omega_bin, scene.nodes
+    area_s, area_r = gather(nodes.split_area, sender), gather(nodes.split_area, receiver)
+    split_s = (_solid_angle(area_s, s.normal, d_hat, dist2) > omega) & (area_s > 0)
+    split_r = (_solid_angle(area_r, r.normal, d_hat, dist2) > omega) & (area_r > 0)
+    decision = FINAL + split_s.to(INDEX) + 2 * split_r.to(INDEX)
+    return torch.where(patch_faces.culled(scene.method, s, r), CULL, decision)
 
 
-def corner_spread(normal: torch.Tensor, u: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    """``|n . u| + |n . v|`` per link, (N,) float32, of (N, 3) float32 rows: the highest corner
-    of a patch of half size h and centre c on the face (u, v) lies ``h |n . u| + h |n . v|``
-    above ``n . c`` (exact for the parallelogram's corners). Its twin in the Triton oracle is
-    ``kernels.refine.corner_spread``, the same float32 operations."""
-    return dot(normal, u).abs() + dot(normal, v).abs()
-
-
-def _culled(scene: TorchScene, queue: Links, fs: torch.Tensor, fr: torch.Tensor,
-            n_s: torch.Tensor, n_r: torch.Tensor, c_s: torch.Tensor,
-            c_r: torch.Tensor) -> torch.Tensor:
-    """Oracle steps 1-2: (N,) bool, the highest corner heights against each link's tolerance
-    (faces fs, fr: (N,) int64; normals n_s, n_r and centres c_s, c_r: (N, 3) float32), the
-    tolerance and corner spreads made per link from the two faces' rows."""
-    faces, nodes = scene.faces, scene.nodes
-    eps = pair_eps(gather(faces.box_min, fs), gather(faces.box_max, fs),
-                   gather(faces.box_min, fr), gather(faces.box_max, fr))
-    u_s, v_s, u_r, v_r = (gather(side, face) for face in (fs, fr) for side in (faces.u, faces.v))
-    spread_s = gather(nodes.half, queue.sender) * corner_spread(n_r, u_s, v_s)
-    h_s_max = dot(n_r, c_s) - gather(faces.plane, fr) + spread_s
-    h_r_mid = dot(n_s, c_r) - gather(faces.plane, fs)
-    h_r_spread = gather(nodes.half, queue.receiver) * corner_spread(n_s, u_r, v_r)
-    cull = h_s_max <= eps
-    if scene.method == "ar":
-        return cull | (h_r_mid.abs() + h_r_spread <= eps)
-    return cull | (h_r_mid + h_r_spread <= eps)
+def _blockwise(scene: TorchScene, queue: Links, dtype: torch.dtype, step) -> torch.Tensor:
+    """(N,) of ``dtype``: ``step(face_columns, sender, receiver)`` of each block of the queue
+    (``patch_faces.blocks``), the whole queue at once where it is one block."""
+    s, r = queue.sender, queue.receiver
+    face_columns = patch_faces.oracle_columns(scene.faces)
+    parts = patch_faces.blocks(s.shape[0], scene.device)
+    if len(parts) <= 1:
+        return step(face_columns, s, r)
+    out = torch.empty(s.shape, dtype=dtype, device=scene.device)
+    for part in parts:
+        out[part] = step(face_columns, s[part], r[part])
+    return out
 
 
 def culled(scene: TorchScene, queue: Links) -> torch.Tensor:
     """Oracle steps 1-2, (N,) bool per queued link: the root round's face-level cull
     (``scene_roots``). Where the Triton oracle runs (CUDA), its decisions (CULL), one launch
-    that a CUDA graph holds as one node; else ``oracle``'s own gathers and ``_culled``, the
-    same decisions bit for bit, without the solid angles."""
+    that a CUDA graph holds as one node; else ``patch_faces.culled`` on ``oracle``'s own link
+    ends, the same decisions bit for bit, without the solid angles."""
     if kernels.enabled(scene.device):
         return _oracle_kernel(scene, queue, None).decision == CULL
-    nodes, faces = scene.nodes, scene.faces
-    s, r = queue.sender, queue.receiver
-    fs, fr = gather(nodes.face, s), gather(nodes.face, r)
-    return _culled(scene, queue, fs, fr, gather(faces.normal, fs), gather(faces.normal, fr),
-                   gather(nodes.centre, s), gather(nodes.centre, r))
+    return _blockwise(scene, queue, torch.bool, lambda face_columns, s, r: patch_faces.culled(
+        scene.method, LinkEnd.of(scene, face_columns, s), LinkEnd.of(scene, face_columns, r)))
 
 
 def oracle(scene: TorchScene, queue: Links, count: torch.Tensor | None = None) -> Decisions:
-    """Decision and child count per queued link (ALGORITHM.md 4, Oracle); on CUDA one Triton
-    kernel (``kernels.refine``) where ``kernels.enabled``, the same decisions.
+    """Decision and child count per queued link (ALGORITHM.md 4, Oracle), in blocks of links
+    on the CPU (``patch_faces``); on CUDA one Triton kernel (``kernels.refine``) where
+    ``kernels.enabled``, the same decisions.
 
     Args:
         queue: N links (one chunk).
@@ -123,23 +118,10 @@ def oracle(scene: TorchScene, queue: Links, count: torch.Tensor | None = None) -
     """
     if kernels.enabled(scene.device):
         return _oracle_kernel(scene, queue, count)
-    nodes, faces = scene.nodes, scene.faces
-    s, r = queue.sender, queue.receiver
-    fs, fr = gather(nodes.face, s), gather(nodes.face, r)
-    c_s, c_r = gather(nodes.centre, s), gather(nodes.centre, r)
-    n_s, n_r = gather(faces.normal, fs), gather(faces.normal, fr)
-    cull = _culled(scene, queue, fs, fr, n_s, n_r, c_s, c_r)
-    d = c_s - c_r
-    dist2 = dot(d, d)
-    d_hat = d / dist2.sqrt().unsqueeze(1)
-    omega = scene.omega_bin
-    area_s, area_r = gather(nodes.split_area, s), gather(nodes.split_area, r)
-    split_s = (_solid_angle(area_s, n_s, d_hat, dist2) > omega) & (area_s > 0)
-    split_r = (_solid_angle(area_r, n_r, d_hat, dist2) > omega) & (area_r > 0)
-    decision = FINAL + split_s.to(INDEX) + 2 * split_r.to(INDEX)
+    decision = _blockwise(scene, queue, INDEX, functools.partial(_decide, scene))
     if count is not None:
-        cull = cull | ~slots_below(s.shape[0], count, s.device)
-    decision = torch.where(cull, CULL, decision)
+        below = slots_below(decision.shape[0], count, decision.device)
+        decision = torch.where(below, decision, CULL)
     return Decisions(decision=decision, count=child_counts(decision))
 
 

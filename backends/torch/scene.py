@@ -36,14 +36,14 @@ class FaceTable:
         plane: (F,) ``n . origin``, the offset of the face's plane.
         albedo, emission: (F, 3) linear RGB.
         box_min, box_max: (F, 3) the axis-aligned bounding box of each face, from which the
-            oracle makes each link's plane tolerance (``refine.pair_eps``).
+            oracle makes each link's plane tolerance (``patch_faces.pair_eps``).
         normal64, tangent64, bitangent64: (F, 3) the frame in GEOMETRY (the bin search's
             kind and bins, in float64 as the reference's).
 
     Nothing is kept per face pair: what the oracle and recode need of a link's two faces (the
     tolerance, the corner spread ``|n_r . u_s| + |n_r . v_s|``, the sender's sides in the
-    receiver's frame) is computed per link from these (F, 3) rows, so memory follows the links
-    and not F^2.
+    receiver's frame) is computed per link from these (F, 3) rows (``patch_faces``), so memory
+    follows the links and not F^2.
     """
 
     origin: torch.Tensor

@@ -8,7 +8,7 @@ Its angle ``atan2(y, x)`` is taken in float64 and rounded once to float32, the c
 rounded float32 value but for one in about 2^29 (torch's own float32 atan2 is within an ulp
 or two of it; at the box's exact diagonals and axes all of them agree).
 
-The form factor (``patch.form_factor`` with recode's half sides, ``recode._half_sides``),
+The form factor (``patch.form_factor`` with recode's half sides, ``patch_faces.half_sides``),
 unrolled over the 4 corners: corners, heights and cuts in float32, the clipped polygon's
 vertices widened once to float64, Lambert's edge terms and their sum in float64, the result
 rounded to float32. The angle of an edge term is ``atan2(|a x b|, a . b)``. Both angles use
@@ -194,7 +194,7 @@ if triton is not None:
         """The sender's half sides ``h u_s``, ``h v_s`` in the receiver's frame (float32 x6),
         from the (F, 3) float32 sides ``u``, ``v`` of its face, the (T,) half sizes and the
         receiver's float32 frame: one dot product a component, times h. Its eager twin is
-        ``recode._half_sides``, the same operations."""
+        ``patch_faces.half_sides``, the same operations."""
         h = tl.load(half + s, mask=live, other=0.0)
         usx, usy, usz = load3(u, fs, live)
         vsx, vsy, vsz = load3(v, fs, live)

@@ -48,7 +48,7 @@ if triton is not None:
     def pair_eps(box_min, box_max, fs, fr, live):
         """The plane tolerance of a link between faces fs and fr (float32): EPS_RELATIVE times
         the diagonal ``sqrt((x^2 + y^2) + z^2)`` of the bounding box of both faces, from the
-        (F, 3) float32 boxes. Its eager twin is ``refine.pair_eps``, the same operations."""
+        (F, 3) float32 boxes. Its eager twin is ``patch_faces.pair_eps``, the same operations."""
         lsx, lsy, lsz = load3(box_min, fs, live)
         lrx, lry, lrz = load3(box_min, fr, live)
         hsx, hsy, hsz = load3(box_max, fs, live)
@@ -61,7 +61,7 @@ if triton is not None:
     @triton.jit
     def corner_spread(nx, ny, nz, u, v, face, live):
         """``|n . u| + |n . v|`` (float32) of the sides u, v of ``face`` (rows of the (F, 3)
-        float32 tables) and the normal n. Its eager twin is ``refine.corner_spread``."""
+        float32 tables) and the normal n. Its eager twin is ``patch_faces.corner_spread``."""
         ux, uy, uz = load3(u, face, live)
         vx, vy, vz = load3(v, face, live)
         return tl.abs(dot3(nx, ny, nz, ux, uy, uz)) + tl.abs(dot3(nx, ny, nz, vx, vy, vz))
