@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from backends.torch import kernels
+from backends.torch import kernels, patch_faces
 from backends.torch.kernels.recode import bin_search_recode_kernel
 from backends.torch.patch import Vec, dot, form_factor, front_bin, split_form_factor
 from backends.torch.scene import (FLOAT, GEOMETRY, INDEX, Links, Recoded, TorchScene, Tree, gather,
@@ -127,15 +127,6 @@ def bin_search(scene: TorchScene, links: Links,
                 dist2=dist2, local_offset=tuple(dot(offset, axis) for axis in frame_r))
 
 
-def _half_sides(scene: TorchScene, sender: torch.Tensor, fs: torch.Tensor,
-                fr: torch.Tensor) -> tuple[Vec, Vec]:
-    """The sender's half side vectors ``h u_s``, ``h v_s`` in the receiver's frame, (M,)
-    float32 per component; sender, fs, fr (M,) int64."""
-    half = gather(scene.nodes.half, sender).unsqueeze(1)
-    sides = gather(scene.faces.pair_sides, fs * scene.num_faces + fr) * half
-    return tuple(sides[:, :3].unbind(1)), tuple(sides[:, 3:].unbind(1))
-
-
 def _form_factors(scene: TorchScene, links: Links, bins: Bins) -> torch.Tensor:
     """F of every final link, (NL,) float32. On the CPU in blocks of CPU_BLOCK links, so that
     the form factor's (4, block) temporaries stay in cache (1.7x faster than one pass), each
@@ -145,10 +136,11 @@ def _form_factors(scene: TorchScene, links: Links, bins: Bins) -> torch.Tensor:
     factor = torch.empty(count, dtype=FLOAT, device=scene.device)
     cpu = scene.device.type == "cpu"
     block, factor_of = (CPU_BLOCK, split_form_factor) if cpu else (max(count, 1), form_factor)
+    tables = patch_faces.sides_columns(scene.faces)
     for lo in range(0, count, block):
         part = slice(lo, lo + block)
-        du, dv = _half_sides(scene, links.sender[part], bins.sender_face[part],
-                             bins.receiver_face[part])
+        du, dv = patch_faces.half_sides(scene, tables, links.sender[part],
+                                       bins.sender_face[part], bins.receiver_face[part])
         factor[part] = factor_of(tuple(x[part] for x in bins.local_offset), du, dv)
     return factor
 
@@ -195,8 +187,7 @@ def _recoded_by_kernel(scene: TorchScene, tree: Tree, links: Links, count: torch
                    sender if count is None else count, sender if index is None else index, n,
                    nodes.face, nodes.centre64, nodes.half, tree.compact, faces.normal64,
                    faces.tangent64, faces.bitangent64, faces.tangent, faces.bitangent,
-                   faces.normal, faces.pair_sides,
-                   scene.cosine_weight, scene.num_faces, scene.geometry.bins.k,
+                   faces.normal, faces.u, faces.v, scene.cosine_weight, scene.geometry.bins.k,
                    scene.front_bins, out.src, out.dst, out.kind, out.weight, out.dist, out.dist2,
                    out.sender, IV=scene.method == "iv", HAS_COUNT=count is not None,
                    INDEXED=index is not None)
