@@ -236,8 +236,7 @@ def _tiny_faces(count: int) -> Scene:
 
 def test_many_tiny_faces_are_refused_by_what_grows_with_their_pairs():
     """10,000 faces were estimated at 0.005 GiB and reached 7.8 GB in 60 s; the root round is
-    chunked, but the final links of root pairs (and Torch's tables per face pair) still grow
-    with the F (F - 1) pairs."""
+    chunked, but the final links of root pairs still grow with the F (F - 1) pairs."""
     with pytest.raises(ConfigError, match=r"face pairs: \d+\.\d\d GiB") as info:
         check_memory(_tiny_faces(10000), LinkConfig(64, 1 / 64), 8.0, "tiny.yaml")
     _one_line(info.value)
