@@ -24,14 +24,13 @@ tiny A_min gives a perfect tree of 4^500 nodes: the estimate must refuse it, not
   OpenCL and Warp; the reference's and torch's transient gathers); the term still counts
   every pair of the chunk as a queued link, an upper bound, since the survivors are not known
   before the run.
-- Two things grow with the F (F - 1) face pairs after the root round is chunked. A root pair
+- One thing grows with the F (F - 1) face pairs after the root round is chunked: a root pair
   that the root oracle neither culls nor splits is a final link of two root patches, which the
   tree term does not count: at most about half the pairs (a pair and its reverse both end final
   only where the faces face each other; 44 % of them on 3,000 random quads), about 100 B each
-  on the reference (its pair, bins, recoded link and IV reduction). And Torch keeps tables per
-  face pair (corner spreads, sides in the receiver's frame, tolerances: 32 B a pair on its
-  device, made there in blocks of 64 senders: 0.29 GB at 3,000 faces, 3.2 GB at 10,000).
-  256 B a pair covers both with room: 3,000 faces 2.1 GiB; 5,000: 6 GiB; 10,000: 24 GiB
+  on the reference (its pair, bins, recoded link and IV reduction). No backend keeps anything
+  per face pair (Torch kept 32 B a pair until 2026-12-25: 3.2 GB at 10,000 faces).
+  256 B a pair covers it with room: 3,000 faces 2.1 GiB; 5,000: 6 GiB; 10,000: 24 GiB
   (refused at the default 8 GiB).
 - Rendering holds the rays, the hits and the radiance of every pixel: about 320 B a pixel on
   the reference backend and 800 on torch, whose ray casting is not chunked.
