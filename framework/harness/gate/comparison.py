@@ -6,6 +6,8 @@ import hashlib
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from framework.core.outputs import CompactTree, LinkSet, RecodedLinks
 
 
@@ -20,14 +22,18 @@ class HostLinkCreation:
     def digest(self) -> str:
         """A digest of every array's dtype, shape and bytes: equal results, equal digests (two
         modes of a point that made the same result are gated once)."""
-        found = hashlib.sha256()
-        for part in (self.links, self.tree, self.recoded):
-            for name in sorted(vars(part)):
-                value = getattr(part, name)
-                if hasattr(value, "dtype"):
-                    found.update(f"{name} {value.dtype} {value.shape}".encode())
-                    found.update(value.tobytes())
-        return found.hexdigest()
+        return arrays_digest(*(value for part in (self.links, self.tree, self.recoded)
+                               for _, value in sorted(vars(part).items())
+                               if hasattr(value, "dtype")))
+
+
+def arrays_digest(*arrays: np.ndarray) -> str:
+    """SHA-256 of the arrays' dtypes, shapes and bytes, in order."""
+    found = hashlib.sha256()
+    for array in arrays:
+        found.update(f"{array.dtype} {array.shape}".encode())
+        found.update(np.ascontiguousarray(array).tobytes())
+    return found.hexdigest()
 
 
 @dataclass

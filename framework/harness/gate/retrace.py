@@ -12,7 +12,6 @@ bin keeps) are expected rather than excused. The stages are ``flow.pipeline``'s 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import weakref
 from dataclasses import dataclass
 
@@ -24,7 +23,7 @@ from framework.core.registry import create_backend
 from framework.core.stages import Backend
 from framework.flow.pipeline import LinkCreation, finish_link_creation, untimed
 from framework.flow.transport import transport
-from framework.harness.gate.comparison import HostLinkCreation
+from framework.harness.gate.comparison import HostLinkCreation, arrays_digest
 
 
 @dataclass(frozen=True)
@@ -54,11 +53,7 @@ def retrace(geometry: SceneGeometry, sender: np.ndarray, receiver: np.ndarray) -
     ((NL,) int64 global TREE indices each, before push-down), with the dense light storage:
     a backend's light of either storage is gated against the paper's dense bins. The same
     geometry object and links as the last call give the last call's result while it lives."""
-    found = hashlib.sha256()
-    for array in (sender, receiver):
-        found.update(f"{array.dtype} {array.shape}".encode())
-        found.update(np.ascontiguousarray(array).tobytes())
-    digest = found.hexdigest()
+    digest = arrays_digest(sender, receiver)
     if _LAST and _LAST[0][0] is geometry and _LAST[0][1] == digest:
         last = _LAST[0][2]()
         if last is not None:
