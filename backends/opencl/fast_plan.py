@@ -97,10 +97,12 @@ class OpenCLLowering(Lowering):
             self._allocate_creation()
 
     def _allocate_creation(self) -> None:
-        """The marks and the compact tree (T slots each), the pushed links, the bins of the final links, and
-        AR's recoded links or IV's keys, minimum, kept list and recoded kept links."""
+        """The marks, the occupied flags and the compact tree (T slots each), the pushed
+        links, the bins of the final links, and AR's recoded links or IV's keys, minimum, kept
+        list and recoded kept links."""
         runtime, capacities, size = self.runtime, self.capacities, self.scene.tree_size
         self.marks = runtime.empty(size, np.int8)
+        self.occupied = runtime.empty(size, np.int32)
         self.tree = Tree(*(runtime.empty(size, np.int32) for _ in range(5)),
                          max(capacities.patches, 1))
         self.pushed = [Links(empty_links(runtime, slots), slots,
@@ -264,8 +266,9 @@ class OpenCLLowering(Lowering):
                                   self.counter("rounds"))
 
     def mark(self, step: Step) -> None:
-        """Marks of the final links' patches, closed upwards and sideways (T chars)."""
-        tree.mark_used_patches(self.runtime, self.scene, self.final, self.marks)
+        """Marks of the final links' patches, closed upwards and sideways (T chars), through
+        the occupied subtrees' flags (T ints)."""
+        tree.mark_used_patches(self.runtime, self.scene, self.final, self.marks, self.occupied)
 
     def topology(self, step: Step) -> None:
         """Compact indices (T), NP in its counter (past the planned bound: overflow), key,

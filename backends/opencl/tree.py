@@ -12,17 +12,22 @@ from framework.toolkit import CompactTree
 
 
 def mark_used_patches(runtime: Runtime, scene: DeviceScene, links: Links,
-                      marks: DeviceArray | None = None) -> DeviceArray:
-    """TREE marks, char (T): every face's root (``clear_marks``, which clears the rest), then
-    the linked patches, each closed upward and sideways in the same launch (``kernels/tree.cl``
-    ``mark_closed``); into ``marks`` (char (T)) where given."""
+                      marks: DeviceArray | None = None,
+                      occupied: DeviceArray | None = None) -> DeviceArray:
+    """TREE marks, char (T): the subtrees that hold a linked patch flagged into cleared int
+    flags (``occupied``, int (T), where given), then each node marked from its parent's four
+    children, every face's root marked (``kernels/tree.cl`` ``occupy_linked``,
+    ``close_marks``); into ``marks`` (char (T)) where given. Three commands, whatever T."""
     size = scene.tree_size
     if marks is None:
         marks = runtime.empty(size, np.int8)
-    runtime.launch("links", "clear_marks", size, marks, size, scene.tree_offset,
-                   scene.num_faces)
-    runtime.launch("links", "mark_linked", links.count, links.data, links.count, links.count_at,
-                   scene.tree_offset, scene.num_faces, marks)
+    if occupied is None:
+        occupied = runtime.empty(size, np.int32)
+    runtime.fill(occupied, 0)
+    runtime.launch("links", "occupy_linked", links.count, links.data, links.count,
+                   links.count_at, scene.tree_offset, scene.num_faces, occupied)
+    runtime.launch("links", "close_marks", size, occupied, size, scene.tree_offset,
+                   scene.num_faces, marks)
     return marks
 
 

@@ -2,52 +2,58 @@
  * final link or per TREE node. Links are int2 (sender, receiver) global TREE indices.
  * Requires common.cl. */
 
-/* Marks TREE node `node` and closes its marks upward and sideways: its 3 siblings and its
- * parent, then theirs, up to its face's root. A walk stops at a parent that is already marked:
- * whoever marked it (a link's walk through it or through one of its children, or a walk that
- * marked it as a sibling from its parent's level) closes every level above it, so the marks
- * end closed whichever walks stop. All writes store 1: the races are benign. marks: char (T). */
-inline void mark_closed(__global char *marks, __global const int *tree_offset, int num_faces,
-                        int node)
+/* Flags TREE node `node` and its ancestors up to its face's root: the subtrees that hold a
+ * linked patch ("occupied"). A walk stops at a node already flagged: the walk that flagged it
+ * goes on to the root, or to a node flagged before, so every ancestor ends flagged whichever
+ * walks stop. One int written per level; all writes store 1: the races are benign.
+ * occupied: int (T). */
+inline void occupy(__global int *occupied, __global const int *tree_offset, int num_faces,
+                   int node)
 {
     int base = tree_offset[face_of(tree_offset, num_faces, node)];
-    marks[node] = 1;
-    for (int t = node - base; t > 0;) {
-        int parent = (t - 1) >> 2;
-        for (int q = 0; q < 4; ++q)
-            marks[base + 4 * parent + 1 + q] = 1;
-        if (marks[base + parent])
+    for (int t = node - base;; t = (t - 1) >> 2) {
+        if (occupied[base + t])
             return;
-        marks[base + parent] = 1;
-        t = parent;
+        occupied[base + t] = 1;
+        if (t == 0)
+            return;
     }
 }
 
-/* Marks the sender and receiver of every final link, each closed upward and sideways
- * (mark_closed): one launch for what was one launch and one per level. links: int2 (count);
- * tree_offset: int (F + 1); marks: char (T). */
-__kernel void mark_linked(__global const int2 *links, COUNT_ARGS,
-                          __global const int *tree_offset, const int num_faces,
-                          __global char *marks)
+/* Flags the subtrees that hold the sender or the receiver of a final link (occupy), into
+ * cleared flags. links: int2 (count); tree_offset: int (F + 1); occupied: int (T). */
+__kernel void occupy_linked(__global const int2 *links, COUNT_ARGS,
+                            __global const int *tree_offset, const int num_faces,
+                            __global int *occupied)
 {
     const int count = COUNT_OF();
     int gid = get_global_id(0);
     if (gid >= count)
         return;
     int2 link = links[gid];
-    mark_closed(marks, tree_offset, num_faces, link.x);
-    mark_closed(marks, tree_offset, num_faces, link.y);
+    occupy(occupied, tree_offset, num_faces, link.x);
+    occupy(occupied, tree_offset, num_faces, link.y);
 }
 
-/* Clears the marks of every TREE node but the faces' roots, which it marks (a face no link
- * names is still lit and drawn): one launch before mark_linked. tree_offset: int (F + 1);
- * marks: char (T). */
-__kernel void clear_marks(__global char *marks, const int tree_size,
-                          __global const int *tree_offset, const int num_faces)
+/* The marks closed upward and sideways, per TREE node without iterating: a face's root is
+ * marked (a face no link names is still lit and drawn), any other node iff its own subtree or
+ * a sibling's holds a linked patch. occupied: int (T), from occupy_linked; tree_offset: int
+ * (F + 1); marks: char (T), every one written. */
+__kernel void close_marks(__global const int *occupied, const int tree_size,
+                          __global const int *tree_offset, const int num_faces,
+                          __global char *marks)
 {
     int node = get_global_id(0);
-    if (node < tree_size)
-        marks[node] = tree_offset[face_of(tree_offset, num_faces, node)] == node;
+    if (node >= tree_size)
+        return;
+    int t = node - tree_offset[face_of(tree_offset, num_faces, node)];
+    if (t == 0) {
+        marks[node] = 1;
+        return;
+    }
+    int first = node - (t - 1) % 4;
+    marks[node] = (occupied[first] | occupied[first + 1] | occupied[first + 2]
+                   | occupied[first + 3]) != 0;
 }
 
 /* Compact topology per TREE node. marks: char (T); offsets: int (T + 1), exclusive scan of the
