@@ -320,8 +320,12 @@ def test_one_pass_rounds_equal_three_pass_rounds(backend, monkeypatch, method):
                                                         *capacities.rounds[3:]))
         assert _plan(backend, scene, tight).replay(scene).overflow, form
     assert results["one-pass"] == results["three-pass"]
+    # a three-pass round is an oracle, a scan (2 tiled launches, 3 in chunks) and a refine
+    from backends.opencl.kernels import scan
+
+    scan_launches = {"tiled": 2, "chunks": 3}[scan.flavour(backend.runtime)]
     rounds = len(capacities.rounds)
-    assert launches["one-pass"] <= launches["three-pass"] - 4 * rounds
+    assert launches["one-pass"] <= launches["three-pass"] - (1 + scan_launches) * rounds
 
 
 @pytest.mark.parametrize("method", ["ar", "iv"])

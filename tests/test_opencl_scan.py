@@ -139,3 +139,20 @@ def test_link_creation_is_the_same_with_either_flavour(runtime, monkeypatch, mod
                                           tiled.recoded.take(tiled.recoded.order()))}.items():
         for key, array in vars(want).items():
             np.testing.assert_array_equal(getattr(got, key), array, err_msg=f"{name}.{key}")
+
+
+def test_tiled_scan_sets_its_ticket_back_and_replays(runtime, monkeypatch):
+    """The last tile's work-group resets the runtime's ticket, so scans in a row, recorded and
+    live, each see 0: a recording replayed three times between live scans scans right each time."""
+    monkeypatch.setenv(scan.FLAVOUR_VARIABLE, "tiled")
+    n = 5 * scan.tile_size(runtime, "count") + 3
+    values, added = _values("count", n, seed=7)
+    device_values = runtime.upload(values)
+    with runtime.recording() as recording:
+        recorded = scan.exclusive_scan(runtime, "count", device_values, n)
+    for _ in range(3):
+        recording.replay()
+        live = scan.exclusive_scan(runtime, "count", device_values, n)
+        np.testing.assert_array_equal(runtime.to_host(recorded), _exclusive(added))
+        np.testing.assert_array_equal(runtime.to_host(live), _exclusive(added))
+        assert runtime.to_host(scan._ticket(runtime))[0] == 0

@@ -1,11 +1,12 @@
-/* Exclusive scan in three kernels, in two flavours (kernels/scan.py picks one per device kind):
+/* Exclusive scan in two flavours (kernels/scan.py picks one per device kind):
  *
- * - chunks (CPUs): each work-item sums one contiguous chunk serially (scan_partials), one
+ * - chunks (CPUs), three kernels: each work-item sums one contiguous chunk serially (scan_partials), one
  *   work-group scans the chunk sums (scan_partials_exclusive), and each work-item writes its
  *   chunk serially (scan_write). Few long serial loops suit a CPU's few threads.
- * - tiled (GPUs): each work-group reduces a tile of local size x items consecutive values with
- *   coalesced loads (scan_tile_sums), the same single work-group scans the tile sums, and each
- *   work-group scans its tile slice by slice in local memory (scan_tile_write).
+ * - tiled (GPUs), two kernels: each work-group reduces a tile of local size x items consecutive
+ *   values with coalesced loads, and the last work-group to finish its tile scans the tile sums
+ *   (scan_tile_sums); then each work-group scans its tile slice by slice in local memory
+ *   (scan_tile_write).
  *
  * A variant is chosen at build time:
  *   SCAN_DECISION: char oracle decisions -> long (children << 32 | final), see common.cl codes;
@@ -51,17 +52,14 @@ __kernel void scan_partials(__global const SCAN_IN_T *in, N_ARGS, const int chun
     partial[g] = sum;
 }
 
-/* One work-group: partial becomes its exclusive scan; out[n] gets the total, and so does
- * total_at[0] where total_at is not NULL. chunks_launched: the chunks (or tiles) launched;
- * those past n hold no partial and are not read. chunk: values per chunk (or tile).
+/* One work-group: partial[0, num_chunks) becomes its exclusive scan; out[n] gets the total,
+ * and so does total_at[0] where total_at is not NULL. The partials are read and written through
+ * a volatile pointer: in scan_tile_sums other work-groups wrote them in the same launch.
  * scratch: local SCAN_OUT_T (local size). */
-__kernel void scan_partials_exclusive(__global SCAN_OUT_T *partial, const int chunks_launched,
-                                      const int chunk, __global SCAN_OUT_T *out, N_ARGS,
-                                      __global SCAN_OUT_T *total_at,
-                                      __local SCAN_OUT_T *scratch)
+inline void scan_partials_in_group(volatile __global SCAN_OUT_T *partial, const int num_chunks,
+                                   __global SCAN_OUT_T *out, const int n,
+                                   __global SCAN_OUT_T *total_at, __local SCAN_OUT_T *scratch)
 {
-    const int n = N_OF();
-    const int num_chunks = min(chunks_launched, (n + chunk - 1) / chunk);
     int lid = get_local_id(0);
     int size = get_local_size(0);
     int per = (num_chunks + size - 1) / size;
@@ -91,6 +89,19 @@ __kernel void scan_partials_exclusive(__global SCAN_OUT_T *partial, const int ch
     }
 }
 
+/* The chunks flavour's middle kernel, one work-group: scan_partials_in_group over the chunks
+ * that hold values. chunks_launched: the chunks launched; those past n hold no partial and are
+ * not read. chunk: values per chunk. scratch: local SCAN_OUT_T (local size). */
+__kernel void scan_partials_exclusive(__global SCAN_OUT_T *partial, const int chunks_launched,
+                                      const int chunk, __global SCAN_OUT_T *out, N_ARGS,
+                                      __global SCAN_OUT_T *total_at,
+                                      __local SCAN_OUT_T *scratch)
+{
+    const int n = N_OF();
+    scan_partials_in_group(partial, min(chunks_launched, (n + chunk - 1) / chunk), out, n,
+                           total_at, scratch);
+}
+
 /* out[i] for the chunk of work-item g, starting from the chunk's exclusive partial. */
 __kernel void scan_write(__global const SCAN_IN_T *in, N_ARGS, const int chunk,
                          __global const SCAN_OUT_T *partial, __global SCAN_OUT_T *out)
@@ -114,15 +125,23 @@ __kernel void scan_write(__global const SCAN_IN_T *in, N_ARGS, const int chunk,
  * work-items read neighbouring values. A tile at or past n returns at once (the whole group:
  * its start is uniform), so no work-item skips a barrier that another reaches. */
 
-/* partial[g]: the sum of tile g, by a tree reduction in local memory.
- * scratch: local SCAN_OUT_T (L). */
+/* partial[g]: the sum of tile g, by a tree reduction in local memory. The last work-group to
+ * add its tile's sum (the ticket: an atomic count of the tiles done, int (1), 0 between
+ * launches) then scans the partials in place (scan_partials_in_group, out[n] and total_at as
+ * there) and sets the ticket back to 0. Its reads see every partial: each was written, and
+ * fenced, before its group took a ticket. With n = 0 work-group 0 counts as the one tile
+ * (partial 0, total 0). scratch: local SCAN_OUT_T (L). */
 __kernel void scan_tile_sums(__global const SCAN_IN_T *in, N_ARGS, const int items,
-                             __global SCAN_OUT_T *partial, __local SCAN_OUT_T *scratch)
+                             volatile __global SCAN_OUT_T *partial, __global SCAN_OUT_T *out,
+                             __global SCAN_OUT_T *total_at, volatile __global int *ticket,
+                             __local SCAN_OUT_T *scratch)
 {
+    __local int last;
     const int n = N_OF();
-    const int size = get_local_size(0), lid = get_local_id(0);
-    const int base = get_group_id(0) * size * items;
-    if (base >= n)
+    const int size = get_local_size(0), lid = get_local_id(0), group = get_group_id(0);
+    const int base = group * size * items;
+    const int tiles = max(1, (n + size * items - 1) / (size * items));
+    if (group >= tiles)
         return;
     SCAN_OUT_T sum = 0;
     for (int j = 0, i = base + lid; j < items && i < n; ++j, i += size)
@@ -134,8 +153,18 @@ __kernel void scan_tile_sums(__global const SCAN_IN_T *in, N_ARGS, const int ite
             scratch[lid] += scratch[lid + stride];
         barrier(CLK_LOCAL_MEM_FENCE);
     }
+    if (lid == 0) {
+        partial[group] = scratch[0];
+        mem_fence(CLK_GLOBAL_MEM_FENCE);
+        last = atomic_inc(ticket) == tiles - 1;
+    }
+    barrier(CLK_LOCAL_MEM_FENCE | CLK_GLOBAL_MEM_FENCE);
+    if (!last)
+        return;
+    mem_fence(CLK_GLOBAL_MEM_FENCE);
+    scan_partials_in_group(partial, tiles, out, n, total_at, scratch);
     if (lid == 0)
-        partial[get_group_id(0)] = scratch[0];
+        *ticket = 0;
 }
 
 /* out[i] for tile g: each slice of L values is scanned in local memory (Hillis-Steele,

@@ -8,13 +8,16 @@ Two flavours, chosen per device kind by ``flavour`` (the one place):
   thread. On a GPU this is latency-bound: neighbouring work-items read a chunk apart and only
   a few thousand run.
 - ``tiled`` (GPUs): reduce-then-scan over tiles of ``local size x TILE_ITEMS`` values, loads
-  coalesced across a work-group, each tile scanned in local memory.
+  coalesced across a work-group, each tile scanned in local memory; two launches, the last
+  work-group of the reduction scanning the tile sums (its ticket: ``_ticket``).
 
 The environment variable ``LINKBENCH_OPENCL_SCAN`` (``chunks`` or ``tiled``) forces a flavour
 on every device; it exists so that the tests can run either flavour on any device.
 """
 
 from __future__ import annotations
+
+import weakref
 
 import numpy as np
 import pyopencl as cl
@@ -44,6 +47,7 @@ SCAN = Switch(FLAVOUR_VARIABLE, ("chunks", "tiled"), FLAVOUR)
 TILE_LOCAL = {"cpu": 64, "gpu": 256}
 TILE_ITEMS = 8
 _TILE_LOCAL_CHOSEN: dict[tuple, int] = {}
+_TICKETS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def flavour(runtime: Runtime) -> str:
@@ -126,17 +130,30 @@ def _chunked(runtime: Runtime, program: str, values: DeviceArray, n: int,
 
 def _tiled(runtime: Runtime, program: str, values: DeviceArray, n: int,
            n_at: DeviceArray | None, total_at: DeviceArray | None, out: DeviceArray) -> None:
-    """The tiled flavour's three launches (one work-group per tile, sized for ``n``)."""
+    """The tiled flavour's two launches (one work-group per tile, sized for ``n``): the tile
+    sums, scanned by the last work-group to finish, then the write."""
     local = tile_local_size(runtime, _VARIANT_OF[program])
     tile = local * TILE_ITEMS
     tiles = -(-n // tile)
     partial = runtime.empty(tiles, out.dtype)
     itemsize = out.dtype.itemsize
     runtime.launch_groups(program, "scan_tile_sums", tiles, local, values, n, n_at,
-                          TILE_ITEMS, partial, cl.LocalMemory(local * itemsize))
-    _scan_partials(runtime, program, partial, tiles, tile, n, n_at, total_at, out)
+                          TILE_ITEMS, partial, out, total_at, _ticket(runtime),
+                          cl.LocalMemory(local * itemsize))
     runtime.launch_groups(program, "scan_tile_write", tiles, local, values, n, n_at,
                           TILE_ITEMS, partial, out, cl.LocalMemory(2 * local * itemsize))
+
+
+def _ticket(runtime: Runtime) -> DeviceArray:
+    """The runtime's scan ticket, int32 (1), 0 between launches (``scan_tile_sums`` sets it
+    back): a plain buffer made from the host's zero, outside any pool or recording, so every
+    recording and live launch of the runtime's one in-order queue shares it."""
+    if runtime not in _TICKETS:
+        zero = np.zeros(1, np.int32)
+        flags = cl.mem_flags.READ_WRITE | cl.mem_flags.COPY_HOST_PTR
+        _TICKETS[runtime] = DeviceArray(cl.Buffer(runtime.context, flags, hostbuf=zero),
+                                        zero.dtype, 1)
+    return _TICKETS[runtime]
 
 
 def _scan_partials(runtime: Runtime, program: str, partial: DeviceArray, launched: int,
