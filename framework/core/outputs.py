@@ -28,6 +28,20 @@ class LinkSet:
         """The links as a Python set of (sender, receiver) pairs (for comparisons)."""
         return set(zip(self.sender.tolist(), self.receiver.tolist()))
 
+    def keys(self) -> np.ndarray:
+        """The links as sorted int64 keys ``sender << 32 | receiver`` (NL,), duplicates kept:
+        two link sets are equal iff their keys are (TREE indices are below 2^31)."""
+        return np.sort((self.sender.astype(np.int64) << 32) | self.receiver.astype(np.int64))
+
+    def same_links(self, other: "LinkSet") -> bool:
+        """Whether both hold the same links, each once: a comparison of sorted keys, without
+        building Python sets (seconds at ten million links)."""
+        if len(self) != len(other):
+            return False
+        mine = self.keys()
+        return bool(np.array_equal(mine, other.keys())
+                    and not np.any(mine[1:] == mine[:-1]))
+
     def sorted(self) -> "LinkSet":
         """The same links ordered by (sender, receiver)."""
         order = np.lexsort((self.receiver, self.sender))

@@ -47,14 +47,14 @@ RADIANCE_RTOL = 2e-3
 
 def compare_link_sets(got: LinkSet, want: LinkSet, result: Comparison) -> None:
     """Set comparison without geometry; differences beyond the near-tie budget fail."""
-    got_set, want_set = got.as_set(), want.as_set()
-    if len(got_set) != len(got):
-        result.fail(f"links: {len(got) - len(got_set)} duplicates")
-    diff = len(got_set ^ want_set)
+    got_keys, want_keys = np.unique(got.keys()), np.unique(want.keys())
+    if len(got_keys) != len(got):
+        result.fail(f"links: {len(got) - len(got_keys)} duplicates")
+    diff = int(np.setxor1d(got_keys, want_keys, assume_unique=True).size)
     result.mismatched_links = diff
-    budget = int(LINK_MISMATCH_FRACTION * max(len(want_set), 1))
+    budget = int(LINK_MISMATCH_FRACTION * max(len(want_keys), 1))
     if diff:
-        result.notes.append(f"links: {diff} differ of {len(want_set)} (budget {budget})")
+        result.notes.append(f"links: {diff} differ of {len(want_keys)} (budget {budget})")
     if diff > budget:
         result.fail(f"links: {diff} differ, more than the near-tie budget {budget}")
 
@@ -73,6 +73,8 @@ def trace_link_sets(got: HostLinkCreation, want: HostLinkCreation, geometry: Sce
         reference's results on the backend's links where every difference is an accepted
         near-tie, None where the links fail (``result`` says why, with one differing link).
     """
+    if got.links.same_links(want.links):
+        return want
     got_set, want_set = got.links.as_set(), want.links.as_set()
     if len(got_set) != len(got.links):
         result.fail(f"links: {len(got.links) - len(got_set)} duplicates")
@@ -274,7 +276,7 @@ def compare_link_creation(got: HostLinkCreation, want: HostLinkCreation,
     if expected is None:
         compare_trees(got.tree, want.tree, result)
         return result
-    if expected is not want and expected.links.as_set() != got.links.as_set():
+    if expected is not want and not expected.links.same_links(got.links):
         result.fail("links: the reference on the traced decisions does not give the "
                     "backend's pushed-down links")
         return result
