@@ -173,8 +173,9 @@ def test_fast_replay_flags_an_overflow(backend):
 @pytest.mark.parametrize("one_pass", [True, False], ids=["one-pass", "two-pass"])
 def test_fast_iv_recodes_only_the_kept_links_as_the_staged_flow_does(backend, one_pass):
     """IV's lowering reduces before it recodes: the form factor runs over the kept links only
-    (``recode_kept``, never ``recode_links``), in the schedule's order, and the recoded links
-    equal the staged run's bit for bit, in both forms of the write minimum; a direct run of
+    (``recode_kept``, never ``recode_links``), in the schedule's order, the bin search and
+    the one-pass write minimum fused into ``link_keys``, and the recoded links equal the
+    staged run's bit for bit, in both forms of the write minimum; a direct run of
     the steps writes where a replay does."""
     from backends.opencl.fast_plan import ROUNDS
     from framework.flow.schedule import link_creation_schedule
@@ -206,11 +207,36 @@ def test_fast_iv_recodes_only_the_kept_links_as_the_staged_flow_does(backend, on
     assert "recode_kept" in names and "recode_links" not in names
     keeper = ("keep_one_pass" if ROUNDS.value(runtime.named.kind) == "one-pass"
               else "compact_kept")
-    assert names.index("write_minimum_dist" if not one_pass else "write_minimum_key") \
+    # one launch keys the links and (with 64-bit atomics) writes the minimum
+    assert "bin_search" not in names and "write_minimum_key" not in names
+    assert names.index("link_keys" if one_pass else "write_minimum_dist") \
         < names.index(keeper) < names.index("recode_kept")
     for got in (direct, recoded_after(lambda: plan.issue(scene))):
         for name in ("src", "dst", "kind", "weight", "dist"):
             np.testing.assert_array_equal(getattr(got, name), getattr(want, name), name)
+
+
+def test_fast_ar_searches_its_bins_in_the_recode(backend):
+    """AR's lowering searches the bins inside ``recode_links`` (no ``bin_search`` launch), and
+    its recoded links, kind included, equal the staged run's bit for bit."""
+    config = LinkConfig(64, 1 / 64, "ar", push_down=1)
+    _, staged = link_creation(backend, cornell_box(), config, "staged")
+    scene, sizes, capacities = _observed_plan(backend, config)
+    plan = _plan(backend, scene, capacities)
+    runtime = backend.runtime
+    runtime.launched = []
+    try:
+        plan.record()
+        status = plan.settle()
+        names = [name for name, _ in runtime.launched]
+    finally:
+        runtime.launched = None
+    assert "recode_links" in names and "bin_search" not in names
+    recoded = backend.recoded_to_host(plan.result(status)[2])
+    got = recoded.take(recoded.order())
+    want = staged.recoded.take(staged.recoded.order())
+    for name in ("src", "dst", "kind", "weight", "dist"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name), name)
 
 
 def test_scalars_are_packed_as_the_kernel_declares_them(runtime):

@@ -298,26 +298,28 @@ class OpenCLLowering(Lowering):
         self.links = out
 
     def recode(self, step: Step) -> None:
-        """AR: bin search and recode of every final link (the recoded links' length is the
-        links')."""
-        bins = recode.bin_search(self.runtime, self.scene, self.links, self.bins)
-        self.recoded = recode.recode_links(self.runtime, self.scene, self.tree, self.links,
-                                           bins, self.recoded)
+        """AR: bin search and recode of every final link in one launch (the recoded links'
+        length is the links')."""
+        self.recoded = recode.search_and_recode(self.runtime, self.scene, self.tree, self.links,
+                                                self.recoded)
 
     def write_minimum(self, step: Step) -> None:
-        """IV: bin search of every final link, its receiver bin, compact sender and distance
-        (``link_bins``), and the minimum (dist, sender) per receiver bin over the NP bound;
-        the links are launched with length 0 where NP exceeds the bound (overflow)."""
-        runtime, scene, links = self.runtime, self.scene, self.links
+        """IV: per final link its bins, receiver bin, compact sender and distance, and with
+        64-bit atomics the minimum (dist, sender) per receiver bin over the NP bound, in one
+        launch (``link_keys``; without them the minimum's two passes follow); the links are
+        launched with length 0 where NP exceeds the bound (overflow)."""
+        runtime, scene, links, bins, minimum = (self.runtime, self.scene, self.links, self.bins,
+                                                self.minimum)
         n = links.count
         guarded = self._guard("patches", self.tree.num_patches, links.count_at, None)
-        within = Links(links.data, n, guarded)
-        recode.bin_search(runtime, scene, within, self.bins)
         nearest = self.nearest = dataclasses.replace(self.nearest, count=n, count_at=guarded)
-        runtime.launch("links", "link_bins", n, links.data, n, guarded, *scene.args,
-                       scene.faces64, self.tree.compact, scene.geometry.config.front_bins,
-                       self.bins.fb_r, nearest.dst, nearest.sender, nearest.dist)
-        reduce.write_minimum_into(runtime, self.minimum, nearest)
+        reduce.clear_minimum(runtime, minimum)
+        runtime.launch("links", "link_keys", n, links.data, n, guarded, *scene.args,
+                       scene.faces64, scene.geometry.bins.k, self.tree.compact,
+                       scene.geometry.config.front_bins, bins.fb_s, bins.fb_r, bins.kind,
+                       nearest.dst, nearest.sender, nearest.dist, minimum.key)
+        if minimum.key is None:
+            reduce.write_minimum_passes(runtime, minimum, nearest)
 
     def keep_shortest(self, step: Step) -> None:
         """IV: list the indices of the links that hold their bin's minimum in ``step.size``

@@ -52,22 +52,44 @@ def empty_recoded(runtime: Runtime, count: int, kind: DeviceArray | None = None,
 
 def recode_links(runtime: Runtime, scene: DeviceScene, tree: Tree, links: Links,
                  bins: Bins, out: Recoded | None = None) -> Recoded:
-    """src, dst, weight (clipped-polygon form factor) and dist per final link, into ``out``
-    where given (at least ``links.count`` slots each; its kind is not written: the recoded
-    links' kind is the bin search's).
+    """src, dst, weight (clipped-polygon form factor) and dist per final link from ``bins``,
+    into ``out`` where given (at least ``links.count`` slots each; its kind is not written: the
+    recoded links' kind is the bin search's).
 
     Raises:
         IndexRangeError: NP * n/2 bins exceed int32 indices.
     """
+    n = links.count
+    out = empty_recoded(runtime, n, bins.kind) if out is None else out
+    _recode(runtime, scene, tree, links, bins.fb_s, bins.fb_r, bins.kind, out)
+    return Recoded(out.src, out.dst, bins.kind, out.sender, out.weight, out.dist, n,
+                   links.count_at)
+
+
+def search_and_recode(runtime: Runtime, scene: DeviceScene, tree: Tree, links: Links,
+                      out: Recoded) -> Recoded:
+    """AR's fused path: the bin search and recode of every final link in one launch
+    (``recode_links`` searching its own bins), kind included, into ``out`` (at least
+    ``links.count`` slots each); the bins never go through memory.
+
+    Raises:
+        IndexRangeError: NP * n/2 bins exceed int32 indices.
+    """
+    _recode(runtime, scene, tree, links, None, None, out.kind, out)
+    return Recoded(out.src, out.dst, out.kind, out.sender, out.weight, out.dist, links.count,
+                   links.count_at)
+
+
+def _recode(runtime: Runtime, scene: DeviceScene, tree: Tree, links: Links,
+            fb_s: DeviceArray | None, fb_r: DeviceArray | None, kind: DeviceArray,
+            out: Recoded) -> None:
     front_bins = scene.geometry.config.front_bins
     check_int32("the number of bins NP * n/2", tree.num_patches * front_bins)
     n = links.count
-    out = empty_recoded(runtime, n, bins.kind) if out is None else out
     runtime.launch("links", "recode_links", n, links.data, n, links.count_at, *scene.args,
                    scene.faces64, tree.compact, front_bins, scene.cosine_weight, scene.method_iv,
-                   bins.fb_s, bins.fb_r, out.src, out.dst, out.sender, out.weight, out.dist)
-    return Recoded(out.src, out.dst, bins.kind, out.sender, out.weight, out.dist, n,
-                   links.count_at)
+                   scene.geometry.bins.k, fb_s, fb_r, kind, out.src, out.dst, out.sender,
+                   out.weight, out.dist)
 
 
 def recoded_to_host(runtime: Runtime, recoded: Recoded) -> RecodedLinks:

@@ -62,14 +62,27 @@ def write_minimum_into(runtime: Runtime, minimum: Minimum, nearest: Nearest) -> 
     of ``nearest``, ties to the smallest sender: one pass of 64-bit atom_min of the key (dist
     bits << 32 | sender), or two passes of 32-bit atomic_min (dist bits, then sender among the
     links at that dist)."""
-    n, count_at = nearest.count, nearest.count_at
+    clear_minimum(runtime, minimum)
+    if minimum.key is not None:
+        runtime.launch("links", "write_minimum_key", nearest.count, nearest.dst, nearest.dist,
+                       nearest.sender, nearest.count, nearest.count_at, minimum.key)
+        return
+    write_minimum_passes(runtime, minimum, nearest)
+
+
+def clear_minimum(runtime: Runtime, minimum: Minimum) -> None:
+    """Every receiver bin of ``minimum`` unlinked (the largest key, or dist bits and sender)."""
     if minimum.key is not None:
         runtime.fill(minimum.key, UINT64_MAX)
-        runtime.launch("links", "write_minimum_key", n, nearest.dst, nearest.dist,
-                       nearest.sender, n, count_at, minimum.key)
         return
     runtime.fill(minimum.dist_bits, UINT32_MAX)
     runtime.fill(minimum.sender, INT32_MAX)
+
+
+def write_minimum_passes(runtime: Runtime, minimum: Minimum, nearest: Nearest) -> None:
+    """Without 64-bit atomics, into a cleared ``minimum``: the smallest dist bits per receiver
+    bin, then the smallest sender among the links at that dist (two launches)."""
+    n, count_at = nearest.count, nearest.count_at
     runtime.launch("links", "write_minimum_dist", n, nearest.dst, nearest.dist, n, count_at,
                    minimum.dist_bits)
     runtime.launch("links", "write_minimum_sender", n, nearest.dst, nearest.dist,

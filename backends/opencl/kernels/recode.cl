@@ -85,11 +85,42 @@ inline int front_bin_near(float3 w, float3 t, float3 b, float3 n, int k, float t
 #define FACES64_ARG __global const float4 *faces64
 #endif
 
-/* Bin search: receiver front bin of w^ = (c_s - c_r)/|c_s - c_r|, kind, and sender front bin
- * of -w^ (RADIANCE) or +w^ (ANTIRADIANCE). Where BIN_SEARCH_DOUBLE is defined, near-ties are
- * searched again in double; otherwise (float32 only) directions within float32 rounding of a
- * sector boundary count as on it, the rounding of the coordinates of the link's two faces.
- * links: int2 (count); fb_s, fb_r: int (count); kind: char (count). */
+/* Bin search of one link: receiver front bin of w^ = (c_s - c_r)/|c_s - c_r|, kind, and sender
+ * front bin of -w^ (RADIANCE) or +w^ (ANTIRADIANCE). Where BIN_SEARCH_DOUBLE is defined,
+ * near-ties are searched again in double; otherwise (float32 only) directions within float32
+ * rounding of a sector boundary count as on it, the rounding of the coordinates of the link's
+ * two faces. s, r: the link's patches. */
+inline void search_bins(__global const float4 *faces, FACES64_ARG,
+                        __global const int4 *node_ids, int2 link, const Patch *s,
+                        const Patch *r, const int k, const int method_iv, int *bin_s,
+                        int *bin_r, char *code)
+{
+    int face_s = node_ids[link.x].x, face_r = node_ids[link.y].x;
+    float3 d = s->centre - r->centre;
+    float dist = norm3(d);
+    float3 w_hat = d / dist;
+    float tol = direction_tolerance(pair_scale(faces, face_s, face_r), dist);
+#ifdef BIN_SEARCH_DOUBLE
+    int near = 0;
+    *bin_r = front_bin_near(w_hat, r->tangent, r->bitangent, r->normal, k, tol, &near);
+    float facing = dot3(s->normal, -d);
+    near |= !method_iv && fabs(facing) <= NEAR_TIE_MARGIN * tol * dist;
+    int radiance = method_iv || facing > 0.0f;
+    *code = radiance ? RADIANCE : ANTIRADIANCE;
+    *bin_s = front_bin_near(radiance ? -w_hat : w_hat, s->tangent, s->bitangent, s->normal, k,
+                            tol, &near);
+    if (near)
+        bin_search_d(faces64, node_ids, link, k, method_iv, bin_s, bin_r, code);
+#else
+    *bin_r = front_bin(w_hat, r->tangent, r->bitangent, r->normal, k, tol);
+    int radiance = method_iv || dot3(s->normal, -d) > 0.0f;
+    *code = radiance ? RADIANCE : ANTIRADIANCE;
+    *bin_s = front_bin(radiance ? -w_hat : w_hat, s->tangent, s->bitangent, s->normal, k, tol);
+#endif
+}
+
+/* Bin search per final link (search_bins). links: int2 (count); fb_s, fb_r: int (count);
+ * kind: char (count). */
 __kernel void bin_search(__global const int2 *links, COUNT_ARGS, SCENE_ARGS,
                          FACES64_ARG, const int k, const int method_iv, __global int *fb_s,
                          __global int *fb_r, __global char *kind)
@@ -99,33 +130,14 @@ __kernel void bin_search(__global const int2 *links, COUNT_ARGS, SCENE_ARGS,
     if (gid >= count)
         return;
     int2 link = links[gid];
-    int face_s = node_ids[link.x].x, face_r = node_ids[link.y].x;
     Patch s = patch_at(SCENE, link.x);
     Patch r = patch_at(SCENE, link.y);
-    float3 d = s.centre - r.centre;
-    float dist = norm3(d);
-    float3 w_hat = d / dist;
-    float tol = direction_tolerance(pair_scale(faces, face_s, face_r), dist);
-#ifdef BIN_SEARCH_DOUBLE
-    int near = 0;
-    int bin_r = front_bin_near(w_hat, r.tangent, r.bitangent, r.normal, k, tol, &near);
-    float facing = dot3(s.normal, -d);
-    near |= !method_iv && fabs(facing) <= NEAR_TIE_MARGIN * tol * dist;
-    int radiance = method_iv || facing > 0.0f;
-    char code = radiance ? RADIANCE : ANTIRADIANCE;
-    int bin_s = front_bin_near(radiance ? -w_hat : w_hat, s.tangent, s.bitangent, s.normal, k,
-                               tol, &near);
-    if (near)
-        bin_search_d(faces64, node_ids, link, k, method_iv, &bin_s, &bin_r, &code);
-    fb_r[gid] = bin_r;
+    int bin_s, bin_r;
+    char code;
+    search_bins(faces, faces64, node_ids, link, &s, &r, k, method_iv, &bin_s, &bin_r, &code);
     fb_s[gid] = bin_s;
+    fb_r[gid] = bin_r;
     kind[gid] = code;
-#else
-    fb_r[gid] = front_bin(w_hat, r.tangent, r.bitangent, r.normal, k, tol);
-    int radiance = method_iv || dot3(s.normal, -d) > 0.0f;
-    kind[gid] = radiance ? RADIANCE : ANTIRADIANCE;
-    fb_s[gid] = front_bin(radiance ? -w_hat : w_hat, s.tangent, s.bitangent, s.normal, k, tol);
-#endif
 }
 
 /* Clip and Lambert sum, defined for float and (with cl_khr_fp64) double:
@@ -232,16 +244,18 @@ inline float link_distance(FACES64_ARG, __global const int4 *node_ids, int2 link
 #endif
 }
 
-/* Recode: bins of the compact tree, weight and distance of every final link.
- * compact: int (T); cosine_weight: float (n/2); fb_s, fb_r: int (count);
- * src, dst, sender: int (count) (sender is the sender's compact index, for the IV tie rule);
- * weight, dist: float (count) (link_distance). */
+/* Recode: bins of the compact tree, weight and distance of every final link, from the bin
+ * search's fb_s and fb_r, or where fb_s is NULL (AR's fused path) from its own search_bins,
+ * whose kind it then writes (kind is not read or written otherwise).
+ * compact: int (T); cosine_weight: float (n/2); fb_s, fb_r: int (count) or NULL; kind: char
+ * (count); src, dst, sender: int (count) (sender is the sender's compact index, for the IV tie
+ * rule); weight, dist: float (count) (link_distance). */
 __kernel void recode_links(__global const int2 *links, COUNT_ARGS, SCENE_ARGS,
                            FACES64_ARG, __global const int *compact, const int front_bins,
                            __global const float *cosine_weight, const int method_iv,
-                           __global const int *fb_s, __global const int *fb_r,
-                           __global int *src, __global int *dst, __global int *sender,
-                           __global float *weight, __global float *dist)
+                           const int k, __global const int *fb_s, __global const int *fb_r,
+                           __global char *kind, __global int *src, __global int *dst,
+                           __global int *sender, __global float *weight, __global float *dist)
 {
     const int count = COUNT_OF();
     int gid = get_global_id(0);
@@ -250,38 +264,26 @@ __kernel void recode_links(__global const int2 *links, COUNT_ARGS, SCENE_ARGS,
     int2 link = links[gid];
     Patch s = patch_at(SCENE, link.x);
     Patch r = patch_at(SCENE, link.y);
+    int bin_s, bin_r;
+    if (fb_s) {
+        bin_s = fb_s[gid];
+        bin_r = fb_r[gid];
+    } else {
+        char code;
+        search_bins(faces, faces64, node_ids, link, &s, &r, k, method_iv, &bin_s, &bin_r,
+                    &code);
+        kind[gid] = code;
+    }
     int s_idx = compact[link.x];
-    int bin_r = fb_r[gid];
-    src[gid] = s_idx * front_bins + fb_s[gid];
+    src[gid] = s_idx * front_bins + bin_s;
     dst[gid] = compact[link.y] * front_bins + bin_r;
     sender[gid] = s_idx;
     weight[gid] = link_weight(&s, &r, cosine_weight[bin_r], method_iv);
     dist[gid] = link_distance(faces64, node_ids, link, &s, &r);
 }
 
-/* IV, before the reduction: what the minimum per receiver bin orders a final link by, without
- * its form factor: dst (compact receiver * n/2 + fb_r), the sender's compact index and
- * link_distance, the values recode_links computes for them, bit for bit.
- * fb_r: int (count); dst, sender: int (count); dist: float (count). */
-__kernel void link_bins(__global const int2 *links, COUNT_ARGS, SCENE_ARGS, FACES64_ARG,
-                        __global const int *compact, const int front_bins,
-                        __global const int *fb_r, __global int *dst, __global int *sender,
-                        __global float *dist)
-{
-    const int count = COUNT_OF();
-    int gid = get_global_id(0);
-    if (gid >= count)
-        return;
-    int2 link = links[gid];
-    Patch s = patch_at(SCENE, link.x);
-    Patch r = patch_at(SCENE, link.y);
-    dst[gid] = compact[link.y] * front_bins + fb_r[gid];
-    sender[gid] = compact[link.x];
-    dist[gid] = link_distance(faces64, node_ids, link, &s, &r);
-}
-
 /* IV, after the reduction: recodes the kept links only, one work-item per kept link, from the
- * bins and keys its final link kept (bin_search, link_bins); the form factor of a dropped link
+ * bins and keys its final link kept (reduce.cl's link_keys); the form factor of a dropped link
  * is never computed. kept: int (count), indices into the final links; fb_s, fb_r, kind, dst,
  * sender, dist: per final link; the outputs src, dst_out, kind_out, sender_out, weight,
  * dist_out: (count), the kept links in the order of `kept`. */

@@ -1,7 +1,7 @@
 /* The Implicit Visibility reduction (ALGORITHM.md section 4): write minimum, mark longer
  * links, compact. One work-item per link: recoded links (the staged stages), or final links
- * keyed by link_bins (the fused path, which then lists the kept ones: compact_kept).
- * Requires common.cl. */
+ * keyed by link_keys (the fused path, which then lists the kept ones: keep_one_pass or
+ * compact_kept). Requires common.cl and recode.cl. */
 
 #ifdef HAVE_INT64_ATOMICS
 #pragma OPENCL EXTENSION cl_khr_int64_base_atomics : enable
@@ -112,4 +112,43 @@ __kernel void compact_kept(__global const char *keep, __global const int *offset
     if (gid >= count || !keep[gid])
         return;
     kept[offsets[gid]] = gid;
+}
+
+
+/* IV's fused path before the reduction, one work-item per final link: its bins (search_bins:
+ * fb_s, fb_r, kind), what the minimum per receiver bin orders it by without its form factor
+ * (dst = compact receiver * n/2 + fb_r, the sender's compact index, link_distance: the values
+ * recode_links computes for them, bit for bit) and, where alpha is not NULL (64-bit atomics;
+ * filled with ULONG_MAX first), write_minimum_key's atom_min of its key. Without alpha the two
+ * passes of 32-bit atomics follow (write_minimum_dist, write_minimum_sender).
+ * compact: int (T); fb_s, fb_r, dst, sender: int (count); kind: char (count); dist: float
+ * (count); alpha: ulong (NP * n/2) or NULL. */
+__kernel void link_keys(__global const int2 *links, COUNT_ARGS, SCENE_ARGS, FACES64_ARG,
+                        const int k, __global const int *compact, const int front_bins,
+                        __global int *fb_s, __global int *fb_r, __global char *kind,
+                        __global int *dst, __global int *sender, __global float *dist,
+                        __global ulong *alpha)
+{
+    const int count = COUNT_OF();
+    int gid = get_global_id(0);
+    if (gid >= count)
+        return;
+    int2 link = links[gid];
+    Patch s = patch_at(SCENE, link.x);
+    Patch r = patch_at(SCENE, link.y);
+    int bin_s, bin_r;
+    char code;
+    search_bins(faces, faces64, node_ids, link, &s, &r, k, 1, &bin_s, &bin_r, &code);
+    fb_s[gid] = bin_s;
+    fb_r[gid] = bin_r;
+    kind[gid] = code;
+    int key_dst = compact[link.y] * front_bins + bin_r, key_sender = compact[link.x];
+    float key_dist = link_distance(faces64, node_ids, link, &s, &r);
+    dst[gid] = key_dst;
+    sender[gid] = key_sender;
+    dist[gid] = key_dist;
+#ifdef HAVE_INT64_ATOMICS
+    if (alpha)
+        atom_min(alpha + key_dst, nearest_key(key_dist, key_sender));
+#endif
 }
