@@ -119,6 +119,21 @@ inline void search_bins(__global const float4 *faces, FACES64_ARG,
 #endif
 }
 
+/* search_bins of link `gid`, stored into fb_s, fb_r, kind at gid; returns its fb_r. */
+inline int store_bins(__global const float4 *faces, FACES64_ARG, __global const int4 *node_ids,
+                      int2 link, const Patch *s, const Patch *r, const int k,
+                      const int method_iv, int gid, __global int *fb_s, __global int *fb_r,
+                      __global char *kind)
+{
+    int bin_s, bin_r;
+    char code;
+    search_bins(faces, faces64, node_ids, link, s, r, k, method_iv, &bin_s, &bin_r, &code);
+    fb_s[gid] = bin_s;
+    fb_r[gid] = bin_r;
+    kind[gid] = code;
+    return bin_r;
+}
+
 /* Bin search per final link (search_bins). links: int2 (count); fb_s, fb_r: int (count);
  * kind: char (count). */
 __kernel void bin_search(__global const int2 *links, COUNT_ARGS, SCENE_ARGS,
@@ -132,12 +147,7 @@ __kernel void bin_search(__global const int2 *links, COUNT_ARGS, SCENE_ARGS,
     int2 link = links[gid];
     Patch s = patch_at(SCENE, link.x);
     Patch r = patch_at(SCENE, link.y);
-    int bin_s, bin_r;
-    char code;
-    search_bins(faces, faces64, node_ids, link, &s, &r, k, method_iv, &bin_s, &bin_r, &code);
-    fb_s[gid] = bin_s;
-    fb_r[gid] = bin_r;
-    kind[gid] = code;
+    store_bins(faces, faces64, node_ids, link, &s, &r, k, method_iv, gid, fb_s, fb_r, kind);
 }
 
 /* Clip and Lambert sum, defined for float and (with cl_khr_fp64) double:

@@ -136,12 +136,7 @@ __kernel void link_keys(__global const int2 *links, COUNT_ARGS, SCENE_ARGS, FACE
     int2 link = links[gid];
     Patch s = patch_at(SCENE, link.x);
     Patch r = patch_at(SCENE, link.y);
-    int bin_s, bin_r;
-    char code;
-    search_bins(faces, faces64, node_ids, link, &s, &r, k, 1, &bin_s, &bin_r, &code);
-    fb_s[gid] = bin_s;
-    fb_r[gid] = bin_r;
-    kind[gid] = code;
+    int bin_r = store_bins(faces, faces64, node_ids, link, &s, &r, k, 1, gid, fb_s, fb_r, kind);
     int key_dst = compact[link.y] * front_bins + bin_r, key_sender = compact[link.x];
     float key_dist = link_distance(faces64, node_ids, link, &s, &r);
     dst[gid] = key_dst;
