@@ -123,9 +123,14 @@ def weight_outliers(got: np.ndarray, want: np.ndarray, cosine: np.ndarray | None
         got, want: (NL,) weights in the same order; cosine: (NL,) C_fb of each receiver bin
             (None: plain WEIGHT_ATOL).
     """
-    error = np.abs(got - want)
+    return np.abs(got - want) > weight_tolerance(want, cosine)
+
+
+def weight_tolerance(want: np.ndarray, cosine: np.ndarray | None) -> np.ndarray:
+    """The weights' tolerance, (NL,) float64: WEIGHT_RTOL relative plus the absolute
+    tolerance (FORM_FACTOR_ATOL in weight units where ``cosine`` is given, else WEIGHT_ATOL)."""
     atol = WEIGHT_ATOL if cosine is None else FORM_FACTOR_ATOL * np.pi / cosine
-    return error > WEIGHT_RTOL * np.abs(want) + atol
+    return WEIGHT_RTOL * np.abs(want) + atol
 
 
 def _recoded_pair(got: RecodedLinks, want: RecodedLinks, index: int) -> str:
@@ -235,7 +240,9 @@ def _compare_weights(a: RecodedLinks, b: RecodedLinks, result: Comparison,
     if geometry is not None and tree is not None and outliers.any():
         index = np.flatnonzero(outliers)
         spread = float32_spread(geometry, tree, b.src[index], b.dst[index])
-        explained = np.abs(a.weight[index] - b.weight[index]) <= spread
+        allowed = spread + weight_tolerance(b.weight[index],
+                                            None if cosine is None else cosine[index])
+        explained = np.abs(a.weight[index] - b.weight[index]) <= allowed
         outliers[index[explained]] = False
         conditioned = int(np.count_nonzero(explained))
     if conditioned:

@@ -6,8 +6,15 @@ plane) the rounding of those inputs alone moves it by more than the gate's relat
 whatever the backend does. Such a weight is not an error: ``float32_spread`` measures, for each
 link asked about, how far the reference's float64 form factor moves when the corners and the
 receiver's centre move by ``POSITION_ULPS`` units of float32 rounding of their magnitude
-(``PERTURBATIONS`` fixed random moves), in weight units; a weight outside the tolerance but
-within that spread is accepted (docs/spec-choices.md, "Near-ties").
+(``PERTURBATIONS`` fixed random moves), and when the receiver's centre alone moves along each
+axis by that and by ``AXIS_SCALES`` of it, in weight units; a weight outside the tolerance by
+at most that spread is accepted (docs/spec-choices.md, "Near-ties").
+
+The axis moves find where F jumps at the exact geometry: a receiver centre that lies in the
+sender's plane and on its edge (a desk's modesty panel under the top's centre line) has F = 0,
+and F = 0.5 a rounding away from the plane, where the edge's height is kept exactly (the
+coordinates round to the same float32) and only the offset across the plane remains. Random
+moves of every coordinate reach that limit only when one happens to be near zero.
 """
 
 from __future__ import annotations
@@ -24,12 +31,16 @@ from framework.harness.gate.near_ties import ROUNDING_UNIT
 #: magnitude, and a backend may form it in another order (a few units; twice that, rounded up).
 POSITION_ULPS = 8
 PERTURBATIONS = 16
+#: Fractions of the position move by which the receiver's centre moves along each axis, both
+#: ways: a form factor that jumps is probed close to its limit.
+AXIS_SCALES = (1.0, 1 / 16, 1 / 256)
 SEED = 2009
 
 
 def float32_spread(geometry: SceneGeometry, tree: CompactTree, src: np.ndarray,
                    dst: np.ndarray) -> np.ndarray:
-    """How far each link's weight moves under float32 rounding of its patches' positions.
+    """How far each link's weight moves under float32 rounding of its patches' positions (the
+    random moves, then the receiver centre's axis moves).
 
     Args:
         geometry: the scene's geometry; tree: the compact tree the links were recoded on.
@@ -52,4 +63,11 @@ def float32_spread(geometry: SceneGeometry, tree: CompactTree, src: np.ndarray,
         centre = receiver.centre + rng.uniform(-1, 1, receiver.centre.shape) * delta[:, None]
         moved = form_factor(corners, centre, receiver.normal)
         spread = np.maximum(spread, np.abs(moved - base))
+    for scale in AXIS_SCALES:
+        for axis in range(3):
+            for sign in (-1.0, 1.0):
+                centre = receiver.centre.copy()
+                centre[:, axis] += sign * scale * delta
+                moved = form_factor(sender.corners, centre, receiver.normal)
+                spread = np.maximum(spread, np.abs(moved - base))
     return np.pi * spread / geometry.bins.cosine_weight[dst % half]
