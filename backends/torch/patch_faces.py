@@ -25,10 +25,10 @@ from framework.toolkit import EPS_RELATIVE_TO_DIAGONAL
 CPU_BLOCK = 1 << 15   # links per block on the CPU: 1.4 times faster than 8192 on the room
 
 
-def blocks(count: int, device: torch.device) -> list[slice]:
-    """The blocks of ``count`` links the eager code takes at a time: CPU_BLOCK links on the
-    CPU (their temporaries stay in cache), else one."""
-    step = CPU_BLOCK if device.type == "cpu" else max(count, 1)
+def blocks(count: int, device: torch.device, size: int | None = None) -> list[slice]:
+    """The blocks of ``count`` links the eager code takes at a time: ``size`` (default
+    CPU_BLOCK) links on the CPU (their temporaries stay in cache), else one."""
+    step = (size or CPU_BLOCK) if device.type == "cpu" else max(count, 1)
     return [slice(lo, lo + step) for lo in range(0, count, step)]
 
 

@@ -134,11 +134,9 @@ def _form_factors(scene: TorchScene, links: Links, bins: Bins) -> torch.Tensor:
     ``form_factor``, which reads nothing to the host."""
     count = bins.dist2.shape[0]
     factor = torch.empty(count, dtype=FLOAT, device=scene.device)
-    cpu = scene.device.type == "cpu"
-    block, factor_of = (CPU_BLOCK, split_form_factor) if cpu else (max(count, 1), form_factor)
+    factor_of = split_form_factor if scene.device.type == "cpu" else form_factor
     tables = patch_faces.sides_columns(scene.faces)
-    for lo in range(0, count, block):
-        part = slice(lo, lo + block)
+    for part in patch_faces.blocks(count, scene.device, CPU_BLOCK):
         du, dv = patch_faces.half_sides(scene, tables, links.sender[part],
                                        bins.sender_face[part], bins.receiver_face[part])
         factor[part] = factor_of(tuple(x[part] for x in bins.local_offset), du, dv)

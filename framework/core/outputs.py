@@ -33,6 +33,11 @@ class LinkSet:
         two link sets are equal iff their keys are (TREE indices are below 2^31)."""
         return np.sort((self.sender.astype(np.int64) << 32) | self.receiver.astype(np.int64))
 
+    def distinct_keys(self) -> np.ndarray:
+        """``keys`` with each key once (sorted, (<= NL,) int64)."""
+        keys = self.keys()
+        return keys[np.concatenate(([True], keys[1:] != keys[:-1]))] if keys.size else keys
+
     def same_links(self, other: "LinkSet") -> bool:
         """Whether both hold the same links, each once: a comparison of sorted keys, without
         building Python sets (seconds at ten million links)."""

@@ -1,8 +1,9 @@
 /* Exclusive scan in two flavours (kernels/scan.py picks one per device kind):
  *
- * - chunks (CPUs), three kernels: each work-item sums one contiguous chunk serially (scan_partials), one
- *   work-group scans the chunk sums (scan_partials_exclusive), and each work-item writes its
- *   chunk serially (scan_write). Few long serial loops suit a CPU's few threads.
+ * - chunks (CPUs), three kernels: each work-item sums one contiguous chunk serially
+ *   (scan_partials), one work-group scans the chunk sums (scan_partials_exclusive), and each
+ *   work-item writes its chunk serially (scan_write). Few long serial loops suit a CPU's few
+ *   threads.
  * - tiled (GPUs), two kernels: each work-group reduces a tile of local size x items consecutive
  *   values with coalesced loads, and the last work-group to finish its tile scans the tile sums
  *   (scan_tile_sums); then each work-group scans its tile slice by slice in local memory

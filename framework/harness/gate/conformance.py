@@ -47,7 +47,7 @@ RADIANCE_RTOL = 2e-3
 
 def compare_link_sets(got: LinkSet, want: LinkSet, result: Comparison) -> None:
     """Set comparison without geometry; differences beyond the near-tie budget fail."""
-    got_keys, want_keys = np.unique(got.keys()), np.unique(want.keys())
+    got_keys, want_keys = got.distinct_keys(), want.distinct_keys()
     if len(got_keys) != len(got):
         result.fail(f"links: {len(got) - len(got_keys)} duplicates")
     diff = int(np.setxor1d(got_keys, want_keys, assume_unique=True).size)
